@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# One-step setup: system OpenGL/EGL libraries (where missing), .venv with the
+# package and its dev extras, then the demo (a few scenes and a contact sheet).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# Headless OpenGL: Mesa's EGL and GL drivers (llvmpipe on a CPU).
+need=()
+for pkg in libegl1 libegl-mesa0 libgl1-mesa-dri libgl1; do
+    dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
+done
+if [ ${#need[@]} -gt 0 ]; then
+    if command -v apt-get >/dev/null; then
+        echo "installing system packages: ${need[*]}"
+        SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+        $SUDO apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}"
+    else
+        echo "warning: no apt-get; install Mesa's EGL/GL drivers (${need[*]}) by hand" >&2
+    fi
+fi
+
+PYTHON="${PYTHON:-python3}"
+[ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q -e ".[dev]"
+
+if [ "${ACTIVESCENE_SKIP_DEMO:-0}" != "1" ]; then
+    .venv/bin/activescene demo --out runs/demo
+fi

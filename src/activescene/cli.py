@@ -1,0 +1,173 @@
+"""Command-line front: ``activescene generate | generate-suite | verify | show | demo``.
+
+Holds no logic beyond turning arguments into configs and calls.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from activescene import __version__
+from activescene.errors import ActivesceneError
+
+
+def _dataset_config(args: argparse.Namespace):
+    from activescene.data.config import DatasetConfig
+    from activescene.data.generate import load_config_file
+
+    config = load_config_file(args.config) if args.config else DatasetConfig()
+    camera = config.scene.camera
+    if args.resolution is not None:
+        camera = dataclasses.replace(camera, width=args.resolution, height=args.resolution)
+    if args.views is not None:
+        camera = dataclasses.replace(camera, views=args.views)
+    scene = dataclasses.replace(config.scene, camera=camera)
+    render = config.render if args.renderer is None else dataclasses.replace(config.render, backend=args.renderer)
+    spp = config.scenes_per_shard if args.scenes_per_shard is None else args.scenes_per_shard
+    config = dataclasses.replace(config, scene=scene, render=render, scenes_per_shard=spp)
+    config.validate()
+    return config
+
+
+def _add_dataset_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, type=Path, help="dataset root; parts go to OUT/SPLIT/PART/")
+    p.add_argument("--config", type=Path, help="YAML/JSON file overriding DatasetConfig defaults")
+    p.add_argument("--resolution", type=int, help="image width and height in pixels (default 128)")
+    p.add_argument("--views", type=int, help="views per scene (default 36)")
+    p.add_argument("--renderer", choices=["opengl", "raycast"], help="rendering backend (default opengl)")
+    p.add_argument("--scenes-per-shard", type=int, help="scenes per tar shard (default 100)")
+    p.add_argument("--workers", type=int, default=1, help="rendering processes (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="base seed of the dataset (default 0)")
+    p.add_argument("--shards", help="only these shards: '0-9,12' or 'I/N' (every shard k with k %% N == I)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _summary(manifest: dict) -> str:
+    done = manifest["scenes_written"]
+    rate = manifest["_generated"] / manifest["_elapsed_s"] if manifest["_elapsed_s"] > 0 else 0.0
+    views = manifest["config"]["scene"]["camera"]["views"]
+    state = "complete" if manifest["complete"] else f"{len(manifest['shards'])}/{manifest['num_shards']} shards"
+    return (
+        f"{manifest['split']}/{manifest['part']}: {done} scenes on disk ({state}), "
+        f"{manifest['bytes'] / max(done, 1) / 1e6:.3f} MB/scene; this run {manifest['_generated']} scenes "
+        f"in {manifest['_elapsed_s']:.1f} s ({rate:.2f} scenes/s, {rate * views:.0f} images/s)"
+    )
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from activescene.data.generate import generate
+
+    config = _dataset_config(args)
+    manifest = generate(
+        args.out, args.split, args.part, args.scenes, config, args.seed, args.workers, args.shards, not args.quiet
+    )
+    print(_summary(manifest))
+    print(f"wrote {Path(args.out) / args.split / args.part}")
+    return 0
+
+
+def cmd_generate_suite(args: argparse.Namespace) -> int:
+    from activescene.data.generate import generate
+
+    config = _dataset_config(args)
+    for split in ("clear", "occluded"):
+        for part, count in (("train", args.train), ("test", args.test)):
+            if count == 0:
+                continue
+            manifest = generate(args.out, split, part, count, config, args.seed, args.workers, args.shards, not args.quiet)
+            print(_summary(manifest))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from activescene.data.verify import verify
+
+    report = verify(args.path)
+    for problem in report.problems:
+        print(f"FAIL {problem}")
+    status = "OK" if report.ok else f"{len(report.problems)} problem(s)"
+    print(f"{args.path}: {report.shards} shards, {report.scenes} scenes checked: {status}")
+    return 0 if report.ok else 1
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from activescene.data.read import read_scene, read_scenes
+    from activescene.data.show import contact_sheet
+
+    record = read_scene(args.path, args.scene) if args.scene else next(iter(read_scenes(args.path)))
+    out = args.out or Path(f"{record.key}.png")
+    print(f"wrote {contact_sheet(record, out)}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from activescene.data.config import DatasetConfig
+    from activescene.data.generate import generate
+    from activescene.data.read import read_scenes
+    from activescene.data.show import contact_sheet
+
+    manifest = generate(args.out, "occluded", "train", args.scenes, DatasetConfig(), 0, 1, None, True)
+    print(_summary(manifest))
+    record = next(iter(read_scenes(Path(args.out) / "occluded" / "train")))
+    sheet = contact_sheet(record, Path(args.out) / f"{record.key}.png")
+    print(f"dataset: {Path(args.out) / 'occluded' / 'train'}")
+    print(f"contact sheet: {sheet.resolve()}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="activescene", description="Active scene understanding: synthetic RGB-D scene datasets."
+    )
+    parser.add_argument("--version", action="version", version=f"activescene {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("generate", help="render one split/part of a dataset into tar shards (resumable)")
+    _add_dataset_options(p)
+    p.add_argument("--split", required=True, choices=["clear", "occluded"])
+    p.add_argument("--part", required=True, choices=["train", "test"])
+    p.add_argument("--scenes", required=True, type=int, help="number of scenes in this split/part")
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser("generate-suite", help="both splits, train and test (the thesis: 20,000 and 1,000 each)")
+    _add_dataset_options(p)
+    p.add_argument("--train", type=int, default=20000, help="training scenes per split (default 20000)")
+    p.add_argument("--test", type=int, default=1000, help="test scenes per split (default 1000)")
+    p.set_defaults(func=cmd_generate_suite)
+
+    p = sub.add_parser("verify", help="re-read every shard; check checksums, schema and arrays")
+    p.add_argument("path", type=Path, help="dataset folder or one shard")
+    p.set_defaults(func=cmd_verify)
+
+    p = sub.add_parser("show", help="contact sheet of one scene (RGB, depth, mask, top-down map)")
+    p.add_argument("path", type=Path, help="dataset folder or one shard")
+    p.add_argument("--scene", help="scene id, e.g. occluded-train-000003 (default: the first)")
+    p.add_argument("--out", type=Path, help="PNG to write (default: SCENE_ID.png)")
+    p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("demo", help="generate a few scenes and write a contact sheet")
+    p.add_argument("--out", type=Path, default=Path("runs/demo"))
+    p.add_argument("--scenes", type=int, default=4)
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ActivesceneError as exc:
+        print(f"activescene {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"activescene {args.command}: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

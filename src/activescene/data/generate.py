@@ -1,0 +1,338 @@
+"""Generate a dataset split/part: sample, render, annotate, encode, write shards.
+
+Layout of ``ROOT/SPLIT/PART/``:
+
+- ``shard-KKKKKK.tar``: scenes [K * n, (K + 1) * n) of the part, n = scenes per shard;
+- ``shard-KKKKKK.json``: that shard's sidecar (sizes and SHA-256 of the shard and
+  of every member), written after the shard: a shard counts as done only
+  when its sidecar exists;
+- ``manifest.json``: config, counts and every finished shard's checksum,
+  rebuilt from the sidecars at the end of each run.
+
+Work is sharded by index: ``shards`` selects which shards a process makes,
+so any scheduler can fan a part out over workers or machines, and because a
+scene is a pure function of (base seed, split, part, index), any shard can be
+regenerated alone, bit for bit. A rerun with the same arguments skips the
+shards that are done; an interrupted run loses at most the shards in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from activescene import __version__
+from activescene.config import from_dict, to_dict
+from activescene.data.codec import encode_sample
+from activescene.data.config import DatasetConfig
+from activescene.data.shards import atomic_write_json, temporary_path, write_shard
+from activescene.errors import ConfigError, DatasetError
+from activescene.render.annotate import view_annotations
+from activescene.render.base import Renderer, RenderOutput, make_renderer
+from activescene.scene.sample import sample_scene
+from activescene.scene.types import PARTS, SPLITS, Scene
+
+MANIFEST_SCHEMA = "activescene/dataset-v1"
+
+
+def part_dir(root: Path | str, split: str, part: str) -> Path:
+    return Path(root) / split / part
+
+
+def shard_name(k: int) -> str:
+    return f"shard-{k:06d}.tar"
+
+
+def generator_info(config: DatasetConfig, base_seed: int) -> dict[str, Any]:
+    """The ``generator`` entry of every scene: what decides its bytes."""
+    return {
+        "version": __version__,
+        "base_seed": base_seed,
+        "config": {"scene": to_dict(config.scene), "render": to_dict(config.render), "png_level": config.png_level},
+    }
+
+
+def render_scene(
+    config: DatasetConfig, base_seed: int, split: str, part: str, index: int, renderer: Renderer
+) -> tuple[Scene, dict[str, Any], RenderOutput]:
+    """Sample and render one scene; returns the scene, its full scene-v1 dict and the arrays."""
+    scene = sample_scene(config.scene, base_seed, split, part, index, generator_info(config, base_seed))
+    out = renderer.render(scene)
+    meta = scene.to_dict()
+    meta["views"] = view_annotations(scene, out)
+    return scene, meta, out
+
+
+def scene_files(
+    config: DatasetConfig, base_seed: int, split: str, part: str, index: int, renderer: Renderer
+) -> tuple[str, dict[str, bytes]]:
+    """The sample ``(key, files)`` of one scene, exactly as stored in its shard."""
+    scene, meta, out = render_scene(config, base_seed, split, part, index, renderer)
+    return scene.id, encode_sample(meta, out.rgb, out.depth, out.mask, config.png_level)
+
+
+@dataclass(frozen=True)
+class Job:
+    root: Path
+    split: str
+    part: str
+    num_scenes: int
+    base_seed: int
+    config: DatasetConfig
+
+    @property
+    def folder(self) -> Path:
+        return part_dir(self.root, self.split, self.part)
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.num_scenes // self.config.scenes_per_shard)
+
+    def shard_indices(self, k: int) -> range:
+        n = self.config.scenes_per_shard
+        return range(k * n, min(self.num_scenes, (k + 1) * n))
+
+    def identity(self) -> dict[str, Any]:
+        return {
+            "schema": MANIFEST_SCHEMA,
+            "split": self.split,
+            "part": self.part,
+            "num_scenes": self.num_scenes,
+            "base_seed": self.base_seed,
+            "version": __version__,
+            "config": to_dict(self.config),
+        }
+
+
+# Worker processes keep one renderer (one GL context) for their whole life.
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(job: Job, threads: int | None) -> None:
+    if threads:
+        os.environ["LP_NUM_THREADS"] = str(threads)  # llvmpipe's rasteriser threads
+    _WORKER["job"] = job
+    _WORKER["renderer"] = make_renderer(job.config.render)
+
+
+def _work(index: int) -> tuple[str, dict[str, bytes]]:
+    job: Job = _WORKER["job"]
+    return scene_files(job.config, job.base_seed, job.split, job.part, index, _WORKER["renderer"])
+
+
+def parse_shards(spec: str | None, num_shards: int) -> list[int]:
+    """Shard numbers from ``"0-9,12"`` (ranges and items) or ``"I/N"`` (every shard k with k % N == I).
+
+    ``None`` means all. ``I/N`` lets N identical jobs of a scheduler's array
+    split a part between them without coordination.
+    """
+    if spec is None:
+        return list(range(num_shards))
+    if "/" in spec:
+        try:
+            i, n = (int(x) for x in spec.split("/"))
+        except ValueError as exc:
+            raise ConfigError(f"--shards: cannot read {spec!r}; use I/N, e.g. 0/4") from exc
+        if not 0 <= i < n:
+            raise ConfigError(f"--shards: {spec!r} needs 0 <= I < N")
+        return [k for k in range(num_shards) if k % n == i]
+    picked: set[int] = set()
+    for item in spec.split(","):
+        item = item.strip()
+        try:
+            if "-" in item:
+                lo, hi = (int(x) for x in item.split("-", 1))
+                picked.update(range(lo, hi + 1))
+            else:
+                picked.add(int(item))
+        except ValueError as exc:
+            raise ConfigError(f"--shards: cannot read {item!r}; use e.g. '0-9,12'") from exc
+    bad = sorted(k for k in picked if not 0 <= k < num_shards)
+    if bad:
+        raise ConfigError(f"--shards: {bad} outside 0..{num_shards - 1} ({num_shards} shards)")
+    return sorted(picked)
+
+
+def _check_existing(job: Job) -> None:
+    manifest = job.folder / "manifest.json"
+    if not manifest.exists():
+        return
+    try:
+        old = json.loads(manifest.read_text())
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{manifest}: unreadable manifest ({exc}); move the folder aside") from exc
+    mine = job.identity()
+    for key, value in mine.items():
+        if old.get(key) != value:
+            raise DatasetError(
+                f"{job.folder} holds a dataset made with a different '{key}' "
+                f"({old.get(key)!r:.200} instead of {value!r:.200}); use another --out or the same arguments"
+            )
+
+
+def write_manifest(job: Job) -> dict[str, Any]:
+    """Rebuild ``manifest.json`` from the sidecars present now."""
+    shards = []
+    for k in range(job.num_shards):
+        sidecar = job.folder / shard_name(k).replace(".tar", ".json")
+        if sidecar.exists():
+            record = json.loads(sidecar.read_text())
+            shards.append(
+                {
+                    "file": record["file"],
+                    "first_index": record["first_index"],
+                    "count": len(record["samples"]),
+                    "bytes": record["bytes"],
+                    "sha256": record["sha256"],
+                }
+            )
+    done = sum(s["count"] for s in shards)
+    manifest = {
+        **job.identity(),
+        "scenes_per_shard": job.config.scenes_per_shard,
+        "num_shards": job.num_shards,
+        "complete": len(shards) == job.num_shards,
+        "scenes_written": done,
+        "bytes": sum(s["bytes"] for s in shards),
+        "shards": shards,
+    }
+    atomic_write_json(job.folder / "manifest.json", manifest)
+    return manifest
+
+
+def _shard_done(job: Job, k: int) -> bool:
+    tar = job.folder / shard_name(k)
+    return tar.exists() and tar.with_suffix(".json").exists()
+
+
+def generate(
+    root: Path | str,
+    split: str,
+    part: str,
+    num_scenes: int,
+    config: DatasetConfig | None = None,
+    base_seed: int = 0,
+    workers: int = 1,
+    shards: Sequence[int] | str | None = None,
+    progress: bool = True,
+    lp_threads: int | None = None,
+) -> dict[str, Any]:
+    """Generate (or resume) ``root/split/part``; returns the manifest written at the end.
+
+    ``workers`` processes render in parallel, each with its own GL context;
+    ``lp_threads`` sets llvmpipe's threads per worker (default: 1 when
+    ``workers > 1``). Config errors are raised before any file is written.
+    """
+    config = config or DatasetConfig()
+    config.validate()
+    if split not in SPLITS:
+        raise ConfigError(f"--split: unknown split {split!r}; expected one of {SPLITS}")
+    if part not in PARTS:
+        raise ConfigError(f"--part: unknown part {part!r}; expected one of {PARTS}")
+    if num_scenes < 1:
+        raise ConfigError(f"--scenes: need at least 1 scene, got {num_scenes}")
+    if workers < 1:
+        raise ConfigError(f"--workers: need at least 1 worker, got {workers}")
+    if base_seed < 0:
+        raise ConfigError(f"--seed: must be non-negative, got {base_seed}")
+    job = Job(Path(root), split, part, num_scenes, base_seed, config)
+    if shards is None or isinstance(shards, str):
+        selected = parse_shards(shards, job.num_shards)
+    else:
+        selected = parse_shards(",".join(str(k) for k in shards), job.num_shards)
+    job.folder.mkdir(parents=True, exist_ok=True)
+    _check_existing(job)
+    if not (job.folder / "manifest.json").exists():
+        write_manifest(job)
+    todo = [k for k in selected if not _shard_done(job, k)]
+    for k in todo:  # leftovers of this process's shards after a kill -9
+        for stale in job.folder.glob(f".{shard_name(k)}.tmp.*"):
+            stale.unlink(missing_ok=True)
+        for stale in job.folder.glob(f".{shard_name(k).replace('.tar', '.json')}.tmp.*"):
+            stale.unlink(missing_ok=True)
+    indices = [i for k in todo for i in job.shard_indices(k)]
+    skipped = sum(len(job.shard_indices(k)) for k in selected) - len(indices)
+    bar = _progress(len(indices), f"{split}/{part}", progress, skipped)
+    start = time.perf_counter()
+    try:
+        for k, samples in _run(job, todo, workers, lp_threads, bar):
+            record = write_shard(job.folder / shard_name(k), samples)
+            record["first_index"] = job.shard_indices(k).start
+            atomic_write_json((job.folder / shard_name(k)).with_suffix(".json"), record)
+    finally:
+        if bar is not None:
+            bar.close()
+    manifest = write_manifest(job)
+    manifest["_elapsed_s"] = time.perf_counter() - start
+    manifest["_generated"] = len(indices)
+    return manifest
+
+
+def _run(job: Job, todo: list[int], workers: int, lp_threads: int | None, bar) -> Iterable[tuple[int, list]]:
+    """Yield ``(shard, samples)`` in shard order as each shard's scenes are ready."""
+    indices = [i for k in todo for i in job.shard_indices(k)]
+    if not indices:
+        return
+    if workers == 1:
+        if lp_threads:
+            os.environ["LP_NUM_THREADS"] = str(lp_threads)
+        renderer = make_renderer(job.config.render)
+        results: Iterable = (
+            scene_files(job.config, job.base_seed, job.split, job.part, i, renderer) for i in indices
+        )
+        pool = None
+    else:
+        # spawn, not fork: a GL context must not be shared across a fork.
+        pool = mp.get_context("spawn").Pool(workers, _init_worker, (job, lp_threads or 1))
+        results = pool.imap(_work, indices, chunksize=1)
+    try:
+        stream = iter(results)
+        for k in todo:
+            samples = []
+            for _ in job.shard_indices(k):
+                samples.append(next(stream))
+                if bar is not None:
+                    bar.update(1)
+            yield k, samples
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        else:
+            renderer.close()
+
+
+def _progress(total: int, label: str, enabled: bool, skipped: int):
+    if not enabled or total == 0:
+        if enabled and skipped:
+            print(f"{label}: all {skipped} scenes already done", file=sys.stderr)
+        return None
+    from tqdm import tqdm
+
+    note = f" ({skipped} done before)" if skipped else ""
+    return tqdm(total=total, desc=f"{label}{note}", unit="scene", file=sys.stderr, smoothing=0.1)
+
+
+def load_config_file(path: Path | str) -> DatasetConfig:
+    """A ``DatasetConfig`` from a YAML or JSON file of overrides."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: no such config file")
+    text = path.read_text()
+    if path.suffix in (".yaml", ".yml"):
+        import yaml
+
+        data = yaml.safe_load(text) or {}
+    else:
+        data = json.loads(text)
+    try:
+        return from_dict(DatasetConfig, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc

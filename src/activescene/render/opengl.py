@@ -1,0 +1,399 @@
+"""Default backend: OpenGL 3.3 through moderngl on a headless EGL context.
+
+Mesa's llvmpipe on a CPU, the NVIDIA EGL driver on a GPU; the same code. All
+views of a scene are drawn by one instanced draw call into an atlas of tiles:
+the vertex shader maps instance v through camera v and into tile v, and four
+clip distances keep each triangle inside its own tile. Outputs are written
+without multisampling, so depth and ids are exact per pixel centre:
+
+- colour (RGBA8): Blinn-Phong under a sun with a shadow map, weak ambient,
+  converted to sRGB in the shader;
+- RG32F: planar camera depth (metres) and the instance id;
+- for visible fractions, a second pass draws only the objects, without depth
+  test, with MAX blending into one channel per object, so each channel holds
+  the footprint the object would have alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import moderngl
+import numpy as np
+
+from activescene.render.base import RenderConfig, RenderOutput
+from activescene.render.geometry import scene_mesh
+from activescene.scene.types import Scene
+from activescene.scene.world import ROOM_HALF_EXTENT, SKY_RGB, WALL_HEIGHT
+
+NEAR, FAR = 0.02, 20.0
+GL_CLIP_DISTANCE0 = 0x3000
+MAX_VIEWS_PER_DRAW = 128  # 96 bytes of uniforms per view within the 16 KiB UBO minimum
+
+_VIEW_BLOCK = """
+layout(std140) uniform Views {
+    mat4 world_to_cam[MAXV];
+    vec4 tile[MAXV];      // atlas clip transform: x' = tile.x * x + tile.y * w, y' = tile.z * y + tile.w * w
+    vec4 cam_pos[MAXV];
+};
+"""
+
+_VERTEX = (
+    """
+#version 330
+#define MAXV %d
+"""
+    + _VIEW_BLOCK
+    + """
+uniform vec4 proj;    // fx' , cx' , fy' , cy' in clip units
+uniform vec2 depth_ab;
+in vec3 in_pos;
+in vec3 in_normal;
+in vec3 in_albedo;
+in float in_id;
+in float in_slot;
+out vec3 v_world;
+out vec3 v_normal;
+out vec3 v_albedo;
+out float v_zcam;
+flat out float v_id;
+flat out float v_slot;
+flat out int v_view;
+void main() {
+    int v = gl_InstanceID;
+    vec4 pc = world_to_cam[v] * vec4(in_pos, 1.0);
+    float z = pc.z;
+    float xc = proj.x * pc.x + proj.y * z;
+    float yc = -proj.z * pc.y + proj.w * z;
+    gl_ClipDistance[0] = z + xc;
+    gl_ClipDistance[1] = z - xc;
+    gl_ClipDistance[2] = z + yc;
+    gl_ClipDistance[3] = z - yc;
+    vec4 t = tile[v];
+    gl_Position = vec4(t.x * xc + t.y * z, t.z * yc + t.w * z, depth_ab.x * z + depth_ab.y, z);
+    v_world = in_pos;
+    v_normal = in_normal;
+    v_albedo = in_albedo;
+    v_zcam = z;
+    v_id = in_id;
+    v_slot = in_slot;
+    v_view = v;
+}
+"""
+)
+
+_SHADE = (
+    """
+#version 330
+#define MAXV %d
+"""
+    + _VIEW_BLOCK
+    + """
+uniform sampler2D shadow_map;
+uniform mat4 light_mvp;
+uniform vec3 light_dir;
+uniform vec4 material;     // ambient, diffuse, specular, shininess
+uniform float shadow_texel;
+in vec3 v_world;
+in vec3 v_normal;
+in vec3 v_albedo;
+in float v_zcam;
+flat in float v_id;
+flat in float v_slot;
+flat in int v_view;
+layout(location = 0) out vec4 out_color;
+layout(location = 1) out vec2 out_depth_id;
+
+vec3 to_srgb(vec3 c) {
+    c = clamp(c, 0.0, 1.0);
+    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
+}
+
+float sunlit(vec3 p, vec3 n) {
+    // Normal offset against acne, then a small percentage-closer filter.
+    vec4 q = light_mvp * vec4(p + n * 2.0 * shadow_texel, 1.0);
+    vec3 s = q.xyz * 0.5 + 0.5;
+    float lit = 0.0;
+    for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy) {
+            float occluder = texture(shadow_map, s.xy + vec2(dx, dy) * shadow_texel_uv()).r;
+            lit += (s.z - 0.0005 <= occluder) ? 1.0 : 0.0;
+        }
+    return lit / 9.0;
+}
+
+void main() {
+    vec3 n = normalize(v_normal);
+    vec3 to_eye = normalize(cam_pos[v_view].xyz - v_world);
+    if (dot(n, to_eye) < 0.0) n = -n;
+    float ndl = max(dot(n, light_dir), 0.0);
+    float lit = ndl > 0.0 ? sunlit(v_world, n) : 0.0;
+    vec3 h = normalize(light_dir + to_eye);
+    float spec = ndl > 0.0 ? pow(max(dot(n, h), 0.0), material.w) : 0.0;
+    vec3 c = v_albedo * (material.x + material.y * ndl * lit) + material.z * spec * lit;
+    out_color = vec4(to_srgb(c), 1.0);
+    out_depth_id = vec2(v_zcam, v_id);
+}
+"""
+)
+
+_COVERAGE = """
+#version 330
+flat in float v_slot;
+uniform int first_slot;
+layout(location = 0) out vec4 out0;
+layout(location = 1) out vec4 out1;
+layout(location = 2) out vec4 out2;
+layout(location = 3) out vec4 out3;
+layout(location = 4) out vec4 out4;
+layout(location = 5) out vec4 out5;
+layout(location = 6) out vec4 out6;
+layout(location = 7) out vec4 out7;
+vec4 pick(int k, int target) {
+    return (k / 4 == target) ? vec4(equal(ivec4(k - 4 * target), ivec4(0, 1, 2, 3))) : vec4(0.0);
+}
+void main() {
+    int k = int(v_slot + 0.5) - first_slot;
+    out0 = pick(k, 0); out1 = pick(k, 1); out2 = pick(k, 2); out3 = pick(k, 3);
+    out4 = pick(k, 4); out5 = pick(k, 5); out6 = pick(k, 6); out7 = pick(k, 7);
+}
+"""
+
+_SHADOW_VERTEX = """
+#version 330
+uniform mat4 light_mvp;
+in vec3 in_pos;
+void main() { gl_Position = light_mvp * vec4(in_pos, 1.0); }
+"""
+_EMPTY_FRAGMENT = """
+#version 330
+void main() {}
+"""
+
+
+def _atlas_layout(width: int, height: int, views: int, max_size: int) -> tuple[int, int]:
+    cols = max(1, min(math.ceil(math.sqrt(views)), max_size // width))
+    rows = max(1, min(math.ceil(views / cols), max_size // height))
+    return cols, rows
+
+
+def light_matrix(direction: np.ndarray) -> np.ndarray:
+    """Orthographic view-projection of the sun that covers the whole room."""
+    back = direction / np.linalg.norm(direction)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(back[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
+    right = np.cross(helper, back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = right, up, back
+    e = ROOM_HALF_EXTENT
+    corners = np.array([[x, y, z, 1.0] for x in (-e, e) for y in (-e, e) for z in (0.0, WALL_HEIGHT)])
+    local = corners @ view.T
+    lo, hi = local[:, :3].min(0) - 0.05, local[:, :3].max(0) + 0.05
+    ortho = np.eye(4)
+    ortho[0, 0], ortho[0, 3] = 2 / (hi[0] - lo[0]), -(hi[0] + lo[0]) / (hi[0] - lo[0])
+    ortho[1, 1], ortho[1, 3] = 2 / (hi[1] - lo[1]), -(hi[1] + lo[1]) / (hi[1] - lo[1])
+    # The view looks along -back: larger local z is nearer the sun.
+    ortho[2, 2], ortho[2, 3] = -2 / (hi[2] - lo[2]), (hi[2] + lo[2]) / (hi[2] - lo[2])
+    return ortho @ view
+
+
+class OpenGLRenderer:
+    """Rasteriser on a standalone (headless) context; one per process."""
+
+    name = "opengl"
+
+    def __init__(self, config: RenderConfig | None = None, backend: str = "egl") -> None:
+        self.config = config or RenderConfig()
+        try:
+            self.ctx = moderngl.create_standalone_context(backend=backend)
+        except Exception as exc:  # noqa: BLE001 - the driver's own message is the useful part
+            raise RuntimeError(
+                "could not create a headless OpenGL (EGL) context; install Mesa's EGL/GL drivers "
+                "(Debian: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or run scripts/setup.sh. "
+                f"Driver said: {exc}"
+            ) from exc
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        for i in range(4):
+            self.ctx.enable_direct(GL_CLIP_DISTANCE0 + i)
+        self.max_size = min(self.ctx.info["GL_MAX_TEXTURE_SIZE"], 8192)
+        self.max_targets = min(8, self.ctx.info["GL_MAX_DRAW_BUFFERS"])
+        self._shade = self.ctx.program(
+            vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW,
+            fragment_shader=(_SHADE % MAX_VIEWS_PER_DRAW).replace(
+                "shadow_texel_uv()", f"vec2({1.0 / self.config.shadow_map_size})"
+            ),
+        )
+        self._coverage = self.ctx.program(vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW, fragment_shader=_COVERAGE)
+        self._shadow = self.ctx.program(vertex_shader=_SHADOW_VERTEX, fragment_shader=_EMPTY_FRAGMENT)
+        n = self.config.shadow_map_size
+        self._shadow_depth = self.ctx.depth_texture((n, n))
+        self._shadow_depth.compare_func = ""  # sample the stored depth as a plain float
+        self._shadow_depth.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self._shadow_fbo = self.ctx.framebuffer(depth_attachment=self._shadow_depth)
+        self._ubo = self.ctx.buffer(reserve=MAX_VIEWS_PER_DRAW * 96)
+        self._targets: dict[tuple[int, int, int], dict] = {}
+
+    def close(self) -> None:
+        self.ctx.release()
+
+    def _atlas(self, width: int, height: int, views: int) -> dict:
+        key = (width, height, views)
+        if key not in self._targets:
+            cols, rows = _atlas_layout(width, height, min(views, MAX_VIEWS_PER_DRAW), self.max_size)
+            size = (cols * width, rows * height)
+            color = self.ctx.texture(size, 4, dtype="f1")
+            depth_id = self.ctx.texture(size, 2, dtype="f4")
+            zbuf = self.ctx.depth_texture(size)
+            coverage = [self.ctx.texture(size, 4, dtype="f1") for _ in range(self.max_targets)]
+            self._targets[key] = {
+                "cols": cols,
+                "rows": rows,
+                "size": size,
+                "main": self.ctx.framebuffer(color_attachments=[color, depth_id], depth_attachment=zbuf),
+                "coverage": [
+                    self.ctx.framebuffer(color_attachments=coverage[: k + 1]) for k in range(self.max_targets)
+                ],
+            }
+        return self._targets[key]
+
+    def render(self, scene: Scene) -> RenderOutput:
+        cam = scene.camera
+        W, H, V = cam.width, cam.height, cam.num_views
+        K = cam.K
+        N = len(scene.objects)
+        mesh = scene_mesh(scene, self.config.segments)
+        vbo = self.ctx.buffer(mesh.interleaved().tobytes())
+        shade_vao, cover_vao, shadow_vao = (
+            self.ctx.vertex_array(prog, [(vbo, *_layout(prog))]) for prog in (self._shade, self._coverage, self._shadow)
+        )
+
+        light_dir = np.asarray(scene.light_direction, dtype=np.float64)
+        light_mvp = light_matrix(light_dir)
+        self._shadow_fbo.use()
+        self._shadow_fbo.clear(depth=1.0)
+        self._shadow["light_mvp"].write(light_mvp.T.astype("f4").tobytes())
+        shadow_vao.render(moderngl.TRIANGLES)
+
+        atlas = self._atlas(W, H, V)
+        cols, rows = atlas["cols"], atlas["rows"]
+        AW, AH = atlas["size"]
+        proj = (2 * K[0, 0] / W, 2 * K[0, 2] / W - 1, 2 * K[1, 1] / H, 1 - 2 * K[1, 2] / H)
+        depth_ab = ((FAR + NEAR) / (FAR - NEAR), -2 * FAR * NEAR / (FAR - NEAR))
+        for prog in (self._shade, self._coverage):
+            prog["proj"].value = proj
+            prog["depth_ab"].value = depth_ab
+        self._shade["light_mvp"].write(light_mvp.T.astype("f4").tobytes())
+        self._shade["light_dir"].value = tuple(light_dir / np.linalg.norm(light_dir))
+        c = self.config
+        self._shade["material"].value = (c.ambient, c.diffuse, c.specular, c.shininess)
+        self._shade["shadow_texel"].value = 6.0 / c.shadow_map_size * 1.5
+        self._shade["shadow_map"].value = 0
+        self._shade["Views"].binding = 0
+        self._coverage["Views"].binding = 0
+
+        rgb = np.empty((V, H, W, 3), np.uint8)
+        depth = np.empty((V, H, W), np.float32)
+        mask = np.empty((V, H, W), np.uint8)
+        solo = np.zeros((V, N), np.int64)
+        poses = cam.cam_to_world_all()
+        per_pass = cols * rows
+        sky = tuple(float(x) for x in _srgb(np.asarray(SKY_RGB)))
+        for first in range(0, V, per_pass):
+            views = list(range(first, min(V, first + per_pass)))
+            self._write_views(poses[views], cols, rows, W, H, AW, AH)
+            self._ubo.bind_to_uniform_block(0)
+            fbo = atlas["main"]
+            fbo.use()
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            self.ctx.disable(moderngl.BLEND)
+            fbo.clear(*sky, 1.0, depth=1.0)
+            fbo.color_attachments[1].write(np.zeros((AH, AW, 2), np.float32).tobytes())
+            self._shadow_depth.use(location=0)
+            shade_vao.render(moderngl.TRIANGLES, instances=len(views))
+            color = self._read(fbo, 0, 4, "f1", np.uint8, AW, AH)[..., :3]
+            did = self._read(fbo, 1, 2, "f4", np.float32, AW, AH)
+            rgb[views] = self._tiles(color, views, cols, W, H)
+            depth[views] = self._tiles(did[..., 0], views, cols, W, H)
+            mask[views] = np.rint(self._tiles(did[..., 1], views, cols, W, H)).astype(np.uint8)
+            # Footprints alone: groups of up to 4 * max_targets objects per draw.
+            self.ctx.disable(moderngl.DEPTH_TEST)
+            self.ctx.enable(moderngl.BLEND)
+            self.ctx.blend_func = moderngl.ONE, moderngl.ONE
+            self.ctx.blend_equation = moderngl.MAX
+            group = 4 * self.max_targets
+            for g in range(0, N, group):
+                slots = list(range(g, min(N, g + group)))
+                n_targets = math.ceil(len(slots) / 4)
+                cfbo = atlas["coverage"][n_targets - 1]
+                cfbo.use()
+                cfbo.clear(0.0, 0.0, 0.0, 0.0)
+                self._coverage["first_slot"].value = g
+                start = mesh.object_ranges[slots[0]][0]
+                end = sum(mesh.object_ranges[slots[-1]])
+                cover_vao.render(moderngl.TRIANGLES, vertices=end - start, first=start, instances=len(views))
+                for t in range(n_targets):
+                    cov = self._read(cfbo, t, 4, "f1", np.uint8, AW, AH)
+                    counts = (self._tiles(cov, views, cols, W, H) > 0).sum(axis=(1, 2))  # (v, 4)
+                    for ch in range(4):
+                        k = 4 * t + ch
+                        if k < len(slots):
+                            solo[views, slots[k]] = counts[:, ch]
+            self.ctx.disable(moderngl.BLEND)
+            self.ctx.blend_equation = moderngl.FUNC_ADD
+        for vao in (shade_vao, cover_vao, shadow_vao):
+            vao.release()
+        vbo.release()
+        return RenderOutput(rgb=rgb, depth=depth, mask=mask, solo_pixels=solo)
+
+    def _write_views(self, poses: np.ndarray, cols: int, rows: int, W: int, H: int, AW: int, AH: int) -> None:
+        data = np.zeros(MAX_VIEWS_PER_DRAW * 24, np.float32)
+        n = len(poses)
+        w2c = np.linalg.inv(poses)
+        # std140 mat4 is column-major: store the transpose row by row.
+        data[: n * 16] = np.transpose(w2c, (0, 2, 1)).reshape(-1)
+        tiles = np.zeros((n, 4))
+        for k in range(n):
+            r, c = divmod(k, cols)
+            ox, oy = c * W, AH - (r + 1) * H  # GL's origin is the bottom-left corner
+            tiles[k] = (W / AW, (2 * ox + W) / AW - 1, H / AH, (2 * oy + H) / AH - 1)
+        base = MAX_VIEWS_PER_DRAW * 16
+        data[base : base + n * 4] = tiles.reshape(-1)
+        base2 = MAX_VIEWS_PER_DRAW * 20
+        pos = np.concatenate([poses[:, :3, 3], np.ones((n, 1))], 1)
+        data[base2 : base2 + n * 4] = pos.reshape(-1)
+        self._ubo.write(data.tobytes())
+
+    @staticmethod
+    def _read(fbo, attachment: int, comps: int, dtype: str, np_dtype, AW: int, AH: int) -> np.ndarray:
+        raw = fbo.read(components=comps, attachment=attachment, dtype=dtype)
+        return np.frombuffer(raw, np_dtype).reshape(AH, AW, comps)[::-1]
+
+    @staticmethod
+    def _tiles(image: np.ndarray, views: list[int], cols: int, W: int, H: int) -> np.ndarray:
+        out = []
+        for k in range(len(views)):
+            r, c = divmod(k, cols)
+            out.append(image[r * H : (r + 1) * H, c * W : (c + 1) * W])
+        return np.stack(out)
+
+
+_ATTRIBUTES = (("in_pos", 3), ("in_normal", 3), ("in_albedo", 3), ("in_id", 1), ("in_slot", 1))
+
+
+def _layout(program: moderngl.Program) -> tuple[str, ...]:
+    """Buffer format of the interleaved mesh, skipping attributes the linker dropped."""
+    parts, names = [], []
+    for name, n in _ATTRIBUTES:
+        if name in program:
+            parts.append(f"{n}f")
+            names.append(name)
+        else:
+            parts.append(f"{4 * n}x")
+    return (" ".join(parts), *names)
+
+
+def _srgb(c: np.ndarray) -> np.ndarray:
+    from activescene.render.base import linear_to_srgb
+
+    return linear_to_srgb(c)

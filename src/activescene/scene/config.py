@@ -1,0 +1,134 @@
+"""Configuration of the scene sampler and the camera ring (SPEC sections 1-2).
+
+Angles are degrees here (config files), radians everywhere else. ``validate``
+refuses impossible values before any work starts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from activescene.errors import ConfigError
+from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The ring of cameras around the scene."""
+
+    width: int = 128
+    """Image width, pixels."""
+    height: int = 128
+    """Image height, pixels."""
+    views: int = 36
+    """Views per scene, evenly spaced in azimuth."""
+    fov_deg: float = 90.0
+    """Horizontal field of view."""
+    radius: float = 1.2
+    """Distance of every camera from the vertical axis through the origin, metres."""
+    mount_height: float = 0.4
+    """Camera height above the floor, metres."""
+    max_tilt_deg: float = 12.5
+    """Per-scene pitch drawn uniformly from [-max, +max]; positive looks up."""
+    random_phi0: bool = True
+    """Draw the azimuth of view 0 per scene (False: 0 deg, the original's fixed path)."""
+
+    def validate(self) -> None:
+        if self.width < 1 or self.height < 1:
+            raise ConfigError(f"camera: resolution must be positive, got {self.width} x {self.height}")
+        if self.views < 1:
+            raise ConfigError(f"camera.views: need at least 1 view, got {self.views}")
+        if not 0.0 < self.fov_deg < 180.0:
+            raise ConfigError(f"camera.fov_deg: must lie in (0, 180), got {self.fov_deg}")
+        if not 0.0 <= self.max_tilt_deg < 90.0:
+            raise ConfigError(f"camera.max_tilt_deg: must lie in [0, 90), got {self.max_tilt_deg}")
+        if self.radius <= 0.0:
+            raise ConfigError(f"camera.radius: must be positive, got {self.radius}")
+        if not 0.0 < self.mount_height:
+            raise ConfigError(f"camera.mount_height: must be positive, got {self.mount_height}")
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """What goes into a scene and where."""
+
+    min_objects: int = 4
+    """Fewest objects in a scene (inclusive)."""
+    max_objects: int = 10
+    """Most objects in a scene (inclusive); the thesis code made 5-6."""
+    stack_probability: float = 0.5
+    """Chance that a second object is stacked on each ground object."""
+    placement_radius: float = 0.75
+    """Ground objects' bottom centres lie inside this disc around the origin, metres."""
+    min_center_distance: float = 0.31
+    """Smallest distance between two ground objects' centres, metres."""
+    random_yaw: bool = True
+    """Draw each object's yaw uniformly (the thesis used none)."""
+    obstacle_size: tuple[float, float, float] = (1.3, 0.1, 0.6)
+    """Occluded split: length, thickness and height of the wall slab, metres."""
+    obstacle_clearance: float = 0.05
+    """Smallest gap between an object's footprint and the obstacle, metres."""
+    sun_elevation_deg: tuple[float, float] = (30.0, 75.0)
+    """Range of the sun's elevation above the horizon."""
+    placement_tries: int = 200
+    """Positions tried for one ground object before the scene is drawn again."""
+    scene_tries: int = 100
+    """Whole-scene redraws before sampling gives up with an error."""
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+    def validate(self) -> None:
+        self.camera.validate()
+        if self.min_objects < 1:
+            raise ConfigError(f"scene.min_objects: need at least 1, got {self.min_objects}")
+        if self.max_objects < self.min_objects:
+            raise ConfigError(
+                f"scene.max_objects ({self.max_objects}) is below scene.min_objects ({self.min_objects})"
+            )
+        if self.max_objects > NUM_CLASSES:
+            raise ConfigError(
+                f"scene.max_objects: {self.max_objects} objects cannot all have unique classes; "
+                f"there are {NUM_CLASSES}"
+            )
+        if self.max_objects > 254:
+            raise ConfigError("scene.max_objects: mask ids 1..254 allow at most 254 objects")
+        if not 0.0 <= self.stack_probability <= 1.0:
+            raise ConfigError(f"scene.stack_probability: must lie in [0, 1], got {self.stack_probability}")
+        if self.placement_radius <= 0.0:
+            raise ConfigError(f"scene.placement_radius: must be positive, got {self.placement_radius}")
+        if self.min_center_distance < 0.0:
+            raise ConfigError(f"scene.min_center_distance: must be >= 0, got {self.min_center_distance}")
+        lo, hi = self.sun_elevation_deg
+        if not 0.0 < lo <= hi <= 90.0:
+            raise ConfigError(f"scene.sun_elevation_deg: need 0 < low <= high <= 90, got {(lo, hi)}")
+        if min(self.obstacle_size) <= 0.0:
+            raise ConfigError(f"scene.obstacle_size: every extent must be positive, got {self.obstacle_size}")
+        if self.placement_tries < 1 or self.scene_tries < 1:
+            raise ConfigError("scene.placement_tries and scene.scene_tries must be at least 1")
+        # Worst case every object stands on the floor (unless stacking is certain).
+        ground = self.max_objects if self.stack_probability < 1.0 else math.ceil(self.max_objects / 2)
+        capacity = max_ground_objects(self.placement_radius, self.min_center_distance)
+        if ground > capacity:
+            raise ConfigError(
+                f"scene.max_objects: {ground} ground objects cannot fit in a disc of radius "
+                f"{self.placement_radius} m with centres {self.min_center_distance} m apart "
+                f"(at most {capacity} by the hexagonal packing bound)"
+            )
+        if self.camera.radius <= self.placement_radius + OBJECT_SIZE:
+            raise ConfigError(
+                f"camera.radius ({self.camera.radius} m) must exceed scene.placement_radius + object size "
+                f"({self.placement_radius + OBJECT_SIZE} m): cameras would stand inside the objects"
+            )
+
+
+def max_ground_objects(radius: float, min_distance: float) -> int:
+    """Upper bound on points in a disc of ``radius`` at least ``min_distance`` apart.
+
+    Discs of radius d/2 around the points are disjoint and lie inside the
+    disc of radius ``radius + d/2``; no packing of equal discs beats the
+    hexagonal density pi / sqrt(12).
+    """
+    if min_distance <= 0.0:
+        return 10**9
+    half = min_distance / 2.0
+    return int(math.pi / math.sqrt(12.0) * ((radius + half) / half) ** 2)

@@ -1,0 +1,197 @@
+"""The scene sampler: a pure function of (base seed, split, part, index).
+
+``scene_seed`` mixes the four into one 63-bit integer through NumPy's
+``SeedSequence`` (so train and test streams never share a draw), and every
+random draw of the scene comes from one ``np.random.Generator`` built from
+that seed. Nothing global is touched, so any scene can be regenerated alone.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from activescene.errors import ConfigError
+from activescene.scene.camera import CameraRig
+from activescene.scene.config import SceneConfig
+from activescene.scene.types import PARTS, SPLITS, Obstacle, Scene, SceneObject, rectangle_corners
+from activescene.scene.world import COLORS, NUM_CLASSES, OBJECT_SIZE, SHAPES
+
+
+class PlacementError(RuntimeError):
+    """The sampler could not place the objects within its retry budget."""
+
+
+def scene_id(split: str, part: str, index: int) -> str:
+    return f"{split}-{part}-{index:06d}"
+
+
+def scene_seed(base_seed: int, split: str, part: str, index: int) -> int:
+    """63-bit seed of one scene; distinct (split, part, index) give independent streams."""
+    if split not in SPLITS:
+        raise ConfigError(f"split: unknown split {split!r}; expected one of {SPLITS}")
+    if part not in PARTS:
+        raise ConfigError(f"part: unknown part {part!r}; expected one of {PARTS}")
+    if base_seed < 0 or index < 0:
+        raise ConfigError(f"seed and index must be non-negative, got seed={base_seed}, index={index}")
+    entropy = [base_seed, SPLITS.index(split), PARTS.index(part), index]
+    words = np.random.SeedSequence(entropy).generate_state(2, dtype=np.uint32)
+    return int((int(words[0]) << 31) ^ int(words[1]))
+
+
+def sample_scene(
+    config: SceneConfig,
+    base_seed: int,
+    split: str,
+    part: str,
+    index: int,
+    generator_info: dict[str, Any] | None = None,
+) -> Scene:
+    """Draw scene ``index`` of ``split``/``part``; identical arguments give an identical scene."""
+    config.validate()
+    seed = scene_seed(base_seed, split, part, index)
+    rng = np.random.default_rng(seed)
+    cam = config.camera
+    tilt = float(rng.uniform(-cam.max_tilt_deg, cam.max_tilt_deg))
+    phi0 = float(rng.uniform(0.0, 360.0)) if cam.random_phi0 else 0.0
+    elevation = math.radians(rng.uniform(*config.sun_elevation_deg))
+    azimuth = float(rng.uniform(0.0, 2.0 * math.pi))
+    light = (
+        math.cos(elevation) * math.cos(azimuth),
+        math.cos(elevation) * math.sin(azimuth),
+        math.sin(elevation),
+    )
+    obstacle = None
+    if split == "occluded":
+        length, thickness, height = config.obstacle_size
+        obstacle = Obstacle(
+            center=(0.0, 0.0, height / 2.0),
+            size=(length, thickness, height),
+            yaw=float(rng.uniform(0.0, math.pi)),
+        )
+    for _ in range(config.scene_tries):
+        objects = _place_objects(config, rng, obstacle)
+        if objects is not None:
+            break
+    else:
+        raise PlacementError(
+            f"{scene_id(split, part, index)}: could not place objects after {config.scene_tries} scene draws "
+            f"of {config.placement_tries} tries each; lower scene.max_objects or scene.min_center_distance"
+        )
+    rig = CameraRig(
+        width=cam.width,
+        height=cam.height,
+        fov_deg=cam.fov_deg,
+        radius=cam.radius,
+        mount_height=cam.mount_height,
+        tilt_deg=tilt,
+        phi0_deg=phi0,
+        num_views=cam.views,
+    )
+    return Scene(
+        id=scene_id(split, part, index),
+        split=split,
+        part=part,
+        index=index,
+        seed=seed,
+        light_direction=light,
+        objects=objects,
+        obstacle=obstacle,
+        camera=rig,
+        generator=generator_info or {},
+    )
+
+
+def _place_objects(
+    config: SceneConfig, rng: np.random.Generator, obstacle: Obstacle | None
+) -> tuple[SceneObject, ...] | None:
+    """One attempt at the objects of a scene; ``None`` when a ground object found no spot."""
+    count = int(rng.integers(config.min_objects, config.max_objects + 1))
+    classes = rng.choice(NUM_CLASSES, size=count, replace=False)
+    obstacle_poly = None if obstacle is None else obstacle.footprint()
+    placed: list[dict[str, Any]] = []
+    ground: list[np.ndarray] = []
+    while len(placed) < count:
+        yaw = float(rng.uniform(0.0, 2.0 * math.pi)) if config.random_yaw else 0.0
+        spot = _find_ground_spot(config, rng, yaw, ground, obstacle_poly)
+        if spot is None:
+            return None
+        ground.append(spot)
+        base = {"id": len(placed) + 1, "position": (float(spot[0]), float(spot[1]), 0.0), "yaw": yaw}
+        placed.append(base)
+        if len(placed) < count and rng.random() < config.stack_probability:
+            top_yaw = float(rng.uniform(0.0, 2.0 * math.pi)) if config.random_yaw else 0.0
+            top = {
+                "id": len(placed) + 1,
+                "position": (base["position"][0], base["position"][1], OBJECT_SIZE),
+                "yaw": top_yaw,
+                "below": base["id"],
+            }
+            base["above"] = top["id"]
+            placed.append(top)
+    objects = []
+    for spec, cls in zip(placed, classes):
+        shape, color = SHAPES[cls // len(COLORS)], COLORS[cls % len(COLORS)]
+        objects.append(
+            SceneObject(
+                id=spec["id"],
+                shape=shape,
+                color=color,
+                position=spec["position"],
+                yaw=spec["yaw"],
+                below=spec.get("below"),
+                above=spec.get("above"),
+            )
+        )
+    return tuple(objects)
+
+
+def _find_ground_spot(
+    config: SceneConfig,
+    rng: np.random.Generator,
+    yaw: float,
+    ground: list[np.ndarray],
+    obstacle_poly: np.ndarray | None,
+) -> np.ndarray | None:
+    for _ in range(config.placement_tries):
+        # Uniform over the disc: radius ~ R * sqrt(U).
+        r = config.placement_radius * math.sqrt(rng.random())
+        theta = rng.uniform(0.0, 2.0 * math.pi)
+        spot = np.array([r * math.cos(theta), r * math.sin(theta)])
+        if any(np.hypot(*(spot - other)) < config.min_center_distance for other in ground):
+            continue
+        if obstacle_poly is not None:
+            footprint = rectangle_corners(spot, OBJECT_SIZE, OBJECT_SIZE, yaw)
+            if polygon_distance(footprint, obstacle_poly) < config.obstacle_clearance:
+                continue
+        return spot
+    return None
+
+
+def polygon_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Euclidean distance between two convex polygons (M, 2) and (N, 2); 0 when they overlap."""
+    if _polygons_overlap(a, b):
+        return 0.0
+    return min(_points_to_segments(a, b), _points_to_segments(b, a))
+
+
+def _polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    # Separating-axis test over every edge normal of both polygons.
+    for poly in (a, b):
+        edges = np.roll(poly, -1, axis=0) - poly
+        for nx, ny in np.stack([-edges[:, 1], edges[:, 0]], axis=1):
+            pa, pb = a @ (nx, ny), b @ (nx, ny)
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+    return True
+
+
+def _points_to_segments(points: np.ndarray, poly: np.ndarray) -> float:
+    start, end = poly, np.roll(poly, -1, axis=0)
+    seg = end - start
+    rel = points[:, None, :] - start[None, :, :]
+    t = np.clip((rel * seg).sum(-1) / (seg * seg).sum(-1), 0.0, 1.0)
+    closest = start[None] + t[..., None] * seg[None]
+    return float(np.sqrt(((points[:, None, :] - closest) ** 2).sum(-1)).min())

@@ -1,0 +1,278 @@
+"""What a scene is: plain data that knows nothing of renderers.
+
+``Scene.to_dict`` writes the ``activescene/scene-v1`` JSON of SPEC section 3
+(without the per-view ground truth, which needs a render);
+``Scene.from_dict`` reads it back and ``validate_scene_dict`` names the first
+field that breaks the schema.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from activescene.errors import SceneValidationError
+from activescene.scene.camera import CameraRig, rotation_z
+from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
+
+SCHEMA = "activescene/scene-v1"
+SPLITS = ("clear", "occluded")
+PARTS = ("train", "test")
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One primitive; ``position`` is the centre of its bottom face, world frame."""
+
+    id: int
+    shape: str
+    color: str
+    position: tuple[float, float, float]
+    yaw: float
+    size: float = OBJECT_SIZE
+    below: int | None = None
+    above: int | None = None
+
+    @property
+    def class_index(self) -> int:
+        return class_index(self.shape, self.color)
+
+    @property
+    def center(self) -> np.ndarray:
+        """(3,) the centre of the object's bounding cube (position + size / 2 up)."""
+        return np.asarray(self.position, dtype=np.float64) + np.array([0.0, 0.0, self.size / 2.0])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "shape": self.shape,
+            "color": self.color,
+            "class": self.class_index,
+            "position": list(self.position),
+            "yaw": self.yaw,
+            "size": self.size,
+            "below": self.below,
+            "above": self.above,
+        }
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """Box with its centre, (length, thickness, height) and the yaw of its length axis."""
+
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+    yaw: float
+
+    def footprint(self) -> np.ndarray:
+        """(4, 2) corners of the obstacle's floor rectangle, counter-clockwise."""
+        return rectangle_corners(self.center[:2], self.size[0], self.size[1], self.yaw)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"center": list(self.center), "size": list(self.size), "yaw": self.yaw}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One sampled scene: objects, optional obstacle, sun and camera ring."""
+
+    id: str
+    split: str
+    part: str
+    index: int
+    seed: int
+    light_direction: tuple[float, float, float]
+    objects: tuple[SceneObject, ...]
+    obstacle: Obstacle | None
+    camera: CameraRig
+    generator: dict[str, Any] = field(default_factory=dict)
+
+    def object_by_id(self, object_id: int) -> SceneObject:
+        for obj in self.objects:
+            if obj.id == object_id:
+                return obj
+        raise KeyError(f"scene {self.id} has no object with id {object_id}")
+
+    def to_dict(self) -> dict[str, Any]:
+        cam = self.camera
+        return {
+            "schema": SCHEMA,
+            "id": self.id,
+            "split": self.split,
+            "part": self.part,
+            "index": self.index,
+            "seed": self.seed,
+            "generator": self.generator,
+            "light": {"direction": list(self.light_direction)},
+            "obstacle": None if self.obstacle is None else self.obstacle.to_dict(),
+            "objects": [o.to_dict() for o in self.objects],
+            "camera": {
+                "width": cam.width,
+                "height": cam.height,
+                "fov_deg": cam.fov_deg,
+                "K": cam.K.tolist(),
+                "radius": cam.radius,
+                "mount_height": cam.mount_height,
+                "tilt_deg": cam.tilt_deg,
+                "phi0_deg": cam.phi0_deg,
+                "num_views": cam.num_views,
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Scene:
+        """Parse and validate a scene-v1 dict (extra keys such as ``views`` are ignored)."""
+        validate_scene_dict(data)
+        cam = data["camera"]
+        obstacle = data["obstacle"]
+        return cls(
+            id=data["id"],
+            split=data["split"],
+            part=data["part"],
+            index=data["index"],
+            seed=data["seed"],
+            light_direction=tuple(data["light"]["direction"]),
+            objects=tuple(
+                SceneObject(
+                    id=o["id"],
+                    shape=o["shape"],
+                    color=o["color"],
+                    position=tuple(o["position"]),
+                    yaw=o["yaw"],
+                    size=o["size"],
+                    below=o["below"],
+                    above=o["above"],
+                )
+                for o in data["objects"]
+            ),
+            obstacle=None
+            if obstacle is None
+            else Obstacle(center=tuple(obstacle["center"]), size=tuple(obstacle["size"]), yaw=obstacle["yaw"]),
+            camera=CameraRig(
+                width=cam["width"],
+                height=cam["height"],
+                fov_deg=cam["fov_deg"],
+                radius=cam["radius"],
+                mount_height=cam["mount_height"],
+                tilt_deg=cam["tilt_deg"],
+                phi0_deg=cam["phi0_deg"],
+                num_views=cam.get("num_views", len(data.get("views", [])) or 36),
+            ),
+            generator=data.get("generator", {}),
+        )
+
+
+def rectangle_corners(center: Any, length: float, width: float, yaw: float) -> np.ndarray:
+    """(4, 2) corners, counter-clockwise, of a rectangle whose length axis has angle ``yaw``."""
+    half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64) * [length / 2.0, width / 2.0]
+    return half @ rotation_z(yaw)[:2, :2].T + np.asarray(center[:2], dtype=np.float64)
+
+
+def _require(data: dict[str, Any], key: str, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise SceneValidationError(f"{where}: expected an object, got {type(data).__name__}")
+    if key not in data:
+        raise SceneValidationError(f"{where}: missing key '{key}'")
+    return data[key]
+
+
+def _vector(value: Any, n: int, where: str) -> None:
+    if not (isinstance(value, list | tuple) and len(value) == n and all(isinstance(v, int | float) for v in value)):
+        raise SceneValidationError(f"{where}: expected {n} numbers, got {value!r}")
+    if not all(math.isfinite(v) for v in value):
+        raise SceneValidationError(f"{where}: values must be finite, got {value!r}")
+
+
+def validate_scene_dict(data: dict[str, Any]) -> None:
+    """Raise ``SceneValidationError`` naming the first field that breaks scene-v1."""
+    schema = _require(data, "schema", "scene")
+    if schema != SCHEMA:
+        raise SceneValidationError(f"scene.schema: expected '{SCHEMA}', got {schema!r}")
+    scene_id = _require(data, "id", "scene")
+    where = f"scene {scene_id}"
+    for key in ("split", "part", "index", "seed", "light", "obstacle", "objects", "camera"):
+        _require(data, key, where)
+    if data["split"] not in SPLITS:
+        raise SceneValidationError(f"{where}.split: unknown split {data['split']!r}; expected one of {SPLITS}")
+    if data["part"] not in PARTS:
+        raise SceneValidationError(f"{where}.part: unknown part {data['part']!r}; expected one of {PARTS}")
+    _vector(_require(data["light"], "direction", f"{where}.light"), 3, f"{where}.light.direction")
+
+    radius = (data.get("generator") or {}).get("config", {}).get("scene", {}).get("placement_radius", 0.75)
+    obstacle = data["obstacle"]
+    if obstacle is not None:
+        for key, n in (("center", 3), ("size", 3)):
+            _vector(_require(obstacle, key, f"{where}.obstacle"), n, f"{where}.obstacle.{key}")
+        _require(obstacle, "yaw", f"{where}.obstacle")
+    if data["split"] == "occluded" and obstacle is None:
+        raise SceneValidationError(f"{where}.obstacle: the occluded split needs an obstacle")
+    if data["split"] == "clear" and obstacle is not None:
+        raise SceneValidationError(f"{where}.obstacle: the clear split has no obstacle")
+
+    cam = data["camera"]
+    for key in ("width", "height", "fov_deg", "radius", "mount_height", "tilt_deg", "phi0_deg"):
+        _require(cam, key, f"{where}.camera")
+    if not (isinstance(cam["width"], int) and isinstance(cam["height"], int) and cam["width"] > 0 and cam["height"] > 0):
+        raise SceneValidationError(f"{where}.camera: width and height must be positive integers")
+
+    objects = data["objects"]
+    if not isinstance(objects, list) or not objects:
+        raise SceneValidationError(f"{where}.objects: expected a non-empty list")
+    by_id: dict[int, dict[str, Any]] = {}
+    classes: dict[int, int] = {}
+    for i, obj in enumerate(objects):
+        at = f"{where}.objects[{i}]"
+        for key in ("id", "shape", "color", "class", "position", "yaw", "size", "below", "above"):
+            _require(obj, key, at)
+        if obj["shape"] not in SHAPES:
+            raise SceneValidationError(f"{at}.shape: unknown shape {obj['shape']!r}; expected one of {SHAPES}")
+        if obj["color"] not in COLORS:
+            raise SceneValidationError(f"{at}.color: unknown colour {obj['color']!r}; expected one of {COLORS}")
+        cls = class_index(obj["shape"], obj["color"])
+        if obj["class"] != cls:
+            raise SceneValidationError(f"{at}.class: {obj['class']} does not match {obj['shape']}/{obj['color']} ({cls})")
+        if cls in classes:
+            raise SceneValidationError(
+                f"{at}: duplicate class {obj['color']} {obj['shape']} (also object id {classes[cls]})"
+            )
+        classes[cls] = obj["id"]
+        if not isinstance(obj["id"], int) or not 1 <= obj["id"] <= 254 or obj["id"] in by_id:
+            raise SceneValidationError(f"{at}.id: ids must be unique integers in 1..254, got {obj['id']!r}")
+        _vector(obj["position"], 3, f"{at}.position")
+        by_id[obj["id"]] = obj
+
+    for i, obj in enumerate(objects):
+        at = f"{where}.objects[{i}]"
+        below, above = obj["below"], obj["above"]
+        for key, other in (("below", below), ("above", above)):
+            if other is not None and other not in by_id:
+                raise SceneValidationError(f"{at}.{key}: no object with id {other}")
+        if below is not None:
+            support = by_id[below]
+            if support["above"] != obj["id"]:
+                raise SceneValidationError(f"{at}.below: object {below} does not list {obj['id']} as above")
+            if support["below"] is not None:
+                raise SceneValidationError(f"{at}: stack higher than two (object {below} stands on {support['below']})")
+            expect = np.asarray(support["position"]) + [0.0, 0.0, support["size"]]
+            if not np.allclose(obj["position"], expect, atol=1e-6):
+                raise SceneValidationError(f"{at}.position: a stacked object must stand on top of object {below}")
+        else:
+            if abs(obj["position"][2]) > 1e-6:
+                raise SceneValidationError(f"{at}.position: an object with nothing below must stand on the floor")
+            if math.hypot(*obj["position"][:2]) > radius + 1e-6:
+                raise SceneValidationError(
+                    f"{at}.position: bottom centre {obj['position'][:2]} is outside the placement disc of radius {radius}"
+                )
+        if above is not None and by_id[above]["below"] != obj["id"]:
+            raise SceneValidationError(f"{at}.above: object {above} does not list {obj['id']} as below")
+
+
+def world_from_object(obj: SceneObject) -> np.ndarray:
+    """(4, 4) transform from an object's local frame (bottom centre, yawed) to the world."""
+    pose = np.eye(4)
+    pose[:3, :3] = rotation_z(obj.yaw)
+    pose[:3, 3] = obj.position
+    return pose
