@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest import tiny_scene_config
 
 from activescene.config import from_dict, to_dict
 from activescene.errors import ConfigError, SceneValidationError
@@ -17,6 +16,7 @@ from activescene.scene.config import CameraConfig, max_ground_objects
 from activescene.scene.sample import polygon_distance
 from activescene.scene.types import rectangle_corners
 from activescene.scene.world import NUM_CLASSES, class_index, class_name
+from conftest import tiny_scene_config
 
 CONFIG = SceneConfig()
 
@@ -128,7 +128,9 @@ def test_validation_names_the_bad_field(mutate, message):
 def test_validation_duplicate_class_and_tall_stack():
     data = sample_scene(CONFIG, 0, "clear", "train", 0).to_dict()
     dup = copy.deepcopy(data)
-    dup["objects"][1].update(shape=dup["objects"][0]["shape"], color=dup["objects"][0]["color"], **{"class": dup["objects"][0]["class"]})
+    dup["objects"][1].update(
+        shape=dup["objects"][0]["shape"], color=dup["objects"][0]["color"], **{"class": dup["objects"][0]["class"]}
+    )
     with pytest.raises(SceneValidationError, match="duplicate class"):
         Scene.from_dict(dup)
     tall = copy.deepcopy(data)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -78,7 +77,9 @@ def cmd_generate_suite(args: argparse.Namespace) -> int:
         for part, count in (("train", args.train), ("test", args.test)):
             if count == 0:
                 continue
-            manifest = generate(args.out, split, part, count, config, args.seed, args.workers, args.shards, not args.quiet)
+            manifest = generate(
+                args.out, split, part, count, config, args.seed, args.workers, args.shards, not args.quiet
+            )
             print(_summary(manifest))
     print(f"wrote {args.out}")
     return 0

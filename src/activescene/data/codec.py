@@ -83,7 +83,9 @@ def dequantize_depth(stored: np.ndarray) -> np.ndarray:
     return (stored.astype(np.float64) * DEPTH_SCALE).astype(np.float32)
 
 
-def encode_sample(meta: dict[str, Any], rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, level: int = 6) -> dict[str, bytes]:
+def encode_sample(
+    meta: dict[str, Any], rgb: np.ndarray, depth: np.ndarray, mask: np.ndarray, level: int = 6
+) -> dict[str, bytes]:
     """Files of one sample, by extension; ``meta`` gains the ``arrays`` entry."""
     V, H, W, _ = rgb.shape
     meta = {**meta, "arrays": array_layout(V, H, W)}

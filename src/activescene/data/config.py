@@ -17,7 +17,7 @@ class DatasetConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
     scenes_per_shard: int = 100
     """Scenes per tar shard; shard k holds indices [k * n, (k + 1) * n)."""
-    png_level: int = 6
+    png_level: int = 3
     """zlib level of the PNG-coded arrays (0-9): smaller files against encoding time."""
 
     def validate(self) -> None:

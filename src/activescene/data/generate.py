@@ -32,7 +32,7 @@ from activescene import __version__
 from activescene.config import from_dict, to_dict
 from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
-from activescene.data.shards import atomic_write_json, temporary_path, write_shard
+from activescene.data.shards import atomic_write_json, write_shard
 from activescene.errors import ConfigError, DatasetError
 from activescene.render.annotate import view_annotations
 from activescene.render.base import Renderer, RenderOutput, make_renderer
@@ -266,6 +266,7 @@ def generate(
             record = write_shard(job.folder / shard_name(k), samples)
             record["first_index"] = job.shard_indices(k).start
             atomic_write_json((job.folder / shard_name(k)).with_suffix(".json"), record)
+            write_manifest(job)  # readers see every finished shard, even mid-run
     finally:
         if bar is not None:
             bar.close()
@@ -284,9 +285,7 @@ def _run(job: Job, todo: list[int], workers: int, lp_threads: int | None, bar) -
         if lp_threads:
             os.environ["LP_NUM_THREADS"] = str(lp_threads)
         renderer = make_renderer(job.config.render)
-        results: Iterable = (
-            scene_files(job.config, job.base_seed, job.split, job.part, i, renderer) for i in indices
-        )
+        results: Iterable = (scene_files(job.config, job.base_seed, job.split, job.part, i, renderer) for i in indices)
         pool = None
     else:
         # spawn, not fork: a GL context must not be shared across a fork.

@@ -120,7 +120,14 @@ def _top_down(ax, meta: dict) -> None:
         x, y, z = obj["position"]
         offset = 0.07 if z > 0 else 0.0
         ax.plot(x + offset, y + offset, MARKERS[obj["shape"]], color=COLOR_RGB[obj["color"]], mec="black", ms=9)
-        ax.annotate(str(obj["id"]), (x + offset, y + offset), xytext=(6, 4), textcoords="offset points", color="white", fontsize=8)
+        ax.annotate(
+            str(obj["id"]),
+            (x + offset, y + offset),
+            xytext=(6, 4),
+            textcoords="offset points",
+            color="white",
+            fontsize=8,
+        )
     lines = [
         f"{o['id']}: {o['color']} {o['shape']}" + (f" on {o['below']}" if o["below"] else "") for o in meta["objects"]
     ]

@@ -48,7 +48,9 @@ def check_record(record, where: str) -> list[str]:
     shape = (V, cam["height"], cam["width"])
     problems = []
     if record.mask.shape != shape or record.rgb.shape != (*shape, 3) or record.depth.shape != shape:
-        problems.append(f"{where}: arrays {record.rgb.shape}/{record.depth.shape}/{record.mask.shape} do not fit camera {shape}")
+        problems.append(
+            f"{where}: arrays {record.rgb.shape}/{record.depth.shape}/{record.mask.shape} do not fit camera {shape}"
+        )
         return problems
     if not isinstance(views, list) or len(views) != V:
         return [f"{where}: 'views' must list {V} views"]
@@ -61,15 +63,18 @@ def check_record(record, where: str) -> list[str]:
     counts = np.stack([np.bincount(m.reshape(-1), minlength=256) for m in record.mask])
     for v, view in enumerate(views):
         for obj in view.get("objects", []):
-            if counts[v, obj["id"]] != obj.get("pixels"):
-                problems.append(f"{where}: view {v} object {obj['id']}: 'pixels' {obj.get('pixels')} but mask has {counts[v, obj['id']]}")
+            found = counts[v, obj["id"]]
+            if found != obj.get("pixels"):
+                problems.append(f"{where}: view {v} object {obj['id']}: 'pixels' {obj.get('pixels')}, mask has {found}")
                 break
     if (record.depth < 0).any() or not np.isfinite(record.depth).all():
         problems.append(f"{where}: depth has negative or non-finite values")
     return problems
 
 
-def verify_shard(shard: Path, expected_ids: list[str] | None = None, report: VerifyReport | None = None) -> VerifyReport:
+def verify_shard(
+    shard: Path, expected_ids: list[str] | None = None, report: VerifyReport | None = None
+) -> VerifyReport:
     report = report or VerifyReport()
     report.shards += 1
     sidecar_path = shard.with_suffix(".json")
@@ -80,7 +85,11 @@ def verify_shard(shard: Path, expected_ids: list[str] | None = None, report: Ver
         for key, files in iter_shard(shard):
             seen.append(key)
             where = f"{shard} scene {key}"
-            bad = [ext for ext, blob in files.items() if key in member_hashes and member_hashes[key].get(ext) not in (None, sha256_bytes(blob))]
+            bad = [
+                ext
+                for ext, blob in files.items()
+                if key in member_hashes and member_hashes[key].get(ext) not in (None, sha256_bytes(blob))
+            ]
             if bad:
                 report.problems.append(f"{where}: checksum mismatch in {', '.join(key + '.' + b for b in bad)}")
             try:
@@ -96,7 +105,9 @@ def verify_shard(shard: Path, expected_ids: list[str] | None = None, report: Ver
         missing = [k for k in expected_ids if k not in seen]
         extra = [k for k in seen if k not in expected_ids]
         detail = (f" missing {missing[:5]}" if missing else "") + (f" unexpected {extra[:5]}" if extra else "")
-        report.problems.append(f"{shard}: holds {len(seen)} scenes, expected {len(expected_ids)};{detail or ' out of order'}")
+        report.problems.append(
+            f"{shard}: holds {len(seen)} scenes, expected {len(expected_ids)};{detail or ' out of order'}"
+        )
     return report
 
 

@@ -25,9 +25,10 @@ def view_annotations(scene: Scene, out: RenderOutput) -> list[dict[str, Any]]:
     centres = np.stack([o.center for o in scene.objects])
     ids = np.array([o.id for o in scene.objects])
     counts = np.stack([np.bincount(m.reshape(-1), minlength=256) for m in out.mask])  # (V, 256)
+    cam_poses, base_poses = cam.cam_to_world_all(), cam.base_to_world_all()
     views = []
     for v in range(cam.num_views):
-        c2w = cam.cam_to_world(v)
+        c2w = cam_poses[v]
         uv, depth = project(centres, K, c2w)
         objects = []
         for k, obj in enumerate(scene.objects):
@@ -47,7 +48,7 @@ def view_annotations(scene: Scene, out: RenderOutput) -> list[dict[str, Any]]:
                 "index": v,
                 "azimuth_deg": cam.azimuth_deg(v),
                 "cam_to_world": c2w.tolist(),
-                "base_to_world": cam.base_to_world(v).tolist(),
+                "base_to_world": base_poses[v].tolist(),
                 "objects": objects,
             }
         )

@@ -202,13 +202,18 @@ def _round_triangles(part: RoundPart, segments: int) -> tuple[np.ndarray, np.nda
     add(np.stack([centre0, xyz(b, z0, r), xyz(a, z0, r)], 1), np.stack([down] * 3, 1))
     if part.apex:
         slope = r / part.height
+
         def side_normal(xy: np.ndarray) -> np.ndarray:
             n = np.concatenate([xy, np.full((len(xy), 1), slope)], 1)
             return n / np.linalg.norm(n, axis=1, keepdims=True)
+
         mid = ring[:-1] + ring[1:]
         mid /= np.linalg.norm(mid, axis=1, keepdims=True)
         apex = np.tile([cx, cy, z1], (n_tri, 1))
-        add(np.stack([xyz(a, z0, r), xyz(b, z0, r), apex], 1), np.stack([side_normal(a), side_normal(b), side_normal(mid)], 1))
+        add(
+            np.stack([xyz(a, z0, r), xyz(b, z0, r), apex], 1),
+            np.stack([side_normal(a), side_normal(b), side_normal(mid)], 1),
+        )
     else:
         centre1 = np.tile([cx, cy, z1], (n_tri, 1))
         up = np.tile([0.0, 0.0, 1.0], (n_tri, 1))

@@ -235,6 +235,7 @@ class OpenGLRenderer:
         self._targets: dict[tuple[int, int, int], dict] = {}
 
     def close(self) -> None:
+        self.ctx.__enter__()  # free its objects in its own context; render() re-enters whichever it needs
         self.ctx.release()
 
     def _atlas(self, width: int, height: int, views: int) -> dict:
@@ -251,6 +252,7 @@ class OpenGLRenderer:
                 "rows": rows,
                 "size": size,
                 "main": self.ctx.framebuffer(color_attachments=[color, depth_id], depth_attachment=zbuf),
+                "depth_id": self.ctx.framebuffer(color_attachments=[depth_id]),
                 "coverage": [
                     self.ctx.framebuffer(color_attachments=coverage[: k + 1]) for k in range(self.max_targets)
                 ],
@@ -258,6 +260,11 @@ class OpenGLRenderer:
         return self._targets[key]
 
     def render(self, scene: Scene) -> RenderOutput:
+        # Several renderers may live in one process; each draws in its own context.
+        with self.ctx:
+            return self._render(scene)
+
+    def _render(self, scene: Scene) -> RenderOutput:
         cam = scene.camera
         W, H, V = cam.width, cam.height, cam.num_views
         K = cam.K
@@ -270,6 +277,9 @@ class OpenGLRenderer:
 
         light_dir = np.asarray(scene.light_direction, dtype=np.float64)
         light_mvp = light_matrix(light_dir)
+        # Every pass sets the state it needs: the coverage pass of the last scene left blending on.
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.BLEND)
         self._shadow_fbo.use()
         self._shadow_fbo.clear(depth=1.0)
         self._shadow["light_mvp"].write(light_mvp.T.astype("f4").tobytes())
@@ -307,8 +317,11 @@ class OpenGLRenderer:
             fbo.use()
             self.ctx.enable(moderngl.DEPTH_TEST)
             self.ctx.disable(moderngl.BLEND)
-            fbo.clear(*sky, 1.0, depth=1.0)
-            fbo.color_attachments[1].write(np.zeros((AH, AW, 2), np.float32).tobytes())
+            fbo.use()
+            fbo.clear(*sky, 1.0, depth=1.0)  # clears every colour attachment to the sky ...
+            atlas["depth_id"].use()
+            atlas["depth_id"].clear(0.0, 0.0, 0.0, 0.0)  # ... then depth 0 and id 0 where nothing is hit
+            fbo.use()
             self._shadow_depth.use(location=0)
             shade_vao.render(moderngl.TRIANGLES, instances=len(views))
             color = self._read(fbo, 0, 4, "f1", np.uint8, AW, AH)[..., :3]
@@ -334,11 +347,11 @@ class OpenGLRenderer:
                 cover_vao.render(moderngl.TRIANGLES, vertices=end - start, first=start, instances=len(views))
                 for t in range(n_targets):
                     cov = self._read(cfbo, t, 4, "f1", np.uint8, AW, AH)
-                    counts = (self._tiles(cov, views, cols, W, H) > 0).sum(axis=(1, 2))  # (v, 4)
-                    for ch in range(4):
-                        k = 4 * t + ch
-                        if k < len(slots):
-                            solo[views, slots[k]] = counts[:, ch]
+                    tiles = cov.reshape(rows, H, cols, W, 4)
+                    # Channels hold 0 or 255; summing the bytes avoids a boolean copy of the atlas.
+                    counts = tiles.sum(axis=(1, 3), dtype=np.int64).reshape(rows * cols, 4)[: len(views)] // 255
+                    k = slots[4 * t : 4 * t + 4]
+                    solo[views[0] : views[-1] + 1, k] = counts[:, : len(k)]
             self.ctx.disable(moderngl.BLEND)
             self.ctx.blend_equation = moderngl.FUNC_ADD
         for vao in (shade_vao, cover_vao, shadow_vao):
@@ -371,11 +384,10 @@ class OpenGLRenderer:
 
     @staticmethod
     def _tiles(image: np.ndarray, views: list[int], cols: int, W: int, H: int) -> np.ndarray:
-        out = []
-        for k in range(len(views)):
-            r, c = divmod(k, cols)
-            out.append(image[r * H : (r + 1) * H, c * W : (c + 1) * W])
-        return np.stack(out)
+        """(n, H, W, ...) views out of an atlas (rows * H, cols * W, ...), row-major tile order."""
+        rows = image.shape[0] // H
+        tiles = image.reshape(rows, H, cols, W, *image.shape[2:]).swapaxes(1, 2)
+        return tiles.reshape(rows * cols, H, W, *image.shape[2:])[: len(views)]
 
 
 _ATTRIBUTES = (("in_pos", 3), ("in_normal", 3), ("in_albedo", 3), ("in_id", 1), ("in_slot", 1))

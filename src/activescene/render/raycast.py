@@ -143,8 +143,7 @@ class RaycastRenderer:
         depth = np.empty((V, H, W), np.float32)
         mask = np.empty((V, H, W), np.uint8)
         solo = np.zeros((V, len(scene.objects)), np.int64)
-        for v in range(V):
-            pose = cam.cam_to_world(v)
+        for v, pose in enumerate(cam.cam_to_world_all()):
             origin = pose[:3, 3]
             dirs = d_cam @ pose[:3, :3].T
             t, normal, albedo = intersect_room(origin, dirs)
@@ -190,6 +189,7 @@ class RaycastRenderer:
         half = light + to_eye
         half /= np.linalg.norm(half, axis=1, keepdims=True)
         spec = np.where(lit, np.maximum((n * half).sum(1), 0.0) ** c.shininess, 0.0)
-        color[idx] = albedo[idx] * (c.ambient + c.diffuse * ndl * shadow)[:, None] + (c.specular * spec * shadow)[:, None]
+        color[idx] = (
+            albedo[idx] * (c.ambient + c.diffuse * ndl * shadow)[:, None] + (c.specular * spec * shadow)[:, None]
+        )
         return color
-

@@ -34,42 +34,47 @@ class CameraRig:
     num_views: int
 
     @property
-    def K(self) -> np.ndarray:
+    def K(self) -> np.ndarray:  # noqa: N802 - the intrinsics matrix is K everywhere
         return intrinsics(self.width, self.height, self.fov_deg)
 
     def azimuth_deg(self, view: int) -> float:
         """Azimuth of view ``view`` in [0, 360)."""
         return (self.phi0_deg + view * 360.0 / self.num_views) % 360.0
 
-    def _axes(self, view: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        phi = math.radians(self.azimuth_deg(view))
-        foot = np.array([self.radius * math.cos(phi), self.radius * math.sin(phi), 0.0])
-        forward_h = np.array([-math.cos(phi), -math.sin(phi), 0.0])
-        up = np.array([0.0, 0.0, 1.0])
-        right = np.cross(forward_h, up)
-        return foot, right, forward_h, up
-
-    def cam_to_world(self, view: int) -> np.ndarray:
-        """(4, 4) float64 pose; columns are the camera's x, y, z axes and its centre."""
-        foot, right, forward_h, up = self._axes(view)
+    def _axes(self, views: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Closed-form axes of ``views`` (n,): foot point, right, forward, down, horizontal forward."""
+        phi = np.radians((self.phi0_deg + views * 360.0 / self.num_views) % 360.0)
         t = math.radians(self.tilt_deg)
-        forward = math.cos(t) * forward_h + math.sin(t) * up
-        down = np.cross(forward, right)
-        pose = np.eye(4)
-        pose[:3, 0], pose[:3, 1], pose[:3, 2] = right, down, forward
-        pose[:3, 3] = foot + self.mount_height * up
-        return pose
-
-    def base_to_world(self, view: int) -> np.ndarray:
-        """(4, 4) float64 pose of the untilted ego frame on the floor."""
-        foot, right, forward_h, up = self._axes(view)
-        pose = np.eye(4)
-        pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = right, forward_h, up, foot
-        return pose
+        c, s, zero = np.cos(phi), np.sin(phi), np.zeros_like(phi)
+        foot = np.stack([self.radius * c, self.radius * s, zero], -1)
+        right = np.stack([-s, c, zero], -1)  # forward_h x up
+        forward_h = np.stack([-c, -s, zero], -1)
+        forward = np.stack([-math.cos(t) * c, -math.cos(t) * s, np.full_like(phi, math.sin(t))], -1)
+        down = np.stack([-math.sin(t) * c, -math.sin(t) * s, np.full_like(phi, -math.cos(t))], -1)  # forward x right
+        return foot, right, forward, down, forward_h
 
     def cam_to_world_all(self) -> np.ndarray:
-        """(V, 4, 4) float64 poses of every view."""
-        return np.stack([self.cam_to_world(i) for i in range(self.num_views)])
+        """(V, 4, 4) float64 poses of every view; columns are the camera's x, y, z axes and its centre."""
+        foot, right, forward, down, _ = self._axes(np.arange(self.num_views))
+        pose = np.tile(np.eye(4), (self.num_views, 1, 1))
+        pose[:, :3, 0], pose[:, :3, 1], pose[:, :3, 2] = right, down, forward
+        pose[:, :3, 3] = foot + [0.0, 0.0, self.mount_height]
+        return pose
+
+    def base_to_world_all(self) -> np.ndarray:
+        """(V, 4, 4) float64 poses of the untilted ego frames on the floor (x right, y forward, z up)."""
+        foot, right, _, _, forward_h = self._axes(np.arange(self.num_views))
+        pose = np.tile(np.eye(4), (self.num_views, 1, 1))
+        pose[:, :3, 0], pose[:, :3, 1], pose[:, :3, 3] = right, forward_h, foot
+        return pose
+
+    def cam_to_world(self, view: int) -> np.ndarray:
+        """(4, 4) float64 pose of one view."""
+        return self.cam_to_world_all()[view]
+
+    def base_to_world(self, view: int) -> np.ndarray:
+        """(4, 4) float64 ego frame of one view."""
+        return self.base_to_world_all()[view]
 
 
 def project(points_world: np.ndarray, K: np.ndarray, cam_to_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

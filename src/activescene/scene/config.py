@@ -45,7 +45,7 @@ class CameraConfig:
             raise ConfigError(f"camera.max_tilt_deg: must lie in [0, 90), got {self.max_tilt_deg}")
         if self.radius <= 0.0:
             raise ConfigError(f"camera.radius: must be positive, got {self.radius}")
-        if not 0.0 < self.mount_height:
+        if not self.mount_height > 0.0:
             raise ConfigError(f"camera.mount_height: must be positive, got {self.mount_height}")
 
 
@@ -82,13 +82,10 @@ class SceneConfig:
         if self.min_objects < 1:
             raise ConfigError(f"scene.min_objects: need at least 1, got {self.min_objects}")
         if self.max_objects < self.min_objects:
-            raise ConfigError(
-                f"scene.max_objects ({self.max_objects}) is below scene.min_objects ({self.min_objects})"
-            )
+            raise ConfigError(f"scene.max_objects ({self.max_objects}) is below scene.min_objects ({self.min_objects})")
         if self.max_objects > NUM_CLASSES:
             raise ConfigError(
-                f"scene.max_objects: {self.max_objects} objects cannot all have unique classes; "
-                f"there are {NUM_CLASSES}"
+                f"scene.max_objects: {self.max_objects} objects cannot all have unique classes; there are {NUM_CLASSES}"
             )
         if self.max_objects > 254:
             raise ConfigError("scene.max_objects: mask ids 1..254 allow at most 254 objects")

@@ -132,7 +132,7 @@ def _place_objects(
             base["above"] = top["id"]
             placed.append(top)
     objects = []
-    for spec, cls in zip(placed, classes):
+    for spec, cls in zip(placed, classes, strict=True):
         shape, color = SHAPES[cls // len(COLORS)], COLORS[cls % len(COLORS)]
         objects.append(
             SceneObject(

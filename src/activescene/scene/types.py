@@ -215,7 +215,9 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
     cam = data["camera"]
     for key in ("width", "height", "fov_deg", "radius", "mount_height", "tilt_deg", "phi0_deg"):
         _require(cam, key, f"{where}.camera")
-    if not (isinstance(cam["width"], int) and isinstance(cam["height"], int) and cam["width"] > 0 and cam["height"] > 0):
+    if not (
+        isinstance(cam["width"], int) and isinstance(cam["height"], int) and cam["width"] > 0 and cam["height"] > 0
+    ):
         raise SceneValidationError(f"{where}.camera: width and height must be positive integers")
 
     objects = data["objects"]
@@ -233,7 +235,9 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
             raise SceneValidationError(f"{at}.color: unknown colour {obj['color']!r}; expected one of {COLORS}")
         cls = class_index(obj["shape"], obj["color"])
         if obj["class"] != cls:
-            raise SceneValidationError(f"{at}.class: {obj['class']} does not match {obj['shape']}/{obj['color']} ({cls})")
+            raise SceneValidationError(
+                f"{at}.class: {obj['class']} does not match {obj['shape']}/{obj['color']} ({cls})"
+            )
         if cls in classes:
             raise SceneValidationError(
                 f"{at}: duplicate class {obj['color']} {obj['shape']} (also object id {classes[cls]})"
@@ -264,7 +268,8 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
                 raise SceneValidationError(f"{at}.position: an object with nothing below must stand on the floor")
             if math.hypot(*obj["position"][:2]) > radius + 1e-6:
                 raise SceneValidationError(
-                    f"{at}.position: bottom centre {obj['position'][:2]} is outside the placement disc of radius {radius}"
+                    f"{at}.position: bottom centre {obj['position'][:2]} is outside the placement disc "
+                    f"of radius {radius}"
                 )
         if above is not None and by_id[above]["below"] != obj["id"]:
             raise SceneValidationError(f"{at}.above: object {above} does not list {obj['id']} as below")

@@ -1,0 +1,164 @@
+"""Rendering and dataset-writing throughput: images/s, scenes/s, bytes per scene.
+
+End to end (sample, render, annotate, encode, write shards, manifest), as
+``activescene generate`` runs it, for the default backend at 64 and 128 pixels
+with 1 and 2 workers, and the reference ray caster in the same run; plus the
+bare render time of one backend call, to show where the time goes. Writes
+``benchmarks/results/render.json`` and prints one summary line.
+
+    .venv/bin/python benchmarks/render.py            # about 2 minutes on 2 cores
+    .venv/bin/python benchmarks/render.py --quick    # a smoke run
+    .venv/bin/python benchmarks/render.py --table    # the README's table from the last results
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from activescene import __version__
+from activescene.data.config import DatasetConfig
+from activescene.data.generate import generate
+from activescene.render.base import RenderConfig, make_renderer
+from activescene.scene.config import CameraConfig, SceneConfig
+from activescene.scene.sample import sample_scene
+
+
+def dataset_config(resolution: int, backend: str) -> DatasetConfig:
+    scene = SceneConfig(camera=CameraConfig(width=resolution, height=resolution))
+    return DatasetConfig(scene=scene, render=RenderConfig(backend=backend), scenes_per_shard=20)
+
+
+def end_to_end(resolution: int, backend: str, workers: int, scenes: int) -> dict:
+    config = dataset_config(resolution, backend)
+    with tempfile.TemporaryDirectory() as root:
+        start = time.perf_counter()
+        manifest = generate(root, "occluded", "train", scenes, config, base_seed=0, workers=workers, progress=False)
+        wall = time.perf_counter() - start
+    views = config.scene.camera.views
+    return {
+        "kind": "end_to_end",
+        "backend": backend,
+        "resolution": resolution,
+        "workers": workers,
+        "scenes": scenes,
+        "seconds": wall,
+        "scenes_per_s": scenes / wall,
+        "images_per_s": scenes * views / wall,
+        "bytes_per_scene": manifest["bytes"] / scenes,
+    }
+
+
+def render_only(resolution: int, backend: str, scenes: int) -> dict:
+    config = dataset_config(resolution, backend)
+    renderer = make_renderer(config.render)
+    batch = [sample_scene(config.scene, 0, "occluded", "train", i) for i in range(scenes + 1)]
+    renderer.render(batch[0])  # warm-up: shader compilation, atlas allocation
+    start = time.perf_counter()
+    for scene in batch[1:]:
+        renderer.render(scene)
+    wall = time.perf_counter() - start
+    renderer.close()
+    views = config.scene.camera.views
+    return {
+        "kind": "render_only",
+        "backend": backend,
+        "resolution": resolution,
+        "workers": 1,
+        "scenes": scenes,
+        "seconds": wall,
+        "scenes_per_s": scenes / wall,
+        "images_per_s": scenes * views / wall,
+    }
+
+
+def gl_renderer_name() -> str:
+    renderer = make_renderer(RenderConfig(backend="opengl"))
+    name = renderer.ctx.info["GL_RENDERER"]
+    renderer.close()
+    return name
+
+
+def markdown_table(result: dict) -> str:
+    """The README's table, from a results file."""
+    lines = [
+        "| measurement | backend | pixels | workers | images/s | scenes/s | MB/scene on disk |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in result["rows"]:
+        size = f"{r['bytes_per_scene'] / 1e6:.3f}" if "bytes_per_scene" in r else "-"
+        kind = "end to end" if r["kind"] == "end_to_end" else "render call only"
+        lines.append(
+            f"| {kind} | {r['backend']} | {r['resolution']} | {r['workers']} | {r['images_per_s']:.0f} "
+            f"| {r['scenes_per_s']:.2f} | {size} |"
+        )
+    m = result["machine"]
+    lines.append(f"\n({m['cpus']} CPUs, {m['gl_renderer']}, activescene {result['version']}.)")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="few scenes: checks the benchmark runs, not the figures")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "render.json")
+    parser.add_argument("--table", action="store_true", help="print the Markdown table of an existing --out file")
+    args = parser.parse_args()
+    if args.table:
+        print(markdown_table(json.loads(args.out.read_text())))
+        return 0
+    n = {64: 8, 128: 6} if args.quick else {64: 200, 128: 120}
+    n_ray = {64: 1, 128: 1} if args.quick else {64: 3, 128: 2}
+    rows = []
+    for resolution in (64, 128):
+        rows.append(render_only(resolution, "opengl", max(2, n[resolution] // 4)))
+        for workers in (1, 2):
+            rows.append(end_to_end(resolution, "opengl", workers, n[resolution]))
+        rows.append(end_to_end(resolution, "raycast", 1, n_ray[resolution]))
+    for row in rows:
+        print(
+            f"  {row['kind']:>10} {row['backend']:>7} {row['resolution']:>3}px x{row['workers']}: "
+            f"{row['images_per_s']:8.1f} images/s {row['scenes_per_s']:7.2f} scenes/s"
+            + (f"  {row['bytes_per_scene'] / 1e6:.3f} MB/scene" if "bytes_per_scene" in row else ""),
+            file=sys.stderr,
+        )
+    best = max(
+        (r for r in rows if r["kind"] == "end_to_end" and r["resolution"] == 128), key=lambda r: r["images_per_s"]
+    )
+    ray = next(r for r in rows if r["backend"] == "raycast" and r["resolution"] == 128)
+    result = {
+        "benchmark": "render",
+        "version": __version__,
+        "quick": args.quick,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "gl_renderer": gl_renderer_name(),
+        },
+        "rows": rows,
+        "summary": {
+            "images_per_s_128": best["images_per_s"],
+            "workers_128": best["workers"],
+            "mb_per_scene_128": best["bytes_per_scene"] / 1e6,
+            "speedup_vs_raycast_128": best["images_per_s"] / ray["images_per_s"],
+        },
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    s = result["summary"]
+    print(
+        f"render: {s['images_per_s_128']:.0f} RGB-D images/s at 128x128 end to end with {s['workers_128']} workers "
+        f"({result['machine']['gl_renderer']}), {s['mb_per_scene_128']:.3f} MB per 36-view scene, "
+        f"{s['speedup_vs_raycast_128']:.0f}x the reference ray caster -> {args.out}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,208 @@
+"""Shards on disk: codec and tar round trips, determinism, verify, resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from activescene.data import generate, list_shards, read_scene, read_scenes, verify
+from activescene.data.codec import DEPTH_SCALE, decode_sample, encode_sample
+from activescene.data.generate import part_dir, render_scene, scene_files
+from activescene.data.shards import iter_shard, tar_bytes, write_shard
+from activescene.data.show import contact_sheet
+from activescene.errors import DatasetError
+from conftest import tiny_dataset_config
+
+CONFIG = tiny_dataset_config()
+
+
+def make(root: Path, n: int = 5, split: str = "occluded", config=CONFIG, **kw) -> Path:
+    generate(root, split, "train", n, config, base_seed=3, progress=False, **kw)
+    return part_dir(root, split, "train")
+
+
+def shard_bytes(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.glob("shard-*.tar"))}
+
+
+def test_codec_round_trip(gl_renderer):
+    _, meta, out = render_scene(CONFIG, 0, "clear", "train", 0, gl_renderer)
+    files = encode_sample(meta, out.rgb, out.depth, out.mask)
+    record = decode_sample(meta["id"], files)
+    assert np.array_equal(record.rgb, out.rgb) and np.array_equal(record.mask, out.mask)
+    assert record.depth.dtype == np.float32 and record.depth.shape == out.depth.shape
+    assert np.abs(record.depth - out.depth).max() <= DEPTH_SCALE / 2 + 1e-7
+    assert np.array_equal(record.depth == 0, out.depth == 0)
+    assert record.meta["views"] == json.loads(json.dumps(meta["views"]))
+
+
+def test_tar_round_trip(tmp_path):
+    samples = [("a-1", {"json": b"{}", "rgb.png": b"x" * 700}), ("b-2", {"json": b"[1]", "mask.png": b""})]
+    record = write_shard(tmp_path / "s.tar", samples)
+    assert list(iter_shard(tmp_path / "s.tar")) == samples
+    assert record["bytes"] == (tmp_path / "s.tar").stat().st_size
+    assert tar_bytes(samples) == (tmp_path / "s.tar").read_bytes()
+    assert not list(tmp_path.glob(".*")), "no temporary file left behind"
+    with pytest.raises(ValueError, match="may not contain"):
+        tar_bytes([("a.b", {"json": b""})])
+
+
+def test_generate_writes_shards_manifest_and_readable_records(tmp_path):
+    folder = make(tmp_path, 5)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["complete"] and manifest["scenes_written"] == 5 and manifest["num_shards"] == 3
+    assert [s["count"] for s in manifest["shards"]] == [2, 2, 1]
+    records = list(read_scenes(folder))
+    assert [r.key for r in records] == [f"occluded-train-{i:06d}" for i in range(5)]
+    r = records[0]
+    assert r.rgb.shape == (4, 32, 32, 3) and r.depth.shape == (4, 32, 32) and r.mask.shape == (4, 32, 32)
+    assert r.meta["schema"] == "activescene/scene-v1" and len(r.meta["views"]) == 4
+    # The same records from the dataset root and from a single shard.
+    assert [x.key for x in read_scenes(tmp_path)] == [x.key for x in records]
+    assert [x.key for x in read_scenes(folder / "shard-000001.tar")] == [records[2].key, records[3].key]
+    assert read_scene(tmp_path, records[3].key).meta == records[3].meta
+    assert verify(tmp_path).ok
+
+
+def test_same_arguments_give_identical_bytes(tmp_path):
+    a = shard_bytes(make(tmp_path / "a", 3))
+    b = shard_bytes(make(tmp_path / "b", 3))
+    assert a == b and len(a) == 2
+
+
+def test_two_workers_give_the_same_bytes_as_one(tmp_path):
+    one = shard_bytes(make(tmp_path / "one", 4))
+    two = shard_bytes(make(tmp_path / "two", 4, workers=2))
+    assert one == two
+
+
+def test_one_scene_regenerated_alone_equals_its_copy_in_the_shard(tmp_path, gl_renderer):
+    folder = make(tmp_path, 5)
+    key, files = scene_files(CONFIG, 3, "occluded", "train", 3, gl_renderer)
+    stored = dict(iter_shard(folder / "shard-000001.tar"))
+    assert stored[key] == files
+
+
+def test_verify_catches_a_truncated_shard(tmp_path):
+    folder = make(tmp_path, 4)
+    shard = folder / "shard-000001.tar"
+    shard.write_bytes(shard.read_bytes()[:-3000])
+    report = verify(tmp_path)
+    assert not report.ok
+    assert any("shard-000001.tar" in p and "truncated" in p for p in report.problems)
+    with pytest.raises(DatasetError, match="shard-000001.tar"):
+        list(read_scenes(folder))
+
+
+def test_verify_names_the_scene_with_a_flipped_byte(tmp_path):
+    folder = make(tmp_path, 4)
+    shard = folder / "shard-000000.tar"
+    data = bytearray(shard.read_bytes())
+    members = dict(iter_shard(shard))
+    png = members["occluded-train-000001"]["depth.png"]
+    at = bytes(data).index(png) + len(png) // 2
+    data[at] ^= 0x01
+    shard.write_bytes(bytes(data))
+    report = verify(folder)
+    assert not report.ok
+    assert any("SHA-256" in p and "shard-000000.tar" in p for p in report.problems)
+    assert any("occluded-train-000001" in p and "depth.png" in p for p in report.problems)
+    assert not any("occluded-train-000000" in p for p in report.problems)
+    result = subprocess.run(
+        [sys.executable, "-m", "activescene", "verify", str(folder)], capture_output=True, text=True
+    )
+    assert result.returncode == 1 and "occluded-train-000001" in result.stdout
+
+
+def test_resume_after_a_partial_run_matches_a_clean_run(tmp_path):
+    clean = shard_bytes(make(tmp_path / "clean", 6))
+    folder = make(tmp_path / "resumed", 6, shards="1")
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert not manifest["complete"] and [s["file"] for s in manifest["shards"]] == ["shard-000001.tar"]
+    assert not verify(folder).ok  # incomplete is reported
+    before = (folder / "shard-000001.tar").stat().st_mtime_ns
+    make(tmp_path / "resumed", 6)
+    assert (folder / "shard-000001.tar").stat().st_mtime_ns == before, "finished shards are not redone"
+    assert shard_bytes(folder) == clean
+    assert verify(folder).ok
+
+
+def test_resume_after_kill_9(tmp_path):
+    root = tmp_path / "killed"
+    folder = part_dir(root, "clear", "train")
+    args = [
+        sys.executable,
+        "-m",
+        "activescene",
+        "generate",
+        "--out",
+        str(root),
+        "--split",
+        "clear",
+        "--part",
+        "train",
+        "--scenes",
+        "12",
+        "--resolution",
+        "32",
+        "--views",
+        "4",
+        "--scenes-per-shard",
+        "2",
+        "--seed",
+        "3",
+        "--renderer",
+        "raycast",
+        "--quiet",
+    ]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 60
+    while not (folder / "shard-000001.json").exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = sorted(p.name for p in folder.glob("shard-*.tar"))
+    assert 2 <= len(done) < 6, f"expected a partial run, found {done}"
+    # Whatever a reader finds now is whole.
+    for shard in list_shards(folder):
+        assert len(list(iter_shard(shard))) == 2
+    assert subprocess.run(args, capture_output=True).returncode == 0
+    reference = tmp_path / "reference"
+    assert subprocess.run([*args[:5], str(reference), *args[6:]], capture_output=True).returncode == 0
+    assert shard_bytes(folder) == shard_bytes(part_dir(reference, "clear", "train"))
+    assert not list(folder.glob(".*tmp*"))
+    assert verify(folder).ok
+
+
+def test_rerun_with_other_arguments_is_refused(tmp_path):
+    make(tmp_path, 3)
+    with pytest.raises(DatasetError, match="different 'base_seed'"):
+        generate(tmp_path, "occluded", "train", 3, CONFIG, base_seed=4, progress=False)
+    with pytest.raises(DatasetError, match="different 'num_scenes'"):
+        generate(tmp_path, "occluded", "train", 4, CONFIG, base_seed=3, progress=False)
+
+
+def test_missing_shard_is_reported_not_skipped(tmp_path):
+    folder = make(tmp_path, 4)
+    (folder / "shard-000000.tar").unlink()
+    with pytest.raises(DatasetError, match="shard-000000.tar: listed in .* but missing"):
+        list(read_scenes(folder))
+    assert any("missing" in p for p in verify(folder).problems)
+
+
+def test_contact_sheet_is_written(tmp_path):
+    folder = make(tmp_path, 1)
+    record = next(iter(read_scenes(folder)))
+    out = contact_sheet(record, tmp_path / "sheet.png")
+    from PIL import Image
+
+    with Image.open(out) as image:
+        assert image.width > 800 and image.height > 200
