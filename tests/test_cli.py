@@ -18,6 +18,12 @@ def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "activescene", *args], capture_output=True, text=True)
 
 
+def tiny_generate(out: Path, split: str = "clear", part: str = "train", scenes: int = 2, *extra: str) -> list[str]:
+    """Arguments of a tiny ``generate`` (32 x 32, 4 views, no progress bar)."""
+    return ["generate", "--out", str(out), "--split", split, "--part", part, "--scenes", str(scenes),
+            "--resolution", "32", "--views", "4", "--quiet", *extra]  # fmt: skip
+
+
 def test_module_help_lists_the_commands():
     result = run("--help")
     assert result.returncode == 0
@@ -34,22 +40,7 @@ def test_console_script_is_installed():
 
 def test_generate_show_verify(tmp_path: Path):
     out = tmp_path / "data"
-    result = run(
-        "generate",
-        "--out",
-        str(out),
-        "--split",
-        "clear",
-        "--part",
-        "test",
-        "--scenes",
-        "2",
-        "--resolution",
-        "32",
-        "--views",
-        "4",
-        "--quiet",
-    )
+    result = run(*tiny_generate(out, "clear", "test", 2))
     assert result.returncode == 0, result.stderr
     assert "2 scenes on disk (complete)" in result.stdout and "MB/scene" in result.stdout
     sheet = tmp_path / "sheet.png"
@@ -59,49 +50,47 @@ def test_generate_show_verify(tmp_path: Path):
     assert result.returncode == 0 and "2 scenes checked: OK" in result.stdout
 
 
+def test_generate_suite_makes_all_four_parts(tmp_path: Path):
+    out = tmp_path / "suite"
+    code = main(["generate-suite", "--out", str(out), "--train", "2", "--test", "1", "--resolution", "32",
+                 "--views", "4", "--quiet"])  # fmt: skip
+    assert code == 0
+    for split in ("clear", "occluded"):
+        for part, n in (("train", 2), ("test", 1)):
+            manifest = json.loads((out / split / part / "manifest.json").read_text())
+            assert manifest["complete"] and manifest["scenes_written"] == n
+
+
 def test_bad_arguments_fail_before_any_work(tmp_path: Path, capsys):
     out = tmp_path / "nothing"
-    code = main(["generate", "--out", str(out), "--split", "clear", "--part", "train", "--scenes", "3", "--views", "0"])
-    assert code == 2
+    assert main(tiny_generate(out, "clear", "train", 3, "--views", "0")) == 2
     assert "camera.views: need at least 1 view" in capsys.readouterr().err
     assert not out.exists()
-    code = main(
-        ["generate", "--out", str(out), "--split", "clear", "--part", "train", "--scenes", "3", "--shards", "7"]
-    )
-    assert code == 2 and "--shards: [7] outside 0..0" in capsys.readouterr().err
+    assert main(tiny_generate(out, "clear", "train", 3, "--shards", "7")) == 2
+    assert "--shards: [7] outside 0..0" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
     bad.write_text("scene:\n  max_objcts: 4\n")
-    code = main(
-        ["generate", "--out", str(out), "--split", "clear", "--part", "train", "--scenes", "3", "--config", str(bad)]
-    )
-    assert code == 2 and "bad.yaml: scene: unknown field(s) ['max_objcts']" in capsys.readouterr().err
-    code = main(["verify", str(tmp_path / "missing")])
-    assert code == 1
+    assert main(tiny_generate(out, "clear", "train", 3, "--config", str(bad))) == 2
+    assert "bad.yaml: scene: unknown field(s) ['max_objcts']" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["verify", str(tmp_path / "missing")]) == 1
+
+
+def test_config_file_overrides_defaults(tmp_path: Path):
+    config = tmp_path / "few.yaml"
+    config.write_text("scene:\n  min_objects: 2\n  max_objects: 3\nscenes_per_shard: 1\n")
+    out = tmp_path / "d"
+    assert main(tiny_generate(out, "clear", "train", 3, "--config", str(config))) == 0
+    from activescene.data import read_scenes
+
+    records = list(read_scenes(out))
+    assert len(list((out / "clear" / "train").glob("shard-*.tar"))) == 3
+    assert all(2 <= len(r.meta["objects"]) <= 3 for r in records)
 
 
 def test_scene_not_found_is_a_clear_error(tmp_path: Path, capsys):
     out = tmp_path / "d"
-    assert (
-        main(
-            [
-                "generate",
-                "--out",
-                str(out),
-                "--split",
-                "clear",
-                "--part",
-                "train",
-                "--scenes",
-                "1",
-                "--resolution",
-                "32",
-                "--views",
-                "4",
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert main(tiny_generate(out, "clear", "train", 1)) == 0
     assert main(["show", str(out), "--scene", "clear-train-000009"]) == 2
     assert "no scene with id 'clear-train-000009'" in capsys.readouterr().err
 

@@ -135,40 +135,21 @@ def test_resume_after_a_partial_run_matches_a_clean_run(tmp_path):
     assert verify(folder).ok
 
 
-def test_resume_after_kill_9(tmp_path):
-    root = tmp_path / "killed"
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
+def test_resume_after_an_interrupted_process(tmp_path, sig):
+    root = tmp_path / "interrupted"
     folder = part_dir(root, "clear", "train")
-    args = [
-        sys.executable,
-        "-m",
-        "activescene",
-        "generate",
-        "--out",
-        str(root),
-        "--split",
-        "clear",
-        "--part",
-        "train",
-        "--scenes",
-        "12",
-        "--resolution",
-        "32",
-        "--views",
-        "4",
-        "--scenes-per-shard",
-        "2",
-        "--seed",
-        "3",
-        "--renderer",
-        "raycast",
-        "--quiet",
-    ]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    args = [sys.executable, "-m", "activescene", "generate", "--out", str(root), "--split", "clear", "--part", "train",
+            "--scenes", "12", "--resolution", "32", "--views", "4", "--scenes-per-shard", "2", "--seed", "3",
+            "--renderer", "raycast", "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 60
     while not (folder / "shard-000001.json").exists() and time.time() < deadline and proc.poll() is None:
         time.sleep(0.02)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    os.killpg(proc.pid, sig)
+    _, stderr = proc.communicate()
+    if sig == signal.SIGINT:
+        assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr
     done = sorted(p.name for p in folder.glob("shard-*.tar"))
     assert 2 <= len(done) < 6, f"expected a partial run, found {done}"
     # Whatever a reader finds now is whole.
