@@ -23,6 +23,9 @@ fi
 PYTHON="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
+# PyTorch first, pinned here only (the package asks for torch>=2.3): this version's CPU build lies
+# on the project's machines; elsewhere set TORCH_SPEC to the build you want (e.g. a CUDA one).
+.venv/bin/python -c "import torch" 2>/dev/null || .venv/bin/python -m pip install -q "${TORCH_SPEC:-torch==2.13.0}"
 .venv/bin/python -m pip install -q -e ".[dev]"
 
 if [ "${ACTIVESCENE_SKIP_DEMO:-0}" != "1" ]; then

@@ -30,3 +30,47 @@ def gl_renderer():
 @pytest.fixture(scope="session")
 def ray_renderer():
     return make_renderer(RenderConfig(backend="raycast"))
+
+
+TINY_MODEL = {
+    "resolution": 32,
+    "channels": 8,
+    "conv_layers": 3,
+    "convlstm_conv_layers": 2,
+    "recurrent_size": 32,
+    "embedding": 32,
+    "fc_layers": 2,
+    "head_hidden": 16,
+}
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory):
+    """A tiny dataset root: clear/train (8 scenes) and occluded/test (4 scenes), 32 x 32, 6 views."""
+    from activescene.data.generate import generate
+
+    root = tmp_path_factory.mktemp("tiny-data")
+    config = tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4)
+    generate(root, "clear", "train", 8, config, base_seed=1, progress=False)
+    generate(root, "occluded", "test", 4, config, base_seed=1, progress=False)
+    return root
+
+
+def tiny_run_config(root, **train):
+    """A RunConfig for the tiny dataset: a tiny model, a few steps, no loader workers."""
+    from activescene.config import from_dict
+    from activescene.train.config import RunConfig
+
+    defaults = {
+        "train_data": [str(root / "clear" / "train")],
+        "batch_size": 4,
+        "clip_length": 4,
+        "steps": 6,
+        "log_every": 1,
+        "checkpoint_every": 3,
+        "num_workers": 0,
+        "warmup_steps": 1,
+        "lr": 3e-3,
+    }
+    model = {**TINY_MODEL, **train.pop("model", {})}
+    return from_dict(RunConfig, {"model": model, "train": {**defaults, **train}})

@@ -1,4 +1,4 @@
-"""Command-line front: ``activescene generate | generate-suite | verify | show | demo``.
+"""Command-line front: ``activescene generate | generate-suite | verify | show | train | evaluate | demo``.
 
 Holds no logic beyond turning arguments into configs and calls.
 """
@@ -121,9 +121,44 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    from activescene.train.checkpoint import read_config
+    from activescene.train.config import load_run_config
+    from activescene.train.loop import train
+
+    if args.resume:
+        if args.config or args.overrides:
+            raise ActivesceneError("--resume continues a run with its own config.json; drop --config and overrides")
+        config, run = read_config(args.resume), args.resume
+    else:
+        config = load_run_config(args.config, args.overrides)
+        run = args.out
+    last = train(config, run, resume=bool(args.resume), progress=not args.quiet).metrics
+    if last:
+        print(f"step {last.get('step')}: loss {last.get('loss', float('nan')):.4f}; run folder {run}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from activescene.evaluate.report import evaluate_run, markdown_tables, write_report
+
+    results = []
+    for run in args.runs:
+        result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
+                              args.device, args.max_scenes)  # fmt: skip
+        write_report([result], Path(run) / "eval")
+        results.append(result)
+    if args.out:
+        metrics, tables = write_report(results, args.out)
+        print(f"wrote {metrics} and {tables}")
+    print(markdown_tables(results))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="activescene", description="Active scene understanding: synthetic RGB-D scene datasets."
+        prog="activescene",
+        description="Active scene understanding: RGB-D scene datasets, networks, training, evaluation.",
     )
     parser.add_argument("--version", action="version", version=f"activescene {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -150,6 +185,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="scene id, e.g. occluded-train-000003 (default: the first)")
     p.add_argument("--out", type=Path, help="PNG to write (default: SCENE_ID.png)")
     p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("train", help="train a scene-understanding model (CPU, GPU or torchrun)")
+    p.add_argument("--config", type=Path, help="YAML/JSON run config (model and train sections)")
+    p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (default runs/train)")
+    p.add_argument("--resume", type=Path, help="continue the run in this folder exactly where it stopped")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("overrides", nargs="*", help="key=value overrides, e.g. train.steps=100 model.encoder=cnn")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="SPEC 6 metrics with 95%% intervals; thesis-style tables")
+    p.add_argument("runs", nargs="+", type=Path, help="run folder(s) made by train")
+    p.add_argument("--data", required=True, type=Path, help="dataset root with SPLIT/test, or one test folder")
+    p.add_argument("--out", type=Path, help="also write the combined metrics.json and tables.md here")
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation clips and the bootstrap")
+    p.add_argument("--workers", type=int, default=0, help="data-loader workers")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--max-scenes", type=int, help="only the first N scenes of each test split")
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("demo", help="generate a few scenes and write a contact sheet")
     p.add_argument("--out", type=Path, default=Path("runs/demo"))

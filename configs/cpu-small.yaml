@@ -1,0 +1,24 @@
+# cpu-small: 64 x 64 frames and small widths; about 20 minutes per encoder on a 2-core CPU.
+# Data: activescene generate-suite --out data/cpu-small --resolution 64 --train 4000 --test 1000 --workers 2
+model:
+  encoder: cnn_lstm
+  resolution: 64
+  channels: 32
+  conv_layers: 4
+  convlstm_conv_layers: 2
+  recurrent_size: 256
+  embedding: 256
+  fc_layers: 2
+  head_hidden: 128
+train:
+  train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train]
+  val_data: [data/cpu-small/clear/test, data/cpu-small/occluded/test]
+  val_scenes: 100
+  val_every: 1000
+  batch_size: 16
+  steps: 4000
+  lr: 0.001
+  warmup_steps: 200
+  num_workers: 1
+  log_every: 50
+  checkpoint_every: 500

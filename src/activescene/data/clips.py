@@ -1,0 +1,275 @@
+"""Clips for training and evaluation: trajectories over the views, frames and per-step targets.
+
+A clip is T frames of one scene along a trajectory over its V views (random
+start, steps drawn from an action set), with every stream's targets in the
+ego frame of each step's view (SPEC section 3). ``ClipDataset`` is map-style
+with random access into the tar shards (member offsets read once from the
+tar headers); the item key is ``(scene, clip_seed)``, so a clip is a pure
+function of its key. ``StepBatchSampler`` draws the global batch of training
+step s from (seed, s) alone and hands each rank its slice: batches are the
+same for any number of loader workers, the ranks see disjoint clips, and a
+resumed run continues with exactly the batches it would have seen.
+``evaluation_clip`` is the fixed protocol of SPEC section 6: 18 frames along
++2 from a start drawn from (seed, scene index), the same for every model.
+"""
+
+from __future__ import annotations
+
+import os
+import tarfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Sampler
+
+from activescene.data.codec import SceneRecord, decode_sample
+from activescene.data.read import list_shards
+from activescene.errors import DatasetError
+from activescene.scene.world import COLORS, SHAPES
+
+ACTIONS = (-5, -2, -1, 0, 1, 2, 5)
+"""Moves along the ring of views (SPEC section 7)."""
+STACK_ALONE, STACK_HAS_BELOW, STACK_HAS_ABOVE = 0, 1, 2
+NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
+
+
+def depth_to_input(depth: np.ndarray, scale: float = 0.2) -> np.ndarray:
+    """Depth (metres) squashed to [0, 1) as the network sees it: tanh(scale * depth)."""
+    return np.tanh(scale * depth)
+
+
+def frames_to_input(rgb: np.ndarray, depth: np.ndarray, depth_scale: float = 0.2) -> np.ndarray:
+    """(T, H, W, 3) uint8 and (T, H, W) float32 to the network input (T, 4, H, W) float32."""
+    x = np.empty((rgb.shape[0], 4, *rgb.shape[1:3]), np.float32)
+    x[:, :3] = rgb.transpose(0, 3, 1, 2) / np.float32(255.0)
+    x[:, 3] = depth_to_input(depth, depth_scale)
+    return x
+
+
+def trajectory(num_views: int, length: int, rng: np.random.Generator, steps: tuple[int, ...] = ACTIONS) -> np.ndarray:
+    """(length,) view indices: a uniform start, then each move drawn uniformly from ``steps``."""
+    start = int(rng.integers(num_views))
+    moves = rng.choice(np.asarray(steps), size=length - 1) if length > 1 else np.zeros(0, int)
+    return (start + np.concatenate([[0], np.cumsum(moves)])) % num_views
+
+
+def fixed_trajectory(num_views: int, length: int, start: int, step: int) -> np.ndarray:
+    return (start + step * np.arange(length)) % num_views
+
+
+def ego_from_world(base_to_world: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """World points (N, 3) in the ego frame given by the (4, 4) ``base_to_world``."""
+    R, t = base_to_world[:3, :3], base_to_world[:3, 3]
+    return (points - t) @ R
+
+
+def clip_targets(
+    meta: dict[str, Any], mask: np.ndarray, views: np.ndarray, max_objects: int, rng: np.random.Generator
+) -> dict[str, np.ndarray]:
+    """Targets of every stream for the views of a clip, objects padded to ``max_objects``.
+
+    Per object (N = max_objects, padding has ``valid`` False): ``color`` and
+    ``shape`` indices, ``stack`` (0 alone, 1 has an object below, 2 above),
+    ``neighbour_color``/``neighbour_shape`` of the object above or below (7 / 5
+    = none). Per step and object: ``position`` (T, N, 3), the reference point
+    in the ego frame of that step's view; ``pixel`` (T, N, 2), one pixel of the
+    object in that view drawn at random, as (u / W, v / H) of its centre, with
+    ``pixel_valid`` (T, N) False where the object is not in view.
+    """
+    objects = meta["objects"]
+    n = len(objects)
+    if n > max_objects:
+        raise DatasetError(f"scene {meta['id']}: {n} objects, more than the model's max_objects={max_objects}")
+    T, N = len(views), max_objects
+    H, W = mask.shape[1:]
+    by_id = {o["id"]: o for o in objects}
+    out = {
+        "valid": np.zeros(N, bool),
+        "color": np.zeros(N, np.int64),
+        "shape": np.zeros(N, np.int64),
+        "stack": np.zeros(N, np.int64),
+        "neighbour_color": np.full(N, NO_COLOR, np.int64),
+        "neighbour_shape": np.full(N, NO_SHAPE, np.int64),
+        "position": np.zeros((T, N, 3), np.float32),
+        "pixel": np.zeros((T, N, 2), np.float32),
+        "pixel_valid": np.zeros((T, N), bool),
+    }
+    world = np.array([o["position"] for o in objects], dtype=np.float64)
+    for k, obj in enumerate(objects):
+        out["valid"][k] = True
+        out["color"][k] = COLORS.index(obj["color"])
+        out["shape"][k] = SHAPES.index(obj["shape"])
+        other = obj["below"] if obj["below"] is not None else obj["above"]
+        out["stack"][k] = (
+            STACK_HAS_BELOW if obj["below"] is not None else STACK_HAS_ABOVE if obj["above"] is not None else STACK_ALONE
+        )
+        if other is not None:
+            out["neighbour_color"][k] = COLORS.index(by_id[other]["color"])
+            out["neighbour_shape"][k] = SHAPES.index(by_id[other]["shape"])
+    for t, v in enumerate(views):
+        base = np.asarray(meta["views"][v]["base_to_world"])
+        out["position"][t, :n] = ego_from_world(base, world)
+        for k, obj in enumerate(objects):
+            rows, cols = np.nonzero(mask[v] == obj["id"])
+            if len(rows):
+                pick = int(rng.integers(len(rows)))
+                out["pixel"][t, k] = ((cols[pick] + 0.5) / W, (rows[pick] + 0.5) / H)
+                out["pixel_valid"][t, k] = True
+    return out
+
+
+def make_clip(
+    record: SceneRecord, views: np.ndarray, max_objects: int, rng: np.random.Generator, depth_scale: float = 0.2
+) -> dict[str, np.ndarray]:
+    """Network input (T, 4, H, W) and targets of ``record`` along ``views``."""
+    clip = clip_targets(record.meta, record.mask, views, max_objects, rng)
+    clip["frames"] = frames_to_input(record.rgb[views], record.depth[views], depth_scale)
+    clip["views"] = views.astype(np.int64)
+    return clip
+
+
+@dataclass(frozen=True)
+class _Entry:
+    shard: Path
+    key: str
+    members: dict[str, tuple[int, int]]  # extension -> (offset, size)
+
+
+class SceneIndex:
+    """Random access to every scene under a dataset path, through tar member offsets."""
+
+    def __init__(self, paths: list[Path | str] | Path | str) -> None:
+        paths = [paths] if isinstance(paths, str | Path) else list(paths)
+        self.entries: list[_Entry] = []
+        for path in paths:
+            for shard in list_shards(path):
+                self.entries.extend(_index_shard(shard))
+        if not self.entries:
+            raise DatasetError(f"no scenes under {', '.join(str(p) for p in paths)}")
+        self._files: dict[Path, Any] = {}
+        self._pid = os.getpid()
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def read(self, i: int) -> SceneRecord:
+        if os.getpid() != self._pid:  # a DataLoader worker: open its own handles
+            self._files, self._pid = {}, os.getpid()
+        entry = self.entries[i]
+        handle = self._files.get(entry.shard)
+        if handle is None:
+            handle = self._files[entry.shard] = open(entry.shard, "rb")  # noqa: SIM115 - kept open for reuse
+        files = {}
+        for ext, (offset, size) in entry.members.items():
+            handle.seek(offset)
+            files[ext] = handle.read(size)
+        return decode_sample(entry.key, files, source=str(entry.shard))
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_files": {}}
+
+
+def _index_shard(shard: Path) -> list[_Entry]:
+    entries: dict[str, dict[str, tuple[int, int]]] = {}
+    try:
+        with tarfile.open(shard, "r:") as tar:
+            for member in tar:
+                if member.isfile():
+                    key, _, ext = member.name.rsplit("/", 1)[-1].partition(".")
+                    entries.setdefault(key, {})[ext] = (member.offset_data, member.size)
+    except (tarfile.TarError, OSError) as exc:
+        raise DatasetError(f"{shard}: unreadable shard ({exc}); run `activescene verify`") from exc
+    return [_Entry(shard, key, members) for key, members in entries.items()]
+
+
+class ClipDataset(Dataset):
+    """Map-style clips: item ``(scene, clip_seed)`` is a pure function of that pair.
+
+    ``length`` frames per clip; ``fixed_step`` (e.g. 2) gives the evaluation
+    trajectory instead of random moves from ``steps``.
+    """
+
+    def __init__(
+        self,
+        paths: list[Path | str] | Path | str,
+        length: int = 9,
+        max_objects: int = 10,
+        steps: tuple[int, ...] = ACTIONS,
+        fixed_step: int | None = None,
+        resolution: int | None = None,
+        depth_scale: float = 0.2,
+    ) -> None:
+        self.index = SceneIndex(paths)
+        self.length, self.max_objects, self.steps = length, max_objects, steps
+        self.fixed_step, self.depth_scale = fixed_step, depth_scale
+        if resolution is not None:
+            first = self.index.read(0)
+            H, W = first.rgb.shape[1:3]
+            if (H, W) != (resolution, resolution):
+                raise DatasetError(
+                    f"{first.source}: images are {H} x {W}, the model expects {resolution} x {resolution}; "
+                    "generate data at that --resolution or change model.resolution"
+                )
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, item: tuple[int, int]) -> dict[str, np.ndarray]:
+        scene, clip_seed = item
+        record = self.index.read(scene)
+        rng = np.random.default_rng(clip_seed)
+        V = record.rgb.shape[0]
+        if self.fixed_step is None:
+            views = trajectory(V, self.length, rng, self.steps)
+        else:
+            views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
+        return make_clip(record, views, self.max_objects, rng, self.depth_scale)
+
+
+class StepBatchSampler(Sampler):
+    """Batches of ``(scene, clip_seed)`` for steps ``start .. total - 1``; step s depends on (seed, s) only.
+
+    The global batch of a step is split over ``world_size`` ranks; this rank
+    gets every ``world_size``-th item starting at ``rank``.
+    """
+
+    def __init__(
+        self, num_scenes: int, global_batch: int, total_steps: int, seed: int, start: int = 0, rank: int = 0,
+        world_size: int = 1,
+    ) -> None:  # fmt: skip
+        if global_batch % world_size:
+            raise ValueError(f"batch size {global_batch} must be divisible by the {world_size} ranks")
+        self.num_scenes, self.global_batch, self.total = num_scenes, global_batch, total_steps
+        self.seed, self.start, self.rank, self.world = seed, start, rank, world_size
+
+    def batch(self, step: int) -> list[tuple[int, int]]:
+        rng = np.random.default_rng([self.seed, step])
+        scenes = rng.integers(self.num_scenes, size=self.global_batch)
+        seeds = rng.integers(2**63, size=self.global_batch)
+        return [(int(a), int(b)) for a, b in zip(scenes, seeds, strict=True)][self.rank :: self.world]
+
+    def __iter__(self):
+        for step in range(self.start, self.total):
+            yield self.batch(step)
+
+    def __len__(self) -> int:
+        return max(0, self.total - self.start)
+
+
+def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
+    """The fixed clip keys of an evaluation: one per scene, seeded by (seed, scene)."""
+    return [(i, int(np.random.SeedSequence([seed, i]).generate_state(2, np.uint32).view(np.uint64)[0] >> 1))
+            for i in range(num_scenes)]  # fmt: skip
+
+
+def evaluation_dataset(path: Path | str, max_objects: int, resolution: int | None, depth_scale: float) -> ClipDataset:
+    """SPEC 6 clips: 18 frames along +2 from a seeded start."""
+    return ClipDataset(path, 18, max_objects, fixed_step=2, resolution=resolution, depth_scale=depth_scale)
+
+
+def collate(items: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
+    """Stack clips into a batch: each array gains a leading batch axis."""
+    return {k: torch.from_numpy(np.stack([it[k] for it in items])) for k in items[0]}

@@ -1,0 +1,134 @@
+"""Evaluation of trained runs on the held-out test splits, as JSON and thesis-style tables.
+
+``evaluate_runs`` scores every run on the same clips (SPEC 6: 18 frames along
++2 from a seeded start, metrics at the last frame) and writes
+``metrics.json`` and ``tables.md``: the layouts of the thesis's tables 3.1
+(clear) and 3.2 (occluded) - position->class, neighbour, class->position,
+enumerate - and A.1 / A.2 - pixel->class, stacking - with 95% bootstrap
+intervals and the thesis's values beside ours.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from activescene.data.clips import evaluation_dataset, evaluation_items
+from activescene.data.read import load_manifest
+from activescene.errors import DatasetError
+from activescene.evaluate.metrics import summarize
+from activescene.train.checkpoint import load_model
+from activescene.train.loop import score_dataset
+
+# SPEC section 6 (thesis tables 3.1, 3.2, A.1, A.2).
+THESIS = {
+    "clear": {
+        "cnn": {"position_to_class": 0.81, "neighbour_class": 0.82, "class_to_position": 0.106, "enumerate": 0.71,
+                "pixel_to_class": 0.80, "stacking": 0.95},
+        "cnn_lstm": {"position_to_class": 0.94, "neighbour_class": 0.87, "class_to_position": 0.093,
+                     "enumerate": 0.89, "pixel_to_class": 0.92, "stacking": 0.99},
+        "convlstm": {"position_to_class": 0.83, "neighbour_class": 0.76, "class_to_position": 0.119,
+                     "enumerate": 0.71, "pixel_to_class": 0.79, "stacking": 0.97},
+    },
+    "occluded": {
+        "cnn": {"position_to_class": 0.54, "neighbour_class": 0.63, "class_to_position": 0.207, "enumerate": 0.43,
+                "pixel_to_class": 0.54, "stacking": 0.73},
+        "cnn_lstm": {"position_to_class": 0.92, "neighbour_class": 0.86, "class_to_position": 0.110,
+                     "enumerate": 0.85, "pixel_to_class": 0.89, "stacking": 0.95},
+        "convlstm": {"position_to_class": 0.69, "neighbour_class": 0.70, "class_to_position": 0.180,
+                     "enumerate": 0.60, "pixel_to_class": 0.67, "stacking": 0.93},
+    },
+}  # fmt: skip
+TABLES = [
+    ("Table 3.1", "clear", ("position_to_class", "neighbour_class", "class_to_position", "enumerate")),
+    ("Table 3.2", "occluded", ("position_to_class", "neighbour_class", "class_to_position", "enumerate")),
+    ("Table A.1", "clear", ("pixel_to_class", "stacking")),
+    ("Table A.2", "occluded", ("pixel_to_class", "stacking")),
+]
+LABELS = {
+    "position_to_class": "position -> class",
+    "neighbour_class": "neighbour class",
+    "class_to_position": "class -> position L2 (m)",
+    "enumerate": "enumerate (success rate)",
+    "pixel_to_class": "pixel -> class",
+    "stacking": "stacking",
+}
+
+
+def test_parts(data: Path | str) -> dict[str, Path]:
+    """{split: folder} of the test parts under ``data`` (a dataset root or one split/part folder)."""
+    data = Path(data)
+    if (data / "manifest.json").exists():
+        manifest = load_manifest(data / "manifest.json")
+        return {manifest["split"]: data}
+    found = {}
+    for split in ("clear", "occluded"):
+        if (data / split / "test" / "manifest.json").exists():
+            found[split] = data / split / "test"
+    if not found:
+        raise DatasetError(f"{data}: no test split here (expected SPLIT/test/manifest.json or a manifest.json)")
+    return found
+
+
+def evaluate_run(
+    run: Path | str, data: Path | str, batch_size: int = 32, resamples: int = 1000, seed: int = 0,
+    num_workers: int = 0, device: str = "cpu", max_scenes: int | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    model, config, step = load_model(run, device)
+    mc = config.model
+    result: dict[str, Any] = {"run": str(run), "encoder": mc.encoder, "step": step, "splits": {}}
+    for split, folder in test_parts(data).items():
+        dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
+        n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
+        scores = score_dataset(model, dataset, evaluation_items(n, seed), torch.device(device), batch_size, num_workers)
+        result["splits"][split] = {name: summarize(num, den, resamples, seed) for name, (num, den) in scores.items()}
+        result["splits"][split]["_data"] = str(folder)
+    return result
+
+
+def _cell(metric: dict[str, float] | None, name: str) -> str:
+    if metric is None:
+        return "-"
+    digits = 3
+    return f"{metric['value']:.{digits}f} [{metric['low']:.{digits}f}, {metric['high']:.{digits}f}]"
+
+
+def markdown_tables(results: list[dict[str, Any]]) -> str:
+    lines = [
+        "Evaluation protocol (SPEC 6): held-out test scenes, 18 frames along a fixed +2 trajectory from a seeded",
+        "start (the same clips for every model), metrics at the last frame, 95% bootstrap intervals over scenes in",
+        "brackets, the thesis's value after the slash. Chance for a class (colour and shape) is 1/35 = 0.029.",
+        "",
+    ]
+    for title, split, streams in TABLES:
+        if not any(split in r["splits"] for r in results):
+            continue
+        scenes = next(r["splits"][split][streams[0]]["scenes"] for r in results if split in r["splits"])
+        lines.append(f"### {title} - {split} scenes ({scenes} test scenes)")
+        lines.append("")
+        lines.append("| encoder | step | " + " | ".join(LABELS[s] for s in streams) + " |")
+        lines.append("|---|---|" + "---|" * len(streams))
+        for r in results:
+            if split not in r["splits"]:
+                continue
+            thesis = THESIS[split].get(r["encoder"], {})
+            cells = []
+            for s in streams:
+                ours = _cell(r["splits"][split].get(s), s)
+                cells.append(f"{ours} / {thesis[s]}" if s in thesis else ours)
+            lines.append(f"| {r['encoder']} | {r['step']} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_report(results: list[dict[str, Any]], out: Path | str) -> tuple[Path, Path]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = out / "metrics.json"
+    metrics.write_text(json.dumps({"runs": results}, indent=1) + "\n")
+    tables = out / "tables.md"
+    tables.write_text(markdown_tables(results) + "\n")
+    return metrics, tables

@@ -1,0 +1,76 @@
+"""Configuration of the scene-understanding model: encoder, embedding and streams."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from activescene.errors import ConfigError
+
+ALL_STREAMS = (
+    "class_to_position",
+    "position_to_class",
+    "pixel_to_class",
+    "stacking",
+    "neighbour_class",
+    "enumerate",
+)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes are fields; the thesis sizes are the ``configs/thesis.yaml`` preset."""
+
+    encoder: str = "cnn_lstm"
+    """Registered encoder: ``cnn``, ``cnn_lstm``, ``convlstm`` (see ``activescene.models.ENCODERS``)."""
+    resolution: int = 128
+    """Square input frames of this many pixels; a dataset of another size is refused."""
+    channels: int = 128
+    """Width of every convolution."""
+    conv_layers: int = 5
+    """Stride-2 convolutions of the frame CNN (kernels 7, 5, ..., 5, 3); 5 flattens 128 px to 4 x 4."""
+    convlstm_conv_layers: int = 3
+    """Convolutions before the ConvLSTM cell (the rest of ``conv_layers`` follow it)."""
+    recurrent_size: int = 2048
+    """Hidden size of the LSTM (``cnn_lstm``)."""
+    embedding: int = 2048
+    """Size of the scene embedding."""
+    fc_layers: int = 4
+    """Fully connected layers that produce the embedding."""
+    norm: str = "layer"
+    """Normalisation between the fully connected layers: ``batch`` (the original), ``layer`` or ``none``."""
+    head_hidden: int = 512
+    """Hidden width of every stream's MLP."""
+    streams: tuple[str, ...] = ALL_STREAMS
+    """Supervised streams to build and train."""
+    max_objects: int = 10
+    """Object slots per scene in the targets (scenes with more are refused)."""
+    enumerate_cap: int = 12
+    """The enumerate stream stops after this many objects."""
+    matching: str = "hungarian"
+    """Pairing of enumerated and true objects: ``hungarian`` (SciPy) or ``closest_first``."""
+    match_class_weight: float = 1.0
+    """Weight of the class term in the matching cost (0: position only, as in the thesis)."""
+    depth_scale: float = 0.2
+    """Depth input is tanh(depth_scale * depth)."""
+
+    def validate(self) -> None:
+        from activescene.models.registry import ENCODERS
+
+        if self.encoder not in ENCODERS:
+            raise ConfigError(f"model.encoder: unknown encoder {self.encoder!r}; registered: {sorted(ENCODERS)}")
+        unknown = [s for s in self.streams if s not in ALL_STREAMS]
+        if unknown:
+            raise ConfigError(f"model.streams: unknown stream(s) {unknown}; known: {list(ALL_STREAMS)}")
+        if self.resolution < 8 or self.resolution % (2**self.conv_layers):
+            raise ConfigError(
+                f"model.resolution: {self.resolution} must be a multiple of 2^conv_layers = {2**self.conv_layers}"
+            )
+        if not 1 <= self.convlstm_conv_layers <= self.conv_layers:
+            raise ConfigError("model.convlstm_conv_layers must lie in 1..conv_layers")
+        if self.norm not in ("batch", "layer", "none"):
+            raise ConfigError(f"model.norm: expected batch, layer or none, got {self.norm!r}")
+        if self.matching not in ("hungarian", "closest_first"):
+            raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
+        for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")

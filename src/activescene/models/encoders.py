@@ -1,0 +1,160 @@
+"""Encoders: a sequence of RGB-D frames to one scene embedding per step, never told the pose.
+
+Every encoder honours one contract: ``forward(frames)`` maps (B, T, 4, H, W)
+to (B, T, E); ``init_state(batch)`` and ``step(frame, state)`` run the same
+network one frame at a time (for active vision), so that running ``step``
+over a clip equals ``forward`` on it.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from activescene.models.config import ModelConfig
+from activescene.models.registry import register_encoder
+
+
+def conv_stack(in_channels: int, channels: int, layers: int, first_kernel: int = 7) -> nn.Sequential:
+    """Stride-2 convolutions with LeakyReLU: kernel 7 first, 3 last, 5 between (the thesis's CNN)."""
+    mods: list[nn.Module] = []
+    for i in range(layers):
+        k = first_kernel if i == 0 else 3 if i == layers - 1 and layers > 1 else 5
+        mods += [
+            nn.Conv2d(in_channels if i == 0 else channels, channels, k, stride=2, padding=k // 2),
+            nn.LeakyReLU(0.1),
+        ]
+    return nn.Sequential(*mods)
+
+
+def _norm(kind: str, size: int) -> nn.Module:
+    return {"batch": lambda: nn.BatchNorm1d(size), "layer": lambda: nn.LayerNorm(size), "none": nn.Identity}[kind]()
+
+
+class FullyConnected(nn.Module):
+    """``fc_layers`` Linear layers to the embedding; normalisation and LeakyReLU between them."""
+
+    def __init__(self, in_features: int, config: ModelConfig) -> None:
+        super().__init__()
+        mods: list[nn.Module] = []
+        size = in_features
+        for i in range(config.fc_layers):
+            mods.append(nn.Linear(size, config.embedding))
+            if i < config.fc_layers - 1:
+                mods += [_norm(config.norm, config.embedding), nn.LeakyReLU(0.1)]
+            size = config.embedding
+        self.net = nn.Sequential(*mods)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = x.shape[:-1]
+        return self.net(x.reshape(-1, x.shape[-1])).reshape(*shape, -1)
+
+
+class Encoder(nn.Module):
+    name = "encoder"
+
+    def init_state(self, batch: int, device: torch.device | str = "cpu"):
+        return None
+
+    def step(self, frame: torch.Tensor, state):
+        """One frame (B, 4, H, W) and the state -> embedding (B, E) and the new state."""
+        raise NotImplementedError
+
+
+@register_encoder("cnn")
+class CNNEncoder(Encoder):
+    """Baseline: each frame alone through CNN + fully connected layers; no memory."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.cnn = conv_stack(4, config.channels, config.conv_layers)
+        side = config.resolution // 2**config.conv_layers
+        self.fc = FullyConnected(config.channels * side * side, config)
+
+    def features(self, frames: torch.Tensor) -> torch.Tensor:
+        B, T = frames.shape[:2]
+        return self.cnn(frames.flatten(0, 1)).reshape(B, T, -1)
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.features(frames))
+
+    def step(self, frame: torch.Tensor, state):
+        return self.forward(frame[:, None])[:, 0], state
+
+
+@register_encoder("cnn_lstm")
+class CNNLSTMEncoder(CNNEncoder):
+    """Per-frame CNN, an LSTM over time, then fully connected layers (the thesis's best)."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__(config)
+        side = config.resolution // 2**config.conv_layers
+        self.lstm = nn.LSTM(config.channels * side * side, config.recurrent_size, batch_first=True)
+        self.fc = FullyConnected(config.recurrent_size, config)
+        self.hidden = config.recurrent_size
+
+    def init_state(self, batch: int, device: torch.device | str = "cpu"):
+        zeros = torch.zeros(1, batch, self.hidden, device=device)
+        return (zeros, zeros.clone())
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        out, _ = self.lstm(self.features(frames))
+        return self.fc(out)
+
+    def step(self, frame: torch.Tensor, state):
+        out, state = self.lstm(self.features(frame[:, None]), state)
+        return self.fc(out)[:, 0], state
+
+
+class ConvLSTMCell(nn.Module):
+    """LSTM whose gates are convolutions over the feature map (Shi et al., 2015)."""
+
+    def __init__(self, channels: int, hidden: int, kernel: int = 3) -> None:
+        super().__init__()
+        self.hidden = hidden
+        self.gates = nn.Conv2d(channels + hidden, 4 * hidden, kernel, padding=kernel // 2)
+
+    def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor]):
+        h, c = state
+        i, f, g, o = self.gates(torch.cat([x, h], 1)).chunk(4, 1)
+        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+        h = torch.sigmoid(o) * torch.tanh(c)
+        return h, (h, c)
+
+
+@register_encoder("convlstm")
+class ConvLSTMEncoder(Encoder):
+    """Fewer convolutions, a ConvLSTM cell over time, the remaining convolutions, fully connected layers."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        pre = config.convlstm_conv_layers
+        self.pre = conv_stack(4, config.channels, pre)
+        self.side = config.resolution // 2**pre
+        self.cell = ConvLSTMCell(config.channels, config.channels)
+        post: list[nn.Module] = []
+        for _ in range(config.conv_layers - pre):
+            post += [nn.Conv2d(config.channels, config.channels, 3, stride=2, padding=1), nn.LeakyReLU(0.1)]
+        self.post = nn.Sequential(*post)
+        side = config.resolution // 2**config.conv_layers
+        self.fc = FullyConnected(config.channels * side * side, config)
+        self.channels = config.channels
+
+    def init_state(self, batch: int, device: torch.device | str = "cpu"):
+        zeros = torch.zeros(batch, self.channels, self.side, self.side, device=device)
+        return (zeros, zeros.clone())
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        B, T = frames.shape[:2]
+        x = self.pre(frames.flatten(0, 1)).reshape(B, T, self.channels, self.side, self.side)
+        state = self.init_state(B, frames.device)
+        hs = []
+        for t in range(T):
+            h, state = self.cell(x[:, t], state)
+            hs.append(h)
+        h = self.post(torch.stack(hs, 1).flatten(0, 1))
+        return self.fc(h.reshape(B, T, -1))
+
+    def step(self, frame: torch.Tensor, state):
+        h, state = self.cell(self.pre(frame), state)
+        return self.fc(self.post(h).flatten(1)), state

@@ -1,0 +1,52 @@
+"""The multi-task model: one encoder, several streams, one summed loss.
+
+``SceneModel.forward(batch)`` returns ``{"loss": total, "<stream>": loss, ...}``
+so that DDP sees the loss computed inside ``forward``; ``predict`` and
+``score`` serve evaluation. ``build_model`` is the factory from a config.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from activescene.models import encoders as _encoders  # noqa: F401 - registers the encoders
+from activescene.models import streams as _streams  # noqa: F401 - registers the streams
+from activescene.models.config import ModelConfig
+from activescene.models.registry import ENCODERS, STREAMS
+
+
+def last_step(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The batch with its per-step targets cut to the last step (T = 1)."""
+    per_step = ("position", "pixel", "pixel_valid", "views")
+    return {k: (v[:, -1:] if k in per_step else v) for k, v in batch.items()}
+
+
+class SceneModel(nn.Module):
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        config.validate()
+        self.config = config
+        self.encoder = ENCODERS[config.encoder](config)
+        self.streams = nn.ModuleDict({name: STREAMS[name](config) for name in config.streams})
+
+    def embed(self, frames: torch.Tensor) -> torch.Tensor:
+        """frames (B, T, 4, H, W) -> embeddings (B, T, E)."""
+        return self.encoder(frames)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        emb = self.embed(batch["frames"])
+        losses = {name: stream.loss(stream(emb, batch), batch) for name, stream in self.streams.items()}
+        losses["loss"] = torch.stack(list(losses.values())).sum()
+        return losses
+
+    @torch.no_grad()
+    def score(self, batch: dict[str, torch.Tensor]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Per-scene (numerator, denominator) of every stream's metric at the last frame."""
+        emb = self.embed(batch["frames"])[:, -1:]
+        last = last_step(batch)
+        return {name: stream.score(stream(emb, last), last) for name, stream in self.streams.items()}
+
+
+def build_model(config: ModelConfig) -> SceneModel:
+    return SceneModel(config)

@@ -1,0 +1,343 @@
+"""Query streams: heads that answer questions about the scene from its embedding.
+
+Every stream honours one contract, on an embedding ``emb`` (B, T, E) and a
+batch of clip targets (``activescene.data.clips``):
+
+- ``forward(emb, batch)`` -> dict of predictions for every step and object;
+- ``loss(pred, batch)`` -> scalar, averaged over the valid queries of all steps;
+- ``score(pred, batch)`` -> (numerator, denominator) per scene at the last
+  step, so a metric is ``sum(num) / sum(den)`` over scenes (and bootstrap
+  intervals resample scenes).
+
+Queries are one-hot colour (7) + one-hot shape (5) for class queries, the
+ego-frame position (3) for position queries, and the normalised pixel
+(u / W, v / H) for pixel queries. Every object of the scene is queried at
+every step (padding masked out), which costs little next to the encoder and
+removes the sampling noise of the original's few random queries.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
+from torch import nn
+
+from activescene.models.config import ModelConfig
+from activescene.models.registry import register_stream
+from activescene.scene.world import COLORS, SHAPES
+
+NC, NS = len(COLORS), len(SHAPES)
+
+
+def class_query(batch: dict[str, torch.Tensor], steps: int) -> torch.Tensor:
+    """(B, T, N, 12) one-hot colour and shape of every object slot."""
+    q = torch.cat([F.one_hot(batch["color"], NC), F.one_hot(batch["shape"], NS)], -1).float()
+    return q[:, None].expand(-1, steps, -1, -1)
+
+
+def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    mask = mask.to(values.dtype)
+    return (values * mask).sum() / mask.sum().clamp_min(1.0)
+
+
+class QueryHead(nn.Module):
+    """MLP on [embedding, query]; the first layer is split so the embedding is projected once per step."""
+
+    def __init__(self, embedding: int, query: int, hidden: int, out: int) -> None:
+        super().__init__()
+        self.from_embedding = nn.Linear(embedding, hidden)
+        self.from_query = nn.Linear(query, hidden, bias=False)
+        self.rest = nn.Sequential(
+            nn.LeakyReLU(0.1), nn.Linear(hidden, hidden), nn.LeakyReLU(0.1), nn.Linear(hidden, out)
+        )
+
+    def forward(self, emb: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
+        """emb (B, T, E), query (B, T, N, q) -> (B, T, N, out)."""
+        return self.rest(self.from_embedding(emb)[:, :, None] + self.from_query(query))
+
+
+class Stream(nn.Module):
+    name = "stream"
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+
+
+def _class_accuracy(color_logits, shape_logits, color, shape, mask):
+    hit = (color_logits.argmax(-1) == color) & (shape_logits.argmax(-1) == shape) & mask
+    return hit.sum(-1).float(), mask.sum(-1).float()
+
+
+@register_stream("class_to_position")
+class ClassToPosition(Stream):
+    """Class query -> ego xyz of the object's reference point; loss: Euclidean distance."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__(config)
+        self.head = QueryHead(config.embedding, NC + NS, config.head_hidden, 3)
+
+    def forward(self, emb, batch):
+        return {"position": self.head(emb, class_query(batch, emb.shape[1]))}
+
+    def loss(self, pred, batch):
+        dist = (pred["position"] - batch["position"]).norm(dim=-1)
+        return masked_mean(dist, batch["valid"][:, None].expand_as(dist))
+
+    def score(self, pred, batch):
+        dist = (pred["position"][:, -1] - batch["position"][:, -1]).norm(dim=-1)
+        mask = batch["valid"]
+        return (dist * mask).sum(-1), mask.sum(-1).float()
+
+
+class _ToClass(Stream):
+    query_size = 3
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__(config)
+        self.head = QueryHead(config.embedding, self.query_size, config.head_hidden, NC + NS)
+
+    def query(self, batch):
+        raise NotImplementedError
+
+    def mask(self, batch):
+        raise NotImplementedError
+
+    def forward(self, emb, batch):
+        out = self.head(emb, self.query(batch))
+        return {"color": out[..., :NC], "shape": out[..., NC:]}
+
+    def loss(self, pred, batch):
+        T = pred["color"].shape[1]
+        color = batch["color"][:, None].expand(-1, T, -1)
+        shape = batch["shape"][:, None].expand(-1, T, -1)
+        ce = F.cross_entropy(pred["color"].transpose(1, -1), color.transpose(1, -1), reduction="none").transpose(1, -1)
+        ce = ce + F.cross_entropy(pred["shape"].transpose(1, -1), shape.transpose(1, -1), reduction="none").transpose(
+            1, -1
+        )
+        return masked_mean(ce, self.mask(batch))
+
+    def score(self, pred, batch):
+        return _class_accuracy(
+            pred["color"][:, -1], pred["shape"][:, -1], batch["color"], batch["shape"], self.mask(batch)[:, -1]
+        )
+
+
+@register_stream("position_to_class")
+class PositionToClass(_ToClass):
+    """Ego xyz -> colour and shape of the object there; loss: CE + CE."""
+
+    query_size = 3
+
+    def query(self, batch):
+        return batch["position"]
+
+    def mask(self, batch):
+        return batch["valid"][:, None].expand(-1, batch["position"].shape[1], -1)
+
+
+@register_stream("pixel_to_class")
+class PixelToClass(_ToClass):
+    """A pixel (u, v) of the object in the current view -> its colour and shape; loss: CE + CE."""
+
+    query_size = 2
+
+    def query(self, batch):
+        return batch["pixel"]
+
+    def mask(self, batch):
+        return batch["pixel_valid"] & batch["valid"][:, None]
+
+
+@register_stream("stacking")
+class Stacking(Stream):
+    """Class query -> {alone, has an object below, has an object above}; loss: CE."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__(config)
+        self.head = QueryHead(config.embedding, NC + NS, config.head_hidden, 3)
+
+    def forward(self, emb, batch):
+        return {"stack": self.head(emb, class_query(batch, emb.shape[1]))}
+
+    def loss(self, pred, batch):
+        T = pred["stack"].shape[1]
+        target = batch["stack"][:, None].expand(-1, T, -1)
+        ce = F.cross_entropy(pred["stack"].transpose(1, -1), target.transpose(1, -1), reduction="none").transpose(1, -1)
+        return masked_mean(ce, batch["valid"][:, None].expand_as(ce))
+
+    def score(self, pred, batch):
+        hit = (pred["stack"][:, -1].argmax(-1) == batch["stack"]) & batch["valid"]
+        return hit.sum(-1).float(), batch["valid"].sum(-1).float()
+
+
+@register_stream("neighbour_class")
+class NeighbourClass(Stream):
+    """Class query -> colour (7 + none) and shape (5 + none) of the object directly above or below."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__(config)
+        self.head = QueryHead(config.embedding, NC + NS, config.head_hidden, NC + 1 + NS + 1)
+
+    def forward(self, emb, batch):
+        out = self.head(emb, class_query(batch, emb.shape[1]))
+        return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :]}
+
+    def loss(self, pred, batch):
+        T = pred["color"].shape[1]
+        color = batch["neighbour_color"][:, None].expand(-1, T, -1)
+        shape = batch["neighbour_shape"][:, None].expand(-1, T, -1)
+        ce = F.cross_entropy(pred["color"].transpose(1, -1), color.transpose(1, -1), reduction="none").transpose(1, -1)
+        ce = ce + F.cross_entropy(pred["shape"].transpose(1, -1), shape.transpose(1, -1), reduction="none").transpose(
+            1, -1
+        )
+        return masked_mean(ce, batch["valid"][:, None].expand_as(ce))
+
+    def score(self, pred, batch):
+        return _class_accuracy(
+            pred["color"][:, -1],
+            pred["shape"][:, -1],
+            batch["neighbour_color"],
+            batch["neighbour_shape"],
+            batch["valid"],
+        )
+
+
+def match_hungarian(cost: np.ndarray) -> np.ndarray:
+    """perm[k] = true object paired with prediction k, minimising the summed cost (n x n)."""
+    rows, cols = linear_sum_assignment(cost)
+    perm = np.empty(len(rows), np.int64)
+    perm[rows] = cols
+    return perm
+
+
+def match_closest_first(cost: np.ndarray) -> np.ndarray:
+    """Prediction k in order takes the cheapest true object still left (the thesis's closest first)."""
+    left = list(range(cost.shape[1]))
+    perm = np.empty(cost.shape[0], np.int64)
+    for k in range(cost.shape[0]):
+        j = min(left, key=lambda c: cost[k, c])
+        perm[k] = j
+        left.remove(j)
+    return perm
+
+
+def enumeration_counts(pred_classes: list[int], true_classes: set[int]) -> dict[str, int]:
+    """SPEC 6: a prediction is correct when its class is in the scene and not predicted before."""
+    seen: set[int] = set()
+    counts = {"correct": 0, "wrong": 0, "duplicates": 0}
+    for c in pred_classes:
+        if c not in true_classes:
+            counts["wrong"] += 1
+        elif c in seen:
+            counts["duplicates"] += 1
+        else:
+            counts["correct"] += 1
+            seen.add(c)
+    counts["missed"] = len(true_classes - seen)
+    return counts
+
+
+def success_rate(pred_classes: list[int], true_classes: set[int]) -> float:
+    """correct / (correct + wrong + duplicates + missed) for one scene."""
+    c = enumeration_counts(pred_classes, true_classes)
+    total = c["correct"] + c["wrong"] + c["duplicates"] + c["missed"]
+    return c["correct"] / total if total else 1.0
+
+
+@register_stream("enumerate")
+class Enumerate(Stream):
+    """Recurrent decoder: (has-more, colour, shape, ego xyz) per object until has-more < 0.5.
+
+    Its input at each step is the embedding and its own previous output, so it
+    knows what it has listed. Training pairs the first n outputs with the n
+    true objects (Hungarian by default, or closest first) on position distance
+    plus ``match_class_weight`` x (1 - p(colour) p(shape)); has-more is trained
+    to 1 for those n steps and 0 at step n + 1.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__(config)
+        h = config.head_hidden
+        self.start = nn.Linear(config.embedding, 2 * h)
+        self.cell = nn.LSTMCell(config.embedding + NC + NS + 3, h)
+        self.out = nn.Linear(h, 1 + NC + NS + 3)
+        self.match = match_hungarian if config.matching == "hungarian" else match_closest_first
+
+    def unroll(self, emb: torch.Tensor, steps: int) -> dict[str, torch.Tensor]:
+        """emb (R, E) -> predictions (R, steps, ...)."""
+        h, c = torch.tanh(self.start(emb)).chunk(2, -1)
+        prev = emb.new_zeros(emb.shape[0], NC + NS + 3)
+        outs = []
+        for _ in range(steps):
+            h, c = self.cell(torch.cat([emb, prev], -1), (h, c))
+            o = self.out(h)
+            outs.append(o)
+            prev = torch.cat([o[:, 1 : 1 + NC].softmax(-1), o[:, 1 + NC : 1 + NC + NS].softmax(-1), o[:, -3:]], -1)
+        o = torch.stack(outs, 1)
+        return {
+            "more": o[..., 0],
+            "color": o[..., 1 : 1 + NC],
+            "shape": o[..., 1 + NC : 1 + NC + NS],
+            "position": o[..., -3:],
+        }
+
+    def forward(self, emb, batch):
+        B, T, E = emb.shape
+        steps = int(batch["valid"].sum(-1).max()) + 1 if self.training else self.config.enumerate_cap
+        pred = self.unroll(emb.reshape(B * T, E), steps)
+        return {k: v.reshape(B, T, *v.shape[1:]) for k, v in pred.items()}
+
+    def loss(self, pred, batch):
+        B, T, K = pred["more"].shape
+        n = batch["valid"].sum(-1)  # (B,)
+        N = batch["valid"].shape[1]
+        # Pairing on detached predictions, on the CPU (SciPy); the loss then flows through the pairs.
+        with torch.no_grad():
+            dist = (pred["position"][:, :, :N, None] - batch["position"][:, :, None]).norm(dim=-1)  # (B,T,K',N)
+            pc = pred["color"][:, :, :N].softmax(-1)
+            ps = pred["shape"][:, :, :N].softmax(-1)
+            color_idx = batch["color"][:, None, None].expand(-1, T, pc.shape[2], -1)
+            shape_idx = batch["shape"][:, None, None].expand(-1, T, ps.shape[2], -1)
+            p = pc.gather(-1, color_idx) * ps.gather(-1, shape_idx)
+            cost = (dist + self.config.match_class_weight * (1 - p)).float().cpu().numpy()
+        perm = np.zeros((B, T, N), np.int64)
+        for b in range(B):
+            nb = int(n[b])
+            for t in range(T):
+                perm[b, t, :nb] = self.match(cost[b, t, :nb, :nb])
+        perm = torch.from_numpy(perm).to(pred["more"].device)
+        slot = torch.arange(N, device=perm.device)
+        matched = (slot[None, None] < n[:, None, None]).expand(-1, T, -1)  # (B, T, N) predictions with a partner
+        color = batch["color"][:, None].expand(-1, T, -1).gather(-1, perm)
+        shape = batch["shape"][:, None].expand(-1, T, -1).gather(-1, perm)
+        position = batch["position"].gather(2, perm[..., None].expand(-1, -1, -1, 3))
+        k = min(K, N)
+        ce = F.cross_entropy(pred["color"][:, :, :k].flatten(0, 2), color[:, :, :k].flatten(), reduction="none")
+        ce = ce + F.cross_entropy(pred["shape"][:, :, :k].flatten(0, 2), shape[:, :, :k].flatten(), reduction="none")
+        l2 = (pred["position"][:, :, :k] - position[:, :, :k]).norm(dim=-1).flatten()
+        m = matched[:, :, :k].flatten()
+        steps = torch.arange(K, device=n.device)
+        more_target = (steps[None] < n[:, None]).float()[:, None].expand(-1, T, -1)
+        more_mask = steps[None, None] <= n[:, None, None]
+        bce = F.binary_cross_entropy_with_logits(pred["more"], more_target, reduction="none")
+        return masked_mean(ce + l2, m) + masked_mean(bce, more_mask)
+
+    def listed(self, pred) -> list[list[int]]:
+        """Class ids listed at the last step of each clip, up to the first has-more < 0.5."""
+        more = pred["more"][:, -1].sigmoid() >= 0.5  # (B, K)
+        count = torch.cumprod(more.int(), dim=-1).sum(-1)
+        classes = pred["shape"][:, -1].argmax(-1) * NC + pred["color"][:, -1].argmax(-1)
+        return [classes[b, : int(count[b])].tolist() for b in range(len(count))]
+
+    def score(self, pred, batch):
+        truth = (batch["shape"] * NC + batch["color"]).tolist()
+        valid = batch["valid"].tolist()
+        rates = [
+            success_rate(listed, {c for c, v in zip(truth[b], valid[b], strict=True) if v})
+            for b, listed in enumerate(self.listed(pred))
+        ]
+        rates_t = torch.tensor(rates, dtype=torch.float32)
+        return rates_t, torch.ones_like(rates_t)

@@ -1,0 +1,112 @@
+"""Configuration of a training run: the model, the data and the optimisation."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from activescene.config import from_dict, to_dict
+from activescene.errors import ConfigError
+from activescene.models.config import ModelConfig
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    train_data: tuple[str, ...] = ("data/clear/train", "data/occluded/train")
+    """Dataset folders to train on (scenes are drawn uniformly from all of them)."""
+    val_data: tuple[str, ...] = ()
+    """Held-out folders scored every ``val_every`` steps with the evaluation protocol."""
+    val_scenes: int = 200
+    """Scenes per validation folder (the first ones, fixed)."""
+    val_every: int = 500
+    clip_length: int = 9
+    """Frames per training clip (the original's 9)."""
+    steps_between_views: tuple[int, ...] = (-5, -2, -1, 0, 1, 2, 5)
+    """Moves a training trajectory draws from, uniformly."""
+    batch_size: int = 32
+    """Clips per step, summed over all ranks."""
+    steps: int = 10000
+    """Optimizer updates."""
+    optimizer: str = "adamw"
+    """``adamw`` or ``rmsprop`` (the original: RMSprop, lr 1e-5)."""
+    lr: float = 3e-4
+    weight_decay: float = 0.01
+    warmup_steps: int = 200
+    schedule: str = "cosine"
+    """Learning-rate schedule after warm-up: ``cosine`` (to 5% of lr) or ``constant``."""
+    grad_clip: float = 1.0
+    """Clip the gradient norm to this (0: off)."""
+    amp: bool = True
+    """bfloat16 autocast on a GPU (ignored on the CPU)."""
+    seed: int = 0
+    num_workers: int = 2
+    """DataLoader worker processes per rank (0: load in the training process)."""
+    log_every: int = 20
+    checkpoint_every: int = 500
+    device: str = "auto"
+    """``auto`` (CUDA when present), ``cpu`` or ``cuda``."""
+    threads: int = 0
+    """torch CPU threads per process (0: torch's default)."""
+
+    def validate(self) -> None:
+        if self.optimizer not in ("adamw", "rmsprop"):
+            raise ConfigError(f"train.optimizer: expected adamw or rmsprop, got {self.optimizer!r}")
+        if self.schedule not in ("cosine", "constant"):
+            raise ConfigError(f"train.schedule: expected cosine or constant, got {self.schedule!r}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ConfigError(f"train.device: expected auto, cpu or cuda, got {self.device!r}")
+        for name in ("batch_size", "steps", "clip_length", "log_every", "checkpoint_every", "val_every"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"train.{name}: must be at least 1, got {getattr(self, name)}")
+        if not self.train_data:
+            raise ConfigError("train.train_data: name at least one dataset folder")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def validate(self) -> None:
+        self.model.validate()
+        self.train.validate()
+
+
+def apply_override(data: dict[str, Any], override: str) -> None:
+    """Apply ``a.b=value`` (value parsed as YAML) to a nested dict in place."""
+    if "=" not in override:
+        raise ConfigError(f"override {override!r}: expected key=value, e.g. train.steps=100")
+    key, raw = override.split("=", 1)
+    value = yaml.safe_load(raw)
+    *parents, leaf = key.strip().split(".")
+    node = data
+    for part in parents:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"override {override!r}: {part} is not a section")
+    node[leaf] = value
+
+
+def load_run_config(path: Path | str | None, overrides: list[str] = ()) -> RunConfig:
+    """Defaults, then the YAML/JSON file, then ``key=value`` overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        path = Path(path)
+        if not path.exists():
+            raise ConfigError(f"{path}: no such config file")
+        text = path.read_text()
+        data = (yaml.safe_load(text) if path.suffix in (".yaml", ".yml") else json.loads(text)) or {}
+    for override in overrides:
+        apply_override(data, override)
+    try:
+        return from_dict(RunConfig, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path or 'config'}: {exc}") from exc
+
+
+def dump_run_config(config: RunConfig) -> dict[str, Any]:
+    return to_dict(config)

@@ -1,0 +1,255 @@
+"""The training loop: one code path for the CPU, one GPU and ``torchrun`` (DDP).
+
+``train(config, run)`` builds the model, the step-indexed data stream, the
+optimizer and the schedule, and runs ``config.train.steps`` updates: one
+backward per batch of clips, the loss summed over streams and steps. Rank 0
+writes TensorBoard events (every stream's loss, learning rate, gradient norm,
+validation metrics), ``log.jsonl`` (the same numbers, one line per log step),
+checkpoints, the merged config and, at the end, ``curves.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader
+
+from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
+from activescene.errors import ConfigError
+from activescene.models.model import SceneModel, build_model
+from activescene.train import distributed
+from activescene.train.checkpoint import load_training_state, save_checkpoint, write_config
+from activescene.train.config import RunConfig, TrainConfig
+
+
+def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
+    if config.optimizer == "rmsprop":
+        return torch.optim.RMSprop(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    decay = [p for n, p in model.named_parameters() if p.ndim >= 2]
+    no_decay = [p for n, p in model.named_parameters() if p.ndim < 2]
+    groups = [{"params": decay, "weight_decay": config.weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+    return torch.optim.AdamW(groups, lr=config.lr)
+
+
+def make_scheduler(optimizer: torch.optim.Optimizer, config: TrainConfig) -> torch.optim.lr_scheduler.LambdaLR:
+    def factor(step: int) -> float:
+        if step < config.warmup_steps:
+            return (step + 1) / config.warmup_steps
+        if config.schedule == "constant":
+            return 1.0
+        progress = (step - config.warmup_steps) / max(1, config.steps - config.warmup_steps)
+        return 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+
+
+def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+@torch.no_grad()
+def score_dataset(
+    model: SceneModel, dataset: ClipDataset, items: list[tuple[int, int]], device: torch.device, batch_size: int = 16,
+    num_workers: int = 0,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    """Per-scene (numerator, denominator) arrays of every stream's metric over ``items``."""
+    was_training = model.training
+    model.eval()
+    batches = [items[i : i + batch_size] for i in range(0, len(items), batch_size)]
+    loader = DataLoader(dataset, batch_sampler=batches, collate_fn=collate, num_workers=num_workers)
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for batch in loader:
+        for name, (num, den) in model.score(to_device(batch, device)).items():
+            parts.setdefault(name, []).append((num.float().cpu().numpy(), den.float().cpu().numpy()))
+    model.train(was_training)
+    return {k: (np.concatenate([a for a, _ in v]), np.concatenate([b for _, b in v])) for k, v in parts.items()}
+
+
+@dataclass
+class TrainResult:
+    metrics: dict[str, Any]
+    """The last logged losses and metrics."""
+    model: SceneModel
+    """The trained model (on this rank)."""
+    step: int
+
+
+def train(
+    config: RunConfig, run: Path | str, resume: bool = False, progress: bool = True, stop_at: int | None = None
+) -> TrainResult:
+    """Train (or resume) into the folder ``run``.
+
+    ``stop_at`` ends the run after that many updates (with a checkpoint) while
+    the schedule still follows ``config.train.steps``: a time slice of a long
+    run, continued later with ``resume=True``.
+    """
+    config.validate()
+    run = Path(run)
+    tc, mc = config.train, config.model
+    ctx = distributed.setup(tc.device)
+    if tc.threads:
+        torch.set_num_threads(tc.threads)
+    torch.manual_seed(tc.seed)
+    if tc.batch_size % ctx.world_size:
+        raise ConfigError(f"train.batch_size {tc.batch_size} must be divisible by the {ctx.world_size} ranks")
+
+    dataset = ClipDataset(
+        list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
+        depth_scale=mc.depth_scale,
+    )  # fmt: skip
+    val_sets = [evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale) for p in tc.val_data]
+    model = build_model(mc).to(ctx.device)
+    optimizer = make_optimizer(model, tc)
+    scheduler = make_scheduler(optimizer, tc)
+    start = 0
+    if resume:
+        start = load_training_state(run, model, optimizer, scheduler)
+    elif ctx.is_main:
+        if (run / "checkpoint").exists():
+            raise ConfigError(f"{run} already holds a run; pass --resume to continue it or choose another --out")
+        write_config(run, config)
+    wrapped = DistributedDataParallel(model) if ctx.distributed else model
+
+    end = tc.steps if stop_at is None else min(stop_at, tc.steps)
+    sampler = StepBatchSampler(len(dataset), tc.batch_size, end, tc.seed, start, ctx.rank, ctx.world_size)
+    loader = DataLoader(
+        dataset, batch_sampler=sampler, collate_fn=collate, num_workers=tc.num_workers,
+        persistent_workers=False, prefetch_factor=4 if tc.num_workers else None, pin_memory=ctx.device.type == "cuda",
+    )  # fmt: skip
+    writer = _writer(run) if ctx.is_main else None
+    bar = _progress(tc.steps, start, progress and ctx.is_main)
+    amp = tc.amp and ctx.device.type == "cuda"
+    frames_per_step = tc.batch_size * tc.clip_length
+    last: dict[str, Any] = {}
+    window_start, window_steps = time.perf_counter(), 0
+    model.train()
+    step = start
+    try:
+        for step, batch in enumerate(loader, start=start):
+            batch = to_device(batch, ctx.device)
+            with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=amp):
+                losses = wrapped(batch)
+            optimizer.zero_grad(set_to_none=True)
+            losses["loss"].backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(
+                model.parameters(), tc.grad_clip if tc.grad_clip > 0 else math.inf
+            )
+            optimizer.step()
+            scheduler.step()
+            window_steps += 1
+            done = step + 1
+            if ctx.is_main and (done % tc.log_every == 0 or done == tc.steps):
+                elapsed = time.perf_counter() - window_start
+                last = {k: float(v.detach()) for k, v in losses.items()}
+                last.update(step=done, lr=scheduler.get_last_lr()[0], grad_norm=float(grad_norm),
+                            frames_per_s=window_steps * frames_per_step / max(elapsed, 1e-9))  # fmt: skip
+                _log(run, writer, last)
+                window_start, window_steps = time.perf_counter(), 0
+                if bar is not None:
+                    bar.set_postfix(loss=f"{last['loss']:.3f}", fps=f"{last['frames_per_s']:.0f}")
+            if bar is not None:
+                bar.update(1)
+            if val_sets and (done % tc.val_every == 0 or done == tc.steps):
+                if ctx.is_main:
+                    val = _validate(model, val_sets, tc, ctx.device)
+                    _log(run, writer, {"step": done, **val})
+                    last.update(val)
+                distributed.barrier(ctx)
+            if done % tc.checkpoint_every == 0 or done == end:
+                if ctx.is_main:
+                    save_checkpoint(run, model, optimizer, scheduler, done)
+                distributed.barrier(ctx)
+    finally:
+        if bar is not None:
+            bar.close()
+        if writer is not None:
+            writer.close()
+    if ctx.is_main and start < end:
+        _plot_curves(run)
+    distributed.teardown(ctx)
+    return TrainResult(metrics=last, model=model, step=max(step + 1, start) if end > start else start)
+
+
+def _validate(
+    model: SceneModel, val_sets: list[ClipDataset], tc: TrainConfig, device: torch.device
+) -> dict[str, float]:
+    out = {}
+    for path, dataset in zip(tc.val_data, val_sets, strict=True):
+        items = evaluation_items(min(tc.val_scenes, len(dataset)), seed=tc.seed + 1)
+        label = Path(path).parent.name or Path(path).name
+        for name, (num, den) in score_dataset(model, dataset, items, device).items():
+            out[f"val/{label}/{name}"] = float(num.sum() / max(den.sum(), 1e-9))
+    return out
+
+
+def _writer(run: Path):
+    from torch.utils.tensorboard import SummaryWriter
+
+    return SummaryWriter(str(run / "tb"))
+
+
+def _log(run: Path, writer, record: dict[str, Any]) -> None:
+    step = record["step"]
+    if writer is not None:
+        for key, value in record.items():
+            if key != "step":
+                tag = key if "/" in key else ("loss/" + key if key in _LOSS_KEYS else "train/" + key)
+                writer.add_scalar(tag, value, step)
+        writer.flush()
+    with open(run / "log.jsonl", "a") as f:
+        f.write(json.dumps(record) + "\n")
+
+
+_LOSS_KEYS = {
+    "loss", "class_to_position", "position_to_class", "pixel_to_class", "stacking", "neighbour_class", "enumerate",
+}  # fmt: skip
+
+
+def _progress(total: int, start: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=start, desc="train", unit="step", file=sys.stderr, smoothing=0.05)
+
+
+def _plot_curves(run: Path) -> None:
+    """curves.png: every stream's training loss and every validation metric against the step."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines() if line.strip()]
+    losses = [r for r in records if "loss" in r]
+    vals = [r for r in records if any(k.startswith("val/") for k in r)]
+    fig, axes = plt.subplots(1, 2 if vals else 1, figsize=(13 if vals else 7, 4.5), squeeze=False)
+    ax = axes[0, 0]
+    for key in sorted(_LOSS_KEYS):
+        points = [(r["step"], r[key]) for r in losses if key in r]
+        if points:
+            ax.plot(*zip(*points, strict=True), label=key, lw=1.5 if key == "loss" else 1)
+    ax.set_yscale("log")
+    ax.set_xlabel("step")
+    ax.set_title("training losses")
+    ax.legend(fontsize=7)
+    if vals:
+        ax = axes[0, 1]
+        for key in sorted({k for r in vals for k in r if k.startswith("val/")}):
+            points = [(r["step"], r[key]) for r in vals if key in r]
+            ax.plot(*zip(*points, strict=True), marker="o", ms=3, label=key.removeprefix("val/"))
+        ax.set_xlabel("step")
+        ax.set_title("validation (accuracy / success rate; class_to_position in m)")
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(run / "curves.png", dpi=110)
+    plt.close(fig)

@@ -1,0 +1,157 @@
+"""Every registered encoder x stream, matching, metrics on hand-made cases."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import torch
+
+from activescene.config import from_dict
+from activescene.data.clips import ClipDataset, collate
+from activescene.errors import ConfigError
+from activescene.models import ENCODERS, STREAMS, ModelConfig, build_model
+from activescene.models.streams import (
+    NC,
+    Enumerate,
+    enumeration_counts,
+    match_closest_first,
+    match_hungarian,
+    success_rate,
+)
+from conftest import TINY_MODEL
+
+
+@pytest.fixture(scope="module")
+def batch(tiny_data):
+    ds = ClipDataset(tiny_data / "clear" / "train", length=4, max_objects=10, resolution=32)
+    return collate([ds[(i, 100 + i)] for i in range(3)])
+
+
+def tiny_config(**kw) -> ModelConfig:
+    return from_dict(ModelConfig, {**TINY_MODEL, **kw})
+
+
+@pytest.mark.parametrize("encoder", sorted(ENCODERS))
+@pytest.mark.parametrize("stream", sorted(STREAMS))
+def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
+    torch.manual_seed(0)
+    model = build_model(tiny_config(encoder=encoder, streams=(stream,)))
+    losses = model(batch)
+    assert set(losses) == {stream, "loss"}
+    assert torch.isfinite(losses["loss"]) and losses["loss"] > 0
+    losses["loss"].backward()
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+    assert any(g.abs().sum() > 0 for g in grads)
+    model.eval()
+    num, den = model.score(batch)[stream]
+    assert num.shape == den.shape == (3,) and torch.isfinite(num).all()
+
+
+@pytest.mark.parametrize("encoder", sorted(ENCODERS))
+def test_step_by_step_equals_the_whole_clip(batch, encoder):
+    torch.manual_seed(0)
+    model = build_model(tiny_config(encoder=encoder)).eval()
+    frames = batch["frames"]
+    with torch.no_grad():
+        whole = model.embed(frames)
+        state = model.encoder.init_state(frames.shape[0])
+        steps = []
+        for t in range(frames.shape[1]):
+            emb, state = model.encoder.step(frames[:, t], state)
+            steps.append(emb)
+    assert torch.allclose(torch.stack(steps, 1), whole, atol=1e-5)
+
+
+def test_cnn_has_no_memory_and_lstm_has(batch):
+    torch.manual_seed(0)
+    frames = batch["frames"].clone()
+    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("convlstm", True)):
+        model = build_model(tiny_config(encoder=encoder)).eval()
+        with torch.no_grad():
+            a = model.embed(frames)
+            changed = frames.clone()
+            changed[:, 0] = 0.0  # blank the first frame only
+            b = model.embed(changed)
+        assert not torch.allclose(a[:, 0], b[:, 0])
+        assert torch.allclose(a[:, -1], b[:, -1]) != remembers, encoder
+
+
+def test_thesis_sizes_flatten_to_2048():
+    config = ModelConfig(encoder="cnn_lstm")  # defaults are the thesis sizes
+    model = build_model(config)
+    assert model.encoder.lstm.input_size == 2048 and model.encoder.lstm.hidden_size == 2048
+    with torch.no_grad():
+        assert model.embed(torch.zeros(1, 2, 4, 128, 128)).shape == (1, 2, 2048)
+
+
+def test_unknown_encoder_and_stream_are_refused():
+    with pytest.raises(
+        ConfigError, match=r"unknown encoder 'transformer'; registered: \['cnn', 'cnn_lstm', 'convlstm'\]"
+    ):
+        build_model(ModelConfig(encoder="transformer"))
+    with pytest.raises(ConfigError, match="unknown stream"):
+        build_model(ModelConfig(streams=("telepathy",)))
+    with pytest.raises(ConfigError, match="multiple of 2"):
+        ModelConfig(resolution=100).validate()
+
+
+def test_hungarian_equals_brute_force():
+    rng = np.random.default_rng(0)
+    for n in range(1, 7):
+        for _ in range(20):
+            cost = rng.random((n, n))
+            perm = match_hungarian(cost)
+            best = min(itertools.permutations(range(n)), key=lambda p: sum(cost[k, p[k]] for k in range(n)))
+            assert sorted(perm) == list(range(n))
+            assert np.isclose(sum(cost[k, perm[k]] for k in range(n)), sum(cost[k, best[k]] for k in range(n)))
+
+
+def test_closest_first_by_hand():
+    cost = np.array([[1.0, 0.0], [0.0, 5.0]])
+    assert match_closest_first(cost).tolist() == [1, 0]
+    greedy = np.array([[0.0, 1.0], [0.1, 10.0]])  # greedy takes 0 for prediction 0, leaving 1 for prediction 1
+    assert match_closest_first(greedy).tolist() == [0, 1]
+    assert match_hungarian(greedy).tolist() == [1, 0]
+
+
+def test_success_rate_by_hand():
+    truth = {1, 2, 3}
+    # 1 correct, 1 duplicate, 5 wrong, 2 correct; 3 missed: 2 / (2 + 1 + 1 + 1).
+    assert enumeration_counts([1, 1, 5, 2], truth) == {"correct": 2, "wrong": 1, "duplicates": 1, "missed": 1}
+    assert success_rate([1, 1, 5, 2], truth) == pytest.approx(2 / 5)
+    assert success_rate([3, 2, 1], truth) == 1.0
+    assert success_rate([], truth) == 0.0
+    assert success_rate([7, 8], truth) == 0.0
+
+
+def test_enumerate_score_reads_predictions_until_has_more_drops():
+    config = tiny_config()
+    stream = Enumerate(config)
+    K = config.enumerate_cap
+    more = torch.full((2, 1, K), -5.0)
+    more[0, 0, :3] = 5.0  # scene 0 lists three objects
+    more[1, 0, :1] = 5.0  # scene 1 lists one
+    color = torch.full((2, 1, K, NC), -5.0)
+    shape = torch.full((2, 1, K, 5), -5.0)
+
+    def put(b, k, c, s):
+        color[b, 0, k, c] = 5.0
+        shape[b, 0, k, s] = 5.0
+
+    put(0, 0, 0, 0)  # red cube: correct
+    put(0, 1, 0, 0)  # red cube again: duplicate
+    put(0, 2, 2, 4)  # blue cylinder: wrong
+    put(0, 3, 1, 1)  # after has-more < 0.5: ignored
+    put(1, 0, 1, 1)  # green hollow cube: correct
+    pred = {"more": more, "color": color, "shape": shape, "position": torch.zeros(2, 1, K, 3)}
+    batch = {
+        "valid": torch.tensor([[True, True, False], [True, False, False]]),
+        "color": torch.tensor([[0, 3, 0], [1, 0, 0]]),
+        "shape": torch.tensor([[0, 3, 0], [1, 0, 0]]),
+    }
+    num, den = stream.score(pred, batch)
+    # Scene 0: correct 1, duplicate 1, wrong 1, missed 1 (yellow cone) -> 1/4. Scene 1: 1/1.
+    assert num.tolist() == pytest.approx([0.25, 1.0]) and den.tolist() == [1.0, 1.0]

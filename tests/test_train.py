@@ -1,0 +1,125 @@
+"""Training: the loss falls, resume is exact, DDP ranks agree, bad inputs fail clearly."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import torch.multiprocessing as mp
+import yaml
+
+from activescene.errors import ConfigError
+from activescene.evaluate import evaluate_run
+from activescene.train import load_model, train
+from activescene.train.checkpoint import read_config
+from conftest import tiny_run_config
+
+
+def logged_losses(run: Path) -> dict[int, float]:
+    lines = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+    return {r["step"]: r["loss"] for r in lines if "loss" in r}
+
+
+def test_a_tiny_training_run_learns(tiny_data, tmp_path):
+    config = tiny_run_config(tiny_data, steps=60, checkpoint_every=60)
+    result = train(config, tmp_path / "run", progress=False)
+    losses = list(logged_losses(tmp_path / "run").values())
+    assert len(losses) == 60 and all(map(torch.isfinite, torch.tensor(losses)))
+    first, last = sum(losses[:8]) / 8, sum(losses[-8:]) / 8
+    assert last < 0.9 * first, f"loss should fall: {first:.3f} -> {last:.3f}"
+    assert result.step == 60
+    for name in ("config.json", "curves.png", "checkpoint/model.safetensors", "checkpoint/state.pt"):
+        assert (tmp_path / "run" / name).exists(), name
+    assert list((tmp_path / "run" / "tb").glob("events.out.tfevents.*"))
+    model, config_back, step = load_model(tmp_path / "run")
+    assert step == 60 and config_back == config
+    assert all(
+        torch.equal(a, b) for a, b in zip(model.state_dict().values(), result.model.state_dict().values(), strict=True)
+    )
+
+
+def test_resume_continues_exactly(tiny_data, tmp_path):
+    config = tiny_run_config(tiny_data, steps=6, checkpoint_every=100)
+    train(config, tmp_path / "whole", progress=False)
+    train(config, tmp_path / "sliced", progress=False, stop_at=3)
+    assert sorted(logged_losses(tmp_path / "sliced")) == [1, 2, 3]
+    train(read_config(tmp_path / "sliced"), tmp_path / "sliced", resume=True, progress=False)
+    whole, sliced = logged_losses(tmp_path / "whole"), logged_losses(tmp_path / "sliced")
+    assert sliced == whole, "every step's loss, before and after the resume, equals the uninterrupted run's"
+
+
+def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tmp_path):
+    config = tiny_run_config(tiny_data, steps=2)
+    train(config, tmp_path / "run", progress=False)
+    with pytest.raises(ConfigError, match="already holds a run; pass --resume"):
+        train(config, tmp_path / "run", progress=False)
+    with pytest.raises(ConfigError, match="nothing to resume"):
+        (tmp_path / "empty").mkdir()
+        train(config, tmp_path / "empty", resume=True, progress=False)
+    with pytest.raises(ConfigError, match="no config.json"):
+        load_model(tmp_path / "empty")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ddp_worker(rank: int, world: int, port: int, root: str, out: str) -> None:
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
+                      LOCAL_RANK=str(rank))  # fmt: skip
+    torch.set_num_threads(1)
+    config = tiny_run_config(Path(root), steps=4, checkpoint_every=2)
+    result = train(config, Path(out) / "run", progress=False)
+    digest = hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in result.model.parameters())).hexdigest()
+    (Path(out) / f"rank{rank}.sha").write_text(digest)
+
+
+def test_two_process_ddp_on_cpu(tiny_data, tmp_path):
+    mp.spawn(_ddp_worker, args=(2, _free_port(), str(tiny_data), str(tmp_path)), nprocs=2, join=True)
+    assert (tmp_path / "rank0.sha").read_text() == (tmp_path / "rank1.sha").read_text(), "ranks must agree"
+    assert sorted(logged_losses(tmp_path / "run")) == [1, 2, 3, 4], "only rank 0 writes the log"
+    model, _, step = load_model(tmp_path / "run")
+    assert step == 4
+
+
+def test_train_and_evaluate_from_the_command_line(tiny_data, tmp_path):
+    config = tmp_path / "tiny.yaml"
+    base = tiny_run_config(tiny_data)
+    from activescene.train.config import dump_run_config
+
+    config.write_text(yaml.safe_dump(dump_run_config(base)))
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "activescene"]
+    result = subprocess.run([*cmd, "train", "--config", str(config), "--out", str(run), "--quiet", "train.steps=3",
+                             "model.encoder=cnn"], capture_output=True, text=True)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert read_config(run).model.encoder == "cnn" and read_config(run).train.steps == 3
+    result = subprocess.run([*cmd, "evaluate", str(run), "--data", str(tiny_data), "--bootstrap", "50",
+                             "--out", str(tmp_path / "report")], capture_output=True, text=True)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    tables = (tmp_path / "report" / "tables.md").read_text()
+    assert "Table 3.2 - occluded scenes (4 test scenes)" in tables and "/ 0.54" in tables  # the thesis's cnn value
+    metrics = json.loads((run / "eval" / "metrics.json").read_text())
+    occluded = metrics["runs"][0]["splits"]["occluded"]
+    for stream in ("position_to_class", "enumerate", "class_to_position", "stacking"):
+        m = occluded[stream]
+        assert m["low"] <= m["value"] <= m["high"] and m["scenes"] == 4
+    bad = subprocess.run([*cmd, "evaluate", str(tmp_path / "nope"), "--data", str(tiny_data)], capture_output=True,
+                         text=True)  # fmt: skip
+    assert bad.returncode == 2 and "no config.json" in bad.stderr
+
+
+def test_evaluation_is_deterministic(tiny_data, tmp_path):
+    train(tiny_run_config(tiny_data, steps=2), tmp_path / "run", progress=False)
+    a = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
+    b = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
+    assert a == b
