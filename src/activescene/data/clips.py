@@ -104,7 +104,11 @@ def clip_targets(
         out["shape"][k] = SHAPES.index(obj["shape"])
         other = obj["below"] if obj["below"] is not None else obj["above"]
         out["stack"][k] = (
-            STACK_HAS_BELOW if obj["below"] is not None else STACK_HAS_ABOVE if obj["above"] is not None else STACK_ALONE
+            STACK_HAS_BELOW
+            if obj["below"] is not None
+            else STACK_HAS_ABOVE
+            if obj["above"] is not None
+            else STACK_ALONE
         )
         if other is not None:
             out["neighbour_color"][k] = COLORS.index(by_id[other]["color"])
@@ -208,7 +212,7 @@ class ClipDataset(Dataset):
         if resolution is not None:
             first = self.index.read(0)
             H, W = first.rgb.shape[1:3]
-            if (H, W) != (resolution, resolution):
+            if (resolution, resolution) != (H, W):
                 raise DatasetError(
                     f"{first.source}: images are {H} x {W}, the model expects {resolution} x {resolution}; "
                     "generate data at that --resolution or change model.resolution"

@@ -36,10 +36,14 @@ class ModelConfig:
     """Size of the scene embedding."""
     fc_layers: int = 4
     """Fully connected layers that produce the embedding."""
+    conv_norm: str = "group"
+    """Normalisation after each convolution: ``group`` (per sample), ``batch`` or ``none`` (the original)."""
     norm: str = "layer"
     """Normalisation between the fully connected layers: ``batch`` (the original), ``layer`` or ``none``."""
     head_hidden: int = 512
     """Hidden width of every stream's MLP."""
+    query_frequencies: int = 4
+    """Fourier frequencies of position and pixel queries (0: the raw coordinates)."""
     streams: tuple[str, ...] = ALL_STREAMS
     """Supervised streams to build and train."""
     max_objects: int = 10
@@ -52,6 +56,10 @@ class ModelConfig:
     """Weight of the class term in the matching cost (0: position only, as in the thesis)."""
     depth_scale: float = 0.2
     """Depth input is tanh(depth_scale * depth)."""
+    q_values: bool = False
+    """Add the active-vision head: 7 action values from the embedding (trained by ``train.active``)."""
+    q_detach_embedding: bool = True
+    """Keep the Q loss out of the encoder, so that the supervised streams alone shape the embedding."""
 
     def validate(self) -> None:
         from activescene.models.registry import ENCODERS
@@ -67,6 +75,8 @@ class ModelConfig:
             )
         if not 1 <= self.convlstm_conv_layers <= self.conv_layers:
             raise ConfigError("model.convlstm_conv_layers must lie in 1..conv_layers")
+        if self.conv_norm not in ("group", "batch", "none"):
+            raise ConfigError(f"model.conv_norm: expected group, batch or none, got {self.conv_norm!r}")
         if self.norm not in ("batch", "layer", "none"):
             raise ConfigError(f"model.norm: expected batch, layer or none, got {self.norm!r}")
         if self.matching not in ("hungarian", "closest_first"):

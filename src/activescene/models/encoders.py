@@ -15,16 +15,46 @@ from activescene.models.config import ModelConfig
 from activescene.models.registry import register_encoder
 
 
-def conv_stack(in_channels: int, channels: int, layers: int, first_kernel: int = 7) -> nn.Sequential:
-    """Stride-2 convolutions with LeakyReLU: kernel 7 first, 3 last, 5 between (the thesis's CNN)."""
+def conv_norm(kind: str, channels: int) -> nn.Module:
+    """Per-sample GroupNorm (safe for frame-by-frame use), BatchNorm, or nothing."""
+    if kind == "group":
+        return nn.GroupNorm(min(8, channels), channels)
+    if kind == "batch":
+        return nn.BatchNorm2d(channels)
+    return nn.Identity()
+
+
+def he_conv(in_channels: int, out_channels: int, kernel: int) -> nn.Conv2d:
+    """Stride-2 convolution with He initialisation for LeakyReLU(0.1)."""
+    conv = nn.Conv2d(in_channels, out_channels, kernel, stride=2, padding=kernel // 2)
+    nn.init.kaiming_normal_(conv.weight, a=0.1, nonlinearity="leaky_relu")
+    nn.init.zeros_(conv.bias)
+    return conv
+
+
+def conv_stack(
+    in_channels: int, channels: int, layers: int, norm: str = "group", first_kernel: int = 7
+) -> nn.Sequential:
+    """Stride-2 convolutions, normalisation and LeakyReLU: kernel 7 first, 3 last, 5 between (the thesis's CNN).
+
+    He initialisation and the normalisation keep the features of different
+    scenes apart; with PyTorch's default initialisation and no normalisation,
+    the signal shrank about tenfold per layer and training stalled at chance.
+    """
     mods: list[nn.Module] = []
     for i in range(layers):
         k = first_kernel if i == 0 else 3 if i == layers - 1 and layers > 1 else 5
         mods += [
-            nn.Conv2d(in_channels if i == 0 else channels, channels, k, stride=2, padding=k // 2),
+            he_conv(in_channels if i == 0 else channels, channels, k),
+            conv_norm(norm, channels),
             nn.LeakyReLU(0.1),
         ]
     return nn.Sequential(*mods)
+
+
+def centre(frames: torch.Tensor) -> torch.Tensor:
+    """Network inputs in [0, 1] to [-1, 1]."""
+    return frames * 2.0 - 1.0
 
 
 def _norm(kind: str, size: int) -> nn.Module:
@@ -67,13 +97,13 @@ class CNNEncoder(Encoder):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        self.cnn = conv_stack(4, config.channels, config.conv_layers)
+        self.cnn = conv_stack(4, config.channels, config.conv_layers, config.conv_norm)
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
 
     def features(self, frames: torch.Tensor) -> torch.Tensor:
         B, T = frames.shape[:2]
-        return self.cnn(frames.flatten(0, 1)).reshape(B, T, -1)
+        return self.cnn(centre(frames).flatten(0, 1)).reshape(B, T, -1)
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         return self.fc(self.features(frames))
@@ -129,12 +159,13 @@ class ConvLSTMEncoder(Encoder):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         pre = config.convlstm_conv_layers
-        self.pre = conv_stack(4, config.channels, pre)
+        self.pre = conv_stack(4, config.channels, pre, config.conv_norm)
         self.side = config.resolution // 2**pre
         self.cell = ConvLSTMCell(config.channels, config.channels)
         post: list[nn.Module] = []
         for _ in range(config.conv_layers - pre):
-            post += [nn.Conv2d(config.channels, config.channels, 3, stride=2, padding=1), nn.LeakyReLU(0.1)]
+            post += [he_conv(config.channels, config.channels, 3), conv_norm(config.conv_norm, config.channels),
+                     nn.LeakyReLU(0.1)]  # fmt: skip
         self.post = nn.Sequential(*post)
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
@@ -146,7 +177,7 @@ class ConvLSTMEncoder(Encoder):
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         B, T = frames.shape[:2]
-        x = self.pre(frames.flatten(0, 1)).reshape(B, T, self.channels, self.side, self.side)
+        x = self.pre(centre(frames).flatten(0, 1)).reshape(B, T, self.channels, self.side, self.side)
         state = self.init_state(B, frames.device)
         hs = []
         for t in range(T):
@@ -156,5 +187,5 @@ class ConvLSTMEncoder(Encoder):
         return self.fc(h.reshape(B, T, -1))
 
     def step(self, frame: torch.Tensor, state):
-        h, state = self.cell(self.pre(frame), state)
+        h, state = self.cell(self.pre(centre(frame)), state)
         return self.fc(self.post(h).flatten(1)), state

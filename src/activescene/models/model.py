@@ -14,6 +14,7 @@ from activescene.models import encoders as _encoders  # noqa: F401 - registers t
 from activescene.models import streams as _streams  # noqa: F401 - registers the streams
 from activescene.models.config import ModelConfig
 from activescene.models.registry import ENCODERS, STREAMS
+from activescene.models.streams import QValues
 
 
 def last_step(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -29,14 +30,20 @@ class SceneModel(nn.Module):
         self.config = config
         self.encoder = ENCODERS[config.encoder](config)
         self.streams = nn.ModuleDict({name: STREAMS[name](config) for name in config.streams})
+        self.q_values = QValues(config) if config.q_values else None
 
     def embed(self, frames: torch.Tensor) -> torch.Tensor:
         """frames (B, T, 4, H, W) -> embeddings (B, T, E)."""
         return self.encoder(frames)
 
+    def stream_losses(
+        self, emb: torch.Tensor, batch: dict[str, torch.Tensor], per_step: bool = False
+    ) -> dict[str, torch.Tensor]:
+        """Every supervised stream's loss on embeddings (B, T, E): scalars, or (B, T) with ``per_step``."""
+        return {name: stream.loss(stream(emb, batch), batch, per_step) for name, stream in self.streams.items()}
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        emb = self.embed(batch["frames"])
-        losses = {name: stream.loss(stream(emb, batch), batch) for name, stream in self.streams.items()}
+        losses = self.stream_losses(self.embed(batch["frames"]), batch)
         losses["loss"] = torch.stack(list(losses.values())).sum()
         return losses
 

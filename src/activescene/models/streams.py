@@ -4,7 +4,8 @@ Every stream honours one contract, on an embedding ``emb`` (B, T, E) and a
 batch of clip targets (``activescene.data.clips``):
 
 - ``forward(emb, batch)`` -> dict of predictions for every step and object;
-- ``loss(pred, batch)`` -> scalar, averaged over the valid queries of all steps;
+- ``loss(pred, batch, per_step=False)`` -> scalar, averaged over the valid queries
+  of all steps, or (B, T) per clip and step (the rewards of active vision);
 - ``score(pred, batch)`` -> (numerator, denominator) per scene at the last
   step, so a metric is ``sum(num) / sum(den)`` over scenes (and bootstrap
   intervals resample scenes).
@@ -37,25 +38,53 @@ def class_query(batch: dict[str, torch.Tensor], steps: int) -> torch.Tensor:
     return q[:, None].expand(-1, steps, -1, -1)
 
 
-def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+def cross_entropy(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Unreduced cross-entropy of logits (..., C) against class indices (...)."""
+    return F.cross_entropy(logits.flatten(0, -2), target.flatten(), reduction="none").view(target.shape)
+
+
+def masked_mean(values: torch.Tensor, mask: torch.Tensor, per_step: bool = False) -> torch.Tensor:
+    """Mean of ``values`` where ``mask``; with ``per_step``, over the last axis only, (B, T, N) -> (B, T)."""
     mask = mask.to(values.dtype)
+    if per_step:
+        return (values * mask).sum(-1) / mask.sum(-1).clamp_min(1.0)
     return (values * mask).sum() / mask.sum().clamp_min(1.0)
 
 
-class QueryHead(nn.Module):
-    """MLP on [embedding, query]; the first layer is split so the embedding is projected once per step."""
+def fourier_features(x: torch.Tensor, frequencies: int, base: float) -> torch.Tensor:
+    """[x, sin(2^k base x), cos(2^k base x)] for k < frequencies: lets an MLP resolve fine positions."""
+    if frequencies == 0:
+        return x
+    scales = base * 2.0 ** torch.arange(frequencies, device=x.device, dtype=x.dtype)
+    angles = (x[..., None] * scales).flatten(-2)
+    return torch.cat([x, angles.sin(), angles.cos()], -1)
 
-    def __init__(self, embedding: int, query: int, hidden: int, out: int) -> None:
+
+class QueryHead(nn.Module):
+    """MLP on an embedding (B, T, E) and queries (B, T, N, q).
+
+    The first layer combines the projected embedding e and query g as
+    ``e + g + e * gate(query)`` (FiLM-style): a multiplicative term lets the
+    query select what to read out of the embedding, which a sum alone learns
+    slowly. Continuous queries pass through Fourier features first.
+    """
+
+    def __init__(self, embedding: int, query: int, hidden: int, out: int, frequencies: int = 0, base: float = 1.0):
         super().__init__()
+        self.frequencies, self.base = frequencies, base
+        size = query * (1 + 2 * frequencies)
         self.from_embedding = nn.Linear(embedding, hidden)
-        self.from_query = nn.Linear(query, hidden, bias=False)
+        self.from_query = nn.Linear(size, hidden, bias=False)
+        self.gate = nn.Linear(size, hidden)
         self.rest = nn.Sequential(
             nn.LeakyReLU(0.1), nn.Linear(hidden, hidden), nn.LeakyReLU(0.1), nn.Linear(hidden, out)
         )
 
     def forward(self, emb: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
         """emb (B, T, E), query (B, T, N, q) -> (B, T, N, out)."""
-        return self.rest(self.from_embedding(emb)[:, :, None] + self.from_query(query))
+        q = fourier_features(query, self.frequencies, self.base)
+        e = self.from_embedding(emb)[:, :, None]
+        return self.rest(e + self.from_query(q) + e * self.gate(q))
 
 
 class Stream(nn.Module):
@@ -82,9 +111,9 @@ class ClassToPosition(Stream):
     def forward(self, emb, batch):
         return {"position": self.head(emb, class_query(batch, emb.shape[1]))}
 
-    def loss(self, pred, batch):
+    def loss(self, pred, batch, per_step=False):
         dist = (pred["position"] - batch["position"]).norm(dim=-1)
-        return masked_mean(dist, batch["valid"][:, None].expand_as(dist))
+        return masked_mean(dist, batch["valid"][:, None].expand_as(dist), per_step)
 
     def score(self, pred, batch):
         dist = (pred["position"][:, -1] - batch["position"][:, -1]).norm(dim=-1)
@@ -94,10 +123,12 @@ class ClassToPosition(Stream):
 
 class _ToClass(Stream):
     query_size = 3
+    query_base = 1.0  # radians per query unit at the lowest Fourier frequency
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
-        self.head = QueryHead(config.embedding, self.query_size, config.head_hidden, NC + NS)
+        self.head = QueryHead(config.embedding, self.query_size, config.head_hidden, NC + NS,
+                              config.query_frequencies, self.query_base)  # fmt: skip
 
     def query(self, batch):
         raise NotImplementedError
@@ -109,15 +140,11 @@ class _ToClass(Stream):
         out = self.head(emb, self.query(batch))
         return {"color": out[..., :NC], "shape": out[..., NC:]}
 
-    def loss(self, pred, batch):
+    def loss(self, pred, batch, per_step=False):
         T = pred["color"].shape[1]
-        color = batch["color"][:, None].expand(-1, T, -1)
-        shape = batch["shape"][:, None].expand(-1, T, -1)
-        ce = F.cross_entropy(pred["color"].transpose(1, -1), color.transpose(1, -1), reduction="none").transpose(1, -1)
-        ce = ce + F.cross_entropy(pred["shape"].transpose(1, -1), shape.transpose(1, -1), reduction="none").transpose(
-            1, -1
-        )
-        return masked_mean(ce, self.mask(batch))
+        ce = cross_entropy(pred["color"], batch["color"][:, None].expand(-1, T, -1))
+        ce = ce + cross_entropy(pred["shape"], batch["shape"][:, None].expand(-1, T, -1))
+        return masked_mean(ce, self.mask(batch), per_step)
 
     def score(self, pred, batch):
         return _class_accuracy(
@@ -130,6 +157,7 @@ class PositionToClass(_ToClass):
     """Ego xyz -> colour and shape of the object there; loss: CE + CE."""
 
     query_size = 3
+    query_base = 1.0  # metres: the room spans a few radians at the lowest frequency
 
     def query(self, batch):
         return batch["position"]
@@ -143,6 +171,7 @@ class PixelToClass(_ToClass):
     """A pixel (u, v) of the object in the current view -> its colour and shape; loss: CE + CE."""
 
     query_size = 2
+    query_base = 3.14159  # (u, v) in [0, 1]: half a period across the image at the lowest frequency
 
     def query(self, batch):
         return batch["pixel"]
@@ -162,11 +191,10 @@ class Stacking(Stream):
     def forward(self, emb, batch):
         return {"stack": self.head(emb, class_query(batch, emb.shape[1]))}
 
-    def loss(self, pred, batch):
+    def loss(self, pred, batch, per_step=False):
         T = pred["stack"].shape[1]
-        target = batch["stack"][:, None].expand(-1, T, -1)
-        ce = F.cross_entropy(pred["stack"].transpose(1, -1), target.transpose(1, -1), reduction="none").transpose(1, -1)
-        return masked_mean(ce, batch["valid"][:, None].expand_as(ce))
+        ce = cross_entropy(pred["stack"], batch["stack"][:, None].expand(-1, T, -1))
+        return masked_mean(ce, batch["valid"][:, None].expand_as(ce), per_step)
 
     def score(self, pred, batch):
         hit = (pred["stack"][:, -1].argmax(-1) == batch["stack"]) & batch["valid"]
@@ -185,15 +213,11 @@ class NeighbourClass(Stream):
         out = self.head(emb, class_query(batch, emb.shape[1]))
         return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :]}
 
-    def loss(self, pred, batch):
+    def loss(self, pred, batch, per_step=False):
         T = pred["color"].shape[1]
-        color = batch["neighbour_color"][:, None].expand(-1, T, -1)
-        shape = batch["neighbour_shape"][:, None].expand(-1, T, -1)
-        ce = F.cross_entropy(pred["color"].transpose(1, -1), color.transpose(1, -1), reduction="none").transpose(1, -1)
-        ce = ce + F.cross_entropy(pred["shape"].transpose(1, -1), shape.transpose(1, -1), reduction="none").transpose(
-            1, -1
-        )
-        return masked_mean(ce, batch["valid"][:, None].expand_as(ce))
+        ce = cross_entropy(pred["color"], batch["neighbour_color"][:, None].expand(-1, T, -1))
+        ce = ce + cross_entropy(pred["shape"], batch["neighbour_shape"][:, None].expand(-1, T, -1))
+        return masked_mean(ce, batch["valid"][:, None].expand_as(ce), per_step)
 
     def score(self, pred, batch):
         return _class_accuracy(
@@ -290,7 +314,7 @@ class Enumerate(Stream):
         pred = self.unroll(emb.reshape(B * T, E), steps)
         return {k: v.reshape(B, T, *v.shape[1:]) for k, v in pred.items()}
 
-    def loss(self, pred, batch):
+    def loss(self, pred, batch, per_step=False):
         B, T, K = pred["more"].shape
         n = batch["valid"].sum(-1)  # (B,)
         N = batch["valid"].shape[1]
@@ -315,29 +339,46 @@ class Enumerate(Stream):
         shape = batch["shape"][:, None].expand(-1, T, -1).gather(-1, perm)
         position = batch["position"].gather(2, perm[..., None].expand(-1, -1, -1, 3))
         k = min(K, N)
-        ce = F.cross_entropy(pred["color"][:, :, :k].flatten(0, 2), color[:, :, :k].flatten(), reduction="none")
-        ce = ce + F.cross_entropy(pred["shape"][:, :, :k].flatten(0, 2), shape[:, :, :k].flatten(), reduction="none")
-        l2 = (pred["position"][:, :, :k] - position[:, :, :k]).norm(dim=-1).flatten()
-        m = matched[:, :, :k].flatten()
+        ce = cross_entropy(pred["color"][:, :, :k], color[:, :, :k])
+        ce = ce + cross_entropy(pred["shape"][:, :, :k], shape[:, :, :k])
+        l2 = (pred["position"][:, :, :k] - position[:, :, :k]).norm(dim=-1)
         steps = torch.arange(K, device=n.device)
         more_target = (steps[None] < n[:, None]).float()[:, None].expand(-1, T, -1)
-        more_mask = steps[None, None] <= n[:, None, None]
+        more_mask = (steps[None, None] <= n[:, None, None]).expand(-1, T, -1)
         bce = F.binary_cross_entropy_with_logits(pred["more"], more_target, reduction="none")
-        return masked_mean(ce + l2, m) + masked_mean(bce, more_mask)
+        return masked_mean(ce + l2, matched[:, :, :k], per_step) + masked_mean(bce, more_mask, per_step)
 
-    def listed(self, pred) -> list[list[int]]:
-        """Class ids listed at the last step of each clip, up to the first has-more < 0.5."""
-        more = pred["more"][:, -1].sigmoid() >= 0.5  # (B, K)
+    def listed(self, pred, step: int = -1) -> list[list[int]]:
+        """Class ids listed at ``step`` of each clip, up to the first has-more < 0.5."""
+        more = pred["more"][:, step].sigmoid() >= 0.5  # (B, K)
         count = torch.cumprod(more.int(), dim=-1).sum(-1)
-        classes = pred["shape"][:, -1].argmax(-1) * NC + pred["color"][:, -1].argmax(-1)
+        classes = pred["shape"][:, step].argmax(-1) * NC + pred["color"][:, step].argmax(-1)
         return [classes[b, : int(count[b])].tolist() for b in range(len(count))]
 
-    def score(self, pred, batch):
+    def success_rates(self, pred, batch, step: int = -1) -> torch.Tensor:
+        """(B,) SPEC 6 success rate of the objects listed at ``step``."""
         truth = (batch["shape"] * NC + batch["color"]).tolist()
         valid = batch["valid"].tolist()
         rates = [
             success_rate(listed, {c for c, v in zip(truth[b], valid[b], strict=True) if v})
-            for b, listed in enumerate(self.listed(pred))
+            for b, listed in enumerate(self.listed(pred, step))
         ]
-        rates_t = torch.tensor(rates, dtype=torch.float32)
-        return rates_t, torch.ones_like(rates_t)
+        return torch.tensor(rates, dtype=torch.float32)
+
+    def score(self, pred, batch):
+        rates = self.success_rates(pred, batch)
+        return rates, torch.ones_like(rates)
+
+
+class QValues(nn.Module):
+    """Active vision: the expected discounted gain in certainty of each of the 7 moves, from the embedding."""
+
+    def __init__(self, config: ModelConfig, actions: int = 7) -> None:
+        super().__init__()
+        self.detach = config.q_detach_embedding
+        h = config.head_hidden
+        self.net = nn.Sequential(nn.Linear(config.embedding, h), nn.LeakyReLU(0.1), nn.Linear(h, h), nn.LeakyReLU(0.1),
+                                 nn.Linear(h, actions))  # fmt: skip
+
+    def forward(self, emb: torch.Tensor) -> torch.Tensor:
+        return self.net(emb.detach() if self.detach else emb)

@@ -1,7 +1,7 @@
 """Checkpoints: weights in safetensors, the rest of the training state beside them.
 
 ``RUN/checkpoint/model.safetensors`` holds the plain model's weights (never a
-DDP wrapper's); ``state.pt`` holds optimizer, schedule, step and RNG states
+DDP wrapper's) and ``model.json`` its ModelConfig; ``state.pt`` holds optimizer, schedule, step and RNG states
 (plain tensors and numbers, loaded with ``weights_only=True``);
 ``RUN/config.json`` the full config. A checkpoint is written to a temporary
 folder and renamed into place, so an interrupted save never leaves a broken one.
@@ -15,10 +15,11 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
 from activescene.config import from_dict
 from activescene.errors import ConfigError
+from activescene.models.io import save_model
 from activescene.models.model import SceneModel, build_model
 from activescene.train.config import RunConfig, dump_run_config
 
@@ -28,7 +29,7 @@ def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: in
     tmp = run / "checkpoint.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, tmp / "model.safetensors")
+    save_model(model, tmp)
     torch.save(
         {
             "step": step,
