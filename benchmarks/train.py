@@ -83,7 +83,7 @@ def loader_fps(dataset, batch: int, clip: int, steps: int, workers: int) -> floa
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", type=Path, default=Path("configs/cpu-small.yaml"))
+    parser.add_argument("--preset", type=Path, default=Path(__file__).parents[1] / "configs" / "cpu-small.yaml")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128])
     parser.add_argument("--encoders", nargs="+", default=sorted(ENCODERS))
     parser.add_argument("--steps", type=int, default=12, help="timed training steps per encoder")

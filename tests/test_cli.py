@@ -96,7 +96,9 @@ def test_scene_not_found_is_a_clear_error(tmp_path: Path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("script", ["render.py --quick", "agreement.py --scenes 1 --resolution 32 --views 4"])
+@pytest.mark.parametrize(
+    "script", ["render.py --quick", "agreement.py --scenes 1 --resolution 32 --views 4", "train.py --quick"]
+)
 def test_benchmarks_run(tmp_path: Path, script: str):
     name, *args = script.split()
     bench = Path(__file__).parents[1] / "benchmarks" / name

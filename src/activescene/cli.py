@@ -155,6 +155,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate_active(args: argparse.Namespace) -> int:
+    from activescene.evaluate.active import evaluate_active, write_active_report
+
+    result = evaluate_active(args.run, args.data, args.episodes, args.frames, tuple(args.policies), args.seed,
+                             args.batch_size, args.bootstrap, args.device, args.workers)  # fmt: skip
+    paths = write_active_report(result, args.out or Path(args.run) / "eval-active")
+    print(paths["md"].read_text())
+    print(f"wrote {paths['png']}, {paths['csv']}, {paths['md']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="activescene",
@@ -206,6 +217,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-scenes", type=int, help="only the first N scenes of each test split")
     p.set_defaults(func=cmd_evaluate)
 
+    p = sub.add_parser("evaluate-active", help="active vs. passive vision: success rate per frame and policy")
+    p.add_argument("run", type=Path, help="run folder (with a Q stream for the greedy policy)")
+    p.add_argument("--data", required=True, type=Path, help="a test split folder, e.g. data/cpu-small/occluded/test")
+    p.add_argument("--out", type=Path, help="output folder (default RUN/eval-active)")
+    p.add_argument("--episodes", type=int, default=500)
+    p.add_argument("--frames", type=int, default=14)
+    p.add_argument("--policies", nargs="+", default=["greedy", "random", "static+1", "static+2", "static+5"])
+    p.add_argument("--batch-size", type=int, default=50)
+    p.add_argument("--bootstrap", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--device", default="cpu")
+    p.set_defaults(func=cmd_evaluate_active)
+
     p = sub.add_parser("demo", help="generate a few scenes and write a contact sheet")
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
     p.add_argument("--scenes", type=int, default=4)
@@ -217,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ActivesceneError as exc:
+    except (ActivesceneError, ValueError) as exc:
         print(f"activescene {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

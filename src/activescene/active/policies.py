@@ -77,7 +77,8 @@ def make_policy(name: str) -> Policy:
         return RandomMoves()
     if name.startswith("static"):
         try:
-            return Static(int(name.removeprefix("static")))
+            step = int(name.removeprefix("static"))
         except ValueError as exc:
             raise ValueError(f"policy {name!r}: expected e.g. static+2; moves are {ACTIONS}") from exc
+        return Static(step)
     raise ValueError(f"unknown policy {name!r}; expected greedy, random or static+K")

@@ -193,7 +193,8 @@ class ClipDataset(Dataset):
     """Map-style clips: item ``(scene, clip_seed)`` is a pure function of that pair.
 
     ``length`` frames per clip; ``fixed_step`` (e.g. 2) gives the evaluation
-    trajectory instead of random moves from ``steps``.
+    trajectory instead of random moves from ``steps``; ``all_views`` gives every
+    view in order (for active vision, where the moves are chosen online).
     """
 
     def __init__(
@@ -205,8 +206,10 @@ class ClipDataset(Dataset):
         fixed_step: int | None = None,
         resolution: int | None = None,
         depth_scale: float = 0.2,
+        all_views: bool = False,
     ) -> None:
         self.index = SceneIndex(paths)
+        self.all_views = all_views
         self.length, self.max_objects, self.steps = length, max_objects, steps
         self.fixed_step, self.depth_scale = fixed_step, depth_scale
         if resolution is not None:
@@ -226,7 +229,9 @@ class ClipDataset(Dataset):
         record = self.index.read(scene)
         rng = np.random.default_rng(clip_seed)
         V = record.rgb.shape[0]
-        if self.fixed_step is None:
+        if self.all_views:
+            views = np.arange(V)
+        elif self.fixed_step is None:
             views = trajectory(V, self.length, rng, self.steps)
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)

@@ -8,19 +8,20 @@ ENCODERS: dict[str, Callable] = {}
 STREAMS: dict[str, Callable] = {}
 
 
-def register_encoder(name: str) -> Callable:
+def _register(table: dict[str, Callable], name: str) -> Callable:
     def wrap(cls):
-        ENCODERS[name] = cls
+        table[name] = cls
         cls.name = name
         return cls
 
     return wrap
+
+
+def register_encoder(name: str) -> Callable:
+    """Class decorator: ``@register_encoder("cnn")`` makes the encoder buildable by that name."""
+    return _register(ENCODERS, name)
 
 
 def register_stream(name: str) -> Callable:
-    def wrap(cls):
-        STREAMS[name] = cls
-        cls.name = name
-        return cls
-
-    return wrap
+    """Class decorator: ``@register_stream("stacking")`` makes the stream buildable by that name."""
+    return _register(STREAMS, name)

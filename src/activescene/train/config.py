@@ -51,6 +51,19 @@ class TrainConfig:
     """``auto`` (CUDA when present), ``cpu`` or ``cuda``."""
     threads: int = 0
     """torch CPU threads per process (0: torch's default)."""
+    init_from: str = ""
+    """Start from the weights of this run folder (missing heads, e.g. a new Q stream, start fresh)."""
+    active: bool = False
+    """Active vision (SPEC 7): episodes chosen epsilon-greedily by the Q stream (needs model.q_values),
+    supervised losses on every frame, and the Q stream regressed on Monte-Carlo returns."""
+    episode_frames: int = 14
+    gamma: float = 0.99
+    epsilon_start: float = 1.0
+    epsilon_decay: float = 0.9999
+    """Exploration is multiplied by this after every episode."""
+    epsilon_floor: float = 0.01
+    q_weight: float = 1.0
+    """Weight of the Q loss in the total."""
 
     def validate(self) -> None:
         if self.optimizer not in ("adamw", "rmsprop"):
@@ -64,6 +77,8 @@ class TrainConfig:
                 raise ConfigError(f"train.{name}: must be at least 1, got {getattr(self, name)}")
         if not self.train_data:
             raise ConfigError("train.train_data: name at least one dataset folder")
+        if self.episode_frames < 2:
+            raise ConfigError(f"train.episode_frames: need at least 2, got {self.episode_frames}")
 
 
 @dataclass(frozen=True)
@@ -74,6 +89,8 @@ class RunConfig:
     def validate(self) -> None:
         self.model.validate()
         self.train.validate()
+        if self.train.active and not self.model.q_values:
+            raise ConfigError("train.active needs the Q stream: set model.q_values: true")
 
 
 def apply_override(data: dict[str, Any], override: str) -> None:

@@ -25,10 +25,12 @@ from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
 from activescene.errors import ConfigError
+from activescene.models.io import load_model_weights
 from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
 from activescene.train.checkpoint import load_training_state, save_checkpoint, write_config
 from activescene.train.config import RunConfig, TrainConfig
+from activescene.train.objective import ActiveObjective, SupervisedObjective
 
 
 def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
@@ -104,7 +106,7 @@ def train(
 
     dataset = ClipDataset(
         list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
-        depth_scale=mc.depth_scale,
+        depth_scale=mc.depth_scale, all_views=tc.active,
     )  # fmt: skip
     val_sets = [evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale) for p in tc.val_data]
     model = build_model(mc).to(ctx.device)
@@ -113,11 +115,19 @@ def train(
     start = 0
     if resume:
         start = load_training_state(run, model, optimizer, scheduler)
-    elif ctx.is_main:
-        if (run / "checkpoint").exists():
-            raise ConfigError(f"{run} already holds a run; pass --resume to continue it or choose another --out")
-        write_config(run, config)
-    wrapped = DistributedDataParallel(model) if ctx.distributed else model
+    else:
+        if ctx.is_main:
+            if (run / "checkpoint").exists():
+                raise ConfigError(f"{run} already holds a run; pass --resume to continue it or choose another --out")
+            write_config(run, config)
+        if tc.init_from:
+            missing = model.load_state_dict(load_model_weights(tc.init_from).state_dict(), strict=False).missing_keys
+            if missing and ctx.is_main:
+                print(
+                    f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr
+                )
+    objective = ActiveObjective(model, tc, ctx.rank) if tc.active else SupervisedObjective(model)
+    wrapped = DistributedDataParallel(objective) if ctx.distributed else objective
 
     end = tc.steps if stop_at is None else min(stop_at, tc.steps)
     sampler = StepBatchSampler(len(dataset), tc.batch_size, end, tc.seed, start, ctx.rank, ctx.world_size)
@@ -128,7 +138,7 @@ def train(
     writer = _writer(run) if ctx.is_main else None
     bar = _progress(tc.steps, start, progress and ctx.is_main)
     amp = tc.amp and ctx.device.type == "cuda"
-    frames_per_step = tc.batch_size * tc.clip_length
+    frames_per_step = tc.batch_size * (tc.episode_frames if tc.active else tc.clip_length)
     last: dict[str, Any] = {}
     window_start, window_steps = time.perf_counter(), 0
     model.train()
@@ -137,7 +147,7 @@ def train(
         for step, batch in enumerate(loader, start=start):
             batch = to_device(batch, ctx.device)
             with torch.autocast(device_type="cuda", dtype=torch.bfloat16, enabled=amp):
-                losses = wrapped(batch)
+                losses = wrapped(batch, step)
             optimizer.zero_grad(set_to_none=True)
             losses["loss"].backward()
             grad_norm = torch.nn.utils.clip_grad_norm_(
@@ -147,7 +157,7 @@ def train(
             scheduler.step()
             window_steps += 1
             done = step + 1
-            if ctx.is_main and (done % tc.log_every == 0 or done == tc.steps):
+            if ctx.is_main and (done % tc.log_every == 0 or done == end):
                 elapsed = time.perf_counter() - window_start
                 last = {k: float(v.detach()) for k, v in losses.items()}
                 last.update(step=done, lr=scheduler.get_last_lr()[0], grad_norm=float(grad_norm),
@@ -158,7 +168,7 @@ def train(
                     bar.set_postfix(loss=f"{last['loss']:.3f}", fps=f"{last['frames_per_s']:.0f}")
             if bar is not None:
                 bar.update(1)
-            if val_sets and (done % tc.val_every == 0 or done == tc.steps):
+            if val_sets and (done % tc.val_every == 0 or done == end):
                 if ctx.is_main:
                     val = _validate(model, val_sets, tc, ctx.device)
                     _log(run, writer, {"step": done, **val})
@@ -211,6 +221,7 @@ def _log(run: Path, writer, record: dict[str, Any]) -> None:
 
 _LOSS_KEYS = {
     "loss", "class_to_position", "position_to_class", "pixel_to_class", "stacking", "neighbour_class", "enumerate",
+    "q_values",
 }  # fmt: skip
 
 

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Active vision on the cpu-small preset (results/cpu-small/active*): after scripts/reproduce_cpu_small.sh.
+# The supervised cnn_lstm run is trained on jointly with a new Q stream (SPEC 7) for 500 updates of 16
+# episodes; exploration decays by 0.9995 per episode (the thesis's 0.9999 would stay near 0.45 within
+# this budget). About 12 minutes on 2 cores.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+A=.venv/bin/activescene
+RUN=runs/cpu-small-active
+if [ -f $RUN/checkpoint/model.safetensors ]; then
+    $A train --resume $RUN --quiet
+else
+    $A train --config configs/cpu-small.yaml --out $RUN --quiet train.init_from=runs/cpu-small-cnn_lstm \
+        model.q_values=true train.active=true train.steps=500 train.warmup_steps=50 train.lr=0.0003 \
+        train.epsilon_decay=0.9995 train.val_every=250 train.checkpoint_every=200
+fi
+$A evaluate-active $RUN --data data/cpu-small/occluded/test --episodes 500 --out results/cpu-small/active
