@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from activescene.active.rollout import view_batch
 from activescene.data.clips import ACTIONS, SceneIndex, collate, make_clip
 from activescene.data.codec import SceneRecord
 from activescene.models.io import load_model_weights
@@ -154,10 +155,8 @@ class ActiveViewEnv(_ActiveViewBase):
         self.view = (self.view + ACTIONS[int(action)]) % self.num_views
 
     def _current(self):
-        per_view = ("frames", "position", "pixel", "pixel_valid", "views")
-        v = self.view
-        self._rgb = self._record.rgb[v]
-        return {k: (t[:, v : v + 1] if k in per_view else t) for k, t in self._all.items()}
+        self._rgb = self._record.rgb[self.view]
+        return view_batch(self._all, torch.tensor([self.view], device=self.device))
 
 
 class ActiveViewContinuousEnv(_ActiveViewBase):

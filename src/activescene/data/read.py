@@ -26,7 +26,7 @@ def list_shards(path: Path | str) -> list[Path]:
         if not path.name.endswith(".tar"):
             raise DatasetError(f"{path}: not a .tar shard")
         return [path]
-    manifests = [path / "manifest.json"] if (path / "manifest.json").exists() else sorted(path.rglob("manifest.json"))
+    manifests = find_manifests(path)
     if not manifests:
         raise DatasetError(f"{path}: no manifest.json here or below; is this a dataset folder?")
     shards = []
@@ -43,6 +43,12 @@ def list_shards(path: Path | str) -> list[Path]:
                 )
             shards.append(shard)
     return shards
+
+
+def find_manifests(folder: Path) -> list[Path]:
+    """The folder's own manifest.json, or else every manifest below it, sorted."""
+    own = folder / "manifest.json"
+    return [own] if own.exists() else sorted(folder.rglob("manifest.json"))
 
 
 def load_manifest(path: Path) -> dict:

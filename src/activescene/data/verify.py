@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from activescene.data.codec import decode_sample
-from activescene.data.read import load_manifest
+from activescene.data.read import find_manifests, load_manifest
 from activescene.data.shards import iter_shard, sha256_bytes, sha256_file
 from activescene.errors import ActivesceneError
 from activescene.scene.sample import scene_id
@@ -117,7 +117,7 @@ def verify(path: Path | str) -> VerifyReport:
     report = VerifyReport()
     if path.is_file():
         return verify_shard(path, report=report)
-    manifests = [path / "manifest.json"] if (path / "manifest.json").exists() else sorted(path.rglob("manifest.json"))
+    manifests = find_manifests(path)
     if not manifests:
         report.problems.append(f"{path}: no manifest.json here or below")
         return report

@@ -19,8 +19,8 @@ from safetensors.torch import load_file
 
 from activescene.config import from_dict
 from activescene.errors import ConfigError
-from activescene.models.io import save_model
-from activescene.models.model import SceneModel, build_model
+from activescene.models.io import load_model_weights, save_model
+from activescene.models.model import SceneModel
 from activescene.train.config import RunConfig, dump_run_config
 
 
@@ -65,13 +65,9 @@ def load_model(run: Path | str, device: str | torch.device = "cpu") -> tuple[Sce
     """The trained model of a run folder (eval mode), its config and its step."""
     run = Path(run)
     config = read_config(run)
-    weights = run / "checkpoint" / "model.safetensors"
-    if not weights.exists():
-        raise ConfigError(f"{run}: no checkpoint ({weights} is missing); train first or pick another run")
-    model = build_model(config.model)
-    model.load_state_dict(load_file(weights, device=str(device)))
+    model = load_model_weights(run, device)
     state = torch.load(run / "checkpoint" / "state.pt", weights_only=True)
-    return model.to(device).eval(), config, int(state["step"])
+    return model, config, int(state["step"])
 
 
 def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> int:
