@@ -30,13 +30,13 @@ from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.scene.sample import sample_scene
 
 
-def dataset_config(resolution: int, backend: str) -> DatasetConfig:
+def dataset_config(resolution: int, backend: str, **render) -> DatasetConfig:
     scene = SceneConfig(camera=CameraConfig(width=resolution, height=resolution))
-    return DatasetConfig(scene=scene, render=RenderConfig(backend=backend), scenes_per_shard=20)
+    return DatasetConfig(scene=scene, render=RenderConfig(backend=backend, **render), scenes_per_shard=20)
 
 
-def end_to_end(resolution: int, backend: str, workers: int, scenes: int) -> dict:
-    config = dataset_config(resolution, backend)
+def end_to_end(resolution: int, backend: str, workers: int, scenes: int, **render) -> dict:
+    config = dataset_config(resolution, backend, **render)
     with tempfile.TemporaryDirectory() as root:
         start = time.perf_counter()
         manifest = generate(root, "occluded", "train", scenes, config, base_seed=0, workers=workers, progress=False)
@@ -45,6 +45,7 @@ def end_to_end(resolution: int, backend: str, workers: int, scenes: int) -> dict
     return {
         "kind": "end_to_end",
         "backend": backend,
+        **render,
         "resolution": resolution,
         "workers": workers,
         "scenes": scenes,
@@ -55,8 +56,8 @@ def end_to_end(resolution: int, backend: str, workers: int, scenes: int) -> dict
     }
 
 
-def render_only(resolution: int, backend: str, scenes: int) -> dict:
-    config = dataset_config(resolution, backend)
+def render_only(resolution: int, backend: str, scenes: int, **render) -> dict:
+    config = dataset_config(resolution, backend, **render)
     renderer = make_renderer(config.render)
     batch = [sample_scene(config.scene, 0, "occluded", "train", i) for i in range(scenes + 1)]
     renderer.render(batch[0])  # warm-up: shader compilation, atlas allocation
@@ -69,6 +70,7 @@ def render_only(resolution: int, backend: str, scenes: int) -> dict:
     return {
         "kind": "render_only",
         "backend": backend,
+        **render,
         "resolution": resolution,
         "workers": 1,
         "scenes": scenes,

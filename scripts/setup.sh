@@ -20,14 +20,18 @@ if [ ${#need[@]} -gt 0 ]; then
     fi
 fi
 
+# VENV and EXTRAS pick the environment: e.g. VENV=.venv-blender EXTRAS=dev,blender for the Blender
+# backend, whose bpy pins numpy<2 (kept apart, so that the default environment has NumPy 2).
 PYTHON="${PYTHON:-python3}"
-[ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
-.venv/bin/python -m pip install -q --upgrade pip
+VENV="${VENV:-.venv}"
+EXTRAS="${EXTRAS:-dev}"
+[ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
+"$VENV/bin/python" -m pip install -q --upgrade pip
 # PyTorch first, pinned here only (the package asks for torch>=2.3): this version's CPU build lies
 # on the project's machines; elsewhere set TORCH_SPEC to the build you want (e.g. a CUDA one).
-.venv/bin/python -c "import torch" 2>/dev/null || .venv/bin/python -m pip install -q "${TORCH_SPEC:-torch==2.13.0}"
-.venv/bin/python -m pip install -q -e ".[dev]"
+"$VENV/bin/python" -c "import torch" 2>/dev/null || "$VENV/bin/python" -m pip install -q "${TORCH_SPEC:-torch==2.13.0}"
+"$VENV/bin/python" -m pip install -q -e ".[$EXTRAS]"
 
 if [ "${ACTIVESCENE_SKIP_DEMO:-0}" != "1" ]; then
-    .venv/bin/activescene demo --out runs/demo
+    "$VENV/bin/activescene" demo --out runs/demo
 fi

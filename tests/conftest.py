@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import colorsys
 import dataclasses
 
 import pytest
@@ -18,6 +19,27 @@ def tiny_scene_config(resolution: int = 32, views: int = 4, **scene) -> SceneCon
 def tiny_dataset_config(resolution: int = 32, views: int = 4, scenes_per_shard: int = 2, **kw) -> DatasetConfig:
     base = DatasetConfig(scene=tiny_scene_config(resolution, views), scenes_per_shard=scenes_per_shard)
     return dataclasses.replace(base, **kw)
+
+
+EXPECTED_HUE = {"red": 0.0, "yellow": 1 / 6, "green": 1 / 3, "blue": 2 / 3, "purple": 5 / 6}
+
+
+def check_object_hues(scene, out, tolerance: float = 0.05, max_grey_saturation: float = 0.1) -> set[str]:
+    """Assert each object's mean colour (where it covers >= 20 pixels) has its colour's hue; the colours seen."""
+    seen = set()
+    for obj in scene.objects:
+        pixels = out.rgb[out.mask == obj.id]
+        if len(pixels) < 20:
+            continue
+        r, g, b = pixels.mean(0) / 255
+        hue, _, sat = colorsys.rgb_to_hls(r, g, b)
+        if obj.color in EXPECTED_HUE:
+            distance = min(abs(hue - EXPECTED_HUE[obj.color]), 1 - abs(hue - EXPECTED_HUE[obj.color]))
+            assert distance < tolerance, f"{scene.id}: {obj.color} {obj.shape}: hue {hue:.3f}"
+        else:
+            assert sat < max_grey_saturation, f"{scene.id}: {obj.color} {obj.shape} is not grey: saturation {sat:.2f}"
+        seen.add(obj.color)
+    return seen
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import signal
@@ -18,7 +19,7 @@ from activescene.data.codec import DEPTH_SCALE, decode_sample, encode_sample
 from activescene.data.generate import part_dir, render_scene, scene_files
 from activescene.data.shards import iter_shard, tar_bytes, write_shard
 from activescene.data.show import contact_sheet
-from activescene.errors import DatasetError
+from activescene.errors import ConfigError, DatasetError
 from conftest import tiny_dataset_config
 
 CONFIG = tiny_dataset_config()
@@ -187,3 +188,18 @@ def test_contact_sheet_is_written(tmp_path):
 
     with Image.open(out) as image:
         assert image.width > 800 and image.height > 200
+
+
+def test_a_worker_that_cannot_make_its_renderer_reports_why(monkeypatch, tmp_path):
+    """multiprocessing.Pool respawns a worker whose initializer raises, forever; the error must surface instead."""
+    gen = importlib.import_module("activescene.data.generate")
+
+    def broken(config):
+        raise ConfigError("no GL here")
+
+    monkeypatch.setattr(gen, "make_renderer", broken)
+    monkeypatch.setattr(gen, "_WORKER", {})
+    job = gen.Job(tmp_path, "clear", "test", 2, 0, tiny_dataset_config())
+    gen._init_worker(job, 1)
+    with pytest.raises(ConfigError, match="no GL here"):
+        gen._work(0)

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import colorsys
-
 import numpy as np
 import pytest
 
 from activescene.render import view_annotations
 from activescene.scene import sample_scene
-from conftest import tiny_scene_config
+from conftest import check_object_hues, tiny_scene_config
 
 CONFIG = tiny_scene_config(resolution=48, views=4)
 SCENES = [("occluded", 0), ("clear", 1), ("occluded", 2)]
@@ -125,24 +123,10 @@ def test_mask_at_projected_centre_is_the_object(renders):
     assert checked >= 5
 
 
-EXPECTED_HUE = {"red": 0.0, "yellow": 1 / 6, "green": 1 / 3, "blue": 2 / 3, "purple": 5 / 6}
-
-
 def test_object_colours_have_the_right_hue(renders):
     seen = set()
     for scene, gl, _ in renders:
-        for obj in scene.objects:
-            pixels = gl.rgb[gl.mask == obj.id]
-            if len(pixels) < 20:
-                continue
-            r, g, b = pixels.mean(0) / 255
-            hue, _, sat = colorsys.rgb_to_hls(r, g, b)
-            if obj.color in EXPECTED_HUE:
-                distance = min(abs(hue - EXPECTED_HUE[obj.color]), 1 - abs(hue - EXPECTED_HUE[obj.color]))
-                assert distance < 0.05, f"{obj.color} {obj.shape}: hue {hue:.3f}"
-            else:
-                assert sat < 0.1, f"{obj.color} {obj.shape} should be grey, saturation {sat:.2f}"
-            seen.add(obj.color)
+        seen |= check_object_hues(scene, gl)
     assert len(seen) >= 4
 
 

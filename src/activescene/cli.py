@@ -25,7 +25,8 @@ def _dataset_config(args: argparse.Namespace):
     if args.views is not None:
         camera = dataclasses.replace(camera, views=args.views)
     scene = dataclasses.replace(config.scene, camera=camera)
-    render = config.render if args.renderer is None else dataclasses.replace(config.render, backend=args.renderer)
+    changes = {"backend": args.renderer, "samples": args.samples, "denoise": args.denoise}
+    render = dataclasses.replace(config.render, **{k: v for k, v in changes.items() if v is not None})
     spp = config.scenes_per_shard if args.scenes_per_shard is None else args.scenes_per_shard
     config = dataclasses.replace(config, scene=scene, render=render, scenes_per_shard=spp)
     config.validate()
@@ -37,7 +38,12 @@ def _add_dataset_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, help="YAML/JSON file overriding DatasetConfig defaults")
     p.add_argument("--resolution", type=int, help="image width and height in pixels (default 128)")
     p.add_argument("--views", type=int, help="views per scene (default 36)")
-    p.add_argument("--renderer", choices=["opengl", "raycast"], help="rendering backend (default opengl)")
+    p.add_argument(
+        "--renderer", choices=["opengl", "raycast", "blender"],
+        help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",
+    )  # fmt: skip
+    p.add_argument("--samples", type=int, help="Cycles samples per pixel (blender; default 16)")
+    p.add_argument("--denoise", action="store_true", default=None, help="denoise Cycles' colour (blender)")
     p.add_argument("--scenes-per-shard", type=int, help="scenes per tar shard (default 100)")
     p.add_argument("--workers", type=int, default=1, help="rendering processes (default 1)")
     p.add_argument("--seed", type=int, default=0, help="base seed of the dataset (default 0)")

@@ -270,7 +270,8 @@ class StepBatchSampler(Sampler):
 
 def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
     """The fixed clip keys of an evaluation: one per scene, seeded by (seed, scene)."""
-    return [(i, int(np.random.SeedSequence([seed, i]).generate_state(2, np.uint32).view(np.uint64)[0] >> 1))
+    # int() before the shift: NumPy 1 refuses uint64 >> int (the values are the same under NumPy 2).
+    return [(i, int(np.random.SeedSequence([seed, i]).generate_state(2, np.uint32).view(np.uint64)[0]) >> 1)
             for i in range(num_scenes)]  # fmt: skip
 
 

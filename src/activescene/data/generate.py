@@ -18,6 +18,7 @@ shards that are done; an interrupted run loses at most the shards in flight.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -35,7 +36,7 @@ from activescene.data.config import DatasetConfig
 from activescene.data.shards import atomic_write_json, write_shard
 from activescene.errors import ConfigError, DatasetError
 from activescene.render.annotate import view_annotations
-from activescene.render.base import Renderer, RenderOutput, make_renderer
+from activescene.render.base import Renderer, RenderOutput, make_renderer, require_backend
 from activescene.scene.sample import sample_scene
 from activescene.scene.types import PARTS, SPLITS, Scene
 
@@ -119,10 +120,18 @@ def _init_worker(job: Job, threads: int | None) -> None:
     if threads:
         os.environ["LP_NUM_THREADS"] = str(threads)  # llvmpipe's rasteriser threads
     _WORKER["job"] = job
-    _WORKER["renderer"] = make_renderer(job.config.render)
+    render = job.config.render
+    if threads and render.backend == "blender" and render.blender_threads == 0:
+        render = dataclasses.replace(render, blender_threads=threads)  # the same pixels, fewer threads each
+    try:
+        _WORKER["renderer"] = make_renderer(render)
+    except Exception as exc:  # noqa: BLE001 - a Pool respawns a worker whose initializer raises, forever
+        _WORKER["error"] = exc
 
 
 def _work(index: int) -> tuple[str, dict[str, bytes]]:
+    if "error" in _WORKER:
+        raise _WORKER["error"]
     job: Job = _WORKER["job"]
     return scene_files(job.config, job.base_seed, job.split, job.part, index, _WORKER["renderer"])
 
@@ -242,6 +251,7 @@ def generate(
         raise ConfigError(f"--workers: need at least 1 worker, got {workers}")
     if base_seed < 0:
         raise ConfigError(f"--seed: must be non-negative, got {base_seed}")
+    require_backend(config.render)
     job = Job(Path(root), split, part, num_scenes, base_seed, config)
     if shards is None or isinstance(shards, str):
         selected = parse_shards(shards, job.num_shards)

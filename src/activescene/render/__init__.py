@@ -1,4 +1,4 @@
-"""Renderer protocol and backends: ``opengl`` (fast default), ``raycast`` (exact reference)."""
+"""Renderer protocol and backends: ``opengl`` (fast default), ``raycast`` (exact reference), ``blender``."""
 
 from activescene.render.annotate import view_annotations
 from activescene.render.base import RENDERERS, RenderConfig, Renderer, RenderOutput, make_renderer

@@ -22,7 +22,7 @@ class RenderConfig:
     """Shading and backend settings shared by the backends."""
 
     backend: str = "opengl"
-    """``opengl`` (fast default), ``raycast`` (exact NumPy reference)."""
+    """``opengl`` (fast default), ``raycast`` (exact NumPy reference), ``blender`` (Cycles, optional extra)."""
     ambient: float = 0.25
     """Weak ambient term so shadowed faces are not black."""
     diffuse: float = 0.85
@@ -31,7 +31,26 @@ class RenderConfig:
     shadow_map_size: int = 2048
     """Texels per side of the sun's shadow map (OpenGL)."""
     segments: int = 64
-    """Facets of tessellated cylinders and cones (OpenGL)."""
+    """Facets of tessellated cylinders and cones (OpenGL, Blender)."""
+    samples: int = 16
+    """Cycles path samples per pixel (Blender)."""
+    denoise: bool = False
+    """Run Blender's OpenImageDenoise on the colour (Blender)."""
+    blender_device: str = "auto"
+    """``auto`` (a GPU when Blender finds one, else the CPU), ``cpu`` or ``gpu`` (Blender)."""
+    blender_threads: int = 0
+    """CPU threads per Cycles render (0: all; set 1 per worker when rendering with several workers)."""
+    blender_filter_width: float = 0.01
+    """Pixel filter width in pixels: 0.01 samples pixel centres like the rasteriser (masks line up);
+    Blender's own default 1.5 anti-aliases the colour (Blender)."""
+    blender_bounces: int = 6
+    """Maximum light bounces of the path tracer (Blender)."""
+    blender_sun_angle_deg: float = 2.0
+    """Angular diameter of the sun: the softness of shadows (Blender)."""
+    blender_sky_strength: float = 1.0
+    """Strength of the sky's light into the open room (camera rays always see the plain sky colour)."""
+    blender_roughness: float = 0.45
+    """Roughness of every surface's Principled BSDF (Blender)."""
 
     def validate(self) -> None:
         if self.backend not in RENDERERS:
@@ -40,9 +59,15 @@ class RenderConfig:
             raise ConfigError(f"render.shadow_map_size: must be at least 16, got {self.shadow_map_size}")
         if self.segments < 8:
             raise ConfigError(f"render.segments: must be at least 8, got {self.segments}")
+        if self.samples < 1:
+            raise ConfigError(f"render.samples: must be at least 1, got {self.samples}")
+        if self.blender_device not in ("auto", "cpu", "gpu"):
+            raise ConfigError(f"render.blender_device: expected auto, cpu or gpu, got {self.blender_device!r}")
+        if self.blender_filter_width <= 0:
+            raise ConfigError(f"render.blender_filter_width: must be positive, got {self.blender_filter_width}")
 
 
-RENDERERS = ("opengl", "raycast")
+RENDERERS = ("opengl", "raycast", "blender")
 
 
 @dataclass
@@ -69,6 +94,14 @@ class Renderer(Protocol):
     def close(self) -> None: ...
 
 
+def require_backend(config: RenderConfig) -> None:
+    """Fail now, with the install command, if the backend's optional dependencies are missing."""
+    if config.backend == "blender":
+        from activescene.render.blender import check_bpy
+
+        check_bpy()
+
+
 def make_renderer(config: RenderConfig | None = None) -> Renderer:
     """Build the backend that ``config.backend`` names."""
     config = config or RenderConfig()
@@ -77,6 +110,10 @@ def make_renderer(config: RenderConfig | None = None) -> Renderer:
         from activescene.render.opengl import OpenGLRenderer
 
         return OpenGLRenderer(config)
+    if config.backend == "blender":
+        from activescene.render.blender import BlenderRenderer
+
+        return BlenderRenderer(config)
     from activescene.render.raycast import RaycastRenderer
 
     return RaycastRenderer(config)

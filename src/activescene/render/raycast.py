@@ -118,6 +118,27 @@ def intersect_room(o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return best, normal, albedo
 
 
+def camera_rays(cam) -> np.ndarray:
+    """(H * W, 3) ray directions through the pixel centres in camera axes, camera-z component 1."""
+    K = cam.K
+    jj, ii = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+    return np.stack([(jj - K[0, 2]) / K[0, 0], (ii - K[1, 2]) / K[1, 1], np.ones_like(jj)], -1).reshape(-1, 3)
+
+
+def solo_pixel_counts(scene: Scene) -> np.ndarray:
+    """(V, N) pixels each object of ``scene.objects`` covers in each view with nothing else in the scene."""
+    d_cam = camera_rays(scene.camera)
+    by_id = {s.instance: s for s in scene_solids(scene)}
+    poses = scene.camera.cam_to_world_all()
+    solo = np.zeros((len(poses), len(scene.objects)), np.int64)
+    for v, pose in enumerate(poses):
+        dirs = d_cam @ pose[:3, :3].T
+        for k, obj in enumerate(scene.objects):
+            ts, _ = intersect_solid(by_id[obj.id], pose[:3, 3], dirs)
+            solo[v, k] = int(np.isfinite(ts).sum())
+    return solo
+
+
 class RaycastRenderer:
     """Exact reference renderer; about a second per 36-view scene at 64 x 64."""
 
@@ -132,9 +153,7 @@ class RaycastRenderer:
     def render(self, scene: Scene) -> RenderOutput:
         cam = scene.camera
         W, H, V = cam.width, cam.height, cam.num_views
-        K = cam.K
-        jj, ii = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
-        d_cam = np.stack([(jj - K[0, 2]) / K[0, 0], (ii - K[1, 2]) / K[1, 1], np.ones_like(jj)], -1).reshape(-1, 3)
+        d_cam = camera_rays(cam)
         solids = scene_solids(scene)
         slot_of = {o.id: k for k, o in enumerate(scene.objects)}
         light = np.asarray(scene.light_direction, float)
