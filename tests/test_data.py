@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import json
 import os
@@ -170,6 +171,19 @@ def test_rerun_with_other_arguments_is_refused(tmp_path):
         generate(tmp_path, "occluded", "train", 3, CONFIG, base_seed=4, progress=False)
     with pytest.raises(DatasetError, match="different 'num_scenes'"):
         generate(tmp_path, "occluded", "train", 4, CONFIG, base_seed=3, progress=False)
+    other = dataclasses.replace(CONFIG, png_level=CONFIG.png_level - 1)
+    with pytest.raises(DatasetError, match="different 'config.png_level'"):
+        generate(tmp_path, "occluded", "train", 3, other, base_seed=3, progress=False)
+
+
+def test_a_dataset_made_before_a_config_field_existed_still_resumes(tmp_path):
+    """A field added later (here render.samples) takes its default, which the old dataset was made with."""
+    make(tmp_path, 3)
+    manifest = part_dir(tmp_path, "occluded", "train") / "manifest.json"
+    old = json.loads(manifest.read_text())
+    del old["config"]["render"]["samples"]
+    manifest.write_text(json.dumps(old))
+    assert generate(tmp_path, "occluded", "train", 3, CONFIG, base_seed=3, progress=False)["complete"]
 
 
 def test_missing_shard_is_reported_not_skipped(tmp_path):

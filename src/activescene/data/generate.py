@@ -18,6 +18,7 @@ shards that are done; an interrupted run loses at most the shards in flight.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import multiprocessing as mp
@@ -178,12 +179,26 @@ def _check_existing(job: Job) -> None:
     except json.JSONDecodeError as exc:
         raise DatasetError(f"{manifest}: unreadable manifest ({exc}); move the folder aside") from exc
     mine = job.identity()
+    if isinstance(old.get("config"), dict):
+        # Fields added to the config since that dataset was made take their defaults, which it was made with.
+        with contextlib.suppress(ConfigError):  # a field this version does not know: reported below
+            old["config"] = to_dict(from_dict(DatasetConfig, old["config"]))
     for key, value in mine.items():
         if old.get(key) != value:
+            where = _first_difference(old.get(key), value, key)
             raise DatasetError(
-                f"{job.folder} holds a dataset made with a different '{key}' "
-                f"({old.get(key)!r:.200} instead of {value!r:.200}); use another --out or the same arguments"
+                f"{job.folder} holds a dataset made with a different '{where[0]}' "
+                f"({where[1]!r:.200} instead of {where[2]!r:.200}); use another --out or the same arguments"
             )
+
+
+def _first_difference(a: Any, b: Any, path: str) -> tuple[str, Any, Any]:
+    """The dotted path of the first leaf where nested dicts ``a`` and ``b`` differ, and both values there."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                return _first_difference(a.get(key), b.get(key), f"{path}.{key}")
+    return path, a, b
 
 
 def write_manifest(job: Job) -> dict[str, Any]:
