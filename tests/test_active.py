@@ -155,9 +155,10 @@ def test_active_training_runs_and_logs_the_q_loss(tiny_data, tmp_path):
     assert (tmp_path / "run" / "config.json").exists()
     assert np.isfinite(result.metrics["q_values"]) and result.metrics["epsilon"] == pytest.approx(0.9999 ** (2 * 4))
     assert result.model.q_values is not None
-    # With lr 0 the encoder keeps the weights it started from: those of the supervised run.
-    start = supervised.state_dict()
-    assert all(torch.equal(v, start[k]) for k, v in result.model.state_dict().items() if k in start)
+    # With lr 0 the encoder keeps the weights it started from: those of the supervised run (BatchNorm's
+    # running statistics are buffers, not weights, and go on moving).
+    start = dict(supervised.named_parameters())
+    assert all(torch.equal(v, start[k]) for k, v in result.model.named_parameters() if k in start)
     with pytest.raises(Exception, match="needs the Q stream"):
         tiny_run_config(tiny_data, active=True)
 

@@ -50,10 +50,14 @@ def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
     assert num.shape == den.shape == (3,) and torch.isfinite(num).all()
 
 
-@pytest.mark.parametrize("encoder", sorted(ENCODERS))
-def test_step_by_step_equals_the_whole_clip(batch, encoder):
+VARIANTS = {**{name: {"encoder": name} for name in ENCODERS}, "cnn_lstm+skip": {"encoder": "cnn_lstm",
+            "recurrent_skip": True}}  # fmt: skip
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_step_by_step_equals_the_whole_clip(batch, variant):
     torch.manual_seed(0)
-    model = build_model(tiny_config(encoder=encoder)).eval()
+    model = build_model(tiny_config(**VARIANTS[variant])).eval()
     frames = batch["frames"]
     with torch.no_grad():
         whole = model.embed(frames)
@@ -68,8 +72,8 @@ def test_step_by_step_equals_the_whole_clip(batch, encoder):
 def test_cnn_has_no_memory_and_lstm_has(batch):
     torch.manual_seed(0)
     frames = batch["frames"].clone()
-    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("convlstm", True)):
-        model = build_model(tiny_config(encoder=encoder)).eval()
+    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("cnn_lstm+skip", True), ("convlstm", True)):
+        model = build_model(tiny_config(**VARIANTS[encoder])).eval()
         with torch.no_grad():
             a = model.embed(frames)
             changed = frames.clone()
@@ -77,6 +81,18 @@ def test_cnn_has_no_memory_and_lstm_has(batch):
             b = model.embed(changed)
         assert not torch.allclose(a[:, 0], b[:, 0])
         assert torch.allclose(a[:, -1], b[:, -1]) != remembers, encoder
+
+
+def test_recurrent_cells_start_with_forget_bias_one():
+    lstm = build_model(tiny_config(encoder="cnn_lstm")).encoder.lstm
+    n = lstm.hidden_size
+    total = (lstm.bias_ih_l0 + lstm.bias_hh_l0).detach()
+    assert torch.equal(total[n : 2 * n], torch.ones(n)) and total[:n].abs().sum() == total[2 * n :].abs().sum() == 0
+    cell = build_model(tiny_config(encoder="convlstm")).encoder.cell
+    bias = cell.gates.bias.detach()
+    assert torch.equal(bias[cell.hidden : 2 * cell.hidden], torch.ones(cell.hidden))
+    skip = build_model(tiny_config(encoder="cnn_lstm", recurrent_skip=True)).encoder
+    assert skip.fc.net[0].in_features == n + lstm.input_size  # the frame's features beside the LSTM's output
 
 
 def test_thesis_sizes_flatten_to_2048():

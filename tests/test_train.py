@@ -123,3 +123,17 @@ def test_evaluation_is_deterministic(tiny_data, tmp_path):
     a = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
     b = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
     assert a == b
+
+
+def test_tables_tell_two_runs_of_one_encoder_apart():
+    from activescene.evaluate.report import markdown_tables
+
+    metric = {"value": 0.5, "low": 0.4, "high": 0.6, "scenes": 10}
+    splits = {"occluded": {s: metric for s in ("position_to_class", "neighbour_class", "class_to_position",
+                                               "enumerate", "pixel_to_class", "stacking")}}  # fmt: skip
+    runs = [{"run": f"runs/{name}", "encoder": enc, "step": 5, "splits": splits}
+            for name, enc in [("a", "cnn"), ("b", "cnn_lstm"), ("b-noskip", "cnn_lstm")]]  # fmt: skip
+    rows = [line for line in markdown_tables(runs).splitlines() if line.startswith("| c")]
+    labels = {line.split(" | ")[0] for line in rows}
+    assert labels == {"| cnn", "| cnn_lstm (b)", "| cnn_lstm (b-noskip)"}
+    assert all("0.500 [0.400, 0.600] / " in line for line in rows)  # the thesis's value beside ours

@@ -103,6 +103,7 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
         "brackets, the thesis's value after the slash. Chance for a class (colour and shape) is 1/35 = 0.029.",
         "",
     ]
+    encoders = [r["encoder"] for r in results]
     for title, split, streams in TABLES:
         if not any(split in r["splits"] for r in results):
             continue
@@ -119,7 +120,9 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
             for s in streams:
                 ours = _cell(r["splits"][split].get(s), s)
                 cells.append(f"{ours} / {thesis[s]}" if s in thesis else ours)
-            lines.append(f"| {r['encoder']} | {r['step']} | " + " | ".join(cells) + " |")
+            # Two runs of one encoder (an ablation) are told apart by their run folders.
+            label = r["encoder"] if encoders.count(r["encoder"]) == 1 else f"{r['encoder']} ({Path(r['run']).name})"
+            lines.append(f"| {label} | {r['step']} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
 

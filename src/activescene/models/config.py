@@ -32,14 +32,18 @@ class ModelConfig:
     """Convolutions before the ConvLSTM cell (the rest of ``conv_layers`` follow it)."""
     recurrent_size: int = 2048
     """Hidden size of the LSTM (``cnn_lstm``)."""
+    recurrent_skip: bool = False
+    """``cnn_lstm``: feed the current frame's CNN features to the fully connected layers beside the LSTM's
+    output (a path around the LSTM). Off in the thesis's architecture."""
     embedding: int = 2048
     """Size of the scene embedding."""
     fc_layers: int = 4
     """Fully connected layers that produce the embedding."""
     conv_norm: str = "group"
     """Normalisation after each convolution: ``group`` (per sample), ``batch`` or ``none`` (the original)."""
-    norm: str = "layer"
-    """Normalisation between the fully connected layers: ``batch`` (the original), ``layer`` or ``none``."""
+    norm: str = "batch"
+    """Normalisation between the fully connected layers: ``batch`` (the original), ``layer`` or ``none``.
+    BatchNorm removes what all scenes share; with LayerNorm the class streams sat at chance twice as long."""
     head_hidden: int = 512
     """Hidden width of every stream's MLP."""
     query_frequencies: int = 4

@@ -120,20 +120,41 @@ class CNNLSTMEncoder(CNNEncoder):
         super().__init__(config)
         side = config.resolution // 2**config.conv_layers
         self.lstm = nn.LSTM(config.channels * side * side, config.recurrent_size, batch_first=True)
-        self.fc = FullyConnected(config.recurrent_size, config)
+        forget_bias_one(self.lstm.bias_ih_l0, self.lstm.bias_hh_l0)
+        self.skip = config.recurrent_skip
+        self.fc = FullyConnected(config.recurrent_size + (config.channels * side * side if self.skip else 0), config)
         self.hidden = config.recurrent_size
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
         zeros = torch.zeros(1, batch, self.hidden, device=device)
         return (zeros, zeros.clone())
 
+    def _head(self, out: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        return self.fc(torch.cat([out, features], -1) if self.skip else out)
+
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        out, _ = self.lstm(self.features(frames))
-        return self.fc(out)
+        features = self.features(frames)
+        out, _ = self.lstm(features)
+        return self._head(out, features)
 
     def step(self, frame: torch.Tensor, state):
-        out, state = self.lstm(self.features(frame[:, None]), state)
-        return self.fc(out)[:, 0], state
+        features = self.features(frame[:, None])
+        out, state = self.lstm(features, state)
+        return self._head(out, features)[:, 0], state
+
+
+def forget_bias_one(*biases: torch.Tensor) -> None:
+    """Gate biases in PyTorch's order (input, forget, cell, output): forget gate 1 in total, the rest 0.
+
+    The usual LSTM initialisation (Jozefowicz et al., 2015): the cell starts by
+    keeping what it saw instead of halving it every frame.
+    """
+    with torch.no_grad():
+        for k, bias in enumerate(biases):
+            n = bias.shape[0] // 4
+            bias.zero_()
+            if k == 0:
+                bias[n : 2 * n] = 1.0
 
 
 class ConvLSTMCell(nn.Module):
@@ -143,6 +164,7 @@ class ConvLSTMCell(nn.Module):
         super().__init__()
         self.hidden = hidden
         self.gates = nn.Conv2d(channels + hidden, 4 * hidden, kernel, padding=kernel // 2)
+        forget_bias_one(self.gates.bias)
 
     def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor]):
         h, c = state
