@@ -217,3 +217,18 @@ def test_a_worker_that_cannot_make_its_renderer_reports_why(monkeypatch, tmp_pat
     gen._init_worker(job, 1)
     with pytest.raises(ConfigError, match="no GL here"):
         gen._work(0)
+
+
+def test_temporaries_of_dead_writers_are_found_and_live_ones_kept(tmp_path):
+    from activescene.data.shards import dead_temporaries, temporary_path
+
+    target = tmp_path / "manifest.json"
+    mine = temporary_path(target)
+    mine.write_text("in flight")
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    left = mine.with_name(mine.name.rsplit(".", 1)[0] + f".{dead.pid}")
+    left.write_text("left by a kill -9")
+    other_host = tmp_path / f".manifest.json.tmp.some-other-host.{dead.pid}"
+    other_host.write_text("another machine's writer")
+    assert dead_temporaries(target) == [left]

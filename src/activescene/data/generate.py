@@ -34,7 +34,7 @@ from activescene import __version__
 from activescene.config import from_dict, to_dict
 from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
-from activescene.data.shards import atomic_write_json, write_shard
+from activescene.data.shards import atomic_write_json, dead_temporaries, write_shard
 from activescene.errors import ConfigError, DatasetError
 from activescene.render.annotate import view_annotations
 from activescene.render.base import Renderer, RenderOutput, make_renderer, require_backend
@@ -282,6 +282,8 @@ def generate(
             stale.unlink(missing_ok=True)
         for stale in job.folder.glob(f".{shard_name(k).replace('.tar', '.json')}.tmp.*"):
             stale.unlink(missing_ok=True)
+    for stale in dead_temporaries(job.folder / "manifest.json"):  # any process may rewrite the manifest
+        stale.unlink(missing_ok=True)
     indices = [i for k in todo for i in job.shard_indices(k)]
     skipped = sum(len(job.shard_indices(k)) for k in selected) - len(indices)
     bar = _progress(len(indices), f"{split}/{part}", progress, skipped)

@@ -13,6 +13,7 @@ import hashlib
 import io
 import json
 import os
+import socket
 import tarfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -34,7 +35,28 @@ def sha256_bytes(data: bytes) -> str:
 
 
 def temporary_path(path: Path) -> Path:
-    return path.with_name(f".{path.name}.tmp.{os.getpid()}")
+    """Hidden and unique per writer: host and process id (fan-out may share one folder across machines)."""
+    return path.with_name(f".{path.name}.tmp.{socket.gethostname()}.{os.getpid()}")
+
+
+def dead_temporaries(path: Path) -> list[Path]:
+    """Temporary files of ``path`` left by processes of this host that no longer run (a kill -9)."""
+    stale = []
+    for tmp in path.parent.glob(f".{path.name}.tmp.{socket.gethostname()}.*"):
+        pid = tmp.name.rsplit(".", 1)[-1]
+        if pid.isdigit() and not _running(int(pid)):
+            stale.append(tmp)
+    return stale
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
