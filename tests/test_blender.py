@@ -85,14 +85,21 @@ def test_blender_object_colours_have_the_right_hue(renders):
 @pytest.mark.blender
 @needs_bpy
 def test_blender_lighting_is_physical(renders):
-    """Shadowed floor is darker than lit floor, and the sky seen by the camera keeps its colour."""
-    for _scene, gl, bl in renders:
+    """Shadows fall where the rasteriser's do, and the sky seen by the camera keeps its colour."""
+    checked = 0
+    for scene, gl, bl in renders:
         sky = (gl.depth == 0) & (bl.depth == 0)
         if sky.any():  # but for pixels on the top edge of a wall, whose few samples may hit it
             assert np.percentile(np.abs(bl.rgb[sky].astype(int) - gl.rgb[sky]).max(-1), 99) <= 2
-        floor = (bl.mask == 0) & (bl.depth > 0)
-        luminance = bl.rgb.astype(float).mean(-1)[floor]
-        assert np.percentile(luminance, 90) > 1.5 * np.percentile(luminance, 10)
+        # The rasteriser's floor is ambient only in shadow and much brighter in the sun: split it there.
+        floor = (gl.mask == 0) & (bl.mask == 0) & (gl.depth > 0)
+        gl_lum, bl_lum = gl.rgb.astype(float).mean(-1)[floor], bl.rgb.astype(float).mean(-1)[floor]
+        shadow = gl_lum < (gl_lum.min() + gl_lum.max()) / 2
+        if shadow.sum() >= 20 and (~shadow).sum() >= 20:
+            ratio = bl_lum[shadow].mean() / bl_lum[~shadow].mean()
+            assert ratio < 0.8, f"{scene.id}: Cycles' floor in the rasteriser's shadows is {ratio:.2f} of the lit"
+            checked += 1
+    assert checked >= 1
 
 
 @pytest.mark.blender
