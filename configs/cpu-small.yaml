@@ -7,15 +7,18 @@ model:
   conv_layers: 4
   convlstm_conv_layers: 2
   recurrent_size: 256
+  recurrent_skip: true    # cnn_lstm: the frame's CNN features beside the LSTM's output (see README)
   embedding: 256
   fc_layers: 2
+  norm: batch
   head_hidden: 128
 train:
   train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train]
   val_data: [data/cpu-small/clear/test, data/cpu-small/occluded/test]
   val_scenes: 100
   val_every: 1000
-  batch_size: 16
+  clip_length: 18         # the evaluation's length (SPEC 6), so the LSTM is trained as far as it is read
+  batch_size: 8           # 8 x 18 frames: the same 144 frames per update as 16 x 9
   steps: 4000
   lr: 0.001
   warmup_steps: 200

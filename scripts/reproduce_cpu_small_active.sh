@@ -11,7 +11,7 @@ if [ -f $RUN/checkpoint/model.safetensors ]; then
     $A train --resume $RUN --quiet
 else
     $A train --config configs/cpu-small.yaml --out $RUN --quiet train.init_from=runs/cpu-small-cnn_lstm \
-        model.q_values=true train.active=true train.steps=500 train.warmup_steps=50 train.lr=0.0003 \
-        train.epsilon_decay=0.9995 train.val_every=250 train.checkpoint_every=200
+        model.q_values=true train.active=true train.steps=500 train.batch_size=16 train.warmup_steps=50 \
+        train.lr=0.0003 train.epsilon_decay=0.9995 train.val_every=250 train.checkpoint_every=200
 fi
 $A evaluate-active $RUN --data data/cpu-small/occluded/test --episodes 500 --out results/cpu-small/active
