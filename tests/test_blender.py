@@ -41,9 +41,7 @@ def test_missing_bpy_fails_with_the_install_command(monkeypatch, tmp_path, capsy
 
 
 @pytest.fixture(scope="module")
-def renders(gl_renderer):
-    if not HAVE_BPY:
-        pytest.skip("bpy not installed: pip install 'activescene[blender]'")
+def renders(gl_renderer):  # only requested by tests marked needs_bpy, which skip before it is built
     blender = make_renderer(RenderConfig(backend="blender", samples=16, blender_device="cpu"))
     out = []
     try:
