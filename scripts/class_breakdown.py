@@ -1,0 +1,76 @@
+"""Where a class accuracy comes from: colour and shape, for objects in view and hidden at the last frame.
+
+    .venv/bin/python scripts/class_breakdown.py runs/cpu-small-cnn runs/cpu-small-cnn_lstm \
+        --data data/cpu-small/occluded/test --scenes 300
+
+A position->class answer counts only when both colour and shape are right
+(SPEC 6). This splits the evaluation's last-frame answers (the same 18-frame
+clips as ``activescene evaluate``) by whether the queried object has a pixel
+in the last view, and scores colour and shape on their own. Objects hidden at
+the last frame can only be answered from memory, so this is where an encoder
+with memory should pull ahead of the per-frame ``cnn``. Chance is 1/7 for
+colour and 1/5 for shape. Prints one Markdown row per run and group.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+from torch.utils.data import DataLoader
+
+from activescene.data.clips import collate, evaluation_dataset, evaluation_items
+from activescene.models.io import load_model_weights
+from activescene.models.model import last_step
+
+
+@torch.no_grad()
+def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict[str, float]]:
+    """{group: {"share", "color", "shape", "class"}} for the groups visible, hidden and all."""
+    model = load_model_weights(run).eval()
+    c = model.config
+    if stream not in model.streams:
+        raise SystemExit(f"{run}: the model has no {stream} stream (it has {sorted(model.streams)})")
+    dataset = evaluation_dataset(data, c.max_objects, c.resolution, c.depth_scale)
+    items = evaluation_items(scenes)
+    loader = DataLoader(dataset, batch_sampler=[items[i : i + 50] for i in range(0, len(items), 50)],
+                        collate_fn=collate)  # fmt: skip
+    counts = {g: torch.zeros(4) for g in ("visible", "hidden", "all")}
+    head = model.streams[stream]
+    for batch in loader:
+        last = last_step(batch)
+        pred = head(model.embed(batch["frames"])[:, -1:], last)
+        asked = head.mask(last)[:, -1]
+        seen = last["pixel_valid"][:, -1]
+        color = pred["color"][:, -1].argmax(-1) == batch["color"]
+        shape = pred["shape"][:, -1].argmax(-1) == batch["shape"]
+        for group, mask in (("visible", asked & seen), ("hidden", asked & ~seen), ("all", asked)):
+            counts[group] += torch.stack([mask.sum(), (color & mask).sum(), (shape & mask).sum(),
+                                          (color & shape & mask).sum()]).float()  # fmt: skip
+    total = counts["all"][0].clamp_min(1)
+    return {
+        g: {"share": float(n[0] / total), "color": float(n[1] / n[0].clamp_min(1)),
+            "shape": float(n[2] / n[0].clamp_min(1)), "class": float(n[3] / n[0].clamp_min(1))}  # fmt: skip
+        for g, n in counts.items()
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--data", required=True, type=Path, help="one test split folder")
+    parser.add_argument("--scenes", type=int, default=300, help="the first N evaluation scenes")
+    parser.add_argument("--stream", default="position_to_class", choices=["position_to_class", "pixel_to_class"])
+    args = parser.parse_args()
+    print(f"{args.stream}, {args.data}, {args.scenes} scenes, last frame of the 18-frame evaluation clip")
+    print("| run | objects | share | colour | shape | class |")
+    print("|---|---|---|---|---|---|")
+    for run in args.runs:
+        for group, r in breakdown(run, args.data, args.scenes, args.stream).items():
+            print(f"| {run.name} | {group} | {r['share']:.2f} | {r['color']:.3f} | {r['shape']:.3f} | {r['class']:.3f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
