@@ -50,8 +50,12 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
                                           (color & shape & mask).sum()]).float()  # fmt: skip
     total = counts["all"][0].clamp_min(1)
     return {
-        g: {"share": float(n[0] / total), "color": float(n[1] / n[0].clamp_min(1)),
-            "shape": float(n[2] / n[0].clamp_min(1)), "class": float(n[3] / n[0].clamp_min(1))}  # fmt: skip
+        g: {
+            "share": float(n[0] / total),
+            "color": float(n[1] / n[0].clamp_min(1)),
+            "shape": float(n[2] / n[0].clamp_min(1)),
+            "class": float(n[3] / n[0].clamp_min(1)),
+        }  # fmt: skip
         for g, n in counts.items()
     }
 
@@ -68,7 +72,8 @@ def main() -> int:
     print("|---|---|---|---|---|---|")
     for run in args.runs:
         for group, r in breakdown(run, args.data, args.scenes, args.stream).items():
-            print(f"| {run.name} | {group} | {r['share']:.2f} | {r['color']:.3f} | {r['shape']:.3f} | {r['class']:.3f} |")
+            cells = [f"{r['share']:.2f}"] + [f"{r[k]:.3f}" for k in ("color", "shape", "class")]
+            print(f"| {run.name} | {group} | " + " | ".join(cells) + " |")
     return 0
 
 
