@@ -1,0 +1,66 @@
+"""The diagnostic scripts under scripts/ on the tiny dataset."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from activescene.config import from_dict
+from activescene.data.clips import SceneIndex, evaluation_dataset, evaluation_items
+from activescene.models.config import ModelConfig
+from activescene.models.io import save_model
+from activescene.models.model import build_model
+from activescene.scene.world import COLORS, SHAPES
+from conftest import TINY_MODEL
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def load_script(name: str):
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def constant_model(folder: Path, color: int, shape: int) -> None:
+    """A tiny model whose position_to_class head answers (color, shape) for every query."""
+    model = build_model(from_dict(ModelConfig, TINY_MODEL))
+    last = model.streams["position_to_class"].head.rest[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
+        last.bias[color] = 1.0
+        last.bias[len(COLORS) + shape] = 1.0
+    save_model(model, folder)
+
+
+def test_class_breakdown_counts_by_hand(tiny_data, tmp_path):
+    data = tiny_data / "occluded" / "test"
+    red, cube = COLORS.index("red"), SHAPES.index("cube")
+    constant_model(tmp_path / "model", red, cube)
+    got = load_script("class_breakdown").breakdown(tmp_path / "model", data, 4, "position_to_class")
+
+    # By hand: the last view of each evaluation clip, and which objects have a pixel in it.
+    clips = evaluation_dataset(data, 10, 32, 0.2)
+    index = SceneIndex(data)
+    tally = {g: np.zeros(4) for g in ("visible", "hidden", "all")}
+    for item in evaluation_items(4):
+        record = index.read(item[0])
+        last = clips[item]["views"][-1]
+        for obj in record.meta["objects"]:
+            seen = bool((record.mask[last] == obj["id"]).any())
+            hits = [1, obj["color"] == "red", obj["shape"] == "cube", obj["color"] == "red" and obj["shape"] == "cube"]
+            for group in ("visible" if seen else "hidden", "all"):
+                tally[group] += hits
+    assert 0 < tally["visible"][0] < tally["all"][0], "the tiny occluded scenes should hide some objects"
+    assert tally["all"][1] > 0, "some object should be red, or the colour check is vacuous"
+    for group, (n, color, shape, both) in tally.items():
+        assert got[group]["share"] == pytest.approx(n / tally["all"][0])
+        assert got[group]["color"] == pytest.approx(color / max(n, 1))
+        assert got[group]["shape"] == pytest.approx(shape / max(n, 1))
+        assert got[group]["class"] == pytest.approx(both / max(n, 1))
