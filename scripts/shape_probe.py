@@ -11,11 +11,17 @@ pixel says where to look and no embedding or query head is involved. Both
 report shape accuracy on held-out test scenes (chance 0.2). If ``crop`` learns
 and ``scene`` does not, the convolutions can see shape but do not learn it in
 whole frames, where an object sits anywhere in a cell among clutter.
+
+``--stack pooled`` swaps the strided convolutions (kernels 7, 5, 3, stride 2)
+for kernel-3 convolutions at stride 1, each followed by 2 x 2 max pooling: the
+same output size and about the same multiply-adds, with shift tolerance built
+in. It is a candidate, not what the models use.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,10 +31,21 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, SceneIndex, StepBatchSampler, collate, frames_to_input
-from activescene.models.encoders import centre, conv_stack
+from activescene.models.encoders import centre, conv_norm, conv_stack
 from activescene.scene.world import SHAPES
 
 CHANNELS, LAYERS = 32, 3  # configs/cpu-small.yaml's width and its first three convolutions
+
+
+def make_stack(kind: str) -> nn.Sequential:
+    """The preset's first three convolutions (``strided``), or the ``pooled`` candidate."""
+    if kind == "strided":
+        return conv_stack(4, CHANNELS, LAYERS)
+    mods: list[nn.Module] = []
+    for i in range(LAYERS):
+        mods += [nn.Conv2d(4 if i == 0 else CHANNELS, CHANNELS, 3, padding=1), conv_norm("group", CHANNELS),
+                 nn.LeakyReLU(0.1), nn.MaxPool2d(2)]  # fmt: skip
+    return nn.Sequential(*mods)
 
 
 def object_crops(path: Path, scenes: int, min_pixels: int, rng: np.random.Generator):
@@ -49,10 +66,11 @@ def object_crops(path: Path, scenes: int, min_pixels: int, rng: np.random.Genera
 
 
 def crop_probe(args: argparse.Namespace) -> list[tuple[int, float]]:
+    torch.manual_seed(0)
     rng = np.random.default_rng(0)
     x_train, y_train = object_crops(args.data / "train", args.scenes, args.min_pixels, rng)
     x_test, y_test = object_crops(args.data / "test", args.scenes // 4, args.min_pixels, rng)
-    net = nn.Sequential(conv_stack(4, CHANNELS, LAYERS), nn.Flatten(), nn.Linear(CHANNELS * 4, len(SHAPES)))
+    net = nn.Sequential(make_stack(args.stack), nn.Flatten(), nn.Linear(CHANNELS * 4, len(SHAPES)))
     opt = torch.optim.AdamW(net.parameters(), args.lr)
     curve = []
     for step in range(args.steps + 1):
@@ -81,7 +99,7 @@ def scene_shapes(cnn: nn.Module, head: nn.Module, batch: dict[str, torch.Tensor]
 
 def scene_probe(args: argparse.Namespace) -> list[tuple[int, float]]:
     torch.manual_seed(0)
-    cnn, head = conv_stack(4, CHANNELS, LAYERS), nn.Linear(CHANNELS, len(SHAPES))
+    cnn, head = make_stack(args.stack), nn.Linear(CHANNELS, len(SHAPES))
     train = ClipDataset(args.data / "train", 18, 10, resolution=64)
     test = collate([ClipDataset(args.data / "test", 18, 10, resolution=64)[(i, i)] for i in range(args.scenes // 8)])
     loader = DataLoader(train, batch_sampler=StepBatchSampler(len(train), 8, args.steps + 1, 0), collate_fn=collate,
@@ -105,20 +123,33 @@ def scene_probe(args: argparse.Namespace) -> list[tuple[int, float]]:
     return curve
 
 
+def stack_seconds(kind: str, repeats: int = 5) -> float:
+    """Seconds for one forward and backward pass of the stack over 144 frames (one cpu-small update)."""
+    net, frames = make_stack(kind), torch.rand(144, 4, 64, 64)
+    for _ in range(2):
+        net(frames).sum().backward()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        net(frames).sum().backward()
+    return (time.perf_counter() - start) / repeats
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/cpu-small/clear"), help="split with train/, test/")
     parser.add_argument("--probe", choices=["crop", "scene", "both"], default="both")
+    parser.add_argument("--stack", choices=["strided", "pooled"], default="strided")
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--every", type=int, default=150)
     parser.add_argument("--scenes", type=int, default=600, help="training scenes for the crops; a quarter tests")
     parser.add_argument("--min-pixels", type=int, default=20)
     parser.add_argument("--lr", type=float, default=1e-3)
     args = parser.parse_args()
+    print(f"{args.stack}: {stack_seconds(args.stack):.3f} s forward + backward per 144 frames of 64 x 64")
     for name, probe in (("crop", crop_probe), ("scene", scene_probe)):
         if args.probe in (name, "both"):
             curve = probe(args)
-            print(f"{name}: held-out shape accuracy " + " ".join(f"{s}:{a:.3f}" for s, a in curve))
+            print(f"{name} ({args.stack}): held-out shape accuracy " + " ".join(f"{s}:{a:.3f}" for s, a in curve))
     return 0
 
 
