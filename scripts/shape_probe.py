@@ -15,7 +15,9 @@ whole frames, where an object sits anywhere in a cell among clutter.
 ``--stack pooled`` swaps the strided convolutions (kernels 7, 5, 3, stride 2)
 for kernel-3 convolutions at stride 1, each followed by 2 x 2 max pooling: the
 same output size and about the same multiply-adds, with shift tolerance built
-in. It is a candidate, not what the models use.
+in. ``--stack pooled-first`` pools after the first convolution only and keeps
+the strided kernel-5 and kernel-3 convolutions after it. Both are candidates,
+not what the models use.
 """
 
 from __future__ import annotations
@@ -31,20 +33,23 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, SceneIndex, StepBatchSampler, collate, frames_to_input
-from activescene.models.encoders import centre, conv_norm, conv_stack
+from activescene.models.encoders import centre, conv_norm, conv_stack, he_conv
 from activescene.scene.world import SHAPES
 
 CHANNELS, LAYERS = 32, 3  # configs/cpu-small.yaml's width and its first three convolutions
 
 
 def make_stack(kind: str) -> nn.Sequential:
-    """The preset's first three convolutions (``strided``), or the ``pooled`` candidate."""
+    """The preset's first three convolutions (``strided``), or a candidate: ``pooled``, ``pooled-first``."""
     if kind == "strided":
         return conv_stack(4, CHANNELS, LAYERS)
     mods: list[nn.Module] = []
-    for i in range(LAYERS):
+    for i in range(1 if kind == "pooled-first" else LAYERS):
         mods += [nn.Conv2d(4 if i == 0 else CHANNELS, CHANNELS, 3, padding=1), conv_norm("group", CHANNELS),
                  nn.LeakyReLU(0.1), nn.MaxPool2d(2)]  # fmt: skip
+    if kind == "pooled-first":  # then the strided stack's kernel-5 and kernel-3 convolutions
+        for k in (5, 3):
+            mods += [he_conv(CHANNELS, CHANNELS, k), conv_norm("group", CHANNELS), nn.LeakyReLU(0.1)]
     return nn.Sequential(*mods)
 
 
@@ -138,7 +143,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/cpu-small/clear"), help="split with train/, test/")
     parser.add_argument("--probe", choices=["crop", "scene", "both"], default="both")
-    parser.add_argument("--stack", choices=["strided", "pooled"], default="strided")
+    parser.add_argument("--stack", choices=["strided", "pooled", "pooled-first"], default="strided")
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--every", type=int, default=150)
     parser.add_argument("--scenes", type=int, default=600, help="training scenes for the crops; a quarter tests")
