@@ -33,7 +33,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, SceneIndex, StepBatchSampler, collate, frames_to_input
-from activescene.models.encoders import centre, conv_norm, conv_stack, he_conv
+from activescene.models.encoders import centre, conv_norm, conv_stack
 from activescene.scene.world import SHAPES
 
 CHANNELS, LAYERS = 32, 3  # configs/cpu-small.yaml's width and its first three convolutions
@@ -48,8 +48,7 @@ def make_stack(kind: str) -> nn.Sequential:
         mods += [nn.Conv2d(4 if i == 0 else CHANNELS, CHANNELS, 3, padding=1), conv_norm("group", CHANNELS),
                  nn.LeakyReLU(0.1), nn.MaxPool2d(2)]  # fmt: skip
     if kind == "pooled-first":  # then the strided stack's kernel-5 and kernel-3 convolutions
-        for k in (5, 3):
-            mods += [he_conv(CHANNELS, CHANNELS, k), conv_norm("group", CHANNELS), nn.LeakyReLU(0.1)]
+        mods += list(conv_stack(CHANNELS, CHANNELS, LAYERS - 1, first_kernel=5))
     return nn.Sequential(*mods)
 
 
