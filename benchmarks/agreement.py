@@ -14,7 +14,6 @@ footprints (the denominators of ``visible_fraction``). Writes
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ from activescene import __version__
 from activescene.render.base import RenderConfig, make_renderer
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.scene.sample import sample_scene
+from common import write_result
 
 
 def main() -> int:
@@ -61,13 +61,13 @@ def main() -> int:
         "rgb_mean_abs_diff": float(np.mean(rgb_diff)),
         "solo_pixels_rel_diff": abs(solo_gl - solo_ray) / max(solo_ray, 1),
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
-    print(
+    write_result(
+        args.out,
+        result,
         f"agreement: opengl vs raycast on {args.scenes} scenes at {args.resolution}px: depth MAE "
         f"{result['depth_mae_mm']:.4f} mm (p99 {result['depth_p99_mm']:.3f} mm), masks agree on "
         f"{100 * result['mask_agreement']:.3f}% of pixels, RGB differs by {result['rgb_mean_abs_diff']:.2f}/255 "
-        f"on average -> {args.out}"
+        f"on average",
     )
     return 0
 

@@ -13,7 +13,6 @@ OpenGL measured the same way beside it. Needs the ``blender`` extra (the
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -22,6 +21,7 @@ from pathlib import Path
 
 from activescene import __version__
 from activescene.render.blender import check_bpy
+from common import write_result
 from render import end_to_end, render_only
 
 
@@ -64,13 +64,13 @@ def main() -> int:
             "seconds_per_36_view_scene": rows[2]["seconds"] / rows[2]["scenes"],
         },
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
     s = result["summary"]
-    print(
+    write_result(
+        args.out,
+        result,
         f"blender: Cycles {args.samples} spp at {resolution} px {plain:.2f} images/s ({denoised:.2f} with denoise), "
         f"{s['seconds_per_36_view_scene']:.1f} s per 36-view scene; OpenGL {gl:.0f} images/s in the same run, "
-        f"{s['opengl_over_cycles']:.0f}x faster -> {args.out}"
+        f"{s['opengl_over_cycles']:.0f}x faster",
     )
     return 0
 

@@ -28,6 +28,7 @@ from activescene.data.generate import generate
 from activescene.render.base import RenderConfig, make_renderer
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.scene.sample import sample_scene
+from common import write_result
 
 
 def dataset_config(resolution: int, backend: str, **render) -> DatasetConfig:
@@ -151,13 +152,13 @@ def main() -> int:
             "speedup_vs_raycast_128": best["images_per_s"] / ray["images_per_s"],
         },
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
     s = result["summary"]
-    print(
+    write_result(
+        args.out,
+        result,
         f"render: {s['images_per_s_128']:.0f} RGB-D images/s at 128x128 end to end with {s['workers_128']} workers "
         f"({result['machine']['gl_renderer']}), {s['mb_per_scene_128']:.3f} MB per 36-view scene, "
-        f"{s['speedup_vs_raycast_128']:.0f}x the reference ray caster -> {args.out}"
+        f"{s['speedup_vs_raycast_128']:.0f}x the reference ray caster",
     )
     return 0
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import platform
 import sys
@@ -35,6 +34,7 @@ from activescene.models import ENCODERS, build_model
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.train.config import load_run_config
 from activescene.train.loop import make_optimizer, to_device
+from common import write_result
 
 
 def make_data(root: Path, resolution: int, scenes: int) -> Path:
@@ -129,14 +129,12 @@ def main() -> int:
         "rows": rows,
         "loader_over_fastest_training": slowest_margin,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
     train_rows = ", ".join(
         f"{r['encoder']}@{r['resolution']} {r['frames_per_s']:.0f}" for r in rows if r["kind"] == "train"
     )
     margins = ", ".join(f"{k}px {v:.1f}x" for k, v in slowest_margin.items())
-    print(f"train: frames/s {train_rows} on {result['device']}; loader ({tc.num_workers} workers) delivers "
-          f"{margins} the fastest encoder's need -> {args.out}")  # fmt: skip
+    write_result(args.out, result, f"train: frames/s {train_rows} on {result['device']}; loader "
+                 f"({tc.num_workers} workers) delivers {margins} the fastest encoder's need")  # fmt: skip
     return 0
 
 
