@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import os
 import platform
 import sys
@@ -31,6 +32,7 @@ from activescene.data.clips import ClipDataset, StepBatchSampler, collate
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import generate
 from activescene.models import ENCODERS, build_model
+from activescene.models.encoders import CONV_STYLES
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.train.config import load_run_config
 from activescene.train.loop import make_optimizer, to_device
@@ -86,6 +88,7 @@ def main() -> int:
     parser.add_argument("--preset", type=Path, default=Path(__file__).parents[1] / "configs" / "cpu-small.yaml")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128])
     parser.add_argument("--encoders", nargs="+", default=sorted(ENCODERS))
+    parser.add_argument("--conv-styles", nargs="+", choices=CONV_STYLES, help="model.conv_style (the preset's)")
     parser.add_argument("--steps", type=int, default=12, help="timed training steps per encoder")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--quick", action="store_true", help="tiny sizes: checks the benchmark runs")
@@ -95,6 +98,7 @@ def main() -> int:
     tc = preset.train
     batch, clip = (4, 4) if args.quick else (tc.batch_size, tc.clip_length)
     steps = 2 if args.quick else args.steps
+    styles = args.conv_styles or [preset.model.conv_style]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for resolution in args.resolutions:
@@ -106,14 +110,14 @@ def main() -> int:
                 fps = loader_fps(dataset, batch, clip, steps * 2, workers)
                 rows.append({"kind": "loader", "resolution": resolution, "workers": workers, "frames_per_s": fps})
                 print(f"  loader {resolution}px, {workers} workers: {fps:.0f} frames/s", file=sys.stderr)
-            for encoder in args.encoders:
-                config = dataclasses.replace(mc, encoder=encoder)
+            for encoder, style in itertools.product(args.encoders, styles):
+                config = dataclasses.replace(mc, encoder=encoder, conv_style=style)
                 fps = train_fps(config, dataset, batch, clip, steps, 2, args.device)
                 params = sum(p.numel() for p in build_model(config).parameters())
-                rows.append({"kind": "train", "encoder": encoder, "resolution": resolution, "frames_per_s": fps,
-                             "parameters": params, "batch": batch, "clip": clip})  # fmt: skip
-                print(f"  train {encoder} {resolution}px: {fps:.0f} frames/s ({params / 1e6:.2f} M parameters)",
-                      file=sys.stderr)  # fmt: skip
+                rows.append({"kind": "train", "encoder": encoder, "conv_style": style, "resolution": resolution,
+                             "frames_per_s": fps, "parameters": params, "batch": batch, "clip": clip})  # fmt: skip
+                print(f"  train {encoder} ({style}) {resolution}px: {fps:.0f} frames/s "
+                      f"({params / 1e6:.2f} M parameters)", file=sys.stderr)  # fmt: skip
     slowest_margin = {}
     for resolution in args.resolutions:
         loader = next(r["frames_per_s"] for r in rows if r["kind"] == "loader" and r["resolution"] == resolution
@@ -129,8 +133,9 @@ def main() -> int:
         "rows": rows,
         "loader_over_fastest_training": slowest_margin,
     }
+    trained = [r for r in rows if r["kind"] == "train"]
     train_rows = ", ".join(
-        f"{r['encoder']}@{r['resolution']} {r['frames_per_s']:.0f}" for r in rows if r["kind"] == "train"
+        f"{r['encoder']}/{r['conv_style']}@{r['resolution']} {r['frames_per_s']:.0f}" for r in trained
     )
     margins = ", ".join(f"{k}px {v:.1f}x" for k, v in slowest_margin.items())
     write_result(args.out, result, f"train: frames/s {train_rows} on {result['device']}; loader "

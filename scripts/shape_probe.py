@@ -12,12 +12,10 @@ report shape accuracy on held-out test scenes (chance 0.2). If ``crop`` learns
 and ``scene`` does not, the convolutions can see shape but do not learn it in
 whole frames, where an object sits anywhere in a cell among clutter.
 
-``--stack pooled`` swaps the strided convolutions (kernels 7, 5, 3, stride 2)
-for kernel-3 convolutions at stride 1, each followed by 2 x 2 max pooling: the
-same output size and about the same multiply-adds, with shift tolerance built
-in. ``--stack pooled-first`` pools after the first convolution only and keeps
-the strided kernel-5 and kernel-3 convolutions after it. Both are candidates,
-not what the models use.
+``--stack pooled`` (``model.conv_style: pooled``) swaps the strided
+convolutions (kernels 7, 5, 3, stride 2) for kernel-3 convolutions at stride 1,
+each followed by 2 x 2 max pooling: the same output size and about the same
+multiply-adds, with shift tolerance built in.
 """
 
 from __future__ import annotations
@@ -33,23 +31,15 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, SceneIndex, StepBatchSampler, collate, frames_to_input
-from activescene.models.encoders import centre, conv_norm, conv_stack
+from activescene.models.encoders import CONV_STYLES, conv_input, conv_stack
 from activescene.scene.world import SHAPES
 
 CHANNELS, LAYERS = 32, 3  # configs/cpu-small.yaml's width and its first three convolutions
 
 
-def make_stack(kind: str) -> nn.Sequential:
-    """The preset's first three convolutions (``strided``), or a candidate: ``pooled``, ``pooled-first``."""
-    if kind == "strided":
-        return conv_stack(4, CHANNELS, LAYERS)
-    mods: list[nn.Module] = []
-    for i in range(1 if kind == "pooled-first" else LAYERS):
-        mods += [nn.Conv2d(4 if i == 0 else CHANNELS, CHANNELS, 3, padding=1), conv_norm("group", CHANNELS),
-                 nn.LeakyReLU(0.1), nn.MaxPool2d(2)]  # fmt: skip
-    if kind == "pooled-first":  # then the strided stack's kernel-5 and kernel-3 convolutions
-        mods += list(conv_stack(CHANNELS, CHANNELS, LAYERS - 1, first_kernel=5))
-    return nn.Sequential(*mods)
+def make_stack(style: str) -> nn.Sequential:
+    """The preset's first three convolutions in ``model.conv_style`` ``style``."""
+    return conv_stack(4, CHANNELS, LAYERS, style=style)
 
 
 def object_crops(path: Path, scenes: int, min_pixels: int, rng: np.random.Generator):
@@ -81,10 +71,10 @@ def crop_probe(args: argparse.Namespace) -> list[tuple[int, float]]:
         if step % args.every == 0:
             with torch.no_grad():
                 net.eval()
-                curve.append((step, float((net(centre(x_test)).argmax(-1) == y_test).float().mean())))
+                curve.append((step, float((net(conv_input(x_test)).argmax(-1) == y_test).float().mean())))
                 net.train()
         pick = torch.randint(len(x_train), (128,))
-        loss = F.cross_entropy(net(centre(x_train[pick])), y_train[pick])
+        loss = F.cross_entropy(net(conv_input(x_train[pick])), y_train[pick])
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -95,7 +85,7 @@ def crop_probe(args: argparse.Namespace) -> list[tuple[int, float]]:
 def scene_shapes(cnn: nn.Module, head: nn.Module, batch: dict[str, torch.Tensor]):
     """(logits (B, T, N, 5), mask (B, T, N)) of every object in view, read at its query pixel."""
     B, T = batch["frames"].shape[:2]
-    fmap = cnn(centre(batch["frames"]).flatten(0, 1))
+    fmap = cnn(conv_input(batch["frames"]))
     grid = (batch["pixel"].flatten(0, 1) * 2 - 1)[:, :, None]  # (B T, N, 1, 2), x = u, y = v in [-1, 1]
     feat = F.grid_sample(fmap, grid, align_corners=False)[..., 0].transpose(1, 2)
     return head(feat).view(B, T, -1, len(SHAPES)), batch["pixel_valid"] & batch["valid"][:, None]
@@ -129,7 +119,7 @@ def scene_probe(args: argparse.Namespace) -> list[tuple[int, float]]:
 
 def stack_seconds(kind: str, repeats: int = 5) -> float:
     """Seconds for one forward and backward pass of the stack over 144 frames (one cpu-small update)."""
-    net, frames = make_stack(kind), torch.rand(144, 4, 64, 64)
+    net, frames = make_stack(kind), conv_input(torch.rand(144, 4, 64, 64))
     for _ in range(2):
         net(frames).sum().backward()
     start = time.perf_counter()
@@ -142,7 +132,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/cpu-small/clear"), help="split with train/, test/")
     parser.add_argument("--probe", choices=["crop", "scene", "both"], default="both")
-    parser.add_argument("--stack", choices=["strided", "pooled", "pooled-first"], default="strided")
+    parser.add_argument("--stack", choices=CONV_STYLES, default="strided", help="model.conv_style")
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--every", type=int, default=150)
     parser.add_argument("--scenes", type=int, default=600, help="training scenes for the crops; a quarter tests")

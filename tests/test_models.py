@@ -12,6 +12,7 @@ from activescene.config import from_dict
 from activescene.data.clips import ClipDataset, collate
 from activescene.errors import ConfigError
 from activescene.models import ENCODERS, STREAMS, ModelConfig, build_model
+from activescene.models.encoders import conv_input
 from activescene.models.streams import (
     NC,
     Enumerate,
@@ -50,8 +51,9 @@ def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
     assert num.shape == den.shape == (3,) and torch.isfinite(num).all()
 
 
-VARIANTS = {**{name: {"encoder": name} for name in ENCODERS}, "cnn_lstm+skip": {"encoder": "cnn_lstm",
-            "recurrent_skip": True}}  # fmt: skip
+VARIANTS = {**{name: {"encoder": name} for name in ENCODERS},
+            **{f"{name}+pooled": {"encoder": name, "conv_style": "pooled"} for name in ENCODERS},
+            "cnn_lstm+skip": {"encoder": "cnn_lstm", "recurrent_skip": True}}  # fmt: skip
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
@@ -67,6 +69,31 @@ def test_step_by_step_equals_the_whole_clip(batch, variant):
             emb, state = model.encoder.step(frames[:, t], state)
             steps.append(emb)
     assert torch.allclose(torch.stack(steps, 1), whole, atol=1e-5)
+
+
+@pytest.mark.parametrize("encoder", sorted(ENCODERS))
+def test_pooled_style_halves_the_map_like_strided(batch, encoder):
+    """Same feature-map sizes and embedding either way; every convolution of ``pooled`` is kernel 3, stride 1."""
+    torch.manual_seed(0)
+    strided = build_model(tiny_config(encoder=encoder))
+    pooled = build_model(tiny_config(encoder=encoder, conv_style="pooled"))
+    width = TINY_MODEL["channels"]  # the stack's convolutions, not the ConvLSTM cell's gates
+    convs = [m for m in pooled.encoder.modules() if isinstance(m, torch.nn.Conv2d) and m.out_channels == width]
+    assert convs and all(c.kernel_size == (3, 3) and c.stride == (1, 1) for c in convs)
+    pools = [m for m in pooled.encoder.modules() if isinstance(m, torch.nn.MaxPool2d)]
+    assert len(pools) == sum(isinstance(m, torch.nn.Conv2d) and m.stride == (2, 2) for m in strided.encoder.modules())
+    loss = pooled(batch)["loss"]
+    loss.backward()
+    assert torch.isfinite(loss) and all(torch.isfinite(p.grad).all() for p in pooled.parameters() if p.grad is not None)
+    with torch.no_grad():
+        assert pooled.embed(batch["frames"]).shape == strided.embed(batch["frames"]).shape
+
+
+def test_conv_input_centres_and_only_changes_the_memory_layout():
+    frames = torch.rand(2, 3, 4, 8, 8)
+    x = conv_input(frames)
+    assert x.shape == (6, 4, 8, 8) and x.is_contiguous(memory_format=torch.channels_last)
+    assert torch.equal(x, frames.reshape(6, 4, 8, 8) * 2 - 1)
 
 
 def test_cnn_has_no_memory_and_lstm_has(batch):
@@ -110,6 +137,8 @@ def test_unknown_encoder_and_stream_are_refused():
         build_model(ModelConfig(encoder="transformer"))
     with pytest.raises(ConfigError, match="unknown stream"):
         build_model(ModelConfig(streams=("telepathy",)))
+    with pytest.raises(ConfigError, match="model.conv_style: expected strided or pooled, got 'dilated'"):
+        build_model(ModelConfig(conv_style="dilated"))
     with pytest.raises(ConfigError, match="multiple of 2"):
         ModelConfig(resolution=100).validate()
 

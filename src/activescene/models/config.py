@@ -39,6 +39,9 @@ class ModelConfig:
     """Size of the scene embedding."""
     fc_layers: int = 4
     """Fully connected layers that produce the embedding."""
+    conv_style: str = "strided"
+    """How each convolution halves the map: ``strided`` (stride 2, the thesis's) or ``pooled`` (kernel 3 at
+    stride 1, then 2 x 2 max pooling; shift-tolerant, so shape is learned from whole frames, see README)."""
     conv_norm: str = "group"
     """Normalisation after each convolution: ``group`` (per sample), ``batch`` or ``none`` (the original)."""
     norm: str = "batch"
@@ -79,6 +82,8 @@ class ModelConfig:
             )
         if not 1 <= self.convlstm_conv_layers <= self.conv_layers:
             raise ConfigError("model.convlstm_conv_layers must lie in 1..conv_layers")
+        if self.conv_style not in ("strided", "pooled"):
+            raise ConfigError(f"model.conv_style: expected strided or pooled, got {self.conv_style!r}")
         if self.conv_norm not in ("group", "batch", "none"):
             raise ConfigError(f"model.conv_norm: expected group, batch or none, got {self.conv_norm!r}")
         if self.norm not in ("batch", "layer", "none"):

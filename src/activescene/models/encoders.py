@@ -24,18 +24,41 @@ def conv_norm(kind: str, channels: int) -> nn.Module:
     return nn.Identity()
 
 
-def he_conv(in_channels: int, out_channels: int, kernel: int) -> nn.Conv2d:
-    """Stride-2 convolution with He initialisation for LeakyReLU(0.1)."""
-    conv = nn.Conv2d(in_channels, out_channels, kernel, stride=2, padding=kernel // 2)
+def he_conv(in_channels: int, out_channels: int, kernel: int, stride: int = 2) -> nn.Conv2d:
+    """Convolution (stride 2 unless told) with He initialisation for LeakyReLU(0.1)."""
+    conv = nn.Conv2d(in_channels, out_channels, kernel, stride=stride, padding=kernel // 2)
     nn.init.kaiming_normal_(conv.weight, a=0.1, nonlinearity="leaky_relu")
     nn.init.zeros_(conv.bias)
     return conv
 
 
+CONV_STYLES = ("strided", "pooled")
+
+
+def conv_layer(in_channels: int, out_channels: int, kernel: int, norm: str, style: str) -> list[nn.Module]:
+    """One layer that halves the map: a stride-2 convolution (``strided``, the thesis's), or a kernel-3
+    stride-1 convolution and 2 x 2 max pooling (``pooled``), then normalisation and LeakyReLU.
+
+    ``pooled`` pools first: the LeakyReLU commutes with the maximum, the normalisation's statistics are
+    taken over the pooled map, and both touch a quarter of the values.
+    """
+    if style == "pooled":
+        conv: list[nn.Module] = [he_conv(in_channels, out_channels, 3, stride=1), nn.MaxPool2d(2)]
+    else:
+        conv = [he_conv(in_channels, out_channels, kernel)]
+    return [*conv, conv_norm(norm, out_channels), nn.LeakyReLU(0.1)]
+
+
 def conv_stack(
-    in_channels: int, channels: int, layers: int, norm: str = "group", first_kernel: int = 7
+    in_channels: int,
+    channels: int,
+    layers: int,
+    norm: str = "group",
+    first_kernel: int = 7,
+    style: str = "strided",
 ) -> nn.Sequential:
-    """Stride-2 convolutions, normalisation and LeakyReLU: kernel 7 first, 3 last, 5 between (the thesis's CNN).
+    """``layers`` layers that each halve the map (``conv_layer``); strided kernels 7 first, 3 last, 5 between
+    (the thesis's CNN).
 
     He initialisation and the normalisation keep the features of different
     scenes apart; with PyTorch's default initialisation and no normalisation,
@@ -44,17 +67,22 @@ def conv_stack(
     mods: list[nn.Module] = []
     for i in range(layers):
         k = first_kernel if i == 0 else 3 if i == layers - 1 and layers > 1 else 5
-        mods += [
-            he_conv(in_channels if i == 0 else channels, channels, k),
-            conv_norm(norm, channels),
-            nn.LeakyReLU(0.1),
-        ]
+        mods += conv_layer(in_channels if i == 0 else channels, channels, k, norm, style)
     return nn.Sequential(*mods)
 
 
 def centre(frames: torch.Tensor) -> torch.Tensor:
     """Network inputs in [0, 1] to [-1, 1]."""
     return frames * 2.0 - 1.0
+
+
+def conv_input(frames: torch.Tensor) -> torch.Tensor:
+    """Frames (..., 4, H, W) to one centred batch (N, 4, H, W), channels-last in memory.
+
+    The layout changes no value, only which kernels run; on CPU the channels-last
+    convolutions are the faster ones (``benchmarks/train.py``, README "Speed and size").
+    """
+    return centre(frames.reshape(-1, *frames.shape[-3:])).contiguous(memory_format=torch.channels_last)
 
 
 def _norm(kind: str, size: int) -> nn.Module:
@@ -97,13 +125,13 @@ class CNNEncoder(Encoder):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        self.cnn = conv_stack(4, config.channels, config.conv_layers, config.conv_norm)
+        self.cnn = conv_stack(4, config.channels, config.conv_layers, config.conv_norm, style=config.conv_style)
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
 
     def features(self, frames: torch.Tensor) -> torch.Tensor:
         B, T = frames.shape[:2]
-        return self.cnn(centre(frames).flatten(0, 1)).reshape(B, T, -1)
+        return self.cnn(conv_input(frames)).reshape(B, T, -1)
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         return self.fc(self.features(frames))
@@ -181,14 +209,12 @@ class ConvLSTMEncoder(Encoder):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         pre = config.convlstm_conv_layers
-        self.pre = conv_stack(4, config.channels, pre, config.conv_norm)
+        self.pre = conv_stack(4, config.channels, pre, config.conv_norm, style=config.conv_style)
         self.side = config.resolution // 2**pre
         self.cell = ConvLSTMCell(config.channels, config.channels)
-        post: list[nn.Module] = []
-        for _ in range(config.conv_layers - pre):
-            post += [he_conv(config.channels, config.channels, 3), conv_norm(config.conv_norm, config.channels),
-                     nn.LeakyReLU(0.1)]  # fmt: skip
-        self.post = nn.Sequential(*post)
+        post = [conv_layer(config.channels, config.channels, 3, config.conv_norm, config.conv_style)
+                for _ in range(config.conv_layers - pre)]  # fmt: skip
+        self.post = nn.Sequential(*[m for layer in post for m in layer])
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
         self.channels = config.channels
@@ -199,7 +225,7 @@ class ConvLSTMEncoder(Encoder):
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         B, T = frames.shape[:2]
-        x = self.pre(centre(frames).flatten(0, 1)).reshape(B, T, self.channels, self.side, self.side)
+        x = self.pre(conv_input(frames)).reshape(B, T, self.channels, self.side, self.side)
         state = self.init_state(B, frames.device)
         hs = []
         for t in range(T):
@@ -209,5 +235,5 @@ class ConvLSTMEncoder(Encoder):
         return self.fc(h.reshape(B, T, -1))
 
     def step(self, frame: torch.Tensor, state):
-        h, state = self.cell(self.pre(centre(frame)), state)
+        h, state = self.cell(self.pre(conv_input(frame)), state)
         return self.fc(self.post(h).flatten(1)), state
