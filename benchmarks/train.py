@@ -32,7 +32,7 @@ from activescene.data.clips import ClipDataset, StepBatchSampler, collate
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import generate
 from activescene.models import ENCODERS, build_model
-from activescene.models.encoders import CONV_STYLES
+from activescene.models.config import CONV_STYLES
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.train.config import load_run_config
 from activescene.train.loop import make_optimizer, to_device

@@ -31,7 +31,8 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, SceneIndex, StepBatchSampler, collate, frames_to_input
-from activescene.models.encoders import CONV_STYLES, conv_input, conv_stack
+from activescene.models.config import CONV_STYLES
+from activescene.models.encoders import conv_input, conv_stack
 from activescene.scene.world import SHAPES
 
 CHANNELS, LAYERS = 32, 3  # configs/cpu-small.yaml's width and its first three convolutions

@@ -15,6 +15,9 @@ ALL_STREAMS = (
     "enumerate",
 )
 
+CONV_STYLES = ("strided", "pooled")
+"""Values of ``ModelConfig.conv_style`` (built by ``activescene.models.encoders.conv_layer``)."""
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -82,8 +85,8 @@ class ModelConfig:
             )
         if not 1 <= self.convlstm_conv_layers <= self.conv_layers:
             raise ConfigError("model.convlstm_conv_layers must lie in 1..conv_layers")
-        if self.conv_style not in ("strided", "pooled"):
-            raise ConfigError(f"model.conv_style: expected strided or pooled, got {self.conv_style!r}")
+        if self.conv_style not in CONV_STYLES:
+            raise ConfigError(f"model.conv_style: expected {' or '.join(CONV_STYLES)}, got {self.conv_style!r}")
         if self.conv_norm not in ("group", "batch", "none"):
             raise ConfigError(f"model.conv_norm: expected group, batch or none, got {self.conv_norm!r}")
         if self.norm not in ("batch", "layer", "none"):

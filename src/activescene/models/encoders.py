@@ -32,9 +32,6 @@ def he_conv(in_channels: int, out_channels: int, kernel: int, stride: int = 2) -
     return conv
 
 
-CONV_STYLES = ("strided", "pooled")
-
-
 def conv_layer(in_channels: int, out_channels: int, kernel: int, norm: str, style: str) -> list[nn.Module]:
     """One layer that halves the map: a stride-2 convolution (``strided``, the thesis's), or a kernel-3
     stride-1 convolution and 2 x 2 max pooling (``pooled``), then normalisation and LeakyReLU.
