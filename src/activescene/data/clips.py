@@ -113,15 +113,19 @@ def clip_targets(
         if other is not None:
             out["neighbour_color"][k] = COLORS.index(by_id[other]["color"])
             out["neighbour_shape"][k] = SHAPES.index(by_id[other]["shape"])
+    ids = np.array([o["id"] for o in objects])
     for t, v in enumerate(views):
         base = np.asarray(meta["views"][v]["base_to_world"])
         out["position"][t, :n] = ego_from_world(base, world)
-        for k, obj in enumerate(objects):
-            rows, cols = np.nonzero(mask[v] == obj["id"])
-            if len(rows):
-                pick = int(rng.integers(len(rows)))
-                out["pixel"][t, k] = ((cols[pick] + 0.5) / W, (rows[pick] + 0.5) / H)
-                out["pixel_valid"][t, k] = True
+        # Every object's pixels in row-major order at once: a stable sort groups the flat mask by id.
+        flat = mask[v].ravel()
+        order = np.argsort(flat, kind="stable")
+        first = np.searchsorted(flat[order], ids)
+        counts = np.searchsorted(flat[order], ids, side="right") - first
+        for k in np.flatnonzero(counts):
+            index = order[first[k] + int(rng.integers(counts[k]))]
+            out["pixel"][t, k] = ((index % W + 0.5) / W, (index // W + 0.5) / H)
+            out["pixel_valid"][t, k] = True
     return out
 
 
