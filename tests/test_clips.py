@@ -89,6 +89,37 @@ def test_trajectories():
     assert fixed_trajectory(36, 18, 30, 2).tolist() == [(30 + 2 * i) % 36 for i in range(18)]
 
 
+def test_sweeps_keep_one_direction_per_clip_and_walks_do_not():
+    def moves(kind, seed):
+        return (np.diff(trajectory(36, 18, np.random.default_rng(seed), kind=kind)) + 18) % 36 - 18
+
+    signs = []
+    for seed in range(40):
+        sweep = moves("sweep", seed)
+        assert set(np.abs(sweep).tolist()) <= {0, 1, 2, 5}
+        assert (sweep >= 0).all() or (sweep <= 0).all(), sweep
+        signs.append(np.sign(sweep.sum()))
+        walk = moves("walk", seed)
+        assert np.array_equal(np.abs(walk), np.abs(sweep))  # the same sizes, drawn the same way
+    assert set(signs) == {-1, 1}  # both directions occur
+    assert not all((moves("walk", s) >= 0).all() or (moves("walk", s) <= 0).all() for s in range(40))
+    with pytest.raises(ValueError, match="expected walk or sweep, got 'spiral'"):
+        trajectory(36, 18, np.random.default_rng(0), kind="spiral")
+
+
+def test_clip_dataset_follows_its_trajectory_kind(tiny_data):
+    path = tiny_data / "clear" / "train"
+    sweeps, walks = ClipDataset(path, length=12, trajectory="sweep"), ClipDataset(path, length=12)
+    V = sweeps.index.read(0).rgb.shape[0]
+    for seed in range(5):
+        for ds, kind in ((sweeps, "sweep"), (walks, "walk")):
+            expected = trajectory(V, 12, np.random.default_rng(seed), kind=kind)
+            assert np.array_equal(ds[(0, seed)]["views"], expected), kind
+    assert any(not np.array_equal(sweeps[(0, s)]["views"], walks[(0, s)]["views"]) for s in range(5))
+    with pytest.raises(DatasetError, match="trajectory: expected walk or sweep"):
+        ClipDataset(path, trajectory="spiral")
+
+
 def test_step_batches_are_a_function_of_the_step_and_split_over_ranks():
     full = StepBatchSampler(100, 8, 10, seed=3)
     assert full.batch(7) == StepBatchSampler(100, 8, 10, seed=3, start=7).batch(7)

@@ -65,6 +65,8 @@ def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tm
         train(config, tmp_path / "empty", resume=True, progress=False)
     with pytest.raises(ConfigError, match="no config.json"):
         load_model(tmp_path / "empty")
+    with pytest.raises(ConfigError, match="train.trajectory: expected walk or sweep, got 'spiral'"):
+        train(tiny_run_config(tiny_data, steps=2, trajectory="spiral"), tmp_path / "spiral", progress=False)
 
 
 def _free_port() -> int:

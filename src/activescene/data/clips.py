@@ -1,7 +1,7 @@
 """Clips for training and evaluation: trajectories over the views, frames and per-step targets.
 
 A clip is T frames of one scene along a trajectory over its V views (random
-start, steps drawn from an action set), with every stream's targets in the
+start, steps drawn from an action set; ``walk`` or ``sweep``), with every stream's targets in the
 ego frame of each step's view (SPEC section 3). ``ClipDataset`` is map-style
 with random access into the tar shards (member offsets read once from the
 tar headers); the item key is ``(scene, clip_seed)``, so a clip is a pure
@@ -49,10 +49,26 @@ def frames_to_input(rgb: np.ndarray, depth: np.ndarray, depth_scale: float = 0.2
     return x
 
 
-def trajectory(num_views: int, length: int, rng: np.random.Generator, steps: tuple[int, ...] = ACTIONS) -> np.ndarray:
-    """(length,) view indices: a uniform start, then each move drawn uniformly from ``steps``."""
+TRAJECTORIES = ("walk", "sweep")
+"""Kinds of training trajectory (``trajectory``, ``train.trajectory``)."""
+
+
+def trajectory(
+    num_views: int, length: int, rng: np.random.Generator, steps: tuple[int, ...] = ACTIONS, kind: str = "walk"
+) -> np.ndarray:
+    """(length,) view indices: a uniform start, then each move drawn uniformly from ``steps``.
+
+    ``walk`` (the thesis's) keeps each move's sign, so a clip wanders back and forth near its start.
+    ``sweep`` draws the moves the same way but gives them all one sign, drawn once per clip: the clip
+    circles one way (either way), as the evaluation's +2 clip does, and objects hidden from the current
+    view have usually been seen earlier in it - the case a memory is for.
+    """
+    if kind not in TRAJECTORIES:
+        raise ValueError(f"trajectory kind: expected {' or '.join(TRAJECTORIES)}, got {kind!r}")
     start = int(rng.integers(num_views))
     moves = rng.choice(np.asarray(steps), size=length - 1) if length > 1 else np.zeros(0, int)
+    if kind == "sweep":
+        moves = np.abs(moves) * (1 if rng.integers(2) else -1)
     return (start + np.concatenate([[0], np.cumsum(moves)])) % num_views
 
 
@@ -197,8 +213,9 @@ class ClipDataset(Dataset):
     """Map-style clips: item ``(scene, clip_seed)`` is a pure function of that pair.
 
     ``length`` frames per clip; ``fixed_step`` (e.g. 2) gives the evaluation
-    trajectory instead of random moves from ``steps``; ``all_views`` gives every
-    view in order (for active vision, where the moves are chosen online).
+    trajectory instead of random moves from ``steps`` (a ``trajectory`` of kind
+    ``walk`` or ``sweep``); ``all_views`` gives every view in order (for active
+    vision, where the moves are chosen online).
     """
 
     def __init__(
@@ -211,8 +228,12 @@ class ClipDataset(Dataset):
         resolution: int | None = None,
         depth_scale: float = 0.2,
         all_views: bool = False,
+        trajectory: str = "walk",
     ) -> None:
+        if trajectory not in TRAJECTORIES:
+            raise DatasetError(f"trajectory: expected {' or '.join(TRAJECTORIES)}, got {trajectory!r}")
         self.index = SceneIndex(paths)
+        self.trajectory = trajectory
         self.all_views = all_views
         self.length, self.max_objects, self.steps = length, max_objects, steps
         self.fixed_step, self.depth_scale = fixed_step, depth_scale
@@ -236,7 +257,7 @@ class ClipDataset(Dataset):
         if self.all_views:
             views = np.arange(V)
         elif self.fixed_step is None:
-            views = trajectory(V, self.length, rng, self.steps)
+            views = trajectory(V, self.length, rng, self.steps, self.trajectory)
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
         return make_clip(record, views, self.max_objects, rng, self.depth_scale)

@@ -10,6 +10,7 @@ from typing import Any
 import yaml
 
 from activescene.config import from_dict, to_dict
+from activescene.data.clips import TRAJECTORIES
 from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
 
@@ -27,6 +28,10 @@ class TrainConfig:
     """Frames per training clip (the original's 9)."""
     steps_between_views: tuple[int, ...] = (-5, -2, -1, 0, 1, 2, 5)
     """Moves a training trajectory draws from, uniformly."""
+    trajectory: str = "walk"
+    """``walk``: each move keeps its sign, so clips wander back and forth (the thesis's). ``sweep``: one
+    sign per clip, so each clip circles one way like the evaluation's +2 clip and shows the memory
+    objects it saw before they went out of view (``activescene.data.clips.trajectory``, README)."""
     batch_size: int = 32
     """Clips per step, summed over all ranks."""
     steps: int = 10000
@@ -70,6 +75,8 @@ class TrainConfig:
             raise ConfigError(f"train.optimizer: expected adamw or rmsprop, got {self.optimizer!r}")
         if self.schedule not in ("cosine", "constant"):
             raise ConfigError(f"train.schedule: expected cosine or constant, got {self.schedule!r}")
+        if self.trajectory not in TRAJECTORIES:
+            raise ConfigError(f"train.trajectory: expected {' or '.join(TRAJECTORIES)}, got {self.trajectory!r}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise ConfigError(f"train.device: expected auto, cpu or cuda, got {self.device!r}")
         for name in ("batch_size", "steps", "clip_length", "log_every", "checkpoint_every", "val_every"):

@@ -106,7 +106,7 @@ def train(
 
     dataset = ClipDataset(
         list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
-        depth_scale=mc.depth_scale, all_views=tc.active,
+        depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory,
     )  # fmt: skip
     val_sets = [evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale) for p in tc.val_data]
     model = build_model(mc).to(ctx.device)
