@@ -18,8 +18,9 @@ train:
   val_scenes: 100
   val_every: 1000
   clip_length: 18         # the evaluation's length (SPEC 6), so the LSTM is trained as far as it is read
+  trajectory: sweep       # each clip circles one way, so hidden objects were usually seen earlier (README)
   batch_size: 8           # 8 x 18 frames: the same 144 frames per update as 16 x 9
-  steps: 5000             # about 18 minutes for cnn and cnn_lstm on 2 cores (scripts/reproduce_cpu_small.sh)
+  steps: 6000             # about 20 minutes for cnn or cnn_lstm alone on 2 cores (scripts/reproduce_cpu_small.sh)
   lr: 0.001
   warmup_steps: 200
   num_workers: 0          # on 2 cores a loader process slowed training by a fifth (it competes with both threads)
