@@ -4,21 +4,21 @@
 # otherwise runs resume).
 # Runs train two at a time, one thread each: on 2 cores two one-thread runs together make about 1.4x
 # the updates per second of one two-thread run (README "Speed and size"). cnn and cnn_lstm train for the
-# preset's 6,000 updates; convlstm's updates are slower, so it gets 4,300. RUNS picks the runs to train and evaluate, OUT the results
-# folder, PARALLEL how many train at once.
+# preset's 6,000 updates; convlstm's updates are slower, so it gets 4,300. RUNS picks the runs to train
+# and evaluate, OUT the results folder, PARALLEL how many train at once.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
 $A generate-suite --out data/cpu-small --resolution 64 --train 4000 --test 1000 --workers 2 --quiet
 
 train_run() {  # NAME ENCODER [OVERRIDE]
-    local name=$1 encoder=$2 extra=${3:-} steps=6000
-    [ "$encoder" = convlstm ] && steps=4300
+    local name=$1 encoder=$2 extra=${3:-}
+    [ "$encoder" = convlstm ] && extra="$extra train.steps=4300"  # the others keep the preset's steps
     if [ -f runs/cpu-small-$name/checkpoint/model.safetensors ]; then
         $A train --resume runs/cpu-small-$name --quiet
     else
         $A train --config configs/cpu-small.yaml --out runs/cpu-small-$name --quiet model.encoder=$encoder \
-            train.steps=$steps train.threads=1 $extra
+            train.threads=1 $extra
     fi
 }
 

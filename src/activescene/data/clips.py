@@ -136,8 +136,9 @@ def clip_targets(
         # Every object's pixels in row-major order at once: a stable sort groups the flat mask by id.
         flat = mask[v].ravel()
         order = np.argsort(flat, kind="stable")
-        first = np.searchsorted(flat[order], ids)
-        counts = np.searchsorted(flat[order], ids, side="right") - first
+        grouped = flat[order]
+        first = np.searchsorted(grouped, ids)
+        counts = np.searchsorted(grouped, ids, side="right") - first
         for k in np.flatnonzero(counts):
             index = order[first[k] + int(rng.integers(counts[k]))]
             out["pixel"][t, k] = ((index % W + 0.5) / W, (index // W + 0.5) / H)
