@@ -122,6 +122,30 @@ def test_recurrent_cells_start_with_forget_bias_one():
     assert skip.fc.net[0].in_features == n + lstm.input_size  # the frame's features beside the LSTM's output
 
 
+def test_recurrent_grad_scale_scales_only_the_lstms_gradient_into_the_cnn(batch):
+    """Without the path around the LSTM, all of the CNN's gradient comes through it: scale s gives s times
+    the full gradient; the answers do not change. With the path, scale 0 leaves the CNN the path's gradient."""
+    torch.manual_seed(0)
+    grads, losses = {}, {}
+    weights = {s: build_model(tiny_config(encoder="cnn_lstm", recurrent_skip=s)).state_dict() for s in (False, True)}
+    for skip, scale in ((False, 1.0), (False, 0.5), (True, 1.0), (True, 0.0)):
+        model = build_model(tiny_config(encoder="cnn_lstm", recurrent_skip=skip, recurrent_grad_scale=scale))
+        model.load_state_dict(weights[skip])
+        losses[skip, scale] = model(batch)["loss"]
+        losses[skip, scale].backward()
+        grads[skip, scale] = [p.grad for p in model.encoder.cnn.parameters()]
+        assert model.encoder.lstm.weight_ih_l0.grad.abs().sum() > 0
+    assert losses[False, 1.0] == losses[False, 0.5] and losses[True, 1.0] == losses[True, 0.0]
+    for g1, g5 in zip(grads[False, 1.0], grads[False, 0.5], strict=True):
+        assert g1.abs().sum() > 0
+        torch.testing.assert_close(g5, 0.5 * g1)
+    assert any(not torch.allclose(g1, g0) for g1, g0 in zip(grads[True, 1.0], grads[True, 0.0], strict=True))
+    with pytest.raises(ConfigError, match=r"model.recurrent_grad_scale: must lie in \[0, 1\], got 1.5"):
+        ModelConfig(recurrent_grad_scale=1.5).validate()
+    with pytest.raises(ConfigError, match="0 without model.recurrent_skip would leave the CNN untrained"):
+        ModelConfig(recurrent_grad_scale=0.0).validate()
+
+
 def test_thesis_sizes_flatten_to_2048():
     config = ModelConfig(encoder="cnn_lstm")  # defaults are the thesis sizes
     model = build_model(config)

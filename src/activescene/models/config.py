@@ -38,6 +38,9 @@ class ModelConfig:
     recurrent_skip: bool = False
     """``cnn_lstm``: feed the current frame's CNN features to the fully connected layers beside the LSTM's
     output (a path around the LSTM). Off in the thesis's architecture."""
+    recurrent_grad_scale: float = 1.0
+    """``cnn_lstm``: the share of the LSTM's gradient that reaches the CNN (1: all of it, the thesis's; 0: the
+    CNN learns only through the path around the LSTM, which then reads its features as they are)."""
     embedding: int = 2048
     """Size of the scene embedding."""
     fc_layers: int = 4
@@ -93,6 +96,12 @@ class ModelConfig:
             raise ConfigError(f"model.norm: expected batch, layer or none, got {self.norm!r}")
         if self.matching not in ("hungarian", "closest_first"):
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
+        if not 0.0 <= self.recurrent_grad_scale <= 1.0:
+            raise ConfigError(f"model.recurrent_grad_scale: must lie in [0, 1], got {self.recurrent_grad_scale}")
+        if self.encoder == "cnn_lstm" and self.recurrent_grad_scale == 0.0 and not self.recurrent_skip:
+            raise ConfigError(
+                "model.recurrent_grad_scale: 0 without model.recurrent_skip would leave the CNN untrained"
+            )
         for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")

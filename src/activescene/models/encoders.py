@@ -147,6 +147,7 @@ class CNNLSTMEncoder(CNNEncoder):
         self.lstm = nn.LSTM(config.channels * side * side, config.recurrent_size, batch_first=True)
         forget_bias_one(self.lstm.bias_ih_l0, self.lstm.bias_hh_l0)
         self.skip = config.recurrent_skip
+        self.grad_scale = config.recurrent_grad_scale
         self.fc = FullyConnected(config.recurrent_size + (config.channels * side * side if self.skip else 0), config)
         self.hidden = config.recurrent_size
 
@@ -157,14 +158,21 @@ class CNNLSTMEncoder(CNNEncoder):
     def _head(self, out: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         return self.fc(torch.cat([out, features], -1) if self.skip else out)
 
+    def _lstm_input(self, features: torch.Tensor) -> torch.Tensor:
+        """The features unchanged, with ``recurrent_grad_scale`` of the LSTM's gradient passed back."""
+        if self.grad_scale == 1.0:
+            return features
+        kept = features.detach()
+        return kept if self.grad_scale == 0.0 else kept + self.grad_scale * (features - kept)
+
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         features = self.features(frames)
-        out, _ = self.lstm(features)
+        out, _ = self.lstm(self._lstm_input(features))
         return self._head(out, features)
 
     def step(self, frame: torch.Tensor, state):
         features = self.features(frame[:, None])
-        out, state = self.lstm(features, state)
+        out, state = self.lstm(self._lstm_input(features), state)
         return self._head(out, features)[:, 0], state
 
 
