@@ -5,7 +5,8 @@
 # Runs train two at a time, one thread each: on 2 cores two one-thread runs together make about 1.4x
 # the updates per second of one two-thread run (README "Speed and size"). cnn and cnn_lstm train for the
 # preset's 6,000 updates; convlstm's updates are slower, so it gets 4,300. RUNS picks the runs to train
-# and evaluate, OUT the results folder, PARALLEL how many train at once.
+# and evaluate, OUT the results folder, PARALLEL how many train at once. With both cnn_lstm and cnn among
+# the runs, OUT/paired.md holds their paired differences on the occluded test split.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
@@ -36,3 +37,7 @@ for run in ${RUNS:-cnn_lstm:cnn_lstm cnn:cnn convlstm:convlstm cnn_lstm-noskip:c
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
 $A evaluate "${runs[@]}" --data data/cpu-small --out ${OUT:-results/cpu-small}
+if [[ " ${runs[*]} " == *" runs/cpu-small-cnn_lstm "* && " ${runs[*]} " == *" runs/cpu-small-cnn "* ]]; then
+    .venv/bin/python scripts/paired_difference.py runs/cpu-small-cnn_lstm runs/cpu-small-cnn \
+        --data data/cpu-small/occluded/test > ${OUT:-results/cpu-small}/paired.md
+fi

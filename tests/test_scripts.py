@@ -64,3 +64,18 @@ def test_class_breakdown_counts_by_hand(tiny_data, tmp_path):
         assert got[group]["color"] == pytest.approx(color / max(n, 1))
         assert got[group]["shape"] == pytest.approx(shape / max(n, 1))
         assert got[group]["class"] == pytest.approx(both / max(n, 1))
+
+
+def test_paired_difference_of_a_run_with_itself_is_zero_and_against_another_is_its_difference(tiny_data, tmp_path):
+    data = tiny_data / "occluded" / "test"
+    red, cube = COLORS.index("red"), SHAPES.index("cube")
+    constant_model(tmp_path / "red", red, cube)
+    constant_model(tmp_path / "blue", COLORS.index("blue"), cube)
+    script = load_script("paired_difference")
+    a, b = script.scores(tmp_path / "red", data, 4, 0), script.scores(tmp_path / "blue", data, 4, 0)
+    same = script.paired_difference(a["position_to_class"], a["position_to_class"], 100)
+    assert same["value"] == same["low"] == same["high"] == 0.0 and same["scenes"] == 4
+    (na, da), (nb, db) = a["position_to_class"], b["position_to_class"]
+    d = script.paired_difference(a["position_to_class"], b["position_to_class"], 100)
+    assert d["value"] == pytest.approx(na.sum() / da.sum() - nb.sum() / db.sum())
+    assert d["low"] <= d["value"] <= d["high"]

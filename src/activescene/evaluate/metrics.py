@@ -41,6 +41,32 @@ def bootstrap_interval(
     return float(np.quantile(stats, alpha)), float(np.quantile(stats, 1 - alpha))
 
 
+def paired_difference(
+    a: tuple[np.ndarray, np.ndarray],
+    b: tuple[np.ndarray, np.ndarray],
+    resamples: int = 1000,
+    seed: int = 0,
+    level: float = 0.95,
+) -> dict[str, float]:
+    """Metric of ``a`` minus that of ``b`` on the same scenes, with a paired percentile interval.
+
+    ``a`` and ``b`` are per-scene (numerator, denominator) arrays of two models on the same clips. Each
+    resample draws one set of scenes for both, so what the scenes share (how hard they are) cancels and
+    the interval is that of the difference, usually much narrower than the two models' own intervals.
+    """
+    (na, da), (nb, db) = a, b
+    if len(na) != len(nb):
+        raise ValueError(f"paired_difference: {len(na)} scenes against {len(nb)}; both must score the same scenes")
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(len(na), size=(resamples, len(na)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        stats = na[idx].sum(1) / da[idx].sum(1) - nb[idx].sum(1) / db[idx].sum(1)
+    stats = stats[np.isfinite(stats)]
+    alpha = (1 - level) / 2
+    return {"value": ratio(na, da) - ratio(nb, db), "low": float(np.quantile(stats, alpha)),
+            "high": float(np.quantile(stats, 1 - alpha)), "scenes": int(len(na))}  # fmt: skip
+
+
 def summarize(num: np.ndarray, den: np.ndarray, resamples: int = 1000, seed: int = 0) -> dict[str, float]:
     low, high = bootstrap_interval(num, den, resamples, seed)
     return {"value": ratio(num, den), "low": low, "high": high, "scenes": int(len(num)), "queries": float(den.sum())}
