@@ -17,20 +17,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import torch
-
-from activescene.data.clips import evaluation_dataset, evaluation_items
 from activescene.evaluate.metrics import paired_difference
+from activescene.evaluate.report import score_split
 from activescene.models.io import load_model_weights
-from activescene.train.loop import score_dataset
 
 
 def scores(run: Path, data: Path, scenes: int | None, seed: int):
-    model = load_model_weights(run)
-    c = model.config
-    dataset = evaluation_dataset(data, c.max_objects, c.resolution, c.depth_scale)
-    n = len(dataset) if scenes is None else min(scenes, len(dataset))
-    return score_dataset(model, dataset, evaluation_items(n, seed), torch.device("cpu"), batch_size=32)
+    return score_split(load_model_weights(run), data, seed, scenes)
 
 
 def main() -> int:

@@ -25,20 +25,29 @@ def ratio(num: np.ndarray, den: np.ndarray) -> float:
     return float(num.sum() / den.sum()) if den.sum() > 0 else float("nan")
 
 
+def _resampled_ratios(scores: list[tuple[np.ndarray, np.ndarray]], resamples: int, seed: int) -> list[np.ndarray]:
+    """``sum(num) / sum(den)`` of each (num, den) on the same ``resamples`` draws of scenes with replacement."""
+    n = len(scores[0][0])
+    idx = np.random.default_rng(seed).integers(n, size=(resamples, n))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return [num[idx].sum(1) / den[idx].sum(1) for num, den in scores]
+
+
+def _percentiles(stats: np.ndarray, level: float) -> tuple[float, float]:
+    """The central ``level`` percentile interval of the finite ``stats``."""
+    stats = stats[np.isfinite(stats)]
+    alpha = (1 - level) / 2
+    return float(np.quantile(stats, alpha)), float(np.quantile(stats, 1 - alpha))
+
+
 def bootstrap_interval(
     num: np.ndarray, den: np.ndarray, resamples: int = 1000, seed: int = 0, level: float = 0.95
 ) -> tuple[float, float]:
     """Percentile interval of ``sum(num) / sum(den)`` over scenes resampled with replacement."""
-    n = len(num)
-    if n == 0:
+    if len(num) == 0:
         return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(n, size=(resamples, n))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        stats = num[idx].sum(1) / den[idx].sum(1)
-    stats = stats[np.isfinite(stats)]
-    alpha = (1 - level) / 2
-    return float(np.quantile(stats, alpha)), float(np.quantile(stats, 1 - alpha))
+    (stats,) = _resampled_ratios([(num, den)], resamples, seed)
+    return _percentiles(stats, level)
 
 
 def paired_difference(
@@ -54,17 +63,11 @@ def paired_difference(
     resample draws one set of scenes for both, so what the scenes share (how hard they are) cancels and
     the interval is that of the difference, usually much narrower than the two models' own intervals.
     """
-    (na, da), (nb, db) = a, b
-    if len(na) != len(nb):
-        raise ValueError(f"paired_difference: {len(na)} scenes against {len(nb)}; both must score the same scenes")
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(len(na), size=(resamples, len(na)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        stats = na[idx].sum(1) / da[idx].sum(1) - nb[idx].sum(1) / db[idx].sum(1)
-    stats = stats[np.isfinite(stats)]
-    alpha = (1 - level) / 2
-    return {"value": ratio(na, da) - ratio(nb, db), "low": float(np.quantile(stats, alpha)),
-            "high": float(np.quantile(stats, 1 - alpha)), "scenes": int(len(na))}  # fmt: skip
+    if len(a[0]) != len(b[0]):
+        raise ValueError(f"paired_difference: {len(a[0])} scenes against {len(b[0])}; both must score the same scenes")
+    stats_a, stats_b = _resampled_ratios([a, b], resamples, seed)
+    low, high = _percentiles(stats_a - stats_b, level)
+    return {"value": ratio(*a) - ratio(*b), "low": low, "high": high, "scenes": int(len(a[0]))}
 
 
 def summarize(num: np.ndarray, den: np.ndarray, resamples: int = 1000, seed: int = 0) -> dict[str, float]:

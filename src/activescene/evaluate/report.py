@@ -14,12 +14,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from activescene.data.clips import evaluation_dataset, evaluation_items
 from activescene.data.read import load_manifest
 from activescene.errors import DatasetError
 from activescene.evaluate.metrics import summarize
+from activescene.models.model import SceneModel
 from activescene.train.checkpoint import load_model
 from activescene.train.loop import score_dataset
 
@@ -73,17 +75,25 @@ def test_parts(data: Path | str) -> dict[str, Path]:
     return found
 
 
+def score_split(
+    model: SceneModel, folder: Path | str, seed: int = 0, max_scenes: int | None = None, batch_size: int = 32,
+    num_workers: int = 0, device: str = "cpu",
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    """Per-scene (numerator, denominator) of every stream on one test split's evaluation clips (SPEC 6)."""
+    mc = model.config
+    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
+    n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
+    return score_dataset(model, dataset, evaluation_items(n, seed), torch.device(device), batch_size, num_workers)
+
+
 def evaluate_run(
     run: Path | str, data: Path | str, batch_size: int = 32, resamples: int = 1000, seed: int = 0,
     num_workers: int = 0, device: str = "cpu", max_scenes: int | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     model, config, step = load_model(run, device)
-    mc = config.model
-    result: dict[str, Any] = {"run": str(run), "encoder": mc.encoder, "step": step, "splits": {}}
+    result: dict[str, Any] = {"run": str(run), "encoder": config.model.encoder, "step": step, "splits": {}}
     for split, folder in test_parts(data).items():
-        dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
-        n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
-        scores = score_dataset(model, dataset, evaluation_items(n, seed), torch.device(device), batch_size, num_workers)
+        scores = score_split(model, folder, seed, max_scenes, batch_size, num_workers, device)
         result["splits"][split] = {name: summarize(num, den, resamples, seed) for name, (num, den) in scores.items()}
         result["splits"][split]["_data"] = str(folder)
     return result
