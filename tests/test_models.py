@@ -53,7 +53,9 @@ def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
 
 VARIANTS = {**{name: {"encoder": name} for name in ENCODERS},
             **{f"{name}+pooled": {"encoder": name, "conv_style": "pooled"} for name in ENCODERS},
-            "cnn_lstm+skip": {"encoder": "cnn_lstm", "recurrent_skip": True}}  # fmt: skip
+            "cnn_lstm+skip": {"encoder": "cnn_lstm", "recurrent_skip": True},
+            **{f"cnn_lstm+{reads}": {"encoder": "cnn_lstm", "recurrent_skip": True, "recurrent_cnn": reads}
+               for reads in ("separate", "both")}}  # fmt: skip
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
@@ -99,7 +101,8 @@ def test_conv_input_centres_and_only_changes_the_memory_layout():
 def test_cnn_has_no_memory_and_lstm_has(batch):
     torch.manual_seed(0)
     frames = batch["frames"].clone()
-    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("cnn_lstm+skip", True), ("convlstm", True)):
+    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("cnn_lstm+skip", True),
+                               ("cnn_lstm+separate", True), ("cnn_lstm+both", True), ("convlstm", True)):  # fmt: skip
         model = build_model(tiny_config(**VARIANTS[encoder])).eval()
         with torch.no_grad():
             a = model.embed(frames)
@@ -144,6 +147,63 @@ def test_recurrent_grad_scale_scales_only_the_lstms_gradient_into_the_cnn(batch)
         ModelConfig(recurrent_grad_scale=1.5).validate()
     with pytest.raises(ConfigError, match="0 without model.recurrent_skip would leave the CNN untrained"):
         ModelConfig(recurrent_grad_scale=0.0).validate()
+
+
+def test_separate_recurrent_cnn_trains_its_own_cnn_from_the_lstm_alone(batch):
+    """With ``recurrent_cnn: separate`` the LSTM reads a second CNN of the same shape. Given the first CNN's
+    weights, the model computes what the shared one does; the first CNN's gradient is then the shared one's
+    with ``recurrent_grad_scale=0`` (the path around the LSTM only) and the two CNNs' gradients add up to the
+    shared one's with scale 1."""
+    torch.manual_seed(0)
+    config = tiny_config(encoder="cnn_lstm", recurrent_skip=True, recurrent_cnn="separate")
+    separate = build_model(config)
+    assert not torch.equal(separate.encoder.cnn[0].weight, separate.encoder.recurrent_cnn[0].weight)
+    separate.encoder.recurrent_cnn.load_state_dict(separate.encoder.cnn.state_dict())
+    weights = {k: v for k, v in separate.state_dict().items() if ".recurrent_cnn." not in k}
+    losses, grads = {}, {}
+    for name, model in (("separate", separate),
+                        *((s, build_model(tiny_config(encoder="cnn_lstm", recurrent_skip=True, recurrent_grad_scale=s)))
+                          for s in (0.0, 1.0))):  # fmt: skip
+        if name != "separate":
+            model.load_state_dict(weights)
+        losses[name] = model(batch)["loss"]
+        losses[name].backward()
+        grads[name] = [p.grad for p in model.encoder.cnn.parameters()]
+    rec = [p.grad for p in separate.encoder.recurrent_cnn.parameters()]
+    torch.testing.assert_close(losses["separate"], losses[1.0])
+    for own, skip_only, other, shared in zip(grads["separate"], grads[0.0], rec, grads[1.0], strict=True):
+        assert own.abs().sum() > 0 and other.abs().sum() > 0
+        torch.testing.assert_close(own, skip_only)
+        torch.testing.assert_close(own + other, shared)
+    with pytest.raises(ConfigError, match="separate needs model.recurrent_skip"):
+        ModelConfig(recurrent_cnn="separate").validate()
+    with pytest.raises(ConfigError, match="has no effect with model.recurrent_cnn=separate"):
+        ModelConfig(recurrent_cnn="separate", recurrent_skip=True, recurrent_grad_scale=0.5).validate()
+    with pytest.raises(ConfigError, match="model.recurrent_cnn: expected shared, separate, both, got 'all'"):
+        ModelConfig(recurrent_cnn="all").validate()
+
+
+def test_both_recurrent_cnns_scale_only_the_shared_features_gradient(batch):
+    """``recurrent_cnn: both``: the LSTM reads its own CNN's features and the shared ones. Scale 0 changes no
+    value and not the LSTM's own CNN's gradient, only the shared CNN's."""
+    torch.manual_seed(0)
+    configs = {s: tiny_config(encoder="cnn_lstm", recurrent_skip=True, recurrent_cnn="both", recurrent_grad_scale=s)
+               for s in (0.0, 1.0)}  # fmt: skip
+    weights = build_model(configs[1.0]).state_dict()
+    losses, shared, own = {}, {}, {}
+    for scale, config in configs.items():
+        model = build_model(config)
+        model.load_state_dict(weights)
+        assert model.encoder.lstm.input_size == 2 * model.encoder.fc.net[0].in_features - 2 * model.encoder.hidden
+        losses[scale] = model(batch)["loss"]
+        losses[scale].backward()
+        shared[scale] = [p.grad for p in model.encoder.cnn.parameters()]
+        own[scale] = [p.grad for p in model.encoder.recurrent_cnn.parameters()]
+    assert losses[0.0] == losses[1.0]
+    for a, b in zip(own[0.0], own[1.0], strict=True):
+        assert a.abs().sum() > 0
+        torch.testing.assert_close(a, b)
+    assert any(not torch.allclose(a, b) for a, b in zip(shared[0.0], shared[1.0], strict=True))
 
 
 def test_thesis_sizes_flatten_to_2048():

@@ -15,6 +15,9 @@ ALL_STREAMS = (
     "enumerate",
 )
 
+RECURRENT_CNNS = ("shared", "separate", "both")
+"""Values of ``ModelConfig.recurrent_cnn`` (``activescene.models.encoders.CNNLSTMEncoder``)."""
+
 CONV_STYLES = ("strided", "pooled")
 """Values of ``ModelConfig.conv_style`` (built by ``activescene.models.encoders.conv_layer``)."""
 
@@ -41,6 +44,11 @@ class ModelConfig:
     recurrent_grad_scale: float = 1.0
     """``cnn_lstm``: the share of the LSTM's gradient that reaches the CNN (1: all of it, the thesis's; 0: the
     CNN learns only through the path around the LSTM, which then reads its features as they are)."""
+    recurrent_cnn: str = "shared"
+    """What the ``cnn_lstm``'s LSTM reads: ``shared`` (the CNN's features, which also take the path around
+    it); ``separate`` (a second CNN of the same size, trained by the LSTM alone, so that the path around it
+    keeps features trained for the current frame, as the cnn's are); ``both`` (the second CNN's features and
+    the shared ones, with ``recurrent_grad_scale`` of their gradient). The last two double the convolutions."""
     embedding: int = 2048
     """Size of the scene embedding."""
     fc_layers: int = 4
@@ -102,6 +110,18 @@ class ModelConfig:
             raise ConfigError(
                 "model.recurrent_grad_scale: 0 without model.recurrent_skip would leave the CNN untrained"
             )
+        if self.recurrent_cnn not in RECURRENT_CNNS:
+            raise ConfigError(f"model.recurrent_cnn: expected {', '.join(RECURRENT_CNNS)}, got {self.recurrent_cnn!r}")
+        if self.encoder == "cnn_lstm" and self.recurrent_cnn == "separate":
+            if not self.recurrent_skip:
+                raise ConfigError(
+                    "model.recurrent_cnn: separate needs model.recurrent_skip (the frame CNN would feed nothing)"
+                )
+            if self.recurrent_grad_scale != 1.0:
+                raise ConfigError(
+                    "model.recurrent_grad_scale: has no effect with model.recurrent_cnn=separate (the LSTM reads"
+                    " only its own CNN); leave it at 1"
+                )
         for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")

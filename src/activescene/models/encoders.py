@@ -126,9 +126,10 @@ class CNNEncoder(Encoder):
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
 
-    def features(self, frames: torch.Tensor) -> torch.Tensor:
+    def features(self, frames: torch.Tensor, cnn: nn.Module | None = None) -> torch.Tensor:
+        """(B, T, 4, H, W) -> flattened maps (B, T, F) of ``cnn`` (by default the encoder's own)."""
         B, T = frames.shape[:2]
-        return self.cnn(conv_input(frames)).reshape(B, T, -1)
+        return (cnn or self.cnn)(conv_input(frames)).reshape(B, T, -1)
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         return self.fc(self.features(frames))
@@ -139,16 +140,28 @@ class CNNEncoder(Encoder):
 
 @register_encoder("cnn_lstm")
 class CNNLSTMEncoder(CNNEncoder):
-    """Per-frame CNN, an LSTM over time, then fully connected layers (the thesis's best)."""
+    """Per-frame CNN, an LSTM over time, then fully connected layers (the thesis's best).
+
+    With ``recurrent_skip`` the current frame's features (``self.cnn``) also go around the LSTM. The LSTM
+    reads them too (``recurrent_cnn: shared``), or instead (``separate``) or as well (``both``) the features of
+    its own ``self.recurrent_cnn``, which only the LSTM's gradient trains.
+    """
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
         side = config.resolution // 2**config.conv_layers
-        self.lstm = nn.LSTM(config.channels * side * side, config.recurrent_size, batch_first=True)
+        features = config.channels * side * side
+        self.reads = config.recurrent_cnn
+        self.recurrent_cnn = None
+        if self.reads != "shared":
+            self.recurrent_cnn = conv_stack(
+                4, config.channels, config.conv_layers, config.conv_norm, style=config.conv_style
+            )
+        self.lstm = nn.LSTM(features * (2 if self.reads == "both" else 1), config.recurrent_size, batch_first=True)
         forget_bias_one(self.lstm.bias_ih_l0, self.lstm.bias_hh_l0)
         self.skip = config.recurrent_skip
         self.grad_scale = config.recurrent_grad_scale
-        self.fc = FullyConnected(config.recurrent_size + (config.channels * side * side if self.skip else 0), config)
+        self.fc = FullyConnected(config.recurrent_size + (features if self.skip else 0), config)
         self.hidden = config.recurrent_size
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
@@ -158,21 +171,27 @@ class CNNLSTMEncoder(CNNEncoder):
     def _head(self, out: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         return self.fc(torch.cat([out, features], -1) if self.skip else out)
 
-    def _lstm_input(self, features: torch.Tensor) -> torch.Tensor:
-        """The features unchanged, with ``recurrent_grad_scale`` of the LSTM's gradient passed back."""
-        if self.grad_scale == 1.0:
-            return features
-        kept = features.detach()
-        return kept if self.grad_scale == 0.0 else kept + self.grad_scale * (features - kept)
+    def _lstm_input(self, frames: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """What the LSTM reads (``recurrent_cnn``): its own CNN's features, the shared ones with
+        ``recurrent_grad_scale`` of the LSTM's gradient passed back (the values unchanged), or both."""
+        if self.reads == "separate":
+            return self.features(frames, self.recurrent_cnn)
+        if self.grad_scale != 1.0:
+            kept = features.detach()
+            features = kept if self.grad_scale == 0.0 else kept + self.grad_scale * (features - kept)
+        if self.reads == "both":
+            return torch.cat([self.features(frames, self.recurrent_cnn), features], -1)
+        return features
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         features = self.features(frames)
-        out, _ = self.lstm(self._lstm_input(features))
+        out, _ = self.lstm(self._lstm_input(frames, features))
         return self._head(out, features)
 
     def step(self, frame: torch.Tensor, state):
-        features = self.features(frame[:, None])
-        out, state = self.lstm(self._lstm_input(features), state)
+        frames = frame[:, None]
+        features = self.features(frames)
+        out, state = self.lstm(self._lstm_input(frames, features), state)
         return self._head(out, features)[:, 0], state
 
 
