@@ -126,10 +126,9 @@ class CNNEncoder(Encoder):
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
 
-    def features(self, frames: torch.Tensor, cnn: nn.Module | None = None) -> torch.Tensor:
-        """(B, T, 4, H, W) -> flattened maps (B, T, F) of ``cnn`` (by default the encoder's own)."""
+    def features(self, frames: torch.Tensor) -> torch.Tensor:
         B, T = frames.shape[:2]
-        return (cnn or self.cnn)(conv_input(frames)).reshape(B, T, -1)
+        return self.cnn(conv_input(frames)).reshape(B, T, -1)
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         return self.fc(self.features(frames))
@@ -171,27 +170,31 @@ class CNNLSTMEncoder(CNNEncoder):
     def _head(self, out: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         return self.fc(torch.cat([out, features], -1) if self.skip else out)
 
-    def _lstm_input(self, frames: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
-        """What the LSTM reads (``recurrent_cnn``): its own CNN's features, the shared ones with
-        ``recurrent_grad_scale`` of the LSTM's gradient passed back (the values unchanged), or both."""
+    def _features(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The frame CNN's flattened maps (B, T, F) and what the LSTM reads (``recurrent_cnn``): the same
+        maps with ``recurrent_grad_scale`` of the LSTM's gradient passed back (the values unchanged), its own
+        CNN's, or both. Both CNNs take one conv input."""
+        B, T = frames.shape[:2]
+        x = conv_input(frames)
+        features = self.cnn(x).reshape(B, T, -1)
         if self.reads == "separate":
-            return self.features(frames, self.recurrent_cnn)
+            return features, self.recurrent_cnn(x).reshape(B, T, -1)
+        shared = features
         if self.grad_scale != 1.0:
             kept = features.detach()
-            features = kept if self.grad_scale == 0.0 else kept + self.grad_scale * (features - kept)
+            shared = kept if self.grad_scale == 0.0 else kept + self.grad_scale * (features - kept)
         if self.reads == "both":
-            return torch.cat([self.features(frames, self.recurrent_cnn), features], -1)
-        return features
+            return features, torch.cat([self.recurrent_cnn(x).reshape(B, T, -1), shared], -1)
+        return features, shared
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        features = self.features(frames)
-        out, _ = self.lstm(self._lstm_input(frames, features))
+        features, lstm_input = self._features(frames)
+        out, _ = self.lstm(lstm_input)
         return self._head(out, features)
 
     def step(self, frame: torch.Tensor, state):
-        frames = frame[:, None]
-        features = self.features(frames)
-        out, state = self.lstm(self._lstm_input(frames, features), state)
+        features, lstm_input = self._features(frame[:, None])
+        out, state = self.lstm(lstm_input, state)
         return self._head(out, features)[:, 0], state
 
 
