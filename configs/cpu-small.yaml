@@ -21,7 +21,7 @@ train:
   trajectory: sweep       # each clip circles one way, so hidden objects were usually seen earlier (README)
   batch_size: 8           # 8 x 18 frames: the same 144 frames per update as 16 x 9
   steps: 6000             # about 20 minutes for cnn or cnn_lstm alone on 2 cores (scripts/reproduce_cpu_small.sh)
-  lr: 0.002               # twice the first preset's: both encoders gained on two seeds (README cpu-small results)
+  lr: 0.002               # twice the first preset's: both encoders gained on three seeds (README cpu-small results)
   warmup_steps: 200
   num_workers: 0          # on 2 cores a loader process slowed training by a fifth (it competes with both threads)
   log_every: 50
