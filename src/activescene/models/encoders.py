@@ -127,6 +127,7 @@ class CNNEncoder(Encoder):
         self.fc = FullyConnected(config.channels * side * side, config)
 
     def features(self, frames: torch.Tensor) -> torch.Tensor:
+        """(B, T, 4, H, W) -> the CNN's flattened maps (B, T, F)."""
         B, T = frames.shape[:2]
         return self.cnn(conv_input(frames)).reshape(B, T, -1)
 
