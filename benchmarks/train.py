@@ -31,11 +31,12 @@ from activescene import __version__
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import generate
+from activescene.evaluate.scoring import to_device
 from activescene.models import ENCODERS, build_model
 from activescene.models.config import CONV_STYLES
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.train.config import load_run_config
-from activescene.train.loop import make_optimizer, to_device
+from activescene.train.loop import make_optimizer
 from common import write_result
 
 

@@ -1,5 +1,5 @@
 # cpu-small: 64 x 64 frames and small widths; about 20 minutes per encoder on a 2-core CPU.
-# Data: activescene generate-suite --out data/cpu-small --resolution 64 --train 4000 --test 1000 --workers 2
+# Data: activescene generate-suite --out data/cpu-small --resolution 64 --train 4000 --val 500 --test 1000 --workers 2
 model:
   encoder: cnn_lstm
   resolution: 64
@@ -14,7 +14,7 @@ model:
   head_hidden: 128
 train:
   train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train]
-  val_data: [data/cpu-small/clear/test, data/cpu-small/occluded/test]
+  val_data: [data/cpu-small/clear/val, data/cpu-small/occluded/val]   # the val parts; test is for the final tables
   val_scenes: 100
   val_every: 1000
   clip_length: 18         # the evaluation's length (SPEC 6), so the LSTM is trained as far as it is read

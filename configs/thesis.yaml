@@ -16,7 +16,7 @@ model:
   head_hidden: 512
 train:
   train_data: [data/thesis/clear/train, data/thesis/occluded/train]
-  val_data: [data/thesis/clear/test, data/thesis/occluded/test]
+  val_data: [data/thesis/clear/val, data/thesis/occluded/val]   # the val parts; test is for the final tables
   val_scenes: 200
   val_every: 2000
   batch_size: 32

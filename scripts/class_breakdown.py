@@ -40,7 +40,7 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
     head = model.streams[stream]
     for batch in loader:
         last = last_step(batch)
-        pred = head(model.embed(batch["frames"])[:, -1:], last)
+        pred = head(model.read(model.embed(batch["frames"])[:, -1:]), last)
         asked = head.mask(last)[:, -1]
         seen = last["pixel_valid"][:, -1]
         color = pred["color"][:, -1].argmax(-1) == batch["color"]

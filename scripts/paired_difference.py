@@ -18,7 +18,7 @@ import argparse
 from pathlib import Path
 
 from activescene.evaluate.metrics import paired_difference
-from activescene.evaluate.report import score_split
+from activescene.evaluate.scoring import score_split
 from activescene.models.io import load_model_weights
 
 

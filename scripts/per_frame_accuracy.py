@@ -17,8 +17,8 @@ from pathlib import Path
 import torch
 
 from activescene.data.clips import ClipDataset, evaluation_items
+from activescene.evaluate.scoring import score_dataset
 from activescene.models.io import load_model_weights
-from activescene.train.loop import score_dataset
 
 
 def main() -> int:

@@ -63,6 +63,13 @@ TINY_MODEL = {
     "embedding": 32,
     "fc_layers": 2,
     "head_hidden": 16,
+    "map_size": 8,
+    "map_cell_channels": 4,
+    "map_stem_channels": 8,
+    "map_feature_channels": 8,
+    "map_evidence_channels": 8,
+    "map_reader_channels": 8,
+    "map_blocks": 1,
 }
 
 

@@ -50,13 +50,13 @@ def test_generate_show_verify(tmp_path: Path):
     assert result.returncode == 0 and "2 scenes checked: OK" in result.stdout
 
 
-def test_generate_suite_makes_all_four_parts(tmp_path: Path):
+def test_generate_suite_makes_all_six_parts(tmp_path: Path):
     out = tmp_path / "suite"
-    code = main(["generate-suite", "--out", str(out), "--train", "2", "--test", "1", "--resolution", "32",
-                 "--views", "4", "--quiet"])  # fmt: skip
+    code = main(["generate-suite", "--out", str(out), "--train", "2", "--val", "1", "--test", "1", "--resolution",
+                 "32", "--views", "4", "--quiet"])  # fmt: skip
     assert code == 0
     for split in ("clear", "occluded"):
-        for part, n in (("train", 2), ("test", 1)):
+        for part, n in (("train", 2), ("val", 1), ("test", 1)):
             manifest = json.loads((out / split / part / "manifest.json").read_text())
             assert manifest["complete"] and manifest["scenes_written"] == n
 
@@ -64,7 +64,9 @@ def test_generate_suite_makes_all_four_parts(tmp_path: Path):
 def test_bad_arguments_fail_before_any_work(tmp_path: Path, capsys):
     out = tmp_path / "nothing"
     assert main(tiny_generate(out, "clear", "train", 3, "--views", "0")) == 2
-    assert "camera.views: need at least 1 view" in capsys.readouterr().err
+    assert "argument --views: must be at least 1, got 0" in capsys.readouterr().err
+    assert main(tiny_generate(out, "clear", "train", 3, "--views", "129")) == 2
+    assert "camera.views: need 1..128 views, got 129" in capsys.readouterr().err
     assert not out.exists()
     assert main(tiny_generate(out, "clear", "train", 3, "--shards", "7")) == 2
     assert "--shards: [7] outside 0..0" in capsys.readouterr().err
@@ -84,7 +86,7 @@ def test_config_file_overrides_defaults(tmp_path: Path):
     from activescene.data import read_scenes
 
     records = list(read_scenes(out))
-    assert len(list((out / "clear" / "train").glob("shard-*.tar"))) == 3
+    assert len(list((out / "clear" / "train").glob("*.tar"))) == 3
     assert all(2 <= len(r.meta["objects"]) <= 3 for r in records)
 
 

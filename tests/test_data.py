@@ -32,7 +32,7 @@ def make(root: Path, n: int = 5, split: str = "occluded", config=CONFIG, **kw) -
 
 
 def shard_bytes(folder: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(folder.glob("shard-*.tar"))}
+    return {p.name: p.read_bytes() for p in sorted(folder.glob("*.tar"))}
 
 
 def test_codec_round_trip(gl_renderer):
@@ -69,7 +69,7 @@ def test_generate_writes_shards_manifest_and_readable_records(tmp_path):
     assert r.meta["schema"] == "activescene/scene-v1" and len(r.meta["views"]) == 4
     # The same records from the dataset root and from a single shard.
     assert [x.key for x in read_scenes(tmp_path)] == [x.key for x in records]
-    assert [x.key for x in read_scenes(folder / "shard-000001.tar")] == [records[2].key, records[3].key]
+    assert [x.key for x in read_scenes(folder / "occluded-train-000001.tar")] == [records[2].key, records[3].key]
     assert read_scene(tmp_path, records[3].key).meta == records[3].meta
     assert verify(tmp_path).ok
 
@@ -89,24 +89,24 @@ def test_two_workers_give_the_same_bytes_as_one(tmp_path):
 def test_one_scene_regenerated_alone_equals_its_copy_in_the_shard(tmp_path, gl_renderer):
     folder = make(tmp_path, 5)
     key, files = scene_files(CONFIG, 3, "occluded", "train", 3, gl_renderer)
-    stored = dict(iter_shard(folder / "shard-000001.tar"))
+    stored = dict(iter_shard(folder / "occluded-train-000001.tar"))
     assert stored[key] == files
 
 
 def test_verify_catches_a_truncated_shard(tmp_path):
     folder = make(tmp_path, 4)
-    shard = folder / "shard-000001.tar"
+    shard = folder / "occluded-train-000001.tar"
     shard.write_bytes(shard.read_bytes()[:-3000])
     report = verify(tmp_path)
     assert not report.ok
-    assert any("shard-000001.tar" in p and "truncated" in p for p in report.problems)
-    with pytest.raises(DatasetError, match="shard-000001.tar"):
+    assert any("occluded-train-000001.tar" in p and "truncated" in p for p in report.problems)
+    with pytest.raises(DatasetError, match="occluded-train-000001.tar"):
         list(read_scenes(folder))
 
 
 def test_verify_names_the_scene_with_a_flipped_byte(tmp_path):
     folder = make(tmp_path, 4)
-    shard = folder / "shard-000000.tar"
+    shard = folder / "occluded-train-000000.tar"
     data = bytearray(shard.read_bytes())
     members = dict(iter_shard(shard))
     png = members["occluded-train-000001"]["depth.png"]
@@ -115,9 +115,9 @@ def test_verify_names_the_scene_with_a_flipped_byte(tmp_path):
     shard.write_bytes(bytes(data))
     report = verify(folder)
     assert not report.ok
-    assert any("SHA-256" in p and "shard-000000.tar" in p for p in report.problems)
+    assert any("SHA-256" in p and "occluded-train-000000.tar" in p for p in report.problems)
     assert any("occluded-train-000001" in p and "depth.png" in p for p in report.problems)
-    assert not any("occluded-train-000000" in p for p in report.problems)
+    assert not any("scene occluded-train-000000" in p for p in report.problems)
     result = subprocess.run(
         [sys.executable, "-m", "activescene", "verify", str(folder)], capture_output=True, text=True
     )
@@ -128,11 +128,11 @@ def test_resume_after_a_partial_run_matches_a_clean_run(tmp_path):
     clean = shard_bytes(make(tmp_path / "clean", 6))
     folder = make(tmp_path / "resumed", 6, shards="1")
     manifest = json.loads((folder / "manifest.json").read_text())
-    assert not manifest["complete"] and [s["file"] for s in manifest["shards"]] == ["shard-000001.tar"]
+    assert not manifest["complete"] and [s["file"] for s in manifest["shards"]] == ["occluded-train-000001.tar"]
     assert not verify(folder).ok  # incomplete is reported
-    before = (folder / "shard-000001.tar").stat().st_mtime_ns
+    before = (folder / "occluded-train-000001.tar").stat().st_mtime_ns
     make(tmp_path / "resumed", 6)
-    assert (folder / "shard-000001.tar").stat().st_mtime_ns == before, "finished shards are not redone"
+    assert (folder / "occluded-train-000001.tar").stat().st_mtime_ns == before, "finished shards are not redone"
     assert shard_bytes(folder) == clean
     assert verify(folder).ok
 
@@ -146,13 +146,13 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
             "--renderer", "raycast", "--quiet"]  # fmt: skip
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 60
-    while not (folder / "shard-000001.json").exists() and time.time() < deadline and proc.poll() is None:
+    while not (folder / "clear-train-000001.json").exists() and time.time() < deadline and proc.poll() is None:
         time.sleep(0.02)
     os.killpg(proc.pid, sig)
     _, stderr = proc.communicate()
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr
-    done = sorted(p.name for p in folder.glob("shard-*.tar"))
+    done = sorted(p.name for p in folder.glob("*.tar"))
     assert 2 <= len(done) < 6, f"expected a partial run, found {done}"
     # Whatever a reader finds now is whole.
     for shard in list_shards(folder):
@@ -188,8 +188,8 @@ def test_a_dataset_made_before_a_config_field_existed_still_resumes(tmp_path):
 
 def test_missing_shard_is_reported_not_skipped(tmp_path):
     folder = make(tmp_path, 4)
-    (folder / "shard-000000.tar").unlink()
-    with pytest.raises(DatasetError, match="shard-000000.tar: listed in .* but missing"):
+    (folder / "occluded-train-000000.tar").unlink()
+    with pytest.raises(DatasetError, match="occluded-train-000000.tar: listed in .* but missing"):
         list(read_scenes(folder))
     assert any("missing" in p for p in verify(folder).problems)
 

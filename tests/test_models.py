@@ -40,7 +40,7 @@ def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
     torch.manual_seed(0)
     model = build_model(tiny_config(encoder=encoder, streams=(stream,)))
     losses = model(batch)
-    assert set(losses) == {stream, "loss"}
+    assert set(losses) == {stream, "loss"} | ({"pose"} if encoder == "scene_map" else set())
     assert torch.isfinite(losses["loss"]) and losses["loss"] > 0
     losses["loss"].backward()
     grads = [p.grad for p in model.parameters() if p.requires_grad]
@@ -52,10 +52,9 @@ def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
 
 
 VARIANTS = {**{name: {"encoder": name} for name in ENCODERS},
-            **{f"{name}+pooled": {"encoder": name, "conv_style": "pooled"} for name in ENCODERS},
+            **{f"{name}+dense": {"encoder": name, "dense_weight": 1.0} for name in ENCODERS},
             "cnn_lstm+skip": {"encoder": "cnn_lstm", "recurrent_skip": True},
-            **{f"cnn_lstm+{reads}": {"encoder": "cnn_lstm", "recurrent_skip": True, "recurrent_cnn": reads}
-               for reads in ("separate", "both")}}  # fmt: skip
+            "scene_map+memoryless": {"encoder": "scene_map", "map_memory": False}}  # fmt: skip
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
@@ -73,24 +72,6 @@ def test_step_by_step_equals_the_whole_clip(batch, variant):
     assert torch.allclose(torch.stack(steps, 1), whole, atol=1e-5)
 
 
-@pytest.mark.parametrize("encoder", sorted(ENCODERS))
-def test_pooled_style_halves_the_map_like_strided(batch, encoder):
-    """Same feature-map sizes and embedding either way; every convolution of ``pooled`` is kernel 3, stride 1."""
-    torch.manual_seed(0)
-    strided = build_model(tiny_config(encoder=encoder))
-    pooled = build_model(tiny_config(encoder=encoder, conv_style="pooled"))
-    width = TINY_MODEL["channels"]  # the stack's convolutions, not the ConvLSTM cell's gates
-    convs = [m for m in pooled.encoder.modules() if isinstance(m, torch.nn.Conv2d) and m.out_channels == width]
-    assert convs and all(c.kernel_size == (3, 3) and c.stride == (1, 1) for c in convs)
-    pools = [m for m in pooled.encoder.modules() if isinstance(m, torch.nn.MaxPool2d)]
-    assert len(pools) == sum(isinstance(m, torch.nn.Conv2d) and m.stride == (2, 2) for m in strided.encoder.modules())
-    loss = pooled(batch)["loss"]
-    loss.backward()
-    assert torch.isfinite(loss) and all(torch.isfinite(p.grad).all() for p in pooled.parameters() if p.grad is not None)
-    with torch.no_grad():
-        assert pooled.embed(batch["frames"]).shape == strided.embed(batch["frames"]).shape
-
-
 def test_conv_input_centres_and_only_changes_the_memory_layout():
     frames = torch.rand(2, 3, 4, 8, 8)
     x = conv_input(frames)
@@ -101,8 +82,8 @@ def test_conv_input_centres_and_only_changes_the_memory_layout():
 def test_cnn_has_no_memory_and_lstm_has(batch):
     torch.manual_seed(0)
     frames = batch["frames"].clone()
-    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("cnn_lstm+skip", True),
-                               ("cnn_lstm+separate", True), ("cnn_lstm+both", True), ("convlstm", True)):  # fmt: skip
+    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("cnn_lstm+skip", True), ("convlstm", True),
+                               ("scene_map", True), ("scene_map+memoryless", False)):  # fmt: skip
         model = build_model(tiny_config(**VARIANTS[encoder])).eval()
         with torch.no_grad():
             a = model.embed(frames)
@@ -125,87 +106,6 @@ def test_recurrent_cells_start_with_forget_bias_one():
     assert skip.fc.net[0].in_features == n + lstm.input_size  # the frame's features beside the LSTM's output
 
 
-def test_recurrent_grad_scale_scales_only_the_lstms_gradient_into_the_cnn(batch):
-    """Without the path around the LSTM, all of the CNN's gradient comes through it: scale s gives s times
-    the full gradient; the answers do not change. With the path, scale 0 leaves the CNN the path's gradient."""
-    torch.manual_seed(0)
-    grads, losses = {}, {}
-    weights = {s: build_model(tiny_config(encoder="cnn_lstm", recurrent_skip=s)).state_dict() for s in (False, True)}
-    for skip, scale in ((False, 1.0), (False, 0.5), (True, 1.0), (True, 0.0)):
-        model = build_model(tiny_config(encoder="cnn_lstm", recurrent_skip=skip, recurrent_grad_scale=scale))
-        model.load_state_dict(weights[skip])
-        losses[skip, scale] = model(batch)["loss"]
-        losses[skip, scale].backward()
-        grads[skip, scale] = [p.grad for p in model.encoder.cnn.parameters()]
-        assert model.encoder.lstm.weight_ih_l0.grad.abs().sum() > 0
-    assert losses[False, 1.0] == losses[False, 0.5] and losses[True, 1.0] == losses[True, 0.0]
-    for g1, g5 in zip(grads[False, 1.0], grads[False, 0.5], strict=True):
-        assert g1.abs().sum() > 0
-        torch.testing.assert_close(g5, 0.5 * g1)
-    assert any(not torch.allclose(g1, g0) for g1, g0 in zip(grads[True, 1.0], grads[True, 0.0], strict=True))
-    with pytest.raises(ConfigError, match=r"model.recurrent_grad_scale: must lie in \[0, 1\], got 1.5"):
-        ModelConfig(recurrent_grad_scale=1.5).validate()
-    with pytest.raises(ConfigError, match="0 without model.recurrent_skip would leave the CNN untrained"):
-        ModelConfig(recurrent_grad_scale=0.0).validate()
-
-
-def test_separate_recurrent_cnn_trains_its_own_cnn_from_the_lstm_alone(batch):
-    """With ``recurrent_cnn: separate`` the LSTM reads a second CNN of the same shape. Given the first CNN's
-    weights, the model computes what the shared one does; the first CNN's gradient is then the shared one's
-    with ``recurrent_grad_scale=0`` (the path around the LSTM only) and the two CNNs' gradients add up to the
-    shared one's with scale 1."""
-    torch.manual_seed(0)
-    config = tiny_config(encoder="cnn_lstm", recurrent_skip=True, recurrent_cnn="separate")
-    separate = build_model(config)
-    assert not torch.equal(separate.encoder.cnn[0].weight, separate.encoder.recurrent_cnn[0].weight)
-    separate.encoder.recurrent_cnn.load_state_dict(separate.encoder.cnn.state_dict())
-    weights = {k: v for k, v in separate.state_dict().items() if ".recurrent_cnn." not in k}
-    losses, grads = {}, {}
-    for name, model in (("separate", separate),
-                        *((s, build_model(tiny_config(encoder="cnn_lstm", recurrent_skip=True, recurrent_grad_scale=s)))
-                          for s in (0.0, 1.0))):  # fmt: skip
-        if name != "separate":
-            model.load_state_dict(weights)
-        losses[name] = model(batch)["loss"]
-        losses[name].backward()
-        grads[name] = [p.grad for p in model.encoder.cnn.parameters()]
-    rec = [p.grad for p in separate.encoder.recurrent_cnn.parameters()]
-    torch.testing.assert_close(losses["separate"], losses[1.0])
-    for own, skip_only, other, shared in zip(grads["separate"], grads[0.0], rec, grads[1.0], strict=True):
-        assert own.abs().sum() > 0 and other.abs().sum() > 0
-        torch.testing.assert_close(own, skip_only)
-        torch.testing.assert_close(own + other, shared)
-    with pytest.raises(ConfigError, match="separate needs model.recurrent_skip"):
-        ModelConfig(recurrent_cnn="separate").validate()
-    with pytest.raises(ConfigError, match="has no effect with model.recurrent_cnn=separate"):
-        ModelConfig(recurrent_cnn="separate", recurrent_skip=True, recurrent_grad_scale=0.5).validate()
-    with pytest.raises(ConfigError, match="model.recurrent_cnn: expected shared, separate, both, got 'all'"):
-        ModelConfig(recurrent_cnn="all").validate()
-
-
-def test_both_recurrent_cnns_scale_only_the_shared_features_gradient(batch):
-    """``recurrent_cnn: both``: the LSTM reads its own CNN's features and the shared ones. Scale 0 changes no
-    value and not the LSTM's own CNN's gradient, only the shared CNN's."""
-    torch.manual_seed(0)
-    configs = {s: tiny_config(encoder="cnn_lstm", recurrent_skip=True, recurrent_cnn="both", recurrent_grad_scale=s)
-               for s in (0.0, 1.0)}  # fmt: skip
-    weights = build_model(configs[1.0]).state_dict()
-    losses, shared, own = {}, {}, {}
-    for scale, config in configs.items():
-        model = build_model(config)
-        model.load_state_dict(weights)
-        assert model.encoder.lstm.input_size == 2 * model.encoder.fc.net[0].in_features - 2 * model.encoder.hidden
-        losses[scale] = model(batch)["loss"]
-        losses[scale].backward()
-        shared[scale] = [p.grad for p in model.encoder.cnn.parameters()]
-        own[scale] = [p.grad for p in model.encoder.recurrent_cnn.parameters()]
-    assert losses[0.0] == losses[1.0]
-    for a, b in zip(own[0.0], own[1.0], strict=True):
-        assert a.abs().sum() > 0
-        torch.testing.assert_close(a, b)
-    assert any(not torch.allclose(a, b) for a, b in zip(shared[0.0], shared[1.0], strict=True))
-
-
 def test_thesis_sizes_flatten_to_2048():
     config = ModelConfig(encoder="cnn_lstm")  # defaults are the thesis sizes
     model = build_model(config)
@@ -216,13 +116,13 @@ def test_thesis_sizes_flatten_to_2048():
 
 def test_unknown_encoder_and_stream_are_refused():
     with pytest.raises(
-        ConfigError, match=r"unknown encoder 'transformer'; registered: \['cnn', 'cnn_lstm', 'convlstm'\]"
+        ConfigError, match=r"unknown encoder 'transformer'; registered: \['cnn', 'cnn_lstm', 'convlstm', 'scene_map'\]"
     ):
         build_model(ModelConfig(encoder="transformer"))
     with pytest.raises(ConfigError, match="unknown stream"):
         build_model(ModelConfig(streams=("telepathy",)))
-    with pytest.raises(ConfigError, match="model.conv_style: expected strided or pooled, got 'dilated'"):
-        build_model(ModelConfig(conv_style="dilated"))
+    with pytest.raises(ConfigError, match="a weight of 0 would leave the pose head untrained"):
+        build_model(ModelConfig(encoder="scene_map", pose_weight=0.0))
     with pytest.raises(ConfigError, match="multiple of 2"):
         ModelConfig(resolution=100).validate()
 

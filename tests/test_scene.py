@@ -152,7 +152,7 @@ def test_validation_duplicate_class_and_tall_stack():
     "camera, scene, message",
     [
         ({"views": 0}, {}, "camera.views"),
-        ({"width": 0}, {}, "resolution must be positive"),
+        ({"width": 0}, {}, "resolution must lie in 1..1024 pixels"),
         ({}, {"max_objects": 40}, "unique classes"),
         ({}, {"max_objects": 34, "min_objects": 30}, "cannot fit"),
         ({}, {"min_objects": 6, "max_objects": 5}, "below scene.min_objects"),

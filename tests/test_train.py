@@ -117,7 +117,7 @@ def test_train_and_evaluate_from_the_command_line(tiny_data, tmp_path):
         assert m["low"] <= m["value"] <= m["high"] and m["scenes"] == 4
     bad = subprocess.run([*cmd, "evaluate", str(tmp_path / "nope"), "--data", str(tiny_data)], capture_output=True,
                          text=True)  # fmt: skip
-    assert bad.returncode == 2 and "no config.json" in bad.stderr
+    assert bad.returncode == 2 and "nope: no such run or model folder" in bad.stderr
 
 
 def test_evaluation_is_deterministic(tiny_data, tmp_path):

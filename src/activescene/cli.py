@@ -11,7 +11,41 @@ import sys
 from pathlib import Path
 
 from activescene import __version__
-from activescene.errors import ActivesceneError
+from activescene.errors import ActivesceneError, ConfigError
+from activescene.scene.types import PARTS
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def count_int(text: str) -> int:
+    """An argparse type: an integer of at least 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {value}")
+    return value
+
+
+def device_name(text: str) -> str:
+    """An argparse type: ``cpu``, ``cuda`` or ``cuda:N``, refused when that device is not here."""
+    import torch
+
+    if text != "cpu" and not (text == "cuda" or (text.startswith("cuda:") and text[5:].isdigit())):
+        raise argparse.ArgumentTypeError(f"expected cpu, cuda or cuda:N, got {text!r}")
+    if text.startswith("cuda") and not torch.cuda.is_available():
+        raise argparse.ArgumentTypeError(f"{text}: no CUDA device is available here")
+    return text
 
 
 def _dataset_config(args: argparse.Namespace):
@@ -36,17 +70,17 @@ def _dataset_config(args: argparse.Namespace):
 def _add_dataset_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, type=Path, help="dataset root; parts go to OUT/SPLIT/PART/")
     p.add_argument("--config", type=Path, help="YAML/JSON file overriding DatasetConfig defaults")
-    p.add_argument("--resolution", type=int, help="image width and height in pixels (default 128)")
-    p.add_argument("--views", type=int, help="views per scene (default 36)")
+    p.add_argument("--resolution", type=positive_int, help="image width and height in pixels (default 128)")
+    p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
     p.add_argument(
         "--renderer", choices=["opengl", "raycast", "blender"],
         help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",
     )  # fmt: skip
-    p.add_argument("--samples", type=int, help="Cycles samples per pixel (blender; default 16)")
+    p.add_argument("--samples", type=positive_int, help="Cycles samples per pixel (blender; default 16)")
     p.add_argument("--denoise", action="store_true", default=None, help="denoise Cycles' colour (blender)")
-    p.add_argument("--scenes-per-shard", type=int, help="scenes per tar shard (default 100)")
-    p.add_argument("--workers", type=int, default=1, help="rendering processes (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of the dataset (default 0)")
+    p.add_argument("--scenes-per-shard", type=positive_int, help="scenes per tar shard (default 100)")
+    p.add_argument("--workers", type=positive_int, default=1, help="rendering processes (default 1)")
+    p.add_argument("--seed", type=count_int, default=0, help="base seed of the dataset (default 0)")
     p.add_argument("--shards", help="only these shards: '0-9,12' or 'I/N' (every shard k with k %% N == I)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -79,8 +113,11 @@ def cmd_generate_suite(args: argparse.Namespace) -> int:
     from activescene.data.generate import generate
 
     config = _dataset_config(args)
+    counts = {"train": args.train, "val": args.val, "test": args.test}
+    if not any(counts.values()):
+        raise ConfigError("generate-suite: --train, --val and --test are all 0; nothing to generate")
     for split in ("clear", "occluded"):
-        for part, count in (("train", args.train), ("test", args.test)):
+        for part, count in (("train", args.train), ("val", args.val), ("test", args.test)):
             if count == 0:
                 continue
             manifest = generate(
@@ -151,7 +188,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     results = []
     for run in args.runs:
         result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
-                              args.device, args.max_scenes)  # fmt: skip
+                              args.device, args.max_scenes, args.part, args.allow_incomplete)  # fmt: skip
         write_report([result], Path(run) / "eval")
         results.append(result)
     if args.out:
@@ -165,7 +202,8 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     from activescene.evaluate.active import evaluate_active, write_active_report
 
     result = evaluate_active(args.run, args.data, args.episodes, args.frames, tuple(args.policies), args.seed,
-                             args.batch_size, args.bootstrap, args.device, args.workers)  # fmt: skip
+                             args.batch_size, args.bootstrap, args.device, args.workers,
+                             args.allow_incomplete)  # fmt: skip
     paths = write_active_report(result, args.out or Path(args.run) / "eval-active")
     print(paths["md"].read_text())
     print(f"wrote {paths['png']}, {paths['csv']}, {paths['md']}")
@@ -183,14 +221,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("generate", help="render one split/part of a dataset into tar shards (resumable)")
     _add_dataset_options(p)
     p.add_argument("--split", required=True, choices=["clear", "occluded"])
-    p.add_argument("--part", required=True, choices=["train", "test"])
-    p.add_argument("--scenes", required=True, type=int, help="number of scenes in this split/part")
+    p.add_argument(
+        "--part",
+        required=True,
+        choices=list(PARTS),
+        help="train, val (validation: curves, choices, sweeps) or test (the final tables only)",
+    )
+    p.add_argument("--scenes", required=True, type=positive_int, help="number of scenes in this split/part")
     p.set_defaults(func=cmd_generate)
 
-    p = sub.add_parser("generate-suite", help="both splits, train and test (the thesis: 20,000 and 1,000 each)")
+    p = sub.add_parser("generate-suite", help="both splits: train, val and test (the thesis: 20,000 and 1,000 test)")
     _add_dataset_options(p)
-    p.add_argument("--train", type=int, default=20000, help="training scenes per split (default 20000)")
-    p.add_argument("--test", type=int, default=1000, help="test scenes per split (default 1000)")
+    p.add_argument("--train", type=count_int, default=20000, help="training scenes per split (default 20000)")
+    p.add_argument("--val", type=count_int, default=500, help="validation scenes per split (default 500)")
+    p.add_argument("--test", type=count_int, default=1000, help="test scenes per split (default 1000)")
     p.set_defaults(func=cmd_generate_suite)
 
     p = sub.add_parser("verify", help="re-read every shard; check checksums, schema and arrays")
@@ -213,42 +257,49 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="SPEC 6 metrics with 95%% intervals; thesis-style tables")
     p.add_argument("runs", nargs="+", type=Path, help="run folder(s) made by train")
-    p.add_argument("--data", required=True, type=Path, help="dataset root with SPLIT/test, or one test folder")
+    p.add_argument("--data", required=True, type=Path, help="dataset root with SPLIT/PART, or one test or val folder")
+    p.add_argument("--part", choices=["test", "val"], default="test",
+                   help="test (the final tables, default) or val (for choices and sweeps), under a dataset root")
+    p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
     p.add_argument("--out", type=Path, help="also write the combined metrics.json and tables.md here")
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation clips and the bootstrap")
-    p.add_argument("--workers", type=int, default=0, help="data-loader workers")
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--max-scenes", type=int, help="only the first N scenes of each test split")
+    p.add_argument("--batch-size", type=positive_int, default=32)
+    p.add_argument("--bootstrap", type=positive_int, default=1000, help="bootstrap resamples (default 1000)")
+    p.add_argument("--seed", type=count_int, default=0, help="seed of the evaluation clips and the bootstrap")
+    p.add_argument("--workers", type=count_int, default=0, help="data-loader workers")
+    p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
+    p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes of each part")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("evaluate-active", help="active vs. passive vision: success rate per frame and policy")
     p.add_argument("run", type=Path, help="run folder (with a Q stream for the greedy policy)")
-    p.add_argument("--data", required=True, type=Path, help="a test split folder, e.g. data/cpu-small/occluded/test")
+    p.add_argument("--data", required=True, type=Path, help="a test (or val) part, e.g. data/cpu-small/occluded/test")
+    p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
     p.add_argument("--out", type=Path, help="output folder (default RUN/eval-active)")
-    p.add_argument("--episodes", type=int, default=500)
-    p.add_argument("--frames", type=int, default=14)
+    p.add_argument("--episodes", type=positive_int, default=500)
+    p.add_argument("--frames", type=positive_int, default=14)
     p.add_argument("--policies", nargs="+", default=["greedy", "random", "static+1", "static+2", "static+5"])
-    p.add_argument("--batch-size", type=int, default=50)
-    p.add_argument("--bootstrap", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=0)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--batch-size", type=positive_int, default=50)
+    p.add_argument("--bootstrap", type=positive_int, default=1000)
+    p.add_argument("--seed", type=count_int, default=0)
+    p.add_argument("--workers", type=count_int, default=0)
+    p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
     p.set_defaults(func=cmd_evaluate_active)
 
     p = sub.add_parser("demo", help="generate a few scenes and write a contact sheet")
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    p.add_argument("--scenes", type=int, default=4)
+    p.add_argument("--scenes", type=positive_int, default=4)
     p.set_defaults(func=cmd_demo)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: --help, --version, or a bad argument (its usage and error printed)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return args.func(args)
-    except (ActivesceneError, ValueError) as exc:
+    except ActivesceneError as exc:  # the project's own input errors; anything else is a bug: its traceback shows
         print(f"activescene {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

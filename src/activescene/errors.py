@@ -19,3 +19,7 @@ class SceneValidationError(ActivesceneError, ValueError):
 
 class DatasetError(ActivesceneError):
     """A dataset folder or shard is missing, corrupt or inconsistent."""
+
+
+class CheckpointError(ActivesceneError):
+    """A checkpoint or model folder is missing a file, or a file does not match its checksum."""

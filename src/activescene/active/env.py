@@ -32,6 +32,7 @@ from gymnasium import spaces
 from activescene.active.rollout import view_batch
 from activescene.data.clips import ACTIONS, SceneIndex, collate, make_clip
 from activescene.data.codec import SceneRecord
+from activescene.errors import ConfigError
 from activescene.models.io import load_model_weights
 from activescene.models.model import SceneModel
 
@@ -49,9 +50,9 @@ class _ActiveViewBase(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         if frames < 1:
-            raise ValueError(f"frames must be at least 1, got {frames}")
+            raise ConfigError(f"frames must be at least 1, got {frames}")
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
+            raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
         self.index = SceneIndex(data)
         self.model = model if isinstance(model, SceneModel) else load_model_weights(model, device)
         self.model.eval()
@@ -61,7 +62,7 @@ class _ActiveViewBase(gym.Env):
         self.num_views, self.height, self.width = first.rgb.shape[:3]
         res = self.model.config.resolution
         if (self.height, self.width) != (res, res):
-            raise ValueError(f"{data}: images are {self.height} x {self.width}, the model expects {res} x {res}")
+            raise ConfigError(f"{data}: images are {self.height} x {self.width}, the model expects {res} x {res}")
         frame_space = spaces.Box(0.0, 1.0, (4, self.height, self.width), np.float32)
         if include_embedding:
             emb = spaces.Box(-np.inf, np.inf, (self.model.config.embedding,), np.float32)
@@ -92,7 +93,7 @@ class _ActiveViewBase(gym.Env):
         info: dict[str, Any] = {"scene": self._record.key, "frame": self._t + 1, "losses": per_stream}
         if "enumerate" in self.model.streams:
             stream = self.model.streams["enumerate"]
-            info["success_rate"] = float(stream.success_rates(stream(emb[:, None], clip), clip)[0])
+            info["success_rate"] = float(stream.success_rates(stream(self.model.read(emb[:, None]), clip), clip)[0])
         frame = clip["frames"][0, 0].cpu().numpy()
         obs = (
             {"frame": frame, "embedding": emb[0].cpu().numpy().astype(np.float32)} if self.include_embedding else frame
@@ -105,7 +106,7 @@ class _ActiveViewBase(gym.Env):
         scene = options.get("scene")
         scene = int(self.np_random.integers(len(self.index))) if scene is None else int(scene)
         if not 0 <= scene < len(self.index):
-            raise ValueError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
+            raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
         self._record = self.index.read(scene)
         self._state = self.model.encoder.init_state(1, self.device)
         self._t = 0
@@ -120,7 +121,7 @@ class _ActiveViewBase(gym.Env):
         if self._t >= self.frames - 1:
             raise RuntimeError(f"the episode is over after {self.frames} frames; call reset()")
         if not self.action_space.contains(action if not isinstance(action, list) else np.asarray(action, np.float32)):
-            raise ValueError(f"action {action!r} is not in the action space {self.action_space}")
+            raise ConfigError(f"action {action!r} is not in the action space {self.action_space}")
         self._move(action)
         self._t += 1
         obs, loss, info = self._observe()

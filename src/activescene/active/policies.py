@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from activescene.data.clips import ACTIONS
+from activescene.errors import ConfigError
 
 
 class Policy:
@@ -29,7 +30,7 @@ class GreedyQ(Policy):
 
     def select(self, q_values, rng, batch=1):
         if q_values is None:
-            raise ValueError("the greedy policy needs a model with a Q stream (model.q_values: true)")
+            raise ConfigError("the greedy policy needs a model with a Q stream (model.q_values: true)")
         return q_values.argmax(-1).cpu().numpy()
 
 
@@ -61,7 +62,7 @@ class Static(Policy):
 
     def __init__(self, step: int) -> None:
         if step not in ACTIONS:
-            raise ValueError(f"static step {step} is not one of the moves {ACTIONS}")
+            raise ConfigError(f"static step {step} is not one of the moves {ACTIONS}")
         self.step = step
         self.name = f"static{step:+d}"
 
@@ -79,6 +80,6 @@ def make_policy(name: str) -> Policy:
         try:
             step = int(name.removeprefix("static"))
         except ValueError as exc:
-            raise ValueError(f"policy {name!r}: expected e.g. static+2; moves are {ACTIONS}") from exc
+            raise ConfigError(f"policy {name!r}: expected e.g. static+2; moves are {ACTIONS}") from exc
         return Static(step)
-    raise ValueError(f"unknown policy {name!r}; expected greedy, random or static+K")
+    raise ConfigError(f"unknown policy {name!r}; expected greedy, random or static+K")

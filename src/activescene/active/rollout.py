@@ -16,16 +16,14 @@ import numpy as np
 import torch
 
 from activescene.active.policies import Policy
-from activescene.data.clips import ACTIONS
+from activescene.data.clips import ACTIONS, PER_STEP_KEYS
 from activescene.models.model import SceneModel
-
-PER_VIEW = ("frames", "position", "pixel", "pixel_valid", "views")
 
 
 def view_batch(batch: dict[str, torch.Tensor], views: torch.Tensor) -> dict[str, torch.Tensor]:
     """Targets of one view per episode, as a T = 1 clip: views (B,) index the all-view batch."""
     rows = torch.arange(len(views), device=views.device)
-    return {k: (v[rows, views][:, None] if k in PER_VIEW else v) for k, v in batch.items()}
+    return {k: (v[rows, views][:, None] if k in PER_STEP_KEYS else v) for k, v in batch.items()}
 
 
 @dataclass
@@ -64,7 +62,7 @@ def rollout(
                 was = stream.training
                 stream.eval()
                 with torch.no_grad():
-                    pred = stream(emb[:, None].detach(), current)
+                    pred = stream(model.read(emb[:, None].detach()), current)
                 stream.train(was)
                 success.append(stream.success_rates(pred, current).to(device))
             if i == frames - 1:

@@ -26,14 +26,19 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from activescene.data.codec import SceneRecord, decode_sample
-from activescene.data.read import list_shards
+from activescene.data.read import check_sample, list_shards, load_sidecar
 from activescene.errors import DatasetError
-from activescene.scene.world import COLORS, SHAPES
+from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
 
 ACTIONS = (-5, -2, -1, 0, 1, 2, 5)
 """Moves along the ring of views (SPEC section 7)."""
 STACK_ALONE, STACK_HAS_BELOW, STACK_HAS_ABOVE = 0, 1, 2
 NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
+SEG_ROOM, SEG_OBSTACLE, SEG_SKY = NUM_CLASSES, NUM_CLASSES + 1, NUM_CLASSES + 2
+"""Per-pixel labels beyond the 35 object classes (``pixel_labels``): floor and walls, the obstacle, open sky."""
+SEG_LABELS = NUM_CLASSES + 3
+PER_STEP_KEYS = ("frames", "views", "position", "pixel", "pixel_valid", "seg", "azimuth")
+"""Clip arrays with a step axis after the batch axis (B, T, ...); the rest are per scene (B, ...)."""
 
 
 def depth_to_input(depth: np.ndarray, scale: float = 0.2) -> np.ndarray:
@@ -146,13 +151,38 @@ def clip_targets(
     return out
 
 
+def pixel_labels(meta: dict[str, Any], mask: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """The semantic class of every pixel, (..., H, W) uint8, from the instance mask and the scene JSON.
+
+    0..34 the object's class (``shape_idx * 7 + color_idx``), then ``SEG_ROOM`` (floor and walls),
+    ``SEG_OBSTACLE`` and ``SEG_SKY`` (rays that hit nothing: depth 0). Nothing new is rendered.
+    """
+    lut = np.full(256, SEG_ROOM, np.uint8)
+    lut[MASK_OBSTACLE] = SEG_OBSTACLE
+    for obj in meta["objects"]:
+        lut[obj["id"]] = obj["class"]
+    labels = lut[mask]
+    labels[(mask == 0) & (depth <= 0)] = SEG_SKY
+    return labels
+
+
+def view_poses(meta: dict[str, Any], views: np.ndarray) -> dict[str, np.ndarray]:
+    """Training targets of the camera itself, never inputs: each view's azimuth (T,) and the scene's tilt
+    (a scalar), both in radians (SPEC section 2)."""
+    azimuth = np.radians([meta["views"][int(v)]["azimuth_deg"] for v in views]).astype(np.float32)
+    return {"azimuth": azimuth, "tilt": np.float32(np.radians(meta["camera"]["tilt_deg"]))}
+
+
 def make_clip(
     record: SceneRecord, views: np.ndarray, max_objects: int, rng: np.random.Generator, depth_scale: float = 0.2
 ) -> dict[str, np.ndarray]:
-    """Network input (T, 4, H, W) and targets of ``record`` along ``views``."""
+    """Network input (T, 4, H, W) and targets of ``record`` along ``views``: the streams' (``clip_targets``),
+    every pixel's class ``seg`` (T, H, W) uint8 (``pixel_labels``) and the camera's (``view_poses``)."""
     clip = clip_targets(record.meta, record.mask, views, max_objects, rng)
     clip["frames"] = frames_to_input(record.rgb[views], record.depth[views], depth_scale)
     clip["views"] = views.astype(np.int64)
+    clip["seg"] = pixel_labels(record.meta, record.mask[views], record.depth[views])
+    clip.update(view_poses(record.meta, views))
     return clip
 
 
@@ -161,6 +191,7 @@ class _Entry:
     shard: Path
     key: str
     members: dict[str, tuple[int, int]]  # extension -> (offset, size)
+    hashes: dict[str, str]  # extension -> SHA-256 from the sidecar
 
 
 class SceneIndex:
@@ -169,7 +200,10 @@ class SceneIndex:
     def __init__(self, paths: list[Path | str] | Path | str) -> None:
         paths = [paths] if isinstance(paths, str | Path) else list(paths)
         self.entries: list[_Entry] = []
+        self.first: dict[str, int] = {}
+        """Index of the first scene of each dataset path."""
         for path in paths:
+            self.first[str(path)] = len(self.entries)
             for shard in list_shards(path):
                 self.entries.extend(_index_shard(shard))
         if not self.entries:
@@ -191,6 +225,7 @@ class SceneIndex:
         for ext, (offset, size) in entry.members.items():
             handle.seek(offset)
             files[ext] = handle.read(size)
+        check_sample(entry.shard, {"key": entry.key, "members": entry.hashes}, entry.key, files)
         return decode_sample(entry.key, files, source=str(entry.shard))
 
     def __getstate__(self) -> dict:
@@ -198,6 +233,9 @@ class SceneIndex:
 
 
 def _index_shard(shard: Path) -> list[_Entry]:
+    """Member offsets from the tar headers, checked against the sidecar: the same scenes in the same order,
+    with the same members (each read is then checked against the member's SHA-256)."""
+    samples = load_sidecar(shard)["samples"]
     entries: dict[str, dict[str, tuple[int, int]]] = {}
     try:
         with tarfile.open(shard, "r:") as tar:
@@ -207,7 +245,17 @@ def _index_shard(shard: Path) -> list[_Entry]:
                     entries.setdefault(key, {})[ext] = (member.offset_data, member.size)
     except (tarfile.TarError, OSError) as exc:
         raise DatasetError(f"{shard}: unreadable shard ({exc}); run `activescene verify`") from exc
-    return [_Entry(shard, key, members) for key, members in entries.items()]
+    listed = [(s["key"], sorted(s["members"])) for s in samples]
+    found = [(key, sorted(members)) for key, members in entries.items()]
+    if found != listed:
+        bad = next(
+            (i for i, (a, b) in enumerate(zip(found, listed, strict=False)) if a != b), min(len(found), len(listed))
+        )
+        raise DatasetError(
+            f"{shard}: its tar headers list {len(found)} scenes, its sidecar {len(listed)} (first difference at scene "
+            f"{bad}); corrupt shard, run `activescene verify`"
+        )
+    return [_Entry(shard, key, entries[key], s["members"]) for (key, _), s in zip(found, samples, strict=True)]
 
 
 class ClipDataset(Dataset):
@@ -238,14 +286,17 @@ class ClipDataset(Dataset):
         self.all_views = all_views
         self.length, self.max_objects, self.steps = length, max_objects, steps
         self.fixed_step, self.depth_scale = fixed_step, depth_scale
-        if resolution is not None:
-            first = self.index.read(0)
-            H, W = first.rgb.shape[1:3]
-            if (resolution, resolution) != (H, W):
-                raise DatasetError(
-                    f"{first.source}: images are {H} x {W}, the model expects {resolution} x {resolution}; "
-                    "generate data at that --resolution or change model.resolution"
-                )
+        if resolution is not None:  # every dataset path, before any training starts
+            for path, first in self.index.first.items():
+                if first == len(self.index):
+                    raise DatasetError(f"{path}: no scenes in it")
+                record = self.index.read(first)
+                H, W = record.rgb.shape[1:3]
+                if (resolution, resolution) != (H, W):
+                    raise DatasetError(
+                        f"{path}: images are {H} x {W}, the model expects {resolution} x {resolution}; "
+                        "generate data at that --resolution or change model.resolution"
+                    )
 
     def __len__(self) -> int:
         return len(self.index)

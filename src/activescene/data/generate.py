@@ -31,25 +31,35 @@ from pathlib import Path
 from typing import Any
 
 from activescene import __version__
-from activescene.config import from_dict, to_dict
+from activescene.config import from_dict, read_config_file, to_dict
 from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
 from activescene.data.shards import atomic_write_json, dead_temporaries, write_shard
 from activescene.errors import ConfigError, DatasetError
+from activescene.locks import folder_lock, manifest_lock
 from activescene.render.annotate import view_annotations
 from activescene.render.base import Renderer, RenderOutput, make_renderer, require_backend
 from activescene.scene.sample import sample_scene
 from activescene.scene.types import PARTS, SPLITS, Scene
 
 MANIFEST_SCHEMA = "activescene/dataset-v1"
+MAX_SCENES = 10_000_000
+"""Most scenes in one part (about 1.8 TB at 64 px): a bound checked before any work, so that a typo in
+--scenes is an error, not an exhausted memory."""
 
 
 def part_dir(root: Path | str, split: str, part: str) -> Path:
     return Path(root) / split / part
 
 
-def shard_name(k: int) -> str:
-    return f"shard-{k:06d}.tar"
+def shard_name(split: str, part: str, k: int) -> str:
+    """``occluded-train-000000.tar``: split and part in the name, so that parts pooled in one folder do not
+    collide. Datasets made before this name carry ``shard-000000.tar``; readers take either (the manifest
+    lists every file by name)."""
+    return f"{split}-{part}-{k:06d}.tar"
+
+
+OLD_SHARD_NAME = "shard-{k:06d}.tar"
 
 
 def generator_info(config: DatasetConfig, base_seed: int) -> dict[str, Any]:
@@ -96,6 +106,12 @@ class Job:
     @property
     def num_shards(self) -> int:
         return -(-self.num_scenes // self.config.scenes_per_shard)
+
+    def shard_path(self, k: int) -> Path:
+        """Shard k of this part: its own name, or the older ``shard-K.tar`` of a dataset made before it."""
+        path = self.folder / shard_name(self.split, self.part, k)
+        old = self.folder / OLD_SHARD_NAME.format(k=k)
+        return old if old.exists() and not path.exists() else path
 
     def shard_indices(self, k: int) -> range:
         n = self.config.scenes_per_shard
@@ -159,11 +175,15 @@ def parse_shards(spec: str | None, num_shards: int) -> list[int]:
         try:
             if "-" in item:
                 lo, hi = (int(x) for x in item.split("-", 1))
+                if hi < lo:
+                    raise ConfigError(f"--shards: range {item!r} runs backwards; write {hi}-{lo}")
                 picked.update(range(lo, hi + 1))
             else:
                 picked.add(int(item))
         except ValueError as exc:
             raise ConfigError(f"--shards: cannot read {item!r}; use e.g. '0-9,12'") from exc
+    if not picked:
+        raise ConfigError(f"--shards: {spec!r} selects no shard")
     bad = sorted(k for k in picked if not 0 <= k < num_shards)
     if bad:
         raise ConfigError(f"--shards: {bad} outside 0..{num_shards - 1} ({num_shards} shards)")
@@ -171,6 +191,8 @@ def parse_shards(spec: str | None, num_shards: int) -> list[int]:
 
 
 def _check_existing(job: Job) -> None:
+    """Refuse to write into a folder made with other arguments, naming the first field that differs. A
+    manifest with no finished shard (a run that failed before its first shard) is simply replaced."""
     manifest = job.folder / "manifest.json"
     if not manifest.exists():
         return
@@ -178,6 +200,12 @@ def _check_existing(job: Job) -> None:
         old = json.loads(manifest.read_text())
     except json.JSONDecodeError as exc:
         raise DatasetError(f"{manifest}: unreadable manifest ({exc}); move the folder aside") from exc
+    if not isinstance(old, dict):
+        raise DatasetError(f"{manifest}: not an activescene manifest; move the folder aside")
+    if not old.get("shards") and not any(
+        job.shard_path(k).with_suffix(".json").exists() for k in range(job.num_shards)
+    ):
+        return
     mine = job.identity()
     if isinstance(old.get("config"), dict):
         # Fields added to the config since that dataset was made take their defaults, which it was made with.
@@ -205,9 +233,14 @@ def write_manifest(job: Job) -> dict[str, Any]:
     """Rebuild ``manifest.json`` from the sidecars present now."""
     shards = []
     for k in range(job.num_shards):
-        sidecar = job.folder / shard_name(k).replace(".tar", ".json")
+        sidecar = job.shard_path(k).with_suffix(".json")
         if sidecar.exists():
-            record = json.loads(sidecar.read_text())
+            try:
+                record = json.loads(sidecar.read_text())
+            except json.JSONDecodeError as exc:
+                raise DatasetError(
+                    f"{sidecar}: unreadable sidecar ({exc}); delete it and its shard to redo them"
+                ) from exc
             shards.append(
                 {
                     "file": record["file"],
@@ -232,8 +265,21 @@ def write_manifest(job: Job) -> dict[str, Any]:
 
 
 def _shard_done(job: Job, k: int) -> bool:
-    tar = job.folder / shard_name(k)
-    return tar.exists() and tar.with_suffix(".json").exists()
+    """Shard k is done when its sidecar exists and the shard has the size the sidecar records (a truncated or
+    replaced shard is made again: it is a pure function of its index)."""
+    tar = job.shard_path(k)
+    sidecar = tar.with_suffix(".json")
+    if not (tar.exists() and sidecar.exists()):
+        return False
+    try:
+        size = json.loads(sidecar.read_text())["bytes"]
+    except (json.JSONDecodeError, KeyError, TypeError):
+        size = None
+    if size != tar.stat().st_size:
+        print(f"{tar}: does not match its sidecar {sidecar.name}; making it again", file=sys.stderr)
+        sidecar.unlink()
+        return False
+    return True
 
 
 def generate(
@@ -260,8 +306,8 @@ def generate(
         raise ConfigError(f"--split: unknown split {split!r}; expected one of {SPLITS}")
     if part not in PARTS:
         raise ConfigError(f"--part: unknown part {part!r}; expected one of {PARTS}")
-    if num_scenes < 1:
-        raise ConfigError(f"--scenes: need at least 1 scene, got {num_scenes}")
+    if not 1 <= num_scenes <= MAX_SCENES:
+        raise ConfigError(f"--scenes: need 1..{MAX_SCENES:,} scenes in one part, got {num_scenes:,}")
     if workers < 1:
         raise ConfigError(f"--workers: need at least 1 worker, got {workers}")
     if base_seed < 0:
@@ -272,35 +318,61 @@ def generate(
         selected = parse_shards(shards, job.num_shards)
     else:
         selected = parse_shards(",".join(str(k) for k in shards), job.num_shards)
-    job.folder.mkdir(parents=True, exist_ok=True)
-    _check_existing(job)
-    if not (job.folder / "manifest.json").exists():
-        write_manifest(job)
+    # Fan-out jobs (--shards) share the folder; a plain run writes every shard and must be alone in it.
+    with folder_lock(job.folder, "dataset part", shared=shards is not None):
+        try:
+            return _generate_locked(job, selected, workers, lp_threads, progress)
+        except BaseException:
+            with manifest_lock(job.folder):  # a part that failed before its first shard leaves nothing behind
+                _remove_empty_manifest(job)
+            raise
+
+
+def _generate_locked(job: Job, selected: list[int], workers: int, lp_threads: int | None, progress: bool) -> dict:
+    with manifest_lock(job.folder):
+        _check_existing(job)
+        if not (job.folder / "manifest.json").exists() or not load_manifest_dict(job.folder).get("shards"):
+            write_manifest(job)
     todo = [k for k in selected if not _shard_done(job, k)]
-    for k in todo:  # leftovers of this process's shards after a kill -9
-        for stale in job.folder.glob(f".{shard_name(k)}.tmp.*"):
-            stale.unlink(missing_ok=True)
-        for stale in job.folder.glob(f".{shard_name(k).replace('.tar', '.json')}.tmp.*"):
-            stale.unlink(missing_ok=True)
-    for stale in dead_temporaries(job.folder / "manifest.json"):  # any process may rewrite the manifest
+    # Temporaries left by writers of this host that are gone (kill -9); a live writer's are never touched.
+    for k in todo:
+        for path in (job.shard_path(k), job.shard_path(k).with_suffix(".json")):
+            for stale in dead_temporaries(path):
+                stale.unlink(missing_ok=True)
+    for stale in dead_temporaries(job.folder / "manifest.json"):
         stale.unlink(missing_ok=True)
     indices = [i for k in todo for i in job.shard_indices(k)]
     skipped = sum(len(job.shard_indices(k)) for k in selected) - len(indices)
-    bar = _progress(len(indices), f"{split}/{part}", progress, skipped)
+    bar = _progress(len(indices), f"{job.split}/{job.part}", progress, skipped)
     start = time.perf_counter()
     try:
         for k, samples in _run(job, todo, workers, lp_threads, bar):
-            record = write_shard(job.folder / shard_name(k), samples)
+            record = write_shard(job.shard_path(k), samples)
             record["first_index"] = job.shard_indices(k).start
-            atomic_write_json((job.folder / shard_name(k)).with_suffix(".json"), record)
-            write_manifest(job)  # readers see every finished shard, even mid-run
+            atomic_write_json(job.shard_path(k).with_suffix(".json"), record)
+            with manifest_lock(job.folder):
+                write_manifest(job)  # readers see every finished shard, even mid-run
     finally:
         if bar is not None:
             bar.close()
-    manifest = write_manifest(job)
+    with manifest_lock(job.folder):
+        manifest = write_manifest(job)
     manifest["_elapsed_s"] = time.perf_counter() - start
     manifest["_generated"] = len(indices)
     return manifest
+
+
+def _remove_empty_manifest(job: Job) -> None:
+    if not any(job.shard_path(k).with_suffix(".json").exists() for k in range(job.num_shards)):
+        (job.folder / "manifest.json").unlink(missing_ok=True)
+
+
+def load_manifest_dict(folder: Path) -> dict[str, Any]:
+    try:
+        data = json.loads((folder / "manifest.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return data if isinstance(data, dict) else {}
 
 
 def _run(job: Job, todo: list[int], workers: int, lp_threads: int | None, bar) -> Iterable[tuple[int, list]]:
@@ -348,16 +420,7 @@ def _progress(total: int, label: str, enabled: bool, skipped: int):
 
 def load_config_file(path: Path | str) -> DatasetConfig:
     """A ``DatasetConfig`` from a YAML or JSON file of overrides."""
-    path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"{path}: no such config file")
-    text = path.read_text()
-    if path.suffix in (".yaml", ".yml"):
-        import yaml
-
-        data = yaml.safe_load(text) or {}
-    else:
-        data = json.loads(text)
+    data = read_config_file(path)
     try:
         return from_dict(DatasetConfig, data)
     except ConfigError as exc:

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from activescene.data.codec import SceneRecord
+from activescene.errors import ConfigError
+from activescene.locks import make_folder
 from activescene.scene.world import COLOR_RGB, WALL_RGB
 
 MARKERS = {"cube": "s", "hollow_cube": "D", "diamond": "h", "cone": "^", "cylinder": "o"}
@@ -88,10 +90,20 @@ def contact_sheet(record: SceneRecord, out: Path | str, max_views: int | None = 
         f"view 0 at {meta['camera']['phi0_deg']:.1f} deg  |  seed {meta['seed']}",
         fontsize=12,
     )
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = png_path(out)
+    make_folder(out.parent)
     fig.savefig(out, bbox_inches="tight")
     plt.close(fig)
+    return out
+
+
+def png_path(out: Path | str) -> Path:
+    """``out`` with a ``.png`` suffix (what Matplotlib would write anyway), refused if it is a folder."""
+    out = Path(out)
+    if out.suffix.lower() != ".png":
+        out = out.with_name(out.name + ".png")
+    if out.is_dir():
+        raise ConfigError(f"--out {out}: is a folder; name a .png file")
     return out
 
 

@@ -22,6 +22,8 @@ from torch.utils.data import DataLoader
 from activescene.active.policies import make_policy
 from activescene.active.rollout import rollout
 from activescene.data.clips import ClipDataset, collate
+from activescene.data.read import evaluation_parts
+from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval
 from activescene.models.io import load_model_weights
 
@@ -36,12 +38,17 @@ def episode_starts(episodes: int, views: int, seed: int) -> np.ndarray:
 def evaluate_active(
     run: Path | str, data: Path | str, episodes: int = 500, frames: int = 14,
     policies: tuple[str, ...] = DEFAULT_POLICIES, seed: int = 0, batch_size: int = 50, resamples: int = 1000,
-    device: str = "cpu", num_workers: int = 0,
+    device: str = "cpu", num_workers: int = 0, allow_incomplete: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
+    parts = evaluation_parts(data, allow_incomplete=allow_incomplete)
+    if len(parts) != 1:
+        raise ConfigError(f"--data {data}: name one part (e.g. {next(iter(parts.values()))}), not a dataset root")
     model = load_model_weights(run, device)
     mc = model.config
     if "greedy" in policies and model.q_values is None:
-        raise ValueError(f"{run}: the greedy policy needs a Q stream; train with model.q_values=true train.active=true")
+        raise ConfigError(
+            f"{run}: the greedy policy needs a Q stream; train with model.q_values=true train.active=true"
+        )
     dataset = ClipDataset(data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True)
     scenes = [i % len(dataset) for i in range(episodes)]
     items = [(s, int(np.random.SeedSequence([seed, e]).generate_state(1)[0])) for e, s in enumerate(scenes)]

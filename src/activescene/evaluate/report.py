@@ -14,16 +14,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import torch
-
-from activescene.data.clips import evaluation_dataset, evaluation_items
-from activescene.data.read import load_manifest
-from activescene.errors import DatasetError
+from activescene.data.read import evaluation_parts, load_manifest
 from activescene.evaluate.metrics import summarize
-from activescene.models.model import SceneModel
-from activescene.train.checkpoint import load_model
-from activescene.train.loop import score_dataset
+from activescene.evaluate.scoring import score_split
+from activescene.models.io import load_trained
 
 # SPEC section 6 (thesis tables 3.1, 3.2, A.1, A.2).
 THESIS = {
@@ -60,42 +54,18 @@ LABELS = {
 }
 
 
-def test_parts(data: Path | str) -> dict[str, Path]:
-    """{split: folder} of the test parts under ``data`` (a dataset root or one split/part folder)."""
-    data = Path(data)
-    if (data / "manifest.json").exists():
-        manifest = load_manifest(data / "manifest.json")
-        return {manifest["split"]: data}
-    found = {}
-    for split in ("clear", "occluded"):
-        if (data / split / "test" / "manifest.json").exists():
-            found[split] = data / split / "test"
-    if not found:
-        raise DatasetError(f"{data}: no test split here (expected SPLIT/test/manifest.json or a manifest.json)")
-    return found
-
-
-def score_split(
-    model: SceneModel, folder: Path | str, seed: int = 0, max_scenes: int | None = None, batch_size: int = 32,
-    num_workers: int = 0, device: str = "cpu",
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
-    """Per-scene (numerator, denominator) of every stream on one test split's evaluation clips (SPEC 6)."""
-    mc = model.config
-    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
-    n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
-    return score_dataset(model, dataset, evaluation_items(n, seed), torch.device(device), batch_size, num_workers)
-
-
 def evaluate_run(
     run: Path | str, data: Path | str, batch_size: int = 32, resamples: int = 1000, seed: int = 0,
-    num_workers: int = 0, device: str = "cpu", max_scenes: int | None = None,
+    num_workers: int = 0, device: str = "cpu", max_scenes: int | None = None, part: str = "test",
+    allow_incomplete: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
-    model, config, step = load_model(run, device)
-    result: dict[str, Any] = {"run": str(run), "encoder": config.model.encoder, "step": step, "splits": {}}
-    for split, folder in test_parts(data).items():
+    model, step = load_trained(run, device)
+    result: dict[str, Any] = {"run": str(run), "encoder": model.config.encoder, "step": step, "splits": {}}
+    for split, folder in evaluation_parts(data, part, allow_incomplete).items():
         scores = score_split(model, folder, seed, max_scenes, batch_size, num_workers, device)
         result["splits"][split] = {name: summarize(num, den, resamples, seed) for name, (num, den) in scores.items()}
         result["splits"][split]["_data"] = str(folder)
+        result["splits"][split]["_part"] = load_manifest(folder / "manifest.json").get("part", part)
     return result
 
 
@@ -117,8 +87,10 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
     for title, split, streams in TABLES:
         if not any(split in r["splits"] for r in results):
             continue
-        scenes = next(r["splits"][split][streams[0]]["scenes"] for r in results if split in r["splits"])
-        lines.append(f"### {title} - {split} scenes ({scenes} test scenes)")
+        first = next(r["splits"][split] for r in results if split in r["splits"])
+        lines.append(
+            f"### {title} - {split} scenes ({first[streams[0]]['scenes']} {first.get('_part', 'test')} scenes)"
+        )
         lines.append("")
         lines.append("| encoder | step | " + " | ".join(LABELS[s] for s in streams) + " |")
         lines.append("|---|---|" + "---|" * len(streams))

@@ -15,23 +15,18 @@ ALL_STREAMS = (
     "enumerate",
 )
 
-RECURRENT_CNNS = ("shared", "separate", "both")
-"""Values of ``ModelConfig.recurrent_cnn`` (``activescene.models.encoders.CNNLSTMEncoder``)."""
-
-CONV_STYLES = ("strided", "pooled")
-"""Values of ``ModelConfig.conv_style`` (built by ``activescene.models.encoders.conv_layer``)."""
-
 
 @dataclass(frozen=True)
 class ModelConfig:
     """Sizes are fields; the thesis sizes are the ``configs/thesis.yaml`` preset."""
 
     encoder: str = "cnn_lstm"
-    """Registered encoder: ``cnn``, ``cnn_lstm``, ``convlstm`` (see ``activescene.models.ENCODERS``)."""
+    """Registered encoder: the thesis's ``cnn``, ``cnn_lstm``, ``convlstm``, and ``scene_map`` (a top-down map
+    memory, ``activescene.models.scene_map``); see ``activescene.models.ENCODERS``."""
     resolution: int = 128
     """Square input frames of this many pixels; a dataset of another size is refused."""
     channels: int = 128
-    """Width of every convolution."""
+    """Width of every convolution (``scene_map``: of the quarter-resolution part of its backbone)."""
     conv_layers: int = 5
     """Stride-2 convolutions of the frame CNN (kernels 7, 5, ..., 5, 3); 5 flattens 128 px to 4 x 4."""
     convlstm_conv_layers: int = 3
@@ -41,21 +36,10 @@ class ModelConfig:
     recurrent_skip: bool = False
     """``cnn_lstm``: feed the current frame's CNN features to the fully connected layers beside the LSTM's
     output (a path around the LSTM). Off in the thesis's architecture."""
-    recurrent_grad_scale: float = 1.0
-    """``cnn_lstm``: the share of the LSTM's gradient that reaches the CNN (1: all of it, the thesis's; 0: the
-    CNN learns only through the path around the LSTM, which then reads its features as they are)."""
-    recurrent_cnn: str = "shared"
-    """What the ``cnn_lstm``'s LSTM reads: ``shared`` (the CNN's features, which also take the path around
-    it); ``separate`` (a second CNN of the same size, trained by the LSTM alone, so that the path around it
-    keeps features trained for the current frame, as the cnn's are); ``both`` (the second CNN's features and
-    the shared ones, with ``recurrent_grad_scale`` of their gradient). The last two double the convolutions."""
     embedding: int = 2048
     """Size of the scene embedding."""
     fc_layers: int = 4
     """Fully connected layers that produce the embedding."""
-    conv_style: str = "strided"
-    """How each convolution halves the map: ``strided`` (stride 2, the thesis's) or ``pooled`` (kernel 3 at
-    stride 1, then 2 x 2 max pooling; shift-tolerant, so shape is learned from whole frames, see README)."""
     conv_norm: str = "group"
     """Normalisation after each convolution: ``group`` (per sample), ``batch`` or ``none`` (the original)."""
     norm: str = "batch"
@@ -77,6 +61,40 @@ class ModelConfig:
     """Weight of the class term in the matching cost (0: position only, as in the thesis)."""
     depth_scale: float = 0.2
     """Depth input is tanh(depth_scale * depth)."""
+    dense_weight: float = 0.0
+    """Weight of the per-pixel class loss (``activescene.models.dense``; 0: no dense head, the thesis's)."""
+    dense_layer: int = 2
+    """``cnn``, ``cnn_lstm``: the dense head reads the map after this many convolutions (``convlstm``: the
+    map its cell reads; ``scene_map``: its half-resolution map)."""
+    pose_weight: float = 1.0
+    """``scene_map``: weight of the loss of its pose head (the camera's azimuth and tilt as targets)."""
+    map_memory: bool = True
+    """``scene_map``: keep the map from frame to frame (false: each frame's map alone, the memoryless twin)."""
+    map_size: int = 16
+    """``scene_map``: cells along each side of the map."""
+    map_extent: float = 1.0
+    """``scene_map``: the map covers [-extent, extent]^2 metres around the room's centre (objects lie within
+    0.85 m of it)."""
+    map_levels: int = 2
+    """``scene_map``: height levels of one object height each (stacks are two high)."""
+    map_cell_channels: int = 8
+    """``scene_map``: numbers per cell and level: the embedding is levels x size^2 x these, plus 3 for the pose."""
+    map_stem_channels: int = 32
+    """``scene_map``: width of the backbone's half-resolution stem."""
+    map_feature_channels: int = 32
+    """``scene_map``: width of the dense feature map that is lifted into the room."""
+    map_blocks: int = 2
+    """``scene_map``: residual blocks at a quarter of the resolution."""
+    map_evidence_channels: int = 32
+    """``scene_map``: width of what a frame writes into a cell, before the memory's gated update."""
+    map_reader_channels: int = 32
+    """``scene_map``: width of the decoded map the streams read."""
+    fov_deg: float = 90.0
+    """The rig's horizontal field of view (SPEC section 2): ``scene_map`` lifts pixels with it."""
+    mount_height: float = 0.4
+    """The rig's camera height above the floor, metres."""
+    ring_radius: float = 1.2
+    """The radius of the rig's ring of views, metres."""
     q_values: bool = False
     """Add the active-vision head: 7 action values from the embedding (trained by ``train.active``)."""
     q_detach_embedding: bool = True
@@ -96,32 +114,30 @@ class ModelConfig:
             )
         if not 1 <= self.convlstm_conv_layers <= self.conv_layers:
             raise ConfigError("model.convlstm_conv_layers must lie in 1..conv_layers")
-        if self.conv_style not in CONV_STYLES:
-            raise ConfigError(f"model.conv_style: expected {' or '.join(CONV_STYLES)}, got {self.conv_style!r}")
         if self.conv_norm not in ("group", "batch", "none"):
             raise ConfigError(f"model.conv_norm: expected group, batch or none, got {self.conv_norm!r}")
         if self.norm not in ("batch", "layer", "none"):
             raise ConfigError(f"model.norm: expected batch, layer or none, got {self.norm!r}")
         if self.matching not in ("hungarian", "closest_first"):
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
-        if not 0.0 <= self.recurrent_grad_scale <= 1.0:
-            raise ConfigError(f"model.recurrent_grad_scale: must lie in [0, 1], got {self.recurrent_grad_scale}")
-        if self.encoder == "cnn_lstm" and self.recurrent_grad_scale == 0.0 and not self.recurrent_skip:
+        if self.encoder == "scene_map":
+            if self.resolution % 4:
+                raise ConfigError(f"model.resolution: scene_map needs a multiple of 4, got {self.resolution}")
+            if self.pose_weight <= 0:
+                raise ConfigError("model.pose_weight: scene_map places what it sees with its pose estimate; "
+                                  "a weight of 0 would leave the pose head untrained")  # fmt: skip
+        if self.dense_weight < 0 or self.pose_weight < 0:
+            raise ConfigError("model.dense_weight and model.pose_weight must not be negative")
+        if not 1 <= self.dense_layer <= self.conv_layers:
             raise ConfigError(
-                "model.recurrent_grad_scale: 0 without model.recurrent_skip would leave the CNN untrained"
+                f"model.dense_layer: must lie in 1..conv_layers ({self.conv_layers}), got {self.dense_layer}"
             )
-        if self.recurrent_cnn not in RECURRENT_CNNS:
-            raise ConfigError(f"model.recurrent_cnn: expected {', '.join(RECURRENT_CNNS)}, got {self.recurrent_cnn!r}")
-        if self.encoder == "cnn_lstm" and self.recurrent_cnn == "separate":
-            if not self.recurrent_skip:
-                raise ConfigError(
-                    "model.recurrent_cnn: separate needs model.recurrent_skip (the frame CNN would feed nothing)"
-                )
-            if self.recurrent_grad_scale != 1.0:
-                raise ConfigError(
-                    "model.recurrent_grad_scale: has no effect with model.recurrent_cnn=separate (the LSTM reads"
-                    " only its own CNN); leave it at 1"
-                )
+        for name in ("map_size", "map_levels", "map_cell_channels", "map_stem_channels", "map_feature_channels",
+                     "map_evidence_channels", "map_reader_channels"):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")
+        if self.map_extent <= 0:
+            raise ConfigError(f"model.map_extent: must be positive, got {self.map_extent}")
         for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")

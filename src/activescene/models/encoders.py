@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from activescene.models.config import ModelConfig
+from activescene.models.dense import DenseHead
 from activescene.models.registry import register_encoder
 
 
@@ -32,30 +33,16 @@ def he_conv(in_channels: int, out_channels: int, kernel: int, stride: int = 2) -
     return conv
 
 
-def conv_layer(in_channels: int, out_channels: int, kernel: int, norm: str, style: str) -> list[nn.Module]:
-    """One layer that halves the map: a stride-2 convolution (``strided``, the thesis's), or a kernel-3
-    stride-1 convolution and 2 x 2 max pooling (``pooled``), then normalisation and LeakyReLU.
-
-    ``pooled`` pools first: the LeakyReLU commutes with the maximum, the normalisation's statistics are
-    taken over the pooled map, and both touch a quarter of the values.
-    """
-    if style == "pooled":
-        conv: list[nn.Module] = [he_conv(in_channels, out_channels, 3, stride=1), nn.MaxPool2d(2)]
-    else:
-        conv = [he_conv(in_channels, out_channels, kernel)]
-    return [*conv, conv_norm(norm, out_channels), nn.LeakyReLU(0.1)]
+def conv_layer(in_channels: int, out_channels: int, kernel: int, norm: str) -> list[nn.Module]:
+    """One layer that halves the map: a stride-2 convolution, normalisation and LeakyReLU."""
+    return [he_conv(in_channels, out_channels, kernel), conv_norm(norm, out_channels), nn.LeakyReLU(0.1)]
 
 
 def conv_stack(
-    in_channels: int,
-    channels: int,
-    layers: int,
-    norm: str = "group",
-    first_kernel: int = 7,
-    style: str = "strided",
+    in_channels: int, channels: int, layers: int, norm: str = "group", first_kernel: int = 7
 ) -> nn.Sequential:
-    """``layers`` layers that each halve the map (``conv_layer``); strided kernels 7 first, 3 last, 5 between
-    (the thesis's CNN).
+    """``layers`` layers that each halve the map (``conv_layer``); kernels 7 first, 3 last, 5 between (the
+    thesis's CNN).
 
     He initialisation and the normalisation keep the features of different
     scenes apart; with PyTorch's default initialisation and no normalisation,
@@ -64,7 +51,7 @@ def conv_stack(
     mods: list[nn.Module] = []
     for i in range(layers):
         k = first_kernel if i == 0 else 3 if i == layers - 1 and layers > 1 else 5
-        mods += conv_layer(in_channels if i == 0 else channels, channels, k, norm, style)
+        mods += conv_layer(in_channels if i == 0 else channels, channels, k, norm)
     return nn.Sequential(*mods)
 
 
@@ -107,6 +94,16 @@ class FullyConnected(nn.Module):
 
 class Encoder(nn.Module):
     name = "encoder"
+    embedding_kind = "vector"
+    """What the streams read: ``vector`` (one flat embedding) or ``map`` (``activescene.models.scene_map``)."""
+
+    def encode(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(B, T, 4, H, W) -> embeddings (B, T, E) and the encoder's dense predictions for the auxiliary losses
+        (``activescene.models.dense``): ``seg`` (B, T, labels, h, w), ``pose`` (B, T, 3); empty when none."""
+        raise NotImplementedError
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.encode(frames)[0]
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
         return None
@@ -118,21 +115,35 @@ class Encoder(nn.Module):
 
 @register_encoder("cnn")
 class CNNEncoder(Encoder):
-    """Baseline: each frame alone through CNN + fully connected layers; no memory."""
+    """Baseline: each frame alone through CNN + fully connected layers; no memory.
+
+    With ``model.dense_weight`` > 0 a per-pixel class head reads the map after ``model.dense_layer``
+    convolutions (``activescene.models.dense``).
+    """
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        self.cnn = conv_stack(4, config.channels, config.conv_layers, config.conv_norm, style=config.conv_style)
+        self.cnn = conv_stack(4, config.channels, config.conv_layers, config.conv_norm)
         side = config.resolution // 2**config.conv_layers
-        self.fc = FullyConnected(config.channels * side * side, config)
+        self.features_size = config.channels * side * side
+        self.fc = FullyConnected(self.features_size, config)
+        self.dense = DenseHead(config.channels) if config.dense_weight > 0 else None
+        self.tap = 3 * config.dense_layer  # modules per conv layer: convolution, normalisation, activation
 
-    def features(self, frames: torch.Tensor) -> torch.Tensor:
-        """(B, T, 4, H, W) -> the CNN's flattened maps (B, T, F)."""
+    def features(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(B, T, 4, H, W) -> the CNN's flattened maps (B, T, F) and, with a dense head, its per-pixel class
+        logits ``seg`` (B, T, labels, h, w)."""
         B, T = frames.shape[:2]
-        return self.cnn(conv_input(frames)).reshape(B, T, -1)
+        x = conv_input(frames)
+        if self.dense is None:
+            return self.cnn(x).reshape(B, T, -1), {}
+        early = self.cnn[: self.tap](x)
+        seg = self.dense(early)
+        return self.cnn[self.tap :](early).reshape(B, T, -1), {"seg": seg.view(B, T, *seg.shape[1:])}
 
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        return self.fc(self.features(frames))
+    def encode(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        features, aux = self.features(frames)
+        return self.fc(features), aux
 
     def step(self, frame: torch.Tensor, state):
         return self.forward(frame[:, None])[:, 0], state
@@ -142,26 +153,16 @@ class CNNEncoder(Encoder):
 class CNNLSTMEncoder(CNNEncoder):
     """Per-frame CNN, an LSTM over time, then fully connected layers (the thesis's best).
 
-    With ``recurrent_skip`` the current frame's features (``self.cnn``) also go around the LSTM. The LSTM
-    reads them too (``recurrent_cnn: shared``), or instead (``separate``) or as well (``both``) the features of
-    its own ``self.recurrent_cnn``, which only the LSTM's gradient trains.
+    With ``recurrent_skip`` the current frame's CNN features also go around the LSTM, straight to the fully
+    connected layers.
     """
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
-        side = config.resolution // 2**config.conv_layers
-        features = config.channels * side * side
-        self.reads = config.recurrent_cnn
-        self.recurrent_cnn = None
-        if self.reads != "shared":
-            self.recurrent_cnn = conv_stack(
-                4, config.channels, config.conv_layers, config.conv_norm, style=config.conv_style
-            )
-        self.lstm = nn.LSTM(features * (2 if self.reads == "both" else 1), config.recurrent_size, batch_first=True)
+        self.lstm = nn.LSTM(self.features_size, config.recurrent_size, batch_first=True)
         forget_bias_one(self.lstm.bias_ih_l0, self.lstm.bias_hh_l0)
         self.skip = config.recurrent_skip
-        self.grad_scale = config.recurrent_grad_scale
-        self.fc = FullyConnected(config.recurrent_size + (features if self.skip else 0), config)
+        self.fc = FullyConnected(config.recurrent_size + (self.features_size if self.skip else 0), config)
         self.hidden = config.recurrent_size
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
@@ -171,31 +172,14 @@ class CNNLSTMEncoder(CNNEncoder):
     def _head(self, out: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         return self.fc(torch.cat([out, features], -1) if self.skip else out)
 
-    def _features(self, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The frame CNN's flattened maps (B, T, F) and what the LSTM reads (``recurrent_cnn``): the same
-        maps with ``recurrent_grad_scale`` of the LSTM's gradient passed back (the values unchanged), its own
-        CNN's, or both. Both CNNs take one conv input."""
-        B, T = frames.shape[:2]
-        x = conv_input(frames)
-        features = self.cnn(x).reshape(B, T, -1)
-        if self.reads == "separate":
-            return features, self.recurrent_cnn(x).reshape(B, T, -1)
-        shared = features
-        if self.grad_scale != 1.0:
-            kept = features.detach()
-            shared = kept if self.grad_scale == 0.0 else kept + self.grad_scale * (features - kept)
-        if self.reads == "both":
-            return features, torch.cat([self.recurrent_cnn(x).reshape(B, T, -1), shared], -1)
-        return features, shared
-
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        features, lstm_input = self._features(frames)
-        out, _ = self.lstm(lstm_input)
-        return self._head(out, features)
+    def encode(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        features, aux = self.features(frames)
+        out, _ = self.lstm(features)
+        return self._head(out, features), aux
 
     def step(self, frame: torch.Tensor, state):
-        features, lstm_input = self._features(frame[:, None])
-        out, state = self.lstm(lstm_input, state)
+        features, _ = self.features(frame[:, None])
+        out, state = self.lstm(features, state)
         return self._head(out, features)[:, 0], state
 
 
@@ -232,35 +216,45 @@ class ConvLSTMCell(nn.Module):
 
 @register_encoder("convlstm")
 class ConvLSTMEncoder(Encoder):
-    """Fewer convolutions, a ConvLSTM cell over time, the remaining convolutions, fully connected layers."""
+    """Fewer convolutions, a ConvLSTM cell over time, the remaining convolutions, fully connected layers.
+
+    With ``model.dense_weight`` > 0 a per-pixel class head reads the map the ConvLSTM cell reads.
+    """
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         pre = config.convlstm_conv_layers
-        self.pre = conv_stack(4, config.channels, pre, config.conv_norm, style=config.conv_style)
+        self.pre = conv_stack(4, config.channels, pre, config.conv_norm)
         self.side = config.resolution // 2**pre
         self.cell = ConvLSTMCell(config.channels, config.channels)
-        post = [conv_layer(config.channels, config.channels, 3, config.conv_norm, config.conv_style)
-                for _ in range(config.conv_layers - pre)]  # fmt: skip
+        post = [
+            conv_layer(config.channels, config.channels, 3, config.conv_norm) for _ in range(config.conv_layers - pre)
+        ]
         self.post = nn.Sequential(*[m for layer in post for m in layer])
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
         self.channels = config.channels
+        self.dense = DenseHead(config.channels) if config.dense_weight > 0 else None
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
         zeros = torch.zeros(batch, self.channels, self.side, self.side, device=device)
         return (zeros, zeros.clone())
 
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+    def encode(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         B, T = frames.shape[:2]
-        x = self.pre(conv_input(frames)).reshape(B, T, self.channels, self.side, self.side)
+        maps = self.pre(conv_input(frames))
+        aux = {}
+        if self.dense is not None:
+            seg = self.dense(maps)
+            aux["seg"] = seg.view(B, T, *seg.shape[1:])
+        x = maps.reshape(B, T, self.channels, self.side, self.side)
         state = self.init_state(B, frames.device)
         hs = []
         for t in range(T):
             h, state = self.cell(x[:, t], state)
             hs.append(h)
         h = self.post(torch.stack(hs, 1).flatten(0, 1))
-        return self.fc(h.reshape(B, T, -1))
+        return self.fc(h.reshape(B, T, -1)), aux
 
     def step(self, frame: torch.Tensor, state):
         h, state = self.cell(self.pre(conv_input(frame)), state)

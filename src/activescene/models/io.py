@@ -1,45 +1,160 @@
 """Model checkpoints without the training stage: ``model.json`` (the ModelConfig) beside ``model.safetensors``.
 
 Anything that only needs a trained model (the active-vision environment, the
-query API, evaluation) loads it from here; ``train.checkpoint`` writes both
-files, and the training state, into ``RUN/checkpoint/``.
+query API, evaluation) loads it from here, the one way weights are loaded;
+``train.checkpoint`` writes the same files, and the training state, into
+``RUN/checkpoint/``. ``checksums.json``, written last, holds the SHA-256 of
+every file of the folder: a flipped byte, a truncated or a missing file is
+refused with a ``CheckpointError`` that names it.
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from activescene.config import from_dict, to_dict
-from activescene.errors import ConfigError
+from activescene.data.shards import sha256_file
+from activescene.errors import CheckpointError, ConfigError
 from activescene.models.config import ModelConfig
 from activescene.models.model import SceneModel, build_model
 
+CHECKSUMS = "checksums.json"
+WEIGHTS, CONFIG = "model.safetensors", "model.json"
+FOLDERS = ("checkpoint", "checkpoint.tmp", "checkpoint.old")
+"""A run's checkpoint and the two folders of its swap (``activescene.train.checkpoint.save_checkpoint``)."""
 
-def checkpoint_dir(path: Path | str) -> Path:
-    """A run folder or its ``checkpoint/`` folder -> the checkpoint folder."""
+
+def find_checkpoint(run: Path | str, required: tuple[str, ...] = ()) -> tuple[Path, int] | None:
+    """The newest complete, verified checkpoint of a run folder and its step; None if it has none.
+
+    Looks at ``checkpoint`` and at the two folders of an interrupted swap. When a checkpoint folder exists but
+    none is complete and intact, raises the ``CheckpointError`` of the first.
+    """
+    run = Path(run)
+    found, errors = [], []
+    for rank, name in enumerate(FOLDERS):
+        folder = run / name
+        if not folder.exists():
+            continue
+        if not (folder / CHECKSUMS).exists():
+            if name == "checkpoint":
+                errors.append(f"{folder}: incomplete checkpoint ({CHECKSUMS} is missing)")
+            continue
+        try:
+            verify_files(folder, (WEIGHTS, CONFIG, *required))
+            step = int(json.loads((folder / CHECKSUMS).read_text()).get("step", 0))  # a saved model: no step
+        except CheckpointError as exc:
+            errors.append(str(exc))
+            continue
+        found.append((step, -rank, folder))
+    if found:
+        step, _, folder = max(found)
+        return folder, step
+    if errors:
+        raise CheckpointError(errors[0])
+    return None
+
+
+def model_folder(path: Path | str) -> Path:
+    """A model folder (weights beside ``model.json``: a bundled model, a ``checkpoint/``) or a run folder ->
+    the folder to load weights from (a run's newest complete checkpoint)."""
     path = Path(path)
-    return path if (path / "model.safetensors").exists() else path / "checkpoint"
+    if not path.is_dir():
+        raise ConfigError(f"{path}: no such run or model folder")
+    if (path / WEIGHTS).exists() or (path / CHECKSUMS).exists():
+        return path
+    found = find_checkpoint(path)
+    return path / "checkpoint" if found is None else found[0]
 
 
-def save_model(model: SceneModel, folder: Path | str) -> None:
+def write_checksums(folder: Path, files: tuple[str, ...], step: int | None = None) -> None:
+    record = {"sha256": {name: sha256_file(folder / name) for name in files}}
+    if step is not None:
+        record["step"] = step
+    (folder / CHECKSUMS).write_text(json.dumps(record, indent=1) + "\n")
+
+
+def verify_files(folder: Path, required: tuple[str, ...] = (WEIGHTS, CONFIG)) -> None:
+    """Check every file ``checksums.json`` lists (and the ``required`` ones) against its SHA-256."""
+    try:
+        listed = json.loads((folder / CHECKSUMS).read_text())["sha256"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"{folder / CHECKSUMS}: unreadable ({exc})") from exc
+    for name in sorted(set(listed) | set(required)):
+        path = folder / name
+        if name not in listed:
+            raise CheckpointError(f"{path}: not listed in {CHECKSUMS}")
+        if not path.exists():
+            raise CheckpointError(f"{path}: missing from the checkpoint")
+        if sha256_file(path) != listed[name]:
+            raise CheckpointError(f"{path}: does not match its SHA-256 in {CHECKSUMS} (corrupt or truncated)")
+
+
+def save_model(model: SceneModel, folder: Path | str, extra: tuple[str, ...] = (), step: int | None = None) -> None:
+    """Weights and config into ``folder``, then the checksums of those and of the ``extra`` files there."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, folder / "model.safetensors")
-    (folder / "model.json").write_text(json.dumps(to_dict(model.config), indent=1) + "\n")
+    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, folder / WEIGHTS)
+    (folder / CONFIG).write_text(json.dumps(to_dict(model.config), indent=1) + "\n")
+    write_checksums(folder, (WEIGHTS, CONFIG, *extra), step)
+
+
+def read_model_config(folder: Path) -> ModelConfig:
+    try:
+        data = json.loads((folder / CONFIG).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{folder / CONFIG}: unreadable model config ({exc})") from exc
+    try:
+        return from_dict(ModelConfig, data)
+    except ConfigError as exc:
+        raise CheckpointError(f"{folder / CONFIG}: {exc}") from exc
+
+
+def load_state_dict(folder: Path, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+    """The verified weights of a model folder."""
+    try:
+        return load_file(folder / WEIGHTS, device=str(device))
+    except (SafetensorError, OSError) as exc:
+        raise CheckpointError(f"{folder / WEIGHTS}: unreadable weights ({exc})") from exc
 
 
 def load_model_weights(path: Path | str, device: str | torch.device = "cpu") -> SceneModel:
-    """The model saved in a run folder (or checkpoint folder), in eval mode."""
-    folder = checkpoint_dir(path)
-    weights, config_file = folder / "model.safetensors", folder / "model.json"
-    if not weights.exists():
-        raise ConfigError(f"{path}: no checkpoint ({weights} is missing); train first or pick another run")
-    if not config_file.exists():
-        raise ConfigError(f"{path}: {config_file} is missing; was this checkpoint written by activescene?")
-    model = build_model(from_dict(ModelConfig, json.loads(config_file.read_text())))
-    model.load_state_dict(load_file(weights, device=str(device)))
+    """The model saved in a run folder (or model folder), verified against its checksums, in eval mode."""
+    folder = model_folder(path)
+    if not (folder / WEIGHTS).exists():
+        raise ConfigError(f"{path}: no checkpoint ({folder / WEIGHTS} is missing); train first or pick another run")
+    if (folder / CHECKSUMS).exists():
+        verify_files(folder)
+    else:
+        print(f"warning: {folder} has no {CHECKSUMS} (written before checksums); its bytes are not checked",
+              file=sys.stderr)  # fmt: skip
+    model = build_model(read_model_config(folder))
+    try:
+        model.load_state_dict(load_state_dict(folder, device))
+    except RuntimeError as exc:
+        raise CheckpointError(f"{folder / WEIGHTS}: does not fit its model.json ({str(exc).splitlines()[0]})") from exc
     return model.to(device).eval()
+
+
+def load_trained(run: Path | str, device: str | torch.device = "cpu") -> tuple[SceneModel, int]:
+    """The model of a run folder's newest complete checkpoint (or of a model folder) and its step."""
+    if not Path(run).is_dir():
+        raise ConfigError(f"{run}: no such run or model folder")
+    found = None if (Path(run) / WEIGHTS).exists() else find_checkpoint(run)
+    if found is None:
+        return load_model_weights(run, device), _saved_step(Path(run))
+    folder, step = found
+    return load_model_weights(folder, device), step
+
+
+def _saved_step(folder: Path) -> int:
+    try:
+        return int(json.loads((folder / CHECKSUMS).read_text()).get("step", 0))
+    except (OSError, json.JSONDecodeError, TypeError, ValueError):
+        return 0

@@ -3,6 +3,11 @@
 ``SceneModel.forward(batch)`` returns ``{"loss": total, "<stream>": loss, ...}``
 so that DDP sees the loss computed inside ``forward``; ``predict`` and
 ``score`` serve evaluation. ``build_model`` is the factory from a config.
+
+The streams are built for the encoder's kind of embedding (``vector`` or
+``map``, ``activescene.models.registry``); a map is decoded once per step by
+the model's reader and every stream reads the decoded map. The encoder's
+dense predictions add the auxiliary losses of ``activescene.models.dense``.
 """
 
 from __future__ import annotations
@@ -10,17 +15,21 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from activescene.data.clips import PER_STEP_KEYS
 from activescene.models import encoders as _encoders  # noqa: F401 - registers the encoders
+from activescene.models import map_streams as _map_streams  # noqa: F401 - registers the map streams
+from activescene.models import scene_map as _scene_map  # noqa: F401 - registers the scene_map encoder
 from activescene.models import streams as _streams  # noqa: F401 - registers the streams
 from activescene.models.config import ModelConfig
-from activescene.models.registry import ENCODERS, STREAMS
+from activescene.models.dense import dense_losses
+from activescene.models.map_streams import MapReader
+from activescene.models.registry import ENCODERS, build_stream
 from activescene.models.streams import QValues
 
 
 def last_step(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The batch with its per-step targets cut to the last step (T = 1)."""
-    per_step = ("position", "pixel", "pixel_valid", "views")
-    return {k: (v[:, -1:] if k in per_step else v) for k, v in batch.items()}
+    return {k: (v[:, -1:] if k in PER_STEP_KEYS else v) for k, v in batch.items()}
 
 
 class SceneModel(nn.Module):
@@ -29,30 +38,54 @@ class SceneModel(nn.Module):
         config.validate()
         self.config = config
         self.encoder = ENCODERS[config.encoder](config)
-        self.streams = nn.ModuleDict({name: STREAMS[name](config) for name in config.streams})
-        self.q_values = QValues(config) if config.q_values else None
+        self.reader = MapReader(config) if self.encoder.embedding_kind == "map" else None
+        self.streams = nn.ModuleDict({name: build_stream(name, config) for name in config.streams})
+        self.q_values = QValues(config, self.embedding_size) if config.q_values else None
+
+    @property
+    def embedding_size(self) -> int:
+        """Numbers in one scene embedding."""
+        return getattr(self.encoder, "embedding_size", self.config.embedding)
 
     def embed(self, frames: torch.Tensor) -> torch.Tensor:
         """frames (B, T, 4, H, W) -> embeddings (B, T, E)."""
         return self.encoder(frames)
 
+    def read(self, emb: torch.Tensor):
+        """What the streams read from embeddings (B, T, E): the embeddings themselves, or the decoded map."""
+        return emb if self.reader is None else self.reader(emb)
+
     def stream_losses(
         self, emb: torch.Tensor, batch: dict[str, torch.Tensor], per_step: bool = False
     ) -> dict[str, torch.Tensor]:
         """Every supervised stream's loss on embeddings (B, T, E): scalars, or (B, T) with ``per_step``."""
-        return {name: stream.loss(stream(emb, batch), batch, per_step) for name, stream in self.streams.items()}
+        view = self.read(emb)
+        return {name: stream.loss(stream(view, batch), batch, per_step) for name, stream in self.streams.items()}
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        losses = self.stream_losses(self.embed(batch["frames"]), batch)
-        losses["loss"] = torch.stack(list(losses.values())).sum()
+        emb, aux = self.encoder.encode(batch["frames"])
+        losses = self.stream_losses(emb, batch)
+        total = torch.stack(list(losses.values())).sum()
+        extra = dense_losses(aux, batch)
+        weights = {"seg": self.config.dense_weight, "pose": self.config.pose_weight}
+        for name, value in extra.items():
+            total = total + weights[name] * value
+        losses.update(extra)
+        losses["loss"] = total
         return losses
+
+    def predict(self, emb: torch.Tensor, batch: dict[str, torch.Tensor]) -> dict[str, dict[str, torch.Tensor]]:
+        """Every stream's predictions on embeddings (B, T, E) for the queries of ``batch``."""
+        view = self.read(emb)
+        return {name: stream(view, batch) for name, stream in self.streams.items()}
 
     @torch.no_grad()
     def score(self, batch: dict[str, torch.Tensor]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """Per-scene (numerator, denominator) of every stream's metric at the last frame."""
         emb = self.embed(batch["frames"])[:, -1:]
         last = last_step(batch)
-        return {name: stream.score(stream(emb, last), last) for name, stream in self.streams.items()}
+        view = self.read(emb)
+        return {name: stream.score(stream(view, last), last) for name, stream in self.streams.items()}
 
 
 def build_model(config: ModelConfig) -> SceneModel:

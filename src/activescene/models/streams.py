@@ -373,11 +373,11 @@ class Enumerate(Stream):
 class QValues(nn.Module):
     """Active vision: the expected discounted gain in certainty of each of the 7 moves, from the embedding."""
 
-    def __init__(self, config: ModelConfig, actions: int = 7) -> None:
+    def __init__(self, config: ModelConfig, embedding: int, actions: int = 7) -> None:
         super().__init__()
         self.detach = config.q_detach_embedding
         h = config.head_hidden
-        self.net = nn.Sequential(nn.Linear(config.embedding, h), nn.LeakyReLU(0.1), nn.Linear(h, h), nn.LeakyReLU(0.1),
+        self.net = nn.Sequential(nn.Linear(embedding, h), nn.LeakyReLU(0.1), nn.Linear(h, h), nn.LeakyReLU(0.1),
                                  nn.Linear(h, actions))  # fmt: skip
 
     def forward(self, emb: torch.Tensor) -> torch.Tensor:

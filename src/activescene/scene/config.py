@@ -12,6 +12,12 @@ from dataclasses import dataclass, field
 from activescene.errors import ConfigError
 from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE
 
+MAX_RESOLUTION = 1024
+"""Largest image side: every view of a scene is rendered into one texture atlas, and one 36-view scene at
+1024 px already holds 113 M pixels per array."""
+MAX_VIEWS = 128
+"""Most views on the ring (the renderer's atlas holds at most 128 tiles)."""
+
 
 @dataclass(frozen=True)
 class CameraConfig:
@@ -35,10 +41,12 @@ class CameraConfig:
     """Draw the azimuth of view 0 per scene (False: 0 deg, the original's fixed path)."""
 
     def validate(self) -> None:
-        if self.width < 1 or self.height < 1:
-            raise ConfigError(f"camera: resolution must be positive, got {self.width} x {self.height}")
-        if self.views < 1:
-            raise ConfigError(f"camera.views: need at least 1 view, got {self.views}")
+        if not (1 <= self.width <= MAX_RESOLUTION and 1 <= self.height <= MAX_RESOLUTION):
+            raise ConfigError(
+                f"camera: resolution must lie in 1..{MAX_RESOLUTION} pixels, got {self.width} x {self.height}"
+            )
+        if not 1 <= self.views <= MAX_VIEWS:
+            raise ConfigError(f"camera.views: need 1..{MAX_VIEWS} views, got {self.views}")
         if not 0.0 < self.fov_deg < 180.0:
             raise ConfigError(f"camera.fov_deg: must lie in (0, 180), got {self.fov_deg}")
         if not 0.0 <= self.max_tilt_deg < 90.0:

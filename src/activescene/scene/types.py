@@ -20,7 +20,9 @@ from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
 
 SCHEMA = "activescene/scene-v1"
 SPLITS = ("clear", "occluded")
-PARTS = ("train", "test")
+PARTS = ("train", "test", "val")
+"""Parts of a split: training scenes, the held-out test scenes of the final tables, and validation scenes for
+every curve, early choice and sweep. Each part is its own seeded stream (``scene_seed``)."""
 
 
 @dataclass(frozen=True)

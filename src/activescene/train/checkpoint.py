@@ -1,10 +1,14 @@
-"""Checkpoints: weights in safetensors, the rest of the training state beside them.
+"""Checkpoints: weights in safetensors, the rest of the training state beside them, every file checksummed.
 
-``RUN/checkpoint/model.safetensors`` holds the plain model's weights (never a
-DDP wrapper's) and ``model.json`` its ModelConfig; ``state.pt`` holds optimizer, schedule, step and RNG states
-(plain tensors and numbers, loaded with ``weights_only=True``);
-``RUN/config.json`` the full config. A checkpoint is written to a temporary
-folder and renamed into place, so an interrupted save never leaves a broken one.
+``RUN/checkpoint/`` holds ``model.safetensors`` (the plain model's weights, never a DDP wrapper's),
+``model.json`` (its ModelConfig), ``state.pt`` (optimizer, schedule, step and RNG: plain tensors and
+numbers, loaded with ``weights_only=True``) and, written last, ``checksums.json`` (the SHA-256 of each
+of them and the step). ``RUN/config.json`` holds the full config.
+
+A checkpoint is written to ``checkpoint.tmp`` and swapped into place through ``checkpoint.old``; a kill at
+any moment leaves at least one complete, verified copy among the three folders, and ``find_checkpoint``
+(``activescene.models.io``) takes the newest of them. A file that does not match its checksum, a truncated
+or a missing one, is refused with one line (``CheckpointError``), never loaded.
 """
 
 from __future__ import annotations
@@ -15,32 +19,29 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load_file
 
 from activescene.config import from_dict
-from activescene.errors import ConfigError
-from activescene.models.io import load_model_weights, save_model
+from activescene.errors import CheckpointError, ConfigError
+from activescene.models.io import CHECKSUMS, FOLDERS, find_checkpoint, load_state_dict, load_trained, save_model
 from activescene.models.model import SceneModel
 from activescene.train.config import RunConfig, dump_run_config
 
+STATE = "state.pt"
+
 
 def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: int) -> Path:
-    final = run / "checkpoint"
-    tmp = run / "checkpoint.tmp"
+    final, tmp, old = (run / name for name in FOLDERS)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
-    save_model(model, tmp)
-    torch.save(
-        {
-            "step": step,
-            "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(),
-            # Data and clips come from generators seeded by (seed, step); torch's RNG is the only global one.
-            "torch_rng": torch.get_rng_state(),
-        },
-        tmp / "state.pt",
-    )
-    old = run / "checkpoint.old"
+    state = {
+        "step": step,
+        "optimizer": optimizer.state_dict(),
+        "scheduler": scheduler.state_dict(),
+        # Data and clips come from generators seeded by (seed, step); torch's RNG is the only global one.
+        "torch_rng": torch.get_rng_state(),
+    }
+    torch.save(state, tmp / STATE)
+    save_model(model, tmp, extra=(STATE,), step=step)  # checksums.json last: its presence means complete
     shutil.rmtree(old, ignore_errors=True)
     if final.exists():
         final.rename(old)
@@ -58,26 +59,51 @@ def read_config(run: Path) -> RunConfig:
     path = Path(run) / "config.json"
     if not path.exists():
         raise ConfigError(f"{run}: no config.json; is this a training run folder?")
-    return from_dict(RunConfig, json.loads(path.read_text()))
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc})") from exc
+    try:
+        return from_dict(RunConfig, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from exc
 
 
 def load_model(run: Path | str, device: str | torch.device = "cpu") -> tuple[SceneModel, RunConfig, int]:
     """The trained model of a run folder (eval mode), its config and its step."""
-    run = Path(run)
-    config = read_config(run)
-    model = load_model_weights(run, device)
-    state = torch.load(run / "checkpoint" / "state.pt", weights_only=True)
-    return model, config, int(state["step"])
+    config = read_config(Path(run))
+    model, step = load_trained(run, device)
+    return model, config, step
+
+
+def _load_state(path: Path) -> dict[str, Any]:
+    try:
+        return torch.load(path, weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - pickle refusals and truncation both mean: not a usable state
+        raise CheckpointError(f"{path}: unreadable training state ({type(exc).__name__}: {exc})") from exc
 
 
 def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> int:
-    """Restore everything a resumed run needs; returns the step to continue from."""
-    ckpt = run / "checkpoint"
-    if not (ckpt / "model.safetensors").exists():
-        raise ConfigError(f"{run}: nothing to resume, {ckpt / 'model.safetensors'} is missing")
-    model.load_state_dict(load_file(ckpt / "model.safetensors"))
-    state: dict[str, Any] = torch.load(ckpt / "state.pt", weights_only=True)
+    """Restore everything a resumed run needs; returns the step to continue from.
+
+    A checkpoint found in the folders of an interrupted swap is moved into place first.
+    """
+    found = find_checkpoint(run, required=(STATE,))
+    if found is None:
+        raise ConfigError(f"{run}: nothing to resume, no checkpoint in it yet")
+    folder, step = found
+    final = run / "checkpoint"
+    if folder != final:
+        shutil.rmtree(final, ignore_errors=True)
+        folder.rename(final)
+        folder = final
+    for name in FOLDERS[1:]:
+        shutil.rmtree(run / name, ignore_errors=True)
+    model.load_state_dict(load_state_dict(folder))
+    state = _load_state(folder / STATE)
     optimizer.load_state_dict(state["optimizer"])
     scheduler.load_state_dict(state["scheduler"])
     torch.set_rng_state(state["torch_rng"])
-    return int(state["step"])
+    if int(state["step"]) != step:
+        raise CheckpointError(f"{folder}: {STATE} is of step {state['step']}, {CHECKSUMS} of step {step}")
+    return step

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from activescene.config import from_dict, to_dict
+from activescene.config import from_dict, read_config_file, to_dict
 from activescene.data.clips import TRAJECTORIES
 from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
@@ -105,7 +104,10 @@ def apply_override(data: dict[str, Any], override: str) -> None:
     if "=" not in override:
         raise ConfigError(f"override {override!r}: expected key=value, e.g. train.steps=100")
     key, raw = override.split("=", 1)
-    value = yaml.safe_load(raw)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"override {override!r}: the value is not valid YAML ({' '.join(str(exc).split())})") from exc
     *parents, leaf = key.strip().split(".")
     node = data
     for part in parents:
@@ -117,13 +119,7 @@ def apply_override(data: dict[str, Any], override: str) -> None:
 
 def load_run_config(path: Path | str | None, overrides: list[str] = ()) -> RunConfig:
     """Defaults, then the YAML/JSON file, then ``key=value`` overrides."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        path = Path(path)
-        if not path.exists():
-            raise ConfigError(f"{path}: no such config file")
-        text = path.read_text()
-        data = (yaml.safe_load(text) if path.suffix in (".yaml", ".yml") else json.loads(text)) or {}
+    data: dict[str, Any] = read_config_file(path) if path is not None else {}
     for override in overrides:
         apply_override(data, override)
     try:

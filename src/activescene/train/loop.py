@@ -10,22 +10,27 @@ checkpoints, the merged config and, at the end, ``curves.png``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import shutil
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
+from activescene.data.read import load_manifest
+from activescene.data.shards import atomic_write_bytes
 from activescene.errors import ConfigError
-from activescene.models.io import load_model_weights
+from activescene.evaluate.scoring import score_dataset, to_device
+from activescene.locks import folder_lock
+from activescene.models.io import FOLDERS, load_model_weights
 from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
 from activescene.train.checkpoint import load_training_state, save_checkpoint, write_config
@@ -54,28 +59,6 @@ def make_scheduler(optimizer: torch.optim.Optimizer, config: TrainConfig) -> tor
     return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
 
 
-def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
-    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
-
-
-@torch.no_grad()
-def score_dataset(
-    model: SceneModel, dataset: ClipDataset, items: list[tuple[int, int]], device: torch.device, batch_size: int = 16,
-    num_workers: int = 0,
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
-    """Per-scene (numerator, denominator) arrays of every stream's metric over ``items``."""
-    was_training = model.training
-    model.eval()
-    batches = [items[i : i + batch_size] for i in range(0, len(items), batch_size)]
-    loader = DataLoader(dataset, batch_sampler=batches, collate_fn=collate, num_workers=num_workers)
-    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for batch in loader:
-        for name, (num, den) in model.score(to_device(batch, device)).items():
-            parts.setdefault(name, []).append((num.float().cpu().numpy(), den.float().cpu().numpy()))
-    model.train(was_training)
-    return {k: (np.concatenate([a for a, _ in v]), np.concatenate([b for _, b in v])) for k, v in parts.items()}
-
-
 @dataclass
 class TrainResult:
     metrics: dict[str, Any]
@@ -96,14 +79,51 @@ def train(
     """
     config.validate()
     run = Path(run)
-    tc, mc = config.train, config.model
+    tc = config.train
+    check_step_memory(config)
     ctx = distributed.setup(tc.device)
+    if tc.batch_size % ctx.world_size:
+        raise ConfigError(f"train.batch_size {tc.batch_size} must be divisible by the {ctx.world_size} ranks")
+    # Rank 0 writes the run folder, and holds its lock while it does: a second run into it is refused.
+    with folder_lock(run, "run folder") if ctx.is_main else contextlib.nullcontext():
+        return _train(config, run, ctx, resume, progress, stop_at)
+
+
+def check_step_memory(config: RunConfig) -> None:
+    """Refuse a batch whose input frames alone would take more than ``MAX_STEP_INPUT_BYTES``."""
+    tc, mc = config.train, config.model
+    frames = tc.batch_size * (tc.episode_frames if tc.active else tc.clip_length)
+    need = frames * 4 * mc.resolution**2 * 4
+    if need > MAX_STEP_INPUT_BYTES:
+        raise ConfigError(
+            f"train.batch_size x train.clip_length: {tc.batch_size} x {tc.clip_length} frames of {mc.resolution} px "
+            f"take {need / 2**30:.1f} GiB of input alone (the network's activations many times that); "
+            f"the bound is {MAX_STEP_INPUT_BYTES / 2**30:.0f} GiB"
+        )
+
+
+MAX_STEP_INPUT_BYTES = 2 * 2**30
+
+
+def check_validation_parts(paths: tuple[str, ...]) -> None:
+    """Validation is for the val parts: a test part (read only for the final tables) or a train part is refused."""
+    for path in paths:
+        manifest = Path(path) / "manifest.json"
+        if manifest.exists():
+            part = load_manifest(manifest).get("part")
+            if part in ("test", "train"):
+                raise ConfigError(
+                    f"train.val_data: {path} is a {part} part; validate on the val parts (`generate-suite` makes "
+                    "them), the test parts are read only by `evaluate` for the final tables"
+                )
+
+
+def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None) -> TrainResult:
+    tc, mc = config.train, config.model
     if tc.threads:
         torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
-    if tc.batch_size % ctx.world_size:
-        raise ConfigError(f"train.batch_size {tc.batch_size} must be divisible by the {ctx.world_size} ranks")
-
+    check_validation_parts(tc.val_data)
     dataset = ClipDataset(
         list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
         depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory,
@@ -115,10 +135,13 @@ def train(
     start = 0
     if resume:
         start = load_training_state(run, model, optimizer, scheduler)
+        if ctx.is_main:
+            _truncate_log(run, start)  # steps logged after the checkpoint are trained (and logged) again
     else:
         if ctx.is_main:
-            if (run / "checkpoint").exists():
+            if any((run / name).exists() for name in FOLDERS):
                 raise ConfigError(f"{run} already holds a run; pass --resume to continue it or choose another --out")
+            _clear_leftovers(run)  # a run killed before its first checkpoint: nothing of it can be resumed
             write_config(run, config)
         if tc.init_from:
             missing = model.load_state_dict(load_model_weights(tc.init_from).state_dict(), strict=False).missing_keys
@@ -135,7 +158,7 @@ def train(
         dataset, batch_sampler=sampler, collate_fn=collate, num_workers=tc.num_workers,
         persistent_workers=False, prefetch_factor=4 if tc.num_workers else None, pin_memory=ctx.device.type == "cuda",
     )  # fmt: skip
-    writer = _writer(run) if ctx.is_main else None
+    writer = _writer(run, start) if ctx.is_main else None
     bar = _progress(tc.steps, start, progress and ctx.is_main)
     amp = tc.amp and ctx.device.type == "cuda"
     frames_per_step = tc.batch_size * (tc.episode_frames if tc.active else tc.clip_length)
@@ -201,10 +224,25 @@ def _validate(
     return out
 
 
-def _writer(run: Path):
+def _writer(run: Path, start: int):
     from torch.utils.tensorboard import SummaryWriter
 
-    return SummaryWriter(str(run / "tb"))
+    # purge_step: TensorBoard drops the events a resumed run logs again after its checkpoint.
+    return SummaryWriter(str(run / "tb"), purge_step=start if start else None)
+
+
+def _truncate_log(run: Path, step: int) -> None:
+    """Keep the records of ``log.jsonl`` up to ``step``, so that a resumed run logs each step once."""
+    path = run / "log.jsonl"
+    if path.exists():
+        kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
+        atomic_write_bytes(path, "".join(line + "\n" for line in kept).encode())
+
+
+def _clear_leftovers(run: Path) -> None:
+    for name in ("log.jsonl", "curves.png"):
+        (run / name).unlink(missing_ok=True)
+    shutil.rmtree(run / "tb", ignore_errors=True)
 
 
 def _log(run: Path, writer, record: dict[str, Any]) -> None:
@@ -212,17 +250,19 @@ def _log(run: Path, writer, record: dict[str, Any]) -> None:
     if writer is not None:
         for key, value in record.items():
             if key != "step":
-                tag = key if "/" in key else ("loss/" + key if key in _LOSS_KEYS else "train/" + key)
+                tag = key if "/" in key else ("train/" + key if key in TRAIN_STATS else "loss/" + key)
                 writer.add_scalar(tag, value, step)
         writer.flush()
     with open(run / "log.jsonl", "a") as f:
         f.write(json.dumps(record) + "\n")
 
 
-_LOSS_KEYS = {
-    "loss", "class_to_position", "position_to_class", "pixel_to_class", "stacking", "neighbour_class", "enumerate",
-    "q_values",
-}  # fmt: skip
+TRAIN_STATS = {"lr", "grad_norm", "frames_per_s", "epsilon", "mean_return"}
+"""Logged numbers that are not losses; every other key of a log record without a "/" is one."""
+
+
+def _loss_keys(records: list[dict[str, Any]]) -> list[str]:
+    return sorted({k for r in records for k in r if "/" not in k and k != "step" and k not in TRAIN_STATS})
 
 
 def _progress(total: int, start: int, enabled: bool):
@@ -245,7 +285,7 @@ def _plot_curves(run: Path) -> None:
     vals = [r for r in records if any(k.startswith("val/") for k in r)]
     fig, axes = plt.subplots(1, 2 if vals else 1, figsize=(13 if vals else 7, 4.5), squeeze=False)
     ax = axes[0, 0]
-    for key in sorted(_LOSS_KEYS):
+    for key in _loss_keys(losses):
         points = [(r["step"], r[key]) for r in losses if key in r]
         if points:
             ax.plot(*zip(*points, strict=True), label=key, lw=1.5 if key == "loss" else 1)

@@ -1,0 +1,110 @@
+"""One writer per output folder: an advisory ``fcntl`` lock on ``FOLDER/.lock``.
+
+Every command that writes a dataset part or a run folder holds the lock of that
+folder while it writes. A second writer is refused at once with an error that
+names the holder (host, process id, command and start time, which the holder
+writes into the lock file). The kernel drops the lock when its process dies,
+kill -9 included, so a stale lock file never blocks a rerun.
+
+Fan-out jobs of one dataset part (``generate --shards I/N`` on a shared folder)
+take the lock shared, so they can run side by side on disjoint shards, while a
+plain run (which writes every shard) takes it exclusively; the check-or-create
+of the part's manifest happens under a short exclusive lock, so two jobs with
+different arguments cannot both start. ``flock`` is local to a machine on some
+network file systems: across machines, fan-out relies on the jobs' disjoint
+shards and on the manifest check.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import socket
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from activescene.errors import ActivesceneError, ConfigError
+
+LOCK_NAME = ".lock"
+
+
+class FolderBusyError(ActivesceneError):
+    """Another process is writing into the folder."""
+
+
+def make_folder(folder: Path | str) -> Path:
+    """``folder`` made with its parents; a file in the way is a ``ConfigError`` naming it."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), folder)
+        raise ConfigError(f"{folder}: cannot make this folder, {blocker} is a file") from None
+    except PermissionError as exc:
+        raise ConfigError(f"{folder}: cannot make this folder ({exc.strerror})") from None
+    return folder
+
+
+def _holder(handle) -> str:
+    handle.seek(0)
+    try:
+        info = json.loads(handle.read() or "{}")
+    except json.JSONDecodeError:
+        return "another process"
+    started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(info.get("since", 0)))
+    return f"process {info.get('pid')} on {info.get('host')} ({info.get('command', '?')!r}, since {started})"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path | str, what: str, shared: bool = False) -> Iterator[None]:
+    """Hold the writer's lock of ``folder`` (created if missing) for the ``with`` block.
+
+    ``what`` names the folder in the error (e.g. "dataset part", "run folder"); ``shared`` lets other shared
+    holders in (fan-out jobs) but no exclusive one. Raises ``FolderBusyError`` naming the holder.
+    """
+    created = not Path(folder).exists()
+    folder = make_folder(folder)
+    path = folder / LOCK_NAME
+    handle = open(path, "a+")  # noqa: SIM115 - held for the whole block
+    try:
+        try:
+            fcntl.flock(handle, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderBusyError(
+                f"{folder}: another writer holds this {what}: {_holder(handle)}; wait for it or use another folder"
+            ) from None
+        if not shared:
+            handle.seek(0)
+            handle.truncate()
+            handle.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
+                                     "command": " ".join(os.path.basename(a) for a in sys.argv[:3])}))  # fmt: skip
+            handle.flush()
+        yield
+    finally:
+        handle.close()  # releases the lock
+        if created:
+            _remove_if_empty(folder)
+
+
+def _remove_if_empty(folder: Path) -> None:
+    """Remove a folder this writer made if nothing but lock files is in it (the writer failed at once)."""
+    locks = {LOCK_NAME, LOCK_NAME + ".manifest"}
+    with contextlib.suppress(OSError):
+        if set(os.listdir(folder)) <= locks:
+            for name in locks:
+                (folder / name).unlink(missing_ok=True)
+            folder.rmdir()
+
+
+@contextlib.contextmanager
+def manifest_lock(folder: Path | str) -> Iterator[None]:
+    """A short exclusive hold, waited for, around reading or writing a folder's manifest: fan-out jobs of one
+    part take turns to check it against their arguments and to rebuild it from the sidecars."""
+    folder = make_folder(folder)
+    with open(folder / (LOCK_NAME + ".manifest"), "a+") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        yield

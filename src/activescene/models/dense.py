@@ -1,0 +1,67 @@
+"""Dense auxiliary supervision: what every pixel shows, and where the camera stands.
+
+A stream's query gives a frame a handful of labels; the renderer knows the class
+of every pixel (mask and scene JSON, ``activescene.data.clips.pixel_labels``), so
+a per-pixel class head on an encoder's convolutional features gives it
+thousands. Encoders return their dense predictions from ``encode``; this module
+turns them into losses beside the streams'. Nothing here is an input: the
+camera's azimuth and tilt are targets of the ``scene_map`` encoder's pose head,
+as the objects' ego positions are targets of the streams.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from activescene.data.clips import SEG_LABELS, SEG_OBSTACLE, SEG_ROOM, SEG_SKY
+
+BACKGROUND_WEIGHT = 0.1
+"""Weight of floor/walls, obstacle and sky in the per-pixel loss: they cover most pixels and are easy."""
+
+
+class DenseHead(nn.Module):
+    """A 1 x 1 convolution: features (N, C, h, w) -> per-pixel class logits (N, SEG_LABELS, h, w)."""
+
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.conv = nn.Conv2d(channels, SEG_LABELS, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.conv(x)
+
+
+def label_weights(device=None) -> torch.Tensor:
+    w = torch.ones(SEG_LABELS, device=device)
+    w[[SEG_ROOM, SEG_OBSTACLE, SEG_SKY]] = BACKGROUND_WEIGHT
+    return w
+
+
+def labels_at(seg: torch.Tensor, size: int) -> torch.Tensor:
+    """Per-pixel labels (..., H, W) sampled at the centre pixel of each cell of a (size, size) map."""
+    stride = seg.shape[-1] // size
+    return seg[..., stride // 2 :: stride, stride // 2 :: stride]
+
+
+def seg_loss(logits: torch.Tensor, seg: torch.Tensor) -> torch.Tensor:
+    """Weighted cross-entropy of logits (B, T, labels, h, w) against the clip's labels (B, T, H, W)."""
+    target = labels_at(seg, logits.shape[-1]).long()
+    return F.cross_entropy(logits.flatten(0, 1), target.flatten(0, 1), weight=label_weights(logits.device))
+
+
+def pose_loss(pose: torch.Tensor, azimuth: torch.Tensor, tilt: torch.Tensor) -> torch.Tensor:
+    """pose (B, T, 3) = (cos, sin) of the estimated azimuth and the tilt, against the views' azimuths (B, T) and
+    the scene's tilt (B,), radians: 1 - cos of the azimuth error plus the absolute tilt error."""
+    cosine = pose[..., 0] * torch.cos(azimuth) + pose[..., 1] * torch.sin(azimuth)
+    return (1 - cosine).mean() + (pose[..., 2] - tilt[:, None]).abs().mean()
+
+
+def dense_losses(aux: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The auxiliary losses of an encoder's dense predictions: ``seg`` and ``pose`` where predicted."""
+    out = {}
+    if "seg" in aux:
+        out["seg"] = seg_loss(aux["seg"], batch["seg"])
+    if "pose" in aux:
+        out["pose"] = pose_loss(aux["pose"], batch["azimuth"], batch["tilt"])
+    return out

@@ -1,0 +1,337 @@
+"""The query streams on a scene map (``activescene.models.scene_map``): every question read by place.
+
+A ``MapReader`` decodes the map part of the embedding once per step into
+features per cell (a few convolutions, so a cell sees its neighbours), and the
+streams read those features where the question points:
+
+- ``position_to_class``: at the queried point (bilinear), moved from the ego
+  frame into the room with the embedding's own pose estimate;
+- ``pixel_to_class``: along the pixel's ray, composited front to back (each
+  sample's opacity stops the ray, as in volume rendering), so the answer is the
+  first thing the ray meets;
+- ``class_to_position``, ``stacking``, ``neighbour_class``: a class query
+  attends over all cells; the attention's expected cell, plus a learned offset,
+  is the object's place; the attended value answers what lies on or under it;
+- ``enumerate``: a detection map (objectness, class and offset per cell and
+  level), trained with a focal loss on Gaussian peaks (CenterNet); the listed
+  objects are its local maxima, in order of confidence, until confidence drops
+  below 0.5 (the ``has-more`` of SPEC section 5).
+
+Each stream keeps the loss and the metric of its vector twin in
+``activescene.models.streams``, so both kinds are scored alike.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from activescene.models.config import ModelConfig
+from activescene.models.encoders import conv_norm, he_conv
+from activescene.models.registry import register_stream
+from activescene.models.scene_map import POSE_SIZE, ego_to_world, world_to_ego
+from activescene.models.streams import (
+    NC,
+    NS,
+    ClassToPosition,
+    Enumerate,
+    NeighbourClass,
+    PixelToClass,
+    PositionToClass,
+    Stacking,
+    Stream,
+    class_query,
+    fourier_features,
+    masked_mean,
+)
+from activescene.scene.world import OBJECT_SIZE
+
+HEIGHT_FREQUENCIES = 3
+
+
+@dataclass
+class MapView:
+    """The decoded map of every step: ``features`` (B, T, C, G, G) over the room (rows y, columns x, as the
+    grid is stored), the pose estimate ``pose`` (B, T, 2) = (cos, sin) of the azimuth and ``tilt`` (B, T)."""
+
+    features: torch.Tensor
+    pose: torch.Tensor
+    tilt: torch.Tensor
+
+    def sample(self, grid: torch.Tensor) -> torch.Tensor:
+        """Bilinear features at room points given in map units (B, T, ..., 2), [-1, 1] spanning the map;
+        zero outside. Returns (B, T, ..., C)."""
+        B, T, C, G, _ = self.features.shape
+        points = grid.reshape(B * T, -1, 1, 2)
+        out = F.grid_sample(self.features.flatten(0, 1), points, align_corners=False, padding_mode="zeros")
+        return out[..., 0].transpose(1, 2).reshape(*grid.shape[:-1], C)
+
+
+class MapReader(nn.Module):
+    """Embedding (B, T, E) of a ``scene_map`` encoder -> ``MapView``: three convolutions over the cells."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        G, L, D, H = config.map_size, config.map_levels, config.map_cell_channels, config.map_reader_channels
+        self.size, self.levels, self.cell = G, L, D
+        centres = (torch.arange(G, dtype=torch.float32) + 0.5) / G * 2 - 1
+        self.register_buffer("coords", torch.stack(torch.meshgrid(centres, centres, indexing="xy"), 0), False)
+        self.net = nn.Sequential(
+            he_conv(L * D + 2, H, 3, stride=1), conv_norm(config.conv_norm, H), nn.LeakyReLU(0.1),
+            he_conv(H, H, 3, stride=1), conv_norm(config.conv_norm, H), nn.LeakyReLU(0.1),
+            he_conv(H, H, 3, stride=1),
+        )  # fmt: skip
+
+    def forward(self, emb: torch.Tensor) -> MapView:
+        B, T, _ = emb.shape
+        G, L, D = self.size, self.levels, self.cell
+        grid = emb[..., :-POSE_SIZE].reshape(B * T, L, G, G, D).permute(0, 1, 4, 2, 3).reshape(B * T, L * D, G, G)
+        x = torch.cat([grid, self.coords.expand(B * T, -1, -1, -1)], 1)
+        pose = emb[..., -POSE_SIZE:].detach()  # the pose head learns from its own loss only
+        return MapView(self.net(x).view(B, T, -1, G, G), pose[..., :2], pose[..., 2])
+
+
+def mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(inputs, hidden), nn.LeakyReLU(0.1), nn.Linear(hidden, hidden), nn.LeakyReLU(0.1),
+                         nn.Linear(hidden, out))  # fmt: skip
+
+
+def height_features(z: torch.Tensor) -> torch.Tensor:
+    """Height above the floor (...,) -> Fourier features (..., 1 + 2 * HEIGHT_FREQUENCIES) in object heights."""
+    return fourier_features(z[..., None] / OBJECT_SIZE, HEIGHT_FREQUENCIES, math.pi / 2)
+
+
+class _MapGeometry:
+    """Room <-> ego and room <-> map-unit conversions shared by the map streams."""
+
+    def _setup_geometry(self, config: ModelConfig) -> None:
+        self.extent, self.radius = config.map_extent, config.ring_radius
+
+    def to_map(self, view: MapView, ego_xy: torch.Tensor) -> torch.Tensor:
+        """Ego xy (B, T, ..., 2) -> map units of the room point, [-1, 1] across the map."""
+        pose = view.pose.reshape(*view.pose.shape[:2], *([1] * (ego_xy.dim() - 3)), 2)
+        return ego_to_world(ego_xy, pose, self.radius) / self.extent
+
+
+@register_stream("position_to_class", kind="map")
+class MapPositionToClass(_MapGeometry, PositionToClass):
+    """The map's features at the queried point and its height -> colour and shape."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        Stream.__init__(self, config)
+        self._setup_geometry(config)
+        self.head = mlp(config.map_reader_channels + 1 + 2 * HEIGHT_FREQUENCIES, config.head_hidden, NC + NS)
+
+    def forward(self, view, batch):
+        position = batch["position"]
+        feats = view.sample(self.to_map(view, position[..., :2]))
+        out = self.head(torch.cat([feats, height_features(position[..., 2])], -1))
+        return {"color": out[..., :NC], "shape": out[..., NC:]}
+
+
+@register_stream("pixel_to_class", kind="map")
+class MapPixelToClass(_MapGeometry, PixelToClass):
+    """Samples along the pixel's ray through the map, composited front to back -> colour and shape."""
+
+    samples = 24
+    near, far = 0.2, 2.8  # metres of planar depth: the object disc lies 0.3 to 2.1 m from the camera
+
+    def __init__(self, config: ModelConfig) -> None:
+        Stream.__init__(self, config)
+        self._setup_geometry(config)
+        H, h = config.map_reader_channels, config.head_hidden
+        self.levels = config.map_levels
+        self.tan_half = math.tan(math.radians(config.fov_deg) / 2)
+        self.mount_height = config.mount_height
+        self.register_buffer("depths", torch.linspace(self.near, self.far, self.samples), persistent=False)
+        inputs = H + 1 + 2 * HEIGHT_FREQUENCIES
+        self.opacity = nn.Sequential(nn.Linear(inputs, h), nn.LeakyReLU(0.1), nn.Linear(h, 1))
+        self.value = nn.Linear(inputs, H)
+        self.head = mlp(H, h, NC + NS)
+
+    def ray_points(self, view: MapView, pixel: torch.Tensor) -> torch.Tensor:
+        """Pixels (B, T, N, 2) as (u / W, v / H) -> ego points (B, T, N, K, 3) at the sample depths."""
+        rx = (pixel[..., 0] * 2 - 1) * self.tan_half
+        ry = (pixel[..., 1] * 2 - 1) * self.tan_half
+        d = self.depths
+        c = torch.cos(view.tilt)[:, :, None, None]
+        s = torch.sin(view.tilt)[:, :, None, None]
+        X, Y = rx[..., None] * d, ry[..., None] * d
+        return torch.stack([X, Y * s + d * c, self.mount_height - Y * c + d * s], -1)
+
+    def forward(self, view, batch):
+        points = self.ray_points(view, batch["pixel"])
+        z = points[..., 2]
+        feats = torch.cat([view.sample(self.to_map(view, points[..., :2])), height_features(z)], -1)
+        inside = (z > -0.25 * OBJECT_SIZE) & (z < (self.levels + 0.25) * OBJECT_SIZE)
+        alpha = torch.sigmoid(self.opacity(feats)[..., 0]) * inside
+        # Transmittance: the share of the ray that reaches sample k; weights sum to at most 1.
+        survive = torch.cumprod(torch.cat([torch.ones_like(alpha[..., :1]), 1 - alpha[..., :-1]], -1), -1)
+        weights = alpha * survive
+        pooled = (weights[..., None] * self.value(feats)).sum(-2) / weights.sum(-1, keepdim=True).clamp_min(1e-3)
+        out = self.head(pooled)
+        return {"color": out[..., :NC], "shape": out[..., NC:]}
+
+
+class ClassAttention(nn.Module):
+    """A class query (B, T, N, 12) attends over the map's cells: the attended value (B, T, N, C) and the
+    attention's expected cell centre (B, T, N, 2) in map units."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        H, G = config.map_reader_channels, config.map_size
+        self.query = nn.Sequential(nn.Linear(NC + NS, config.head_hidden), nn.LeakyReLU(0.1),
+                                   nn.Linear(config.head_hidden, H))  # fmt: skip
+        self.key = nn.Conv2d(H, H, 1)
+        self.val = nn.Conv2d(H, H, 1)
+        centres = (torch.arange(G, dtype=torch.float32) + 0.5) / G * 2 - 1
+        self.register_buffer("centres", torch.stack(torch.meshgrid(centres, centres, indexing="xy"), -1).reshape(-1, 2),
+                             False)  # fmt: skip
+        self.scale = 1 / math.sqrt(H)
+
+    def forward(self, view: MapView, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        B, T, N, _ = query.shape
+        f = view.features.flatten(0, 1)
+        keys, values = self.key(f).flatten(2), self.val(f).flatten(2)  # (BT, C, cells)
+        q = self.query(query).flatten(0, 1)  # (BT, N, C)
+        attn = torch.softmax(q @ keys * self.scale, -1)  # (BT, N, cells)
+        value = attn @ values.transpose(1, 2)
+        where = attn @ self.centres
+        return value.view(B, T, N, -1), where.view(B, T, N, 2)
+
+
+@register_stream("class_to_position", kind="map")
+class MapClassToPosition(_MapGeometry, ClassToPosition):
+    """Where the class query's attention lands, plus a learned offset and height -> ego xyz."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        Stream.__init__(self, config)
+        self._setup_geometry(config)
+        self.attend = ClassAttention(config)
+        self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, 3)
+
+    def forward(self, view, batch):
+        query = class_query(batch, view.features.shape[1])
+        value, where = self.attend(view, query)
+        out = self.head(torch.cat([value, query], -1))
+        room = (where + 0.1 * torch.tanh(out[..., :2])) * self.extent
+        pose = view.pose[:, :, None]
+        return {"position": torch.cat([world_to_ego(room, pose, self.radius), out[..., 2:]], -1)}
+
+
+@register_stream("stacking", kind="map")
+class MapStacking(Stacking):
+    """The attended cell's value and the class -> {alone, has an object below, has an object above}."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        Stream.__init__(self, config)
+        self.attend = ClassAttention(config)
+        self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, 3)
+
+    def forward(self, view, batch):
+        query = class_query(batch, view.features.shape[1])
+        value, _ = self.attend(view, query)
+        return {"stack": self.head(torch.cat([value, query], -1))}
+
+
+@register_stream("neighbour_class", kind="map")
+class MapNeighbourClass(NeighbourClass):
+    """The attended cell's value and the class -> colour and shape of the object above or below it."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        Stream.__init__(self, config)
+        self.attend = ClassAttention(config)
+        self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, NC + 1 + NS + 1)
+
+    def forward(self, view, batch):
+        query = class_query(batch, view.features.shape[1])
+        value, _ = self.attend(view, query)
+        out = self.head(torch.cat([value, query], -1))
+        return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :]}
+
+
+def focal_loss(logits: torch.Tensor, target: torch.Tensor, peaks: torch.Tensor) -> torch.Tensor:
+    """CenterNet's focal loss, summed over the last two axes: ``peaks`` (bool) where an object's cell is,
+    ``target`` the Gaussian around every object (softens the penalty near one)."""
+    p = torch.sigmoid(logits)
+    log_p, log_not_p = F.logsigmoid(logits), F.logsigmoid(-logits)
+    positive = (1 - p) ** 2 * log_p * peaks
+    negative = (1 - target) ** 4 * p**2 * log_not_p * ~peaks
+    return -(positive + negative).sum((-1, -2))
+
+
+@register_stream("enumerate", kind="map")
+class MapEnumerate(_MapGeometry, Enumerate):
+    """A detection map over cells and levels; the listed objects are its peaks by confidence (cap 12)."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        Stream.__init__(self, config)
+        self._setup_geometry(config)
+        G, L, H = config.map_size, config.map_levels, config.map_reader_channels
+        self.size, self.levels = G, L
+        self.outputs = 1 + NC + NS + 2
+        self.head = nn.Sequential(nn.Conv2d(H, H, 1), nn.LeakyReLU(0.1), nn.Conv2d(H, L * self.outputs, 1))
+        nn.init.constant_(self.head[-1].bias[:: self.outputs], -4.0)  # objectness starts near 0.02 (CenterNet)
+        self.match = None
+        self.sigma = 0.6  # cells: the Gaussian around each object's cell
+
+    def _maps(self, view: MapView) -> torch.Tensor:
+        B, T, H, G, _ = view.features.shape
+        return self.head(view.features.flatten(0, 1)).view(B, T, self.levels, self.outputs, G, G)
+
+    def forward(self, view, batch):
+        maps = self._maps(view)
+        B, T, L, _, G, _ = maps.shape
+        logit = maps[:, :, :, 0]  # (B, T, L, G, G)
+        peak = logit == F.max_pool2d(logit.flatten(0, 2), 3, 1, 1).view_as(logit)
+        score = torch.where(peak, logit, torch.full_like(logit, -30.0)).flatten(2)
+        K = self.config.enumerate_cap
+        top, index = score.topk(K, -1)  # (B, T, K)
+        level, cell = index // (G * G), index % (G * G)
+        gy, gx = cell // G, cell % G
+        flat = maps.permute(0, 1, 2, 4, 5, 3).reshape(B, T, L * G * G, self.outputs)
+        picked = flat.gather(2, index[..., None].expand(-1, -1, -1, self.outputs))
+        offset = torch.tanh(picked[..., -2:])
+        cells = torch.stack([gx, gy], -1).to(offset.dtype) + 0.5 + offset
+        room = (cells / G * 2 - 1) * self.extent
+        ego = world_to_ego(room, view.pose[:, :, None], self.radius)
+        position = torch.cat([ego, (level.to(ego.dtype) * OBJECT_SIZE)[..., None]], -1)
+        return {"more": top, "color": picked[..., 1 : 1 + NC], "shape": picked[..., 1 + NC : 1 + NC + NS],
+                "position": position, "maps": maps, "pose": view.pose}  # fmt: skip
+
+    def loss(self, pred, batch, per_step=False):
+        maps = pred["maps"]
+        B, T, L, _, G, _ = maps.shape
+        valid = batch["valid"][:, None].expand(-1, T, -1)  # (B, T, N)
+        position = batch["position"]
+        room = ego_to_world(position[..., :2], pred["pose"][:, :, None], self.radius)
+        cells = (room / self.extent + 1) / 2 * G - 0.5  # continuous cell coordinates, centre of cell k at k
+        level = (position[..., 2] / OBJECT_SIZE).round().clamp(0, L - 1).long()
+        inside = valid & (cells >= -0.5).all(-1) & (cells < G - 0.5).all(-1)
+        cell = cells.round().clamp(0, G - 1).long()
+        grid = torch.arange(G, device=maps.device, dtype=cells.dtype)
+        dx2 = (grid - cells[..., :1]) ** 2  # (B, T, N, G) over x
+        dy2 = (grid - cells[..., 1:]) ** 2
+        gauss = torch.exp(-(dy2[..., :, None] + dx2[..., None, :]) / (2 * self.sigma**2))  # (B, T, N, G, G)
+        on_level = F.one_hot(level, L).to(gauss.dtype) * inside[..., None]  # (B, T, N, L)
+        target = (gauss[:, :, :, None] * on_level[..., None, None]).amax(2)  # (B, T, L, G, G)
+        index = (level * G + cell[..., 1]) * G + cell[..., 0]  # (B, T, N)
+        peaks = torch.zeros(B, T, L * G * G, dtype=torch.bool, device=maps.device)
+        peaks.scatter_(2, torch.where(inside, index, 0), inside)
+        peaks = peaks.view(B, T, L, G, G)
+        count = inside.sum(-1).clamp_min(1).to(maps.dtype)  # (B, T)
+        focal = focal_loss(maps[:, :, :, 0], target, peaks).sum(2) / count
+        flat = maps.permute(0, 1, 2, 4, 5, 3).reshape(B, T, L * G * G, self.outputs)
+        at = flat.gather(2, torch.where(inside, index, 0)[..., None].expand(-1, -1, -1, self.outputs))
+        color = batch["color"][:, None].expand(-1, T, -1)
+        shape = batch["shape"][:, None].expand(-1, T, -1)
+        ce = F.cross_entropy(at[..., 1 : 1 + NC].flatten(0, 2), color.flatten(), reduction="none").view(B, T, -1)
+        ce = ce + F.cross_entropy(at[..., 1 + NC : 1 + NC + NS].flatten(0, 2), shape.flatten(),
+                                  reduction="none").view(B, T, -1)  # fmt: skip
+        l1 = (torch.tanh(at[..., -2:]) - (cells - cell.to(cells.dtype))).abs().sum(-1)
+        parts = masked_mean(ce + l1, inside, per_step)
+        return (focal if per_step else focal.mean()) + parts

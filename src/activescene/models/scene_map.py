@@ -1,0 +1,255 @@
+"""The scene map: a top-down memory of the room that every stream addresses by place.
+
+Each frame goes through a small convolutional backbone that keeps a dense
+feature map (half the input resolution) and learns, from per-pixel labels,
+what every pixel shows. A pose head estimates, from the same frame, where the
+camera stands on its ring (azimuth) and how it is tilted; no pose is ever an
+input. With those estimates and the frame's own depth, every feature is lifted
+to a point in the room and splatted into a grid of cells over the object disc,
+``map_size`` x ``map_size`` cells and ``map_levels`` height levels of one
+object height each (a stack is two objects high). A gated recurrent cell per
+cell merges what the frame saw there into the memory; cells the frame does not
+see keep what they held, so objects that leave the view or hide behind the
+obstacle stay on the map.
+
+The scene embedding is the map (``map_levels * map_size**2 * map_cell_channels``
+numbers) and the current pose estimate (cos, sin of the azimuth, tilt), so it
+answers in the ego frame of the latest view (``activescene.models.map_streams``).
+
+The geometry (intrinsics, the ring's radius, the camera's height) is the rig's,
+fixed for every scene (``ModelConfig.fov_deg``, ``ring_radius``, ``mount_height``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from activescene.models.config import ModelConfig
+from activescene.models.dense import DenseHead
+from activescene.models.encoders import Encoder, centre, conv_norm, he_conv
+from activescene.models.registry import register_encoder
+from activescene.models.streams import fourier_features
+from activescene.scene.world import OBJECT_SIZE
+
+POSE_SIZE = 3
+"""cos and sin of the estimated azimuth, then the estimated tilt (radians): the embedding's last numbers."""
+
+
+# ----------------------------------------------------------------------------- geometry
+
+
+def depth_from_input(x: torch.Tensor, depth_scale: float) -> torch.Tensor:
+    """The depth channel tanh(scale * d) back to metres (0 stays 0: no hit)."""
+    return torch.atanh(x.clamp(0.0, 1.0 - 1e-6)) / depth_scale
+
+
+def ego_points(depth: torch.Tensor, rays: torch.Tensor, tilt: torch.Tensor, mount_height: float) -> torch.Tensor:
+    """Planar depth (N, h, w) along camera rays (h, w, 2) = ((u - cx) / f, (v - cy) / f) -> ego xyz (N, h, w, 3).
+
+    Camera axes x right, y down, z forward, tilted by ``tilt`` (N,) about x (positive looks up); the ego
+    frame has x right, y forward, z up, origin on the floor under the camera (SPEC sections 2, 3).
+    """
+    X, Y, Z = rays[..., 0] * depth, rays[..., 1] * depth, depth
+    c, s = torch.cos(tilt)[:, None, None], torch.sin(tilt)[:, None, None]
+    return torch.stack([X, Y * s + Z * c, mount_height - Y * c + Z * s], -1)
+
+
+def ego_to_world(xy: torch.Tensor, pose: torch.Tensor, radius: float) -> torch.Tensor:
+    """Ego-frame xy (..., 2) to room xy with a pose (..., 2) = (cos, sin) of the azimuth (broadcast).
+
+    The camera stands at radius * (cos, sin) and looks at the room's centre: ego x is (-sin, cos), ego y
+    (-cos, -sin) in the room.
+    """
+    c, s = pose[..., 0], pose[..., 1]
+    x, y = xy[..., 0], xy[..., 1]
+    return torch.stack([radius * c - x * s - y * c, radius * s + x * c - y * s], -1)
+
+
+def world_to_ego(xy: torch.Tensor, pose: torch.Tensor, radius: float) -> torch.Tensor:
+    """The inverse of ``ego_to_world``."""
+    c, s = pose[..., 0], pose[..., 1]
+    dx, dy = xy[..., 0] - radius * c, xy[..., 1] - radius * s
+    return torch.stack([-s * dx + c * dy, -c * dx - s * dy], -1)
+
+
+def camera_rays(size: int, stride: int, fov_deg: float, device=None) -> torch.Tensor:
+    """(size // stride, size // stride, 2) rays through pixel (stride * i + stride // 2, ...)'s centre."""
+    f = (size / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
+    centres = torch.arange(size // stride, device=device, dtype=torch.float32) * stride + stride // 2 + 0.5
+    r = (centres - size / 2.0) / f
+    return torch.stack(torch.meshgrid(r, r, indexing="xy"), -1)
+
+
+def cell_index(cells: torch.Tensor, level: torch.Tensor, keep: torch.Tensor, size: int, levels: int) -> torch.Tensor:
+    """The flat grid cell (frame, level, y, x) of every point, -1 where dropped.
+
+    cells (N, P, 2): continuous cell coordinates (x, y), cell k's centre at k; level (N, P) int; keep (N, P)
+    bool. Points outside the grid are dropped too.
+    """
+    N, P = keep.shape
+    ix, iy = cells[..., 0].round().long(), cells[..., 1].round().long()
+    keep = keep & (ix >= 0) & (ix < size) & (iy >= 0) & (iy < size)
+    frame = torch.arange(N, device=cells.device)[:, None]
+    return torch.where(keep, ((frame * levels + level) * size + iy) * size + ix, -1)
+
+
+def splat(values: torch.Tensor, index: torch.Tensor, cells: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sum point values (M, C) into ``cells`` grid cells by their flat ``index`` (M,): (cells, C) sums and
+    (cells,) point counts."""
+    sums = values.new_zeros(cells, values.shape[1]).index_add_(0, index, values)
+    counts = values.new_zeros(cells).index_add_(0, index, values.new_ones(index.shape))
+    return sums, counts
+
+
+# ----------------------------------------------------------------------------- backbone
+
+
+class ResidualBlock(nn.Module):
+    def __init__(self, channels: int, norm: str) -> None:
+        super().__init__()
+        self.body = nn.Sequential(
+            he_conv(channels, channels, 3, stride=1), conv_norm(norm, channels), nn.LeakyReLU(0.1),
+            he_conv(channels, channels, 3, stride=1), conv_norm(norm, channels),
+        )  # fmt: skip
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.leaky_relu(x + self.body(x), 0.1)
+
+
+class DenseBackbone(nn.Module):
+    """Frames (N, 4, H, W) -> a dense feature map (N, C, H/2, W/2) and a pooled global feature (N, C2).
+
+    A stride-2 stem keeps half the resolution (far objects are 3 to 5 pixels wide at 64 px); a second
+    stride-2 convolution and residual blocks at a quarter give context; the quarter map is upsampled and
+    fused with the stem's, as in a U-Net.
+    """
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        c1, c2, cf, norm = config.map_stem_channels, config.channels, config.map_feature_channels, config.conv_norm
+        self.stem = nn.Sequential(he_conv(4, c1, 5), conv_norm(norm, c1), nn.LeakyReLU(0.1))
+        self.down = nn.Sequential(he_conv(c1, c2, 3), conv_norm(norm, c2), nn.LeakyReLU(0.1))
+        self.blocks = nn.Sequential(*[ResidualBlock(c2, norm) for _ in range(config.map_blocks)])
+        self.fuse = nn.Sequential(
+            nn.Conv2d(c1 + c2, cf, 1), conv_norm(norm, cf), nn.LeakyReLU(0.1),
+            he_conv(cf, cf, 3, stride=1), conv_norm(norm, cf), nn.LeakyReLU(0.1),
+        )  # fmt: skip
+        self.global_channels = c2
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        half = self.stem(x)
+        quarter = self.blocks(self.down(half))
+        up = F.interpolate(quarter, scale_factor=2.0, mode="nearest")
+        return self.fuse(torch.cat([half, up], 1)), quarter.mean((2, 3))
+
+
+# ----------------------------------------------------------------------------- the encoder
+
+
+@register_encoder("scene_map")
+class SceneMapEncoder(Encoder):
+    """Per-frame dense CNN, lifted by depth and the estimated pose into a top-down map with a memory."""
+
+    embedding_kind = "map"
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        G, L = config.map_size, config.map_levels
+        self.size, self.levels, self.cell = G, L, config.map_cell_channels
+        self.backbone = DenseBackbone(config)
+        cf = config.map_feature_channels
+        self.seg = DenseHead(cf) if config.dense_weight > 0 else None
+        h = config.head_hidden
+        self.pose = nn.Sequential(
+            nn.Linear(self.backbone.global_channels, h), nn.LeakyReLU(0.1), nn.Linear(h, POSE_SIZE)
+        )
+        self.height_frequencies = 3
+        self.value = nn.Sequential(
+            nn.Linear(cf + 1 + 2 * self.height_frequencies, config.map_evidence_channels), nn.LeakyReLU(0.1),
+            nn.Linear(config.map_evidence_channels, config.map_evidence_channels),
+        )  # fmt: skip
+        self.memory = nn.GRUCell(config.map_evidence_channels + 1, self.cell)
+        self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
+        self.remember = config.map_memory
+
+    @property
+    def embedding_size(self) -> int:
+        return self.levels * self.size * self.size * self.cell + POSE_SIZE
+
+    def init_state(self, batch: int, device: torch.device | str = "cpu"):
+        return torch.zeros(batch * self.levels * self.size * self.size, self.cell, device=device)
+
+    def frame_evidence(self, frames: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Frames (N, 4, H, W) -> what each frame adds to the map, and its dense predictions.
+
+        ``evidence`` (N * cells, C + 1): mean lifted feature per cell and log(1 + points); ``seen`` (N * cells,)
+        1 where the frame saw the cell, else 0; ``pose`` (N, 3); with a dense head ``seg`` (N, labels, H/2, W/2).
+        """
+        c = self.config
+        feats, pooled = self.backbone(centre(frames).contiguous(memory_format=torch.channels_last))
+        raw = self.pose(pooled)
+        pose = torch.cat([F.normalize(raw[:, :2], dim=-1, eps=1e-6), raw[:, 2:]], -1)
+        # Geometry from the pose estimate (no gradient through it: the pose head learns from its own loss).
+        depth = depth_from_input(frames[:, 3, 1::2, 1::2], c.depth_scale)  # the pixel each feature is lifted at
+        geometry_pose = pose.detach()
+        ego = ego_points(depth, self.rays, geometry_pose[:, 2], c.mount_height)  # (N, h, w, 3)
+        N = frames.shape[0]
+        ego = ego.reshape(N, -1, 3)
+        world = ego_to_world(ego[..., :2], geometry_pose[:, None, :2], c.ring_radius)
+        z = ego[..., 2]
+        level = (z / OBJECT_SIZE).floor().clamp(0, self.levels - 1).long()
+        keep = (depth.reshape(N, -1) > 0) & (z > -0.5 * OBJECT_SIZE) & (z < (self.levels + 0.25) * OBJECT_SIZE)
+        cells = (world + c.map_extent) / (2 * c.map_extent) * self.size - 0.5
+        index = cell_index(cells, level, keep, self.size, self.levels).flatten()
+        kept = index >= 0  # about a third of the points: only they are worth the value MLP and the scatter
+        local = fourier_features((z - level * OBJECT_SIZE).flatten()[kept, None] / OBJECT_SIZE,
+                                 self.height_frequencies, math.pi)  # fmt: skip
+        point_features = feats.flatten(2).transpose(1, 2).flatten(0, 1)[kept]
+        values = self.value(torch.cat([point_features, local], -1))
+        sums, counts = splat(values, index[kept], N * self.levels * self.size * self.size)
+        mean = sums / counts[:, None].clamp_min(1.0)
+        evidence = torch.cat([mean, torch.log1p(counts)[:, None]], -1)
+        seen = (counts > 0).to(mean.dtype)[:, None]
+        out = {"evidence": evidence, "seen": seen, "pose": pose}
+        if self.seg is not None:
+            out["seg"] = self.seg(feats)
+        return out
+
+    def _update(self, memory: torch.Tensor, evidence: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
+        if not self.remember:
+            memory = torch.zeros_like(memory)
+        return memory + seen * (self.memory(evidence, memory) - memory)
+
+    def _embedding(self, memory: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+        return torch.cat([memory.reshape(pose.shape[0], -1), pose], -1)
+
+    def encode(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(B, T, 4, H, W) -> embeddings (B, T, E) and the dense predictions (``seg``, ``pose``) per frame."""
+        B, T = frames.shape[:2]
+        out = self.frame_evidence(frames.reshape(B * T, *frames.shape[2:]))
+        cells = self.levels * self.size * self.size
+        evidence = out["evidence"].view(B, T, cells, -1)
+        seen = out["seen"].view(B, T, cells, 1)
+        pose = out["pose"].view(B, T, POSE_SIZE)
+        memory = self.init_state(B, frames.device)
+        embs = []
+        for t in range(T):
+            memory = self._update(memory, evidence[:, t].reshape(B * cells, -1), seen[:, t].reshape(B * cells, 1))
+            embs.append(self._embedding(memory, pose[:, t]))
+        aux = {"pose": pose}
+        if "seg" in out:
+            aux["seg"] = out["seg"].view(B, T, *out["seg"].shape[1:])
+        return torch.stack(embs, 1), aux
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.encode(frames)[0]
+
+    def step(self, frame: torch.Tensor, state):
+        out = self.frame_evidence(frame)
+        memory = self._update(state, out["evidence"], out["seen"])
+        return self._embedding(memory, out["pose"]), memory
