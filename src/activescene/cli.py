@@ -258,8 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="SPEC 6 metrics with 95%% intervals; thesis-style tables")
     p.add_argument("runs", nargs="+", type=Path, help="run folder(s) made by train")
     p.add_argument("--data", required=True, type=Path, help="dataset root with SPLIT/PART, or one test or val folder")
-    p.add_argument("--part", choices=["test", "val"], default="test",
-                   help="test (the final tables, default) or val (for choices and sweeps), under a dataset root")
+    p.add_argument(
+        "--part",
+        choices=["test", "val"],
+        default="test",
+        help="test (the final tables, default) or val (for choices and sweeps), under a dataset root",
+    )
     p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
     p.add_argument("--out", type=Path, help="also write the combined metrics.json and tables.md here")
     p.add_argument("--batch-size", type=positive_int, default=32)
