@@ -15,6 +15,7 @@ resumed run continues with exactly the batches it would have seen.
 
 from __future__ import annotations
 
+import io
 import os
 import tarfile
 from dataclasses import dataclass
@@ -26,7 +27,7 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from activescene.data.codec import SceneRecord, decode_sample
-from activescene.data.read import check_sample, list_shards, load_sidecar
+from activescene.data.read import check_sample, list_shards, read_checked
 from activescene.errors import DatasetError
 from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
 
@@ -233,12 +234,13 @@ class SceneIndex:
 
 
 def _index_shard(shard: Path) -> list[_Entry]:
-    """Member offsets from the tar headers, checked against the sidecar: the same scenes in the same order,
-    with the same members (each read is then checked against the member's SHA-256)."""
-    samples = load_sidecar(shard)["samples"]
+    """Member offsets from the tar headers of a shard whose SHA-256 is its sidecar's, with the same scenes in
+    the same order and the same members as the sidecar lists; each later read is checked against the member's
+    SHA-256 again, so a shard damaged after the index was built is refused too."""
+    data, samples = read_checked(shard)  # the whole shard against its SHA-256, once
     entries: dict[str, dict[str, tuple[int, int]]] = {}
     try:
-        with tarfile.open(shard, "r:") as tar:
+        with tarfile.open(fileobj=io.BytesIO(data), mode="r:") as tar:
             for member in tar:
                 if member.isfile():
                     key, _, ext = member.name.rsplit("/", 1)[-1].partition(".")

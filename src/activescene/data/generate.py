@@ -173,15 +173,12 @@ def parse_shards(spec: str | None, num_shards: int) -> list[int]:
     for item in spec.split(","):
         item = item.strip()
         try:
-            if "-" in item:
-                lo, hi = (int(x) for x in item.split("-", 1))
-                if hi < lo:
-                    raise ConfigError(f"--shards: range {item!r} runs backwards; write {hi}-{lo}")
-                picked.update(range(lo, hi + 1))
-            else:
-                picked.add(int(item))
+            lo, hi = (int(x) for x in item.split("-", 1)) if "-" in item else (int(item), int(item))
         except ValueError as exc:
             raise ConfigError(f"--shards: cannot read {item!r}; use e.g. '0-9,12'") from exc
+        if hi < lo:
+            raise ConfigError(f"--shards: range {item!r} runs backwards; write {hi}-{lo}")
+        picked.update(range(lo, hi + 1))
     if not picked:
         raise ConfigError(f"--shards: {spec!r} selects no shard")
     bad = sorted(k for k in picked if not 0 <= k < num_shards)

@@ -104,14 +104,37 @@ def check_sample(shard: Path, expected: dict, key: str, files: dict[str, bytes])
             )
 
 
+def read_checked(shard: Path) -> tuple[bytes, list[dict]]:
+    """The bytes of ``shard``, refused unless their SHA-256 is the sidecar's (which covers the tar headers and
+    padding as well as the members), and the sidecar's samples. On a mismatch the error names the first
+    damaged scene where one can be told."""
+    sidecar = load_sidecar(shard)
+    data = Path(shard).read_bytes()
+    if sha256_bytes(data) != sidecar.get("sha256"):
+        raise DatasetError(f"{shard}: its SHA-256 differs from its sidecar's{_first_damage(shard, data, sidecar)}; "
+                           "corrupt shard, run `activescene verify`")  # fmt: skip
+    return data, sidecar["samples"]
+
+
+def _first_damage(shard: Path, data: bytes, sidecar: dict) -> str:
+    try:
+        for i, (key, files) in enumerate(iter_shard(shard, data)):
+            check_sample(shard, sidecar["samples"][i], key, files)
+    except (DatasetError, IndexError) as exc:
+        return f" ({str(exc).removeprefix(str(shard)).strip(' :')})"
+    return " (in a tar header or padding)"
+
+
 def iter_checked(shard: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
-    """``iter_shard`` with every sample checked against the sidecar, and their number too."""
-    samples = load_sidecar(shard)["samples"]
+    """``iter_shard`` of bytes whose SHA-256 is the sidecar's, with every sample's key and members checked
+    against the sidecar, and their number too."""
+    data, samples = read_checked(shard)
     n = 0
-    for key, files in iter_shard(shard):
+    for key, files in iter_shard(shard, data):
         if n == len(samples):
             raise DatasetError(f"{shard}: scene {key} is beyond the {len(samples)} its sidecar lists; corrupt shard")
-        check_sample(shard, samples[n], key, files)
+        if key != samples[n]["key"] or set(files) != set(samples[n]["members"]):
+            check_sample(shard, samples[n], key, files)  # raises, naming what differs
         n += 1
         yield key, files
     if n != len(samples):

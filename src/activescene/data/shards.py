@@ -108,15 +108,17 @@ def write_shard(path: Path, samples: list[tuple[str, dict[str, bytes]]]) -> dict
     }
 
 
-def iter_shard(path: Path) -> Iterator[tuple[str, dict[str, bytes]]]:
-    """Samples ``(key, {extension: bytes})`` of a shard, in file order.
+def iter_shard(path: Path, data: bytes | None = None) -> Iterator[tuple[str, dict[str, bytes]]]:
+    """Samples ``(key, {extension: bytes})`` of a shard, in file order (from ``data``, the shard's bytes, when
+    given; ``path`` then only names it).
 
     A truncated or unreadable shard raises ``DatasetError`` naming the shard
     and the last sample read intact.
     """
     last = None
     try:
-        with tarfile.open(path, mode="r:") as tar:
+        source = {"name": path} if data is None else {"fileobj": io.BytesIO(data)}
+        with tarfile.open(mode="r:", **source) as tar:
             key, files = None, {}
             for member in tar:
                 if not member.isfile():

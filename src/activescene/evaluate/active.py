@@ -41,7 +41,7 @@ def evaluate_active(
     device: str = "cpu", num_workers: int = 0, allow_incomplete: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
     parts = evaluation_parts(data, allow_incomplete=allow_incomplete)
-    if len(parts) != 1:
+    if not (Path(data) / "manifest.json").exists():
         raise ConfigError(f"--data {data}: name one part (e.g. {next(iter(parts.values()))}), not a dataset root")
     model = load_model_weights(run, device)
     mc = model.config

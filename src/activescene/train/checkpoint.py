@@ -14,6 +14,7 @@ or a missing one, is refused with one line (``CheckpointError``), never loaded.
 from __future__ import annotations
 
 import json
+import pickle
 import shutil
 from pathlib import Path
 from typing import Any
@@ -79,8 +80,13 @@ def load_model(run: Path | str, device: str | torch.device = "cpu") -> tuple[Sce
 def _load_state(path: Path) -> dict[str, Any]:
     try:
         return torch.load(path, weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - pickle refusals and truncation both mean: not a usable state
-        raise CheckpointError(f"{path}: unreadable training state ({type(exc).__name__}: {exc})") from exc
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(
+            f"{path}: refused, it holds more than plain tensors and numbers (unsafe to load)"
+        ) from exc
+    except Exception as exc:  # noqa: BLE001 - a truncated or damaged file: not a usable state
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise CheckpointError(f"{path}: unreadable training state ({type(exc).__name__}: {first})") from exc
 
 
 def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> int:

@@ -30,7 +30,7 @@ from activescene.data.shards import atomic_write_bytes
 from activescene.errors import ConfigError
 from activescene.evaluate.scoring import score_dataset, to_device
 from activescene.locks import folder_lock
-from activescene.models.io import FOLDERS, load_model_weights
+from activescene.models.io import FOLDERS, find_checkpoint, load_model_weights
 from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
 from activescene.train.checkpoint import load_training_state, save_checkpoint, write_config
@@ -120,6 +120,8 @@ def check_validation_parts(paths: tuple[str, ...]) -> None:
 
 def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None) -> TrainResult:
     tc, mc = config.train, config.model
+    if resume and find_checkpoint(run, required=("state.pt",)) is None:
+        raise ConfigError(f"{run}: nothing to resume, no checkpoint in it yet")
     if tc.threads:
         torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
@@ -133,6 +135,10 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     optimizer = make_optimizer(model, tc)
     scheduler = make_scheduler(optimizer, tc)
     start = 0
+    if tc.init_from and not resume:  # before anything is written: a bad init_from leaves no run folder behind
+        missing = model.load_state_dict(load_model_weights(tc.init_from).state_dict(), strict=False).missing_keys
+        if missing and ctx.is_main:
+            print(f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr)
     if resume:
         start = load_training_state(run, model, optimizer, scheduler)
         if ctx.is_main:
@@ -143,12 +149,6 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
                 raise ConfigError(f"{run} already holds a run; pass --resume to continue it or choose another --out")
             _clear_leftovers(run)  # a run killed before its first checkpoint: nothing of it can be resumed
             write_config(run, config)
-        if tc.init_from:
-            missing = model.load_state_dict(load_model_weights(tc.init_from).state_dict(), strict=False).missing_keys
-            if missing and ctx.is_main:
-                print(
-                    f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr
-                )
     objective = ActiveObjective(model, tc, ctx.rank) if tc.active else SupervisedObjective(model)
     wrapped = DistributedDataParallel(objective) if ctx.distributed else objective
 

@@ -1,0 +1,381 @@
+"""A battery of bad input: every case is argv (with placeholders for prepared folders) and the one-line error
+it must give. Each must exit 2 (``verify``: 1, it found problems) without a traceback, name what is wrong,
+and leave nothing behind. A new verb joins by adding rows.
+
+Placeholders: {tmp} a fresh folder per case, {data} a tiny dataset (clear/train, clear/val, occluded/test,
+occluded/val at 32 px), {big} a 48 px clear/train part, {partial} an incomplete part, {run} a trained tiny
+run, {file} an existing file, {yaml} / {json} config files written per case from ``files``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+import yaml
+
+from activescene.cli import main
+from activescene.data.generate import generate
+from activescene.train import train
+from activescene.train.config import dump_run_config
+from conftest import tiny_dataset_config, tiny_run_config
+
+GEN = ["--split", "clear", "--part", "train", "--scenes", "2", "--resolution", "32", "--views", "4", "--quiet"]
+
+
+@dataclass
+class Case:
+    argv: list[str]
+    error: str
+    """A substring of the error line (placeholders allowed)."""
+    code: int = 2
+    files: dict[str, str] = field(default_factory=dict)
+    """Config files to write into {tmp}: name -> text."""
+
+
+def gen(*extra: str, out: str = "{tmp}/out") -> list[str]:
+    return ["generate", "--out", out, *GEN, *extra]
+
+
+def train_args(*overrides: str, out: str = "{tmp}/run") -> list[str]:
+    return ["train", "--config", "{yaml}", "--out", out, "--quiet", *overrides]
+
+
+CASES: dict[str, Case] = {
+    # generate: numbers
+    "gen views 0": Case(gen("--views", "0"), "argument --views: must be at least 1, got 0"),
+    "gen views 129": Case(gen("--views", "129"), "camera.views: need 1..128 views, got 129"),
+    "gen views text": Case(gen("--views", "many"), "argument --views: expected a whole number, got 'many'"),
+    "gen resolution 0": Case(gen("--resolution", "0"), "argument --resolution: must be at least 1"),
+    "gen resolution 100000": Case(gen("--resolution", "100000"), "resolution must lie in 1..1024 pixels"),
+    "gen scenes 0": Case(
+        ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "0"],
+        "argument --scenes: must be at least 1",
+    ),  # fmt: skip
+    "gen scenes 1e12": Case(
+        ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "1000000000000"],
+        "--scenes: need 1..10,000,000 scenes",
+    ),  # fmt: skip
+    "gen scenes 1e10": Case(
+        ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "10000000000"],
+        "--scenes: need 1..10,000,000 scenes",
+    ),  # fmt: skip
+    "gen scenes float": Case(
+        ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "2.5"],
+        "argument --scenes: expected a whole number",
+    ),  # fmt: skip
+    "gen workers 0": Case(gen("--workers", "0"), "argument --workers: must be at least 1"),
+    "gen seed -1": Case(gen("--seed", "-1"), "argument --seed: must not be negative"),
+    "gen scenes per shard 0": Case(gen("--scenes-per-shard", "0"), "argument --scenes-per-shard: must be at least 1"),
+    "gen samples 0": Case(gen("--samples", "0"), "argument --samples: must be at least 1"),
+    "gen split": Case(
+        ["generate", "--out", "{tmp}/o", "--split", "foggy", "--part", "train", "--scenes", "1"],
+        "argument --split: invalid choice: 'foggy'",
+    ),  # fmt: skip
+    "gen part": Case(
+        ["generate", "--out", "{tmp}/o", "--split", "clear", "--part", "dev", "--scenes", "1"],
+        "argument --part: invalid choice: 'dev'",
+    ),  # fmt: skip
+    "gen renderer": Case(gen("--renderer", "vulkan"), "argument --renderer: invalid choice: 'vulkan'"),
+    "gen no out": Case(["generate", *GEN], "the following arguments are required: --out"),
+    # generate: shards
+    "gen shards outside": Case(gen("--shards", "7"), "--shards: [7] outside 0..0"),
+    "gen shards backwards": Case(gen("--shards", "3-1"), "--shards: range '3-1' runs backwards"),
+    "gen shards text": Case(gen("--shards", "a"), "--shards: cannot read 'a'"),
+    "gen shards I/0": Case(gen("--shards", "1/0"), "--shards: '1/0' needs 0 <= I < N"),
+    "gen shards 5/2": Case(gen("--shards", "5/2"), "--shards: '5/2' needs 0 <= I < N"),
+    "gen shards x/y": Case(gen("--shards", "x/y"), "--shards: cannot read 'x/y'"),
+    "gen shards empty": Case(gen("--shards", ","), "--shards: cannot read ''"),
+    # generate: config files
+    "gen config missing": Case(gen("--config", "{tmp}/none.yaml"), "none.yaml: no such config file"),
+    "gen config dir": Case(gen("--config", "{tmp}"), "is a folder, not a config file"),
+    "gen config bad yaml": Case(gen("--config", "{tmp}/c.yaml"), "c.yaml: not valid YAML", files={"c.yaml": "a: [1\n"}),
+    "gen config bad json": Case(gen("--config", "{tmp}/c.json"), "c.json: not valid JSON", files={"c.json": "{,}"}),
+    "gen config unknown": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "c.yaml: scene: unknown field(s) ['max_objcts']",
+        files={"c.yaml": "scene:\n  max_objcts: 4\n"},
+    ),  # fmt: skip
+    "gen config type": Case(
+        gen("--config", "{tmp}/c.yaml"), "scene.max_objects", files={"c.yaml": "scene:\n  max_objects: ten\n"}
+    ),
+    "gen config list": Case(
+        gen("--config", "{tmp}/c.yaml"), "expected a mapping of fields, got list", files={"c.yaml": "- 1\n- 2\n"}
+    ),  # fmt: skip
+    "gen config too many objects": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "cannot all have unique classes",
+        files={"c.yaml": "scene:\n  max_objects: 40\n"},
+    ),  # fmt: skip
+    "gen config png level": Case(
+        gen("--config", "{tmp}/c.yaml"), "png_level: must lie in 0..9", files={"c.yaml": "png_level: 12\n"}
+    ),  # fmt: skip
+    "gen config fov": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "camera.fov_deg: must lie in (0, 180)",
+        files={"c.yaml": "scene:\n  camera:\n    fov_deg: 190\n"},
+    ),  # fmt: skip
+    "gen config not utf8": Case(gen("--config", "{tmp}/c.yaml"), "c.yaml: unreadable", files={"c.yaml": "\udcff"}),
+    # generate: output folders
+    "gen out is a file": Case(gen(out="{file}"), "is a file"),
+    "gen out under a file": Case(gen(out="{file}/sub"), "is a file"),
+    "gen other arguments": Case(
+        [
+            "generate",
+            "--out",
+            "{data}",
+            "--split",
+            "clear",
+            "--part",
+            "train",
+            "--scenes",
+            "8",
+            "--resolution",
+            "32",
+            "--views",
+            "6",
+            "--scenes-per-shard",
+            "4",
+            "--seed",
+            "9",
+            "--quiet",
+        ],
+        "different 'base_seed'",
+    ),  # fmt: skip
+    # generate-suite
+    "suite all zero": Case(
+        ["generate-suite", "--out", "{tmp}/s", "--train", "0", "--val", "0", "--test", "0"], "nothing to generate"
+    ),  # fmt: skip
+    "suite negative": Case(
+        ["generate-suite", "--out", "{tmp}/s", "--train", "-1"], "argument --train: must not be negative"
+    ),
+    "suite out is a file": Case(
+        [
+            "generate-suite",
+            "--out",
+            "{file}",
+            "--train",
+            "1",
+            "--val",
+            "0",
+            "--test",
+            "0",
+            "--resolution",
+            "32",
+            "--views",
+            "4",
+            "--quiet",
+        ],
+        "is a file",
+    ),  # fmt: skip
+    "suite views 0": Case(
+        ["generate-suite", "--out", "{tmp}/s", "--views", "0"], "argument --views: must be at least 1"
+    ),
+    # verify: problems are reported with exit code 1
+    "verify missing": Case(["verify", "{tmp}/nothing"], "nothing: no such file or folder", code=1),
+    "verify empty folder": Case(["verify", "{tmp}"], "no manifest.json here or below", code=1),
+    # show
+    "show missing": Case(["show", "{tmp}/nothing"], "nothing: no such file or folder"),
+    "show unknown scene": Case(["show", "{data}", "--scene", "clear-train-999999"], "no scene with id"),
+    "show out is a folder": Case(
+        ["show", "{data}", "--out", "{tmp}/x.png", "--scene", "clear-train-000000"],
+        "is a folder",
+        files={"x.png/keep": ""},
+    ),  # fmt: skip
+    "show not a tar": Case(["show", "{file}"], "not a .tar shard"),
+    # train: configs and overrides
+    "train config missing": Case(["train", "--config", "{tmp}/none.yaml", "--out", "{tmp}/run"], "no such config file"),
+    "train config dir": Case(["train", "--config", "{tmp}", "--out", "{tmp}/run"], "is a folder, not a config file"),
+    "train config bad yaml": Case(
+        ["train", "--config", "{tmp}/c.yaml", "--out", "{tmp}/run"],
+        "c.yaml: not valid YAML",
+        files={"c.yaml": "model: {encoder: cnn\n"},
+    ),  # fmt: skip
+    "train config bad json": Case(
+        ["train", "--config", "{tmp}/c.json", "--out", "{tmp}/run"],
+        "c.json: not valid JSON",
+        files={"c.json": '{"model": }'},
+    ),  # fmt: skip
+    "train config unknown section": Case(
+        ["train", "--config", "{tmp}/c.yaml", "--out", "{tmp}/run"],
+        "unknown field(s) ['optimiser']",
+        files={"c.yaml": "optimiser: {}\n"},
+    ),  # fmt: skip
+    "train override not yaml": Case(
+        train_args("train.steps=[1"), "override 'train.steps=[1': the value is not valid YAML"
+    ),
+    "train override no =": Case(train_args("train.steps"), "expected key=value"),
+    "train override unknown": Case(train_args("model.colour=red"), "unknown field(s) ['colour']"),
+    "train override section": Case(train_args("train.steps.x=1"), "steps is not a section"),
+    "train steps 0": Case(train_args("train.steps=0"), "train.steps: must be at least 1, got 0"),
+    "train batch 0": Case(train_args("train.batch_size=0"), "train.batch_size: must be at least 1, got 0"),
+    "train clip 0": Case(train_args("train.clip_length=0"), "train.clip_length: must be at least 1"),
+    "train clip huge": Case(train_args("train.clip_length=100000"), "take 6.1 GiB of input alone"),
+    "train batch huge": Case(train_args("train.batch_size=1000000"), "GiB of input alone"),
+    "train lr text": Case(train_args("train.lr=fast"), "train.lr"),
+    "train optimizer": Case(train_args("train.optimizer=sgd"), "train.optimizer: expected adamw or rmsprop"),
+    "train schedule": Case(train_args("train.schedule=step"), "train.schedule: expected cosine or constant"),
+    "train trajectory": Case(train_args("train.trajectory=spiral"), "train.trajectory: expected walk or sweep"),
+    "train device tpu": Case(train_args("train.device=tpu"), "train.device: expected auto, cpu or cuda"),
+    "train device cuda": Case(train_args("train.device=cuda"), "train.device: cuda, but no CUDA device"),
+    "train encoder": Case(train_args("model.encoder=transformer"), "model.encoder: unknown encoder 'transformer'"),
+    "train streams": Case(train_args("model.streams=[telepathy]"), "model.streams: unknown stream(s) ['telepathy']"),
+    "train resolution": Case(train_args("model.resolution=100"), "model.resolution: 100 must be a multiple"),
+    "train norm": Case(train_args("model.norm=group"), "model.norm: expected batch, layer or none"),
+    "train conv norm": Case(train_args("model.conv_norm=instance"), "model.conv_norm: expected group, batch or none"),
+    "train matching": Case(train_args("model.matching=greedy"), "model.matching: expected hungarian or closest_first"),
+    "train dense layer": Case(train_args("model.dense_layer=9"), "model.dense_layer: must lie in 1..conv_layers"),
+    "train dense weight": Case(train_args("model.dense_weight=-1"), "must not be negative"),
+    "train pose weight": Case(train_args("model.encoder=scene_map", "model.pose_weight=0"), "pose head untrained"),
+    "train map size": Case(train_args("model.map_size=0"), "model.map_size: must be positive"),
+    "train map extent": Case(train_args("model.map_extent=0"), "model.map_extent: must be positive"),
+    "train channels": Case(train_args("model.channels=0"), "model.channels: must be positive"),
+    "train episode": Case(train_args("train.episode_frames=1"), "train.episode_frames: need at least 2"),
+    "train active without q": Case(train_args("train.active=true"), "train.active needs the Q stream"),
+    "train no data": Case(train_args("train.train_data=[]"), "train.train_data: name at least one dataset folder"),
+    "train data missing": Case(train_args("train.train_data=[{tmp}/none]"), "none: no such file or folder"),
+    "train data mixed sizes": Case(
+        train_args("train.train_data=[{data}/clear/train,{big}/clear/train]"),
+        "images are 48 x 48, the model expects 32 x 32",
+    ),  # fmt: skip
+    "train val on test": Case(
+        train_args("train.val_data=[{data}/occluded/test]"), "is a test part; validate on the val"
+    ),
+    "train val on train": Case(
+        train_args("train.val_data=[{data}/clear/train]"), "is a train part; validate on the val"
+    ),
+    "train out is a file": Case(train_args(out="{file}"), "is a file"),
+    "train existing run": Case(train_args(out="{run}"), "already holds a run; pass --resume"),
+    "train init from missing": Case(train_args("train.init_from={tmp}/none"), "none: no such run or model folder"),
+    "train resume missing": Case(["train", "--resume", "{tmp}/none"], "no config.json"),
+    "train resume overrides": Case(["train", "--resume", "{run}", "train.steps=9"], "--resume continues a run"),
+    "train resume no checkpoint": Case(
+        ["train", "--resume", "{tmp}/r"], "nothing to resume", files={"r/config.json": "{}"}
+    ),  # fmt: skip
+    "train resume bad config": Case(
+        ["train", "--resume", "{tmp}/r"], "config.json: not valid JSON", files={"r/config.json": "{"}
+    ),  # fmt: skip
+    # evaluate
+    "eval run missing": Case(["evaluate", "{tmp}/none", "--data", "{data}"], "none: no such run or model folder"),
+    "eval data missing": Case(["evaluate", "{run}", "--data", "{tmp}/none"], "none: no such folder"),
+    "eval train part": Case(
+        ["evaluate", "{run}", "--data", "{data}/clear/train"], "a train part; evaluate on held-out"
+    ),
+    "eval incomplete": Case(["evaluate", "{run}", "--data", "{partial}"], "incomplete (2 of 4 scenes)"),
+    "eval no test here": Case(["evaluate", "{run}", "--data", "{tmp}"], "no test part here"),
+    "eval bootstrap 0": Case(["evaluate", "{run}", "--data", "{data}", "--bootstrap", "0"], "argument --bootstrap"),
+    "eval max scenes 0": Case(["evaluate", "{run}", "--data", "{data}", "--max-scenes", "0"], "argument --max-scenes"),
+    "eval batch 0": Case(["evaluate", "{run}", "--data", "{data}", "--batch-size", "0"], "argument --batch-size"),
+    "eval workers -1": Case(["evaluate", "{run}", "--data", "{data}", "--workers", "-1"], "argument --workers"),
+    "eval device tpu": Case(
+        ["evaluate", "{run}", "--data", "{data}", "--device", "tpu"], "expected cpu, cuda or cuda:N"
+    ),
+    "eval device cuda": Case(["evaluate", "{run}", "--data", "{data}", "--device", "cuda"], "no CUDA device"),
+    "eval part": Case(["evaluate", "{run}", "--data", "{data}", "--part", "train"], "argument --part: invalid choice"),
+    "eval no checkpoint": Case(
+        ["evaluate", "{tmp}/r", "--data", "{data}"], "no checkpoint", files={"r/config.json": "{}"}
+    ),
+    # evaluate-active
+    "active frames 0": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--frames", "0"], "--frames"
+    ),
+    "active episodes 0": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--episodes", "0"], "argument --episodes"
+    ),  # fmt: skip
+    "active root": Case(["evaluate-active", "{run}", "--data", "{data}", "--policies", "random"], "name one part"),
+    "active train part": Case(["evaluate-active", "{run}", "--data", "{data}/clear/train"], "a train part"),
+    "active greedy without q": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test"], "the greedy policy needs a Q stream"
+    ),  # fmt: skip
+    "active policy": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "lazy"], "unknown policy 'lazy'"
+    ),  # fmt: skip
+    "active static step": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "static+3"],
+        "static step 3 is not one of the moves",
+    ),  # fmt: skip
+    "active device": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--device", "gpu"],
+        "expected cpu, cuda or cuda:N",
+    ),  # fmt: skip
+    # demo
+    "demo out is a file": Case(["demo", "--out", "{file}"], "is a file"),
+    "demo scenes 0": Case(["demo", "--out", "{tmp}/d", "--scenes", "0"], "argument --scenes: must be at least 1"),
+    # no command
+    "no command": Case([], "the following arguments are required: command"),
+    "unknown command": Case(["fly"], "invalid choice: 'fly'"),
+}
+
+
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory, tiny_data):
+    root = tmp_path_factory.mktemp("battery")
+    data = root / "data"
+    shutil.copytree(tiny_data, data)
+    config = tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4)
+    for split in ("clear", "occluded"):
+        generate(data, split, "val", 4, config, base_seed=1, progress=False)
+    generate(root / "big", "clear", "train", 2, tiny_dataset_config(resolution=48, views=6), progress=False)
+    generate(
+        root / "partial", "occluded", "test", 4, tiny_dataset_config(scenes_per_shard=2), shards="0", progress=False
+    )
+    run = root / "run"
+    train(tiny_run_config(data, steps=2, train_data=[str(data / "clear" / "train")]), run, progress=False)
+    (root / "afile.txt").write_text("not a folder\n")
+    return {"data": data, "big": root / "big", "partial": root / "partial" / "occluded" / "test", "run": run,
+            "file": root / "afile.txt", "config": tiny_run_config(data)}  # fmt: skip
+
+
+def _fill(text: str, places: dict[str, Path]) -> str:
+    for key, value in places.items():
+        text = text.replace("{" + key + "}", str(value))
+    return text
+
+
+def _tree(folder: Path) -> set[str]:
+    """Every path below ``folder``, but the writers' lock files (kept on purpose in folders that existed: removing
+    a lock file while another process waits on it would let two writers in)."""
+    return {str(p.relative_to(folder)) for p in folder.rglob("*") if not p.name.startswith(".lock")}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_bad_input_is_one_clear_line(name, prepared, tmp_path, capsys):
+    case = CASES[name]
+    places = {k: v for k, v in prepared.items() if k != "config"} | {"tmp": tmp_path}
+    places["yaml"] = tmp_path / "run.yaml"
+    places["yaml"].write_text(yaml.safe_dump(dump_run_config(prepared["config"])))
+    for rel, text in case.files.items():
+        path = tmp_path / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if text == "\udcff":
+            path.write_bytes(b"\xff\xfe\x00bad")
+        else:
+            path.write_text(text)
+    before = {key: _tree(Path(places[key])) for key in ("tmp", "data", "run")}
+    argv = [_fill(a, places) for a in case.argv]
+    try:
+        code = main(argv)
+    except BaseException as exc:  # noqa: BLE001 - any escape is the failure this test exists for
+        pytest.fail(f"{name}: {type(exc).__name__} escaped main():\n{traceback.format_exc()}")
+    captured = capsys.readouterr()
+    err = captured.err
+    assert code == case.code, f"{name}: exit code {code}, stderr: {err}"
+    assert "Traceback" not in err
+    expected = _fill(case.error, places)
+    if case.code == 2:
+        lines = [line for line in err.splitlines() if "error:" in line]
+        assert len(lines) == 1 and expected in lines[0], f"{name}: {err!r}"
+    else:
+        assert expected in captured.out, f"{name}: {captured.out!r}"
+    for key, files in before.items():
+        assert _tree(Path(places[key])) == files, f"{name}: files left behind in {key}"
+
+
+def test_the_battery_counts_its_cases():
+    assert len(CASES) >= 115
+    assert all(isinstance(c.argv, list) for c in CASES.values())
+    json.dumps([c.argv for c in CASES.values()])

@@ -1,0 +1,307 @@
+"""Nothing silently wrong: flipped bytes, corrupt checkpoints, killed swaps, concurrent writers, resumed logs."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from activescene.cli import main
+from activescene.data.clips import SceneIndex
+from activescene.data.generate import generate, part_dir
+from activescene.data.read import read_scenes
+from activescene.data.verify import verify
+from activescene.errors import CheckpointError, DatasetError
+from activescene.locks import FolderBusyError, folder_lock
+from activescene.models.io import find_checkpoint, load_model_weights
+from activescene.train import train
+from activescene.train.checkpoint import save_checkpoint
+from conftest import tiny_dataset_config, tiny_run_config
+
+
+@pytest.fixture(scope="module")
+def shard_folder(tmp_path_factory):
+    root = tmp_path_factory.mktemp("flips")
+    generate(root, "clear", "test", 2, tiny_dataset_config(scenes_per_shard=2), base_seed=5, progress=False)
+    return part_dir(root, "clear", "test")
+
+
+def flip_and_check(folder, tmp_path, positions) -> list[str]:
+    """Flip one byte at each position of the folder's one shard (in a copy); every flip must be refused by
+    ``verify``, by ``read_scenes`` and by the training index. Returns the undetected cases."""
+    missed = []
+    for k, at in enumerate(positions):
+        copy = tmp_path / f"copy{k}"
+        shutil.copytree(folder, copy)
+        shard = next(copy.glob("*.tar"))
+        data = bytearray(shard.read_bytes())
+        data[at] ^= 1 << (k % 8)
+        shard.write_bytes(bytes(data))
+        if verify(copy).ok:
+            missed.append(f"verify missed byte {at}")
+        for name, read in (("read_scenes", lambda c=copy: list(read_scenes(c))),
+                           ("index", lambda c=copy: [SceneIndex(c).read(i) for i in range(2)])):  # fmt: skip
+            try:
+                read()
+                missed.append(f"{name} missed byte {at}")
+            except DatasetError as exc:
+                assert str(shard) in str(exc)
+        shutil.rmtree(copy)
+    return missed
+
+
+def test_every_flipped_byte_is_refused(shard_folder, tmp_path):
+    size = next(shard_folder.glob("*.tar")).stat().st_size
+    positions = np.random.default_rng(0).integers(size, size=24)
+    assert flip_and_check(shard_folder, tmp_path, positions) == []
+
+
+@pytest.mark.slow
+def test_every_one_of_400_flipped_bytes_is_refused(shard_folder, tmp_path):
+    size = next(shard_folder.glob("*.tar")).stat().st_size
+    positions = np.random.default_rng(1).integers(size, size=400)
+    assert flip_and_check(shard_folder, tmp_path, positions) == []
+
+
+def test_a_damaged_member_is_named_by_scene(shard_folder, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(shard_folder, copy)
+    shard = next(copy.glob("*.tar"))
+    data = bytearray(shard.read_bytes())
+    members = [m for m in read_scenes(shard_folder)]
+    assert len(members) == 2
+    at = bytes(data).rindex(b"IDAT")  # inside the last PNG: the second scene's mask
+    data[at + 40] ^= 0xFF
+    shard.write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match="clear-test-000001"):
+        list(read_scenes(copy))
+    index = SceneIndex(shard_folder)
+    shard_in_index = index.entries[0].shard
+    assert shard_in_index.exists()
+
+
+def test_the_index_refuses_a_shard_damaged_after_it_was_built(shard_folder, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(shard_folder, copy)
+    index = SceneIndex(copy)
+    entry = index.entries[1]
+    offset, size = entry.members["rgb.png"]
+    shard = entry.shard
+    data = bytearray(shard.read_bytes())
+    data[offset + size // 2] ^= 0x10
+    shard.write_bytes(bytes(data))
+    index.read(0)  # the first scene is intact
+    with pytest.raises(DatasetError, match=r"clear-test-000001: clear-test-000001.rgb.png differs from its SHA-256"):
+        index.read(1)
+
+
+def test_verify_names_every_bad_file_and_goes_on(shard_folder, tmp_path):
+    root = tmp_path / "root"
+    shutil.copytree(shard_folder.parent.parent, root)
+    folder = root / "clear" / "test"
+    sidecar = next(folder.glob("*-000000.json"))
+    sidecar.write_text("{ not json")
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["config"]["scene"]["camera"]["width"] = 64
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    report = verify(root)
+    text = "\n".join(report.problems)
+    assert f"{sidecar}: unreadable sidecar" in text
+    assert "the manifest says 64 x 32" in text
+    sidecar.unlink()
+    assert any("sidecar" in p and "missing" in p for p in verify(root).problems)
+    manifest["shards"] = "all of them"
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert any("no 'shards' list" in p for p in verify(root).problems)
+    manifest["shards"] = [{"first_index": 0}]
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert any("shards[0] lacks or mistypes" in p for p in verify(root).problems)
+
+
+def test_generate_remakes_a_truncated_shard_whose_sidecar_exists(tmp_path):
+    config = tiny_dataset_config(scenes_per_shard=2)
+    generate(tmp_path, "clear", "train", 4, config, base_seed=2, progress=False)
+    folder = part_dir(tmp_path, "clear", "train")
+    shard = sorted(folder.glob("*.tar"))[1]
+    good = shard.read_bytes()
+    shard.write_bytes(good[:-2000])
+    manifest = generate(tmp_path, "clear", "train", 4, config, base_seed=2, progress=False)
+    assert manifest["complete"] and manifest["_generated"] == 2
+    assert shard.read_bytes() == good and verify(folder).ok
+
+
+# ------------------------------------------------------------------------------------------ writers
+
+
+def _hold(folder, ready, release):
+    with folder_lock(folder, "dataset part"):
+        ready.set()
+        release.wait(30)
+
+
+def test_a_second_writer_is_refused_with_the_holder_named(tmp_path):
+    ctx = mp.get_context("spawn")
+    ready, release = ctx.Event(), ctx.Event()
+    holder = ctx.Process(target=_hold, args=(tmp_path / "part", ready, release))
+    holder.start()
+    try:
+        assert ready.wait(30)
+        message = rf"another writer holds this dataset part: process {holder.pid} on"
+        with pytest.raises(FolderBusyError, match=message), folder_lock(tmp_path / "part", "dataset part"):
+            pass
+        with pytest.raises(FolderBusyError), folder_lock(tmp_path / "part", "dataset part", shared=True):
+            pass
+    finally:
+        release.set()
+        holder.join(30)
+    with folder_lock(tmp_path / "part", "dataset part"):  # free again once the holder is gone
+        pass
+
+
+def test_two_generate_commands_into_one_part_one_is_refused(tmp_path):
+    """The defect of the report: a second generate with other arguments started beside the first."""
+    base = [sys.executable, "-m", "activescene", "generate", "--out", str(tmp_path), "--split", "occluded",
+            "--part", "train", "--scenes", "8", "--scenes-per-shard", "2", "--views", "4", "--quiet",
+            "--renderer", "raycast"]  # fmt: skip
+    first = subprocess.Popen([*base, "--resolution", "32"], stderr=subprocess.PIPE, text=True)
+    lock = tmp_path / "occluded" / "train" / ".lock"
+    deadline = time.time() + 60
+    while not (lock.exists() and lock.read_text()) and time.time() < deadline:
+        time.sleep(0.02)
+    second = subprocess.run([*base, "--resolution", "48"], capture_output=True, text=True)
+    assert first.wait(120) == 0
+    assert second.returncode == 2 and f"process {first.pid}" in second.stderr, second.stderr
+    report = verify(tmp_path)
+    assert report.ok, report.problems
+    assert {r.rgb.shape[1] for r in read_scenes(tmp_path)} == {32}
+
+
+def test_two_training_runs_into_one_folder_one_is_refused(tiny_data, tmp_path):
+    run = tmp_path / "run"
+    with folder_lock(run, "run folder"), pytest.raises(FolderBusyError, match="another writer holds this run folder"):
+        train(tiny_run_config(tiny_data, steps=1), run, progress=False)
+
+
+# ------------------------------------------------------------------------------------------ checkpoints
+
+
+@pytest.fixture()
+def trained(tiny_data, tmp_path):
+    run = tmp_path / "run"
+    train(tiny_run_config(tiny_data, steps=3, checkpoint_every=3), run, progress=False)
+    return run
+
+
+@pytest.mark.parametrize("damage", ["flip weights", "flip header", "truncate", "empty", "no state", "no config",
+                                    "flip state", "unsafe state"])  # fmt: skip
+def test_every_corrupt_checkpoint_is_refused(trained, damage, capsys):
+    ckpt = trained / "checkpoint"
+    weights = ckpt / "model.safetensors"
+    data = bytearray(weights.read_bytes())
+    if damage == "flip weights":
+        data[-100] ^= 0x40
+        weights.write_bytes(bytes(data))
+    elif damage == "flip header":
+        data[20] ^= 0x01
+        weights.write_bytes(bytes(data))
+    elif damage == "truncate":
+        weights.write_bytes(bytes(data[: len(data) // 2]))
+    elif damage == "empty":
+        weights.write_bytes(b"")
+    elif damage == "no state":
+        (ckpt / "state.pt").unlink()
+    elif damage == "no config":
+        (ckpt / "model.json").unlink()
+    elif damage == "flip state":
+        state = bytearray((ckpt / "state.pt").read_bytes())
+        state[len(state) // 2] ^= 0x01
+        (ckpt / "state.pt").write_bytes(bytes(state))
+    else:  # a pickle that would run code: refused even with a matching checksum
+        import pickle
+
+        class Evil:
+            def __reduce__(self):
+                return (print, ("pwned",))
+
+        torch.save({"x": 1}, ckpt / "state.pt")
+        (ckpt / "state.pt").write_bytes(pickle.dumps(Evil()))
+        from activescene.models.io import write_checksums
+
+        write_checksums(ckpt, ("model.safetensors", "model.json", "state.pt"), step=3)
+    if damage != "unsafe state":  # loading a model reads no training state
+        with pytest.raises(CheckpointError, match=str(ckpt)):
+            load_model_weights(trained)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(trained), "--quiet"]) == 2
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err and len([x for x in captured.err.splitlines() if "error:" in x]) == 1
+    assert str(ckpt) in captured.err and "pwned" not in captured.out
+
+
+def _kill_during_swap(run, stage, model, optimizer, scheduler):
+    """Leave the folders as a kill at ``stage`` of ``save_checkpoint`` would."""
+    final, tmp, old = run / "checkpoint", run / "checkpoint.tmp", run / "checkpoint.old"
+    save_checkpoint(run, model, optimizer, scheduler, 6)  # the newer checkpoint, complete
+    newer = run / "newer"
+    final.rename(newer)
+    save_checkpoint(run, model, optimizer, scheduler, 3)  # the older one in place
+    if stage == "tmp written":
+        newer.rename(tmp)
+    elif stage == "old moved aside":  # final -> old done, tmp -> final not yet
+        final.rename(old)
+        newer.rename(tmp)
+    elif stage == "tmp half written":
+        newer.rename(tmp)
+        (tmp / "checksums.json").unlink()
+    return {"tmp written": 6, "old moved aside": 6, "tmp half written": 3}[stage]
+
+
+@pytest.mark.parametrize("stage", ["tmp written", "old moved aside", "tmp half written"])
+def test_a_kill_at_any_point_of_the_swap_leaves_the_newest_complete_checkpoint(trained, stage):
+    from activescene.models.io import load_model_weights as load
+    from activescene.train.loop import make_optimizer, make_scheduler
+
+    model = load(trained)
+    config = tiny_run_config(trained, steps=6)
+    optimizer = make_optimizer(model, config.train)
+    scheduler = make_scheduler(optimizer, config.train)
+    shutil.rmtree(trained / "checkpoint")
+    expected = _kill_during_swap(trained, stage, model, optimizer, scheduler)
+    assert find_checkpoint(trained)[1] == expected
+
+
+def test_a_killed_swap_resumes(tiny_data, tmp_path):
+    run = tmp_path / "run"
+    config = tiny_run_config(tiny_data, steps=4, checkpoint_every=2)
+    train(config, run, progress=False, stop_at=2)
+    (run / "checkpoint").rename(run / "checkpoint.old")  # killed between the two renames of the swap
+    result = train(config, run, resume=True, progress=False)
+    assert result.step == 4 and (run / "checkpoint").exists() and not (run / "checkpoint.old").exists()
+
+
+def test_a_resumed_log_holds_each_step_once(tiny_data, tmp_path):
+    run = tmp_path / "run"
+    config = tiny_run_config(tiny_data, steps=6, checkpoint_every=2, log_every=1)
+    train(config, run, progress=False, stop_at=3)  # checkpoints at 2 and at 3, the end of the slice
+    with open(run / "log.jsonl", "a") as f:  # a kill after steps 4 and 5 were logged, before their checkpoint
+        for step in (4, 5):
+            f.write(json.dumps({"step": step, "loss": 1.0}) + "\n")
+    train(config, run, resume=True, progress=False)
+    steps = [json.loads(line)["step"] for line in (run / "log.jsonl").read_text().splitlines()]
+    assert steps == [1, 2, 3, 4, 5, 6]
+
+
+def test_a_fresh_run_into_a_folder_killed_before_its_first_checkpoint_starts_a_new_log(tiny_data, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "log.jsonl").write_text(json.dumps({"step": 1, "loss": 9.0}) + "\n")
+    train(tiny_run_config(tiny_data, steps=2, log_every=1), run, progress=False)
+    losses = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in losses if "loss" in r] == [1, 2] and losses[0]["loss"] != 9.0
