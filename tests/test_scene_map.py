@@ -7,7 +7,16 @@ import pytest
 import torch
 
 from activescene.config import from_dict
-from activescene.data.clips import SEG_OBSTACLE, SEG_ROOM, SEG_SKY, ClipDataset, collate, ego_from_world, pixel_labels
+from activescene.data.clips import (
+    SEG_OBSTACLE,
+    SEG_ROOM,
+    SEG_SKY,
+    ClipDataset,
+    collate,
+    ego_from_world,
+    pixel_depths,
+    pixel_labels,
+)
 from activescene.data.read import read_scenes
 from activescene.models import ModelConfig, build_model
 from activescene.models.dense import labels_at, pose_loss
@@ -165,3 +174,23 @@ def test_every_map_stream_learns_a_fixed_batch(tiny_data):
     assert set(first) == {*model.streams, "seg", "pose", "loss"}
     for name in first:
         assert last[name] < first[name], name
+
+
+def test_pixel_depths_by_hand():
+    depth = np.arange(2 * 2 * 3, dtype=np.float32).reshape(2, 2, 3)  # T = 2 views of 2 x 3 pixels
+    pixel = np.array([[[0.5 / 3, 0.25], [2.5 / 3, 0.75]], [[1.5 / 3, 0.75], [0.0, 0.0]]], np.float32)
+    valid = np.array([[True, True], [True, False]])
+    assert pixel_depths(depth, pixel, valid).tolist() == [[0.0, 5.0], [10.0, 0.0]]
+
+
+def test_hidden_and_in_view_scores_split_the_position_to_class_accuracy(tiny_data):
+    torch.manual_seed(0)
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, resolution=32)
+    batch = collate([ds[(i, i)] for i in range(4)])
+    model = build_model(tiny_map()).eval()
+    scores = model.score(batch)
+    num, den = scores["position_to_class"]
+    in_num, in_den = scores["position_to_class/in_view"]
+    hid_num, hid_den = scores["position_to_class/hidden"]
+    assert torch.equal(in_num + hid_num, num) and torch.equal(in_den + hid_den, den)
+    assert in_den.sum() == batch["pixel_valid"][:, -1].sum()

@@ -38,7 +38,7 @@ NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
 SEG_ROOM, SEG_OBSTACLE, SEG_SKY = NUM_CLASSES, NUM_CLASSES + 1, NUM_CLASSES + 2
 """Per-pixel labels beyond the 35 object classes (``pixel_labels``): floor and walls, the obstacle, open sky."""
 SEG_LABELS = NUM_CLASSES + 3
-PER_STEP_KEYS = ("frames", "views", "position", "pixel", "pixel_valid", "seg", "azimuth")
+PER_STEP_KEYS = ("frames", "views", "position", "pixel", "pixel_valid", "pixel_depth", "seg", "azimuth")
 """Clip arrays with a step axis after the batch axis (B, T, ...); the rest are per scene (B, ...)."""
 
 
@@ -152,6 +152,15 @@ def clip_targets(
     return out
 
 
+def pixel_depths(depth: np.ndarray, pixel: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The depth (T, N) float32 of each step's queried pixel (``pixel`` (T, N, 2) as (u / W, v / H) of its
+    centre), 0 where ``valid`` is False: the pixel stream's ray read-out learns where its ray stops from it."""
+    T, H, W = depth.shape
+    cols = np.minimum((pixel[..., 0] * W).astype(np.int64), W - 1)
+    rows = np.minimum((pixel[..., 1] * H).astype(np.int64), H - 1)
+    return np.where(valid, depth[np.arange(T)[:, None], rows, cols], 0.0).astype(np.float32)
+
+
 def pixel_labels(meta: dict[str, Any], mask: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """The semantic class of every pixel, (..., H, W) uint8, from the instance mask and the scene JSON.
 
@@ -178,10 +187,12 @@ def make_clip(
     record: SceneRecord, views: np.ndarray, max_objects: int, rng: np.random.Generator, depth_scale: float = 0.2
 ) -> dict[str, np.ndarray]:
     """Network input (T, 4, H, W) and targets of ``record`` along ``views``: the streams' (``clip_targets``),
-    every pixel's class ``seg`` (T, H, W) uint8 (``pixel_labels``) and the camera's (``view_poses``)."""
+    the queried pixels' depth ``pixel_depth`` (T, N), every pixel's class ``seg`` (T, H, W) uint8
+    (``pixel_labels``) and the camera's (``view_poses``)."""
     clip = clip_targets(record.meta, record.mask, views, max_objects, rng)
     clip["frames"] = frames_to_input(record.rgb[views], record.depth[views], depth_scale)
     clip["views"] = views.astype(np.int64)
+    clip["pixel_depth"] = pixel_depths(record.depth[views], clip["pixel"], clip["pixel_valid"])
     clip["seg"] = pixel_labels(record.meta, record.mask[views], record.depth[views])
     clip.update(view_poses(record.meta, views))
     return clip

@@ -43,6 +43,7 @@ TABLES = [
     ("Table 3.2", "occluded", ("position_to_class", "neighbour_class", "class_to_position", "enumerate")),
     ("Table A.1", "clear", ("pixel_to_class", "stacking")),
     ("Table A.2", "occluded", ("pixel_to_class", "stacking")),
+    ("Memory, occluded", "occluded", ("position_to_class/in_view", "position_to_class/hidden")),
 ]
 LABELS = {
     "position_to_class": "position -> class",
@@ -51,6 +52,8 @@ LABELS = {
     "enumerate": "enumerate (success rate)",
     "pixel_to_class": "pixel -> class",
     "stacking": "stacking",
+    "position_to_class/in_view": "position -> class, objects in the last view",
+    "position_to_class/hidden": "position -> class, objects hidden at the last frame",
 }
 
 
@@ -85,9 +88,9 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
     ]
     encoders = [r["encoder"] for r in results]
     for title, split, streams in TABLES:
-        if not any(split in r["splits"] for r in results):
+        if not any(streams[0] in r["splits"].get(split, {}) for r in results):
             continue
-        first = next(r["splits"][split] for r in results if split in r["splits"])
+        first = next(r["splits"][split] for r in results if streams[0] in r["splits"].get(split, {}))
         lines.append(
             f"### {title} - {split} scenes ({first[streams[0]]['scenes']} {first.get('_part', 'test')} scenes)"
         )

@@ -85,7 +85,13 @@ class SceneModel(nn.Module):
         emb = self.embed(batch["frames"])[:, -1:]
         last = last_step(batch)
         view = self.read(emb)
-        return {name: stream.score(stream(view, last), last) for name, stream in self.streams.items()}
+        scores = {}
+        for name, stream in self.streams.items():
+            pred = stream(view, last)
+            scores[name] = stream.score(pred, last)
+            if hasattr(stream, "extra_scores"):
+                scores.update(stream.extra_scores(pred, last))
+        return scores
 
 
 def build_model(config: ModelConfig) -> SceneModel:

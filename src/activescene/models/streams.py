@@ -165,6 +165,17 @@ class PositionToClass(_ToClass):
     def mask(self, batch):
         return batch["valid"][:, None].expand(-1, batch["position"].shape[1], -1)
 
+    def extra_scores(self, pred, batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """The same accuracy for the objects in view at the last frame and for those hidden from it (out of
+        the view or behind the obstacle): the hidden ones can only be answered from memory."""
+        seen = batch["pixel_valid"][:, -1]
+        mask = self.mask(batch)[:, -1]
+        color, shape = pred["color"][:, -1], pred["shape"][:, -1]
+        return {
+            f"{self.name}/in_view": _class_accuracy(color, shape, batch["color"], batch["shape"], mask & seen),
+            f"{self.name}/hidden": _class_accuracy(color, shape, batch["color"], batch["shape"], mask & ~seen),
+        }
+
 
 @register_stream("pixel_to_class")
 class PixelToClass(_ToClass):

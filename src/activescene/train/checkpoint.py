@@ -30,7 +30,8 @@ from activescene.train.config import RunConfig, dump_run_config
 STATE = "state.pt"
 
 
-def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: int) -> Path:
+def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: int, elapsed_s: float = 0.0) -> Path:
+    """Write the checkpoint of ``step`` (and the run's wall-clock seconds so far, ``elapsed_s``) and swap it in."""
     final, tmp, old = (run / name for name in FOLDERS)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
@@ -40,6 +41,7 @@ def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: in
         "scheduler": scheduler.state_dict(),
         # Data and clips come from generators seeded by (seed, step); torch's RNG is the only global one.
         "torch_rng": torch.get_rng_state(),
+        "elapsed_s": float(elapsed_s),
     }
     torch.save(state, tmp / STATE)
     save_model(model, tmp, extra=(STATE,), step=step)  # checksums.json last: its presence means complete
@@ -89,8 +91,9 @@ def _load_state(path: Path) -> dict[str, Any]:
         raise CheckpointError(f"{path}: unreadable training state ({type(exc).__name__}: {first})") from exc
 
 
-def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> int:
-    """Restore everything a resumed run needs; returns the step to continue from.
+def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> tuple[int, float]:
+    """Restore everything a resumed run needs; returns the step to continue from and the run's wall-clock
+    seconds up to it.
 
     A checkpoint found in the folders of an interrupted swap is moved into place first.
     """
@@ -112,4 +115,4 @@ def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> i
     torch.set_rng_state(state["torch_rng"])
     if int(state["step"]) != step:
         raise CheckpointError(f"{folder}: {STATE} is of step {state['step']}, {CHECKSUMS} of step {step}")
-    return step
+    return step, float(state.get("elapsed_s", 0.0))

@@ -134,13 +134,13 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     model = build_model(mc).to(ctx.device)
     optimizer = make_optimizer(model, tc)
     scheduler = make_scheduler(optimizer, tc)
-    start = 0
+    start, elapsed_before = 0, 0.0
     if tc.init_from and not resume:  # before anything is written: a bad init_from leaves no run folder behind
         missing = model.load_state_dict(load_model_weights(tc.init_from).state_dict(), strict=False).missing_keys
         if missing and ctx.is_main:
             print(f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr)
     if resume:
-        start = load_training_state(run, model, optimizer, scheduler)
+        start, elapsed_before = load_training_state(run, model, optimizer, scheduler)
         if ctx.is_main:
             _truncate_log(run, start)  # steps logged after the checkpoint are trained (and logged) again
     else:
@@ -164,6 +164,7 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     frames_per_step = tc.batch_size * (tc.episode_frames if tc.active else tc.clip_length)
     last: dict[str, Any] = {}
     window_start, window_steps = time.perf_counter(), 0
+    run_start = time.perf_counter() - elapsed_before  # wall-clock of the whole run, across resumes
     model.train()
     step = start
     try:
@@ -184,7 +185,8 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
                 elapsed = time.perf_counter() - window_start
                 last = {k: float(v.detach()) for k, v in losses.items()}
                 last.update(step=done, lr=scheduler.get_last_lr()[0], grad_norm=float(grad_norm),
-                            frames_per_s=window_steps * frames_per_step / max(elapsed, 1e-9))  # fmt: skip
+                            frames_per_s=window_steps * frames_per_step / max(elapsed, 1e-9),
+                            minutes=(time.perf_counter() - run_start) / 60)  # fmt: skip
                 _log(run, writer, last)
                 window_start, window_steps = time.perf_counter(), 0
                 if bar is not None:
@@ -194,12 +196,12 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
             if val_sets and (done % tc.val_every == 0 or done == end):
                 if ctx.is_main:
                     val = _validate(model, val_sets, tc, ctx.device)
-                    _log(run, writer, {"step": done, **val})
+                    _log(run, writer, {"step": done, "minutes": (time.perf_counter() - run_start) / 60, **val})
                     last.update(val)
                 distributed.barrier(ctx)
             if done % tc.checkpoint_every == 0 or done == end:
                 if ctx.is_main:
-                    save_checkpoint(run, model, optimizer, scheduler, done)
+                    save_checkpoint(run, model, optimizer, scheduler, done, time.perf_counter() - run_start)
                 distributed.barrier(ctx)
     finally:
         if bar is not None:
@@ -257,7 +259,7 @@ def _log(run: Path, writer, record: dict[str, Any]) -> None:
         f.write(json.dumps(record) + "\n")
 
 
-TRAIN_STATS = {"lr", "grad_norm", "frames_per_s", "epsilon", "mean_return"}
+TRAIN_STATS = {"lr", "grad_norm", "frames_per_s", "minutes", "epsilon", "mean_return"}
 """Logged numbers that are not losses; every other key of a log record without a "/" is one."""
 
 
