@@ -178,3 +178,21 @@ def test_evaluate_active_gives_curves_for_every_policy(tiny_data, q_model, tmp_p
     paths = write_active_report(result, tmp_path / "report")
     assert all(p.exists() for p in paths.values())
     assert "| static+1 |" in paths["md"].read_text() and paths["csv"].read_text().count("\n") == 1 + 3 * 4
+
+
+def test_make_wraps_the_environment_in_a_time_limit_of_one_episode(tiny_data, q_model):
+    env = gym.make("activescene.active:activescene/ActiveView-v0", data=tiny_data / "clear" / "train", model=q_model)
+    assert env.spec.max_episode_steps == 13
+    env.reset(seed=0)
+    ends = [env.step(1)[3] for _ in range(13)]
+    assert ends == [False] * 12 + [True]
+
+
+@pytest.mark.parametrize("encoder", ["cnn", "scene_map"])
+def test_the_embedding_space_holds_the_embeddings(tiny_data, encoder):
+    torch.manual_seed(0)
+    model = build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": encoder})).eval()
+    env = ActiveViewEnv(tiny_data / "clear" / "train", model, frames=3, include_embedding=True)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    assert np.isfinite(env.observation_space["embedding"].low).all()

@@ -65,7 +65,8 @@ class _ActiveViewBase(gym.Env):
             raise ConfigError(f"{data}: images are {self.height} x {self.width}, the model expects {res} x {res}")
         frame_space = spaces.Box(0.0, 1.0, (4, self.height, self.width), np.float32)
         if include_embedding:
-            emb = spaces.Box(-np.inf, np.inf, (self.model.config.embedding,), np.float32)
+            low, high = self.model.encoder.embedding_bounds
+            emb = spaces.Box(low, high, (self.model.embedding_size,), np.float32)
             self.observation_space = spaces.Dict({"frame": frame_space, "embedding": emb})
         else:
             self.observation_space = frame_space

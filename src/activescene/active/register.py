@@ -10,7 +10,15 @@ IDS = {
 }
 
 
+EPISODE_STEPS = 13
+"""Steps of a default episode (14 frames: the reset frame and 13 moves); ``gym.make`` wraps the environment in a
+``TimeLimit`` of this many steps. With ``frames=F`` pass ``max_episode_steps=F - 1`` too."""
+
+
 def register_environments() -> None:
+    """Register both environments (also the ``gymnasium.envs`` entry point of the package, which Gymnasium
+    before 1.0 loads on import; from 1.0 on ``import activescene.active`` registers them, or
+    ``gym.make("activescene.active:activescene/ActiveView-v0")`` imports it first)."""
     for env_id, entry in IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry)
+            gym.register(id=env_id, entry_point=entry, max_episode_steps=EPISODE_STEPS)

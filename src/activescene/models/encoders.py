@@ -8,6 +8,7 @@ over a clip equals ``forward`` on it.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -96,6 +97,8 @@ class Encoder(nn.Module):
     name = "encoder"
     embedding_kind = "vector"
     """What the streams read: ``vector`` (one flat embedding) or ``map`` (``activescene.models.scene_map``)."""
+    embedding_bounds = (float(-np.finfo(np.float32).max), float(np.finfo(np.float32).max))
+    """The range of the embedding's values: a linear layer's output is any finite float."""
 
     def encode(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """(B, T, 4, H, W) -> embeddings (B, T, E) and the encoder's dense predictions for the auxiliary losses

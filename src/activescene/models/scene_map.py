@@ -35,6 +35,8 @@ from activescene.models.registry import register_encoder
 from activescene.models.streams import fourier_features
 from activescene.scene.world import OBJECT_SIZE
 
+MAX_TILT = 0.5
+"""Radians: the tilt head's range (tilts are drawn within 12.5 degrees, 0.22 rad)."""
 POSE_SIZE = 3
 """cos and sin of the estimated azimuth, then the estimated tilt (radians): the embedding's last numbers."""
 
@@ -155,6 +157,8 @@ class SceneMapEncoder(Encoder):
     """Per-frame dense CNN, lifted by depth and the estimated pose into a top-down map with a memory."""
 
     embedding_kind = "map"
+    embedding_bounds = (-1.0, 1.0)
+    """The memory is a gated mix of GRU states in (-1, 1); the pose is a unit vector and a tilt within 0.5 rad."""
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -193,7 +197,7 @@ class SceneMapEncoder(Encoder):
         c = self.config
         feats, pooled = self.backbone(centre(frames).contiguous(memory_format=torch.channels_last))
         raw = self.pose(pooled)
-        pose = torch.cat([F.normalize(raw[:, :2], dim=-1, eps=1e-6), raw[:, 2:]], -1)
+        pose = torch.cat([F.normalize(raw[:, :2], dim=-1, eps=1e-6), MAX_TILT * torch.tanh(raw[:, 2:] / MAX_TILT)], -1)
         # Geometry from the pose estimate (no gradient through it: the pose head learns from its own loss).
         depth = depth_from_input(frames[:, 3, 1::2, 1::2], c.depth_scale)  # the pixel each feature is lifted at
         geometry_pose = pose.detach()
