@@ -1,4 +1,5 @@
-"""Command-line front: ``activescene generate | generate-suite | verify | show | train | evaluate | demo``.
+"""Command-line front: ``activescene generate | generate-suite | verify | show | train | evaluate |
+evaluate-active | demo | few-shot | bundle``.
 
 Holds no logic beyond turning arguments into configs and calls.
 """
@@ -150,17 +151,51 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from activescene.data.config import DatasetConfig
-    from activescene.data.generate import generate
-    from activescene.data.read import read_scenes
-    from activescene.data.show import contact_sheet
+    from activescene.demo import run_demo
+    from activescene.locks import make_folder
+    from activescene.query import load_model
 
-    manifest = generate(args.out, "occluded", "train", args.scenes, DatasetConfig(), 0, 1, None, True)
-    print(_summary(manifest))
-    record = next(iter(read_scenes(Path(args.out) / "occluded" / "train")))
-    sheet = contact_sheet(record, Path(args.out) / f"{record.key}.png")
-    print(f"dataset: {Path(args.out) / 'occluded' / 'train'}")
-    print(f"contact sheet: {sheet.resolve()}")
+    make_folder(args.out, create=False)  # before the model loads: a bad --out fails at once
+    result = run_demo(load_model(args.model), Path(args.out) / "demo.png", args.seed)
+    print("\n".join(result.answers))
+    print(f"picture: {result.picture.resolve()}")
+    return 0
+
+
+def cmd_bundle(args: argparse.Namespace) -> int:
+    from activescene.bundle import bundle
+
+    folder = bundle(args.run, args.name, args.evaluation)
+    print(f"bundled {args.run} as {args.name!r} in {folder}")
+    return 0
+
+
+def cmd_few_shot(args: argparse.Namespace) -> int:
+    from activescene.fewshot import few_shot, from_scratch, markdown_rows, task_by_name
+    from activescene.query import load_model
+    from activescene.scene.types import SPLITS
+
+    if args.split not in SPLITS:
+        raise ConfigError(f"--split: expected one of {SPLITS}, got {args.split!r}")
+    task = task_by_name(args.task)
+    model = load_model(args.model).network
+    train = Path(args.data) / args.split / "train"
+    test = Path(args.data) / args.split / "test"
+    results = [few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed)]
+    if args.baseline_steps:
+        results.append(from_scratch(load_model(args.model).network, task, train, test, args.train_scenes,
+                                    args.test_scenes, args.baseline_steps, seed=args.seed))  # fmt: skip
+    table = markdown_rows(results)
+    print(table)
+    if args.out:
+        import json
+
+        from activescene.locks import make_folder
+
+        out = make_folder(args.out)
+        (out / f"{task.name}.json").write_text(json.dumps({"model": args.model, "results": results}, indent=1) + "\n")
+        (out / f"{task.name}.md").write_text(table + "\n")
+        print(f"wrote {out / (task.name + '.json')} and {out / (task.name + '.md')}")
     return 0
 
 
@@ -289,10 +324,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
     p.set_defaults(func=cmd_evaluate_active)
 
-    p = sub.add_parser("demo", help="generate a few scenes and write a contact sheet")
-    p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    p.add_argument("--scenes", type=positive_int, default=4)
+    p = sub.add_parser("demo", help="a fresh scene, a trained model watching it, one picture of what it answers")
+    p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
+    p.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for demo.png (default runs/demo)")
+    p.add_argument("--seed", type=count_int, help="the scene's seed (default: a fresh one)")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("few-shot", help="learn a new question from a few scenes on the frozen embedding")
+    p.add_argument("task", help="contains-COLOUR, contains-SHAPE, count-objects or any-stacked")
+    p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
+    p.add_argument("--data", type=Path, default=Path("data/cpu-small"), help="dataset root (SPLIT/train, SPLIT/test)")
+    p.add_argument("--split", default="occluded", help="clear or occluded (default)")
+    p.add_argument("--train-scenes", type=positive_int, default=200)
+    p.add_argument("--test-scenes", type=positive_int, default=100)
+    p.add_argument("--steps", type=positive_int, default=3000, help="updates of the new head (the thesis: 3,000)")
+    p.add_argument(
+        "--baseline-steps",
+        type=count_int,
+        default=0,
+        help="also train a fresh encoder and the head from raw frames for this many updates",
+    )
+    p.add_argument("--seed", type=count_int, default=0)
+    p.add_argument("--out", type=Path, help="write TASK.json and TASK.md here")
+    p.set_defaults(func=cmd_few_shot)
+
+    p = sub.add_parser("bundle", help="ship a trained run's weights inside the package, as a named model")
+    p.add_argument("run", type=Path, help="run folder (its newest complete checkpoint)")
+    p.add_argument("--name", default="cpu-small", help="the bundled model's name (default cpu-small)")
+    p.add_argument("--evaluation", type=Path, help="tables.md to ship beside it (default RUN/eval/tables.md)")
+    p.set_defaults(func=cmd_bundle)
     return parser
 
 

@@ -36,9 +36,15 @@ class FolderBusyError(ActivesceneError):
     """Another process is writing into the folder."""
 
 
-def make_folder(folder: Path | str) -> Path:
-    """``folder`` made with its parents; a file in the way is a ``ConfigError`` naming it."""
+def make_folder(folder: Path | str, create: bool = True) -> Path:
+    """``folder`` made with its parents; a file in the way is a ``ConfigError`` naming it. ``create=False``
+    only checks that it could be made."""
     folder = Path(folder)
+    if not create:
+        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
+        if blocker is not None:
+            raise ConfigError(f"{folder}: cannot make this folder, {blocker} is a file")
+        return folder
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):

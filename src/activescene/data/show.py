@@ -20,7 +20,7 @@ from activescene.scene.world import COLOR_RGB, WALL_RGB
 MARKERS = {"cube": "s", "hollow_cube": "D", "diamond": "h", "cone": "^", "cylinder": "o"}
 
 
-def _mosaic(images: np.ndarray, cols: int, pad: int = 2, fill: float | int = 255) -> np.ndarray:
+def mosaic(images: np.ndarray, cols: int, pad: int = 2, fill: float | int = 255) -> np.ndarray:
     V, H, W = images.shape[:3]
     rows = math.ceil(V / cols)
     shape = (rows * (H + pad) - pad, cols * (W + pad) - pad, *images.shape[3:])
@@ -44,23 +44,23 @@ def contact_sheet(record: SceneRecord, out: Path | str, max_views: int | None = 
     H, W = record.rgb.shape[1:3]
     cols = math.ceil(math.sqrt(V))
     pad = max(1, W // 32)
-    rgb = _mosaic(record.rgb[:V], cols, pad)
+    rgb = mosaic(record.rgb[:V], cols, pad)
     depth = record.depth[:V]
     top = float(depth.max()) or 1.0
     coloured = cm.viridis(np.clip(depth / top, 0, 1))[..., :3]
     coloured[depth == 0] = 0.0
-    depth_img = _mosaic((coloured * 255).astype(np.uint8), cols, pad)
+    depth_img = mosaic((coloured * 255).astype(np.uint8), cols, pad)
     palette = (cm.tab20(np.arange(20))[:, :3] * 255).astype(np.uint8)
     lut = np.zeros((256, 3), np.uint8)
     lut[1:255] = palette[np.arange(254) % 20]
     lut[255] = 235
     lut[0] = 40
-    mask_img = _mosaic(lut[record.mask[:V]], cols, pad)
+    mask_img = mosaic(lut[record.mask[:V]], cols, pad)
 
     fig = plt.figure(figsize=(22, 6.4), dpi=100)
     grid = fig.add_gridspec(1, 4, width_ratios=[1.1, 1, 1, 1], wspace=0.04)
     ax_map = fig.add_subplot(grid[0])
-    _top_down(ax_map, meta)
+    top_down(ax_map, meta)
     for k, (img, title) in enumerate(
         ((rgb, "RGB (ids at object centres)"), (depth_img, f"depth, 0 to {top:.2f} m"), (mask_img, "instance mask"))
     ):
@@ -107,7 +107,10 @@ def png_path(out: Path | str) -> Path:
     return out
 
 
-def _top_down(ax, meta: dict) -> None:
+def top_down(ax, meta: dict, faint: bool = False) -> None:
+    """The room from above on a Matplotlib axis: walls (drawn along the border), camera ring, obstacle, each
+    object's marker (shape) in its colour with its id, and a legend of ids. ``faint``: the objects pale, as a
+    background for something drawn on top."""
     # The walls stand at 3 m, outside the map; drawn along its border to show which is where.
     e = 1.6
     walls = {"x-": ([-e, -e], [-e, e]), "x+": ([e, e], [-e, e]), "y-": ([-e, e], [-e, -e]), "y+": ([-e, e], [e, e])}
@@ -131,7 +134,8 @@ def _top_down(ax, meta: dict) -> None:
     for obj in meta["objects"]:
         x, y, z = obj["position"]
         offset = 0.07 if z > 0 else 0.0
-        ax.plot(x + offset, y + offset, MARKERS[obj["shape"]], color=COLOR_RGB[obj["color"]], mec="black", ms=9)
+        ax.plot(x + offset, y + offset, MARKERS[obj["shape"]], color=COLOR_RGB[obj["color"]], mec="black", ms=9,
+                alpha=0.35 if faint else 1.0)  # fmt: skip
         ax.annotate(
             str(obj["id"]),
             (x + offset, y + offset),
@@ -143,7 +147,8 @@ def _top_down(ax, meta: dict) -> None:
     lines = [
         f"{o['id']}: {o['color']} {o['shape']}" + (f" on {o['below']}" if o["below"] else "") for o in meta["objects"]
     ]
-    ax.text(-e + 0.08, e - 0.08, "\n".join(lines), va="top", fontsize=8, color="white", family="monospace")
+    if not faint:
+        ax.text(-e + 0.08, e - 0.08, "\n".join(lines), va="top", fontsize=8, color="white", family="monospace")
     ax.set_xlim(-e, e)
     ax.set_ylim(-e, e)
     ax.set_aspect("equal")

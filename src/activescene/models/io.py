@@ -43,8 +43,12 @@ def find_checkpoint(run: Path | str, required: tuple[str, ...] = ()) -> tuple[Pa
         if not folder.exists():
             continue
         if not (folder / CHECKSUMS).exists():
-            if name == "checkpoint":
-                errors.append(f"{folder}: incomplete checkpoint ({CHECKSUMS} is missing)")
+            # The swap renames only complete folders into place, so a "checkpoint" without checksums was
+            # written before checksums existed: it is loaded (unchecked, with a warning by load_model_weights).
+            if name == "checkpoint" and all((folder / f).exists() for f in (WEIGHTS, CONFIG, *required)):
+                found.append((_legacy_step(folder), -rank, folder))
+            elif name == "checkpoint":
+                errors.append(f"{folder}: incomplete checkpoint ({CHECKSUMS} and some files are missing)")
             continue
         try:
             verify_files(folder, (WEIGHTS, CONFIG, *required))
@@ -59,6 +63,13 @@ def find_checkpoint(run: Path | str, required: tuple[str, ...] = ()) -> tuple[Pa
     if errors:
         raise CheckpointError(errors[0])
     return None
+
+
+def _legacy_step(folder: Path) -> int:
+    try:
+        return int(torch.load(folder / "state.pt", weights_only=True)["step"])
+    except Exception:  # noqa: BLE001 - no readable state: a model folder without a step
+        return 0
 
 
 def model_folder(path: Path | str) -> Path:

@@ -1,0 +1,66 @@
+"""Bundled models: a trained run's weights shipped inside the package, loadable offline by name.
+
+``activescene bundle RUN --name cpu-small`` copies the run's newest complete
+checkpoint (``model.safetensors``, ``model.json``) into
+``activescene/models/bundled/NAME/``, with ``checksums.json``, a
+``provenance.json`` (the run, its step, the commit of the code, its merged
+config) and the run's evaluation tables (``evaluation.md``), so that
+``activescene.load_model(NAME)`` and the demo use it. Refreshing the bundle
+when a better run lands is that one command (and a commit).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+from activescene.errors import ConfigError
+from activescene.models.io import CONFIG, WEIGHTS, find_checkpoint, load_model_weights, write_checksums
+from activescene.query import bundled_path
+
+MAX_BYTES = 20 * 2**20
+"""A bundle ships inside the package: at most 20 MiB of weights."""
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                             cwd=Path(__file__).parent)  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
+                           cwd=Path(__file__).parent).stdout.strip()  # fmt: skip
+    return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
+
+
+def bundle(run: Path | str, name: str, evaluation: Path | str | None = None) -> Path:
+    """Copy ``run``'s newest checkpoint into the package as the bundled model ``name``; returns its folder."""
+    run = Path(run)
+    found = find_checkpoint(run)
+    if found is None:
+        raise ConfigError(f"{run}: no checkpoint to bundle")
+    source, step = found
+    load_model_weights(source)  # verified and loadable before anything is copied
+    if (source / WEIGHTS).stat().st_size > MAX_BYTES:
+        raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
+                          f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
+    evaluation = Path(evaluation) if evaluation else run / "eval" / "tables.md"
+    folder = bundled_path(name)
+    tmp = folder.with_name(folder.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for file in (WEIGHTS, CONFIG):
+        shutil.copy2(source / file, tmp / file)
+    config = json.loads((run / "config.json").read_text()) if (run / "config.json").exists() else {}
+    provenance = {"name": name, "run": str(run), "step": step, "commit": _commit(), "config": config}
+    (tmp / "provenance.json").write_text(json.dumps(provenance, indent=1) + "\n")
+    files = (WEIGHTS, CONFIG, "provenance.json")
+    if evaluation.exists():
+        shutil.copy2(evaluation, tmp / "evaluation.md")
+        files += ("evaluation.md",)
+    write_checksums(tmp, files, step)
+    shutil.rmtree(folder, ignore_errors=True)
+    tmp.rename(folder)
+    return folder

@@ -1,0 +1,206 @@
+"""Few-shot streams: new questions learned from a few labelled scenes on the frozen scene embedding.
+
+The thesis's claim (its few-shot experiment): once trained, the embedding makes
+a new question cheap to learn. ``few_shot`` trains only a small new head on
+the embeddings of ``train_scenes`` scenes (the encoder, and for a map its
+reader, frozen) and scores it on ``test_scenes`` unseen scenes; beside it,
+``from_scratch`` trains the same model (a fresh encoder of the same config)
+and the same head on the same scenes, every weight trained, which measures
+what the embedding saves.
+
+A task is a function from the scene JSON to an integer label
+(``Task(name, label, classes)``); the built-in ones are ``contains-COLOUR``
+(e.g. ``contains-red``, the thesis's), ``contains-SHAPE``, ``count-objects``
+and ``any-stacked`` (``task_by_name``). Each scene is seen along the
+evaluation's clip (18 frames along +2 from a seeded start) and labelled at its
+last frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
+from activescene.errors import ConfigError
+from activescene.evaluate.metrics import summarize
+from activescene.models.model import SceneModel, build_model
+from activescene.scene.world import COLORS, SHAPES
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    label: Callable[[dict], int]
+    """Scene JSON -> label in 0..classes - 1."""
+    classes: int
+
+
+def task_by_name(name: str) -> Task:
+    """``contains-red`` .. ``contains-purple``, ``contains-cube`` .. ``contains-cylinder``, ``count-objects``,
+    ``any-stacked``."""
+    if name.startswith("contains-"):
+        what = name.removeprefix("contains-")
+        if what in COLORS:
+            return Task(name, lambda meta: int(any(o["color"] == what for o in meta["objects"])), 2)
+        if what in SHAPES:
+            return Task(name, lambda meta: int(any(o["shape"] == what for o in meta["objects"])), 2)
+        raise ConfigError(f"task {name!r}: {what!r} is neither a colour {list(COLORS)} nor a shape {list(SHAPES)}")
+    if name == "count-objects":
+        return Task(name, lambda meta: len(meta["objects"]), 11)  # 0..10 objects: the head picks the count
+    if name == "any-stacked":
+        return Task(name, lambda meta: int(any(o["below"] is not None for o in meta["objects"])), 2)
+    raise ConfigError(f"task {name!r}: expected contains-COLOUR, contains-SHAPE, count-objects or any-stacked")
+
+
+class Head(nn.Module):
+    """The new stream: a small MLP on a vector embedding, or on a map a 1 x 1 convolution over the decoded
+    cells, a max over them (does any cell hold it?) and a mean (how many?), then a linear layer."""
+
+    def __init__(self, model: SceneModel, classes: int, hidden: int = 64) -> None:
+        super().__init__()
+        self.on_map = model.reader is not None
+        if self.on_map:
+            channels = model.reader.net[-1].out_channels
+            self.cells = nn.Sequential(nn.Conv2d(channels, hidden, 1), nn.LeakyReLU(0.1))
+            self.out = nn.Linear(2 * hidden, classes)
+        else:
+            self.mlp = nn.Sequential(nn.Linear(model.embedding_size, hidden), nn.LeakyReLU(0.1),
+                                     nn.Linear(hidden, classes))  # fmt: skip
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        if not self.on_map:
+            return self.mlp(features)
+        cells = self.cells(features).flatten(2)
+        return self.out(torch.cat([cells.amax(-1), cells.mean(-1)], -1))
+
+
+def features_of(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
+    """What the head reads of embeddings (B, E): the embeddings, or the decoded map (B, C, G, G)."""
+    if model.reader is None:
+        return emb
+    return model.reader(emb[:, None]).features[:, 0]
+
+
+@torch.no_grad()
+def embed_scenes(model: SceneModel, folder: Path | str, count: int, seed: int = 0, batch: int = 25) -> torch.Tensor:
+    """The head's inputs for the first ``count`` scenes of ``folder``, each at the last frame of its clip."""
+    mc = model.config
+    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
+    if count > len(dataset):
+        raise ConfigError(f"{folder}: {count} scenes asked for, it holds {len(dataset)}")
+    items = evaluation_items(count, seed)
+    out = []
+    model.eval()
+    for i in range(0, count, batch):
+        clips = collate([dataset[it] for it in items[i : i + batch]])
+        out.append(features_of(model, model.embed(clips["frames"])[:, -1]))
+    return torch.cat(out)
+
+
+def labels_of(folder: Path | str, count: int, task: Task) -> torch.Tensor:
+    index = ClipDataset(folder, 1).index
+    labels = []
+    for i in range(count):
+        label = task.label(index.read(i).meta)
+        if not 0 <= label < task.classes:
+            raise ConfigError(f"task {task.name}: label {label} of scene {i} outside 0..{task.classes - 1}")
+        labels.append(label)
+    return torch.tensor(labels)
+
+
+def _score(logits: torch.Tensor, labels: torch.Tensor, task: Task, resamples: int, seed: int) -> dict[str, Any]:
+    hits = (logits.argmax(-1) == labels).float().numpy()
+    result = summarize(hits, np.ones_like(hits), resamples, seed)
+    counts = np.bincount(labels.numpy(), minlength=task.classes)
+    result["positive_rate" if task.classes == 2 else "majority_rate"] = float(
+        counts[1] / counts.sum() if task.classes == 2 else counts.max() / counts.sum()
+    )
+    return result
+
+
+def few_shot(
+    model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
+    test_scenes: int = 100, steps: int = 3000, batch: int = 32, lr: float = 1e-3, seed: int = 0,
+    resamples: int = 1000,
+) -> dict[str, Any]:  # fmt: skip
+    """Train a new head on the frozen embedding; accuracy on the test scenes with a 95% interval."""
+    torch.manual_seed(seed)
+    start = time.perf_counter()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    x_train, y_train = embed_scenes(model, train, train_scenes, seed), labels_of(train, train_scenes, task)
+    x_test, y_test = embed_scenes(model, test, test_scenes, seed), labels_of(test, test_scenes, task)
+    head = Head(model, task.classes)
+    opt = torch.optim.AdamW(head.parameters(), lr)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        pick = torch.from_numpy(rng.integers(train_scenes, size=batch))
+        loss = F.cross_entropy(head(x_train[pick]), y_train[pick])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    head.eval()
+    with torch.no_grad():
+        result = _score(head(x_test), y_test, task, resamples, seed)
+        result["train_accuracy"] = float((head(x_train).argmax(-1) == y_train).float().mean())
+    result.update(task=task.name, method="frozen embedding", steps=steps, train_scenes=train_scenes,
+                  minutes=(time.perf_counter() - start) / 60)  # fmt: skip
+    return result
+
+
+def from_scratch(
+    model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
+    test_scenes: int = 100, steps: int = 1000, batch: int = 8, lr: float = 1e-3, seed: int = 0,
+    resamples: int = 1000,
+) -> dict[str, Any]:  # fmt: skip
+    """The baseline: a fresh model of ``model``'s config and the same head, every weight trained on the same
+    scenes, from raw frames (sweeps of 18 frames over the training scenes; the label at the last frame)."""
+    torch.manual_seed(seed)
+    start = time.perf_counter()
+    mc = model.config
+    fresh = build_model(mc)
+    head = Head(fresh, task.classes)
+    params = [*fresh.encoder.parameters(), *head.parameters()]
+    if fresh.reader is not None:
+        params += list(fresh.reader.parameters())
+    opt = torch.optim.AdamW(params, lr)
+    clips = ClipDataset(train, 18, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale,
+                        trajectory="sweep")  # fmt: skip
+    labels = labels_of(train, train_scenes, task)
+    sampler = StepBatchSampler(train_scenes, batch, steps, seed)
+    fresh.train()
+    for step in range(steps):
+        items = sampler.batch(step)
+        frames = collate([clips[it] for it in items])["frames"]
+        target = labels[[scene for scene, _ in items]]
+        loss = F.cross_entropy(head(features_of(fresh, fresh.embed(frames)[:, -1])), target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    fresh.eval()
+    head.eval()
+    with torch.no_grad():
+        logits = head(embed_scenes(fresh, test, test_scenes, seed))
+    result = _score(logits, labels_of(test, test_scenes, task), task, resamples, seed)
+    result.update(task=task.name, method="from scratch", steps=steps, train_scenes=train_scenes,
+                  minutes=(time.perf_counter() - start) / 60)  # fmt: skip
+    return result
+
+
+def markdown_rows(results: list[dict[str, Any]]) -> str:
+    lines = ["| task | method | train scenes | updates | accuracy [95%] | positive / majority rate | minutes |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in results:
+        rate = r.get("positive_rate", r.get("majority_rate"))
+        lines.append(f"| {r['task']} | {r['method']} | {r['train_scenes']} | {r['steps']} | {r['value']:.3f} "
+                     f"[{r['low']:.3f}, {r['high']:.3f}] | {rate:.2f} | {r['minutes']:.1f} |")  # fmt: skip
+    return "\n".join(lines)

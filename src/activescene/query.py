@@ -1,0 +1,267 @@
+"""Ask the scene: symbolic questions about a scene, answered from a trained model's embedding.
+
+The thesis's section 3.7 in code: a program perceives frames one at a time and
+then asks the network about the scene in symbols::
+
+    import activescene
+
+    model = activescene.load_model("cpu-small")        # a bundled model, or any run folder
+    scene = model.observe()
+    for rgb, depth in frames:                          # (H, W, 3) uint8 and (H, W) float32 metres
+        scene.perceive(rgb, depth)
+    for obj in scene.objects():                        # every object the model lists
+        print(obj.colour, obj.shape, obj.position, obj.confidence)
+    scene.class_at((0.1, 1.3, 0.0))                    # what stands at this ego-frame point
+    scene.position_of("cone", "red")                   # where the red cone is
+    scene.below(obj), scene.above(obj)                 # what it stands on, what stands on it
+
+Every answer is in the ego frame of the latest view (x right, y forward, z up,
+metres; docs/world.md) and is a plain frozen dataclass, so a program can filter
+and sort them. Each comes from one of the model's streams (docs/models.md):
+``objects`` from ``enumerate``, ``class_at`` from ``position_to_class``,
+``pixel_class`` from ``pixel_to_class``, ``position_of`` from
+``class_to_position``, ``above`` / ``below`` from ``stacking`` and
+``neighbour_class``. Confidences are the model's own probabilities: colour
+times shape for a class, has-more for a listed object, the probability of the
+stacking answer for a neighbour.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from activescene.data.clips import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input
+from activescene.data.codec import SceneRecord
+from activescene.errors import ConfigError
+from activescene.models.io import load_trained
+from activescene.models.model import SceneModel
+from activescene.scene.world import COLORS, SHAPES, class_index
+
+BUNDLED = "cpu-small"
+"""Names of the models shipped inside the package (``activescene/models/bundled/NAME``)."""
+
+
+@dataclass(frozen=True)
+class ClassAnswer:
+    """A class the model names: ``shape`` and ``colour`` as the dataset spells them, ``class_index``
+    (shape_index * 7 + colour_index) and ``confidence`` (p(colour) * p(shape))."""
+
+    shape: str
+    colour: str
+    class_index: int
+    confidence: float
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """An object of the scene: its class, its ``position`` (x, y, z) in metres in the ego frame of the latest view
+    (the centre of its bottom face), and the model's ``confidence`` in it."""
+
+    shape: str
+    colour: str
+    class_index: int
+    position: tuple[float, float, float]
+    confidence: float
+
+    @property
+    def name(self) -> str:
+        return f"{self.colour} {self.shape.replace('_', ' ')}"
+
+
+def _class_answer(color_logits: torch.Tensor, shape_logits: torch.Tensor) -> ClassAnswer:
+    pc, ps = color_logits.softmax(-1), shape_logits.softmax(-1)
+    c, s = int(pc.argmax()), int(ps.argmax())
+    return ClassAnswer(SHAPES[s], COLORS[c], class_index(SHAPES[s], COLORS[c]), float(pc[c] * ps[s]))
+
+
+def _class_of(shape: str, colour: str) -> tuple[int, int]:
+    if shape not in SHAPES:
+        raise ConfigError(f"shape {shape!r}: expected one of {list(SHAPES)}")
+    if colour not in COLORS:
+        raise ConfigError(f"colour {colour!r}: expected one of {list(COLORS)}")
+    return SHAPES.index(shape), COLORS.index(colour)
+
+
+class Scene:
+    """What a model has seen of one scene so far; ``perceive`` one frame at a time, then ask."""
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        self._net = model.network
+        self._state = self._net.encoder.init_state(1, model.device)
+        self._emb: torch.Tensor | None = None
+        self.frames = 0
+        """How many frames the scene has perceived."""
+
+    # -- watching ---------------------------------------------------------------------------------------------
+    def perceive(self, rgb: np.ndarray, depth: np.ndarray) -> None:
+        """Take in one view: ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float32 metres (0 = no hit), H = W the
+        model's resolution, as ``read_scenes`` yields them."""
+        size = self.model.config.resolution
+        rgb, depth = np.asarray(rgb), np.asarray(depth)
+        if rgb.shape != (size, size, 3) or rgb.dtype != np.uint8:
+            raise ConfigError(f"rgb: expected ({size}, {size}, 3) uint8, got {rgb.shape} {rgb.dtype}")
+        if depth.shape != (size, size) or depth.dtype != np.float32:
+            raise ConfigError(f"depth: expected ({size}, {size}) float32 metres, got {depth.shape} {depth.dtype}")
+        if not np.isfinite(depth).all() or (depth < 0).any():
+            raise ConfigError("depth: values must be finite and non-negative (metres, 0 where nothing was hit)")
+        frame = frames_to_input(rgb[None], depth[None], self.model.config.depth_scale)
+        with torch.no_grad():
+            x = torch.from_numpy(frame).to(self.model.device)
+            emb, self._state = self._net.encoder.step(x, self._state)
+        self._emb = emb[:, None]  # (1, T = 1, E)
+        self.frames += 1
+
+    def perceive_record(self, record: SceneRecord, views: list[int] | np.ndarray) -> Scene:
+        """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining."""
+        for v in views:
+            if not 0 <= int(v) < record.rgb.shape[0]:
+                raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")
+            self.perceive(record.rgb[int(v)], record.depth[int(v)])
+        return self
+
+    @property
+    def embedding(self) -> np.ndarray:
+        """The scene embedding after the latest frame, (E,) float32."""
+        return self._latest()[0, 0].cpu().numpy().astype(np.float32)
+
+    # -- asking -----------------------------------------------------------------------------------------------
+    def _latest(self) -> torch.Tensor:
+        if self._emb is None:
+            raise ConfigError("the scene has perceived no frame yet: call perceive(rgb, depth) first")
+        return self._emb
+
+    def _ask(self, stream: str, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        if stream not in self._net.streams:
+            raise ConfigError(f"this model has no {stream} stream (it has {sorted(self._net.streams)})")
+        with torch.no_grad():
+            view = self._net.read(self._latest())
+            return self._net.streams[stream](view, {k: v.to(self.model.device) for k, v in batch.items()})
+
+    @staticmethod
+    def _class_batch(classes: list[tuple[int, int]]) -> dict[str, torch.Tensor]:
+        return {
+            "shape": torch.tensor([[s for s, _ in classes]]),
+            "color": torch.tensor([[c for _, c in classes]]),
+            "valid": torch.ones(1, len(classes), dtype=torch.bool),
+        }
+
+    def objects(self) -> list[SceneObject]:
+        """Every object the model lists (the enumerate stream), most confident first, until it says no more."""
+        pred = self._ask("enumerate", {})
+        more = pred["more"][0, -1].sigmoid()
+        out = []
+        for k in range(more.shape[0]):
+            if float(more[k]) < 0.5:
+                break
+            answer = _class_answer(pred["color"][0, -1, k], pred["shape"][0, -1, k])
+            position = tuple(float(x) for x in pred["position"][0, -1, k])
+            out.append(SceneObject(answer.shape, answer.colour, answer.class_index, position, float(more[k])))
+        return out
+
+    def class_at(self, position: tuple[float, float, float]) -> ClassAnswer:
+        """The class of the object whose bottom centre is at ``position`` (ego frame of the latest view)."""
+        point = torch.as_tensor(position, dtype=torch.float32)
+        if point.shape != (3,) or not torch.isfinite(point).all():
+            raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
+        pred = self._ask(
+            "position_to_class", {"position": point.view(1, 1, 1, 3), "valid": torch.ones(1, 1, dtype=bool)}
+        )
+        return _class_answer(pred["color"][0, -1, 0], pred["shape"][0, -1, 0])
+
+    def pixel_class(self, u: float, v: float) -> ClassAnswer:
+        """The class of the object at pixel coordinates (u, v) of the latest view (u along columns, v down rows,
+        continuous: pixel (row i, column j) covers [j, j + 1) x [i, i + 1))."""
+        size = self.model.config.resolution
+        if not (0 <= u < size and 0 <= v < size):
+            raise ConfigError(f"pixel ({u}, {v}): outside the {size} x {size} view")
+        pixel = torch.tensor([[[[u / size, v / size]]]], dtype=torch.float32)
+        pred = self._ask("pixel_to_class", {"pixel": pixel, "pixel_valid": torch.ones(1, 1, 1, dtype=bool),
+                                            "valid": torch.ones(1, 1, dtype=bool)})  # fmt: skip
+        return _class_answer(pred["color"][0, -1, 0], pred["shape"][0, -1, 0])
+
+    def position_of(self, shape: str, colour: str) -> SceneObject:
+        """Where the model places the object of this class (whether the scene holds one is ``objects``'s to
+        say). ``confidence`` is that of its listing when ``objects`` lists the class, else 0."""
+        s, c = _class_of(shape, colour)
+        pred = self._ask("class_to_position", self._class_batch([(s, c)]))
+        position = tuple(float(x) for x in pred["position"][0, -1, 0])
+        listed = {o.class_index: o.confidence for o in self.objects()} if "enumerate" in self._net.streams else {}
+        index = class_index(shape, colour)
+        return SceneObject(shape, colour, index, position, listed.get(index, 0.0))
+
+    def _neighbour(self, obj: SceneObject | tuple[str, str], wanted: int) -> SceneObject | None:
+        shape, colour = (obj.shape, obj.colour) if isinstance(obj, SceneObject) else obj
+        s, c = _class_of(shape, colour)
+        batch = self._class_batch([(s, c)])
+        stack = self._ask("stacking", batch)["stack"][0, -1, 0].softmax(-1)
+        if int(stack.argmax()) != wanted:
+            return None
+        pred = self._ask("neighbour_class", batch)
+        pc, ps = pred["color"][0, -1, 0].softmax(-1), pred["shape"][0, -1, 0].softmax(-1)
+        pc, ps = pc[:NO_COLOR] / pc[:NO_COLOR].sum(), ps[:NO_SHAPE] / ps[:NO_SHAPE].sum()  # there is one: which?
+        nc, ns = int(pc.argmax()), int(ps.argmax())
+        other = self.position_of(SHAPES[ns], COLORS[nc])
+        confidence = float(stack[wanted] * pc[nc] * ps[ns])
+        return SceneObject(other.shape, other.colour, other.class_index, other.position, confidence)
+
+    def above(self, obj: SceneObject | tuple[str, str]) -> SceneObject | None:
+        """The object standing on ``obj`` (a ``SceneObject`` or (shape, colour)), or None if the model says none."""
+        return self._neighbour(obj, STACK_HAS_ABOVE)
+
+    def below(self, obj: SceneObject | tuple[str, str]) -> SceneObject | None:
+        """The object ``obj`` stands on, or None if the model says it stands on the floor."""
+        return self._neighbour(obj, STACK_HAS_BELOW)
+
+    def neighbour(self, obj: SceneObject | tuple[str, str]) -> ClassAnswer | None:
+        """The class of the object directly on or under ``obj``, or None if the model says there is none."""
+        shape, colour = (obj.shape, obj.colour) if isinstance(obj, SceneObject) else obj
+        pred = self._ask("neighbour_class", self._class_batch([_class_of(shape, colour)]))
+        pc, ps = pred["color"][0, -1, 0].softmax(-1), pred["shape"][0, -1, 0].softmax(-1)
+        c, s = int(pc.argmax()), int(ps.argmax())
+        if c == NO_COLOR or s == NO_SHAPE:
+            return None
+        return ClassAnswer(SHAPES[s], COLORS[c], class_index(SHAPES[s], COLORS[c]), float(pc[c] * ps[s]))
+
+
+class Model:
+    """A trained scene model ready for questions: ``observe()`` starts a scene."""
+
+    def __init__(self, network: SceneModel, source: str, step: int = 0, device: str = "cpu") -> None:
+        self.network = network.eval()
+        self.config = network.config
+        self.source, self.step, self.device = source, step, torch.device(device)
+
+    def observe(self) -> Scene:
+        """A fresh scene: nothing perceived yet."""
+        return Scene(self)
+
+    def __repr__(self) -> str:
+        return f"Model({self.source!r}, encoder={self.config.encoder}, step={self.step})"
+
+
+def bundled_path(name: str) -> Path:
+    """The folder of a bundled model (weights, ``model.json``, checksums, its evaluation)."""
+    return Path(str(resources.files("activescene.models") / "bundled" / name))
+
+
+def load_model(name_or_run: str | Path, device: str = "cpu") -> Model:
+    """A bundled model by name (``"cpu-small"``) or any run or model folder, verified, in eval mode."""
+    path = Path(name_or_run)
+    if not path.exists() and isinstance(name_or_run, str) and "/" not in name_or_run:
+        path = bundled_path(name_or_run)
+        if not path.exists():
+            raise ConfigError(f"{name_or_run!r}: no such run folder, and no bundled model of that name ({BUNDLED})")
+    network, step = load_trained(path, device)
+    return Model(network, str(name_or_run), step, device)
+
+
+def provenance(name: str = BUNDLED) -> dict:
+    """What a bundled model is: the commit and command that trained it, and its evaluation."""
+    return json.loads((bundled_path(name) / "provenance.json").read_text())

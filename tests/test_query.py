@@ -1,0 +1,189 @@
+"""The query API, the examples, few-shot streams, the demo and the bundled model, on tiny models."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import activescene
+from activescene.config import from_dict
+from activescene.data.read import read_scenes
+from activescene.errors import ConfigError
+from activescene.fewshot import Task, few_shot, from_scratch, task_by_name
+from activescene.models import ModelConfig, build_model
+from activescene.models.io import save_model
+from activescene.query import ClassAnswer, SceneObject, bundled_path
+from conftest import TINY_MODEL
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module", params=["scene_map", "cnn_lstm"])
+def tiny_model_dir(request, tmp_path_factory):
+    torch.manual_seed(0)
+    folder = tmp_path_factory.mktemp(f"model-{request.param}")
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": request.param})), folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def record(tiny_data):
+    return next(iter(read_scenes(tiny_data / "occluded" / "test")))
+
+
+def test_every_question_answers_with_plain_dataclasses(tiny_model_dir, record):
+    model = activescene.load_model(tiny_model_dir)
+    scene = model.observe().perceive_record(record, [0, 2, 4])
+    assert scene.frames == 3 and scene.embedding.shape == (model.network.embedding_size,)
+    objects = scene.objects()
+    assert isinstance(objects, list) and all(isinstance(o, SceneObject) for o in objects)
+    answer = scene.class_at((0.1, 1.2, 0.0))
+    assert isinstance(answer, ClassAnswer) and 0 < answer.confidence <= 1
+    assert answer.class_index == 7 * ["cube", "hollow_cube", "diamond", "cone", "cylinder"].index(answer.shape) + [
+        "red", "green", "blue", "yellow", "white", "grey", "purple"].index(answer.colour)  # fmt: skip
+    where = scene.position_of("cone", "red")
+    assert where.shape == "cone" and where.colour == "red" and len(where.position) == 3
+    assert isinstance(scene.pixel_class(10.5, 20.0), ClassAnswer)
+    for neighbour in (scene.above(("cube", "blue")), scene.below(where)):
+        assert neighbour is None or isinstance(neighbour, SceneObject)
+    assert scene.neighbour(where) is None or isinstance(scene.neighbour(where), ClassAnswer)
+
+
+def test_answers_are_those_of_the_streams(tiny_model_dir, record):
+    """``class_at`` is position_to_class on the same embedding, scored by hand."""
+    model = activescene.load_model(tiny_model_dir)
+    scene = model.observe().perceive_record(record, [1, 3])
+    net = model.network
+    with torch.no_grad():
+        emb = torch.from_numpy(scene.embedding)[None, None]
+        pred = net.streams["position_to_class"](net.read(emb), {"position": torch.tensor([[[[0.2, 1.0, 0.0]]]])})
+    pc, ps = pred["color"][0, 0, 0].softmax(-1), pred["shape"][0, 0, 0].softmax(-1)
+    answer = scene.class_at((0.2, 1.0, 0.0))
+    assert answer.confidence == pytest.approx(float(pc.max() * ps.max()), rel=1e-5)
+
+
+def test_bad_frames_and_questions_are_refused_clearly(tiny_model_dir, record):
+    scene = activescene.load_model(tiny_model_dir).observe()
+    with pytest.raises(ConfigError, match="perceived no frame yet"):
+        scene.objects()
+    with pytest.raises(ConfigError, match=r"rgb: expected \(32, 32, 3\) uint8, got \(64, 64, 3\) uint8"):
+        scene.perceive(np.zeros((64, 64, 3), np.uint8), np.zeros((64, 64), np.float32))
+    with pytest.raises(ConfigError, match=r"rgb: expected \(32, 32, 3\) uint8, got \(32, 32, 3\) float64"):
+        scene.perceive(np.zeros((32, 32, 3)), np.zeros((32, 32), np.float32))
+    with pytest.raises(ConfigError, match=r"depth: expected \(32, 32\) float32 metres, got \(32, 32\) float64"):
+        scene.perceive(record.rgb[0], record.depth[0].astype(np.float64))
+    with pytest.raises(ConfigError, match="finite and non-negative"):
+        scene.perceive(record.rgb[0], np.full((32, 32), -1.0, np.float32))
+    scene.perceive(record.rgb[0], record.depth[0])
+    with pytest.raises(ConfigError, match="shape 'sphere'"):
+        scene.position_of("sphere", "red")
+    with pytest.raises(ConfigError, match="colour 'pink'"):
+        scene.above(("cube", "pink"))
+    with pytest.raises(ConfigError, match="outside the 32 x 32 view"):
+        scene.pixel_class(40, 3)
+    with pytest.raises(ConfigError, match="no such run folder, and no bundled model"):
+        activescene.load_model("no-such-model")
+
+
+def test_an_empty_room_gets_answers_too(tiny_model_dir):
+    """A view of nothing (the sky only, no depth): every question still answers, with a list of objects."""
+    scene = activescene.load_model(tiny_model_dir).observe()
+    scene.perceive(np.zeros((32, 32, 3), np.uint8), np.zeros((32, 32), np.float32))
+    assert isinstance(scene.objects(), list)
+    assert isinstance(scene.class_at((0.0, 1.2, 0.0)), ClassAnswer)
+
+
+@pytest.mark.parametrize("script", ["red_below_blue_cone.py", "pick_objects.py"])
+def test_the_examples_run(script, tiny_data, tmp_path):
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
+    result = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--model", str(tmp_path / "m"),
+                             "--data", str(tiny_data / "occluded" / "test"), "--scene", "1"],
+                            capture_output=True, text=True)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "scene occluded-test-000001" in result.stdout and "truth:" in result.stdout
+
+
+def test_the_red_below_a_blue_cone_program_follows_the_thesis(monkeypatch):
+    sys.path.insert(0, str(ROOT / "examples"))
+    import red_below_blue_cone as program
+
+    red = SceneObject("cube", "red", 0, (0.0, 1.0, 0.0), 0.9)
+    red2 = SceneObject("cylinder", "red", 28, (0.3, 1.0, 0.0), 0.8)
+    blue_cone = SceneObject("cone", "blue", 23, (0.0, 1.0, 0.2), 0.7)
+
+    class Fake:
+        def objects(self):
+            return [red, red2, blue_cone]
+
+        def above(self, obj):
+            return {red: blue_cone, red2: SceneObject("cone", "green", 22, (0, 0, 0), 0.5)}.get(obj)
+
+    assert program.red_objects_below_a_blue_cone(Fake()) == [red]
+
+
+def test_few_shot_on_a_frozen_embedding_learns_a_trivial_task(tiny_data, tiny_model_dir):
+    """A task whose label is the scene's first object's colour being red or not is learnable only from the
+    scenes; a constant task (every label 1) is learned exactly."""
+    model = activescene.load_model(tiny_model_dir).network
+    always = Task("always", lambda meta: 1, 2)
+    train, test = tiny_data / "clear" / "train", tiny_data / "occluded" / "test"
+    result = few_shot(model, always, train, test, train_scenes=8, test_scenes=4, steps=60, resamples=50)
+    assert result["value"] == 1.0 and result["positive_rate"] == 1.0 and result["train_accuracy"] == 1.0
+    assert not any(p.requires_grad for p in model.parameters()), "the embedding stays frozen"
+    contains = task_by_name("contains-red")
+    labels = [contains.label(r.meta) for r in read_scenes(test)]
+    result = few_shot(model, contains, train, test, train_scenes=8, test_scenes=4, steps=20, resamples=50)
+    assert result["positive_rate"] == pytest.approx(np.mean(labels)) and result["low"] <= result["value"]
+    scratch = from_scratch(activescene.load_model(tiny_model_dir).network, always, train, test, train_scenes=8,
+                           test_scenes=4, steps=5, batch=2, resamples=50)  # fmt: skip
+    assert scratch["method"] == "from scratch" and 0 <= scratch["value"] <= 1
+
+
+def test_tasks_label_scenes_by_hand():
+    meta = {"objects": [{"color": "red", "shape": "cone", "below": None}, {"color": "blue", "shape": "cube",
+                                                                          "below": 1}]}  # fmt: skip
+    assert task_by_name("contains-red").label(meta) == 1 and task_by_name("contains-green").label(meta) == 0
+    assert task_by_name("contains-cone").label(meta) == 1 and task_by_name("contains-diamond").label(meta) == 0
+    assert task_by_name("count-objects").label(meta) == 2 and task_by_name("any-stacked").label(meta) == 1
+    with pytest.raises(ConfigError, match="neither a colour"):
+        task_by_name("contains-pink")
+    with pytest.raises(ConfigError, match="expected contains-COLOUR"):
+        task_by_name("is-pretty")
+
+
+def test_the_demo_writes_a_picture_and_answers(tiny_model_dir, tmp_path):
+    from activescene.demo import run_demo
+
+    result = run_demo(activescene.load_model(tiny_model_dir), tmp_path / "demo", seed=3)
+    assert result.picture == tmp_path / "demo.png" and result.picture.stat().st_size > 20_000
+    text = "\n".join(result.answers)
+    assert "What is there?" in text and "What is stacked?" in text and "What is at" in text
+
+
+@pytest.mark.skipif(not (bundled_path("cpu-small") / "model.safetensors").exists(), reason="no bundled model")
+def test_the_bundled_model_loads_and_still_scores_above_its_floor():
+    """A regression guard for the bundle: on 20 fixed fresh scenes its position -> class accuracy stays above
+    a floor well under what its evaluation reports (README)."""
+    from activescene.demo import fresh_scene, trajectory_views
+    from activescene.query import provenance
+
+    model = activescene.load_model("cpu-small")
+    assert provenance()["step"] == model.step > 0
+    right = total = 0
+    for seed in range(20):
+        record = fresh_scene(model.config.resolution, seed=1000 + seed)
+        views = trajectory_views(record)
+        scene = model.observe().perceive_record(record, views)
+        base = np.linalg.inv(np.asarray(record.meta["views"][views[-1]]["base_to_world"]))
+        for obj in record.meta["objects"]:
+            ego = (base @ np.array([*obj["position"], 1.0]))[:3]
+            answer = scene.class_at(tuple(ego))
+            right += (answer.shape, answer.colour) == (obj["shape"], obj["color"])
+            total += 1
+    assert right / total > 0.4, f"position -> class {right / total:.2f} on 20 fresh scenes"
