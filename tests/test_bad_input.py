@@ -305,7 +305,9 @@ CASES: dict[str, Case] = {
     # demo
     "demo out is a file": Case(["demo", "--out", "{file}"], "is a file"),
     "demo seed -1": Case(["demo", "--out", "{tmp}/d", "--seed", "-1"], "argument --seed: must not be negative"),
-    "demo model missing": Case(["demo", "--out", "{tmp}/d", "--model", "{tmp}/none"], "none: no such run or model folder"),
+    "demo model missing": Case(
+        ["demo", "--out", "{tmp}/d", "--model", "{tmp}/none"], "none: no such run or model folder"
+    ),
     # no command
     "no command": Case([], "the following arguments are required: command"),
     "unknown command": Case(["fly"], "invalid choice: 'fly'"),
