@@ -113,21 +113,8 @@ class _MapGeometry:
 
     def to_map(self, view: MapView, ego_xy: torch.Tensor) -> torch.Tensor:
         """Ego xy (B, T, ..., 2) -> map units of the room point, [-1, 1] across the map."""
-        return self.to_map_with(view.pose, ego_xy)
-
-    def to_map_with(self, pose: torch.Tensor, ego_xy: torch.Tensor) -> torch.Tensor:
-        pose = pose.reshape(*pose.shape[:2], *([1] * (ego_xy.dim() - 3)), 2)
+        pose = view.pose.reshape(*view.pose.shape[:2], *([1] * (ego_xy.dim() - 3)), 2)
         return ego_to_world(ego_xy, pose, self.radius) / self.extent
-
-    def attention_loss(self, logits: torch.Tensor, pose: torch.Tensor, batch, per_step: bool) -> torch.Tensor:
-        """Cross-entropy of a class query's attention over the cells (B, T, N, cells) against the cell its object
-        stands in: the class streams learn where each class is from this, not only through their answers."""
-        G = int(math.isqrt(logits.shape[-1]))
-        cells = ((self.to_map_with(pose, batch["position"][..., :2]) + 1) / 2 * G).floor().long()  # (B, T, N, 2)
-        inside = (cells >= 0).all(-1) & (cells < G).all(-1) & batch["valid"][:, None]
-        target = torch.where(inside, cells[..., 1] * G + cells[..., 0], 0)
-        ce = F.cross_entropy(logits.flatten(0, 2), target.flatten(), reduction="none").view(target.shape)
-        return masked_mean(ce, inside, per_step)
 
 
 @register_stream("position_to_class", kind="map")
@@ -214,30 +201,19 @@ class ClassAttention(nn.Module):
                              False)  # fmt: skip
         self.scale = 1 / math.sqrt(H)
 
-    def forward(self, view: MapView, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Also returns the attention's logits (B, T, N, cells), for ``attention_loss``."""
+    def forward(self, view: MapView, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         B, T, N, _ = query.shape
         f = view.features.flatten(0, 1)
         keys, values = self.key(f).flatten(2), self.val(f).flatten(2)  # (BT, C, cells)
         q = self.query(query).flatten(0, 1)  # (BT, N, C)
-        logits = q @ keys * self.scale  # (BT, N, cells)
-        attn = torch.softmax(logits, -1)
+        attn = torch.softmax(q @ keys * self.scale, -1)  # (BT, N, cells)
         value = attn @ values.transpose(1, 2)
         where = attn @ self.centres
-        return value.view(B, T, N, -1), where.view(B, T, N, 2), logits.view(B, T, N, -1)
-
-
-class _AttendsToClass(_MapGeometry):
-    """A map stream that answers a class query through ``ClassAttention``: its loss is its vector twin's plus
-    the attention's cross-entropy against the cell the object stands in (``attention_loss``)."""
-
-    def loss(self, pred, batch, per_step=False):
-        attention = self.attention_loss(pred["attention"], pred["pose"], batch, per_step)
-        return super().loss(pred, batch, per_step) + attention
+        return value.view(B, T, N, -1), where.view(B, T, N, 2)
 
 
 @register_stream("class_to_position", kind="map")
-class MapClassToPosition(_AttendsToClass, ClassToPosition):
+class MapClassToPosition(_MapGeometry, ClassToPosition):
     """Where the class query's attention lands, plus a learned offset and height -> ego xyz."""
 
     def __init__(self, config: ModelConfig) -> None:
@@ -248,63 +224,42 @@ class MapClassToPosition(_AttendsToClass, ClassToPosition):
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
-        value, where, logits = self.attend(view, query)
+        value, where = self.attend(view, query)
         out = self.head(torch.cat([value, query], -1))
         room = (where + 0.1 * torch.tanh(out[..., :2])) * self.extent
         pose = view.pose[:, :, None]
-        position = torch.cat([world_to_ego(room, pose, self.radius), out[..., 2:]], -1)
-        return {"position": position, "attention": logits, "pose": view.pose}
-
-    def loss(self, pred, batch, per_step=False):
-        """The Euclidean error, plus the attention's cross-entropy against the object's cell."""
-        return super().loss(pred, batch, per_step) + self.attention_loss(
-            pred["attention"], pred["pose"], batch, per_step
-        )
+        return {"position": torch.cat([world_to_ego(room, pose, self.radius), out[..., 2:]], -1)}
 
 
 @register_stream("stacking", kind="map")
-class MapStacking(_AttendsToClass, Stacking):
+class MapStacking(Stacking):
     """The attended cell's value and the class -> {alone, has an object below, has an object above}."""
 
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
-        self._setup_geometry(config)
         self.attend = ClassAttention(config)
         self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, 3)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
-        value, _, logits = self.attend(view, query)
-        return {"stack": self.head(torch.cat([value, query], -1)), "attention": logits, "pose": view.pose}
-
-    def loss(self, pred, batch, per_step=False):
-        """The cross-entropy of the answer, plus the attention's against the object's cell."""
-        return super().loss(pred, batch, per_step) + self.attention_loss(
-            pred["attention"], pred["pose"], batch, per_step
-        )
+        value, _ = self.attend(view, query)
+        return {"stack": self.head(torch.cat([value, query], -1))}
 
 
 @register_stream("neighbour_class", kind="map")
-class MapNeighbourClass(_AttendsToClass, NeighbourClass):
+class MapNeighbourClass(NeighbourClass):
     """The attended cell's value and the class -> colour and shape of the object above or below it."""
 
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
-        self._setup_geometry(config)
         self.attend = ClassAttention(config)
         self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, NC + 1 + NS + 1)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
-        value, _, logits = self.attend(view, query)
+        value, _ = self.attend(view, query)
         out = self.head(torch.cat([value, query], -1))
-        return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :], "attention": logits, "pose": view.pose}
-
-    def loss(self, pred, batch, per_step=False):
-        """The cross-entropies of the answer, plus the attention's against the object's cell."""
-        return super().loss(pred, batch, per_step) + self.attention_loss(
-            pred["attention"], pred["pose"], batch, per_step
-        )
+        return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :]}
 
 
 def focal_loss(logits: torch.Tensor, target: torch.Tensor, peaks: torch.Tensor) -> torch.Tensor:
