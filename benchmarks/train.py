@@ -1,14 +1,16 @@
 """Training throughput per encoder, and the data loader's throughput alone.
 
-For each encoder at 64 and 128 pixels (the preset's widths; at 128 one more
-stride-2 convolution keeps the feature map as small as at 64), the frames per
-second of whole training steps (forward, every stream's loss, backward,
-optimizer step) and the frames per second the DataLoader delivers with no
-training. The loader should deliver at least twice what training consumes.
-A small dataset is generated into a temporary folder first. Writes
+For each encoder at 64 and 128 pixels (the preset's widths and dense heads; at
+128 the thesis's encoders get one more stride-2 convolution, which keeps their
+feature map as small as at 64), the frames per second of whole training steps
+(forward, every stream's loss, backward, optimizer step) and the frames per
+second the DataLoader delivers with no training, every read checked against
+the shards' SHA-256 (docs/data.md); the share of the loader's time those checks
+take is measured too. The loader should deliver at least twice what training
+consumes. A small dataset is generated into a temporary folder first. Writes
 ``benchmarks/results/train.json`` and prints one summary line.
 
-    .venv/bin/python benchmarks/train.py                  # about 3 minutes on 2 cores
+    .venv/bin/python benchmarks/train.py                  # about 5 minutes on 2 cores
     .venv/bin/python benchmarks/train.py --device cuda --preset configs/thesis.yaml --resolutions 128
 """
 
@@ -16,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import os
 import platform
 import sys
@@ -31,9 +32,9 @@ from activescene import __version__
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import generate
+from activescene.data.shards import sha256_bytes
 from activescene.evaluate.scoring import to_device
 from activescene.models import ENCODERS, build_model
-from activescene.models.config import CONV_STYLES
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.train.config import load_run_config
 from activescene.train.loop import make_optimizer
@@ -84,22 +85,39 @@ def loader_fps(dataset, batch: int, clip: int, steps: int, workers: int) -> floa
     return steps * batch * clip / (time.perf_counter() - start)
 
 
+def check_share(dataset, clips: int) -> float:
+    """The share of a clip's load time that the SHA-256 checks of its scene's members take."""
+    start = time.perf_counter()
+    for i in range(clips):
+        dataset[(i % len(dataset), i)]
+    total = time.perf_counter() - start
+    start = time.perf_counter()
+    for i in range(clips):
+        entry = dataset.index.entries[i % len(dataset)]
+        with open(entry.shard, "rb") as f:
+            for offset, size in entry.members.values():
+                f.seek(offset)
+                sha256_bytes(f.read(size))
+    return (time.perf_counter() - start) / total
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", type=Path, default=Path(__file__).parents[1] / "configs" / "cpu-small.yaml")
     parser.add_argument("--resolutions", type=int, nargs="+", default=[64, 128])
     parser.add_argument("--encoders", nargs="+", default=sorted(ENCODERS))
-    parser.add_argument("--conv-styles", nargs="+", choices=CONV_STYLES, help="model.conv_style (the preset's)")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     parser.add_argument("--steps", type=int, default=12, help="timed training steps per encoder")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--quick", action="store_true", help="tiny sizes: checks the benchmark runs")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "train.json")
     args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     preset = load_run_config(args.preset)
     tc = preset.train
     batch, clip = (4, 4) if args.quick else (tc.batch_size, tc.clip_length)
     steps = 2 if args.quick else args.steps
-    styles = args.conv_styles or [preset.model.conv_style]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for resolution in args.resolutions:
@@ -111,14 +129,17 @@ def main() -> int:
                 fps = loader_fps(dataset, batch, clip, steps * 2, workers)
                 rows.append({"kind": "loader", "resolution": resolution, "workers": workers, "frames_per_s": fps})
                 print(f"  loader {resolution}px, {workers} workers: {fps:.0f} frames/s", file=sys.stderr)
-            for encoder, style in itertools.product(args.encoders, styles):
-                config = dataclasses.replace(mc, encoder=encoder, conv_style=style)
+            share = check_share(dataset, 4 if args.quick else 40)
+            rows.append({"kind": "checks", "resolution": resolution, "share_of_load_time": share})
+            print(f"  SHA-256 checks: {100 * share:.1f}% of a clip's load time at {resolution}px", file=sys.stderr)
+            for encoder in args.encoders:
+                config = dataclasses.replace(mc, encoder=encoder)
                 fps = train_fps(config, dataset, batch, clip, steps, 2, args.device)
                 params = sum(p.numel() for p in build_model(config).parameters())
-                rows.append({"kind": "train", "encoder": encoder, "conv_style": style, "resolution": resolution,
-                             "frames_per_s": fps, "parameters": params, "batch": batch, "clip": clip})  # fmt: skip
-                print(f"  train {encoder} ({style}) {resolution}px: {fps:.0f} frames/s "
-                      f"({params / 1e6:.2f} M parameters)", file=sys.stderr)  # fmt: skip
+                rows.append({"kind": "train", "encoder": encoder, "resolution": resolution, "frames_per_s": fps,
+                             "parameters": params, "batch": batch, "clip": clip})  # fmt: skip
+                print(f"  train {encoder} {resolution}px: {fps:.0f} frames/s ({params / 1e6:.2f} M parameters)",
+                      file=sys.stderr)  # fmt: skip
     slowest_margin = {}
     for resolution in args.resolutions:
         loader = next(r["frames_per_s"] for r in rows if r["kind"] == "loader" and r["resolution"] == resolution
@@ -135,9 +156,7 @@ def main() -> int:
         "loader_over_fastest_training": slowest_margin,
     }
     trained = [r for r in rows if r["kind"] == "train"]
-    train_rows = ", ".join(
-        f"{r['encoder']}/{r['conv_style']}@{r['resolution']} {r['frames_per_s']:.0f}" for r in trained
-    )
+    train_rows = ", ".join(f"{r['encoder']}@{r['resolution']} {r['frames_per_s']:.0f}" for r in trained)
     margins = ", ".join(f"{k}px {v:.1f}x" for k, v in slowest_margin.items())
     write_result(args.out, result, f"train: frames/s {train_rows} on {result['device']}; loader "
                  f"({tc.num_workers} workers) delivers {margins} the fastest encoder's need")  # fmt: skip

@@ -147,6 +147,7 @@ def test_continuous_environment_renders_views_on_the_fly(tiny_data, q_model):
     env.close()
 
 
+@pytest.mark.slow
 def test_active_training_runs_and_logs_the_q_loss(tiny_data, tmp_path):
     supervised = train(tiny_run_config(tiny_data, steps=2), tmp_path / "supervised", progress=False).model
     config = tiny_run_config(tiny_data, steps=3, active=True, episode_frames=4, model={"q_values": True},

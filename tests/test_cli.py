@@ -38,6 +38,7 @@ def test_console_script_is_installed():
     assert result.returncode == 0 and "--workers" in result.stdout
 
 
+@pytest.mark.slow
 def test_generate_show_verify(tmp_path: Path):
     out = tmp_path / "data"
     result = run(*tiny_generate(out, "clear", "test", 2))

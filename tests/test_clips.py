@@ -143,7 +143,9 @@ def test_clips_are_pure_functions_of_their_key(tiny_data):
 def test_evaluation_clips_are_fixed(tiny_data):
     ds = evaluation_dataset(tiny_data / "occluded" / "test", 10, 32, 0.2)
     items = evaluation_items(len(ds))
-    assert items == evaluation_items(len(ds))
+    # Pinned: the protocol's clip seeds may never change, or every published table would move.
+    assert items[:3] == [(0, 7896617691693857887), (1, 2918264622725855778), (2, 8597659618385908031)]
+    assert evaluation_items(2, seed=5) == [(0, 6315739163131927091), (1, 8998383282213416150)]
     clip = ds[items[0]]
     assert len(clip["views"]) == 18 and set(np.diff(clip["views"]) % 6) == {2}
 

@@ -137,6 +137,7 @@ def test_resume_after_a_partial_run_matches_a_clean_run(tmp_path):
     assert verify(folder).ok
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
 def test_resume_after_an_interrupted_process(tmp_path, sig):
     root = tmp_path / "interrupted"

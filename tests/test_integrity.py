@@ -146,6 +146,7 @@ def _hold(folder, ready, release):
         release.wait(30)
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_with_the_holder_named(tmp_path):
     ctx = mp.get_context("spawn")
     ready, release = ctx.Event(), ctx.Event()

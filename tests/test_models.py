@@ -184,3 +184,37 @@ def test_enumerate_score_reads_predictions_until_has_more_drops():
     num, den = stream.score(pred, batch)
     # Scene 0: correct 1, duplicate 1, wrong 1, missed 1 (yellow cone) -> 1/4. Scene 1: 1/1.
     assert num.tolist() == pytest.approx([0.25, 1.0]) and den.tolist() == [1.0, 1.0]
+
+
+def test_a_stream_registered_outside_the_package_is_built_trained_and_scored(batch, monkeypatch):
+    """A user's stream: how many objects the scene holds, from the flat embedding."""
+    from activescene.models.registry import STREAMS, register_stream
+    from activescene.models.streams import Stream, masked_mean
+
+    monkeypatch.setitem(STREAMS, "count", {})  # removed again after the test
+
+    @register_stream("count")
+    class Count(Stream):
+        def __init__(self, config):
+            super().__init__(config)
+            self.head = torch.nn.Linear(config.embedding, config.max_objects + 1)
+
+        def forward(self, emb, batch):
+            return {"count": self.head(emb)}
+
+        def loss(self, pred, batch, per_step=False):
+            n = batch["valid"].sum(-1)[:, None].expand(-1, pred["count"].shape[1])
+            ce = torch.nn.functional.cross_entropy(pred["count"].flatten(0, 1), n.flatten(), reduction="none")
+            return masked_mean(ce.view(n.shape)[..., None], torch.ones_like(n[..., None], dtype=torch.bool), per_step)
+
+        def score(self, pred, batch):
+            hit = (pred["count"][:, -1].argmax(-1) == batch["valid"].sum(-1)).float()
+            return hit, torch.ones_like(hit)
+
+    model = build_model(tiny_config(encoder="cnn", streams=("count", "stacking")))
+    losses = model(batch)
+    assert set(losses) == {"count", "stacking", "loss"} and losses["count"] > 0
+    losses["loss"].backward()
+    model.eval()
+    assert model.score(batch)["count"][0].shape == (3,)
+    assert "count" in build_model(tiny_config(encoder="cnn")).config.streams  # every registered stream by default

@@ -98,6 +98,7 @@ def test_an_empty_room_gets_answers_too(tiny_model_dir):
     assert isinstance(scene.class_at((0.0, 1.2, 0.0)), ClassAnswer)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", ["red_below_blue_cone.py", "pick_objects.py"])
 def test_the_examples_run(script, tiny_data, tmp_path):
     torch.manual_seed(0)

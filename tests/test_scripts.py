@@ -11,6 +11,7 @@ import torch
 
 from activescene.config import from_dict
 from activescene.data.clips import SceneIndex, evaluation_dataset, evaluation_items
+from activescene.data.read import read_scenes
 from activescene.models.config import ModelConfig
 from activescene.models.io import save_model
 from activescene.models.model import build_model
@@ -66,16 +67,19 @@ def test_class_breakdown_counts_by_hand(tiny_data, tmp_path):
         assert got[group]["class"] == pytest.approx(both / max(n, 1))
 
 
-def test_paired_difference_of_a_run_with_itself_is_zero_and_against_another_is_its_difference(tiny_data, tmp_path):
+def test_paired_difference_of_two_constant_models_by_hand(tiny_data, tmp_path):
+    """A model that always answers red cube against one that always answers blue cube: on position -> class
+    each is right once per red (blue) cube in the scene, so the difference is the count of red cubes minus
+    blue cubes over all objects, counted here from the scene JSONs."""
     data = tiny_data / "occluded" / "test"
-    red, cube = COLORS.index("red"), SHAPES.index("cube")
-    constant_model(tmp_path / "red", red, cube)
-    constant_model(tmp_path / "blue", COLORS.index("blue"), cube)
+    constant_model(tmp_path / "red", COLORS.index("red"), SHAPES.index("cube"))
+    constant_model(tmp_path / "blue", COLORS.index("blue"), SHAPES.index("cube"))
     script = load_script("paired_difference")
     a, b = script.scores(tmp_path / "red", data, 4, 0), script.scores(tmp_path / "blue", data, 4, 0)
-    same = script.paired_difference(a["position_to_class"], a["position_to_class"], 100)
-    assert same["value"] == same["low"] == same["high"] == 0.0 and same["scenes"] == 4
-    (na, da), (nb, db) = a["position_to_class"], b["position_to_class"]
+    scenes = [r.meta["objects"] for r in read_scenes(data)]
+    reds = sum((o["shape"], o["color"]) == ("cube", "red") for objects in scenes for o in objects)
+    blues = sum((o["shape"], o["color"]) == ("cube", "blue") for objects in scenes for o in objects)
+    total = sum(len(objects) for objects in scenes)
     d = script.paired_difference(a["position_to_class"], b["position_to_class"], 100)
-    assert d["value"] == pytest.approx(na.sum() / da.sum() - nb.sum() / db.sum())
+    assert d["value"] == pytest.approx((reds - blues) / total) and d["scenes"] == 4
     assert d["low"] <= d["value"] <= d["high"]

@@ -85,6 +85,7 @@ def _ddp_worker(rank: int, world: int, port: int, root: str, out: str) -> None:
     (Path(out) / f"rank{rank}.sha").write_text(digest)
 
 
+@pytest.mark.slow
 def test_two_process_ddp_on_cpu(tiny_data, tmp_path):
     mp.spawn(_ddp_worker, args=(2, _free_port(), str(tiny_data), str(tmp_path)), nprocs=2, join=True)
     assert (tmp_path / "rank0.sha").read_text() == (tmp_path / "rank1.sha").read_text(), "ranks must agree"
@@ -93,6 +94,7 @@ def test_two_process_ddp_on_cpu(tiny_data, tmp_path):
     assert step == 4
 
 
+@pytest.mark.slow
 def test_train_and_evaluate_from_the_command_line(tiny_data, tmp_path):
     config = tmp_path / "tiny.yaml"
     base = tiny_run_config(tiny_data)

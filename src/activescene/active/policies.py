@@ -16,7 +16,6 @@ from activescene.errors import ConfigError
 
 class Policy:
     name = "policy"
-    needs_q = False
 
     def select(self, q_values: torch.Tensor | None, rng: np.random.Generator, batch: int = 1) -> np.ndarray:
         raise NotImplementedError
@@ -26,7 +25,6 @@ class GreedyQ(Policy):
     """The move with the highest Q value."""
 
     name = "greedy"
-    needs_q = True
 
     def select(self, q_values, rng, batch=1):
         if q_values is None:

@@ -28,10 +28,13 @@ from activescene.evaluate.metrics import bootstrap_interval
 from activescene.models.io import load_model_weights
 
 DEFAULT_POLICIES = ("greedy", "random", "static+1", "static+2", "static+5")
+START_STREAM, RANDOM_MOVES_STREAM = 4711, 99
+"""Seed-sequence words that keep the episodes' start views and the random policy's moves apart from every
+other draw of the same seed (the values are arbitrary, fixed so that published curves can be remade)."""
 
 
 def episode_starts(episodes: int, views: int, seed: int) -> np.ndarray:
-    return np.random.default_rng([seed, 4711]).integers(views, size=episodes)
+    return np.random.default_rng([seed, START_STREAM]).integers(views, size=episodes)
 
 
 @torch.no_grad()
@@ -58,7 +61,7 @@ def evaluate_active(
     curves: dict[str, np.ndarray] = {}
     for name in policies:
         policy = make_policy(name)
-        rng = np.random.default_rng([seed, 99])  # the random policy's moves, the same for every model
+        rng = np.random.default_rng([seed, RANDOM_MOVES_STREAM])  # the random policy's moves, the same for every model
         rows = []
         loader = DataLoader(dataset, batch_sampler=[[items[e] for e in b] for b in batches], collate_fn=collate,
                             num_workers=num_workers)  # fmt: skip

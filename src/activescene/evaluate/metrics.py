@@ -11,15 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-HIGHER_IS_BETTER = {
-    "class_to_position": False,
-    "position_to_class": True,
-    "pixel_to_class": True,
-    "stacking": True,
-    "neighbour_class": True,
-    "enumerate": True,
-}
-
 
 def ratio(num: np.ndarray, den: np.ndarray) -> float:
     return float(num.sum() / den.sum()) if den.sum() > 0 else float("nan")
@@ -73,7 +64,3 @@ def paired_difference(
 def summarize(num: np.ndarray, den: np.ndarray, resamples: int = 1000, seed: int = 0) -> dict[str, float]:
     low, high = bootstrap_interval(num, den, resamples, seed)
     return {"value": ratio(num, den), "low": low, "high": high, "scenes": int(len(num)), "queries": float(den.sum())}
-
-
-def intervals_overlap(a: dict[str, float], b: dict[str, float]) -> bool:
-    return not (a["high"] < b["low"] or b["high"] < a["low"])

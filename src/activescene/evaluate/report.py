@@ -87,7 +87,13 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
         "",
     ]
     encoders = [r["encoder"] for r in results]
-    for title, split, streams in TABLES:
+    shown = {s for _, _, streams in TABLES for s in streams}
+    tables = list(TABLES)
+    for split in ("clear", "occluded"):  # streams of the registry that the thesis's tables do not hold
+        others = sorted({k for r in results for k in r["splits"].get(split, {}) if not k.startswith("_")} - shown)
+        if others:
+            tables.append((f"Other streams, {split}", split, tuple(others)))
+    for title, split, streams in tables:
         if not any(streams[0] in r["splits"].get(split, {}) for r in results):
             continue
         first = next(r["splits"][split] for r in results if streams[0] in r["splits"].get(split, {}))
@@ -95,7 +101,7 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
             f"### {title} - {split} scenes ({first[streams[0]]['scenes']} {first.get('_part', 'test')} scenes)"
         )
         lines.append("")
-        lines.append("| encoder | step | " + " | ".join(LABELS[s] for s in streams) + " |")
+        lines.append("| encoder | step | " + " | ".join(LABELS.get(s, s) for s in streams) + " |")
         lines.append("|---|---|" + "---|" * len(streams))
         for r in results:
             if split not in r["splits"]:

@@ -6,15 +6,6 @@ from dataclasses import dataclass
 
 from activescene.errors import ConfigError
 
-ALL_STREAMS = (
-    "class_to_position",
-    "position_to_class",
-    "pixel_to_class",
-    "stacking",
-    "neighbour_class",
-    "enumerate",
-)
-
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -49,8 +40,9 @@ class ModelConfig:
     """Hidden width of every stream's MLP."""
     query_frequencies: int = 4
     """Fourier frequencies of position and pixel queries (0: the raw coordinates)."""
-    streams: tuple[str, ...] = ALL_STREAMS
-    """Supervised streams to build and train."""
+    streams: tuple[str, ...] = ()
+    """Supervised streams to build and train; empty: every registered one (``activescene.models.STREAMS``),
+    which the built model's config then lists by name."""
     max_objects: int = 10
     """Object slots per scene in the targets (scenes with more are refused)."""
     enumerate_cap: int = 12
@@ -101,13 +93,14 @@ class ModelConfig:
     """Keep the Q loss out of the encoder, so that the supervised streams alone shape the embedding."""
 
     def validate(self) -> None:
-        from activescene.models.registry import ENCODERS
+        from activescene.models import model as _model  # noqa: F401 - every built-in encoder and stream registered
+        from activescene.models.registry import ENCODERS, STREAMS
 
         if self.encoder not in ENCODERS:
             raise ConfigError(f"model.encoder: unknown encoder {self.encoder!r}; registered: {sorted(ENCODERS)}")
-        unknown = [s for s in self.streams if s not in ALL_STREAMS]
+        unknown = [s for s in self.streams if s not in STREAMS]
         if unknown:
-            raise ConfigError(f"model.streams: unknown stream(s) {unknown}; known: {list(ALL_STREAMS)}")
+            raise ConfigError(f"model.streams: unknown stream(s) {unknown}; registered: {list(STREAMS)}")
         if self.resolution < 8 or self.resolution % (2**self.conv_layers):
             raise ConfigError(
                 f"model.resolution: {self.resolution} must be a multiple of 2^conv_layers = {2**self.conv_layers}"

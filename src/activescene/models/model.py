@@ -12,6 +12,8 @@ dense predictions add the auxiliary losses of ``activescene.models.dense``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 from torch import nn
 
@@ -23,7 +25,7 @@ from activescene.models import streams as _streams  # noqa: F401 - registers the
 from activescene.models.config import ModelConfig
 from activescene.models.dense import dense_losses
 from activescene.models.map_streams import MapReader
-from activescene.models.registry import ENCODERS, build_stream
+from activescene.models.registry import ENCODERS, STREAMS, build_stream
 from activescene.models.streams import QValues
 
 
@@ -36,6 +38,8 @@ class SceneModel(nn.Module):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         config.validate()
+        if not config.streams:  # every registered stream, named in the config the model is saved with
+            config = dataclasses.replace(config, streams=tuple(STREAMS))
         self.config = config
         self.encoder = ENCODERS[config.encoder](config)
         self.reader = MapReader(config) if self.encoder.embedding_kind == "map" else None

@@ -30,6 +30,10 @@ class SupervisedObjective(nn.Module):
         return self.model(batch)
 
 
+EPISODE_STREAM = 7
+"""Seed-sequence word of the episodes' start views and exploration, apart from the batches' draws."""
+
+
 class ActiveObjective(nn.Module):
     def __init__(self, model: SceneModel, config: TrainConfig, rank: int = 0) -> None:
         super().__init__()
@@ -38,7 +42,7 @@ class ActiveObjective(nn.Module):
     def forward(self, batch: dict[str, torch.Tensor], step: int) -> dict[str, torch.Tensor]:
         tc = self.config
         B, V = batch["frames"].shape[:2]
-        rng = np.random.default_rng([tc.seed, step, self.rank, 7])
+        rng = np.random.default_rng([tc.seed, step, self.rank, EPISODE_STREAM])
         starts = torch.as_tensor(rng.integers(V, size=B), device=batch["frames"].device)
         eps = epsilon(step * tc.batch_size, tc.epsilon_start, tc.epsilon_decay, tc.epsilon_floor)
         episodes = rollout(self.model, batch, starts, tc.episode_frames, EpsilonGreedy(eps), rng, train=True)
