@@ -4,7 +4,7 @@
         --data data/cpu-small/occluded/test --scenes 300
 
 A position->class answer counts only when both colour and shape are right
-(SPEC 6). This splits the evaluation's last-frame answers (the same 18-frame
+(docs/evaluation.md). This splits the evaluation's last-frame answers (the same 18-frame
 clips as ``activescene evaluate``) by whether the queried object has a pixel
 in the last view, and scores colour and shape on their own. Objects hidden at
 the last frame can only be answered from memory, so this is where an encoder

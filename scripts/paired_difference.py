@@ -6,7 +6,7 @@
 ``activescene evaluate`` gives each model its own interval; two models that
 differ by less than the width of those intervals can still differ reliably,
 because both answer the same scenes and the scenes' difficulty is shared.
-This scores both runs on the evaluation's clips (SPEC 6) and resamples the
+This scores both runs on the evaluation's clips (docs/evaluation.md) and resamples the
 scenes once for both, so the interval is that of the difference (A minus B;
 for class_to_position, an error, below zero means A is better). Prints one
 Markdown row per stream.

@@ -1,4 +1,4 @@
-"""How a model's answers improve as it watches more frames of the evaluation clip (SPEC 6).
+"""How a model's answers improve as it watches more frames of the evaluation clip (docs/evaluation.md).
 
     .venv/bin/python scripts/per_frame_accuracy.py runs/cpu-small-cnn runs/cpu-small-cnn_lstm \
         --data data/cpu-small/occluded/test --scenes 300

@@ -1,33 +1,34 @@
 #!/usr/bin/env bash
-# The cpu-small results (results/cpu-small/): data, three encoders and one ablation, evaluation.
-# About 75 minutes on 2 cores, 6 of them for the data (delete runs/cpu-small-* first to start over;
-# otherwise runs resume).
-# Runs train two at a time, one thread each: on 2 cores two one-thread runs together make about 1.4x
-# the updates per second of one two-thread run (README "Speed and size"). cnn and cnn_lstm train for the
-# preset's 6,000 updates; convlstm's updates are slower, so it gets 4,300. RUNS picks the runs to train
-# and evaluate, OUT the results folder, PARALLEL how many train at once. With both cnn_lstm and cnn among
-# the runs, OUT/paired.md holds their paired differences on the occluded test split.
+# The cpu-small results (results/cpu-small/): data, the scene_map model and its memoryless twin, the thesis's
+# three encoders with the same recipe, evaluation on the test parts. About 5 hours on 2 cores (the data takes
+# 7 minutes); runs that exist resume (delete runs/cpu-small-* to start over).
+# Runs train two at a time, one thread each: on 2 cores two one-thread runs together do about 1.4 times the
+# work per second of one two-thread run (docs/performance.md). RUNS picks the runs, OUT the results folder,
+# PARALLEL how many train at once, SEED the seed (results of other seeds go to OUT/seed-SEED).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
-$A generate-suite --out data/cpu-small --resolution 64 --train 4000 --test 1000 --workers 2 --quiet
+SEED=${SEED:-0}
+SUFFIX=$([ "$SEED" = 0 ] && echo "" || echo "-s$SEED")
+OUT=${OUT:-results/cpu-small$([ "$SEED" = 0 ] && echo "" || echo "/seed-$SEED")}
+$A generate-suite --out data/cpu-small --resolution 64 --train 4000 --val 500 --test 1000 --workers 2 --quiet
 
 train_run() {  # NAME ENCODER [OVERRIDE]
     local name=$1 encoder=$2 extra=${3:-}
-    [ "$encoder" = convlstm ] && extra="$extra train.steps=4300"  # the others keep the preset's steps
-    if [ -f runs/cpu-small-$name/checkpoint/model.safetensors ]; then
-        $A train --resume runs/cpu-small-$name --quiet
+    if [ -d runs/cpu-small-$name$SUFFIX/checkpoint ]; then
+        $A train --resume runs/cpu-small-$name$SUFFIX --quiet
     else
-        $A train --config configs/cpu-small.yaml --out runs/cpu-small-$name --quiet model.encoder=$encoder \
-            train.threads=1 $extra
+        $A train --config configs/cpu-small.yaml --out runs/cpu-small-$name$SUFFIX --quiet model.encoder=$encoder \
+            train.threads=1 train.seed=$SEED $extra
     fi
 }
 
-# NAME:ENCODER[:OVERRIDE]; cnn_lstm-noskip is the thesis's plain CNN+LSTM, the ablation of recurrent_skip.
+# NAME:ENCODER[:OVERRIDE]; scene_map-memoryless clears its map before every frame (model.map_memory=false).
 runs=() pids=()
-for run in ${RUNS:-cnn_lstm:cnn_lstm cnn:cnn convlstm:convlstm cnn_lstm-noskip:cnn_lstm:model.recurrent_skip=false}; do
+for run in ${RUNS:-scene_map:scene_map scene_map-memoryless:scene_map:model.map_memory=false \
+                   cnn_lstm:cnn_lstm cnn:cnn convlstm:convlstm}; do
     IFS=: read -r name encoder extra <<< "$run"
-    runs+=(runs/cpu-small-$name)
+    runs+=(runs/cpu-small-$name$SUFFIX)
     train_run "$name" "$encoder" "$extra" &
     pids+=($!)
     if [ ${#pids[@]} -ge "${PARALLEL:-2}" ]; then
@@ -36,8 +37,8 @@ for run in ${RUNS:-cnn_lstm:cnn_lstm cnn:cnn convlstm:convlstm cnn_lstm-noskip:c
     fi
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
-$A evaluate "${runs[@]}" --data data/cpu-small --out ${OUT:-results/cpu-small}
-if [[ " ${runs[*]} " == *" runs/cpu-small-cnn_lstm "* && " ${runs[*]} " == *" runs/cpu-small-cnn "* ]]; then
-    .venv/bin/python scripts/paired_difference.py runs/cpu-small-cnn_lstm runs/cpu-small-cnn \
-        --data data/cpu-small/occluded/test > ${OUT:-results/cpu-small}/paired.md
+$A evaluate "${runs[@]}" --data data/cpu-small --out "$OUT"
+if [[ " ${runs[*]} " == *" runs/cpu-small-scene_map$SUFFIX "* && " ${runs[*]} " == *" runs/cpu-small-scene_map-memoryless$SUFFIX "* ]]; then
+    .venv/bin/python scripts/paired_difference.py runs/cpu-small-scene_map$SUFFIX \
+        runs/cpu-small-scene_map-memoryless$SUFFIX --data data/cpu-small/occluded/test > "$OUT/paired.md"
 fi

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Active vision on the cpu-small preset (results/cpu-small/active*): after scripts/reproduce_cpu_small.sh.
-# The supervised cnn_lstm run is trained on jointly with a new Q stream (SPEC 7) for 500 updates of 16
+# The supervised cnn_lstm run is trained on jointly with a new Q stream (docs/active.md) for 500 updates of 16
 # episodes; exploration decays by 0.9995 per episode (the thesis's 0.9999 would stay near 0.45 within
 # this budget). About 6 minutes on 2 cores (12 in an earlier session).
 set -euo pipefail

@@ -290,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("overrides", nargs="*", help="key=value overrides, e.g. train.steps=100 model.encoder=cnn")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("evaluate", help="SPEC 6 metrics with 95%% intervals; thesis-style tables")
+    p = sub.add_parser("evaluate", help="docs/evaluation.md metrics with 95%% intervals; thesis-style tables")
     p.add_argument("runs", nargs="+", type=Path, help="run folder(s) made by train")
     p.add_argument("--data", required=True, type=Path, help="dataset root with SPLIT/PART, or one test or val folder")
     p.add_argument(

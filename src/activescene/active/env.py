@@ -9,7 +9,7 @@ thesis names non-discrete viewpoints as future work). In both:
   float32 in [0, 1] (RGB / 255, tanh-squashed depth); with
   ``include_embedding=True`` a dict that adds the model's scene embedding;
 - reward: the decrease of the summed supervised stream losses of the given
-  scene-understanding model, loss_{i-1} - loss_i (SPEC 7);
+  scene-understanding model, loss_{i-1} - loss_i (docs/active.md);
 - an episode is ``frames`` frames (default 14): the frame of ``reset`` and
   one more per ``step``; the step that shows the last frame returns
   ``truncated=True``. ``terminated`` is always False.

@@ -1,4 +1,4 @@
-"""Monte-Carlo Q-learning pieces of SPEC section 7: returns, targets, exploration.
+"""Monte-Carlo Q-learning pieces of docs/active.md: returns, targets, exploration.
 
 Uncertainty at frame i is the sum of the supervised stream losses; the reward
 of the move that led to frame i is r_i = loss_{i-1} - loss_i, the gain in

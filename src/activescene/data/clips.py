@@ -2,14 +2,14 @@
 
 A clip is T frames of one scene along a trajectory over its V views (random
 start, steps drawn from an action set; ``walk`` or ``sweep``), with every stream's targets in the
-ego frame of each step's view (SPEC section 3). ``ClipDataset`` is map-style
+ego frame of each step's view (docs/data.md). ``ClipDataset`` is map-style
 with random access into the tar shards (member offsets read once from the
 tar headers); the item key is ``(scene, clip_seed)``, so a clip is a pure
 function of its key. ``StepBatchSampler`` draws the global batch of training
 step s from (seed, s) alone and hands each rank its slice: batches are the
 same for any number of loader workers, the ranks see disjoint clips, and a
 resumed run continues with exactly the batches it would have seen.
-``evaluation_clip`` is the fixed protocol of SPEC section 6: 18 frames along
+``evaluation_clip`` is the fixed protocol of docs/evaluation.md: 18 frames along
 +2 from a start drawn from (seed, scene index), the same for every model.
 """
 
@@ -32,7 +32,7 @@ from activescene.errors import DatasetError
 from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
 
 ACTIONS = (-5, -2, -1, 0, 1, 2, 5)
-"""Moves along the ring of views (SPEC section 7)."""
+"""Moves along the ring of views (docs/active.md)."""
 STACK_ALONE, STACK_HAS_BELOW, STACK_HAS_ABOVE = 0, 1, 2
 NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
 SEG_ROOM, SEG_OBSTACLE, SEG_SKY = NUM_CLASSES, NUM_CLASSES + 1, NUM_CLASSES + 2
@@ -178,7 +178,7 @@ def pixel_labels(meta: dict[str, Any], mask: np.ndarray, depth: np.ndarray) -> n
 
 def view_poses(meta: dict[str, Any], views: np.ndarray) -> dict[str, np.ndarray]:
     """Training targets of the camera itself, never inputs: each view's azimuth (T,) and the scene's tilt
-    (a scalar), both in radians (SPEC section 2)."""
+    (a scalar), both in radians (docs/world.md)."""
     azimuth = np.radians([meta["views"][int(v)]["azimuth_deg"] for v in views]).astype(np.float32)
     return {"azimuth": azimuth, "tilt": np.float32(np.radians(meta["camera"]["tilt_deg"]))}
 
@@ -366,7 +366,7 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
 
 
 def evaluation_dataset(path: Path | str, max_objects: int, resolution: int | None, depth_scale: float) -> ClipDataset:
-    """SPEC 6 clips: 18 frames along +2 from a seeded start."""
+    """docs/evaluation.md clips: 18 frames along +2 from a seeded start."""
     return ClipDataset(path, 18, max_objects, fixed_step=2, resolution=resolution, depth_scale=depth_scale)
 
 

@@ -3,7 +3,7 @@
 Every policy watches the same episodes: the first ``episodes`` scenes of the
 test split (cycled if there are fewer), each from a start view drawn from
 (seed, episode). After each of the ``frames`` frames the enumerate stream
-lists the objects it believes are there and is scored as in SPEC 6. The
+lists the objects it believes are there and is scored as in docs/evaluation.md. The
 result is a PNG with 95% bootstrap bands over episodes, a CSV (policy,
 frame, mean, low, high) and a Markdown summary (peak, frames to the peak,
 values at frames 5 and 14).

@@ -1,6 +1,6 @@
 """Evaluation of trained runs on the held-out test splits, as JSON and thesis-style tables.
 
-``evaluate_runs`` scores every run on the same clips (SPEC 6: 18 frames along
+``evaluate_runs`` scores every run on the same clips (docs/evaluation.md: 18 frames along
 +2 from a seeded start, metrics at the last frame) and writes
 ``metrics.json`` and ``tables.md``: the layouts of the thesis's tables 3.1
 (clear) and 3.2 (occluded) - position->class, neighbour, class->position,
@@ -19,7 +19,7 @@ from activescene.evaluate.metrics import summarize
 from activescene.evaluate.scoring import score_split
 from activescene.models.io import load_trained
 
-# SPEC section 6 (thesis tables 3.1, 3.2, A.1, A.2).
+# docs/evaluation.md (thesis tables 3.1, 3.2, A.1, A.2).
 THESIS = {
     "clear": {
         "cnn": {"position_to_class": 0.81, "neighbour_class": 0.82, "class_to_position": 0.106, "enumerate": 0.71,
@@ -81,9 +81,9 @@ def _cell(metric: dict[str, float] | None, name: str) -> str:
 
 def markdown_tables(results: list[dict[str, Any]]) -> str:
     lines = [
-        "Evaluation protocol (SPEC 6): held-out test scenes, 18 frames along a fixed +2 trajectory from a seeded",
-        "start (the same clips for every model), metrics at the last frame, 95% bootstrap intervals over scenes in",
-        "brackets, the thesis's value after the slash. Chance for a class (colour and shape) is 1/35 = 0.029.",
+        "Evaluation protocol (docs/evaluation.md): held-out scenes, 18 frames along a fixed +2 trajectory from a",
+        "seeded start (the same clips for every model), metrics at the last frame, 95% bootstrap intervals over",
+        "scenes in brackets, the thesis's value after the slash. Chance for a class (colour and shape) is 1/35.",
         "",
     ]
     encoders = [r["encoder"] for r in results]

@@ -43,7 +43,7 @@ def score_split(
     model: SceneModel, folder: Path | str, seed: int = 0, max_scenes: int | None = None, batch_size: int = 32,
     num_workers: int = 0, device: str = "cpu",
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
-    """Per-scene (numerator, denominator) of every stream on one part's evaluation clips (SPEC 6)."""
+    """Per-scene (numerator, denominator) of every stream on one part's evaluation clips (docs/evaluation.md)."""
     mc = model.config
     dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
     n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))

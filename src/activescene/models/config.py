@@ -82,7 +82,7 @@ class ModelConfig:
     map_reader_channels: int = 32
     """``scene_map``: width of the decoded map the streams read."""
     fov_deg: float = 90.0
-    """The rig's horizontal field of view (SPEC section 2): ``scene_map`` lifts pixels with it."""
+    """The rig's horizontal field of view (docs/world.md): ``scene_map`` lifts pixels with it."""
     mount_height: float = 0.4
     """The rig's camera height above the floor, metres."""
     ring_radius: float = 1.2

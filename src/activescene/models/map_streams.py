@@ -15,7 +15,7 @@ streams read those features where the question points:
 - ``enumerate``: a detection map (objectness, class and offset per cell and
   level), trained with a focal loss on Gaussian peaks (CenterNet); the listed
   objects are its local maxima, in order of confidence, until confidence drops
-  below 0.5 (the ``has-more`` of SPEC section 5).
+  below 0.5 (the ``has-more`` of docs/models.md).
 
 Each stream keeps the loss and the metric of its vector twin in
 ``activescene.models.streams``, so both kinds are scored alike.

@@ -53,7 +53,7 @@ def ego_points(depth: torch.Tensor, rays: torch.Tensor, tilt: torch.Tensor, moun
     """Planar depth (N, h, w) along camera rays (h, w, 2) = ((u - cx) / f, (v - cy) / f) -> ego xyz (N, h, w, 3).
 
     Camera axes x right, y down, z forward, tilted by ``tilt`` (N,) about x (positive looks up); the ego
-    frame has x right, y forward, z up, origin on the floor under the camera (SPEC sections 2, 3).
+    frame has x right, y forward, z up, origin on the floor under the camera (docs/world.md).
     """
     X, Y, Z = rays[..., 0] * depth, rays[..., 1] * depth, depth
     c, s = torch.cos(tilt)[:, None, None], torch.sin(tilt)[:, None, None]

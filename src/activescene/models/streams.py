@@ -260,7 +260,7 @@ def match_closest_first(cost: np.ndarray) -> np.ndarray:
 
 
 def enumeration_counts(pred_classes: list[int], true_classes: set[int]) -> dict[str, int]:
-    """SPEC 6: a prediction is correct when its class is in the scene and not predicted before."""
+    """docs/evaluation.md: a prediction is correct when its class is in the scene and not predicted before."""
     seen: set[int] = set()
     counts = {"correct": 0, "wrong": 0, "duplicates": 0}
     for c in pred_classes:
@@ -367,7 +367,7 @@ class Enumerate(Stream):
         return [classes[b, : int(count[b])].tolist() for b in range(len(count))]
 
     def success_rates(self, pred, batch, step: int = -1) -> torch.Tensor:
-        """(B,) SPEC 6 success rate of the objects listed at ``step``."""
+        """(B,) docs/evaluation.md success rate of the objects listed at ``step``."""
         truth = (batch["shape"] * NC + batch["color"]).tolist()
         valid = batch["valid"].tolist()
         rates = [

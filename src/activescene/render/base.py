@@ -1,7 +1,7 @@
 """The renderer protocol: a scene description in, RGB-D and instance masks out.
 
 Every backend (OpenGL default, NumPy reference ray caster, optional Blender)
-returns a ``RenderOutput`` with the arrays of SPEC section 3 plus the pixel
+returns a ``RenderOutput`` with the arrays of docs/data.md plus the pixel
 count each object would cover with nothing else in the scene, from which the
 per-view ground truth is computed (``annotate.py``).
 """

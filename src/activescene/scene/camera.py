@@ -1,4 +1,4 @@
-"""Pinhole cameras on a ring (SPEC section 2) and the frames they define.
+"""Pinhole cameras on a ring (docs/world.md) and the frames they define.
 
 Camera axes follow OpenCV: x right, y down, z forward. The ego ("base") frame
 of a view has its origin at the camera's foot point on the floor, x to the

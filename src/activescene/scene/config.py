@@ -1,4 +1,4 @@
-"""Configuration of the scene sampler and the camera ring (SPEC sections 1-2).
+"""Configuration of the scene sampler and the camera ring (docs/world.md).
 
 Angles are degrees here (config files), radians everywhere else. ``validate``
 refuses impossible values before any work starts.

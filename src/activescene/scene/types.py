@@ -1,6 +1,6 @@
 """What a scene is: plain data that knows nothing of renderers.
 
-``Scene.to_dict`` writes the ``activescene/scene-v1`` JSON of SPEC section 3
+``Scene.to_dict`` writes the ``activescene/scene-v1`` JSON of docs/data.md
 (without the per-view ground truth, which needs a render);
 ``Scene.from_dict`` reads it back and ``validate_scene_dict`` names the first
 field that breaks the schema.

@@ -1,4 +1,4 @@
-"""Fixed facts of the world (SPEC section 1): room, palette, shapes, sizes.
+"""Fixed facts of the world (docs/world.md): room, palette, shapes, sizes.
 
 Everything here is constant across scenes; the per-scene draws live in
 ``sample.py``. Colours are linear RGB.

@@ -58,7 +58,7 @@ class TrainConfig:
     init_from: str = ""
     """Start from the weights of this run folder (missing heads, e.g. a new Q stream, start fresh)."""
     active: bool = False
-    """Active vision (SPEC 7): episodes chosen epsilon-greedily by the Q stream (needs model.q_values),
+    """Active vision (docs/active.md): episodes chosen epsilon-greedily by the Q stream (needs model.q_values),
     supervised losses on every frame, and the Q stream regressed on Monte-Carlo returns."""
     episode_frames: int = 14
     gamma: float = 0.99

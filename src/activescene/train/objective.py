@@ -1,7 +1,7 @@
 """Training objectives as modules, so that DDP wraps the whole computation of the loss.
 
 ``SupervisedObjective``: clips along random trajectories, every stream's loss
-summed. ``ActiveObjective`` (SPEC 7, the thesis's joint training): episodes
+summed. ``ActiveObjective`` (docs/active.md, the thesis's joint training): episodes
 whose moves the Q stream picks epsilon-greedily, supervised losses on every
 frame of them, rewards from those losses, and the Q stream regressed (MSE) on
 the Monte-Carlo discounted returns. Exploration and start views come from
