@@ -188,3 +188,14 @@ def test_the_bundled_model_loads_and_still_scores_above_its_floor():
             right += (answer.shape, answer.colour) == (obj["shape"], obj["color"])
             total += 1
     assert right / total > 0.4, f"position -> class {right / total:.2f} on 20 fresh scenes"
+
+
+@pytest.mark.slow
+def test_the_query_benchmark_runs(tmp_path):
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
+    out = tmp_path / "query.json"
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "query.py"), "--model", str(tmp_path / "m"),
+                             "--repeats", "1", "--out", str(out)], capture_output=True, text=True)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert len(result.stdout.strip().splitlines()) == 1 and out.exists()
