@@ -17,8 +17,7 @@ import subprocess
 from pathlib import Path
 
 from activescene.errors import ConfigError
-from activescene.models.io import CONFIG, WEIGHTS, find_checkpoint, load_model_weights, write_checksums
-from activescene.query import bundled_path
+from activescene.models.io import CONFIG, WEIGHTS, bundled_path, find_checkpoint, load_model_weights, write_checksums
 
 MAX_BYTES = 20 * 2**20
 """A bundle ships inside the package: at most 20 MiB of weights."""

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,7 @@ import torch
 from activescene.data.clips import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input
 from activescene.data.codec import SceneRecord
 from activescene.errors import ConfigError
-from activescene.models.io import load_trained
+from activescene.models.io import bundled_path, load_trained, resolve
 from activescene.models.model import SceneModel
 from activescene.scene.world import COLORS, SHAPES, class_index
 
@@ -246,18 +245,11 @@ class Model:
         return f"Model({self.source!r}, encoder={self.config.encoder}, step={self.step})"
 
 
-def bundled_path(name: str) -> Path:
-    """The folder of a bundled model (weights, ``model.json``, checksums, its evaluation)."""
-    return Path(str(resources.files("activescene.models") / "bundled" / name))
-
-
 def load_model(name_or_run: str | Path, device: str = "cpu") -> Model:
     """A bundled model by name (``"cpu-small"``) or any run or model folder, verified, in eval mode."""
-    path = Path(name_or_run)
+    path = resolve(name_or_run)
     if not path.exists() and isinstance(name_or_run, str) and "/" not in name_or_run:
-        path = bundled_path(name_or_run)
-        if not path.exists():
-            raise ConfigError(f"{name_or_run!r}: no such run folder, and no bundled model of that name ({BUNDLED})")
+        raise ConfigError(f"{name_or_run!r}: no such run folder, and no bundled model of that name ({BUNDLED})")
     network, step = load_trained(path, device)
     return Model(network, str(name_or_run), step, device)
 

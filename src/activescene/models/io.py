@@ -72,10 +72,22 @@ def _legacy_step(folder: Path) -> int:
         return 0
 
 
+def bundled_path(name: str) -> Path:
+    """The folder of a model bundled with the package (``activescene bundle``): ``models/bundled/NAME``."""
+    return Path(__file__).parent / "bundled" / name
+
+
+def resolve(path: Path | str) -> Path:
+    """A folder, or the name of a bundled model (``"cpu-small"``) when no such folder exists."""
+    if not Path(path).exists() and isinstance(path, str) and "/" not in path and bundled_path(path).is_dir():
+        return bundled_path(path)
+    return Path(path)
+
+
 def model_folder(path: Path | str) -> Path:
-    """A model folder (weights beside ``model.json``: a bundled model, a ``checkpoint/``) or a run folder ->
-    the folder to load weights from (a run's newest complete checkpoint)."""
-    path = Path(path)
+    """A model folder (weights beside ``model.json``: a bundled model, a ``checkpoint/``), a run folder, or a
+    bundled model's name -> the folder to load weights from (a run's newest complete checkpoint)."""
+    path = resolve(path)
     if not path.is_dir():
         raise ConfigError(f"{path}: no such run or model folder")
     if (path / WEIGHTS).exists() or (path / CHECKSUMS).exists():
@@ -155,11 +167,12 @@ def load_model_weights(path: Path | str, device: str | torch.device = "cpu") -> 
 
 def load_trained(run: Path | str, device: str | torch.device = "cpu") -> tuple[SceneModel, int]:
     """The model of a run folder's newest complete checkpoint (or of a model folder) and its step."""
-    if not Path(run).is_dir():
+    run = resolve(run)
+    if not run.is_dir():
         raise ConfigError(f"{run}: no such run or model folder")
-    found = None if (Path(run) / WEIGHTS).exists() else find_checkpoint(run)
+    found = None if (run / WEIGHTS).exists() else find_checkpoint(run)
     if found is None:
-        return load_model_weights(run, device), _saved_step(Path(run))
+        return load_model_weights(run, device), _saved_step(run)
     folder, step = found
     return load_model_weights(folder, device), step
 
