@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -306,3 +309,26 @@ def test_a_fresh_run_into_a_folder_killed_before_its_first_checkpoint_starts_a_n
     train(tiny_run_config(tiny_data, steps=2, log_every=1), run, progress=False)
     losses = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in losses if "loss" in r] == [1, 2] and losses[0]["loss"] != 9.0
+
+
+@pytest.mark.slow
+def test_a_killed_process_group_of_workers_leaks_nothing_and_resumes(tmp_path):
+    """kill -9 of the whole group (as a scheduler cancels a job) while two workers render: no named
+    semaphores are left in /dev/shm, no temporaries survive the rerun, and the rerun's shards are whole."""
+    shm = Path("/dev/shm")
+    before = set(shm.glob("sem.*")) if shm.is_dir() else set()
+    args = [sys.executable, "-m", "activescene", "generate", "--out", str(tmp_path), "--split", "clear",
+            "--part", "train", "--scenes", "24", "--scenes-per-shard", "2", "--resolution", "48", "--workers", "2",
+            "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(args, start_new_session=True, stderr=subprocess.DEVNULL)
+    folder = tmp_path / "clear" / "train"
+    deadline = time.time() + 60
+    while not list(folder.glob("*-000001.json")) and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    time.sleep(0.5)
+    after = set(shm.glob("sem.*")) if shm.is_dir() else set()
+    assert after <= before, f"leaked {sorted(after - before)}"
+    assert subprocess.run(args, capture_output=True).returncode == 0
+    assert verify(tmp_path).ok and not list(folder.glob(".*tmp*"))

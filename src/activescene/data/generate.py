@@ -19,9 +19,7 @@ shards that are done; an interrupted run loses at most the shards in flight.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -35,6 +33,7 @@ from activescene.config import from_dict, read_config_file, to_dict
 from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
 from activescene.data.shards import atomic_write_json, dead_temporaries, write_shard
+from activescene.data.workers import RenderWorkers
 from activescene.errors import ConfigError, DatasetError
 from activescene.locks import folder_lock, manifest_lock
 from activescene.render.annotate import view_annotations
@@ -127,30 +126,6 @@ class Job:
             "version": __version__,
             "config": to_dict(self.config),
         }
-
-
-# Worker processes keep one renderer (one GL context) for their whole life.
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(job: Job, threads: int | None) -> None:
-    if threads:
-        os.environ["LP_NUM_THREADS"] = str(threads)  # llvmpipe's rasteriser threads
-    _WORKER["job"] = job
-    render = job.config.render
-    if threads and render.backend == "blender" and render.blender_threads == 0:
-        render = dataclasses.replace(render, blender_threads=threads)  # the same pixels, fewer threads each
-    try:
-        _WORKER["renderer"] = make_renderer(render)
-    except Exception as exc:  # noqa: BLE001 - a Pool respawns a worker whose initializer raises, forever
-        _WORKER["error"] = exc
-
-
-def _work(index: int) -> tuple[str, dict[str, bytes]]:
-    if "error" in _WORKER:
-        raise _WORKER["error"]
-    job: Job = _WORKER["job"]
-    return scene_files(job.config, job.base_seed, job.split, job.part, index, _WORKER["renderer"])
 
 
 def parse_shards(spec: str | None, num_shards: int) -> list[int]:
@@ -384,9 +359,8 @@ def _run(job: Job, todo: list[int], workers: int, lp_threads: int | None, bar) -
         results: Iterable = (scene_files(job.config, job.base_seed, job.split, job.part, i, renderer) for i in indices)
         pool = None
     else:
-        # spawn, not fork: a GL context must not be shared across a fork.
-        pool = mp.get_context("spawn").Pool(workers, _init_worker, (job, lp_threads or 1))
-        results = pool.imap(_work, indices, chunksize=1)
+        pool = RenderWorkers(job, workers, lp_threads or 1)
+        results = pool.imap(indices)
     try:
         stream = iter(results)
         for k in todo:
@@ -398,8 +372,7 @@ def _run(job: Job, todo: list[int], workers: int, lp_threads: int | None, bar) -
             yield k, samples
     finally:
         if pool is not None:
-            pool.terminate()
-            pool.join()
+            pool.close()
         else:
             renderer.close()
 
