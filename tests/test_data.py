@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import json
 import os
 import signal
@@ -206,18 +205,33 @@ def test_contact_sheet_is_written(tmp_path):
 
 
 def test_a_worker_that_cannot_make_its_renderer_reports_why(monkeypatch, tmp_path):
-    """multiprocessing.Pool respawns a worker whose initializer raises, forever; the error must surface instead."""
-    gen = importlib.import_module("activescene.data.generate")
+    """The worker's loop sends the renderer's error back for every scene instead of dying silently."""
+    import threading
+
+    from activescene.data import render_worker
+    from activescene.data.workers import receive_message, send_message
 
     def broken(config):
         raise ConfigError("no GL here")
 
-    monkeypatch.setattr(gen, "make_renderer", broken)
-    monkeypatch.setattr(gen, "_WORKER", {})
-    job = gen.Job(tmp_path, "clear", "test", 2, 0, tiny_dataset_config())
-    gen._init_worker(job, 1)
-    with pytest.raises(ConfigError, match="no GL here"):
-        gen._work(0)
+    monkeypatch.setattr("activescene.render.base.make_renderer", broken)
+    to_worker, from_parent = os.pipe()
+    to_parent, from_worker = os.pipe()
+    worker = threading.Thread(target=render_worker.serve, args=(to_worker, from_worker))
+    worker.start()
+    with os.fdopen(from_parent, "wb") as inbox, os.fdopen(to_parent, "rb") as outbox:
+        send_message(inbox, (gen_job(tmp_path), 1))
+        send_message(inbox, 0)
+        status, error = receive_message(outbox)
+        assert status == "error" and isinstance(error, ConfigError) and "no GL here" in str(error)
+    worker.join(10)
+    assert not worker.is_alive()
+
+
+def gen_job(root):
+    from activescene.data.generate import Job
+
+    return Job(root, "clear", "test", 2, 0, tiny_dataset_config())
 
 
 def test_temporaries_of_dead_writers_are_found_and_live_ones_kept(tmp_path):
