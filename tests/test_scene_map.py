@@ -44,7 +44,7 @@ def test_lifted_pixels_land_on_their_objects(record):
     checked = 0
     for v, view in enumerate(meta["views"]):
         depth = torch.from_numpy(record.depth[v][None].astype(np.float32))
-        ego = ego_points(depth, rays, tilt, meta["camera"]["mount_height"])[0]
+        ego = ego_points(depth, rays, tilt[:, None, None], meta["camera"]["mount_height"])[0]
         az = np.radians(view["azimuth_deg"])
         pose = torch.tensor([np.cos(az), np.sin(az)], dtype=torch.float32)
         room = ego_to_world(ego[..., :2], pose, meta["camera"]["radius"])
@@ -194,3 +194,18 @@ def test_hidden_and_in_view_scores_split_the_position_to_class_accuracy(tiny_dat
     hid_num, hid_den = scores["position_to_class/hidden"]
     assert torch.equal(in_num + hid_num, num) and torch.equal(in_den + hid_den, den)
     assert in_den.sum() == batch["pixel_valid"][:, -1].sum()
+
+
+def test_a_pixel_ray_runs_where_the_camera_looks():
+    """The image centre's ray with no tilt runs straight ahead at the camera's height; with a tilt t the point
+    at planar depth d rises by d sin t."""
+    from activescene.models.map_streams import MapPixelToClass
+
+    stream = MapPixelToClass(tiny_map())
+    view = MapView(torch.zeros(1, 1, 8, 8, 8), torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1))
+    points = stream.ray_points(view, torch.tensor([[[[0.5, 0.5]]]]))[0, 0, 0]  # (K, 3)
+    torch.testing.assert_close(points[:, 1], stream.depths)
+    torch.testing.assert_close(points[:, [0, 2]], torch.tensor([0.0, 0.4]).expand(len(stream.depths), 2))
+    view.tilt[:] = 0.1
+    points = stream.ray_points(view, torch.tensor([[[[0.5, 0.5]]]]))[0, 0, 0]
+    torch.testing.assert_close(points[:, 2], 0.4 + stream.depths * np.sin(0.1), atol=1e-6, rtol=0)

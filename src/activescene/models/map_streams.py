@@ -33,7 +33,7 @@ from torch import nn
 from activescene.models.config import ModelConfig
 from activescene.models.encoders import conv_norm, he_conv
 from activescene.models.registry import register_stream
-from activescene.models.scene_map import POSE_SIZE, ego_to_world, world_to_ego
+from activescene.models.scene_map import POSE_SIZE, ego_points, ego_to_world, world_to_ego
 from activescene.models.streams import (
     NC,
     NS,
@@ -155,13 +155,8 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
 
     def ray_points(self, view: MapView, pixel: torch.Tensor) -> torch.Tensor:
         """Pixels (B, T, N, 2) as (u / W, v / H) -> ego points (B, T, N, K, 3) at the sample depths."""
-        rx = (pixel[..., 0] * 2 - 1) * self.tan_half
-        ry = (pixel[..., 1] * 2 - 1) * self.tan_half
-        d = self.depths
-        c = torch.cos(view.tilt)[:, :, None, None]
-        s = torch.sin(view.tilt)[:, :, None, None]
-        X, Y = rx[..., None] * d, ry[..., None] * d
-        return torch.stack([X, Y * s + d * c, self.mount_height - Y * c + d * s], -1)
+        rays = (pixel * 2 - 1) * self.tan_half  # ((u - cx) / f, (v - cy) / f) for square pixels
+        return ego_points(self.depths, rays[..., None, :], view.tilt[:, :, None, None], self.mount_height)
 
     def forward(self, view, batch):
         points = self.ray_points(view, batch["pixel"])

@@ -50,13 +50,14 @@ def depth_from_input(x: torch.Tensor, depth_scale: float) -> torch.Tensor:
 
 
 def ego_points(depth: torch.Tensor, rays: torch.Tensor, tilt: torch.Tensor, mount_height: float) -> torch.Tensor:
-    """Planar depth (N, h, w) along camera rays (h, w, 2) = ((u - cx) / f, (v - cy) / f) -> ego xyz (N, h, w, 3).
+    """Planar depth (...) along camera rays (..., 2) = ((u - cx) / f, (v - cy) / f), with the camera tilted by
+    ``tilt`` (...) radians about its x axis (positive looks up) -> ego xyz (..., 3); the three broadcast.
 
-    Camera axes x right, y down, z forward, tilted by ``tilt`` (N,) about x (positive looks up); the ego
-    frame has x right, y forward, z up, origin on the floor under the camera (docs/world.md).
+    Camera axes x right, y down, z forward; the ego frame has x right, y forward, z up, origin on the floor
+    under the camera (docs/world.md).
     """
     X, Y, Z = rays[..., 0] * depth, rays[..., 1] * depth, depth
-    c, s = torch.cos(tilt)[:, None, None], torch.sin(tilt)[:, None, None]
+    c, s = torch.cos(tilt), torch.sin(tilt)
     return torch.stack([X, Y * s + Z * c, mount_height - Y * c + Z * s], -1)
 
 
@@ -201,7 +202,7 @@ class SceneMapEncoder(Encoder):
         # Geometry from the pose estimate (no gradient through it: the pose head learns from its own loss).
         depth = depth_from_input(frames[:, 3, 1::2, 1::2], c.depth_scale)  # the pixel each feature is lifted at
         geometry_pose = pose.detach()
-        ego = ego_points(depth, self.rays, geometry_pose[:, 2], c.mount_height)  # (N, h, w, 3)
+        ego = ego_points(depth, self.rays, geometry_pose[:, 2, None, None], c.mount_height)  # (N, h, w, 3)
         N = frames.shape[0]
         ego = ego.reshape(N, -1, 3)
         world = ego_to_world(ego[..., :2], geometry_pose[:, None, :2], c.ring_radius)
