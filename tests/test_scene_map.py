@@ -136,7 +136,7 @@ def test_enumerate_lists_the_peaks_of_the_detection_map_in_the_ego_frame():
     stream._maps = lambda view: maps  # the detection map, as built above
     az = 0.7
     pose = torch.tensor([[[np.cos(az), np.sin(az)]]], dtype=torch.float32)
-    view = MapView(torch.zeros(1, 1, config.map_reader_channels, G, G), pose, torch.zeros(1, 1))
+    view = MapView(torch.zeros(1, 1, L, config.map_reader_channels, G, G), pose, torch.zeros(1, 1))
     pred = stream(view, {})
     assert stream.listed(pred) == [[1 * 7 + 3, 4 * 7 + 0]]  # the third peak is below 0.5
     room = torch.tensor([[5.5, 2.5], [5.5, 2.5]]) / G * 2 - 1
@@ -202,10 +202,36 @@ def test_a_pixel_ray_runs_where_the_camera_looks():
     from activescene.models.map_streams import MapPixelToClass
 
     stream = MapPixelToClass(tiny_map())
-    view = MapView(torch.zeros(1, 1, 8, 8, 8), torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1))
+    view = MapView(torch.zeros(1, 1, 2, 8, 8, 8), torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1))
     points = stream.ray_points(view, torch.tensor([[[[0.5, 0.5]]]]))[0, 0, 0]  # (K, 3)
     torch.testing.assert_close(points[:, 1], stream.depths)
     torch.testing.assert_close(points[:, [0, 2]], torch.tensor([0.0, 0.4]).expand(len(stream.depths), 2))
     view.tilt[:] = 0.1
     points = stream.ray_points(view, torch.tensor([[[[0.5, 0.5]]]]))[0, 0, 0]
     torch.testing.assert_close(points[:, 2], 0.4 + stream.depths * np.sin(0.1), atol=1e-6, rtol=0)
+
+
+def test_sampling_reads_each_level_and_blends_between_them():
+    """Level 0 holds 1.0 everywhere, level 1 holds 3.0: a point at level 0 reads 1, at level 1 reads 3, half way
+    reads 2, and below the floor or above the top the nearest level."""
+    features = torch.stack([torch.ones(1, 4, 4), torch.full((1, 4, 4), 3.0)])[None, None]  # (1, 1, L=2, C=1, 4, 4)
+    view = MapView(features, torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1))
+    grid = torch.zeros(1, 1, 5, 2)  # the map's centre
+    level = torch.tensor([[[0.0, 1.0, 0.5, -3.0, 7.0]]])
+    assert view.sample(grid, level)[0, 0, :, 0].tolist() == pytest.approx([1.0, 3.0, 2.0, 1.0, 3.0])
+
+
+def test_class_attention_spans_every_cell_of_every_level():
+    """With nothing on the map every token is alike: the attention is uniform, so its expected place is the map's
+    centre and its expected level the middle one; the value holds a cell, the one below and the one above."""
+    from activescene.models.map_streams import ClassAttention
+
+    config = tiny_map()
+    attend = ClassAttention(config)
+    L, G, H = config.map_levels, config.map_size, config.map_reader_channels
+    assert attend.where.shape == (L * G * G, 3) and attend.where[:, 2].unique().tolist() == list(range(L))
+    view = MapView(torch.zeros(2, 3, L, H, G, G), torch.zeros(2, 3, 2), torch.zeros(2, 3))
+    value, where, level = attend(view, torch.zeros(2, 3, 4, 12))
+    assert value.shape == (2, 3, 4, 3 * H)
+    torch.testing.assert_close(where, torch.zeros(2, 3, 4, 2), atol=1e-6, rtol=0)
+    torch.testing.assert_close(level, torch.full((2, 3, 4), (L - 1) / 2))

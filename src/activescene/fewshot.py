@@ -84,10 +84,10 @@ class Head(nn.Module):
 
 
 def features_of(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
-    """What the head reads of embeddings (B, E): the embeddings, or the decoded map (B, C, G, G)."""
+    """What the head reads of embeddings (B, E): the embeddings, or the decoded map (B, L * C, G, G)."""
     if model.reader is None:
         return emb
-    return model.reader(emb[:, None]).features[:, 0]
+    return model.reader(emb[:, None]).features[:, 0].flatten(1, 2)  # every level's features as channels
 
 
 @torch.no_grad()

@@ -55,24 +55,32 @@ HEIGHT_FREQUENCIES = 3
 
 @dataclass
 class MapView:
-    """The decoded map of every step: ``features`` (B, T, C, G, G) over the room (rows y, columns x, as the
-    grid is stored), the pose estimate ``pose`` (B, T, 2) = (cos, sin) of the azimuth and ``tilt`` (B, T)."""
+    """The decoded map of every step: ``features`` (B, T, L, C, G, G), per height level, over the room (rows
+    y, columns x, as the grid is stored), the pose estimate ``pose`` (B, T, 2) = (cos, sin) of the azimuth
+    and ``tilt`` (B, T)."""
 
     features: torch.Tensor
     pose: torch.Tensor
     tilt: torch.Tensor
 
-    def sample(self, grid: torch.Tensor) -> torch.Tensor:
-        """Bilinear features at room points given in map units (B, T, ..., 2), [-1, 1] spanning the map;
-        zero outside. Returns (B, T, ..., C)."""
-        B, T, C, G, _ = self.features.shape
+    def sample(self, grid: torch.Tensor, level: torch.Tensor) -> torch.Tensor:
+        """Features at room points given in map units (B, T, ..., 2), [-1, 1] spanning the map (bilinear, zero
+        outside), and at continuous levels (B, T, ...) (linear between the levels, clamped to them).
+        Returns (B, T, ..., C)."""
+        B, T, L, C, G, _ = self.features.shape
         points = grid.reshape(B * T, -1, 1, 2)
-        out = F.grid_sample(self.features.flatten(0, 1), points, align_corners=False, padding_mode="zeros")
-        return out[..., 0].transpose(1, 2).reshape(*grid.shape[:-1], C)
+        out = F.grid_sample(self.features.reshape(B * T, L * C, G, G), points, align_corners=False,
+                            padding_mode="zeros")  # fmt: skip
+        per_level = out[..., 0].view(B * T, L, C, -1).permute(0, 3, 1, 2)  # (BT, points, L, C)
+        level = level.reshape(B * T, -1, 1).clamp(0, L - 1)
+        weights = F.relu(1 - (level - torch.arange(L, device=level.device, dtype=level.dtype)).abs())  # sum 1
+        picked = (per_level * weights[..., None]).sum(2)
+        return picked.reshape(*grid.shape[:-1], C)
 
 
 class MapReader(nn.Module):
-    """Embedding (B, T, E) of a ``scene_map`` encoder -> ``MapView``: three convolutions over the cells."""
+    """Embedding (B, T, E) of a ``scene_map`` encoder -> ``MapView``: three convolutions over the cells, which
+    see every level and give features per level."""
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -83,7 +91,7 @@ class MapReader(nn.Module):
         self.net = nn.Sequential(
             he_conv(L * D + 2, H, 3, stride=1), conv_norm(config.conv_norm, H), nn.LeakyReLU(0.1),
             he_conv(H, H, 3, stride=1), conv_norm(config.conv_norm, H), nn.LeakyReLU(0.1),
-            he_conv(H, H, 3, stride=1),
+            he_conv(H, L * H, 3, stride=1),
         )  # fmt: skip
 
     def forward(self, emb: torch.Tensor) -> MapView:
@@ -92,7 +100,7 @@ class MapReader(nn.Module):
         grid = emb[..., :-POSE_SIZE].reshape(B * T, L, G, G, D).permute(0, 1, 4, 2, 3).reshape(B * T, L * D, G, G)
         x = torch.cat([grid, self.coords.expand(B * T, -1, -1, -1)], 1)
         pose = emb[..., -POSE_SIZE:].detach()  # the pose head learns from its own loss only
-        return MapView(self.net(x).view(B, T, -1, G, G), pose[..., :2], pose[..., 2])
+        return MapView(self.net(x).view(B, T, L, -1, G, G), pose[..., :2], pose[..., 2])
 
 
 def mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
@@ -119,7 +127,8 @@ class _MapGeometry:
 
 @register_stream("position_to_class", kind="map")
 class MapPositionToClass(_MapGeometry, PositionToClass):
-    """The map's features at the queried point and its height -> colour and shape."""
+    """The map's features at the queried point, on the level of its height (the bottom of an object on the
+    floor is at level 0, of one on another at level 1), and the height -> colour and shape."""
 
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
@@ -128,7 +137,7 @@ class MapPositionToClass(_MapGeometry, PositionToClass):
 
     def forward(self, view, batch):
         position = batch["position"]
-        feats = view.sample(self.to_map(view, position[..., :2]))
+        feats = view.sample(self.to_map(view, position[..., :2]), position[..., 2] / OBJECT_SIZE)
         out = self.head(torch.cat([feats, height_features(position[..., 2])], -1))
         return {"color": out[..., :NC], "shape": out[..., NC:]}
 
@@ -161,7 +170,8 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
     def forward(self, view, batch):
         points = self.ray_points(view, batch["pixel"])
         z = points[..., 2]
-        feats = torch.cat([view.sample(self.to_map(view, points[..., :2])), height_features(z)], -1)
+        level = z / OBJECT_SIZE - 0.5  # a point at height z lies in level floor(z / size), centred at l + 0.5
+        feats = torch.cat([view.sample(self.to_map(view, points[..., :2]), level), height_features(z)], -1)
         inside = (z > -0.25 * OBJECT_SIZE) & (z < (self.levels + 0.25) * OBJECT_SIZE)
         alpha = torch.sigmoid(self.opacity(feats)[..., 0]) * inside
         # Transmittance: the share of the ray that reaches sample k; weights sum to at most 1.
@@ -181,49 +191,59 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
 
 
 class ClassAttention(nn.Module):
-    """A class query (B, T, N, 12) attends over the map's cells: the attended value (B, T, N, C) and the
-    attention's expected cell centre (B, T, N, 2) in map units."""
+    """A class query (B, T, N, 12) attends over the map's cells of every level. Returns the attended value
+    (B, T, N, 3C): each cell's own value beside those of the cells below and above it (zero past the floor
+    and the top), which tells what the object stands on and what stands on it; and the attention's expected
+    cell centre (B, T, N, 2) in map units and level (B, T, N)."""
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        H, G = config.map_reader_channels, config.map_size
+        H, G, L = config.map_reader_channels, config.map_size, config.map_levels
         self.query = nn.Sequential(nn.Linear(NC + NS, config.head_hidden), nn.LeakyReLU(0.1),
                                    nn.Linear(config.head_hidden, H))  # fmt: skip
         self.key = nn.Conv2d(H, H, 1)
         self.val = nn.Conv2d(H, H, 1)
         centres = (torch.arange(G, dtype=torch.float32) + 0.5) / G * 2 - 1
-        self.register_buffer("centres", torch.stack(torch.meshgrid(centres, centres, indexing="xy"), -1).reshape(-1, 2),
-                             False)  # fmt: skip
+        cells = torch.stack(torch.meshgrid(centres, centres, indexing="xy"), -1).reshape(-1, 2)
+        levels = torch.arange(L, dtype=torch.float32)
+        self.register_buffer("where", torch.cat([cells.repeat(L, 1), levels.repeat_interleave(G * G)[:, None]], -1),
+                             False)  # (L * G * G, 3): x, y, level of every token  # fmt: skip
         self.scale = 1 / math.sqrt(H)
 
-    def forward(self, view: MapView, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, view: MapView, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         B, T, N, _ = query.shape
-        f = view.features.flatten(0, 1)
-        keys, values = self.key(f).flatten(2), self.val(f).flatten(2)  # (BT, C, cells)
-        q = self.query(query).flatten(0, 1)  # (BT, N, C)
-        attn = torch.softmax(q @ keys * self.scale, -1)  # (BT, N, cells)
-        value = attn @ values.transpose(1, 2)
-        where = attn @ self.centres
-        return value.view(B, T, N, -1), where.view(B, T, N, 2)
+        _, _, L, H, G, _ = view.features.shape
+        f = view.features.reshape(B * T * L, H, G, G)
+        keys = self.key(f).view(B * T, L, H, G * G).permute(0, 2, 1, 3).reshape(B * T, H, L * G * G)
+        values = self.val(f).view(B * T, L, H, G * G)
+        zero = torch.zeros_like(values[:, :1])
+        below, above = torch.cat([zero, values[:, :-1]], 1), torch.cat([values[:, 1:], zero], 1)
+        values = torch.cat([values, below, above], 2).permute(0, 1, 3, 2).reshape(B * T, L * G * G, 3 * H)
+        q = self.query(query).flatten(0, 1)  # (BT, N, H)
+        attn = torch.softmax(q @ keys * self.scale, -1)  # (BT, N, tokens)
+        value = attn @ values
+        where = attn @ self.where
+        return value.view(B, T, N, -1), where[..., :2].view(B, T, N, 2), where[..., 2].view(B, T, N)
 
 
 @register_stream("class_to_position", kind="map")
 class MapClassToPosition(_MapGeometry, ClassToPosition):
-    """Where the class query's attention lands, plus a learned offset and height -> ego xyz."""
+    """Where the class query's attention lands (cell and level), plus a learned offset -> ego xyz."""
 
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self._setup_geometry(config)
         self.attend = ClassAttention(config)
-        self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, 3)
+        self.head = mlp(3 * config.map_reader_channels + NC + NS, config.head_hidden, 3)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
-        value, where = self.attend(view, query)
+        value, where, level = self.attend(view, query)
         out = self.head(torch.cat([value, query], -1))
         room = (where + 0.1 * torch.tanh(out[..., :2])) * self.extent
+        z = (level + 0.5 * torch.tanh(out[..., 2])) * OBJECT_SIZE
         pose = view.pose[:, :, None]
-        return {"position": torch.cat([world_to_ego(room, pose, self.radius), out[..., 2:]], -1)}
+        return {"position": torch.cat([world_to_ego(room, pose, self.radius), z[..., None]], -1)}
 
 
 @register_stream("stacking", kind="map")
@@ -233,11 +253,11 @@ class MapStacking(Stacking):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self.attend = ClassAttention(config)
-        self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, 3)
+        self.head = mlp(3 * config.map_reader_channels + NC + NS, config.head_hidden, 3)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
-        value, _ = self.attend(view, query)
+        value, _, _ = self.attend(view, query)
         return {"stack": self.head(torch.cat([value, query], -1))}
 
 
@@ -248,11 +268,11 @@ class MapNeighbourClass(NeighbourClass):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self.attend = ClassAttention(config)
-        self.head = mlp(config.map_reader_channels + NC + NS, config.head_hidden, NC + 1 + NS + 1)
+        self.head = mlp(3 * config.map_reader_channels + NC + NS, config.head_hidden, NC + 1 + NS + 1)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
-        value, _ = self.attend(view, query)
+        value, _, _ = self.attend(view, query)
         out = self.head(torch.cat([value, query], -1))
         return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :]}
 
@@ -277,14 +297,15 @@ class MapEnumerate(_MapGeometry, Enumerate):
         G, L, H = config.map_size, config.map_levels, config.map_reader_channels
         self.size, self.levels = G, L
         self.outputs = 1 + NC + NS + 2
-        self.head = nn.Sequential(nn.Conv2d(H, H, 1), nn.LeakyReLU(0.1), nn.Conv2d(H, L * self.outputs, 1))
-        nn.init.constant_(self.head[-1].bias[:: self.outputs], -4.0)  # objectness starts near 0.02 (CenterNet)
+        self.head = nn.Sequential(nn.Conv2d(H, H, 1), nn.LeakyReLU(0.1), nn.Conv2d(H, self.outputs, 1))
+        nn.init.constant_(self.head[-1].bias[:1], -4.0)  # objectness starts near 0.02 (CenterNet)
         self.match = None
         self.sigma = 0.6  # cells: the Gaussian around each object's cell
 
     def _maps(self, view: MapView) -> torch.Tensor:
-        B, T, H, G, _ = view.features.shape
-        return self.head(view.features.flatten(0, 1)).view(B, T, self.levels, self.outputs, G, G)
+        """(B, T, L, outputs, G, G): the same 1 x 1 head on every level's features."""
+        B, T, L, H, G, _ = view.features.shape
+        return self.head(view.features.reshape(B * T * L, H, G, G)).view(B, T, L, self.outputs, G, G)
 
     def forward(self, view, batch):
         maps = self._maps(view)
