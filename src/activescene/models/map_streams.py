@@ -1,21 +1,27 @@
 """The query streams on a scene map (``activescene.models.scene_map``): every question read by place.
 
 A ``MapReader`` decodes the map part of the embedding once per step into
-features per cell (a few convolutions, so a cell sees its neighbours), and the
-streams read those features where the question points:
+features per cell and height level (a few convolutions over every level, so a
+cell sees its neighbours and what lies above and below), and the streams read
+those features where the question points:
 
 - ``position_to_class``: at the queried point (bilinear), moved from the ego
-  frame into the room with the embedding's own pose estimate;
+  frame into the room with the embedding's own pose estimate, on the level of
+  its height;
 - ``pixel_to_class``: along the pixel's ray, composited front to back (each
   sample's opacity stops the ray, as in volume rendering), so the answer is the
-  first thing the ray meets;
+  first thing the ray meets; the ray's expected stop is also trained against
+  the pixel's depth;
 - ``class_to_position``, ``stacking``, ``neighbour_class``: a class query
-  attends over all cells; the attention's expected cell, plus a learned offset,
-  is the object's place; the attended value answers what lies on or under it;
-- ``enumerate``: a detection map (objectness, class and offset per cell and
-  level), trained with a focal loss on Gaussian peaks (CenterNet); the listed
-  objects are its local maxima, in order of confidence, until confidence drops
-  below 0.5 (the ``has-more`` of docs/models.md).
+  attends over the cells of every level; the attention's expected cell and
+  level, plus a learned offset, is the object's place; the attended cell's
+  value beside those of the cells below and above it answers what lies on or
+  under it;
+- ``enumerate``: a detection map (objectness, class and offset per cell, the
+  same head on every level), trained with a focal loss on Gaussian peaks
+  (CenterNet); the listed objects are its local maxima, in order of
+  confidence, until confidence drops below 0.5 (the ``has-more`` of
+  docs/models.md).
 
 Each stream keeps the loss and the metric of its vector twin in
 ``activescene.models.streams``, so both kinds are scored alike.
