@@ -34,8 +34,14 @@ def _commit() -> str:
     return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
 
 
-def bundle(run: Path | str, name: str, evaluation: Path | str | None = None) -> Path:
-    """Copy ``run``'s newest checkpoint into the package as the bundled model ``name``; returns its folder."""
+def bundle(
+    run: Path | str, name: str, evaluation: Path | str | None = None, command: str | None = None,
+    root: Path | str | None = None,
+) -> Path:  # fmt: skip
+    """Copy ``run``'s newest checkpoint into the package as the bundled model ``name``; returns its folder.
+
+    ``command`` records how the run was trained (default: retraining from its merged config); ``root`` puts the
+    bundle elsewhere than in the package (tests)."""
     run = Path(run)
     found = find_checkpoint(run)
     if found is None:
@@ -46,18 +52,20 @@ def bundle(run: Path | str, name: str, evaluation: Path | str | None = None) -> 
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
                           f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
     evaluation = Path(evaluation) if evaluation else run / "eval" / "tables.md"
-    folder = bundled_path(name)
+    folder = bundled_path(name) if root is None else Path(root) / name
     tmp = folder.with_name(folder.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     for file in (WEIGHTS, CONFIG):
-        shutil.copy2(source / file, tmp / file)
+        shutil.copyfile(source / file, tmp / file)  # package files: the default mode, not the checkpoint's
     config = json.loads((run / "config.json").read_text()) if (run / "config.json").exists() else {}
-    provenance = {"name": name, "run": str(run), "step": step, "commit": _commit(), "config": config}
+    command = command or f"activescene train --config {run}/config.json --out {run}"
+    provenance = {"name": name, "run": str(run), "step": step, "commit": _commit(), "command": command,
+                  "config": config}  # fmt: skip
     (tmp / "provenance.json").write_text(json.dumps(provenance, indent=1) + "\n")
     files = (WEIGHTS, CONFIG, "provenance.json")
     if evaluation.exists():
-        shutil.copy2(evaluation, tmp / "evaluation.md")
+        shutil.copyfile(evaluation, tmp / "evaluation.md")
         files += ("evaluation.md",)
     write_checksums(tmp, files, step)
     shutil.rmtree(folder, ignore_errors=True)

@@ -165,7 +165,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_bundle(args: argparse.Namespace) -> int:
     from activescene.bundle import bundle
 
-    folder = bundle(args.run, args.name, args.evaluation)
+    folder = bundle(args.run, args.name, args.evaluation, args.command)
     print(f"bundled {args.run} as {args.name!r} in {folder}")
     return 0
 
@@ -352,6 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", type=Path, help="run folder (its newest complete checkpoint)")
     p.add_argument("--name", default="cpu-small", help="the bundled model's name (default cpu-small)")
     p.add_argument("--evaluation", type=Path, help="tables.md to ship beside it (default RUN/eval/tables.md)")
+    p.add_argument("--command", help="how the run was trained, recorded in provenance.json")
     p.set_defaults(func=cmd_bundle)
     return parser
 
