@@ -161,7 +161,12 @@ def load_model_weights(path: Path | str, device: str | torch.device = "cpu") -> 
     try:
         model.load_state_dict(load_state_dict(folder, device))
     except RuntimeError as exc:
-        raise CheckpointError(f"{folder / WEIGHTS}: does not fit its model.json ({str(exc).splitlines()[0]})") from exc
+        lines = [line.strip() for line in str(exc).splitlines()[1:] if line.strip()]
+        detail = lines[0] if lines else str(exc)
+        raise CheckpointError(
+            f"{folder / WEIGHTS}: does not fit the model its model.json builds ({detail}); written by another "
+            "version of activescene?"
+        ) from exc
     return model.to(device).eval()
 
 
