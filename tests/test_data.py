@@ -247,3 +247,23 @@ def test_temporaries_of_dead_writers_are_found_and_live_ones_kept(tmp_path):
     other_host = tmp_path / f".manifest.json.tmp.some-other-host.{dead.pid}"
     other_host.write_text("another machine's writer")
     assert dead_temporaries(target) == [left]
+
+
+def test_a_dataset_with_the_old_shard_names_reads_verifies_and_resumes(tmp_path):
+    """Datasets made before the split and part were in the shard names carry shard-KKKKKK.tar."""
+    folder = make(tmp_path, 4)
+    for shard in sorted(folder.glob("occluded-train-*.tar")):
+        k = shard.stem.rsplit("-", 1)[1]
+        sidecar = json.loads(shard.with_suffix(".json").read_text())
+        sidecar["file"] = f"shard-{k}.tar"
+        shard.rename(folder / f"shard-{k}.tar")
+        shard.with_suffix(".json").unlink()
+        (folder / f"shard-{k}.json").write_text(json.dumps(sidecar))
+    manifest = json.loads((folder / "manifest.json").read_text())
+    for entry in manifest["shards"]:
+        entry["file"] = "shard-" + entry["file"].rsplit("-", 1)[1]
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert [r.key for r in read_scenes(folder)] == [f"occluded-train-{i:06d}" for i in range(4)]
+    assert verify(folder).ok
+    again = generate(tmp_path, "occluded", "train", 4, CONFIG, base_seed=3, progress=False)
+    assert again["_generated"] == 0 and [s["file"] for s in again["shards"]] == ["shard-000000.tar", "shard-000001.tar"]
