@@ -83,3 +83,15 @@ def test_paired_difference_of_two_constant_models_by_hand(tiny_data, tmp_path):
     d = script.paired_difference(a["position_to_class"], b["position_to_class"], 100)
     assert d["value"] == pytest.approx((reds - blues) / total) and d["scenes"] == 4
     assert d["low"] <= d["value"] <= d["high"]
+
+
+def test_stacking_and_rays_count_every_object_once(tiny_data, tmp_path):
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
+    data = tiny_data / "occluded" / "test"
+    confusion, rates = load_script("stacking_and_rays").diagnose(tmp_path / "m", data, 4)
+    scenes = [r.meta for r in read_scenes(data)]
+    assert confusion.sum() == sum(len(m["objects"]) for m in scenes)
+    under = sum(o["above"] is not None for m in scenes for o in m["objects"])  # they have an object above
+    assert confusion[2].sum() == under
+    assert rates["pixel_to_class"]["objects"] == rates["position_to_class"]["objects"] > 0
