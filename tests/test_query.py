@@ -21,9 +21,9 @@ from activescene.query import ClassAnswer, SceneObject, bundled_path
 from conftest import TINY_MODEL
 
 ROOT = Path(__file__).resolve().parents[1]
-FLOOR = 0.2
-"""The bundled model's position -> class on 20 fixed fresh scenes must stay above this (it measured 0.33 when
-bundled; README)."""
+FLOOR = 0.85
+"""The bundled model's position -> class on 20 fixed fresh scenes must stay above this (it measured 0.979 when
+bundled, 141 of 144 objects)."""
 
 
 @pytest.fixture(scope="module", params=["scene_map", "cnn_lstm"])

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import secrets
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from activescene.data.show import MARKERS, mosaic, png_path, top_down
 from activescene.locks import make_folder
 from activescene.query import Model, Scene, SceneObject
 from activescene.render.base import make_renderer
-from activescene.scene.world import COLOR_RGB
+from activescene.scene.world import COLOR_RGB, OBJECT_SIZE
 
 TRAJECTORY = (18, 2)
 """Frames and step of the clip the model watches: the evaluation protocol's."""
@@ -139,7 +140,9 @@ def run_demo(model: Model, out: Path | str, seed: int | None = None) -> DemoResu
     ax = fig.add_subplot(grid[1, 1])
     top_down(ax, record.meta, faint=True)
     for obj in listed:
-        x, y, _ = ego_to_room(base, obj.position)
+        x, y, z = ego_to_room(base, obj.position)
+        if z > 0.5 * OBJECT_SIZE:  # on top of another: drawn offset, as the truth's map draws stacks
+            x, y = x + 0.07, y + 0.07
         ax.plot(x, y, MARKERS[obj.shape], color=COLOR_RGB[obj.colour], mec="white", mew=2, ms=12)
         ax.annotate(f"{obj.confidence:.2f}", (x, y), xytext=(7, -10), textcoords="offset points", color="white",
                     fontsize=8)  # fmt: skip
@@ -148,7 +151,8 @@ def run_demo(model: Model, out: Path | str, seed: int | None = None) -> DemoResu
     ax.set_title("what the model lists (confidences), last camera *")
     text = fig.add_subplot(grid[1, 2])
     text.axis("off")
-    text.text(-0.05, 1, "\n".join(answers), va="top", family="monospace", fontsize=8.5)
+    wrapped = [part for line in answers for part in textwrap.wrap(line, 62, subsequent_indent="    ") or [""]]
+    text.text(-0.05, 1, "\n".join(wrapped), va="top", family="monospace", fontsize=8.5)
     text.set_title(f"questions and answers ({model.source}, step {model.step})")
     fig.tight_layout()
     path = png_path(out)
