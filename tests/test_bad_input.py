@@ -213,6 +213,7 @@ CASES: dict[str, Case] = {
     "train override section": Case(train_args("train.steps.x=1"), "steps is not a section"),
     "train steps 0": Case(train_args("train.steps=0"), "train.steps: must be at least 1, got 0"),
     "train batch 0": Case(train_args("train.batch_size=0"), "train.batch_size: must be at least 1, got 0"),
+    "train stop-at 0": Case([*train_args(), "--stop-at", "0"], "argument --stop-at: must be at least 1, got 0"),
     "train clip 0": Case(train_args("train.clip_length=0"), "train.clip_length: must be at least 1"),
     "train clip huge": Case(train_args("train.clip_length=100000"), "take 6.1 GiB of input alone"),
     "train batch huge": Case(train_args("train.batch_size=1000000"), "GiB of input alone"),

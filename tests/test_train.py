@@ -55,6 +55,20 @@ def test_resume_continues_exactly(tiny_data, tmp_path):
     assert sliced == whole, "every step's loss, before and after the resume, equals the uninterrupted run's"
 
 
+def test_cli_stop_at_slices_the_preset_schedule(tiny_data, tmp_path):
+    """``train --stop-at N`` ends after N updates of a longer schedule; ``--resume`` finishes it exactly."""
+    from activescene.cli import main
+    from activescene.train.config import dump_run_config
+
+    config_file = tmp_path / "run.json"
+    config_file.write_text(json.dumps(dump_run_config(tiny_run_config(tiny_data, steps=5, checkpoint_every=100))))
+    train(tiny_run_config(tiny_data, steps=5, checkpoint_every=100), tmp_path / "whole", progress=False)
+    assert main(["train", "--config", str(config_file), "--out", str(tmp_path / "cli"), "--quiet", "--stop-at", "2"]) == 0
+    assert sorted(logged_losses(tmp_path / "cli")) == [1, 2]
+    assert main(["train", "--resume", str(tmp_path / "cli"), "--quiet"]) == 0
+    assert logged_losses(tmp_path / "cli") == logged_losses(tmp_path / "whole")
+
+
 def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tmp_path):
     config = tiny_run_config(tiny_data, steps=2)
     train(config, tmp_path / "run", progress=False)

@@ -211,7 +211,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         config = load_run_config(args.config, args.overrides)
         run = args.out
-    last = train(config, run, resume=bool(args.resume), progress=not args.quiet).metrics
+    last = train(config, run, resume=bool(args.resume), progress=not args.quiet, stop_at=args.stop_at).metrics
     if last:
         print(f"step {last.get('step')}: loss {last.get('loss', float('nan')):.4f}; run folder {run}")
     return 0
@@ -287,6 +287,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (default runs/train)")
     p.add_argument("--resume", type=Path, help="continue the run in this folder exactly where it stopped")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--stop-at",
+        type=positive_int,
+        help="stop after this many updates (with a checkpoint) while the schedule follows train.steps: "
+        "a time slice of a longer run, continued with --resume",
+    )
     p.add_argument("overrides", nargs="*", help="key=value overrides, e.g. train.steps=100 model.encoder=cnn")
     p.set_defaults(func=cmd_train)
 
