@@ -37,7 +37,13 @@ for run in ${RUNS:-scene_map:scene_map scene_map-memoryless:scene_map:model.map_
     fi
 done
 for pid in "${pids[@]}"; do wait "$pid"; done
-$A evaluate "${runs[@]}" --data data/cpu-small --out "$OUT"
+$A evaluate "${runs[@]}" --data data/cpu-small  # each run's scores go to its eval/
+# One table of every run of this seed evaluated so far (runs trained a few at a time, RUNS, join it).
+evaluated=()
+for name in scene_map scene_map-memoryless cnn_lstm cnn convlstm; do
+    [ -f runs/cpu-small-$name$SUFFIX/eval/metrics.json ] && evaluated+=(runs/cpu-small-$name$SUFFIX)
+done
+.venv/bin/python scripts/combine_evaluations.py "${evaluated[@]}" --out "$OUT"
 if [[ " ${runs[*]} " == *" runs/cpu-small-scene_map$SUFFIX "* && " ${runs[*]} " == *" runs/cpu-small-scene_map-memoryless$SUFFIX "* ]]; then
     .venv/bin/python scripts/paired_difference.py runs/cpu-small-scene_map$SUFFIX \
         runs/cpu-small-scene_map-memoryless$SUFFIX --data data/cpu-small/occluded/test > "$OUT/paired.md"

@@ -95,3 +95,29 @@ def test_stacking_and_rays_count_every_object_once(tiny_data, tmp_path):
     under = sum(o["above"] is not None for m in scenes for o in m["objects"])  # they have an object above
     assert confusion[2].sum() == under
     assert rates["pixel_to_class"]["objects"] == rates["position_to_class"]["objects"] > 0
+
+
+def test_combine_evaluations_joins_runs_and_refuses_other_data(tmp_path, monkeypatch):
+    import json
+    import sys
+
+    def evaluated(name: str, data: str, value: float) -> Path:
+        score = {"value": value, "low": value - 0.01, "high": value + 0.01, "scenes": 10, "queries": 40.0}
+        splits = {"occluded": {"position_to_class": score, "_data": data, "_part": "test"}}
+        (tmp_path / name / "eval").mkdir(parents=True)
+        (tmp_path / name / "eval" / "metrics.json").write_text(
+            json.dumps({"runs": [{"run": name, "encoder": "cnn", "step": 7, "splits": splits}]})
+        )
+        return tmp_path / name
+
+    a, b = evaluated("a", "d/occluded/test", 0.25), evaluated("b", "d/occluded/test", 0.5)
+    other = evaluated("c", "elsewhere/occluded/test", 0.5)
+    script = load_script("combine_evaluations")
+    monkeypatch.setattr(sys, "argv", ["combine", str(a), str(b), "--out", str(tmp_path / "out")])
+    assert script.main() == 0
+    runs = json.loads((tmp_path / "out" / "metrics.json").read_text())["runs"]
+    assert [r["run"] for r in runs] == ["a", "b"]
+    assert "0.250" in (tmp_path / "out" / "tables.md").read_text()
+    monkeypatch.setattr(sys, "argv", ["combine", str(a), str(other), "--out", str(tmp_path / "out2")])
+    with pytest.raises(SystemExit, match="scored on"):
+        script.main()
