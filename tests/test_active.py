@@ -167,7 +167,8 @@ def test_active_training_runs_and_logs_the_q_loss(tiny_data, tmp_path):
 def test_evaluate_active_gives_curves_for_every_policy(tiny_data, q_model, tmp_path):
     save_model(q_model, tmp_path / "run" / "checkpoint")
     result = evaluate_active(tmp_path / "run", tiny_data / "occluded" / "test", episodes=6, frames=4,
-                             policies=("greedy", "random", "static+1"), batch_size=4, resamples=50)  # fmt: skip
+                             policies=("greedy", "random", "static+1", "static+2"), batch_size=4,
+                             resamples=50)  # fmt: skip
     for s in result["policies"].values():
         assert len(s["mean"]) == 4 and all(
             lo <= m <= hi for m, lo, hi in zip(s["mean"], s["low"], s["high"], strict=True)
@@ -176,9 +177,14 @@ def test_evaluate_active_gives_curves_for_every_policy(tiny_data, q_model, tmp_p
     # The first frame is the same start view for every policy, so its score is too.
     firsts = {round(s["mean"][0], 9) for s in result["policies"].values()}
     assert len(firsts) == 1
+    # The tiny scenes have 6 views: +1 for 4 frames sees 4 of them, +2 only 3 (0, 2, 4, then 0 again).
+    static1, static2 = result["policies"]["static+1"], result["policies"]["static+2"]
+    assert static1["distinct_views"] == 4 and static2["distinct_views"] == 3
+    assert static2["moves"]["+2"] == 1 and sum(result["policies"]["random"]["moves"].values()) == pytest.approx(1)
     paths = write_active_report(result, tmp_path / "report")
     assert all(p.exists() for p in paths.values())
-    assert "| static+1 |" in paths["md"].read_text() and paths["csv"].read_text().count("\n") == 1 + 3 * 4
+    assert "| static+1 |" in paths["md"].read_text() and paths["csv"].read_text().count("\n") == 1 + 4 * 4
+    assert "| 3.0 | +2 (100%) |" in paths["md"].read_text()
 
 
 def test_make_wraps_the_environment_in_a_time_limit_of_one_episode(tiny_data, q_model):

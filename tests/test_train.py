@@ -63,7 +63,8 @@ def test_cli_stop_at_slices_the_preset_schedule(tiny_data, tmp_path):
     config_file = tmp_path / "run.json"
     config_file.write_text(json.dumps(dump_run_config(tiny_run_config(tiny_data, steps=5, checkpoint_every=100))))
     train(tiny_run_config(tiny_data, steps=5, checkpoint_every=100), tmp_path / "whole", progress=False)
-    assert main(["train", "--config", str(config_file), "--out", str(tmp_path / "cli"), "--quiet", "--stop-at", "2"]) == 0
+    argv = ["train", "--config", str(config_file), "--out", str(tmp_path / "cli"), "--quiet", "--stop-at", "2"]
+    assert main(argv) == 0
     assert sorted(logged_losses(tmp_path / "cli")) == [1, 2]
     assert main(["train", "--resume", str(tmp_path / "cli"), "--quiet"]) == 0
     assert logged_losses(tmp_path / "cli") == logged_losses(tmp_path / "whole")

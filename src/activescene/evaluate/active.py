@@ -21,7 +21,7 @@ from torch.utils.data import DataLoader
 
 from activescene.active.policies import make_policy
 from activescene.active.rollout import rollout
-from activescene.data.clips import ClipDataset, collate
+from activescene.data.clips import ACTIONS, ClipDataset, collate
 from activescene.data.read import evaluation_parts
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval
@@ -59,10 +59,12 @@ def evaluate_active(
     starts = episode_starts(episodes, V, seed)
     batches = [list(range(i, min(episodes, i + batch_size))) for i in range(0, episodes, batch_size)]
     curves: dict[str, np.ndarray] = {}
+    distinct: dict[str, np.ndarray] = {}  # (episodes,) how many different views each episode saw
+    moves: dict[str, np.ndarray] = {}  # (len(ACTIONS),) how often each move was taken
     for name in policies:
         policy = make_policy(name)
         rng = np.random.default_rng([seed, RANDOM_MOVES_STREAM])  # the random policy's moves, the same for every model
-        rows = []
+        rows, seen, taken = [], [], np.zeros(len(ACTIONS), dtype=np.int64)
         loader = DataLoader(dataset, batch_sampler=[[items[e] for e in b] for b in batches], collate_fn=collate,
                             num_workers=num_workers)  # fmt: skip
         for idx, batch in zip(batches, loader, strict=True):
@@ -70,7 +72,10 @@ def evaluate_active(
             start = torch.as_tensor(starts[idx], device=device)
             result = rollout(model, batch, start, frames, policy, rng, train=False, score=True)
             rows.append(result.success.cpu().numpy())
+            seen += [len(set(row)) for row in result.views.cpu().tolist()]
+            taken += np.bincount(result.actions.cpu().numpy().ravel(), minlength=len(ACTIONS))
         curves[name] = np.concatenate(rows)  # (episodes, frames)
+        distinct[name], moves[name] = np.array(seen), taken
     summary = {}
     for name, success in curves.items():
         ones = np.ones(len(success))
@@ -84,9 +89,19 @@ def evaluate_active(
             "frames_to_peak": int(mean.argmax()) + 1,
             "at_5": float(mean[min(4, frames - 1)]),
             "at_14": float(mean[min(13, frames - 1)]),
+            "distinct_views": float(distinct[name].mean()),
+            "moves": dict(
+                zip((f"{a:+d}" for a in ACTIONS), (moves[name] / max(1, moves[name].sum())).tolist(), strict=True)
+            ),
         }
     return {"run": str(run), "data": str(data), "episodes": episodes, "frames": frames, "seed": seed,
             "policies": summary}  # fmt: skip
+
+
+def commonest(moves: dict[str, float], top: int = 2) -> str:
+    """The ``top`` most frequent moves and their shares, e.g. ``+5 (81%), -5 (12%)``."""
+    ranked = sorted(moves.items(), key=lambda kv: -kv[1])[:top]
+    return ", ".join(f"{move} ({share:.0%})" for move, share in ranked if share > 0) or "-"
 
 
 def write_active_report(result: dict[str, Any], out: Path | str) -> dict[str, Path]:
@@ -126,14 +141,15 @@ def write_active_report(result: dict[str, Any], out: Path | str) -> dict[str, Pa
         f"`{result['data']}` (the same scenes and start views for every policy; 95% bootstrap intervals).",
         "Thesis (figure 4.1): greedy peaked at 0.87 after 5 frames; static +2 reached about 0.81 by frame 14.",
         "",
-        "| policy | peak | frames to peak | frame 5 | frame 14 |",
-        "|---|---|---|---|---|",
+        "| policy | peak | frames to peak | frame 5 | frame 14 | different views seen | commonest moves |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, s in result["policies"].items():
         f5, f14 = min(4, result["frames"] - 1), min(13, result["frames"] - 1)
         lines.append(
             f"| {name} | {s['peak']:.3f} | {s['frames_to_peak']} | {s['at_5']:.3f} [{s['low'][f5]:.3f}, "
-            f"{s['high'][f5]:.3f}] | {s['at_14']:.3f} [{s['low'][f14]:.3f}, {s['high'][f14]:.3f}] |"
+            f"{s['high'][f5]:.3f}] | {s['at_14']:.3f} [{s['low'][f14]:.3f}, {s['high'][f14]:.3f}] | "
+            f"{s.get('distinct_views', float('nan')):.1f} | {commonest(s.get('moves', {}))} |"
         )
     paths["md"].write_text("\n".join(lines) + "\n")
     return paths
