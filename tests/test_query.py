@@ -155,6 +155,7 @@ def test_tasks_label_scenes_by_hand():
     assert task_by_name("contains-red").label(meta) == 1 and task_by_name("contains-green").label(meta) == 0
     assert task_by_name("contains-cone").label(meta) == 1 and task_by_name("contains-diamond").label(meta) == 0
     assert task_by_name("count-objects").label(meta) == 2 and task_by_name("any-stacked").label(meta) == 1
+    assert task_by_name("count-stacked").label(meta) == 1 and task_by_name("count-stacked").label({"objects": []}) == 0
     with pytest.raises(ConfigError, match="neither a colour"):
         task_by_name("contains-pink")
     with pytest.raises(ConfigError, match="expected contains-COLOUR"):

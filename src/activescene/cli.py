@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("few-shot", help="learn a new question from a few scenes on the frozen embedding")
-    p.add_argument("task", help="contains-COLOUR, contains-SHAPE, count-objects or any-stacked")
+    p.add_argument("task", help="contains-COLOUR, contains-SHAPE, count-objects, any-stacked or count-stacked")
     p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
     p.add_argument("--data", type=Path, default=Path("data/cpu-small"), help="dataset root (SPLIT/train, SPLIT/test)")
     p.add_argument("--split", default="occluded", help="clear or occluded (default)")

@@ -10,8 +10,8 @@ what the embedding saves.
 
 A task is a function from the scene JSON to an integer label
 (``Task(name, label, classes)``); the built-in ones are ``contains-COLOUR``
-(e.g. ``contains-red``, the thesis's), ``contains-SHAPE``, ``count-objects``
-and ``any-stacked`` (``task_by_name``). Each scene is seen along the
+(e.g. ``contains-red``, the thesis's), ``contains-SHAPE``, ``count-objects``,
+``any-stacked`` and ``count-stacked`` (``task_by_name``). Each scene is seen along the
 evaluation's clip (18 frames along +2 from a seeded start) and labelled at its
 last frame.
 """
@@ -46,7 +46,7 @@ class Task:
 
 def task_by_name(name: str) -> Task:
     """``contains-red`` .. ``contains-purple``, ``contains-cube`` .. ``contains-cylinder``, ``count-objects``,
-    ``any-stacked``."""
+    ``any-stacked``, ``count-stacked`` (how many objects stand on another)."""
     if name.startswith("contains-"):
         what = name.removeprefix("contains-")
         if what in COLORS:
@@ -58,7 +58,11 @@ def task_by_name(name: str) -> Task:
         return Task(name, lambda meta: len(meta["objects"]), 11)  # 0..10 objects: the head picks the count
     if name == "any-stacked":
         return Task(name, lambda meta: int(any(o["below"] is not None for o in meta["objects"])), 2)
-    raise ConfigError(f"task {name!r}: expected contains-COLOUR, contains-SHAPE, count-objects or any-stacked")
+    if name == "count-stacked":  # in the cpu-small scenes nearly every scene has a stack; how many is the question
+        return Task(name, lambda meta: sum(o["below"] is not None for o in meta["objects"]), 11)
+    raise ConfigError(
+        f"task {name!r}: expected contains-COLOUR, contains-SHAPE, count-objects, any-stacked or count-stacked"
+    )
 
 
 class Head(nn.Module):
