@@ -2,7 +2,8 @@
 # Active vision on the cpu-small preset (results/cpu-small/active/): after scripts/reproduce_cpu_small.sh.
 # The supervised scene_map run is trained on jointly with a new Q stream (docs/active.md) for 500 updates of
 # 16 episodes; exploration decays by 0.9995 per episode (the thesis's 0.9999 would stay near 0.45 within this
-# budget). Then 500 test episodes of 14 frames for every policy. About 15 minutes on 2 cores.
+# budget). Then 500 test episodes of 14 frames for every policy. About 30 minutes on one thread beside other
+# work (26 to train, 4 to evaluate).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
