@@ -121,3 +121,14 @@ def test_combine_evaluations_joins_runs_and_refuses_other_data(tmp_path, monkeyp
     monkeypatch.setattr(sys, "argv", ["combine", str(a), str(other), "--out", str(tmp_path / "out2")])
     with pytest.raises(SystemExit, match="scored on"):
         script.main()
+
+
+def test_tasks_from_answers_scores_every_task_on_every_scene(tiny_data, tmp_path):
+    import activescene
+
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
+    script = load_script("tasks_from_answers")
+    results = script.score(activescene.load_model(tmp_path / "m"), tiny_data / "occluded" / "test", script.TASKS, 4)
+    assert set(results) == set(script.TASKS)
+    assert all(r["scenes"] == 4 and 0 <= r["low"] <= r["value"] <= r["high"] <= 1 for r in results.values())
