@@ -1,6 +1,6 @@
 # cpu-small: 64 x 64 frames and small widths for a 2-core CPU. The main model is scene_map (a top-down map
 # memory read by place, docs/models.md) with per-pixel class supervision; the thesis's encoders train with
-# the same recipe (model.encoder=cnn | cnn_lstm | convlstm). 4,000 updates: about 55 minutes alone on 2 cores
+# the same recipe (model.encoder=cnn | cnn_lstm | convlstm). 4,000 updates: about 54 minutes alone on 2 cores
 # (README "Results"; scripts/reproduce_cpu_small.sh trains two runs side by side, one thread each).
 # Data: activescene generate-suite --out data/cpu-small --resolution 64 --train 4000 --val 500 --test 1000 --workers 2
 model:
