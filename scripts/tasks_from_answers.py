@@ -5,10 +5,10 @@
 A diagnosis for the few-shot heads (docs/query.md): if a model's listed objects
 already answer ``contains-red`` or ``count-stacked``, the embedding holds the
 answer and a head that does worse loses it. Each scene is watched along 18
-frames at +2 views from a start drawn from ``--seed``; ``contains-COLOUR`` /
-``contains-SHAPE`` is whether a listed object has it, ``count-objects`` the
-length of the list, ``any-stacked`` / ``count-stacked`` from ``Scene.below`` of
-each listed object. Prints one Markdown row per task: accuracy with a 95%
+frames at +2 views from a start drawn from ``--seed``; the model's listed
+objects (and ``Scene.below`` of each) are written as a scene JSON and scored
+with the task's own label function (``activescene.fewshot.task_by_name``), the
+one that labels the true scene. Prints one Markdown row per task: accuracy with a 95%
 bootstrap interval over scenes, and the rate of the commonest label.
 """
 
@@ -27,29 +27,27 @@ from activescene.fewshot import task_by_name
 TASKS = ("contains-red", "contains-cone", "count-objects", "any-stacked", "count-stacked")
 
 
-def answer(task: str, scene) -> int:
+def answered_scene(scene) -> dict:
+    """The model's answers about ``scene`` as a scene JSON of its listed objects (``color``, ``shape``, and
+    ``below`` set where ``Scene.below`` names a support), so a task's own label function scores them."""
     objects = scene.objects()
-    if task.startswith("contains-"):
-        what = task.removeprefix("contains-")
-        return int(any(what in (o.colour, o.shape) for o in objects))
-    if task == "count-objects":
-        return len(objects)
-    stacked = sum(scene.below(o) is not None for o in objects)
-    return int(stacked > 0) if task == "any-stacked" else stacked
+    return {"objects": [{"color": o.colour, "shape": o.shape, "below": 0 if scene.below(o) is not None else None}
+                        for o in objects]}  # fmt: skip
 
 
 def score(model, data, tasks, scenes: int, seed: int = 0) -> dict[str, dict]:
     rng = np.random.default_rng(seed)
+    labellers = {t: task_by_name(t).label for t in tasks}
     hits = {t: [] for t in tasks}
     labels = {t: [] for t in tasks}
     for record in itertools.islice(read_scenes(data), scenes):
         views = record.rgb.shape[0]
         start = int(rng.integers(views))
         scene = model.observe().perceive_record(record, [(start + 2 * i) % views for i in range(18)])
-        for t in tasks:
-            label = task_by_name(t).label(record.meta)
-            labels[t].append(label)
-            hits[t].append(float(answer(t, scene) == label))
+        answered = answered_scene(scene)
+        for t, label in labellers.items():
+            labels[t].append(label(record.meta))
+            hits[t].append(float(label(answered) == labels[t][-1]))
     out = {}
     for t in tasks:
         h = np.array(hits[t])
