@@ -24,9 +24,10 @@ train_run() {  # NAME ENCODER [OVERRIDE]
 }
 
 # NAME:ENCODER[:OVERRIDE]; scene_map-memoryless clears its map before every frame (model.map_memory=false).
+ALL_RUNS="scene_map:scene_map scene_map-memoryless:scene_map:model.map_memory=false cnn_lstm:cnn_lstm cnn:cnn \
+    convlstm:convlstm"
 runs=() pids=()
-for run in ${RUNS:-scene_map:scene_map scene_map-memoryless:scene_map:model.map_memory=false \
-                   cnn_lstm:cnn_lstm cnn:cnn convlstm:convlstm}; do
+for run in ${RUNS:-$ALL_RUNS}; do
     IFS=: read -r name encoder extra <<< "$run"
     runs+=(runs/cpu-small-$name$SUFFIX)
     train_run "$name" "$encoder" "$extra" &
@@ -40,7 +41,8 @@ for pid in "${pids[@]}"; do wait "$pid"; done
 $A evaluate "${runs[@]}" --data data/cpu-small  # each run's scores go to its eval/
 # One table of every run of this seed evaluated so far (runs trained a few at a time, RUNS, join it).
 evaluated=()
-for name in scene_map scene_map-memoryless cnn_lstm cnn convlstm; do
+for run in $ALL_RUNS; do
+    name=${run%%:*}
     [ -f runs/cpu-small-$name$SUFFIX/eval/metrics.json ] && evaluated+=(runs/cpu-small-$name$SUFFIX)
 done
 .venv/bin/python scripts/combine_evaluations.py "${evaluated[@]}" --out "$OUT"
