@@ -59,8 +59,7 @@ def evaluate_active(
     starts = episode_starts(episodes, V, seed)
     batches = [list(range(i, min(episodes, i + batch_size))) for i in range(0, episodes, batch_size)]
     curves: dict[str, np.ndarray] = {}
-    distinct: dict[str, np.ndarray] = {}  # (episodes,) how many different views each episode saw
-    moves: dict[str, np.ndarray] = {}  # (len(ACTIONS),) how often each move was taken
+    behaviour: dict[str, dict[str, Any]] = {}  # what each policy did: different views seen, share of each move
     for name in policies:
         policy = make_policy(name)
         rng = np.random.default_rng([seed, RANDOM_MOVES_STREAM])  # the random policy's moves, the same for every model
@@ -75,7 +74,9 @@ def evaluate_active(
             seen += [len(set(row)) for row in result.views.cpu().tolist()]
             taken += np.bincount(result.actions.cpu().numpy().ravel(), minlength=len(ACTIONS))
         curves[name] = np.concatenate(rows)  # (episodes, frames)
-        distinct[name], moves[name] = np.array(seen), taken
+        shares = (taken / max(1, taken.sum())).tolist()
+        behaviour[name] = {"distinct_views": float(np.mean(seen)),
+                           "moves": dict(zip((f"{a:+d}" for a in ACTIONS), shares, strict=True))}  # fmt: skip
     summary = {}
     for name, success in curves.items():
         ones = np.ones(len(success))
@@ -89,10 +90,7 @@ def evaluate_active(
             "frames_to_peak": int(mean.argmax()) + 1,
             "at_5": float(mean[min(4, frames - 1)]),
             "at_14": float(mean[min(13, frames - 1)]),
-            "distinct_views": float(distinct[name].mean()),
-            "moves": dict(
-                zip((f"{a:+d}" for a in ACTIONS), (moves[name] / max(1, moves[name].sum())).tolist(), strict=True)
-            ),
+            **behaviour[name],
         }
     return {"run": str(run), "data": str(data), "episodes": episodes, "frames": frames, "seed": seed,
             "policies": summary}  # fmt: skip
