@@ -4,7 +4,8 @@
 # 7 minutes); runs that exist resume (delete runs/cpu-small-* to start over).
 # Runs train two at a time, one thread each: on 2 cores two one-thread runs together do about 1.4 times the
 # work per second of one two-thread run (docs/performance.md). RUNS picks the runs, OUT the results folder,
-# PARALLEL how many train at once, SEED the seed (results of other seeds go to OUT/seed-SEED).
+# PARALLEL how many train at once, SEED the seed (results of other seeds go to OUT/seed-SEED), STOP_AT an
+# update to stop at (with a checkpoint; the schedule stays the preset's, so a later run without it goes on).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
@@ -16,10 +17,10 @@ $A generate-suite --out data/cpu-small --resolution 64 --train 4000 --val 500 --
 train_run() {  # NAME ENCODER [OVERRIDE]
     local name=$1 encoder=$2 extra=${3:-}
     if [ -d runs/cpu-small-$name$SUFFIX/checkpoint ]; then
-        $A train --resume runs/cpu-small-$name$SUFFIX --quiet
+        $A train --resume runs/cpu-small-$name$SUFFIX --quiet ${STOP_AT:+--stop-at $STOP_AT}
     else
-        $A train --config configs/cpu-small.yaml --out runs/cpu-small-$name$SUFFIX --quiet model.encoder=$encoder \
-            train.threads=1 train.seed=$SEED $extra
+        $A train --config configs/cpu-small.yaml --out runs/cpu-small-$name$SUFFIX --quiet \
+            ${STOP_AT:+--stop-at $STOP_AT} model.encoder=$encoder train.threads=1 train.seed=$SEED $extra
     fi
 }
 

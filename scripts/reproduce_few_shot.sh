@@ -3,17 +3,25 @@
 # embedding (3,000 updates, the thesis's) trained on the first 200 occluded training scenes and scored on the
 # first 100 occluded test scenes, beside the same head on a fresh encoder trained from raw frames on the same
 # 200 scenes (BASELINE_STEPS updates of 8 clips of 18 frames, about 15 minutes each on one core); then
-# contains-red from 20 scenes (both methods) and 50 (the frozen embedding). About 95 minutes on one core.
+# contains-red from 20 scenes (both methods) and 50 (the frozen embedding). First, the choice of head: both
+# heads on the frozen embedding, scored on 100 val scenes (results/few-shot/val/). About 100 minutes on one core.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
 MODEL=${MODEL:-cpu-small}
+TASKS=${TASKS:-contains-red contains-cone count-objects any-stacked count-stacked}
 export OMP_NUM_THREADS=${THREADS:-1}
 few_shot() { $A few-shot "$@" --model "$MODEL" --data data/cpu-small; }
-for task in ${TASKS:-contains-red contains-cone count-objects any-stacked count-stacked}; do
+for head in slots cells; do
+    for task in $TASKS; do few_shot "$task" --head $head --test-part val --out results/few-shot/val/$head; done
+done
+for task in $TASKS; do
     few_shot "$task" --baseline-steps "${BASELINE_STEPS:-1000}" --out results/few-shot
 done
 few_shot contains-red --train-scenes 20 --baseline-steps "${BASELINE_STEPS:-1000}" --out results/few-shot/train-20
 few_shot contains-red --train-scenes 50 --out results/few-shot/train-50
 tables=$(ls results/few-shot/*.md results/few-shot/train-*/*.md | grep -v summary.md)
 cat $tables | awk 'NR == 1 || NR == 2 || !/^\| task|^\|---/' > results/few-shot/summary.md
+for head in slots cells; do
+    cat results/few-shot/val/$head/*.md | awk 'NR == 1 || NR == 2 || !/^\| task|^\|---/' > results/few-shot/val/$head.md
+done

@@ -14,7 +14,7 @@ import activescene
 from activescene.config import from_dict
 from activescene.data.read import read_scenes
 from activescene.errors import ConfigError
-from activescene.fewshot import Task, few_shot, from_scratch, task_by_name
+from activescene.fewshot import SlotHead, Task, few_shot, from_scratch, slot_features, task_by_name
 from activescene.models import ModelConfig, build_model
 from activescene.models.io import save_model
 from activescene.query import ClassAnswer, SceneObject, bundled_path
@@ -147,6 +147,55 @@ def test_few_shot_on_a_frozen_embedding_learns_a_trivial_task(tiny_data, tiny_mo
     scratch = from_scratch(activescene.load_model(tiny_model_dir).network, always, train, test, train_scenes=8,
                            test_scenes=4, steps=5, batch=2, resamples=50)  # fmt: skip
     assert scratch["method"] == "from scratch" and 0 <= scratch["value"] <= 1
+
+
+def test_the_slot_head_reads_what_enumerate_lists(tiny_model_dir):
+    """``slot_features`` holds the enumerate stream's own slots (has-more logit, probabilities, height); a
+    slot head learns a count of listed objects exactly (its one-hot count is a lookup), where the task's
+    label is computed by hand from the same features."""
+    model = activescene.load_model(tiny_model_dir).network.eval()
+    cap = model.config.enumerate_cap
+    emb = model.embed(torch.rand(3, 2, 4, model.config.resolution, model.config.resolution))[:, -1]
+    with torch.no_grad():
+        features = slot_features(model, emb)
+        slots = model.streams["enumerate"].slots(model.read(emb[:, None]))
+    assert features.shape == (3, cap, 2 + 7 + 5 + 35)
+    assert torch.equal(features[..., 0], slots["more"][:, 0])
+    assert torch.allclose(features[..., 1:8].sum(-1), torch.ones(3, cap)) and torch.allclose(
+        features[..., 13:48].sum(-1), torch.ones(3, cap), atol=1e-5
+    )
+    torch.manual_seed(0)
+    x = torch.randn(64, cap, features.shape[-1]) * 3  # slots of made-up scenes
+    y = (x[..., 0] > 0).sum(1)  # how many slots say "more"
+    head = SlotHead(model, cap + 1)
+    opt = torch.optim.Adam(head.parameters(), 0.05)
+    for _ in range(300):
+        loss = torch.nn.functional.cross_entropy(head(x), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert (head(x).argmax(-1) == y).all()
+
+
+def test_the_from_scratch_baseline_trains_the_stream_its_head_reads(tiny_data, tiny_model_dir, monkeypatch):
+    """With the slot head, the fresh model's enumerate stream learns beside its encoder; the cells head
+    reads the map, and a head of no known kind is refused by name."""
+    import activescene.fewshot as fewshot
+
+    built = []
+    monkeypatch.setattr(fewshot, "build_model", lambda config: built.append(build_model(config)) or built[-1])
+    model = activescene.load_model(tiny_model_dir).network
+    train, test = tiny_data / "clear" / "train", tiny_data / "occluded" / "test"
+    always = Task("always", lambda meta: 1, 2)
+    torch.manual_seed(0)
+    before = build_model(model.config).streams["enumerate"].state_dict()  # the fresh model's seeded start
+    from_scratch(model, always, train, test, train_scenes=4, test_scenes=2, steps=2, batch=2, resamples=10)
+    after = built[-1].streams["enumerate"].state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before), "the enumerate stream was not trained"
+    cells = few_shot(model, always, train, test, train_scenes=4, test_scenes=2, steps=5, resamples=10, head="cells")
+    assert cells["head"] == "cells" and 0 <= cells["value"] <= 1
+    with pytest.raises(ConfigError, match="few-shot head 'mlp'"):
+        few_shot(model, always, train, test, train_scenes=4, test_scenes=2, steps=5, head="mlp")
 
 
 def test_tasks_label_scenes_by_hand():

@@ -177,14 +177,17 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
 
     if args.split not in SPLITS:
         raise ConfigError(f"--split: expected one of {SPLITS}, got {args.split!r}")
+    if args.test_part not in ("test", "val"):
+        raise ConfigError(f"--test-part: expected test or val, got {args.test_part!r}")
     task = task_by_name(args.task)
     model = load_model(args.model).network
     train = Path(args.data) / args.split / "train"
-    test = Path(args.data) / args.split / "test"
-    results = [few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed)]
+    test = Path(args.data) / args.split / args.test_part
+    results = [few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed,
+                        head=args.head)]  # fmt: skip
     if args.baseline_steps:
         results.append(from_scratch(load_model(args.model).network, task, train, test, args.train_scenes,
-                                    args.test_scenes, args.baseline_steps, seed=args.seed))  # fmt: skip
+                                    args.test_scenes, args.baseline_steps, seed=args.seed, head=args.head))  # fmt: skip
     table = markdown_rows(results)
     print(table)
     if args.out:
@@ -344,6 +347,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train-scenes", type=positive_int, default=200)
     p.add_argument("--test-scenes", type=positive_int, default=100)
     p.add_argument("--steps", type=positive_int, default=3000, help="updates of the new head (the thesis: 3,000)")
+    p.add_argument("--head", default="slots", help="slots (default: reads what enumerate lists) or cells "
+                   "(reads the decoded map, or the vector embedding); docs/query.md")  # fmt: skip
+    p.add_argument("--test-part", default="test", help="the part scored: test (default) or val, where heads "
+                   "and settings are chosen")  # fmt: skip
     p.add_argument(
         "--baseline-steps",
         type=count_int,

@@ -33,7 +33,8 @@ from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evalu
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import summarize
 from activescene.models.model import SceneModel, build_model
-from activescene.scene.world import COLORS, SHAPES
+from activescene.models.streams import NC, NS
+from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES
 
 
 @dataclass(frozen=True)
@@ -65,9 +66,55 @@ def task_by_name(name: str) -> Task:
     )
 
 
-class Head(nn.Module):
-    """The new stream: a small MLP on a vector embedding, or on a map a 1 x 1 convolution over the decoded
-    cells, a max over them (does any cell hold it?) and a mean (how many?), then a linear layer."""
+HEADS = ("slots", "cells")
+
+
+def slot_features(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
+    """What the ``enumerate`` stream lists of embeddings (B, E), one row per slot (B, K, 2 + NC + NS + NC * NS):
+    the slot's has-more logit, its colour, shape and class (colour x shape) probabilities, and its height above
+    the floor in object heights (one on another stands at one). Pose-free, like the questions."""
+    stream = model.streams["enumerate"]
+    slots = stream.slots(model.read(emb[:, None]))
+    more = slots["more"][:, 0, :, None]  # (B, K, 1)
+    colour, shape = slots["color"][:, 0].softmax(-1), slots["shape"][:, 0].softmax(-1)
+    joint = (colour[..., :, None] * shape[..., None, :]).flatten(-2)
+    height = slots["position"][:, 0, :, 2:] / OBJECT_SIZE
+    return torch.cat([more, colour, shape, joint, height], -1)
+
+
+def cell_features(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
+    """The embeddings (B, E), or for a map the decoded map (B, L * C, G, G), every level's features as channels."""
+    if model.reader is None:
+        return emb
+    return model.reader(emb[:, None]).features[:, 0].flatten(1, 2)
+
+
+class SlotHead(nn.Module):
+    """The new stream on what ``enumerate`` lists (``slot_features``): one linear layer over the slots pooled.
+    Each slot's colour, shape and class probabilities and whether it stands on another, weighted by its
+    has-more probability, are summed (how many?) and maxed (is there one?) over the slots, beside how many
+    objects are listed (has-more above one half, as ``Scene.objects``) and how many of those stand on another,
+    each one-hot (a count is a category to a linear layer). "Is anything red" is then seven weights."""
+
+    def __init__(self, model: SceneModel, classes: int) -> None:
+        super().__init__()
+        self.cap = model.config.enumerate_cap
+        per_slot = NC + NS + NC * NS + 1
+        self.out = nn.Linear(2 * per_slot + 2 * (self.cap + 1), classes)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        more = features[..., 0].sigmoid()  # (B, K)
+        on_another = features[..., -1] > 0.5
+        per_slot = torch.cat([features[..., 1:-1], on_another[..., None].to(features.dtype)], -1) * more[..., None]
+        listed = more > 0.5
+        counts = [F.one_hot(c.sum(1), self.cap + 1).to(features.dtype) for c in (listed, listed & on_another)]
+        return self.out(torch.cat([per_slot.sum(1), per_slot.amax(1), *counts], -1))
+
+
+class CellHead(nn.Module):
+    """The new stream on ``cell_features``: a small MLP on a vector embedding, or on a map a 1 x 1 convolution
+    over the decoded cells, a max over them (does any cell hold it?) and a mean (how many?), then a linear
+    layer."""
 
     def __init__(self, model: SceneModel, classes: int, hidden: int = 64) -> None:
         super().__init__()
@@ -87,16 +134,26 @@ class Head(nn.Module):
         return self.out(torch.cat([cells.amax(-1), cells.mean(-1)], -1))
 
 
-def features_of(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
-    """What the head reads of embeddings (B, E): the embeddings, or the decoded map (B, L * C, G, G)."""
-    if model.reader is None:
-        return emb
-    return model.reader(emb[:, None]).features[:, 0].flatten(1, 2)  # every level's features as channels
+def _check(head: str) -> str:
+    if head not in HEADS:
+        raise ConfigError(f"few-shot head {head!r}: expected one of {HEADS}")
+    return head
+
+
+def features_of(model: SceneModel, emb: torch.Tensor, head: str = "slots") -> torch.Tensor:
+    """What a head of kind ``head`` (``HEADS``) reads of embeddings (B, E)."""
+    return slot_features(model, emb) if _check(head) == "slots" else cell_features(model, emb)
+
+
+def make_head(model: SceneModel, classes: int, head: str = "slots") -> nn.Module:
+    return SlotHead(model, classes) if _check(head) == "slots" else CellHead(model, classes)
 
 
 @torch.no_grad()
-def embed_scenes(model: SceneModel, folder: Path | str, count: int, seed: int = 0, batch: int = 25) -> torch.Tensor:
-    """The head's inputs for the first ``count`` scenes of ``folder``, each at the last frame of its clip."""
+def embed_scenes(
+    model: SceneModel, folder: Path | str, count: int, seed: int = 0, batch: int = 25, head: str = "slots"
+) -> torch.Tensor:
+    """A ``head``'s inputs for the first ``count`` scenes of ``folder``, each at the last frame of its clip."""
     mc = model.config
     dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
     if count > len(dataset):
@@ -106,7 +163,7 @@ def embed_scenes(model: SceneModel, folder: Path | str, count: int, seed: int = 
     model.eval()
     for i in range(0, count, batch):
         clips = collate([dataset[it] for it in items[i : i + batch]])
-        out.append(features_of(model, model.embed(clips["frames"])[:, -1]))
+        out.append(features_of(model, model.embed(clips["frames"])[:, -1], head))
     return torch.cat(out)
 
 
@@ -134,29 +191,30 @@ def _score(logits: torch.Tensor, labels: torch.Tensor, task: Task, resamples: in
 def few_shot(
     model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
     test_scenes: int = 100, steps: int = 3000, batch: int = 32, lr: float = 1e-3, seed: int = 0,
-    resamples: int = 1000,
+    resamples: int = 1000, head: str = "slots",
 ) -> dict[str, Any]:  # fmt: skip
     """Train a new head on the frozen embedding; accuracy on the test scenes with a 95% interval."""
     torch.manual_seed(seed)
     start = time.perf_counter()
     for p in model.parameters():
         p.requires_grad_(False)
-    x_train, y_train = embed_scenes(model, train, train_scenes, seed), labels_of(train, train_scenes, task)
-    x_test, y_test = embed_scenes(model, test, test_scenes, seed), labels_of(test, test_scenes, task)
-    head = Head(model, task.classes)
-    opt = torch.optim.AdamW(head.parameters(), lr)
+    x_train = embed_scenes(model, train, train_scenes, seed, head=head)
+    x_test = embed_scenes(model, test, test_scenes, seed, head=head)
+    y_train, y_test = labels_of(train, train_scenes, task), labels_of(test, test_scenes, task)
+    net = make_head(model, task.classes, head)
+    opt = torch.optim.AdamW(net.parameters(), lr)
     rng = np.random.default_rng(seed)
     for _ in range(steps):
         pick = torch.from_numpy(rng.integers(train_scenes, size=batch))
-        loss = F.cross_entropy(head(x_train[pick]), y_train[pick])
+        loss = F.cross_entropy(net(x_train[pick]), y_train[pick])
         opt.zero_grad()
         loss.backward()
         opt.step()
-    head.eval()
+    net.eval()
     with torch.no_grad():
-        result = _score(head(x_test), y_test, task, resamples, seed)
-        result["train_accuracy"] = float((head(x_train).argmax(-1) == y_train).float().mean())
-    result.update(task=task.name, method="frozen embedding", steps=steps, train_scenes=train_scenes,
+        result = _score(net(x_test), y_test, task, resamples, seed)
+        result["train_accuracy"] = float((net(x_train).argmax(-1) == y_train).float().mean())
+    result.update(task=task.name, method="frozen embedding", head=head, steps=steps, train_scenes=train_scenes,
                   minutes=(time.perf_counter() - start) / 60)  # fmt: skip
     return result
 
@@ -164,7 +222,7 @@ def few_shot(
 def from_scratch(
     model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
     test_scenes: int = 100, steps: int = 1000, batch: int = 8, lr: float = 1e-3, seed: int = 0,
-    resamples: int = 1000,
+    resamples: int = 1000, head: str = "slots",
 ) -> dict[str, Any]:  # fmt: skip
     """The baseline: a fresh model of ``model``'s config and the same head, every weight trained on the same
     scenes, from raw frames (sweeps of 18 frames over the training scenes; the label at the last frame)."""
@@ -172,11 +230,8 @@ def from_scratch(
     start = time.perf_counter()
     mc = model.config
     fresh = build_model(mc)
-    head = Head(fresh, task.classes)
-    params = [*fresh.encoder.parameters(), *head.parameters()]
-    if fresh.reader is not None:
-        params += list(fresh.reader.parameters())
-    opt = torch.optim.AdamW(params, lr)
+    net = make_head(fresh, task.classes, head)
+    opt = torch.optim.AdamW([*fresh.parameters(), *net.parameters()], lr)  # the streams the head reads, too
     clips = ClipDataset(train, 18, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale,
                         trajectory="sweep")  # fmt: skip
     labels = labels_of(train, train_scenes, task)
@@ -186,25 +241,26 @@ def from_scratch(
         items = sampler.batch(step)
         frames = collate([clips[it] for it in items])["frames"]
         target = labels[[scene for scene, _ in items]]
-        loss = F.cross_entropy(head(features_of(fresh, fresh.embed(frames)[:, -1])), target)
+        loss = F.cross_entropy(net(features_of(fresh, fresh.embed(frames)[:, -1], head)), target)
         opt.zero_grad()
         loss.backward()
         opt.step()
     fresh.eval()
-    head.eval()
+    net.eval()
     with torch.no_grad():
-        logits = head(embed_scenes(fresh, test, test_scenes, seed))
+        logits = net(embed_scenes(fresh, test, test_scenes, seed, head=head))
     result = _score(logits, labels_of(test, test_scenes, task), task, resamples, seed)
-    result.update(task=task.name, method="from scratch", steps=steps, train_scenes=train_scenes,
+    result.update(task=task.name, method="from scratch", head=head, steps=steps, train_scenes=train_scenes,
                   minutes=(time.perf_counter() - start) / 60)  # fmt: skip
     return result
 
 
 def markdown_rows(results: list[dict[str, Any]]) -> str:
-    lines = ["| task | method | train scenes | updates | accuracy [95%] | positive / majority rate | minutes |",
-             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| task | method | head | train scenes | updates | accuracy [95%] | positive / majority rate | minutes |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in results:
         rate = r.get("positive_rate", r.get("majority_rate"))
-        lines.append(f"| {r['task']} | {r['method']} | {r['train_scenes']} | {r['steps']} | {r['value']:.3f} "
-                     f"[{r['low']:.3f}, {r['high']:.3f}] | {rate:.2f} | {r['minutes']:.1f} |")  # fmt: skip
+        lines.append(f"| {r['task']} | {r['method']} | {r['head']} | {r['train_scenes']} | {r['steps']} | "
+                     f"{r['value']:.3f} [{r['low']:.3f}, {r['high']:.3f}] | {rate:.2f} | "
+                     f"{r['minutes']:.1f} |")  # fmt: skip
     return "\n".join(lines)

@@ -333,6 +333,10 @@ class MapEnumerate(_MapGeometry, Enumerate):
         return {"more": top, "color": picked[..., 1 : 1 + NC], "shape": picked[..., 1 + NC : 1 + NC + NS],
                 "position": position, "maps": maps, "pose": view.pose}  # fmt: skip
 
+    def slots(self, view: MapView) -> dict[str, torch.Tensor]:
+        """The ``enumerate_cap`` peaks of every step, as ``forward`` lists them (no query is needed)."""
+        return self.forward(view, {})
+
     def loss(self, pred, batch, per_step=False):
         maps = pred["maps"]
         B, T, L, _, G, _ = maps.shape

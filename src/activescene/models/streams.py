@@ -320,9 +320,14 @@ class Enumerate(Stream):
         }
 
     def forward(self, emb, batch):
-        B, T, E = emb.shape
         steps = int(batch["valid"].sum(-1).max()) + 1 if self.training else self.config.enumerate_cap
-        pred = self.unroll(emb.reshape(B * T, E), steps)
+        return self.slots(emb, steps)
+
+    def slots(self, emb: torch.Tensor, steps: int | None = None) -> dict[str, torch.Tensor]:
+        """Every output slot (B, T, steps, ...), ``enumerate_cap`` of them unless told, in training as in
+        evaluation (the few-shot heads read them)."""
+        B, T, E = emb.shape
+        pred = self.unroll(emb.reshape(B * T, E), steps or self.config.enumerate_cap)
         return {k: v.reshape(B, T, *v.shape[1:]) for k, v in pred.items()}
 
     def loss(self, pred, batch, per_step=False):
