@@ -20,8 +20,6 @@ for task in $TASKS; do
 done
 few_shot contains-red --train-scenes 20 --baseline-steps "${BASELINE_STEPS:-1000}" --out results/few-shot/train-20
 few_shot contains-red --train-scenes 50 --out results/few-shot/train-50
-tables=$(ls results/few-shot/*.md results/few-shot/train-*/*.md | grep -v summary.md)
-cat $tables | awk 'NR == 1 || NR == 2 || !/^\| task|^\|---/' > results/few-shot/summary.md
-for head in slots cells; do
-    cat results/few-shot/val/$head/*.md | awk 'NR == 1 || NR == 2 || !/^\| task|^\|---/' > results/few-shot/val/$head.md
-done
+one_table() { cat "$@" | awk 'NR == 1 || NR == 2 || !/^\| task|^\|---/'; }  # the tables, one header kept
+one_table $(ls results/few-shot/*.md results/few-shot/train-*/*.md | grep -v summary.md) > results/few-shot/summary.md
+for head in slots cells; do one_table results/few-shot/val/$head/*.md > results/few-shot/val/$head.md; done

@@ -66,9 +66,6 @@ def task_by_name(name: str) -> Task:
     )
 
 
-HEADS = ("slots", "cells")
-
-
 def slot_features(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
     """What the ``enumerate`` stream lists of embeddings (B, E), one row per slot (B, K, 2 + NC + NS + NC * NS):
     the slot's has-more logit, its colour, shape and class (colour x shape) probabilities, and its height above
@@ -134,19 +131,23 @@ class CellHead(nn.Module):
         return self.out(torch.cat([cells.amax(-1), cells.mean(-1)], -1))
 
 
-def _check(head: str) -> str:
+HEADS = {"slots": (slot_features, SlotHead), "cells": (cell_features, CellHead)}
+"""Each kind of few-shot head: what it reads of embeddings, and the head."""
+
+
+def _kind(head: str) -> tuple[Callable[[SceneModel, torch.Tensor], torch.Tensor], type[nn.Module]]:
     if head not in HEADS:
-        raise ConfigError(f"few-shot head {head!r}: expected one of {HEADS}")
-    return head
+        raise ConfigError(f"few-shot head {head!r}: expected one of {list(HEADS)}")
+    return HEADS[head]
 
 
 def features_of(model: SceneModel, emb: torch.Tensor, head: str = "slots") -> torch.Tensor:
     """What a head of kind ``head`` (``HEADS``) reads of embeddings (B, E)."""
-    return slot_features(model, emb) if _check(head) == "slots" else cell_features(model, emb)
+    return _kind(head)[0](model, emb)
 
 
 def make_head(model: SceneModel, classes: int, head: str = "slots") -> nn.Module:
-    return SlotHead(model, classes) if _check(head) == "slots" else CellHead(model, classes)
+    return _kind(head)[1](model, classes)
 
 
 @torch.no_grad()
