@@ -290,8 +290,24 @@ CASES: dict[str, Case] = {
     "active root": Case(["evaluate-active", "{run}", "--data", "{data}", "--policies", "random"], "name one part"),
     "active train part": Case(["evaluate-active", "{run}", "--data", "{data}/clear/train"], "a train part"),
     "active greedy without q": Case(
-        ["evaluate-active", "{run}", "--data", "{data}/occluded/test"], "the greedy policy needs a Q stream"
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "greedy"],
+        "no Q stream, so no greedy",
     ),  # fmt: skip
+    "active plan without plan": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "open-loop"], "no plan.json"
+    ),  # fmt: skip
+    "active frames too many": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--frames", "1000"],
+        "--frames: expected 1 to 100",
+    ),  # fmt: skip
+    "active bad plan": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "plan:+5,x"], "expected moves like"
+    ),  # fmt: skip
+    "active bad margin": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "greedy@x"], "greedy@MARGIN"
+    ),  # fmt: skip
+    "plan on test part": Case(["search-plan", "{run}", "--data", "{data}/occluded/test"], "a test part"),
+    "plan on root": Case(["search-plan", "{run}", "--data", "{data}"], "not a dataset root"),
     "active policy": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "lazy"], "unknown policy 'lazy'"
     ),  # fmt: skip

@@ -4,7 +4,8 @@
 checkpoint (``model.safetensors``, ``model.json``) into
 ``activescene/models/bundled/NAME/``, with ``checksums.json``, a
 ``provenance.json`` (the run, its step, the commit of the code, its merged
-config) and the run's evaluation tables (``evaluation.md``), so that
+config), the run's evaluation tables (``evaluation.md``) and its searched
+open-loop plan (``plan.json``, where it has one), so that
 ``activescene.load_model(NAME)`` and the demo use it. Refreshing the bundle
 when a better run lands is that one command (and a commit).
 """
@@ -17,7 +18,15 @@ import subprocess
 from pathlib import Path
 
 from activescene.errors import ConfigError
-from activescene.models.io import CONFIG, WEIGHTS, bundled_path, find_checkpoint, load_model_weights, write_checksums
+from activescene.models.io import (
+    CONFIG,
+    PLAN_FILE,
+    WEIGHTS,
+    bundled_path,
+    find_checkpoint,
+    load_model_weights,
+    write_checksums,
+)
 
 MAX_BYTES = 20 * 2**20
 """A bundle ships inside the package: at most 20 MiB of weights."""
@@ -67,6 +76,9 @@ def bundle(
     if evaluation.exists():
         shutil.copyfile(evaluation, tmp / "evaluation.md")
         files += ("evaluation.md",)
+    if (run / PLAN_FILE).exists():  # the open-loop baseline searched for this model (activescene search-plan)
+        shutil.copyfile(run / PLAN_FILE, tmp / PLAN_FILE)
+        files += (PLAN_FILE,)
     write_checksums(tmp, files, step)
     shutil.rmtree(folder, ignore_errors=True)
     tmp.rename(folder)

@@ -237,14 +237,37 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate_active(args: argparse.Namespace) -> int:
-    from activescene.evaluate.active import evaluate_active, write_active_report
+    from activescene.evaluate.active import DEFAULT_POLICIES, evaluate_active, write_active_report
+    from activescene.models.io import bundled_path
 
-    result = evaluate_active(args.run, args.data, args.episodes, args.frames, tuple(args.policies), args.seed,
-                             args.batch_size, args.bootstrap, args.device, args.workers,
-                             args.allow_incomplete)  # fmt: skip
-    paths = write_active_report(result, args.out or Path(args.run) / "eval-active")
+    explicit = args.policies is not None
+    result = evaluate_active(args.run, args.data, args.episodes, args.frames,
+                             tuple(args.policies) if explicit else DEFAULT_POLICIES, args.seed, args.batch_size,
+                             args.bootstrap, args.device, args.workers, args.allow_incomplete, args.reference,
+                             explicit=explicit, progress=not args.quiet)  # fmt: skip
+    run = Path(args.run)
+    bundled = not run.exists() and bundled_path(str(args.run)).is_dir()
+    out = args.out or (Path("runs") / str(args.run) / "eval-active" if bundled else run / "eval-active")
+    paths = write_active_report(result, out)
     print(paths["md"].read_text())
-    print(f"wrote {paths['png']}, {paths['csv']}, {paths['md']}")
+    print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
+def cmd_search_plan(args: argparse.Namespace) -> int:
+    from activescene.active.planning import search_plan, write_plan
+    from activescene.models.io import PLAN_FILE, bundled_path, load_model_weights
+
+    if not Path(args.run).exists() and bundled_path(str(args.run)).is_dir() and args.out is None:
+        raise ConfigError(f"{args.run} is a bundled model; pass --out FILE for its plan")
+    model = load_model_weights(args.run, args.device)
+    result = search_plan(model, args.data, args.episodes, args.frames, args.beam, args.seed, device=args.device,
+                         progress=not args.quiet)  # fmt: skip
+    path = write_plan(result, args.out or Path(args.run) / PLAN_FILE)
+    moves = " ".join(f"{m:+d}" for m in result["moves"])
+    print(f"best open-loop plan on {args.data} ({args.episodes} episodes): {moves}")
+    print("success after each frame: " + " ".join(f"{m:.3f}" for m in result["mean"]))
+    print(f"wrote {path}")
     return 0
 
 
@@ -325,13 +348,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="output folder (default RUN/eval-active)")
     p.add_argument("--episodes", type=positive_int, default=500)
     p.add_argument("--frames", type=positive_int, default=14)
-    p.add_argument("--policies", nargs="+", default=["greedy", "random", "static+1", "static+2", "static+5"])
+    p.add_argument(
+        "--policies",
+        nargs="+",
+        help="default: greedy open-loop nbv-entropy nbv-coverage static+5 "
+        "static+2 static+1 random oracle (those the model can run); also plan:M1,M2,... and oracle-loss",
+    )
+    p.add_argument(
+        "--reference", default="greedy", help="the policy every other is compared with, paired (default greedy)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--batch-size", type=positive_int, default=50)
     p.add_argument("--bootstrap", type=positive_int, default=1000)
     p.add_argument("--seed", type=count_int, default=0)
     p.add_argument("--workers", type=count_int, default=0)
     p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
     p.set_defaults(func=cmd_evaluate_active)
+
+    p = sub.add_parser("search-plan", help="the best fixed sequence of moves on a val part (an open-loop baseline)")
+    p.add_argument("run", type=Path, help="run folder or model (its plan goes to RUN/plan.json)")
+    p.add_argument("--data", required=True, type=Path, help="a val part, e.g. data/cpu-small/occluded/val")
+    p.add_argument("--out", type=Path, help="the plan's JSON (default RUN/plan.json, read by evaluate-active)")
+    p.add_argument("--episodes", type=positive_int, default=300)
+    p.add_argument("--frames", type=positive_int, default=14)
+    p.add_argument("--beam", type=positive_int, default=8, help="prefixes kept at each step (default 8)")
+    p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0)")
+    p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_search_plan)
 
     p = sub.add_parser("demo", help="a fresh scene, a trained model watching it, one picture of what it answers")
     p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")

@@ -107,10 +107,10 @@ def png_path(out: Path | str) -> Path:
     return out
 
 
-def top_down(ax, meta: dict, faint: bool = False) -> None:
-    """The room from above on a Matplotlib axis: walls (drawn along the border), camera ring, obstacle, each
-    object's marker (shape) in its colour with its id, and a legend of ids. ``faint``: the objects pale, as a
-    background for something drawn on top."""
+def top_down(ax, meta: dict, faint: bool = False, highlight: int | None = 0) -> None:
+    """The room from above on a Matplotlib axis: walls (drawn along the border), camera ring (view ``highlight``
+    in yellow; None: none), obstacle, each object's marker (shape) in its colour with its id, and a legend of
+    ids. ``faint``: the objects pale, as a background for something drawn on top."""
     # The walls stand at 3 m, outside the map; drawn along its border to show which is where.
     e = 1.6
     walls = {"x-": ([-e, -e], [-e, e]), "x+": ([e, e], [-e, e]), "y-": ([-e, e], [-e, -e]), "y+": ([-e, e], [e, e])}
@@ -122,7 +122,8 @@ def top_down(ax, meta: dict, faint: bool = False) -> None:
     ax.plot(cam["radius"] * np.cos(ring), cam["radius"] * np.sin(ring), color="0.8", lw=0.8, ls="--")
     for view in meta.get("views", []):
         x, y = np.asarray(view["cam_to_world"])[:2, 3]
-        ax.plot(x, y, ".", color="0.9" if view["index"] else "yellow", ms=4 if view["index"] else 10)
+        marked = view["index"] == highlight
+        ax.plot(x, y, ".", color="yellow" if marked else "0.9", ms=10 if marked else 4)
     obstacle = meta.get("obstacle")
     if obstacle is not None:
         from matplotlib.patches import Polygon

@@ -1,17 +1,26 @@
 """Active vs. passive vision (thesis figure 4.1): enumeration success after each frame, per policy.
 
-Every policy watches the same episodes: the first ``episodes`` scenes of the
-test split (cycled if there are fewer), each from a start view drawn from
-(seed, episode). After each of the ``frames`` frames the enumerate stream
-lists the objects it believes are there and is scored as in docs/evaluation.md. The
-result is a PNG with 95% bootstrap bands over episodes, a CSV (policy,
-frame, mean, low, high) and a Markdown summary (peak, frames to the peak,
-values at frames 5 and 14).
+Every policy watches the same episodes (``active_episodes``): the first
+``episodes`` scenes of a part (cycled if there are fewer), each from a start
+view drawn from (seed, episode). After each of the ``frames`` frames the
+enumerate stream lists the objects it believes are there and is scored as in
+docs/evaluation.md. The views of a batch of scenes are observed once and
+shared by every policy (``activescene.active.rollout.Observations``).
+
+The result holds, per policy, the mean success after each frame with a 95%
+bootstrap band, the paired difference to a ``reference`` policy (the learned
+one, by default) after each frame with its paired 95% interval, how many
+different views the policy saw and which moves it took, and the views and
+success of every episode. ``write_active_report`` turns it into a PNG of the
+curves, a CSV, a Markdown summary, ``active.json`` and ``episodes.png``: a few
+episodes from above, the views each policy took numbered in order.
 """
 
 from __future__ import annotations
 
 import csv
+import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -19,15 +28,20 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from activescene.active.policies import make_policy
-from activescene.active.rollout import rollout
+from activescene.active.policies import OpenLoop, Policy, make_policy
+from activescene.active.rollout import Observations, rollout
 from activescene.data.clips import ACTIONS, ClipDataset, collate
 from activescene.data.read import evaluation_parts
 from activescene.errors import ConfigError
-from activescene.evaluate.metrics import bootstrap_interval
-from activescene.models.io import load_model_weights
+from activescene.evaluate.metrics import bootstrap_interval, paired_difference
+from activescene.models.io import PLAN_FILE, load_model_weights, model_folder
+from activescene.models.model import SceneModel
 
-DEFAULT_POLICIES = ("greedy", "random", "static+1", "static+2", "static+5")
+DEFAULT_POLICIES = ("greedy", "open-loop", "nbv-entropy", "nbv-coverage", "static+5", "static+2", "static+1", "random",
+                    "oracle")  # fmt: skip
+"""``greedy`` needs a Q stream and ``open-loop`` a searched plan beside the model (``plan.json``,
+``activescene search-plan``); both are left out, with a note, where the model has none."""
+MAX_FRAMES = 100
 START_STREAM, RANDOM_MOVES_STREAM = 4711, 99
 """Seed-sequence words that keep the episodes' start views and the random policy's moves apart from every
 other draw of the same seed (the values are arbitrary, fixed so that published curves can be remade)."""
@@ -37,52 +51,148 @@ def episode_starts(episodes: int, views: int, seed: int) -> np.ndarray:
     return np.random.default_rng([seed, START_STREAM]).integers(views, size=episodes)
 
 
+def active_episodes(num_scenes: int, num_views: int, episodes: int, seed: int = 0) -> list[dict[str, int]]:
+    """The episodes every policy watches: ``scene`` (index in the part), ``start`` (view) and ``clip_seed`` (the
+    seed of the scene's targets) of each; a pure function of its arguments."""
+    starts = episode_starts(episodes, num_views, seed)
+    seeds = [int(np.random.SeedSequence([seed, e]).generate_state(1)[0]) for e in range(episodes)]
+    return [{"scene": e % num_scenes, "start": int(starts[e]), "clip_seed": seeds[e]} for e in range(episodes)]
+
+
+def load_plan(run: Path | str) -> OpenLoop | None:
+    """The open-loop plan stored beside a model (``plan.json``), or None."""
+    path = model_folder(run) / PLAN_FILE
+    if not path.exists():
+        path = Path(run) / PLAN_FILE
+    if not path.exists():
+        return None
+    try:
+        moves = json.loads(path.read_text())["moves"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise ConfigError(f"{path}: unreadable plan ({exc})") from exc
+    return OpenLoop(moves, name="open-loop")
+
+
+def resolve_policies(run: Path | str, model: SceneModel, names: tuple[str, ...], explicit: bool) -> list[Policy]:
+    """Policies by name; ``open-loop`` is the plan stored with the model. Where the model lacks what a policy
+    needs (a Q stream, a plan, a map), an explicit request is an error and a default one is dropped with a note."""
+    policies, notes = [], []
+    for name in names:
+        if name == "greedy" and model.q_values is None:
+            notes.append(f"{run}: no Q stream, so no greedy policy (train one: docs/active.md)")
+        elif name == "open-loop" and load_plan(run) is None:
+            notes.append(f"{run}: no {PLAN_FILE}, so no open-loop plan (`activescene search-plan`)")
+        elif name == "open-loop":
+            policies.append(load_plan(run))
+            continue
+        elif name.startswith("nbv") and model.encoder.embedding_kind != "map":
+            notes.append(f"{run}: {name} reads a scene_map model's map; {model.config.encoder} has none")
+        else:
+            policies.append(make_policy(name))
+            continue
+        if explicit:
+            raise ConfigError(notes[-1])
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    if not policies:
+        raise ConfigError("no policy left to evaluate")
+    return policies
+
+
+def run_episodes(
+    model: SceneModel, data: Path | str, policies: list[Policy], episodes: int, frames: int, seed: int = 0,
+    batch_size: int = 50, device: str = "cpu", num_workers: int = 0, progress: bool = False,
+) -> dict[str, dict[str, np.ndarray]]:  # fmt: skip
+    """Every policy on the same episodes: per policy ``success`` (episodes, frames), ``views`` (episodes, frames)
+    and ``actions`` (episodes, frames - 1)."""
+    if not 1 <= frames <= MAX_FRAMES:
+        raise ConfigError(f"--frames: expected 1 to {MAX_FRAMES}, got {frames}")
+    mc = model.config
+    dataset = ClipDataset(data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True)
+    V = dataset.index.read(0).rgb.shape[0]
+    plan = active_episodes(len(dataset), V, episodes, seed)
+    batches = [plan[i : i + batch_size] for i in range(0, episodes, batch_size)]
+    loader = DataLoader(dataset, batch_sampler=[[(e["scene"], e["clip_seed"]) for e in b] for b in batches],
+                        collate_fn=collate, num_workers=num_workers)  # fmt: skip
+    rngs = {p.name: np.random.default_rng([seed, RANDOM_MOVES_STREAM]) for p in policies}  # the same for every model
+    out: dict[str, dict[str, list]] = {p.name: {"success": [], "views": [], "actions": []} for p in policies}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=episodes * len(policies), desc="evaluate-active", unit="episode", file=sys.stderr)
+    for chunk, batch in zip(batches, loader, strict=True):
+        batch = {k: v.to(device) for k, v in batch.items()}
+        observations = Observations(model, batch["frames"])
+        start = torch.tensor([e["start"] for e in chunk], device=device)
+        for policy in policies:
+            result = rollout(model, batch, start, frames, policy, rngs[policy.name], score=True,
+                             observations=observations)  # fmt: skip
+            for key, value in (("success", result.success), ("views", result.views), ("actions", result.actions)):
+                out[policy.name][key].append(value.cpu().numpy())
+            if bar is not None:
+                bar.update(len(chunk))
+    if bar is not None:
+        bar.close()
+    return {name: {k: np.concatenate(v) for k, v in d.items()} for name, d in out.items()}
+
+
+def run_agent(
+    act, data: Path | str, model: SceneModel | str | Path, episodes: int = 500, frames: int = 14, seed: int = 0,
+    num_envs: int = 50, observation: str = "frame", device: str = "cpu",
+) -> np.ndarray:  # fmt: skip
+    """Any agent on the episodes every policy watches (``active_episodes``), through the vector environment:
+    ``act(observations, infos)`` returns the moves (num_envs,) for a batch of observations in the
+    ``observation`` convention (``activescene.active.env``), e.g. a Stable-Baselines3 model's
+    ``predict(obs, deterministic=True)[0]``. Returns the success after each frame, (episodes, frames)."""
+    from activescene.active.env import ActiveViewVectorEnv
+
+    if not 1 <= frames <= MAX_FRAMES:
+        raise ConfigError(f"frames: expected 1 to {MAX_FRAMES}, got {frames}")
+    n = min(num_envs, episodes)
+    env = ActiveViewVectorEnv(data, model, num_envs=n, frames=frames, observation=observation, reward="success",
+                              device=device)  # fmt: skip
+    plan = active_episodes(len(env.index), env.num_views, episodes, seed)
+    rows = []
+    for i in range(0, episodes, n):
+        chunk = plan[i : i + n]
+        chunk = chunk + [chunk[-1]] * (n - len(chunk))  # the last batch padded, the padding dropped below
+        obs, info = env.reset(seed=seed + i, options={"scene": [e["scene"] for e in chunk],
+                                                      "start": [e["start"] for e in chunk]})  # fmt: skip
+        success = [info["success_rate"]]
+        for _ in range(frames - 1):
+            obs, _, _, _, info = env.step(np.asarray(act(obs, info)).reshape(-1))
+            success.append(info["success_rate"])
+        rows.append(np.stack(success, 1)[: min(n, episodes - i)])
+    return np.concatenate(rows)
+
+
 @torch.no_grad()
 def evaluate_active(
     run: Path | str, data: Path | str, episodes: int = 500, frames: int = 14,
     policies: tuple[str, ...] = DEFAULT_POLICIES, seed: int = 0, batch_size: int = 50, resamples: int = 1000,
-    device: str = "cpu", num_workers: int = 0, allow_incomplete: bool = False,
+    device: str = "cpu", num_workers: int = 0, allow_incomplete: bool = False, reference: str | None = "greedy",
+    explicit: bool = False, progress: bool = False, model: SceneModel | None = None,
 ) -> dict[str, Any]:  # fmt: skip
+    """Score ``policies`` on ``episodes`` episodes of ``data`` (one part). ``explicit``: the policies were asked
+    for by name, so one the model cannot run is an error (default ones are dropped with a note)."""
     parts = evaluation_parts(data, allow_incomplete=allow_incomplete)
     if not (Path(data) / "manifest.json").exists():
         raise ConfigError(f"--data {data}: name one part (e.g. {next(iter(parts.values()))}), not a dataset root")
-    model = load_model_weights(run, device)
-    mc = model.config
-    if "greedy" in policies and model.q_values is None:
-        raise ConfigError(
-            f"{run}: the greedy policy needs a Q stream; train with model.q_values=true train.active=true"
-        )
-    dataset = ClipDataset(data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True)
-    scenes = [i % len(dataset) for i in range(episodes)]
-    items = [(s, int(np.random.SeedSequence([seed, e]).generate_state(1)[0])) for e, s in enumerate(scenes)]
-    V = dataset.index.read(0).rgb.shape[0]
-    starts = episode_starts(episodes, V, seed)
-    batches = [list(range(i, min(episodes, i + batch_size))) for i in range(0, episodes, batch_size)]
-    curves: dict[str, np.ndarray] = {}
-    behaviour: dict[str, dict[str, Any]] = {}  # what each policy did: different views seen, share of each move
-    for name in policies:
-        policy = make_policy(name)
-        rng = np.random.default_rng([seed, RANDOM_MOVES_STREAM])  # the random policy's moves, the same for every model
-        rows, seen, taken = [], [], np.zeros(len(ACTIONS), dtype=np.int64)
-        loader = DataLoader(dataset, batch_sampler=[[items[e] for e in b] for b in batches], collate_fn=collate,
-                            num_workers=num_workers)  # fmt: skip
-        for idx, batch in zip(batches, loader, strict=True):
-            batch = {k: v.to(device) for k, v in batch.items()}
-            start = torch.as_tensor(starts[idx], device=device)
-            result = rollout(model, batch, start, frames, policy, rng, train=False, score=True)
-            rows.append(result.success.cpu().numpy())
-            seen += [len(set(row)) for row in result.views.cpu().tolist()]
-            taken += np.bincount(result.actions.cpu().numpy().ravel(), minlength=len(ACTIONS))
-        curves[name] = np.concatenate(rows)  # (episodes, frames)
-        shares = (taken / max(1, taken.sum())).tolist()
-        behaviour[name] = {"distinct_views": float(np.mean(seen)),
-                           "moves": dict(zip((f"{a:+d}" for a in ACTIONS), shares, strict=True))}  # fmt: skip
+    model = model if model is not None else load_model_weights(run, device)
+    chosen = resolve_policies(run, model, policies, explicit)
+    runs = run_episodes(model, data, chosen, episodes, frames, seed, batch_size, device, num_workers, progress)
+    names = [p.name for p in chosen]
+    reference = reference if reference in names else None
     summary = {}
-    for name, success in curves.items():
+    for policy in chosen:
+        name = policy.name
+        success, views, actions = runs[name]["success"], runs[name]["views"], runs[name]["actions"]
         ones = np.ones(len(success))
         bands = [bootstrap_interval(success[:, f], ones, resamples, seed) for f in range(frames)]
         mean = success.mean(0)
-        summary[name] = {
+        taken = np.bincount(actions.ravel(), minlength=len(ACTIONS))
+        entry = {
             "mean": mean.tolist(),
             "low": [b[0] for b in bands],
             "high": [b[1] for b in bands],
@@ -90,10 +200,22 @@ def evaluate_active(
             "frames_to_peak": int(mean.argmax()) + 1,
             "at_5": float(mean[min(4, frames - 1)]),
             "at_14": float(mean[min(13, frames - 1)]),
-            **behaviour[name],
+            "distinct_views": float(np.mean([len(set(row)) for row in views.tolist()])),
+            "moves": dict(zip((f"{a:+d}" for a in ACTIONS), (taken / max(1, taken.sum())).tolist(), strict=True)),
+            "uses_truth": policy.uses_truth,
+            "episodes_success": success.round(4).tolist(),
+            "episodes_views": views.tolist(),
         }
+        if isinstance(policy, OpenLoop):
+            entry["plan"] = list(policy.moves)
+        if reference is not None and name != reference:
+            ref = runs[reference]["success"]
+            diffs = [paired_difference((ref[:, f], ones), (success[:, f], ones), resamples, seed)
+                     for f in range(frames)]  # fmt: skip
+            entry["reference_minus"] = {k: [d[k] for d in diffs] for k in ("value", "low", "high")}
+        summary[name] = entry
     return {"run": str(run), "data": str(data), "episodes": episodes, "frames": frames, "seed": seed,
-            "policies": summary}  # fmt: skip
+            "reference": reference, "policies": summary}  # fmt: skip
 
 
 def commonest(moves: dict[str, float], top: int = 2) -> str:
@@ -102,9 +224,36 @@ def commonest(moves: dict[str, float], top: int = 2) -> str:
     return ", ".join(f"{move} ({share:.0%})" for move, share in ranked if share > 0) or "-"
 
 
-def write_active_report(result: dict[str, Any], out: Path | str) -> dict[str, Path]:
-    import json
+def _cell(s: dict[str, Any], f: int) -> str:
+    return f"{s['mean'][f]:.3f} [{s['low'][f]:.3f}, {s['high'][f]:.3f}]"
 
+
+def report_table(result: dict[str, Any], at: tuple[int, ...] = (2, 5, 8, 14)) -> list[str]:
+    """Markdown rows: each policy's success at the frames ``at`` (1-based), its paired difference to the
+    reference at frame 5, different views seen, commonest moves."""
+    frames = result["frames"]
+    at = tuple(f for f in at if f <= frames) or (frames,)
+    ref = result.get("reference")
+    f5 = min(5, frames)
+    head = "| policy | " + " | ".join(f"frame {f}" for f in at) + " |"
+    sep = "|---|" + "---|" * len(at)
+    if ref:
+        head += f" {ref} minus it, frame {f5} |"
+        sep += "---|"
+    lines = [head + " different views seen | commonest moves |", sep + "---|---|"]
+    for name, s in result["policies"].items():
+        label = f"{name} (uses the truth)" if s.get("uses_truth") else name
+        row = f"| {label} | " + " | ".join(_cell(s, f - 1) for f in at) + " |"
+        if ref:
+            d = s.get("reference_minus")
+            k = f5 - 1
+            row += f" {d['value'][k]:+.3f} [{d['low'][k]:+.3f}, {d['high'][k]:+.3f}] |" if d else " - |"
+        row += f" {s['distinct_views']:.1f} | {commonest(s['moves'])} |"
+        lines.append(row)
+    return lines
+
+
+def write_active_report(result: dict[str, Any], out: Path | str, pictures: int = 3) -> dict[str, Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -120,34 +269,86 @@ def write_active_report(result: dict[str, Any], out: Path | str) -> dict[str, Pa
         for name, s in result["policies"].items():
             for i, (m, lo, hi) in enumerate(zip(s["mean"], s["low"], s["high"], strict=True)):
                 writer.writerow([name, i + 1, f"{m:.4f}", f"{lo:.4f}", f"{hi:.4f}"])
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(8, 5))
     frames = np.arange(1, result["frames"] + 1)
     for name, s in result["policies"].items():
-        ax.plot(frames, s["mean"], marker="o", ms=3, label=name)
-        ax.fill_between(frames, s["low"], s["high"], alpha=0.2)
+        style = {"ls": "--", "color": "0.4"} if s.get("uses_truth") else {}
+        ax.plot(frames, s["mean"], marker="o", ms=3, label=name + (" (uses the truth)" if s.get("uses_truth") else ""),
+                lw=2.2 if name == result.get("reference") else 1.2, **style)  # fmt: skip
+        ax.fill_between(frames, s["low"], s["high"], alpha=0.15, color=style.get("color"))
     ax.set_xlabel("frame")
     ax.set_ylabel("enumeration success rate")
-    ax.set_title(f"active vs. passive vision, {result['episodes']} test episodes (95% bands)")
+    ax.set_title(f"where to look next: {result['episodes']} episodes (95% bands)")
     ax.set_xticks(frames)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(paths["png"], dpi=120)
     plt.close(fig)
     lines = [
         f"Enumeration success rate after each frame, {result['episodes']} episodes of {result['frames']} frames on",
-        f"`{result['data']}` (the same scenes and start views for every policy; 95% bootstrap intervals).",
+        f"`{result['data']}` (the same scenes and start views for every policy; 95% bootstrap intervals; the "
+        f"difference to {result.get('reference') or 'the reference'} with a paired 95% interval).",
         "Thesis (figure 4.1): greedy peaked at 0.87 after 5 frames; static +2 reached about 0.81 by frame 14.",
         "",
-        "| policy | peak | frames to peak | frame 5 | frame 14 | different views seen | commonest moves |",
-        "|---|---|---|---|---|---|---|",
+        *report_table(result),
     ]
-    for name, s in result["policies"].items():
-        f5, f14 = min(4, result["frames"] - 1), min(13, result["frames"] - 1)
-        lines.append(
-            f"| {name} | {s['peak']:.3f} | {s['frames_to_peak']} | {s['at_5']:.3f} [{s['low'][f5]:.3f}, "
-            f"{s['high'][f5]:.3f}] | {s['at_14']:.3f} [{s['low'][f14]:.3f}, {s['high'][f14]:.3f}] | "
-            f"{s.get('distinct_views', float('nan')):.1f} | {commonest(s.get('moves', {}))} |"
-        )
+    plans = [(n, s["plan"]) for n, s in result["policies"].items() if "plan" in s]
+    for name, moves in plans:
+        lines += ["", f"{name}: the moves " + ", ".join(f"{m:+d}" for m in moves) + " (searched on a val part)."]
     paths["md"].write_text("\n".join(lines) + "\n")
+    if pictures:
+        paths["episodes"] = write_episode_pictures(result, out / "episodes.png", pictures)
     return paths
+
+
+def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3) -> Path:
+    """``count`` episodes (rows) for each policy (columns): the room from above, the views the policy took
+    numbered in order (1 = the start, a star), and its success after frames 2, 5 and the last."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from activescene.data.clips import SceneIndex
+    from activescene.data.show import top_down
+
+    index = SceneIndex(result["data"])
+    names = list(result["policies"])
+    count = min(count, result["episodes"])
+    frames = result["frames"]
+    shown = sorted({min(2, frames), min(5, frames), frames})
+    fig, axes = plt.subplots(count, len(names), figsize=(3.2 * len(names), 3.5 * count), squeeze=False)
+    for row in range(count):
+        meta = index.read(row % len(index)).meta
+        where = {v["index"]: np.asarray(v["cam_to_world"])[:2, 3] for v in meta["views"]}
+        for col, name in enumerate(names):
+            s = result["policies"][name]
+            ax = axes[row, col]
+            path, success = s["episodes_views"][row], s["episodes_success"][row]
+            top_down(ax, meta, faint=True, highlight=None)
+            xy = np.array([where[v] for v in path])
+            ax.plot(xy[:, 0], xy[:, 1], "-", color="yellow", lw=0.8, alpha=0.6)
+            ax.plot(*where[path[0]], "*", color="yellow", ms=12, mec="black")
+            order: dict[int, list[int]] = {}
+            for k, v in enumerate(path):
+                order.setdefault(v, []).append(k + 1)
+            for v, ks in order.items():
+                x, y = where[v] * 1.17
+                ax.annotate(",".join(map(str, ks)), (x, y), color="yellow", fontsize=7, fontweight="bold",
+                            ha="center", va="center")  # fmt: skip
+            ax.set_xlim(-1.75, 1.75)
+            ax.set_ylim(-1.75, 1.75)
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            scores = ", ".join(f"f{f} {success[f - 1]:.2f}" for f in shown)
+            ax.set_title(f"{name}\nsuccess {scores}", fontsize=8)
+            if col == 0:
+                ax.set_ylabel(meta["id"], fontsize=8)
+    fig.suptitle("views taken in order (1 = the start, a star) and the listing's success after frames "
+                 + ", ".join(map(str, shown)), fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out

@@ -115,6 +115,28 @@ class Encoder(nn.Module):
         """One frame (B, 4, H, W) and the state -> embedding (B, E) and the new state."""
         raise NotImplementedError
 
+    def observe(self, frames: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The per-frame part of ``step``, for frames (N, 4, H, W) at once: a dict of (N, ...) tensors.
+
+        ``integrate(observe(frame), state)`` equals ``step(frame, state)``. Where the per-frame work (a
+        backbone) is heavy and the memory cheap (``scene_map``), active vision observes every view of a scene
+        once and then integrates any path over them, and the moves it did not take (``activescene.active``).
+        Here: the frames themselves, and ``integrate`` runs ``step``.
+        """
+        return {"frames": frames}
+
+    def integrate(self, observed: dict[str, torch.Tensor], state):
+        """One row of ``observe`` per episode (B, ...) and the state -> embedding (B, E) and the new state."""
+        return self.step(observed["frames"], state)
+
+    def select_state(self, state, index: torch.Tensor):
+        """The state of the episodes ``index`` (B',) of a batch, e.g. each repeated once per move to try."""
+        return None if state is None else state[index]
+
+    def stack_states(self, states: list):
+        """The states of several batches as one, episodes in order (the inverse of ``select_state``)."""
+        return None if states[0] is None else torch.cat(states)
+
 
 @register_encoder("cnn")
 class CNNEncoder(Encoder):
@@ -184,6 +206,12 @@ class CNNLSTMEncoder(CNNEncoder):
         features, _ = self.features(frame[:, None])
         out, state = self.lstm(features, state)
         return self._head(out, features)[:, 0], state
+
+    def select_state(self, state, index):
+        return tuple(part[:, index] for part in state)
+
+    def stack_states(self, states):
+        return tuple(torch.cat(parts, 1) for parts in zip(*states, strict=True))
 
 
 def forget_bias_one(*biases: torch.Tensor) -> None:
@@ -262,3 +290,9 @@ class ConvLSTMEncoder(Encoder):
     def step(self, frame: torch.Tensor, state):
         h, state = self.cell(self.pre(conv_input(frame)), state)
         return self.fc(self.post(h).flatten(1)), state
+
+    def select_state(self, state, index):
+        return tuple(part[index] for part in state)
+
+    def stack_states(self, states):
+        return tuple(torch.cat(parts) for parts in zip(*states, strict=True))

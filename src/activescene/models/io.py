@@ -26,6 +26,9 @@ from activescene.models.model import SceneModel, build_model
 
 CHECKSUMS = "checksums.json"
 WEIGHTS, CONFIG = "model.safetensors", "model.json"
+PLAN_FILE = "plan.json"
+"""A model's best open-loop plan of moves, searched on a val part (``activescene search-plan``), beside its
+weights; ``evaluate-active`` scores it as the ``open-loop`` policy."""
 FOLDERS = ("checkpoint", "checkpoint.tmp", "checkpoint.old")
 """A run's checkpoint and the two folders of its swap (``activescene.train.checkpoint.save_checkpoint``)."""
 
@@ -79,8 +82,9 @@ def bundled_path(name: str) -> Path:
 
 def resolve(path: Path | str) -> Path:
     """A folder, or the name of a bundled model (``"cpu-small"``) when no such folder exists."""
-    if not Path(path).exists() and isinstance(path, str) and "/" not in path and bundled_path(path).is_dir():
-        return bundled_path(path)
+    name = str(path)
+    if not Path(path).exists() and "/" not in name and name not in ("", ".", "..") and bundled_path(name).is_dir():
+        return bundled_path(name)
     return Path(path)
 
 

@@ -255,6 +255,19 @@ class SceneMapEncoder(Encoder):
         return self.encode(frames)[0]
 
     def step(self, frame: torch.Tensor, state):
-        out = self.frame_evidence(frame)
-        memory = self._update(state, out["evidence"], out["seen"])
-        return self._embedding(memory, out["pose"]), memory
+        return self.integrate(self.observe(frame), state)
+
+    def observe(self, frames: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Frames (N, 4, H, W) -> what each adds to the map: ``evidence`` (N, cells, C + 1), ``seen`` (N, cells, 1)
+        and ``pose`` (N, 3), the state-free part of ``step`` (the backbone, the lifting, the splat)."""
+        out = self.frame_evidence(frames)
+        N, cells = frames.shape[0], self.levels * self.size * self.size
+        return {"evidence": out["evidence"].view(N, cells, -1), "seen": out["seen"].view(N, cells, 1),
+                "pose": out["pose"]}  # fmt: skip
+
+    def integrate(self, observed: dict[str, torch.Tensor], state):
+        memory = self._update(state, observed["evidence"].flatten(0, 1), observed["seen"].flatten(0, 1))
+        return self._embedding(memory, observed["pose"]), memory
+
+    def select_state(self, state, index):
+        return state.view(-1, self.levels * self.size * self.size, self.cell)[index].flatten(0, 1)

@@ -1,0 +1,104 @@
+"""Where the views of the ring look, on a ``scene_map`` model's map: for next-best-view heuristics and the
+learned view scorer (``activescene.models.view_scorer``).
+
+Everything here is placed with the model's own pose estimate (the embedding's last numbers: cos, sin of the
+azimuth, the tilt), never with the dataset's poses: a move of ``k`` views turns the camera by ``k`` times the
+ring's angle between views, and the camera keeps looking at the room's centre from the ring's radius.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+from activescene.models.config import ModelConfig
+from activescene.models.scene_map import POSE_SIZE, ego_to_world, world_to_ego
+
+ENTROPY_MAX = math.log(2) + math.log(7) + math.log(5)
+"""The uncertainty of a cell never seen: is there an object (one bit), which of 7 colours and 5 shapes."""
+
+
+def turned_poses(emb: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
+    """The pose estimate of embeddings (B, E) turned by ``angles`` (A,) radians -> (B, A, 2) cos, sin."""
+    azimuth = torch.atan2(emb[:, -POSE_SIZE + 1], emb[:, -POSE_SIZE])
+    target = azimuth[:, None] + angles.to(emb.device, emb.dtype)[None]
+    return torch.stack([target.cos(), target.sin()], -1)
+
+
+def cell_centres(config: ModelConfig, device=None) -> torch.Tensor:
+    """(G, G, 2) room xy (metres) of every map cell's centre, rows y and columns x as the map is stored."""
+    G = config.map_size
+    c = ((torch.arange(G, device=device, dtype=torch.float32) + 0.5) / G * 2 - 1) * config.map_extent
+    return torch.stack(torch.meshgrid(c, c, indexing="xy"), -1)
+
+
+def frustum_cells(
+    config: ModelConfig, emb: torch.Tensor, angles: torch.Tensor, far: float | None = None
+) -> torch.Tensor:
+    """(B, A, G, G) 1 where a map cell's centre lies in the view reached by turning ``angles`` (A,) radians from
+    the pose estimate of ``emb`` (B, E): in front of the camera, within the horizontal field of view, beyond
+    the floor's near edge (the camera's height over the half field of view) and nearer than ``far`` metres
+    (default: the ring's radius plus 0.2 m, the near half of the room and a little beyond its centre).
+
+    Occlusion is not modelled; the range stands in for it: from the ring, a 90 degree view spans the whole
+    object disc, but what lies beyond the room's centre is often behind the occluded split's wall."""
+    pose = turned_poses(emb, angles)  # (B, A, 2)
+    centres = cell_centres(config, emb.device)  # (G, G, 2)
+    ego = world_to_ego(centres[None, None], pose[:, :, None, None], config.ring_radius)  # (B, A, G, G, 2)
+    tan_half = math.tan(math.radians(config.fov_deg) / 2)
+    x, y = ego[..., 0], ego[..., 1]
+    near = config.mount_height / tan_half
+    far = config.ring_radius + 0.2 if far is None else far
+    return ((y > near) & (y < far) & (x.abs() <= y * tan_half)).to(emb.dtype)
+
+
+def memory_grid(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
+    """The map memory of embeddings (B, E) as (B, L, D, G, G)."""
+    G, L, D = config.map_size, config.map_levels, config.map_cell_channels
+    return emb[:, :-POSE_SIZE].reshape(-1, L, G, G, D).permute(0, 1, 4, 2, 3)
+
+
+def seen_cells(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
+    """(B, L, G, G) True where some frame has written into the cell: the memory starts at zero and only the
+    cells a frame sees are updated, so a cell never seen holds exactly zero."""
+    return memory_grid(config, emb).abs().amax(2) > 0
+
+
+def detection_maps(model, emb: torch.Tensor) -> torch.Tensor:
+    """The enumerate stream's detection maps of embeddings (B, E): (B, L, 1 + 7 + 5 + 2, G, G) logits."""
+    return model.streams["enumerate"]._maps(model.read(emb[:, None]))[:, 0]
+
+
+def map_beliefs(model, emb: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``seen`` (B, L, G, G) and the uncertainty of every cell (B, L, G, G), in nats: for a cell seen, the
+    entropy of its detection (object or not) plus the object's probability times the entropy of its colour
+    and shape; for a cell never seen, ``ENTROPY_MAX``."""
+    seen = seen_cells(model.config, emb)
+    maps = detection_maps(model, emb)
+    p = torch.sigmoid(maps[:, :, 0])
+    binary = -(p * torch.log(p.clamp_min(1e-6)) + (1 - p) * torch.log((1 - p).clamp_min(1e-6)))
+    colour, shape = maps[:, :, 1:8], maps[:, :, 8:13]
+    classes = _entropy(colour) + _entropy(shape)
+    uncertainty = torch.where(seen, binary + p * classes, torch.full_like(p, ENTROPY_MAX))
+    return seen, uncertainty
+
+
+def _entropy(logits: torch.Tensor, dim: int = 2) -> torch.Tensor:
+    logp = F.log_softmax(logits, dim)
+    return -(logp.exp() * logp).sum(dim)
+
+
+def view_grids(config: ModelConfig, emb: torch.Tensor, angles: torch.Tensor, size: int | None = None) -> torch.Tensor:
+    """Sampling grids (B, A, S, S, 2) in map units ([-1, 1] across the map, ``F.grid_sample``'s convention) that
+    show the map as the view reached by each turn would see it: the camera at the bottom centre, looking up
+    the grid; row i, column j is the ego point x = (j + 0.5) / S * 2 - 1, y = R - ((i + 0.5) / S * 2 - 1)
+    times the map's extent. ``S`` is the map's size unless told."""
+    S = size or config.map_size
+    pose = turned_poses(emb, angles)  # (B, A, 2)
+    t = (torch.arange(S, device=emb.device, dtype=emb.dtype) + 0.5) / S * 2 - 1
+    gy, gx = torch.meshgrid(t, t, indexing="ij")
+    ego = torch.stack([gx * config.map_extent, config.ring_radius - gy * config.map_extent], -1)  # (S, S, 2)
+    room = ego_to_world(ego[None, None], pose[:, :, None, None], config.ring_radius)
+    return room / config.map_extent
