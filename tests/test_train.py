@@ -156,3 +156,15 @@ def test_tables_tell_two_runs_of_one_encoder_apart():
     labels = {line.split(" | ")[0] for line in rows}
     assert labels == {"| cnn", "| cnn_lstm (b)", "| cnn_lstm (b-noskip)"}
     assert all("0.500 [0.400, 0.600] / " in line for line in rows)  # the thesis's value beside ours
+
+
+def test_a_preset_extends_another_section_by_section(tmp_path):
+    from activescene.train.config import load_run_config
+
+    (tmp_path / "base.yaml").write_text("model: {encoder: cnn, channels: 16}\ntrain: {steps: 7, lr: 0.01}\n")
+    (tmp_path / "child.yaml").write_text("extends: base.yaml\nmodel: {channels: 8}\ntrain: {lr: 0.5}\n")
+    config = load_run_config(tmp_path / "child.yaml", ["train.steps=9"])
+    assert (config.model.encoder, config.model.channels, config.train.steps, config.train.lr) == ("cnn", 8, 9, 0.5)
+    (tmp_path / "base.yaml").write_text("extends: child.yaml\n")
+    with pytest.raises(ValueError, match="extends it back"):
+        load_run_config(tmp_path / "child.yaml")

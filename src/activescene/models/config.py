@@ -91,6 +91,16 @@ class ModelConfig:
     """Add the active-vision head: 7 action values from the embedding (trained by ``train.active``)."""
     q_detach_embedding: bool = True
     """Keep the Q loss out of the encoder, so that the supervised streams alone shape the embedding."""
+    q_head: str = "mlp"
+    """The Q stream's design: ``mlp`` (the thesis's: an MLP over the flat embedding) or ``views``
+    (``scene_map`` only: each move scored by the map as its target view would see it,
+    ``activescene.models.view_scorer``)."""
+    q_channels: int = 32
+    """``q_head: views``: width of the scorer's convolutions."""
+    q_margin: float = 0.0
+    """The greedy policy keeps sweeping (the largest move, the way it last went) unless another move's Q value
+    leads by more than this (0: plain argmax). A decision rule, not a weight: chosen on a val part
+    (docs/active.md)."""
 
     def validate(self) -> None:
         from activescene.models import model as _model  # noqa: F401 - every built-in encoder and stream registered
@@ -119,6 +129,14 @@ class ModelConfig:
             if self.pose_weight <= 0:
                 raise ConfigError("model.pose_weight: scene_map places what it sees with its pose estimate; "
                                   "a weight of 0 would leave the pose head untrained")  # fmt: skip
+        if self.q_head not in ("mlp", "views"):
+            raise ConfigError(f"model.q_head: expected mlp or views, got {self.q_head!r}")
+        if self.q_head == "views" and self.encoder != "scene_map":
+            raise ConfigError(f"model.q_head: views reads a scene_map model's map; {self.encoder} has none (use mlp)")
+        if not self.q_margin >= 0:
+            raise ConfigError(f"model.q_margin: must be 0 or more, got {self.q_margin}")
+        if self.q_channels < 1:
+            raise ConfigError(f"model.q_channels: must be positive, got {self.q_channels}")
         if self.dense_weight < 0 or self.pose_weight < 0:
             raise ConfigError("model.dense_weight and model.pose_weight must not be negative")
         if not 1 <= self.dense_layer <= self.conv_layers:

@@ -27,6 +27,8 @@ from activescene.models.dense import dense_losses
 from activescene.models.map_streams import MapReader
 from activescene.models.registry import ENCODERS, STREAMS, build_stream
 from activescene.models.streams import QValues
+from activescene.models.view_geometry import detection_maps
+from activescene.models.view_scorer import ViewScorer
 
 
 def last_step(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -44,7 +46,9 @@ class SceneModel(nn.Module):
         self.encoder = ENCODERS[config.encoder](config)
         self.reader = MapReader(config) if self.encoder.embedding_kind == "map" else None
         self.streams = nn.ModuleDict({name: build_stream(name, config) for name in config.streams})
-        self.q_values = QValues(config, self.embedding_size) if config.q_values else None
+        self.q_values = None
+        if config.q_values:
+            self.q_values = ViewScorer(config) if config.q_head == "views" else QValues(config, self.embedding_size)
 
     @property
     def embedding_size(self) -> int:
@@ -58,6 +62,20 @@ class SceneModel(nn.Module):
     def read(self, emb: torch.Tensor):
         """What the streams read from embeddings (B, T, E): the embeddings themselves, or the decoded map."""
         return emb if self.reader is None else self.reader(emb)
+
+    def action_values(self, emb: torch.Tensor, num_views: int, detections: torch.Tensor | None = None,
+                      history: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+        """The Q stream's values (B, 7) of the moves from embeddings (B, E), on a ring of ``num_views`` views; a
+        view-scoring head also reads the enumerate stream's detection maps (B, L, 15, G, G), computed here
+        unless given, and the pose part (B, T, 3) of every embedding of the episode so far (``history``)."""
+        if self.q_values is None:
+            raise RuntimeError("this model has no Q stream (model.q_values: false)")
+        if isinstance(self.q_values, ViewScorer):
+            if detections is None:
+                with torch.no_grad():
+                    detections = detection_maps(self, emb.detach())
+            return self.q_values(emb.detach(), detections.detach(), num_views, history)
+        return self.q_values(emb)
 
     def stream_losses(
         self, emb: torch.Tensor, batch: dict[str, torch.Tensor], per_step: bool = False

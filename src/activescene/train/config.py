@@ -68,6 +68,24 @@ class TrainConfig:
     epsilon_floor: float = 0.01
     q_weight: float = 1.0
     """Weight of the Q loss in the total."""
+    q_target: str = "monte_carlo"
+    """What the Q stream is regressed on (``train.active``): ``monte_carlo``, the thesis's discounted return
+    of the moves taken, trained jointly with the supervised streams; or ``rollout``, the scene model frozen and
+    every move tried on the pre-rendered views, then continued by ``continuation`` for ``horizon`` frames in
+    all, each Q value regressed on its own move's return (``activescene.train.objective.RolloutObjective``)."""
+    reward: str = "loss"
+    """``q_target: rollout``: what a frame brings, ``loss`` (the drop of the summed supervised loss, the
+    thesis's) or ``success`` (the gain in the enumerate stream's success rate, what evaluate-active scores)."""
+    horizon: int = 4
+    """``q_target: rollout``: frames of each move's rollout (1: the move's frame alone)."""
+    continuation: str = "follow"
+    """``q_target: rollout``: what continues each move's rollout: ``follow``, the largest move (5 views) in the
+    direction of the first (forward after 0), a sweep either way; or a fixed ``static+K``."""
+    target_frames: int = 4
+    """``q_target: rollout``: frames of each episode (drawn at random) at which every move is rolled out."""
+    episodes_per_scene: int = 1
+    """``q_target: rollout``: episodes (from different starts) per scene of a batch; the scene's views are
+    observed once for all of them."""
 
     def validate(self) -> None:
         if self.optimizer not in ("adamw", "rmsprop"):
@@ -83,6 +101,15 @@ class TrainConfig:
                 raise ConfigError(f"train.{name}: must be at least 1, got {getattr(self, name)}")
         if not self.train_data:
             raise ConfigError("train.train_data: name at least one dataset folder")
+        if self.q_target not in ("monte_carlo", "rollout"):
+            raise ConfigError(f"train.q_target: expected monte_carlo or rollout, got {self.q_target!r}")
+        if self.horizon < 1 or self.target_frames < 1:
+            raise ConfigError(f"train.horizon and train.target_frames: must be at least 1, got {self.horizon} and "
+                              f"{self.target_frames}")  # fmt: skip
+        if self.reward not in ("loss", "success"):
+            raise ConfigError(f"train.reward: expected loss or success, got {self.reward!r}")
+        if self.episodes_per_scene < 1:
+            raise ConfigError(f"train.episodes_per_scene: must be at least 1, got {self.episodes_per_scene}")
         if self.episode_frames < 2:
             raise ConfigError(f"train.episode_frames: need at least 2, got {self.episode_frames}")
 
@@ -117,9 +144,34 @@ def apply_override(data: dict[str, Any], override: str) -> None:
     node[leaf] = value
 
 
+def read_run_file(path: Path | str, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A run config file; one with ``extends: OTHER.yaml`` (a path relative to it) is merged over that file,
+    section by section, so a preset can say only what it changes."""
+    path = Path(path)
+    data = read_config_file(path)
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: extends: expected the path of another config file, got {base!r}")
+    parent = (path.parent / base).resolve()
+    if parent in chain or parent == path.resolve():
+        raise ConfigError(f"{path}: extends {base}, which extends it back")
+    return merge_sections(read_run_file(parent, (*chain, path.resolve())), data)
+
+
+def merge_sections(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: mappings merged key by key, anything else replaced."""
+    out = dict(base)
+    for key, value in over.items():
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = merge_sections(out[key], value) if both else value
+    return out
+
+
 def load_run_config(path: Path | str | None, overrides: list[str] = ()) -> RunConfig:
-    """Defaults, then the YAML/JSON file, then ``key=value`` overrides."""
-    data: dict[str, Any] = read_config_file(path) if path is not None else {}
+    """Defaults, then the YAML/JSON file (and the one it ``extends``), then ``key=value`` overrides."""
+    data: dict[str, Any] = read_run_file(path) if path is not None else {}
     for override in overrides:
         apply_override(data, override)
     try:

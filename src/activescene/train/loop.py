@@ -35,14 +35,15 @@ from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
 from activescene.train.checkpoint import load_training_state, save_checkpoint, write_config
 from activescene.train.config import RunConfig, TrainConfig
-from activescene.train.objective import ActiveObjective, SupervisedObjective
+from activescene.train.objective import ActiveObjective, RolloutObjective, SupervisedObjective
 
 
 def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
     if config.optimizer == "rmsprop":
-        return torch.optim.RMSprop(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    decay = [p for n, p in model.named_parameters() if p.ndim >= 2]
-    no_decay = [p for n, p in model.named_parameters() if p.ndim < 2]
+        trained = [p for p in model.parameters() if p.requires_grad]
+        return torch.optim.RMSprop(trained, lr=config.lr, weight_decay=config.weight_decay)
+    decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and p.requires_grad]
+    no_decay = [p for n, p in model.named_parameters() if p.ndim < 2 and p.requires_grad]
     groups = [{"params": decay, "weight_decay": config.weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
     return torch.optim.AdamW(groups, lr=config.lr)
 
@@ -132,6 +133,9 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     )  # fmt: skip
     val_sets = [evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale) for p in tc.val_data]
     model = build_model(mc).to(ctx.device)
+    if frozen_scene_model(tc):  # only the Q stream learns: the policy cannot cost the scene model anything
+        for name, param in model.named_parameters():
+            param.requires_grad_(name.startswith("q_values."))
     optimizer = make_optimizer(model, tc)
     scheduler = make_scheduler(optimizer, tc)
     start, elapsed_before = 0, 0.0
@@ -149,7 +153,12 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
                 raise ConfigError(f"{run} already holds a run; pass --resume to continue it or choose another --out")
             _clear_leftovers(run)  # a run killed before its first checkpoint: nothing of it can be resumed
             write_config(run, config)
-    objective = ActiveObjective(model, tc, ctx.rank) if tc.active else SupervisedObjective(model)
+    if not tc.active:
+        objective = SupervisedObjective(model)
+    elif tc.q_target == "rollout":
+        objective = RolloutObjective(model, tc, ctx.rank)
+    else:
+        objective = ActiveObjective(model, tc, ctx.rank)
     wrapped = DistributedDataParallel(objective) if ctx.distributed else objective
 
     end = tc.steps if stop_at is None else min(stop_at, tc.steps)
@@ -214,15 +223,36 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     return TrainResult(metrics=last, model=model, step=max(step + 1, start) if end > start else start)
 
 
+def frozen_scene_model(tc: TrainConfig) -> bool:
+    """Policy training on a frozen scene model (``train.q_target: rollout``)."""
+    return tc.active and tc.q_target == "rollout"
+
+
 def _validate(
     model: SceneModel, val_sets: list[ClipDataset], tc: TrainConfig, device: torch.device
 ) -> dict[str, float]:
+    """The evaluation's metrics on the first ``val_scenes`` scenes of every val part (not for a frozen scene
+    model: they cannot change); for active runs also the greedy policy's success after frame 5 and averaged
+    over frames 2 to ``episode_frames``, on ``val_scenes`` episodes of ``evaluate-active``."""
     out = {}
     for path, dataset in zip(tc.val_data, val_sets, strict=True):
-        items = evaluation_items(min(tc.val_scenes, len(dataset)), seed=tc.seed + 1)
         label = Path(path).parent.name or Path(path).name
-        for name, (num, den) in score_dataset(model, dataset, items, device).items():
-            out[f"val/{label}/{name}"] = float(num.sum() / max(den.sum(), 1e-9))
+        if not frozen_scene_model(tc):
+            items = evaluation_items(min(tc.val_scenes, len(dataset)), seed=tc.seed + 1)
+            for name, (num, den) in score_dataset(model, dataset, items, device).items():
+                out[f"val/{label}/{name}"] = float(num.sum() / max(den.sum(), 1e-9))
+        if tc.active:
+            from activescene.active.policies import GreedyQ
+            from activescene.evaluate.active import run_episodes
+
+            was = model.training
+            model.eval()
+            with torch.no_grad():
+                success = run_episodes(model, path, [GreedyQ()], tc.val_scenes, tc.episode_frames,
+                                       device=str(device))["greedy"]["success"]  # fmt: skip
+            model.train(was)
+            out[f"val/{label}/greedy_frame5"] = float(success[:, min(4, tc.episode_frames - 1)].mean())
+            out[f"val/{label}/greedy_mean"] = float(success[:, 1:].mean())
     return out
 
 
