@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -46,20 +49,54 @@ def test_epsilon_schedule():
     assert epsilon(10**7) == 0.01
 
 
+def _situation(q=None, batch=2, step=0):
+    from activescene.active.rollout import Situation
+
+    class Stub:
+        q_values = None
+        config = ModelConfig()
+
+    situation = Situation(step, torch.zeros(batch, dtype=torch.long), torch.zeros(batch, 4), Stub(), 36)
+    situation._q = q
+    return situation
+
+
 def test_policies_share_one_interface():
     rng = np.random.default_rng(0)
     q = torch.tensor([[0.0, 1.0, 0.0, 5.0, 0.0, 0.0, 0.0], [9.0, 0, 0, 0, 0, 0, 0]])
-    assert GreedyQ().select(q, rng, 2).tolist() == [3, 0]
-    assert Static(2).select(None, rng, 3).tolist() == [ACTIONS.index(2)] * 3
-    moves = RandomMoves().select(None, rng, 1000)
+    assert GreedyQ().select(_situation(q), rng).tolist() == [3, 0]
+    assert Static(2).select(_situation(batch=3), rng).tolist() == [ACTIONS.index(2)] * 3
+    moves = RandomMoves().select(_situation(batch=1000), rng)
     assert set(moves.tolist()) == set(range(7))
-    assert EpsilonGreedy(0.0).select(q, rng, 2).tolist() == [3, 0]
-    assert len(set(EpsilonGreedy(1.0).select(q.repeat(100, 1), rng, 200).tolist())) > 3
+    assert EpsilonGreedy(0.0).select(_situation(q), rng).tolist() == [3, 0]
+    assert len(set(EpsilonGreedy(1.0).select(_situation(q.repeat(100, 1), batch=200), rng).tolist())) > 3
     assert make_policy("static-5").step == -5 and make_policy("random").name == "random"
+    plan = make_policy("plan:+5,-2,+1")
+    assert [int(plan.select(_situation(step=t), rng)[0]) for t in range(5)] == [ACTIONS.index(m) for m in
+                                                                                 (5, -2, 1, 1, 1)]  # fmt: skip
+    assert make_policy("oracle").uses_truth and not make_policy("nbv-entropy").uses_truth
     with pytest.raises(ValueError, match="not one of the moves"):
         make_policy("static+3")
+    with pytest.raises(ValueError, match="every move must be one of"):
+        make_policy("plan:+5,+3")
+    with pytest.raises(ValueError, match="unknown policy"):
+        make_policy("clever")
     with pytest.raises(ValueError, match="needs a model with a Q stream"):
-        GreedyQ().select(None, rng, 1)
+        GreedyQ().select(_situation(None), rng)
+
+
+def test_greedy_with_a_margin_keeps_sweeping_unless_another_move_clearly_leads():
+    rng = np.random.default_rng(0)
+    q = torch.tensor([[0.30, 0, 0, 0, 0, 0, 0.25], [0.30, 0, 0, 0, 0, 0, 0.25]])
+    situation = _situation(q)
+    assert GreedyQ(0.1).select(situation, rng).tolist() == [6, 6]  # -5 leads +5 by 0.05 only: sweep on (+5)
+    assert GreedyQ(0.01).select(situation, rng).tolist() == [0, 0]
+    situation.previous = torch.tensor([ACTIONS.index(-2), ACTIONS.index(1)])  # went back, went forward
+    q2 = torch.tensor([[0, 0, 0, 0.2, 0, 0, 0], [0, 0, 0, 0.2, 0, 0, 0]])
+    situation._q = q2
+    assert GreedyQ(0.5).select(situation, rng).tolist() == [0, 6]  # the sweep goes the way each went last
+    assert GreedyQ(0.1).select(situation, rng).tolist() == [3, 3]
+    assert make_policy("greedy@0.05").margin == 0.05 and make_policy("greedy").margin is None
 
 
 @pytest.fixture(scope="module")
@@ -203,3 +240,237 @@ def test_the_embedding_space_holds_the_embeddings(tiny_data, encoder):
     obs, _ = env.reset(seed=1)
     assert env.observation_space.contains(obs)
     assert np.isfinite(env.observation_space["embedding"].low).all()
+
+
+# -- the scene_map policies: cached views, lookahead, oracle, plans, heuristics, the learned view scorer ---------
+
+
+@pytest.fixture(scope="module")
+def map_model():
+    torch.manual_seed(0)
+    config = {**TINY_MODEL, "encoder": "scene_map", "q_values": True, "q_head": "views", "q_channels": 4}
+    return build_model(from_dict(ModelConfig, config)).eval()
+
+
+@pytest.mark.parametrize("encoder", ["cnn", "cnn_lstm", "convlstm", "scene_map"])
+def test_observe_then_integrate_is_a_step_and_states_split_and_join(tiny_data, encoder):
+    torch.manual_seed(0)
+    model = build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": encoder})).eval()
+    ds = ClipDataset(tiny_data / "clear" / "train", max_objects=10, all_views=True)
+    frames = collate([ds[(i, i)] for i in range(3)])["frames"]
+    enc = model.encoder
+    with torch.no_grad():
+        a, sa = enc.step(frames[:, 0], enc.init_state(3))
+        a2, sa = enc.step(frames[:, 1], sa)
+        b, sb = enc.integrate(enc.observe(frames[:, 0]), enc.init_state(3))
+        b2, sb = enc.integrate(enc.observe(frames[:, 1]), sb)
+        assert torch.allclose(a2, b2, atol=1e-5)
+        # Episode 2 alone, then episodes 0 and 1 joined back, step on as the batch of three did.
+        parts = [enc.select_state(sb, torch.tensor([i])) for i in range(3)]
+        joined = enc.stack_states(parts)
+        c, _ = enc.step(frames[:, 2], joined)
+        d, _ = enc.step(frames[:, 2], sb)
+        assert torch.allclose(c, d, atol=1e-5)
+
+
+def test_cached_observations_give_the_same_episodes(tiny_data, map_model):
+    from activescene.active.rollout import Observations
+
+    ds = ClipDataset(tiny_data / "occluded" / "test", max_objects=10, all_views=True)
+    batch = collate([ds[(i, i)] for i in range(4)])
+    starts = torch.tensor([0, 1, 2, 5])
+    cached = rollout(map_model, batch, starts, 4, Static(1), np.random.default_rng(0), score=True)
+    lazy = rollout(map_model, batch, starts, 4, Static(1), np.random.default_rng(0), score=True,
+                   observations=Observations(map_model, batch["frames"], cache=False))  # fmt: skip
+    assert torch.allclose(cached.losses, lazy.losses, atol=1e-5) and torch.equal(cached.success, lazy.success)
+
+
+def test_lookahead_scores_each_move_as_taking_it_would(tiny_data, map_model):
+    from activescene.active.rollout import Observations, lookahead
+
+    ds = ClipDataset(tiny_data / "occluded" / "test", max_objects=10, all_views=True)
+    batch = collate([ds[(i, i)] for i in range(3)])
+    obs = Observations(map_model, batch["frames"])
+    starts = torch.tensor([0, 3, 4])
+    first = rollout(map_model, batch, starts, 1, Static(0), np.random.default_rng(0), observations=obs)
+    with torch.no_grad():
+        state = map_model.encoder.integrate(obs.at(torch.arange(3), starts), map_model.encoder.init_state(3))[1]
+    out = lookahead(map_model, obs, batch, state, starts)
+    assert out.success.shape == (3, 7) and torch.equal(out.views[:, 3], starts)
+    for a, move in enumerate(ACTIONS):
+        taken = rollout(map_model, batch, starts, 2, Static(move), np.random.default_rng(0), score=True,
+                        observations=obs)  # fmt: skip
+        assert torch.allclose(taken.success[:, 1], out.success[:, a]) and torch.allclose(
+            taken.losses[:, 1], out.loss[:, a], atol=1e-5
+        )
+    assert torch.allclose(first.losses[:, 0], taken.losses[:, 0])
+
+
+def test_the_oracle_is_best_at_the_second_frame_and_says_it_uses_the_truth(tiny_data, map_model, tmp_path):
+    save_model(map_model, tmp_path / "run" / "checkpoint")
+    names = ("oracle", "static+1", "static-1", "static+2", "random", "nbv-entropy", "nbv-coverage", "greedy")
+    result = evaluate_active(tmp_path / "run", tiny_data / "occluded" / "test", episodes=8, frames=3, policies=names,
+                             batch_size=4, resamples=50, explicit=True)  # fmt: skip
+    oracle = np.array(result["policies"]["oracle"]["episodes_success"])
+    for name in names[1:]:
+        other = np.array(result["policies"][name]["episodes_success"])
+        assert (oracle[:, 1] >= other[:, 1] - 1e-6).all(), name  # every episode, one step after the same start
+        assert np.array_equal(oracle[:, 0], other[:, 0])
+    assert result["policies"]["oracle"]["uses_truth"] and not result["policies"]["greedy"]["uses_truth"]
+    diff = result["policies"]["oracle"]["reference_minus"]
+    assert diff["value"][1] <= 0 and diff["low"][1] <= diff["value"][1] <= diff["high"][1]
+    paths = write_active_report(result, tmp_path / "report", pictures=2)
+    assert paths["episodes"].exists() and "oracle (uses the truth)" in paths["md"].read_text()
+
+
+def test_the_best_plan_is_the_best_fixed_sequence(tiny_data, map_model, tmp_path):
+    from activescene.active.planning import check_val_part, search_plan
+    from activescene.data.generate import generate
+    from conftest import tiny_dataset_config
+
+    val = tmp_path / "data"
+    generate(val, "occluded", "val", 3, tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4),
+             base_seed=5, progress=False)  # fmt: skip
+    part = val / "occluded" / "val"
+    # Beam 49 keeps every two-move prefix: the search is exhaustive, so no fixed sequence scores more.
+    plan = search_plan(map_model, part, episodes=5, frames=3, beam=49)
+    assert len(plan["moves"]) == 2 and len(plan["mean"]) == 3
+    save_model(map_model, tmp_path / "run" / "checkpoint")
+    every = [f"plan:{a:+d},{b:+d}" for a in ACTIONS for b in ACTIONS]
+    result = evaluate_active(tmp_path / "run", part, episodes=5, frames=3, policies=tuple(every), batch_size=5,
+                             resamples=10, explicit=True, reference=None)  # fmt: skip
+    best = max(np.mean(s["mean"][1:]) for s in result["policies"].values())
+    assert plan["score"] == pytest.approx(best, abs=1e-6)
+    with pytest.raises(ValueError, match="test part"):
+        check_val_part(tiny_data / "occluded" / "test")
+    with pytest.raises(ValueError, match="not a dataset root"):
+        check_val_part(tiny_data)
+
+
+def test_frustum_and_view_grids_match_the_ring(map_model):
+    from activescene.models.view_geometry import cell_centres, frustum_cells, view_grids
+
+    config = map_model.config  # 8 x 8 cells over [-1, 1] m, ring radius 1.2 m, 90 degree field of view
+    pose = torch.tensor([[1.0, 0.0, 0.0]])  # the camera at (1.2, 0) looking at the centre, along -x
+    inside = frustum_cells(config, pose, torch.tensor([0.0, math.pi]), far=3.0)[0]
+    centres = cell_centres(config)
+    x, y = centres[..., 0], centres[..., 1]
+    # In front (x < 1.2 - near) and within 45 degrees of the axis: |y| <= 1.2 - x.
+    expected = ((1.2 - x) > 0.4) & (y.abs() <= 1.2 - x)
+    assert torch.equal(inside[0].bool(), expected)
+    # Turned by 180 degrees the camera stands at (-1.2, 0): the mirror image.
+    assert torch.equal(inside[1].bool(), torch.flip(expected, dims=[1]))
+    # The view grid puts the camera at the bottom: its bottom row is nearest to (1.2, 0), its top row farthest.
+    grid = view_grids(config, pose, torch.zeros(1))[0, 0] * config.map_extent  # (G, G, 2) room points
+    assert (grid[-1, :, 0] > grid[0, :, 0]).all() and torch.allclose(grid[:, 4, 1], -grid[:, 3, 1], atol=1e-6)
+    assert grid[0, -1, 1] > 0, "the camera's right, looking along -x from (1.2, 0), is +y"
+
+
+def test_the_view_scorer_turns_with_the_room(map_model):
+    """Rotating the whole map and the pose estimate by 90 degrees leaves every move's value as it was: the scorer
+    sees the map only from where each move's view would stand."""
+    from activescene.models.view_geometry import detection_maps, memory_grid
+
+    torch.manual_seed(1)
+    config = map_model.config
+    G, L, D = config.map_size, config.map_levels, config.map_cell_channels
+    memory = torch.randn(1, L, G, G, D) * (torch.rand(1, L, G, G, 1) > 0.5)
+    azimuth = torch.tensor(0.3)
+    pose = torch.stack([azimuth.cos(), azimuth.sin(), torch.tensor(0.05)])[None]
+    emb = torch.cat([memory.flatten(1), pose], -1)
+    # The room turned by +90 degrees, (x, y) -> (-y, x): on the grid (rows y, columns x) cell [i, j] goes to
+    # [j, G - 1 - i], a clockwise quarter turn of the array. The detections turn with it (the map reader itself
+    # reads absolute cell coordinates, so they are turned, not recomputed).
+    turned_memory = torch.rot90(memory, -1, dims=(2, 3))
+    turned_pose = torch.stack([(azimuth + math.pi / 2).cos(), (azimuth + math.pi / 2).sin(), torch.tensor(0.05)])
+    turned = torch.cat([turned_memory.flatten(1), turned_pose[None]], -1)
+    assert torch.equal(memory_grid(config, turned)[0, 0, 0, 2, G - 1 - 5], memory_grid(config, emb)[0, 0, 0, 5, 2])
+    with torch.no_grad():
+        detections = detection_maps(map_model, emb)
+        q = map_model.action_values(emb, 36, detections)
+        q_turned = map_model.action_values(turned, 36, torch.rot90(detections, -1, dims=(3, 4)))
+        q_wrong = map_model.action_values(turned, 36, detections)
+    assert torch.allclose(q, q_turned, atol=1e-4), (q, q_turned)
+    assert not torch.allclose(q, q_wrong, atol=1e-3), "the detections are read where they lie"
+
+
+def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data, tmp_path):
+    supervised = train(tiny_run_config(tiny_data, steps=1, model={"encoder": "scene_map"}), tmp_path / "sup",
+                       progress=False).model  # fmt: skip
+    q_head = {"encoder": "scene_map", "q_values": True, "q_head": "views", "q_channels": 4}
+    config = tiny_run_config(tiny_data, steps=12, active=True, q_target="rollout", reward="success", horizon=2,
+                             target_frames=2, episode_frames=4, episodes_per_scene=2, batch_size=2, lr=0.01,
+                             init_from=str(tmp_path / "sup"), checkpoint_every=12, model=q_head)  # fmt: skip
+    result = train(config, tmp_path / "run", progress=False)
+    start = dict(supervised.named_parameters())
+    for name, value in result.model.named_parameters():
+        if name in start:
+            assert torch.equal(value, start[name]), f"{name} moved: the scene model must stay frozen"
+    log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    q = [r["q_values"] for r in log if "q_values" in r]
+    assert len(q) == 12 and np.mean(q[-4:]) < np.mean(q[:4])
+
+
+def test_vector_env_replays_single_envs(tiny_data, map_model):
+    from activescene.active.env import ActiveViewVectorEnv
+
+    vec = gym.make_vec("activescene/ActiveView-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                       data=tiny_data / "occluded" / "test", model=map_model, frames=3)  # fmt: skip
+    assert isinstance(vec.unwrapped, ActiveViewVectorEnv)
+    obs, info = vec.reset(seed=10)
+    steps = [vec.step(np.array([6, 1, 3])) for _ in range(2)]
+    for i in range(3):
+        env = ActiveViewEnv(tiny_data / "occluded" / "test", map_model, frames=3)
+        o, inf = env.reset(seed=10 + i)
+        assert np.allclose(o, obs[i], atol=1e-6) and inf["scene"].endswith(f"{info['scene'][i]:06d}")
+        for k, action in enumerate((6, 1, 3)[i : i + 1] * 2):
+            o, r, term, trunc, inf = env.step(action)
+            assert np.allclose(o, steps[k][0][i], atol=1e-6) and r == pytest.approx(steps[k][1][i], abs=1e-5)
+            assert trunc == steps[k][3][i]
+    # NEXT_STEP autoreset: the step after the last frame starts a new episode with reward 0.
+    obs3, rewards, _, truncated, info3 = vec.step(np.array([0, 0, 0]))
+    assert (rewards == 0).all() and not truncated.any() and (info3["frame"] == 1).all()
+
+
+@pytest.mark.parametrize(("observation", "shape", "dtype"), [
+    ("frame", (4, 32, 32), np.float32), ("image", (4, 32, 32), np.uint8), ("embedding", None, np.float32),
+    ("map", (2 * (4 + 3), 8, 8), np.float32)])  # fmt: skip
+def test_observation_options(tiny_data, map_model, observation, shape, dtype):
+    env = ActiveViewEnv(tiny_data / "occluded" / "test", map_model, frames=3, observation=observation,
+                        reward="success")  # fmt: skip
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=0)
+    assert obs.dtype == dtype and obs.shape == (shape or (map_model.embedding_size,))
+    if observation == "image":
+        frame, _ = ActiveViewEnv(tiny_data / "occluded" / "test", map_model, frames=3).reset(seed=0)
+        assert np.array_equal(obs, np.round(frame * 255).astype(np.uint8))
+    _, reward, *_, after = env.step(6)
+    assert reward == pytest.approx(after["success_rate"] - info["success_rate"])
+
+
+def test_an_agent_replays_the_evaluation_episodes(tiny_data, map_model, tmp_path):
+    from activescene.evaluate.active import run_agent
+
+    save_model(map_model, tmp_path / "run" / "checkpoint")
+    result = evaluate_active(tmp_path / "run", tiny_data / "occluded" / "test", episodes=5, frames=3,
+                             policies=("static+2",), batch_size=5, resamples=10, explicit=True)  # fmt: skip
+    success = run_agent(lambda obs, info: np.full(len(obs), ACTIONS.index(2)), tiny_data / "occluded" / "test",
+                        map_model, episodes=5, frames=3, num_envs=2)  # fmt: skip
+    assert success.shape == (5, 3)
+    assert np.allclose(success, result["policies"]["static+2"]["episodes_success"], atol=1e-4)
+
+
+def test_stable_baselines3_learns_on_the_batched_environment(tiny_data, map_model):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from activescene.active.sb3 import ActiveViewVecEnv
+
+    env = ActiveViewVecEnv(tiny_data / "occluded" / "test", map_model, num_envs=4, frames=4, observation="image",
+                           reward="success")  # fmt: skip
+    # uint8 images as they are (NatureCNN needs 36 px or more: the tiny scenes' 32 px go to an MLP, scaled by 1/255)
+    assert sb3.common.preprocessing.is_image_space(env.observation_space)
+    agent = sb3.PPO("MlpPolicy", env, n_steps=24, batch_size=32, n_epochs=1, seed=0)
+    agent.learn(total_timesteps=192)
+    assert agent.num_timesteps >= 192
+    obs = env.reset()
+    actions, _ = agent.predict(obs, deterministic=True)
+    assert actions.shape == (4,) and env.observation_space.dtype == np.uint8

@@ -3,24 +3,39 @@
 ``activescene/ActiveView-v0`` moves over the V pre-rendered views of a
 dataset scene; ``activescene/ActiveViewContinuous-v0`` turns the camera by any
 azimuth and renders the view on the fly with the default renderer (the
-thesis names non-discrete viewpoints as future work). In both:
+thesis names non-discrete viewpoints as future work); ``ActiveViewVectorEnv``
+(``gym.make_vec("activescene/ActiveView-v0", num_envs=N,
+vectorization_mode="vector_entry_point", ...)``) steps N episodes of the
+first with one batched model call. In all of them:
 
-- observation: the current RGB-D frame as the network sees it, (4, H, W)
-  float32 in [0, 1] (RGB / 255, tanh-squashed depth); with
-  ``include_embedding=True`` a dict that adds the model's scene embedding;
-- reward: the decrease of the summed supervised stream losses of the given
-  scene-understanding model, loss_{i-1} - loss_i (docs/active.md);
+- observation (``observation=``): ``frame``, the current RGB-D frame as the
+  network sees it, (4, H, W) float32 in [0, 1] (RGB / 255, tanh-squashed
+  depth); ``image``, the same as uint8 (4, H, W) (x 255), the usual image
+  convention (Stable-Baselines3's ``CnnPolicy`` takes it as it is);
+  ``embedding``, the model's scene embedding (E,); ``map`` (``scene_map``
+  models), the map turned into the current view's ego frame, camera at the
+  bottom looking up, (L * (D + 3), G, G) float32: per level the memory,
+  whether any frame has seen the cell, and the enumerate stream's objectness
+  and class entropy (``activescene.models.view_scorer.cell_features``).
+  ``include_embedding=True`` makes it a dict of ``frame`` and ``embedding``;
+- reward (``reward=``): ``loss``, the decrease of the summed supervised stream
+  losses of the scene-understanding model, loss_{i-1} - loss_i (the thesis's,
+  docs/active.md); or ``success``, the gain in the enumerate stream's success
+  rate (what ``evaluate-active`` scores; the streams' losses are then not
+  computed, and the infos hold no ``loss``);
 - an episode is ``frames`` frames (default 14): the frame of ``reset`` and
   one more per ``step``; the step that shows the last frame returns
   ``truncated=True``. ``terminated`` is always False.
 
 ``reset(seed=...)`` seeds ``self.np_random``, which draws the scene, the
 start and the pixel queries, so identically seeded rollouts are identical.
-``options={"scene": i, "start": v}`` pins the scene and start.
+``options={"scene": i, "start": v}`` pins the scene and start (so
+``activescene.evaluate.active.active_episodes`` can be replayed).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -28,51 +43,156 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
 
-from activescene.active.rollout import view_batch
 from activescene.data.clips import ACTIONS, SceneIndex, collate, make_clip
 from activescene.data.codec import SceneRecord
 from activescene.errors import ConfigError
 from activescene.models.io import load_model_weights
 from activescene.models.model import SceneModel
 
+OBSERVATIONS = ("frame", "image", "embedding", "map")
+REWARDS = ("loss", "success")
+
+
+class FrameModel:
+    """The scene model behind every environment: one batched call per step for any number of episodes.
+
+    ``watch(clips, states)`` takes the T = 1 clip of each episode's current view and each episode's encoder
+    state, and returns the observations, the summed supervised loss and the enumerate success of each, and
+    the new states.
+    """
+
+    def __init__(self, model: SceneModel | str | Path, device: str, observation: str, include_embedding: bool,
+                 reward: str) -> None:  # fmt: skip
+        if observation not in OBSERVATIONS:
+            raise ConfigError(f"observation {observation!r}: expected one of {', '.join(OBSERVATIONS)}")
+        if reward not in REWARDS:
+            raise ConfigError(f"reward {reward!r}: expected loss or success")
+        self.device = torch.device(device)
+        self.model = model if isinstance(model, SceneModel) else load_model_weights(model, device)
+        self.model.eval()
+        kind = self.model.encoder.embedding_kind
+        if observation == "map" and kind != "map":
+            raise ConfigError(f"observation 'map' needs a scene_map model; this one's encoder is "
+                              f"{self.model.config.encoder}")  # fmt: skip
+        if "enumerate" not in self.model.streams and reward == "success":
+            raise ConfigError("reward 'success' scores the enumerate stream, which this model has not")
+        self.observation, self.include_embedding, self.reward = observation, include_embedding, reward
+
+    def observation_space(self, height: int, width: int) -> spaces.Space:
+        c = self.model.config
+        frame = spaces.Box(0.0, 1.0, (4, height, width), np.float32)
+        if self.include_embedding:
+            low, high = self.model.encoder.embedding_bounds
+            emb = spaces.Box(low, high, (self.model.embedding_size,), np.float32)
+            return spaces.Dict({"frame": frame, "embedding": emb})
+        if self.observation == "image":
+            return spaces.Box(0, 255, (4, height, width), np.uint8)
+        if self.observation == "embedding":
+            low, high = self.model.encoder.embedding_bounds
+            return spaces.Box(low, high, (self.model.embedding_size,), np.float32)
+        if self.observation == "map":
+            bound = float(np.finfo(np.float32).max)
+            return spaces.Box(-bound, bound, (c.map_levels * (c.map_cell_channels + 3), c.map_size, c.map_size),
+                              np.float32)  # fmt: skip
+        return frame
+
+    @torch.no_grad()
+    def watch(self, clips: list[dict[str, torch.Tensor]], states: list[Any]):
+        """Returns (observations, loss (N,), success (N,), per-stream losses [N dicts], embeddings (N, E), states)."""
+        from activescene.active.rollout import enumerate_success
+
+        model, enc = self.model, self.model.encoder
+        batch = {k: torch.cat([c[k] for c in clips]).to(self.device) for k in clips[0]}
+        emb, state = enc.step(batch["frames"][:, 0], enc.stack_states(states))
+        N = len(clips)
+        new_states = [enc.select_state(state, torch.tensor([i], device=self.device)) for i in range(N)]
+        if self.reward == "loss":  # every stream's loss: the thesis's uncertainty (skipped for reward="success")
+            losses = model.stream_losses(emb[:, None], batch, per_step=True)
+            per_stream = [{k: float(v[i, 0]) for k, v in losses.items()} for i in range(N)]
+            loss = torch.stack([v[:, 0] for v in losses.values()]).sum(0).cpu().numpy()
+        else:
+            per_stream, loss = [{} for _ in range(N)], np.full(N, np.nan)
+        detections = None
+        if "enumerate" in model.streams:
+            if enc.embedding_kind == "map":
+                success, detections = enumerate_success(model, emb, batch, detections=True)
+            else:
+                success = enumerate_success(model, emb, batch)
+            success = success.cpu().numpy()
+        else:
+            success = np.full(N, np.nan)
+        frames = batch["frames"][:, 0]
+        if self.include_embedding:
+            obs = [{"frame": frames[i].cpu().numpy(), "embedding": emb[i].cpu().numpy().astype(np.float32)}
+                   for i in range(N)]  # fmt: skip
+        elif self.observation == "image":
+            images = (frames * 255).round().clamp(0, 255).to(torch.uint8).cpu().numpy()
+            obs = list(images)
+        elif self.observation == "embedding":
+            obs = list(emb.cpu().numpy().astype(np.float32))
+        elif self.observation == "map":
+            obs = list(ego_map(model, emb, detections).cpu().numpy())
+        else:
+            obs = list(frames.cpu().numpy())
+        return obs, loss, success, per_stream, new_states
+
+    def reward_of(self, before: tuple[float, float], after: tuple[float, float]) -> float:
+        """Reward from (loss, success) before and after a move."""
+        return before[0] - after[0] if self.reward == "loss" else after[1] - before[1]
+
+
+def ego_map(model: SceneModel, emb: torch.Tensor, detections: torch.Tensor) -> torch.Tensor:
+    """The map of embeddings (N, E) as the current view sees it: (N, C, G, G) (``observation="map"``)."""
+    import torch.nn.functional as F
+
+    from activescene.models.view_geometry import view_grids
+    from activescene.models.view_scorer import cell_features
+
+    grids = view_grids(model.config, emb, torch.zeros(1, device=emb.device))[:, 0]
+    return F.grid_sample(cell_features(model.config, emb, detections), grids, align_corners=False)
+
+
+class _Episode:
+    """One episode's scene, place, frame count and encoder state."""
+
+    def __init__(self) -> None:
+        self.record: SceneRecord | None = None
+        self.scene = -1
+        self.state: Any = None
+        self.t = 0
+        self.view = 0
+        self.last = (0.0, 0.0)  # (loss, success) after the latest frame
+
 
 class _ActiveViewBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
-        self,
-        data: str | Path,
-        model: SceneModel | str | Path,
-        frames: int = 14,
-        include_embedding: bool = False,
-        device: str = "cpu",
-        render_mode: str | None = None,
-    ) -> None:
+        self, data: str | Path, model: SceneModel | str | Path, frames: int = 14, include_embedding: bool = False,
+        device: str = "cpu", render_mode: str | None = None, observation: str = "frame", reward: str = "loss",
+    ) -> None:  # fmt: skip
         if frames < 1:
             raise ConfigError(f"frames must be at least 1, got {frames}")
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
         self.index = SceneIndex(data)
-        self.model = model if isinstance(model, SceneModel) else load_model_weights(model, device)
-        self.model.eval()
-        self.device = torch.device(device)
+        self.core = FrameModel(model, device, observation, include_embedding, reward)
+        self.model, self.device = self.core.model, self.core.device
         self.frames, self.include_embedding, self.render_mode = frames, include_embedding, render_mode
         first = self.index.read(0)
         self.num_views, self.height, self.width = first.rgb.shape[:3]
         res = self.model.config.resolution
         if (self.height, self.width) != (res, res):
             raise ConfigError(f"{data}: images are {self.height} x {self.width}, the model expects {res} x {res}")
-        frame_space = spaces.Box(0.0, 1.0, (4, self.height, self.width), np.float32)
-        if include_embedding:
-            low, high = self.model.encoder.embedding_bounds
-            emb = spaces.Box(low, high, (self.model.embedding_size,), np.float32)
-            self.observation_space = spaces.Dict({"frame": frame_space, "embedding": emb})
-        else:
-            self.observation_space = frame_space
-        self._record: SceneRecord | None = None
-        self._state = None
+        self.observation_space = self.core.observation_space(self.height, self.width)
+        self._episode = _Episode()
         self._rgb: np.ndarray | None = None
+
+    @property
+    def _record(self) -> SceneRecord | None:
+        return self._episode.record
 
     # -- subclasses give the clip (T = 1) of the current view ------------------------------------------------
     def _current(self) -> dict[str, torch.Tensor]:
@@ -85,21 +205,17 @@ class _ActiveViewBase(gym.Env):
         raise NotImplementedError
 
     # -- the common loop ---------------------------------------------------------------------------------------
-    @torch.no_grad()
     def _observe(self) -> tuple[Any, float, dict[str, Any]]:
-        clip = self._current()
-        emb, self._state = self.model.encoder.step(clip["frames"][:, 0], self._state)
-        losses = self.model.stream_losses(emb[:, None], clip, per_step=True)
-        per_stream = {k: float(v[0, 0]) for k, v in losses.items()}
-        info: dict[str, Any] = {"scene": self._record.key, "frame": self._t + 1, "losses": per_stream}
-        if "enumerate" in self.model.streams:
-            stream = self.model.streams["enumerate"]
-            info["success_rate"] = float(stream.success_rates(stream(self.model.read(emb[:, None]), clip), clip)[0])
-        frame = clip["frames"][0, 0].cpu().numpy()
-        obs = (
-            {"frame": frame, "embedding": emb[0].cpu().numpy().astype(np.float32)} if self.include_embedding else frame
-        )
-        return obs, sum(per_stream.values()), info
+        ep = self._episode
+        obs, loss, success, per_stream, states = self.core.watch([self._current()], [ep.state])
+        ep.state = states[0]
+        ep.last = (float(loss[0]), float(success[0]))
+        info: dict[str, Any] = {"scene": ep.record.key, "frame": ep.t + 1}
+        if not math.isnan(ep.last[0]):
+            info.update(losses=per_stream[0], loss=ep.last[0])
+        if not math.isnan(ep.last[1]):
+            info["success_rate"] = ep.last[1]
+        return obs[0], info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -108,28 +224,26 @@ class _ActiveViewBase(gym.Env):
         scene = int(self.np_random.integers(len(self.index))) if scene is None else int(scene)
         if not 0 <= scene < len(self.index):
             raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
-        self._record = self.index.read(scene)
-        self._state = self.model.encoder.init_state(1, self.device)
-        self._t = 0
+        ep = self._episode
+        ep.record = self.index.read(scene)
+        ep.state = self.model.encoder.init_state(1, self.device)
+        ep.t = 0
         self._start(options)
-        obs, self._loss, info = self._observe()
-        info["loss"] = self._loss
-        return obs, info
+        return self._observe()
 
     def step(self, action):
-        if self._record is None:
+        ep = self._episode
+        if ep.record is None:
             raise RuntimeError("call reset() before step()")
-        if self._t >= self.frames - 1:
+        if ep.t >= self.frames - 1:
             raise RuntimeError(f"the episode is over after {self.frames} frames; call reset()")
         if not self.action_space.contains(action if not isinstance(action, list) else np.asarray(action, np.float32)):
             raise ConfigError(f"action {action!r} is not in the action space {self.action_space}")
         self._move(action)
-        self._t += 1
-        obs, loss, info = self._observe()
-        reward = self._loss - loss
-        self._loss = loss
-        info["loss"] = loss
-        return obs, float(reward), False, self._t >= self.frames - 1, info
+        ep.t += 1
+        before = ep.last
+        obs, info = self._observe()
+        return obs, float(self.core.reward_of(before, ep.last)), False, ep.t >= self.frames - 1, info
 
     def render(self):
         if self.render_mode == "rgb_array" and self._rgb is not None:
@@ -137,28 +251,37 @@ class _ActiveViewBase(gym.Env):
         return None
 
 
+def view_clip(record: SceneRecord, view: int, model: SceneModel, rng: np.random.Generator, device) -> dict:
+    """The T = 1 clip (network input and every stream's targets) of one pre-rendered view."""
+    mc = model.config
+    clip = collate([make_clip(record, np.array([view]), mc.max_objects, rng, mc.depth_scale)])
+    return {k: v.to(device) for k, v in clip.items()}
+
+
 class ActiveViewEnv(_ActiveViewBase):
     """Discrete moves of -5, -2, -1, 0, +1, +2, +5 views along the ring of pre-rendered views."""
 
     def __init__(self, data, model, frames: int = 14, include_embedding: bool = False, device: str = "cpu",
-                 render_mode: str | None = None) -> None:  # fmt: skip
-        super().__init__(data, model, frames, include_embedding, device, render_mode)
+                 render_mode: str | None = None, observation: str = "frame", reward: str = "loss") -> None:  # fmt: skip
+        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
         self.action_space = spaces.Discrete(len(ACTIONS))
+
+    @property
+    def view(self) -> int:
+        return self._episode.view
 
     def _start(self, options):
         start = options.get("start")
-        self.view = int(self.np_random.integers(self.num_views)) if start is None else int(start) % self.num_views
-        mc = self.model.config
-        views = np.arange(self.num_views)
-        self._all = collate([make_clip(self._record, views, mc.max_objects, self.np_random, mc.depth_scale)])
-        self._all = {k: v.to(self.device) for k, v in self._all.items()}
+        views = self.num_views
+        self._episode.view = int(self.np_random.integers(views)) if start is None else int(start) % views
 
     def _move(self, action):
-        self.view = (self.view + ACTIONS[int(action)]) % self.num_views
+        self._episode.view = (self._episode.view + ACTIONS[int(action)]) % self.num_views
 
     def _current(self):
-        self._rgb = self._record.rgb[self.view]
-        return view_batch(self._all, torch.tensor([self.view], device=self.device))
+        ep = self._episode
+        self._rgb = ep.record.rgb[ep.view]
+        return view_clip(ep.record, ep.view, self.model, self.np_random, self.device)
 
 
 class ActiveViewContinuousEnv(_ActiveViewBase):
@@ -171,8 +294,9 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
     """
 
     def __init__(self, data, model, frames: int = 14, include_embedding: bool = False, device: str = "cpu",
-                 render_mode: str | None = None, max_turn_deg: float = 50.0) -> None:  # fmt: skip
-        super().__init__(data, model, frames, include_embedding, device, render_mode)
+                 render_mode: str | None = None, max_turn_deg: float = 50.0, observation: str = "frame",
+                 reward: str = "loss") -> None:  # fmt: skip
+        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
         self.max_turn_deg = max_turn_deg
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self._renderer = None
@@ -201,12 +325,142 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         out = self._renderer.render(scene)
         meta = {**self._record.meta, "views": view_annotations(scene, out)}
         record = SceneRecord(self._record.key, meta, out.rgb, out.depth, out.mask)
-        mc = self.model.config
         self._rgb = out.rgb[0]
-        clip = collate([make_clip(record, np.array([0]), mc.max_objects, self.np_random, mc.depth_scale)])
-        return {k: v.to(self.device) for k, v in clip.items()}
+        return view_clip(record, 0, self.model, self.np_random, self.device)
 
     def close(self):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+class ActiveViewVectorEnv(VectorEnv):
+    """``num_envs`` episodes of ``ActiveView-v0`` stepped together: one batched model call per step.
+
+    Gymnasium's vector API with its default autoreset (``AutoresetMode.NEXT_STEP``): after an episode's last
+    frame (``truncated``), the next ``step`` resets that episode, ignores its action and returns its first
+    frame with reward 0. ``reset(seed=s)`` seeds episode i with s + i, so episode i replays a single
+    ``ActiveView-v0`` reset with seed s + i; ``options={"scene": [...], "start": [...]}`` pins them (one
+    value per episode). ``infos`` hold, per episode, ``scene`` (the scene index), ``view``, ``frame``,
+    ``loss`` and ``success_rate``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self, data: str | Path, model: SceneModel | str | Path, num_envs: int = 16, frames: int | None = None,
+        device: str = "cpu", observation: str = "frame", reward: str = "loss", include_embedding: bool = False,
+        render_mode: str | None = None, max_episode_steps: int | None = None,
+    ) -> None:  # fmt: skip
+        # gym.make_vec passes the registered episode length (13 steps); ``frames``, where given, decides.
+        frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else 14)
+        if num_envs < 1:
+            raise ConfigError(f"num_envs must be at least 1, got {num_envs}")
+        if frames < 1:
+            raise ConfigError(f"frames must be at least 1, got {frames}")
+        self.index = SceneIndex(data)
+        self.core = FrameModel(model, device, observation, include_embedding, reward)
+        self.model, self.device = self.core.model, self.core.device
+        self.num_envs, self.frames, self.render_mode = num_envs, frames, render_mode
+        first = self.index.read(0)
+        self.num_views, height, width = first.rgb.shape[:3]
+        res = self.model.config.resolution
+        if (height, width) != (res, res):
+            raise ConfigError(f"{data}: images are {height} x {width}, the model expects {res} x {res}")
+        self.single_observation_space = self.core.observation_space(height, width)
+        self.single_action_space = spaces.Discrete(len(ACTIONS))
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
+        self._episodes = [_Episode() for _ in range(num_envs)]
+        self._rngs = [np.random.default_rng() for _ in range(num_envs)]
+        self._done = np.zeros(num_envs, bool)
+
+    def _begin(self, i: int, scene: int | None, start: int | None) -> None:
+        ep, rng = self._episodes[i], self._rngs[i]
+        scene = int(rng.integers(len(self.index))) if scene is None else int(scene)
+        if not 0 <= scene < len(self.index):
+            raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
+        ep.record = self.index.read(scene)
+        ep.scene = scene
+        ep.state = self.model.encoder.init_state(1, self.device)
+        ep.t = 0
+        ep.view = int(rng.integers(self.num_views)) if start is None else int(start) % self.num_views
+
+    def _watch(self, which: list[int]) -> tuple[list[Any], list[tuple[float, float]]]:
+        eps = [self._episodes[i] for i in which]
+        clips = [view_clip(ep.record, ep.view, self.model, self._rngs[i], self.device) for i, ep in zip(which, eps,
+                 strict=True)]  # fmt: skip
+        obs, loss, success, _, states = self.core.watch(clips, [ep.state for ep in eps])
+        results = []
+        for ep, state, lo, su in zip(eps, states, loss, success, strict=True):
+            ep.state = state
+            results.append((float(lo), float(su)))
+        return obs, results
+
+    def _batch(self, obs: list[Any]):
+        return gym.vector.utils.concatenate(self.single_observation_space, obs,
+                                            gym.vector.utils.create_empty_array(self.single_observation_space,
+                                                                                self.num_envs))  # fmt: skip
+
+    def _infos(self) -> dict[str, np.ndarray]:
+        eps = self._episodes
+        infos = {
+            "scene": np.array([ep.scene for ep in eps]),
+            "view": np.array([ep.view for ep in eps]),
+            "frame": np.array([ep.t + 1 for ep in eps]),
+            "success_rate": np.array([ep.last[1] for ep in eps]),
+        }
+        if self.core.reward == "loss":
+            infos["loss"] = np.array([ep.last[0] for ep in eps])
+        return infos
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            seeds = list(seed) if isinstance(seed, list | tuple) else [seed + i for i in range(self.num_envs)]
+            if len(seeds) != self.num_envs:
+                raise ConfigError(f"reset(seed=...): {len(seeds)} seeds for {self.num_envs} episodes")
+            self._rngs = [np.random.default_rng(s) for s in seeds]
+        options = dict(options or {})
+        pins = {}
+        for key in ("scene", "start"):
+            value = options.get(key)
+            n = self.num_envs
+            values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value), n))
+            pins[key] = values
+        for i in range(self.num_envs):
+            self._begin(i, pins["scene"][i], pins["start"][i])
+        obs, results = self._watch(list(range(self.num_envs)))
+        for ep, r in zip(self._episodes, results, strict=True):
+            ep.last = r
+        self._done[:] = False
+        return self._batch(obs), self._infos()
+
+    def step(self, actions):
+        actions = np.asarray(actions).reshape(-1)
+        if len(actions) != self.num_envs:
+            raise ConfigError(f"step: {len(actions)} actions for {self.num_envs} episodes")
+        if ((actions < 0) | (actions >= len(ACTIONS))).any():
+            raise ConfigError(f"actions {actions.tolist()}: each must lie in 0..{len(ACTIONS) - 1}")
+        if self._episodes[0].record is None:
+            raise RuntimeError("call reset() before step()")
+        before = [ep.last for ep in self._episodes]
+        for i, ep in enumerate(self._episodes):
+            if self._done[i]:  # NEXT_STEP autoreset: this step starts a new episode, its action is ignored
+                self._begin(i, None, None)
+            else:
+                ep.view = (ep.view + ACTIONS[int(actions[i])]) % self.num_views
+                ep.t += 1
+        obs, results = self._watch(list(range(self.num_envs)))
+        rewards = np.zeros(self.num_envs, np.float32)
+        for i, (ep, r) in enumerate(zip(self._episodes, results, strict=True)):
+            ep.last = r
+            if not self._done[i]:
+                rewards[i] = self.core.reward_of(before[i], r)
+        truncated = np.array([not self._done[i] and ep.t >= self.frames - 1 for i, ep in enumerate(self._episodes)])
+        self._done = truncated.copy()
+        return self._batch(obs), rewards, np.zeros(self.num_envs, bool), truncated, self._infos()
+
+    def render(self):
+        if self.render_mode == "rgb_array" and self._episodes[0].record is not None:
+            return tuple(ep.record.rgb[ep.view] for ep in self._episodes)
+        return None

@@ -10,6 +10,10 @@ IDS = {
 }
 
 
+VECTOR_IDS = {"activescene/ActiveView-v0": "activescene.active.env:ActiveViewVectorEnv"}
+"""``gym.make_vec(ID, num_envs=N, vectorization_mode="vector_entry_point", ...)``: N episodes, one batched model
+call per step."""
+
 EPISODE_STEPS = 13
 """Steps of a default episode (14 frames: the reset frame and 13 moves); ``gym.make`` wraps the environment in a
 ``TimeLimit`` of this many steps. With ``frames=F`` pass ``max_episode_steps=F - 1`` too."""
@@ -21,4 +25,5 @@ def register_environments() -> None:
     ``gym.make("activescene.active:activescene/ActiveView-v0")`` imports it first)."""
     for env_id, entry in IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry, max_episode_steps=EPISODE_STEPS)
+            vector = VECTOR_IDS.get(env_id)
+            gym.register(id=env_id, entry_point=entry, max_episode_steps=EPISODE_STEPS, vector_entry_point=vector)

@@ -1,0 +1,88 @@
+"""Steps per second of the active-vision environments: one ``ActiveView-v0`` against the vector environment.
+
+In one run, on the same data and model: a single ``ActiveView-v0`` stepped with
+random moves, and ``ActiveViewVectorEnv`` with ``--envs`` episodes at once (one
+batched model call per step), for each reward (``loss``, the thesis's, needs
+every stream's loss; ``success``, the enumerate stream's alone). A step of the
+vector environment counts ``--envs`` environment steps. Episode resets (a
+scene read and decoded from its shard) are inside the timing, as in training.
+Writes ``benchmarks/results/env.json`` and prints one summary line.
+
+    .venv/bin/python benchmarks/env.py --data data/cpu-small/occluded/val      # about a minute
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import activescene
+from activescene.active.env import ActiveViewEnv, ActiveViewVectorEnv
+from activescene.models.io import load_model_weights
+from common import write_result
+
+
+def single_rate(env: ActiveViewEnv, steps: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, _, truncated, _ = env.step(int(rng.integers(7)))
+        if truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def vector_rate(env: ActiveViewVectorEnv, steps: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(rng.integers(7, size=env.num_envs))
+    return steps * env.num_envs / (time.perf_counter() - start)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path("data/cpu-small/occluded/val"))
+    parser.add_argument("--model", default="cpu-small-active", help="a bundled model or a run folder")
+    parser.add_argument("--envs", type=int, default=16, help="episodes of the vector environment (default 16)")
+    parser.add_argument("--steps", type=int, default=300, help="steps of the single environment (default 300)")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env.json")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    model = load_model_weights(args.model)
+    rows = []
+    for reward in ("loss", "success"):
+        single = ActiveViewEnv(args.data, model, reward=reward)
+        vector = ActiveViewVectorEnv(args.data, model, num_envs=args.envs, reward=reward)
+        single_rate(single, 20, 1)  # warm-up: first reads, allocator
+        vector_rate(vector, 5, 1)
+        s = single_rate(single, args.steps, 0)
+        v = vector_rate(vector, max(1, args.steps * 2 // args.envs), 0)
+        rows.append({"reward": reward, "single_steps_per_s": s, "vector_steps_per_s": v, "ratio": v / s})
+    result = {
+        "benchmark": "env",
+        "version": activescene.__version__,
+        "model": args.model,
+        "data": str(args.data),
+        "envs": args.envs,
+        "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(), "platform": platform.platform()},
+        "rows": rows,
+    }
+    summary = "; ".join(f"reward {r['reward']}: single {r['single_steps_per_s']:.0f} steps/s, {args.envs} at once "
+                        f"{r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)" for r in rows)  # fmt: skip
+    write_result(args.out, result, summary)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
