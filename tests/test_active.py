@@ -20,7 +20,7 @@ from activescene.config import from_dict
 from activescene.data.clips import ACTIONS, ClipDataset, collate
 from activescene.evaluate.active import evaluate_active, write_active_report
 from activescene.models import ModelConfig, build_model
-from activescene.models.io import save_model
+from activescene.models.io import bundled_path, save_model
 from activescene.train import train
 from conftest import TINY_MODEL, tiny_run_config
 
@@ -474,3 +474,28 @@ def test_stable_baselines3_learns_on_the_batched_environment(tiny_data, map_mode
     obs = env.reset()
     actions, _ = agent.predict(obs, deterministic=True)
     assert actions.shape == (4,) and env.observation_space.dtype == np.uint8
+
+
+@pytest.mark.skipif(not (bundled_path("cpu-small-active") / "model.safetensors").exists(), reason="no bundle")
+def test_the_bundled_policy_keeps_the_scene_model_and_looks_around(tmp_path):
+    from activescene.data.generate import generate
+    from activescene.evaluate.active import load_plan
+    from activescene.models.io import load_model_weights
+    from conftest import tiny_dataset_config
+
+    active, scene = load_model_weights("cpu-small-active"), load_model_weights("cpu-small")
+    weights = active.state_dict()
+    assert all(torch.equal(v, weights[k]) for k, v in scene.state_dict().items()), "the scene model moved"
+    assert active.config.q_head == "views" and active.config.q_margin > 0
+    plan = load_plan("cpu-small-active")
+    assert plan is not None and len(plan.moves) == 13
+    generate(tmp_path, "occluded", "test", 2, tiny_dataset_config(resolution=64, views=36), base_seed=3,
+             progress=False)  # fmt: skip
+    env = gym.make("activescene/ActiveView-v0", data=tmp_path / "occluded" / "test", model="cpu-small-active",
+                   observation="map", reward="success")  # fmt: skip
+    obs, info = env.reset(seed=0)
+    q = env.unwrapped.model.action_values(torch.zeros(1, active.embedding_size), 36)
+    assert obs.shape[1:] == (16, 16) and q.shape == (1, 7)
+    result = evaluate_active("cpu-small-active", tmp_path / "occluded" / "test", episodes=2, frames=4,
+                             policies=("greedy", "open-loop", "static+5"), resamples=10, explicit=True)  # fmt: skip
+    assert set(result["policies"]) == {"greedy", "open-loop", "static+5"}

@@ -203,7 +203,7 @@ def evaluate_active(
             "distinct_views": float(np.mean([len(set(row)) for row in views.tolist()])),
             "moves": dict(zip((f"{a:+d}" for a in ACTIONS), (taken / max(1, taken.sum())).tolist(), strict=True)),
             "uses_truth": policy.uses_truth,
-            "episodes_success": success.round(4).tolist(),
+            "episodes_success": success.round(3).tolist(),
             "episodes_views": views.tolist(),
         }
         if isinstance(policy, OpenLoop):
@@ -216,6 +216,30 @@ def evaluate_active(
         summary[name] = entry
     return {"run": str(run), "data": str(data), "episodes": episodes, "frames": frames, "seed": seed,
             "reference": reference, "policies": summary}  # fmt: skip
+
+
+EPISODE_KEYS = ("episodes_success", "episodes_views")
+"""Per-episode arrays of a policy's result: written apart (``episodes.json``, compact), read back by
+``load_active_result``."""
+
+
+def split_episodes(result: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The result without its per-episode arrays, and those arrays by policy."""
+    summary = {**result, "policies": {n: {k: v for k, v in s.items() if k not in EPISODE_KEYS}
+                                      for n, s in result["policies"].items()}}  # fmt: skip
+    episodes = {n: {k: s[k] for k in EPISODE_KEYS if k in s} for n, s in result["policies"].items()}
+    return summary, episodes
+
+
+def load_active_result(folder: Path | str) -> dict[str, Any]:
+    """A result written by ``write_active_report``, per-episode arrays included (to redraw or compare it)."""
+    folder = Path(folder)
+    result = json.loads((folder / "active.json").read_text())
+    episodes_path = folder / "episodes.json"
+    if episodes_path.exists():
+        for name, arrays in json.loads(episodes_path.read_text()).items():
+            result["policies"][name].update(arrays)
+    return result
 
 
 def commonest(moves: dict[str, float], top: int = 2) -> str:
@@ -261,8 +285,11 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / "active.json", "csv": out / "active.csv", "png": out / "active.png", "md": out / "active.md"}
-    paths["json"].write_text(json.dumps(result, indent=1) + "\n")
+    paths = {"json": out / "active.json", "csv": out / "active.csv", "png": out / "active.png", "md": out / "active.md",
+             "episodes_json": out / "episodes.json"}  # fmt: skip
+    summary, episodes = split_episodes(result)
+    paths["json"].write_text(json.dumps(summary, indent=1) + "\n")
+    paths["episodes_json"].write_text(json.dumps(episodes, separators=(",", ":")) + "\n")
     with open(paths["csv"], "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["policy", "frame", "mean", "low", "high"])
@@ -302,9 +329,14 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
     return paths
 
 
-def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3) -> Path:
-    """``count`` episodes (rows) for each policy (columns): the room from above, the views the policy took
-    numbered in order (1 = the start, a star), and its success after frames 2, 5 and the last."""
+PICTURED = ("open-loop", "nbv-entropy", "static+5", "oracle")
+"""Beside the reference, the policies ``episodes.png`` shows where the result has them (else the first ones)."""
+
+
+def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3, columns: int = 5) -> Path:
+    """``count`` episodes (rows) for up to ``columns`` policies (the reference and ``PICTURED``): the room from
+    above, the views the policy took numbered in order (1 = the start, a star), and its success after frames
+    2, 5 and the last."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -314,7 +346,9 @@ def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3) ->
     from activescene.data.show import top_down
 
     index = SceneIndex(result["data"])
-    names = list(result["policies"])
+    names = [n for n in (result.get("reference"), *PICTURED) if n in result["policies"]]
+    names += [n for n in result["policies"] if n not in names]
+    names = list(dict.fromkeys(names))[:columns]
     count = min(count, result["episodes"])
     frames = result["frames"]
     shown = sorted({min(2, frames), min(5, frames), frames})
