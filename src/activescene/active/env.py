@@ -58,7 +58,7 @@ REWARDS = ("loss", "success")
 class FrameModel:
     """The scene model behind every environment: one batched call per step for any number of episodes.
 
-    ``watch(clips, states)`` takes the T = 1 clip of each episode's current view and each episode's encoder
+    ``watch(clips, states)`` takes the T = 1 clip (arrays) of each episode's current view and each episode's encoder
     state, and returns the observations, the summed supervised loss and the enumerate success of each, and
     the new states.
     """
@@ -104,7 +104,7 @@ class FrameModel:
         from activescene.active.rollout import enumerate_success
 
         model, enc = self.model, self.model.encoder
-        batch = {k: torch.cat([c[k] for c in clips]).to(self.device) for k in clips[0]}
+        batch = {k: v.to(self.device) for k, v in collate(clips).items()}  # one stack per key for all episodes
         emb, state = enc.step(batch["frames"][:, 0], enc.stack_states(states))
         N = len(clips)
         new_states = [enc.select_state(state, torch.tensor([i], device=self.device)) for i in range(N)]
@@ -195,7 +195,7 @@ class _ActiveViewBase(gym.Env):
         return self._episode.record
 
     # -- subclasses give the clip (T = 1) of the current view ------------------------------------------------
-    def _current(self) -> dict[str, torch.Tensor]:
+    def _current(self) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
     def _start(self, options: dict[str, Any]) -> None:
@@ -251,11 +251,10 @@ class _ActiveViewBase(gym.Env):
         return None
 
 
-def view_clip(record: SceneRecord, view: int, model: SceneModel, rng: np.random.Generator, device) -> dict:
-    """The T = 1 clip (network input and every stream's targets) of one pre-rendered view."""
+def view_clip(record: SceneRecord, view: int, model: SceneModel, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The T = 1 clip (network input and every stream's targets) of one pre-rendered view, as arrays."""
     mc = model.config
-    clip = collate([make_clip(record, np.array([view]), mc.max_objects, rng, mc.depth_scale)])
-    return {k: v.to(device) for k, v in clip.items()}
+    return make_clip(record, np.array([view]), mc.max_objects, rng, mc.depth_scale)
 
 
 class ActiveViewEnv(_ActiveViewBase):
@@ -281,7 +280,7 @@ class ActiveViewEnv(_ActiveViewBase):
     def _current(self):
         ep = self._episode
         self._rgb = ep.record.rgb[ep.view]
-        return view_clip(ep.record, ep.view, self.model, self.np_random, self.device)
+        return view_clip(ep.record, ep.view, self.model, self.np_random)
 
 
 class ActiveViewContinuousEnv(_ActiveViewBase):
@@ -326,7 +325,7 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         meta = {**self._record.meta, "views": view_annotations(scene, out)}
         record = SceneRecord(self._record.key, meta, out.rgb, out.depth, out.mask)
         self._rgb = out.rgb[0]
-        return view_clip(record, 0, self.model, self.np_random, self.device)
+        return view_clip(record, 0, self.model, self.np_random)
 
     def close(self):
         if self._renderer is not None:
@@ -388,8 +387,7 @@ class ActiveViewVectorEnv(VectorEnv):
 
     def _watch(self, which: list[int]) -> tuple[list[Any], list[tuple[float, float]]]:
         eps = [self._episodes[i] for i in which]
-        clips = [view_clip(ep.record, ep.view, self.model, self._rngs[i], self.device) for i, ep in zip(which, eps,
-                 strict=True)]  # fmt: skip
+        clips = [view_clip(ep.record, ep.view, self.model, self._rngs[i]) for i, ep in zip(which, eps, strict=True)]
         obs, loss, success, _, states = self.core.watch(clips, [ep.state for ep in eps])
         results = []
         for ep, state, lo, su in zip(eps, states, loss, success, strict=True):
