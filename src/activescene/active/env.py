@@ -47,6 +47,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from activescene.data.clips import ACTIONS, SceneIndex, collate, make_clip
 from activescene.data.codec import SceneRecord
+from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.io import load_model_weights
 from activescene.models.model import SceneModel
@@ -69,8 +70,8 @@ class FrameModel:
             raise ConfigError(f"observation {observation!r}: expected one of {', '.join(OBSERVATIONS)}")
         if reward not in REWARDS:
             raise ConfigError(f"reward {reward!r}: expected loss or success")
-        self.device = torch.device(device)
-        self.model = model if isinstance(model, SceneModel) else load_model_weights(model, device)
+        self.device = resolve_device(device)  # refused before any weights are read
+        self.model = model if isinstance(model, SceneModel) else load_model_weights(model, self.device)
         self.model.eval()
         kind = self.model.encoder.embedding_kind
         if observation == "map" and kind != "map":

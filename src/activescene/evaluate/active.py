@@ -32,6 +32,7 @@ from activescene.active.policies import OpenLoop, Policy, make_policy
 from activescene.active.rollout import Observations, rollout
 from activescene.data.clips import ACTIONS, ClipDataset, collate
 from activescene.data.read import evaluation_parts
+from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
 from activescene.models.io import PLAN_FILE, load_model_weights, model_folder
@@ -107,6 +108,7 @@ def run_episodes(
     and ``actions`` (episodes, frames - 1)."""
     if not 1 <= frames <= MAX_FRAMES:
         raise ConfigError(f"--frames: expected 1 to {MAX_FRAMES}, got {frames}")
+    device = resolve_device(device)
     mc = model.config
     dataset = ClipDataset(data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True)
     V = dataset.index.read(0).rgb.shape[0]
@@ -176,6 +178,7 @@ def evaluate_active(
 ) -> dict[str, Any]:  # fmt: skip
     """Score ``policies`` on ``episodes`` episodes of ``data`` (one part). ``explicit``: the policies were asked
     for by name, so one the model cannot run is an error (default ones are dropped with a note)."""
+    device = resolve_device(device)  # malformed or absent: refused before anything is read
     parts = evaluation_parts(data, allow_incomplete=allow_incomplete)
     if not (Path(data) / "manifest.json").exists():
         raise ConfigError(f"--data {data}: name one part (e.g. {next(iter(parts.values()))}), not a dataset root")

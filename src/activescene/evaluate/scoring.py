@@ -14,7 +14,9 @@ import torch
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, collate, evaluation_dataset, evaluation_items
+from activescene.devices import resolve_device
 from activescene.models.model import SceneModel
+from activescene.progress import bar
 
 
 def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -24,27 +26,32 @@ def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str,
 @torch.no_grad()
 def score_dataset(
     model: SceneModel, dataset: ClipDataset, items: list[tuple[int, int]], device: torch.device, batch_size: int = 16,
-    num_workers: int = 0,
+    num_workers: int = 0, progress: str | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
-    """Per-scene (numerator, denominator) arrays of every stream's metric over ``items``."""
+    """Per-scene (numerator, denominator) arrays of every stream's metric over ``items``; ``progress``: the
+    label of a progress bar (scenes, rate, ETA), none without it."""
     was_training = model.training
     model.eval()
     batches = [items[i : i + batch_size] for i in range(0, len(items), batch_size)]
     loader = DataLoader(dataset, batch_sampler=batches, collate_fn=collate, num_workers=num_workers)
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
-    for batch in loader:
-        for name, (num, den) in model.score(to_device(batch, device)).items():
-            parts.setdefault(name, []).append((num.float().cpu().numpy(), den.float().cpu().numpy()))
+    with bar(len(items), progress or "", progress is not None, "scene") as shown:
+        for batch in loader:
+            for name, (num, den) in model.score(to_device(batch, device)).items():
+                parts.setdefault(name, []).append((num.float().cpu().numpy(), den.float().cpu().numpy()))
+            shown.update(len(batch["frames"]))
     model.train(was_training)
     return {k: (np.concatenate([a for a, _ in v]), np.concatenate([b for _, b in v])) for k, v in parts.items()}
 
 
 def score_split(
     model: SceneModel, folder: Path | str, seed: int = 0, max_scenes: int | None = None, batch_size: int = 32,
-    num_workers: int = 0, device: str = "cpu",
+    num_workers: int = 0, device: str | torch.device = "cpu", progress: str | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
     """Per-scene (numerator, denominator) of every stream on one part's evaluation clips (docs/evaluation.md)."""
     mc = model.config
     dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
     n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
-    return score_dataset(model, dataset, evaluation_items(n, seed), torch.device(device), batch_size, num_workers)
+    return score_dataset(
+        model, dataset, evaluation_items(n, seed), resolve_device(device), batch_size, num_workers, progress
+    )

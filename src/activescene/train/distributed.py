@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
+from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 
 
@@ -35,10 +36,17 @@ def setup(device: str = "auto") -> Context:
     rank = int(os.environ.get("RANK", 0))
     world = int(os.environ.get("WORLD_SIZE", 1))
     local = int(os.environ.get("LOCAL_RANK", 0))
-    use_cuda = torch.cuda.is_available() if device == "auto" else device == "cuda"
-    if use_cuda and not torch.cuda.is_available():
-        raise ConfigError("train.device: cuda, but no CUDA device is available here; use auto or cpu")
-    dev = torch.device(f"cuda:{local}") if use_cuda else torch.device("cpu")
+    dev = resolve_device(device, "train.device")  # malformed or absent: one line, before anything is written
+    use_cuda = dev.type == "cuda"
+    if world > 1 and dev.index is not None and use_cuda:
+        raise ConfigError(f"train.device: {device}, but torchrun gives each of its {world} processes its own GPU "
+                          "(LOCAL_RANK); use cuda or auto")  # fmt: skip
+    if world > 1 and dev.type == "mps":  # gloo cannot reduce MPS tensors
+        if device != "auto":
+            raise ConfigError(f"train.device: {device}, but mps trains in one process only; use cpu under torchrun")
+        dev = torch.device("cpu")
+    if use_cuda and (world > 1 or dev.index is None):
+        dev = torch.device(f"cuda:{local}")
     if use_cuda:
         torch.cuda.set_device(dev)
     if world > 1 and not dist.is_initialized():
