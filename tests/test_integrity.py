@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing as mp
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -332,3 +334,186 @@ def test_a_killed_process_group_of_workers_leaks_nothing_and_resumes(tmp_path):
     assert after <= before, f"leaked {sorted(after - before)}"
     assert subprocess.run(args, capture_output=True).returncode == 0
     assert verify(tmp_path).ok and not list(folder.glob(".*tmp*"))
+
+
+# ------------------------------------------------------------------------------------------ fan-out and manifests
+
+
+def _gen_args(out, *extra):
+    return [sys.executable, "-m", "activescene", "generate", "--out", str(out), "--split", "clear", "--part", "test",
+            "--scenes", "8", "--scenes-per-shard", "2", "--views", "4", "--resolution", "32", "--quiet",
+            "--renderer", "raycast", *extra]  # fmt: skip
+
+
+def test_fan_out_jobs_started_together_with_other_seeds_one_is_refused(tmp_path):
+    """Issue 27, fault 3: ``--shards 0/2`` and ``1/2`` started at once with other seeds both exited 0."""
+    args = [_gen_args(tmp_path, "--shards", f"{i}/2", "--seed", str(i + 1)) for i in range(2)]
+    jobs = [subprocess.Popen(a, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for a in args]
+    codes = [job.wait(120) for job in jobs]
+    errors = [job.stderr.read() for job in jobs]
+    assert sorted(codes) == [0, 2], errors
+    loser = codes.index(2)
+    lines = [line for line in errors[loser].splitlines() if "error:" in line]
+    assert len(lines) == 1 and "different 'base_seed'" in lines[0] and "Traceback" not in errors[loser]
+    folder = tmp_path / "clear" / "test"
+    assert not [p for k in (loser, loser + 2) for p in folder.glob(f"clear-test-00000{k}.*")], "the refused job wrote"
+    problems = verify(tmp_path).problems
+    assert len(problems) == 1 and "incomplete, 2 of 4 shards" in problems[0], problems
+    seeds = {json.loads((folder / "manifest.json").read_text())["base_seed"]}
+    seeds |= {r.meta["generator"]["base_seed"] for r in read_scenes(tmp_path)}
+    assert seeds == {2 - loser}
+
+
+def test_fan_out_jobs_with_one_seed_share_the_part(tmp_path):
+    jobs = [subprocess.Popen(_gen_args(tmp_path, "--shards", f"{i}/2", "--seed", "3"), stderr=subprocess.PIPE,
+                             stdout=subprocess.DEVNULL, text=True) for i in range(2)]  # fmt: skip
+    assert [job.wait(120) for job in jobs] == [0, 0], [job.stderr.read() for job in jobs]
+    assert verify(tmp_path).ok
+    assert json.loads((tmp_path / "clear" / "test" / "manifest.json").read_text())["complete"]
+
+
+def _mixed_part(tmp_path, base_seed=2, config=None, keep_identity=True):
+    """A part whose shard 1 another job made (``base_seed``, ``config``), listed in the manifest of shard 0's
+    job: the folder two fan-out jobs with other arguments left before they were refused."""
+    config = config or tiny_dataset_config(scenes_per_shard=2)
+    generate(tmp_path / "a", "clear", "test", 4, tiny_dataset_config(scenes_per_shard=2), base_seed=1, shards="0",
+             progress=False)  # fmt: skip
+    generate(tmp_path / "b", "clear", "test", 4, config, base_seed=base_seed, shards="1", progress=False)
+    mine, other = part_dir(tmp_path / "a", "clear", "test"), part_dir(tmp_path / "b", "clear", "test")
+    for path in other.glob("clear-test-000001.*"):
+        shutil.copy(path, mine)
+    if not keep_identity:  # a sidecar written before sidecars recorded their job
+        sidecar = json.loads((mine / "clear-test-000001.json").read_text())
+        del sidecar["identity"]
+        (mine / "clear-test-000001.json").write_text(json.dumps(sidecar))
+    manifest = json.loads((mine / "manifest.json").read_text())
+    manifest["shards"] += json.loads((other / "manifest.json").read_text())["shards"]
+    manifest.update(complete=True, scenes_written=4)
+    (mine / "manifest.json").write_text(json.dumps(manifest))
+    return mine
+
+
+@pytest.mark.parametrize("keep_identity", [True, False], ids=["sidecar-identity", "old-sidecar"])
+def test_verify_finds_the_scenes_of_another_seed(tmp_path, keep_identity):
+    folder = _mixed_part(tmp_path, base_seed=2, keep_identity=keep_identity)
+    problems = verify(folder).problems
+    for scene in ("clear-test-000002", "clear-test-000003"):
+        assert any(f"scene {scene}: seed" in p and "base_seed 1" in p for p in problems), problems
+    assert not any("clear-test-000000" in p or "clear-test-000001 " in p for p in problems), problems
+    assert any("clear-test-000001.json: made with base_seed = 2" in p for p in problems) == keep_identity
+    if keep_identity:  # the reader, and a rerun of the first job, check what the sidecar says made the shard
+        with pytest.raises(DatasetError, match="clear-test-000001.tar: made with base_seed 2"):
+            list(read_scenes(folder))
+        with pytest.raises(DatasetError, match="clear-test-000001.json: written by a generate job with a different "
+                                               "'base_seed' [(]2 instead of 1[)]"):  # fmt: skip
+            generate(folder.parent.parent, "clear", "test", 4, tiny_dataset_config(scenes_per_shard=2), base_seed=1,
+                     progress=False)  # fmt: skip
+
+
+def test_verify_finds_the_scenes_of_another_config(tmp_path):
+    other = tiny_dataset_config(scenes_per_shard=2)
+    other = dataclasses.replace(other, scene=dataclasses.replace(other.scene, max_objects=5))
+    folder = _mixed_part(tmp_path, base_seed=1, config=other, keep_identity=False)
+    problems = verify(folder).problems
+    assert any("scene clear-test-000002: made with config.scene.max_objects = 5, the manifest says 10" in p
+               for p in problems), problems  # fmt: skip
+    assert not any("seed" in p for p in problems), problems
+
+
+@pytest.mark.parametrize("edit", ["remove entry", "remove entry, uncounted", "num_scenes", "num_shards",
+                                  "no sha256", "count", "scenes_per_shard"])  # fmt: skip
+def test_a_manifest_that_disagrees_with_its_counts_is_refused(shard_folder, tmp_path, edit, capsys):
+    copy = tmp_path / "part"
+    shutil.copytree(shard_folder.parent.parent, copy)
+    folder = copy / "clear" / "test"
+    manifest = json.loads((folder / "manifest.json").read_text())
+    if edit.startswith("remove entry"):
+        manifest["shards"] = []
+        if edit.endswith("uncounted"):
+            manifest["scenes_written"] = 0
+        message = "marked complete, but lists 0 of the 1 shards (0 of 2 scenes)"
+    elif edit == "num_scenes":
+        manifest["num_scenes"] = 4
+        message = "num_shards 1, but 4 scenes at 2 per shard make 2"
+    elif edit == "num_shards":
+        manifest["num_shards"] = 3
+        message = "num_shards 3, but 2 scenes at 2 per shard make 1"
+    elif edit == "no sha256":
+        del manifest["shards"][0]["sha256"]
+        message = "shards[0] lacks or mistypes ['sha256']"
+    elif edit == "count":
+        manifest["shards"][0]["count"] = 1
+        message = "clear-test-000000.tar holds 1 scenes, shard 0 of 2 scenes at 2 per shard holds 2"
+    else:
+        manifest["scenes_per_shard"] = 1
+        message = "scenes_per_shard 1, its config says 2"
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    for read in (lambda: list(read_scenes(copy)), lambda: SceneIndex(folder)):
+        with pytest.raises(DatasetError, match=re.escape(f"{folder / 'manifest.json'}: {message}")):
+            read()
+    report = verify(copy)
+    assert any(message in p for p in report.problems), report.problems
+    if edit.startswith("remove entry"):
+        assert any("clear-test-000000.tar: shard not listed in" in p for p in report.problems)
+    capsys.readouterr()
+    assert main(["verify", str(copy)]) == 1
+    assert main(["show", str(copy)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "manifest.json" in err and "Traceback" not in err
+
+
+def test_an_unfinished_part_reads_what_it_lists(tmp_path):
+    """A part ``generate`` has not finished lists fewer shards, and says so: it is read (training may take it;
+    evaluation refuses it), and verify reports it incomplete."""
+    generate(tmp_path, "clear", "test", 4, tiny_dataset_config(scenes_per_shard=2), base_seed=1, shards="1",
+             progress=False)  # fmt: skip
+    assert [r.key for r in read_scenes(tmp_path)] == ["clear-test-000002", "clear-test-000003"]
+    assert [p for p in verify(tmp_path).problems if "incomplete, 1 of 2 shards" not in p] == []
+
+
+# ------------------------------------------------------------------------------------------ unverified checkpoints
+
+
+def test_a_checkpoint_without_checksums_is_refused_unless_trusted(trained, capsys):
+    from activescene.train import load_model
+
+    (trained / "checkpoint" / "checksums.json").unlink()
+    capsys.readouterr()
+    assert main(["train", "--resume", str(trained), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and str(trained / "checkpoint") in lines[0] and "--trust-unverified" in lines[0], err
+    with pytest.raises(CheckpointError, match="no checksums.json"):
+        load_model(trained)
+    assert load_model(trained, trust_unverified=True)[2] == 3
+    assert main(["train", "--resume", str(trained), "--quiet", "--trust-unverified"]) == 0
+    err = capsys.readouterr().err
+    assert f"warning: {trained / 'checkpoint'} has no checksums.json" in err
+
+
+def test_a_corrupt_newest_checkpoint_is_named_and_kept(trained, capsys):
+    from activescene.models.io import load_model_weights as load
+    from activescene.train.checkpoint import read_config
+    from activescene.train.loop import make_optimizer, make_scheduler
+
+    model = load(trained)
+    config = read_config(trained)
+    optimizer = make_optimizer(model, config.train)
+    scheduler = make_scheduler(optimizer, config.train)
+    shutil.rmtree(trained / "checkpoint")
+    _kill_during_swap(trained, "tmp written", model, optimizer, scheduler)  # tmp: step 6, checkpoint: step 3
+    weights = trained / "checkpoint.tmp" / "model.safetensors"
+    damaged = bytearray(weights.read_bytes())
+    damaged[-100] ^= 0x40
+    weights.write_bytes(bytes(damaged))
+    capsys.readouterr()
+    result = train(config, trained, resume=True, progress=False)
+    err = capsys.readouterr().err
+    kept = trained / "checkpoint.tmp.corrupt"
+    assert (
+        f"warning: {trained / 'checkpoint.tmp'} is corrupt (step 6: model.safetensors: does not match its SHA-256"
+        in err
+    ), err
+    assert f"resuming from {trained / 'checkpoint'} (step 3) instead" in err and str(kept) in err
+    assert (kept / "model.safetensors").read_bytes() == bytes(damaged), "the corrupt checkpoint is kept as it was"
+    assert result.step == 3 and not (trained / "checkpoint.tmp").exists()

@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import socket
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -32,7 +33,7 @@ from activescene import __version__
 from activescene.config import from_dict, read_config_file, to_dict
 from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
-from activescene.data.shards import atomic_write_json, dead_temporaries, write_shard
+from activescene.data.shards import _running, atomic_write_json, dead_temporaries, write_shard
 from activescene.data.workers import RenderWorkers
 from activescene.errors import ConfigError, DatasetError
 from activescene.locks import folder_lock, manifest_lock
@@ -164,7 +165,9 @@ def parse_shards(spec: str | None, num_shards: int) -> list[int]:
 
 def _check_existing(job: Job) -> None:
     """Refuse to write into a folder made with other arguments, naming the first field that differs. A
-    manifest with no finished shard (a run that failed before its first shard) is simply replaced."""
+    manifest with no finished shard is replaced only when the run that wrote it is gone (a run that failed
+    before its first shard): a fan-out job (``--shards I/N``) still rendering its first shard has written
+    nothing else yet, and a second job started beside it with other arguments must not take the folder over."""
     manifest = job.folder / "manifest.json"
     if not manifest.exists():
         return
@@ -174,22 +177,50 @@ def _check_existing(job: Job) -> None:
         raise DatasetError(f"{manifest}: unreadable manifest ({exc}); move the folder aside") from exc
     if not isinstance(old, dict):
         raise DatasetError(f"{manifest}: not an activescene manifest; move the folder aside")
+    where = identity_difference(old, job.identity())
+    if where is None:
+        return
     if not old.get("shards") and not any(
         job.shard_path(k).with_suffix(".json").exists() for k in range(job.num_shards)
     ):
-        return
-    mine = job.identity()
+        writer = old.get("started_by")
+        if not _writer_alive(writer):
+            return
+        raise DatasetError(
+            f"{job.folder}: another generate job (process {writer.get('pid')} on {writer.get('host')}) is writing "
+            f"this part with a different '{where[0]}' ({where[1]!r:.200} instead of {where[2]!r:.200}); start "
+            f"every --shards job with the same arguments, or use another --out (if that job is gone, delete {manifest})"
+        )
+    raise DatasetError(
+        f"{job.folder} holds a dataset made with a different '{where[0]}' "
+        f"({where[1]!r:.200} instead of {where[2]!r:.200}); use another --out or the same arguments"
+    )
+
+
+def identity_difference(old: Any, mine: dict[str, Any]) -> tuple[str, Any, Any] | None:
+    """The first field (dotted path, old value, ``mine``'s value) where a manifest's or a sidecar's record of
+    what made a part (``Job.identity``) differs from ``mine``; None when they agree."""
+    if not isinstance(old, dict):
+        return ("identity", old, mine)
+    old = dict(old)
     if isinstance(old.get("config"), dict):
         # Fields added to the config since that dataset was made take their defaults, which it was made with.
         with contextlib.suppress(ConfigError):  # a field this version does not know: reported below
             old["config"] = to_dict(from_dict(DatasetConfig, old["config"]))
     for key, value in mine.items():
         if old.get(key) != value:
-            where = _first_difference(old.get(key), value, key)
-            raise DatasetError(
-                f"{job.folder} holds a dataset made with a different '{where[0]}' "
-                f"({where[1]!r:.200} instead of {where[2]!r:.200}); use another --out or the same arguments"
-            )
+            return _first_difference(old.get(key), value, key)
+    return None
+
+
+def _writer_alive(writer: Any) -> bool:
+    """Whether the generate run recorded in an empty manifest's ``started_by`` may still be running: a
+    process of this host that runs, or one of another host (which cannot be told from here)."""
+    if not isinstance(writer, dict) or not isinstance(writer.get("pid"), int):
+        return False  # written before runs recorded themselves: replaced, as it always was
+    if writer.get("host") != socket.gethostname():
+        return True
+    return writer["pid"] != os.getpid() and _running(writer["pid"])
 
 
 def _first_difference(a: Any, b: Any, path: str) -> tuple[str, Any, Any]:
@@ -201,9 +232,12 @@ def _first_difference(a: Any, b: Any, path: str) -> tuple[str, Any, Any]:
     return path, a, b
 
 
-def write_manifest(job: Job) -> dict[str, Any]:
-    """Rebuild ``manifest.json`` from the sidecars present now."""
+def write_manifest(job: Job, started: bool = False) -> dict[str, Any]:
+    """Rebuild ``manifest.json`` from the sidecars present now. A sidecar written by a job with other
+    arguments (a fan-out job on another machine, where the folder's locks may not reach) is refused.
+    ``started``: the manifest of a run that has no shard yet, which records the run (``started_by``)."""
     shards = []
+    mine = job.identity()
     for k in range(job.num_shards):
         sidecar = job.shard_path(k).with_suffix(".json")
         if sidecar.exists():
@@ -213,6 +247,12 @@ def write_manifest(job: Job) -> dict[str, Any]:
                 raise DatasetError(
                     f"{sidecar}: unreadable sidecar ({exc}); delete it and its shard to redo them"
                 ) from exc
+            where = identity_difference(record["identity"], mine) if "identity" in record else None
+            if where is not None:
+                raise DatasetError(
+                    f"{sidecar}: written by a generate job with a different '{where[0]}' ({where[1]!r:.200} "
+                    f"instead of {where[2]!r:.200}); start every --shards job with the same arguments"
+                )
             shards.append(
                 {
                     "file": record["file"],
@@ -232,6 +272,8 @@ def write_manifest(job: Job) -> dict[str, Any]:
         "bytes": sum(s["bytes"] for s in shards),
         "shards": shards,
     }
+    if started and not shards:
+        manifest["started_by"] = {"host": socket.gethostname(), "pid": os.getpid()}
     atomic_write_json(job.folder / "manifest.json", manifest)
     return manifest
 
@@ -272,24 +314,7 @@ def generate(
     ``lp_threads`` sets llvmpipe's threads per worker (default: 1 when
     ``workers > 1``). Config errors are raised before any file is written.
     """
-    config = config or DatasetConfig()
-    config.validate()
-    if split not in SPLITS:
-        raise ConfigError(f"--split: unknown split {split!r}; expected one of {SPLITS}")
-    if part not in PARTS:
-        raise ConfigError(f"--part: unknown part {part!r}; expected one of {PARTS}")
-    if not 1 <= num_scenes <= MAX_SCENES:
-        raise ConfigError(f"--scenes: need 1..{MAX_SCENES:,} scenes in one part, got {num_scenes:,}")
-    if workers < 1:
-        raise ConfigError(f"--workers: need at least 1 worker, got {workers}")
-    if base_seed < 0:
-        raise ConfigError(f"--seed: must be non-negative, got {base_seed}")
-    require_backend(config.render)
-    job = Job(Path(root), split, part, num_scenes, base_seed, config)
-    if shards is None or isinstance(shards, str):
-        selected = parse_shards(shards, job.num_shards)
-    else:
-        selected = parse_shards(",".join(str(k) for k in shards), job.num_shards)
+    job, selected = plan_part(root, split, part, num_scenes, config, base_seed, workers, shards)
     # Fan-out jobs (--shards) share the folder; a plain run writes every shard and must be alone in it.
     with folder_lock(job.folder, "dataset part", shared=shards is not None):
         try:
@@ -300,11 +325,41 @@ def generate(
             raise
 
 
+def plan_part(
+    root: Path | str, split: str, part: str, num_scenes: int, config: DatasetConfig | None = None,
+    base_seed: int = 0, workers: int = 1, shards: Sequence[int] | str | None = None, what: str = "--scenes",
+) -> tuple[Job, list[int]]:  # fmt: skip
+    """Every check ``generate`` makes before it writes (arguments, the backend, the shard selection, a folder
+    made with other arguments), writing nothing: ``generate-suite`` runs it for every part before the first.
+    ``what`` names the argument that gave ``num_scenes``. Returns the job and its selected shards."""
+    config = config or DatasetConfig()
+    config.validate()
+    if split not in SPLITS:
+        raise ConfigError(f"--split: unknown split {split!r}; expected one of {SPLITS}")
+    if part not in PARTS:
+        raise ConfigError(f"--part: unknown part {part!r}; expected one of {PARTS}")
+    if not 1 <= num_scenes <= MAX_SCENES:
+        raise ConfigError(f"{what}: need 1..{MAX_SCENES:,} scenes in one part, got {num_scenes:,}")
+    if workers < 1:
+        raise ConfigError(f"--workers: need at least 1 worker, got {workers}")
+    if base_seed < 0:
+        raise ConfigError(f"--seed: must be non-negative, got {base_seed}")
+    require_backend(config.render)
+    job = Job(Path(root), split, part, num_scenes, base_seed, config)
+    if shards is None or isinstance(shards, str):
+        selected = parse_shards(shards, job.num_shards)
+    else:
+        selected = parse_shards(",".join(str(k) for k in shards), job.num_shards)
+    _check_existing(job)  # read only here; checked again under the lock when writing
+    return job, selected
+
+
 def _generate_locked(job: Job, selected: list[int], workers: int, lp_threads: int | None, progress: bool) -> dict:
     with manifest_lock(job.folder):
         _check_existing(job)
-        if not (job.folder / "manifest.json").exists() or not load_manifest_dict(job.folder).get("shards"):
-            write_manifest(job)
+        current = load_manifest_dict(job.folder)
+        if not current.get("shards") and not _writer_alive(current.get("started_by")):
+            write_manifest(job, started=True)  # a live fan-out sibling's record is left as it is
     todo = [k for k in selected if not _shard_done(job, k)]
     # Temporaries left by writers of this host that are gone (kill -9); a live writer's are never touched.
     for k in todo:
@@ -321,6 +376,7 @@ def _generate_locked(job: Job, selected: list[int], workers: int, lp_threads: in
         for k, samples in _run(job, todo, workers, lp_threads, bar):
             record = write_shard(job.shard_path(k), samples)
             record["first_index"] = job.shard_indices(k).start
+            record["identity"] = job.identity()  # what made it: checked by every later manifest rebuild
             atomic_write_json(job.shard_path(k).with_suffix(".json"), record)
             with manifest_lock(job.folder):
                 write_manifest(job)  # readers see every finished shard, even mid-run
@@ -335,7 +391,11 @@ def _generate_locked(job: Job, selected: list[int], workers: int, lp_threads: in
 
 
 def _remove_empty_manifest(job: Job) -> None:
-    if not any(job.shard_path(k).with_suffix(".json").exists() for k in range(job.num_shards)):
+    """Remove the manifest this run started if no shard is done (a run refused because another job holds the
+    part leaves that job's manifest alone)."""
+    writer = load_manifest_dict(job.folder).get("started_by")
+    mine = isinstance(writer, dict) and (writer.get("host"), writer.get("pid")) == (socket.gethostname(), os.getpid())
+    if mine and not any(job.shard_path(k).with_suffix(".json").exists() for k in range(job.num_shards)):
         (job.folder / "manifest.json").unlink(missing_ok=True)
 
 

@@ -38,11 +38,10 @@ def list_shards(path: Path | str) -> list[Path]:
     shards = []
     for manifest_path in manifests:
         manifest = load_manifest(manifest_path)
-        for entry in manifest["shards"]:
-            if not isinstance(entry, dict) or not isinstance(entry.get("file"), str) or "bytes" not in entry:
-                raise DatasetError(
-                    f"{manifest_path}: a 'shards' entry lacks 'file' or 'bytes'; run `activescene verify`"
-                )
+        problems, entries = manifest_problems(manifest_path, manifest)
+        if problems:
+            raise DatasetError(f"{problems[0]}; run `activescene verify`")
+        for entry in entries:
             shard = manifest_path.parent / entry["file"]
             if not shard.exists():
                 raise DatasetError(f"{shard}: listed in {manifest_path} but missing")
@@ -51,8 +50,83 @@ def list_shards(path: Path | str) -> list[Path]:
                     f"{shard}: {shard.stat().st_size} bytes on disk, {entry['bytes']} in {manifest_path}; "
                     "truncated? run `activescene verify`"
                 )
+            sidecar = load_sidecar(shard)
+            if sidecar.get("sha256") != entry["sha256"]:
+                raise DatasetError(
+                    f"{shard}: its sidecar's SHA-256 is not the one {manifest_path} lists (a shard of another "
+                    "run?); run `activescene verify`"
+                )
+            made = sidecar.get("identity")  # what made the shard (sidecars since fan-out checks), as the manifest
+            other = next((k for k in MADE_WITH if isinstance(made, dict) and made.get(k) != manifest.get(k)), None)
+            if other is not None:
+                raise DatasetError(
+                    f"{shard}: made with {other} {made[other]!r:.100}, {manifest_path} says "
+                    f"{manifest.get(other)!r:.100} (jobs started with other arguments?); run `activescene verify`"
+                )
             shards.append(shard)
     return shards
+
+
+MANIFEST_ENTRY = {"file": str, "first_index": int, "count": int, "bytes": int, "sha256": str}
+"""Every ``shards`` entry of a manifest: the shard's name, its first scene index and count, its size and SHA-256."""
+MANIFEST_COUNTS = ("num_scenes", "scenes_per_shard", "num_shards")
+MADE_WITH = ("split", "part", "num_scenes", "base_seed", "version")
+"""The fields of a sidecar's ``identity`` a reader checks against the manifest (``verify`` checks the config)."""
+
+
+def manifest_problems(path: Path, manifest: dict) -> tuple[list[str], list[dict]]:
+    """What is wrong with a part's manifest on its own (without its shards), and its well-formed entries.
+
+    Every entry needs its checksums (``MANIFEST_ENTRY``); the counts must agree (``num_shards`` is
+    ``num_scenes`` over ``scenes_per_shard``, each entry holds the scenes its first index gives, none twice);
+    and a part marked ``complete`` must list every shard and scene, so that a removed entry is an error, not
+    fewer scenes. An unfinished part (``complete`` false, as ``generate`` leaves one it has not finished) may
+    list fewer; its ``scenes_written`` must still be what it lists."""
+    problems, entries = [], []
+    for i, entry in enumerate(manifest["shards"]):
+        wrong = [k for k, kind in MANIFEST_ENTRY.items() if not isinstance(entry, dict) or not _is(entry.get(k), kind)]
+        if wrong:
+            problems.append(f"{path}: shards[{i}] lacks or mistypes {wrong}")
+        else:
+            entries.append(entry)
+    wrong = [k for k in MANIFEST_COUNTS if not _is(manifest.get(k), int) or manifest[k] < 1]
+    if wrong:
+        problems.append(f"{path}: lacks or mistypes {wrong} (positive integers); not an activescene manifest")
+        return problems, entries
+    n, per, num_shards = (manifest[k] for k in MANIFEST_COUNTS)
+    config = manifest.get("config")
+    if isinstance(config, dict) and "scenes_per_shard" in config and config["scenes_per_shard"] != per:
+        problems.append(f"{path}: scenes_per_shard {per}, its config says {config['scenes_per_shard']}")
+    if num_shards != -(-n // per):
+        problems.append(f"{path}: num_shards {num_shards}, but {n} scenes at {per} per shard make {-(-n // per)}")
+    seen: set[int] = set()
+    for entry in entries:
+        first, count = entry["first_index"], entry["count"]
+        if first % per or not 0 <= first < n:
+            problems.append(f"{path}: {entry['file']} starts at scene {first}, not at a shard of {n} scenes, {per} "
+                            "per shard")  # fmt: skip
+        elif first in seen:
+            problems.append(f"{path}: {entry['file']}: shard {first // per} is listed twice")
+        elif count != min(per, n - first):
+            problems.append(f"{path}: {entry['file']} holds {count} scenes, shard {first // per} of {n} scenes at "
+                            f"{per} per shard holds {min(per, n - first)}")  # fmt: skip
+        seen.add(first)
+    listed = sum(e["count"] for e in entries)
+    if manifest.get("complete", False) and (len(entries) < num_shards or listed < n):
+        problems.append(
+            f"{path}: marked complete, but lists {len(entries)} of the {num_shards} shards ({listed} of {n} "
+            "scenes) its num_scenes implies (a removed entry?); rerun the same generate command to rebuild it"
+        )
+    elif not manifest.get("complete", False) and len(entries) == num_shards and listed == n and not problems:
+        problems.append(f"{path}: lists every shard of its {n} scenes but is marked incomplete")
+    written = manifest.get("scenes_written")
+    if written is not None and written != listed:
+        problems.append(f"{path}: scenes_written {written}, its shards list {listed} scenes (a removed entry?)")
+    return problems, entries
+
+
+def _is(value, kind: type) -> bool:
+    return isinstance(value, kind) and not (kind is int and isinstance(value, bool))
 
 
 def find_manifests(folder: Path) -> list[Path]:
@@ -64,7 +138,7 @@ def find_manifests(folder: Path) -> list[Path]:
 def load_manifest(path: Path) -> dict:
     try:
         manifest = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DatasetError(f"{path}: unreadable manifest ({exc})") from exc
     if not isinstance(manifest, dict) or not isinstance(manifest.get("shards"), list):
         raise DatasetError(f"{path}: not an activescene manifest (no 'shards' list)")
@@ -188,3 +262,34 @@ def evaluation_parts(data: Path | str, part: str = "test", allow_incomplete: boo
                 "finish it with the same generate command, or pass --allow-incomplete"
             )
     return {split: folder for split, (folder, _) in found.items()}
+
+
+PART_ROLES = {
+    "train": "train on the train parts",
+    "val": "validate and choose on the val parts",
+    "test": "the test parts are read once, for the final tables",
+}
+
+
+def check_part(path: Path | str, allowed: tuple[str, ...], what: str, allow_incomplete: bool = False) -> dict:
+    """The manifest of ``path`` if it is one finished part whose ``part`` is in ``allowed``; else a one-line
+    ``DatasetError`` that starts with ``what`` (the field or argument that named the path). A dataset root
+    (every part below it, test included) is refused: a consumer names the parts it reads."""
+    path = Path(path)
+    if not path.exists():
+        raise DatasetError(f"{what}: {path}: no such file or folder")
+    if not (path / "manifest.json").is_file():
+        root = path.is_dir() and any(path.glob("*/*/manifest.json"))
+        kind = "a dataset root" if root else "not a dataset part"
+        example = path / "occluded" / allowed[0] if root else f"data/cpu-small/occluded/{allowed[0]}"
+        raise DatasetError(f"{what}: {path} is {kind} (no manifest.json in it); name the part, e.g. {example}")
+    manifest = load_manifest(path / "manifest.json")
+    part = manifest.get("part")
+    if part not in allowed:
+        raise DatasetError(f"{what}: {path} is a {part} part; expected {' or '.join(allowed)} "
+                           f"({PART_ROLES.get(allowed[0], '')})")  # fmt: skip
+    if not manifest.get("complete", False) and not allow_incomplete:
+        written, total = manifest.get("scenes_written"), manifest.get("num_scenes")
+        raise DatasetError(f"{what}: {path} is incomplete ({written} of {total} scenes); finish it with the same "
+                           "generate command")  # fmt: skip
+    return manifest

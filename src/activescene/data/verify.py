@@ -4,22 +4,35 @@ Checks, per shard: it exists, its size and SHA-256 match the manifest (and,
 on a mismatch, which members differ from the sidecar's per-member hashes);
 per sample: every member decodes, the JSON follows scene-v1, arrays have the
 camera's shape, mask ids are the scene's, each view's ``pixels`` equals the
-mask, and the scene ids are the ones the shard should hold. Every problem is
-reported with the file and scene it concerns.
+mask, and the scene ids are the ones the shard should hold. Per part: the
+manifest's counts agree (``num_shards`` from ``num_scenes`` and
+``scenes_per_shard``, each entry's first index and count, every shard listed
+when it is marked complete, no shard on disk that it does not list), and every
+scene is the one its base seed and config make (its seed from
+``scene_seed(base_seed, split, part, index)``, its generator's base seed,
+version and config the manifest's), so that fan-out jobs started with other
+arguments are found. Every problem is reported with the file and scene it
+concerns.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from activescene.config import from_dict, to_dict
 from activescene.data.codec import decode_sample
-from activescene.data.read import find_manifests, load_manifest, load_sidecar
+from activescene.data.config import DatasetConfig
+from activescene.data.generate import _first_difference, identity_difference
+from activescene.data.read import find_manifests, load_manifest, load_sidecar, manifest_problems
 from activescene.data.shards import iter_shard, sha256_bytes, sha256_file
-from activescene.errors import ActivesceneError
-from activescene.scene.sample import scene_id
+from activescene.errors import ActivesceneError, ConfigError
+from activescene.scene.sample import scene_id, scene_seed
 from activescene.scene.types import validate_scene_dict
 
 
@@ -73,10 +86,12 @@ def check_record(record, where: str) -> list[str]:
 
 def verify_shard(
     shard: Path, expected_ids: list[str] | None = None, report: VerifyReport | None = None,
-    camera: dict | None = None,
+    camera: dict | None = None, made_with: dict | None = None,
 ) -> VerifyReport:  # fmt: skip
     """Check one shard against its sidecar (scenes, members, hashes, count), each sample's content, and, with
-    ``camera`` (the manifest's camera config), the scenes' camera against the manifest's."""
+    ``camera`` (the manifest's camera config), the scenes' camera against the manifest's; with ``made_with``
+    (``Job.identity()`` of the manifest), each scene's split, part, seed and generator (base seed, version,
+    config) against it."""
     report = report or VerifyReport()
     report.shards += 1
     try:
@@ -111,6 +126,8 @@ def verify_shard(
             report.problems.extend(check_record(record, where))
             if camera is not None:
                 report.problems.extend(_check_camera(record.meta, camera, where))
+            if made_with is not None:
+                report.problems.extend(_check_origin(record.meta, made_with, where))
     except ActivesceneError as exc:
         report.problems.append(str(exc))
     if samples is not None and len(seen) != len(samples):
@@ -135,7 +152,61 @@ def _check_camera(meta: dict, camera: dict, where: str) -> list[str]:
     return []
 
 
-MANIFEST_ENTRY = {"file": str, "first_index": int, "count": int, "bytes": int, "sha256": str}
+def _check_origin(meta: dict, made_with: dict, where: str) -> list[str]:
+    """The scene is the one the manifest's base seed, split, part and config give at its index."""
+    split, part, base_seed = made_with["split"], made_with["part"], made_with["base_seed"]
+    if (meta.get("split"), meta.get("part")) != (split, part):
+        return [f"{where}: a scene of {meta.get('split')}/{meta.get('part')}, the manifest's part is {split}/{part}"]
+    index = meta.get("index")
+    if not isinstance(index, int) or index < 0 or meta.get("id") != scene_id(split, part, index):
+        return [f"{where}: index {index!r} does not give its id {meta.get('id')!r}"]
+    problems = []
+    generator = meta.get("generator") if isinstance(meta.get("generator"), dict) else {}
+    if meta.get("seed") != scene_seed(base_seed, split, part, index):
+        made = generator.get("base_seed")
+        problems.append(f"{where}: seed {meta.get('seed')} is not the one the manifest's base_seed {base_seed} "
+                        f"gives index {index} (made with base_seed {made}?)")  # fmt: skip
+    elif generator.get("base_seed") != base_seed:
+        problems.append(f"{where}: generator base_seed {generator.get('base_seed')!r}, the manifest's is {base_seed}")
+    if made_with["version"] is not None and generator.get("version") != made_with["version"]:
+        problems.append(f"{where}: made by activescene {generator.get('version')!r}, the manifest says "
+                        f"{made_with['version']!r}")  # fmt: skip
+    mine = _generator_config(generator.get("config"), made_with["config"]["scenes_per_shard"])
+    listed = {k: made_with["config"][k] for k in ("scene", "render", "png_level")}
+    if mine != listed:
+        key, a, b = _first_difference(mine, listed, "config")
+        problems.append(f"{where}: made with {key} = {a!r:.200}, the manifest says {b!r:.200}")
+    return problems
+
+
+@functools.lru_cache(maxsize=64)
+def _normalized(text: str, scenes_per_shard: int) -> str:
+    """A scene's generator config with the defaults of fields it predates filled in (as the manifest's)."""
+    config = json.loads(text)
+    if not isinstance(config, dict):
+        return json.dumps(config)
+    with contextlib.suppress(ConfigError, TypeError):
+        full = to_dict(from_dict(DatasetConfig, {**config, "scenes_per_shard": scenes_per_shard}))
+        config = {k: full[k] for k in ("scene", "render", "png_level")}
+    return json.dumps(config)
+
+
+def _generator_config(config, scenes_per_shard: int):
+    return json.loads(_normalized(json.dumps(config, sort_keys=True), scenes_per_shard))
+
+
+def _made_with(manifest_path: Path, manifest: dict) -> tuple[dict | None, str | None]:
+    """What the manifest says made its scenes (split, part, base seed, version, the config completed with the
+    defaults of fields it predates), or None and why it cannot be read."""
+    try:
+        config = to_dict(from_dict(DatasetConfig, manifest["config"]))
+    except (ConfigError, TypeError) as exc:
+        return None, f"{manifest_path}: config: {exc}"
+    seed = manifest.get("base_seed")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        return None, f"{manifest_path}: base_seed {seed!r} is not a seed (a non-negative integer)"
+    keys = ("split", "part", "base_seed", "version")
+    return {**{k: manifest.get(k) for k in keys}, "config": config}, None
 
 
 def verify(path: Path | str) -> VerifyReport:
@@ -158,7 +229,7 @@ def verify(path: Path | str) -> VerifyReport:
             report.problems.append(str(exc))
             continue
         folder = manifest_path.parent
-        fields = [k for k in ("split", "part", "num_shards", "config") if k not in manifest]
+        fields = [k for k in ("split", "part", "num_shards", "num_scenes", "base_seed", "config") if k not in manifest]
         if fields:
             report.problems.append(f"{manifest_path}: lacks {fields}; not an activescene manifest")
             continue
@@ -167,21 +238,18 @@ def verify(path: Path | str) -> VerifyReport:
                 f"{manifest_path}: incomplete, {len(manifest['shards'])} of {manifest.get('num_shards')} shards; "
                 "rerun the same generate command to finish it"
             )
-        entries = []
-        for i, entry in enumerate(manifest["shards"]):
-            wrong = [
-                k
-                for k, kind in MANIFEST_ENTRY.items()
-                if not isinstance(entry, dict) or not isinstance(entry.get(k), kind)
-            ]
-            if wrong:
-                report.problems.append(f"{manifest_path}: shards[{i}] lacks or mistypes {wrong}")
-            else:
-                entries.append(entry)
+        problems, entries = manifest_problems(manifest_path, manifest)
+        report.problems.extend(problems)
+        made_with, problem = _made_with(manifest_path, manifest)
+        if problem:
+            report.problems.append(problem)
         listed = {e["file"] for e in entries}
         for orphan in sorted(folder.glob("*.tar")):
             if orphan.name not in listed:
-                report.problems.append(f"{orphan}: shard not listed in {manifest_path}")
+                report.problems.append(
+                    f"{orphan}: shard not listed in {manifest_path} (a removed entry, or a shard of another run?); "
+                    "rerun the same generate command to rebuild the manifest"
+                )
         camera = manifest["config"].get("scene", {}).get("camera") if isinstance(manifest["config"], dict) else None
         if not isinstance(camera, dict):
             report.problems.append(f"{manifest_path}: config lacks scene.camera")
@@ -202,9 +270,24 @@ def verify(path: Path | str) -> VerifyReport:
                     report.problems.append(
                         f"{shard.with_suffix('.json')}: size or SHA-256 differs from {manifest_path}"
                     )
+                where = None
+                if made_with is not None and "identity" in sidecar:
+                    where = identity_difference(sidecar["identity"], _identity(manifest, made_with))
+                if where is not None:
+                    report.problems.append(
+                        f"{shard.with_suffix('.json')}: made with {where[0]} = {where[1]!r:.200}, "
+                        f"{manifest_path} says {where[2]!r:.200}"
+                    )
             except ActivesceneError:
                 pass  # reported by verify_shard
             first = entry["first_index"]
             expected = [scene_id(manifest["split"], manifest["part"], i) for i in range(first, first + entry["count"])]
-            verify_shard(shard, expected, report, camera)
+            verify_shard(shard, expected, report, camera, made_with)
     return report
+
+
+def _identity(manifest: dict, made_with: dict) -> dict:
+    """The manifest's ``Job.identity()``, as the sidecars of its shards record it."""
+    return {"schema": manifest.get("schema"), "split": manifest["split"], "part": manifest["part"],
+            "num_scenes": manifest["num_scenes"], "base_seed": made_with["base_seed"],
+            "version": made_with["version"], "config": made_with["config"]}  # fmt: skip

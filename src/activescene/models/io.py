@@ -20,6 +20,7 @@ from safetensors.torch import load_file, save_file
 
 from activescene.config import from_dict, to_dict
 from activescene.data.shards import sha256_file
+from activescene.devices import resolve_device
 from activescene.errors import CheckpointError, ConfigError
 from activescene.models.config import ModelConfig
 from activescene.models.model import SceneModel, build_model
@@ -33,11 +34,12 @@ FOLDERS = ("checkpoint", "checkpoint.tmp", "checkpoint.old")
 """A run's checkpoint and the two folders of its swap (``activescene.train.checkpoint.save_checkpoint``)."""
 
 
-def find_checkpoint(run: Path | str, required: tuple[str, ...] = ()) -> tuple[Path, int] | None:
+def find_checkpoint(run: Path | str, required: tuple[str, ...] = (), warn: bool = False) -> tuple[Path, int] | None:
     """The newest complete, verified checkpoint of a run folder and its step; None if it has none.
 
     Looks at ``checkpoint`` and at the two folders of an interrupted swap. When a checkpoint folder exists but
-    none is complete and intact, raises the ``CheckpointError`` of the first.
+    none is complete and intact, raises the ``CheckpointError`` of the first; with ``warn``, a damaged folder
+    passed over for an intact one is named on stderr (nothing is moved or deleted here).
     """
     run = Path(run)
     found, errors = [], []
@@ -62,6 +64,10 @@ def find_checkpoint(run: Path | str, required: tuple[str, ...] = ()) -> tuple[Pa
         found.append((step, -rank, folder))
     if found:
         step, _, folder = max(found)
+        if warn:
+            for error in errors:
+                print(f"warning: passed over a damaged checkpoint ({error}); loading {folder} (step {step})",
+                      file=sys.stderr)  # fmt: skip
         return folder, step
     if errors:
         raise CheckpointError(errors[0])
@@ -111,7 +117,7 @@ def verify_files(folder: Path, required: tuple[str, ...] = (WEIGHTS, CONFIG)) ->
     """Check every file ``checksums.json`` lists (and the ``required`` ones) against its SHA-256."""
     try:
         listed = json.loads((folder / CHECKSUMS).read_text())["sha256"]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise CheckpointError(f"{folder / CHECKSUMS}: unreadable ({exc})") from exc
     for name in sorted(set(listed) | set(required)):
         path = folder / name
@@ -135,7 +141,7 @@ def save_model(model: SceneModel, folder: Path | str, extra: tuple[str, ...] = (
 def read_model_config(folder: Path) -> ModelConfig:
     try:
         data = json.loads((folder / CONFIG).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"{folder / CONFIG}: unreadable model config ({exc})") from exc
     try:
         return from_dict(ModelConfig, data)
@@ -144,22 +150,35 @@ def read_model_config(folder: Path) -> ModelConfig:
 
 
 def load_state_dict(folder: Path, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
-    """The verified weights of a model folder."""
+    """The verified weights of a model folder, on ``device`` (any name ``activescene.devices`` takes)."""
+    device = resolve_device(device)  # an absent or malformed device is a device error, not "unreadable weights"
     try:
         return load_file(folder / WEIGHTS, device=str(device))
     except (SafetensorError, OSError) as exc:
         raise CheckpointError(f"{folder / WEIGHTS}: unreadable weights ({exc})") from exc
 
 
-def load_model_weights(path: Path | str, device: str | torch.device = "cpu") -> SceneModel:
-    """The model saved in a run folder (or model folder), verified against its checksums, in eval mode."""
+def load_model_weights(
+    path: Path | str, device: str | torch.device = "cpu", trust_unverified: bool = False
+) -> SceneModel:
+    """The model saved in a run folder (or model folder), verified against its checksums, in eval mode.
+
+    ``device``: ``cpu``, ``cpu:0``, ``cuda``, ``cuda:N``, ``mps``, ``auto`` or a ``torch.device``, checked
+    (``activescene.devices.resolve_device``) before anything is read. A folder without ``checksums.json``
+    (deleted, or written before checksums) cannot be checked and is refused, unless ``trust_unverified``,
+    which loads it with a warning.
+    """
+    device = resolve_device(device)
     folder = model_folder(path)
     if not (folder / WEIGHTS).exists():
         raise ConfigError(f"{path}: no checkpoint ({folder / WEIGHTS} is missing); train first or pick another run")
     if (folder / CHECKSUMS).exists():
         verify_files(folder)
+    elif not trust_unverified:
+        raise CheckpointError(f"{folder}: no {CHECKSUMS}, so its weights cannot be checked (deleted, or written "
+                              "before checksums); refused, pass trust_unverified=True to load it anyway")  # fmt: skip
     else:
-        print(f"warning: {folder} has no {CHECKSUMS} (written before checksums); its bytes are not checked",
+        print(f"warning: {folder} has no {CHECKSUMS}; loading its weights unchecked (trust_unverified)",
               file=sys.stderr)  # fmt: skip
     model = build_model(read_model_config(folder))
     try:
@@ -174,16 +193,20 @@ def load_model_weights(path: Path | str, device: str | torch.device = "cpu") -> 
     return model.to(device).eval()
 
 
-def load_trained(run: Path | str, device: str | torch.device = "cpu") -> tuple[SceneModel, int]:
-    """The model of a run folder's newest complete checkpoint (or of a model folder) and its step."""
+def load_trained(
+    run: Path | str, device: str | torch.device = "cpu", trust_unverified: bool = False
+) -> tuple[SceneModel, int]:
+    """The model of a run folder's newest complete checkpoint (or of a model folder) and its step; a damaged
+    newer checkpoint passed over is named in a warning. ``trust_unverified``: as ``load_model_weights``."""
+    device = resolve_device(device)
     run = resolve(run)
     if not run.is_dir():
         raise ConfigError(f"{run}: no such run or model folder")
-    found = None if (run / WEIGHTS).exists() else find_checkpoint(run)
+    found = None if (run / WEIGHTS).exists() else find_checkpoint(run, warn=True)
     if found is None:
-        return load_model_weights(run, device), _saved_step(run)
+        return load_model_weights(run, device, trust_unverified), _saved_step(run)
     folder, step = found
-    return load_model_weights(folder, device), step
+    return load_model_weights(folder, device, trust_unverified), step
 
 
 def _saved_step(folder: Path) -> int:
