@@ -19,7 +19,9 @@ import numpy as np
 
 import activescene
 from activescene.data.read import read_scenes
-from activescene.demo import ego_to_room, fresh_scene, trajectory_views
+from activescene.demo import fresh_scene, trajectory_views
+from activescene.errors import ConfigError
+from activescene.query import ego_to_room
 
 
 def pickable(scene, ripe: set[str]) -> list:
@@ -45,7 +47,10 @@ def main() -> None:
     picks = pickable(scene, set(args.ripe))
     print(f"scene {record.key}: {len(picks)} object(s) to pick ({', '.join(args.ripe)}, nothing on top)")
     for obj in picks:
-        room = ego_to_room(base, obj.position)
+        try:  # where a robot would reach: the room frame from the model's own pose estimate (scene_map models)
+            room = scene.to_room(obj.position)
+        except ConfigError:  # the thesis's encoders keep no pose: use the view's true pose instead
+            room = ego_to_room(base, obj.position)
         print(f"  pick the {obj.name}: ego ({obj.position[0]:+.2f}, {obj.position[1]:+.2f}, {obj.position[2]:+.2f}) m, "
               f"room ({room[0]:+.2f}, {room[1]:+.2f}, {room[2]:+.2f}) m, confidence {obj.confidence:.2f}")  # fmt: skip
     truth = [o for o in record.meta["objects"] if o["color"] in args.ripe and o["above"] is None]

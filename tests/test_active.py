@@ -18,6 +18,7 @@ from activescene.active.qlearning import discounted_returns, epsilon, q_loss, re
 from activescene.active.rollout import rollout
 from activescene.config import from_dict
 from activescene.data.clips import ACTIONS, ClipDataset, collate
+from activescene.errors import ActivesceneError
 from activescene.evaluate.active import evaluate_active, write_active_report
 from activescene.models import ModelConfig, build_model
 from activescene.models.io import bundled_path, save_model
@@ -341,9 +342,9 @@ def test_the_best_plan_is_the_best_fixed_sequence(tiny_data, map_model, tmp_path
                              resamples=10, explicit=True, reference=None)  # fmt: skip
     best = max(np.mean(s["mean"][1:]) for s in result["policies"].values())
     assert plan["score"] == pytest.approx(best, abs=1e-6)
-    with pytest.raises(ValueError, match="test part"):
+    with pytest.raises(ActivesceneError, match="is a test part; expected val"):
         check_val_part(tiny_data / "occluded" / "test")
-    with pytest.raises(ValueError, match="not a dataset root"):
+    with pytest.raises(ActivesceneError, match="is a dataset root"):
         check_val_part(tiny_data)
 
 

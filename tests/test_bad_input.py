@@ -20,9 +20,12 @@ import yaml
 
 from activescene.cli import main
 from activescene.data.generate import generate
+from activescene.models.io import bundled_path
 from activescene.train import train
 from activescene.train.config import dump_run_config
 from conftest import tiny_dataset_config, tiny_run_config
+
+BUNDLED = bundled_path("cpu-small").parent
 
 GEN = ["--split", "clear", "--part", "train", "--scenes", "2", "--resolution", "32", "--views", "4", "--quiet"]
 
@@ -175,6 +178,46 @@ CASES: dict[str, Case] = {
     "suite views 0": Case(
         ["generate-suite", "--out", "{tmp}/s", "--views", "0"], "argument --views: must be at least 1"
     ),
+    "suite late part too big": Case(
+        [
+            "generate-suite",
+            "--out",
+            "{tmp}/s",
+            "--train",
+            "1",
+            "--val",
+            "1",
+            "--test",
+            "20000000",
+            "--resolution",
+            "32",
+            "--views",
+            "4",
+            "--quiet",
+        ],
+        "--test: need 1..10,000,000 scenes in one part, got 20,000,000",
+    ),  # fmt: skip
+    "suite late part made otherwise": Case(
+        [
+            "generate-suite",
+            "--out",
+            "{data}",
+            "--train",
+            "0",
+            "--val",
+            "0",
+            "--test",
+            "2",
+            "--resolution",
+            "32",
+            "--views",
+            "4",
+            "--seed",
+            "9",
+            "--quiet",
+        ],
+        "occluded/test holds a dataset made with a different",
+    ),  # fmt: skip
     # verify: problems are reported with exit code 1
     "verify missing": Case(["verify", "{tmp}/nothing"], "nothing: no such file or folder", code=1),
     "verify empty folder": Case(["verify", "{tmp}"], "no manifest.json here or below", code=1),
@@ -306,8 +349,8 @@ CASES: dict[str, Case] = {
     "active bad margin": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "greedy@x"], "greedy@MARGIN"
     ),  # fmt: skip
-    "plan on test part": Case(["search-plan", "{run}", "--data", "{data}/occluded/test"], "a test part"),
-    "plan on root": Case(["search-plan", "{run}", "--data", "{data}"], "not a dataset root"),
+    "plan on test part": Case(["search-plan", "{run}", "--data", "{data}/occluded/test"], "is a test part"),
+    "plan on root": Case(["search-plan", "{run}", "--data", "{data}"], "is a dataset root"),
     "active policy": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "lazy"], "unknown policy 'lazy'"
     ),  # fmt: skip
@@ -318,6 +361,56 @@ CASES: dict[str, Case] = {
     "active device": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--device", "gpu"],
         "expected cpu, cuda or cuda:N",
+    ),  # fmt: skip
+    # bundle: names are plain identifiers, so no name reaches outside models/bundled/NAME
+    "bundle empty name": Case(["bundle", "{run}", "--name", ""], "activescene bundle: error: bundle name ''"),
+    "bundle name ..": Case(["bundle", "{run}", "--name", ".."], "bundle name '..': expected a plain identifier"),
+    "bundle name .": Case(["bundle", "{run}", "--name", "."], "bundle name '.': expected a plain identifier"),
+    "bundle name path": Case(["bundle", "{run}", "--name", "../../x"], "bundle name '../../x'"),
+    "bundle name slash": Case(["bundle", "{run}", "--name", "a/b"], "bundle name 'a/b'"),
+    "bundle no checkpoint": Case(["bundle", "{tmp}", "--name", "x"], "activescene bundle: error: {tmp}: no checkpoint"),
+    # train: which parts it reads
+    "train data test part": Case(
+        train_args("train.train_data=[{data}/occluded/test]"), "train.train_data: {data}/occluded/test is a test part"
+    ),  # fmt: skip
+    "train data val part": Case(train_args("train.train_data=[{data}/clear/val]"), "is a val part; expected train"),
+    "train data root": Case(train_args("train.train_data=[{data}]"), "train.train_data: {data} is a dataset root"),
+    "train data unfinished": Case(
+        train_args("train.train_data=[{partial_train}]"), "train.train_data: {partial_train} is incomplete (2 of 4"
+    ),  # fmt: skip
+    "train data not a part": Case(train_args("train.train_data=[{tmp}]"), "is not a dataset part"),
+    "train val root": Case(train_args("train.val_data=[{data}]"), "train.val_data: {data} is a dataset root"),
+    "train val unfinished": Case(train_args("train.val_data=[{partial}]"), "train.val_data: {partial} is incomplete"),
+    # train: numbers
+    "train lr -1": Case(
+        train_args("train.lr=-1"), "override 'train.lr=-1': train.lr: must be a finite number, not negative, got -1.0"
+    ),
+    "train lr nan": Case(train_args("train.lr=.nan"), "train.lr: must be a finite number, not negative, got nan"),
+    "train lr inf": Case(train_args("train.lr=.inf"), "train.lr: must be a finite number, not negative, got inf"),
+    "train seed -1": Case(train_args("train.seed=-1"), "train.seed: must be a finite number, not negative, got -1"),
+    "train workers -1": Case(train_args("train.num_workers=-1"), "train.num_workers: must be a finite number"),
+    "train threads -1": Case(train_args("train.threads=-1"), "train.threads: must be a finite number"),
+    "train weight decay": Case(train_args("train.weight_decay=-0.1"), "train.weight_decay: must be a finite number"),
+    "train warmup": Case(train_args("train.warmup_steps=-5"), "train.warmup_steps: must be a finite number"),
+    "train gamma": Case(train_args("train.gamma=1.5"), "train.gamma: must lie in 0..1, got 1.5"),
+    # few-shot: which parts it reads
+    "few-shot no scored part": Case(
+        ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--split", "clear"],
+        "few-shot scored scenes: {data}/clear/test: no such file or folder",
+    ),  # fmt: skip
+    "few-shot data is a part": Case(
+        ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}/occluded/test"],
+        "few-shot train scenes: {data}/occluded/test/occluded/train: no such file or folder",
+    ),  # fmt: skip
+    # outputs checked before the work
+    "eval out is a file": Case(["evaluate", "{run}", "--data", "{data}", "--out", "{file}"], "is a file"),
+    "show out is a dir": Case(["show", "{data}", "--out", "{tmp}"], "is a folder; name a .png file"),
+    # unreadable records
+    "eval manifest not utf8": Case(
+        ["evaluate", "{run}", "--data", "{tmp}/d"], "unreadable manifest", files={"d/manifest.json": "\udcff"}
+    ),  # fmt: skip
+    "eval manifest a folder": Case(
+        ["evaluate", "{run}", "--data", "{tmp}/d"], "unreadable manifest", files={"d/manifest.json/keep": ""}
     ),  # fmt: skip
     # demo
     "demo out is a file": Case(["demo", "--out", "{file}"], "is a file"),
@@ -343,10 +436,12 @@ def prepared(tmp_path_factory, tiny_data):
     generate(
         root / "partial", "occluded", "test", 4, tiny_dataset_config(scenes_per_shard=2), shards="0", progress=False
     )
+    generate(root / "ptrain", "clear", "train", 4, tiny_dataset_config(scenes_per_shard=2), shards="0", progress=False)
     run = root / "run"
     train(tiny_run_config(data, steps=2, train_data=[str(data / "clear" / "train")]), run, progress=False)
     (root / "afile.txt").write_text("not a folder\n")
     return {"data": data, "big": root / "big", "partial": root / "partial" / "occluded" / "test", "run": run,
+            "partial_train": root / "ptrain" / "clear" / "train",
             "file": root / "afile.txt", "config": tiny_run_config(data)}  # fmt: skip
 
 
@@ -376,6 +471,7 @@ def test_bad_input_is_one_clear_line(name, prepared, tmp_path, capsys):
         else:
             path.write_text(text)
     before = {key: _tree(Path(places[key])) for key in ("tmp", "data", "run")}
+    before["bundled"] = _tree(BUNDLED)  # the models shipped in the package: no bad input may touch them
     argv = [_fill(a, places) for a in case.argv]
     try:
         code = main(argv)
@@ -392,10 +488,79 @@ def test_bad_input_is_one_clear_line(name, prepared, tmp_path, capsys):
     else:
         assert expected in captured.out, f"{name}: {captured.out!r}"
     for key, files in before.items():
-        assert _tree(Path(places[key])) == files, f"{name}: files left behind in {key}"
+        assert _tree(BUNDLED if key == "bundled" else Path(places[key])) == files, f"{name}: files changed in {key}"
 
 
 def test_the_battery_counts_its_cases():
     assert len(CASES) >= 115
     assert all(isinstance(c.argv, list) for c in CASES.values())
     json.dumps([c.argv for c in CASES.values()])
+
+
+def test_disk_full_is_one_line_and_the_rerun_resumes(tmp_path, monkeypatch, capsys):
+    """The disk fills up at the second shard: one error line that names the fault and the file, exit 2, the
+    first shard kept; the same command, rerun with space again, finishes a dataset that verifies."""
+    import errno
+
+    from activescene.data import shards
+
+    real, tars = shards.atomic_write_bytes, []
+
+    def full_at_second_shard(path, data):
+        if str(path).endswith(".tar"):
+            tars.append(path)
+            if len(tars) == 2:
+                raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        real(path, data)
+
+    argv = gen("--scenes", "4", "--scenes-per-shard", "2", out=str(tmp_path / "out"))  # two shards
+    monkeypatch.setattr(shards, "atomic_write_bytes", full_at_second_shard)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "error:" in line]
+    assert len(lines) == 1 and "activescene generate: error: disk full writing" in lines[0], err
+    assert tars[1].name in lines[0] and "rerun the same command to resume" in lines[0]
+    part = tmp_path / "out" / "clear" / "train"
+    assert sorted(p.name for p in part.glob("*.tar")) == [tars[0].name]  # the finished shard is kept
+    monkeypatch.setattr(shards, "atomic_write_bytes", real)
+    assert main(argv) == 0
+    assert main(["verify", str(part)]) == 0
+    assert len(list(part.glob("*.tar"))) == 2
+
+
+def test_disk_full_in_training_keeps_the_last_checkpoint_and_resumes(tiny_data, tmp_path, monkeypatch, capsys):
+    import errno
+
+    from activescene.train import checkpoint
+    from activescene.train.checkpoint import find_checkpoint
+
+    config = tmp_path / "run.yaml"
+    config.write_text(yaml.safe_dump(dump_run_config(tiny_run_config(tiny_data))))  # checkpoints at 3 and 6
+    real, calls = checkpoint.save_model, []
+
+    def full_at_second_checkpoint(model, folder, **kw):
+        calls.append(folder)
+        if len(calls) == 2:
+            raise OSError(errno.ENOSPC, "No space left on device", str(folder / "model.safetensors"))
+        return real(model, folder, **kw)
+
+    monkeypatch.setattr(checkpoint, "save_model", full_at_second_checkpoint)
+    run = tmp_path / "run"
+    assert main(["train", "--config", str(config), "--out", str(run), "--quiet"]) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
+    assert len(lines) == 1 and lines[0].startswith("activescene train: error: disk full writing"), lines
+    assert find_checkpoint(run)[1] == 3  # the step-3 checkpoint survived the failed write of step 6
+    monkeypatch.setattr(checkpoint, "save_model", real)
+    assert main(["train", "--resume", str(run), "--quiet"]) == 0
+    assert find_checkpoint(run)[1] == 6
+
+
+@pytest.mark.parametrize("scenes", [1, 3])
+def test_evaluate_a_handful_of_scenes(prepared, tmp_path, scenes, capsys):
+    """A few scenes (some streams ask nothing of one scene): intervals are NaN where no resample has a
+    question, and the tables are written, not an IndexError from the bootstrap."""
+    argv = ["evaluate", str(prepared["run"]), "--data", str(prepared["data"]), "--max-scenes", str(scenes),
+            "--bootstrap", "50", "--quiet", "--out", str(tmp_path / "eval")]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text(encoding="utf-8"))
+    assert {r["splits"]["occluded"]["enumerate"]["scenes"] for r in metrics["runs"]} == {scenes}

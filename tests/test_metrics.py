@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from activescene.evaluate.metrics import paired_difference, summarize
+from activescene.evaluate.metrics import bootstrap_interval, paired_difference, summarize
 
 
 def test_paired_difference_cancels_what_the_scenes_share():
@@ -30,3 +30,12 @@ def test_paired_difference_by_hand_and_its_errors():
     assert d["low"] == -1.0 and d["high"] == 1.0  # both extremes come up in a quarter of the resamples each
     with pytest.raises(ValueError, match="2 scenes against 3"):
         paired_difference((a, den), (np.zeros(3), np.ones(3)))
+
+
+def test_intervals_of_a_few_scenes_are_nan_where_no_resample_asks_the_question():
+    # one scene that asks nothing (den 0): every resample is 0/0; a handful of scenes where only some ask
+    assert all(np.isnan(bootstrap_interval(np.zeros(1), np.zeros(1))))
+    low, high = bootstrap_interval(np.array([1.0, 0.0, 0.0]), np.array([2.0, 0.0, 0.0]), resamples=200)
+    assert low == high == 0.5  # the resamples that draw the asking scene all give 1/2; the rest are 0/0, left out
+    d = paired_difference((np.zeros(2), np.zeros(2)), (np.zeros(2), np.zeros(2)), resamples=50)
+    assert np.isnan(d["value"]) and np.isnan(d["low"]) and np.isnan(d["high"])

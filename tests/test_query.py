@@ -49,7 +49,7 @@ def test_every_question_answers_with_plain_dataclasses(tiny_model_dir, record):
     assert isinstance(answer, ClassAnswer) and 0 < answer.confidence <= 1
     assert answer.class_index == 7 * ["cube", "hollow_cube", "diamond", "cone", "cylinder"].index(answer.shape) + [
         "red", "green", "blue", "yellow", "white", "grey", "purple"].index(answer.colour)  # fmt: skip
-    where = scene.position_of("cone", "red")
+    where = scene.position_of("cone", "red", listed_only=False)
     assert where.shape == "cone" and where.colour == "red" and len(where.position) == 3
     assert isinstance(scene.pixel_class(10.5, 20.0), ClassAnswer)
     for neighbour in (scene.above(("cube", "blue")), scene.below(where)):
@@ -91,6 +91,47 @@ def test_bad_frames_and_questions_are_refused_clearly(tiny_model_dir, record):
         scene.pixel_class(40, 3)
     with pytest.raises(ConfigError, match="no such run folder, and no bundled model"):
         activescene.load_model("no-such-model")
+
+
+def test_nothing_there_is_an_answer(tiny_model_dir, record):
+    """Where no object can stand, ``class_at`` says None; ``position_of`` an unlisted class says None; top_k
+    lists the most probable classes in order, the first being the plain answer."""
+    from activescene.query import OBJECT_REACH
+
+    scene = activescene.load_model(tiny_model_dir).observe().perceive_record(record, [0, 2])
+    radius = scene.model.config.ring_radius
+    assert scene.class_at((0.0, radius, 0.0)) is not None
+    assert scene.class_at((OBJECT_REACH + 0.01, radius, 0.0)) is None  # beyond the placement disc
+    assert scene.class_at((0.0, radius + 5.0, 0.0)) is None  # outside the room
+    assert scene.class_at((0.0, radius, 1.0)) is None and scene.class_at((0.0, radius, -0.5)) is None  # heights
+    assert scene.class_at((0.0, 0.0, 0.0), top_k=3) == []
+    top = scene.class_at((0.1, radius, 0.0), top_k=5)
+    assert len(top) == 5 and len({t.class_index for t in top}) == 5
+    assert [t.confidence for t in top] == sorted((t.confidence for t in top), reverse=True)
+    assert top[0] == scene.class_at((0.1, radius, 0.0))
+    every = scene.pixel_class(3.0, 4.0, top_k=35)
+    assert sum(t.confidence for t in every) == pytest.approx(1.0, abs=1e-5)  # p(colour) p(shape) over 35 classes
+    with pytest.raises(ConfigError, match="top_k: expected a whole number >= 1"):
+        scene.class_at((0.0, radius, 0.0), top_k=0)
+    listed = {o.class_index for o in scene.objects()}
+    for shape in ("cube", "cone"):
+        for colour in ("red", "blue"):
+            answer = scene.position_of(shape, colour)
+            index = 7 * ["cube", "hollow_cube", "diamond", "cone", "cylinder"].index(shape) + [
+                "red", "green", "blue", "yellow", "white", "grey", "purple"].index(colour)  # fmt: skip
+            assert (answer is None) == (index not in listed)
+            assert scene.position_of(shape, colour, listed_only=False) is not None
+
+
+def test_perceive_takes_a_sequence_and_refuses_millimetres(tiny_model_dir, record):
+    model = activescene.load_model(tiny_model_dir)
+    one_by_one = model.observe().perceive_record(record, [0, 1, 2])
+    at_once = model.observe().perceive(record.rgb[:3], record.depth[:3])
+    assert at_once.frames == 3 and np.array_equal(at_once.embedding, one_by_one.embedding)
+    with pytest.raises(ConfigError, match="millimetres"):
+        model.observe().perceive(record.rgb[0], record.depth[0] * 1000)
+    with pytest.raises(ConfigError, match="a sequence of frames"):
+        model.observe().perceive(record.rgb[:3], record.depth[:2])
 
 
 def test_an_empty_room_gets_answers_too(tiny_model_dir):
@@ -243,6 +284,28 @@ def test_the_bundled_model_loads_and_still_scores_above_its_floor():
     assert right / total > FLOOR, f"position -> class {right / total:.2f} on 20 fresh scenes"
 
 
+@pytest.mark.skipif(not (bundled_path("cpu-small") / "model.safetensors").exists(), reason="no bundled model")
+def test_to_room_from_the_models_own_pose_matches_the_truth():
+    """``Scene.pose`` and ``Scene.to_room`` use the model's pose estimate, never the truth: on fresh scenes they
+    must land near the true azimuth and the true room positions (``ego_to_room`` with the true pose)."""
+    from activescene.demo import fresh_scene, trajectory_views
+    from activescene.query import ego_to_room
+
+    model = activescene.load_model("cpu-small")
+    for seed in range(3):
+        record = fresh_scene(model.config.resolution, seed=2000 + seed)
+        views = trajectory_views(record)
+        scene = model.observe().perceive_record(record, views)
+        truth = record.meta["views"][views[-1]]
+        error = (scene.pose()["azimuth_deg"] - truth["azimuth_deg"] + 180) % 360 - 180
+        assert abs(error) < 10, f"azimuth off by {error:.1f} degrees"
+        base = np.asarray(truth["base_to_world"])
+        for obj in record.meta["objects"]:
+            ego = (np.linalg.inv(base) @ np.array([*obj["position"], 1.0]))[:3]
+            assert np.allclose(ego_to_room(base, ego), obj["position"], atol=1e-9)
+            assert np.linalg.norm(np.subtract(scene.to_room(ego), obj["position"])) < 0.25
+
+
 @pytest.mark.slow
 def test_the_query_benchmark_runs(tmp_path):
     torch.manual_seed(0)
@@ -274,3 +337,51 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path):
     assert load_model_weights(folder).config == load_model_weights(run).config
     with pytest.raises(ConfigError, match="no checkpoint to bundle"):
         bundle(tmp_path / "bundled", "again", root=tmp_path / "elsewhere")
+
+
+def test_a_task_may_spell_colour_either_way_and_a_broken_one_is_named(tiny_data):
+    from activescene.errors import ConfigError
+    from activescene.fewshot import labels_of
+
+    train = tiny_data / "clear" / "train"
+    red = task_by_name("contains-red")
+    api = Task("red-api", lambda meta: any(o["colour"] == "red" for o in meta["objects"]), 2)
+    assert labels_of(train, 4, api).tolist() == labels_of(train, 4, red).tolist()
+    with pytest.raises(ConfigError, match=r"task typo: its label function failed on scene 0 .*KeyError: 'colr'"):
+        labels_of(train, 2, Task("typo", lambda meta: meta["objects"][0]["colr"], 2))
+    with pytest.raises(ConfigError, match="label 'red' of scene 0 outside 0..1"):
+        labels_of(train, 2, Task("text", lambda meta: "red", 2))
+
+
+def test_weights_without_checksums_are_refused_unless_trusted(tiny_model_dir, tmp_path, capsys):
+    import shutil
+
+    from activescene.errors import CheckpointError
+
+    folder = tmp_path / "m"
+    shutil.copytree(tiny_model_dir, folder)
+    (folder / "checksums.json").unlink()
+    with pytest.raises(CheckpointError, match=r"no checksums.json, so its weights cannot be checked .*trust_unv"):
+        activescene.load_model(folder)
+    capsys.readouterr()
+    model = activescene.load_model(folder, trust_unverified=True)
+    assert "loading its weights unchecked" in capsys.readouterr().err and model.network is not None
+
+
+def test_a_damaged_newest_checkpoint_is_named_when_passed_over(tiny_data, tmp_path, capsys):
+    import shutil
+
+    from activescene.train import train
+    from conftest import tiny_run_config
+
+    run = tmp_path / "run"
+    train(tiny_run_config(tiny_data, steps=4, checkpoint_every=2), run, progress=False, stop_at=2)
+    (run / "checkpoint").rename(run / "checkpoint.old")  # an interrupted swap: old = step 2
+    train(tiny_run_config(tiny_data, steps=4, checkpoint_every=2), tmp_path / "other", progress=False)
+    shutil.copytree(tmp_path / "other" / "checkpoint", run / "checkpoint")  # step 4, then damaged
+    weights = run / "checkpoint" / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:-8] + b"\0" * 8)
+    capsys.readouterr()
+    model = activescene.load_model(run)
+    err = capsys.readouterr().err
+    assert model.step == 2 and "passed over a damaged checkpoint" in err and str(weights) in err

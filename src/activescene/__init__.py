@@ -11,12 +11,12 @@ stays light, torch loads only when a model does.
 __version__ = "0.1.0"
 
 
-def load_model(name_or_run, device: str = "cpu"):
+def load_model(name_or_run, device: str = "cpu", trust_unverified: bool = False):
     """A trained model to ask about scenes: a bundled one by name (``"cpu-small"``) or a run folder
-    (``activescene.query.load_model``)."""
+    (``activescene.query.load_model``: devices, and weights without checksums)."""
     from activescene.query import load_model as load
 
-    return load(name_or_run, device)
+    return load(name_or_run, device, trust_unverified)
 
 
 __all__ = ["__version__", "load_model"]

@@ -13,6 +13,7 @@ when a better run lands is that one command (and a commit).
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -30,6 +31,18 @@ from activescene.models.io import (
 
 MAX_BYTES = 20 * 2**20
 """A bundle ships inside the package: at most 20 MiB of weights."""
+
+NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+"""A bundled model's name: a plain identifier (letters, digits, ``-`` and ``_``), so it can never be empty,
+``.``, ``..`` or a path out of ``models/bundled/``."""
+
+
+def check_name(name: str) -> str:
+    """``name`` if it is a plain identifier, else a one-line ``ConfigError``."""
+    if not isinstance(name, str) or not NAME.fullmatch(name):
+        raise ConfigError(f"bundle name {name!r}: expected a plain identifier (letters, digits, '-', '_'; "
+                          f"at most 64, starting with a letter or digit), like cpu-small")  # fmt: skip
+    return name
 
 
 def _commit() -> str:
@@ -51,6 +64,7 @@ def bundle(
 
     ``command`` records how the run was trained (default: retraining from its merged config); ``root`` puts the
     bundle elsewhere than in the package (tests)."""
+    check_name(name)
     run = Path(run)
     found = find_checkpoint(run)
     if found is None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
 import sys
 from pathlib import Path
 
@@ -38,15 +39,18 @@ def count_int(text: str) -> int:
     return value
 
 
-def device_name(text: str) -> str:
-    """An argparse type: ``cpu``, ``cuda`` or ``cuda:N``, refused when that device is not here."""
-    import torch
+def device_name(text: str):
+    """An argparse type: any device ``activescene.devices.resolve_device`` takes (``cpu``, ``cpu:0``, ``cuda``,
+    ``cuda:N``, ``mps``, ``auto``) -> its ``torch.device``, refused when malformed or not on this machine."""
+    from activescene.devices import resolve_device
 
-    if text != "cpu" and not (text == "cuda" or (text.startswith("cuda:") and text[5:].isdigit())):
-        raise argparse.ArgumentTypeError(f"expected cpu, cuda or cuda:N, got {text!r}")
-    if text.startswith("cuda") and not torch.cuda.is_available():
-        raise argparse.ArgumentTypeError(f"{text}: no CUDA device is available here")
-    return text
+    try:
+        return resolve_device(text)
+    except ConfigError as exc:  # argparse would hide a ValueError's message behind "invalid value"
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+DEVICE_HELP = "cpu (default), cuda, cuda:N, mps or auto (CUDA, else MPS, else the CPU)"
 
 
 def _dataset_config(args: argparse.Namespace):
@@ -111,12 +115,16 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_generate_suite(args: argparse.Namespace) -> int:
-    from activescene.data.generate import generate
+    from activescene.data.generate import generate, plan_part
 
     config = _dataset_config(args)
     counts = {"train": args.train, "val": args.val, "test": args.test}
     if not any(counts.values()):
         raise ConfigError("generate-suite: --train, --val and --test are all 0; nothing to generate")
+    for split in ("clear", "occluded"):  # every part's checks before the first scene is rendered
+        for part, count in counts.items():
+            if count:
+                plan_part(args.out, split, part, count, config, args.seed, args.workers, args.shards, f"--{part}")
     for split in ("clear", "occluded"):
         for part, count in (("train", args.train), ("val", args.val), ("test", args.test)):
             if count == 0:
@@ -165,7 +173,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 def cmd_bundle(args: argparse.Namespace) -> int:
     from activescene.bundle import bundle
 
-    folder = bundle(args.run, args.name, args.evaluation, args.command)
+    folder = bundle(args.run, args.name, args.evaluation, args.train_command)
     print(f"bundled {args.run} as {args.name!r} in {folder}")
     return 0
 
@@ -184,10 +192,11 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     train = Path(args.data) / args.split / "train"
     test = Path(args.data) / args.split / args.test_part
     results = [few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed,
-                        head=args.head)]  # fmt: skip
+                        head=args.head, progress=not args.quiet)]  # fmt: skip
     if args.baseline_steps:
         results.append(from_scratch(load_model(args.model).network, task, train, test, args.train_scenes,
-                                    args.test_scenes, args.baseline_steps, seed=args.seed, head=args.head))  # fmt: skip
+                                    args.test_scenes, args.baseline_steps, seed=args.seed, head=args.head,
+                                    progress=not args.quiet))  # fmt: skip
     table = markdown_rows(results)
     print(table)
     if args.out:
@@ -214,7 +223,13 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         config = load_run_config(args.config, args.overrides)
         run = args.out
-    last = train(config, run, resume=bool(args.resume), progress=not args.quiet, stop_at=args.stop_at).metrics
+    if args.print_config:
+        from activescene.config import describe
+
+        print("\n".join(describe(config)))
+        return 0
+    last = train(config, run, resume=bool(args.resume), progress=not args.quiet, stop_at=args.stop_at,
+                 trust_unverified=args.trust_unverified).metrics  # fmt: skip
     if last:
         print(f"step {last.get('step')}: loss {last.get('loss', float('nan')):.4f}; run folder {run}")
     return 0
@@ -222,11 +237,15 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from activescene.evaluate.report import evaluate_run, markdown_tables, write_report
+    from activescene.locks import make_folder
 
+    if args.out:  # before the evaluation: a bad --out fails at once, not after it
+        make_folder(args.out, create=False)
     results = []
     for run in args.runs:
         result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
-                              args.device, args.max_scenes, args.part, args.allow_incomplete)  # fmt: skip
+                              args.device, args.max_scenes, args.part, args.allow_incomplete,
+                              progress=not args.quiet)  # fmt: skip
         write_report([result], Path(run) / "eval")
         results.append(result)
     if args.out:
@@ -312,6 +331,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, help="YAML/JSON run config (model and train sections)")
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (default runs/train)")
     p.add_argument("--resume", type=Path, help="continue the run in this folder exactly where it stopped")
+    p.add_argument("--trust-unverified", action="store_true",
+                   help="with --resume: load a checkpoint that has no checksums.json (with a warning)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--stop-at",
@@ -319,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="stop after this many updates (with a checkpoint) while the schedule follows train.steps: "
         "a time slice of a longer run, continued with --resume",
     )
+    p.add_argument("--print-config", action="store_true",
+                   help="print every field of the run config in effect (file and overrides), with its default and "
+                   "doc, and exit without training")  # fmt: skip
     p.add_argument("overrides", nargs="*", help="key=value overrides, e.g. train.steps=100 model.encoder=cnn")
     p.set_defaults(func=cmd_train)
 
@@ -337,8 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bootstrap", type=positive_int, default=1000, help="bootstrap resamples (default 1000)")
     p.add_argument("--seed", type=count_int, default=0, help="seed of the evaluation clips and the bootstrap")
     p.add_argument("--workers", type=count_int, default=0, help="data-loader workers")
-    p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
+    p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes of each part")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("evaluate-active", help="active vs. passive vision: success rate per frame and policy")
@@ -362,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bootstrap", type=positive_int, default=1000)
     p.add_argument("--seed", type=count_int, default=0)
     p.add_argument("--workers", type=count_int, default=0)
-    p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
+    p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.set_defaults(func=cmd_evaluate_active)
 
     p = sub.add_parser("search-plan", help="the best fixed sequence of moves on a val part (an open-loop baseline)")
@@ -373,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=positive_int, default=14)
     p.add_argument("--beam", type=positive_int, default=8, help="prefixes kept at each step (default 8)")
     p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0)")
-    p.add_argument("--device", type=device_name, default="cpu", help="cpu (default), cuda or cuda:N")
+    p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_search_plan)
 
@@ -402,6 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also train a fresh encoder and the head from raw frames for this many updates",
     )
     p.add_argument("--seed", type=count_int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", type=Path, help="write TASK.json and TASK.md here")
     p.set_defaults(func=cmd_few_shot)
 
@@ -409,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", type=Path, help="run folder (its newest complete checkpoint)")
     p.add_argument("--name", default="cpu-small", help="the bundled model's name (default cpu-small)")
     p.add_argument("--evaluation", type=Path, help="tables.md to ship beside it (default RUN/eval/tables.md)")
-    p.add_argument("--command", help="how the run was trained, recorded in provenance.json")
+    p.add_argument("--command", dest="train_command", help="how the run was trained, recorded in provenance.json")
     p.set_defaults(func=cmd_bundle)
     return parser
 
@@ -427,6 +453,25 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"activescene {args.command}: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
+    except OSError as exc:  # the disk, not the input: one line, and what the user can do about it
+        reason = WRITE_FAULTS.get(exc.errno)
+        if reason is None:
+            raise
+        where = f" writing {exc.filename}" if exc.filename else ""
+        print(f"activescene {args.command}: error: {reason}{where}; every file finished before it is kept "
+              "(each is written whole, then renamed), so fix that and rerun the same command to resume",
+              file=sys.stderr)  # fmt: skip
+        return 2
+
+
+WRITE_FAULTS = {
+    errno.ENOSPC: "disk full",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "operation not permitted",
+}
+"""OS errors that mean "cannot write here", turned into one line by ``main``."""
 
 
 if __name__ == "__main__":

@@ -129,3 +129,46 @@ def read_config_file(path: Path | str) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of fields, got {type(data).__name__}")
     return data
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """{field: doc} of a config dataclass, from the string literal under each field in its source (the
+    attribute-docstring convention every config class here follows); undocumented fields map to ""."""
+    import ast
+    import inspect
+    import textwrap
+
+    docs = {f.name: "" for f in dataclasses.fields(cls)}
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError, SyntaxError):  # no source (a frozen app): names and defaults still print
+        return docs
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    for node, after in zip(body, [*body[1:], None], strict=True):
+        named = isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.target.id in docs
+        doc = after.value.value if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant) else None
+        if named and isinstance(doc, str):
+            docs[node.target.id] = " ".join(doc.split())
+    return docs
+
+
+def describe(config: Any, prefix: str = "") -> list[str]:
+    """One line per field of a (nested) config dataclass: ``section.field: value`` with the default where the
+    value differs from it, then the field's doc; what ``activescene train --print-config`` prints."""
+    lines = []
+    defaults = type(config)()
+    docs = field_docs(type(config))
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            lines.append(f"{name}:")
+            lines.extend(describe(value, name + "."))
+            continue
+        default = getattr(defaults, f.name)
+        shown = to_dict(value)
+        note = "" if value == default else f"   (default {to_dict(default)})"
+        lines.append(f"{name}: {shown}{note}")
+        if docs[f.name]:
+            lines.append(f"    {docs[f.name]}")
+    return lines

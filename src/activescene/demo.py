@@ -23,7 +23,7 @@ from activescene.data.config import DatasetConfig
 from activescene.data.generate import render_scene
 from activescene.data.show import MARKERS, mosaic, png_path, top_down
 from activescene.locks import make_folder
-from activescene.query import Model, Scene, SceneObject
+from activescene.query import Model, Scene, SceneObject, ego_to_room
 from activescene.render.base import make_renderer
 from activescene.scene.world import COLOR_RGB, OBJECT_SIZE
 
@@ -49,10 +49,6 @@ def trajectory_views(record: SceneRecord, start: int = 0) -> list[int]:
     frames, step = TRAJECTORY
     V = record.rgb.shape[0]
     return [(start + step * i) % V for i in range(frames)]
-
-
-def ego_to_room(base_to_world: np.ndarray, position: tuple[float, float, float]) -> np.ndarray:
-    return np.asarray(base_to_world)[:3, :3] @ np.asarray(position) + np.asarray(base_to_world)[:3, 3]
 
 
 @dataclass
@@ -98,9 +94,11 @@ def _questions(scene: Scene, record: SceneRecord, base: np.ndarray) -> list[str]
         where = scene.position_of(red["shape"], "red")
         ego = (np.linalg.inv(base) @ np.array([*red["position"], 1.0]))[:3]
         lines.append(f"Where is the red {red['shape'].replace('_', ' ')}?")
-        lines.append(
-            f"  at {_xyz(where.position)}; truth {_xyz(ego)}, off by {np.linalg.norm(ego - where.position):.2f} m"
-        )
+        if where is None:
+            lines.append(f"  the model lists no such object; truth {_xyz(ego)}")
+        else:
+            off = np.linalg.norm(ego - where.position)
+            lines.append(f"  at {_xyz(where.position)}; truth {_xyz(ego)}, off by {off:.2f} m")
     elif red_listed is not None:
         lines.append(f"Where is the {red_listed.name}? at {_xyz(red_listed.position)}; the scene holds no red object")
     else:
@@ -108,8 +106,11 @@ def _questions(scene: Scene, record: SceneRecord, base: np.ndarray) -> list[str]
     for obj in objects[:2]:
         ego = (np.linalg.inv(base) @ np.array([*obj["position"], 1.0]))[:3]
         answer = scene.class_at(tuple(ego))
-        verdict = "right" if (answer.shape, answer.colour) == (obj["shape"], obj["color"]) else "wrong"
         lines.append(f"What is at {_xyz(ego)}?")
+        if answer is None:  # true positions lie where objects can stand, so this is not expected
+            lines.append("  nothing, says the model (wrong)")
+            continue
+        verdict = "right" if (answer.shape, answer.colour) == (obj["shape"], obj["color"]) else "wrong"
         lines.append(f"  a {answer.colour} {answer.shape.replace('_', ' ')} ({answer.confidence:.2f}; {verdict})")
     return lines
 

@@ -30,10 +30,12 @@ import torch.nn.functional as F
 from torch import nn
 
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
+from activescene.data.read import check_part
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import summarize
 from activescene.models.model import SceneModel, build_model
 from activescene.models.streams import NC, NS
+from activescene.progress import bar
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES
 
 
@@ -41,8 +43,16 @@ from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES
 class Task:
     name: str
     label: Callable[[dict], int]
-    """Scene JSON -> label in 0..classes - 1."""
+    """Scene JSON -> label in 0..classes - 1. Each object has its colour under both ``color`` (the scene JSON's
+    key, docs/data.md) and ``colour`` (the query API's spelling), so a task may use either."""
     classes: int
+
+
+def with_colour(meta: dict) -> dict:
+    """The scene JSON with each object's ``color`` also under ``colour``, the spelling of the query API."""
+    objects = [{**o, "colour": o["color"]} if isinstance(o, dict) and "color" in o else o
+               for o in meta.get("objects", [])]  # fmt: skip
+    return {**meta, "objects": objects}
 
 
 def task_by_name(name: str) -> Task:
@@ -152,7 +162,13 @@ def make_head(model: SceneModel, classes: int, head: str = "slots") -> nn.Module
 
 @torch.no_grad()
 def embed_scenes(
-    model: SceneModel, folder: Path | str, count: int, seed: int = 0, batch: int = 25, head: str = "slots"
+    model: SceneModel,
+    folder: Path | str,
+    count: int,
+    seed: int = 0,
+    batch: int = 25,
+    head: str = "slots",
+    progress: bool = False,
 ) -> torch.Tensor:
     """A ``head``'s inputs for the first ``count`` scenes of ``folder``, each at the last frame of its clip."""
     mc = model.config
@@ -162,9 +178,11 @@ def embed_scenes(
     items = evaluation_items(count, seed)
     out = []
     model.eval()
-    for i in range(0, count, batch):
-        clips = collate([dataset[it] for it in items[i : i + batch]])
-        out.append(features_of(model, model.embed(clips["frames"])[:, -1], head))
+    with bar(count, f"embed {Path(folder).parent.name}/{Path(folder).name}", progress, "scene") as shown:
+        for i in range(0, count, batch):
+            clips = collate([dataset[it] for it in items[i : i + batch]])
+            out.append(features_of(model, model.embed(clips["frames"])[:, -1], head))
+            shown.update(len(clips["frames"]))
     return torch.cat(out)
 
 
@@ -172,9 +190,17 @@ def labels_of(folder: Path | str, count: int, task: Task) -> torch.Tensor:
     index = ClipDataset(folder, 1).index
     labels = []
     for i in range(count):
-        label = task.label(index.read(i).meta)
-        if not 0 <= label < task.classes:
-            raise ConfigError(f"task {task.name}: label {label} of scene {i} outside 0..{task.classes - 1}")
+        try:
+            label = task.label(with_colour(index.read(i).meta))
+        except (KeyError, IndexError, TypeError, ValueError) as exc:  # a task of one's own that reads the JSON wrong
+            raise ConfigError(
+                f"task {task.name}: its label function failed on scene {i} of {folder} "
+                f"({type(exc).__name__}: {exc}); the scene JSON is described in docs/data.md"
+            ) from exc
+        if isinstance(label, bool | np.bool_):
+            label = int(label)
+        if not isinstance(label, int | np.integer) or not 0 <= label < task.classes:
+            raise ConfigError(f"task {task.name}: label {label!r} of scene {i} outside 0..{task.classes - 1}")
         labels.append(label)
     return torch.tensor(labels)
 
@@ -189,28 +215,39 @@ def _score(logits: torch.Tensor, labels: torch.Tensor, task: Task, resamples: in
     return result
 
 
+def check_parts(train: Path | str, test: Path | str) -> None:
+    """A head learns from a finished train part and is scored on a finished val part (choices) or test part (the
+    final tables); anything else (a root, a test part to learn from, an unfinished part) is one clear error."""
+    check_part(train, ("train",), "few-shot train scenes")
+    check_part(test, ("test", "val"), "few-shot scored scenes")
+
+
 def few_shot(
     model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
     test_scenes: int = 100, steps: int = 3000, batch: int = 32, lr: float = 1e-3, seed: int = 0,
-    resamples: int = 1000, head: str = "slots",
+    resamples: int = 1000, head: str = "slots", progress: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
-    """Train a new head on the frozen embedding; accuracy on the test scenes with a 95% interval."""
+    """Train a new head on the frozen embedding; accuracy on the test scenes with a 95% interval (``progress``:
+    bars with an ETA for the embedding and the head's updates)."""
+    check_parts(train, test)
     torch.manual_seed(seed)
     start = time.perf_counter()
     for p in model.parameters():
         p.requires_grad_(False)
-    x_train = embed_scenes(model, train, train_scenes, seed, head=head)
-    x_test = embed_scenes(model, test, test_scenes, seed, head=head)
+    x_train = embed_scenes(model, train, train_scenes, seed, head=head, progress=progress)
+    x_test = embed_scenes(model, test, test_scenes, seed, head=head, progress=progress)
     y_train, y_test = labels_of(train, train_scenes, task), labels_of(test, test_scenes, task)
     net = make_head(model, task.classes, head)
     opt = torch.optim.AdamW(net.parameters(), lr)
     rng = np.random.default_rng(seed)
-    for _ in range(steps):
-        pick = torch.from_numpy(rng.integers(train_scenes, size=batch))
-        loss = F.cross_entropy(net(x_train[pick]), y_train[pick])
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    with bar(steps, f"head {task.name}", progress, "step") as shown:
+        for _ in range(steps):
+            pick = torch.from_numpy(rng.integers(train_scenes, size=batch))
+            loss = F.cross_entropy(net(x_train[pick]), y_train[pick])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            shown.update()
     net.eval()
     with torch.no_grad():
         result = _score(net(x_test), y_test, task, resamples, seed)
@@ -223,10 +260,11 @@ def few_shot(
 def from_scratch(
     model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
     test_scenes: int = 100, steps: int = 1000, batch: int = 8, lr: float = 1e-3, seed: int = 0,
-    resamples: int = 1000, head: str = "slots",
+    resamples: int = 1000, head: str = "slots", progress: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
     """The baseline: a fresh model of ``model``'s config and the same head, every weight trained on the same
     scenes, from raw frames (sweeps of 18 frames over the training scenes; the label at the last frame)."""
+    check_parts(train, test)
     torch.manual_seed(seed)
     start = time.perf_counter()
     mc = model.config
@@ -238,18 +276,20 @@ def from_scratch(
     labels = labels_of(train, train_scenes, task)
     sampler = StepBatchSampler(train_scenes, batch, steps, seed)
     fresh.train()
-    for step in range(steps):
-        items = sampler.batch(step)
-        frames = collate([clips[it] for it in items])["frames"]
-        target = labels[[scene for scene, _ in items]]
-        loss = F.cross_entropy(net(features_of(fresh, fresh.embed(frames)[:, -1], head)), target)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    with bar(steps, f"from scratch {task.name}", progress, "step") as shown:
+        for step in range(steps):
+            items = sampler.batch(step)
+            frames = collate([clips[it] for it in items])["frames"]
+            target = labels[[scene for scene, _ in items]]
+            loss = F.cross_entropy(net(features_of(fresh, fresh.embed(frames)[:, -1], head)), target)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            shown.update()
     fresh.eval()
     net.eval()
     with torch.no_grad():
-        logits = net(embed_scenes(fresh, test, test_scenes, seed, head=head))
+        logits = net(embed_scenes(fresh, test, test_scenes, seed, head=head, progress=progress))
     result = _score(logits, labels_of(test, test_scenes, task), task, resamples, seed)
     result.update(task=task.name, method="from scratch", head=head, steps=steps, train_scenes=train_scenes,
                   minutes=(time.perf_counter() - start) / 60)  # fmt: skip

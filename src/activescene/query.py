@@ -37,13 +37,33 @@ import torch
 
 from activescene.data.clips import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input
 from activescene.data.codec import SceneRecord
+from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.io import bundled_path, load_trained, resolve
 from activescene.models.model import SceneModel
-from activescene.scene.world import COLORS, SHAPES, class_index
+from activescene.models.scene_map import POSE_SIZE, ego_to_world
+from activescene.scene.config import SceneConfig
+from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
 
 BUNDLED = "cpu-small"
 """Names of the models shipped inside the package (``activescene/models/bundled/NAME``)."""
+
+OBJECT_REACH = SceneConfig().placement_radius + OBJECT_SIZE / 2
+"""Metres from the room's centre within which an object's bottom centre can be (the scenes' placement disc
+and half an object); ``class_at`` farther out says there is nothing."""
+OBJECT_HEIGHTS = (-OBJECT_SIZE / 2, 1.5 * OBJECT_SIZE)
+"""Bottom-centre heights ``class_at`` answers for: an object on the floor (0) or on another one (0.2 m), with
+half an object's slack either way."""
+MAX_DEPTH = 20.0
+"""Depth above this many metres is refused as a unit mistake (the room's farthest point is under 6 m away)."""
+
+
+def ego_to_room(base_to_world: np.ndarray, position) -> np.ndarray:
+    """A point (x, y, z) in a view's ego frame to the room frame, with that view's true ``base_to_world``
+    (4 x 4, the scene JSON's ``views[i].base_to_world``); ``Scene.to_room`` does it from the model's own pose
+    estimate instead."""
+    base = np.asarray(base_to_world, dtype=np.float64)
+    return base[:3, :3] @ np.asarray(position, dtype=np.float64) + base[:3, 3]
 
 
 @dataclass(frozen=True)
@@ -74,9 +94,24 @@ class SceneObject:
 
 
 def _class_answer(color_logits: torch.Tensor, shape_logits: torch.Tensor) -> ClassAnswer:
-    pc, ps = color_logits.softmax(-1), shape_logits.softmax(-1)
-    c, s = int(pc.argmax()), int(ps.argmax())
-    return ClassAnswer(SHAPES[s], COLORS[c], class_index(SHAPES[s], COLORS[c]), float(pc[c] * ps[s]))
+    return _top_classes(color_logits, shape_logits, 1)[0]
+
+
+def _top_classes(color_logits: torch.Tensor, shape_logits: torch.Tensor, k: int) -> list[ClassAnswer]:
+    """The ``k`` most probable classes by p(colour) * p(shape), most probable first."""
+    pc, ps = color_logits[: len(COLORS)].softmax(-1), shape_logits[: len(SHAPES)].softmax(-1)
+    joint = (ps[:, None] * pc[None, :]).flatten()  # index shape * 7 + colour, the class index
+    top = joint.topk(min(k, joint.numel()))
+    out = []
+    for p, i in zip(top.values.tolist(), top.indices.tolist(), strict=True):
+        shape, colour = SHAPES[i // len(COLORS)], COLORS[i % len(COLORS)]
+        out.append(ClassAnswer(shape, colour, class_index(shape, colour), float(p)))
+    return out
+
+
+def _check_top_k(top_k: int | None) -> None:
+    if top_k is not None and (isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 1):
+        raise ConfigError(f"top_k: expected a whole number >= 1 (or None), got {top_k!r}")
 
 
 def _class_of(shape: str, colour: str) -> tuple[int, int]:
@@ -99,23 +134,35 @@ class Scene:
         """How many frames the scene has perceived."""
 
     # -- watching ---------------------------------------------------------------------------------------------
-    def perceive(self, rgb: np.ndarray, depth: np.ndarray) -> None:
-        """Take in one view: ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float32 metres (0 = no hit), H = W the
-        model's resolution, as ``read_scenes`` yields them."""
-        size = self.model.config.resolution
+    def perceive(self, rgb: np.ndarray, depth: np.ndarray) -> Scene:
+        """Take in one view, ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float32 metres (0 = no hit), or a
+        sequence of them in order, (T, H, W, 3) and (T, H, W); H = W the model's resolution, as ``read_scenes``
+        yields them. Returns the scene, for chaining."""
         rgb, depth = np.asarray(rgb), np.asarray(depth)
+        if rgb.ndim == 4:
+            if depth.ndim != 3 or len(depth) != len(rgb):
+                raise ConfigError(f"rgb {rgb.shape} is a sequence of frames; depth must be one of the same "
+                                  f"length, (T, H, W), got {depth.shape}")  # fmt: skip
+            for r, d in zip(rgb, depth, strict=True):
+                self.perceive(r, d)
+            return self
+        size = self.model.config.resolution
         if rgb.shape != (size, size, 3) or rgb.dtype != np.uint8:
             raise ConfigError(f"rgb: expected ({size}, {size}, 3) uint8, got {rgb.shape} {rgb.dtype}")
         if depth.shape != (size, size) or depth.dtype != np.float32:
             raise ConfigError(f"depth: expected ({size}, {size}) float32 metres, got {depth.shape} {depth.dtype}")
         if not np.isfinite(depth).all() or (depth < 0).any():
             raise ConfigError("depth: values must be finite and non-negative (metres, 0 where nothing was hit)")
+        if depth.max(initial=0.0) > MAX_DEPTH:
+            raise ConfigError(f"depth: values up to {float(depth.max()):.1f}, but depth is in metres and nothing in "
+                              f"the room is over {MAX_DEPTH:.0f} m away; millimetres? pass depth / 1000")  # fmt: skip
         frame = frames_to_input(rgb[None], depth[None], self.model.config.depth_scale)
         with torch.no_grad():
             x = torch.from_numpy(frame).to(self.model.device)
             emb, self._state = self._net.encoder.step(x, self._state)
         self._emb = emb[:, None]  # (1, T = 1, E)
         self.frames += 1
+        return self
 
     def perceive_record(self, record: SceneRecord, views: list[int] | np.ndarray) -> Scene:
         """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining."""
@@ -164,36 +211,76 @@ class Scene:
             out.append(SceneObject(answer.shape, answer.colour, answer.class_index, position, float(more[k])))
         return out
 
-    def class_at(self, position: tuple[float, float, float]) -> ClassAnswer:
-        """The class of the object whose bottom centre is at ``position`` (ego frame of the latest view)."""
+    def class_at(
+        self, position: tuple[float, float, float], top_k: int | None = None
+    ) -> ClassAnswer | list[ClassAnswer] | None:
+        """The class of the object whose bottom centre is at ``position`` (ego frame of the latest view), or
+        None where no object can stand: farther than ``OBJECT_REACH`` from the room's centre, which is at
+        (0, ring radius, 0) in every ego frame, or at a height outside ``OBJECT_HEIGHTS``. With ``top_k``, the
+        k most probable classes (an empty list where no object can stand)."""
+        _check_top_k(top_k)
         point = torch.as_tensor(position, dtype=torch.float32)
         if point.shape != (3,) or not torch.isfinite(point).all():
             raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
+        x, y, z = (float(v) for v in point)
+        reach = float(np.hypot(x, y - self.model.config.ring_radius))
+        if reach > OBJECT_REACH or not OBJECT_HEIGHTS[0] <= z <= OBJECT_HEIGHTS[1]:
+            return [] if top_k else None
         pred = self._ask(
             "position_to_class", {"position": point.view(1, 1, 1, 3), "valid": torch.ones(1, 1, dtype=bool)}
         )
-        return _class_answer(pred["color"][0, -1, 0], pred["shape"][0, -1, 0])
+        top = _top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
+        return top if top_k else top[0]
 
-    def pixel_class(self, u: float, v: float) -> ClassAnswer:
+    def pixel_class(self, u: float, v: float, top_k: int | None = None) -> ClassAnswer | list[ClassAnswer]:
         """The class of the object at pixel coordinates (u, v) of the latest view (u along columns, v down rows,
-        continuous: pixel (row i, column j) covers [j, j + 1) x [i, i + 1))."""
+        continuous: pixel (row i, column j) covers [j, j + 1) x [i, i + 1)); with ``top_k``, the k most
+        probable classes."""
+        _check_top_k(top_k)
         size = self.model.config.resolution
         if not (0 <= u < size and 0 <= v < size):
             raise ConfigError(f"pixel ({u}, {v}): outside the {size} x {size} view")
         pixel = torch.tensor([[[[u / size, v / size]]]], dtype=torch.float32)
         pred = self._ask("pixel_to_class", {"pixel": pixel, "pixel_valid": torch.ones(1, 1, 1, dtype=bool),
                                             "valid": torch.ones(1, 1, dtype=bool)})  # fmt: skip
-        return _class_answer(pred["color"][0, -1, 0], pred["shape"][0, -1, 0])
+        top = _top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
+        return top if top_k else top[0]
 
-    def position_of(self, shape: str, colour: str) -> SceneObject:
-        """Where the model places the object of this class (whether the scene holds one is ``objects``'s to
-        say). ``confidence`` is that of its listing when ``objects`` lists the class, else 0."""
+    def position_of(self, shape: str, colour: str, listed_only: bool = True) -> SceneObject | None:
+        """Where the model places the object of this class, with the confidence of its listing; None when the
+        model's ``objects`` does not list the class (the scene holds none, as far as the model can tell). With
+        ``listed_only=False`` (or a model without the enumerate stream) the place is given for any class, with
+        confidence 0 where it is not listed."""
         s, c = _class_of(shape, colour)
+        index = class_index(shape, colour)
+        listed = {o.class_index: o.confidence for o in self.objects()} if "enumerate" in self._net.streams else None
+        if listed_only and listed is not None and index not in listed:
+            return None
         pred = self._ask("class_to_position", self._class_batch([(s, c)]))
         position = tuple(float(x) for x in pred["position"][0, -1, 0])
-        listed = {o.class_index: o.confidence for o in self.objects()} if "enumerate" in self._net.streams else {}
-        index = class_index(shape, colour)
-        return SceneObject(shape, colour, index, position, listed.get(index, 0.0))
+        return SceneObject(shape, colour, index, position, (listed or {}).get(index, 0.0))
+
+    # -- where the camera is ----------------------------------------------------------------------------------
+    def pose(self) -> dict[str, float]:
+        """The model's own estimate of the latest view's camera pose: ``azimuth_deg`` on the ring (the room
+        frame's angle of the camera, as the scene JSON's views give it) and ``tilt_deg``; ``scene_map`` models
+        only (the thesis's encoders keep no pose)."""
+        if self._net.encoder.embedding_kind != "map":
+            raise ConfigError(f"pose: a {self.model.config.encoder} model keeps no pose estimate (scene_map does)")
+        c, s, tilt = (float(v) for v in self._latest()[0, 0, -POSE_SIZE:])
+        return {"azimuth_deg": float(np.degrees(np.arctan2(s, c))) % 360.0, "tilt_deg": float(np.degrees(tilt))}
+
+    def to_room(self, position) -> tuple[float, float, float]:
+        """A point (x, y, z) in the latest view's ego frame to the room frame (origin at the room's centre on
+        the floor, z up), from the model's own pose estimate (``pose``), as a robot without ground truth has
+        it; ``ego_to_room`` does it with a known pose."""
+        point = np.asarray(position, dtype=np.float64)
+        if point.shape != (3,) or not np.isfinite(point).all():
+            raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
+        phi = np.radians(self.pose()["azimuth_deg"])
+        xy = ego_to_world(torch.tensor(point[:2]), torch.tensor([np.cos(phi), np.sin(phi)]),
+                          self.model.config.ring_radius)  # fmt: skip
+        return float(xy[0]), float(xy[1]), float(point[2])
 
     def _neighbour(self, obj: SceneObject | tuple[str, str], wanted: int) -> SceneObject | None:
         shape, colour = (obj.shape, obj.colour) if isinstance(obj, SceneObject) else obj
@@ -206,7 +293,7 @@ class Scene:
         pc, ps = pred["color"][0, -1, 0].softmax(-1), pred["shape"][0, -1, 0].softmax(-1)
         pc, ps = pc[:NO_COLOR] / pc[:NO_COLOR].sum(), ps[:NO_SHAPE] / ps[:NO_SHAPE].sum()  # there is one: which?
         nc, ns = int(pc.argmax()), int(ps.argmax())
-        other = self.position_of(SHAPES[ns], COLORS[nc])
+        other = self.position_of(SHAPES[ns], COLORS[nc], listed_only=False)
         confidence = float(stack[wanted] * pc[nc] * ps[ns])
         return SceneObject(other.shape, other.colour, other.class_index, other.position, confidence)
 
@@ -232,10 +319,10 @@ class Scene:
 class Model:
     """A trained scene model ready for questions: ``observe()`` starts a scene."""
 
-    def __init__(self, network: SceneModel, source: str, step: int = 0, device: str = "cpu") -> None:
+    def __init__(self, network: SceneModel, source: str, step: int = 0, device: str | torch.device = "cpu") -> None:
         self.network = network.eval()
         self.config = network.config
-        self.source, self.step, self.device = source, step, torch.device(device)
+        self.source, self.step, self.device = source, step, resolve_device(device)
 
     def observe(self) -> Scene:
         """A fresh scene: nothing perceived yet."""
@@ -245,12 +332,19 @@ class Model:
         return f"Model({self.source!r}, encoder={self.config.encoder}, step={self.step})"
 
 
-def load_model(name_or_run: str | Path, device: str = "cpu") -> Model:
-    """A bundled model by name (``"cpu-small"``) or any run or model folder, verified, in eval mode."""
+def load_model(name_or_run: str | Path, device: str | torch.device = "cpu", trust_unverified: bool = False) -> Model:
+    """A bundled model by name (``"cpu-small"``) or any run or model folder, verified, in eval mode.
+
+    ``device``: ``"cpu"`` (default, also ``"cpu:0"``), ``"cuda"``, ``"cuda:N"``, ``"mps"``, ``"auto"`` (CUDA
+    when present, else MPS, else the CPU) or a ``torch.device``. A malformed name or a device this machine
+    lacks is refused with a one-line ``ConfigError`` naming it, before any weights are read. Weights without
+    their ``checksums.json`` are refused unless ``trust_unverified`` (then loaded with a warning).
+    """
+    device = resolve_device(device)
     path = resolve(name_or_run)
     if not path.exists() and isinstance(name_or_run, str) and "/" not in name_or_run:
         raise ConfigError(f"{name_or_run!r}: no such run folder, and no bundled model of that name ({BUNDLED})")
-    network, step = load_trained(path, device)
+    network, step = load_trained(path, device, trust_unverified)
     return Model(network, str(name_or_run), step, device)
 
 

@@ -23,21 +23,16 @@ from torch.utils.data import DataLoader
 
 from activescene.active.rollout import Observations, enumerate_success, select_views
 from activescene.data.clips import ACTIONS, ClipDataset, collate
-from activescene.data.read import load_manifest
+from activescene.data.read import check_part
+from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.model import SceneModel
 
 
 def check_val_part(data: Path | str) -> None:
-    """A plan is chosen on a val part: a test part (read once, for the final tables) or a train part is
-    refused, as is a dataset root."""
-    manifest = Path(data) / "manifest.json"
-    if not manifest.exists():
-        raise ConfigError(f"--data {data}: name one val part (e.g. data/cpu-small/occluded/val), not a dataset root")
-    part = load_manifest(manifest).get("part")
-    if part != "val":
-        raise ConfigError(f"--data {data}: a {part} part; the plan is searched on a val part (the test parts are "
-                          "read only for the final tables)")  # fmt: skip
+    """A plan is chosen on one finished val part: a test part (read once, for the final tables), a train part and
+    a dataset root are refused."""
+    check_part(data, ("val",), "--data")
 
 
 @torch.no_grad()
@@ -49,6 +44,7 @@ def search_plan(
     mean success after each frame (``mean``) and its mean over frames 2 to ``frames`` (``score``)."""
     from activescene.evaluate.active import active_episodes
 
+    device = resolve_device(device)
     check_val_part(data)
     if beam < 1 or frames < 2:
         raise ConfigError(f"search_plan: beam must be >= 1 and frames >= 2, got {beam} and {frames}")

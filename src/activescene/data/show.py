@@ -100,6 +100,8 @@ def contact_sheet(record: SceneRecord, out: Path | str, max_views: int | None = 
 def png_path(out: Path | str) -> Path:
     """``out`` with a ``.png`` suffix (what Matplotlib would write anyway), refused if it is a folder."""
     out = Path(out)
+    if out.is_dir():
+        raise ConfigError(f"--out {out}: is a folder; name a .png file")
     if out.suffix.lower() != ".png":
         out = out.with_name(out.name + ".png")
     if out.is_dir():

@@ -25,8 +25,11 @@ def _resampled_ratios(scores: list[tuple[np.ndarray, np.ndarray]], resamples: in
 
 
 def _percentiles(stats: np.ndarray, level: float) -> tuple[float, float]:
-    """The central ``level`` percentile interval of the finite ``stats``."""
+    """The central ``level`` percentile interval of the finite ``stats``; (nan, nan) when no resample has one
+    (a handful of scenes, none of which asks this question)."""
     stats = stats[np.isfinite(stats)]
+    if stats.size == 0:
+        return float("nan"), float("nan")
     alpha = (1 - level) / 2
     return float(np.quantile(stats, alpha)), float(np.quantile(stats, 1 - alpha))
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from activescene.data.read import evaluation_parts, load_manifest
+from activescene.devices import resolve_device
 from activescene.evaluate.metrics import summarize
 from activescene.evaluate.scoring import score_split
 from activescene.models.io import load_trained
@@ -60,12 +61,22 @@ LABELS = {
 def evaluate_run(
     run: Path | str, data: Path | str, batch_size: int = 32, resamples: int = 1000, seed: int = 0,
     num_workers: int = 0, device: str = "cpu", max_scenes: int | None = None, part: str = "test",
-    allow_incomplete: bool = False,
+    allow_incomplete: bool = False, progress: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
+    device = resolve_device(device)  # once: "auto" means one device for loading and scoring
     model, step = load_trained(run, device)
     result: dict[str, Any] = {"run": str(run), "encoder": model.config.encoder, "step": step, "splits": {}}
     for split, folder in evaluation_parts(data, part, allow_incomplete).items():
-        scores = score_split(model, folder, seed, max_scenes, batch_size, num_workers, device)
+        scores = score_split(
+            model,
+            folder,
+            seed,
+            max_scenes,
+            batch_size,
+            num_workers,
+            device,
+            f"evaluate {split}/{folder.name}" if progress else None,
+        )
         result["splits"][split] = {name: summarize(num, den, resamples, seed) for name, (num, den) in scores.items()}
         result["splits"][split]["_data"] = str(folder)
         result["splits"][split]["_part"] = load_manifest(folder / "manifest.json").get("part", part)
@@ -80,13 +91,18 @@ def _cell(metric: dict[str, float] | None, name: str) -> str:
 
 
 def markdown_tables(results: list[dict[str, Any]]) -> str:
+    encoders = [r["encoder"] for r in results]
+    has_thesis = [e for e in dict.fromkeys(encoders) if any(e in THESIS[s] for s in THESIS)]
+    missing = [e for e in dict.fromkeys(encoders) if e not in has_thesis]
+    thesis_note = f"the thesis's value after the slash ({', '.join(has_thesis)})" if has_thesis else ""
+    if missing:
+        thesis_note += ("; " if thesis_note else "") + f"the thesis has no row for {', '.join(missing)}"
     lines = [
         "Evaluation protocol (docs/evaluation.md): held-out scenes, 18 frames along a fixed +2 trajectory from a",
         "seeded start (the same clips for every model), metrics at the last frame, 95% bootstrap intervals over",
-        "scenes in brackets, the thesis's value after the slash. Chance for a class (colour and shape) is 1/35.",
+        f"scenes in brackets; {thesis_note}. Chance for a class (colour and shape) is 1/35.",
         "",
     ]
-    encoders = [r["encoder"] for r in results]
     shown = {s for _, _, streams in TABLES for s in streams}
     tables = list(TABLES)
     for split in ("clear", "occluded"):  # streams of the registry that the thesis's tables do not hold

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,6 +11,7 @@ import yaml
 
 from activescene.config import from_dict, read_config_file, to_dict
 from activescene.data.clips import TRAJECTORIES
+from activescene.devices import parse_device
 from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
 
@@ -52,7 +54,8 @@ class TrainConfig:
     log_every: int = 20
     checkpoint_every: int = 500
     device: str = "auto"
-    """``auto`` (CUDA when present), ``cpu`` or ``cuda``."""
+    """``auto`` (CUDA when present, else MPS, else the CPU), ``cpu``, ``cuda``, ``cuda:N`` (one process) or ``mps``
+    (one process); whether this machine has it is checked when training starts."""
     threads: int = 0
     """torch CPU threads per process (0: torch's default)."""
     init_from: str = ""
@@ -94,11 +97,18 @@ class TrainConfig:
             raise ConfigError(f"train.schedule: expected cosine or constant, got {self.schedule!r}")
         if self.trajectory not in TRAJECTORIES:
             raise ConfigError(f"train.trajectory: expected {' or '.join(TRAJECTORIES)}, got {self.trajectory!r}")
-        if self.device not in ("auto", "cpu", "cuda"):
-            raise ConfigError(f"train.device: expected auto, cpu or cuda, got {self.device!r}")
+        parse_device(self.device, "train.device")  # the spelling; the machine is checked by distributed.setup
         for name in ("batch_size", "steps", "clip_length", "log_every", "checkpoint_every", "val_every"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name}: must be at least 1, got {getattr(self, name)}")
+        for name in ("lr", "weight_decay", "grad_clip", "q_weight", "warmup_steps", "seed", "num_workers", "threads"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"train.{name}: must be a finite number, not negative, got {value}")
+        for name in ("gamma", "epsilon_start", "epsilon_decay", "epsilon_floor"):
+            value = getattr(self, name)
+            if not 0 <= value <= 1:
+                raise ConfigError(f"train.{name}: must lie in 0..1, got {value}")
         if not self.train_data:
             raise ConfigError("train.train_data: name at least one dataset folder")
         if self.q_target not in ("monte_carlo", "rollout"):
@@ -177,7 +187,19 @@ def load_run_config(path: Path | str | None, overrides: list[str] = ()) -> RunCo
     try:
         return from_dict(RunConfig, data)
     except ConfigError as exc:
-        raise ConfigError(f"{path or 'config'}: {exc}") from exc
+        raise ConfigError(f"{_blame(exc, path, overrides)}: {exc}") from exc
+
+
+def _blame(exc: ConfigError, path: Path | str | None, overrides: list[str]) -> str:
+    """Who set the bad value: the last override whose key the error names (``train.lr`` or, for an unknown
+    field, its section and name), else the config file."""
+    message = str(exc)
+    for override in reversed(list(overrides)):
+        key = override.split("=", 1)[0].strip()
+        section, _, leaf = key.rpartition(".")
+        if key in message or (section and section in message and f"'{leaf}'" in message):
+            return f"override {override!r}"
+    return str(path) if path is not None else "config"
 
 
 def dump_run_config(config: RunConfig) -> dict[str, Any]:

@@ -25,15 +25,15 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
-from activescene.data.read import load_manifest
+from activescene.data.read import check_part
 from activescene.data.shards import atomic_write_bytes
 from activescene.errors import ConfigError
 from activescene.evaluate.scoring import score_dataset, to_device
 from activescene.locks import folder_lock
-from activescene.models.io import FOLDERS, find_checkpoint, load_model_weights
+from activescene.models.io import FOLDERS, load_model_weights
 from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
-from activescene.train.checkpoint import load_training_state, save_checkpoint, write_config
+from activescene.train.checkpoint import load_training_state, resume_point, save_checkpoint, write_config
 from activescene.train.config import RunConfig, TrainConfig
 from activescene.train.objective import ActiveObjective, RolloutObjective, SupervisedObjective
 
@@ -70,13 +70,19 @@ class TrainResult:
 
 
 def train(
-    config: RunConfig, run: Path | str, resume: bool = False, progress: bool = True, stop_at: int | None = None
+    config: RunConfig,
+    run: Path | str,
+    resume: bool = False,
+    progress: bool = True,
+    stop_at: int | None = None,
+    trust_unverified: bool = False,
 ) -> TrainResult:
     """Train (or resume) into the folder ``run``.
 
     ``stop_at`` ends the run after that many updates (with a checkpoint) while
     the schedule still follows ``config.train.steps``: a time slice of a long
-    run, continued later with ``resume=True``.
+    run, continued later with ``resume=True``. A checkpoint without ``checksums.json`` is refused on resume
+    unless ``trust_unverified`` (``--trust-unverified``), which loads it with a warning.
     """
     config.validate()
     run = Path(run)
@@ -87,7 +93,7 @@ def train(
         raise ConfigError(f"train.batch_size {tc.batch_size} must be divisible by the {ctx.world_size} ranks")
     # Rank 0 writes the run folder, and holds its lock while it does: a second run into it is refused.
     with folder_lock(run, "run folder") if ctx.is_main else contextlib.nullcontext():
-        return _train(config, run, ctx, resume, progress, stop_at)
+        return _train(config, run, ctx, resume, progress, stop_at, trust_unverified)
 
 
 def check_step_memory(config: RunConfig) -> None:
@@ -106,27 +112,30 @@ def check_step_memory(config: RunConfig) -> None:
 MAX_STEP_INPUT_BYTES = 2 * 2**30
 
 
-def check_validation_parts(paths: tuple[str, ...]) -> None:
-    """Validation is for the val parts: a test part (read only for the final tables) or a train part is refused."""
-    for path in paths:
-        manifest = Path(path) / "manifest.json"
-        if manifest.exists():
-            part = load_manifest(manifest).get("part")
-            if part in ("test", "train"):
-                raise ConfigError(
-                    f"train.val_data: {path} is a {part} part; validate on the val parts (`generate-suite` makes "
-                    "them), the test parts are read only by `evaluate` for the final tables"
-                )
+def check_data_parts(train_data: tuple[str, ...], val_data: tuple[str, ...]) -> None:
+    """Training reads finished train parts, validation finished val parts; a test part (read once, for the final
+    tables), a dataset root (every part below it) or an unfinished part is refused, naming the field."""
+    for path in train_data:
+        check_part(path, ("train",), "train.train_data")
+    for path in val_data:
+        part = check_part(path, ("val", "train", "test"), "train.val_data").get("part")
+        if part != "val":
+            raise ConfigError(
+                f"train.val_data: {path} is a {part} part; validate on the val parts (`generate-suite` makes "
+                "them), the test parts are read only by `evaluate` for the final tables"
+            )
 
 
-def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None) -> TrainResult:
+def _train(
+    config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None, trust_unverified: bool
+) -> TrainResult:
     tc, mc = config.train, config.model
-    if resume and find_checkpoint(run, required=("state.pt",)) is None:
-        raise ConfigError(f"{run}: nothing to resume, no checkpoint in it yet")
+    if resume:
+        resume_point(run, trust_unverified)  # refused before the data are read
     if tc.threads:
         torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
-    check_validation_parts(tc.val_data)
+    check_data_parts(tc.train_data, tc.val_data)
     dataset = ClipDataset(
         list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
         depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory,
@@ -144,7 +153,7 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
         if missing and ctx.is_main:
             print(f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr)
     if resume:
-        start, elapsed_before = load_training_state(run, model, optimizer, scheduler)
+        start, elapsed_before = load_training_state(run, model, optimizer, scheduler, trust_unverified)
         if ctx.is_main:
             _truncate_log(run, start)  # steps logged after the checkpoint are trained (and logged) again
     else:
@@ -207,6 +216,8 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
                     val = _validate(model, val_sets, tc, ctx.device)
                     _log(run, writer, {"step": done, "minutes": (time.perf_counter() - run_start) / 60, **val})
                     last.update(val)
+                    if progress:  # the figures as training goes, above the bar
+                        (bar.write if bar is not None else print)(val_line(done, val))
                 distributed.barrier(ctx)
             if done % tc.checkpoint_every == 0 or done == end:
                 if ctx.is_main:
@@ -221,6 +232,12 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
         _plot_curves(run)
     distributed.teardown(ctx)
     return TrainResult(metrics=last, model=model, step=max(step + 1, start) if end > start else start)
+
+
+def val_line(step: int, val: dict[str, float]) -> str:
+    """One line of validation figures: ``step 500 val: clear/position_to_class 0.912, ...``."""
+    shown = ", ".join(f"{k.removeprefix('val/')} {v:.3f}" for k, v in sorted(val.items()) if isinstance(v, float))
+    return f"step {step} val: {shown}"
 
 
 def frozen_scene_model(tc: TrainConfig) -> bool:
