@@ -178,12 +178,12 @@ def test_few_shot_on_a_frozen_embedding_learns_a_trivial_task(tiny_data, tiny_mo
     model = activescene.load_model(tiny_model_dir).network
     always = Task("always", lambda meta: 1, 2)
     train, test = tiny_data / "clear" / "train", tiny_data / "occluded" / "test"
-    result = few_shot(model, always, train, test, train_scenes=8, test_scenes=4, steps=60, resamples=50)
+    result = few_shot(model, always, train, test, train_scenes=8, test_scenes=4, steps=60, resamples=50).result
     assert result["value"] == 1.0 and result["positive_rate"] == 1.0 and result["train_accuracy"] == 1.0
     assert not any(p.requires_grad for p in model.parameters()), "the embedding stays frozen"
     contains = task_by_name("contains-red")
     labels = [contains.label(r.meta) for r in read_scenes(test)]
-    result = few_shot(model, contains, train, test, train_scenes=8, test_scenes=4, steps=20, resamples=50)
+    result = few_shot(model, contains, train, test, train_scenes=8, test_scenes=4, steps=20, resamples=50).result
     assert result["positive_rate"] == pytest.approx(np.mean(labels)) and result["low"] <= result["value"]
     scratch = from_scratch(activescene.load_model(tiny_model_dir).network, always, train, test, train_scenes=8,
                            test_scenes=4, steps=5, batch=2, resamples=50)  # fmt: skip
@@ -233,7 +233,9 @@ def test_the_from_scratch_baseline_trains_the_stream_its_head_reads(tiny_data, t
     from_scratch(model, always, train, test, train_scenes=4, test_scenes=2, steps=2, batch=2, resamples=10)
     after = built[-1].streams["enumerate"].state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before), "the enumerate stream was not trained"
-    cells = few_shot(model, always, train, test, train_scenes=4, test_scenes=2, steps=5, resamples=10, head="cells")
+    cells = few_shot(
+        model, always, train, test, train_scenes=4, test_scenes=2, steps=5, resamples=10, head="cells"
+    ).result
     assert cells["head"] == "cells" and 0 <= cells["value"] <= 1
     with pytest.raises(ConfigError, match="few-shot head 'mlp'"):
         few_shot(model, always, train, test, train_scenes=4, test_scenes=2, steps=5, head="mlp")
@@ -385,3 +387,84 @@ def test_a_damaged_newest_checkpoint_is_named_when_passed_over(tiny_data, tmp_pa
     model = activescene.load_model(run)
     err = capsys.readouterr().err
     assert model.step == 2 and "passed over a damaged checkpoint" in err and str(weights) in err
+
+
+def _slots(colours, shapes, p_more, on=None):
+    """Hand-made slot features (B, K, 49): has-more logit, one-hot colour, shape and class, height."""
+    from activescene.fewshot import NC, NS
+
+    colours, shapes, p_more = (torch.as_tensor(a) for a in (colours, shapes, p_more))
+    on = torch.zeros_like(p_more) if on is None else torch.as_tensor(on, dtype=torch.float32)
+    colour = torch.nn.functional.one_hot(colours, NC).float()
+    shape = torch.nn.functional.one_hot(shapes, NS).float()
+    joint = (colour[..., :, None] * shape[..., None, :]).flatten(-2)
+    logit = torch.logit(p_more.float())
+    return torch.cat([logit[..., None], colour, shape, joint, on[..., None]], -1)
+
+
+def test_the_program_head_picks_the_program_that_labels_the_scenes():
+    """Labels made by a known program (the number of listed red objects, listing at 0.3) on random listings:
+    the head picks that program from 20 scenes, names it, and labels fresh scenes the same way."""
+    from activescene.fewshot import ProgramHead
+
+    g = torch.Generator().manual_seed(0)
+    B, K = 60, 8
+    colours, shapes = torch.randint(0, 7, (B, K), generator=g), torch.randint(0, 5, (B, K), generator=g)
+    p = torch.tensor([0.9, 0.8, 0.6, 0.45, 0.35, 0.1, 0.05, 0.02]).expand(B, K)  # 5 listed at 0.3, 3 at 0.5
+    x = _slots(colours, shapes, p)
+    truth = ((colours == 0) & (torch.arange(K) < 5)).sum(1).clamp(max=10)
+    head = ProgramHead(None, 11)
+    assert head.fit(x[:20], truth[:20]) == 1.0
+    assert head.describe() == "the number of listed red objects (listing threshold 0.3)"
+    assert torch.equal(head(x[20:]).argmax(-1), truth[20:])
+    none_blue = ((colours == 2) & (torch.arange(K) < 3)).sum(1).eq(0).long()  # 0.5: the first three slots
+    binary = ProgramHead(None, 2)
+    binary.fit(x[:20], none_blue[:20])
+    assert binary.describe() == "whether the listing has no blue objects (listing threshold 0.5)"
+
+
+def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tmp_path):
+    from activescene.fewshot import load_head
+
+    model = activescene.load_model(tiny_model_dir)
+    train, test = tiny_data / "clear" / "train", tiny_data / "occluded" / "test"
+    head = activescene.few_shot(model, "count-objects", train, test, train_scenes=8, test_scenes=4, head="program",
+                                resamples=20)  # fmt: skip
+    assert head.result["program"].startswith(("the number of listed", "whether the listing has no"))
+    record = next(iter(read_scenes(test)))
+    scene = model.observe().perceive_record(record, [0, 1, 2])
+    answer = scene.ask(head)
+    assert answer == int(head.predict(model.network, torch.from_numpy(scene.embedding)[None]))
+    folder = head.save(tmp_path / "head")
+    again = activescene.load_head(folder, model)
+    assert again.task.name == "count-objects" and scene.ask(again) == answer
+    slots = few_shot(model, "contains-red", train, test, train_scenes=8, test_scenes=4, steps=5, resamples=20)
+    slots.save(tmp_path / "slots")
+    assert scene.ask(activescene.load_head(tmp_path / "slots", model)) == scene.ask(slots)
+    custom = Task("two-or-more", lambda meta: int(len(meta["objects"]) >= 2), 2)
+    activescene.few_shot(model, custom, train, test, train_scenes=8, test_scenes=4, head="program").save(tmp_path / "c")
+    with pytest.raises(ConfigError, match="not a built-in one; pass its Task"):
+        load_head(tmp_path / "c", model)
+    assert load_head(tmp_path / "c", model, task=custom).task is custom
+    with pytest.raises(ConfigError, match="not a saved few-shot head"):
+        load_head(tmp_path, model)
+
+
+def test_few_shot_cli_takes_a_task_of_ones_own_and_keeps_the_head(tiny_data, tiny_model_dir, tmp_path, monkeypatch,
+                                                                   capsys):  # fmt: skip
+    from activescene.cli import main
+
+    (tmp_path / "mytasks.py").write_text("def many(meta):\n    return int(len(meta['objects']) >= 3)\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    data = tmp_path / "data"
+    (data / "clear").mkdir(parents=True)
+    (data / "clear" / "train").symlink_to(tiny_data / "clear" / "train")
+    (data / "clear" / "test").symlink_to(tiny_data / "occluded" / "test")
+    argv = ["few-shot", "mytasks:many", "--model", str(tiny_model_dir), "--data", str(data), "--split", "clear",
+            "--train-scenes", "4", "--test-scenes", "2", "--head", "program", "--save", "head", "--quiet"]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert "| mytasks:many | frozen embedding | program: " in out and (tmp_path / "head" / "head.json").exists()
+    assert main([*argv[:1], "mytasks:nothing", *argv[2:]]) == 2
+    assert "mytasks has no Task or function 'nothing'" in capsys.readouterr().err

@@ -19,4 +19,24 @@ def load_model(name_or_run, device: str = "cpu", trust_unverified: bool = False)
     return load(name_or_run, device, trust_unverified)
 
 
-__all__ = ["__version__", "load_model"]
+def few_shot(model, task, train, test, **options):
+    """Learn a new question from a few labelled scenes on a model's frozen embedding; returns the head
+    (``activescene.fewshot.few_shot``: ``head.result``, ``head.save``, ``Scene.ask(head)``). ``model``: what
+    ``load_model`` returns, or a bundled model's name or a run folder."""
+    from activescene.fewshot import few_shot as learn
+
+    if isinstance(model, str) or hasattr(model, "__fspath__"):
+        model = load_model(model)
+    return learn(model, task, train, test, **options)
+
+
+def load_head(folder, model, task=None):
+    """A few-shot head kept with ``head.save(folder)``, for ``model`` (``activescene.fewshot.load_head``)."""
+    from activescene.fewshot import load_head as load
+
+    if isinstance(model, str) or hasattr(model, "__fspath__"):
+        model = load_model(model)
+    return load(folder, model, task)
+
+
+__all__ = ["__version__", "few_shot", "load_head", "load_model"]

@@ -170,6 +170,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from activescene.evaluate.calibrate import curve_table, listing_curve, set_list_threshold
+    from activescene.models.io import load_model_weights
+
+    model = load_model_weights(args.model, args.device)
+    curve = listing_curve(model, args.data, max_scenes=args.max_scenes, device=args.device, progress=not args.quiet)
+    print(curve_table(curve))
+    if args.write:
+        folder = set_list_threshold(args.model, curve["best"])
+        print(f"wrote model.list_threshold {curve['best']} into {folder / 'model.json'} (checksums re-written)")
+    else:
+        print(f"best threshold {curve['best']} (the model has {curve['current']}); --write stores it in the model")
+    return 0
+
+
 def cmd_bundle(args: argparse.Namespace) -> int:
     from activescene.bundle import bundle
 
@@ -179,7 +194,7 @@ def cmd_bundle(args: argparse.Namespace) -> int:
 
 
 def cmd_few_shot(args: argparse.Namespace) -> int:
-    from activescene.fewshot import few_shot, from_scratch, markdown_rows, task_by_name
+    from activescene.fewshot import few_shot, from_scratch, markdown_rows, task_from_spec
     from activescene.query import load_model
     from activescene.scene.types import SPLITS
 
@@ -187,12 +202,15 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
         raise ConfigError(f"--split: expected one of {SPLITS}, got {args.split!r}")
     if args.test_part not in ("test", "val"):
         raise ConfigError(f"--test-part: expected test or val, got {args.test_part!r}")
-    task = task_by_name(args.task)
+    task = task_from_spec(args.task, args.classes)
     model = load_model(args.model).network
     train = Path(args.data) / args.split / "train"
     test = Path(args.data) / args.split / args.test_part
-    results = [few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed,
-                        head=args.head, progress=not args.quiet)]  # fmt: skip
+    head = few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed,
+                    head=args.head, progress=not args.quiet)  # fmt: skip
+    results = [head.result]
+    if args.save:
+        print(f"saved the head in {head.save(args.save)} (activescene.load_head)")
     if args.baseline_steps:
         results.append(from_scratch(load_model(args.model).network, task, train, test, args.train_scenes,
                                     args.test_scenes, args.baseline_steps, seed=args.seed, head=args.head,
@@ -409,15 +427,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("few-shot", help="learn a new question from a few scenes on the frozen embedding")
-    p.add_argument("task", help="contains-COLOUR, contains-SHAPE, count-objects, any-stacked or count-stacked")
+    p.add_argument(
+        "task",
+        help="contains-COLOUR, contains-SHAPE, count-objects, any-stacked, count-stacked, or "
+        "MODULE:NAME for a task of your own (a Task, or a function scene JSON -> label)",
+    )
+    p.add_argument("--classes", type=positive_int, default=2, help="labels of a MODULE:FUNCTION task (default 2)")
+    p.add_argument("--save", type=Path, help="keep the learned head in this folder (activescene.load_head)")
     p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
     p.add_argument("--data", type=Path, default=Path("data/cpu-small"), help="dataset root (SPLIT/train, SPLIT/test)")
     p.add_argument("--split", default="occluded", help="clear or occluded (default)")
     p.add_argument("--train-scenes", type=positive_int, default=200)
     p.add_argument("--test-scenes", type=positive_int, default=100)
     p.add_argument("--steps", type=positive_int, default=3000, help="updates of the new head (the thesis: 3,000)")
-    p.add_argument("--head", default="slots", help="slots (default: reads what enumerate lists) or cells "
-                   "(reads the decoded map, or the vector embedding); docs/query.md")  # fmt: skip
+    p.add_argument("--head", default="slots", help="slots (default: a linear layer on what enumerate lists), "
+                   "program (a one-line program over the listing, picked: for few labels) or cells (the decoded map, "
+                   "or the vector embedding); docs/query.md")  # fmt: skip
     p.add_argument("--test-part", default="test", help="the part scored: test (default) or val, where heads "
                    "and settings are chosen")  # fmt: skip
     p.add_argument(
@@ -430,6 +455,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", type=Path, help="write TASK.json and TASK.md here")
     p.set_defaults(func=cmd_few_shot)
+
+    p = sub.add_parser("calibrate", help="choose a trained model's listing threshold on a val part (--write keeps it)")
+    p.add_argument("model", help="a run folder, a model folder or a bundled model's name")
+    p.add_argument("--data", required=True, type=Path, nargs="+", help="val parts, pooled (never a test part)")
+    p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes")
+    p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
+    p.add_argument("--write", action="store_true", help="store the best threshold in the model's model.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("bundle", help="ship a trained run's weights inside the package, as a named model")
     p.add_argument("run", type=Path, help="run folder (its newest complete checkpoint)")

@@ -18,6 +18,7 @@ last frame.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+from safetensors import SafetensorError
 from torch import nn
 
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
@@ -74,6 +76,32 @@ def task_by_name(name: str) -> Task:
     raise ConfigError(
         f"task {name!r}: expected contains-COLOUR, contains-SHAPE, count-objects, any-stacked or count-stacked"
     )
+
+
+def task_from_spec(spec: str, classes: int = 2) -> Task:
+    """A built-in task's name, or ``module:name`` for a task of one's own: ``name`` a ``Task``, or a function
+    from the scene JSON to a label in ``0..classes - 1`` (the module is imported from the working folder or
+    ``sys.path``, e.g. ``mytasks.py`` beside you: ``mytasks:two_reds``)."""
+    if ":" not in spec:
+        return task_by_name(spec)
+    import importlib
+    import sys
+
+    module_name, _, attr = spec.partition(":")
+    if "" not in sys.path and "." not in sys.path:
+        sys.path.insert(0, "")  # the working folder, as ``python -m`` has it
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(f"task {spec!r}: cannot import {module_name!r} ({exc})") from exc
+    found = getattr(module, attr, None)
+    if isinstance(found, Task):
+        return found
+    if callable(found):
+        if classes < 2:
+            raise ConfigError(f"task {spec!r}: --classes must be at least 2, got {classes}")
+        return Task(spec, found, classes)
+    raise ConfigError(f"task {spec!r}: {module_name} has no Task or function {attr!r}")
 
 
 def slot_features(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
@@ -141,7 +169,65 @@ class CellHead(nn.Module):
         return self.out(torch.cat([cells.amax(-1), cells.mean(-1)], -1))
 
 
-HEADS = {"slots": (slot_features, SlotHead), "cells": (cell_features, CellHead)}
+PROGRAM_THRESHOLDS = (0.5, 0.3, 0.4, 0.2, 0.6)
+"""Has-more thresholds a program may list at: the thesis's 0.5 first (ties go to the earlier one)."""
+
+
+def _programs(colours: int = NC, shapes: int = NS) -> list[tuple[float, str, int, str]]:
+    """The program library, simplest first: (threshold, what it counts, which one, output). ``what``: ``all``
+    listed objects, those ``on`` another, of one ``colour``, ``shape`` or ``class``; ``output``: ``count`` (the
+    number, capped at the last label) or ``none`` (1 when there is none)."""
+    whats = [("all", 0), ("on", 0)] + [("colour", i) for i in range(colours)] + [("shape", j) for j in range(shapes)]
+    whats += [("class", k) for k in range(colours * shapes)]
+    return [(t, what, which, out) for t in PROGRAM_THRESHOLDS for what, which in whats for out in ("count", "none")]
+
+
+class ProgramHead(nn.Module):
+    """The few-label head: a one-line program over what ``enumerate`` lists (``slot_features``), picked from a
+    library (``_programs``: how many listed objects, how many on another, of a colour, a shape or a class, or
+    whether there is none, at a listing threshold) as the one that labels the training scenes best, the simplest
+    on a tie. Nothing is fitted by gradient, so 20 labels choose among 500 or so programs instead of training
+    a hundred weights; ``describe`` says which one was picked ("the number of listed red objects")."""
+
+    def __init__(self, model: SceneModel, classes: int) -> None:
+        super().__init__()
+        self.classes = classes
+        self.library = _programs()
+        self.register_buffer("choice", torch.tensor(0))
+
+    def run(self, features: torch.Tensor, program: tuple[float, str, int, str]) -> torch.Tensor:
+        """(B,) labels of one program on slot features (B, K, F)."""
+        t, what, which, out = program
+        listed = features[..., 0].sigmoid() >= t
+        listed = torch.cumprod(listed.int(), -1).bool()  # a listing stops at the first slot below the threshold
+        colour, shape = features[..., 1 : 1 + NC].argmax(-1), features[..., 1 + NC : 1 + NC + NS].argmax(-1)
+        keep = {"all": listed, "on": listed & (features[..., -1] > 0.5), "colour": listed & (colour == which),
+                "shape": listed & (shape == which),
+                "class": listed & (shape * NC + colour == which)}[what]  # fmt: skip
+        count = keep.sum(-1)
+        return (count == 0).long() if out == "none" else count.clamp(max=self.classes - 1)
+
+    def fit(self, features: torch.Tensor, labels: torch.Tensor) -> float:
+        """Pick the program with the most training scenes right (the first such); returns its accuracy."""
+        scores = torch.stack([(self.run(features, p) == labels).float().mean() for p in self.library])
+        self.choice.fill_(int(scores.argmax()))  # argmax: the first maximum, the simplest program
+        return float(scores.max())
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        labels = self.run(features, self.library[int(self.choice)])
+        return F.one_hot(labels, self.classes).to(features.dtype)  # logits whose argmax is the program's label
+
+    def describe(self) -> str:
+        t, what, which, out = self.library[int(self.choice)]
+        noun = {"all": "objects", "on": "objects on another", "colour": f"{COLORS[which]} objects",
+                "shape": f"{SHAPES[which]}s",
+                "class": f"{COLORS[which % NC]} {SHAPES[which // NC]}s"}[what]  # fmt: skip
+        said = f"the number of listed {noun}" if out == "count" else f"whether the listing has no {noun}"
+        return f"{said} (listing threshold {t})"
+
+
+HEADS = {"slots": (slot_features, SlotHead), "cells": (cell_features, CellHead),
+         "program": (slot_features, ProgramHead)}  # fmt: skip
 """Each kind of few-shot head: what it reads of embeddings, and the head."""
 
 
@@ -222,13 +308,83 @@ def check_parts(train: Path | str, test: Path | str) -> None:
     check_part(test, ("test", "val"), "few-shot scored scenes")
 
 
+@dataclass
+class FewShotHead:
+    """A new question learned by ``few_shot``: ask it of a scene (``Scene.ask``), keep it (``save``, then
+    ``load_head``). ``result`` holds its accuracy on the scored scenes with the 95% interval."""
+
+    task: Task
+    kind: str
+    net: nn.Module
+    result: dict[str, Any]
+    embedding_size: int
+    """Of the model whose embedding it reads; a head is asked only of that model's scenes."""
+
+    def predict(self, model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
+        """(B,) labels for embeddings (B, E) of ``model``."""
+        if model.embedding_size != self.embedding_size:
+            raise ConfigError(f"few-shot head {self.task.name}: it reads embeddings of {self.embedding_size} "
+                              f"numbers, this model's have {model.embedding_size}; ask it of the model it was "
+                              "learned on")  # fmt: skip
+        with torch.no_grad():
+            return self.net.eval()(features_of(model, emb, self.kind)).argmax(-1)
+
+    def save(self, folder: Path | str) -> Path:
+        """``head.json`` (task name and classes, kind, result; the program for a program head) and
+        ``head.safetensors`` (its weights) in ``folder``. The label function itself is not saved: a built-in
+        task is found again by name, and ``load_head`` asks for the function of a task of one's own."""
+        from safetensors.torch import save_file
+
+        from activescene.locks import make_folder
+
+        folder = make_folder(folder)
+        record = {"format": "activescene-head-v1", "task": self.task.name, "classes": self.task.classes,
+                  "kind": self.kind, "embedding_size": self.embedding_size, "result": self.result}  # fmt: skip
+        if isinstance(self.net, ProgramHead):
+            record["program"] = self.net.describe()
+        save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, folder / "head.safetensors")
+        (folder / "head.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+        return folder
+
+
+def load_head(folder: Path | str, model: SceneModel | Any, task: Task | None = None) -> FewShotHead:
+    """A head saved by ``FewShotHead.save``, rebuilt for ``model`` (a ``SceneModel`` or what ``load_model``
+    returns); ``task`` gives the label function of a task of one's own (built-in tasks are found by name)."""
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    model = getattr(model, "network", model)
+    try:
+        record = json.loads((folder / "head.json").read_text(encoding="utf-8"))
+        state = load_file(folder / "head.safetensors")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, SafetensorError) as exc:
+        raise ConfigError(f"{folder}: not a saved few-shot head ({exc})") from exc
+    if not isinstance(record, dict) or record.get("format") != "activescene-head-v1":
+        raise ConfigError(f"{folder / 'head.json'}: not an activescene few-shot head")
+    if task is None:
+        try:
+            task = task_by_name(record["task"])
+        except ConfigError as exc:
+            raise ConfigError(f"{folder}: head of the task {record['task']!r}, not a built-in one; pass its Task "
+                              "(load_head(folder, model, task=...))") from exc  # fmt: skip
+    net = make_head(model, int(record["classes"]), record["kind"])
+    try:
+        net.load_state_dict(state)
+    except RuntimeError as exc:
+        raise ConfigError(f"{folder}: its weights do not fit a {record['kind']} head of this model ({exc})") from exc
+    return FewShotHead(task, record["kind"], net.eval(), record.get("result", {}), int(record["embedding_size"]))
+
+
 def few_shot(
-    model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
+    model: SceneModel, task: Task | str, train: Path | str, test: Path | str, train_scenes: int = 200,
     test_scenes: int = 100, steps: int = 3000, batch: int = 32, lr: float = 1e-3, seed: int = 0,
     resamples: int = 1000, head: str = "slots", progress: bool = False,
-) -> dict[str, Any]:  # fmt: skip
-    """Train a new head on the frozen embedding; accuracy on the test scenes with a 95% interval (``progress``:
-    bars with an ETA for the embedding and the head's updates)."""
+) -> FewShotHead:  # fmt: skip
+    """Train a new head on the frozen embedding, scored on the test scenes with a 95% interval (the head's
+    ``result``). ``task``: a ``Task`` or a built-in task's name; ``head``: ``slots``, ``cells`` (trained by
+    gradient for ``steps`` updates) or ``program`` (picked, for few labels); ``progress``: bars with an ETA."""
+    model = getattr(model, "network", model)  # what activescene.load_model returns, or the SceneModel
+    task = task_by_name(task) if isinstance(task, str) else task
     check_parts(train, test)
     torch.manual_seed(seed)
     start = time.perf_counter()
@@ -238,23 +394,29 @@ def few_shot(
     x_test = embed_scenes(model, test, test_scenes, seed, head=head, progress=progress)
     y_train, y_test = labels_of(train, train_scenes, task), labels_of(test, test_scenes, task)
     net = make_head(model, task.classes, head)
-    opt = torch.optim.AdamW(net.parameters(), lr)
-    rng = np.random.default_rng(seed)
-    with bar(steps, f"head {task.name}", progress, "step") as shown:
-        for _ in range(steps):
-            pick = torch.from_numpy(rng.integers(train_scenes, size=batch))
-            loss = F.cross_entropy(net(x_train[pick]), y_train[pick])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            shown.update()
+    if isinstance(net, ProgramHead):
+        net.fit(x_train, y_train)
+        steps = 0
+    else:
+        opt = torch.optim.AdamW(net.parameters(), lr)
+        rng = np.random.default_rng(seed)
+        with bar(steps, f"head {task.name}", progress, "step") as shown:
+            for _ in range(steps):
+                pick = torch.from_numpy(rng.integers(train_scenes, size=batch))
+                loss = F.cross_entropy(net(x_train[pick]), y_train[pick])
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                shown.update()
     net.eval()
     with torch.no_grad():
         result = _score(net(x_test), y_test, task, resamples, seed)
         result["train_accuracy"] = float((net(x_train).argmax(-1) == y_train).float().mean())
     result.update(task=task.name, method="frozen embedding", head=head, steps=steps, train_scenes=train_scenes,
                   minutes=(time.perf_counter() - start) / 60)  # fmt: skip
-    return result
+    if isinstance(net, ProgramHead):
+        result["program"] = net.describe()
+    return FewShotHead(task, head, net, result, model.embedding_size)
 
 
 def from_scratch(
@@ -301,7 +463,8 @@ def markdown_rows(results: list[dict[str, Any]]) -> str:
              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in results:
         rate = r.get("positive_rate", r.get("majority_rate"))
-        lines.append(f"| {r['task']} | {r['method']} | {r['head']} | {r['train_scenes']} | {r['steps']} | "
+        head = f"{r['head']}: {r['program']}" if r.get("program") else r["head"]
+        lines.append(f"| {r['task']} | {r['method']} | {head} | {r['train_scenes']} | {r['steps']} | "
                      f"{r['value']:.3f} [{r['low']:.3f}, {r['high']:.3f}] | {rate:.2f} | "
                      f"{r['minutes']:.1f} |")  # fmt: skip
     return "\n".join(lines)

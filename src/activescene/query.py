@@ -199,12 +199,13 @@ class Scene:
         }
 
     def objects(self) -> list[SceneObject]:
-        """Every object the model lists (the enumerate stream), most confident first, until it says no more."""
+        """Every object the model lists (the enumerate stream), most confident first, until it says no more
+        (has-more below ``model.list_threshold``)."""
         pred = self._ask("enumerate", {})
         more = pred["more"][0, -1].sigmoid()
         out = []
         for k in range(more.shape[0]):
-            if float(more[k]) < 0.5:
+            if float(more[k]) < self.model.config.list_threshold:  # the model's listing threshold (calibrate)
                 break
             answer = _class_answer(pred["color"][0, -1, k], pred["shape"][0, -1, k])
             position = tuple(float(x) for x in pred["position"][0, -1, k])
@@ -259,6 +260,11 @@ class Scene:
         pred = self._ask("class_to_position", self._class_batch([(s, c)]))
         position = tuple(float(x) for x in pred["position"][0, -1, 0])
         return SceneObject(shape, colour, index, position, (listed or {}).get(index, 0.0))
+
+    def ask(self, head) -> int:
+        """The answer of a few-shot head (``activescene.few_shot`` or ``load_head``) about this scene: its label,
+        an integer in ``0..classes - 1`` (for ``contains-red``: 1 if the model sees a red object)."""
+        return int(head.predict(self._net, self._latest()[:, 0])[0])
 
     # -- where the camera is ----------------------------------------------------------------------------------
     def pose(self) -> dict[str, float]:

@@ -47,6 +47,9 @@ class ModelConfig:
     """Object slots per scene in the targets (scenes with more are refused)."""
     enumerate_cap: int = 12
     """The enumerate stream stops after this many objects."""
+    list_threshold: float = 0.5
+    """The has-more probability below which the enumerate stream's listing stops (the thesis's 0.5): a decoding
+    choice, not a weight, so ``activescene calibrate`` chooses it for a trained model on a val part."""
     matching: str = "hungarian"
     """Pairing of enumerated and true objects: ``hungarian`` (SciPy) or ``closest_first``."""
     match_class_weight: float = 1.0
@@ -108,6 +111,8 @@ class ModelConfig:
 
         if self.encoder not in ENCODERS:
             raise ConfigError(f"model.encoder: unknown encoder {self.encoder!r}; registered: {sorted(ENCODERS)}")
+        if not 0.0 < self.list_threshold < 1.0:
+            raise ConfigError(f"model.list_threshold: must lie in (0, 1), got {self.list_threshold}")
         unknown = [s for s in self.streams if s not in STREAMS]
         if unknown:
             raise ConfigError(f"model.streams: unknown stream(s) {unknown}; registered: {list(STREAMS)}")

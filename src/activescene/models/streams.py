@@ -364,20 +364,22 @@ class Enumerate(Stream):
         bce = F.binary_cross_entropy_with_logits(pred["more"], more_target, reduction="none")
         return masked_mean(ce + l2, matched[:, :, :k], per_step) + masked_mean(bce, more_mask, per_step)
 
-    def listed(self, pred, step: int = -1) -> list[list[int]]:
-        """Class ids listed at ``step`` of each clip, up to the first has-more < 0.5."""
-        more = pred["more"][:, step].sigmoid() >= 0.5  # (B, K)
+    def listed(self, pred, step: int = -1, threshold: float | None = None) -> list[list[int]]:
+        """Class ids listed at ``step`` of each clip, up to the first has-more below ``threshold`` (default
+        ``model.list_threshold``, the thesis's 0.5)."""
+        threshold = self.config.list_threshold if threshold is None else threshold
+        more = pred["more"][:, step].sigmoid() >= threshold  # (B, K)
         count = torch.cumprod(more.int(), dim=-1).sum(-1)
         classes = pred["shape"][:, step].argmax(-1) * NC + pred["color"][:, step].argmax(-1)
         return [classes[b, : int(count[b])].tolist() for b in range(len(count))]
 
-    def success_rates(self, pred, batch, step: int = -1) -> torch.Tensor:
-        """(B,) docs/evaluation.md success rate of the objects listed at ``step``."""
+    def success_rates(self, pred, batch, step: int = -1, threshold: float | None = None) -> torch.Tensor:
+        """(B,) docs/evaluation.md success rate of the objects listed at ``step`` (``threshold``: as ``listed``)."""
         truth = (batch["shape"] * NC + batch["color"]).tolist()
         valid = batch["valid"].tolist()
         rates = [
             success_rate(listed, {c for c, v in zip(truth[b], valid[b], strict=True) if v})
-            for b, listed in enumerate(self.listed(pred, step))
+            for b, listed in enumerate(self.listed(pred, step, threshold))
         ]
         return torch.tensor(rates, dtype=torch.float32)
 

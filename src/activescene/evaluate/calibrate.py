@@ -1,0 +1,100 @@
+"""``activescene calibrate``: choose a trained model's listing threshold on a val part.
+
+The enumerate stream lists objects until its has-more probability drops below
+a threshold. The thesis stops at 0.5, but a detector's confidences are rarely
+calibrated (``scene_map``'s objectness is trained with CenterNet's focal loss,
+which keeps them low), so the threshold is a decoding choice to make on
+held-out scenes, like a detector's score threshold: never on the test part.
+``listing_curve`` scores the evaluation protocol's clips (docs/evaluation.md)
+at every candidate threshold from one forward pass; ``set_list_threshold``
+writes the choice into the model's ``model.json`` (``model.list_threshold``)
+and re-writes its checksums, so every later listing (``evaluate``,
+``evaluate-active``, ``Scene.objects``, the environments) uses it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from activescene.config import from_dict, to_dict
+from activescene.data.clips import collate, evaluation_dataset, evaluation_items
+from activescene.data.read import check_part
+from activescene.devices import resolve_device
+from activescene.errors import ConfigError
+from activescene.models.config import ModelConfig
+from activescene.models.io import CHECKSUMS, CONFIG, model_folder, read_model_config, write_checksums
+from activescene.models.model import SceneModel
+from activescene.progress import bar
+
+THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7)
+"""The candidate thresholds ``calibrate`` tries (0.5, the thesis's, among them)."""
+
+
+@torch.no_grad()
+def listing_curve(
+    model: SceneModel, data: Path | str | list, thresholds: tuple[float, ...] = THRESHOLDS,
+    max_scenes: int | None = None, batch_size: int = 25, seed: int = 0, device: str | torch.device = "cpu",
+    progress: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """Enumerate success (docs/evaluation.md) on the evaluation clips of one or more val parts (pooled over
+    their scenes) at each threshold, and the best one (ties: the one nearest 0.5). The listing at every
+    threshold comes from the same forward pass."""
+    parts = [Path(p) for p in data] if isinstance(data, list | tuple) else [Path(data)]
+    for part in parts:
+        check_part(part, ("val",), "--data")
+    if "enumerate" not in model.streams:
+        raise ConfigError("calibrate: this model has no enumerate stream, so no listing to calibrate")
+    if not thresholds or any(not 0 < t < 1 for t in thresholds):
+        raise ConfigError(f"calibrate: thresholds must lie in (0, 1), got {list(thresholds)}")
+    device = resolve_device(device)
+    mc = model.config
+    stream = model.streams["enumerate"]
+    model.eval()
+    rates = [[] for _ in thresholds]
+    total = 0
+    for part in parts:
+        dataset = evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale)
+        n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
+        items = evaluation_items(n, seed)
+        total += n
+        with bar(n, f"calibrate {part.parent.name}/{part.name}", progress, "scene") as shown:
+            for i in range(0, n, batch_size):
+                clips = collate([dataset[it] for it in items[i : i + batch_size]])
+                batch = {k: v.to(device) for k, v in clips.items()}
+                emb = model.embed(batch["frames"])[:, -1]
+                pred = stream(model.read(emb[:, None]), batch)
+                for j, t in enumerate(thresholds):
+                    rates[j].append(stream.success_rates(pred, batch, -1, t).numpy())
+                shown.update(len(batch["frames"]))
+    success = [float(np.concatenate(r).mean()) for r in rates]
+    best = max(range(len(thresholds)), key=lambda j: (round(success[j], 6), -abs(thresholds[j] - 0.5)))
+    return {"data": ", ".join(str(p) for p in parts), "scenes": total, "thresholds": list(thresholds),
+            "success": success, "best": thresholds[best], "current": mc.list_threshold}  # fmt: skip
+
+
+def set_list_threshold(path: Path | str, threshold: float) -> Path:
+    """Write ``model.list_threshold`` into a model folder's (or a run's newest checkpoint's) ``model.json``
+    and re-write its ``checksums.json`` (same files, same step); returns the folder."""
+    folder = model_folder(path)
+    config = read_model_config(folder)
+    new = from_dict(ModelConfig, {**to_dict(config), "list_threshold": float(threshold)})
+    new.validate()
+    record = json.loads((folder / CHECKSUMS).read_text())
+    (folder / CONFIG).write_text(json.dumps(to_dict(new), indent=1) + "\n")
+    write_checksums(folder, tuple(record["sha256"]), record.get("step"))
+    return folder
+
+
+def curve_table(curve: dict[str, Any]) -> str:
+    """The curve as a markdown table, the best threshold marked."""
+    lines = [f"Enumerate success on {curve['scenes']} scenes of {curve['data']} (evaluation clips, last frame):", "",
+             "| threshold | success |", "|---|---|"]  # fmt: skip
+    for t, s in zip(curve["thresholds"], curve["success"], strict=True):
+        mark = " (best)" if t == curve["best"] else (" (current)" if t == curve["current"] else "")
+        lines.append(f"| {t:.2f}{mark} | {s:.3f} |")
+    return "\n".join(lines)
