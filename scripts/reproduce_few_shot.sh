@@ -20,6 +20,19 @@ for task in $TASKS; do
 done
 few_shot contains-red --train-scenes 20 --baseline-steps "${BASELINE_STEPS:-1000}" --out results/few-shot/train-20
 few_shot contains-red --train-scenes 50 --out results/few-shot/train-50
+# Few labels (20 scenes): the head chosen on 200 val scenes (slots against program), then the program head on
+# 200 test scenes, read once (results/few-shot/train-20-program/).
+for head in slots program; do
+    for task in $TASKS; do
+        few_shot "$task" --head $head --train-scenes 20 --test-scenes 200 --test-part val --out results/few-shot/val/train-20-$head
+    done
+done
+for task in $TASKS; do
+    few_shot "$task" --head program --train-scenes 20 --test-scenes 200 --out results/few-shot/train-20-program
+done
 one_table() { cat "$@" | awk 'NR == 1 || NR == 2 || !/^\| task|^\|---/'; }  # the tables, one header kept
 one_table $(ls results/few-shot/*.md results/few-shot/train-*/*.md | grep -v summary.md) > results/few-shot/summary.md
-for head in slots cells; do one_table results/few-shot/val/$head/*.md > results/few-shot/val/$head.md; done
+for head in slots cells train-20-slots train-20-program; do
+    one_table results/few-shot/val/$head/*.md > results/few-shot/val/$head.md
+done
+one_table results/few-shot/train-20-program/*.md > results/few-shot/train-20-program.md

@@ -123,6 +123,80 @@ CASES: dict[str, Case] = {
         files={"c.yaml": "scene:\n  camera:\n    fov_deg: 190\n"},
     ),  # fmt: skip
     "gen config not utf8": Case(gen("--config", "{tmp}/c.yaml"), "c.yaml: unreadable", files={"c.yaml": "\udcff"}),
+    "gen config nan radius": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "scene.placement_radius: must be a finite number, got nan",
+        files={"c.yaml": "scene: {placement_radius: .nan}\n"},
+    ),  # fmt: skip
+    "gen config nan diffuse": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "render.diffuse: must be a finite number, got nan",
+        files={"c.yaml": "render: {diffuse: .nan}\n"},
+    ),  # fmt: skip
+    "gen config inf ambient": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "render.ambient: must be a finite number, got inf",
+        files={"c.yaml": "render: {ambient: .inf}\n"},
+    ),  # fmt: skip
+    "gen config negative ambient": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "render.ambient: must not be negative, got -1.0",
+        files={"c.yaml": "render: {ambient: -1.0}\n"},
+    ),  # fmt: skip
+    "gen config inf sun": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "scene.sun_elevation_deg: must be a finite number, got (30.0, inf)",
+        files={"c.yaml": "scene: {sun_elevation_deg: [30.0, .inf]}\n"},
+    ),  # fmt: skip
+    "train resume config not utf8": Case(
+        ["train", "--resume", "{tmp}/r"], "config.json: not valid JSON", files={"r/config.json": "\udcff"}
+    ),  # fmt: skip
+    "bundle over a shipped model": Case(["bundle", "{run}", "--name", "cpu-small"], "already holds a bundled model"),
+    "bundle evaluation missing": Case(
+        ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/none.md"], "--evaluation {tmp}/none.md: no such file"
+    ),  # fmt: skip
+    "bundle evaluation not text": Case(
+        ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"], "not UTF-8 text", files={"e.md": "\udcff"}
+    ),  # fmt: skip
+    "active out is a file": Case(
+        [
+            "evaluate-active",
+            "{run}",
+            "--data",
+            "{data}/occluded/val",
+            "--episodes",
+            "2",
+            "--frames",
+            "2",
+            "--out",
+            "{file}",
+        ],
+        "is a file",
+    ),  # fmt: skip
+    "active unknown reference": Case(
+        [
+            "evaluate-active",
+            "{run}",
+            "--data",
+            "{data}/occluded/val",
+            "--episodes",
+            "2",
+            "--frames",
+            "2",
+            "--policies",
+            "random",
+            "--reference",
+            "nope",
+        ],
+        "--reference 'nope': not one of the policies evaluated",
+    ),  # fmt: skip
+    "plan out is a folder": Case(
+        ["search-plan", "{run}", "--data", "{data}/occluded/val", "--episodes", "2", "--frames", "2", "--out", "{tmp}"],
+        "is a folder; name the plan's .json file",
+    ),  # fmt: skip
+    "train into someone's folder": Case(
+        train_args(out="{tmp}/mine"), "not empty and not a run folder", files={"mine/log.jsonl": "my notes"}
+    ),  # fmt: skip
     # generate: output folders
     "gen out is a file": Case(gen(out="{file}"), "is a file"),
     "gen out under a file": Case(gen(out="{file}/sub"), "is a file"),
@@ -293,7 +367,7 @@ CASES: dict[str, Case] = {
         train_args("train.val_data=[{data}/clear/train]"), "is a train part; validate on the val"
     ),
     "train out is a file": Case(train_args(out="{file}"), "is a file"),
-    "train existing run": Case(train_args(out="{run}"), "already holds a run; pass --resume"),
+    "train existing run": Case(train_args(out="{run}"), "already holds a run with another config; pass --resume"),
     "train init from missing": Case(train_args("train.init_from={tmp}/none"), "none: no such run or model folder"),
     "train resume missing": Case(["train", "--resume", "{tmp}/none"], "no config.json"),
     "train resume overrides": Case(["train", "--resume", "{run}", "train.steps=9"], "--resume continues a run"),
@@ -564,3 +638,51 @@ def test_evaluate_a_handful_of_scenes(prepared, tmp_path, scenes, capsys):
     assert main(argv) == 0, capsys.readouterr().err
     metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text(encoding="utf-8"))
     assert {r["splits"]["occluded"]["enumerate"]["scenes"] for r in metrics["runs"]} == {scenes}
+
+
+def _flip_byte(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize(
+    "damage, error",
+    [
+        ("manifest not utf8", "manifest.json: unreadable manifest"),
+        ("manifest a folder", "manifest.json: a folder where the part's manifest should be"),
+        ("shard a folder", "000001.tar: a folder where a shard's file should be"),
+        ("sidecar not utf8", None),  # the shard is made again
+        ("shard flipped", None),  # likewise: resuming checks each shard's SHA-256, not only its size
+    ],
+)
+def test_rerunning_generate_over_damaged_files(tmp_path, damage, error, capsys):
+    """The same generate command rerun over a part whose files were damaged: a folder in a file's place or an
+    unreadable manifest is one error line (nothing removed); a damaged shard or sidecar is made again, so the
+    part verifies."""
+    argv = gen("--scenes", "4", "--scenes-per-shard", "2", out=str(tmp_path / "out"))
+    assert main(argv) == 0
+    part = tmp_path / "out" / "clear" / "train"
+    shard = sorted(part.glob("*.tar"))[1]
+    if damage == "manifest not utf8":
+        (part / "manifest.json").write_bytes(b"\xff\xfe{")
+    elif damage == "manifest a folder":
+        (part / "manifest.json").unlink()
+        (part / "manifest.json").mkdir()
+    elif damage == "shard a folder":
+        shard.unlink()
+        shard.mkdir()
+    elif damage == "sidecar not utf8":
+        shard.with_suffix(".json").write_bytes(b"\xff\xfe")
+    else:
+        _flip_byte(shard)
+    capsys.readouterr()
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    if error:
+        lines = [line for line in err.splitlines() if "error:" in line]
+        assert code == 2 and len(lines) == 1 and error in lines[0], err
+        return
+    assert code == 0, err
+    assert main(["verify", str(part)]) == 0

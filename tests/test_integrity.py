@@ -305,10 +305,14 @@ def test_a_resumed_log_holds_each_step_once(tiny_data, tmp_path):
 
 
 def test_a_fresh_run_into_a_folder_killed_before_its_first_checkpoint_starts_a_new_log(tiny_data, tmp_path):
+    from activescene.train.checkpoint import write_config
+
     run = tmp_path / "run"
     run.mkdir()
+    config = tiny_run_config(tiny_data, steps=2, log_every=1)
+    write_config(run, config)  # what a run writes before its first step
     (run / "log.jsonl").write_text(json.dumps({"step": 1, "loss": 9.0}) + "\n")
-    train(tiny_run_config(tiny_data, steps=2, log_every=1), run, progress=False)
+    train(config, run, progress=False)
     losses = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in losses if "loss" in r] == [1, 2] and losses[0]["loss"] != 9.0
 

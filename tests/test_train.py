@@ -70,11 +70,23 @@ def test_cli_stop_at_slices_the_preset_schedule(tiny_data, tmp_path):
     assert logged_losses(tmp_path / "cli") == logged_losses(tmp_path / "whole")
 
 
-def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tmp_path):
-    config = tiny_run_config(tiny_data, steps=2)
-    train(config, tmp_path / "run", progress=False)
-    with pytest.raises(ConfigError, match="already holds a run; pass --resume"):
-        train(config, tmp_path / "run", progress=False)
+def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tmp_path, capsys):
+    """The same command into its own run resumes it (after an interrupt, "rerun the same command" is true);
+    another config into it, or a run into a folder of someone's files, is refused and touches nothing."""
+    config = tiny_run_config(tiny_data, steps=2, checkpoint_every=1)
+    train(config, tmp_path / "run", progress=False, stop_at=1)
+    capsys.readouterr()
+    assert train(config, tmp_path / "run", progress=False).step == 2  # the same config: resumed from step 1
+    assert "resuming it (as --resume would)" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="already holds a run with another config; pass --resume"):
+        train(tiny_run_config(tiny_data, steps=3), tmp_path / "run", progress=False)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "log.jsonl").write_text("my notes\n")
+    with pytest.raises(ConfigError, match="not empty and not a run folder"):
+        train(config, mine, progress=False)
+    kept = sorted(p.name for p in mine.iterdir() if not p.name.startswith(".lock"))  # the writers' lock: kept
+    assert (mine / "log.jsonl").read_text() == "my notes\n" and kept == ["log.jsonl"]
     with pytest.raises(ConfigError, match="nothing to resume"):
         (tmp_path / "empty").mkdir()
         train(config, tmp_path / "empty", resume=True, progress=False)

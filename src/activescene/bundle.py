@@ -58,13 +58,26 @@ def _commit() -> str:
 
 def bundle(
     run: Path | str, name: str, evaluation: Path | str | None = None, command: str | None = None,
-    root: Path | str | None = None,
+    root: Path | str | None = None, force: bool = False,
 ) -> Path:  # fmt: skip
     """Copy ``run``'s newest checkpoint into the package as the bundled model ``name``; returns its folder.
 
     ``command`` records how the run was trained (default: retraining from its merged config); ``root`` puts the
-    bundle elsewhere than in the package (tests)."""
+    bundle elsewhere than in the package (tests). A bundled model of that name is replaced only with
+    ``force``: the shipped ones are what every user's ``load_model`` gets."""
     check_name(name)
+    folder = bundled_path(name) if root is None else Path(root) / name
+    if folder.exists() and not force:
+        raise ConfigError(f"bundle name {name!r}: {folder} already holds a bundled model; pass --force to replace "
+                          "it (it is what load_model gives every user), or choose another --name")  # fmt: skip
+    if evaluation is not None:
+        evaluation = Path(evaluation)
+        if not evaluation.is_file():
+            raise ConfigError(f"--evaluation {evaluation}: no such file (the tables.md of an evaluate run)")
+        try:
+            evaluation.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"--evaluation {evaluation}: not UTF-8 text ({exc}); name a tables.md") from exc
     run = Path(run)
     found = find_checkpoint(run)
     if found is None:
@@ -74,8 +87,7 @@ def bundle(
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
                           f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
-    evaluation = Path(evaluation) if evaluation else run / "eval" / "tables.md"
-    folder = bundled_path(name) if root is None else Path(root) / name
+    evaluation = evaluation or run / "eval" / "tables.md"
     tmp = folder.with_name(folder.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)

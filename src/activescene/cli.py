@@ -188,7 +188,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def cmd_bundle(args: argparse.Namespace) -> int:
     from activescene.bundle import bundle
 
-    folder = bundle(args.run, args.name, args.evaluation, args.train_command)
+    folder = bundle(args.run, args.name, args.evaluation, args.train_command, force=args.force)
     print(f"bundled {args.run} as {args.name!r} in {folder}")
     return 0
 
@@ -275,13 +275,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_evaluate_active(args: argparse.Namespace) -> int:
     from activescene.evaluate.active import DEFAULT_POLICIES, evaluate_active, write_active_report
+    from activescene.locks import make_folder
     from activescene.models.io import bundled_path
 
+    if args.out:  # before the episodes: a bad --out fails at once, not after them
+        make_folder(args.out, create=False)
     explicit = args.policies is not None
     result = evaluate_active(args.run, args.data, args.episodes, args.frames,
                              tuple(args.policies) if explicit else DEFAULT_POLICIES, args.seed, args.batch_size,
-                             args.bootstrap, args.device, args.workers, args.allow_incomplete, args.reference,
-                             explicit=explicit, progress=not args.quiet)  # fmt: skip
+                             args.bootstrap, args.device, args.workers, args.allow_incomplete,
+                             args.reference or "greedy", explicit=explicit, progress=not args.quiet,
+                             require_reference=args.reference is not None)  # fmt: skip
     run = Path(args.run)
     bundled = not run.exists() and bundled_path(str(args.run)).is_dir()
     out = args.out or (Path("runs") / str(args.run) / "eval-active" if bundled else run / "eval-active")
@@ -297,10 +301,17 @@ def cmd_search_plan(args: argparse.Namespace) -> int:
 
     if not Path(args.run).exists() and bundled_path(str(args.run)).is_dir() and args.out is None:
         raise ConfigError(f"{args.run} is a bundled model; pass --out FILE for its plan")
+    target = args.out or Path(args.run) / PLAN_FILE
+    if Path(target).is_dir():  # before the search: a bad --out fails at once
+        raise ConfigError(f"--out {target}: is a folder; name the plan's .json file")
+    if args.out:
+        from activescene.locks import make_folder
+
+        make_folder(Path(args.out).parent, create=False)
     model = load_model_weights(args.run, args.device)
     result = search_plan(model, args.data, args.episodes, args.frames, args.beam, args.seed, device=args.device,
                          progress=not args.quiet)  # fmt: skip
-    path = write_plan(result, args.out or Path(args.run) / PLAN_FILE)
+    path = write_plan(result, target)
     moves = " ".join(f"{m:+d}" for m in result["moves"])
     print(f"best open-loop plan on {args.data} ({args.episodes} episodes): {moves}")
     print("success after each frame: " + " ".join(f"{m:.3f}" for m in result["mean"]))
@@ -398,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
         "static+2 static+1 random oracle (those the model can run); also plan:M1,M2,... and oracle-loss",
     )
     p.add_argument(
-        "--reference", default="greedy", help="the policy every other is compared with, paired (default greedy)"
+        "--reference", help="the policy every other is compared with, paired (default greedy, when the model has it)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--batch-size", type=positive_int, default=50)
@@ -470,6 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", default="cpu-small", help="the bundled model's name (default cpu-small)")
     p.add_argument("--evaluation", type=Path, help="tables.md to ship beside it (default RUN/eval/tables.md)")
     p.add_argument("--command", dest="train_command", help="how the run was trained, recorded in provenance.json")
+    p.add_argument("--force", action="store_true", help="replace a bundled model of that name (the shipped ones too)")
     p.set_defaults(func=cmd_bundle)
     return parser
 

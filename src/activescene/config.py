@@ -172,3 +172,20 @@ def describe(config: Any, prefix: str = "") -> list[str]:
         if docs[f.name]:
             lines.append(f"    {docs[f.name]}")
     return lines
+
+
+def check_finite(config: Any, prefix: str = "") -> None:
+    """Refuse NaN or infinity in any float field of a (nested) config dataclass, tuples of floats included,
+    naming the field: a NaN passes every ``<`` and ``>`` range check, so ranges alone cannot catch it."""
+    import math
+
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            check_finite(value, name + ".")
+            continue
+        values = value if isinstance(value, tuple | list) else (value,)
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(f"{name}: must be a finite number, got {value}")

@@ -349,7 +349,9 @@ def load_model(name_or_run: str | Path, device: str | torch.device = "cpu", trus
     device = resolve_device(device)
     path = resolve(name_or_run)
     if not path.exists() and isinstance(name_or_run, str) and "/" not in name_or_run:
-        raise ConfigError(f"{name_or_run!r}: no such run folder, and no bundled model of that name ({BUNDLED})")
+        shipped = sorted(p.name for p in bundled_path(BUNDLED).parent.iterdir() if (p / "model.json").exists())
+        raise ConfigError(f"{name_or_run!r}: no such run folder, and no bundled model of that name (bundled: "
+                          f"{', '.join(shipped)})")  # fmt: skip
     network, step = load_trained(path, device, trust_unverified)
     return Model(network, str(name_or_run), step, device)
 

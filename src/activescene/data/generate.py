@@ -33,7 +33,7 @@ from activescene import __version__
 from activescene.config import from_dict, read_config_file, to_dict
 from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
-from activescene.data.shards import _running, atomic_write_json, dead_temporaries, write_shard
+from activescene.data.shards import _running, atomic_write_json, dead_temporaries, sha256_file, write_shard
 from activescene.data.workers import RenderWorkers
 from activescene.errors import ConfigError, DatasetError
 from activescene.locks import folder_lock, manifest_lock
@@ -171,9 +171,11 @@ def _check_existing(job: Job) -> None:
     manifest = job.folder / "manifest.json"
     if not manifest.exists():
         return
+    if manifest.is_dir():
+        raise DatasetError(f"{manifest}: a folder where the part's manifest should be; move it aside")
     try:
         old = json.loads(manifest.read_text())
-    except json.JSONDecodeError as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DatasetError(f"{manifest}: unreadable manifest ({exc}); move the folder aside") from exc
     if not isinstance(old, dict):
         raise DatasetError(f"{manifest}: not an activescene manifest; move the folder aside")
@@ -279,17 +281,22 @@ def write_manifest(job: Job, started: bool = False) -> dict[str, Any]:
 
 
 def _shard_done(job: Job, k: int) -> bool:
-    """Shard k is done when its sidecar exists and the shard has the size the sidecar records (a truncated or
-    replaced shard is made again: it is a pure function of its index)."""
+    """Shard k is done when its sidecar exists and the shard has the size and SHA-256 the sidecar records (a
+    truncated, damaged or replaced shard is made again: it is a pure function of its index). A folder where
+    the shard or its sidecar should be is refused, never removed."""
     tar = job.shard_path(k)
     sidecar = tar.with_suffix(".json")
+    for path in (tar, sidecar):
+        if path.is_dir():
+            raise DatasetError(f"{path}: a folder where a shard's file should be; move it aside and rerun")
     if not (tar.exists() and sidecar.exists()):
         return False
     try:
-        size = json.loads(sidecar.read_text())["bytes"]
-    except (json.JSONDecodeError, KeyError, TypeError):
-        size = None
-    if size != tar.stat().st_size:
+        record = json.loads(sidecar.read_text())
+        size, digest = record["bytes"], record["sha256"]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
+        size = digest = None
+    if size != tar.stat().st_size or digest != sha256_file(tar):
         print(f"{tar}: does not match its sidecar {sidecar.name}; making it again", file=sys.stderr)
         sidecar.unlink()
         return False

@@ -174,19 +174,22 @@ def evaluate_active(
     run: Path | str, data: Path | str, episodes: int = 500, frames: int = 14,
     policies: tuple[str, ...] = DEFAULT_POLICIES, seed: int = 0, batch_size: int = 50, resamples: int = 1000,
     device: str = "cpu", num_workers: int = 0, allow_incomplete: bool = False, reference: str | None = "greedy",
-    explicit: bool = False, progress: bool = False, model: SceneModel | None = None,
+    explicit: bool = False, progress: bool = False, model: SceneModel | None = None, require_reference: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
     """Score ``policies`` on ``episodes`` episodes of ``data`` (one part). ``explicit``: the policies were asked
-    for by name, so one the model cannot run is an error (default ones are dropped with a note)."""
+    for by name, so one the model cannot run is an error (default ones are dropped with a note); so is a
+    ``reference`` not among them with ``require_reference`` (else no paired column)."""
     device = resolve_device(device)  # malformed or absent: refused before anything is read
     parts = evaluation_parts(data, allow_incomplete=allow_incomplete)
     if not (Path(data) / "manifest.json").exists():
         raise ConfigError(f"--data {data}: name one part (e.g. {next(iter(parts.values()))}), not a dataset root")
     model = model if model is not None else load_model_weights(run, device)
     chosen = resolve_policies(run, model, policies, explicit)
-    runs = run_episodes(model, data, chosen, episodes, frames, seed, batch_size, device, num_workers, progress)
     names = [p.name for p in chosen]
+    if require_reference and reference not in names:
+        raise ConfigError(f"--reference {reference!r}: not one of the policies evaluated ({', '.join(names)})")
     reference = reference if reference in names else None
+    runs = run_episodes(model, data, chosen, episodes, frames, seed, batch_size, device, num_workers, progress)
     summary = {}
     for policy in chosen:
         name = policy.name
@@ -317,8 +320,12 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
     plt.close(fig)
     lines = [
         f"Enumeration success rate after each frame, {result['episodes']} episodes of {result['frames']} frames on",
-        f"`{result['data']}` (the same scenes and start views for every policy; 95% bootstrap intervals; the "
-        f"difference to {result.get('reference') or 'the reference'} with a paired 95% interval).",
+        f"`{result['data']}` (the same scenes and start views for every policy; 95% bootstrap intervals"
+        + (
+            f"; the difference to {result['reference']} with a paired 95% interval)."
+            if result.get("reference")
+            else ")."
+        ),
         "Thesis (figure 4.1): greedy peaked at 0.87 after 5 frames; static +2 reached about 0.81 by frame 14.",
         "",
         *report_table(result),

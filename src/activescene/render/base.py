@@ -63,6 +63,11 @@ class RenderConfig:
             raise ConfigError(f"render.samples: must be at least 1, got {self.samples}")
         if self.blender_device not in ("auto", "cpu", "gpu"):
             raise ConfigError(f"render.blender_device: expected auto, cpu or gpu, got {self.blender_device!r}")
+        for name in ("ambient", "diffuse", "specular", "shininess", "blender_sky_strength"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"render.{name}: must not be negative, got {getattr(self, name)}")
+        if not 0 <= self.blender_roughness <= 1:
+            raise ConfigError(f"render.blender_roughness: must lie in 0..1, got {self.blender_roughness}")
         if self.blender_filter_width <= 0:
             raise ConfigError(f"render.blender_filter_width: must be positive, got {self.blender_filter_width}")
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from activescene.config import check_finite
 from activescene.errors import ConfigError
 from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE
 
@@ -86,6 +87,7 @@ class SceneConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     def validate(self) -> None:
+        check_finite(self, "scene.")  # NaN passes every range check below
         self.camera.validate()
         if self.min_objects < 1:
             raise ConfigError(f"scene.min_objects: need at least 1, got {self.min_objects}")

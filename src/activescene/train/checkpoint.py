@@ -80,7 +80,7 @@ def read_config(run: Path) -> RunConfig:
         raise ConfigError(f"{run}: no config.json; is this a training run folder?")
     try:
         data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ConfigError(f"{path}: not valid JSON ({exc})") from exc
     try:
         return from_dict(RunConfig, data)

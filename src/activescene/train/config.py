@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from activescene.config import from_dict, read_config_file, to_dict
+from activescene.config import check_finite, from_dict, read_config_file, to_dict
 from activescene.data.clips import TRAJECTORIES
 from activescene.devices import parse_device
 from activescene.errors import ConfigError
@@ -130,6 +130,8 @@ class RunConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
 
     def validate(self) -> None:
+        check_finite(self.model, "model.")
+        check_finite(self.train, "train.")
         self.model.validate()
         self.train.validate()
         if self.train.active and not self.model.q_values:

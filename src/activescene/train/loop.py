@@ -33,7 +33,7 @@ from activescene.locks import folder_lock
 from activescene.models.io import FOLDERS, load_model_weights
 from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
-from activescene.train.checkpoint import load_training_state, resume_point, save_checkpoint, write_config
+from activescene.train.checkpoint import load_training_state, read_config, resume_point, save_checkpoint, write_config
 from activescene.train.config import RunConfig, TrainConfig
 from activescene.train.objective import ActiveObjective, RolloutObjective, SupervisedObjective
 
@@ -130,6 +130,8 @@ def _train(
     config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None, trust_unverified: bool
 ) -> TrainResult:
     tc, mc = config.train, config.model
+    if not resume:
+        resume = _same_run_again(run, config, ctx.is_main)
     if resume:
         resume_point(run, trust_unverified)  # refused before the data are read
     if tc.threads:
@@ -286,6 +288,32 @@ def _truncate_log(run: Path, step: int) -> None:
     if path.exists():
         kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
         atomic_write_bytes(path, "".join(line + "\n" for line in kept).encode())
+
+
+def _same_run_again(run: Path, config: RunConfig, loud: bool) -> bool:
+    """Whether a fresh ``train`` into ``run`` continues it: True when ``run`` holds a checkpoint of this very
+    config (the same command, rerun after an interrupt, resumes as ``--resume`` would). A folder with anything
+    else in it (another run, or files that are no run's) is refused, naming it; nothing in it is touched."""
+    if not run.is_dir():
+        return False
+    entries = [p for p in run.iterdir() if not p.name.startswith(".lock")]
+    if not entries:
+        return False
+    if not (run / "config.json").is_file():
+        raise ConfigError(f"{run}: not empty and not a run folder (no config.json; it holds {entries[0].name}); "
+                          "train into an empty or new --out, nothing here is touched")  # fmt: skip
+    same = read_config(run) == config
+    if any((run / name).exists() for name in FOLDERS):
+        if not same:
+            raise ConfigError(f"{run} already holds a run with another config; pass --resume to continue it or "
+                              "choose another --out")  # fmt: skip
+        if loud:
+            print(f"{run} holds a checkpoint of this same config: resuming it (as --resume would)", file=sys.stderr)
+        return True
+    if not same:
+        raise ConfigError(f"{run} holds the start of another run (its config.json differs, no checkpoint yet); "
+                          "choose another --out, or delete the folder to start this one there")  # fmt: skip
+    return False  # the same run killed before its first checkpoint: it starts again
 
 
 def _clear_leftovers(run: Path) -> None:
