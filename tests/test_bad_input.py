@@ -486,6 +486,8 @@ CASES: dict[str, Case] = {
     "eval manifest a folder": Case(
         ["evaluate", "{run}", "--data", "{tmp}/d"], "unreadable manifest", files={"d/manifest.json/keep": ""}
     ),  # fmt: skip
+    "show rerun not rrd": Case(["show", "{data}", "--rerun", "{tmp}/x.png"], "--rerun {tmp}/x.png: name a .rrd file"),
+    "demo rerun a folder": Case(["demo", "--out", "{tmp}/d", "--rerun", "{tmp}"], "is a folder; name a .rrd file"),
     # demo
     "demo out is a file": Case(["demo", "--out", "{file}"], "is a file"),
     "demo seed -1": Case(["demo", "--out", "{tmp}/d", "--seed", "-1"], "argument --seed: must not be negative"),

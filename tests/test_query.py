@@ -468,3 +468,35 @@ def test_few_shot_cli_takes_a_task_of_ones_own_and_keeps_the_head(tiny_data, tin
     assert "| mytasks:many | frozen embedding | program: " in out and (tmp_path / "head" / "head.json").exists()
     assert main([*argv[:1], "mytasks:nothing", *argv[2:]]) == 2
     assert "mytasks has no Task or function 'nothing'" in capsys.readouterr().err
+
+
+def test_the_rerun_recording_holds_the_scene_and_the_models_beliefs(tiny_data, tmp_path):
+    """The recording, read back with the SDK: every frame's camera, images and room points, the truth once,
+    and with a scene_map model its estimate, listing and map per frame; the room points of an object's pixels
+    lie on that object."""
+    pytest.importorskip("rerun")
+    from activescene.data.codec import SceneRecord
+    from activescene.viewer import depth_points, read_entities, record_scene
+
+    record = next(iter(read_scenes(tiny_data / "occluded" / "test")))
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
+    path = record_scene(record, tmp_path / "scene.rrd", [0, 1, 2], activescene.load_model(tmp_path / "m"))
+    rows = read_entities(path)
+    for entity in ("camera", "camera/image", "camera/image/rgb", "camera/image/depth", "points", "estimate",
+                   "listed"):  # fmt: skip
+        assert rows[f"/room/{entity}"] == 3, entity
+    assert rows["/map/objectness"] == 3 and rows["/room/truth"] == 1
+    plain = read_entities(record_scene(record, tmp_path / "plain.rrd"))
+    assert plain["/room/camera"] == record.rgb.shape[0] and "/room/listed" not in plain
+    for view in range(record.rgb.shape[0]):
+        for obj in record.meta["objects"]:
+            on = record.mask[view] == obj["id"]
+            if on.sum() < 5:
+                continue
+            only = SceneRecord(record.key, record.meta, record.rgb, np.where(on, record.depth, 0), record.mask)
+            points, _ = depth_points(only, view)
+            gap = np.linalg.norm(points[:, :2].mean(0) - np.asarray(obj["position"][:2]))
+            assert gap < 0.15 and (points[:, 2] > -0.01).all() and (points[:, 2] < 0.45).all(), (view, obj["id"])
+    with pytest.raises(ConfigError, match="name a .rrd file"):
+        record_scene(record, tmp_path / "scene.png")

@@ -152,7 +152,18 @@ def cmd_show(args: argparse.Namespace) -> int:
     from activescene.data.read import read_scene, read_scenes
     from activescene.data.show import contact_sheet
 
+    if args.rerun:
+        from activescene.viewer import _rerun, check_rrd_path
+
+        check_rrd_path(args.rerun)
+        _rerun()  # the SDK is there before the scene is read
     record = read_scene(args.path, args.scene) if args.scene else next(iter(read_scenes(args.path)))
+    if args.rerun:
+        from activescene.viewer import record_scene
+
+        print(f"wrote {record_scene(record, args.rerun)} (open it with: rerun {args.rerun})")
+        if args.out is None:
+            return 0
     out = args.out or Path(f"{record.key}.png")
     print(f"wrote {contact_sheet(record, out)}")
     return 0
@@ -164,9 +175,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from activescene.query import load_model
 
     make_folder(args.out, create=False)  # before the model loads: a bad --out fails at once
-    result = run_demo(load_model(args.model), Path(args.out) / "demo.png", args.seed)
+    if args.rerun:
+        from activescene.viewer import _rerun, check_rrd_path
+
+        check_rrd_path(args.rerun)
+        _rerun()
+    result = run_demo(load_model(args.model), Path(args.out) / "demo.png", args.seed, rerun=args.rerun)
     print("\n".join(result.answers))
     print(f"picture: {result.picture.resolve()}")
+    if args.rerun:
+        print(f"3D recording: {Path(args.rerun).resolve()} (open it with: rerun {args.rerun})")
     return 0
 
 
@@ -354,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", type=Path, help="dataset folder or one shard")
     p.add_argument("--scene", help="scene id, e.g. occluded-train-000003 (default: the first)")
     p.add_argument("--out", type=Path, help="PNG to write (default: SCENE_ID.png)")
+    p.add_argument("--rerun", type=Path, help="write a 3D Rerun recording (.rrd) of the scene instead (the viz extra)")
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("train", help="train a scene-understanding model (CPU, GPU or torchrun)")
@@ -435,6 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for demo.png (default runs/demo)")
     p.add_argument("--seed", type=count_int, help="the scene's seed (default: a fresh one)")
+    p.add_argument("--rerun", type=Path, help="also write a 3D Rerun recording (.rrd): frames, depth in the room, "
+                   "true and estimated camera, the model's map and listing (the viz extra)")  # fmt: skip
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("few-shot", help="learn a new question from a few scenes on the frozen embedding")

@@ -115,8 +115,9 @@ def _questions(scene: Scene, record: SceneRecord, base: np.ndarray) -> list[str]
     return lines
 
 
-def run_demo(model: Model, out: Path | str, seed: int | None = None) -> DemoResult:
-    """Render a fresh scene, let ``model`` watch it, write the picture to ``out`` (a .png) and return it."""
+def run_demo(model: Model, out: Path | str, seed: int | None = None, rerun: Path | str | None = None) -> DemoResult:
+    """Render a fresh scene, let ``model`` watch it, write the picture to ``out`` (a .png) and return it; with
+    ``rerun``, also the 3D recording of what the model saw and believed (``activescene.viewer``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,6 +125,10 @@ def run_demo(model: Model, out: Path | str, seed: int | None = None) -> DemoResu
 
     record = fresh_scene(model.config.resolution, seed)
     views = trajectory_views(record)
+    if rerun is not None:
+        from activescene.viewer import record_scene
+
+        record_scene(record, rerun, views, model)
     scene = model.observe().perceive_record(record, views)
     base = np.asarray(record.meta["views"][views[-1]]["base_to_world"])
     answers = _questions(scene, record, base)
