@@ -73,12 +73,14 @@ def _dataset_config(args: argparse.Namespace):
 
 
 def _add_dataset_options(p: argparse.ArgumentParser) -> None:
+    from activescene.render.base import RENDERERS  # the backends' registry: its names are the choices
+
     p.add_argument("--out", required=True, type=Path, help="dataset root; parts go to OUT/SPLIT/PART/")
     p.add_argument("--config", type=Path, help="YAML/JSON file overriding DatasetConfig defaults")
     p.add_argument("--resolution", type=positive_int, help="image width and height in pixels (default 128)")
     p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
     p.add_argument(
-        "--renderer", choices=["opengl", "raycast", "blender"],
+        "--renderer", choices=list(RENDERERS),
         help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",
     )  # fmt: skip
     p.add_argument("--samples", type=positive_int, help="Cycles samples per pixel (blender; default 16)")

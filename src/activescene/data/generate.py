@@ -321,7 +321,8 @@ def generate(
     ``lp_threads`` sets llvmpipe's threads per worker (default: 1 when
     ``workers > 1``). Config errors are raised before any file is written.
     """
-    job, selected = plan_part(root, split, part, num_scenes, config, base_seed, workers, shards)
+    job, selected = plan_part(root, split, part, num_scenes, config, base_seed, workers, shards,
+                              check_existing=False)  # fmt: skip
     # Fan-out jobs (--shards) share the folder; a plain run writes every shard and must be alone in it.
     with folder_lock(job.folder, "dataset part", shared=shards is not None):
         try:
@@ -335,10 +336,12 @@ def generate(
 def plan_part(
     root: Path | str, split: str, part: str, num_scenes: int, config: DatasetConfig | None = None,
     base_seed: int = 0, workers: int = 1, shards: Sequence[int] | str | None = None, what: str = "--scenes",
+    check_existing: bool = True,
 ) -> tuple[Job, list[int]]:  # fmt: skip
     """Every check ``generate`` makes before it writes (arguments, the backend, the shard selection, a folder
     made with other arguments), writing nothing: ``generate-suite`` runs it for every part before the first.
-    ``what`` names the argument that gave ``num_scenes``. Returns the job and its selected shards."""
+    ``what`` names the argument that gave ``num_scenes``; ``check_existing=False`` leaves the folder's own check
+    to the writer, under its lock (so a busy folder is reported as busy). Returns the job and its shards."""
     config = config or DatasetConfig()
     config.validate()
     if split not in SPLITS:
@@ -357,7 +360,8 @@ def plan_part(
         selected = parse_shards(shards, job.num_shards)
     else:
         selected = parse_shards(",".join(str(k) for k in shards), job.num_shards)
-    _check_existing(job)  # read only here; checked again under the lock when writing
+    if check_existing:
+        _check_existing(job)  # read only here; checked again under the lock when writing
     return job, selected
 
 
@@ -409,7 +413,7 @@ def _remove_empty_manifest(job: Job) -> None:
 def load_manifest_dict(folder: Path) -> dict[str, Any]:
     try:
         data = json.loads((folder / "manifest.json").read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return {}
     return data if isinstance(data, dict) else {}
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from activescene.errors import ConfigError
+from activescene.models.registry import ENCODERS, STREAMS
 
 
 @dataclass(frozen=True)
@@ -106,9 +107,8 @@ class ModelConfig:
     (docs/active.md)."""
 
     def validate(self) -> None:
-        from activescene.models import model as _model  # noqa: F401 - every built-in encoder and stream registered
-        from activescene.models.registry import ENCODERS, STREAMS
-
+        # The registries are full here: importing this module ran ``activescene.models``' __init__, which imports
+        # every module that registers (models/model.py and what it imports), before any config can exist.
         if self.encoder not in ENCODERS:
             raise ConfigError(f"model.encoder: unknown encoder {self.encoder!r}; registered: {sorted(ENCODERS)}")
         if not 0.0 < self.list_threshold < 1.0:

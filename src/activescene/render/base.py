@@ -72,7 +72,25 @@ class RenderConfig:
             raise ConfigError(f"render.blender_filter_width: must be positive, got {self.blender_filter_width}")
 
 
-RENDERERS = ("opengl", "raycast", "blender")
+RENDERERS: dict[str, str] = {
+    "opengl": "activescene.render.opengl:OpenGLRenderer",
+    "raycast": "activescene.render.raycast:RaycastRenderer",
+    "blender": "activescene.render.blender:BlenderRenderer",
+}
+"""Every backend by name -> ``module:class``, imported only when built (so this module imports no backend,
+and a backend's optional dependencies load only when asked for). The CLI's ``--renderer`` choices are its
+keys; a new backend joins by adding one line (its class takes a ``RenderConfig``; an optional static
+``check_available()`` raises, with the install command, when its dependencies are missing)."""
+
+
+def renderer_class(name: str) -> type:
+    """The class of the backend ``name`` (``RENDERERS``)."""
+    import importlib
+
+    if name not in RENDERERS:
+        raise ConfigError(f"render.backend: unknown renderer {name!r}; expected one of {sorted(RENDERERS)}")
+    module, _, cls = RENDERERS[name].partition(":")
+    return getattr(importlib.import_module(module), cls)
 
 
 @dataclass
@@ -101,27 +119,16 @@ class Renderer(Protocol):
 
 def require_backend(config: RenderConfig) -> None:
     """Fail now, with the install command, if the backend's optional dependencies are missing."""
-    if config.backend == "blender":
-        from activescene.render.blender import check_bpy
-
-        check_bpy()
+    check = getattr(renderer_class(config.backend), "check_available", None)
+    if check is not None:
+        check()
 
 
 def make_renderer(config: RenderConfig | None = None) -> Renderer:
     """Build the backend that ``config.backend`` names."""
     config = config or RenderConfig()
     config.validate()
-    if config.backend == "opengl":
-        from activescene.render.opengl import OpenGLRenderer
-
-        return OpenGLRenderer(config)
-    if config.backend == "blender":
-        from activescene.render.blender import BlenderRenderer
-
-        return BlenderRenderer(config)
-    from activescene.render.raycast import RaycastRenderer
-
-    return RaycastRenderer(config)
+    return renderer_class(config.backend)(config)
 
 
 def linear_to_srgb(c: np.ndarray) -> np.ndarray:

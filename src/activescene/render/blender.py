@@ -108,6 +108,9 @@ def quiet_stdout():
 class BlenderRenderer:
     """Cycles on the CPU, or on a GPU device when Blender finds one (``blender_device``)."""
 
+    check_available = staticmethod(check_bpy)
+    """What ``require_backend`` calls: bpy is importable, else the install command."""
+
     name = "blender"
 
     def __init__(self, config: RenderConfig | None = None) -> None:
