@@ -13,7 +13,7 @@ import torch
 import activescene
 from activescene.config import from_dict
 from activescene.data.read import read_scenes
-from activescene.errors import ConfigError
+from activescene.errors import ActivesceneError, ConfigError
 from activescene.fewshot import SlotHead, Task, few_shot, from_scratch, slot_features, task_by_name
 from activescene.models import ModelConfig, build_model
 from activescene.models.io import save_model
@@ -500,3 +500,33 @@ def test_the_rerun_recording_holds_the_scene_and_the_models_beliefs(tiny_data, t
             assert gap < 0.15 and (points[:, 2] > -0.01).all() and (points[:, 2] < 0.45).all(), (view, obj["id"])
     with pytest.raises(ConfigError, match="name a .rrd file"):
         record_scene(record, tmp_path / "scene.png")
+
+
+def test_calibrate_scores_every_threshold_and_writes_the_choice(tiny_data, tiny_model_dir, tmp_path):
+    """One pass scores the listing at each threshold: the result at 0.5 is the evaluation's own enumerate
+    success; the choice written into model.json keeps the folder verifiable and changes what is listed."""
+    import shutil
+
+    from activescene.data.generate import generate
+    from activescene.evaluate.calibrate import listing_curve, set_list_threshold
+    from activescene.evaluate.scoring import score_split
+    from activescene.models.io import load_model_weights
+    from conftest import tiny_dataset_config
+
+    model = load_model_weights(tiny_model_dir)
+    generate(tmp_path / "d", "occluded", "val", 4, tiny_dataset_config(), progress=False)
+    val = tmp_path / "d" / "occluded" / "val"
+    curve = listing_curve(model, val, thresholds=(0.2, 0.5, 0.8))
+    num, den = score_split(model, val)["enumerate"]
+    assert curve["success"][1] == pytest.approx(float(num.sum() / den.sum()), abs=1e-6)
+    assert curve["best"] in (0.2, 0.5, 0.8) and curve["scenes"] == len(num)
+    with pytest.raises(ActivesceneError, match="is a test part; expected val"):
+        listing_curve(model, tiny_data / "occluded" / "test")
+    folder = tmp_path / "m"
+    shutil.copytree(tiny_model_dir, folder)
+    set_list_threshold(folder, 0.01)  # lists every slot
+    calibrated = activescene.load_model(folder)  # checksums re-written: still loads verified
+    assert calibrated.config.list_threshold == 0.01
+    record = next(iter(read_scenes(val)))
+    listed = calibrated.observe().perceive_record(record, [0, 1]).objects()
+    assert len(listed) == calibrated.config.enumerate_cap
