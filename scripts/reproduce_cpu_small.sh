@@ -46,8 +46,8 @@ for run in $ALL_RUNS; do
     name=${run%%:*}
     [ -f runs/cpu-small-$name$SUFFIX/eval/metrics.json ] && evaluated+=(runs/cpu-small-$name$SUFFIX)
 done
-.venv/bin/python scripts/combine_evaluations.py "${evaluated[@]}" --out "$OUT"
+$A evaluate "${evaluated[@]}" --combine --out "$OUT"
 if [[ " ${runs[*]} " == *" runs/cpu-small-scene_map$SUFFIX "* && " ${runs[*]} " == *" runs/cpu-small-scene_map-memoryless$SUFFIX "* ]]; then
-    .venv/bin/python scripts/paired_difference.py runs/cpu-small-scene_map$SUFFIX \
-        runs/cpu-small-scene_map-memoryless$SUFFIX --data data/cpu-small/occluded/test > "$OUT/paired.md"
+    $A evaluate runs/cpu-small-scene_map$SUFFIX runs/cpu-small-scene_map-memoryless$SUFFIX --paired \
+        --data data/cpu-small/occluded/test --out "$OUT"
 fi

@@ -30,8 +30,14 @@ EXTRAS="${EXTRAS:-dev,rl,viz}"
 "$VENV/bin/python" -m pip install -q --upgrade pip
 # PyTorch first, pinned here only (the package asks for torch>=2.3): this version's CPU build lies
 # on the project's machines; elsewhere set TORCH_SPEC to the build you want (e.g. a CUDA one).
-"$VENV/bin/python" -c "import torch" 2>/dev/null || "$VENV/bin/python" -m pip install -q "${TORCH_SPEC:-torch==2.13.0}"
+step() { echo "setup: $* ($(date +%H:%M:%S))"; }
+"$VENV/bin/python" -c "import torch" 2>/dev/null || {
+    step "installing ${TORCH_SPEC:-torch==2.13.0} (the CPU build on disk here: seconds; a download elsewhere: minutes)"
+    "$VENV/bin/python" -m pip install -q "${TORCH_SPEC:-torch==2.13.0}"
+}
+step "installing activescene[$EXTRAS] and its dependencies (about a minute on a fresh venv)"
 "$VENV/bin/python" -m pip install -q -e ".[$EXTRAS]"
+step "installed into $VENV"
 
 if [ "${ACTIVESCENE_SKIP_DEMO:-0}" != "1" ]; then
     "$VENV/bin/activescene" demo --out runs/demo

@@ -74,15 +74,22 @@ def test_paired_difference_of_two_constant_models_by_hand(tiny_data, tmp_path):
     data = tiny_data / "occluded" / "test"
     constant_model(tmp_path / "red", COLORS.index("red"), SHAPES.index("cube"))
     constant_model(tmp_path / "blue", COLORS.index("blue"), SHAPES.index("cube"))
-    script = load_script("paired_difference")
-    a, b = script.scores(tmp_path / "red", data, 4, 0), script.scores(tmp_path / "blue", data, 4, 0)
+    from activescene.cli import main
+    from activescene.evaluate.combine import paired_rows
+
+    rows = {r["stream"]: r for r in paired_rows(tmp_path / "red", tmp_path / "blue", data, 4, 100)}
     scenes = [r.meta["objects"] for r in read_scenes(data)]
     reds = sum((o["shape"], o["color"]) == ("cube", "red") for objects in scenes for o in objects)
     blues = sum((o["shape"], o["color"]) == ("cube", "blue") for objects in scenes for o in objects)
     total = sum(len(objects) for objects in scenes)
-    d = script.paired_difference(a["position_to_class"], b["position_to_class"], 100)
+    d = rows["position_to_class"]
     assert d["value"] == pytest.approx((reds - blues) / total) and d["scenes"] == 4
     assert d["low"] <= d["value"] <= d["high"]
+    argv = ["evaluate", str(tmp_path / "red"), str(tmp_path / "blue"), "--paired", "--data", str(data),
+            "--max-scenes", "4", "--bootstrap", "100", "--out", str(tmp_path / "p")]  # fmt: skip
+    assert main(argv) == 0
+    assert "| position_to_class | " in (tmp_path / "p" / "paired.md").read_text()
+    assert main(["evaluate", str(tmp_path / "red"), "--paired", "--data", str(data)]) == 2
 
 
 def test_stacking_and_rays_count_every_object_once(tiny_data, tmp_path):
@@ -97,9 +104,8 @@ def test_stacking_and_rays_count_every_object_once(tiny_data, tmp_path):
     assert rates["pixel_to_class"]["objects"] == rates["position_to_class"]["objects"] > 0
 
 
-def test_combine_evaluations_joins_runs_and_refuses_other_data(tmp_path, monkeypatch):
+def test_combine_evaluations_joins_runs_and_refuses_other_data(tmp_path):
     import json
-    import sys
 
     def evaluated(name: str, data: str, value: float) -> Path:
         score = {"value": value, "low": value - 0.01, "high": value + 0.01, "scenes": 10, "queries": 40.0}
@@ -112,15 +118,18 @@ def test_combine_evaluations_joins_runs_and_refuses_other_data(tmp_path, monkeyp
 
     a, b = evaluated("a", "d/occluded/test", 0.25), evaluated("b", "d/occluded/test", 0.5)
     other = evaluated("c", "elsewhere/occluded/test", 0.5)
-    script = load_script("combine_evaluations")
-    monkeypatch.setattr(sys, "argv", ["combine", str(a), str(b), "--out", str(tmp_path / "out")])
-    assert script.main() == 0
+    from activescene.cli import main
+    from activescene.errors import ConfigError
+    from activescene.evaluate.combine import combine_runs
+
+    assert main(["evaluate", str(a), str(b), "--combine", "--out", str(tmp_path / "out")]) == 0
     runs = json.loads((tmp_path / "out" / "metrics.json").read_text())["runs"]
     assert [r["run"] for r in runs] == ["a", "b"]
     assert "0.250" in (tmp_path / "out" / "tables.md").read_text()
-    monkeypatch.setattr(sys, "argv", ["combine", str(a), str(other), "--out", str(tmp_path / "out2")])
-    with pytest.raises(SystemExit, match="scored on"):
-        script.main()
+    with pytest.raises(ConfigError, match="scored on"):
+        combine_runs([a, other], tmp_path / "out2")
+    assert main(["evaluate", str(a), str(other), "--combine", "--out", str(tmp_path / "out3")]) == 2
+    assert not (tmp_path / "out3").exists()
 
 
 def test_tasks_from_answers_scores_every_task_on_every_scene(tiny_data, tmp_path):

@@ -279,6 +279,30 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     if args.out:  # before the evaluation: a bad --out fails at once, not after it
         make_folder(args.out, create=False)
+    if args.combine:
+        if args.out is None:
+            raise ConfigError("--combine writes the joined tables to --out DIR; name it")
+        from activescene.evaluate.combine import combine_runs
+
+        metrics, tables = combine_runs(args.runs, args.out)
+        print(tables.read_text())
+        print(f"wrote {metrics} and {tables}")
+        return 0
+    if args.data is None:
+        raise ConfigError("--data: name the dataset root or the part to evaluate on")
+    if args.paired:
+        if len(args.runs) != 2:
+            raise ConfigError(f"--paired compares two runs, A and B; got {len(args.runs)}")
+        from activescene.evaluate.combine import paired_rows, paired_table
+
+        rows = paired_rows(*args.runs, args.data, args.max_scenes, args.bootstrap, args.seed, args.device)
+        table = paired_table(*args.runs, args.data, rows)
+        print(table)
+        if args.out:
+            path = make_folder(args.out) / "paired.md"
+            path.write_text(table + "\n", encoding="utf-8")
+            print(f"wrote {path}")
+        return 0
     results = []
     for run in args.runs:
         result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
@@ -398,7 +422,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="docs/evaluation.md metrics with 95%% intervals; thesis-style tables")
     p.add_argument("runs", nargs="+", type=Path, help="run folder(s) made by train")
-    p.add_argument("--data", required=True, type=Path, help="dataset root with SPLIT/PART, or one test or val folder")
+    p.add_argument("--data", type=Path, help="dataset root with SPLIT/PART, or one test or val folder")
+    p.add_argument("--combine", action="store_true", help="join the runs' own eval/metrics.json into --out, "
+                   "reading no data (runs evaluated at different times)")  # fmt: skip
+    p.add_argument("--paired", action="store_true", help="two runs A B on the same clips of one --data part: "
+                   "A minus B per stream with a paired 95%% interval")  # fmt: skip
     p.add_argument(
         "--part",
         choices=["test", "val"],

@@ -1,0 +1,72 @@
+"""Tables from evaluations already made, and paired differences: ``activescene evaluate --combine`` and
+``activescene evaluate --paired``.
+
+``combine_runs``: runs trained in different sessions are evaluated separately (each writes
+``RUN/eval/metrics.json``); this joins their scores into one ``metrics.json`` and ``tables.md`` without reading
+the test parts again. It refuses runs scored on different folders or parts, and a run whose newest checkpoint
+is newer than its evaluation.
+
+``paired_rows``: two models that differ by less than the width of their own intervals can still differ
+reliably, because both answer the same scenes and the scenes' difficulty is shared. This scores both on the
+evaluation's clips (docs/evaluation.md) and resamples the scenes once for both, so the interval is that of
+the difference (A minus B; for class_to_position, an error, below zero means A is better).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from activescene.errors import ConfigError
+from activescene.evaluate.metrics import paired_difference
+from activescene.evaluate.report import write_report
+from activescene.evaluate.scoring import score_split
+from activescene.models.io import find_checkpoint, load_model_weights
+
+
+def scored_on(result: dict[str, Any]) -> dict[str, tuple[str, str]]:
+    """{split: (folder, part)} a run's evaluation read."""
+    return {split: (scores.get("_data"), scores.get("_part")) for split, scores in result["splits"].items()}
+
+
+def combine_runs(runs: list[Path | str], out: Path | str) -> tuple[Path, Path]:
+    """One ``metrics.json`` and ``tables.md`` in ``out`` from each run's own ``eval/metrics.json``."""
+    results = []
+    for run in map(Path, runs):
+        path = run / "eval" / "metrics.json"
+        if not path.is_file():
+            raise ConfigError(f"{path}: missing; run activescene evaluate {run} --data ... first")
+        try:
+            (result,) = json.loads(path.read_text(encoding="utf-8"))["runs"]
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"{path}: not one run's evaluation ({exc})") from exc
+        found = find_checkpoint(run)
+        if found is not None and found[1] != result["step"]:
+            raise ConfigError(f"{path}: scores step {result['step']}, the run's newest checkpoint is step "
+                              f"{found[1]}; evaluate it again")  # fmt: skip
+        if results and scored_on(result) != scored_on(results[0]):
+            raise ConfigError(f"{path}: scored on {scored_on(result)}, {runs[0]} on {scored_on(results[0])}")
+        results.append(result)
+    return write_report(results, out)
+
+
+def paired_rows(
+    a: Path | str, b: Path | str, data: Path | str, scenes: int | None = None, resamples: int = 1000,
+    seed: int = 0, device: str = "cpu",
+) -> list[dict[str, Any]]:  # fmt: skip
+    """Per stream: A minus B on the same clips of one part, with the paired 95% interval."""
+    from activescene.data.read import check_part
+
+    check_part(data, ("test", "val"), "--data")
+    first = score_split(load_model_weights(a, device), data, seed, scenes, device=device)
+    second = score_split(load_model_weights(b, device), data, seed, scenes, device=device)
+    return [{"stream": name, **paired_difference(first[name], second[name], resamples, seed)}
+            for name in sorted(set(first) & set(second))]  # fmt: skip
+
+
+def paired_table(a: Path | str, b: Path | str, data: Path | str, rows: list[dict[str, Any]]) -> str:
+    lines = [f"{a} minus {b}, {data}", "", "| stream | difference [95% paired interval] | scenes |", "|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['stream']} | {r['value']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}] | {r['scenes']} |")
+    return "\n".join(lines)
