@@ -110,3 +110,41 @@ def test_benchmarks_run(tmp_path: Path, script: str):
     assert result.returncode == 0, result.stderr
     assert json.loads(out.read_text())["benchmark"] == name.removesuffix(".py")
     assert len(result.stdout.strip().splitlines()) == 1, "one summary line"
+
+
+@pytest.mark.slow
+def test_every_verb_runs_end_to_end(tmp_path: Path, capsys):
+    """Every verb of the CLI on one tiny pipeline, in the order a user runs them (``bundle`` writes into the
+    package, so it is tested through ``activescene.bundle.bundle(root=...)`` in tests/test_query.py)."""
+    import yaml
+
+    from activescene.train.config import dump_run_config
+    from conftest import tiny_run_config
+
+    data, run = tmp_path / "data", tmp_path / "run"
+    assert main(["generate-suite", "--out", str(data), "--train", "4", "--val", "4", "--test", "4",
+                 "--resolution", "32", "--views", "6", "--scenes-per-shard", "2", "--quiet"]) == 0  # fmt: skip
+    assert main(["verify", str(data)]) == 0
+    assert main(["show", str(data / "occluded" / "val"), "--out", str(tmp_path / "scene.png")]) == 0
+    config = tiny_run_config(data, steps=2, train_data=[str(data / "clear" / "train")],
+                             val_data=[str(data / "occluded" / "val")], val_every=2, val_scenes=4)  # fmt: skip
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump(dump_run_config(config)))
+    assert main(["train", "--config", str(tmp_path / "run.yaml"), "--print-config"]) == 0
+    assert "train.steps: 2" in capsys.readouterr().out
+    assert main(["train", "--config", str(tmp_path / "run.yaml"), "--out", str(run), "--quiet"]) == 0
+    assert main(["evaluate", str(run), "--data", str(data), "--quiet", "--bootstrap", "50"]) == 0
+    assert (run / "eval" / "tables.md").exists()
+    assert main(["calibrate", str(run), "--data", str(data / "occluded" / "val"), "--quiet"]) == 0
+    assert main(["search-plan", str(run), "--data", str(data / "occluded" / "val"), "--episodes", "4", "--frames",
+                 "3", "--beam", "2", "--quiet"]) == 0  # fmt: skip
+    assert (run / "plan.json").exists()
+    assert main(["evaluate-active", str(run), "--data", str(data / "occluded" / "test"), "--episodes", "4",
+                 "--frames", "3", "--policies", "random", "static+1", "open-loop", "--bootstrap", "20",
+                 "--out", str(tmp_path / "active"), "--quiet"]) == 0  # fmt: skip
+    assert (tmp_path / "active" / "active.md").exists()
+    assert main(["few-shot", "contains-red", "--model", str(run), "--data", str(data), "--train-scenes", "4",
+                 "--test-scenes", "4", "--head", "program", "--test-part", "val", "--save", str(tmp_path / "head"),
+                 "--quiet"]) == 0  # fmt: skip
+    assert (tmp_path / "head" / "head.json").exists()
+    assert main(["demo", "--model", str(run), "--out", str(tmp_path / "demo"), "--seed", "3"]) == 0
+    assert (tmp_path / "demo" / "demo.png").exists()
