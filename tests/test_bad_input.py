@@ -488,6 +488,34 @@ CASES: dict[str, Case] = {
     ),  # fmt: skip
     "show rerun not rrd": Case(["show", "{data}", "--rerun", "{tmp}/x.png"], "--rerun {tmp}/x.png: name a .rrd file"),
     "demo rerun a folder": Case(["demo", "--out", "{tmp}/d", "--rerun", "{tmp}"], "is a folder; name a .rrd file"),
+    "calibrate write a bundle": Case(
+        ["calibrate", "cpu-small", "--data", "{data}/occluded/val", "--write"], "a model bundled with the package"
+    ),  # fmt: skip
+    "calibrate test part": Case(["calibrate", "{run}", "--data", "{data}/occluded/test"], "is a test part"),
+    "calibrate part twice": Case(
+        ["calibrate", "{run}", "--data", "{data}/occluded/val", "{data}/occluded/val"], "a part named twice"
+    ),  # fmt: skip
+    "few-shot empty module": Case(["few-shot", ":x", "--model", "{run}", "--data", "{data}"], "expected MODULE:NAME"),
+    "few-shot relative module": Case(["few-shot", ".:x", "--model", "{run}", "--data", "{data}"], "MODULE:NAME"),
+    "few-shot no module": Case(
+        ["few-shot", "no_such_module_zz:x", "--model", "{run}", "--data", "{data}"], "cannot import 'no_such_module_zz'"
+    ),  # fmt: skip
+    "few-shot save not empty": Case(
+        ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--save", "{tmp}/h"],
+        "not empty",
+        files={"h/notes.txt": "mine"},
+    ),  # fmt: skip
+    "plan out someone's file": Case(
+        ["search-plan", "{run}", "--data", "{data}/occluded/val", "--out", "{tmp}/mine.json"],
+        "exists and is not a plan",
+        files={"mine.json": '{"my": "data"}'},
+    ),  # fmt: skip
+    "plan out not json": Case(
+        ["search-plan", "{run}", "--data", "{data}/occluded/val", "--out", "{tmp}/p.txt"], "name a .json file"
+    ),  # fmt: skip
+    "unrecognized argument": Case(
+        ["evaluate", "{run}", "--data", "{data}", "--bogus"], "activescene evaluate: error: unrecognized arguments"
+    ),  # fmt: skip
     # demo
     "demo out is a file": Case(["demo", "--out", "{file}"], "is a file"),
     "demo seed -1": Case(["demo", "--out", "{tmp}/d", "--seed", "-1"], "argument --seed: must not be negative"),

@@ -430,7 +430,7 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
     train, test = tiny_data / "clear" / "train", tiny_data / "occluded" / "test"
     head = activescene.few_shot(model, "count-objects", train, test, train_scenes=8, test_scenes=4, head="program",
                                 resamples=20)  # fmt: skip
-    assert head.result["program"].startswith(("the number of listed", "whether the listing has no"))
+    assert head.result["program"].startswith(("the number of listed", "whether the listing has no", "always "))
     record = next(iter(read_scenes(test)))
     scene = model.observe().perceive_record(record, [0, 1, 2])
     answer = scene.ask(head)
@@ -447,7 +447,13 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
         load_head(tmp_path / "c", model)
     assert load_head(tmp_path / "c", model, task=custom).task is custom
     with pytest.raises(ConfigError, match="not a saved few-shot head"):
-        load_head(tmp_path, model)
+        load_head(tmp_path / "nothing", model)
+    with pytest.raises(ConfigError, match="--save .*: not empty"):
+        head.save(tmp_path / "head")  # another head is there: refused, not overwritten
+    torch.manual_seed(1)
+    other = build_model(model.network.config)
+    with pytest.raises(ConfigError, match="a head learned on another model"):
+        load_head(folder, other)
 
 
 def test_few_shot_cli_takes_a_task_of_ones_own_and_keeps_the_head(tiny_data, tiny_model_dir, tmp_path, monkeypatch,

@@ -85,8 +85,7 @@ def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tm
     (mine / "log.jsonl").write_text("my notes\n")
     with pytest.raises(ConfigError, match="not empty and not a run folder"):
         train(config, mine, progress=False)
-    kept = sorted(p.name for p in mine.iterdir() if not p.name.startswith(".lock"))  # the writers' lock: kept
-    assert (mine / "log.jsonl").read_text() == "my notes\n" and kept == ["log.jsonl"]
+    assert (mine / "log.jsonl").read_text() == "my notes\n" and [p.name for p in mine.iterdir()] == ["log.jsonl"]
     with pytest.raises(ConfigError, match="nothing to resume"):
         (tmp_path / "empty").mkdir()
         train(config, tmp_path / "empty", resume=True, progress=False)

@@ -194,11 +194,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from activescene.evaluate.calibrate import curve_table, listing_curve, set_list_threshold
     from activescene.models.io import load_model_weights
 
+    if args.write and not args.force:  # refused before the work, not after it
+        from activescene.evaluate.calibrate import check_writable
+
+        check_writable(args.model)
     model = load_model_weights(args.model, args.device)
     curve = listing_curve(model, args.data, max_scenes=args.max_scenes, device=args.device, progress=not args.quiet)
     print(curve_table(curve))
     if args.write:
-        folder = set_list_threshold(args.model, curve["best"])
+        folder = set_list_threshold(args.model, curve["best"], force=args.force)
         print(f"wrote model.list_threshold {curve['best']} into {folder / 'model.json'} (checksums re-written)")
     else:
         print(f"best threshold {curve['best']} (the model has {curve['current']}); --write stores it in the model")
@@ -223,12 +227,18 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     if args.test_part not in ("test", "val"):
         raise ConfigError(f"--test-part: expected test or val, got {args.test_part!r}")
     task = task_from_spec(args.task, args.classes)
+    if args.save:
+        from activescene.fewshot import check_head_folder
+
+        check_head_folder(args.save)  # before the work
     model = load_model(args.model).network
     train = Path(args.data) / args.split / "train"
     test = Path(args.data) / args.split / args.test_part
     head = few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed,
                     head=args.head, progress=not args.quiet)  # fmt: skip
     results = [head.result]
+    if "warning" in head.result:
+        print(f"note: {head.result['warning']}", file=sys.stderr)
     if args.save:
         print(f"saved the head in {head.save(args.save)} (activescene.load_head)")
     if args.baseline_steps:
@@ -345,9 +355,20 @@ def cmd_search_plan(args: argparse.Namespace) -> int:
 
     if not Path(args.run).exists() and bundled_path(str(args.run)).is_dir() and args.out is None:
         raise ConfigError(f"{args.run} is a bundled model; pass --out FILE for its plan")
-    target = args.out or Path(args.run) / PLAN_FILE
-    if Path(target).is_dir():  # before the search: a bad --out fails at once
+    target = Path(args.out or Path(args.run) / PLAN_FILE)
+    if target.is_dir():  # before the search: a bad --out fails at once
         raise ConfigError(f"--out {target}: is a folder; name the plan's .json file")
+    if target.suffix.lower() != ".json":
+        raise ConfigError(f"--out {target}: name a .json file for the plan")
+    if target.is_file():  # a plan is replaced by a new one; anything else is someone's file
+        import json
+
+        try:
+            old = json.loads(target.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            old = None
+        if not (isinstance(old, dict) and "moves" in old):
+            raise ConfigError(f"--out {target}: exists and is not a plan; choose another file")
     if args.out:
         from activescene.locks import make_folder
 
@@ -363,8 +384,17 @@ def cmd_search_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line errors: ``activescene VERB: error: ...`` and where to look, without
+    the usage block (``--help`` still prints it)."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="activescene",
         description="Active scene understanding: RGB-D scene datasets, networks, training, evaluation.",
     )
@@ -398,7 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", type=Path, help="dataset folder or one shard")
     p.add_argument("--scene", help="scene id, e.g. occluded-train-000003 (default: the first)")
     p.add_argument("--out", type=Path, help="PNG to write (default: SCENE_ID.png)")
-    p.add_argument("--rerun", type=Path, help="write a 3D Rerun recording (.rrd) of the scene instead (the viz extra)")
+    p.add_argument("--rerun", type=Path, help="write a 3D Rerun recording (.rrd) of the scene (the viz extra); the "
+                   "contact sheet too only with --out")  # fmt: skip
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("train", help="train a scene-understanding model (CPU, GPU or torchrun)")
@@ -524,6 +555,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--write", action="store_true", help="store the best threshold in the model's model.json")
+    p.add_argument("--force", action="store_true", help="with --write, also into a model bundled with the package")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_calibrate)
 
@@ -539,9 +571,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args = build_parser().parse_args(argv)
-    except SystemExit as exc:  # argparse: --help, --version, or a bad argument (its usage and error printed)
+        args, extra = build_parser().parse_known_args(argv)
+    except SystemExit as exc:  # argparse: --help, --version, or a bad argument (its one error line printed)
         return exc.code if isinstance(exc.code, int) else 2
+    if extra and args.command == "train":  # key=value overrides on both sides of an option are still overrides
+        args.overrides = [*args.overrides, *(e for e in extra if "=" in e and not e.startswith("-"))]
+        extra = [e for e in extra if not ("=" in e and not e.startswith("-"))]
+    if extra:
+        print(f"activescene {args.command}: error: unrecognized arguments: {' '.join(extra)} "
+              f"(see activescene {args.command} --help)", file=sys.stderr)  # fmt: skip
+        return 2
     try:
         return args.func(args)
     except ActivesceneError as exc:  # the project's own input errors; anything else is a bug: its traceback shows

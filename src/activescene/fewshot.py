@@ -74,7 +74,8 @@ def task_by_name(name: str) -> Task:
     if name == "count-stacked":  # in the cpu-small scenes nearly every scene has a stack; how many is the question
         return Task(name, lambda meta: sum(o["below"] is not None for o in meta["objects"]), 11)
     raise ConfigError(
-        f"task {name!r}: expected contains-COLOUR, contains-SHAPE, count-objects, any-stacked or count-stacked"
+        f"task {name!r}: expected contains-COLOUR, contains-SHAPE, count-objects, any-stacked, count-stacked, or "
+        "MODULE:NAME for a task of your own"
     )
 
 
@@ -88,18 +89,20 @@ def task_from_spec(spec: str, classes: int = 2) -> Task:
     import sys
 
     module_name, _, attr = spec.partition(":")
+    if not module_name or module_name.startswith(".") or not attr:
+        raise ConfigError(f"task {spec!r}: expected MODULE:NAME, e.g. mytasks:two_reds (an absolute module name)")
     if "" not in sys.path and "." not in sys.path:
         sys.path.insert(0, "")  # the working folder, as ``python -m`` has it
     try:
         module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ConfigError(f"task {spec!r}: cannot import {module_name!r} ({exc})") from exc
+    except Exception as exc:  # noqa: BLE001 - the user's module: any error while importing it is theirs to see
+        raise ConfigError(f"task {spec!r}: cannot import {module_name!r} ({type(exc).__name__}: {exc})") from exc
     found = getattr(module, attr, None)
     if isinstance(found, Task):
         return found
     if callable(found):
         if classes < 2:
-            raise ConfigError(f"task {spec!r}: --classes must be at least 2, got {classes}")
+            raise ConfigError(f"--classes: a task has at least 2 labels, got {classes}")
         return Task(spec, found, classes)
     raise ConfigError(f"task {spec!r}: {module_name} has no Task or function {attr!r}")
 
@@ -173,13 +176,16 @@ PROGRAM_THRESHOLDS = (0.5, 0.3, 0.4, 0.2, 0.6)
 """Has-more thresholds a program may list at: the thesis's 0.5 first (ties go to the earlier one)."""
 
 
-def _programs(colours: int = NC, shapes: int = NS) -> list[tuple[float, str, int, str]]:
-    """The program library, simplest first: (threshold, what it counts, which one, output). ``what``: ``all``
-    listed objects, those ``on`` another, of one ``colour``, ``shape`` or ``class``; ``output``: ``count`` (the
-    number, capped at the last label) or ``none`` (1 when there is none)."""
+def _programs(classes: int, colours: int = NC, shapes: int = NS) -> list[tuple[float, str, int, str]]:
+    """The program library, simplest first: (threshold, what it counts, which one, output). First the constant
+    answers (``const``: always label ``which``), then ``what``: ``all`` listed objects, those ``on`` another, of
+    one ``colour``, ``shape`` or ``class``; ``output``: ``count`` (the number, capped at the last label) or
+    ``none`` (1 when there is none)."""
+    constants = [(0.5, "const", c, "const") for c in range(classes)]
     whats = [("all", 0), ("on", 0)] + [("colour", i) for i in range(colours)] + [("shape", j) for j in range(shapes)]
     whats += [("class", k) for k in range(colours * shapes)]
-    return [(t, what, which, out) for t in PROGRAM_THRESHOLDS for what, which in whats for out in ("count", "none")]
+    return constants + [(t, what, which, out) for t in PROGRAM_THRESHOLDS for what, which in whats
+                        for out in ("count", "none")]  # fmt: skip
 
 
 class ProgramHead(nn.Module):
@@ -192,12 +198,14 @@ class ProgramHead(nn.Module):
     def __init__(self, model: SceneModel, classes: int) -> None:
         super().__init__()
         self.classes = classes
-        self.library = _programs()
+        self.library = _programs(classes)
         self.register_buffer("choice", torch.tensor(0))
 
     def run(self, features: torch.Tensor, program: tuple[float, str, int, str]) -> torch.Tensor:
         """(B,) labels of one program on slot features (B, K, F)."""
         t, what, which, out = program
+        if what == "const":
+            return torch.full(features.shape[:-2], which, dtype=torch.long, device=features.device)
         listed = features[..., 0].sigmoid() >= t
         listed = torch.cumprod(listed.int(), -1).bool()  # a listing stops at the first slot below the threshold
         colour, shape = features[..., 1 : 1 + NC].argmax(-1), features[..., 1 + NC : 1 + NC + NS].argmax(-1)
@@ -219,6 +227,8 @@ class ProgramHead(nn.Module):
 
     def describe(self) -> str:
         t, what, which, out = self.library[int(self.choice)]
+        if what == "const":
+            return f"always {which} (no program over the listing labels the training scenes better)"
         noun = {"all": "objects", "on": "objects on another", "colour": f"{COLORS[which]} objects",
                 "shape": f"{SHAPES[which]}s",
                 "class": f"{COLORS[which % NC]} {SHAPES[which // NC]}s"}[what]  # fmt: skip
@@ -319,6 +329,8 @@ class FewShotHead:
     result: dict[str, Any]
     embedding_size: int
     """Of the model whose embedding it reads; a head is asked only of that model's scenes."""
+    model_id: str = ""
+    """``model_fingerprint`` of that model: ``load_head`` refuses a head learned on another one."""
 
     def predict(self, model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
         """(B,) labels for embeddings (B, E) of ``model``."""
@@ -335,16 +347,39 @@ class FewShotHead:
         task is found again by name, and ``load_head`` asks for the function of a task of one's own."""
         from safetensors.torch import save_file
 
+        check_head_folder(folder)
         from activescene.locks import make_folder
 
         folder = make_folder(folder)
         record = {"format": "activescene-head-v1", "task": self.task.name, "classes": self.task.classes,
-                  "kind": self.kind, "embedding_size": self.embedding_size, "result": self.result}  # fmt: skip
+                  "kind": self.kind, "embedding_size": self.embedding_size, "model": self.model_id,
+                  "result": self.result}  # fmt: skip
         if isinstance(self.net, ProgramHead):
             record["program"] = self.net.describe()
         save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, folder / "head.safetensors")
         (folder / "head.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
         return folder
+
+
+def model_fingerprint(model: SceneModel) -> str:
+    """16 hex digits of the SHA-256 of a model's weights: which model a head was learned on."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name, tensor in sorted(model.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()[:16]
+
+
+def check_head_folder(folder: Path | str) -> None:
+    """A head is saved into a new or empty folder: one that holds anything (another head, someone's files)
+    is refused, so nothing is overwritten."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"--save {folder}: is a file; name a folder for the head")
+    if folder.is_dir() and any(p for p in folder.iterdir() if not p.name.startswith(".lock")):
+        raise ConfigError(f"--save {folder}: not empty; save the head into a new or empty folder")
 
 
 def load_head(folder: Path | str, model: SceneModel | Any, task: Task | None = None) -> FewShotHead:
@@ -367,12 +402,16 @@ def load_head(folder: Path | str, model: SceneModel | Any, task: Task | None = N
         except ConfigError as exc:
             raise ConfigError(f"{folder}: head of the task {record['task']!r}, not a built-in one; pass its Task "
                               "(load_head(folder, model, task=...))") from exc  # fmt: skip
+    mine = model_fingerprint(model)
+    if record.get("model") and record["model"] != mine:
+        raise ConfigError(f"{folder}: a head learned on another model (weights {record['model']}, this one's "
+                          f"{mine}); load it with the model it was learned on")  # fmt: skip
     net = make_head(model, int(record["classes"]), record["kind"])
     try:
         net.load_state_dict(state)
     except RuntimeError as exc:
         raise ConfigError(f"{folder}: its weights do not fit a {record['kind']} head of this model ({exc})") from exc
-    return FewShotHead(task, record["kind"], net.eval(), record.get("result", {}), int(record["embedding_size"]))
+    return FewShotHead(task, record["kind"], net.eval(), record.get("result", {}), int(record["embedding_size"]), mine)
 
 
 def few_shot(
@@ -416,7 +455,10 @@ def few_shot(
                   minutes=(time.perf_counter() - start) / 60)  # fmt: skip
     if isinstance(net, ProgramHead):
         result["program"] = net.describe()
-    return FewShotHead(task, head, net, result, model.embedding_size)
+    if len(torch.unique(y_train)) == 1:
+        result["warning"] = (f"every one of the {train_scenes} training labels is {int(y_train[0])}: the head can "
+                             "only learn that constant; label more scenes, or scenes of both kinds")  # fmt: skip
+    return FewShotHead(task, head, net, result, model.embedding_size, model_fingerprint(model))
 
 
 def from_scratch(

@@ -220,7 +220,10 @@ class Scene:
         (0, ring radius, 0) in every ego frame, or at a height outside ``OBJECT_HEIGHTS``. With ``top_k``, the
         k most probable classes (an empty list where no object can stand)."""
         _check_top_k(top_k)
-        point = torch.as_tensor(position, dtype=torch.float32)
+        try:
+            point = torch.as_tensor(position, dtype=torch.float32)
+        except (TypeError, ValueError, RuntimeError):
+            point = torch.zeros(0)  # refused just below, naming what was given
         if point.shape != (3,) or not torch.isfinite(point).all():
             raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
         x, y, z = (float(v) for v in point)

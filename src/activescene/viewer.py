@@ -65,7 +65,7 @@ def check_rrd_path(out: Path | str) -> Path:
     out = Path(out)
     if out.is_dir():
         raise ConfigError(f"--rerun {out}: is a folder; name a .rrd file")
-    if out.suffix != ".rrd":
+    if out.suffix.lower() != ".rrd":
         raise ConfigError(f"--rerun {out}: name a .rrd file")
     make_folder(out.parent, create=False)
     return out

@@ -74,10 +74,14 @@ def load_plan(run: Path | str) -> OpenLoop | None:
     return OpenLoop(moves, name="open-loop")
 
 
-def resolve_policies(run: Path | str, model: SceneModel, names: tuple[str, ...], explicit: bool) -> list[Policy]:
+def resolve_policies(
+    run: Path | str, model: SceneModel, names: tuple[str, ...], explicit: bool, notes: list[str] | None = None
+) -> list[Policy]:
     """Policies by name; ``open-loop`` is the plan stored with the model. Where the model lacks what a policy
-    needs (a Q stream, a plan, a map), an explicit request is an error and a default one is dropped with a note."""
-    policies, notes = [], []
+    needs (a Q stream, a plan, a map), an explicit request is an error and a default one is dropped with a note
+    (printed, or appended to ``notes`` for the caller to print once its own checks have passed)."""
+    collect = notes
+    policies, notes = [], ([] if notes is None else notes)
     for name in names:
         if name == "greedy" and model.q_values is None:
             notes.append(f"{run}: no Q stream, so no greedy policy (train one: docs/active.md)")
@@ -93,8 +97,9 @@ def resolve_policies(run: Path | str, model: SceneModel, names: tuple[str, ...],
             continue
         if explicit:
             raise ConfigError(notes[-1])
-    for note in notes:
-        print(f"note: {note}", file=sys.stderr)
+    if collect is None:
+        for note in notes:
+            print(f"note: {note}", file=sys.stderr)
     if not policies:
         raise ConfigError("no policy left to evaluate")
     return policies
@@ -184,10 +189,15 @@ def evaluate_active(
     if not (Path(data) / "manifest.json").exists():
         raise ConfigError(f"--data {data}: name one part (e.g. {next(iter(parts.values()))}), not a dataset root")
     model = model if model is not None else load_model_weights(run, device)
-    chosen = resolve_policies(run, model, policies, explicit)
+    if not 1 <= frames <= MAX_FRAMES:
+        raise ConfigError(f"--frames: expected 1 to {MAX_FRAMES}, got {frames}")
+    notes: list[str] = []
+    chosen = resolve_policies(run, model, policies, explicit, notes)
     names = [p.name for p in chosen]
     if require_reference and reference not in names:
         raise ConfigError(f"--reference {reference!r}: not one of the policies evaluated ({', '.join(names)})")
+    for note in notes:  # the checks passed: what was dropped, said once
+        print(f"note: {note}", file=sys.stderr)
     reference = reference if reference in names else None
     runs = run_episodes(model, data, chosen, episodes, frames, seed, batch_size, device, num_workers, progress)
     summary = {}

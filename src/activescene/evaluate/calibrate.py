@@ -47,6 +47,8 @@ def listing_curve(
     parts = [Path(p) for p in data] if isinstance(data, list | tuple) else [Path(data)]
     for part in parts:
         check_part(part, ("val",), "--data")
+    if len({p.resolve() for p in parts}) < len(parts):
+        raise ConfigError(f"--data: a part named twice ({', '.join(map(str, parts))}); name each val part once")
     if "enumerate" not in model.streams:
         raise ConfigError("calibrate: this model has no enumerate stream, so no listing to calibrate")
     if not thresholds or any(not 0 < t < 1 for t in thresholds):
@@ -77,9 +79,22 @@ def listing_curve(
             "success": success, "best": thresholds[best], "current": mc.list_threshold}  # fmt: skip
 
 
-def set_list_threshold(path: Path | str, threshold: float) -> Path:
+def check_writable(path: Path | str) -> None:
+    """Refuse, before any work, to write into a model bundled with the package (``set_list_threshold``)."""
+    from activescene.models.io import bundled_path
+
+    folder = model_folder(path)
+    if bundled_path("x").parent.resolve() in folder.resolve().parents:
+        raise ConfigError(f"{path}: a model bundled with the package; --write would change what every user's "
+                          "load_model gives. Copy it (cp -r) and calibrate the copy, or pass --force")  # fmt: skip
+
+
+def set_list_threshold(path: Path | str, threshold: float, force: bool = False) -> Path:
     """Write ``model.list_threshold`` into a model folder's (or a run's newest checkpoint's) ``model.json``
-    and re-write its ``checksums.json`` (same files, same step); returns the folder."""
+    and re-write its ``checksums.json`` (same files, same step); returns the folder. A model bundled with the
+    package is changed only with ``force`` (it is what every user's ``load_model`` gives)."""
+    if not force:
+        check_writable(path)
     folder = model_folder(path)
     config = read_model_config(folder)
     new = from_dict(ModelConfig, {**to_dict(config), "list_threshold": float(threshold)})
@@ -92,9 +107,13 @@ def set_list_threshold(path: Path | str, threshold: float) -> Path:
 
 def curve_table(curve: dict[str, Any]) -> str:
     """The curve as a markdown table, the best threshold marked."""
-    lines = [f"Enumerate success on {curve['scenes']} scenes of {curve['data']} (evaluation clips, last frame):", "",
+    lines = [f"Enumerate success on {curve['scenes']} scenes of {curve['data']} (evaluation clips, last frame; "
+             "per scene correct / (correct + wrong + duplicates + missed), docs/evaluation.md):", "",
              "| threshold | success |", "|---|---|"]  # fmt: skip
     for t, s in zip(curve["thresholds"], curve["success"], strict=True):
         mark = " (best)" if t == curve["best"] else (" (current)" if t == curve["current"] else "")
         lines.append(f"| {t:.2f}{mark} | {s:.3f} |")
+    if curve["best"] in (min(curve["thresholds"]), max(curve["thresholds"])):
+        lines += ["", f"note: the best threshold, {curve['best']}, is at the edge of the thresholds tried: the best "
+                  "may lie beyond them (few scenes, or an untrained model)"]  # fmt: skip
     return "\n".join(lines)

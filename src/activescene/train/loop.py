@@ -91,6 +91,8 @@ def train(
     ctx = distributed.setup(tc.device)
     if tc.batch_size % ctx.world_size:
         raise ConfigError(f"train.batch_size {tc.batch_size} must be divisible by the {ctx.world_size} ranks")
+    if not resume:
+        _refuse_foreign_folder(run)  # before the lock: a folder of someone's files gets no lock file either
     # Rank 0 writes the run folder, and holds its lock while it does: a second run into it is refused.
     with folder_lock(run, "run folder") if ctx.is_main else contextlib.nullcontext():
         return _train(config, run, ctx, resume, progress, stop_at, trust_unverified)
@@ -290,18 +292,25 @@ def _truncate_log(run: Path, step: int) -> None:
         atomic_write_bytes(path, "".join(line + "\n" for line in kept).encode())
 
 
+def _refuse_foreign_folder(run: Path) -> None:
+    """A folder that holds files but no run (no ``config.json``) is someone's: refused, nothing touched."""
+    if not run.is_dir():
+        return
+    entries = [p for p in run.iterdir() if not p.name.startswith(".lock")]
+    if entries and not (run / "config.json").is_file():
+        raise ConfigError(f"{run}: not empty and not a run folder (no config.json; it holds {entries[0].name}); "
+                          "train into an empty or new --out, nothing here is touched")  # fmt: skip
+
+
 def _same_run_again(run: Path, config: RunConfig, loud: bool) -> bool:
     """Whether a fresh ``train`` into ``run`` continues it: True when ``run`` holds a checkpoint of this very
     config (the same command, rerun after an interrupt, resumes as ``--resume`` would). A folder with anything
     else in it (another run, or files that are no run's) is refused, naming it; nothing in it is touched."""
     if not run.is_dir():
         return False
-    entries = [p for p in run.iterdir() if not p.name.startswith(".lock")]
-    if not entries:
+    if not any(p for p in run.iterdir() if not p.name.startswith(".lock")):
         return False
-    if not (run / "config.json").is_file():
-        raise ConfigError(f"{run}: not empty and not a run folder (no config.json; it holds {entries[0].name}); "
-                          "train into an empty or new --out, nothing here is touched")  # fmt: skip
+    _refuse_foreign_folder(run)
     same = read_config(run) == config
     if any((run / name).exists() for name in FOLDERS):
         if not same:
