@@ -417,6 +417,10 @@ def test_the_program_head_picks_the_program_that_labels_the_scenes():
     assert head.fit(x[:20], truth[:20]) == 1.0
     assert head.describe() == "the number of listed red objects (listing threshold 0.3)"
     assert torch.equal(head(x[20:]).argmax(-1), truth[20:])
+    red_cones = ((colours == 0) & (shapes == 3) & (torch.arange(K) < 5)).sum(1).clamp(max=1)
+    class_head = ProgramHead(None, 2)
+    class_head.fit(x, red_cones)
+    assert class_head.describe() == "the number of listed red cones (listing threshold 0.3)"
     none_blue = ((colours == 2) & (torch.arange(K) < 3)).sum(1).eq(0).long()  # 0.5: the first three slots
     binary = ProgramHead(None, 2)
     binary.fit(x[:20], none_blue[:20])

@@ -229,9 +229,14 @@ class ProgramHead(nn.Module):
         t, what, which, out = self.library[int(self.choice)]
         if what == "const":
             return f"always {which} (no program over the listing labels the training scenes better)"
-        noun = {"all": "objects", "on": "objects on another", "colour": f"{COLORS[which]} objects",
-                "shape": f"{SHAPES[which]}s",
-                "class": f"{COLORS[which % NC]} {SHAPES[which // NC]}s"}[what]  # fmt: skip
+        if what == "colour":
+            noun = f"{COLORS[which]} objects"
+        elif what == "shape":
+            noun = f"{SHAPES[which]}s"
+        elif what == "class":  # class index = shape * 7 + colour
+            noun = f"{COLORS[which % NC]} {SHAPES[which // NC]}s"
+        else:
+            noun = {"all": "objects", "on": "objects on another"}[what]
         said = f"the number of listed {noun}" if out == "count" else f"whether the listing has no {noun}"
         return f"{said} (listing threshold {t})"
 
