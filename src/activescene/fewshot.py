@@ -38,6 +38,7 @@ from activescene.evaluate.metrics import summarize
 from activescene.models.model import SceneModel, build_model
 from activescene.models.streams import NC, NS
 from activescene.progress import bar
+from activescene.protocol import EVAL_FRAMES
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES
 
 
@@ -480,7 +481,7 @@ def from_scratch(
     fresh = build_model(mc)
     net = make_head(fresh, task.classes, head)
     opt = torch.optim.AdamW([*fresh.parameters(), *net.parameters()], lr)  # the streams the head reads, too
-    clips = ClipDataset(train, 18, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale,
+    clips = ClipDataset(train, EVAL_FRAMES, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale,
                         trajectory="sweep")  # fmt: skip
     labels = labels_of(train, train_scenes, task)
     sampler = StepBatchSampler(train_scenes, batch, steps, seed)

@@ -51,6 +51,7 @@ from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.io import load_model_weights
 from activescene.models.model import SceneModel
+from activescene.protocol import EPISODE_FRAMES
 
 OBSERVATIONS = ("frame", "image", "embedding", "map")
 REWARDS = ("loss", "success")
@@ -171,8 +172,9 @@ class _ActiveViewBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
-        self, data: str | Path, model: SceneModel | str | Path, frames: int = 14, include_embedding: bool = False,
-        device: str = "cpu", render_mode: str | None = None, observation: str = "frame", reward: str = "loss",
+        self, data: str | Path, model: SceneModel | str | Path, frames: int = EPISODE_FRAMES,
+        include_embedding: bool = False, device: str = "cpu", render_mode: str | None = None,
+        observation: str = "frame", reward: str = "loss",
     ) -> None:  # fmt: skip
         if frames < 1:
             raise ConfigError(f"frames must be at least 1, got {frames}")
@@ -261,7 +263,7 @@ def view_clip(record: SceneRecord, view: int, model: SceneModel, rng: np.random.
 class ActiveViewEnv(_ActiveViewBase):
     """Discrete moves of -5, -2, -1, 0, +1, +2, +5 views along the ring of pre-rendered views."""
 
-    def __init__(self, data, model, frames: int = 14, include_embedding: bool = False, device: str = "cpu",
+    def __init__(self, data, model, frames: int = EPISODE_FRAMES, include_embedding: bool = False, device: str = "cpu",
                  render_mode: str | None = None, observation: str = "frame", reward: str = "loss") -> None:  # fmt: skip
         super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
         self.action_space = spaces.Discrete(len(ACTIONS))
@@ -293,7 +295,7 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
     matches the largest discrete move of 5 views).
     """
 
-    def __init__(self, data, model, frames: int = 14, include_embedding: bool = False, device: str = "cpu",
+    def __init__(self, data, model, frames: int = EPISODE_FRAMES, include_embedding: bool = False, device: str = "cpu",
                  render_mode: str | None = None, max_turn_deg: float = 50.0, observation: str = "frame",
                  reward: str = "loss") -> None:  # fmt: skip
         super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
@@ -353,7 +355,7 @@ class ActiveViewVectorEnv(VectorEnv):
         render_mode: str | None = None, max_episode_steps: int | None = None,
     ) -> None:  # fmt: skip
         # gym.make_vec passes the registered episode length (13 steps); ``frames``, where given, decides.
-        frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else 14)
+        frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else EPISODE_FRAMES)
         if num_envs < 1:
             raise ConfigError(f"num_envs must be at least 1, got {num_envs}")
         if frames < 1:

@@ -27,6 +27,7 @@ from activescene.data.read import check_part
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.model import SceneModel
+from activescene.protocol import EPISODE_FRAMES
 
 
 def check_val_part(data: Path | str) -> None:
@@ -37,8 +38,8 @@ def check_val_part(data: Path | str) -> None:
 
 @torch.no_grad()
 def search_plan(
-    model: SceneModel, data: Path | str, episodes: int = 300, frames: int = 14, beam: int = 8, seed: int = 0,
-    batch_size: int = 100, device: str = "cpu", progress: bool = False,
+    model: SceneModel, data: Path | str, episodes: int = 300, frames: int = EPISODE_FRAMES, beam: int = 8,
+    seed: int = 0, batch_size: int = 100, device: str = "cpu", progress: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
     """The best fixed sequence of ``frames - 1`` moves on ``episodes`` episodes of a val part: ``moves``, the
     mean success after each frame (``mean``) and its mean over frames 2 to ``frames`` (``score``)."""

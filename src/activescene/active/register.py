@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from activescene.protocol import EPISODE_FRAMES
+
 IDS = {
     "activescene/ActiveView-v0": "activescene.active.env:ActiveViewEnv",
     "activescene/ActiveViewContinuous-v0": "activescene.active.env:ActiveViewContinuousEnv",
@@ -14,7 +16,7 @@ VECTOR_IDS = {"activescene/ActiveView-v0": "activescene.active.env:ActiveViewVec
 """``gym.make_vec(ID, num_envs=N, vectorization_mode="vector_entry_point", ...)``: N episodes, one batched model
 call per step."""
 
-EPISODE_STEPS = 13
+EPISODE_STEPS = EPISODE_FRAMES - 1
 """Steps of a default episode (14 frames: the reset frame and 13 moves); ``gym.make`` wraps the environment in a
 ``TimeLimit`` of this many steps. With ``frames=F`` pass ``max_episode_steps=F - 1`` too."""
 

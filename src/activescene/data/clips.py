@@ -29,10 +29,12 @@ from torch.utils.data import Dataset, Sampler
 from activescene.data.codec import SceneRecord, decode_sample
 from activescene.data.read import check_sample, list_shards, read_checked
 from activescene.errors import DatasetError
+from activescene.protocol import EVAL_FRAMES, EVAL_STEP
 from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
 
 ACTIONS = (-5, -2, -1, 0, 1, 2, 5)
 """Moves along the ring of views (docs/active.md)."""
+
 STACK_ALONE, STACK_HAS_BELOW, STACK_HAS_ABOVE = 0, 1, 2
 NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
 SEG_ROOM, SEG_OBSTACLE, SEG_SKY = NUM_CLASSES, NUM_CLASSES + 1, NUM_CLASSES + 2
@@ -366,8 +368,9 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
 
 
 def evaluation_dataset(path: Path | str, max_objects: int, resolution: int | None, depth_scale: float) -> ClipDataset:
-    """docs/evaluation.md clips: 18 frames along +2 from a seeded start."""
-    return ClipDataset(path, 18, max_objects, fixed_step=2, resolution=resolution, depth_scale=depth_scale)
+    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start."""
+    return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, resolution=resolution,
+                       depth_scale=depth_scale)  # fmt: skip
 
 
 def collate(items: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:

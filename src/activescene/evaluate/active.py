@@ -37,6 +37,7 @@ from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
 from activescene.models.io import PLAN_FILE, load_model_weights, model_folder
 from activescene.models.model import SceneModel
+from activescene.protocol import EPISODE_FRAMES
 
 DEFAULT_POLICIES = ("greedy", "open-loop", "nbv-entropy", "nbv-coverage", "static+5", "static+2", "static+1", "random",
                     "oracle")  # fmt: skip
@@ -145,8 +146,8 @@ def run_episodes(
 
 
 def run_agent(
-    act, data: Path | str, model: SceneModel | str | Path, episodes: int = 500, frames: int = 14, seed: int = 0,
-    num_envs: int = 50, observation: str = "frame", device: str = "cpu",
+    act, data: Path | str, model: SceneModel | str | Path, episodes: int = 500, frames: int = EPISODE_FRAMES,
+    seed: int = 0, num_envs: int = 50, observation: str = "frame", device: str = "cpu",
 ) -> np.ndarray:  # fmt: skip
     """Any agent on the episodes every policy watches (``active_episodes``), through the vector environment:
     ``act(observations, infos)`` returns the moves (num_envs,) for a batch of observations in the
@@ -176,7 +177,7 @@ def run_agent(
 
 @torch.no_grad()
 def evaluate_active(
-    run: Path | str, data: Path | str, episodes: int = 500, frames: int = 14,
+    run: Path | str, data: Path | str, episodes: int = 500, frames: int = EPISODE_FRAMES,
     policies: tuple[str, ...] = DEFAULT_POLICIES, seed: int = 0, batch_size: int = 50, resamples: int = 1000,
     device: str = "cpu", num_workers: int = 0, allow_incomplete: bool = False, reference: str | None = "greedy",
     explicit: bool = False, progress: bool = False, model: SceneModel | None = None, require_reference: bool = False,

@@ -14,6 +14,7 @@ from activescene.data.clips import TRAJECTORIES
 from activescene.devices import parse_device
 from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
+from activescene.protocol import EPISODE_FRAMES
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,7 @@ class TrainConfig:
     active: bool = False
     """Active vision (docs/active.md): episodes chosen epsilon-greedily by the Q stream (needs model.q_values),
     supervised losses on every frame, and the Q stream regressed on Monte-Carlo returns."""
-    episode_frames: int = 14
+    episode_frames: int = EPISODE_FRAMES
     gamma: float = 0.99
     epsilon_start: float = 1.0
     epsilon_decay: float = 0.9999

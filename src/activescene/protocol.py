@@ -1,0 +1,10 @@
+"""The protocol's numbers, one home each (no imports: the Gymnasium entry point reads it too).
+
+docs/evaluation.md and docs/active.md describe them; every default that means one of these uses it.
+"""
+
+EVAL_FRAMES, EVAL_STEP = 18, 2
+"""The evaluation clip: 18 frames along +2 views from a seeded start (the thesis's)."""
+
+EPISODE_FRAMES = 14
+"""Frames of an active-vision episode: the first view and 13 moves (the thesis's)."""
