@@ -142,7 +142,7 @@ def cmd_generate_suite(args: argparse.Namespace) -> int:
 def cmd_verify(args: argparse.Namespace) -> int:
     from activescene.data.verify import verify
 
-    report = verify(args.path)
+    report = verify(args.path, progress=not args.quiet and sys.stderr.isatty())  # a bar on a terminal only
     for problem in report.problems:
         print(f"FAIL {problem}")
     status = "OK" if report.ok else f"{len(report.problems)} problem(s)"
@@ -422,6 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("verify", help="re-read every shard; check checksums, schema and arrays")
     p.add_argument("path", type=Path, help="dataset folder or one shard")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_verify)
 
     p = sub.add_parser("show", help="contact sheet of one scene (RGB, depth, mask, top-down map)")

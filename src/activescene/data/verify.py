@@ -209,8 +209,11 @@ def _made_with(manifest_path: Path, manifest: dict) -> tuple[dict | None, str | 
     return {**{k: manifest.get(k) for k in keys}, "config": config}, None
 
 
-def verify(path: Path | str) -> VerifyReport:
-    """Verify a dataset folder (every manifest below it) or a single shard."""
+def verify(path: Path | str, progress: bool = False) -> VerifyReport:
+    """Verify a dataset folder (every manifest below it) or a single shard; ``progress``: a bar (shards, rate,
+    ETA) per part."""
+    from activescene.progress import bar
+
     path = Path(path)
     report = VerifyReport()
     if path.is_file():
@@ -254,7 +257,9 @@ def verify(path: Path | str) -> VerifyReport:
         if not isinstance(camera, dict):
             report.problems.append(f"{manifest_path}: config lacks scene.camera")
             camera = None
+        shown = bar(len(entries), f"verify {folder.parent.name}/{folder.name}", progress, "shard")
         for entry in entries:
+            shown.update()
             shard = folder / entry["file"]
             if not shard.exists():
                 report.problems.append(f"{shard}: listed in {manifest_path} but missing")
@@ -283,6 +288,7 @@ def verify(path: Path | str) -> VerifyReport:
             first = entry["first_index"]
             expected = [scene_id(manifest["split"], manifest["part"], i) for i in range(first, first + entry["count"])]
             verify_shard(shard, expected, report, camera, made_with)
+        shown.close()
     return report
 
 
