@@ -20,8 +20,8 @@ from activescene.data.clips import (
 from activescene.data.read import read_scenes
 from activescene.models import ModelConfig, build_model
 from activescene.models.dense import labels_at, pose_loss
+from activescene.models.geometry import camera_rays, cell_index, ego_points, ego_to_world, splat, world_to_ego
 from activescene.models.map_streams import MapEnumerate, MapView, focal_loss
-from activescene.models.scene_map import camera_rays, cell_index, ego_points, ego_to_world, splat, world_to_ego
 from conftest import TINY_MODEL
 
 

@@ -39,9 +39,9 @@ from activescene.data.clips import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HA
 from activescene.data.codec import SceneRecord
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
+from activescene.models.geometry import POSE_SIZE, ego_to_world
 from activescene.models.io import bundled_path, load_trained, resolve
 from activescene.models.model import SceneModel
-from activescene.models.scene_map import POSE_SIZE, ego_to_world
 from activescene.scene.config import SceneConfig
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
 

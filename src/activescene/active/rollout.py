@@ -25,8 +25,8 @@ import numpy as np
 import torch
 
 from activescene.data.clips import ACTIONS, PER_STEP_KEYS
+from activescene.models.geometry import POSE_SIZE
 from activescene.models.model import SceneModel
-from activescene.models.scene_map import POSE_SIZE
 
 if TYPE_CHECKING:
     from activescene.active.policies import Policy

@@ -38,8 +38,8 @@ from torch import nn
 
 from activescene.models.config import ModelConfig
 from activescene.models.encoders import conv_norm, he_conv
+from activescene.models.geometry import POSE_SIZE, ego_points, ego_to_world, world_to_ego
 from activescene.models.registry import register_stream
-from activescene.models.scene_map import POSE_SIZE, ego_points, ego_to_world, world_to_ego
 from activescene.models.streams import (
     NC,
     NS,

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 
 from activescene.models.config import ModelConfig
-from activescene.models.scene_map import POSE_SIZE, ego_to_world, world_to_ego
+from activescene.models.geometry import POSE_SIZE, ego_to_world, world_to_ego
 
 ENTROPY_MAX = math.log(2) + math.log(7) + math.log(5)
 """The uncertainty of a cell never seen: is there an object (one bit), which of 7 colours and 5 shapes."""

@@ -30,7 +30,7 @@ from torch import nn
 from activescene.data.clips import ACTIONS
 from activescene.models.config import ModelConfig
 from activescene.models.encoders import he_conv
-from activescene.models.scene_map import POSE_SIZE
+from activescene.models.geometry import POSE_SIZE
 from activescene.models.view_geometry import memory_grid, seen_cells, view_grids
 
 HISTORY_BINS = 8

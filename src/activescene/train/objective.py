@@ -23,8 +23,8 @@ from activescene.active.policies import EpsilonGreedy, sweep_move
 from activescene.active.qlearning import discounted_returns, epsilon, q_loss, rewards_from_losses
 from activescene.active.rollout import Observations, enumerate_success, rollout, select_views
 from activescene.data.clips import ACTIONS
+from activescene.models.geometry import POSE_SIZE
 from activescene.models.model import SceneModel
-from activescene.models.scene_map import POSE_SIZE
 from activescene.train.config import TrainConfig
 
 
