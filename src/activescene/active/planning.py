@@ -19,10 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch.utils.data import DataLoader
 
 from activescene.active.rollout import Observations, enumerate_success, select_views
-from activescene.data.clips import ACTIONS, ClipDataset, collate
+from activescene.data.clips import ACTIONS
 from activescene.data.read import check_part
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
@@ -43,25 +42,16 @@ def search_plan(
 ) -> dict[str, Any]:  # fmt: skip
     """The best fixed sequence of ``frames - 1`` moves on ``episodes`` episodes of a val part: ``moves``, the
     mean success after each frame (``mean``) and its mean over frames 2 to ``frames`` (``score``)."""
-    from activescene.evaluate.active import active_episodes
+    from activescene.evaluate.active import episode_batches
 
     device = resolve_device(device)
     check_val_part(data)
     if beam < 1 or frames < 2:
         raise ConfigError(f"search_plan: beam must be >= 1 and frames >= 2, got {beam} and {frames}")
     model.eval()
-    mc = model.config
-    dataset = ClipDataset(data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True)
-    V = dataset.index.read(0).rgb.shape[0]
-    plan = active_episodes(len(dataset), V, episodes, seed)
-    chunks = [plan[i : i + batch_size] for i in range(0, episodes, batch_size)]
-    loader = DataLoader(dataset, batch_sampler=[[(e["scene"], e["clip_seed"]) for e in c] for c in chunks],
-                        collate_fn=collate)  # fmt: skip
-    groups = []  # per chunk: batch, observations, start views
-    for chunk, batch in zip(chunks, loader, strict=True):
-        batch = {k: v.to(device) for k, v in batch.items()}
-        groups.append((batch, Observations(model, batch["frames"]),
-                       torch.tensor([e["start"] for e in chunk], device=device)))  # fmt: skip
+    groups = [(batch, Observations(model, batch["frames"]), start)  # per chunk: batch, observations, start views
+              for batch, start in episode_batches(model, data, episodes, seed, batch_size, device)]  # fmt: skip
+    V = groups[0][0]["frames"].shape[1]  # every view of each scene: (B, V, 4, H, W)
 
     def advance(states, views_list):
         """One frame for every chunk: (new states, success per episode)."""

@@ -53,6 +53,28 @@ def episode_starts(episodes: int, views: int, seed: int) -> np.ndarray:
     return np.random.default_rng([seed, START_STREAM]).integers(views, size=episodes)
 
 
+def episode_batches(
+    model: SceneModel,
+    data: Path | str,
+    episodes: int,
+    seed: int,
+    batch_size: int,
+    device: torch.device,
+    num_workers: int = 0,
+):
+    """The protocol's episodes of a part (``active_episodes``) in batches of ``batch_size``: yields each batch
+    of clips (every view of its scenes, on ``device``) with its episodes' start views (B,). Evaluation and
+    the plan search read the same episodes through this."""
+    mc = model.config
+    dataset = ClipDataset(data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True)
+    plan = active_episodes(len(dataset), dataset.index.read(0).rgb.shape[0], episodes, seed)
+    chunks = [plan[i : i + batch_size] for i in range(0, episodes, batch_size)]
+    loader = DataLoader(dataset, batch_sampler=[[(e["scene"], e["clip_seed"]) for e in c] for c in chunks],
+                        collate_fn=collate, num_workers=num_workers)  # fmt: skip
+    for chunk, batch in zip(chunks, loader, strict=True):
+        yield {k: v.to(device) for k, v in batch.items()}, torch.tensor([e["start"] for e in chunk], device=device)
+
+
 def active_episodes(num_scenes: int, num_views: int, episodes: int, seed: int = 0) -> list[dict[str, int]]:
     """The episodes every policy watches: ``scene`` (index in the part), ``start`` (view) and ``clip_seed`` (the
     seed of the scene's targets) of each; a pure function of its arguments."""
@@ -115,13 +137,6 @@ def run_episodes(
     if not 1 <= frames <= MAX_FRAMES:
         raise ConfigError(f"--frames: expected 1 to {MAX_FRAMES}, got {frames}")
     device = resolve_device(device)
-    mc = model.config
-    dataset = ClipDataset(data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True)
-    V = dataset.index.read(0).rgb.shape[0]
-    plan = active_episodes(len(dataset), V, episodes, seed)
-    batches = [plan[i : i + batch_size] for i in range(0, episodes, batch_size)]
-    loader = DataLoader(dataset, batch_sampler=[[(e["scene"], e["clip_seed"]) for e in b] for b in batches],
-                        collate_fn=collate, num_workers=num_workers)  # fmt: skip
     rngs = {p.name: np.random.default_rng([seed, RANDOM_MOVES_STREAM]) for p in policies}  # the same for every model
     out: dict[str, dict[str, list]] = {p.name: {"success": [], "views": [], "actions": []} for p in policies}
     bar = None
@@ -129,17 +144,15 @@ def run_episodes(
         from tqdm import tqdm
 
         bar = tqdm(total=episodes * len(policies), desc="evaluate-active", unit="episode", file=sys.stderr)
-    for chunk, batch in zip(batches, loader, strict=True):
-        batch = {k: v.to(device) for k, v in batch.items()}
+    for batch, start in episode_batches(model, data, episodes, seed, batch_size, device, num_workers):
         observations = Observations(model, batch["frames"])
-        start = torch.tensor([e["start"] for e in chunk], device=device)
         for policy in policies:
             result = rollout(model, batch, start, frames, policy, rngs[policy.name], score=True,
                              observations=observations)  # fmt: skip
             for key, value in (("success", result.success), ("views", result.views), ("actions", result.actions)):
                 out[policy.name][key].append(value.cpu().numpy())
             if bar is not None:
-                bar.update(len(chunk))
+                bar.update(len(start))
     if bar is not None:
         bar.close()
     return {name: {k: np.concatenate(v) for k, v in d.items()} for name, d in out.items()}
