@@ -168,6 +168,16 @@ class _Episode:
         self.last = (0.0, 0.0)  # (loss, success) after the latest frame
 
 
+def part_shape(index: SceneIndex, data: str | Path, core: FrameModel) -> tuple[int, int, int]:
+    """Views, height and width of the scenes an environment draws from, refused (naming ``data``) if their
+    images are not the model's size."""
+    num_views, height, width = index.read(0).rgb.shape[:3]
+    res = core.model.config.resolution
+    if (height, width) != (res, res):
+        raise ConfigError(f"{data}: images are {height} x {width}, the model expects {res} x {res}")
+    return num_views, height, width
+
+
 class _ActiveViewBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
@@ -184,11 +194,7 @@ class _ActiveViewBase(gym.Env):
         self.core = FrameModel(model, device, observation, include_embedding, reward)
         self.model, self.device = self.core.model, self.core.device
         self.frames, self.include_embedding, self.render_mode = frames, include_embedding, render_mode
-        first = self.index.read(0)
-        self.num_views, self.height, self.width = first.rgb.shape[:3]
-        res = self.model.config.resolution
-        if (self.height, self.width) != (res, res):
-            raise ConfigError(f"{data}: images are {self.height} x {self.width}, the model expects {res} x {res}")
+        self.num_views, self.height, self.width = part_shape(self.index, data, self.core)
         self.observation_space = self.core.observation_space(self.height, self.width)
         self._episode = _Episode()
         self._rgb: np.ndarray | None = None
@@ -364,11 +370,7 @@ class ActiveViewVectorEnv(VectorEnv):
         self.core = FrameModel(model, device, observation, include_embedding, reward)
         self.model, self.device = self.core.model, self.core.device
         self.num_envs, self.frames, self.render_mode = num_envs, frames, render_mode
-        first = self.index.read(0)
-        self.num_views, height, width = first.rgb.shape[:3]
-        res = self.model.config.resolution
-        if (height, width) != (res, res):
-            raise ConfigError(f"{data}: images are {height} x {width}, the model expects {res} x {res}")
+        self.num_views, height, width = part_shape(self.index, data, self.core)
         self.single_observation_space = self.core.observation_space(height, width)
         self.single_action_space = spaces.Discrete(len(ACTIONS))
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
