@@ -155,10 +155,10 @@ def cmd_show(args: argparse.Namespace) -> int:
     from activescene.data.show import contact_sheet
 
     if args.rerun:
-        from activescene.viewer import _rerun, check_rrd_path
+        from activescene.viewer import check_rrd_path, rerun_sdk
 
         check_rrd_path(args.rerun)
-        _rerun()  # the SDK is there before the scene is read
+        rerun_sdk()  # the SDK is there before the scene is read
     record = read_scene(args.path, args.scene) if args.scene else next(iter(read_scenes(args.path)))
     if args.rerun:
         from activescene.viewer import record_scene
@@ -178,10 +178,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     make_folder(args.out, create=False)  # before the model loads: a bad --out fails at once
     if args.rerun:
-        from activescene.viewer import _rerun, check_rrd_path
+        from activescene.viewer import check_rrd_path, rerun_sdk
 
         check_rrd_path(args.rerun)
-        _rerun()
+        rerun_sdk()
     result = run_demo(load_model(args.model), Path(args.out) / "demo.png", args.seed, rerun=args.rerun)
     print("\n".join(result.answers))
     print(f"picture: {result.picture.resolve()}")

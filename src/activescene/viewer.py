@@ -32,7 +32,8 @@ MAX_POINTS = 4096
 """Depth points per frame kept in ``room/points`` (a uniform subsample; the viewer's own cloud is complete)."""
 
 
-def _rerun():
+def rerun_sdk():
+    """The ``rerun`` module, or a one-line ``ConfigError`` with the install command."""
     try:
         import rerun as rr
     except ImportError as exc:
@@ -75,7 +76,7 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
     """Write the Rerun recording of ``record`` seen along ``views`` (default: every view in order) to ``out``
     (a ``.rrd``); with ``model`` (what ``activescene.load_model`` returns) also what it lists and believes
     after each frame. Returns the path."""
-    rr = _rerun()
+    rr = rerun_sdk()
     out = check_rrd_path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     views = list(range(record.rgb.shape[0])) if views is None else [int(v) for v in views]
@@ -142,7 +143,7 @@ def _log_beliefs(rr, rec, scene) -> None:
 
 def read_entities(path: Path | str) -> dict[str, int]:
     """{entity path: rows} of a recording, read back with the SDK (what a test checks)."""
-    rr = _rerun()  # noqa: F841 - the import error, if any, is the one-line ConfigError
+    rr = rerun_sdk()  # noqa: F841 - the import error, if any, is the one-line ConfigError
     from rerun.chunk import RrdReader
 
     rows: dict[str, int] = {}

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from activescene.config import check_finite
 from activescene.errors import ConfigError
 from activescene.render.base import RenderConfig
 from activescene.scene.config import SceneConfig
@@ -22,8 +21,6 @@ class DatasetConfig:
     """zlib level of the PNG-coded arrays (0-9): smaller files against encoding time."""
 
     def validate(self) -> None:
-        check_finite(self.scene, "scene.")
-        check_finite(self.render, "render.")
         self.scene.validate()
         self.render.validate()
         if self.scenes_per_shard < 1:

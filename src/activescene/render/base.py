@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from activescene.config import check_finite
 from activescene.errors import ConfigError
 from activescene.scene.types import Scene
 
@@ -53,6 +54,7 @@ class RenderConfig:
     """Roughness of every surface's Principled BSDF (Blender)."""
 
     def validate(self) -> None:
+        check_finite(self, "render.")  # NaN passes every range check below
         if self.backend not in RENDERERS:
             raise ConfigError(f"render.backend: unknown renderer {self.backend!r}; expected one of {sorted(RENDERERS)}")
         if self.shadow_map_size < 16:
