@@ -304,14 +304,13 @@ def _refuse_foreign_folder(run: Path) -> None:
 
 def _same_run_again(run: Path, config: RunConfig, loud: bool) -> bool:
     """Whether a fresh ``train`` into ``run`` continues it: True when ``run`` holds a checkpoint of this very
-    config (the same command, rerun after an interrupt, resumes as ``--resume`` would). A folder with anything
-    else in it (another run, or files that are no run's) is refused, naming it; nothing in it is touched."""
+    config (the same command, rerun after an interrupt, resumes as ``--resume`` would); another run's folder is
+    refused, naming it, and nothing in it is touched (``train`` refused a folder of no run's files already)."""
     if not run.is_dir():
         return False
     if not any(p for p in run.iterdir() if not p.name.startswith(".lock")):
         return False
-    _refuse_foreign_folder(run)
-    same = read_config(run) == config
+    same = read_config(run) == config  # a folder of files that are no run's was refused before the lock
     if any((run / name).exists() for name in FOLDERS):
         if not same:
             raise ConfigError(f"{run} already holds a run with another config; pass --resume to continue it or "
