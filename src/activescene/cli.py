@@ -314,11 +314,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             print(f"wrote {path}")
         return 0
     results = []
+    sensor = None if args.sensor_noise == "none" else args.sensor_noise
     for run in args.runs:
         result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
                               args.device, args.max_scenes, args.part, args.allow_incomplete,
-                              progress=not args.quiet)  # fmt: skip
-        write_report([result], Path(run) / "eval")
+                              progress=not args.quiet, sensor=sensor)  # fmt: skip
+        write_report([result], Path(run) / ("eval" if sensor is None else f"eval-{sensor}"))
         results.append(result)
     if args.out:
         metrics, tables = write_report(results, args.out)
@@ -473,6 +474,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=count_int, default=0, help="data-loader workers")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes of each part")
+    p.add_argument("--sensor-noise", default="none", metavar="MODEL",
+                   help="see the frames through a depth camera's errors: none (default), kinect, or kinect@LEVEL "
+                   "(e.g. kinect@2, twice the noise; docs/world.md); the tables go to RUN/eval-MODEL")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_evaluate)
 

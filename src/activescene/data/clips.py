@@ -28,6 +28,7 @@ from torch.utils.data import Dataset, Sampler
 
 from activescene.data.codec import SceneRecord, decode_sample
 from activescene.data.read import check_sample, list_shards, read_checked
+from activescene.data.sensor import SensorNoise, parse_sensor
 from activescene.errors import DatasetError
 from activescene.protocol import EVAL_FRAMES, EVAL_STEP
 from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
@@ -90,6 +91,22 @@ def ego_from_world(base_to_world: np.ndarray, points: np.ndarray) -> np.ndarray:
     return (points - t) @ R
 
 
+def object_labels(meta: dict[str, Any], max_objects: int) -> dict[str, np.ndarray]:
+    """``valid``, ``color`` and ``shape`` (N = max_objects,) of the scene's objects, padding not ``valid``: what
+    the enumerate stream is scored on."""
+    objects = meta["objects"]
+    if len(objects) > max_objects:
+        raise DatasetError(f"scene {meta['id']}: {len(objects)} objects, more than the model's max_objects="
+                           f"{max_objects}")  # fmt: skip
+    out = {"valid": np.zeros(max_objects, bool), "color": np.zeros(max_objects, np.int64),
+           "shape": np.zeros(max_objects, np.int64)}  # fmt: skip
+    for k, obj in enumerate(objects):
+        out["valid"][k] = True
+        out["color"][k] = COLORS.index(obj["color"])
+        out["shape"][k] = SHAPES.index(obj["shape"])
+    return out
+
+
 def clip_targets(
     meta: dict[str, Any], mask: np.ndarray, views: np.ndarray, max_objects: int, rng: np.random.Generator
 ) -> dict[str, np.ndarray]:
@@ -105,15 +122,11 @@ def clip_targets(
     """
     objects = meta["objects"]
     n = len(objects)
-    if n > max_objects:
-        raise DatasetError(f"scene {meta['id']}: {n} objects, more than the model's max_objects={max_objects}")
     T, N = len(views), max_objects
     H, W = mask.shape[1:]
     by_id = {o["id"]: o for o in objects}
     out = {
-        "valid": np.zeros(N, bool),
-        "color": np.zeros(N, np.int64),
-        "shape": np.zeros(N, np.int64),
+        **object_labels(meta, max_objects),
         "stack": np.zeros(N, np.int64),
         "neighbour_color": np.full(N, NO_COLOR, np.int64),
         "neighbour_shape": np.full(N, NO_SHAPE, np.int64),
@@ -123,9 +136,6 @@ def clip_targets(
     }
     world = np.array([o["position"] for o in objects], dtype=np.float64)
     for k, obj in enumerate(objects):
-        out["valid"][k] = True
-        out["color"][k] = COLORS.index(obj["color"])
-        out["shape"][k] = SHAPES.index(obj["shape"])
         other = obj["below"] if obj["below"] is not None else obj["above"]
         out["stack"][k] = (
             STACK_HAS_BELOW
@@ -186,13 +196,18 @@ def view_poses(meta: dict[str, Any], views: np.ndarray) -> dict[str, np.ndarray]
 
 
 def make_clip(
-    record: SceneRecord, views: np.ndarray, max_objects: int, rng: np.random.Generator, depth_scale: float = 0.2
-) -> dict[str, np.ndarray]:
+    record: SceneRecord, views: np.ndarray, max_objects: int, rng: np.random.Generator, depth_scale: float = 0.2,
+    sensor: SensorNoise | None = None,
+) -> dict[str, np.ndarray]:  # fmt: skip
     """Network input (T, 4, H, W) and targets of ``record`` along ``views``: the streams' (``clip_targets``),
     the queried pixels' depth ``pixel_depth`` (T, N), every pixel's class ``seg`` (T, H, W) uint8
-    (``pixel_labels``) and the camera's (``view_poses``)."""
+    (``pixel_labels``) and the camera's (``view_poses``). ``sensor``: the input frames as that camera would
+    have seen them (``activescene.data.sensor``; drawn from ``rng`` after the targets); the targets stay true."""
     clip = clip_targets(record.meta, record.mask, views, max_objects, rng)
-    clip["frames"] = frames_to_input(record.rgb[views], record.depth[views], depth_scale)
+    rgb, depth = record.rgb[views], record.depth[views]
+    if sensor is not None:
+        rgb, depth = sensor.apply(rgb, depth, record.meta["camera"]["fov_deg"], rng)
+    clip["frames"] = frames_to_input(rgb, depth, depth_scale)
     clip["views"] = views.astype(np.int64)
     clip["pixel_depth"] = pixel_depths(record.depth[views], clip["pixel"], clip["pixel_valid"])
     clip["seg"] = pixel_labels(record.meta, record.mask[views], record.depth[views])
@@ -293,7 +308,9 @@ class ClipDataset(Dataset):
         depth_scale: float = 0.2,
         all_views: bool = False,
         trajectory: str = "walk",
+        sensor: SensorNoise | str | None = None,
     ) -> None:
+        self.sensor = parse_sensor(sensor)
         if trajectory not in TRAJECTORIES:
             raise DatasetError(f"trajectory: expected {' or '.join(TRAJECTORIES)}, got {trajectory!r}")
         self.index = SceneIndex(paths)
@@ -327,7 +344,7 @@ class ClipDataset(Dataset):
             views = trajectory(V, self.length, rng, self.steps, self.trajectory)
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
-        return make_clip(record, views, self.max_objects, rng, self.depth_scale)
+        return make_clip(record, views, self.max_objects, rng, self.depth_scale, self.sensor)
 
 
 class StepBatchSampler(Sampler):
@@ -367,10 +384,14 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
             for i in range(num_scenes)]  # fmt: skip
 
 
-def evaluation_dataset(path: Path | str, max_objects: int, resolution: int | None, depth_scale: float) -> ClipDataset:
-    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start."""
+def evaluation_dataset(
+    path: Path | str, max_objects: int, resolution: int | None, depth_scale: float,
+    sensor: SensorNoise | str | None = None,
+) -> ClipDataset:  # fmt: skip
+    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start (``sensor``:
+    seen through that camera model)."""
     return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, resolution=resolution,
-                       depth_scale=depth_scale)  # fmt: skip
+                       depth_scale=depth_scale, sensor=sensor)  # fmt: skip
 
 
 def collate(items: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from activescene.data.read import evaluation_parts, load_manifest
+from activescene.data.sensor import parse_sensor
 from activescene.devices import resolve_device
 from activescene.evaluate.metrics import summarize
 from activescene.evaluate.scoring import score_split
@@ -61,11 +62,14 @@ LABELS = {
 def evaluate_run(
     run: Path | str, data: Path | str, batch_size: int = 32, resamples: int = 1000, seed: int = 0,
     num_workers: int = 0, device: str = "cpu", max_scenes: int | None = None, part: str = "test",
-    allow_incomplete: bool = False, progress: bool = False,
+    allow_incomplete: bool = False, progress: bool = False, sensor: str | None = None,
 ) -> dict[str, Any]:  # fmt: skip
+    parse_sensor(sensor, "--sensor-noise")  # refused before any weights are read
     device = resolve_device(device)  # once: "auto" means one device for loading and scoring
     model, step = load_trained(run, device)
     result: dict[str, Any] = {"run": str(run), "encoder": model.config.encoder, "step": step, "splits": {}}
+    if sensor is not None:
+        result["sensor_noise"] = sensor
     for split, folder in evaluation_parts(data, part, allow_incomplete).items():
         scores = score_split(
             model,
@@ -76,6 +80,7 @@ def evaluate_run(
             num_workers,
             device,
             f"evaluate {split}/{folder.name}" if progress else None,
+            sensor,
         )
         result["splits"][split] = {name: summarize(num, den, resamples, seed) for name, (num, den) in scores.items()}
         result["splits"][split]["_data"] = str(folder)

@@ -47,10 +47,12 @@ def score_dataset(
 def score_split(
     model: SceneModel, folder: Path | str, seed: int = 0, max_scenes: int | None = None, batch_size: int = 32,
     num_workers: int = 0, device: str | torch.device = "cpu", progress: str | None = None,
+    sensor: str | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
-    """Per-scene (numerator, denominator) of every stream on one part's evaluation clips (docs/evaluation.md)."""
+    """Per-scene (numerator, denominator) of every stream on one part's evaluation clips (docs/evaluation.md),
+    the frames seen through the ``sensor`` model (``activescene.data.sensor``; None: clean)."""
     mc = model.config
-    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale)
+    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale, sensor)
     n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
     return score_dataset(
         model, dataset, evaluation_items(n, seed), resolve_device(device), batch_size, num_workers, progress

@@ -11,6 +11,7 @@ import yaml
 
 from activescene.config import check_finite, from_dict, read_config_file, to_dict
 from activescene.data.clips import TRAJECTORIES
+from activescene.data.sensor import parse_sensor
 from activescene.devices import parse_device
 from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
@@ -34,6 +35,9 @@ class TrainConfig:
     """``walk``: each move keeps its sign, so clips wander back and forth (the thesis's). ``sweep``: one
     sign per clip, so each clip circles one way like the evaluation's +2 clip and shows the memory
     objects it saw before they went out of view (``activescene.data.clips.trajectory``, README)."""
+    sensor_noise: str = "none"
+    """The training clips seen through a depth camera's errors, as augmentation: ``none``, ``kinect`` or
+    ``kinect@LEVEL`` (``activescene.data.sensor``, docs/world.md); the val clips stay clean."""
     batch_size: int = 32
     """Clips per step, summed over all ranks."""
     steps: int = 10000
@@ -98,6 +102,7 @@ class TrainConfig:
             raise ConfigError(f"train.schedule: expected cosine or constant, got {self.schedule!r}")
         if self.trajectory not in TRAJECTORIES:
             raise ConfigError(f"train.trajectory: expected {' or '.join(TRAJECTORIES)}, got {self.trajectory!r}")
+        parse_sensor(self.sensor_noise, "train.sensor_noise")
         parse_device(self.device, "train.device")  # the spelling; the machine is checked by distributed.setup
         for name in ("batch_size", "steps", "clip_length", "log_every", "checkpoint_every", "val_every"):
             if getattr(self, name) < 1:

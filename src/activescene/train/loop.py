@@ -142,7 +142,7 @@ def _train(
     check_data_parts(tc.train_data, tc.val_data)
     dataset = ClipDataset(
         list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
-        depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory,
+        depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory, sensor=tc.sensor_noise,
     )  # fmt: skip
     val_sets = [evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale) for p in tc.val_data]
     model = build_model(mc).to(ctx.device)

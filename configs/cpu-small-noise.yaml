@@ -1,0 +1,13 @@
+# cpu-small-noise: the cpu-small model fine-tuned on frames seen through a consumer depth camera's errors
+# (train.sensor_noise, activescene.data.sensor, docs/world.md "Sensor noise"): each training clip's noise level is
+# drawn from 0 (clean) to 2 (twice the Kinect-class figures), so one model reads clean and noisy frames. Starts from
+# the bundled cpu-small; the val clips stay clean. Needs data/cpu-small/{clear,occluded}/{train,val}.
+extends: cpu-small.yaml
+train:
+  init_from: cpu-small
+  sensor_noise: kinect@0-2
+  steps: 1000
+  lr: 0.001
+  warmup_steps: 50
+  val_every: 500
+  checkpoint_every: 250
