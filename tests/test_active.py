@@ -395,11 +395,44 @@ def test_the_view_scorer_turns_with_the_room(map_model):
     assert not torch.allclose(q, q_wrong, atol=1e-3), "the detections are read where they lie"
 
 
-def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data, tmp_path):
+def test_soft_success_averages_the_listing_over_thresholds(tiny_data, map_model):
+    import copy
+
+    from activescene.active.rollout import SOFT_BAND, enumerate_success, view_batch
+    from activescene.models.streams import NC, success_rate
+
+    model = copy.deepcopy(map_model)
+    with torch.no_grad():  # objectness near 0.5 everywhere, so what is listed depends on the threshold
+        model.streams["enumerate"].head[-1].bias[0] = 0.0
+    ds = ClipDataset(tiny_data / "occluded" / "test", max_objects=10, all_views=True)
+    batch = collate([ds[(i, i)] for i in range(4)])
+    views = torch.tensor([0, 1, 2, 3])
+    current = view_batch(batch, views)
+    with torch.no_grad():
+        emb, _ = model.encoder.step(current["frames"][:, 0], model.encoder.init_state(4))
+        pred = model.streams["enumerate"](model.read(emb[:, None]), current)
+    soft = enumerate_success(model, emb, current, soft=True)
+    by_hand = np.zeros(4)
+    for threshold in (0.5 + d for d in SOFT_BAND):
+        for b in range(4):
+            listed = []
+            for k in range(pred["more"].shape[2]):  # the peaks by confidence, up to the first below the threshold
+                if pred["more"][b, 0, k].sigmoid() < threshold:
+                    break
+                listed.append(int(pred["shape"][b, 0, k].argmax() * NC + pred["color"][b, 0, k].argmax()))
+            truth = {int(s * NC + c) for s, c, v in zip(current["shape"][b], current["color"][b], current["valid"][b],
+                                                      strict=True) if v}  # fmt: skip
+            by_hand[b] += success_rate(listed, truth) / len(SOFT_BAND)
+    assert np.allclose(soft.numpy(), by_hand, atol=1e-6)
+    assert not np.allclose(by_hand, enumerate_success(model, emb, current).numpy())  # the band changes the listing
+
+
+@pytest.mark.parametrize("reward", ["success", "soft_success"])
+def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data, tmp_path, reward):
     supervised = train(tiny_run_config(tiny_data, steps=1, model={"encoder": "scene_map"}), tmp_path / "sup",
                        progress=False).model  # fmt: skip
     q_head = {"encoder": "scene_map", "q_values": True, "q_head": "views", "q_channels": 4}
-    config = tiny_run_config(tiny_data, steps=12, active=True, q_target="rollout", reward="success", horizon=2,
+    config = tiny_run_config(tiny_data, steps=12, active=True, q_target="rollout", reward=reward, horizon=2,
                              target_frames=2, episode_frames=4, episodes_per_scene=2, batch_size=2, lr=0.01,
                              init_from=str(tmp_path / "sup"), checkpoint_every=12, model=q_head)  # fmt: skip
     result = train(config, tmp_path / "run", progress=False)
@@ -412,25 +445,36 @@ def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data,
     assert len(q) == 12 and np.mean(q[-4:]) < np.mean(q[:4])
 
 
-def test_vector_env_replays_single_envs(tiny_data, map_model):
+@pytest.mark.parametrize("reward", ["loss", "success"])
+def test_vector_env_replays_single_envs(tiny_data, map_model, reward):
     from activescene.active.env import ActiveViewVectorEnv
 
     vec = gym.make_vec("activescene/ActiveView-v0", num_envs=3, vectorization_mode="vector_entry_point",
-                       data=tiny_data / "occluded" / "test", model=map_model, frames=3)  # fmt: skip
+                       data=tiny_data / "occluded" / "test", model=map_model, frames=3, reward=reward)  # fmt: skip
     assert isinstance(vec.unwrapped, ActiveViewVectorEnv)
     obs, info = vec.reset(seed=10)
     steps = [vec.step(np.array([6, 1, 3])) for _ in range(2)]
+    # NEXT_STEP autoreset: the step after the last frame starts a new episode with reward 0 (its scene was
+    # drawn and read ahead, in the step before).
+    obs3, rewards, _, truncated, info3 = vec.step(np.array([0, 0, 0]))
+    assert (rewards == 0).all() and not truncated.any() and (info3["frame"] == 1).all()
     for i in range(3):
-        env = ActiveViewEnv(tiny_data / "occluded" / "test", map_model, frames=3)
+        env = ActiveViewEnv(tiny_data / "occluded" / "test", map_model, frames=3, reward=reward)
         o, inf = env.reset(seed=10 + i)
         assert np.allclose(o, obs[i], atol=1e-6) and inf["scene"].endswith(f"{info['scene'][i]:06d}")
         for k, action in enumerate((6, 1, 3)[i : i + 1] * 2):
             o, r, term, trunc, inf = env.step(action)
             assert np.allclose(o, steps[k][0][i], atol=1e-6) and r == pytest.approx(steps[k][1][i], abs=1e-5)
             assert trunc == steps[k][3][i]
-    # NEXT_STEP autoreset: the step after the last frame starts a new episode with reward 0.
-    obs3, rewards, _, truncated, info3 = vec.step(np.array([0, 0, 0]))
-    assert (rewards == 0).all() and not truncated.any() and (info3["frame"] == 1).all()
+        o, inf = env.reset()  # the next episode of the same generator: the vector env's autoreset
+        assert np.allclose(o, obs3[i], atol=1e-6) and inf["scene"].endswith(f"{info3['scene'][i]:06d}")
+        assert env.view == info3["view"][i]
+    # A reset that pins the episodes takes back what was drawn ahead: the same as a fresh environment.
+    vec.step(np.array([0, 0, 0]))
+    vec.step(np.array([0, 0, 0]))  # the last frames: the successors are drawn
+    pinned, pinned_info = vec.reset(options={"scene": [1, 2, 3], "start": [0, 1, 2]})
+    assert pinned_info["scene"].tolist() == [1, 2, 3] and pinned_info["view"].tolist() == [0, 1, 2]
+    vec.close()
 
 
 @pytest.mark.parametrize(("observation", "shape", "dtype"), [

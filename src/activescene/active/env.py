@@ -36,6 +36,7 @@ start and the pixel queries, so identically seeded rollouts are identical.
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +46,7 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from activescene.data.clips import ACTIONS, SceneIndex, collate, make_clip
+from activescene.data.clips import ACTIONS, SceneIndex, collate, frames_to_input, make_clip, object_labels
 from activescene.data.codec import SceneRecord
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
@@ -81,6 +82,8 @@ class FrameModel:
         if "enumerate" not in self.model.streams and reward == "success":
             raise ConfigError("reward 'success' scores the enumerate stream, which this model has not")
         self.observation, self.include_embedding, self.reward = observation, include_embedding, reward
+        self.lean = reward == "success"
+        """Clips of the frame and the objects' classes alone (``view_clip(lean=True)``): all the success needs."""
 
     def observation_space(self, height: int, width: int) -> spaces.Space:
         c = self.model.config
@@ -166,6 +169,16 @@ class _Episode:
         self.t = 0
         self.view = 0
         self.last = (0.0, 0.0)  # (loss, success) after the latest frame
+        self.upcoming: _Upcoming | None = None  # the vector env's next episode, drawn and being read
+
+
+class _Upcoming:
+    """The scene and start of an episode's successor, drawn from its generator as its ``_begin`` would, and
+    the scene's read running in the background; ``rng_state`` is the generator before the draws, so a reset
+    that pins or reseeds the episode can take them back."""
+
+    def __init__(self, scene: int, start: int, rng_state: dict, record: Future) -> None:
+        self.scene, self.start, self.rng_state, self.record = scene, start, rng_state, record
 
 
 def part_shape(index: SceneIndex, data: str | Path, core: FrameModel) -> tuple[int, int, int]:
@@ -260,10 +273,20 @@ class _ActiveViewBase(gym.Env):
         return None
 
 
-def view_clip(record: SceneRecord, view: int, model: SceneModel, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """The T = 1 clip (network input and every stream's targets) of one pre-rendered view, as arrays."""
+def view_clip(
+    record: SceneRecord, view: int, model: SceneModel, rng: np.random.Generator, lean: bool = False
+) -> dict[str, np.ndarray]:
+    """The T = 1 clip (network input and every stream's targets) of one pre-rendered view, as arrays.
+
+    ``lean``: the frame and the objects' classes alone, what the enumerate stream's success needs (``reward=
+    "success"``); no pixel query is drawn from ``rng``."""
     mc = model.config
-    return make_clip(record, np.array([view]), mc.max_objects, rng, mc.depth_scale)
+    views = np.array([view])
+    if lean:
+        clip = object_labels(record.meta, mc.max_objects)
+        clip["frames"] = frames_to_input(record.rgb[views], record.depth[views], mc.depth_scale)
+        return clip
+    return make_clip(record, views, mc.max_objects, rng, mc.depth_scale)
 
 
 class ActiveViewEnv(_ActiveViewBase):
@@ -289,7 +312,7 @@ class ActiveViewEnv(_ActiveViewBase):
     def _current(self):
         ep = self._episode
         self._rgb = ep.record.rgb[ep.view]
-        return view_clip(ep.record, ep.view, self.model, self.np_random)
+        return view_clip(ep.record, ep.view, self.model, self.np_random, self.core.lean)
 
 
 class ActiveViewContinuousEnv(_ActiveViewBase):
@@ -334,7 +357,7 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         meta = {**self._record.meta, "views": view_annotations(scene, out)}
         record = SceneRecord(self._record.key, meta, out.rgb, out.depth, out.mask)
         self._rgb = out.rgb[0]
-        return view_clip(record, 0, self.model, self.np_random)
+        return view_clip(record, 0, self.model, self.np_random, self.core.lean)
 
     def close(self):
         if self._renderer is not None:
@@ -351,6 +374,11 @@ class ActiveViewVectorEnv(VectorEnv):
     ``ActiveView-v0`` reset with seed s + i; ``options={"scene": [...], "start": [...]}`` pins them (one
     value per episode). ``infos`` hold, per episode, ``scene`` (the scene index), ``view``, ``frame``,
     ``loss`` and ``success_rate``.
+
+    A scene is read and decoded (PNG) on a background thread while the model runs: in the step that shows an
+    episode's last frame, once that step's draws are made, the next episode's scene and start are drawn from
+    the episode's generator (the draws its reset would make next, so nothing changes) and its read starts.
+    All reads go through that one thread.
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -378,21 +406,45 @@ class ActiveViewVectorEnv(VectorEnv):
         self._episodes = [_Episode() for _ in range(num_envs)]
         self._rngs = [np.random.default_rng() for _ in range(num_envs)]
         self._done = np.zeros(num_envs, bool)
+        self._reader = ThreadPoolExecutor(1, thread_name_prefix="activescene-read")  # every scene read
 
     def _begin(self, i: int, scene: int | None, start: int | None) -> None:
         ep, rng = self._episodes[i], self._rngs[i]
-        scene = int(rng.integers(len(self.index))) if scene is None else int(scene)
-        if not 0 <= scene < len(self.index):
-            raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
-        ep.record = self.index.read(scene)
+        upcoming, ep.upcoming = ep.upcoming, None
+        if upcoming is not None and scene is None and start is None:  # drawn and read while the last one ran
+            scene, start, record = upcoming.scene, upcoming.start, upcoming.record.result()
+        else:
+            if upcoming is not None:  # pinned instead: the draws are taken back, as if never made
+                rng.bit_generator.state = upcoming.rng_state
+            scene = int(rng.integers(len(self.index))) if scene is None else int(scene)
+            if not 0 <= scene < len(self.index):
+                raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
+            record = self._reader.submit(self.index.read, scene).result()
+            start = int(rng.integers(self.num_views)) if start is None else int(start) % self.num_views
+        ep.record = record
         ep.scene = scene
         ep.state = self.model.encoder.init_state(1, self.device)
         ep.t = 0
-        ep.view = int(rng.integers(self.num_views)) if start is None else int(start) % self.num_views
+        ep.view = start
 
-    def _watch(self, which: list[int]) -> tuple[list[Any], list[tuple[float, float]]]:
+    def _draw_upcoming(self, i: int) -> None:
+        """Draw episode i's successor as ``_begin`` will (scene, then start) and start reading its scene."""
+        rng = self._rngs[i]
+        state = rng.bit_generator.state
+        scene = int(rng.integers(len(self.index)))
+        start = int(rng.integers(self.num_views))
+        self._episodes[i].upcoming = _Upcoming(scene, start, state, self._reader.submit(self.index.read, scene))
+
+    def _watch(self, which: list[int], ending: list[int] = ()) -> tuple[list[Any], list[tuple[float, float]]]:
+        """Watch the current view of the episodes ``which``; ``ending`` (those showing their last frame) draw
+        their successors once this step's clips are made, and the reads run while the model does."""
         eps = [self._episodes[i] for i in which]
-        clips = [view_clip(ep.record, ep.view, self.model, self._rngs[i]) for i, ep in zip(which, eps, strict=True)]
+        lean = self.core.lean
+        clips = [
+            view_clip(ep.record, ep.view, self.model, self._rngs[i], lean) for i, ep in zip(which, eps, strict=True)
+        ]
+        for i in ending:
+            self._draw_upcoming(i)
         obs, loss, success, _, states = self.core.watch(clips, [ep.state for ep in eps])
         results = []
         for ep, state, lo, su in zip(eps, states, loss, success, strict=True):
@@ -423,6 +475,8 @@ class ActiveViewVectorEnv(VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ConfigError(f"reset(seed=...): {len(seeds)} seeds for {self.num_envs} episodes")
             self._rngs = [np.random.default_rng(s) for s in seeds]
+            for ep in self._episodes:  # new generators: what the old ones drew ahead is dropped
+                ep.upcoming = None
         options = dict(options or {})
         pins = {}
         for key in ("scene", "start"):
@@ -453,7 +507,8 @@ class ActiveViewVectorEnv(VectorEnv):
             else:
                 ep.view = (ep.view + ACTIONS[int(actions[i])]) % self.num_views
                 ep.t += 1
-        obs, results = self._watch(list(range(self.num_envs)))
+        ending = [i for i, ep in enumerate(self._episodes) if not self._done[i] and ep.t >= self.frames - 1]
+        obs, results = self._watch(list(range(self.num_envs)), ending)
         rewards = np.zeros(self.num_envs, np.float32)
         for i, (ep, r) in enumerate(zip(self._episodes, results, strict=True)):
             ep.last = r
@@ -467,3 +522,6 @@ class ActiveViewVectorEnv(VectorEnv):
         if self.render_mode == "rgb_array" and self._episodes[0].record is not None:
             return tuple(ep.record.rgb[ep.view] for ep in self._episodes)
         return None
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._reader.shutdown(wait=True, cancel_futures=True)

@@ -109,18 +109,32 @@ def lookahead(
                     None if detections is None else detections.view(B, A, *detections.shape[1:]))  # fmt: skip
 
 
+SOFT_BAND = (-0.2, -0.1, 0.0, 0.1, 0.2)
+"""Listing thresholds of the ``soft`` success rate, as offsets from the model's ``list_threshold``."""
+
+
 def enumerate_success(
-    model: SceneModel, emb: torch.Tensor, current: dict[str, torch.Tensor], detections: bool = False
-) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+    model: SceneModel, emb: torch.Tensor, current: dict[str, torch.Tensor], detections: bool = False,
+    soft: bool = False,
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """(B,) the enumerate stream's success rate on embeddings (B, E) against the targets of a T = 1 clip; with
-    ``detections`` (map models) also its detection maps (B, L, 15, G, G), which a view-scoring Q head reads."""
+    ``detections`` (map models) also its detection maps (B, L, 15, G, G), which a view-scoring Q head reads.
+
+    ``soft``: the success rate averaged over the listing thresholds ``list_threshold + SOFT_BAND`` (kept inside
+    0.01..0.99). An object whose confidence rises towards the threshold then counts in part before it is
+    listed, so a move's gain is a less noisy signal of what it showed (``train.reward: soft_success``)."""
     stream = model.streams["enumerate"]
     was = stream.training
     stream.eval()
     with torch.no_grad():
         pred = stream(model.read(emb[:, None].detach()), current)
     stream.train(was)
-    success = stream.success_rates(pred, current).to(emb.device)
+    if soft:
+        t = model.config.list_threshold
+        rates = [stream.success_rates(pred, current, threshold=min(max(t + d, 0.01), 0.99)) for d in SOFT_BAND]
+        success = torch.stack(rates).mean(0).to(emb.device)
+    else:
+        success = stream.success_rates(pred, current).to(emb.device)
     return (success, pred["maps"][:, 0]) if detections else success
 
 

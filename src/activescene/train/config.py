@@ -83,7 +83,9 @@ class TrainConfig:
     all, each Q value regressed on its own move's return (``activescene.train.objective.RolloutObjective``)."""
     reward: str = "loss"
     """``q_target: rollout``: what a frame brings, ``loss`` (the drop of the summed supervised loss, the
-    thesis's) or ``success`` (the gain in the enumerate stream's success rate, what evaluate-active scores)."""
+    thesis's), ``success`` (the gain in the enumerate stream's success rate, what evaluate-active scores) or
+    ``soft_success`` (the same averaged over listing thresholds around the model's: an object whose confidence
+    rises counts in part before it is listed, so the targets are less noisy)."""
     horizon: int = 4
     """``q_target: rollout``: frames of each move's rollout (1: the move's frame alone)."""
     continuation: str = "follow"
@@ -122,8 +124,8 @@ class TrainConfig:
         if self.horizon < 1 or self.target_frames < 1:
             raise ConfigError(f"train.horizon and train.target_frames: must be at least 1, got {self.horizon} and "
                               f"{self.target_frames}")  # fmt: skip
-        if self.reward not in ("loss", "success"):
-            raise ConfigError(f"train.reward: expected loss or success, got {self.reward!r}")
+        if self.reward not in ("loss", "success", "soft_success"):
+            raise ConfigError(f"train.reward: expected loss, success or soft_success, got {self.reward!r}")
         if self.episodes_per_scene < 1:
             raise ConfigError(f"train.episodes_per_scene: must be at least 1, got {self.episodes_per_scene}")
         if self.episode_frames < 2:

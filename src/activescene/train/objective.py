@@ -73,7 +73,8 @@ class RolloutObjective(nn.Module):
     direction of a, forward after 0; or a ``static+K`` policy), and Q(s, a) is
     regressed (MSE) on the discounted sum of what the frames of that rollout bring,
     G(s, a) = sum_k gamma^(k-1) (m_(t+k) - m_t), with m the enumerate stream's success rate (``train.reward:
-    success``) or minus the summed supervised loss (``loss``, the thesis's uncertainty), both sides centred over
+    success``; ``soft_success``: averaged over listing thresholds around the model's, less noisy) or minus the
+    summed supervised loss (``loss``, the thesis's uncertainty), both sides centred over
     the 7 moves of the state (only the differences choose a move; what all moves of a state share is not
     learned). So each Q value is its move's advantage under the continuation policy, and acting greedily on it
     improves on that policy (one step of policy iteration, a "rollout" policy). ``horizon: 1`` regresses on
@@ -95,8 +96,8 @@ class RolloutObjective(nn.Module):
 
     def measure(self, emb, current) -> torch.Tensor:
         """m of the rewards: the success rate, or minus the summed supervised loss."""
-        if self.config.reward == "success":
-            return enumerate_success(self.model, emb, current)
+        if self.config.reward in ("success", "soft_success"):
+            return enumerate_success(self.model, emb, current, soft=self.config.reward == "soft_success")
         losses = self.model.stream_losses(emb[:, None], current, per_step=True)
         return -torch.stack([v[:, 0] for v in losses.values()]).sum(0)
 
