@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from activescene.errors import ConfigError
+from activescene.scene.camera import intrinsics
 
 
 @dataclass(frozen=True)
@@ -153,9 +154,9 @@ def incidence_deg(depth: np.ndarray, fov_deg: float) -> np.ndarray:
     """(T, H, W) the angle (degrees) between each pixel's viewing ray and its surface's normal, the normal
     from the cross product of the back-projected points' image gradients (90 where it cannot be told)."""
     T, H, W = depth.shape
-    f = (W / 2) / math.tan(math.radians(fov_deg) / 2)
-    u = (np.arange(W) + 0.5 - W / 2) / f
-    v = (np.arange(H) + 0.5 - H / 2) / f
+    K = intrinsics(W, H, fov_deg)
+    u = (np.arange(W) + 0.5 - K[0, 2]) / K[0, 0]
+    v = (np.arange(H) + 0.5 - K[1, 2]) / K[1, 1]
     ray = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((1, 1))), -1)  # (H, W, 3)
     points = ray[None] * depth[..., None]  # (T, H, W, 3): camera coordinates of z-depth
     du = np.gradient(points, axis=2)

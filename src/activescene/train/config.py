@@ -36,8 +36,9 @@ class TrainConfig:
     sign per clip, so each clip circles one way like the evaluation's +2 clip and shows the memory
     objects it saw before they went out of view (``activescene.data.clips.trajectory``, README)."""
     sensor_noise: str = "none"
-    """The training clips seen through a depth camera's errors, as augmentation: ``none``, ``kinect`` or
-    ``kinect@LEVEL`` (``activescene.data.sensor``, docs/world.md); the val clips stay clean."""
+    """The training clips seen through a depth camera's errors, as augmentation: ``none``, ``kinect``,
+    ``kinect@LEVEL`` or ``kinect@LOW-HIGH`` (each clip's level drawn from the range; ``activescene.data.sensor``,
+    docs/world.md); the val clips stay clean."""
     batch_size: int = 32
     """Clips per step, summed over all ranks."""
     steps: int = 10000
