@@ -9,6 +9,7 @@ run, {file} an existing file, {yaml} / {json} config files written per case from
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import traceback
@@ -522,6 +523,24 @@ CASES: dict[str, Case] = {
     "demo model missing": Case(
         ["demo", "--out", "{tmp}/d", "--model", "{tmp}/none"], "none: no such run or model folder"
     ),
+    # the model's camera against the data's
+    "eval other fov": Case(
+        ["evaluate", "{run}", "--data", "{wide}"],
+        "its camera has fov_deg 60, the model was built for 90 (model.fov_deg)",
+    ),  # fmt: skip
+    "active other fov": Case(
+        ["evaluate-active", "{run}", "--data", "{wide}", "--policies", "static+1"], "its camera has fov_deg 60"
+    ),  # fmt: skip
+    "train other fov": Case(train_args("train.val_data=[{wide}]"), "its camera has fov_deg 60"),
+    # sensor noise
+    "eval sensor unknown": Case(
+        ["evaluate", "{run}", "--data", "{data}", "--sensor-noise", "loud"],
+        "--sensor-noise 'loud': expected none, kinect",
+    ),  # fmt: skip
+    "eval sensor level": Case(
+        ["evaluate", "{run}", "--data", "{data}", "--sensor-noise", "kinect@x"], "after @ a level or a range"
+    ),  # fmt: skip
+    "train sensor unknown": Case(train_args("train.sensor_noise=loud"), "train.sensor_noise 'loud'"),
     # no command
     "no command": Case([], "the following arguments are required: command"),
     "unknown command": Case(["fly"], "invalid choice: 'fly'"),
@@ -541,11 +560,15 @@ def prepared(tmp_path_factory, tiny_data):
         root / "partial", "occluded", "test", 4, tiny_dataset_config(scenes_per_shard=2), shards="0", progress=False
     )
     generate(root / "ptrain", "clear", "train", 4, tiny_dataset_config(scenes_per_shard=2), shards="0", progress=False)
+    wide = tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4)
+    wide = dataclasses.replace(wide, scene=dataclasses.replace(wide.scene, camera=dataclasses.replace(
+        wide.scene.camera, fov_deg=60.0)))  # fmt: skip
+    generate(root / "wide", "occluded", "val", 4, wide, base_seed=1, progress=False)
     run = root / "run"
     train(tiny_run_config(data, steps=2, train_data=[str(data / "clear" / "train")]), run, progress=False)
     (root / "afile.txt").write_text("not a folder\n")
     return {"data": data, "big": root / "big", "partial": root / "partial" / "occluded" / "test", "run": run,
-            "partial_train": root / "ptrain" / "clear" / "train",
+            "partial_train": root / "ptrain" / "clear" / "train", "wide": root / "wide" / "occluded" / "val",
             "file": root / "afile.txt", "config": tiny_run_config(data)}  # fmt: skip
 
 

@@ -46,7 +46,15 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from activescene.data.clips import ACTIONS, SceneIndex, collate, frames_to_input, make_clip, object_labels
+from activescene.data.clips import (
+    ACTIONS,
+    SceneIndex,
+    check_camera,
+    collate,
+    frames_to_input,
+    make_clip,
+    object_labels,
+)
 from activescene.data.codec import SceneRecord
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
@@ -184,10 +192,12 @@ class _Upcoming:
 def part_shape(index: SceneIndex, data: str | Path, core: FrameModel) -> tuple[int, int, int]:
     """Views, height and width of the scenes an environment draws from, refused (naming ``data``) if their
     images are not the model's size."""
-    num_views, height, width = index.read(0).rgb.shape[:3]
+    record = index.read(0)
+    num_views, height, width = record.rgb.shape[:3]
     res = core.model.config.resolution
     if (height, width) != (res, res):
         raise ConfigError(f"{data}: images are {height} x {width}, the model expects {res} x {res}")
+    check_camera(data, record.meta, core.model.config.rig())
     return num_views, height, width
 
 

@@ -309,6 +309,7 @@ class ClipDataset(Dataset):
         all_views: bool = False,
         trajectory: str = "walk",
         sensor: SensorNoise | str | None = None,
+        camera: dict[str, float] | None = None,
     ) -> None:
         self.sensor = parse_sensor(sensor)
         if trajectory not in TRAJECTORIES:
@@ -318,17 +319,18 @@ class ClipDataset(Dataset):
         self.all_views = all_views
         self.length, self.max_objects, self.steps = length, max_objects, steps
         self.fixed_step, self.depth_scale = fixed_step, depth_scale
-        if resolution is not None:  # every dataset path, before any training starts
+        if resolution is not None or camera is not None:  # every dataset path, before any training starts
             for path, first in self.index.first.items():
                 if first == len(self.index):
                     raise DatasetError(f"{path}: no scenes in it")
                 record = self.index.read(first)
                 H, W = record.rgb.shape[1:3]
-                if (resolution, resolution) != (H, W):
+                if resolution is not None and (resolution, resolution) != (H, W):
                     raise DatasetError(
                         f"{path}: images are {H} x {W}, the model expects {resolution} x {resolution}; "
                         "generate data at that --resolution or change model.resolution"
                     )
+                check_camera(path, record.meta, camera)
 
     def __len__(self) -> int:
         return len(self.index)
@@ -386,12 +388,31 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
 
 def evaluation_dataset(
     path: Path | str, max_objects: int, resolution: int | None, depth_scale: float,
-    sensor: SensorNoise | str | None = None,
+    sensor: SensorNoise | str | None = None, camera: dict[str, float] | None = None,
 ) -> ClipDataset:  # fmt: skip
     """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start (``sensor``:
-    seen through that camera model)."""
+    seen through that camera model; ``camera``: as ``check_camera``)."""
     return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, resolution=resolution,
-                       depth_scale=depth_scale, sensor=sensor)  # fmt: skip
+                       depth_scale=depth_scale, sensor=sensor, camera=camera)  # fmt: skip
+
+
+RIG_FIELDS = {"fov_deg": "model.fov_deg", "radius": "model.ring_radius", "mount_height": "model.mount_height"}
+"""The scene JSON's camera fields a model is built for, and the model field that holds each."""
+
+
+def check_camera(path: Path | str, meta: dict[str, Any], expected: dict[str, float] | None) -> None:
+    """Refuse, in one line naming ``path``, data whose cameras are not those ``expected`` (the scene JSON's
+    ``camera`` fields of ``RIG_FIELDS``; ``models.config.ModelConfig.rig``): a model lifts pixels with its
+    field of view and places its map with the ring's radius and height."""
+    if not expected:
+        return
+    camera = meta.get("camera", {})
+    for name, value in expected.items():
+        have = camera.get(name)
+        if have is not None and abs(float(have) - float(value)) > 1e-6:
+            raise DatasetError(f"{path}: its camera has {name} {have:g}, the model was built for {value:g} "
+                               f"({RIG_FIELDS.get(name, name)}); use data of that camera or a model trained on "
+                               "this one")  # fmt: skip
 
 
 def collate(items: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:

@@ -60,7 +60,7 @@ def listing_curve(
     rates = [[] for _ in thresholds]
     total = 0
     for part in parts:
-        dataset = evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale)
+        dataset = evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig())
         n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
         items = evaluation_items(n, seed)
         total += n

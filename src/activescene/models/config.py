@@ -106,6 +106,10 @@ class ModelConfig:
     leads by more than this (0: plain argmax). A decision rule, not a weight: chosen on a val part
     (docs/active.md)."""
 
+    def rig(self) -> dict[str, float]:
+        """The cameras this model is built for, as the scene JSON names them (``data.clips.check_camera``)."""
+        return {"fov_deg": self.fov_deg, "radius": self.ring_radius, "mount_height": self.mount_height}
+
     def validate(self) -> None:
         # The registries are full here: importing this module ran ``activescene.models``' __init__, which imports
         # every module that registers (models/model.py and what it imports), before any config can exist.

@@ -143,8 +143,11 @@ def _train(
     dataset = ClipDataset(
         list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
         depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory, sensor=tc.sensor_noise,
+        camera=mc.rig(),
     )  # fmt: skip
-    val_sets = [evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale) for p in tc.val_data]
+    val_sets = [
+        evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig()) for p in tc.val_data
+    ]
     model = build_model(mc).to(ctx.device)
     if frozen_scene_model(tc):  # only the Q stream learns: the policy cannot cost the scene model anything
         for name, param in model.named_parameters():
