@@ -86,3 +86,19 @@ def test_the_package_imports_have_no_circle():
 def test_the_cycle_finder_finds_a_circle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_every_field_of_every_config_has_a_doc():
+    """``train --print-config`` prints each field's doc: a field without one is a knob no reader can use."""
+    from activescene.config import field_docs
+    from activescene.data.config import DatasetConfig
+    from activescene.data.sensor import SensorNoise
+    from activescene.models.config import ModelConfig
+    from activescene.render.base import RenderConfig
+    from activescene.scene.config import CameraConfig, SceneConfig
+    from activescene.train.config import RunConfig, TrainConfig
+
+    classes = [RunConfig, ModelConfig, TrainConfig, DatasetConfig, SceneConfig, CameraConfig,
+               RenderConfig, SensorNoise]  # fmt: skip
+    undocumented = [f"{cls.__name__}.{name}" for cls in classes for name, doc in field_docs(cls).items() if not doc]
+    assert not undocumented, f"fields without a doc string: {', '.join(undocumented)}"

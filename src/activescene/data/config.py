@@ -14,7 +14,9 @@ class DatasetConfig:
     """Everything that decides the bytes of a dataset, except seed, split, part and count."""
 
     scene: SceneConfig = field(default_factory=SceneConfig)
+    """What is in a scene and where the cameras stand (``activescene.scene.config.SceneConfig``)."""
     render: RenderConfig = field(default_factory=RenderConfig)
+    """How it is drawn (``activescene.render.base.RenderConfig``)."""
     scenes_per_shard: int = 100
     """Scenes per tar shard; shard k holds indices [k * n, (k + 1) * n)."""
     png_level: int = 3

@@ -43,6 +43,7 @@ class SensorNoise:
     axial_b: float = 0.0019
     """Growth of the axial sigma with (z - z0)^2 (m^-1)."""
     axial_z0: float = 0.4
+    """Depth (m) where the axial sigma is smallest."""
     edge_jump: float = 0.05
     """A depth step (m) to a 4-neighbour that makes a pixel an edge."""
     edge_dropout: float = 0.3
@@ -50,6 +51,7 @@ class SensorNoise:
     grazing_deg: float = 80.0
     """Incidence angle (degrees from the surface normal) beyond which a pixel may read 0."""
     grazing_dropout: float = 0.5
+    """Probability that a pixel seen beyond ``grazing_deg`` reads 0."""
     holes: float = 0.005
     """Probability that any other pixel reads 0."""
     quantization: float = 0.0029

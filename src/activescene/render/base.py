@@ -27,8 +27,11 @@ class RenderConfig:
     ambient: float = 0.25
     """Weak ambient term so shadowed faces are not black."""
     diffuse: float = 0.85
+    """Weight of the Lambertian term of the sun."""
     specular: float = 0.3
+    """Weight of the Blinn-Phong highlight."""
     shininess: float = 32.0
+    """Blinn-Phong exponent: larger is a smaller, sharper highlight."""
     shadow_map_size: int = 2048
     """Texels per side of the sun's shadow map (OpenGL)."""
     segments: int = 64

@@ -85,6 +85,7 @@ class SceneConfig:
     scene_tries: int = 100
     """Whole-scene redraws before sampling gives up with an error."""
     camera: CameraConfig = field(default_factory=CameraConfig)
+    """The ring of cameras (``CameraConfig``)."""
 
     def validate(self) -> None:
         check_finite(self, "scene.")  # NaN passes every range check below

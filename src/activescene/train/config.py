@@ -27,6 +27,7 @@ class TrainConfig:
     val_scenes: int = 200
     """Scenes per validation folder (the first ones, fixed)."""
     val_every: int = 500
+    """Steps between two scorings of the val parts (and after the last step)."""
     clip_length: int = 9
     """Frames per training clip (the original's 9)."""
     steps_between_views: tuple[int, ...] = (-5, -2, -1, 0, 1, 2, 5)
@@ -46,8 +47,11 @@ class TrainConfig:
     optimizer: str = "adamw"
     """``adamw`` or ``rmsprop`` (the original: RMSprop, lr 1e-5)."""
     lr: float = 3e-4
+    """Peak learning rate, reached after ``warmup_steps``."""
     weight_decay: float = 0.01
+    """Decoupled weight decay of AdamW (L2 of RMSprop)."""
     warmup_steps: int = 200
+    """Steps of linear learning-rate warm-up from 0."""
     schedule: str = "cosine"
     """Learning-rate schedule after warm-up: ``cosine`` (to 5% of lr) or ``constant``."""
     grad_clip: float = 1.0
@@ -55,10 +59,14 @@ class TrainConfig:
     amp: bool = True
     """bfloat16 autocast on a GPU (ignored on the CPU)."""
     seed: int = 0
+    """Seeds the weights' initialisation, the clips of every step and the exploration: the same seed and config
+    train the same model on a CPU."""
     num_workers: int = 2
     """DataLoader worker processes per rank (0: load in the training process)."""
     log_every: int = 20
+    """Steps between two lines of ``log.jsonl`` and TensorBoard scalars."""
     checkpoint_every: int = 500
+    """Steps between two checkpoints (the last step is always saved); ``--resume`` starts from the newest."""
     device: str = "auto"
     """``auto`` (CUDA when present, else MPS, else the CPU), ``cpu``, ``cuda``, ``cuda:N`` (one process) or ``mps``
     (one process); whether this machine has it is checked when training starts."""
@@ -70,11 +78,15 @@ class TrainConfig:
     """Active vision (docs/active.md): episodes chosen epsilon-greedily by the Q stream (needs model.q_values),
     supervised losses on every frame, and the Q stream regressed on Monte-Carlo returns."""
     episode_frames: int = EPISODE_FRAMES
+    """``train.active``: frames of each training episode (the start frame and its moves)."""
     gamma: float = 0.99
+    """``train.active``: discount of the returns (Monte-Carlo) or of the frames of a rollout."""
     epsilon_start: float = 1.0
+    """``train.active``: probability of a random move at the first episode."""
     epsilon_decay: float = 0.9999
     """Exploration is multiplied by this after every episode."""
     epsilon_floor: float = 0.01
+    """``train.active``: the exploration never decays below this."""
     q_weight: float = 1.0
     """Weight of the Q loss in the total."""
     q_target: str = "monte_carlo"
@@ -136,7 +148,9 @@ class TrainConfig:
 @dataclass(frozen=True)
 class RunConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
+    """The network (``activescene.models.config.ModelConfig``)."""
     train: TrainConfig = field(default_factory=TrainConfig)
+    """Data, optimisation and schedule (``TrainConfig``)."""
 
     def validate(self) -> None:
         check_finite(self.model, "model.")
