@@ -10,7 +10,8 @@ it scored against the truth. Printed per frame:
   t + 0.1, against the sweep's move scored there. A margin that is information survives a small change of
   the threshold; one that is the luck of which listing came out right does not.
 - ``soft oracle``: the move with the best success averaged over thresholds t + (-0.2, -0.1, 0, 0.1, 0.2),
-  scored at t.
+  scored at t;
+- how often the oracle takes each move.
 
     .venv/bin/python scripts/probe_oracle_margin.py runs/cpu-small-active --data data/cpu-small/occluded/val
 """
@@ -42,6 +43,7 @@ def main() -> None:
     stream, t0 = model.streams["enumerate"], model.config.list_threshold
     sweep, still = ACTIONS.index(5), ACTIONS.index(0)
     rows: dict[str, list[list[float]]] = {}
+    moves: dict[int, list[int]] = {}
 
     def add(name, frame, values):
         rows.setdefault(name, [[] for _ in range(args.frames + 1)])[frame].extend(values.tolist())
@@ -65,6 +67,7 @@ def main() -> None:
                 best = at[0.0].argmax(-1)
                 soft = torch.stack([at[d] for d in BAND]).mean(0).argmax(-1)
                 pick = torch.arange(B)
+                moves.setdefault(frame, []).extend(best.tolist())
                 add("sweep", frame, at[0.0][:, sweep])
                 add("oracle", frame, at[0.0][pick, best])
                 add("re-look (move 0)", frame, at[0.0][:, still])
@@ -79,6 +82,10 @@ def main() -> None:
     print("success after the move to frame:  " + "  ".join(f"{f:>5}" for f in range(2, args.frames + 1)))
     for name, per_frame in rows.items():
         print(f"{name:<33}" + "  ".join(f"{np.mean(v):.3f}" for v in per_frame[2:]))
+    print("the oracle's move (share of decisions; ties go to the first of -5 -2 -1 0 +1 +2 +5):")
+    for frame, picked in moves.items():
+        counts = np.bincount(picked, minlength=len(ACTIONS)) / len(picked)
+        print(f"  to frame {frame}: " + "  ".join(f"{a:+d} {c:.2f}" for a, c in zip(ACTIONS, counts, strict=True)))
 
 
 if __name__ == "__main__":
