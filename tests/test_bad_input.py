@@ -532,6 +532,13 @@ CASES: dict[str, Case] = {
         ["evaluate-active", "{run}", "--data", "{wide}", "--policies", "static+1"], "its camera has fov_deg 60"
     ),  # fmt: skip
     "train other fov": Case(train_args("train.val_data=[{wide}]"), "its camera has fov_deg 60"),
+    "eval free rig": Case(
+        ["evaluate", "{run}", "--data", "{free}"], "its cameras are a free rig, the model was built for the ring"
+    ),  # fmt: skip
+    "generate bad rig": Case(
+        ["generate", "--out", "{tmp}/d", "--split", "clear", "--part", "val", "--scenes", "1", "--rig", "orbit"],
+        "argument --rig: invalid choice: 'orbit'",
+    ),  # fmt: skip
     # sensor noise
     "eval sensor unknown": Case(
         ["evaluate", "{run}", "--data", "{data}", "--sensor-noise", "loud"],
@@ -564,11 +571,14 @@ def prepared(tmp_path_factory, tiny_data):
     wide = dataclasses.replace(wide, scene=dataclasses.replace(wide.scene, camera=dataclasses.replace(
         wide.scene.camera, fov_deg=60.0)))  # fmt: skip
     generate(root / "wide", "occluded", "val", 4, wide, base_seed=1, progress=False)
+    assert main(["generate", "--out", str(root / "free"), "--split", "occluded", "--part", "val", "--scenes", "2",
+                 "--resolution", "32", "--views", "6", "--rig", "free", "--quiet"]) == 0  # fmt: skip
     run = root / "run"
     train(tiny_run_config(data, steps=2, train_data=[str(data / "clear" / "train")]), run, progress=False)
     (root / "afile.txt").write_text("not a folder\n")
     return {"data": data, "big": root / "big", "partial": root / "partial" / "occluded" / "test", "run": run,
             "partial_train": root / "ptrain" / "clear" / "train", "wide": root / "wide" / "occluded" / "val",
+            "free": root / "free" / "occluded" / "val",
             "file": root / "afile.txt", "config": tiny_run_config(data)}  # fmt: skip
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -13,11 +15,13 @@ CONFIG = tiny_scene_config(resolution=48, views=4)
 SCENES = [("occluded", 0), ("clear", 1), ("occluded", 2)]
 
 
-@pytest.fixture(scope="module")
-def renders(gl_renderer, ray_renderer):
+@pytest.fixture(scope="module", params=["ring", "free", "path"])
+def renders(request, gl_renderer, ray_renderer):
+    """Each rig's scenes drawn by both renderers: every ground-truth test below holds for free poses too."""
+    config = dataclasses.replace(CONFIG, camera=dataclasses.replace(CONFIG.camera, rig=request.param))
     out = []
     for split, index in SCENES:
-        scene = sample_scene(CONFIG, 11, split, "train", index)
+        scene = sample_scene(config, 11, split, "train", index)
         out.append((scene, gl_renderer.render(scene), ray_renderer.render(scene)))
     return out
 

@@ -63,6 +63,8 @@ def _dataset_config(args: argparse.Namespace):
         camera = dataclasses.replace(camera, width=args.resolution, height=args.resolution)
     if args.views is not None:
         camera = dataclasses.replace(camera, views=args.views)
+    if args.rig is not None:
+        camera = dataclasses.replace(camera, rig=args.rig)
     scene = dataclasses.replace(config.scene, camera=camera)
     changes = {"backend": args.renderer, "samples": args.samples, "denoise": args.denoise}
     render = dataclasses.replace(config.render, **{k: v for k, v in changes.items() if v is not None})
@@ -74,11 +76,14 @@ def _dataset_config(args: argparse.Namespace):
 
 def _add_dataset_options(p: argparse.ArgumentParser) -> None:
     from activescene.render.base import RENDERERS  # the backends' registry: its names are the choices
+    from activescene.scene.config import RIGS
 
     p.add_argument("--out", required=True, type=Path, help="dataset root; parts go to OUT/SPLIT/PART/")
     p.add_argument("--config", type=Path, help="YAML/JSON file overriding DatasetConfig defaults")
     p.add_argument("--resolution", type=positive_int, help="image width and height in pixels (default 128)")
     p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
+    p.add_argument("--rig", choices=list(RIGS), help="where the views stand: ring (default, the thesis's), free "
+                   "(every view its own pose) or path (a smooth drive around the room); docs/world.md")  # fmt: skip
     p.add_argument(
         "--renderer", choices=list(RENDERERS),
         help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",

@@ -26,6 +26,7 @@ def view_annotations(scene: Scene, out: RenderOutput) -> list[dict[str, Any]]:
     ids = np.array([o.id for o in scene.objects])
     counts = np.stack([np.bincount(m.reshape(-1), minlength=256) for m in out.mask])  # (V, 256)
     cam_poses, base_poses = cam.cam_to_world_all(), cam.base_to_world_all()
+    free = cam.view_poses() if cam.rig != "ring" else None
     views = []
     for v in range(cam.num_views):
         c2w = cam_poses[v]
@@ -49,6 +50,8 @@ def view_annotations(scene: Scene, out: RenderOutput) -> list[dict[str, Any]]:
                 "azimuth_deg": cam.azimuth_deg(v),
                 "cam_to_world": c2w.tolist(),
                 "base_to_world": base_poses[v].tolist(),
+                # A free rig's views each have their own heading and tilt (a ring's: phi + 180, camera.tilt_deg).
+                **({"heading_deg": float(free[v, 3]), "tilt_deg": float(free[v, 4])} if free is not None else {}),
                 "objects": objects,
             }
         )

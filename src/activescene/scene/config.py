@@ -11,18 +11,20 @@ from dataclasses import dataclass, field
 
 from activescene.config import check_finite
 from activescene.errors import ConfigError
-from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE
+from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT
 
 MAX_RESOLUTION = 1024
 """Largest image side: every view of a scene is rendered into one texture atlas, and one 36-view scene at
 1024 px already holds 113 M pixels per array."""
 MAX_VIEWS = 128
 """Most views on the ring (the renderer's atlas holds at most 128 tiles)."""
+RIGS = ("ring", "free", "path")
+"""Camera rigs (``camera.rig``, docs/world.md)."""
 
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """The ring of cameras around the scene."""
+    """The cameras around the scene: the thesis's ring, or free poses (``rig``)."""
 
     width: int = 128
     """Image width, pixels."""
@@ -40,6 +42,21 @@ class CameraConfig:
     """Per-scene pitch drawn uniformly from [-max, +max]; positive looks up."""
     random_phi0: bool = True
     """Draw the azimuth of view 0 per scene (False: 0 deg, the original's fixed path)."""
+    rig: str = "ring"
+    """Where the views stand: ``ring`` (the thesis's: evenly spaced on a circle of ``radius`` at
+    ``mount_height``, one tilt per scene, each looking at the room's centre), ``free`` (every view an
+    independent pose: ``free_radius`` from the centre, ``free_height`` high, turned from the centre by up to
+    ``free_yaw_deg``, tilted by up to ``max_tilt_deg``) or ``path`` (consecutive free poses along a smooth
+    random drive around the room, as a robot would move)."""
+    free_radius: tuple[float, float] = (1.0, 1.45)
+    """``free``/``path``: range of a camera's distance from the room's vertical axis, metres."""
+    free_height: tuple[float, float] = (0.25, 0.6)
+    """``free``/``path``: range of a camera's height above the floor, metres."""
+    free_yaw_deg: float = 35.0
+    """``free``/``path``: largest turn of a camera's heading away from the room's centre."""
+    path_step_deg: float = 10.0
+    """``path``: mean advance of the camera around the room's centre from one view to the next (each step
+    drawn from 0.5 to 1.5 times it)."""
 
     def validate(self) -> None:
         if not (1 <= self.width <= MAX_RESOLUTION and 1 <= self.height <= MAX_RESOLUTION):
@@ -56,6 +73,23 @@ class CameraConfig:
             raise ConfigError(f"camera.radius: must be positive, got {self.radius}")
         if not self.mount_height > 0.0:
             raise ConfigError(f"camera.mount_height: must be positive, got {self.mount_height}")
+        if self.rig not in RIGS:
+            raise ConfigError(f"camera.rig: expected {', '.join(RIGS)}, got {self.rig!r}")
+        (r0, r1), (h0, h1) = self.free_radius, self.free_height
+        if not 0.0 < r0 <= r1 < ROOM_HALF_EXTENT - 0.05:
+            raise ConfigError(f"camera.free_radius: need 0 < low <= high < {ROOM_HALF_EXTENT - 0.05} (inside the "
+                              f"walls), got {self.free_radius}")  # fmt: skip
+        if not 0.0 < h0 <= h1 < WALL_HEIGHT:
+            raise ConfigError(f"camera.free_height: need 0 < low <= high < {WALL_HEIGHT}, got {self.free_height}")
+        if not 0.0 <= self.free_yaw_deg < 90.0:
+            raise ConfigError(f"camera.free_yaw_deg: must lie in [0, 90), got {self.free_yaw_deg}")
+        if not 0.0 < self.path_step_deg <= 90.0:
+            raise ConfigError(f"camera.path_step_deg: must lie in (0, 90], got {self.path_step_deg}")
+
+    @property
+    def nearest(self) -> float:
+        """The closest any camera of this rig comes to the room's vertical axis, metres."""
+        return self.radius if self.rig == "ring" else self.free_radius[0]
 
 
 @dataclass(frozen=True)
@@ -122,9 +156,10 @@ class SceneConfig:
                 f"{self.placement_radius} m with centres {self.min_center_distance} m apart "
                 f"(at most {capacity} by the hexagonal packing bound)"
             )
-        if self.camera.radius <= self.placement_radius + OBJECT_SIZE:
+        if self.camera.nearest <= self.placement_radius + OBJECT_SIZE:
+            name = "camera.radius" if self.camera.rig == "ring" else "camera.free_radius"
             raise ConfigError(
-                f"camera.radius ({self.camera.radius} m) must exceed scene.placement_radius + object size "
+                f"{name} ({self.camera.nearest} m) must exceed scene.placement_radius + object size "
                 f"({self.placement_radius + OBJECT_SIZE} m): cameras would stand inside the objects"
             )
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from activescene.errors import ConfigError
 from activescene.scene.camera import CameraRig
-from activescene.scene.config import SceneConfig
+from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.scene.types import PARTS, SPLITS, Obstacle, Scene, SceneObject, rectangle_corners
 from activescene.scene.world import COLORS, NUM_CLASSES, OBJECT_SIZE, SHAPES
 
@@ -80,15 +80,20 @@ def sample_scene(
             f"{scene_id(split, part, index)}: could not place objects after {config.scene_tries} scene draws "
             f"of {config.placement_tries} tries each; lower scene.max_objects or scene.min_center_distance"
         )
+    poses: tuple = ()
+    if cam.rig != "ring":  # from a stream of their own: the objects are the ring's scene's, only the cameras move
+        poses = free_poses(cam, np.random.default_rng([seed, POSE_STREAM]))
     rig = CameraRig(
         width=cam.width,
         height=cam.height,
         fov_deg=cam.fov_deg,
         radius=cam.radius,
         mount_height=cam.mount_height,
-        tilt_deg=tilt,
+        tilt_deg=tilt if cam.rig == "ring" else 0.0,
         phi0_deg=phi0,
         num_views=cam.views,
+        rig=cam.rig,
+        poses=poses,
     )
     return Scene(
         id=scene_id(split, part, index),
@@ -101,6 +106,47 @@ def sample_scene(
         obstacle=obstacle,
         camera=rig,
         generator=generator_info or {},
+    )
+
+
+POSE_STREAM = 1
+"""Seed-sequence word of a free rig's camera poses, apart from the scene's own draws."""
+
+
+def free_poses(cam: CameraConfig, rng: np.random.Generator) -> tuple[tuple[float, ...], ...]:
+    """The ``views`` poses (``camera.POSE_FIELDS``) of a ``free`` or ``path`` rig.
+
+    ``free``: each view on its own, uniform in the annulus ``free_radius`` (uniform in angle and distance),
+    its height uniform in ``free_height``, its heading the direction to the room's centre turned by a uniform
+    +-``free_yaw_deg``, its tilt uniform in +-``max_tilt_deg``. ``path``: a drive around the room, one way
+    (either): the angle about the centre advances by ``path_step_deg`` x U(0.5, 1.5) a view, and distance,
+    height, turn and tilt each wander within their ranges by a reflected random walk of a tenth of the range
+    a view, from a uniform start.
+    """
+    V = cam.views
+    bounds = np.array([cam.free_radius, cam.free_height, (-cam.free_yaw_deg, cam.free_yaw_deg),
+                       (-cam.max_tilt_deg, cam.max_tilt_deg)], np.float64)  # fmt: skip
+    low, high = bounds[:, 0], bounds[:, 1]
+    if cam.rig == "free":
+        theta = rng.uniform(0.0, 360.0, V)
+        values = rng.uniform(low, high, (V, 4))
+    else:
+        direction = 1.0 if rng.integers(2) else -1.0
+        steps = cam.path_step_deg * rng.uniform(0.5, 1.5, V - 1)
+        theta = (rng.uniform(0.0, 360.0) + direction * np.concatenate([[0.0], np.cumsum(steps)])) % 360.0
+        values = np.empty((V, 4))
+        values[0] = rng.uniform(low, high)
+        span = high - low
+        for k in range(1, V):
+            step = values[k - 1] + rng.normal(0.0, 0.1, 4) * span
+            step = np.where(step > high, 2 * high - step, step)  # reflected at the bounds
+            values[k] = np.clip(np.where(step < low, 2 * low - step, step), low, high)
+    radius, height, turn, tilt = values.T
+    phi = np.radians(theta)
+    heading = (theta + 180.0 + turn) % 360.0
+    return tuple(
+        (float(r * np.cos(a)), float(r * np.sin(a)), float(h), float(y), float(t))
+        for r, a, h, y, t in zip(radius, phi, height, heading, tilt, strict=True)
     )
 
 

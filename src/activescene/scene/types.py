@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from activescene.errors import SceneValidationError
-from activescene.scene.camera import CameraRig, rotation_z
+from activescene.scene.camera import POSE_FIELDS, CameraRig, rotation_z
+from activescene.scene.config import RIGS
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
 
 SCHEMA = "activescene/scene-v1"
@@ -121,6 +122,8 @@ class Scene:
                 "tilt_deg": cam.tilt_deg,
                 "phi0_deg": cam.phi0_deg,
                 "num_views": cam.num_views,
+                # Free rigs only: a ring scene's JSON stays as it always was.
+                **({"rig": cam.rig, "poses": [list(p) for p in cam.poses]} if cam.rig != "ring" else {}),
             },
         }
 
@@ -162,6 +165,8 @@ class Scene:
                 tilt_deg=cam["tilt_deg"],
                 phi0_deg=cam["phi0_deg"],
                 num_views=cam.get("num_views", len(data.get("views", [])) or 36),
+                rig=cam.get("rig", "ring"),
+                poses=tuple(tuple(float(v) for v in p) for p in cam.get("poses", ())),
             ),
             generator=data.get("generator", {}),
         )
@@ -221,6 +226,16 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         isinstance(cam["width"], int) and isinstance(cam["height"], int) and cam["width"] > 0 and cam["height"] > 0
     ):
         raise SceneValidationError(f"{where}.camera: width and height must be positive integers")
+    rig = cam.get("rig", "ring")
+    if rig not in RIGS:
+        raise SceneValidationError(f"{where}.camera.rig: expected one of {RIGS}, got {rig!r}")
+    if rig != "ring":
+        poses = _require(cam, "poses", f"{where}.camera")
+        views = cam.get("num_views")
+        if not isinstance(poses, list) or (views is not None and len(poses) != views):
+            raise SceneValidationError(f"{where}.camera.poses: expected a list of {views} poses")
+        for k, pose in enumerate(poses):
+            _vector(pose, len(POSE_FIELDS), f"{where}.camera.poses[{k}]")
 
     objects = data["objects"]
     if not isinstance(objects, list) or not objects:
