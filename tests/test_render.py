@@ -165,3 +165,24 @@ def test_views_split_over_several_atlas_passes(gl_renderer, ray_renderer):
     assert np.allclose(split.depth, whole.depth, atol=1e-5)  # interpolation rounds by tile position
     assert np.array_equal(split.solo_pixels, whole.solo_pixels)
     assert (whole.mask == ray.mask).mean() >= 0.99
+
+
+def test_uniform_walls_are_one_grey_and_the_ring_room_keeps_its_colours(gl_renderer):
+    import colorsys
+
+    config = dataclasses.replace(CONFIG, walls="uniform")
+    uniform = sample_scene(config, 11, "clear", "train", 1)
+    coloured = sample_scene(CONFIG, 11, "clear", "train", 1)
+    assert uniform.objects == coloured.objects and "walls" not in coloured.to_dict()
+    assert uniform.to_dict()["walls"] == "uniform"
+    for scene, grey in ((uniform, True), (coloured, False)):
+        out = gl_renderer.render(scene)
+        p = np.concatenate([_back_project(scene, out.depth[v], v)[(out.mask[v] == 0) & (out.depth[v] > 0)]
+                            for v in range(scene.camera.num_views)])  # fmt: skip
+        rgb = np.concatenate([out.rgb[v][(out.mask[v] == 0) & (out.depth[v] > 0)] for v in range(4)]) / 255.0
+        wall = p[:, 2] > 0.05  # room pixels above the floor
+        saturation = np.array([colorsys.rgb_to_hsv(*c)[1] for c in rgb[wall]])
+        if grey:
+            assert saturation.max() < 0.05, "every wall pixel is grey"
+        else:
+            assert np.median(saturation) > 0.5, "the thesis's walls are coloured"

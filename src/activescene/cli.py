@@ -66,6 +66,8 @@ def _dataset_config(args: argparse.Namespace):
     if args.rig is not None:
         camera = dataclasses.replace(camera, rig=args.rig)
     scene = dataclasses.replace(config.scene, camera=camera)
+    if args.walls is not None:
+        scene = dataclasses.replace(scene, walls=args.walls)
     changes = {"backend": args.renderer, "samples": args.samples, "denoise": args.denoise}
     render = dataclasses.replace(config.render, **{k: v for k, v in changes.items() if v is not None})
     spp = config.scenes_per_shard if args.scenes_per_shard is None else args.scenes_per_shard
@@ -77,6 +79,7 @@ def _dataset_config(args: argparse.Namespace):
 def _add_dataset_options(p: argparse.ArgumentParser) -> None:
     from activescene.render.base import RENDERERS  # the backends' registry: its names are the choices
     from activescene.scene.config import RIGS
+    from activescene.scene.world import WALLS
 
     p.add_argument("--out", required=True, type=Path, help="dataset root; parts go to OUT/SPLIT/PART/")
     p.add_argument("--config", type=Path, help="YAML/JSON file overriding DatasetConfig defaults")
@@ -84,6 +87,8 @@ def _add_dataset_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
     p.add_argument("--rig", choices=list(RIGS), help="where the views stand: ring (default, the thesis's), free "
                    "(every view its own pose) or path (a smooth drive around the room); docs/world.md")  # fmt: skip
+    p.add_argument("--walls", choices=list(WALLS), help="coloured (default, four colours: the thesis's) or uniform "
+                   "(all one grey)")  # fmt: skip
     p.add_argument(
         "--renderer", choices=list(RENDERERS),
         help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",

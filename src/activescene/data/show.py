@@ -15,7 +15,8 @@ import numpy as np
 from activescene.data.codec import SceneRecord
 from activescene.errors import ConfigError
 from activescene.locks import make_folder
-from activescene.scene.world import COLOR_RGB, WALL_RGB
+from activescene.render.geometry import wall_rgb
+from activescene.scene.world import COLOR_RGB
 
 MARKERS = {"cube": "s", "hollow_cube": "D", "diamond": "h", "cone": "^", "cylinder": "o"}
 
@@ -116,8 +117,9 @@ def top_down(ax, meta: dict, faint: bool = False, highlight: int | None = 0) -> 
     # The walls stand at 3 m, outside the map; drawn along its border to show which is where.
     e = 1.6
     walls = {"x-": ([-e, -e], [-e, e]), "x+": ([e, e], [-e, e]), "y-": ([-e, e], [-e, -e]), "y+": ([-e, e], [e, e])}
+    colours = wall_rgb(meta.get("walls", "coloured"))
     for name, (xs, ys) in walls.items():
-        ax.plot(xs, ys, color=WALL_RGB[name], lw=6, solid_capstyle="butt")
+        ax.plot(xs, ys, color=colours[name], lw=6, solid_capstyle="butt")
     ax.set_facecolor((0.3, 0.3, 0.3))
     cam = meta["camera"]
     ring = np.linspace(0, 2 * np.pi, 200)

@@ -27,6 +27,7 @@ from activescene.scene.world import (
     MASK_ROOM,
     OBSTACLE_RGB,
     ROOM_HALF_EXTENT,
+    UNIFORM_WALL_RGB,
     WALL_HEIGHT,
     WALL_RGB,
 )
@@ -144,15 +145,21 @@ class RoomPlane:
     albedo: tuple[float, float, float]
 
 
-def room_planes() -> list[RoomPlane]:
+def wall_rgb(walls: str = "coloured") -> dict[str, tuple[float, float, float]]:
+    """The colour of each wall (``x-``, ``x+``, ``y-``, ``y+``) for a scene's ``walls``."""
+    return dict(WALL_RGB) if walls == "coloured" else dict.fromkeys(WALL_RGB, UNIFORM_WALL_RGB)
+
+
+def room_planes(walls: str = "coloured") -> list[RoomPlane]:
     e, h = ROOM_HALF_EXTENT, WALL_HEIGHT
     full = (-e, e)
+    rgb = wall_rgb(walls)
     return [
         RoomPlane(2, 0.0, (0, 0, 1), (full, full, (0.0, 0.0)), FLOOR_RGB),
-        RoomPlane(0, -e, (1, 0, 0), ((-e, -e), full, (0.0, h)), WALL_RGB["x-"]),
-        RoomPlane(0, e, (-1, 0, 0), ((e, e), full, (0.0, h)), WALL_RGB["x+"]),
-        RoomPlane(1, -e, (0, 1, 0), (full, (-e, -e), (0.0, h)), WALL_RGB["y-"]),
-        RoomPlane(1, e, (0, -1, 0), (full, (e, e), (0.0, h)), WALL_RGB["y+"]),
+        RoomPlane(0, -e, (1, 0, 0), ((-e, -e), full, (0.0, h)), rgb["x-"]),
+        RoomPlane(0, e, (-1, 0, 0), ((e, e), full, (0.0, h)), rgb["x+"]),
+        RoomPlane(1, -e, (0, 1, 0), (full, (-e, -e), (0.0, h)), rgb["y-"]),
+        RoomPlane(1, e, (0, -1, 0), (full, (e, e), (0.0, h)), rgb["y+"]),
     ]
 
 
@@ -248,7 +255,7 @@ def _room_triangles(plane: RoomPlane) -> tuple[np.ndarray, np.ndarray]:
 def scene_mesh(scene: Scene, segments: int = 64) -> TriangleMesh:
     """Triangle soup of room, obstacle and objects; round parts use ``segments`` facets."""
     chunks: list[tuple[np.ndarray, np.ndarray, tuple[float, float, float], int, int]] = []
-    for plane in room_planes():
+    for plane in room_planes(scene.walls):
         p, n = _room_triangles(plane)
         chunks.append((p, n, plane.albedo, ROOM_INSTANCE, -1))
     slot_of = {o.id: i for i, o in enumerate(scene.objects)}

@@ -95,13 +95,13 @@ def intersect_solid(solid: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndar
     return best, normal
 
 
-def intersect_room(o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nearest room hit: distance (R,), normal (R, 3), albedo (R, 3)."""
+def intersect_room(o: np.ndarray, d: np.ndarray, walls: str = "coloured") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest room hit: distance (R,), normal (R, 3), albedo (R, 3) (``walls``: the scene's)."""
     o = np.broadcast_to(o, d.shape)
     best = np.full(len(d), np.inf)
     normal = np.zeros_like(d)
     albedo = np.zeros_like(d)
-    for plane in room_planes():
+    for plane in room_planes(walls):
         a = plane.axis
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (plane.value - o[:, a]) / d[:, a]
@@ -165,7 +165,7 @@ class RaycastRenderer:
         for v, pose in enumerate(cam.cam_to_world_all()):
             origin = pose[:3, 3]
             dirs = d_cam @ pose[:3, :3].T
-            t, normal, albedo = intersect_room(origin, dirs)
+            t, normal, albedo = intersect_room(origin, dirs, scene.walls)
             ids = np.zeros(len(dirs), np.uint8)
             for solid in solids:
                 ts, ns = intersect_solid(solid, origin, dirs)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from activescene.config import check_finite
 from activescene.errors import ConfigError
-from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT
+from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT, WALLS
 
 MAX_RESOLUTION = 1024
 """Largest image side: every view of a scene is rendered into one texture atlas, and one 36-view scene at
@@ -120,10 +120,15 @@ class SceneConfig:
     """Whole-scene redraws before sampling gives up with an error."""
     camera: CameraConfig = field(default_factory=CameraConfig)
     """The ring of cameras (``CameraConfig``)."""
+    walls: str = "coloured"
+    """``coloured``: four walls of four colours, which tell a camera where it looks from (the thesis's); or
+    ``uniform``: all one grey, the thesis's open question of what the colours are worth (docs/world.md)."""
 
     def validate(self) -> None:
         check_finite(self, "scene.")  # NaN passes every range check below
         self.camera.validate()
+        if self.walls not in WALLS:
+            raise ConfigError(f"scene.walls: expected {' or '.join(WALLS)}, got {self.walls!r}")
         if self.min_objects < 1:
             raise ConfigError(f"scene.min_objects: need at least 1, got {self.min_objects}")
         if self.max_objects < self.min_objects:

@@ -106,6 +106,7 @@ def sample_scene(
         obstacle=obstacle,
         camera=rig,
         generator=generator_info or {},
+        walls=config.walls,
     )
 
 

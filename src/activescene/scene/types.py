@@ -17,7 +17,7 @@ import numpy as np
 from activescene.errors import SceneValidationError
 from activescene.scene.camera import POSE_FIELDS, CameraRig, rotation_z
 from activescene.scene.config import RIGS
-from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
+from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, WALLS, class_index
 
 SCHEMA = "activescene/scene-v1"
 SPLITS = ("clear", "occluded")
@@ -92,6 +92,8 @@ class Scene:
     obstacle: Obstacle | None
     camera: CameraRig
     generator: dict[str, Any] = field(default_factory=dict)
+    walls: str = "coloured"
+    """``coloured`` (four colours, the thesis's) or ``uniform`` (all one grey, ``world.UNIFORM_WALL_RGB``)."""
 
     def object_by_id(self, object_id: int) -> SceneObject:
         for obj in self.objects:
@@ -109,6 +111,7 @@ class Scene:
             "index": self.index,
             "seed": self.seed,
             "generator": self.generator,
+            **({"walls": self.walls} if self.walls != "coloured" else {}),  # the thesis's room as it always was
             "light": {"direction": list(self.light_direction)},
             "obstacle": None if self.obstacle is None else self.obstacle.to_dict(),
             "objects": [o.to_dict() for o in self.objects],
@@ -169,6 +172,7 @@ class Scene:
                 poses=tuple(tuple(float(v) for v in p) for p in cam.get("poses", ())),
             ),
             generator=data.get("generator", {}),
+            walls=data.get("walls", "coloured"),
         )
 
 
@@ -226,6 +230,8 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         isinstance(cam["width"], int) and isinstance(cam["height"], int) and cam["width"] > 0 and cam["height"] > 0
     ):
         raise SceneValidationError(f"{where}.camera: width and height must be positive integers")
+    if data.get("walls", "coloured") not in WALLS:
+        raise SceneValidationError(f"{where}.walls: expected one of {WALLS}, got {data['walls']!r}")
     rig = cam.get("rig", "ring")
     if rig not in RIGS:
         raise SceneValidationError(f"{where}.camera.rig: expected one of {RIGS}, got {rig!r}")

@@ -33,6 +33,10 @@ WALL_RGB: dict[str, tuple[float, float, float]] = {
     "y-": (0.0, 0.115, 0.8),  # blue
     "y+": (0.055, 0.8, 0.003),  # green
 }
+UNIFORM_WALL_RGB = (0.45, 0.45, 0.45)
+"""Every wall's colour with ``scene.walls: uniform`` (a grey no object has)."""
+WALLS = ("coloured", "uniform")
+"""``scene.walls``: four walls of four colours (the thesis's), or all one grey."""
 OBSTACLE_RGB = (1.0, 1.0, 1.0)
 SKY_RGB = (0.55, 0.65, 0.8)
 """Colour of rays that leave the room over the walls (depth 0, mask 0)."""
