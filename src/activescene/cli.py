@@ -414,12 +414,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("generate", help="render one split/part of a dataset into tar shards (resumable)")
     _add_dataset_options(p)
-    p.add_argument("--split", required=True, choices=["clear", "occluded"])
+    p.add_argument("--split", required=True, choices=["clear", "occluded"],
+                   help="the kind of scene: clear (objects alone) or occluded (a wall slab among them)")  # fmt: skip
     p.add_argument(
         "--part",
         required=True,
         choices=list(PARTS),
-        help="train, val (validation: curves, choices, sweeps) or test (the final tables only)",
+        help="the role of the scenes: train, val (validation: curves, choices, sweeps) or test (the final tables only)",
     )
     p.add_argument("--scenes", required=True, type=positive_int, help="number of scenes in this split/part")
     p.set_defaults(func=cmd_generate)
