@@ -141,3 +141,35 @@ def test_tasks_from_answers_scores_every_task_on_every_scene(tiny_data, tmp_path
     results = script.score(activescene.load_model(tmp_path / "m"), tiny_data / "occluded" / "test", script.TASKS, 4)
     assert set(results) == set(script.TASKS)
     assert all(r["scenes"] == 4 and 0 <= r["low"] <= r["value"] <= r["high"] <= 1 for r in results.values())
+
+
+def test_sensor_noise_table_scores_every_model_at_every_level(tiny_data, tmp_path, monkeypatch):
+    import json
+    import sys
+
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
+    script = load_script("sensor_noise_table")
+    monkeypatch.setattr(sys, "argv", ["sensor_noise_table", "--models", str(tmp_path / "m"), "--data",
+                                      str(tiny_data / "occluded" / "test"), "--levels", "0", "2", "--out",
+                                      str(tmp_path / "out")])  # fmt: skip
+    script.main()
+    rows = json.loads((tmp_path / "out" / "sensor.json").read_text())["rows"]
+    assert [r["level"] for r in rows] == [0.0, 2.0]
+    assert all(0 <= r["position_to_class"]["value"] <= 1 for r in rows)
+    table = (tmp_path / "out" / "sensor.md").read_text()
+    assert "| 2 |" in table and (tmp_path / "out" / "sensor.png").stat().st_size > 0
+
+
+def test_probe_oracle_margin_puts_the_oracle_above_the_sweep(tiny_data, tmp_path, monkeypatch, capsys):
+    import sys
+
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
+    monkeypatch.setattr(sys, "argv", ["probe_oracle_margin", str(tmp_path / "m"), "--data",
+                                      str(tiny_data / "occluded" / "test"), "--episodes", "4", "--frames", "3",
+                                      "--batch-size", "2"])  # fmt: skip
+    load_script("probe_oracle_margin").main()
+    lines = {line[:33].strip(): [float(x) for x in line[33:].split()] for line in capsys.readouterr().out.splitlines()
+             if line[:1].isalpha() and len(line) > 33 and not line.startswith(("success", "the oracle"))}  # fmt: skip
+    assert len(lines["sweep"]) == 2  # frames 2 and 3
+    assert all(o >= s for o, s in zip(lines["oracle"], lines["sweep"], strict=True)), "the best of 7 moves"

@@ -329,7 +329,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
                               args.device, args.max_scenes, args.part, args.allow_incomplete,
                               progress=not args.quiet, sensor=sensor)  # fmt: skip
-        write_report([result], Path(run) / ("eval" if sensor is None else f"eval-{sensor}"))
+        if Path(run).is_dir():  # a run or model folder of the user's; a bundled name's tables go to --out only
+            write_report([result], Path(run) / ("eval" if sensor is None else f"eval-{sensor}"))
         results.append(result)
     if args.out:
         metrics, tables = write_report(results, args.out)
@@ -465,7 +466,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="docs/evaluation.md metrics with 95%% intervals; thesis-style tables")
-    p.add_argument("runs", nargs="+", type=Path, help="run folder(s) made by train")
+    p.add_argument(
+        "runs",
+        nargs="+",
+        type=Path,
+        help="run folder(s) made by train, model folders or bundled names (cpu-small); a folder also gets its own "
+        "tables in FOLDER/eval",
+    )
     p.add_argument("--data", type=Path, help="dataset root with SPLIT/PART, or one test or val folder")
     p.add_argument("--combine", action="store_true", help="join the runs' own eval/metrics.json into --out, "
                    "reading no data (runs evaluated at different times)")  # fmt: skip

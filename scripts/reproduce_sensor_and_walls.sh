@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# What a consumer depth camera's errors and uniform walls cost the bundled cpu-small, and what fine-tuning on them
+# gives back (docs/evaluation.md "Through a depth camera" and "Without coloured walls"; results/cpu-small/sensor/,
+# results/cpu-small/walls/). Choices on val; the test parts read once. About 75 minutes on 2 cores: data 15, the
+# two fine-tunings side by side (one thread each) 40, the evaluations 20. Runs that exist resume.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+A=.venv/bin/activescene
+for split in clear occluded; do
+    for part in val:500 test:1000 train:4000; do
+        $A generate --out data/cpu-small --split $split --part "${part%%:*}" --scenes "${part##*:}" --resolution 64 \
+            --workers 2 --quiet
+    done
+done
+for part in val:500 test:1000 train:4000; do
+    $A generate --out data/uniform --split occluded --part "${part%%:*}" --scenes "${part##*:}" --resolution 64 \
+        --walls uniform --workers 2 --quiet
+done
+
+train_or_resume() {  # RUN ARGS...
+    local run=$1; shift
+    if [ -d "$run/checkpoint" ]; then $A train --resume "$run" --quiet; else $A train --out "$run" --quiet "$@"; fi
+}
+train_or_resume runs/cpu-small-noise --config configs/cpu-small-noise.yaml train.threads=1 &
+noise=$!
+train_or_resume runs/cpu-small-uniform-walls --config configs/cpu-small-uniform-walls.yaml train.threads=1 &
+walls=$!
+wait $noise
+wait $walls
+
+# Accuracy against noise level: val (for the level range and the look), then test once.
+for part in val test; do
+    .venv/bin/python scripts/sensor_noise_table.py --models cpu-small runs/cpu-small-noise \
+        --data data/cpu-small/occluded/$part --levels 0 0.5 1 2 --out results/cpu-small/sensor/$part
+done
+# The walls: the bundled model and the fine-tuned one on uniform rooms, beside the bundled model's coloured figure.
+$A evaluate cpu-small runs/cpu-small-uniform-walls --data data/uniform/occluded/test --out results/cpu-small/walls \
+    --quiet
