@@ -33,6 +33,8 @@ for part in val test; do
     .venv/bin/python scripts/sensor_noise_table.py --models cpu-small runs/cpu-small-noise \
         --data data/cpu-small/occluded/$part --levels 0 0.5 1 2 --out results/cpu-small/sensor/$part
 done
+.venv/bin/python scripts/sensor_noise_table.py --components --models cpu-small --data data/cpu-small/occluded/val \
+    --levels 1 --max-scenes 100 --out results/cpu-small/sensor/val
 # The walls: the bundled model and the fine-tuned one on uniform rooms, beside the bundled model's coloured figure.
 $A evaluate cpu-small runs/cpu-small-uniform-walls --data data/uniform/occluded/test --out results/cpu-small/walls \
     --quiet

@@ -30,9 +30,14 @@ def main() -> None:
     parser.add_argument("--levels", nargs="+", type=float, default=[0.0, 0.5, 1.0, 2.0])
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--max-scenes", type=int)
+    parser.add_argument("--components", action="store_true", help="instead: each error of the camera model alone, "
+                        "at the first --levels value, for each model (components.md)")  # fmt: skip
     args = parser.parse_args()
     out = make_folder(args.out)
     part = "val" if args.data.name == "val" else "test"
+    if args.components:
+        components(args, out, part)
+        return
     rows = []
     for model in args.models:
         for level in args.levels:
@@ -64,6 +69,36 @@ def main() -> None:
     plot(rows, args.models, out / "sensor.png")
     print("\n".join(lines))
     print(f"wrote {out / 'sensor.md'}, {out / 'sensor.json'}, {out / 'sensor.png'}")
+
+
+COMPONENTS = {
+    "axial noise": ("axial_a", "axial_b"), "missing depth behind edges": ("edge_dropout",),
+    "missing depth at grazing angles": ("grazing_dropout",), "holes": ("holes",), "quantisation": ("quantization",),
+    "RGB noise": ("rgb_sigma",), "exposure": ("exposure",),
+}  # fmt: skip
+
+
+def components(args, out: Path, part: str) -> None:
+    """Each error of ``SENSORS["kinect"]`` alone (the others off) at one level: which of them costs what."""
+    import dataclasses
+
+    from activescene.data.sensor import SENSORS
+
+    kinect = dataclasses.replace(SENSORS["kinect"], level=args.levels[0])
+    off = {name: 0.0 for fields in COMPONENTS.values() for name in fields}
+    head = f"Each error of the camera model alone at level {args.levels[0]:g} (`{args.data}`, position -> class)"
+    lines = [head, "", "| model | clean | " + " | ".join(COMPONENTS) + " |", "|---|---|" + "---|" * len(COMPONENTS)]
+    for model in args.models:
+        cells = []
+        for fields in [(), *COMPONENTS.values()]:
+            sensor = None if not fields else dataclasses.replace(
+                kinect, **{**off, **{f: getattr(kinect, f) for f in fields}})  # fmt: skip
+            result = evaluate_run(model, args.data, max_scenes=args.max_scenes, part=part, sensor=sensor)
+            (split,) = result["splits"].values()
+            cells.append(f"{split['position_to_class']['value']:.3f}")
+        lines.append(f"| {model} | " + " | ".join(cells) + " |")
+    (out / "components.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def plot(rows, models, path: Path) -> None:

@@ -385,10 +385,11 @@ class ActiveViewVectorEnv(VectorEnv):
     value per episode). ``infos`` hold, per episode, ``scene`` (the scene index), ``view``, ``frame``,
     ``loss`` and ``success_rate``.
 
-    A scene is read and decoded (PNG) on a background thread while the model runs: in the step that shows an
-    episode's last frame, once that step's draws are made, the next episode's scene and start are drawn from
-    the episode's generator (the draws its reset would make next, so nothing changes) and its read starts.
-    All reads go through that one thread.
+    A scene is read and decoded (PNG) on a background thread while the model runs: the next episode's scene
+    and start are drawn from the episode's generator as soon as they are the next draws its reset would make
+    (so nothing changes): in the step that shows an episode's last frame, once that step's draws are made, or
+    with ``reward="success"``, whose clips draw nothing, when the episode begins, so the read has the whole
+    episode to finish. All reads go through that one thread.
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -436,6 +437,8 @@ class ActiveViewVectorEnv(VectorEnv):
         ep.state = self.model.encoder.init_state(1, self.device)
         ep.t = 0
         ep.view = start
+        if self.core.lean:  # lean clips draw nothing, so the successor's draws come next already: read it now
+            self._draw_upcoming(i)
 
     def _draw_upcoming(self, i: int) -> None:
         """Draw episode i's successor as ``_begin`` will (scene, then start) and start reading its scene."""
@@ -517,7 +520,8 @@ class ActiveViewVectorEnv(VectorEnv):
             else:
                 ep.view = (ep.view + ACTIONS[int(actions[i])]) % self.num_views
                 ep.t += 1
-        ending = [i for i, ep in enumerate(self._episodes) if not self._done[i] and ep.t >= self.frames - 1]
+        ending = [] if self.core.lean else [
+            i for i, ep in enumerate(self._episodes) if not self._done[i] and ep.t >= self.frames - 1]  # fmt: skip
         obs, results = self._watch(list(range(self.num_envs)), ending)
         rewards = np.zeros(self.num_envs, np.float32)
         for i, (ep, r) in enumerate(zip(self._episodes, results, strict=True)):
