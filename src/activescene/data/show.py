@@ -86,11 +86,12 @@ def contact_sheet(record: SceneRecord, out: Path | str, max_views: int | None = 
                         va="center",
                         bbox={"boxstyle": "round,pad=0.1", "fc": "black", "alpha": 0.5, "lw": 0},
                     )
-    fig.suptitle(
-        f"{meta['id']}  |  {len(meta['objects'])} objects, tilt {meta['camera']['tilt_deg']:+.1f} deg, "
-        f"view 0 at {meta['camera']['phi0_deg']:.1f} deg  |  seed {meta['seed']}",
-        fontsize=12,
-    )
+    cam = meta["camera"]
+    if cam.get("rig", "ring") == "ring":
+        where = f"tilt {cam['tilt_deg']:+.1f} deg, view 0 at {cam['phi0_deg']:.1f} deg"
+    else:
+        where = f"{cam['rig']} rig, view 0 at {meta['views'][0]['azimuth_deg']:.1f} deg"
+    fig.suptitle(f"{meta['id']}  |  {len(meta['objects'])} objects, {where}  |  seed {meta['seed']}", fontsize=12)
     out = png_path(out)
     make_folder(out.parent)
     fig.savefig(out, bbox_inches="tight")
@@ -122,8 +123,9 @@ def top_down(ax, meta: dict, faint: bool = False, highlight: int | None = 0) -> 
         ax.plot(xs, ys, color=colours[name], lw=6, solid_capstyle="butt")
     ax.set_facecolor((0.3, 0.3, 0.3))
     cam = meta["camera"]
-    ring = np.linspace(0, 2 * np.pi, 200)
-    ax.plot(cam["radius"] * np.cos(ring), cam["radius"] * np.sin(ring), color="0.8", lw=0.8, ls="--")
+    if cam.get("rig", "ring") == "ring":  # free rigs have no ring; their views' places are drawn below
+        ring = np.linspace(0, 2 * np.pi, 200)
+        ax.plot(cam["radius"] * np.cos(ring), cam["radius"] * np.sin(ring), color="0.8", lw=0.8, ls="--")
     for view in meta.get("views", []):
         x, y = np.asarray(view["cam_to_world"])[:2, 3]
         marked = view["index"] == highlight
