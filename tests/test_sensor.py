@@ -100,7 +100,9 @@ def test_a_level_range_draws_one_level_per_clip():
 
 @pytest.mark.parametrize(("spec", "message"), [
     ("kinekt", "expected none, kinect"), ("kinect@loud", "a level or a range"), ("kinect@-1", "a level or a range"),
-    ("kinect@300", "at most 1"), ("kinect@2-1", "must not be larger"), ("kinect@nan", "finite")])  # fmt: skip
+    ("kinect@300", "at most 1"), ("kinect@2-1", "must not be larger"), ("kinect@nan", "finite"),
+    ("kinect,loud=1", "not FIELD=VALUE"), ("kinect,holes=x", "holes must be a number"),
+    ("kinect,clean_share=2", "clean_share: must lie in 0..1")])  # fmt: skip
 def test_bad_sensor_names_are_refused(spec, message):
     with pytest.raises(ConfigError, match=message):
         parse_sensor(spec, "--sensor-noise")
@@ -120,3 +122,11 @@ def test_evaluate_through_the_sensor_writes_its_own_tables(tiny_data, tmp_path, 
     assert '"sensor_noise": "kinect@2"' in noisy and not (tmp_path / "run" / "eval").exists()
     assert main([*args, "--sensor-noise", "loud"]) == 2
     assert "--sensor-noise 'loud'" in capsys.readouterr().err
+
+
+def test_a_clean_share_leaves_that_share_of_clips_as_rendered():
+    sensor = parse_sensor("kinect@0-2,clean_share=0.5,holes=0.01")
+    assert (sensor.clean_share, sensor.holes, sensor.level) == (0.5, 0.01, 2.0)
+    rgb, depth = wall(1.5, size=16, frames=1)
+    clean = [np.array_equal(sensor.apply(rgb, depth, 60.0, np.random.default_rng(i))[1], depth) for i in range(200)]
+    assert 0.4 < np.mean(clean) < 0.6

@@ -65,12 +65,17 @@ class SensorNoise:
     min_level: float = -1.0
     """With 0 <= min_level < level, each clip's level is drawn uniformly from [min_level, level] (training
     augmentation over a range of cameras, ``kinect@0-2``); negative: always ``level``."""
+    clean_share: float = 0.0
+    """Probability that a clip is left exactly as rendered, quantisation included (training augmentation that
+    keeps clean frames familiar, ``kinect@0-2,clean_share=0.5``)."""
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if not (math.isfinite(value) and (value >= 0 or f.name == "min_level")):
                 raise ConfigError(f"sensor noise {f.name}: must be a finite number, not negative, got {value}")
+        if self.clean_share > 1:
+            raise ConfigError(f"sensor noise clean_share: must lie in 0..1, got {self.clean_share}")
         for name in ("edge_dropout", "grazing_dropout", "holes", "exposure"):
             if getattr(self, name) * self.level > 1:
                 raise ConfigError(f"sensor noise {name} x level: must be at most 1, got "
@@ -84,6 +89,8 @@ class SensorNoise:
         self, rgb: np.ndarray, depth: np.ndarray, fov_deg: float, rng: np.random.Generator
     ) -> tuple[np.ndarray, np.ndarray]:
         """Clean frames (T, H, W, 3) uint8 and (T, H, W) float32 metres (0: no return) -> the camera's."""
+        if self.clean_share > 0 and rng.random() < self.clean_share:
+            return rgb, np.asarray(depth, np.float32)
         s = self.level if self.min_level < 0 else float(rng.uniform(self.min_level, self.level))
         depth = np.asarray(depth, np.float32)
         T, H, W = depth.shape
@@ -118,14 +125,16 @@ SENSORS = {"none": SensorNoise(level=0.0, quantization=0.0), "kinect": SensorNoi
 
 def parse_sensor(spec: str | SensorNoise | None, where: str = "sensor noise") -> SensorNoise | None:
     """``none``, ``kinect``, ``kinect@LEVEL`` (e.g. ``kinect@2``, twice the noise) or ``kinect@LOW-HIGH`` (each
-    clip's level drawn from that range) -> a model, or None for the clean frames. ``where`` names the field in
+    clip's level drawn from that range), then any ``,FIELD=VALUE`` of ``SensorNoise`` (e.g.
+    ``kinect@0-2,clean_share=0.5``) -> a model, or None for the clean frames. ``where`` names the field in
     the error."""
     if spec is None or isinstance(spec, SensorNoise):
         if spec is not None:
             spec.validate()
         clean = spec is not None and spec.level == 0 and spec.quantization == 0
         return None if spec is None or clean else spec
-    name, _, level = str(spec).partition("@")
+    head, *overrides = str(spec).split(",")
+    name, _, level = head.partition("@")
     if name not in SENSORS:
         raise ConfigError(f"{where} {spec!r}: expected {', '.join(SENSORS)} or NAME@LEVEL, e.g. kinect@0.5")
     sensor = SENSORS[name]
@@ -136,6 +145,16 @@ def parse_sensor(spec: str | SensorNoise | None, where: str = "sensor noise") ->
                                          min_level=float(low) if dash else -1.0)  # fmt: skip
         except ValueError as exc:
             raise ConfigError(f"{where} {spec!r}: after @ a level or a range, e.g. kinect@0.5 or kinect@0-2") from exc
+    fields = {f.name for f in dataclasses.fields(SensorNoise)} - {"level", "min_level"}
+    for item in overrides:
+        key, eq, value = item.partition("=")
+        if key not in fields or not eq:
+            raise ConfigError(f"{where} {spec!r}: {item!r} is not FIELD=VALUE of a sensor field "
+                              f"({', '.join(sorted(fields))})")  # fmt: skip
+        try:
+            sensor = dataclasses.replace(sensor, **{key: float(value)})
+        except ValueError as exc:
+            raise ConfigError(f"{where} {spec!r}: {key} must be a number, got {value!r}") from exc
     return parse_sensor(sensor, where)
 
 
