@@ -408,12 +408,10 @@ def check_camera(path: Path | str, meta: dict[str, Any], expected: dict[str, flo
         return
     camera = meta.get("camera", {})
     rig = camera.get("rig", "ring")
-    if rig != expected.get("rig", "ring"):
-        raise DatasetError(f"{path}: its cameras are a {rig} rig, the model was built for the "
-                           f"{expected.get('rig', 'ring')} (camera.rig; docs/world.md)")  # fmt: skip
+    if rig != "ring":  # every model so far places its map on the ring
+        raise DatasetError(f"{path}: its cameras are a {rig} rig, the model was built for the ring "
+                           "(camera.rig; docs/world.md)")  # fmt: skip
     for name, value in expected.items():
-        if name == "rig":
-            continue
         have = camera.get(name)
         if have is not None and abs(float(have) - float(value)) > 1e-6:
             raise DatasetError(f"{path}: its camera has {name} {have:g}, the model was built for {value:g} "

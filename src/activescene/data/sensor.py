@@ -27,11 +27,11 @@ The ground truth (targets, queried depths, labels) is never touched: only the ne
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from activescene.config import check_finite
 from activescene.errors import ConfigError
 from activescene.scene.camera import intrinsics
 
@@ -70,10 +70,11 @@ class SensorNoise:
     keeps clean frames familiar, ``kinect@0-2,clean_share=0.5``)."""
 
     def validate(self) -> None:
+        check_finite(self, "sensor noise ")
         for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if not (math.isfinite(value) and (value >= 0 or f.name == "min_level")):
-                raise ConfigError(f"sensor noise {f.name}: must be a finite number, not negative, got {value}")
+            if f.name != "min_level" and getattr(self, f.name) < 0:
+                raise ConfigError(f"sensor noise {f.name}: must be a finite number, not negative, got "
+                                  f"{getattr(self, f.name)}")  # fmt: skip
         if self.clean_share > 1:
             raise ConfigError(f"sensor noise clean_share: must lie in 0..1, got {self.clean_share}")
         for name in ("edge_dropout", "grazing_dropout", "holes", "exposure"):
