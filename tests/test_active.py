@@ -13,12 +13,12 @@ from gymnasium.utils.env_checker import check_env
 
 import activescene.active  # noqa: F401 - registers the environments
 from activescene.active import EpsilonGreedy, GreedyQ, RandomMoves, Static, make_policy
-from activescene.active.env import ActiveViewEnv
+from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv
 from activescene.active.qlearning import discounted_returns, epsilon, q_loss, rewards_from_losses
 from activescene.active.rollout import rollout
 from activescene.config import from_dict
 from activescene.data.clips import ACTIONS, ClipDataset, collate
-from activescene.errors import ActivesceneError
+from activescene.errors import ActivesceneError, ConfigError, DatasetError
 from activescene.evaluate.active import evaluate_active, write_active_report
 from activescene.models import ModelConfig, build_model
 from activescene.models.io import bundled_path, save_model
@@ -164,7 +164,7 @@ def test_bad_use_fails_clearly(tiny_data, q_model):
     env.step(0)
     with pytest.raises(RuntimeError, match="episode is over"):
         env.step(0)
-    with pytest.raises(ValueError, match="the model expects 64 x 64"):
+    with pytest.raises(DatasetError, match="the model expects 64 x 64"):
         ActiveViewEnv(
             tiny_data / "clear" / "train", build_model(from_dict(ModelConfig, {**TINY_MODEL, "resolution": 64}))
         )
@@ -183,6 +183,35 @@ def test_continuous_environment_renders_views_on_the_fly(tiny_data, q_model):
     assert base.azimuth == pytest.approx((base.index.read(1).meta["views"][2]["azimuth_deg"] + 25) % 360)
     assert not np.array_equal(turned, obs)
     env.close()
+
+
+def test_continuous_environment_drives_a_free_pose_model_off_the_ring(tiny_data, q_model):
+    """rig='free': a step forward and a turn move the rendered camera as the pose says (the frame at a pose on
+    the ring facing the centre is the ring's view), the foot point stays between the free rig's distances, and a
+    ring-pose model is refused."""
+    free_model = build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map", "pose_model": "free"}))
+    data = tiny_data / "clear" / "train"
+    env = gym.make("activescene/ActiveViewContinuous-v0", data=data, model=free_model.eval(), frames=4, rig="free")
+    check_env(env.unwrapped, skip_render_check=True)
+    meta = env.unwrapped.index.read(1).meta
+    az = meta["views"][2]["azimuth_deg"]
+    r = meta["camera"]["radius"]
+    start = (r * np.cos(np.radians(az)), r * np.sin(np.radians(az)), (az + 180) % 360)
+    obs, info = env.reset(seed=0, options={"scene": 1, "pose": start})
+    discrete = ActiveViewEnv(data, free_model)
+    d_obs, _ = discrete.reset(seed=3, options={"scene": 1, "start": 2})
+    assert np.abs(obs - d_obs).max() < 1e-3
+    _, _, _, _, info = env.step(np.array([0.0, 0.4, 0.0], np.float32))  # 0.1 m towards the centre: inside 1.0
+    assert np.hypot(*info["pose"][:2]) == pytest.approx(1.1, abs=1e-6)
+    assert info["pose"][2] == pytest.approx(start[2])
+    _, _, _, _, info = env.step(np.array([0.0, 1.0, 0.5], np.float32))  # 0.25 m more: held at 1.0 m
+    assert np.hypot(*info["pose"][:2]) == pytest.approx(1.0, abs=1e-6)
+    assert info["pose"][2] == pytest.approx((start[2] + 25) % 360)
+    env.close()
+    with pytest.raises(ConfigError, match="pose_model: ring"):
+        ActiveViewContinuousEnv(data, q_model, rig="free")
+    with pytest.raises(ConfigError, match="rig 'orbit'"):
+        ActiveViewContinuousEnv(data, free_model, rig="orbit")
 
 
 @pytest.mark.slow
@@ -349,10 +378,11 @@ def test_the_best_plan_is_the_best_fixed_sequence(tiny_data, map_model, tmp_path
 
 
 def test_frustum_and_view_grids_match_the_ring(map_model):
+    from activescene.models.geometry import ring_pose
     from activescene.models.view_geometry import cell_centres, frustum_cells, view_grids
 
     config = map_model.config  # 8 x 8 cells over [-1, 1] m, ring radius 1.2 m, 90 degree field of view
-    pose = torch.tensor([[1.0, 0.0, 0.0]])  # the camera at (1.2, 0) looking at the centre, along -x
+    pose = ring_pose(torch.tensor([[1.0, 0.0]]), torch.zeros(1), 1.2, 0.4)  # at (1.2, 0) looking along -x
     inside = frustum_cells(config, pose, torch.tensor([0.0, math.pi]), far=3.0)[0]
     centres = cell_centres(config)
     x, y = centres[..., 0], centres[..., 1]
@@ -370,6 +400,7 @@ def test_frustum_and_view_grids_match_the_ring(map_model):
 def test_the_view_scorer_turns_with_the_room(map_model):
     """Rotating the whole map and the pose estimate by 90 degrees leaves every move's value as it was: the scorer
     sees the map only from where each move's view would stand."""
+    from activescene.models.geometry import ring_pose
     from activescene.models.view_geometry import detection_maps, memory_grid
 
     torch.manual_seed(1)
@@ -377,14 +408,14 @@ def test_the_view_scorer_turns_with_the_room(map_model):
     G, L, D = config.map_size, config.map_levels, config.map_cell_channels
     memory = torch.randn(1, L, G, G, D) * (torch.rand(1, L, G, G, 1) > 0.5)
     azimuth = torch.tensor(0.3)
-    pose = torch.stack([azimuth.cos(), azimuth.sin(), torch.tensor(0.05)])[None]
+    pose = ring_pose(torch.stack([azimuth.cos(), azimuth.sin()])[None], torch.tensor([0.05]), 1.2, 0.4)
     emb = torch.cat([memory.flatten(1), pose], -1)
     # The room turned by +90 degrees, (x, y) -> (-y, x): on the grid (rows y, columns x) cell [i, j] goes to
     # [j, G - 1 - i], a clockwise quarter turn of the array. The detections turn with it (the map reader itself
     # reads absolute cell coordinates, so they are turned, not recomputed).
     turned_memory = torch.rot90(memory, -1, dims=(2, 3))
-    turned_pose = torch.stack([(azimuth + math.pi / 2).cos(), (azimuth + math.pi / 2).sin(), torch.tensor(0.05)])
-    turned = torch.cat([turned_memory.flatten(1), turned_pose[None]], -1)
+    turned_azimuth = torch.stack([(azimuth + math.pi / 2).cos(), (azimuth + math.pi / 2).sin()])[None]
+    turned = torch.cat([turned_memory.flatten(1), ring_pose(turned_azimuth, torch.tensor([0.05]), 1.2, 0.4)], -1)
     assert torch.equal(memory_grid(config, turned)[0, 0, 0, 2, G - 1 - 5], memory_grid(config, emb)[0, 0, 0, 5, 2])
     with torch.no_grad():
         detections = detection_maps(map_model, emb)

@@ -50,6 +50,7 @@ from activescene.data.clips import (
     ACTIONS,
     SceneIndex,
     check_camera,
+    check_images,
     collate,
     frames_to_input,
     make_clip,
@@ -83,6 +84,9 @@ class FrameModel:
         self.device = resolve_device(device)  # refused before any weights are read
         self.model = model if isinstance(model, SceneModel) else load_model_weights(model, self.device)
         self.model.eval()
+        from activescene.active.rollout import check_no_odometry
+
+        check_no_odometry(self.model)
         kind = self.model.encoder.embedding_kind
         if observation == "map" and kind != "map":
             raise ConfigError(f"observation 'map' needs a scene_map model; this one's encoder is "
@@ -193,11 +197,9 @@ def part_shape(index: SceneIndex, data: str | Path, core: FrameModel) -> tuple[i
     """Views, height and width of the scenes an environment draws from, refused (naming ``data``) if their
     images are not the model's size."""
     record = index.read(0)
-    num_views, height, width = record.rgb.shape[:3]
-    res = core.model.config.resolution
-    if (height, width) != (res, res):
-        raise ConfigError(f"{data}: images are {height} x {width}, the model expects {res} x {res}")
+    check_images(data, record, core.model.config.resolution)
     check_camera(data, record.meta, core.model.config.rig())
+    num_views, height, width = record.rgb.shape[:3]
     return num_views, height, width
 
 
@@ -326,32 +328,82 @@ class ActiveViewEnv(_ActiveViewBase):
 
 
 class ActiveViewContinuousEnv(_ActiveViewBase):
-    """Turn by any azimuth in [-max_turn_deg, +max_turn_deg]; each view is rendered on the fly.
+    """Move the camera anywhere; each view is rendered on the fly.
 
-    The camera keeps the scene's ring radius, height and tilt. The action is a
-    (1,) float32 array in [-1, 1], the turn as a fraction of ``max_turn_deg``
-    (positive turns counter-clockwise seen from above; the default 50 deg
-    matches the largest discrete move of 5 views).
+    ``rig="ring"`` (the default): turn along the scene's ring by any azimuth in [-max_turn_deg, +max_turn_deg],
+    keeping its radius, height and tilt. The action is a (1,) float32 array in [-1, 1], the turn as a fraction
+    of ``max_turn_deg`` (positive turns counter-clockwise seen from above; the default 50 deg matches the
+    largest discrete move of 5 views).
+
+    ``rig="free"``: drive in the plane as a robot does, for a model that estimates its full pose
+    (``model.pose_model: free``). The action is a (3,) float32 array in [-1, 1]: a step to the camera's right
+    and forward, as fractions of ``max_step_m``, and a turn of the heading (counter-clockwise), as a fraction
+    of ``max_turn_deg``. The foot point is then kept between the free rig's distances from the room's centre
+    (``camera.free_radius``: clear of the objects and inside the walls), moved radially onto the nearest
+    bound; height and tilt stay the scene's. An episode starts on the ring at a random azimuth facing the
+    centre, or at ``options["pose"] = (x, y, heading_deg)``. ``info["pose"]`` is the true pose (x, y,
+    heading_deg), for the agent's odometry or for plotting, never an observation.
     """
 
     def __init__(self, data, model, frames: int = EPISODE_FRAMES, include_embedding: bool = False, device: str = "cpu",
                  render_mode: str | None = None, max_turn_deg: float = 50.0, observation: str = "frame",
-                 reward: str = "loss") -> None:  # fmt: skip
+                 reward: str = "loss", rig: str = "ring", max_step_m: float = 0.25) -> None:  # fmt: skip
+        if rig not in ("ring", "free"):
+            raise ConfigError(f"rig {rig!r}: expected ring (turn along the ring) or free (drive in the plane)")
+        if not max_turn_deg > 0 or not max_step_m > 0:
+            raise ConfigError(f"max_turn_deg and max_step_m must be positive, got {max_turn_deg}, {max_step_m}")
         super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
-        self.max_turn_deg = max_turn_deg
-        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        if rig == "free" and self.model.config.rig().get("rig") == "ring":
+            raise ConfigError("rig 'free' takes the camera off the ring, but this model's pose head places it on "
+                              "the ring (model.pose_model: ring); use a model that estimates its full pose, "
+                              "such as cpu-small-free")  # fmt: skip
+        self.rig, self.max_turn_deg, self.max_step_m = rig, max_turn_deg, max_step_m
+        self.action_space = spaces.Box(-1.0, 1.0, (1 if rig == "ring" else 3,), np.float32)
         self._renderer = None
 
     def _start(self, options):
+        from activescene.scene.config import CameraConfig
         from activescene.scene.types import Scene
 
         self.scene = Scene.from_dict(self._record.meta)
         start = options.get("azimuth_deg")
         self.azimuth = float(self.np_random.uniform(0.0, 360.0)) if start is None else float(start) % 360.0
+        if self.rig == "free":
+            camera = self._record.meta.get("generator", {}).get("config", {}).get("scene", {}).get("camera", {})
+            self.reach = tuple(camera.get("free_radius", CameraConfig.free_radius))
+            pose = options.get("pose")
+            if pose is None:
+                phi = math.radians(self.azimuth)
+                r = self.scene.camera.radius
+                pose = (r * math.cos(phi), r * math.sin(phi), (self.azimuth + 180.0) % 360.0)
+            if len(pose) != 3 or not np.isfinite(np.asarray(pose, np.float64)).all():
+                raise ConfigError(f"options['pose']: expected (x, y, heading_deg), got {pose!r}")
+            self.pose = self._keep_inside(float(pose[0]), float(pose[1]), float(pose[2]) % 360.0)
+
+    def _keep_inside(self, x: float, y: float, heading: float) -> tuple[float, float, float]:
+        r = math.hypot(x, y)
+        low, high = self.reach
+        if r < 1e-9:
+            x, y, r = low, 0.0, low
+        scale = min(max(r, low), high) / r
+        return x * scale, y * scale, heading
 
     def _move(self, action):
-        turn = float(np.clip(np.asarray(action, np.float32).reshape(-1)[0], -1.0, 1.0)) * self.max_turn_deg
-        self.azimuth = (self.azimuth + turn) % 360.0
+        a = np.clip(np.asarray(action, np.float32).reshape(-1), -1.0, 1.0).astype(np.float64)
+        if self.rig == "ring":
+            self.azimuth = (self.azimuth + float(a[0]) * self.max_turn_deg) % 360.0
+            return
+        x, y, heading = self.pose
+        h = math.radians(heading)
+        right, forward = a[0] * self.max_step_m, a[1] * self.max_step_m
+        x, y = x + right * math.sin(h) + forward * math.cos(h), y - right * math.cos(h) + forward * math.sin(h)
+        self.pose = self._keep_inside(x, y, (heading + float(a[2]) * self.max_turn_deg) % 360.0)
+
+    def _observe(self):
+        obs, info = super()._observe()
+        if self.rig == "free":
+            info["pose"] = self.pose
+        return obs, info
 
     def _current(self):
         import dataclasses
@@ -361,7 +413,13 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
 
         if self._renderer is None:
             self._renderer = make_renderer(RenderConfig(**self._record.meta["generator"]["config"]["render"]))
-        rig = dataclasses.replace(self.scene.camera, num_views=1, phi0_deg=self.azimuth)
+        camera = self.scene.camera
+        if self.rig == "ring":
+            rig = dataclasses.replace(camera, num_views=1, phi0_deg=self.azimuth)
+        else:
+            x, y, heading = self.pose
+            rig = dataclasses.replace(camera, num_views=1, rig="free",
+                                      poses=((x, y, camera.mount_height, heading, camera.tilt_deg),))  # fmt: skip
         scene = dataclasses.replace(self.scene, camera=rig)
         out = self._renderer.render(scene)
         meta = {**self._record.meta, "views": view_annotations(scene, out)}
