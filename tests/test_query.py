@@ -540,3 +540,30 @@ def test_calibrate_scores_every_threshold_and_writes_the_choice(tiny_data, tiny_
     record = next(iter(read_scenes(val)))
     listed = calibrated.observe().perceive_record(record, [0, 1]).objects()
     assert len(listed) == calibrated.config.enumerate_cap
+
+
+def test_the_pose_filter_is_chosen_on_val_and_kept_as_a_decision_rule(tmp_path):
+    """pose_sigma_curve scores pure dead reckoning and a filter on the same clips (dead reckoning gives what the
+    evaluation gives); set_decoding writes the choice and keeps the folder verifiable, and refuses a weight."""
+    from activescene.config import from_dict
+    from activescene.data.generate import generate
+    from activescene.evaluate.calibrate import pose_sigma_curve, set_decoding
+    from activescene.evaluate.scoring import score_split
+    from activescene.models import ModelConfig, build_model
+    from activescene.models.io import save_model
+    from conftest import TINY_MODEL, tiny_dataset_config
+
+    torch.manual_seed(0)
+    model = build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map", "odometry": True})).eval()
+    generate(tmp_path / "d", "occluded", "val", 4, tiny_dataset_config(), progress=False)
+    val = tmp_path / "d" / "occluded" / "val"
+    curve = pose_sigma_curve(model, [val], [(), (5.0, 0.1)], max_scenes=4)
+    num, den = score_split(model, val)["position_to_class"]
+    assert curve["rows"][0][str(val)]["position_to_class"] == pytest.approx(float(num.sum() / den.sum()), abs=1e-6)
+    assert curve["best"] in ([], [5.0, 0.1]) and model.encoder.config.pose_sigma == ()
+    folder = tmp_path / "m"
+    save_model(model, folder)
+    set_decoding(folder, {"pose_sigma": (5.0, 0.1)})
+    assert activescene.load_model(folder).config.pose_sigma == (5.0, 0.1)
+    with pytest.raises(ActivesceneError, match="only decision rules"):
+        set_decoding(folder, {"channels": 8})

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -14,15 +16,36 @@ from activescene.data.clips import (
     ClipDataset,
     collate,
     ego_from_world,
+    odometry,
     pixel_depths,
     pixel_labels,
+    view_poses,
 )
+from activescene.data.generate import render_scene
 from activescene.data.read import read_scenes
+from activescene.errors import ConfigError
 from activescene.models import ModelConfig, build_model
 from activescene.models.dense import labels_at, pose_loss
-from activescene.models.geometry import camera_rays, cell_index, ego_points, ego_to_world, splat, world_to_ego
+from activescene.models.geometry import (
+    HEADING,
+    HEIGHT,
+    POSE_SIZE,
+    POSITION,
+    TILT,
+    azimuth_of,
+    camera_rays,
+    cell_index,
+    ego_points,
+    ego_to_world,
+    ring_pose,
+    splat,
+    track_poses,
+    true_pose,
+    turn_about_centre,
+    world_to_ego,
+)
 from activescene.models.map_streams import MapEnumerate, MapView, focal_loss
-from conftest import TINY_MODEL
+from conftest import TINY_MODEL, tiny_dataset_config
 
 
 def tiny_map(**kw) -> ModelConfig:
@@ -40,14 +63,13 @@ def test_lifted_pixels_land_on_their_objects(record):
     meta = record.meta
     size = record.rgb.shape[1]
     rays = camera_rays(size, 1, meta["camera"]["fov_deg"])
-    tilt = torch.tensor([np.radians(meta["camera"]["tilt_deg"])], dtype=torch.float32)
     checked = 0
-    for v, view in enumerate(meta["views"]):
+    poses = true_pose(view_poses(meta, np.arange(len(meta["views"]))))
+    for v in range(len(meta["views"])):
         depth = torch.from_numpy(record.depth[v][None].astype(np.float32))
-        ego = ego_points(depth, rays, tilt[:, None, None], meta["camera"]["mount_height"])[0]
-        az = np.radians(view["azimuth_deg"])
-        pose = torch.tensor([np.cos(az), np.sin(az)], dtype=torch.float32)
-        room = ego_to_world(ego[..., :2], pose, meta["camera"]["radius"])
+        pose = poses[v]
+        ego = ego_points(depth, rays, pose[TILT], pose[HEIGHT])[0]
+        room = ego_to_world(ego[..., :2], pose)
         for obj in meta["objects"]:
             pixels = torch.from_numpy(record.mask[v] == obj["id"])
             if pixels.sum() < 3:
@@ -64,12 +86,45 @@ def test_world_and_ego_frames_agree_with_the_scene_json(record):
     points = np.array([o["position"] for o in record.meta["objects"]])
     for view in record.meta["views"]:
         ego = ego_from_world(np.asarray(view["base_to_world"]), points)
-        az = np.radians(view["azimuth_deg"])
-        pose = torch.tensor([np.cos(az), np.sin(az)], dtype=torch.float64)
-        ours = world_to_ego(torch.from_numpy(points[:, :2]), pose, record.meta["camera"]["radius"])
+        az = torch.tensor(np.radians(view["azimuth_deg"]), dtype=torch.float64)
+        radius = record.meta["camera"]["radius"]
+        pose = ring_pose(torch.stack([az.cos(), az.sin()]), torch.tensor(0.0, dtype=torch.float64), radius, 0.4)
+        ours = world_to_ego(torch.from_numpy(points[:, :2]), pose)
         np.testing.assert_allclose(ours.numpy(), ego[:, :2], atol=1e-9)
-        back = ego_to_world(ours, pose, record.meta["camera"]["radius"])
+        back = ego_to_world(ours, pose)
         np.testing.assert_allclose(back.numpy(), points[:, :2], atol=1e-9)
+
+
+@pytest.mark.parametrize("rig", ["free", "path"])
+def test_free_poses_place_the_ego_frame_as_the_scene_json_does(rig, ray_renderer):
+    """Off the ring, the true pose (foot point, heading) maps the room to every view's ego frame exactly as its
+    base_to_world does, and lifted pixels land on their objects with the view's own height and tilt."""
+    config = tiny_dataset_config(48, 6)
+    config = dataclasses.replace(config, scene=dataclasses.replace(
+        config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig)))  # fmt: skip
+    _, meta, out = render_scene(config, 3, "occluded", "test", 0, ray_renderer)
+    depth, mask = out.depth, out.mask
+    points = np.array([o["position"] for o in meta["objects"]])
+    poses = true_pose(view_poses(meta, np.arange(6))).double()
+    for v, view in enumerate(meta["views"]):
+        ego = ego_from_world(np.asarray(view["base_to_world"]), points)
+        np.testing.assert_allclose(world_to_ego(torch.from_numpy(points[:, :2]), poses[v]).numpy(), ego[:, :2],
+                                   atol=1e-6)  # fmt: skip
+    rays = camera_rays(48, 1, meta["camera"]["fov_deg"])
+    checked = 0
+    for v in range(6):
+        pose = poses[v].float()
+        lifted = ego_points(torch.from_numpy(depth[v].astype(np.float32)), rays, pose[TILT], pose[HEIGHT])
+        room = ego_to_world(lifted[..., :2], pose)
+        for obj in meta["objects"]:
+            pixels = torch.from_numpy(mask[v] == obj["id"])
+            if pixels.sum() < 3:
+                continue
+            z = lifted[pixels][:, 2]
+            assert z.min() > obj["position"][2] - 0.02 and z.max() < obj["position"][2] + 0.22
+            assert (room[pixels] - torch.tensor(obj["position"][:2])).norm(dim=-1).max() < 0.1 * np.sqrt(2) + 0.02
+            checked += 1
+    assert checked > 3
 
 
 def test_cell_index_and_splat_by_hand():
@@ -97,12 +152,48 @@ def test_pixel_labels_by_hand():
 
 
 def test_pose_loss_is_zero_at_the_truth_and_grows_with_the_error():
-    azimuth = torch.tensor([[0.3, 2.0]])
-    tilt = torch.tensor([0.1])
-    exact = torch.stack([torch.cos(azimuth), torch.sin(azimuth), torch.full_like(azimuth, 0.1)], -1)
-    assert pose_loss(exact, azimuth, tilt).item() == pytest.approx(0.0, abs=1e-6)
-    off = torch.stack([torch.cos(azimuth + 0.5), torch.sin(azimuth + 0.5), torch.full_like(azimuth, 0.3)], -1)
-    assert pose_loss(off, azimuth, tilt).item() == pytest.approx(1 - np.cos(0.5) + 0.2, abs=1e-6)
+    truth = {"heading": torch.tensor([[0.3, 2.0]]), "camera_x": torch.tensor([[1.0, -0.5]]),
+             "camera_y": torch.tensor([[0.2, 1.1]]), "camera_height": torch.tensor([[0.4, 0.3]]),
+             "tilt": torch.tensor([[0.1, 0.1]])}  # fmt: skip
+    exact = true_pose(truth)
+    assert pose_loss(exact, truth).item() == pytest.approx(0.0, abs=1e-6)
+    assert pose_loss(exact, truth, full=True).item() == pytest.approx(0.0, abs=1e-6)
+    off = true_pose({**truth, "heading": truth["heading"] + 0.5, "tilt": truth["tilt"] + 0.2,
+                     "camera_x": truth["camera_x"] - 0.1, "camera_height": truth["camera_height"] + 0.05})  # fmt: skip
+    assert pose_loss(off, truth).item() == pytest.approx(1 - np.cos(0.5) + 0.2, abs=1e-6)  # a ring model's terms
+    assert pose_loss(off, truth, full=True).item() == pytest.approx(1 - np.cos(0.5) + 0.2 + 0.1 + 0.05, abs=1e-6)
+
+
+def test_a_ring_pose_model_places_its_estimate_on_the_ring_and_a_free_one_anywhere():
+    torch.manual_seed(0)
+    ring = build_model(tiny_map()).encoder
+    free = build_model(tiny_map(pose_model="free")).encoder
+    context = torch.randn(5, ring.backbone.global_channels, 8, 8)
+    frames = torch.rand(5, 4, 32, 32)
+    pose = ring.pose_head(context, frames)
+    torch.testing.assert_close(pose[:, POSITION].norm(dim=-1), torch.full((5,), 1.2))
+    torch.testing.assert_close(pose[:, HEADING], -pose[:, POSITION] / 1.2)  # facing the centre
+    assert torch.equal(pose[:, HEIGHT], torch.full((5,), 0.4))
+    pose = free.pose_head(context * 50, frames)
+    torch.testing.assert_close(pose[:, HEADING].norm(dim=-1), torch.ones(5))
+    assert (pose[:, POSITION].abs() <= 2).all() and (pose[:, HEIGHT] >= -0.1).all() and (pose[:, HEIGHT] <= 0.9).all()
+    assert (pose[:, TILT].abs() <= 0.5).all()
+    assert pose[:, HEIGHT].std() > 0.01  # estimated, not given
+    assert tiny_map(pose_model="free").rig() == {"fov_deg": 90.0}
+    assert tiny_map().rig()["rig"] == "ring"
+    with pytest.raises(ConfigError, match="pose_model"):
+        tiny_map(pose_model="sphere").validate()
+
+
+def test_turning_about_the_centre_is_a_move_on_the_ring():
+    az = torch.tensor([0.3, 2.0])
+    pose = ring_pose(torch.stack([az.cos(), az.sin()], -1), torch.tensor([0.1, -0.1]), 1.2, 0.4)
+    turned = turn_about_centre(pose, torch.tensor([0.0, 0.5]))
+    torch.testing.assert_close(turned[:, 0], pose)
+    moved = az + 0.5
+    expected = ring_pose(torch.stack([moved.cos(), moved.sin()], -1), torch.tensor([0.1, -0.1]), 1.2, 0.4)
+    torch.testing.assert_close(turned[:, 1], expected)
+    torch.testing.assert_close(azimuth_of(turned[:, 1]), moved)
 
 
 def test_map_embedding_layout_and_cells_unseen_keep_their_memory(tiny_data):
@@ -110,14 +201,14 @@ def test_map_embedding_layout_and_cells_unseen_keep_their_memory(tiny_data):
     config = tiny_map()
     model = build_model(config).eval()
     G, L, D = config.map_size, config.map_levels, config.map_cell_channels
-    assert model.embedding_size == L * G * G * D + 3
+    assert model.embedding_size == L * G * G * D + POSE_SIZE
     ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, resolution=32)
     frames = collate([ds[(0, 1)]])["frames"]
     blind = frames.clone()
     blind[:, 1:, 3] = 0.0  # no depth after the first frame: nothing lifts, nothing is seen
     with torch.no_grad():
         emb = model.embed(blind)
-    grid = emb[..., :-3]
+    grid = emb[..., :-POSE_SIZE]
     assert grid[0, 0].abs().sum() > 0
     assert torch.equal(grid[0, 1], grid[0, 0]) and torch.equal(grid[0, 2], grid[0, 0])
 
@@ -134,13 +225,13 @@ def test_enumerate_lists_the_peaks_of_the_detection_map_in_the_ego_frame():
         maps[0, 0, level, 1 + color, gy, gx] = 5.0
         maps[0, 0, level, 1 + 7 + shape, gy, gx] = 5.0
     stream._maps = lambda view: maps  # the detection map, as built above
-    az = 0.7
-    pose = torch.tensor([[[np.cos(az), np.sin(az)]]], dtype=torch.float32)
-    view = MapView(torch.zeros(1, 1, L, config.map_reader_channels, G, G), pose, torch.zeros(1, 1))
+    az = torch.tensor(0.7)
+    pose = ring_pose(torch.stack([az.cos(), az.sin()]), torch.tensor(0.0), 1.2, 0.4)[None, None]
+    view = MapView(torch.zeros(1, 1, L, config.map_reader_channels, G, G), pose)
     pred = stream(view, {})
     assert stream.listed(pred) == [[1 * 7 + 3, 4 * 7 + 0]]  # the third peak is below 0.5
     room = torch.tensor([[5.5, 2.5], [5.5, 2.5]]) / G * 2 - 1
-    expected = world_to_ego(room * config.map_extent, pose[0, 0], config.ring_radius)
+    expected = world_to_ego(room * config.map_extent, pose[0, 0])
     torch.testing.assert_close(pred["position"][0, 0, :2, :2], expected)
     assert pred["position"][0, 0, :2, 2].tolist() == pytest.approx([0.0, 0.2])
 
@@ -202,11 +293,11 @@ def test_a_pixel_ray_runs_where_the_camera_looks():
     from activescene.models.map_streams import MapPixelToClass
 
     stream = MapPixelToClass(tiny_map())
-    view = MapView(torch.zeros(1, 1, 2, 8, 8, 8), torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1))
+    view = MapView(torch.zeros(1, 1, 2, 8, 8, 8), ring_pose(torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1), 1.2, 0.4))
     points = stream.ray_points(view, torch.tensor([[[[0.5, 0.5]]]]))[0, 0, 0]  # (K, 3)
     torch.testing.assert_close(points[:, 1], stream.depths)
     torch.testing.assert_close(points[:, [0, 2]], torch.tensor([0.0, 0.4]).expand(len(stream.depths), 2))
-    view.tilt[:] = 0.1
+    view.pose[..., TILT] = 0.1
     points = stream.ray_points(view, torch.tensor([[[[0.5, 0.5]]]]))[0, 0, 0]
     torch.testing.assert_close(points[:, 2], 0.4 + stream.depths * np.sin(0.1), atol=1e-6, rtol=0)
 
@@ -215,7 +306,7 @@ def test_sampling_reads_each_level_and_blends_between_them():
     """Level 0 holds 1.0 everywhere, level 1 holds 3.0: a point at level 0 reads 1, at level 1 reads 3, half way
     reads 2, and below the floor or above the top the nearest level."""
     features = torch.stack([torch.ones(1, 4, 4), torch.full((1, 4, 4), 3.0)])[None, None]  # (1, 1, L=2, C=1, 4, 4)
-    view = MapView(features, torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1))
+    view = MapView(features, ring_pose(torch.tensor([[[1.0, 0.0]]]), torch.zeros(1, 1), 1.2, 0.4))
     grid = torch.zeros(1, 1, 5, 2)  # the map's centre
     level = torch.tensor([[[0.0, 1.0, 0.5, -3.0, 7.0]]])
     assert view.sample(grid, level)[0, 0, :, 0].tolist() == pytest.approx([1.0, 3.0, 2.0, 1.0, 3.0])
@@ -230,8 +321,89 @@ def test_class_attention_spans_every_cell_of_every_level():
     attend = ClassAttention(config)
     L, G, H = config.map_levels, config.map_size, config.map_reader_channels
     assert attend.where.shape == (L * G * G, 3) and attend.where[:, 2].unique().tolist() == list(range(L))
-    view = MapView(torch.zeros(2, 3, L, H, G, G), torch.zeros(2, 3, 2), torch.zeros(2, 3))
+    view = MapView(torch.zeros(2, 3, L, H, G, G), torch.zeros(2, 3, POSE_SIZE))
     value, where, level = attend(view, torch.zeros(2, 3, 4, 12))
     assert value.shape == (2, 3, 4, 3 * H)
     torch.testing.assert_close(where, torch.zeros(2, 3, 4, 2), atol=1e-6, rtol=0)
     torch.testing.assert_close(level, torch.full((2, 3, 4), (L - 1) / 2))
+
+
+@pytest.mark.parametrize("rig", ["ring", "free", "path"])
+def test_dead_reckoning_from_the_true_motion_retraces_every_rig(rig, ray_renderer):  # and the filter too
+    """The motion a clip tells, chained from the first view's true pose, gives every later view's true pose; with
+    its error, each component is off by a share of its own size."""
+    config = tiny_dataset_config(32, 8)
+    config = dataclasses.replace(config, scene=dataclasses.replace(
+        config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig)))  # fmt: skip
+    _, meta, _ = render_scene(config, 5, "occluded", "test", 0, ray_renderer)
+    views = np.array([0, 2, 3, 7, 5, 1])
+    truth = true_pose(view_poses(meta, views)).double()
+    motion = torch.from_numpy(odometry(meta, views)).double()
+    assert torch.equal(motion[0], torch.zeros(3))
+    placed = track_poses(truth[None], motion[None])[0]
+    torch.testing.assert_close(placed, truth, atol=1e-5, rtol=0)
+    # The Kalman filter with true estimates and the true motion stays on the truth; with estimates off by a
+    # constant, it sits between the dead reckoning and them, nearer them for a long move than for a short one.
+    torch.testing.assert_close(track_poses(truth[None], motion[None], 0.05, (5.0, 0.1))[0], truth, atol=1e-5, rtol=0)
+    off = truth.clone()
+    off[:, 2] += 0.3
+    fused = track_poses(off[None], motion[None], 0.05, (5.0, 0.1))[0]
+    pulled = (fused[1:, 2] - truth[1:, 2]) / 0.3  # 0: the dead reckoning from the first (off) estimate... 1: off
+    assert ((pulled > -1e-4) & (pulled < 1 + 1e-4)).all()
+    noisy = odometry(meta, views, np.random.default_rng(0), noise=0.05)
+    error = np.abs(noisy - motion.numpy())
+    assert (error <= 0.25 * np.abs(motion.numpy()) + 1e-7).all() and error.max() > 0  # 5 sigma at most
+    assert np.array_equal(noisy, odometry(meta, views, np.random.default_rng(0), noise=0.05))
+
+
+def test_an_odometry_model_places_frames_by_the_motion_and_the_query_api_agrees(tiny_data):
+    from activescene.query import Model
+
+    torch.manual_seed(0)
+    model = build_model(tiny_map(odometry=True)).eval()
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, resolution=32)
+    clip = ds[(1, 3)]
+    batch = collate([clip])
+    with pytest.raises(ConfigError, match="model.odometry"):
+        model.embed(batch["frames"])
+    with torch.no_grad():
+        emb = model.embed_batch(batch)
+        _, aux = model.encoder.encode(batch["frames"], batch["odometry"])
+    expected = track_poses(aux["pose"], batch["odometry"])
+    torch.testing.assert_close(emb[0, :, -POSE_SIZE:], expected[0])
+    assert not torch.allclose(emb[0, 1:, -POSE_SIZE:], aux["pose"][0, 1:])  # not the per-frame estimates
+    record = ds.index.read(1)
+    scene = Model(model, "tiny").observe()
+    for t, v in enumerate(clip["views"]):
+        scene.perceive(record.rgb[v], record.depth[v], clip["odometry"][t])
+    torch.testing.assert_close(torch.from_numpy(scene.embedding), emb[0, -1], atol=1e-5, rtol=1e-4)
+    with pytest.raises(ConfigError, match="pass motion"):
+        scene.perceive(record.rgb[0], record.depth[0])
+    plain = Model(build_model(tiny_map()).eval(), "tiny").observe()
+    with pytest.raises(ConfigError, match="takes no motion"):
+        plain.perceive(record.rgb[0], record.depth[0], (0.0, 0.1, 0.0))
+    with pytest.raises(ConfigError, match="odometry"):
+        tiny_map(odometry=True, q_values=True, q_head="views").validate()
+
+
+def test_the_pose_filter_leans_on_the_motion_for_short_moves_and_on_the_estimate_for_long_ones():
+    """One frame after a perfectly known start: the estimate is 0.2 m off the dead-reckoned place. After a 2 cm
+    move the filter keeps the dead reckoning; after a 2 m move (free poses), whose 5% error per axis (variance
+    0.5 (0.05 x 2)^2 = 0.005) is half the estimate's (0.1^2), it goes a third of the way to the estimate."""
+    from activescene.models.geometry import place_step
+
+    start = ring_pose(torch.tensor([[1.0, 0.0]]), torch.zeros(1), 1.2, 0.4)  # at (1.2, 0) facing -x
+    first = (start, torch.zeros(1, 2))  # a start known exactly
+    for forward, expected in ((0.02, 0.5 * 0.001**2 / (0.5 * 0.001**2 + 0.01)), (2.0, 1 / 3)):
+        motion = torch.tensor([[0.0, forward, 0.0]])
+        reckoned = place_step(first, motion, start)[0]  # pure dead reckoning: the estimate is not read
+        assert reckoned[0, 2].item() == pytest.approx(1.2 - forward)
+        estimate = reckoned.clone()
+        estimate[0, 3] += 0.2
+        pose, variance = place_step(first, motion, estimate, 0.05, (5.0, 0.1))
+        assert (pose[0, 3] / 0.2).item() == pytest.approx(expected, rel=1e-3)
+        assert (variance >= 0).all() and variance[0, 1] < 0.1**2  # the update never makes it less sure
+    with pytest.raises(ConfigError, match="pose_sigma"):
+        tiny_map(pose_sigma=(5.0,)).validate()
+    with pytest.raises(ConfigError, match="pose_sigma"):
+        tiny_map(pose_sigma=(5.0, 0.1)).validate()  # without odometry

@@ -179,3 +179,23 @@ def test_a_preset_extends_another_section_by_section(tmp_path):
     (tmp_path / "base.yaml").write_text("extends: child.yaml\n")
     with pytest.raises(ValueError, match="extends it back"):
         load_run_config(tmp_path / "child.yaml")
+
+
+def test_a_ring_model_fine_tunes_into_one_that_estimates_its_full_pose(tiny_data, tmp_path, capsys):
+    """init_from a ring-pose run into pose_model: free: every tensor of the same shape is carried over, the pose
+    head (a new map reader, 3 -> 7 outputs) starts fresh and is named; the val parts are told apart in the log."""
+    ring = train(tiny_run_config(tiny_data, steps=1, model={"encoder": "scene_map"}), tmp_path / "ring",
+                 progress=False).model  # fmt: skip
+    config = tiny_run_config(tiny_data, steps=1, lr=0.0, model={"encoder": "scene_map", "pose_model": "free"},
+                             init_from=str(tmp_path / "ring"))  # fmt: skip
+    free = train(config, tmp_path / "free", progress=False).model
+    assert "7 tensors start fresh (encoder.pose_map.0.weight" in capsys.readouterr().err
+    carried = {k: v for k, v in ring.state_dict().items() if not k.startswith("encoder.pose.")}
+    fresh = free.state_dict()
+    assert free.encoder.pose[2].out_features == 7 and ring.encoder.pose[2].out_features == 3
+    assert len(carried) == len(ring.state_dict()) - 4  # the ring head's two linear layers
+    assert all(torch.equal(v, fresh[k]) for k, v in carried.items() if "running" not in k and "num_batches" not in k)
+    from activescene.train.loop import val_labels
+
+    assert val_labels(("a/cpu-small/occluded/val", "a/free/occluded/val")) == ["cpu-small/occluded", "free/occluded"]
+    assert val_labels(("a/clear/val", "a/occluded/val")) == ["clear", "occluded"]

@@ -274,7 +274,8 @@ def embed_scenes(
 ) -> torch.Tensor:
     """A ``head``'s inputs for the first ``count`` scenes of ``folder``, each at the last frame of its clip."""
     mc = model.config
-    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig())
+    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(),
+                                 odometry_noise=mc.motion_noise())  # fmt: skip
     if count > len(dataset):
         raise ConfigError(f"{folder}: {count} scenes asked for, it holds {len(dataset)}")
     items = evaluation_items(count, seed)
@@ -283,7 +284,7 @@ def embed_scenes(
     with bar(count, f"embed {Path(folder).parent.name}/{Path(folder).name}", progress, "scene") as shown:
         for i in range(0, count, batch):
             clips = collate([dataset[it] for it in items[i : i + batch]])
-            out.append(features_of(model, model.embed(clips["frames"])[:, -1], head))
+            out.append(features_of(model, model.embed_batch(clips)[:, -1], head))
             shown.update(len(clips["frames"]))
     return torch.cat(out)
 
@@ -482,7 +483,7 @@ def from_scratch(
     net = make_head(fresh, task.classes, head)
     opt = torch.optim.AdamW([*fresh.parameters(), *net.parameters()], lr)  # the streams the head reads, too
     clips = ClipDataset(train, EVAL_FRAMES, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale,
-                        camera=mc.rig(),
+                        camera=mc.rig(), odometry_noise=mc.motion_noise(),
                         trajectory="sweep")  # fmt: skip
     labels = labels_of(train, train_scenes, task)
     sampler = StepBatchSampler(train_scenes, batch, steps, seed)
@@ -490,9 +491,9 @@ def from_scratch(
     with bar(steps, f"from scratch {task.name}", progress, "step") as shown:
         for step in range(steps):
             items = sampler.batch(step)
-            frames = collate([clips[it] for it in items])["frames"]
+            batch_clips = collate([clips[it] for it in items])
             target = labels[[scene for scene, _ in items]]
-            loss = F.cross_entropy(net(features_of(fresh, fresh.embed(frames)[:, -1], head)), target)
+            loss = F.cross_entropy(net(features_of(fresh, fresh.embed_batch(batch_clips)[:, -1], head)), target)
             opt.zero_grad()
             loss.backward()
             opt.step()

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from activescene.data.clips import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input
+from activescene.data.clips import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input, odometry
 from activescene.data.codec import SceneRecord
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
@@ -130,22 +130,30 @@ class Scene:
         self._net = model.network
         self._state = self._net.encoder.init_state(1, model.device)
         self._emb: torch.Tensor | None = None
+        self._placed: tuple[torch.Tensor, torch.Tensor] | None = None  # an odometry model's last pose, variance
         self.frames = 0
         """How many frames the scene has perceived."""
 
     # -- watching ---------------------------------------------------------------------------------------------
-    def perceive(self, rgb: np.ndarray, depth: np.ndarray) -> Scene:
+    def perceive(self, rgb: np.ndarray, depth: np.ndarray, motion=None) -> Scene:
         """Take in one view, ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float32 metres (0 = no hit), or a
         sequence of them in order, (T, H, W, 3) and (T, H, W); H = W the model's resolution, as ``read_scenes``
-        yields them. Returns the scene, for chaining."""
+        yields them. ``motion`` (3,) or (T, 3), for a model that takes odometry (``model.odometry``): how the
+        camera moved into the frame, as (dx, dy) metres in the previous view's ego frame (x right, y forward)
+        and the change of heading in radians; the first frame's is not read. Returns the scene, for
+        chaining."""
         rgb, depth = np.asarray(rgb), np.asarray(depth)
         if rgb.ndim == 4:
             if depth.ndim != 3 or len(depth) != len(rgb):
                 raise ConfigError(f"rgb {rgb.shape} is a sequence of frames; depth must be one of the same "
                                   f"length, (T, H, W), got {depth.shape}")  # fmt: skip
-            for r, d in zip(rgb, depth, strict=True):
-                self.perceive(r, d)
+            motions = [None] * len(rgb) if motion is None else np.asarray(motion, dtype=np.float64)
+            if motion is not None and motions.shape != (len(rgb), 3):
+                raise ConfigError(f"motion: expected ({len(rgb)}, 3) for {len(rgb)} frames, got {motions.shape}")
+            for r, d, m in zip(rgb, depth, motions, strict=True):
+                self.perceive(r, d, m)
             return self
+        place = self._placer(motion)
         size = self.model.config.resolution
         if rgb.shape != (size, size, 3) or rgb.dtype != np.uint8:
             raise ConfigError(f"rgb: expected ({size}, {size}, 3) uint8, got {rgb.shape} {rgb.dtype}")
@@ -159,17 +167,53 @@ class Scene:
         frame = frames_to_input(rgb[None], depth[None], self.model.config.depth_scale)
         with torch.no_grad():
             x = torch.from_numpy(frame).to(self.model.device)
-            emb, self._state = self._net.encoder.step(x, self._state)
+            if place is None:
+                emb, self._state = self._net.encoder.step(x, self._state)
+            else:
+                emb, self._state = self._net.encoder.step(x, self._state, place)
         self._emb = emb[:, None]  # (1, T = 1, E)
         self.frames += 1
         return self
 
+    def _placer(self, motion):
+        """How an odometry model places the next frame (``SceneMapEncoder.place``: from the last frame's pose and
+        variance, kept here, and ``motion``); None for a model without odometry."""
+        if not self.model.config.odometry:
+            if motion is not None:
+                raise ConfigError("motion: this model places each frame by its own pose estimate and takes no "
+                                  "motion (model.odometry is false)")  # fmt: skip
+            return None
+        if self.frames == 0:
+            step = torch.zeros(1, 3)
+        elif motion is None:
+            raise ConfigError("this model places each frame by the camera's motion since the last one "
+                              "(model.odometry): pass motion=(dx, dy, dheading)")  # fmt: skip
+        else:
+            given = np.asarray(motion, dtype=np.float64)
+            if given.shape != (3,) or not np.isfinite(given).all():
+                raise ConfigError(f"motion: expected three finite numbers (dx, dy metres, dheading radians), "
+                                  f"got {motion!r}")  # fmt: skip
+            step = torch.tensor(given, dtype=torch.float32)[None]
+
+        def place(estimate: torch.Tensor) -> torch.Tensor:
+            self._placed = self._net.encoder.place(self._placed, step.to(estimate.device), estimate)
+            return self._placed[0]
+
+        return place
+
     def perceive_record(self, record: SceneRecord, views: list[int] | np.ndarray) -> Scene:
-        """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining."""
+        """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining. A model
+        that takes odometry is told the true motion between them (``data.clips.odometry``)."""
         for v in views:
             if not 0 <= int(v) < record.rgb.shape[0]:
                 raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")
-            self.perceive(record.rgb[int(v)], record.depth[int(v)])
+        views = [int(v) for v in views]
+        motion = odometry(record.meta, np.asarray(views)) if self.model.config.odometry else [None] * len(views)
+        if self.model.config.odometry and self.frames:  # the first of these follows the last frame perceived
+            raise ConfigError("perceive_record: a model with odometry needs the motion from the last frame; start a "
+                              "new scene (model.observe()) or call perceive with motion")  # fmt: skip
+        for v, m in zip(views, motion, strict=True):
+            self.perceive(record.rgb[v], record.depth[v], m)
         return self
 
     @property
@@ -216,8 +260,9 @@ class Scene:
         self, position: tuple[float, float, float], top_k: int | None = None
     ) -> ClassAnswer | list[ClassAnswer] | None:
         """The class of the object whose bottom centre is at ``position`` (ego frame of the latest view), or
-        None where no object can stand: farther than ``OBJECT_REACH`` from the room's centre, which is at
-        (0, ring radius, 0) in every ego frame, or at a height outside ``OBJECT_HEIGHTS``. With ``top_k``, the
+        None where no object can stand: farther than ``OBJECT_REACH`` from the room's centre (placed with a
+        ``scene_map`` model's own pose estimate; for the thesis's encoders, at (0, ring radius, 0) in every ego
+        frame of the ring), or at a height outside ``OBJECT_HEIGHTS``. With ``top_k``, the
         k most probable classes (an empty list where no object can stand)."""
         _check_top_k(top_k)
         try:
@@ -227,7 +272,10 @@ class Scene:
         if point.shape != (3,) or not torch.isfinite(point).all():
             raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
         x, y, z = (float(v) for v in point)
-        reach = float(np.hypot(x, y - self.model.config.ring_radius))
+        if self._net.encoder.embedding_kind == "map":
+            reach = float(np.hypot(*self.to_room((x, y, z))[:2]))
+        else:
+            reach = float(np.hypot(x, y - self.model.config.ring_radius))
         if reach > OBJECT_REACH or not OBJECT_HEIGHTS[0] <= z <= OBJECT_HEIGHTS[1]:
             return [] if top_k else None
         pred = self._ask(
@@ -271,13 +319,16 @@ class Scene:
 
     # -- where the camera is ----------------------------------------------------------------------------------
     def pose(self) -> dict[str, float]:
-        """The model's own estimate of the latest view's camera pose: ``azimuth_deg`` on the ring (the room
-        frame's angle of the camera, as the scene JSON's views give it) and ``tilt_deg``; ``scene_map`` models
-        only (the thesis's encoders keep no pose)."""
+        """The model's own estimate of the latest view's camera pose, in the room frame as the scene JSON gives
+        it (docs/world.md): ``azimuth_deg`` (where the camera stands about the room's centre), ``x``, ``y`` (its
+        foot point, metres), ``height``, ``heading_deg`` (the way it faces) and ``tilt_deg``. A ``ring`` pose
+        model places its estimate on its ring. ``scene_map`` models only (the thesis's encoders keep no pose)."""
         if self._net.encoder.embedding_kind != "map":
             raise ConfigError(f"pose: a {self.model.config.encoder} model keeps no pose estimate (scene_map does)")
-        c, s, tilt = (float(v) for v in self._latest()[0, 0, -POSE_SIZE:])
-        return {"azimuth_deg": float(np.degrees(np.arctan2(s, c))) % 360.0, "tilt_deg": float(np.degrees(tilt))}
+        ch, sh, x, y, height, tilt = (float(v) for v in self._latest()[0, 0, -POSE_SIZE:])
+        return {"azimuth_deg": float(np.degrees(np.arctan2(y, x))) % 360.0, "x": x, "y": y, "height": height,
+                "heading_deg": float(np.degrees(np.arctan2(sh, ch))) % 360.0,
+                "tilt_deg": float(np.degrees(tilt))}  # fmt: skip
 
     def to_room(self, position) -> tuple[float, float, float]:
         """A point (x, y, z) in the latest view's ego frame to the room frame (origin at the room's centre on
@@ -286,9 +337,10 @@ class Scene:
         point = np.asarray(position, dtype=np.float64)
         if point.shape != (3,) or not np.isfinite(point).all():
             raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
-        phi = np.radians(self.pose()["azimuth_deg"])
-        xy = ego_to_world(torch.tensor(point[:2]), torch.tensor([np.cos(phi), np.sin(phi)]),
-                          self.model.config.ring_radius)  # fmt: skip
+        if self._net.encoder.embedding_kind != "map":
+            raise ConfigError(f"to_room: a {self.model.config.encoder} model keeps no pose estimate (scene_map does)")
+        pose = self._latest()[0, 0, -POSE_SIZE:].double()
+        xy = ego_to_world(torch.tensor(point[:2]), pose)
         return float(xy[0]), float(xy[1]), float(point[2])
 
     def _neighbour(self, obj: SceneObject | tuple[str, str], wanted: int) -> SceneObject | None:

@@ -121,9 +121,7 @@ def _log_beliefs(rr, rec, scene) -> None:
         pose = scene.pose()
     except ConfigError:  # the thesis's encoders keep no pose: their answers stay in the ego frame, not drawn
         return
-    radius, height = scene.model.config.ring_radius, scene.model.config.mount_height
-    phi = np.radians(pose["azimuth_deg"])
-    where = [[radius * np.cos(phi), radius * np.sin(phi), height]]
+    where = [[pose["x"], pose["y"], pose["height"]]]
     rec.log("room/estimate", rr.Points3D(where, radii=0.04, colors=[[255, 140, 0]],
                                          labels=["where the model thinks it stands"]))  # fmt: skip
     listed = scene.objects()

@@ -141,6 +141,7 @@ class NextBestView(Policy):
         self.name = f"nbv-{criterion}"
 
     def select(self, situation, rng):
+        from activescene.models.geometry import POSE_SIZE, azimuth_of
         from activescene.models.view_geometry import ENTROPY_MAX, frustum_cells, map_beliefs
 
         model = situation.model
@@ -149,7 +150,7 @@ class NextBestView(Policy):
                               f"{model.config.encoder}")  # fmt: skip
         step_rad = 2 * math.pi / situation.num_views
         moves = torch.tensor(ACTIONS, dtype=torch.float32) * step_rad
-        emb, past = situation.embedding, situation.history  # past: (B, t + 1, 3) pose estimates so far
+        emb, past = situation.embedding, situation.history  # past: (B, t + 1, POSE_SIZE) pose estimates so far
         inside = frustum_cells(model.config, emb, moves)  # (B, A, G, G)
         B, T = past.shape[:2]
         past_emb = torch.cat([emb.new_zeros(B * T, 1), past.flatten(0, 1)], -1)  # a pose-only "embedding"
@@ -159,8 +160,8 @@ class NextBestView(Policy):
             score = (inside * fresh[:, None]).flatten(2).sum(-1)
             return score.argmax(-1).cpu().numpy()
         seen, uncertainty = map_beliefs(model, emb)  # (B, L, G, G)
-        azimuth = torch.atan2(emb[:, -2], emb[:, -3])[:, None] + moves[None]  # (B, A) the moves' azimuths
-        looked = torch.atan2(past[..., 1], past[..., 0])  # (B, T)
+        azimuth = azimuth_of(emb[:, -POSE_SIZE:])[:, None] + moves[None]  # (B, A) the moves' azimuths
+        looked = azimuth_of(past)  # (B, T)
         newness = (1 - torch.cos(azimuth[:, :, None] - looked[:, None])) / 2  # (B, A, T)
         # Per cell and move: how new the move's direction is to the cell, over the earlier views that held it.
         held = earlier[:, None] > 0  # (B, 1, T, G, G)

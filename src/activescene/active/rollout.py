@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from activescene.data.clips import ACTIONS, PER_STEP_KEYS
+from activescene.errors import ConfigError
 from activescene.models.geometry import POSE_SIZE
 from activescene.models.model import SceneModel
 
@@ -42,6 +43,13 @@ def select_views(batch: dict[str, torch.Tensor], rows: torch.Tensor, views: torc
     return {k: (v[rows, views][:, None] if k in PER_STEP_KEYS else v[rows]) for k, v in batch.items()}
 
 
+def check_no_odometry(model: SceneModel) -> None:
+    """Active vision and its environments observe views by index and do not pass the agent's motion yet."""
+    if model.config.odometry:
+        raise ConfigError("this model places its frames by the agent's motion (model.odometry), which active "
+                          "vision does not pass yet; use a model without odometry")  # fmt: skip
+
+
 class Observations:
     """``Encoder.observe`` of the views of an all-view batch (B, V, 4, H, W).
 
@@ -50,6 +58,7 @@ class Observations:
     """
 
     def __init__(self, model: SceneModel, frames: torch.Tensor, cache: bool = True, chunk: int = 144) -> None:
+        check_no_odometry(model)
         self.model, self.frames = model, frames
         self.B, self.V = frames.shape[:2]
         self.cached: dict[str, torch.Tensor] | None = None

@@ -41,7 +41,22 @@ NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
 SEG_ROOM, SEG_OBSTACLE, SEG_SKY = NUM_CLASSES, NUM_CLASSES + 1, NUM_CLASSES + 2
 """Per-pixel labels beyond the 35 object classes (``pixel_labels``): floor and walls, the obstacle, open sky."""
 SEG_LABELS = NUM_CLASSES + 3
-PER_STEP_KEYS = ("frames", "views", "position", "pixel", "pixel_valid", "pixel_depth", "seg", "azimuth")
+PER_STEP_KEYS = (
+    "frames",
+    "views",
+    "position",
+    "pixel",
+    "pixel_valid",
+    "pixel_depth",
+    "seg",
+    "azimuth",
+    "heading",
+    "camera_x",
+    "camera_y",
+    "camera_height",
+    "tilt",
+    "odometry",
+)
 """Clip arrays with a step axis after the batch axis (B, T, ...); the rest are per scene (B, ...)."""
 
 
@@ -189,20 +204,62 @@ def pixel_labels(meta: dict[str, Any], mask: np.ndarray, depth: np.ndarray) -> n
 
 
 def view_poses(meta: dict[str, Any], views: np.ndarray) -> dict[str, np.ndarray]:
-    """Training targets of the camera itself, never inputs: each view's azimuth (T,) and the scene's tilt
-    (a scalar), both in radians (docs/world.md)."""
-    azimuth = np.radians([meta["views"][int(v)]["azimuth_deg"] for v in views]).astype(np.float32)
-    return {"azimuth": azimuth, "tilt": np.float32(np.radians(meta["camera"]["tilt_deg"]))}
+    """Training targets of the camera itself, never inputs, for any rig (docs/world.md), each (T,) float32:
+    ``azimuth`` (where the camera stands about the room's centre) and ``heading`` (the way it faces), radians;
+    ``camera_x``, ``camera_y`` (its foot point) and ``camera_height``, metres; ``tilt``, radians."""
+    camera = meta["camera"]
+    base = np.asarray([meta["views"][int(v)]["base_to_world"] for v in views], np.float64)  # (T, 4, 4)
+    if camera.get("rig", "ring") == "ring":
+        height = np.full(len(views), camera["mount_height"])
+        tilt = np.full(len(views), camera["tilt_deg"])
+    else:
+        poses = np.asarray(camera["poses"], np.float64)[views]  # camera.POSE_FIELDS
+        height, tilt = poses[:, 2], poses[:, 4]
+    out = {
+        "azimuth": np.radians([meta["views"][int(v)]["azimuth_deg"] for v in views]),
+        "heading": np.arctan2(base[:, 1, 1], base[:, 0, 1]),  # the ego frame's y axis in the room
+        "camera_x": base[:, 0, 3],
+        "camera_y": base[:, 1, 3],
+        "camera_height": height,
+        "tilt": np.radians(tilt),
+    }
+    return {k: np.asarray(v, np.float32) for k, v in out.items()}
+
+
+ODOMETRY_NOISE = 0.05
+"""The relative error of the motion a clip tells (``odometry``): each component of a motion is off by a
+Gaussian of this share of its size, as wheel odometry errs in proportion to the way driven."""
+
+
+def odometry(meta: dict[str, Any], views: np.ndarray, rng: np.random.Generator | None = None,
+             noise: float = ODOMETRY_NOISE) -> np.ndarray:  # fmt: skip
+    """The agent's own motion into each frame, (T, 3) float32 (``models.geometry.MOTION_SIZE``): the new foot
+    point in the previous view's ego frame (x right, y forward, metres) and the change of heading (radians);
+    zero for the first frame. With ``rng``, each component carries a Gaussian error of ``noise`` times its size
+    (the commanded motion as a robot's odometry reports it); without, the true motion."""
+    base = np.asarray([meta["views"][int(v)]["base_to_world"] for v in views], np.float64)  # (T, 4, 4)
+    heading = np.arctan2(base[:, 1, 1], base[:, 0, 1])
+    out = np.zeros((len(views), 3))
+    step = base[1:, :2, 3] - base[:-1, :2, 3]  # room frame
+    out[1:, 0] = np.einsum("ti,ti->t", step, base[:-1, :2, 0])  # along the previous view's x (right)
+    out[1:, 1] = np.einsum("ti,ti->t", step, base[:-1, :2, 1])  # and y (forward)
+    out[1:, 2] = (np.diff(heading) + np.pi) % (2 * np.pi) - np.pi
+    if rng is not None and noise > 0:
+        out = out + rng.normal(size=out.shape) * noise * np.abs(out)
+    return out.astype(np.float32)
 
 
 def make_clip(
     record: SceneRecord, views: np.ndarray, max_objects: int, rng: np.random.Generator, depth_scale: float = 0.2,
-    sensor: SensorNoise | None = None,
+    sensor: SensorNoise | None = None, odometry_noise: float = 0.0,
 ) -> dict[str, np.ndarray]:  # fmt: skip
     """Network input (T, 4, H, W) and targets of ``record`` along ``views``: the streams' (``clip_targets``),
     the queried pixels' depth ``pixel_depth`` (T, N), every pixel's class ``seg`` (T, H, W) uint8
     (``pixel_labels``) and the camera's (``view_poses``). ``sensor``: the input frames as that camera would
-    have seen them (``activescene.data.sensor``; drawn from ``rng`` after the targets); the targets stay true."""
+    have seen them (``activescene.data.sensor``; drawn from ``rng`` after the targets); the targets stay true.
+    ``odometry`` (T, 3): the motion into each frame (``odometry``), an input for the models that take it
+    (``model.odometry``), with an error of ``odometry_noise`` (drawn last; 0: the true motion, nothing drawn, so
+    a model without odometry sees exactly the clips it always did)."""
     clip = clip_targets(record.meta, record.mask, views, max_objects, rng)
     rgb, depth = record.rgb[views], record.depth[views]
     if sensor is not None:
@@ -212,6 +269,7 @@ def make_clip(
     clip["pixel_depth"] = pixel_depths(record.depth[views], clip["pixel"], clip["pixel_valid"])
     clip["seg"] = pixel_labels(record.meta, record.mask[views], record.depth[views])
     clip.update(view_poses(record.meta, views))
+    clip["odometry"] = odometry(record.meta, views, rng, odometry_noise)
     return clip
 
 
@@ -310,8 +368,12 @@ class ClipDataset(Dataset):
         trajectory: str = "walk",
         sensor: SensorNoise | str | None = None,
         camera: dict[str, float] | None = None,
+        odometry_noise: float = 0.0,
     ) -> None:
         self.sensor = parse_sensor(sensor)
+        if not 0.0 <= odometry_noise < 1.0:
+            raise DatasetError(f"odometry_noise: expected a share in [0, 1), got {odometry_noise}")
+        self.odometry_noise = odometry_noise
         if trajectory not in TRAJECTORIES:
             raise DatasetError(f"trajectory: expected {' or '.join(TRAJECTORIES)}, got {trajectory!r}")
         self.index = SceneIndex(paths)
@@ -324,12 +386,7 @@ class ClipDataset(Dataset):
                 if first == len(self.index):
                     raise DatasetError(f"{path}: no scenes in it")
                 record = self.index.read(first)
-                H, W = record.rgb.shape[1:3]
-                if resolution is not None and (resolution, resolution) != (H, W):
-                    raise DatasetError(
-                        f"{path}: images are {H} x {W}, the model expects {resolution} x {resolution}; "
-                        "generate data at that --resolution or change model.resolution"
-                    )
+                check_images(path, record, resolution)
                 check_camera(path, record.meta, camera)
 
     def __len__(self) -> int:
@@ -346,7 +403,7 @@ class ClipDataset(Dataset):
             views = trajectory(V, self.length, rng, self.steps, self.trajectory)
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
-        return make_clip(record, views, self.max_objects, rng, self.depth_scale, self.sensor)
+        return make_clip(record, views, self.max_objects, rng, self.depth_scale, self.sensor, self.odometry_noise)
 
 
 class StepBatchSampler(Sampler):
@@ -388,16 +445,26 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
 
 def evaluation_dataset(
     path: Path | str, max_objects: int, resolution: int | None, depth_scale: float,
-    sensor: SensorNoise | str | None = None, camera: dict[str, float] | None = None,
+    sensor: SensorNoise | str | None = None, camera: dict[str, float] | None = None, odometry_noise: float = 0.0,
 ) -> ClipDataset:  # fmt: skip
     """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start (``sensor``:
-    seen through that camera model; ``camera``: as ``check_camera``)."""
+    seen through that camera model; ``camera``: as ``check_camera``; ``odometry_noise``: as ``make_clip``)."""
     return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, resolution=resolution,
-                       depth_scale=depth_scale, sensor=sensor, camera=camera)  # fmt: skip
+                       depth_scale=depth_scale, sensor=sensor, camera=camera,
+                       odometry_noise=odometry_noise)  # fmt: skip
 
 
 RIG_FIELDS = {"fov_deg": "model.fov_deg", "radius": "model.ring_radius", "mount_height": "model.mount_height"}
 """The scene JSON's camera fields a model is built for, and the model field that holds each."""
+
+
+def check_images(path: Path | str, record: SceneRecord, resolution: int | None) -> None:
+    """Refuse, in one line naming ``path``, data whose images are not ``resolution`` x ``resolution`` (the
+    model's ``resolution``; None: any)."""
+    H, W = record.rgb.shape[1:3]
+    if resolution is not None and (resolution, resolution) != (H, W):
+        raise DatasetError(f"{path}: images are {H} x {W}, the model expects {resolution} x {resolution}; generate "
+                           "data at that --resolution or change model.resolution")  # fmt: skip
 
 
 def check_camera(path: Path | str, meta: dict[str, Any], expected: dict[str, float] | None) -> None:
@@ -408,10 +475,12 @@ def check_camera(path: Path | str, meta: dict[str, Any], expected: dict[str, flo
         return
     camera = meta.get("camera", {})
     rig = camera.get("rig", "ring")
-    if rig != "ring":  # every model so far places its map on the ring
-        raise DatasetError(f"{path}: its cameras are a {rig} rig, the model was built for the ring "
-                           "(camera.rig; docs/world.md)")  # fmt: skip
+    if "rig" in expected and rig != expected["rig"]:
+        raise DatasetError(f"{path}: its cameras are a {rig} rig, the model was built for the {expected['rig']} "
+                           "(camera.rig; docs/world.md; model.pose_model: free reads any rig)")  # fmt: skip
     for name, value in expected.items():
+        if name == "rig":
+            continue
         have = camera.get(name)
         if have is not None and abs(float(have) - float(value)) > 1e-6:
             raise DatasetError(f"{path}: its camera has {name} {have:g}, the model was built for {value:g} "

@@ -31,6 +31,8 @@ from activescene.models.io import CHECKSUMS, CONFIG, model_folder, read_model_co
 from activescene.models.model import SceneModel
 from activescene.progress import bar
 
+DECODING_FIELDS = {"list_threshold", "pose_sigma", "q_margin"}
+"""Model config fields that are decision rules, not weights: chosen on val after training (``set_decoding``)."""
 THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7)
 """The candidate thresholds ``calibrate`` tries (0.5, the thesis's, among them)."""
 
@@ -60,7 +62,9 @@ def listing_curve(
     rates = [[] for _ in thresholds]
     total = 0
     for part in parts:
-        dataset = evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig())
+        dataset = evaluation_dataset(
+            part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(), odometry_noise=mc.motion_noise()
+        )
         n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
         items = evaluation_items(n, seed)
         total += n
@@ -68,7 +72,7 @@ def listing_curve(
             for i in range(0, n, batch_size):
                 clips = collate([dataset[it] for it in items[i : i + batch_size]])
                 batch = {k: v.to(device) for k, v in clips.items()}
-                emb = model.embed(batch["frames"])[:, -1]
+                emb = model.embed_batch(batch)[:, -1]
                 pred = stream(model.read(emb[:, None]), batch)
                 for j, t in enumerate(thresholds):
                     rates[j].append(stream.success_rates(pred, batch, -1, t).numpy())
@@ -93,16 +97,73 @@ def set_list_threshold(path: Path | str, threshold: float, force: bool = False) 
     """Write ``model.list_threshold`` into a model folder's (or a run's newest checkpoint's) ``model.json``
     and re-write its ``checksums.json`` (same files, same step); returns the folder. A model bundled with the
     package is changed only with ``force`` (it is what every user's ``load_model`` gives)."""
+    return set_decoding(path, {"list_threshold": float(threshold)}, force)
+
+
+def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) -> Path:
+    """Write decision rules (model config fields that change no weight: ``list_threshold``, ``pose_sigma``) into
+    a model folder's (or a run's newest checkpoint's) ``model.json`` and re-write its checksums; returns the
+    folder. Refused for a bundled model unless ``force``, as ``set_list_threshold``."""
+    if not set(fields) <= DECODING_FIELDS:
+        raise ConfigError(f"only decision rules are set on a trained model ({sorted(DECODING_FIELDS)}), got "
+                          f"{sorted(fields)}")  # fmt: skip
     if not force:
         check_writable(path)
     folder = model_folder(path)
     config = read_model_config(folder)
-    new = from_dict(ModelConfig, {**to_dict(config), "list_threshold": float(threshold)})
+    new = from_dict(ModelConfig, {**to_dict(config), **fields})
     new.validate()
     record = json.loads((folder / CHECKSUMS).read_text())
     (folder / CONFIG).write_text(json.dumps(to_dict(new), indent=1) + "\n")
     write_checksums(folder, tuple(record["sha256"]), record.get("step"))
     return folder
+
+
+@torch.no_grad()
+def pose_sigma_curve(
+    model: SceneModel, parts: list[Path | str], sigmas: list[tuple[float, ...]], max_scenes: int = 100,
+    seed: int = 0, progress: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """Position -> class and enumerate success (docs/evaluation.md, the last of the evaluation clip's frames) on
+    the first ``max_scenes`` scenes of each val part, for a model that takes odometry placed with each candidate
+    ``pose_sigma`` (``()``: pure dead reckoning), and the best one by position -> class averaged over the parts.
+    The clips (odometry errors included) are the same for every candidate."""
+    import dataclasses
+
+    from activescene.models.model import last_step
+
+    if not model.config.odometry:
+        raise ConfigError("pose_sigma weighs a model's pose estimates against its odometry; this model takes none")
+    for part in parts:
+        check_part(part, ("val",), "--data")
+    mc, encoder = model.config, model.encoder
+    model.eval()
+    rows = {}
+    with bar(len(sigmas) * len(parts), "pose_sigma", progress, "part") as shown:
+        for sigma in sigmas:
+            encoder.config = dataclasses.replace(mc, pose_sigma=tuple(sigma))
+            encoder.config.validate()
+            row = {}
+            for part in parts:
+                data = evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(),
+                                          odometry_noise=mc.motion_noise())  # fmt: skip
+                items = evaluation_items(min(max_scenes, len(data)), seed)
+                sums = {"position_to_class": [0.0, 0.0], "enumerate": [0.0, 0.0]}
+                for i in range(0, len(items), 25):
+                    batch = collate([data[it] for it in items[i : i + 25]])
+                    last = last_step(batch)
+                    view = model.read(model.embed_batch(batch)[:, -1:])
+                    for name in sums:
+                        num, den = model.streams[name].score(model.streams[name](view, last), last)
+                        sums[name][0] += float(num.sum())
+                        sums[name][1] += float(den.sum())
+                row[str(part)] = {name: n / max(d, 1e-9) for name, (n, d) in sums.items()}
+                shown.update()
+            rows[tuple(sigma)] = row
+    encoder.config = mc
+    best = max(rows, key=lambda s: np.mean([r["position_to_class"] for r in rows[s].values()]))
+    return {"sigmas": [list(s) for s in rows], "rows": [rows[s] for s in rows], "best": list(best),
+            "scenes": max_scenes}  # fmt: skip
 
 
 def curve_table(curve: dict[str, Any]) -> str:

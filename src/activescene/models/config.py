@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from activescene.data.clips import ODOMETRY_NOISE
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
 
@@ -63,7 +64,12 @@ class ModelConfig:
     """``cnn``, ``cnn_lstm``: the dense head reads the map after this many convolutions (``convlstm``: the
     map its cell reads; ``scene_map``: its half-resolution map)."""
     pose_weight: float = 1.0
-    """``scene_map``: weight of the loss of its pose head (the camera's azimuth and tilt as targets)."""
+    """``scene_map``: weight of the loss of its pose head (the camera's pose as targets)."""
+    pose_model: str = "ring"
+    """``scene_map``: what its pose head estimates from each frame. ``ring`` (the thesis's rig): the azimuth on
+    a ring of ``ring_radius`` at ``mount_height`` and the tilt; such a model reads ring data only. ``free``:
+    the full pose (foot point, heading, height, tilt), so it reads any rig with its field of view (ring, free,
+    path; docs/world.md)."""
     map_memory: bool = True
     """``scene_map``: keep the map from frame to frame (false: each frame's map alone, the memoryless twin)."""
     map_size: int = 16
@@ -87,10 +93,21 @@ class ModelConfig:
     """``scene_map``: width of the decoded map the streams read."""
     fov_deg: float = 90.0
     """The rig's horizontal field of view (docs/world.md): ``scene_map`` lifts pixels with it."""
+    odometry: bool = False
+    """``scene_map``: take the agent's own motion into each frame as an input (a clip's ``odometry``, with its
+    error, ``data.clips.ODOMETRY_NOISE``), as a robot has it: every frame after the first is placed from the last
+    by the motion (``geometry.place_step``), so the map needs no room that tells where the camera stands
+    (uniform walls). False: each frame is placed by its own estimate."""
+    pose_sigma: tuple[float, ...] = ()
+    """With ``odometry``: the error of the pose head's own heading and foot point, (degrees, metres). Each frame
+    is then placed by a Kalman filter of the dead-reckoned pose and the head's estimate, so long moves lean on
+    the estimate and the drift stays bounded; empty (the default): pure dead reckoning. Measured on a val part
+    (docs/world.md, "Odometry"); a decision rule, not a weight: set it on a trained model's model.json."""
     mount_height: float = 0.4
-    """The rig's camera height above the floor, metres."""
+    """``pose_model: ring``: the ring's camera height above the floor, metres (a ``free`` model estimates it)."""
     ring_radius: float = 1.2
-    """The radius of the rig's ring of views, metres."""
+    """``pose_model: ring``: the radius of the ring of views, metres (a ``free`` model estimates where it
+    stands)."""
     q_values: bool = False
     """Add the active-vision head: 7 action values from the embedding (trained by ``train.active``)."""
     q_detach_embedding: bool = True
@@ -106,9 +123,17 @@ class ModelConfig:
     leads by more than this (0: plain argmax). A decision rule, not a weight: chosen on a val part
     (docs/active.md)."""
 
-    def rig(self) -> dict[str, float]:
-        """The cameras this model is built for, as the scene JSON names them (``data.clips.check_camera``)."""
-        return {"fov_deg": self.fov_deg, "radius": self.ring_radius, "mount_height": self.mount_height}
+    def motion_noise(self) -> float:
+        """The error of the motion this model's clips tell it (``data.clips.make_clip``'s ``odometry_noise``): the
+        odometry error for a model that takes odometry, 0 (nothing drawn) for one that does not."""
+        return ODOMETRY_NOISE if self.odometry else 0.0
+
+    def rig(self) -> dict[str, float | str]:
+        """The cameras this model is built for, as the scene JSON names them (``data.clips.check_camera``): the
+        field of view always; the ring, its radius and height unless the model estimates its full pose."""
+        if self.encoder == "scene_map" and self.pose_model == "free":
+            return {"fov_deg": self.fov_deg}
+        return {"fov_deg": self.fov_deg, "rig": "ring", "radius": self.ring_radius, "mount_height": self.mount_height}
 
     def validate(self) -> None:
         # The registries are full here: importing this module ran ``activescene.models``' __init__, which imports
@@ -132,9 +157,19 @@ class ModelConfig:
             raise ConfigError(f"model.norm: expected batch, layer or none, got {self.norm!r}")
         if self.matching not in ("hungarian", "closest_first"):
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
+        if self.odometry and self.encoder != "scene_map":
+            raise ConfigError(f"model.odometry: only scene_map places its frames by a pose; {self.encoder} cannot")
         if self.encoder == "scene_map":
             if self.resolution % 4:
                 raise ConfigError(f"model.resolution: scene_map needs a multiple of 4, got {self.resolution}")
+            if self.odometry and (self.q_values or self.q_head != "mlp"):
+                raise ConfigError("model.odometry: active vision does not pass the agent's motion yet; a model "
+                                  "with odometry has no Q stream")  # fmt: skip
+            if self.pose_sigma and (len(self.pose_sigma) != 2 or min(self.pose_sigma) <= 0 or not self.odometry):
+                raise ConfigError(f"model.pose_sigma: expected (degrees, metres), both positive, for a model with "
+                                  f"odometry; got {list(self.pose_sigma)} (odometry {self.odometry})")  # fmt: skip
+            if self.pose_model not in ("ring", "free"):
+                raise ConfigError(f"model.pose_model: expected ring or free, got {self.pose_model!r}")
             if self.pose_weight <= 0:
                 raise ConfigError("model.pose_weight: scene_map places what it sees with its pose estimate; "
                                   "a weight of 0 would leave the pose head untrained")  # fmt: skip

@@ -50,18 +50,27 @@ def seg_loss(logits: torch.Tensor, seg: torch.Tensor) -> torch.Tensor:
     return F.cross_entropy(logits.flatten(0, 1), target.flatten(0, 1), weight=label_weights(logits.device))
 
 
-def pose_loss(pose: torch.Tensor, azimuth: torch.Tensor, tilt: torch.Tensor) -> torch.Tensor:
-    """pose (B, T, 3) = (cos, sin) of the estimated azimuth and the tilt, against the views' azimuths (B, T) and
-    the scene's tilt (B,), radians: 1 - cos of the azimuth error plus the absolute tilt error."""
-    cosine = pose[..., 0] * torch.cos(azimuth) + pose[..., 1] * torch.sin(azimuth)
-    return (1 - cosine).mean() + (pose[..., 2] - tilt[:, None]).abs().mean()
+def pose_loss(pose: torch.Tensor, batch: dict[str, torch.Tensor], full: bool = False) -> torch.Tensor:
+    """Poses (B, T, POSE_SIZE) (``geometry.POSE_FIELDS``) against the views' true poses in ``batch``
+    (``data.clips.view_poses``, (B, T) each): 1 - cos of the heading's error plus the absolute tilt error, and
+    with ``full`` (a model that estimates where it stands) the absolute errors of the foot point and height,
+    metres. A ring model's heading error is its azimuth's."""
+    cosine = pose[..., 0] * torch.cos(batch["heading"]) + pose[..., 1] * torch.sin(batch["heading"])
+    loss = (1 - cosine).mean() + (pose[..., 5] - batch["tilt"]).abs().mean()
+    if full:
+        loss = loss + (pose[..., 2] - batch["camera_x"]).abs().mean() + (pose[..., 3] - batch["camera_y"]).abs().mean()
+        loss = loss + (pose[..., 4] - batch["camera_height"]).abs().mean()
+    return loss
 
 
-def dense_losses(aux: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """The auxiliary losses of an encoder's dense predictions: ``seg`` and ``pose`` where predicted."""
+def dense_losses(
+    aux: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], full_pose: bool = False
+) -> dict[str, torch.Tensor]:
+    """The auxiliary losses of an encoder's dense predictions: ``seg`` and ``pose`` where predicted
+    (``full_pose``: the pose head estimates the foot point and height too)."""
     out = {}
     if "seg" in aux:
         out["seg"] = seg_loss(aux["seg"], batch["seg"])
     if "pose" in aux:
-        out["pose"] = pose_loss(aux["pose"], batch["azimuth"], batch["tilt"])
+        out["pose"] = pose_loss(aux["pose"], batch, full_pose)
     return out

@@ -38,7 +38,7 @@ from torch import nn
 
 from activescene.models.config import ModelConfig
 from activescene.models.encoders import conv_norm, he_conv
-from activescene.models.geometry import POSE_SIZE, ego_points, ego_to_world, world_to_ego
+from activescene.models.geometry import HEIGHT, POSE_SIZE, TILT, ego_points, ego_to_world, world_to_ego
 from activescene.models.registry import register_stream
 from activescene.models.streams import (
     NC,
@@ -62,12 +62,19 @@ HEIGHT_FREQUENCIES = 3
 @dataclass
 class MapView:
     """The decoded map of every step: ``features`` (B, T, L, C, G, G), per height level, over the room (rows
-    y, columns x, as the grid is stored), the pose estimate ``pose`` (B, T, 2) = (cos, sin) of the azimuth
-    and ``tilt`` (B, T)."""
+    y, columns x, as the grid is stored), and the pose estimate ``pose`` (B, T, POSE_SIZE)
+    (``geometry.POSE_FIELDS``)."""
 
     features: torch.Tensor
     pose: torch.Tensor
-    tilt: torch.Tensor
+
+    @property
+    def tilt(self) -> torch.Tensor:
+        return self.pose[..., TILT]
+
+    @property
+    def height(self) -> torch.Tensor:
+        return self.pose[..., HEIGHT]
 
     def sample(self, grid: torch.Tensor, level: torch.Tensor) -> torch.Tensor:
         """Features at room points given in map units (B, T, ..., 2), [-1, 1] spanning the map (bilinear, zero
@@ -106,7 +113,7 @@ class MapReader(nn.Module):
         grid = emb[..., :-POSE_SIZE].reshape(B * T, L, G, G, D).permute(0, 1, 4, 2, 3).reshape(B * T, L * D, G, G)
         x = torch.cat([grid, self.coords.expand(B * T, -1, -1, -1)], 1)
         pose = emb[..., -POSE_SIZE:].detach()  # the pose head learns from its own loss only
-        return MapView(self.net(x).view(B, T, L, -1, G, G), pose[..., :2], pose[..., 2])
+        return MapView(self.net(x).view(B, T, L, -1, G, G), pose)
 
 
 def mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
@@ -123,12 +130,12 @@ class _MapGeometry:
     """Room <-> ego and room <-> map-unit conversions shared by the map streams."""
 
     def _setup_geometry(self, config: ModelConfig) -> None:
-        self.extent, self.radius = config.map_extent, config.ring_radius
+        self.extent = config.map_extent
 
     def to_map(self, view: MapView, ego_xy: torch.Tensor) -> torch.Tensor:
         """Ego xy (B, T, ..., 2) -> map units of the room point, [-1, 1] across the map."""
-        pose = view.pose.reshape(*view.pose.shape[:2], *([1] * (ego_xy.dim() - 3)), 2)
-        return ego_to_world(ego_xy, pose, self.radius) / self.extent
+        pose = view.pose.reshape(*view.pose.shape[:2], *([1] * (ego_xy.dim() - 3)), POSE_SIZE)
+        return ego_to_world(ego_xy, pose) / self.extent
 
 
 @register_stream("position_to_class", kind="map")
@@ -161,7 +168,6 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         H, h = config.map_reader_channels, config.head_hidden
         self.levels = config.map_levels
         self.tan_half = math.tan(math.radians(config.fov_deg) / 2)
-        self.mount_height = config.mount_height
         self.register_buffer("depths", torch.linspace(self.near, self.far, self.samples), persistent=False)
         inputs = H + 1 + 2 * HEIGHT_FREQUENCIES
         self.opacity = nn.Sequential(nn.Linear(inputs, h), nn.LeakyReLU(0.1), nn.Linear(h, 1))
@@ -171,7 +177,7 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
     def ray_points(self, view: MapView, pixel: torch.Tensor) -> torch.Tensor:
         """Pixels (B, T, N, 2) as (u / W, v / H) -> ego points (B, T, N, K, 3) at the sample depths."""
         rays = (pixel * 2 - 1) * self.tan_half  # ((u - cx) / f, (v - cy) / f) for square pixels
-        return ego_points(self.depths, rays[..., None, :], view.tilt[:, :, None, None], self.mount_height)
+        return ego_points(self.depths, rays[..., None, :], view.tilt[:, :, None, None], view.height[:, :, None, None])
 
     def forward(self, view, batch):
         points = self.ray_points(view, batch["pixel"])
@@ -249,7 +255,7 @@ class MapClassToPosition(_MapGeometry, ClassToPosition):
         room = (where + 0.1 * torch.tanh(out[..., :2])) * self.extent
         z = (level + 0.5 * torch.tanh(out[..., 2])) * OBJECT_SIZE
         pose = view.pose[:, :, None]
-        return {"position": torch.cat([world_to_ego(room, pose, self.radius), z[..., None]], -1)}
+        return {"position": torch.cat([world_to_ego(room, pose), z[..., None]], -1)}
 
 
 @register_stream("stacking", kind="map")
@@ -328,7 +334,7 @@ class MapEnumerate(_MapGeometry, Enumerate):
         offset = torch.tanh(picked[..., -2:])
         cells = torch.stack([gx, gy], -1).to(offset.dtype) + 0.5 + offset
         room = (cells / G * 2 - 1) * self.extent
-        ego = world_to_ego(room, view.pose[:, :, None], self.radius)
+        ego = world_to_ego(room, view.pose[:, :, None])
         position = torch.cat([ego, (level.to(ego.dtype) * OBJECT_SIZE)[..., None]], -1)
         return {"more": top, "color": picked[..., 1 : 1 + NC], "shape": picked[..., 1 + NC : 1 + NC + NS],
                 "position": position, "maps": maps, "pose": view.pose}  # fmt: skip
@@ -342,7 +348,7 @@ class MapEnumerate(_MapGeometry, Enumerate):
         B, T, L, _, G, _ = maps.shape
         valid = batch["valid"][:, None].expand(-1, T, -1)  # (B, T, N)
         position = batch["position"]
-        room = ego_to_world(position[..., :2], pred["pose"][:, :, None], self.radius)
+        room = ego_to_world(position[..., :2], pred["pose"][:, :, None])
         cells = (room / self.extent + 1) / 2 * G - 0.5  # continuous cell coordinates, centre of cell k at k
         level = (position[..., 2] / OBJECT_SIZE).round().clamp(0, L - 1).long()
         inside = valid & (cells >= -0.5).all(-1) & (cells < G - 0.5).all(-1)

@@ -3,9 +3,11 @@
 Each frame goes through a small convolutional backbone that keeps a dense
 feature map (half the input resolution) and learns, from per-pixel labels,
 what every pixel shows. A pose head estimates, from the same frame, where the
-camera stands on its ring (azimuth) and how it is tilted; no pose is ever an
-input. With those estimates and the frame's own depth, every feature is lifted
-to a point in the room and splatted into a grid of cells over the object disc,
+camera stands and how it is turned (``pose_model``): on the ring of the
+thesis's rig its azimuth and tilt, or on any rig its full pose (foot point,
+heading, height, tilt); no pose is ever an input. With those estimates and
+the frame's own depth, every feature is lifted to a point in the room and
+splatted into a grid of cells over the object disc,
 ``map_size`` x ``map_size`` cells and ``map_levels`` height levels of one
 object height each (a stack is two objects high). A gated recurrent cell per
 cell merges what the frame saw there into the memory; cells the frame does not
@@ -13,33 +15,42 @@ see keep what they held, so objects that leave the view or hide behind the
 obstacle stay on the map.
 
 The scene embedding is the map (``map_levels * map_size**2 * map_cell_channels``
-numbers) and the current pose estimate (cos, sin of the azimuth, tilt), so it
+numbers) and the current pose estimate (``geometry.POSE_FIELDS``), so it
 answers in the ego frame of the latest view (``activescene.models.map_streams``).
 
-The geometry (intrinsics, the ring's radius, the camera's height) is the rig's,
-fixed for every scene (``ModelConfig.fov_deg``, ``ring_radius``, ``mount_height``).
+The intrinsics are the dataset's (``ModelConfig.fov_deg``, checked against its
+manifest); a ``ring`` pose model also takes the ring's radius and camera height
+as given (``ring_radius``, ``mount_height``), a ``free`` one estimates them.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
 from activescene.models.dense import DenseHead
 from activescene.models.encoders import Encoder, centre, conv_norm, he_conv
 from activescene.models.geometry import (
+    HEIGHT,
     MAX_TILT,
+    MOTION_SIZE,
     POSE_SIZE,
+    TILT,
     camera_rays,
     cell_index,
     depth_from_input,
     ego_points,
     ego_to_world,
+    place_step,
+    ring_pose,
     splat,
+    track_poses,
 )
 from activescene.models.registry import register_encoder
 from activescene.models.streams import fourier_features
@@ -61,7 +72,7 @@ class ResidualBlock(nn.Module):
 
 
 class DenseBackbone(nn.Module):
-    """Frames (N, 4, H, W) -> a dense feature map (N, C, H/2, W/2) and a pooled global feature (N, C2).
+    """Frames (N, 4, H, W) -> a dense feature map (N, C, H/2, W/2) and the context map (N, C2, H/4, W/4).
 
     A stride-2 stem keeps half the resolution (far objects are 3 to 5 pixels wide at 64 px); a second
     stride-2 convolution and residual blocks at a quarter give context; the quarter map is upsampled and
@@ -84,7 +95,7 @@ class DenseBackbone(nn.Module):
         half = self.stem(x)
         quarter = self.blocks(self.down(half))
         up = F.interpolate(quarter, scale_factor=2.0, mode="nearest")
-        return self.fuse(torch.cat([half, up], 1)), quarter.mean((2, 3))
+        return self.fuse(torch.cat([half, up], 1)), quarter
 
 
 # ----------------------------------------------------------------------------- the encoder
@@ -95,8 +106,9 @@ class SceneMapEncoder(Encoder):
     """Per-frame dense CNN, lifted by depth and the estimated pose into a top-down map with a memory."""
 
     embedding_kind = "map"
-    embedding_bounds = (-1.0, 1.0)
-    """The memory is a gated mix of GRU states in (-1, 1); the pose is a unit vector and a tilt within 0.5 rad."""
+    embedding_bounds = (-2.0, 2.0)
+    """The memory is a gated mix of GRU states in (-1, 1); the pose a unit vector, a foot point within 2 m of
+    the room's centre, a height within 0.9 m and a tilt within 0.5 rad."""
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -107,9 +119,17 @@ class SceneMapEncoder(Encoder):
         cf = config.map_feature_channels
         self.seg = DenseHead(cf) if config.dense_weight > 0 else None
         h = config.head_hidden
-        self.pose = nn.Sequential(
-            nn.Linear(self.backbone.global_channels, h), nn.LeakyReLU(0.1), nn.Linear(h, POSE_SIZE)
-        )
+        self.pose_model = config.pose_model
+        c2 = self.backbone.global_channels
+        if config.pose_model == "ring":  # the azimuth and tilt from the context map's mean (cos, sin, tilt)
+            self.pose_map = None
+            self.pose = nn.Sequential(nn.Linear(c2, h), nn.LeakyReLU(0.1), nn.Linear(h, 3))
+        else:  # where the camera stands needs where in the frame the walls are: the map itself, with its depth
+            self.pose_map = nn.Sequential(
+                nn.Conv2d(c2 + 1, c2, 3, 2, 1), nn.LeakyReLU(0.1), nn.Conv2d(c2, 32, 3, 2, 1), nn.LeakyReLU(0.1),
+                nn.AdaptiveAvgPool2d(4), nn.Flatten(),
+            )  # fmt: skip
+            self.pose = nn.Sequential(nn.Linear(32 * 16, h), nn.LeakyReLU(0.1), nn.Linear(h, 7))
         self.height_frequencies = 3
         self.value = nn.Sequential(
             nn.Linear(cf + 1 + 2 * self.height_frequencies, config.map_evidence_channels), nn.LeakyReLU(0.1),
@@ -126,23 +146,26 @@ class SceneMapEncoder(Encoder):
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
         return torch.zeros(batch * self.levels * self.size * self.size, self.cell, device=device)
 
-    def frame_evidence(self, frames: torch.Tensor) -> dict[str, torch.Tensor]:
+    def frame_evidence(
+        self, frames: torch.Tensor, place: Callable[[torch.Tensor], torch.Tensor] | None = None
+    ) -> dict[str, torch.Tensor]:
         """Frames (N, 4, H, W) -> what each frame adds to the map, and its dense predictions.
 
         ``evidence`` (N * cells, C + 1): mean lifted feature per cell and log(1 + points); ``seen`` (N * cells,)
-        1 where the frame saw the cell, else 0; ``pose`` (N, 3); with a dense head ``seg`` (N, labels, H/2, W/2).
-        """
+        1 where the frame saw the cell, else 0; ``estimate`` (N, POSE_SIZE), the pose head's, and ``pose``, the
+        pose the frame is placed with: the estimate, or ``place(estimate)`` (dead reckoning from odometry);
+        with a dense head ``seg`` (N, labels, H/2, W/2)."""
         c = self.config
-        feats, pooled = self.backbone(centre(frames).contiguous(memory_format=torch.channels_last))
-        raw = self.pose(pooled)
-        pose = torch.cat([F.normalize(raw[:, :2], dim=-1, eps=1e-6), MAX_TILT * torch.tanh(raw[:, 2:] / MAX_TILT)], -1)
+        feats, context = self.backbone(centre(frames).contiguous(memory_format=torch.channels_last))
+        estimate = self.pose_head(context, frames)
+        pose = estimate if place is None else place(estimate.detach())
         # Geometry from the pose estimate (no gradient through it: the pose head learns from its own loss).
         depth = depth_from_input(frames[:, 3, 1::2, 1::2], c.depth_scale)  # the pixel each feature is lifted at
         geometry_pose = pose.detach()
-        ego = ego_points(depth, self.rays, geometry_pose[:, 2, None, None], c.mount_height)  # (N, h, w, 3)
+        ego = ego_points(depth, self.rays, geometry_pose[:, TILT, None, None], geometry_pose[:, HEIGHT, None, None])
         N = frames.shape[0]
         ego = ego.reshape(N, -1, 3)
-        world = ego_to_world(ego[..., :2], geometry_pose[:, None, :2], c.ring_radius)
+        world = ego_to_world(ego[..., :2], geometry_pose[:, None])
         z = ego[..., 2]
         level = (z / OBJECT_SIZE).floor().clamp(0, self.levels - 1).long()
         keep = (depth.reshape(N, -1) > 0) & (z > -0.5 * OBJECT_SIZE) & (z < (self.levels + 0.25) * OBJECT_SIZE)
@@ -157,10 +180,30 @@ class SceneMapEncoder(Encoder):
         mean = sums / counts[:, None].clamp_min(1.0)
         evidence = torch.cat([mean, torch.log1p(counts)[:, None]], -1)
         seen = (counts > 0).to(mean.dtype)[:, None]
-        out = {"evidence": evidence, "seen": seen, "pose": pose}
+        out = {"evidence": evidence, "seen": seen, "pose": pose, "estimate": estimate}
         if self.seg is not None:
             out["seg"] = self.seg(feats)
         return out
+
+    def pose_head(self, context: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+        """The backbone's context map (N, C, H/4, W/4) of frames (N, 4, H, W) -> pose estimates (N, POSE_SIZE).
+        ``ring``: from the map's mean, the azimuth's unit vector and the tilt, placed on the ring
+        (``geometry.ring_pose``); ``free``: from the map and the frame's depth at its resolution, by two strided
+        convolutions, the heading's unit vector, the foot point (within 2 m of the centre), the height (within
+        0.4 +- 0.5 m) and the tilt."""
+        if self.pose_map is None:
+            raw = self.pose(context.mean((2, 3)))
+        else:
+            stride = frames.shape[-1] // context.shape[-1]
+            depth = frames[:, 3:4, stride // 2 :: stride, stride // 2 :: stride]
+            raw = self.pose(self.pose_map(torch.cat([context, depth], 1)))
+        tilt = MAX_TILT * torch.tanh(raw[:, -1] / MAX_TILT)
+        unit = F.normalize(raw[:, :2], dim=-1, eps=1e-6)
+        if self.pose_model == "ring":
+            return ring_pose(unit, tilt, self.config.ring_radius, self.config.mount_height)
+        position = 2.0 * torch.tanh(raw[:, 2:4] / 2.0)
+        height = 0.4 + 0.5 * torch.tanh(raw[:, 4] / 0.5)
+        return torch.cat([unit, position, height[:, None], tilt[:, None]], -1)
 
     def _update(self, memory: torch.Tensor, evidence: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
         if not self.remember:
@@ -170,10 +213,21 @@ class SceneMapEncoder(Encoder):
     def _embedding(self, memory: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
         return torch.cat([memory.reshape(pose.shape[0], -1), pose], -1)
 
-    def encode(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """(B, T, 4, H, W) -> embeddings (B, T, E) and the dense predictions (``seg``, ``pose``) per frame."""
+    def encode(
+        self, frames: torch.Tensor, motion: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(B, T, 4, H, W) -> embeddings (B, T, E) and the dense predictions (``seg``, ``pose``: the pose head's
+        estimates) per frame. ``motion`` (B, T, MOTION_SIZE), for a model that takes odometry: the agent's own
+        motion into each frame, by which every frame after the first is placed (``geometry.track_poses``)."""
         B, T = frames.shape[:2]
-        out = self.frame_evidence(frames.reshape(B * T, *frames.shape[2:]))
+        self._check_motion(motion, (B, T))
+        place = None
+        if motion is not None:
+
+            def place(estimate):
+                return self.track(estimate.view(B, T, -1), motion).reshape(B * T, -1)
+
+        out = self.frame_evidence(frames.reshape(B * T, *frames.shape[2:]), place)
         cells = self.levels * self.size * self.size
         evidence = out["evidence"].view(B, T, cells, -1)
         seen = out["seen"].view(B, T, cells, 1)
@@ -183,21 +237,41 @@ class SceneMapEncoder(Encoder):
         for t in range(T):
             memory = self._update(memory, evidence[:, t].reshape(B * cells, -1), seen[:, t].reshape(B * cells, 1))
             embs.append(self._embedding(memory, pose[:, t]))
-        aux = {"pose": pose}
+        aux = {"pose": out["estimate"].view(B, T, POSE_SIZE)}
         if "seg" in out:
             aux["seg"] = out["seg"].view(B, T, *out["seg"].shape[1:])
         return torch.stack(embs, 1), aux
 
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        return self.encode(frames)[0]
+    def forward(self, frames: torch.Tensor, motion: torch.Tensor | None = None) -> torch.Tensor:
+        return self.encode(frames, motion)[0]
 
-    def step(self, frame: torch.Tensor, state):
-        return self.integrate(self.observe(frame), state)
+    def track(self, estimates: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
+        """Where frames with these estimates (B, T, POSE_SIZE) and motions (B, T, MOTION_SIZE) are placed."""
+        return track_poses(estimates, motion, self.config.motion_noise(), self.config.pose_sigma)
 
-    def observe(self, frames: torch.Tensor) -> dict[str, torch.Tensor]:
+    def place(self, previous, motion: torch.Tensor, estimate: torch.Tensor):
+        """One frame's ``geometry.place_step`` with this model's odometry error and ``pose_sigma``."""
+        return place_step(previous, motion, estimate, self.config.motion_noise(), self.config.pose_sigma)
+
+    def _check_motion(self, motion: torch.Tensor | None, batch: tuple[int, ...]) -> None:
+        if self.config.odometry and motion is None:
+            raise ConfigError("this model places its frames by the agent's own motion (model.odometry): pass the "
+                              "motion into each frame (odometry, (..., 3): dx, dy in metres, dheading in "
+                              "radians)")  # fmt: skip
+        if motion is not None and tuple(motion.shape) != (*batch, MOTION_SIZE):
+            raise ConfigError(f"motion: expected shape {(*batch, MOTION_SIZE)}, got {tuple(motion.shape)}")
+
+    def step(self, frame: torch.Tensor, state, place: Callable[[torch.Tensor], torch.Tensor] | None = None):
+        return self.integrate(self.observe(frame, place), state)
+
+    def observe(
+        self, frames: torch.Tensor, place: Callable[[torch.Tensor], torch.Tensor] | None = None
+    ) -> dict[str, torch.Tensor]:
         """Frames (N, 4, H, W) -> what each adds to the map: ``evidence`` (N, cells, C + 1), ``seen`` (N, cells, 1)
-        and ``pose`` (N, 3), the state-free part of ``step`` (the backbone, the lifting, the splat)."""
-        out = self.frame_evidence(frames)
+        and ``pose`` (N, POSE_SIZE), the state-free part of ``step`` (the backbone, the lifting, the splat).
+        ``place``: the pose head's estimates (N, POSE_SIZE) -> the poses to place the frames with (for a model
+        that takes odometry, ``place_step`` from the last frame; default: the estimates)."""
+        out = self.frame_evidence(frames, place)
         N, cells = frames.shape[0], self.levels * self.size * self.size
         return {"evidence": out["evidence"].view(N, cells, -1), "seen": out["seen"].view(N, cells, 1),
                 "pose": out["pose"]}  # fmt: skip

@@ -1,9 +1,10 @@
 """Where the views of the ring look, on a ``scene_map`` model's map: for next-best-view heuristics and the
 learned view scorer (``activescene.models.view_scorer``).
 
-Everything here is placed with the model's own pose estimate (the embedding's last numbers: cos, sin of the
-azimuth, the tilt), never with the dataset's poses: a move of ``k`` views turns the camera by ``k`` times the
-ring's angle between views, and the camera keeps looking at the room's centre from the ring's radius.
+Everything here is placed with the model's own pose estimate (the embedding's last numbers,
+``geometry.POSE_FIELDS``), never with the dataset's poses: a move of ``k`` views turns the camera about the
+room's centre by ``k`` times the ring's angle between views, its distance from the centre, height and the way
+it faces the centre kept.
 """
 
 from __future__ import annotations
@@ -14,17 +15,16 @@ import torch
 import torch.nn.functional as F
 
 from activescene.models.config import ModelConfig
-from activescene.models.geometry import POSE_SIZE, ego_to_world, world_to_ego
+from activescene.models.geometry import HEIGHT, POSE_SIZE, POSITION, ego_to_world, turn_about_centre, world_to_ego
 
 ENTROPY_MAX = math.log(2) + math.log(7) + math.log(5)
 """The uncertainty of a cell never seen: is there an object (one bit), which of 7 colours and 5 shapes."""
 
 
 def turned_poses(emb: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
-    """The pose estimate of embeddings (B, E) turned by ``angles`` (A,) radians -> (B, A, 2) cos, sin."""
-    azimuth = torch.atan2(emb[:, -POSE_SIZE + 1], emb[:, -POSE_SIZE])
-    target = azimuth[:, None] + angles.to(emb.device, emb.dtype)[None]
-    return torch.stack([target.cos(), target.sin()], -1)
+    """The pose estimate of embeddings (B, E) turned about the room's centre by ``angles`` (A,) radians ->
+    (B, A, POSE_SIZE)."""
+    return turn_about_centre(emb[:, -POSE_SIZE:], angles.to(emb.device, emb.dtype))
 
 
 def cell_centres(config: ModelConfig, device=None) -> torch.Tensor:
@@ -40,17 +40,18 @@ def frustum_cells(
     """(B, A, G, G) 1 where a map cell's centre lies in the view reached by turning ``angles`` (A,) radians from
     the pose estimate of ``emb`` (B, E): in front of the camera, within the horizontal field of view, beyond
     the floor's near edge (the camera's height over the half field of view) and nearer than ``far`` metres
-    (default: the ring's radius plus 0.2 m, the near half of the room and a little beyond its centre).
+    (default: the camera's distance from the centre plus 0.2 m, the near half of the room and a little beyond
+    its centre).
 
     Occlusion is not modelled; the range stands in for it: from the ring, a 90 degree view spans the whole
     object disc, but what lies beyond the room's centre is often behind the occluded split's wall."""
-    pose = turned_poses(emb, angles)  # (B, A, 2)
+    pose = turned_poses(emb, angles)  # (B, A, POSE_SIZE)
     centres = cell_centres(config, emb.device)  # (G, G, 2)
-    ego = world_to_ego(centres[None, None], pose[:, :, None, None], config.ring_radius)  # (B, A, G, G, 2)
+    ego = world_to_ego(centres[None, None], pose[:, :, None, None])  # (B, A, G, G, 2)
     tan_half = math.tan(math.radians(config.fov_deg) / 2)
     x, y = ego[..., 0], ego[..., 1]
-    near = config.mount_height / tan_half
-    far = config.ring_radius + 0.2 if far is None else far
+    near = (pose[..., HEIGHT] / tan_half)[..., None, None]
+    far = (pose[..., POSITION].norm(dim=-1) + 0.2)[..., None, None] if far is None else far
     return ((y > near) & (y < far) & (x.abs() <= y * tan_half)).to(emb.dtype)
 
 
@@ -94,11 +95,13 @@ def view_grids(config: ModelConfig, emb: torch.Tensor, angles: torch.Tensor, siz
     """Sampling grids (B, A, S, S, 2) in map units ([-1, 1] across the map, ``F.grid_sample``'s convention) that
     show the map as the view reached by each turn would see it: the camera at the bottom centre, looking up
     the grid; row i, column j is the ego point x = (j + 0.5) / S * 2 - 1, y = R - ((i + 0.5) / S * 2 - 1)
-    times the map's extent. ``S`` is the map's size unless told."""
+    times the map's extent, R the camera's distance from the room's centre. ``S`` is the map's size unless
+    told."""
     S = size or config.map_size
-    pose = turned_poses(emb, angles)  # (B, A, 2)
+    pose = turned_poses(emb, angles)  # (B, A, POSE_SIZE)
     t = (torch.arange(S, device=emb.device, dtype=emb.dtype) + 0.5) / S * 2 - 1
     gy, gx = torch.meshgrid(t, t, indexing="ij")
-    ego = torch.stack([gx * config.map_extent, config.ring_radius - gy * config.map_extent], -1)  # (S, S, 2)
-    room = ego_to_world(ego[None, None], pose[:, :, None, None], config.ring_radius)
+    reach = pose[..., POSITION].norm(dim=-1)[..., None, None]  # (B, A, 1, 1)
+    ego = torch.stack([(gx * config.map_extent).expand_as(reach * gx), reach - gy * config.map_extent], -1)
+    room = ego_to_world(ego, pose[:, :, None, None])
     return room / config.map_extent

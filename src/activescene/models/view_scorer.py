@@ -30,7 +30,7 @@ from torch import nn
 from activescene.data.clips import ACTIONS
 from activescene.models.config import ModelConfig
 from activescene.models.encoders import he_conv
-from activescene.models.geometry import POSE_SIZE
+from activescene.models.geometry import POSE_SIZE, heading_of
 from activescene.models.view_geometry import memory_grid, seen_cells, view_grids
 
 HISTORY_BINS = 8
@@ -68,11 +68,11 @@ class ViewScorer(nn.Module):
 
     def novelty(self, emb: torch.Tensor, history: torch.Tensor | None, angles: torch.Tensor) -> torch.Tensor:
         """(B, A, HISTORY_BINS) per move, the frames seen so far by the angle between their azimuth and the
-        move's target (soft bins from 0 to 180 degrees); ``history`` (B, T, 3) the pose part of each frame's
+        move's target (soft bins from 0 to 180 degrees); ``history`` (B, T, POSE_SIZE) the pose part of each frame's
         embedding (the current one included), or None for the current frame alone."""
         past = emb[:, None, -POSE_SIZE:] if history is None else history
-        looked = torch.atan2(past[..., 1], past[..., 0])  # (B, T)
-        target = torch.atan2(emb[:, -POSE_SIZE + 1], emb[:, -POSE_SIZE])[:, None] + angles  # (B, A)
+        looked = heading_of(past)  # (B, T): on the ring, the azimuth plus 180 degrees
+        target = heading_of(emb[:, -POSE_SIZE:])[:, None] + angles  # (B, A)
         diff = torch.remainder(target[:, :, None] - looked[:, None] + math.pi, 2 * math.pi) - math.pi  # (B, A, T)
         width = math.pi / (HISTORY_BINS - 1)
         soft = torch.exp(-0.5 * ((diff.abs()[..., None] - self.bins) / width) ** 2)  # (B, A, T, bins)
@@ -81,7 +81,7 @@ class ViewScorer(nn.Module):
     def forward(self, emb: torch.Tensor, detections: torch.Tensor, num_views: int,
                 history: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
         """Embeddings (B, E), the enumerate stream's detection maps (B, L, 15, G, G), the ring's views and the
-        pose part of every embedding so far (B, T, 3) -> (B, 7) values of the moves."""
+        pose part of every embedding so far (B, T, POSE_SIZE) -> (B, 7) values of the moves."""
         B, A = emb.shape[0], len(self.moves)
         angles = self.moves * (2 * math.pi / num_views)
         x = cell_features(self.config, emb, detections)

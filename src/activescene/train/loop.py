@@ -144,9 +144,13 @@ def _train(
         list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
         depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory, sensor=tc.sensor_noise,
         camera=mc.rig(),
+        odometry_noise=mc.motion_noise(),
     )  # fmt: skip
     val_sets = [
-        evaluation_dataset(p, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig()) for p in tc.val_data
+        evaluation_dataset(
+            p, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(), odometry_noise=mc.motion_noise()
+        )
+        for p in tc.val_data
     ]
     model = build_model(mc).to(ctx.device)
     if frozen_scene_model(tc):  # only the Q stream learns: the policy cannot cost the scene model anything
@@ -156,7 +160,10 @@ def _train(
     scheduler = make_scheduler(optimizer, tc)
     start, elapsed_before = 0, 0.0
     if tc.init_from and not resume:  # before anything is written: a bad init_from leaves no run folder behind
-        missing = model.load_state_dict(load_model_weights(tc.init_from).state_dict(), strict=False).missing_keys
+        own = model.state_dict()  # tensors of another shape (a new pose head's outputs) start fresh too
+        given = {k: v for k, v in load_model_weights(tc.init_from).state_dict().items()
+                 if k not in own or own[k].shape == v.shape}  # fmt: skip
+        missing = model.load_state_dict(given, strict=False).missing_keys
         if missing and ctx.is_main:
             print(f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr)
     if resume:
@@ -252,6 +259,18 @@ def frozen_scene_model(tc: TrainConfig) -> bool:
     return tc.active and tc.q_target == "rollout"
 
 
+def val_labels(paths: tuple[str, ...]) -> list[str]:
+    """The name each val part's metrics are logged under: its split (``occluded`` for
+    ``data/cpu-small/occluded/val``), with as many folders above it as tell the parts apart
+    (``cpu-small/occluded`` and ``free/occluded``)."""
+    parents = [Path(p).resolve().parent.parts for p in paths]
+    for depth in range(1, max((len(p) for p in parents), default=1) + 1):
+        labels = ["/".join(p[-depth:]) for p in parents]
+        if len(set(labels)) == len(labels):
+            return labels
+    return [str(p) for p in paths]
+
+
 def _validate(
     model: SceneModel, val_sets: list[ClipDataset], tc: TrainConfig, device: torch.device
 ) -> dict[str, float]:
@@ -259,8 +278,7 @@ def _validate(
     model: they cannot change); for active runs also the greedy policy's success after frame 5 and averaged
     over frames 2 to ``episode_frames``, on ``val_scenes`` episodes of ``evaluate-active``."""
     out = {}
-    for path, dataset in zip(tc.val_data, val_sets, strict=True):
-        label = Path(path).parent.name or Path(path).name
+    for path, dataset, label in zip(tc.val_data, val_sets, val_labels(tc.val_data), strict=True):
         if not frozen_scene_model(tc):
             items = evaluation_items(min(tc.val_scenes, len(dataset)), seed=tc.seed + 1)
             for name, (num, den) in score_dataset(model, dataset, items, device).items():
