@@ -19,7 +19,8 @@ from pathlib import Path
 from activescene.evaluate.calibrate import pose_sigma_curve, set_decoding
 from activescene.models.io import load_model_weights
 
-CANDIDATES = ((), (2.0, 0.05), (5.0, 0.1), (10.0, 0.2), (20.0, 0.4))
+CANDIDATES = (None, (), (2.0, 0.05), (5.0, 0.1), (10.0, 0.2), (20.0, 0.4))
+"""None: no odometry (each frame by its own estimate, for reference); (): pure dead reckoning; else the filter."""
 
 
 def main() -> None:
@@ -28,16 +29,22 @@ def main() -> None:
     parser.add_argument("--data", nargs="+", required=True, help="val parts")
     parser.add_argument("--max-scenes", type=int, default=100)
     parser.add_argument("--write", action="store_true", help="keep the best in the run's model.json")
+    parser.add_argument("--exact-motion", action="store_true", help="tell the exact motion (no odometry error)")
     parser.add_argument("--out", help="also write the table (tables.md) and the figures (pose_sigma.json) here")
     args = parser.parse_args()
     model = load_model_weights(args.run)
-    curve = pose_sigma_curve(model, args.data, [tuple(s) for s in CANDIDATES], args.max_scenes, progress=True)
+    if args.exact_motion and args.write:
+        parser.error("--exact-motion scores a motion no robot has; choose with its error (drop --exact-motion)")
+    curve = pose_sigma_curve(model, args.data, list(CANDIDATES), args.max_scenes, progress=True,
+                             odometry_noise=0.0 if args.exact_motion else None)  # fmt: skip
     names = [Path(p).parent.parent.name + "/" + Path(p).parent.name for p in args.data]
+    motion = "the exact motion" if args.exact_motion else f"odometry with its error ({curve['odometry_noise']:g})"
     lines = [f"Position -> class / enumerate on the first {args.max_scenes} scenes of each val part, the last of the "
-             "evaluation clip's 18 frames (odometry with its error):", "",
+             f"evaluation clip's 18 frames ({motion}):", "",
              "| pose_sigma (deg, m) | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]  # fmt: skip
     for sigma, row in zip(curve["sigmas"], curve["rows"], strict=True):
-        label = "dead reckoning" if not sigma else f"{sigma[0]:g}, {sigma[1]:g}"
+        label = ("no odometry: each frame's own estimate" if sigma is None else
+                 "dead reckoning" if not sigma else f"{sigma[0]:g}, {sigma[1]:g}")  # fmt: skip
         cells = [f"{r['position_to_class']:.3f} / {r['enumerate']:.3f}" for r in row.values()]
         mark = " (best)" if sigma == curve["best"] else ""
         lines.append(f"| {label}{mark} | " + " | ".join(cells) + " |")

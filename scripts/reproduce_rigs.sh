@@ -23,13 +23,26 @@ train_or_resume() {  # RUN ARGS...
 train_or_resume runs/cpu-small-free --config configs/cpu-small-free.yaml
 train_or_resume runs/cpu-small-uniform-walls-odometry --config configs/cpu-small-uniform-walls-odometry.yaml
 
-# Val first (the ring figure decides whether cpu-small-free may replace cpu-small), then test once.
-for part in val test; do
-    $A evaluate runs/cpu-small-free cpu-small --data data/cpu-small/occluded/$part \
-        --out results/cpu-small/rigs/$part/ring --quiet
-    for rig in free path; do
-        $A evaluate runs/cpu-small-free --data data/$rig/occluded/$part --out results/cpu-small/rigs/$part/$rig --quiet
-    done
+# Decision rules on val, as for every model (docs/world.md "Odometry", docs/query.md): how far the pose head is
+# trusted against the odometry (pure dead reckoning or a Kalman filter), then the listing threshold.
+RIG_VAL="data/cpu-small/occluded/val data/free/occluded/val data/path/occluded/val"
+.venv/bin/python scripts/calibrate_pose_sigma.py runs/cpu-small-free --data $RIG_VAL \
+    --out results/cpu-small/rigs/val/pose-sigma --write
+$A calibrate runs/cpu-small-free --data $RIG_VAL --max-scenes 300 --quiet --write
+.venv/bin/python scripts/calibrate_pose_sigma.py runs/cpu-small-uniform-walls-odometry \
+    --data data/uniform/occluded/val --out results/cpu-small/walls/val-pose-sigma
+
+# The test parts, once.
+$A evaluate runs/cpu-small-free cpu-small --data data/cpu-small/occluded/test --out results/cpu-small/rigs/test/ring \
+    --quiet
+for rig in free path; do
+    $A evaluate runs/cpu-small-free --data data/$rig/occluded/test --out results/cpu-small/rigs/test/$rig --quiet
 done
 $A evaluate cpu-small runs/cpu-small-uniform-walls runs/cpu-small-uniform-walls-odometry \
     --data data/uniform/occluded/test --out results/cpu-small/walls --quiet
+# One file of the three rigs' tables, shipped beside the bundled model.
+for rig in ring free path; do
+    echo "## $rig rig (data/${rig/ring/cpu-small}/occluded/test)"; echo; cat results/cpu-small/rigs/test/$rig/tables.md; echo
+done > results/cpu-small/rigs/test/tables.md
+$A bundle runs/cpu-small-free --name cpu-small-free --evaluation results/cpu-small/rigs/test/tables.md --force \
+    --command "bash scripts/reproduce_rigs.sh"

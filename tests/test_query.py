@@ -567,3 +567,32 @@ def test_the_pose_filter_is_chosen_on_val_and_kept_as_a_decision_rule(tmp_path):
     assert activescene.load_model(folder).config.pose_sigma == (5.0, 0.1)
     with pytest.raises(ActivesceneError, match="only decision rules"):
         set_decoding(folder, {"channels": 8})
+
+
+@pytest.mark.skipif(not (bundled_path("cpu-small-free") / "model.safetensors").exists(), reason="no bundled model")
+@pytest.mark.parametrize("rig", ["free", "path"])
+def test_the_bundled_free_model_reads_fresh_scenes_off_the_ring(rig, gl_renderer):
+    """cpu-small-free on 8 freshly rendered scenes of each rig, told the true motion: position -> class stays
+    above a floor well under its evaluation (0.87 free, 0.91 drive, with odometry errors)."""
+    import dataclasses
+
+    from activescene.data.codec import SceneRecord
+    from activescene.data.generate import render_scene
+    from conftest import tiny_dataset_config
+
+    model = activescene.load_model("cpu-small-free")
+    config = tiny_dataset_config(resolution=64, views=36)
+    config = dataclasses.replace(config, scene=dataclasses.replace(
+        config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig)))  # fmt: skip
+    right = total = 0
+    for index in range(8):
+        _, meta, out = render_scene(config, 4242, "occluded", "test", index, gl_renderer)
+        record = SceneRecord(f"s{index}", meta, out.rgb, out.depth, out.mask)
+        views = list(range(0, 36, 2))
+        scene = model.observe().perceive_record(record, views)
+        base = np.linalg.inv(np.asarray(meta["views"][views[-1]]["base_to_world"]))
+        for obj in meta["objects"]:
+            answer = scene.class_at(tuple((base @ np.array([*obj["position"], 1.0]))[:3]))
+            right += answer is not None and (answer.shape, answer.colour) == (obj["shape"], obj["color"])
+            total += 1
+    assert right / total > 0.75, f"position -> class {right / total:.2f} on 8 fresh {rig} scenes"

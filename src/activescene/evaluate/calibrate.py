@@ -121,13 +121,15 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) 
 
 @torch.no_grad()
 def pose_sigma_curve(
-    model: SceneModel, parts: list[Path | str], sigmas: list[tuple[float, ...]], max_scenes: int = 100,
-    seed: int = 0, progress: bool = False,
+    model: SceneModel, parts: list[Path | str], sigmas: list[tuple[float, ...] | None], max_scenes: int = 100,
+    seed: int = 0, progress: bool = False, odometry_noise: float | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Position -> class and enumerate success (docs/evaluation.md, the last of the evaluation clip's frames) on
     the first ``max_scenes`` scenes of each val part, for a model that takes odometry placed with each candidate
-    ``pose_sigma`` (``()``: pure dead reckoning), and the best one by position -> class averaged over the parts.
-    The clips (odometry errors included) are the same for every candidate."""
+    ``pose_sigma`` (``()``: pure dead reckoning; ``None``: no odometry, each frame placed by its own estimate, for
+    reference), and the best ``pose_sigma`` by position -> class averaged over the parts. The clips (odometry
+    errors included: ``odometry_noise``, the model's own unless given; 0 is the exact motion) are the same for
+    every candidate."""
     import dataclasses
 
     from activescene.models.model import last_step
@@ -137,16 +139,20 @@ def pose_sigma_curve(
     for part in parts:
         check_part(part, ("val",), "--data")
     mc, encoder = model.config, model.encoder
+    noise = mc.motion_noise() if odometry_noise is None else odometry_noise
     model.eval()
     rows = {}
     with bar(len(sigmas) * len(parts), "pose_sigma", progress, "part") as shown:
         for sigma in sigmas:
-            encoder.config = dataclasses.replace(mc, pose_sigma=tuple(sigma))
-            encoder.config.validate()
+            # None: embed_batch passes no motion, so every frame is placed by its own estimate.
+            config = dataclasses.replace(mc, odometry=False, pose_sigma=()) if sigma is None else (
+                dataclasses.replace(mc, pose_sigma=tuple(sigma)))  # fmt: skip
+            config.validate()
+            model.config = encoder.config = config
             row = {}
             for part in parts:
                 data = evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(),
-                                          odometry_noise=mc.motion_noise())  # fmt: skip
+                                          odometry_noise=noise)  # fmt: skip
                 items = evaluation_items(min(max_scenes, len(data)), seed)
                 sums = {"position_to_class": [0.0, 0.0], "enumerate": [0.0, 0.0]}
                 for i in range(0, len(items), 25):
@@ -159,11 +165,12 @@ def pose_sigma_curve(
                         sums[name][1] += float(den.sum())
                 row[str(part)] = {name: n / max(d, 1e-9) for name, (n, d) in sums.items()}
                 shown.update()
-            rows[tuple(sigma)] = row
-    encoder.config = mc
-    best = max(rows, key=lambda s: np.mean([r["position_to_class"] for r in rows[s].values()]))
-    return {"sigmas": [list(s) for s in rows], "rows": [rows[s] for s in rows], "best": list(best),
-            "scenes": max_scenes}  # fmt: skip
+            rows[None if sigma is None else tuple(sigma)] = row
+    model.config = encoder.config = mc
+    candidates = [s for s in rows if s is not None]
+    best = max(candidates, key=lambda s: np.mean([r["position_to_class"] for r in rows[s].values()]), default=None)
+    return {"sigmas": [None if s is None else list(s) for s in rows], "rows": list(rows.values()),
+            "best": None if best is None else list(best), "scenes": max_scenes, "odometry_noise": noise}  # fmt: skip
 
 
 def curve_table(curve: dict[str, Any]) -> str:
