@@ -407,3 +407,28 @@ def test_the_pose_filter_leans_on_the_motion_for_short_moves_and_on_the_estimate
         tiny_map(pose_sigma=(5.0,)).validate()
     with pytest.raises(ConfigError, match="pose_sigma"):
         tiny_map(pose_sigma=(5.0, 0.1)).validate()  # without odometry
+
+
+def test_bad_motion_and_the_wrong_rig_are_refused_in_one_line(tiny_data):
+    from activescene.errors import DatasetError
+    from activescene.query import Model
+
+    torch.manual_seed(0)
+    record = next(iter(read_scenes(tiny_data / "occluded" / "test")))
+    scene = Model(build_model(tiny_map(odometry=True)).eval(), "tiny").observe()
+    with pytest.raises(ConfigError, match="motion: expected three finite numbers"):
+        scene.perceive(record.rgb[0], record.depth[0], motion="abc")  # checked even where it is not read
+    scene.perceive(record.rgb[0], record.depth[0])
+    for bad in ("abc", {"dx": 1}, (1j, 0, 0), [0.1, [0.2], 0.0], (np.nan, 0, 0), (True, False, True), (1, 2)):
+        with pytest.raises(ConfigError, match="motion: expected"):
+            scene.perceive(record.rgb[1], record.depth[1], motion=bad)
+    with pytest.raises(ConfigError, match="motion: expected 2 rows"):
+        scene.perceive(record.rgb[:2], record.depth[:2], motion=[None, (0, 0, 0)])
+    free_meta = {**record.meta, "camera": {**record.meta["camera"], "rig": "free"}}
+    ring = Model(build_model(tiny_map()).eval(), "tiny").observe()
+    with pytest.raises(DatasetError, match="free rig, the model was built for the ring"):
+        ring.perceive_record(dataclasses.replace(record, meta=free_meta), [0, 1])
+    for bad in ({"encoder": "cnn", "pose_model": "free"}, {"encoder": "cnn", "pose_sigma": (5.0, 0.1)},
+                {"pose_model": "banana"}):  # fmt: skip
+        with pytest.raises(ConfigError, match="pose_model"):
+            from_dict(ModelConfig, {**TINY_MODEL, **bad}).validate()

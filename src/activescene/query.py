@@ -35,7 +35,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from activescene.data.clips import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input, odometry
+from activescene.data.clips import (
+    NO_COLOR,
+    NO_SHAPE,
+    STACK_HAS_ABOVE,
+    STACK_HAS_BELOW,
+    check_camera,
+    frames_to_input,
+    odometry,
+)
 from activescene.data.codec import SceneRecord
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
@@ -109,6 +117,18 @@ def _top_classes(color_logits: torch.Tensor, shape_logits: torch.Tensor, k: int)
     return out
 
 
+def _motion_array(motion, shape: tuple[int, ...]) -> np.ndarray:
+    """``motion`` as a float64 array of ``shape``, finite, or a one-line ``ConfigError`` naming what was given."""
+    try:
+        given = np.asarray(motion, dtype=np.float64)
+    except (TypeError, ValueError):
+        given = None
+    if given is None or given.shape != shape or not np.isfinite(given).all() or np.asarray(motion).dtype == bool:
+        raise ConfigError(f"motion: expected {'three' if shape == (3,) else f'{shape[0]} rows of three'} finite "
+                          f"numbers (dx, dy metres, dheading radians), got {motion!r}")  # fmt: skip
+    return given
+
+
 def _check_top_k(top_k: int | None) -> None:
     if top_k is not None and (isinstance(top_k, bool) or not isinstance(top_k, int) or top_k < 1):
         raise ConfigError(f"top_k: expected a whole number >= 1 (or None), got {top_k!r}")
@@ -147,7 +167,7 @@ class Scene:
             if depth.ndim != 3 or len(depth) != len(rgb):
                 raise ConfigError(f"rgb {rgb.shape} is a sequence of frames; depth must be one of the same "
                                   f"length, (T, H, W), got {depth.shape}")  # fmt: skip
-            motions = [None] * len(rgb) if motion is None else np.asarray(motion, dtype=np.float64)
+            motions = [None] * len(rgb) if motion is None else _motion_array(motion, (len(rgb), 3))
             if motion is not None and motions.shape != (len(rgb), 3):
                 raise ConfigError(f"motion: expected ({len(rgb)}, 3) for {len(rgb)} frames, got {motions.shape}")
             for r, d, m in zip(rgb, depth, motions, strict=True):
@@ -183,17 +203,15 @@ class Scene:
                 raise ConfigError("motion: this model places each frame by its own pose estimate and takes no "
                                   "motion (model.odometry is false)")  # fmt: skip
             return None
-        if self.frames == 0:
+        if self.frames == 0:  # nothing moved into the first frame: a motion given is checked, not read
+            if motion is not None:
+                _motion_array(motion, (3,))
             step = torch.zeros(1, 3)
         elif motion is None:
             raise ConfigError("this model places each frame by the camera's motion since the last one "
                               "(model.odometry): pass motion=(dx, dy, dheading)")  # fmt: skip
         else:
-            given = np.asarray(motion, dtype=np.float64)
-            if given.shape != (3,) or not np.isfinite(given).all():
-                raise ConfigError(f"motion: expected three finite numbers (dx, dy metres, dheading radians), "
-                                  f"got {motion!r}")  # fmt: skip
-            step = torch.tensor(given, dtype=torch.float32)[None]
+            step = torch.tensor(_motion_array(motion, (3,)), dtype=torch.float32)[None]
 
         def place(estimate: torch.Tensor) -> torch.Tensor:
             self._placed = self._net.encoder.place(self._placed, step.to(estimate.device), estimate)
@@ -203,7 +221,9 @@ class Scene:
 
     def perceive_record(self, record: SceneRecord, views: list[int] | np.ndarray) -> Scene:
         """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining. A model
-        that takes odometry is told the true motion between them (``data.clips.odometry``)."""
+        that takes odometry is told the true motion between them (``data.clips.odometry``). A scene of cameras the
+        model was not built for (another rig or field of view) is refused, as a dataset of them is."""
+        check_camera(f"scene {record.key}", record.meta, self.model.config.rig())
         for v in views:
             if not 0 <= int(v) < record.rgb.shape[0]:
                 raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")

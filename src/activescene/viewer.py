@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from activescene.data.clips import check_camera, odometry
 from activescene.data.codec import SceneRecord
 from activescene.errors import ConfigError
 from activescene.scene.world import COLOR_RGB, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT
@@ -94,6 +95,11 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
     cam = record.meta["camera"]
     K = np.asarray(cam["K"], dtype=np.float32)
     scene = model.observe() if model is not None else None
+    motion = None
+    if scene is not None:
+        check_camera(f"scene {record.key}", record.meta, model.config.rig())
+        if model.config.odometry:  # told the true motion between the views, as perceive_record does
+            motion = odometry(record.meta, np.asarray(views, dtype=np.int64).clip(0, record.rgb.shape[0] - 1))
     for t, v in enumerate(views):
         if not 0 <= v < record.rgb.shape[0]:
             raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")
@@ -110,7 +116,7 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
             points, colours = points[keep], colours[keep]
         rec.log("room/points", rr.Points3D(points, colors=colours, radii=0.005))
         if scene is not None:
-            _log_beliefs(rr, rec, scene.perceive(record.rgb[v], record.depth[v]))
+            _log_beliefs(rr, rec, scene.perceive(record.rgb[v], record.depth[v], None if motion is None else motion[t]))
     rec.flush()
     return out
 

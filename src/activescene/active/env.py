@@ -36,6 +36,7 @@ start and the pixel queries, so identically seeded rollouts are identical.
 from __future__ import annotations
 
 import math
+import numbers
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -355,8 +356,8 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
         if rig == "free" and self.model.config.rig().get("rig") == "ring":
             raise ConfigError("rig 'free' takes the camera off the ring, but this model's pose head places it on "
-                              "the ring (model.pose_model: ring); use a model that estimates its full pose, "
-                              "such as cpu-small-free")  # fmt: skip
+                              "the ring (model.pose_model: ring); use a model that estimates its full pose "
+                              "(model.pose_model: free, without odometry)")  # fmt: skip
         self.rig, self.max_turn_deg, self.max_step_m = rig, max_turn_deg, max_step_m
         self.action_space = spaces.Box(-1.0, 1.0, (1 if rig == "ring" else 3,), np.float32)
         self._renderer = None
@@ -367,6 +368,9 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
 
         self.scene = Scene.from_dict(self._record.meta)
         start = options.get("azimuth_deg")
+        if start is not None and (isinstance(start, bool) or not isinstance(start, numbers.Real)
+                                  or not math.isfinite(start)):  # fmt: skip
+            raise ConfigError(f"options['azimuth_deg']: expected a finite number of degrees, got {start!r}")
         self.azimuth = float(self.np_random.uniform(0.0, 360.0)) if start is None else float(start) % 360.0
         if self.rig == "free":
             camera = self._record.meta.get("generator", {}).get("config", {}).get("scene", {}).get("camera", {})
@@ -376,8 +380,13 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
                 phi = math.radians(self.azimuth)
                 r = self.scene.camera.radius
                 pose = (r * math.cos(phi), r * math.sin(phi), (self.azimuth + 180.0) % 360.0)
-            if len(pose) != 3 or not np.isfinite(np.asarray(pose, np.float64)).all():
-                raise ConfigError(f"options['pose']: expected (x, y, heading_deg), got {pose!r}")
+            try:
+                values = np.asarray(pose, np.float64)
+                ok = values.shape == (3,) and np.isfinite(values).all() and np.asarray(pose).dtype.kind in "iuf"
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ConfigError(f"options['pose']: expected three numbers (x, y metres, heading_deg), got {pose!r}")
             self.pose = self._keep_inside(float(pose[0]), float(pose[1]), float(pose[2]) % 360.0)
 
     def _keep_inside(self, x: float, y: float, heading: float) -> tuple[float, float, float]:

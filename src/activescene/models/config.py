@@ -157,6 +157,11 @@ class ModelConfig:
             raise ConfigError(f"model.norm: expected batch, layer or none, got {self.norm!r}")
         if self.matching not in ("hungarian", "closest_first"):
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
+        if self.pose_model not in ("ring", "free"):
+            raise ConfigError(f"model.pose_model: expected ring or free, got {self.pose_model!r}")
+        if self.encoder != "scene_map" and (self.pose_model != "ring" or self.pose_sigma):
+            raise ConfigError(f"model.pose_model / pose_sigma: only scene_map estimates a pose; {self.encoder} has "
+                              "none (leave pose_model: ring and pose_sigma empty)")  # fmt: skip
         if self.odometry and self.encoder != "scene_map":
             raise ConfigError(f"model.odometry: only scene_map places its frames by a pose; {self.encoder} cannot")
         if self.encoder == "scene_map":
@@ -168,8 +173,6 @@ class ModelConfig:
             if self.pose_sigma and (len(self.pose_sigma) != 2 or min(self.pose_sigma) <= 0 or not self.odometry):
                 raise ConfigError(f"model.pose_sigma: expected (degrees, metres), both positive, for a model with "
                                   f"odometry; got {list(self.pose_sigma)} (odometry {self.odometry})")  # fmt: skip
-            if self.pose_model not in ("ring", "free"):
-                raise ConfigError(f"model.pose_model: expected ring or free, got {self.pose_model!r}")
             if self.pose_weight <= 0:
                 raise ConfigError("model.pose_weight: scene_map places what it sees with its pose estimate; "
                                   "a weight of 0 would leave the pose head untrained")  # fmt: skip
