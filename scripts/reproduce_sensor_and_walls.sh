@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # What a consumer depth camera's errors and uniform walls cost the bundled cpu-small, and what fine-tuning on them
-# gives back (docs/evaluation.md "Through a depth camera" and "Without coloured walls"; results/cpu-small/sensor/,
-# results/cpu-small/walls/). Choices on val; the test parts read once. About 100 minutes on 2 cores: data 15, the
-# two fine-tunings side by side (one thread each) 40, the third 25, the evaluations 20. Runs that exist resume.
+# gives back (docs/evaluation.md "Through a depth camera" and "Without coloured walls"; results/cpu-small/sensor/;
+# the walls table comes from scripts/reproduce_rigs.sh). Choices on val; the test parts read once. About 100
+# minutes on 2 cores: data 15, the two fine-tunings side by side (one thread each) 40, the third 25, the
+# evaluations 20. Runs that exist resume.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
@@ -37,8 +38,9 @@ for part in val test; do
 done
 .venv/bin/python scripts/sensor_noise_table.py --components --models cpu-small --data data/cpu-small/occluded/val \
     --levels 1 --max-scenes 100 --out results/cpu-small/sensor/val
-.venv/bin/python scripts/sensor_noise_table.py --models runs/cpu-small-noise-mix --data data/cpu-small/occluded/val \
-    --levels 0 0.5 1 2 --out results/cpu-small/sensor/val-clean-share
-# The walls: the bundled model and the fine-tuned one on uniform rooms, beside the bundled model's coloured figure.
-$A evaluate cpu-small runs/cpu-small-uniform-walls --data data/uniform/occluded/test --out results/cpu-small/walls \
-    --quiet
+for part in val test; do  # val first (it was looked at before the test part was read, once)
+    .venv/bin/python scripts/sensor_noise_table.py --models runs/cpu-small-noise-mix --data data/cpu-small/occluded/$part \
+        --levels 0 0.5 1 2 --out results/cpu-small/sensor/$part-clean-share
+done
+# The walls table (results/cpu-small/walls/) is written by scripts/reproduce_rigs.sh, which runs after this one and
+# adds the fine-tuning with odometry beside cpu-small and runs/cpu-small-uniform-walls.
