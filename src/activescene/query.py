@@ -168,8 +168,6 @@ class Scene:
                 raise ConfigError(f"rgb {rgb.shape} is a sequence of frames; depth must be one of the same "
                                   f"length, (T, H, W), got {depth.shape}")  # fmt: skip
             motions = [None] * len(rgb) if motion is None else _motion_array(motion, (len(rgb), 3))
-            if motion is not None and motions.shape != (len(rgb), 3):
-                raise ConfigError(f"motion: expected ({len(rgb)}, 3) for {len(rgb)} frames, got {motions.shape}")
             for r, d, m in zip(rgb, depth, motions, strict=True):
                 self.perceive(r, d, m)
             return self

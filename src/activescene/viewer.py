@@ -94,15 +94,16 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
         labels=[f"{o['color']} {o['shape']}" for o in truth]), static=True)  # fmt: skip
     cam = record.meta["camera"]
     K = np.asarray(cam["K"], dtype=np.float32)
+    for v in views:
+        if not 0 <= v < record.rgb.shape[0]:
+            raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")
     scene = model.observe() if model is not None else None
     motion = None
     if scene is not None:
         check_camera(f"scene {record.key}", record.meta, model.config.rig())
         if model.config.odometry:  # told the true motion between the views, as perceive_record does
-            motion = odometry(record.meta, np.asarray(views, dtype=np.int64).clip(0, record.rgb.shape[0] - 1))
+            motion = odometry(record.meta, np.asarray(views))
     for t, v in enumerate(views):
-        if not 0 <= v < record.rgb.shape[0]:
-            raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")
         rec.set_time("frame", sequence=t)
         pose = np.asarray(record.meta["views"][v]["cam_to_world"], dtype=np.float32)
         rec.log("room/camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))

@@ -203,12 +203,19 @@ def pixel_labels(meta: dict[str, Any], mask: np.ndarray, depth: np.ndarray) -> n
     return labels
 
 
+def _ego_frames(meta: dict[str, Any], views: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The views' ego frames (T, 4, 4) float64 (``base_to_world``) and headings (T,) radians: the direction of
+    each ego frame's y axis in the room."""
+    base = np.asarray([meta["views"][int(v)]["base_to_world"] for v in views], np.float64)
+    return base, np.arctan2(base[:, 1, 1], base[:, 0, 1])
+
+
 def view_poses(meta: dict[str, Any], views: np.ndarray) -> dict[str, np.ndarray]:
     """Training targets of the camera itself, never inputs, for any rig (docs/world.md), each (T,) float32:
     ``azimuth`` (where the camera stands about the room's centre) and ``heading`` (the way it faces), radians;
     ``camera_x``, ``camera_y`` (its foot point) and ``camera_height``, metres; ``tilt``, radians."""
     camera = meta["camera"]
-    base = np.asarray([meta["views"][int(v)]["base_to_world"] for v in views], np.float64)  # (T, 4, 4)
+    base, heading = _ego_frames(meta, views)
     if camera.get("rig", "ring") == "ring":
         height = np.full(len(views), camera["mount_height"])
         tilt = np.full(len(views), camera["tilt_deg"])
@@ -217,7 +224,7 @@ def view_poses(meta: dict[str, Any], views: np.ndarray) -> dict[str, np.ndarray]
         height, tilt = poses[:, 2], poses[:, 4]
     out = {
         "azimuth": np.radians([meta["views"][int(v)]["azimuth_deg"] for v in views]),
-        "heading": np.arctan2(base[:, 1, 1], base[:, 0, 1]),  # the ego frame's y axis in the room
+        "heading": heading,
         "camera_x": base[:, 0, 3],
         "camera_y": base[:, 1, 3],
         "camera_height": height,
@@ -237,8 +244,7 @@ def odometry(meta: dict[str, Any], views: np.ndarray, rng: np.random.Generator |
     point in the previous view's ego frame (x right, y forward, metres) and the change of heading (radians);
     zero for the first frame. With ``rng``, each component carries a Gaussian error of ``noise`` times its size
     (the commanded motion as a robot's odometry reports it); without, the true motion."""
-    base = np.asarray([meta["views"][int(v)]["base_to_world"] for v in views], np.float64)  # (T, 4, 4)
-    heading = np.arctan2(base[:, 1, 1], base[:, 0, 1])
+    base, heading = _ego_frames(meta, views)
     out = np.zeros((len(views), 3))
     step = base[1:, :2, 3] - base[:-1, :2, 3]  # room frame
     out[1:, 0] = np.einsum("ti,ti->t", step, base[:-1, :2, 0])  # along the previous view's x (right)

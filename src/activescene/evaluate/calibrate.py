@@ -132,7 +132,7 @@ def pose_sigma_curve(
     every candidate."""
     import dataclasses
 
-    from activescene.models.model import last_step
+    from activescene.evaluate.scoring import score_dataset
 
     if not model.config.odometry:
         raise ConfigError("pose_sigma weighs a model's pose estimates against its odometry; this model takes none")
@@ -141,32 +141,27 @@ def pose_sigma_curve(
     mc, encoder = model.config, model.encoder
     noise = mc.motion_noise() if odometry_noise is None else odometry_noise
     model.eval()
+    data = [evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(),
+                               odometry_noise=noise) for part in parts]  # fmt: skip
     rows = {}
-    with bar(len(sigmas) * len(parts), "pose_sigma", progress, "part") as shown:
-        for sigma in sigmas:
-            # None: embed_batch passes no motion, so every frame is placed by its own estimate.
-            config = dataclasses.replace(mc, odometry=False, pose_sigma=()) if sigma is None else (
-                dataclasses.replace(mc, pose_sigma=tuple(sigma)))  # fmt: skip
-            config.validate()
-            model.config = encoder.config = config
-            row = {}
-            for part in parts:
-                data = evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(),
-                                          odometry_noise=noise)  # fmt: skip
-                items = evaluation_items(min(max_scenes, len(data)), seed)
-                sums = {"position_to_class": [0.0, 0.0], "enumerate": [0.0, 0.0]}
-                for i in range(0, len(items), 25):
-                    batch = collate([data[it] for it in items[i : i + 25]])
-                    last = last_step(batch)
-                    view = model.read(model.embed_batch(batch)[:, -1:])
-                    for name in sums:
-                        num, den = model.streams[name].score(model.streams[name](view, last), last)
-                        sums[name][0] += float(num.sum())
-                        sums[name][1] += float(den.sum())
-                row[str(part)] = {name: n / max(d, 1e-9) for name, (n, d) in sums.items()}
-                shown.update()
-            rows[None if sigma is None else tuple(sigma)] = row
-    model.config = encoder.config = mc
+    try:
+        with bar(len(sigmas) * len(parts), "pose_sigma", progress, "part") as shown:
+            for sigma in sigmas:
+                # None: embed_batch passes no motion, so every frame is placed by its own estimate.
+                config = dataclasses.replace(mc, odometry=False, pose_sigma=()) if sigma is None else (
+                    dataclasses.replace(mc, pose_sigma=tuple(sigma)))  # fmt: skip
+                config.validate()
+                model.config = encoder.config = config
+                row = {}
+                for part, dataset in zip(parts, data, strict=True):
+                    items = evaluation_items(min(max_scenes, len(dataset)), seed)
+                    scores = score_dataset(model, dataset, items, next(model.parameters()).device)
+                    row[str(part)] = {name: float(scores[name][0].sum() / max(scores[name][1].sum(), 1e-9))
+                                      for name in ("position_to_class", "enumerate")}  # fmt: skip
+                    shown.update()
+                rows[None if sigma is None else tuple(sigma)] = row
+    finally:
+        model.config = encoder.config = mc
     candidates = [s for s in rows if s is not None]
     best = max(candidates, key=lambda s: np.mean([r["position_to_class"] for r in rows[s].values()]), default=None)
     return {"sigmas": [None if s is None else list(s) for s in rows], "rows": list(rows.values()),
