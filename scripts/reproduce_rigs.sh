@@ -46,3 +46,12 @@ for rig in ring free path; do
 done > results/cpu-small/rigs/test/tables.md
 $A bundle runs/cpu-small-free --name cpu-small-free --evaluation results/cpu-small/rigs/test/tables.md --force \
     --command "bash scripts/reproduce_rigs.sh"
+# The bundle on scenes of a base seed no other file uses (31): a fresh test part per rig.
+A_FRESH="--seed 31 --resolution 64 --split occluded --part test --scenes 1000 --workers 2 --quiet"
+$A generate --out data/fresh-s31 $A_FRESH
+for rig in free path; do $A generate --out data/fresh-s31-$rig --rig $rig $A_FRESH; done
+$A evaluate cpu-small-free --data data/fresh-s31/occluded/test --out results/cpu-small/rigs/fresh-seed/ring --quiet
+for rig in free path; do
+    $A evaluate cpu-small-free --data data/fresh-s31-$rig/occluded/test --out results/cpu-small/rigs/fresh-seed/$rig \
+        --quiet
+done
