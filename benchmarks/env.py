@@ -3,12 +3,14 @@
 In one run, on the same data and model: a single ``ActiveView-v0`` stepped with
 random moves, and ``ActiveViewVectorEnv`` with ``--envs`` episodes at once (one
 batched model call per step), for each reward (``loss``, the thesis's, needs
-every stream's loss; ``success``, the enumerate stream's alone). A step of the
-vector environment counts ``--envs`` environment steps. Episode resets (a
-scene read and decoded from its shard) are inside the timing, as in training.
+every stream's loss; ``success``, the enumerate stream's alone), with scenes
+read and decoded from their shards at every reset (as in training), then with
+every scene decoded once up front and kept in memory (``cache_scenes=True``,
+``index.preload()``, outside the timing). A step of the vector environment
+counts ``--envs`` environment steps; episode resets are inside the timing.
 Writes ``benchmarks/results/env.json`` and prints one summary line.
 
-    .venv/bin/python benchmarks/env.py --data data/cpu-small/occluded/val      # about a minute
+    .venv/bin/python benchmarks/env.py --data data/cpu-small/occluded/val      # about two minutes
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import torch
 
 import activescene
 from activescene.active.env import ActiveViewEnv, ActiveViewVectorEnv
-from activescene.models.io import load_model_weights
+from activescene.models.io import load
 from common import write_result
 
 
@@ -59,16 +61,23 @@ def main() -> int:
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    model = load_model_weights(args.model)
+    model = load(args.model).model
     rows = []
-    for reward in ("loss", "success"):
-        single = ActiveViewEnv(args.data, model, reward=reward)
-        vector = ActiveViewVectorEnv(args.data, model, num_envs=args.envs, reward=reward)
-        single_rate(single, 20, 1)  # warm-up: first reads, allocator
-        vector_rate(vector, 5, 1)
-        s = single_rate(single, args.steps, 0)
-        v = vector_rate(vector, max(1, args.steps * 2 // args.envs), 0)
-        rows.append({"reward": reward, "single_steps_per_s": s, "vector_steps_per_s": v, "ratio": v / s})
+    for scenes in ("read", "cached"):
+        for reward in ("loss", "success"):
+            cache = scenes == "cached"
+            single = ActiveViewEnv(args.data, model, reward=reward, cache_scenes=cache)
+            vector = ActiveViewVectorEnv(args.data, model, num_envs=args.envs, reward=reward, cache_scenes=cache)
+            if cache:  # every scene decoded once, before the timing
+                single.index.preload()
+                vector.index.preload()
+            single_rate(single, 20, 1)  # warm-up: first reads, allocator
+            vector_rate(vector, 5, 1)
+            s = single_rate(single, args.steps, 0)
+            v = vector_rate(vector, max(1, args.steps * 2 // args.envs), 0)
+            vector.close()
+            rows.append({"reward": reward, "scenes": scenes, "single_steps_per_s": s, "vector_steps_per_s": v,
+                         "ratio": v / s})  # fmt: skip
     result = {
         "benchmark": "env",
         "version": activescene.__version__,
@@ -78,8 +87,9 @@ def main() -> int:
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(), "platform": platform.platform()},
         "rows": rows,
     }
-    summary = "; ".join(f"reward {r['reward']}: single {r['single_steps_per_s']:.0f} steps/s, {args.envs} at once "
-                        f"{r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)" for r in rows)  # fmt: skip
+    summary = "; ".join(f"reward {r['reward']}, scenes {r['scenes']}: single {r['single_steps_per_s']:.0f} "
+                        f"steps/s, {args.envs} at once {r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)"
+                        for r in rows)  # fmt: skip
     write_result(args.out, result, summary)
     return 0
 

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from activescene.evaluate.calibrate import pose_sigma_curve, set_decoding
-from activescene.models.io import load_model_weights
+from activescene.models.io import load
 
 CANDIDATES = (None, (), (2.0, 0.05), (5.0, 0.1), (10.0, 0.2), (20.0, 0.4))
 """None: no odometry (each frame by its own estimate, for reference); (): pure dead reckoning; else the filter."""
@@ -32,7 +32,7 @@ def main() -> None:
     parser.add_argument("--exact-motion", action="store_true", help="tell the exact motion (no odometry error)")
     parser.add_argument("--out", help="also write the table (tables.md) and the figures (pose_sigma.json) here")
     args = parser.parse_args()
-    model = load_model_weights(args.run)
+    model = load(args.run).model
     if args.exact_motion and args.write:
         parser.error("--exact-motion scores a motion no robot has; choose with its error (drop --exact-motion)")
     curve = pose_sigma_curve(model, args.data, list(CANDIDATES), args.max_scenes, progress=True,

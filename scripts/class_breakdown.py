@@ -21,14 +21,14 @@ import torch
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import collate, evaluation_dataset, evaluation_items
-from activescene.models.io import load_model_weights
+from activescene.models.io import load
 from activescene.models.model import last_step
 
 
 @torch.no_grad()
 def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict[str, float]]:
     """{group: {"share", "color", "shape", "class"}} for the groups visible, hidden and all."""
-    model = load_model_weights(run).eval()
+    model = load(run).model.eval()
     c = model.config
     if stream not in model.streams:
         raise SystemExit(f"{run}: the model has no {stream} stream (it has {sorted(model.streams)})")

@@ -18,7 +18,7 @@ import torch
 
 from activescene.data.clips import ClipDataset, evaluation_items
 from activescene.evaluate.scoring import score_dataset
-from activescene.models.io import load_model_weights
+from activescene.models.io import load
 
 
 def main() -> int:
@@ -32,7 +32,7 @@ def main() -> int:
     frames = [int(t) for t in args.frames.split(",")]
     items = evaluation_items(args.scenes)
     for run in args.runs:
-        model = load_model_weights(run)
+        model = load(run).model
         c = model.config
         rates: dict[str, list[float]] = {s: [] for s in args.streams}
         for t in frames:

@@ -26,7 +26,7 @@ import torch
 from activescene.active.rollout import Observations, lookahead, select_views
 from activescene.data.clips import ACTIONS
 from activescene.evaluate.active import episode_batches
-from activescene.models.io import load_model_weights
+from activescene.models.io import load
 
 BAND = (-0.2, -0.1, 0.0, 0.1, 0.2)
 
@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=5)
     parser.add_argument("--batch-size", type=int, default=25)
     args = parser.parse_args()
-    model = load_model_weights(args.model, "cpu").eval()
+    model = load(args.model, "cpu").model.eval()
     stream, t0 = model.streams["enumerate"], model.config.list_threshold
     sweep, still = ACTIONS.index(5), ACTIONS.index(0)
     rows: dict[str, list[list[float]]] = {}

@@ -22,7 +22,7 @@ from torch import nn
 from activescene.data.clips import ClipDataset, collate
 from activescene.models.encoders import centre
 from activescene.models.geometry import true_pose
-from activescene.models.io import load_model_weights
+from activescene.models.io import load
 
 
 def context_maps(model, part: str, clips: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -81,7 +81,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.manual_seed(args.seed)
-    model = load_model_weights(args.model)
+    model = load(args.model).model
     start = time.time()
     train = context_maps(model, args.train, args.clips, args.seed)
     val = context_maps(model, args.val, 60, args.seed + 1)

@@ -18,13 +18,13 @@ import numpy as np
 import torch
 
 from activescene.data.clips import collate, evaluation_dataset, evaluation_items
-from activescene.models.io import load_trained
+from activescene.models.io import load
 from activescene.models.model import last_step
 
 
 @torch.no_grad()
 def diagnose(run: Path, data: Path, scenes: int) -> tuple[np.ndarray, dict[str, dict[str, float]]]:
-    model, _ = load_trained(run)
+    model = load(run).model
     c = model.config
     dataset = evaluation_dataset(data, c.max_objects, c.resolution, c.depth_scale)
     items = evaluation_items(scenes)

@@ -508,6 +508,32 @@ def test_vector_env_replays_single_envs(tiny_data, map_model, reward):
     vec.close()
 
 
+def test_cached_scenes_change_nothing_but_the_reads(tiny_data, map_model, monkeypatch):
+    from activescene.active.env import ActiveViewVectorEnv
+    from activescene.data.clips import SceneIndex
+
+    data = tiny_data / "occluded" / "test"
+    runs, reads = [], []
+    for cache in (False, True):
+        vec = ActiveViewVectorEnv(data, map_model, num_envs=3, frames=3, reward="success", cache_scenes=cache)
+        if cache:
+            vec.index.preload()
+            monkeypatch.setattr(vec.index, "_read", lambda i: reads.append(i))  # nothing may decode any more
+        out = [vec.reset(seed=4)[0]]
+        out += [vec.step(np.array([6, 1, 3]))[:2] for _ in range(4)]  # through an autoreset
+        vec.close()
+        runs.append(out)
+    assert reads == []
+    assert np.array_equal(runs[0][0], runs[1][0])
+    for (o0, r0), (o1, r1) in zip(runs[0][1:], runs[1][1:], strict=True):
+        assert np.array_equal(o0, o1) and np.array_equal(r0, r1)
+    index = SceneIndex(data, cache=True)
+    record = index.read(1)
+    assert index.read(1) is record and not record.rgb.flags.writeable  # one shared, read-only copy
+    with pytest.raises(ConfigError, match="cache=True"):
+        SceneIndex(data).preload()
+
+
 @pytest.mark.parametrize(("observation", "shape", "dtype"), [
     ("frame", (4, 32, 32), np.float32), ("image", (4, 32, 32), np.uint8), ("embedding", None, np.float32),
     ("map", (2 * (4 + 3), 8, 8), np.float32)])  # fmt: skip
@@ -556,10 +582,10 @@ def test_stable_baselines3_learns_on_the_batched_environment(tiny_data, map_mode
 def test_the_bundled_policy_keeps_the_scene_model_and_looks_around(tmp_path):
     from activescene.data.generate import generate
     from activescene.evaluate.active import load_plan
-    from activescene.models.io import load_model_weights
+    from activescene.models.io import load
     from conftest import tiny_dataset_config
 
-    active, scene = load_model_weights("cpu-small-active"), load_model_weights("cpu-small")
+    active, scene = load("cpu-small-active").model, load("cpu-small").model
     weights = active.state_dict()
     assert all(torch.equal(v, weights[k]) for k, v in scene.state_dict().items()), "the scene model moved"
     assert active.config.q_head == "views" and active.config.q_margin > 0

@@ -11,7 +11,7 @@ from activescene.active.env import FrameModel
 from activescene.cli import build_parser, main
 from activescene.devices import parse_device, resolve_device
 from activescene.errors import ConfigError
-from activescene.models.io import load_model_weights, load_trained
+from activescene.models.io import load
 from activescene.train import distributed
 from conftest import tiny_run_config
 
@@ -121,8 +121,8 @@ def test_load_model_on_an_absent_device_is_a_device_error(cpu_only, monkeypatch)
     assert "weights" not in message
     assert "'mps'" in _error(activescene.load_model, "cpu-small", device="mps")
     assert "'tpu'" in _error(activescene.load_model, "cpu-small", device="tpu")
-    assert "'cuda:x'" in _error(load_model_weights, "cpu-small", "cuda:x")
-    assert "'cuda'" in _error(load_trained, "cpu-small", "cuda")
+    assert "'cuda:x'" in _error(load, "cpu-small", "cuda:x")
+    assert "'cuda'" in _error(load, "cpu-small", "cuda")
     assert "'gpu'" in _error(model_io.load_state_dict, model_io.bundled_path("cpu-small"), "gpu")
 
 

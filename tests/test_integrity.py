@@ -25,7 +25,7 @@ from activescene.data.read import read_scenes
 from activescene.data.verify import verify
 from activescene.errors import CheckpointError, DatasetError
 from activescene.locks import FolderBusyError, folder_lock
-from activescene.models.io import find_checkpoint, load_model_weights
+from activescene.models.io import find_checkpoint, load
 from activescene.train import train
 from activescene.train.checkpoint import save_checkpoint
 from conftest import tiny_dataset_config, tiny_run_config
@@ -244,7 +244,7 @@ def test_every_corrupt_checkpoint_is_refused(trained, damage, capsys):
         write_checksums(ckpt, ("model.safetensors", "model.json", "state.pt"), step=3)
     if damage != "unsafe state":  # loading a model reads no training state
         with pytest.raises(CheckpointError, match=str(ckpt)):
-            load_model_weights(trained)
+            load(trained)
     capsys.readouterr()
     assert main(["train", "--resume", str(trained), "--quiet"]) == 2
     captured = capsys.readouterr()
@@ -272,10 +272,10 @@ def _kill_during_swap(run, stage, model, optimizer, scheduler):
 
 @pytest.mark.parametrize("stage", ["tmp written", "old moved aside", "tmp half written"])
 def test_a_kill_at_any_point_of_the_swap_leaves_the_newest_complete_checkpoint(trained, stage):
-    from activescene.models.io import load_model_weights as load
+    from activescene.models.io import load
     from activescene.train.loop import make_optimizer, make_scheduler
 
-    model = load(trained)
+    model = load(trained).model
     config = tiny_run_config(trained, steps=6)
     optimizer = make_optimizer(model, config.train)
     scheduler = make_scheduler(optimizer, config.train)
@@ -479,29 +479,25 @@ def test_an_unfinished_part_reads_what_it_lists(tmp_path):
 # ------------------------------------------------------------------------------------------ unverified checkpoints
 
 
-def test_a_checkpoint_without_checksums_is_refused_unless_trusted(trained, capsys):
-    from activescene.train import load_model
-
+def test_a_checkpoint_without_checksums_is_refused(trained, capsys):
     (trained / "checkpoint" / "checksums.json").unlink()
     capsys.readouterr()
     assert main(["train", "--resume", str(trained), "--quiet"]) == 2
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and str(trained / "checkpoint") in lines[0] and "--trust-unverified" in lines[0], err
+    assert len(lines) == 1 and str(trained / "checkpoint") in lines[0] and "no checksums.json" in lines[0], err
     with pytest.raises(CheckpointError, match="no checksums.json"):
-        load_model(trained)
-    assert load_model(trained, trust_unverified=True)[2] == 3
-    assert main(["train", "--resume", str(trained), "--quiet", "--trust-unverified"]) == 0
-    err = capsys.readouterr().err
-    assert f"warning: {trained / 'checkpoint'} has no checksums.json" in err
+        load(trained)
+    with pytest.raises(CheckpointError, match="no checksums.json"):
+        load(trained / "checkpoint")  # the folder itself, as a model folder
 
 
 def test_a_corrupt_newest_checkpoint_is_named_and_kept(trained, capsys):
-    from activescene.models.io import load_model_weights as load
+    from activescene.models.io import load
     from activescene.train.checkpoint import read_config
     from activescene.train.loop import make_optimizer, make_scheduler
 
-    model = load(trained)
+    model = load(trained).model
     config = read_config(trained)
     optimizer = make_optimizer(model, config.train)
     scheduler = make_scheduler(optimizer, config.train)

@@ -89,7 +89,7 @@ def test_bad_frames_and_questions_are_refused_clearly(tiny_model_dir, record):
         scene.above(("cube", "pink"))
     with pytest.raises(ConfigError, match="outside the 32 x 32 view"):
         scene.pixel_class(40, 3)
-    with pytest.raises(ConfigError, match="no such run folder, and no bundled model"):
+    with pytest.raises(ConfigError, match="no such run or model folder, and no bundled model of that name"):
         activescene.load_model("no-such-model")
 
 
@@ -321,7 +321,7 @@ def test_the_query_benchmark_runs(tmp_path):
 
 def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path):
     from activescene.bundle import bundle
-    from activescene.models.io import load_model_weights
+    from activescene.models.io import load
     from activescene.train import train
     from conftest import tiny_run_config
 
@@ -336,7 +336,7 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path):
 
     provenance = json.loads((folder / "provenance.json").read_text())
     assert provenance["step"] == 2 and provenance["command"] == "how it was made" and provenance["config"]
-    assert load_model_weights(folder).config == load_model_weights(run).config
+    assert load(folder).model.config == load(run).model.config
     with pytest.raises(ConfigError, match="no checkpoint to bundle"):
         bundle(tmp_path / "bundled", "again", root=tmp_path / "elsewhere")
 
@@ -355,7 +355,7 @@ def test_a_task_may_spell_colour_either_way_and_a_broken_one_is_named(tiny_data)
         labels_of(train, 2, Task("text", lambda meta: "red", 2))
 
 
-def test_weights_without_checksums_are_refused_unless_trusted(tiny_model_dir, tmp_path, capsys):
+def test_weights_without_checksums_are_refused(tiny_model_dir, tmp_path):
     import shutil
 
     from activescene.errors import CheckpointError
@@ -363,11 +363,8 @@ def test_weights_without_checksums_are_refused_unless_trusted(tiny_model_dir, tm
     folder = tmp_path / "m"
     shutil.copytree(tiny_model_dir, folder)
     (folder / "checksums.json").unlink()
-    with pytest.raises(CheckpointError, match=r"no checksums.json, so its weights cannot be checked .*trust_unv"):
+    with pytest.raises(CheckpointError, match=r"no checksums.json, so its weights cannot be checked; refused"):
         activescene.load_model(folder)
-    capsys.readouterr()
-    model = activescene.load_model(folder, trust_unverified=True)
-    assert "loading its weights unchecked" in capsys.readouterr().err and model.network is not None
 
 
 def test_a_damaged_newest_checkpoint_is_named_when_passed_over(tiny_data, tmp_path, capsys):
@@ -520,10 +517,10 @@ def test_calibrate_scores_every_threshold_and_writes_the_choice(tiny_data, tiny_
     from activescene.data.generate import generate
     from activescene.evaluate.calibrate import listing_curve, set_list_threshold
     from activescene.evaluate.scoring import score_split
-    from activescene.models.io import load_model_weights
+    from activescene.models.io import load
     from conftest import tiny_dataset_config
 
-    model = load_model_weights(tiny_model_dir)
+    model = load(tiny_model_dir).model
     generate(tmp_path / "d", "occluded", "val", 4, tiny_dataset_config(), progress=False)
     val = tmp_path / "d" / "occluded" / "val"
     curve = listing_curve(model, val, thresholds=(0.2, 0.5, 0.8))

@@ -17,7 +17,8 @@ import yaml
 
 from activescene.errors import ConfigError
 from activescene.evaluate import evaluate_run
-from activescene.train import load_model, train
+from activescene.models.io import load
+from activescene.train import train
 from activescene.train.checkpoint import read_config
 from conftest import tiny_run_config
 
@@ -38,7 +39,8 @@ def test_a_tiny_training_run_learns(tiny_data, tmp_path):
     for name in ("config.json", "curves.png", "checkpoint/model.safetensors", "checkpoint/state.pt"):
         assert (tmp_path / "run" / name).exists(), name
     assert list((tmp_path / "run" / "tb").glob("events.out.tfevents.*"))
-    model, config_back, step = load_model(tmp_path / "run")
+    model, step, _ = load(tmp_path / "run")
+    config_back = read_config(tmp_path / "run")
     assert step == 60 and config_back == config
     assert all(
         torch.equal(a, b) for a, b in zip(model.state_dict().values(), result.model.state_dict().values(), strict=True)
@@ -90,7 +92,9 @@ def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tm
         (tmp_path / "empty").mkdir()
         train(config, tmp_path / "empty", resume=True, progress=False)
     with pytest.raises(ConfigError, match="no config.json"):
-        load_model(tmp_path / "empty")
+        read_config(tmp_path / "empty")
+    with pytest.raises(ConfigError, match="empty: no checkpoint"):
+        load(tmp_path / "empty")
     with pytest.raises(ConfigError, match="train.trajectory: expected walk or sweep, got 'spiral'"):
         train(tiny_run_config(tiny_data, steps=2, trajectory="spiral"), tmp_path / "spiral", progress=False)
 
@@ -116,7 +120,7 @@ def test_two_process_ddp_on_cpu(tiny_data, tmp_path):
     mp.spawn(_ddp_worker, args=(2, _free_port(), str(tiny_data), str(tmp_path)), nprocs=2, join=True)
     assert (tmp_path / "rank0.sha").read_text() == (tmp_path / "rank1.sha").read_text(), "ranks must agree"
     assert sorted(logged_losses(tmp_path / "run")) == [1, 2, 3, 4], "only rank 0 writes the log"
-    model, _, step = load_model(tmp_path / "run")
+    model, step, _ = load(tmp_path / "run")
     assert step == 4
 
 

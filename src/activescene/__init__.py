@@ -11,12 +11,12 @@ stays light, torch loads only when a model does.
 __version__ = "0.1.0"
 
 
-def load_model(name_or_run, device: str = "cpu", trust_unverified: bool = False):
-    """A trained model to ask about scenes: a bundled one by name (``"cpu-small"``) or a run folder
-    (``activescene.query.load_model``: devices, and weights without checksums)."""
+def load_model(name_or_run, device: str = "cpu"):
+    """A trained model to ask about scenes: a bundled one by name (``"cpu-small"``), a run or a model folder
+    (``activescene.query.load_model``; the network alone: ``activescene.models.io.load``)."""
     from activescene.query import load_model as load
 
-    return load(name_or_run, device, trust_unverified)
+    return load(name_or_run, device)
 
 
 def few_shot(model, task, train, test, **options):

@@ -25,7 +25,7 @@ from activescene.models.io import (
     WEIGHTS,
     bundled_path,
     find_checkpoint,
-    load_model_weights,
+    load,
     write_checksums,
 )
 
@@ -83,7 +83,7 @@ def bundle(
     if found is None:
         raise ConfigError(f"{run}: no checkpoint to bundle")
     source, step = found
-    load_model_weights(source)  # verified and loadable before anything is copied
+    load(source)  # verified and loadable before anything is copied
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
                           f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip

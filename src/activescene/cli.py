@@ -202,13 +202,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from activescene.evaluate.calibrate import curve_table, listing_curve, set_list_threshold
-    from activescene.models.io import load_model_weights
+    from activescene.models.io import load
 
     if args.write and not args.force:  # refused before the work, not after it
         from activescene.evaluate.calibrate import check_writable
 
         check_writable(args.model)
-    model = load_model_weights(args.model, args.device)
+    model = load(args.model, args.device).model
     curve = listing_curve(model, args.data, max_scenes=args.max_scenes, device=args.device, progress=not args.quiet)
     print(curve_table(curve))
     if args.write:
@@ -286,8 +286,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
         print("\n".join(describe(config)))
         return 0
-    last = train(config, run, resume=bool(args.resume), progress=not args.quiet, stop_at=args.stop_at,
-                 trust_unverified=args.trust_unverified).metrics  # fmt: skip
+    last = train(config, run, resume=bool(args.resume), progress=not args.quiet, stop_at=args.stop_at).metrics
     if last:
         print(f"step {last.get('step')}: loss {last.get('loss', float('nan')):.4f}; run folder {run}")
     return 0
@@ -363,7 +362,7 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
 
 def cmd_search_plan(args: argparse.Namespace) -> int:
     from activescene.active.planning import search_plan, write_plan
-    from activescene.models.io import PLAN_FILE, bundled_path, load_model_weights
+    from activescene.models.io import PLAN_FILE, bundled_path, load
 
     if not Path(args.run).exists() and bundled_path(str(args.run)).is_dir() and args.out is None:
         raise ConfigError(f"{args.run} is a bundled model; pass --out FILE for its plan")
@@ -385,7 +384,7 @@ def cmd_search_plan(args: argparse.Namespace) -> int:
         from activescene.locks import make_folder
 
         make_folder(Path(args.out).parent, create=False)
-    model = load_model_weights(args.run, args.device)
+    model = load(args.run, args.device).model
     result = search_plan(model, args.data, args.episodes, args.frames, args.beam, args.seed, device=args.device,
                          progress=not args.quiet)  # fmt: skip
     path = write_plan(result, target)
@@ -450,8 +449,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, help="YAML/JSON run config (model and train sections)")
     p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (default runs/train)")
     p.add_argument("--resume", type=Path, help="continue the run in this folder exactly where it stopped")
-    p.add_argument("--trust-unverified", action="store_true",
-                   help="with --resume: load a checkpoint that has no checksums.json (with a warning)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--stop-at",

@@ -48,7 +48,7 @@ from activescene.data.codec import SceneRecord
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.geometry import POSE_SIZE, ego_to_world
-from activescene.models.io import bundled_path, load_trained, resolve
+from activescene.models.io import bundled_path, load
 from activescene.models.model import SceneModel
 from activescene.scene.config import SceneConfig
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
@@ -411,22 +411,18 @@ class Model:
         return f"Model({self.source!r}, encoder={self.config.encoder}, step={self.step})"
 
 
-def load_model(name_or_run: str | Path, device: str | torch.device = "cpu", trust_unverified: bool = False) -> Model:
-    """A bundled model by name (``"cpu-small"``) or any run or model folder, verified, in eval mode.
+def load_model(name_or_run: str | Path, device: str | torch.device = "cpu") -> Model:
+    """A bundled model by name (``"cpu-small"``) or any run or model folder, verified, in eval mode
+    (``activescene.models.io.load``, the one loader, wrapped for questions).
 
     ``device``: ``"cpu"`` (default, also ``"cpu:0"``), ``"cuda"``, ``"cuda:N"``, ``"mps"``, ``"auto"`` (CUDA
     when present, else MPS, else the CPU) or a ``torch.device``. A malformed name or a device this machine
-    lacks is refused with a one-line ``ConfigError`` naming it, before any weights are read. Weights without
-    their ``checksums.json`` are refused unless ``trust_unverified`` (then loaded with a warning).
+    lacks is refused with a one-line ``ConfigError`` naming it, before any weights are read; so are weights
+    without their ``checksums.json``.
     """
     device = resolve_device(device)
-    path = resolve(name_or_run)
-    if not path.exists() and isinstance(name_or_run, str) and "/" not in name_or_run:
-        shipped = sorted(p.name for p in bundled_path(BUNDLED).parent.iterdir() if (p / "model.json").exists())
-        raise ConfigError(f"{name_or_run!r}: no such run folder, and no bundled model of that name (bundled: "
-                          f"{', '.join(shipped)})")  # fmt: skip
-    network, step = load_trained(path, device, trust_unverified)
-    return Model(network, str(name_or_run), step, device)
+    loaded = load(name_or_run, device)
+    return Model(loaded.model, str(name_or_run), loaded.step, device)
 
 
 def provenance(name: str = BUNDLED) -> dict:

@@ -60,7 +60,7 @@ from activescene.data.clips import (
 from activescene.data.codec import SceneRecord
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
-from activescene.models.io import load_model_weights
+from activescene.models.io import load
 from activescene.models.model import SceneModel
 from activescene.protocol import EPISODE_FRAMES
 
@@ -83,7 +83,7 @@ class FrameModel:
         if reward not in REWARDS:
             raise ConfigError(f"reward {reward!r}: expected loss or success")
         self.device = resolve_device(device)  # refused before any weights are read
-        self.model = model if isinstance(model, SceneModel) else load_model_weights(model, self.device)
+        self.model = model if isinstance(model, SceneModel) else load(model, self.device).model
         self.model.eval()
         from activescene.active.rollout import check_no_odometry
 
@@ -210,13 +210,13 @@ class _ActiveViewBase(gym.Env):
     def __init__(
         self, data: str | Path, model: SceneModel | str | Path, frames: int = EPISODE_FRAMES,
         include_embedding: bool = False, device: str = "cpu", render_mode: str | None = None,
-        observation: str = "frame", reward: str = "loss",
+        observation: str = "frame", reward: str = "loss", cache_scenes: bool = False,
     ) -> None:  # fmt: skip
         if frames < 1:
             raise ConfigError(f"frames must be at least 1, got {frames}")
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
-        self.index = SceneIndex(data)
+        self.index = SceneIndex(data, cache=cache_scenes)
         self.core = FrameModel(model, device, observation, include_embedding, reward)
         self.model, self.device = self.core.model, self.core.device
         self.frames, self.include_embedding, self.render_mode = frames, include_embedding, render_mode
@@ -303,11 +303,16 @@ def view_clip(
 
 
 class ActiveViewEnv(_ActiveViewBase):
-    """Discrete moves of -5, -2, -1, 0, +1, +2, +5 views along the ring of pre-rendered views."""
+    """Discrete moves of -5, -2, -1, 0, +1, +2, +5 views along the ring of pre-rendered views.
+
+    ``cache_scenes=True`` keeps every scene decoded in memory after its first read (``SceneIndex(cache=True)``;
+    ``env.unwrapped.index.preload()`` reads them all up front)."""
 
     def __init__(self, data, model, frames: int = EPISODE_FRAMES, include_embedding: bool = False, device: str = "cpu",
-                 render_mode: str | None = None, observation: str = "frame", reward: str = "loss") -> None:  # fmt: skip
-        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
+                 render_mode: str | None = None, observation: str = "frame", reward: str = "loss",
+                 cache_scenes: bool = False) -> None:  # fmt: skip
+        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward,
+                         cache_scenes)  # fmt: skip
         self.action_space = spaces.Discrete(len(ACTIONS))
 
     @property
@@ -456,7 +461,9 @@ class ActiveViewVectorEnv(VectorEnv):
     and start are drawn from the episode's generator as soon as they are the next draws its reset would make
     (so nothing changes): in the step that shows an episode's last frame, once that step's draws are made, or
     with ``reward="success"``, whose clips draw nothing, when the episode begins, so the read has the whole
-    episode to finish. All reads go through that one thread.
+    episode to finish. All reads go through that one thread. On two cores that decoding takes about a quarter
+    of the throughput; ``cache_scenes=True`` keeps every scene decoded in memory after its first read
+    (``env.index.preload()`` reads them all up front; about 1.2 MB a 64-px scene).
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -464,7 +471,7 @@ class ActiveViewVectorEnv(VectorEnv):
     def __init__(
         self, data: str | Path, model: SceneModel | str | Path, num_envs: int = 16, frames: int | None = None,
         device: str = "cpu", observation: str = "frame", reward: str = "loss", include_embedding: bool = False,
-        render_mode: str | None = None, max_episode_steps: int | None = None,
+        render_mode: str | None = None, max_episode_steps: int | None = None, cache_scenes: bool = False,
     ) -> None:  # fmt: skip
         # gym.make_vec passes the registered episode length (13 steps); ``frames``, where given, decides.
         frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else EPISODE_FRAMES)
@@ -472,7 +479,7 @@ class ActiveViewVectorEnv(VectorEnv):
             raise ConfigError(f"num_envs must be at least 1, got {num_envs}")
         if frames < 1:
             raise ConfigError(f"frames must be at least 1, got {frames}")
-        self.index = SceneIndex(data)
+        self.index = SceneIndex(data, cache=cache_scenes)
         self.core = FrameModel(model, device, observation, include_embedding, reward)
         self.model, self.device = self.core.model, self.core.device
         self.num_envs, self.frames, self.render_mode = num_envs, frames, render_mode

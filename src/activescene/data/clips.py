@@ -18,6 +18,7 @@ from __future__ import annotations
 import io
 import os
 import tarfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ from torch.utils.data import Dataset, Sampler
 from activescene.data.codec import SceneRecord, decode_sample
 from activescene.data.read import check_sample, list_shards, read_checked
 from activescene.data.sensor import SensorNoise, parse_sensor
-from activescene.errors import DatasetError
+from activescene.errors import ConfigError, DatasetError
 from activescene.protocol import EVAL_FRAMES, EVAL_STEP
 from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
 
@@ -288,9 +289,14 @@ class _Entry:
 
 
 class SceneIndex:
-    """Random access to every scene under a dataset path, through tar member offsets."""
+    """Random access to every scene under a dataset path, through tar member offsets.
 
-    def __init__(self, paths: list[Path | str] | Path | str) -> None:
+    ``cache=True`` keeps every scene decoded in memory after its first read (read-only arrays; about 1.2 MB a
+    scene at 64 px, so 0.6 GB for a 500-scene part), for loops that visit the same scenes again and again, such
+    as reinforcement learning over a part: a read then costs nothing instead of the PNG and JSON decoding
+    (about 9 ms a 64-px scene). ``preload()`` reads them all at once."""
+
+    def __init__(self, paths: list[Path | str] | Path | str, cache: bool = False) -> None:
         paths = [paths] if isinstance(paths, str | Path) else list(paths)
         self.entries: list[_Entry] = []
         self.first: dict[str, int] = {}
@@ -303,11 +309,32 @@ class SceneIndex:
             raise DatasetError(f"no scenes under {', '.join(str(p) for p in paths)}")
         self._files: dict[Path, Any] = {}
         self._pid = os.getpid()
+        self._cache: dict[int, SceneRecord] | None = {} if cache else None
 
     def __len__(self) -> int:
         return len(self.entries)
 
     def read(self, i: int) -> SceneRecord:
+        if self._cache is None:
+            return self._read(i)
+        record = self._cache.get(i)
+        if record is None:
+            record = self._read(i)
+            for array in (record.rgb, record.depth, record.mask):
+                array.setflags(write=False)  # shared by every later read
+            self._cache[i] = record
+        return record
+
+    def preload(self, progress: Callable[[int, int], None] | None = None) -> None:
+        """Read every scene into the cache (``cache=True``); ``progress(done, total)`` after each."""
+        if self._cache is None:
+            raise ConfigError("preload() keeps the scenes in memory: make the index with cache=True")
+        for i in range(len(self)):
+            self.read(i)
+            if progress is not None:
+                progress(i + 1, len(self))
+
+    def _read(self, i: int) -> SceneRecord:
         if os.getpid() != self._pid:  # a DataLoader worker: open its own handles
             self._files, self._pid = {}, os.getpid()
         entry = self.entries[i]
@@ -322,7 +349,7 @@ class SceneIndex:
         return decode_sample(entry.key, files, source=str(entry.shard))
 
     def __getstate__(self) -> dict:
-        return {**self.__dict__, "_files": {}}
+        return {**self.__dict__, "_files": {}, "_cache": None if self._cache is None else {}}  # each its own
 
 
 def _index_shard(shard: Path) -> list[_Entry]:

@@ -35,7 +35,7 @@ from activescene.data.read import evaluation_parts
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
-from activescene.models.io import PLAN_FILE, load_model_weights, model_folder
+from activescene.models.io import PLAN_FILE, load, model_folder
 from activescene.models.model import SceneModel
 from activescene.protocol import EPISODE_FRAMES
 
@@ -204,7 +204,7 @@ def evaluate_active(
     parts = evaluation_parts(data, allow_incomplete=allow_incomplete)
     if not (Path(data) / "manifest.json").exists():
         raise ConfigError(f"--data {data}: name one part (e.g. {next(iter(parts.values()))}), not a dataset root")
-    model = model if model is not None else load_model_weights(run, device)
+    model = model if model is not None else load(run, device).model
     if not 1 <= frames <= MAX_FRAMES:
         raise ConfigError(f"--frames: expected 1 to {MAX_FRAMES}, got {frames}")
     notes: list[str] = []

@@ -22,7 +22,7 @@ from activescene.errors import ConfigError
 from activescene.evaluate.metrics import paired_difference
 from activescene.evaluate.report import write_report
 from activescene.evaluate.scoring import score_split
-from activescene.models.io import find_checkpoint, load_model_weights
+from activescene.models.io import find_checkpoint, load
 
 
 def scored_on(result: dict[str, Any]) -> dict[str, tuple[str, str]]:
@@ -59,8 +59,8 @@ def paired_rows(
     from activescene.data.read import check_part
 
     check_part(data, ("test", "val"), "--data")
-    first = score_split(load_model_weights(a, device), data, seed, scenes, device=device)
-    second = score_split(load_model_weights(b, device), data, seed, scenes, device=device)
+    first = score_split(load(a, device).model, data, seed, scenes, device=device)
+    second = score_split(load(b, device).model, data, seed, scenes, device=device)
     return [{"stream": name, **paired_difference(first[name], second[name], resamples, seed)}
             for name in sorted(set(first) & set(second))]  # fmt: skip
 

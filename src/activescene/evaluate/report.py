@@ -19,7 +19,7 @@ from activescene.data.sensor import parse_sensor
 from activescene.devices import resolve_device
 from activescene.evaluate.metrics import summarize
 from activescene.evaluate.scoring import score_split
-from activescene.models.io import load_trained
+from activescene.models.io import load
 
 # docs/evaluation.md (thesis tables 3.1, 3.2, A.1, A.2).
 THESIS = {
@@ -66,7 +66,7 @@ def evaluate_run(
 ) -> dict[str, Any]:  # fmt: skip
     parse_sensor(sensor, "--sensor-noise")  # refused before any weights are read
     device = resolve_device(device)  # once: "auto" means one device for loading and scoring
-    model, step = load_trained(run, device)
+    model, step, _ = load(run, device)
     result: dict[str, Any] = {"run": str(run), "encoder": model.config.encoder, "step": step, "splits": {}}
     if sensor is not None:
         result["sensor_noise"] = sensor

@@ -1,11 +1,13 @@
 """Model checkpoints without the training stage: ``model.json`` (the ModelConfig) beside ``model.safetensors``.
 
-Anything that only needs a trained model (the active-vision environment, the
-query API, evaluation) loads it from here, the one way weights are loaded;
-``train.checkpoint`` writes the same files, and the training state, into
-``RUN/checkpoint/``. ``checksums.json``, written last, holds the SHA-256 of
-every file of the folder: a flipped byte, a truncated or a missing file is
-refused with a ``CheckpointError`` that names it.
+``load`` is the one way a trained model is loaded, from a bundled model's
+name, a run folder or a model folder: the query API, evaluation, the
+active-vision environments, bundling, training's ``init_from`` and the scripts
+all call it. ``train.checkpoint`` writes the same files, and the training
+state, into ``RUN/checkpoint/``. ``checksums.json``, written last, holds the
+SHA-256 of every file of the folder: a flipped byte, a truncated or a missing
+file (``checksums.json`` included) is refused with a ``CheckpointError`` that
+names it.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
 from safetensors import SafetensorError
@@ -48,12 +51,10 @@ def find_checkpoint(run: Path | str, required: tuple[str, ...] = (), warn: bool 
         if not folder.exists():
             continue
         if not (folder / CHECKSUMS).exists():
-            # The swap renames only complete folders into place, so a "checkpoint" without checksums was
-            # written before checksums existed: it is loaded (unchecked, with a warning by load_model_weights).
-            if name == "checkpoint" and all((folder / f).exists() for f in (WEIGHTS, CONFIG, *required)):
-                found.append((_legacy_step(folder), -rank, folder))
-            elif name == "checkpoint":
-                errors.append(f"{folder}: incomplete checkpoint ({CHECKSUMS} and some files are missing)")
+            # The swap renames only complete folders into place (checksums written last), so a "checkpoint"
+            # without them was damaged; the .tmp or .old of an interrupted swap without them is a save cut short.
+            if name == "checkpoint":
+                errors.append(f"{folder}: no {CHECKSUMS}, so its files cannot be checked; damaged checkpoint")
             continue
         try:
             verify_files(folder, (WEIGHTS, CONFIG, *required))
@@ -74,16 +75,17 @@ def find_checkpoint(run: Path | str, required: tuple[str, ...] = (), warn: bool 
     return None
 
 
-def _legacy_step(folder: Path) -> int:
-    try:
-        return int(torch.load(folder / "state.pt", weights_only=True)["step"])
-    except Exception:  # noqa: BLE001 - no readable state: a model folder without a step
-        return 0
+BUNDLED = Path(__file__).parent / "bundled"
 
 
 def bundled_path(name: str) -> Path:
     """The folder of a model bundled with the package (``activescene bundle``): ``models/bundled/NAME``."""
-    return Path(__file__).parent / "bundled" / name
+    return BUNDLED / name
+
+
+def bundled_names() -> list[str]:
+    """The models bundled with the package, by name."""
+    return sorted(p.name for p in BUNDLED.iterdir() if (p / CONFIG).exists())
 
 
 def resolve(path: Path | str) -> Path:
@@ -158,28 +160,45 @@ def load_state_dict(folder: Path, device: str | torch.device = "cpu") -> dict[st
         raise CheckpointError(f"{folder / WEIGHTS}: unreadable weights ({exc})") from exc
 
 
-def load_model_weights(
-    path: Path | str, device: str | torch.device = "cpu", trust_unverified: bool = False
-) -> SceneModel:
-    """The model saved in a run folder (or model folder), verified against its checksums, in eval mode.
+class Loaded(NamedTuple):
+    """What ``load`` gives: the network (eval mode), the training step its weights are from (0 for a model
+    folder saved without one) and the folder they were read from."""
+
+    model: SceneModel
+    step: int
+    folder: Path
+
+
+def load(source: Path | str, device: str | torch.device = "cpu") -> Loaded:
+    """A trained model from a bundled model's name (``"cpu-small"``), a run folder (its newest complete,
+    verified checkpoint; a damaged newer one passed over is named in a warning) or a model folder, verified
+    against its ``checksums.json``, on ``device``, in eval mode.
 
     ``device``: ``cpu``, ``cpu:0``, ``cuda``, ``cuda:N``, ``mps``, ``auto`` or a ``torch.device``, checked
     (``activescene.devices.resolve_device``) before anything is read. A folder without ``checksums.json``
-    (deleted, or written before checksums) cannot be checked and is refused, unless ``trust_unverified``,
-    which loads it with a warning.
-    """
+    cannot be checked and is refused; so is a name that is neither a folder nor a bundled model (the error
+    lists the bundled ones)."""
     device = resolve_device(device)
-    folder = model_folder(path)
-    if not (folder / WEIGHTS).exists():
-        raise ConfigError(f"{path}: no checkpoint ({folder / WEIGHTS} is missing); train first or pick another run")
-    if (folder / CHECKSUMS).exists():
-        verify_files(folder)
-    elif not trust_unverified:
-        raise CheckpointError(f"{folder}: no {CHECKSUMS}, so its weights cannot be checked (deleted, or written "
-                              "before checksums); refused, pass trust_unverified=True to load it anyway")  # fmt: skip
+    path = resolve(source)
+    if not path.is_dir():
+        if not path.exists() and "/" not in str(source) and str(source) not in ("", ".", ".."):
+            raise ConfigError(f"{source!r}: no such run or model folder, and no bundled model of that name "
+                              f"(bundled: {', '.join(bundled_names())})")  # fmt: skip
+        raise ConfigError(f"{source}: no such run or model folder")
+    if (path / WEIGHTS).exists() or (path / CHECKSUMS).exists():
+        folder, step = path, None
     else:
-        print(f"warning: {folder} has no {CHECKSUMS}; loading its weights unchecked (trust_unverified)",
-              file=sys.stderr)  # fmt: skip
+        found = find_checkpoint(path, warn=True)
+        if found is None:
+            raise ConfigError(f"{source}: no checkpoint ({path / 'checkpoint' / WEIGHTS} is missing); train first "
+                              "or pick another run")  # fmt: skip
+        folder, step = found
+    if not (folder / WEIGHTS).exists():
+        raise ConfigError(f"{source}: no checkpoint ({folder / WEIGHTS} is missing); train first or pick another run")
+    if not (folder / CHECKSUMS).exists():
+        raise CheckpointError(f"{folder}: no {CHECKSUMS}, so its weights cannot be checked; refused (a folder "
+                              "that `activescene train` or `bundle` writes has one)")  # fmt: skip
+    verify_files(folder)
     model = build_model(read_model_config(folder))
     try:
         model.load_state_dict(load_state_dict(folder, device))
@@ -190,23 +209,7 @@ def load_model_weights(
             f"{folder / WEIGHTS}: does not fit the model its model.json builds ({detail}); written by another "
             "version of activescene?"
         ) from exc
-    return model.to(device).eval()
-
-
-def load_trained(
-    run: Path | str, device: str | torch.device = "cpu", trust_unverified: bool = False
-) -> tuple[SceneModel, int]:
-    """The model of a run folder's newest complete checkpoint (or of a model folder) and its step; a damaged
-    newer checkpoint passed over is named in a warning. ``trust_unverified``: as ``load_model_weights``."""
-    device = resolve_device(device)
-    run = resolve(run)
-    if not run.is_dir():
-        raise ConfigError(f"{run}: no such run or model folder")
-    found = None if (run / WEIGHTS).exists() else find_checkpoint(run, warn=True)
-    if found is None:
-        return load_model_weights(run, device, trust_unverified), _saved_step(run)
-    folder, step = found
-    return load_model_weights(folder, device, trust_unverified), step
+    return Loaded(model.to(device).eval(), _saved_step(folder) if step is None else step, folder)
 
 
 def _saved_step(folder: Path) -> int:

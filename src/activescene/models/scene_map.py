@@ -147,14 +147,14 @@ class SceneMapEncoder(Encoder):
         return torch.zeros(batch * self.levels * self.size * self.size, self.cell, device=device)
 
     def frame_evidence(
-        self, frames: torch.Tensor, place: Callable[[torch.Tensor], torch.Tensor] | None = None
+        self, frames: torch.Tensor, place: Callable[[torch.Tensor], torch.Tensor] | None = None, dense: bool = True
     ) -> dict[str, torch.Tensor]:
         """Frames (N, 4, H, W) -> what each frame adds to the map, and its dense predictions.
 
         ``evidence`` (N * cells, C + 1): mean lifted feature per cell and log(1 + points); ``seen`` (N * cells,)
         1 where the frame saw the cell, else 0; ``estimate`` (N, POSE_SIZE), the pose head's, and ``pose``, the
         pose the frame is placed with: the estimate, or ``place(estimate)`` (dead reckoning from odometry);
-        with a dense head ``seg`` (N, labels, H/2, W/2)."""
+        with a dense head and ``dense``, ``seg`` (N, labels, H/2, W/2)."""
         c = self.config
         feats, context = self.backbone(centre(frames).contiguous(memory_format=torch.channels_last))
         estimate = self.pose_head(context, frames)
@@ -181,7 +181,7 @@ class SceneMapEncoder(Encoder):
         evidence = torch.cat([mean, torch.log1p(counts)[:, None]], -1)
         seen = (counts > 0).to(mean.dtype)[:, None]
         out = {"evidence": evidence, "seen": seen, "pose": pose, "estimate": estimate}
-        if self.seg is not None:
+        if self.seg is not None and dense:
             out["seg"] = self.seg(feats)
         return out
 
@@ -271,7 +271,7 @@ class SceneMapEncoder(Encoder):
         and ``pose`` (N, POSE_SIZE), the state-free part of ``step`` (the backbone, the lifting, the splat).
         ``place``: the pose head's estimates (N, POSE_SIZE) -> the poses to place the frames with (for a model
         that takes odometry, ``place_step`` from the last frame; default: the estimates)."""
-        out = self.frame_evidence(frames, place)
+        out = self.frame_evidence(frames, place, dense=False)  # the dense predictions are not returned
         N, cells = frames.shape[0], self.levels * self.size * self.size
         return {"evidence": out["evidence"].view(N, cells, -1), "seen": out["seen"].view(N, cells, 1),
                 "pose": out["pose"]}  # fmt: skip

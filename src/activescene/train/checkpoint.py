@@ -9,8 +9,7 @@ A checkpoint is written to ``checkpoint.tmp`` and swapped into place through ``c
 any moment leaves at least one complete, verified copy among the three folders, and ``find_checkpoint``
 (``activescene.models.io``) takes the newest of them. A file that does not match its checksum, a truncated
 or a missing one, is refused with one line (``CheckpointError``), never loaded; so is a checkpoint without
-``checksums.json``, unless loaded with ``trust_unverified`` (``train --resume --trust-unverified``), which
-warns. A corrupt newest checkpoint is named in a warning, with the older one it falls back to, and kept as
+``checksums.json``. A corrupt newest checkpoint is named in a warning, with the older one it falls back to, and kept as
 ``checkpoint.corrupt`` (or ``checkpoint.tmp.corrupt``, ...) rather than deleted.
 """
 
@@ -35,8 +34,6 @@ from activescene.models.io import (
     WEIGHTS,
     find_checkpoint,
     load_state_dict,
-    load_trained,
-    model_folder,
     save_model,
     verify_files,
 )
@@ -88,32 +85,6 @@ def read_config(run: Path) -> RunConfig:
         raise ConfigError(f"{path}: {exc}") from exc
 
 
-def load_model(
-    run: Path | str, device: str | torch.device = "cpu", trust_unverified: bool = False
-) -> tuple[SceneModel, RunConfig, int]:
-    """The trained model of a run folder (eval mode), its config and its step.
-
-    A checkpoint (or model folder) without ``checksums.json`` is refused (``CheckpointError``) unless
-    ``trust_unverified``, which loads it with a warning. A corrupt newest checkpoint is named in a warning
-    with the older one loaded instead.
-    """
-    config = read_config(Path(run))
-    folder = model_folder(run)
-    if (folder / WEIGHTS).exists() and not (folder / CHECKSUMS).exists() and not trust_unverified:
-        raise _unverified(folder, "load_model(..., trust_unverified=True)")
-    model, step = load_trained(run, device, trust_unverified)  # names a damaged newer checkpoint it passes over
-    return model, config, step
-
-
-def _unverified(folder: Path, how: str) -> CheckpointError:
-    """A checkpoint without checksums cannot be told from one whose bytes changed: refused unless the caller
-    trusts it (``how`` says how to)."""
-    return CheckpointError(
-        f"{folder}: no {CHECKSUMS}, so its files cannot be checked (deleted, or written before checksums); "
-        f"refused, pass {how} to load it anyway"
-    )
-
-
 def _corrupt_folders(run: Path, used: Path, required: tuple[str, ...] = ()) -> list[tuple[Path, str]]:
     """The checkpoint folders of ``run`` other than ``used`` that hold a damaged checkpoint, and why: one with
     ``checksums.json`` whose files do not match it, or a ``checkpoint`` without it (only complete folders are
@@ -148,17 +119,14 @@ def _set_aside(folder: Path) -> Path:
     return target
 
 
-def resume_point(run: Path | str, trust_unverified: bool = False) -> tuple[Path, int]:
+def resume_point(run: Path | str) -> tuple[Path, int]:
     """The checkpoint a resumed run continues from and its step: the newest complete, verified one of the
-    run's checkpoint folders. One without ``checksums.json`` is refused unless ``trust_unverified``."""
+    run's checkpoint folders (one without ``checksums.json`` is damaged, never used)."""
     run = Path(run)
     found = find_checkpoint(run, required=(STATE,))
     if found is None:
         raise ConfigError(f"{run}: nothing to resume, no checkpoint in it yet")
-    folder, step = found
-    if not (folder / CHECKSUMS).exists() and not trust_unverified:
-        raise _unverified(folder, "--trust-unverified to `train --resume` (trust_unverified=True)")
-    return folder, step
+    return found
 
 
 def _load_state(path: Path) -> dict[str, Any]:
@@ -173,21 +141,15 @@ def _load_state(path: Path) -> dict[str, Any]:
         raise CheckpointError(f"{path}: unreadable training state ({type(exc).__name__}: {first})") from exc
 
 
-def load_training_state(
-    run: Path, model: SceneModel, optimizer, scheduler, trust_unverified: bool = False
-) -> tuple[int, float]:
+def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> tuple[int, float]:
     """Restore everything a resumed run needs; returns the step to continue from and the run's wall-clock
     seconds up to it.
 
-    A checkpoint found in the folders of an interrupted swap is moved into place first. One without
-    ``checksums.json`` is refused unless ``trust_unverified`` (then loaded with a warning). A damaged
+    A checkpoint found in the folders of an interrupted swap is moved into place first. A damaged
     checkpoint folder beside the one used (a corrupt newest checkpoint) is named in a warning and kept as
     ``NAME.corrupt``, never deleted.
     """
-    folder, step = resume_point(run, trust_unverified)
-    if not (folder / CHECKSUMS).exists():
-        print(f"warning: {folder} has no {CHECKSUMS}; resuming from it unverified (--trust-unverified), its "
-              "bytes are not checked", file=sys.stderr)  # fmt: skip
+    folder, step = resume_point(run)
     for bad, reason in _corrupt_folders(run, folder, (STATE,)):
         kept = _set_aside(bad)
         print(f"warning: {bad} is corrupt ({reason}); resuming from {folder} (step {step}) instead; the corrupt "

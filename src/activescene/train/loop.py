@@ -30,7 +30,7 @@ from activescene.data.shards import atomic_write_bytes
 from activescene.errors import ConfigError
 from activescene.evaluate.scoring import score_dataset, to_device
 from activescene.locks import folder_lock
-from activescene.models.io import FOLDERS, load_model_weights
+from activescene.models.io import FOLDERS, load
 from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
 from activescene.train.checkpoint import load_training_state, read_config, resume_point, save_checkpoint, write_config
@@ -75,14 +75,12 @@ def train(
     resume: bool = False,
     progress: bool = True,
     stop_at: int | None = None,
-    trust_unverified: bool = False,
 ) -> TrainResult:
     """Train (or resume) into the folder ``run``.
 
     ``stop_at`` ends the run after that many updates (with a checkpoint) while
     the schedule still follows ``config.train.steps``: a time slice of a long
-    run, continued later with ``resume=True``. A checkpoint without ``checksums.json`` is refused on resume
-    unless ``trust_unverified`` (``--trust-unverified``), which loads it with a warning.
+    run, continued later with ``resume=True``.
     """
     config.validate()
     run = Path(run)
@@ -95,7 +93,7 @@ def train(
         _refuse_foreign_folder(run)  # before the lock: a folder of someone's files gets no lock file either
     # Rank 0 writes the run folder, and holds its lock while it does: a second run into it is refused.
     with folder_lock(run, "run folder") if ctx.is_main else contextlib.nullcontext():
-        return _train(config, run, ctx, resume, progress, stop_at, trust_unverified)
+        return _train(config, run, ctx, resume, progress, stop_at)
 
 
 def check_step_memory(config: RunConfig) -> None:
@@ -128,14 +126,12 @@ def check_data_parts(train_data: tuple[str, ...], val_data: tuple[str, ...]) -> 
             )
 
 
-def _train(
-    config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None, trust_unverified: bool
-) -> TrainResult:
+def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None) -> TrainResult:
     tc, mc = config.train, config.model
     if not resume:
         resume = _same_run_again(run, config, ctx.is_main)
     if resume:
-        resume_point(run, trust_unverified)  # refused before the data are read
+        resume_point(run)  # refused before the data are read
     if tc.threads:
         torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
@@ -161,13 +157,13 @@ def _train(
     start, elapsed_before = 0, 0.0
     if tc.init_from and not resume:  # before anything is written: a bad init_from leaves no run folder behind
         own = model.state_dict()  # tensors of another shape (a new pose head's outputs) start fresh too
-        given = {k: v for k, v in load_model_weights(tc.init_from).state_dict().items()
+        given = {k: v for k, v in load(tc.init_from).model.state_dict().items()
                  if k not in own or own[k].shape == v.shape}  # fmt: skip
         missing = model.load_state_dict(given, strict=False).missing_keys
         if missing and ctx.is_main:
             print(f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr)
     if resume:
-        start, elapsed_before = load_training_state(run, model, optimizer, scheduler, trust_unverified)
+        start, elapsed_before = load_training_state(run, model, optimizer, scheduler)
         if ctx.is_main:
             _truncate_log(run, start)  # steps logged after the checkpoint are trained (and logged) again
     else:
