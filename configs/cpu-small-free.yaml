@@ -1,6 +1,6 @@
 # cpu-small-free: the cpu-small model off the ring. It estimates its full camera pose from each frame
-# (model.pose_model: free: foot point, heading, height and tilt, from where the walls and depth lie in the frame) and
-# takes the agent's own motion as an input (model.odometry: every frame after the first is placed by dead reckoning
+# (model.scene_map.pose_model: free: foot point, heading, height and tilt, from where the walls and depth lie in the frame) and
+# takes the agent's own motion as an input (model.scene_map.odometry: every frame after the first is placed by dead reckoning
 # from the first frame's estimate; the motion carries a 5% error, data.clips.ODOMETRY_NOISE), so it reads any rig
 # with a 90 degree field of view (the ring, free poses, smooth drives: camera.rig, docs/world.md). Starts from the
 # bundled cpu-small (the pose head starts fresh) and trains on ring, free and path scenes together. The dataset's
@@ -12,8 +12,9 @@
 #   (and --part val --scenes 300, --part test --scenes 1000; scripts/reproduce_rigs.sh does all of it)
 extends: cpu-small.yaml
 model:
-  pose_model: free
-  odometry: true
+  scene_map:
+    pose_model: free
+    odometry: true
 train:
   init_from: cpu-small
   train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train, data/free/occluded/train,

@@ -1,4 +1,4 @@
-"""Choose, on val, how far a model with odometry trusts its own pose estimates (``model.pose_sigma``).
+"""Choose, on val, how far a model with odometry trusts its own pose estimates (``model.scene_map.pose_sigma``).
 
 Scores the evaluation clips of each val part with every candidate (``()``: pure dead reckoning; otherwise the
 Kalman filter of ``activescene.models.geometry.place_step`` with the estimate's heading and foot-point errors, in
@@ -56,8 +56,8 @@ def main() -> None:
         (out / "tables.md").write_text(table + "\n")
         (out / "pose_sigma.json").write_text(json.dumps(curve, indent=1) + "\n")
     if args.write:
-        folder = set_decoding(args.run, {"pose_sigma": tuple(curve["best"])})
-        print(f"wrote model.pose_sigma = {curve['best']} into {folder}")
+        folder = set_decoding(args.run, {"scene_map.pose_sigma": tuple(curve["best"])})
+        print(f"wrote model.scene_map.pose_sigma = {curve['best']} into {folder}")
 
 
 if __name__ == "__main__":

@@ -24,8 +24,8 @@ train_run() {  # NAME ENCODER [OVERRIDE]
     fi
 }
 
-# NAME:ENCODER[:OVERRIDE]; scene_map-memoryless clears its map before every frame (model.map_memory=false).
-ALL_RUNS="scene_map:scene_map scene_map-memoryless:scene_map:model.map_memory=false cnn_lstm:cnn_lstm cnn:cnn \
+# NAME:ENCODER[:OVERRIDE]; scene_map-memoryless clears its map before every frame (model.scene_map.memory=false).
+ALL_RUNS="scene_map:scene_map scene_map-memoryless:scene_map:model.scene_map.memory=false cnn_lstm:cnn_lstm cnn:cnn \
     convlstm:convlstm"
 runs=() pids=()
 for run in ${RUNS:-$ALL_RUNS}; do

@@ -63,13 +63,15 @@ TINY_MODEL = {
     "embedding": 32,
     "fc_layers": 2,
     "head_hidden": 16,
-    "map_size": 8,
-    "map_cell_channels": 4,
-    "map_stem_channels": 8,
-    "map_feature_channels": 8,
-    "map_evidence_channels": 8,
-    "map_reader_channels": 8,
-    "map_blocks": 1,
+    "scene_map": {
+        "size": 8,
+        "cell_channels": 4,
+        "stem_channels": 8,
+        "feature_channels": 8,
+        "evidence_channels": 8,
+        "reader_channels": 8,
+        "blocks": 1,
+    },
 }
 
 
@@ -101,5 +103,15 @@ def tiny_run_config(root, **train):
         "warmup_steps": 1,
         "lr": 3e-3,
     }
-    model = {**TINY_MODEL, **train.pop("model", {})}
-    return from_dict(RunConfig, {"model": model, "train": {**defaults, **train}})
+    return from_dict(RunConfig, {"model": tiny_model(**train.pop("model", {})), "train": {**defaults, **train}})
+
+
+def tiny_model(**kw) -> dict:
+    """The tiny model config (a dict) with ``kw`` over it; ``model.scene_map`` fields go by their own names."""
+    import dataclasses
+
+    from activescene.models.config import SceneMapConfig
+
+    nested = {f.name for f in dataclasses.fields(SceneMapConfig)}
+    scene_map = {**TINY_MODEL["scene_map"], **{k: v for k, v in kw.items() if k in nested}}
+    return {**TINY_MODEL, **{k: v for k, v in kw.items() if k not in nested}, "scene_map": scene_map}

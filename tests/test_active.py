@@ -23,7 +23,7 @@ from activescene.evaluate.active import evaluate_active, write_active_report
 from activescene.models import ModelConfig, build_model
 from activescene.models.io import bundled_path, save_model
 from activescene.train import train
-from conftest import TINY_MODEL, tiny_run_config
+from conftest import TINY_MODEL, tiny_model, tiny_run_config
 
 
 def test_rewards_and_returns_by_hand():
@@ -189,7 +189,7 @@ def test_continuous_environment_drives_a_free_pose_model_off_the_ring(tiny_data,
     """rig='free': a step forward and a turn move the rendered camera as the pose says (the frame at a pose on
     the ring facing the centre is the ring's view), the foot point stays between the free rig's distances, and a
     ring-pose model is refused."""
-    free_model = build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map", "pose_model": "free"}))
+    free_model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free")))
     data = tiny_data / "clear" / "train"
     env = gym.make("activescene/ActiveViewContinuous-v0", data=data, model=free_model.eval(), frames=4, rig="free")
     check_env(env.unwrapped, skip_render_check=True)
@@ -392,7 +392,7 @@ def test_frustum_and_view_grids_match_the_ring(map_model):
     # Turned by 180 degrees the camera stands at (-1.2, 0): the mirror image.
     assert torch.equal(inside[1].bool(), torch.flip(expected, dims=[1]))
     # The view grid puts the camera at the bottom: its bottom row is nearest to (1.2, 0), its top row farthest.
-    grid = view_grids(config, pose, torch.zeros(1))[0, 0] * config.map_extent  # (G, G, 2) room points
+    grid = view_grids(config, pose, torch.zeros(1))[0, 0] * config.scene_map.extent  # (G, G, 2) room points
     assert (grid[-1, :, 0] > grid[0, :, 0]).all() and torch.allclose(grid[:, 4, 1], -grid[:, 3, 1], atol=1e-6)
     assert grid[0, -1, 1] > 0, "the camera's right, looking along -x from (1.2, 0), is +y"
 
@@ -405,7 +405,7 @@ def test_the_view_scorer_turns_with_the_room(map_model):
 
     torch.manual_seed(1)
     config = map_model.config
-    G, L, D = config.map_size, config.map_levels, config.map_cell_channels
+    G, L, D = config.scene_map.size, config.scene_map.levels, config.scene_map.cell_channels
     memory = torch.randn(1, L, G, G, D) * (torch.rand(1, L, G, G, 1) > 0.5)
     azimuth = torch.tensor(0.3)
     pose = ring_pose(torch.stack([azimuth.cos(), azimuth.sin()])[None], torch.tensor([0.05]), 1.2, 0.4)
@@ -604,7 +604,7 @@ def test_the_bundled_policy_keeps_the_scene_model_and_looks_around(tmp_path):
 
 
 def test_the_free_drive_refuses_a_bad_start_in_one_line(tiny_data):
-    free_model = build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map", "pose_model": "free"}))
+    free_model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free")))
     env = ActiveViewContinuousEnv(tiny_data / "clear" / "train", free_model.eval(), frames=2, rig="free")
     for bad in ("abc", 5, (1, 2, "x"), ("1", "1", "1"), (1, 2), (np.nan, 1, 0)):
         with pytest.raises(ConfigError, match=r"options\['pose'\]"):

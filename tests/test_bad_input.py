@@ -349,9 +349,11 @@ CASES: dict[str, Case] = {
     "train matching": Case(train_args("model.matching=greedy"), "model.matching: expected hungarian or closest_first"),
     "train dense layer": Case(train_args("model.dense_layer=9"), "model.dense_layer: must lie in 1..conv_layers"),
     "train dense weight": Case(train_args("model.dense_weight=-1"), "must not be negative"),
-    "train pose weight": Case(train_args("model.encoder=scene_map", "model.pose_weight=0"), "pose head untrained"),
-    "train map size": Case(train_args("model.map_size=0"), "model.map_size: must be positive"),
-    "train map extent": Case(train_args("model.map_extent=0"), "model.map_extent: must be positive"),
+    "train pose weight": Case(
+        train_args("model.encoder=scene_map", "model.scene_map.pose_weight=0"), "pose head untrained"
+    ),
+    "train map size": Case(train_args("model.scene_map.size=0"), "model.scene_map.size: must be positive"),
+    "train map extent": Case(train_args("model.scene_map.extent=0"), "model.scene_map.extent: must be positive"),
     "train channels": Case(train_args("model.channels=0"), "model.channels: must be positive"),
     "train episode": Case(train_args("train.episode_frames=1"), "train.episode_frames: need at least 2"),
     "train active without q": Case(train_args("train.active=true"), "train.active needs the Q stream"),

@@ -11,7 +11,7 @@ import torch
 from activescene.config import from_dict
 from activescene.data.clips import ClipDataset, collate
 from activescene.errors import ConfigError
-from activescene.models import ENCODERS, STREAMS, ModelConfig, build_model
+from activescene.models import ENCODERS, STREAMS, ModelConfig, SceneMapConfig, build_model
 from activescene.models.encoders import conv_input
 from activescene.models.streams import (
     NC,
@@ -54,7 +54,8 @@ def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
 VARIANTS = {**{name: {"encoder": name} for name in ENCODERS},
             **{f"{name}+dense": {"encoder": name, "dense_weight": 1.0} for name in ENCODERS},
             "cnn_lstm+skip": {"encoder": "cnn_lstm", "recurrent_skip": True},
-            "scene_map+memoryless": {"encoder": "scene_map", "map_memory": False}}  # fmt: skip
+            "scene_map+memoryless": {"encoder": "scene_map",
+                                     "scene_map": {**TINY_MODEL["scene_map"], "memory": False}}}  # fmt: skip
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
@@ -122,7 +123,7 @@ def test_unknown_encoder_and_stream_are_refused():
     with pytest.raises(ConfigError, match="unknown stream"):
         build_model(ModelConfig(streams=("telepathy",)))
     with pytest.raises(ConfigError, match="a weight of 0 would leave the pose head untrained"):
-        build_model(ModelConfig(encoder="scene_map", pose_weight=0.0))
+        build_model(ModelConfig(encoder="scene_map", scene_map=SceneMapConfig(pose_weight=0.0)))
     with pytest.raises(ConfigError, match="multiple of 2"):
         ModelConfig(resolution=100).validate()
 

@@ -99,7 +99,7 @@ def test_nothing_there_is_an_answer(tiny_model_dir, record):
     from activescene.query import OBJECT_REACH
 
     scene = activescene.load_model(tiny_model_dir).observe().perceive_record(record, [0, 2])
-    radius = scene.model.config.ring_radius
+    radius = scene.model.config.scene_map.ring_radius
     assert scene.class_at((0.0, radius, 0.0)) is not None
     assert scene.class_at((OBJECT_REACH + 0.01, radius, 0.0)) is None  # beyond the placement disc
     assert scene.class_at((0.0, radius + 5.0, 0.0)) is None  # outside the room
@@ -548,20 +548,20 @@ def test_the_pose_filter_is_chosen_on_val_and_kept_as_a_decision_rule(tmp_path):
     from activescene.evaluate.scoring import score_split
     from activescene.models import ModelConfig, build_model
     from activescene.models.io import save_model
-    from conftest import TINY_MODEL, tiny_dataset_config
+    from conftest import tiny_dataset_config, tiny_model
 
     torch.manual_seed(0)
-    model = build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map", "odometry": True})).eval()
+    model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", odometry=True))).eval()
     generate(tmp_path / "d", "occluded", "val", 4, tiny_dataset_config(), progress=False)
     val = tmp_path / "d" / "occluded" / "val"
     curve = pose_sigma_curve(model, [val], [(), (5.0, 0.1)], max_scenes=4)
     num, den = score_split(model, val)["position_to_class"]
     assert curve["rows"][0][str(val)]["position_to_class"] == pytest.approx(float(num.sum() / den.sum()), abs=1e-6)
-    assert curve["best"] in ([], [5.0, 0.1]) and model.encoder.config.pose_sigma == ()
+    assert curve["best"] in ([], [5.0, 0.1]) and model.encoder.config.scene_map.pose_sigma == ()
     folder = tmp_path / "m"
     save_model(model, folder)
-    set_decoding(folder, {"pose_sigma": (5.0, 0.1)})
-    assert activescene.load_model(folder).config.pose_sigma == (5.0, 0.1)
+    set_decoding(folder, {"scene_map.pose_sigma": (5.0, 0.1)})
+    assert activescene.load_model(folder).config.scene_map.pose_sigma == (5.0, 0.1)
     with pytest.raises(ActivesceneError, match="only decision rules"):
         set_decoding(folder, {"channels": 8})
 

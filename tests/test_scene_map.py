@@ -45,11 +45,12 @@ from activescene.models.geometry import (
     world_to_ego,
 )
 from activescene.models.map_streams import MapEnumerate, MapView, focal_loss
-from conftest import TINY_MODEL, tiny_dataset_config
+from conftest import tiny_dataset_config, tiny_model
 
 
 def tiny_map(**kw) -> ModelConfig:
-    return from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map", **kw})
+    """The tiny scene_map config with ``kw`` over it (``model.scene_map`` fields by their own names)."""
+    return from_dict(ModelConfig, tiny_model(**{"encoder": "scene_map", **kw}))
 
 
 @pytest.fixture(scope="module")
@@ -200,7 +201,7 @@ def test_map_embedding_layout_and_cells_unseen_keep_their_memory(tiny_data):
     torch.manual_seed(0)
     config = tiny_map()
     model = build_model(config).eval()
-    G, L, D = config.map_size, config.map_levels, config.map_cell_channels
+    G, L, D = config.scene_map.size, config.scene_map.levels, config.scene_map.cell_channels
     assert model.embedding_size == L * G * G * D + POSE_SIZE
     ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, resolution=32)
     frames = collate([ds[(0, 1)]])["frames"]
@@ -217,7 +218,7 @@ def test_enumerate_lists_the_peaks_of_the_detection_map_in_the_ego_frame():
     """One confident peak per object, built by hand: the listing gives their classes and ego positions."""
     config = tiny_map()
     stream = MapEnumerate(config)
-    G, L = config.map_size, config.map_levels
+    G, L = config.scene_map.size, config.scene_map.levels
     maps = torch.full((1, 1, L, stream.outputs, G, G), -8.0)
     maps[:, :, :, -2:] = 0.0  # no offsets: at the cell centres
     for level, gy, gx, color, shape, logit in ((0, 2, 5, 3, 1, 4.0), (1, 2, 5, 0, 4, 2.0), (0, 6, 1, 6, 2, -3.0)):
@@ -227,11 +228,11 @@ def test_enumerate_lists_the_peaks_of_the_detection_map_in_the_ego_frame():
     stream._maps = lambda view: maps  # the detection map, as built above
     az = torch.tensor(0.7)
     pose = ring_pose(torch.stack([az.cos(), az.sin()]), torch.tensor(0.0), 1.2, 0.4)[None, None]
-    view = MapView(torch.zeros(1, 1, L, config.map_reader_channels, G, G), pose)
+    view = MapView(torch.zeros(1, 1, L, config.scene_map.reader_channels, G, G), pose)
     pred = stream(view, {})
     assert stream.listed(pred) == [[1 * 7 + 3, 4 * 7 + 0]]  # the third peak is below 0.5
     room = torch.tensor([[5.5, 2.5], [5.5, 2.5]]) / G * 2 - 1
-    expected = world_to_ego(room * config.map_extent, pose[0, 0])
+    expected = world_to_ego(room * config.scene_map.extent, pose[0, 0])
     torch.testing.assert_close(pred["position"][0, 0, :2, :2], expected)
     assert pred["position"][0, 0, :2, 2].tolist() == pytest.approx([0.0, 0.2])
 
@@ -319,7 +320,7 @@ def test_class_attention_spans_every_cell_of_every_level():
 
     config = tiny_map()
     attend = ClassAttention(config)
-    L, G, H = config.map_levels, config.map_size, config.map_reader_channels
+    L, G, H = config.scene_map.levels, config.scene_map.size, config.scene_map.reader_channels
     assert attend.where.shape == (L * G * G, 3) and attend.where[:, 2].unique().tolist() == list(range(L))
     view = MapView(torch.zeros(2, 3, L, H, G, G), torch.zeros(2, 3, POSE_SIZE))
     value, where, level = attend(view, torch.zeros(2, 3, 4, 12))
@@ -364,7 +365,7 @@ def test_an_odometry_model_places_frames_by_the_motion_and_the_query_api_agrees(
     ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, resolution=32)
     clip = ds[(1, 3)]
     batch = collate([clip])
-    with pytest.raises(ConfigError, match="model.odometry"):
+    with pytest.raises(ConfigError, match="model.scene_map.odometry"):
         model.embed(batch["frames"])
     with torch.no_grad():
         emb = model.embed_batch(batch)
@@ -431,4 +432,4 @@ def test_bad_motion_and_the_wrong_rig_are_refused_in_one_line(tiny_data):
     for bad in ({"encoder": "cnn", "pose_model": "free"}, {"encoder": "cnn", "pose_sigma": (5.0, 0.1)},
                 {"pose_model": "banana"}):  # fmt: skip
         with pytest.raises(ConfigError, match="pose_model"):
-            from_dict(ModelConfig, {**TINY_MODEL, **bad}).validate()
+            from_dict(ModelConfig, tiny_model(**bad)).validate()

@@ -110,11 +110,12 @@ def test_bad_sensor_names_are_refused(spec, message):
 
 def test_evaluate_through_the_sensor_writes_its_own_tables(tiny_data, tmp_path, capsys):
     from activescene.cli import main
+    from activescene.config import from_dict
     from activescene.models import ModelConfig, build_model
     from activescene.models.io import save_model
-    from conftest import TINY_MODEL
+    from conftest import tiny_model
 
-    save_model(build_model(ModelConfig(**{**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "run" / "checkpoint")
+    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map"))), tmp_path / "run" / "checkpoint")
     args = ["evaluate", str(tmp_path / "run"), "--data", str(tiny_data / "occluded" / "test"), "--quiet",
             "--bootstrap", "10"]  # fmt: skip
     assert main([*args, "--sensor-noise", "kinect@2"]) == 0

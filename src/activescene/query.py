@@ -158,7 +158,7 @@ class Scene:
     def perceive(self, rgb: np.ndarray, depth: np.ndarray, motion=None) -> Scene:
         """Take in one view, ``rgb`` (H, W, 3) uint8 and ``depth`` (H, W) float32 metres (0 = no hit), or a
         sequence of them in order, (T, H, W, 3) and (T, H, W); H = W the model's resolution, as ``read_scenes``
-        yields them. ``motion`` (3,) or (T, 3), for a model that takes odometry (``model.odometry``): how the
+        yields them. ``motion`` (3,) or (T, 3), for a model that takes odometry (``model.scene_map.odometry``): how the
         camera moved into the frame, as (dx, dy) metres in the previous view's ego frame (x right, y forward)
         and the change of heading in radians; the first frame's is not read. Returns the scene, for
         chaining."""
@@ -196,10 +196,10 @@ class Scene:
     def _placer(self, motion):
         """How an odometry model places the next frame (``SceneMapEncoder.place``: from the last frame's pose and
         variance, kept here, and ``motion``); None for a model without odometry."""
-        if not self.model.config.odometry:
+        if not self.model.config.scene_map.odometry:
             if motion is not None:
                 raise ConfigError("motion: this model places each frame by its own pose estimate and takes no "
-                                  "motion (model.odometry is false)")  # fmt: skip
+                                  "motion (model.scene_map.odometry is false)")  # fmt: skip
             return None
         if self.frames == 0:  # nothing moved into the first frame: a motion given is checked, not read
             if motion is not None:
@@ -207,7 +207,7 @@ class Scene:
             step = torch.zeros(1, 3)
         elif motion is None:
             raise ConfigError("this model places each frame by the camera's motion since the last one "
-                              "(model.odometry): pass motion=(dx, dy, dheading)")  # fmt: skip
+                              "(model.scene_map.odometry): pass motion=(dx, dy, dheading)")  # fmt: skip
         else:
             step = torch.tensor(_motion_array(motion, (3,)), dtype=torch.float32)[None]
 
@@ -226,8 +226,10 @@ class Scene:
             if not 0 <= int(v) < record.rgb.shape[0]:
                 raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")
         views = [int(v) for v in views]
-        motion = odometry(record.meta, np.asarray(views)) if self.model.config.odometry else [None] * len(views)
-        if self.model.config.odometry and self.frames:  # the first of these follows the last frame perceived
+        motion = (
+            odometry(record.meta, np.asarray(views)) if self.model.config.scene_map.odometry else [None] * len(views)
+        )
+        if self.model.config.scene_map.odometry and self.frames:  # the first of these follows the last frame perceived
             raise ConfigError("perceive_record: a model with odometry needs the motion from the last frame; start a "
                               "new scene (model.observe()) or call perceive with motion")  # fmt: skip
         for v, m in zip(views, motion, strict=True):
@@ -293,7 +295,7 @@ class Scene:
         if self._net.encoder.embedding_kind == "map":
             reach = float(np.hypot(*self.to_room((x, y, z))[:2]))
         else:
-            reach = float(np.hypot(x, y - self.model.config.ring_radius))
+            reach = float(np.hypot(x, y - self.model.config.scene_map.ring_radius))
         if reach > OBJECT_REACH or not OBJECT_HEIGHTS[0] <= z <= OBJECT_HEIGHTS[1]:
             return [] if top_k else None
         pred = self._ask(

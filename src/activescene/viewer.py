@@ -101,7 +101,7 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
     motion = None
     if scene is not None:
         check_camera(f"scene {record.key}", record.meta, model.config.rig())
-        if model.config.odometry:  # told the true motion between the views, as perceive_record does
+        if model.config.scene_map.odometry:  # told the true motion between the views, as perceive_record does
             motion = odometry(record.meta, np.asarray(views))
     for t, v in enumerate(views):
         rec.set_time("frame", sequence=t)

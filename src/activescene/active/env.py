@@ -111,9 +111,8 @@ class FrameModel:
             low, high = self.model.encoder.embedding_bounds
             return spaces.Box(low, high, (self.model.embedding_size,), np.float32)
         if self.observation == "map":
-            bound = float(np.finfo(np.float32).max)
-            return spaces.Box(-bound, bound, (c.map_levels * (c.map_cell_channels + 3), c.map_size, c.map_size),
-                              np.float32)  # fmt: skip
+            bound, m = float(np.finfo(np.float32).max), c.scene_map
+            return spaces.Box(-bound, bound, (m.levels * (m.cell_channels + 3), m.size, m.size), np.float32)
         return frame
 
     @torch.no_grad()
@@ -342,7 +341,7 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
     largest discrete move of 5 views).
 
     ``rig="free"``: drive in the plane as a robot does, for a model that estimates its full pose
-    (``model.pose_model: free``). The action is a (3,) float32 array in [-1, 1]: a step to the camera's right
+    (``model.scene_map.pose_model: free``). The action is a (3,) float32 array in [-1, 1]: a step to the camera's right
     and forward, as fractions of ``max_step_m``, and a turn of the heading (counter-clockwise), as a fraction
     of ``max_turn_deg``. The foot point is then kept between the free rig's distances from the room's centre
     (``camera.free_radius``: clear of the objects and inside the walls), moved radially onto the nearest
@@ -361,8 +360,8 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
         if rig == "free" and self.model.config.rig().get("rig") == "ring":
             raise ConfigError("rig 'free' takes the camera off the ring, but this model's pose head places it on "
-                              "the ring (model.pose_model: ring); use a model that estimates its full pose "
-                              "(model.pose_model: free, without odometry)")  # fmt: skip
+                              "the ring (model.scene_map.pose_model: ring); use a model that estimates its full pose "
+                              "(model.scene_map.pose_model: free, without odometry)")  # fmt: skip
         self.rig, self.max_turn_deg, self.max_step_m = rig, max_turn_deg, max_step_m
         self.action_space = spaces.Box(-1.0, 1.0, (1 if rig == "ring" else 3,), np.float32)
         self._renderer = None

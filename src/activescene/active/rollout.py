@@ -45,8 +45,8 @@ def select_views(batch: dict[str, torch.Tensor], rows: torch.Tensor, views: torc
 
 def check_no_odometry(model: SceneModel) -> None:
     """Active vision and its environments observe views by index and do not pass the agent's motion yet."""
-    if model.config.odometry:
-        raise ConfigError("this model places its frames by the agent's motion (model.odometry), which active "
+    if model.config.scene_map.odometry:
+        raise ConfigError("this model places its frames by the agent's motion (model.scene_map.odometry), which active "
                           "vision does not pass yet; use a model without odometry")  # fmt: skip
 
 

@@ -265,8 +265,8 @@ def make_clip(
     (``pixel_labels``) and the camera's (``view_poses``). ``sensor``: the input frames as that camera would
     have seen them (``activescene.data.sensor``; drawn from ``rng`` after the targets); the targets stay true.
     ``odometry`` (T, 3): the motion into each frame (``odometry``), an input for the models that take it
-    (``model.odometry``), with an error of ``odometry_noise`` (drawn last; 0: the true motion, nothing drawn, so
-    a model without odometry sees exactly the clips it always did)."""
+    (``model.scene_map.odometry``), with an error of ``odometry_noise`` (drawn last; 0: the true motion, nothing
+    drawn, so a model without odometry sees exactly the clips it always did)."""
     clip = clip_targets(record.meta, record.mask, views, max_objects, rng)
     rgb, depth = record.rgb[views], record.depth[views]
     if sensor is not None:
@@ -487,7 +487,11 @@ def evaluation_dataset(
                        odometry_noise=odometry_noise)  # fmt: skip
 
 
-RIG_FIELDS = {"fov_deg": "model.fov_deg", "radius": "model.ring_radius", "mount_height": "model.mount_height"}
+RIG_FIELDS = {
+    "fov_deg": "model.fov_deg",
+    "radius": "model.scene_map.ring_radius",
+    "mount_height": "model.scene_map.mount_height",
+}
 """The scene JSON's camera fields a model is built for, and the model field that holds each."""
 
 
@@ -510,7 +514,7 @@ def check_camera(path: Path | str, meta: dict[str, Any], expected: dict[str, flo
     rig = camera.get("rig", "ring")
     if "rig" in expected and rig != expected["rig"]:
         raise DatasetError(f"{path}: its cameras are a {rig} rig, the model was built for the {expected['rig']} "
-                           "(camera.rig; docs/world.md; model.pose_model: free reads any rig)")  # fmt: skip
+                           "(camera.rig; docs/world.md; model.scene_map.pose_model: free reads any rig)")  # fmt: skip
     for name, value in expected.items():
         if name == "rig":
             continue

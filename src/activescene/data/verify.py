@@ -74,7 +74,14 @@ def check_record(record, where: str) -> list[str]:
         problems.append(f"{where}: mask shows an obstacle in a scene without one")
     counts = np.stack([np.bincount(m.reshape(-1), minlength=256) for m in record.mask])
     for v, view in enumerate(views):
-        for obj in view.get("objects", []):
+        objects = view.get("objects", []) if isinstance(view, dict) else None
+        well_formed = isinstance(objects, list) and all(
+            isinstance(o, dict) and isinstance(o.get("id"), int) and 0 <= o["id"] < 256 for o in objects
+        )
+        if not well_formed:  # a damaged JSON that still parses (its checksum mismatch is reported too)
+            problems.append(f"{where}: view {v}: 'objects' must list objects with an integer 'id' in 0..255")
+            break
+        for obj in objects:
             found = counts[v, obj["id"]]
             if found != obj.get("pixels"):
                 problems.append(f"{where}: view {v} object {obj['id']}: 'pixels' {obj.get('pixels')}, mask has {found}")

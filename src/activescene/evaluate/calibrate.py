@@ -31,7 +31,7 @@ from activescene.models.io import CHECKSUMS, CONFIG, model_folder, read_model_co
 from activescene.models.model import SceneModel
 from activescene.progress import bar
 
-DECODING_FIELDS = {"list_threshold", "pose_sigma", "q_margin"}
+DECODING_FIELDS = {"list_threshold", "scene_map.pose_sigma", "q_margin"}
 """Model config fields that are decision rules, not weights: chosen on val after training (``set_decoding``)."""
 THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7)
 """The candidate thresholds ``calibrate`` tries (0.5, the thesis's, among them)."""
@@ -101,9 +101,10 @@ def set_list_threshold(path: Path | str, threshold: float, force: bool = False) 
 
 
 def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) -> Path:
-    """Write decision rules (model config fields that change no weight: ``list_threshold``, ``pose_sigma``) into
-    a model folder's (or a run's newest checkpoint's) ``model.json`` and re-write its checksums; returns the
-    folder. Refused for a bundled model unless ``force``, as ``set_list_threshold``."""
+    """Write decision rules (model config fields that change no weight, by their dotted names under ``model``:
+    ``list_threshold``, ``scene_map.pose_sigma``, ``q_margin``) into a model folder's (or a run's newest
+    checkpoint's) ``model.json`` and re-write its checksums; returns the folder. Refused for a bundled model
+    unless ``force``, as ``set_list_threshold``."""
     if not set(fields) <= DECODING_FIELDS:
         raise ConfigError(f"only decision rules are set on a trained model ({sorted(DECODING_FIELDS)}), got "
                           f"{sorted(fields)}")  # fmt: skip
@@ -111,7 +112,14 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) 
         check_writable(path)
     folder = model_folder(path)
     config = read_model_config(folder)
-    new = from_dict(ModelConfig, {**to_dict(config), **fields})
+    data = to_dict(config)
+    for key, value in fields.items():
+        *sections, leaf = key.split(".")
+        node = data
+        for section in sections:
+            node = node[section]
+        node[leaf] = value
+    new = from_dict(ModelConfig, data)
     new.validate()
     record = json.loads((folder / CHECKSUMS).read_text())
     (folder / CONFIG).write_text(json.dumps(to_dict(new), indent=1) + "\n")
@@ -134,7 +142,7 @@ def pose_sigma_curve(
 
     from activescene.evaluate.scoring import score_dataset
 
-    if not model.config.odometry:
+    if not model.config.scene_map.odometry:
         raise ConfigError("pose_sigma weighs a model's pose estimates against its odometry; this model takes none")
     for part in parts:
         check_part(part, ("val",), "--data")
@@ -148,8 +156,8 @@ def pose_sigma_curve(
         with bar(len(sigmas) * len(parts), "pose_sigma", progress, "part") as shown:
             for sigma in sigmas:
                 # None: embed_batch passes no motion, so every frame is placed by its own estimate.
-                config = dataclasses.replace(mc, odometry=False, pose_sigma=()) if sigma is None else (
-                    dataclasses.replace(mc, pose_sigma=tuple(sigma)))  # fmt: skip
+                placing = dict(odometry=False, pose_sigma=()) if sigma is None else dict(pose_sigma=tuple(sigma))
+                config = dataclasses.replace(mc, scene_map=dataclasses.replace(mc.scene_map, **placing))
                 config.validate()
                 model.config = encoder.config = config
                 row = {}

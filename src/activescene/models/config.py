@@ -2,11 +2,82 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from activescene.config import from_dict
 from activescene.data.clips import ODOMETRY_NOISE
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
+
+
+@dataclass(frozen=True)
+class SceneMapConfig:
+    """``model.scene_map``: what only the ``scene_map`` encoder reads (``activescene.models.scene_map``): the map's
+    size and widths, the backbone's, and how each frame's camera pose is found."""
+
+    memory: bool = True
+    """Keep the map from frame to frame (false: each frame's map alone, the memoryless twin)."""
+    size: int = 16
+    """Cells along each side of the map."""
+    extent: float = 1.0
+    """The map covers [-extent, extent]^2 metres around the room's centre (objects lie within 0.85 m of it)."""
+    levels: int = 2
+    """Height levels of one object height each (stacks are two high)."""
+    cell_channels: int = 8
+    """Numbers per cell and level: the embedding is levels x size^2 x these, plus the pose
+    (``geometry.POSE_SIZE``)."""
+    stem_channels: int = 32
+    """Width of the backbone's half-resolution stem."""
+    feature_channels: int = 32
+    """Width of the dense feature map that is lifted into the room."""
+    blocks: int = 2
+    """Residual blocks at a quarter of the resolution."""
+    evidence_channels: int = 32
+    """Width of what a frame writes into a cell, before the memory's gated update."""
+    reader_channels: int = 32
+    """Width of the decoded map the streams read."""
+    pose_weight: float = 1.0
+    """Weight of the loss of its pose head (the camera's pose as targets)."""
+    pose_model: str = "ring"
+    """What its pose head estimates from each frame. ``ring`` (the thesis's rig): the azimuth on a ring of
+    ``ring_radius`` at ``mount_height`` and the tilt; such a model reads ring data only. ``free``: the full pose
+    (foot point, heading, height, tilt), so it reads any rig with its field of view (ring, free, path;
+    docs/world.md)."""
+    odometry: bool = False
+    """Take the agent's own motion into each frame as an input (a clip's ``odometry``, with its error,
+    ``data.clips.ODOMETRY_NOISE``), as a robot has it: every frame after the first is placed from the last by
+    the motion (``geometry.place_step``), so the map needs no room that tells where the camera stands (uniform
+    walls). False: each frame is placed by its own estimate."""
+    pose_sigma: tuple[float, ...] = ()
+    """With ``odometry``: the error of the pose head's own heading and foot point, (degrees, metres). Each frame
+    is then placed by a Kalman filter of the dead-reckoned pose and the head's estimate, so long moves lean on
+    the estimate and the drift stays bounded; empty (the default): pure dead reckoning. Measured on a val part
+    (docs/world.md, "Odometry"); a decision rule, not a weight: set it on a trained model's model.json."""
+    mount_height: float = 0.4
+    """``pose_model: ring``: the ring's camera height above the floor, metres (a ``free`` model estimates it)."""
+    ring_radius: float = 1.2
+    """``pose_model: ring``: the radius of the ring of views, metres (a ``free`` model estimates where it
+    stands)."""
+
+    def check(self, encoder: str) -> None:
+        """Refuse what cannot be built; ``encoder``: the model's (the pose fields are scene_map's alone)."""
+        if self.pose_model not in ("ring", "free"):
+            raise ConfigError(f"model.scene_map.pose_model: expected ring or free, got {self.pose_model!r}")
+        if encoder != "scene_map" and (self.pose_model != "ring" or self.pose_sigma or self.odometry):
+            raise ConfigError(f"model.scene_map.pose_model / odometry / pose_sigma: only scene_map estimates a "
+                              f"pose; {encoder} has none (leave them at their defaults)")  # fmt: skip
+        if self.pose_sigma and (len(self.pose_sigma) != 2 or min(self.pose_sigma) <= 0 or not self.odometry):
+            raise ConfigError(f"model.scene_map.pose_sigma: expected (degrees, metres), both positive, for a model "
+                              f"with odometry; got {list(self.pose_sigma)} (odometry {self.odometry})")  # fmt: skip
+        if encoder == "scene_map" and self.pose_weight <= 0:
+            raise ConfigError("model.scene_map.pose_weight: scene_map places what it sees with its pose estimate; "
+                              "a weight of 0 would leave the pose head untrained")  # fmt: skip
+        for name in ("size", "levels", "cell_channels", "stem_channels", "feature_channels", "evidence_channels",
+                     "reader_channels"):  # fmt: skip
+            if getattr(self, name) < 1:
+                raise ConfigError(f"model.scene_map.{name}: must be positive, got {getattr(self, name)}")
+        if self.extent <= 0:
+            raise ConfigError(f"model.scene_map.extent: must be positive, got {self.extent}")
 
 
 @dataclass(frozen=True)
@@ -63,51 +134,10 @@ class ModelConfig:
     dense_layer: int = 2
     """``cnn``, ``cnn_lstm``: the dense head reads the map after this many convolutions (``convlstm``: the
     map its cell reads; ``scene_map``: its half-resolution map)."""
-    pose_weight: float = 1.0
-    """``scene_map``: weight of the loss of its pose head (the camera's pose as targets)."""
-    pose_model: str = "ring"
-    """``scene_map``: what its pose head estimates from each frame. ``ring`` (the thesis's rig): the azimuth on
-    a ring of ``ring_radius`` at ``mount_height`` and the tilt; such a model reads ring data only. ``free``:
-    the full pose (foot point, heading, height, tilt), so it reads any rig with its field of view (ring, free,
-    path; docs/world.md)."""
-    map_memory: bool = True
-    """``scene_map``: keep the map from frame to frame (false: each frame's map alone, the memoryless twin)."""
-    map_size: int = 16
-    """``scene_map``: cells along each side of the map."""
-    map_extent: float = 1.0
-    """``scene_map``: the map covers [-extent, extent]^2 metres around the room's centre (objects lie within
-    0.85 m of it)."""
-    map_levels: int = 2
-    """``scene_map``: height levels of one object height each (stacks are two high)."""
-    map_cell_channels: int = 8
-    """``scene_map``: numbers per cell and level: the embedding is levels x size^2 x these, plus 3 for the pose."""
-    map_stem_channels: int = 32
-    """``scene_map``: width of the backbone's half-resolution stem."""
-    map_feature_channels: int = 32
-    """``scene_map``: width of the dense feature map that is lifted into the room."""
-    map_blocks: int = 2
-    """``scene_map``: residual blocks at a quarter of the resolution."""
-    map_evidence_channels: int = 32
-    """``scene_map``: width of what a frame writes into a cell, before the memory's gated update."""
-    map_reader_channels: int = 32
-    """``scene_map``: width of the decoded map the streams read."""
     fov_deg: float = 90.0
     """The rig's horizontal field of view (docs/world.md): ``scene_map`` lifts pixels with it."""
-    odometry: bool = False
-    """``scene_map``: take the agent's own motion into each frame as an input (a clip's ``odometry``, with its
-    error, ``data.clips.ODOMETRY_NOISE``), as a robot has it: every frame after the first is placed from the last
-    by the motion (``geometry.place_step``), so the map needs no room that tells where the camera stands
-    (uniform walls). False: each frame is placed by its own estimate."""
-    pose_sigma: tuple[float, ...] = ()
-    """With ``odometry``: the error of the pose head's own heading and foot point, (degrees, metres). Each frame
-    is then placed by a Kalman filter of the dead-reckoned pose and the head's estimate, so long moves lean on
-    the estimate and the drift stays bounded; empty (the default): pure dead reckoning. Measured on a val part
-    (docs/world.md, "Odometry"); a decision rule, not a weight: set it on a trained model's model.json."""
-    mount_height: float = 0.4
-    """``pose_model: ring``: the ring's camera height above the floor, metres (a ``free`` model estimates it)."""
-    ring_radius: float = 1.2
-    """``pose_model: ring``: the radius of the ring of views, metres (a ``free`` model estimates where it
-    stands)."""
+    scene_map: SceneMapConfig = field(default_factory=lambda: SceneMapConfig())
+    """``encoder: scene_map`` only: its map, backbone and pose (``model.scene_map.*``)."""
     q_values: bool = False
     """Add the active-vision head: 7 action values from the embedding (trained by ``train.active``)."""
     q_detach_embedding: bool = True
@@ -123,17 +153,22 @@ class ModelConfig:
     leads by more than this (0: plain argmax). A decision rule, not a weight: chosen on a val part
     (docs/active.md)."""
 
+    def __post_init__(self) -> None:
+        if isinstance(self.scene_map, dict):  # ModelConfig(scene_map={...}), as a config file gives it
+            object.__setattr__(self, "scene_map", from_dict(SceneMapConfig, self.scene_map, "model.scene_map"))
+
     def motion_noise(self) -> float:
         """The error of the motion this model's clips tell it (``data.clips.make_clip``'s ``odometry_noise``): the
         odometry error for a model that takes odometry, 0 (nothing drawn) for one that does not."""
-        return ODOMETRY_NOISE if self.odometry else 0.0
+        return ODOMETRY_NOISE if self.scene_map.odometry else 0.0
 
     def rig(self) -> dict[str, float | str]:
         """The cameras this model is built for, as the scene JSON names them (``data.clips.check_camera``): the
         field of view always; the ring, its radius and height unless the model estimates its full pose."""
-        if self.encoder == "scene_map" and self.pose_model == "free":
+        if self.encoder == "scene_map" and self.scene_map.pose_model == "free":
             return {"fov_deg": self.fov_deg}
-        return {"fov_deg": self.fov_deg, "rig": "ring", "radius": self.ring_radius, "mount_height": self.mount_height}
+        ring = self.scene_map
+        return {"fov_deg": self.fov_deg, "rig": "ring", "radius": ring.ring_radius, "mount_height": ring.mount_height}
 
     def validate(self) -> None:
         # The registries are full here: importing this module ran ``activescene.models``' __init__, which imports
@@ -157,25 +192,13 @@ class ModelConfig:
             raise ConfigError(f"model.norm: expected batch, layer or none, got {self.norm!r}")
         if self.matching not in ("hungarian", "closest_first"):
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
-        if self.pose_model not in ("ring", "free"):
-            raise ConfigError(f"model.pose_model: expected ring or free, got {self.pose_model!r}")
-        if self.encoder != "scene_map" and (self.pose_model != "ring" or self.pose_sigma):
-            raise ConfigError(f"model.pose_model / pose_sigma: only scene_map estimates a pose; {self.encoder} has "
-                              "none (leave pose_model: ring and pose_sigma empty)")  # fmt: skip
-        if self.odometry and self.encoder != "scene_map":
-            raise ConfigError(f"model.odometry: only scene_map places its frames by a pose; {self.encoder} cannot")
+        self.scene_map.check(self.encoder)
         if self.encoder == "scene_map":
             if self.resolution % 4:
                 raise ConfigError(f"model.resolution: scene_map needs a multiple of 4, got {self.resolution}")
-            if self.odometry and (self.q_values or self.q_head != "mlp"):
-                raise ConfigError("model.odometry: active vision does not pass the agent's motion yet; a model "
-                                  "with odometry has no Q stream")  # fmt: skip
-            if self.pose_sigma and (len(self.pose_sigma) != 2 or min(self.pose_sigma) <= 0 or not self.odometry):
-                raise ConfigError(f"model.pose_sigma: expected (degrees, metres), both positive, for a model with "
-                                  f"odometry; got {list(self.pose_sigma)} (odometry {self.odometry})")  # fmt: skip
-            if self.pose_weight <= 0:
-                raise ConfigError("model.pose_weight: scene_map places what it sees with its pose estimate; "
-                                  "a weight of 0 would leave the pose head untrained")  # fmt: skip
+            if self.scene_map.odometry and (self.q_values or self.q_head != "mlp"):
+                raise ConfigError("model.scene_map.odometry: active vision does not pass the agent's motion yet; a "
+                                  "model with odometry has no Q stream")  # fmt: skip
         if self.q_head not in ("mlp", "views"):
             raise ConfigError(f"model.q_head: expected mlp or views, got {self.q_head!r}")
         if self.q_head == "views" and self.encoder != "scene_map":
@@ -184,18 +207,12 @@ class ModelConfig:
             raise ConfigError(f"model.q_margin: must be 0 or more, got {self.q_margin}")
         if self.q_channels < 1:
             raise ConfigError(f"model.q_channels: must be positive, got {self.q_channels}")
-        if self.dense_weight < 0 or self.pose_weight < 0:
-            raise ConfigError("model.dense_weight and model.pose_weight must not be negative")
+        if self.dense_weight < 0:
+            raise ConfigError("model.dense_weight must not be negative")
         if not 1 <= self.dense_layer <= self.conv_layers:
             raise ConfigError(
                 f"model.dense_layer: must lie in 1..conv_layers ({self.conv_layers}), got {self.dense_layer}"
             )
-        for name in ("map_size", "map_levels", "map_cell_channels", "map_stem_channels", "map_feature_channels",
-                     "map_evidence_channels", "map_reader_channels"):  # fmt: skip
-            if getattr(self, name) < 1:
-                raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")
-        if self.map_extent <= 0:
-            raise ConfigError(f"model.map_extent: must be positive, got {self.map_extent}")
         for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")

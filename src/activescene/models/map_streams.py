@@ -97,7 +97,8 @@ class MapReader(nn.Module):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        G, L, D, H = config.map_size, config.map_levels, config.map_cell_channels, config.map_reader_channels
+        m = config.scene_map
+        G, L, D, H = m.size, m.levels, m.cell_channels, m.reader_channels
         self.size, self.levels, self.cell = G, L, D
         centres = (torch.arange(G, dtype=torch.float32) + 0.5) / G * 2 - 1
         self.register_buffer("coords", torch.stack(torch.meshgrid(centres, centres, indexing="xy"), 0), False)
@@ -130,7 +131,7 @@ class _MapGeometry:
     """Room <-> ego and room <-> map-unit conversions shared by the map streams."""
 
     def _setup_geometry(self, config: ModelConfig) -> None:
-        self.extent = config.map_extent
+        self.extent = config.scene_map.extent
 
     def to_map(self, view: MapView, ego_xy: torch.Tensor) -> torch.Tensor:
         """Ego xy (B, T, ..., 2) -> map units of the room point, [-1, 1] across the map."""
@@ -146,7 +147,7 @@ class MapPositionToClass(_MapGeometry, PositionToClass):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self._setup_geometry(config)
-        self.head = mlp(config.map_reader_channels + 1 + 2 * HEIGHT_FREQUENCIES, config.head_hidden, NC + NS)
+        self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES, config.head_hidden, NC + NS)
 
     def forward(self, view, batch):
         position = batch["position"]
@@ -165,8 +166,8 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self._setup_geometry(config)
-        H, h = config.map_reader_channels, config.head_hidden
-        self.levels = config.map_levels
+        H, h = config.scene_map.reader_channels, config.head_hidden
+        self.levels = config.scene_map.levels
         self.tan_half = math.tan(math.radians(config.fov_deg) / 2)
         self.register_buffer("depths", torch.linspace(self.near, self.far, self.samples), persistent=False)
         inputs = H + 1 + 2 * HEIGHT_FREQUENCIES
@@ -210,7 +211,7 @@ class ClassAttention(nn.Module):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        H, G, L = config.map_reader_channels, config.map_size, config.map_levels
+        H, G, L = config.scene_map.reader_channels, config.scene_map.size, config.scene_map.levels
         self.query = nn.Sequential(nn.Linear(NC + NS, config.head_hidden), nn.LeakyReLU(0.1),
                                    nn.Linear(config.head_hidden, H))  # fmt: skip
         self.key = nn.Conv2d(H, H, 1)
@@ -246,7 +247,7 @@ class MapClassToPosition(_MapGeometry, ClassToPosition):
         Stream.__init__(self, config)
         self._setup_geometry(config)
         self.attend = ClassAttention(config)
-        self.head = mlp(3 * config.map_reader_channels + NC + NS, config.head_hidden, 3)
+        self.head = mlp(3 * config.scene_map.reader_channels + NC + NS, config.head_hidden, 3)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
@@ -265,7 +266,7 @@ class MapStacking(Stacking):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self.attend = ClassAttention(config)
-        self.head = mlp(3 * config.map_reader_channels + NC + NS, config.head_hidden, 3)
+        self.head = mlp(3 * config.scene_map.reader_channels + NC + NS, config.head_hidden, 3)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
@@ -280,7 +281,7 @@ class MapNeighbourClass(NeighbourClass):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self.attend = ClassAttention(config)
-        self.head = mlp(3 * config.map_reader_channels + NC + NS, config.head_hidden, NC + 1 + NS + 1)
+        self.head = mlp(3 * config.scene_map.reader_channels + NC + NS, config.head_hidden, NC + 1 + NS + 1)
 
     def forward(self, view, batch):
         query = class_query(batch, view.features.shape[1])
@@ -306,7 +307,7 @@ class MapEnumerate(_MapGeometry, Enumerate):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self._setup_geometry(config)
-        G, L, H = config.map_size, config.map_levels, config.map_reader_channels
+        G, L, H = config.scene_map.size, config.scene_map.levels, config.scene_map.reader_channels
         self.size, self.levels = G, L
         self.outputs = 1 + NC + NS + 2
         self.head = nn.Sequential(nn.Conv2d(H, H, 1), nn.LeakyReLU(0.1), nn.Conv2d(H, self.outputs, 1))

@@ -57,12 +57,12 @@ class SceneModel(nn.Module):
 
     def embed(self, frames: torch.Tensor, motion: torch.Tensor | None = None) -> torch.Tensor:
         """frames (B, T, 4, H, W) -> embeddings (B, T, E); ``motion`` (B, T, 3), the clip's ``odometry``, for a
-        model that takes it (``model.odometry``)."""
+        model that takes it (``model.scene_map.odometry``)."""
         return self.encoder(frames) if motion is None else self.encoder(frames, motion)
 
     def embed_batch(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """A batch of clips -> embeddings (B, T, E), with the clips' odometry for a model that takes it."""
-        return self.embed(batch["frames"], batch["odometry"] if self.config.odometry else None)
+        return self.embed(batch["frames"], batch["odometry"] if self.config.scene_map.odometry else None)
 
     def read(self, emb: torch.Tensor):
         """What the streams read from embeddings (B, T, E): the embeddings themselves, or the decoded map."""
@@ -90,14 +90,14 @@ class SceneModel(nn.Module):
         return {name: stream.loss(stream(view, batch), batch, per_step) for name, stream in self.streams.items()}
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        motion = batch["odometry"] if self.config.odometry else None
+        motion = batch["odometry"] if self.config.scene_map.odometry else None
         emb, aux = (
             self.encoder.encode(batch["frames"]) if motion is None else self.encoder.encode(batch["frames"], motion)
         )
         losses = self.stream_losses(emb, batch)
         total = torch.stack(list(losses.values())).sum()
-        extra = dense_losses(aux, batch, full_pose=self.config.pose_model == "free")
-        weights = {"seg": self.config.dense_weight, "pose": self.config.pose_weight}
+        extra = dense_losses(aux, batch, full_pose=self.config.scene_map.pose_model == "free")
+        weights = {"seg": self.config.dense_weight, "pose": self.config.scene_map.pose_weight}
         for name, value in extra.items():
             total = total + weights[name] * value
         losses.update(extra)

@@ -3,24 +3,26 @@
 Each frame goes through a small convolutional backbone that keeps a dense
 feature map (half the input resolution) and learns, from per-pixel labels,
 what every pixel shows. A pose head estimates, from the same frame, where the
-camera stands and how it is turned (``pose_model``): on the ring of the
+camera stands and how it is turned (``model.scene_map.pose_model``): on the ring of the
 thesis's rig its azimuth and tilt, or on any rig its full pose (foot point,
 heading, height, tilt); no pose is ever an input. With those estimates and
 the frame's own depth, every feature is lifted to a point in the room and
 splatted into a grid of cells over the object disc,
-``map_size`` x ``map_size`` cells and ``map_levels`` height levels of one
+``size`` x ``size`` cells and ``levels`` height levels of one
 object height each (a stack is two objects high). A gated recurrent cell per
 cell merges what the frame saw there into the memory; cells the frame does not
 see keep what they held, so objects that leave the view or hide behind the
 obstacle stay on the map.
 
-The scene embedding is the map (``map_levels * map_size**2 * map_cell_channels``
+The scene embedding is the map (``levels * size**2 * cell_channels``
 numbers) and the current pose estimate (``geometry.POSE_FIELDS``), so it
 answers in the ego frame of the latest view (``activescene.models.map_streams``).
 
 The intrinsics are the dataset's (``ModelConfig.fov_deg``, checked against its
 manifest); a ``ring`` pose model also takes the ring's radius and camera height
 as given (``ring_radius``, ``mount_height``), a ``free`` one estimates them.
+
+Every field this encoder alone reads is in ``model.scene_map`` (``SceneMapConfig``).
 """
 
 from __future__ import annotations
@@ -81,10 +83,11 @@ class DenseBackbone(nn.Module):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
-        c1, c2, cf, norm = config.map_stem_channels, config.channels, config.map_feature_channels, config.conv_norm
+        m = config.scene_map
+        c1, c2, cf, norm = m.stem_channels, config.channels, m.feature_channels, config.conv_norm
         self.stem = nn.Sequential(he_conv(4, c1, 5), conv_norm(norm, c1), nn.LeakyReLU(0.1))
         self.down = nn.Sequential(he_conv(c1, c2, 3), conv_norm(norm, c2), nn.LeakyReLU(0.1))
-        self.blocks = nn.Sequential(*[ResidualBlock(c2, norm) for _ in range(config.map_blocks)])
+        self.blocks = nn.Sequential(*[ResidualBlock(c2, norm) for _ in range(m.blocks)])
         self.fuse = nn.Sequential(
             nn.Conv2d(c1 + c2, cf, 1), conv_norm(norm, cf), nn.LeakyReLU(0.1),
             he_conv(cf, cf, 3, stride=1), conv_norm(norm, cf), nn.LeakyReLU(0.1),
@@ -113,15 +116,15 @@ class SceneMapEncoder(Encoder):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config
-        G, L = config.map_size, config.map_levels
-        self.size, self.levels, self.cell = G, L, config.map_cell_channels
+        G, L = config.scene_map.size, config.scene_map.levels
+        self.size, self.levels, self.cell = G, L, config.scene_map.cell_channels
         self.backbone = DenseBackbone(config)
-        cf = config.map_feature_channels
+        cf = config.scene_map.feature_channels
         self.seg = DenseHead(cf) if config.dense_weight > 0 else None
         h = config.head_hidden
-        self.pose_model = config.pose_model
+        self.pose_model = config.scene_map.pose_model
         c2 = self.backbone.global_channels
-        if config.pose_model == "ring":  # the azimuth and tilt from the context map's mean (cos, sin, tilt)
+        if config.scene_map.pose_model == "ring":  # the azimuth and tilt from the context map's mean (cos, sin, tilt)
             self.pose_map = None
             self.pose = nn.Sequential(nn.Linear(c2, h), nn.LeakyReLU(0.1), nn.Linear(h, 3))
         else:  # where the camera stands needs where in the frame the walls are: the map itself, with its depth
@@ -132,12 +135,12 @@ class SceneMapEncoder(Encoder):
             self.pose = nn.Sequential(nn.Linear(32 * 16, h), nn.LeakyReLU(0.1), nn.Linear(h, 7))
         self.height_frequencies = 3
         self.value = nn.Sequential(
-            nn.Linear(cf + 1 + 2 * self.height_frequencies, config.map_evidence_channels), nn.LeakyReLU(0.1),
-            nn.Linear(config.map_evidence_channels, config.map_evidence_channels),
+            nn.Linear(cf + 1 + 2 * self.height_frequencies, config.scene_map.evidence_channels), nn.LeakyReLU(0.1),
+            nn.Linear(config.scene_map.evidence_channels, config.scene_map.evidence_channels),
         )  # fmt: skip
-        self.memory = nn.GRUCell(config.map_evidence_channels + 1, self.cell)
+        self.memory = nn.GRUCell(config.scene_map.evidence_channels + 1, self.cell)
         self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
-        self.remember = config.map_memory
+        self.remember = config.scene_map.memory
 
     @property
     def embedding_size(self) -> int:
@@ -169,7 +172,7 @@ class SceneMapEncoder(Encoder):
         z = ego[..., 2]
         level = (z / OBJECT_SIZE).floor().clamp(0, self.levels - 1).long()
         keep = (depth.reshape(N, -1) > 0) & (z > -0.5 * OBJECT_SIZE) & (z < (self.levels + 0.25) * OBJECT_SIZE)
-        cells = (world + c.map_extent) / (2 * c.map_extent) * self.size - 0.5
+        cells = (world + c.scene_map.extent) / (2 * c.scene_map.extent) * self.size - 0.5
         index = cell_index(cells, level, keep, self.size, self.levels).flatten()
         kept = index >= 0  # about a third of the points: only they are worth the value MLP and the scatter
         local = fourier_features((z - level * OBJECT_SIZE).flatten()[kept, None] / OBJECT_SIZE,
@@ -200,7 +203,7 @@ class SceneMapEncoder(Encoder):
         tilt = MAX_TILT * torch.tanh(raw[:, -1] / MAX_TILT)
         unit = F.normalize(raw[:, :2], dim=-1, eps=1e-6)
         if self.pose_model == "ring":
-            return ring_pose(unit, tilt, self.config.ring_radius, self.config.mount_height)
+            return ring_pose(unit, tilt, self.config.scene_map.ring_radius, self.config.scene_map.mount_height)
         position = 2.0 * torch.tanh(raw[:, 2:4] / 2.0)
         height = 0.4 + 0.5 * torch.tanh(raw[:, 4] / 0.5)
         return torch.cat([unit, position, height[:, None], tilt[:, None]], -1)
@@ -247,16 +250,16 @@ class SceneMapEncoder(Encoder):
 
     def track(self, estimates: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
         """Where frames with these estimates (B, T, POSE_SIZE) and motions (B, T, MOTION_SIZE) are placed."""
-        return track_poses(estimates, motion, self.config.motion_noise(), self.config.pose_sigma)
+        return track_poses(estimates, motion, self.config.motion_noise(), self.config.scene_map.pose_sigma)
 
     def place(self, previous, motion: torch.Tensor, estimate: torch.Tensor):
         """One frame's ``geometry.place_step`` with this model's odometry error and ``pose_sigma``."""
-        return place_step(previous, motion, estimate, self.config.motion_noise(), self.config.pose_sigma)
+        return place_step(previous, motion, estimate, self.config.motion_noise(), self.config.scene_map.pose_sigma)
 
     def _check_motion(self, motion: torch.Tensor | None, batch: tuple[int, ...]) -> None:
-        if self.config.odometry and motion is None:
-            raise ConfigError("this model places its frames by the agent's own motion (model.odometry): pass the "
-                              "motion into each frame (odometry, (..., 3): dx, dy in metres, dheading in "
+        if self.config.scene_map.odometry and motion is None:
+            raise ConfigError("this model places its frames by the agent's own motion (model.scene_map.odometry): "
+                              "pass the motion into each frame (odometry, (..., 3): dx, dy in metres, dheading in "
                               "radians)")  # fmt: skip
         if motion is not None and tuple(motion.shape) != (*batch, MOTION_SIZE):
             raise ConfigError(f"motion: expected shape {(*batch, MOTION_SIZE)}, got {tuple(motion.shape)}")

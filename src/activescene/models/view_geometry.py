@@ -29,8 +29,8 @@ def turned_poses(emb: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
 
 def cell_centres(config: ModelConfig, device=None) -> torch.Tensor:
     """(G, G, 2) room xy (metres) of every map cell's centre, rows y and columns x as the map is stored."""
-    G = config.map_size
-    c = ((torch.arange(G, device=device, dtype=torch.float32) + 0.5) / G * 2 - 1) * config.map_extent
+    G = config.scene_map.size
+    c = ((torch.arange(G, device=device, dtype=torch.float32) + 0.5) / G * 2 - 1) * config.scene_map.extent
     return torch.stack(torch.meshgrid(c, c, indexing="xy"), -1)
 
 
@@ -57,7 +57,7 @@ def frustum_cells(
 
 def memory_grid(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
     """The map memory of embeddings (B, E) as (B, L, D, G, G)."""
-    G, L, D = config.map_size, config.map_levels, config.map_cell_channels
+    G, L, D = config.scene_map.size, config.scene_map.levels, config.scene_map.cell_channels
     return emb[:, :-POSE_SIZE].reshape(-1, L, G, G, D).permute(0, 1, 4, 2, 3)
 
 
@@ -97,11 +97,11 @@ def view_grids(config: ModelConfig, emb: torch.Tensor, angles: torch.Tensor, siz
     the grid; row i, column j is the ego point x = (j + 0.5) / S * 2 - 1, y = R - ((i + 0.5) / S * 2 - 1)
     times the map's extent, R the camera's distance from the room's centre. ``S`` is the map's size unless
     told."""
-    S = size or config.map_size
+    S = size or config.scene_map.size
     pose = turned_poses(emb, angles)  # (B, A, POSE_SIZE)
     t = (torch.arange(S, device=emb.device, dtype=emb.dtype) + 0.5) / S * 2 - 1
     gy, gx = torch.meshgrid(t, t, indexing="ij")
     reach = pose[..., POSITION].norm(dim=-1)[..., None, None]  # (B, A, 1, 1)
-    ego = torch.stack([(gx * config.map_extent).expand_as(reach * gx), reach - gy * config.map_extent], -1)
+    ego = torch.stack([(gx * config.scene_map.extent).expand_as(reach * gx), reach - gy * config.scene_map.extent], -1)
     room = ego_to_world(ego, pose[:, :, None, None])
-    return room / config.map_extent
+    return room / config.scene_map.extent

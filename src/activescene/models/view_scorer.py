@@ -52,7 +52,7 @@ class ViewScorer(nn.Module):
     def __init__(self, config: ModelConfig, moves: tuple[int, ...] = ACTIONS) -> None:
         super().__init__()
         self.config = config
-        L, D, C = config.map_levels, config.map_cell_channels, config.q_channels
+        L, D, C = config.scene_map.levels, config.scene_map.cell_channels, config.q_channels
         self.register_buffer("moves", torch.tensor(moves, dtype=torch.float32), persistent=False)
         self.net = nn.Sequential(
             he_conv(L * (D + 3), C, 3), nn.LeakyReLU(0.1),
