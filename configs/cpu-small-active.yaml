@@ -24,8 +24,8 @@ train:
   episodes_per_scene: 4
   epsilon_decay: 0.999
   epsilon_floor: 0.1
-  steps: 1200
+  updates: 1200
   lr: 0.001
-  warmup_steps: 50
+  warmup_updates: 50
   log_every: 25
   checkpoint_every: 100

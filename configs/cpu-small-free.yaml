@@ -20,8 +20,8 @@ train:
   train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train, data/free/occluded/train,
                data/path/occluded/train]
   val_data: [data/cpu-small/occluded/val, data/free/occluded/val, data/path/occluded/val]
-  steps: 2000
+  updates: 2000
   lr: 0.001
-  warmup_steps: 50
+  warmup_updates: 50
   val_every: 500
   checkpoint_every: 250

@@ -6,8 +6,8 @@ extends: cpu-small.yaml
 train:
   init_from: cpu-small
   sensor_noise: kinect@0-2
-  steps: 1000
+  updates: 1000
   lr: 0.001
-  warmup_steps: 50
+  warmup_updates: 50
   val_every: 500
   checkpoint_every: 250

@@ -8,8 +8,8 @@ train:
   train_data: [data/uniform/occluded/train]
   val_data: [data/uniform/occluded/val]
   init_from: cpu-small
-  steps: 1000
+  updates: 1000
   lr: 0.001
-  warmup_steps: 50
+  warmup_updates: 50
   val_every: 500
   checkpoint_every: 250

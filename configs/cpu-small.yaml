@@ -24,9 +24,9 @@ train:
   clip_length: 18         # the evaluation's length (docs/evaluation.md), so the memory is trained as far as it is read
   trajectory: sweep       # each clip circles one way, so hidden objects were usually seen earlier (docs/training.md)
   batch_size: 8           # 8 x 18 frames: 144 frames per update
-  steps: 4000
+  updates: 4000
   lr: 0.002
-  warmup_steps: 200
+  warmup_updates: 200
   num_workers: 0          # on 2 cores a loader process takes a core from training
   log_every: 50
   checkpoint_every: 500

@@ -15,7 +15,7 @@ train:
   val_scenes: 20
   val_every: 50
   batch_size: 4
-  steps: 150
-  warmup_steps: 20
+  updates: 150
+  warmup_updates: 20
   log_every: 10
   checkpoint_every: 50

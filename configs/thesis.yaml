@@ -21,10 +21,10 @@ train:
   val_every: 2000
   batch_size: 32
   clip_length: 9
-  steps: 60000
+  updates: 60000
   optimizer: adamw
   lr: 0.0003
-  warmup_steps: 1000
+  warmup_updates: 1000
   num_workers: 8
   log_every: 50
   checkpoint_every: 2000

@@ -96,11 +96,11 @@ def tiny_run_config(root, **train):
         "train_data": [str(root / "clear" / "train")],
         "batch_size": 4,
         "clip_length": 4,
-        "steps": 6,
+        "updates": 6,
         "log_every": 1,
         "checkpoint_every": 3,
         "num_workers": 0,
-        "warmup_steps": 1,
+        "warmup_updates": 1,
         "lr": 3e-3,
     }
     return from_dict(RunConfig, {"model": tiny_model(**train.pop("model", {})), "train": {**defaults, **train}})

@@ -216,8 +216,8 @@ def test_continuous_environment_drives_a_free_pose_model_off_the_ring(tiny_data,
 
 @pytest.mark.slow
 def test_active_training_runs_and_logs_the_q_loss(tiny_data, tmp_path):
-    supervised = train(tiny_run_config(tiny_data, steps=2), tmp_path / "supervised", progress=False).model
-    config = tiny_run_config(tiny_data, steps=3, active=True, episode_frames=4, model={"q_values": True},
+    supervised = train(tiny_run_config(tiny_data, updates=2), tmp_path / "supervised", progress=False).model
+    config = tiny_run_config(tiny_data, updates=3, active=True, episode_frames=4, model={"q_values": True},
                              init_from=str(tmp_path / "supervised"), lr=0.0)  # fmt: skip
     result = train(config, tmp_path / "run", progress=False)
     assert (tmp_path / "run" / "config.json").exists()
@@ -460,10 +460,10 @@ def test_soft_success_averages_the_listing_over_thresholds(tiny_data, map_model)
 
 @pytest.mark.parametrize("reward", ["success", "soft_success"])
 def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data, tmp_path, reward):
-    supervised = train(tiny_run_config(tiny_data, steps=1, model={"encoder": "scene_map"}), tmp_path / "sup",
+    supervised = train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "sup",
                        progress=False).model  # fmt: skip
     q_head = {"encoder": "scene_map", "q_values": True, "q_head": "views", "q_channels": 4}
-    config = tiny_run_config(tiny_data, steps=12, active=True, q_target="rollout", reward=reward, horizon=2,
+    config = tiny_run_config(tiny_data, updates=12, active=True, q_target="rollout", reward=reward, horizon=2,
                              target_frames=2, episode_frames=4, episodes_per_scene=2, batch_size=2, lr=0.01,
                              init_from=str(tmp_path / "sup"), checkpoint_every=12, model=q_head)  # fmt: skip
     result = train(config, tmp_path / "run", progress=False)

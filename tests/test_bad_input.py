@@ -324,12 +324,12 @@ CASES: dict[str, Case] = {
         files={"c.yaml": "optimiser: {}\n"},
     ),  # fmt: skip
     "train override not yaml": Case(
-        train_args("train.steps=[1"), "override 'train.steps=[1': the value is not valid YAML"
+        train_args("train.updates=[1"), "override 'train.updates=[1': the value is not valid YAML"
     ),
-    "train override no =": Case(train_args("train.steps"), "expected key=value"),
+    "train override no =": Case(train_args("train.updates"), "expected key=value"),
     "train override unknown": Case(train_args("model.colour=red"), "unknown field(s) ['colour']"),
-    "train override section": Case(train_args("train.steps.x=1"), "steps is not a section"),
-    "train steps 0": Case(train_args("train.steps=0"), "train.steps: must be at least 1, got 0"),
+    "train override section": Case(train_args("train.updates.x=1"), "updates is not a section"),
+    "train updates 0": Case(train_args("train.updates=0"), "train.updates: must be at least 1, got 0"),
     "train batch 0": Case(train_args("train.batch_size=0"), "train.batch_size: must be at least 1, got 0"),
     "train stop-at 0": Case([*train_args(), "--stop-at", "0"], "argument --stop-at: must be at least 1, got 0"),
     "train clip 0": Case(train_args("train.clip_length=0"), "train.clip_length: must be at least 1"),
@@ -373,7 +373,7 @@ CASES: dict[str, Case] = {
     "train existing run": Case(train_args(out="{run}"), "already holds a run with another config; pass --resume"),
     "train init from missing": Case(train_args("train.init_from={tmp}/none"), "none: no such run or model folder"),
     "train resume missing": Case(["train", "--resume", "{tmp}/none"], "no config.json"),
-    "train resume overrides": Case(["train", "--resume", "{run}", "train.steps=9"], "--resume continues a run"),
+    "train resume overrides": Case(["train", "--resume", "{run}", "train.updates=9"], "--resume continues a run"),
     "train resume no checkpoint": Case(
         ["train", "--resume", "{tmp}/r"], "nothing to resume", files={"r/config.json": "{}"}
     ),  # fmt: skip
@@ -468,7 +468,7 @@ CASES: dict[str, Case] = {
     "train workers -1": Case(train_args("train.num_workers=-1"), "train.num_workers: must be a finite number"),
     "train threads -1": Case(train_args("train.threads=-1"), "train.threads: must be a finite number"),
     "train weight decay": Case(train_args("train.weight_decay=-0.1"), "train.weight_decay: must be a finite number"),
-    "train warmup": Case(train_args("train.warmup_steps=-5"), "train.warmup_steps: must be a finite number"),
+    "train warmup": Case(train_args("train.warmup_updates=-5"), "train.warmup_updates: must be a finite number"),
     "train gamma": Case(train_args("train.gamma=1.5"), "train.gamma: must lie in 0..1, got 1.5"),
     # few-shot: which parts it reads
     "few-shot no scored part": Case(
@@ -576,7 +576,7 @@ def prepared(tmp_path_factory, tiny_data):
     assert main(["generate", "--out", str(root / "free"), "--split", "occluded", "--part", "val", "--scenes", "2",
                  "--resolution", "32", "--views", "6", "--rig", "free", "--quiet"]) == 0  # fmt: skip
     run = root / "run"
-    train(tiny_run_config(data, steps=2, train_data=[str(data / "clear" / "train")]), run, progress=False)
+    train(tiny_run_config(data, updates=2, train_data=[str(data / "clear" / "train")]), run, progress=False)
     (root / "afile.txt").write_text("not a folder\n")
     return {"data": data, "big": root / "big", "partial": root / "partial" / "occluded" / "test", "run": run,
             "partial_train": root / "ptrain" / "clear" / "train", "wide": root / "wide" / "occluded" / "val",

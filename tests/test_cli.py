@@ -126,11 +126,11 @@ def test_every_verb_runs_end_to_end(tmp_path: Path, capsys):
                  "--resolution", "32", "--views", "6", "--scenes-per-shard", "2", "--quiet"]) == 0  # fmt: skip
     assert main(["verify", str(data)]) == 0
     assert main(["show", str(data / "occluded" / "val"), "--out", str(tmp_path / "scene.png")]) == 0
-    config = tiny_run_config(data, steps=2, train_data=[str(data / "clear" / "train")],
+    config = tiny_run_config(data, updates=2, train_data=[str(data / "clear" / "train")],
                              val_data=[str(data / "occluded" / "val")], val_every=2, val_scenes=4)  # fmt: skip
     (tmp_path / "run.yaml").write_text(yaml.safe_dump(dump_run_config(config)))
     assert main(["train", "--config", str(tmp_path / "run.yaml"), "--print-config"]) == 0
-    assert "train.steps: 2" in capsys.readouterr().out
+    assert "train.updates: 2" in capsys.readouterr().out
     assert main(["train", "--config", str(tmp_path / "run.yaml"), "--out", str(run), "--quiet"]) == 0
     assert main(["evaluate", str(run), "--data", str(data), "--quiet", "--bootstrap", "50"]) == 0
     assert (run / "eval" / "tables.md").exists()

@@ -193,7 +193,7 @@ def test_two_generate_commands_into_one_part_one_is_refused(tmp_path):
 def test_two_training_runs_into_one_folder_one_is_refused(tiny_data, tmp_path):
     run = tmp_path / "run"
     with folder_lock(run, "run folder"), pytest.raises(FolderBusyError, match="another writer holds this run folder"):
-        train(tiny_run_config(tiny_data, steps=1), run, progress=False)
+        train(tiny_run_config(tiny_data, updates=1), run, progress=False)
 
 
 # ------------------------------------------------------------------------------------------ checkpoints
@@ -202,7 +202,7 @@ def test_two_training_runs_into_one_folder_one_is_refused(tiny_data, tmp_path):
 @pytest.fixture()
 def trained(tiny_data, tmp_path):
     run = tmp_path / "run"
-    train(tiny_run_config(tiny_data, steps=3, checkpoint_every=3), run, progress=False)
+    train(tiny_run_config(tiny_data, updates=3, checkpoint_every=3), run, progress=False)
     return run
 
 
@@ -276,7 +276,7 @@ def test_a_kill_at_any_point_of_the_swap_leaves_the_newest_complete_checkpoint(t
     from activescene.train.loop import make_optimizer, make_scheduler
 
     model = load(trained).model
-    config = tiny_run_config(trained, steps=6)
+    config = tiny_run_config(trained, updates=6)
     optimizer = make_optimizer(model, config.train)
     scheduler = make_scheduler(optimizer, config.train)
     shutil.rmtree(trained / "checkpoint")
@@ -286,7 +286,7 @@ def test_a_kill_at_any_point_of_the_swap_leaves_the_newest_complete_checkpoint(t
 
 def test_a_killed_swap_resumes(tiny_data, tmp_path):
     run = tmp_path / "run"
-    config = tiny_run_config(tiny_data, steps=4, checkpoint_every=2)
+    config = tiny_run_config(tiny_data, updates=4, checkpoint_every=2)
     train(config, run, progress=False, stop_at=2)
     (run / "checkpoint").rename(run / "checkpoint.old")  # killed between the two renames of the swap
     result = train(config, run, resume=True, progress=False)
@@ -295,7 +295,7 @@ def test_a_killed_swap_resumes(tiny_data, tmp_path):
 
 def test_a_resumed_log_holds_each_step_once(tiny_data, tmp_path):
     run = tmp_path / "run"
-    config = tiny_run_config(tiny_data, steps=6, checkpoint_every=2, log_every=1)
+    config = tiny_run_config(tiny_data, updates=6, checkpoint_every=2, log_every=1)
     train(config, run, progress=False, stop_at=3)  # checkpoints at 2 and at 3, the end of the slice
     with open(run / "log.jsonl", "a") as f:  # a kill after steps 4 and 5 were logged, before their checkpoint
         for step in (4, 5):
@@ -310,7 +310,7 @@ def test_a_fresh_run_into_a_folder_killed_before_its_first_checkpoint_starts_a_n
 
     run = tmp_path / "run"
     run.mkdir()
-    config = tiny_run_config(tiny_data, steps=2, log_every=1)
+    config = tiny_run_config(tiny_data, updates=2, log_every=1)
     write_config(run, config)  # what a run writes before its first step
     (run / "log.jsonl").write_text(json.dumps({"step": 1, "loss": 9.0}) + "\n")
     train(config, run, progress=False)

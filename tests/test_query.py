@@ -326,7 +326,7 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path):
     from conftest import tiny_run_config
 
     run = tmp_path / "run"
-    train(tiny_run_config(tiny_data, steps=2), run, progress=False)
+    train(tiny_run_config(tiny_data, updates=2), run, progress=False)
     (run / "eval").mkdir()
     (run / "eval" / "tables.md").write_text("| a table |\n")
     folder = bundle(run, "tiny", command="how it was made", root=tmp_path / "bundled")
@@ -374,9 +374,9 @@ def test_a_damaged_newest_checkpoint_is_named_when_passed_over(tiny_data, tmp_pa
     from conftest import tiny_run_config
 
     run = tmp_path / "run"
-    train(tiny_run_config(tiny_data, steps=4, checkpoint_every=2), run, progress=False, stop_at=2)
+    train(tiny_run_config(tiny_data, updates=4, checkpoint_every=2), run, progress=False, stop_at=2)
     (run / "checkpoint").rename(run / "checkpoint.old")  # an interrupted swap: old = step 2
-    train(tiny_run_config(tiny_data, steps=4, checkpoint_every=2), tmp_path / "other", progress=False)
+    train(tiny_run_config(tiny_data, updates=4, checkpoint_every=2), tmp_path / "other", progress=False)
     shutil.copytree(tmp_path / "other" / "checkpoint", run / "checkpoint")  # step 4, then damaged
     weights = run / "checkpoint" / "model.safetensors"
     weights.write_bytes(weights.read_bytes()[:-8] + b"\0" * 8)

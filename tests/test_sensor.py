@@ -72,7 +72,7 @@ def test_incidence_of_a_plane_seen_head_on_and_at_a_grazing_angle():
 
 
 def test_the_camera_changes_the_input_and_not_the_truth(tiny_data):
-    ds = ClipDataset(tiny_data / "occluded" / "test", 4, max_objects=10, steps=(1,))
+    ds = ClipDataset(tiny_data / "occluded" / "test", 4, max_objects=10, moves=(1,))
     record = ds.index.read(0)
     views = np.array([0, 1, 2, 3])
     clean = make_clip(record, views, 10, np.random.default_rng(3))
@@ -84,7 +84,7 @@ def test_the_camera_changes_the_input_and_not_the_truth(tiny_data):
         assert np.array_equal(noisy[key], again[key]), f"{key}: the same seed gives the same noise"
     assert not np.array_equal(clean["frames"], noisy["frames"])
     assert np.abs(clean["frames"] - noisy["frames"]).mean() < 0.05  # noise, not another picture
-    noisy_ds = ClipDataset(tiny_data / "occluded" / "test", 4, max_objects=10, steps=(1,), sensor="kinect@0.5")
+    noisy_ds = ClipDataset(tiny_data / "occluded" / "test", 4, max_objects=10, moves=(1,), sensor="kinect@0.5")
     assert noisy_ds.sensor.level == 0.5 and ClipDataset(tiny_data / "occluded" / "test", sensor="none").sensor is None
 
 

@@ -29,7 +29,7 @@ def logged_losses(run: Path) -> dict[int, float]:
 
 
 def test_a_tiny_training_run_learns(tiny_data, tmp_path):
-    config = tiny_run_config(tiny_data, steps=60, checkpoint_every=60)
+    config = tiny_run_config(tiny_data, updates=60, checkpoint_every=60)
     result = train(config, tmp_path / "run", progress=False)
     losses = list(logged_losses(tmp_path / "run").values())
     assert len(losses) == 60 and all(map(torch.isfinite, torch.tensor(losses)))
@@ -48,7 +48,7 @@ def test_a_tiny_training_run_learns(tiny_data, tmp_path):
 
 
 def test_resume_continues_exactly(tiny_data, tmp_path):
-    config = tiny_run_config(tiny_data, steps=6, checkpoint_every=100)
+    config = tiny_run_config(tiny_data, updates=6, checkpoint_every=100)
     train(config, tmp_path / "whole", progress=False)
     train(config, tmp_path / "sliced", progress=False, stop_at=3)
     assert sorted(logged_losses(tmp_path / "sliced")) == [1, 2, 3]
@@ -63,8 +63,8 @@ def test_cli_stop_at_slices_the_preset_schedule(tiny_data, tmp_path):
     from activescene.train.config import dump_run_config
 
     config_file = tmp_path / "run.json"
-    config_file.write_text(json.dumps(dump_run_config(tiny_run_config(tiny_data, steps=5, checkpoint_every=100))))
-    train(tiny_run_config(tiny_data, steps=5, checkpoint_every=100), tmp_path / "whole", progress=False)
+    config_file.write_text(json.dumps(dump_run_config(tiny_run_config(tiny_data, updates=5, checkpoint_every=100))))
+    train(tiny_run_config(tiny_data, updates=5, checkpoint_every=100), tmp_path / "whole", progress=False)
     argv = ["train", "--config", str(config_file), "--out", str(tmp_path / "cli"), "--quiet", "--stop-at", "2"]
     assert main(argv) == 0
     assert sorted(logged_losses(tmp_path / "cli")) == [1, 2]
@@ -75,13 +75,13 @@ def test_cli_stop_at_slices_the_preset_schedule(tiny_data, tmp_path):
 def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tmp_path, capsys):
     """The same command into its own run resumes it (after an interrupt, "rerun the same command" is true);
     another config into it, or a run into a folder of someone's files, is refused and touches nothing."""
-    config = tiny_run_config(tiny_data, steps=2, checkpoint_every=1)
+    config = tiny_run_config(tiny_data, updates=2, checkpoint_every=1)
     train(config, tmp_path / "run", progress=False, stop_at=1)
     capsys.readouterr()
     assert train(config, tmp_path / "run", progress=False).step == 2  # the same config: resumed from step 1
     assert "resuming it (as --resume would)" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="already holds a run with another config; pass --resume"):
-        train(tiny_run_config(tiny_data, steps=3), tmp_path / "run", progress=False)
+        train(tiny_run_config(tiny_data, updates=3), tmp_path / "run", progress=False)
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "log.jsonl").write_text("my notes\n")
@@ -96,7 +96,7 @@ def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tm
     with pytest.raises(ConfigError, match="empty: no checkpoint"):
         load(tmp_path / "empty")
     with pytest.raises(ConfigError, match="train.trajectory: expected walk or sweep, got 'spiral'"):
-        train(tiny_run_config(tiny_data, steps=2, trajectory="spiral"), tmp_path / "spiral", progress=False)
+        train(tiny_run_config(tiny_data, updates=2, trajectory="spiral"), tmp_path / "spiral", progress=False)
 
 
 def _free_port() -> int:
@@ -109,7 +109,7 @@ def _ddp_worker(rank: int, world: int, port: int, root: str, out: str) -> None:
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
                       LOCAL_RANK=str(rank))  # fmt: skip
     torch.set_num_threads(1)
-    config = tiny_run_config(Path(root), steps=4, checkpoint_every=2)
+    config = tiny_run_config(Path(root), updates=4, checkpoint_every=2)
     result = train(config, Path(out) / "run", progress=False)
     digest = hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in result.model.parameters())).hexdigest()
     (Path(out) / f"rank{rank}.sha").write_text(digest)
@@ -133,10 +133,10 @@ def test_train_and_evaluate_from_the_command_line(tiny_data, tmp_path):
     config.write_text(yaml.safe_dump(dump_run_config(base)))
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "activescene"]
-    result = subprocess.run([*cmd, "train", "--config", str(config), "--out", str(run), "--quiet", "train.steps=3",
+    result = subprocess.run([*cmd, "train", "--config", str(config), "--out", str(run), "--quiet", "train.updates=3",
                              "model.encoder=cnn"], capture_output=True, text=True)  # fmt: skip
     assert result.returncode == 0, result.stderr
-    assert read_config(run).model.encoder == "cnn" and read_config(run).train.steps == 3
+    assert read_config(run).model.encoder == "cnn" and read_config(run).train.updates == 3
     result = subprocess.run([*cmd, "evaluate", str(run), "--data", str(tiny_data), "--bootstrap", "50",
                              "--out", str(tmp_path / "report")], capture_output=True, text=True)  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -153,7 +153,7 @@ def test_train_and_evaluate_from_the_command_line(tiny_data, tmp_path):
 
 
 def test_evaluation_is_deterministic(tiny_data, tmp_path):
-    train(tiny_run_config(tiny_data, steps=2), tmp_path / "run", progress=False)
+    train(tiny_run_config(tiny_data, updates=2), tmp_path / "run", progress=False)
     a = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
     b = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
     assert a == b
@@ -176,21 +176,38 @@ def test_tables_tell_two_runs_of_one_encoder_apart():
 def test_a_preset_extends_another_section_by_section(tmp_path):
     from activescene.train.config import load_run_config
 
-    (tmp_path / "base.yaml").write_text("model: {encoder: cnn, channels: 16}\ntrain: {steps: 7, lr: 0.01}\n")
+    (tmp_path / "base.yaml").write_text("model: {encoder: cnn, channels: 16}\ntrain: {updates: 7, lr: 0.01}\n")
     (tmp_path / "child.yaml").write_text("extends: base.yaml\nmodel: {channels: 8}\ntrain: {lr: 0.5}\n")
-    config = load_run_config(tmp_path / "child.yaml", ["train.steps=9"])
-    assert (config.model.encoder, config.model.channels, config.train.steps, config.train.lr) == ("cnn", 8, 9, 0.5)
+    config = load_run_config(tmp_path / "child.yaml", ["train.updates=9"])
+    assert (config.model.encoder, config.model.channels, config.train.updates, config.train.lr) == ("cnn", 8, 9, 0.5)
     (tmp_path / "base.yaml").write_text("extends: child.yaml\n")
     with pytest.raises(ValueError, match="extends it back"):
         load_run_config(tmp_path / "child.yaml")
 
 
+def test_trainable_fine_tunes_one_stream_and_nothing_else(tiny_data, tmp_path):
+    """train.trainable: from a trained run, only the named stream's weights move (its ray sampled at another
+    count of points, which changes no tensor's shape); every other tensor stays bit for bit."""
+    base = train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "base",
+                 progress=False).model  # fmt: skip
+    config = tiny_run_config(tiny_data, updates=3, model={"encoder": "scene_map", "ray_samples": 40},
+                             init_from=str(tmp_path / "base"), trainable=["streams.pixel_to_class."])  # fmt: skip
+    tuned = train(config, tmp_path / "tuned", progress=False).model
+    assert tuned.streams["pixel_to_class"].depths.numel() == 40
+    before, after = base.state_dict(), tuned.state_dict()
+    moved = sorted(k for k in before if not torch.equal(before[k], after[k]))
+    assert moved and all(k.startswith("streams.pixel_to_class.") for k in moved), moved
+    with pytest.raises(ConfigError, match=r"train.trainable: \['streams.pixle.'\] name no parameter"):
+        train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}, trainable=["streams.pixle."]),
+              tmp_path / "typo", progress=False)  # fmt: skip
+
+
 def test_a_ring_model_fine_tunes_into_one_that_estimates_its_full_pose(tiny_data, tmp_path, capsys):
     """init_from a ring-pose run into pose_model: free: every tensor of the same shape is carried over, the pose
     head (a new map reader, 3 -> 7 outputs) starts fresh and is named; the val parts are told apart in the log."""
-    ring = train(tiny_run_config(tiny_data, steps=1, model={"encoder": "scene_map"}), tmp_path / "ring",
+    ring = train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "ring",
                  progress=False).model  # fmt: skip
-    config = tiny_run_config(tiny_data, steps=1, lr=0.0, model={"encoder": "scene_map", "pose_model": "free"},
+    config = tiny_run_config(tiny_data, updates=1, lr=0.0, model={"encoder": "scene_map", "pose_model": "free"},
                              init_from=str(tmp_path / "ring"))  # fmt: skip
     free = train(config, tmp_path / "free", progress=False).model
     assert "7 tensors start fresh (encoder.pose_map.0.weight" in capsys.readouterr().err

@@ -453,13 +453,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--stop-at",
         type=positive_int,
-        help="stop after this many updates (with a checkpoint) while the schedule follows train.steps: "
+        help="stop after this many updates (with a checkpoint) while the schedule follows train.updates: "
         "a time slice of a longer run, continued with --resume",
     )
     p.add_argument("--print-config", action="store_true",
                    help="print every field of the run config in effect (file and overrides), with its default and "
                    "doc, and exit without training")  # fmt: skip
-    p.add_argument("overrides", nargs="*", help="key=value overrides, e.g. train.steps=100 model.encoder=cnn")
+    p.add_argument("overrides", nargs="*", help="key=value overrides, e.g. train.updates=100 model.encoder=cnn")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="docs/evaluation.md metrics with 95%% intervals; thesis-style tables")

@@ -1,7 +1,7 @@
 """Clips for training and evaluation: trajectories over the views, frames and per-step targets.
 
 A clip is T frames of one scene along a trajectory over its V views (random
-start, steps drawn from an action set; ``walk`` or ``sweep``), with every stream's targets in the
+start, moves drawn from an action set; ``walk`` or ``sweep``), with every stream's targets in the
 ego frame of each step's view (docs/data.md). ``ClipDataset`` is map-style
 with random access into the tar shards (member offsets read once from the
 tar headers); the item key is ``(scene, clip_seed)``, so a clip is a pure
@@ -79,9 +79,9 @@ TRAJECTORIES = ("walk", "sweep")
 
 
 def trajectory(
-    num_views: int, length: int, rng: np.random.Generator, steps: tuple[int, ...] = ACTIONS, kind: str = "walk"
+    num_views: int, length: int, rng: np.random.Generator, moves: tuple[int, ...] = ACTIONS, kind: str = "walk"
 ) -> np.ndarray:
-    """(length,) view indices: a uniform start, then each move drawn uniformly from ``steps``.
+    """(length,) view indices: a uniform start, then each move drawn uniformly from ``moves``.
 
     ``walk`` (the thesis's) keeps each move's sign, so a clip wanders back and forth near its start.
     ``sweep`` draws the moves the same way but gives them all one sign, drawn once per clip: the clip
@@ -91,10 +91,10 @@ def trajectory(
     if kind not in TRAJECTORIES:
         raise ValueError(f"trajectory kind: expected {' or '.join(TRAJECTORIES)}, got {kind!r}")
     start = int(rng.integers(num_views))
-    moves = rng.choice(np.asarray(steps), size=length - 1) if length > 1 else np.zeros(0, int)
+    drawn = rng.choice(np.asarray(moves), size=length - 1) if length > 1 else np.zeros(0, int)
     if kind == "sweep":
-        moves = np.abs(moves) * (1 if rng.integers(2) else -1)
-    return (start + np.concatenate([[0], np.cumsum(moves)])) % num_views
+        drawn = np.abs(drawn) * (1 if rng.integers(2) else -1)
+    return (start + np.concatenate([[0], np.cumsum(drawn)])) % num_views
 
 
 def fixed_trajectory(num_views: int, length: int, start: int, step: int) -> np.ndarray:
@@ -383,7 +383,7 @@ class ClipDataset(Dataset):
     """Map-style clips: item ``(scene, clip_seed)`` is a pure function of that pair.
 
     ``length`` frames per clip; ``fixed_step`` (e.g. 2) gives the evaluation
-    trajectory instead of random moves from ``steps`` (a ``trajectory`` of kind
+    trajectory instead of random moves from ``moves`` (a ``trajectory`` of kind
     ``walk`` or ``sweep``); ``all_views`` gives every view in order (for active
     vision, where the moves are chosen online).
     """
@@ -393,7 +393,7 @@ class ClipDataset(Dataset):
         paths: list[Path | str] | Path | str,
         length: int = 9,
         max_objects: int = 10,
-        steps: tuple[int, ...] = ACTIONS,
+        moves: tuple[int, ...] = ACTIONS,
         fixed_step: int | None = None,
         resolution: int | None = None,
         depth_scale: float = 0.2,
@@ -412,7 +412,7 @@ class ClipDataset(Dataset):
         self.index = SceneIndex(paths)
         self.trajectory = trajectory
         self.all_views = all_views
-        self.length, self.max_objects, self.steps = length, max_objects, steps
+        self.length, self.max_objects, self.moves = length, max_objects, moves
         self.fixed_step, self.depth_scale = fixed_step, depth_scale
         if resolution is not None or camera is not None:  # every dataset path, before any training starts
             for path, first in self.index.first.items():
@@ -433,7 +433,7 @@ class ClipDataset(Dataset):
         if self.all_views:
             views = np.arange(V)
         elif self.fixed_step is None:
-            views = trajectory(V, self.length, rng, self.steps, self.trajectory)
+            views = trajectory(V, self.length, rng, self.moves, self.trajectory)
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
         return make_clip(record, views, self.max_objects, rng, self.depth_scale, self.sensor, self.odometry_noise)

@@ -36,6 +36,9 @@ class SceneMapConfig:
     """Width of what a frame writes into a cell, before the memory's gated update."""
     reader_channels: int = 32
     """Width of the decoded map the streams read."""
+    ray_samples: int = 24
+    """Points along each queried pixel's ray at which the pixel -> class stream reads the map, evenly over
+    0.2 to 2.8 m of depth, composited front to back (``map_streams.MapPixelToClass``)."""
     pose_weight: float = 1.0
     """Weight of the loss of its pose head (the camera's pose as targets)."""
     pose_model: str = "ring"
@@ -73,7 +76,7 @@ class SceneMapConfig:
             raise ConfigError("model.scene_map.pose_weight: scene_map places what it sees with its pose estimate; "
                               "a weight of 0 would leave the pose head untrained")  # fmt: skip
         for name in ("size", "levels", "cell_channels", "stem_channels", "feature_channels", "evidence_channels",
-                     "reader_channels"):  # fmt: skip
+                     "reader_channels", "ray_samples"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.scene_map.{name}: must be positive, got {getattr(self, name)}")
         if self.extent <= 0:

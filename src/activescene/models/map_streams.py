@@ -160,14 +160,13 @@ class MapPositionToClass(_MapGeometry, PositionToClass):
 class MapPixelToClass(_MapGeometry, PixelToClass):
     """Samples along the pixel's ray through the map, composited front to back -> colour and shape."""
 
-    samples = 24
     near, far = 0.2, 2.8  # metres of planar depth: the object disc lies 0.3 to 2.1 m from the camera
 
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self._setup_geometry(config)
         H, h = config.scene_map.reader_channels, config.head_hidden
-        self.levels = config.scene_map.levels
+        self.levels, self.samples = config.scene_map.levels, config.scene_map.ray_samples
         self.tan_half = math.tan(math.radians(config.fov_deg) / 2)
         self.register_buffer("depths", torch.linspace(self.near, self.far, self.samples), persistent=False)
         inputs = H + 1 + 2 * HEIGHT_FREQUENCIES

@@ -23,15 +23,16 @@ class TrainConfig:
     train_data: tuple[str, ...] = ("data/clear/train", "data/occluded/train")
     """Dataset folders to train on (scenes are drawn uniformly from all of them)."""
     val_data: tuple[str, ...] = ()
-    """Held-out folders scored every ``val_every`` steps with the evaluation protocol."""
+    """Held-out folders scored every ``val_every`` updates with the evaluation protocol."""
     val_scenes: int = 200
     """Scenes per validation folder (the first ones, fixed)."""
     val_every: int = 500
-    """Steps between two scorings of the val parts (and after the last step)."""
+    """Updates between two scorings of the val parts (and after the last update)."""
     clip_length: int = 9
     """Frames per training clip (the original's 9)."""
-    steps_between_views: tuple[int, ...] = (-5, -2, -1, 0, 1, 2, 5)
-    """Moves a training trajectory draws from, uniformly."""
+    moves: tuple[int, ...] = (-5, -2, -1, 0, 1, 2, 5)
+    """Moves (in views along the ring, between one frame and the next) a training trajectory draws from,
+    uniformly."""
     trajectory: str = "walk"
     """``walk``: each move keeps its sign, so clips wander back and forth (the thesis's). ``sweep``: one
     sign per clip, so each clip circles one way like the evaluation's +2 clip and shows the memory
@@ -42,16 +43,17 @@ class TrainConfig:
     docs/world.md); the val clips stay clean."""
     batch_size: int = 32
     """Clips per step, summed over all ranks."""
-    steps: int = 10000
-    """Optimizer updates."""
+    updates: int = 10000
+    """Optimizer updates (one batch each): the run's length; ``val_every``, ``log_every``, ``checkpoint_every``
+    and ``warmup_updates`` count them too."""
     optimizer: str = "adamw"
     """``adamw`` or ``rmsprop`` (the original: RMSprop, lr 1e-5)."""
     lr: float = 3e-4
-    """Peak learning rate, reached after ``warmup_steps``."""
+    """Peak learning rate, reached after ``warmup_updates``."""
     weight_decay: float = 0.01
     """Decoupled weight decay of AdamW (L2 of RMSprop)."""
-    warmup_steps: int = 200
-    """Steps of linear learning-rate warm-up from 0."""
+    warmup_updates: int = 200
+    """Updates of linear learning-rate warm-up from 0."""
     schedule: str = "cosine"
     """Learning-rate schedule after warm-up: ``cosine`` (to 5% of lr) or ``constant``."""
     grad_clip: float = 1.0
@@ -64,9 +66,9 @@ class TrainConfig:
     num_workers: int = 2
     """DataLoader worker processes per rank (0: load in the training process)."""
     log_every: int = 20
-    """Steps between two lines of ``log.jsonl`` and TensorBoard scalars."""
+    """Updates between two lines of ``log.jsonl`` and TensorBoard scalars."""
     checkpoint_every: int = 500
-    """Steps between two checkpoints (the last step is always saved); ``--resume`` starts from the newest."""
+    """Updates between two checkpoints (the last one is always saved); ``--resume`` starts from the newest."""
     device: str = "auto"
     """``auto`` (CUDA when present, else MPS, else the CPU), ``cpu``, ``cuda``, ``cuda:N`` (one process) or ``mps``
     (one process); whether this machine has it is checked when training starts."""
@@ -74,6 +76,10 @@ class TrainConfig:
     """torch CPU threads per process (0: torch's default)."""
     init_from: str = ""
     """Start from the weights of this run folder (missing heads, e.g. a new Q stream, start fresh)."""
+    trainable: tuple[str, ...] = ()
+    """Train only the parameters whose names start with one of these (e.g. ``streams.pixel_to_class.``: one
+    stream fine-tuned on a frozen scene model, usually with ``init_from``); empty: every parameter (the Q
+    stream's alone with ``q_target: rollout``)."""
     active: bool = False
     """Active vision (docs/active.md): episodes chosen epsilon-greedily by the Q stream (needs model.q_values),
     supervised losses on every frame, and the Q stream regressed on Monte-Carlo returns."""
@@ -119,10 +125,10 @@ class TrainConfig:
             raise ConfigError(f"train.trajectory: expected {' or '.join(TRAJECTORIES)}, got {self.trajectory!r}")
         parse_sensor(self.sensor_noise, "train.sensor_noise")
         parse_device(self.device, "train.device")  # the spelling; the machine is checked by distributed.setup
-        for name in ("batch_size", "steps", "clip_length", "log_every", "checkpoint_every", "val_every"):
+        for name in ("batch_size", "updates", "clip_length", "log_every", "checkpoint_every", "val_every"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name}: must be at least 1, got {getattr(self, name)}")
-        for name in ("lr", "weight_decay", "grad_clip", "q_weight", "warmup_steps", "seed", "num_workers", "threads"):
+        for name in ("lr", "weight_decay", "grad_clip", "q_weight", "warmup_updates", "seed", "num_workers", "threads"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"train.{name}: must be a finite number, not negative, got {value}")
@@ -164,7 +170,7 @@ class RunConfig:
 def apply_override(data: dict[str, Any], override: str) -> None:
     """Apply ``a.b=value`` (value parsed as YAML) to a nested dict in place."""
     if "=" not in override:
-        raise ConfigError(f"override {override!r}: expected key=value, e.g. train.steps=100")
+        raise ConfigError(f"override {override!r}: expected key=value, e.g. train.updates=100")
     key, raw = override.split("=", 1)
     try:
         value = yaml.safe_load(raw)

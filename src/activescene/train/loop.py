@@ -1,7 +1,7 @@
 """The training loop: one code path for the CPU, one GPU and ``torchrun`` (DDP).
 
 ``train(config, run)`` builds the model, the step-indexed data stream, the
-optimizer and the schedule, and runs ``config.train.steps`` updates: one
+optimizer and the schedule, and runs ``config.train.updates`` updates: one
 backward per batch of clips, the loss summed over streams and steps. Rank 0
 writes TensorBoard events (every stream's loss, learning rate, gradient norm,
 validation metrics), ``log.jsonl`` (the same numbers, one line per log step),
@@ -50,11 +50,11 @@ def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.O
 
 def make_scheduler(optimizer: torch.optim.Optimizer, config: TrainConfig) -> torch.optim.lr_scheduler.LambdaLR:
     def factor(step: int) -> float:
-        if step < config.warmup_steps:
-            return (step + 1) / config.warmup_steps
+        if step < config.warmup_updates:
+            return (step + 1) / config.warmup_updates
         if config.schedule == "constant":
             return 1.0
-        progress = (step - config.warmup_steps) / max(1, config.steps - config.warmup_steps)
+        progress = (step - config.warmup_updates) / max(1, config.updates - config.warmup_updates)
         return 0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
 
     return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
@@ -79,7 +79,7 @@ def train(
     """Train (or resume) into the folder ``run``.
 
     ``stop_at`` ends the run after that many updates (with a checkpoint) while
-    the schedule still follows ``config.train.steps``: a time slice of a long
+    the schedule still follows ``config.train.updates``: a time slice of a long
     run, continued later with ``resume=True``.
     """
     config.validate()
@@ -137,7 +137,7 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     torch.manual_seed(tc.seed)
     check_data_parts(tc.train_data, tc.val_data)
     dataset = ClipDataset(
-        list(tc.train_data), tc.clip_length, mc.max_objects, tc.steps_between_views, resolution=mc.resolution,
+        list(tc.train_data), tc.clip_length, mc.max_objects, tc.moves, resolution=mc.resolution,
         depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory, sensor=tc.sensor_noise,
         camera=mc.rig(),
         odometry_noise=mc.motion_noise(),
@@ -152,6 +152,14 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     if frozen_scene_model(tc):  # only the Q stream learns: the policy cannot cost the scene model anything
         for name, param in model.named_parameters():
             param.requires_grad_(name.startswith("q_values."))
+    if tc.trainable:
+        names = [name for name, _ in model.named_parameters()]
+        unmatched = [p for p in tc.trainable if not any(n.startswith(p) for n in names)]
+        if unmatched:
+            raise ConfigError(f"train.trainable: {unmatched} name no parameter of this model (its parameters "
+                              f"begin {sorted({n.split('.')[0] + '.' + n.split('.')[1] for n in names})})")  # fmt: skip
+        for name, param in model.named_parameters():
+            param.requires_grad_(param.requires_grad and name.startswith(tuple(tc.trainable)))
     optimizer = make_optimizer(model, tc)
     scheduler = make_scheduler(optimizer, tc)
     start, elapsed_before = 0, 0.0
@@ -180,14 +188,14 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
         objective = ActiveObjective(model, tc, ctx.rank)
     wrapped = DistributedDataParallel(objective) if ctx.distributed else objective
 
-    end = tc.steps if stop_at is None else min(stop_at, tc.steps)
+    end = tc.updates if stop_at is None else min(stop_at, tc.updates)
     sampler = StepBatchSampler(len(dataset), tc.batch_size, end, tc.seed, start, ctx.rank, ctx.world_size)
     loader = DataLoader(
         dataset, batch_sampler=sampler, collate_fn=collate, num_workers=tc.num_workers,
         persistent_workers=False, prefetch_factor=4 if tc.num_workers else None, pin_memory=ctx.device.type == "cuda",
     )  # fmt: skip
     writer = _writer(run, start) if ctx.is_main else None
-    bar = _progress(tc.steps, start, progress and ctx.is_main)
+    bar = _progress(tc.updates, start, progress and ctx.is_main)
     amp = tc.amp and ctx.device.type == "cuda"
     frames_per_step = tc.batch_size * (tc.episode_frames if tc.active else tc.clip_length)
     last: dict[str, Any] = {}
