@@ -20,13 +20,18 @@ from pathlib import Path
 
 import numpy as np
 
+from activescene.evaluate.report import LABELS
+
 METRICS = {
-    "occluded/position_to_class": "position -> class",
-    "occluded/pixel_to_class": "pixel -> class",
-    "occluded/enumerate": "enumerate",
-    "occluded/class_to_position": "class -> position L2 (m)",
-    "occluded/stacking": "stacking",
-    "occluded/position_to_class/hidden": "position -> class, hidden",
+    f"occluded/{key}": LABELS[key]
+    for key in (
+        "position_to_class",
+        "pixel_to_class",
+        "enumerate",
+        "class_to_position",
+        "stacking",
+        "position_to_class/hidden",
+    )
 }
 
 

@@ -14,17 +14,10 @@ import argparse
 import json
 from pathlib import Path
 
-from activescene.evaluate.report import THESIS
+from activescene.evaluate.report import LABELS, THESIS
 
-ROWS = [
-    ("position_to_class", "position -> class"),
-    ("pixel_to_class", "pixel -> class"),
-    ("enumerate", "enumerate (success rate)"),
-    ("class_to_position", "class -> position L2 (m)"),
-    ("stacking", "stacking"),
-    ("neighbour_class", "neighbour class"),
-    ("position_to_class/hidden", "position -> class, objects hidden at the last frame"),
-]
+ROWS = [(key, LABELS[key]) for key in ("position_to_class", "pixel_to_class", "enumerate", "class_to_position",
+                                       "stacking", "neighbour_class", "position_to_class/hidden")]  # fmt: skip
 
 
 def cell(metric: dict | None) -> str:

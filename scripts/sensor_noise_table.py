@@ -15,12 +15,11 @@ import argparse
 import json
 from pathlib import Path
 
-from activescene.evaluate.report import evaluate_run
+from activescene.evaluate.report import LABELS, evaluate_run
 from activescene.locks import make_folder
 
-METRICS = (("position_to_class", "position -> class"), ("position_to_class/hidden", "... hidden at the last frame"),
-           ("pixel_to_class", "pixel -> class"), ("enumerate", "enumerate"),
-           ("class_to_position", "class -> position (m)"))  # fmt: skip
+METRICS = tuple((key, LABELS[key]) for key in ("position_to_class", "position_to_class/hidden", "pixel_to_class",
+                                               "enumerate", "class_to_position"))  # fmt: skip
 
 
 def main() -> None:

@@ -88,8 +88,20 @@ def test_paired_difference_of_two_constant_models_by_hand(tiny_data, tmp_path):
     argv = ["evaluate", str(tmp_path / "red"), str(tmp_path / "blue"), "--paired", "--data", str(data),
             "--max-scenes", "4", "--bootstrap", "100", "--out", str(tmp_path / "p")]  # fmt: skip
     assert main(argv) == 0
-    assert "| position_to_class | " in (tmp_path / "p" / "paired.md").read_text()
+    assert "| position -> class | " in (tmp_path / "p" / "paired.md").read_text()
     assert main(["evaluate", str(tmp_path / "red"), "--paired", "--data", str(data)]) == 2
+
+
+def test_the_paired_table_names_the_better_run_by_each_metrics_direction():
+    from activescene.evaluate.combine import paired_table
+
+    def row(stream, low, high):
+        return {"stream": stream, "value": (low + high) / 2, "low": low, "high": high, "scenes": 9}
+
+    rows = [row("position_to_class", 0.01, 0.03), row("enumerate", -0.03, -0.01), row("stacking", -0.01, 0.02),
+            row("class_to_position", -0.03, -0.01), row("class_to_position", 0.01, 0.02)]  # fmt: skip
+    better = [line.split(" | ")[2] for line in paired_table("a", "b", "d", rows).splitlines()[4:]]
+    assert better == ["A", "B", "-", "A", "B"]  # a smaller position error is the better one
 
 
 def test_stacking_and_rays_count_every_object_once(tiny_data, tmp_path):

@@ -9,7 +9,8 @@ is newer than its evaluation.
 ``paired_rows``: two models that differ by less than the width of their own intervals can still differ
 reliably, because both answer the same scenes and the scenes' difficulty is shared. This scores both on the
 evaluation's clips (docs/evaluation.md) and resamples the scenes once for both, so the interval is that of
-the difference (A minus B; for class_to_position, an error, below zero means A is better).
+the difference (A minus B; for class_to_position, an error, below zero means A is better: each stream says
+which way is better, ``Stream.higher_is_better``, and the table names the better run).
 """
 
 from __future__ import annotations
@@ -66,7 +67,16 @@ def paired_rows(
 
 
 def paired_table(a: Path | str, b: Path | str, data: Path | str, rows: list[dict[str, Any]]) -> str:
-    lines = [f"{a} minus {b}, {data}", "", "| stream | difference [95% paired interval] | scenes |", "|---|---|---|"]
+    """The paired differences as Markdown; ``better`` names the run the interval says is better (each metric's
+    direction from its stream, ``Stream.higher_is_better``), ``-`` where it holds zero."""
+    from activescene.evaluate.report import HIGHER_IS_BETTER, LABELS
+
+    lines = [f"{a} minus {b}, {data}", "", "| stream | difference [95% paired interval] | better | scenes |",
+             "|---|---|---|---|"]  # fmt: skip
     for r in rows:
-        lines.append(f"| {r['stream']} | {r['value']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}] | {r['scenes']} |")
+        up = HIGHER_IS_BETTER.get(r["stream"], True)
+        a_better, b_better = (r["low"] > 0, r["high"] < 0) if up else (r["high"] < 0, r["low"] > 0)
+        better = "A" if a_better else "B" if b_better else "-"
+        cell = f"{r['value']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}]"
+        lines.append(f"| {LABELS.get(r['stream'], r['stream'])} | {cell} | {better} | {r['scenes']} |")
     return "\n".join(lines)

@@ -20,6 +20,7 @@ from activescene.devices import resolve_device
 from activescene.evaluate.metrics import summarize
 from activescene.evaluate.scoring import score_split
 from activescene.models.io import load
+from activescene.models.registry import STREAMS
 
 # docs/evaluation.md (thesis tables 3.1, 3.2, A.1, A.2).
 THESIS = {
@@ -47,16 +48,21 @@ TABLES = [
     ("Table A.2", "occluded", ("pixel_to_class", "stacking")),
     ("Memory, occluded", "occluded", ("position_to_class/in_view", "position_to_class/hidden")),
 ]
-LABELS = {
-    "position_to_class": "position -> class",
-    "neighbour_class": "neighbour class",
-    "class_to_position": "class -> position L2 (m)",
-    "enumerate": "enumerate (success rate)",
-    "pixel_to_class": "pixel -> class",
-    "stacking": "stacking",
-    "position_to_class/in_view": "position -> class, objects in the last view",
-    "position_to_class/hidden": "position -> class, objects hidden at the last frame",
-}
+
+
+def _labels() -> tuple[dict[str, str], dict[str, bool]]:
+    labels, higher = {}, {}
+    for name, kinds in STREAMS.items():
+        stream = next(iter(kinds.values()))  # every kind of a stream shares its metric
+        labels[name], higher[name] = stream.label, stream.higher_is_better
+        for extra, label in stream.extra_labels.items():
+            labels[extra], higher[extra] = label, stream.higher_is_better
+    return labels, higher
+
+
+LABELS, HIGHER_IS_BETTER = _labels()
+"""Every metric's display name and direction, as the registered streams give them (``Stream.label``,
+``higher_is_better``, ``extra_labels``)."""
 
 
 def evaluate_run(

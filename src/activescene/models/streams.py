@@ -88,7 +88,14 @@ class QueryHead(nn.Module):
 
 
 class Stream(nn.Module):
+    """A question the embedding answers. Every stream says how its metric is shown and read: ``label`` (the
+    tables' name of its metric), ``higher_is_better`` (false for an error, ``class_to_position``'s metres) and
+    ``extra_labels`` (the names of the further metrics its ``extra_scores`` give, if any)."""
+
     name = "stream"
+    label = "stream"
+    higher_is_better = True
+    extra_labels: dict[str, str] = {}
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -103,6 +110,9 @@ def _class_accuracy(color_logits, shape_logits, color, shape, mask):
 @register_stream("class_to_position")
 class ClassToPosition(Stream):
     """Class query -> ego xyz of the object's reference point; loss: Euclidean distance."""
+
+    label = "class -> position L2 (m)"
+    higher_is_better = False
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
@@ -156,6 +166,12 @@ class _ToClass(Stream):
 class PositionToClass(_ToClass):
     """Ego xyz -> colour and shape of the object there; loss: CE + CE."""
 
+    label = "position -> class"
+    extra_labels = {
+        "position_to_class/in_view": "position -> class, objects in the last view",
+        "position_to_class/hidden": "position -> class, objects hidden at the last frame",
+    }
+
     query_size = 3
     query_base = 1.0  # metres: the room spans a few radians at the lowest frequency
 
@@ -181,6 +197,8 @@ class PositionToClass(_ToClass):
 class PixelToClass(_ToClass):
     """A pixel (u, v) of the object in the current view -> its colour and shape; loss: CE + CE."""
 
+    label = "pixel -> class"
+
     query_size = 2
     query_base = 3.14159  # (u, v) in [0, 1]: half a period across the image at the lowest frequency
 
@@ -194,6 +212,8 @@ class PixelToClass(_ToClass):
 @register_stream("stacking")
 class Stacking(Stream):
     """Class query -> {alone, has an object below, has an object above}; loss: CE."""
+
+    label = "stacking"
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
@@ -215,6 +235,8 @@ class Stacking(Stream):
 @register_stream("neighbour_class")
 class NeighbourClass(Stream):
     """Class query -> colour (7 + none) and shape (5 + none) of the object directly above or below."""
+
+    label = "neighbour class"
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
@@ -292,6 +314,8 @@ class Enumerate(Stream):
     plus ``match_class_weight`` x (1 - p(colour) p(shape)); has-more is trained
     to 1 for those n steps and 0 at step n + 1.
     """
+
+    label = "enumerate (success rate)"
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
