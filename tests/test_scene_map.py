@@ -24,7 +24,7 @@ from activescene.data.clips import (
 from activescene.data.generate import render_scene
 from activescene.data.read import read_scenes
 from activescene.errors import ConfigError
-from activescene.models import ModelConfig, build_model
+from activescene.models import ModelConfig, build_model, last_step
 from activescene.models.dense import labels_at, pose_loss
 from activescene.models.geometry import (
     HEADING,
@@ -212,6 +212,37 @@ def test_map_embedding_layout_and_cells_unseen_keep_their_memory(tiny_data):
     grid = emb[..., :-POSE_SIZE]
     assert grid[0, 0].abs().sum() > 0
     assert torch.equal(grid[0, 1], grid[0, 0]) and torch.equal(grid[0, 2], grid[0, 0])
+
+
+def test_the_view_depth_rides_in_the_embedding_and_the_pixel_stream_reads_each_pixels_surface(tiny_data):
+    """model.scene_map.view_depth: the embedding is the map, the current frame's depth, the pose; every other
+    stream answers as the model without it (same weights); the pixel stream reads back each queried pixel's true
+    depth (at full resolution, up to the depth's 16-bit storage and float rounding)."""
+    torch.manual_seed(0)
+    plain = build_model(tiny_map()).eval()
+    model = build_model(tiny_map(view_depth=32)).eval()
+    own = model.state_dict()
+    model.load_state_dict({k: v for k, v in plain.state_dict().items() if k in own and own[k].shape == v.shape},
+                          strict=False)  # fmt: skip
+    assert model.embedding_size == plain.embedding_size + 32 * 32
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, resolution=32)
+    batch = collate([ds[(0, 1)], ds[(1, 2)]])
+    with torch.no_grad():
+        emb, base = model.embed(batch["frames"]), plain.embed(batch["frames"])
+        m = model.config.scene_map.map_numbers
+        assert torch.equal(emb[..., :m], base[..., :m]) and torch.equal(emb[..., -POSE_SIZE:], base[..., -POSE_SIZE:])
+        assert torch.equal(emb[..., m:-POSE_SIZE].view(2, 3, 32, 32), batch["frames"][:, :, 3])
+        step = last_step(batch)
+        view, base_view = model.read(emb[:, -1:]), plain.read(base[:, -1:])
+        for name in ("position_to_class", "stacking", "enumerate"):
+            a, b = model.streams[name](view, step), plain.streams[name](base_view, step)
+            assert all(torch.equal(a[k], b[k]) for k in a), name
+        pred = model.streams["pixel_to_class"](model.read(emb[:, -1:]), step)
+    valid = step["pixel_valid"]
+    assert valid.any()
+    assert torch.allclose(pred["stop"][valid], step["pixel_depth"][valid], atol=2e-3)
+    with pytest.raises(ConfigError, match="view_depth: 5 must divide the resolution"):
+        tiny_map(view_depth=5).validate()
 
 
 def test_enumerate_lists_the_peaks_of_the_detection_map_in_the_ego_frame():

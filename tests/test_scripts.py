@@ -185,3 +185,17 @@ def test_probe_oracle_margin_puts_the_oracle_above_the_sweep(tiny_data, tmp_path
              if line[:1].isalpha() and len(line) > 33 and not line.startswith(("success", "the oracle"))}  # fmt: skip
     assert len(lines["sweep"]) == 2  # frames 2 and 3
     assert all(o >= s for o, s in zip(lines["oracle"], lines["sweep"], strict=True)), "the best of 7 moves"
+
+
+def test_the_pixel_readout_probe_counts_every_queried_pixel_once(tiny_data):
+    """Every object with a pixel in the last view of its evaluation clip is one query; rates are shares."""
+    from conftest import tiny_model
+
+    torch.manual_seed(0)
+    model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map"))).eval()
+    data = tiny_data / "occluded" / "test"
+    result = load_script("probe_pixel_readout").probe(model, data, 4)
+    dataset = evaluation_dataset(data, 10, 32, 0.2)
+    expected = sum(int(dataset[item]["pixel_valid"][-1].sum()) for item in evaluation_items(4, 0))
+    assert result["queries"] == expected > 0
+    assert all(0.0 <= result[k] <= 1.0 for k in ("pixel_stream", "position_at_true_surface", "position_at_ray_stop"))

@@ -39,6 +39,10 @@ class SceneMapConfig:
     ray_samples: int = 24
     """Points along each queried pixel's ray at which the pixel -> class stream reads the map, evenly over
     0.2 to 2.8 m of depth, composited front to back (``map_streams.MapPixelToClass``)."""
+    view_depth: int = 0
+    """Keep the current view's depth in the embedding, subsampled to this many pixels a side (0: none, the map and
+    the pose alone). The pixel -> class stream then reads the map where the queried pixel's surface is instead
+    of along its whole ray; no other stream reads it."""
     pose_weight: float = 1.0
     """Weight of the loss of its pose head (the camera's pose as targets)."""
     pose_model: str = "ring"
@@ -62,6 +66,12 @@ class SceneMapConfig:
     """``pose_model: ring``: the radius of the ring of views, metres (a ``free`` model estimates where it
     stands)."""
 
+    @property
+    def map_numbers(self) -> int:
+        """How many numbers of an embedding the map memory is: its first ``levels * size**2 * cell_channels``, laid
+        out as (levels, size, size, cell_channels) (``view_geometry.memory_grid`` reads them back)."""
+        return self.levels * self.size * self.size * self.cell_channels
+
     def check(self, encoder: str) -> None:
         """Refuse what cannot be built; ``encoder``: the model's (the pose fields are scene_map's alone)."""
         if self.pose_model not in ("ring", "free"):
@@ -79,6 +89,8 @@ class SceneMapConfig:
                      "reader_channels", "ray_samples"):  # fmt: skip
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.scene_map.{name}: must be positive, got {getattr(self, name)}")
+        if self.view_depth < 0:
+            raise ConfigError(f"model.scene_map.view_depth: must be 0 (off) or positive, got {self.view_depth}")
         if self.extent <= 0:
             raise ConfigError(f"model.scene_map.extent: must be positive, got {self.extent}")
 
@@ -199,6 +211,10 @@ class ModelConfig:
         if self.encoder == "scene_map":
             if self.resolution % 4:
                 raise ConfigError(f"model.resolution: scene_map needs a multiple of 4, got {self.resolution}")
+            side = self.scene_map.view_depth
+            if side and (side > self.resolution or self.resolution % side):
+                raise ConfigError(f"model.scene_map.view_depth: {side} must divide the resolution "
+                                  f"({self.resolution})")  # fmt: skip
             if self.scene_map.odometry and (self.q_values or self.q_head != "mlp"):
                 raise ConfigError("model.scene_map.odometry: active vision does not pass the agent's motion yet; a "
                                   "model with odometry has no Q stream")  # fmt: skip

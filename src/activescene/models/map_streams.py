@@ -36,9 +36,18 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
 from activescene.models.encoders import conv_norm, he_conv
-from activescene.models.geometry import HEIGHT, POSE_SIZE, TILT, ego_points, ego_to_world, world_to_ego
+from activescene.models.geometry import (
+    HEIGHT,
+    POSE_SIZE,
+    TILT,
+    depth_from_input,
+    ego_points,
+    ego_to_world,
+    world_to_ego,
+)
 from activescene.models.registry import register_stream
 from activescene.models.streams import (
     NC,
@@ -54,6 +63,7 @@ from activescene.models.streams import (
     fourier_features,
     masked_mean,
 )
+from activescene.models.view_geometry import memory_grid
 from activescene.scene.world import OBJECT_SIZE
 
 HEIGHT_FREQUENCIES = 3
@@ -67,6 +77,8 @@ class MapView:
 
     features: torch.Tensor
     pose: torch.Tensor
+    depth: torch.Tensor | None = None
+    """With ``model.scene_map.view_depth`` V: the current view's depth input (tanh(depth_scale * d)), (B, T, V, V)."""
 
     @property
     def tilt(self) -> torch.Tensor:
@@ -97,6 +109,7 @@ class MapReader(nn.Module):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
+        self.config = config
         m = config.scene_map
         G, L, D, H = m.size, m.levels, m.cell_channels, m.reader_channels
         self.size, self.levels, self.cell = G, L, D
@@ -111,10 +124,14 @@ class MapReader(nn.Module):
     def forward(self, emb: torch.Tensor) -> MapView:
         B, T, _ = emb.shape
         G, L, D = self.size, self.levels, self.cell
-        grid = emb[..., :-POSE_SIZE].reshape(B * T, L, G, G, D).permute(0, 1, 4, 2, 3).reshape(B * T, L * D, G, G)
+        grid = memory_grid(self.config, emb).reshape(B * T, L * D, G, G)
         x = torch.cat([grid, self.coords.expand(B * T, -1, -1, -1)], 1)
         pose = emb[..., -POSE_SIZE:].detach()  # the pose head learns from its own loss only
-        return MapView(self.net(x).view(B, T, L, -1, G, G), pose)
+        depth, side = None, self.config.scene_map.view_depth
+        if side:
+            start = self.config.scene_map.map_numbers
+            depth = emb[..., start : start + side * side].reshape(B, T, side, side)
+        return MapView(self.net(x).view(B, T, L, -1, G, G), pose, depth)
 
 
 def mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
@@ -158,7 +175,13 @@ class MapPositionToClass(_MapGeometry, PositionToClass):
 
 @register_stream("pixel_to_class", kind="map")
 class MapPixelToClass(_MapGeometry, PixelToClass):
-    """Samples along the pixel's ray through the map, composited front to back -> colour and shape."""
+    """Samples along the pixel's ray through the map, composited front to back -> colour and shape.
+
+    With ``model.scene_map.view_depth`` the embedding holds the current view's depth, so the ray need not be
+    searched: the pixel's surface point is known, and what is at the pixel is what the position -> class
+    stream answers at that point (on the floor of its height level, where that stream's queries stand). The
+    stream then has no weights of its own: it reads through the position stream (``bind``), and in training its
+    loss trains that stream's head too."""
 
     near, far = 0.2, 2.8  # metres of planar depth: the object disc lies 0.3 to 2.1 m from the camera
 
@@ -170,9 +193,12 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         self.tan_half = math.tan(math.radians(config.fov_deg) / 2)
         self.register_buffer("depths", torch.linspace(self.near, self.far, self.samples), persistent=False)
         inputs = H + 1 + 2 * HEIGHT_FREQUENCIES
-        self.opacity = nn.Sequential(nn.Linear(inputs, h), nn.LeakyReLU(0.1), nn.Linear(h, 1))
-        self.value = nn.Linear(inputs, H)
-        self.head = mlp(H, h, NC + NS)
+        self.at_surface = config.scene_map.view_depth > 0
+        self._position: MapPositionToClass | None = None
+        if not self.at_surface:
+            self.opacity = nn.Sequential(nn.Linear(inputs, h), nn.LeakyReLU(0.1), nn.Linear(h, 1))
+            self.value = nn.Linear(inputs, H)
+            self.head = mlp(H, h, NC + NS)
 
     def ray_points(self, view: MapView, pixel: torch.Tensor) -> torch.Tensor:
         """Pixels (B, T, N, 2) as (u / W, v / H) -> ego points (B, T, N, K, 3) at the sample depths."""
@@ -180,6 +206,8 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         return ego_points(self.depths, rays[..., None, :], view.tilt[:, :, None, None], view.height[:, :, None, None])
 
     def forward(self, view, batch):
+        if self.at_surface:
+            return self._read_at_surface(view, batch["pixel"])
         points = self.ray_points(view, batch["pixel"])
         z = points[..., 2]
         level = z / OBJECT_SIZE - 0.5  # a point at height z lies in level floor(z / size), centred at l + 0.5
@@ -194,6 +222,27 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         # Where the ray stops: the expected depth, the rest of the ray counted at the far end.
         stop = (weights * self.depths).sum(-1) + (1 - weights.sum(-1)) * self.far
         return {"color": out[..., :NC], "shape": out[..., NC:], "stop": stop}
+
+    def bind(self, streams: dict[str, Stream]) -> None:
+        """With ``view_depth``: read through the model's position -> class stream (kept out of this module's
+        parameters, so its weights are saved once)."""
+        if self.at_surface:
+            if "position_to_class" not in streams:
+                raise ConfigError("model.scene_map.view_depth: pixel_to_class then reads through position_to_class; "
+                                  "add that stream to model.streams")  # fmt: skip
+            object.__setattr__(self, "_position", streams["position_to_class"])
+
+    def _read_at_surface(self, view: MapView, pixel: torch.Tensor) -> dict[str, torch.Tensor]:
+        B, T, N = pixel.shape[:3]
+        side = view.depth.shape[-1]
+        at = F.grid_sample(view.depth.reshape(B * T, 1, side, side), (pixel * 2 - 1).reshape(B * T, N, 1, 2),
+                           mode="nearest", align_corners=False)  # fmt: skip
+        depth = depth_from_input(at.view(B, T, N), self.config.depth_scale)
+        rays = (pixel * 2 - 1) * self.tan_half
+        points = ego_points(depth, rays, view.tilt[:, :, None], view.height[:, :, None])
+        floor = (points[..., 2] / OBJECT_SIZE).floor().clamp(0, self.levels - 1) * OBJECT_SIZE  # its level's floor
+        out = self._position(view, {"position": torch.cat([points[..., :2], floor[..., None]], -1)})
+        return {"color": out["color"], "shape": out["shape"], "stop": depth.detach()}
 
     def loss(self, pred, batch, per_step=False):
         """CE + CE of the class, plus how far (metres) the ray's expected stop lies from the pixel's true depth:

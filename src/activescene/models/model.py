@@ -46,6 +46,9 @@ class SceneModel(nn.Module):
         self.encoder = ENCODERS[config.encoder](config)
         self.reader = MapReader(config) if self.encoder.embedding_kind == "map" else None
         self.streams = nn.ModuleDict({name: build_stream(name, config) for name in config.streams})
+        for stream in self.streams.values():  # a stream that reads through another is told the others
+            if hasattr(stream, "bind"):
+                stream.bind(dict(self.streams))
         self.q_values = None
         if config.q_values:
             self.q_values = ViewScorer(config) if config.q_head == "views" else QValues(config, self.embedding_size)

@@ -110,8 +110,8 @@ class SceneMapEncoder(Encoder):
 
     embedding_kind = "map"
     embedding_bounds = (-2.0, 2.0)
-    """The memory is a gated mix of GRU states in (-1, 1); the pose a unit vector, a foot point within 2 m of
-    the room's centre, a height within 0.9 m and a tilt within 0.5 rad."""
+    """The memory is a gated mix of GRU states in (-1, 1); the view's depth, where kept, in [0, 1); the pose a unit
+    vector, a foot point within 2 m of the room's centre, a height within 0.9 m and a tilt within 0.5 rad."""
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -141,10 +141,11 @@ class SceneMapEncoder(Encoder):
         self.memory = nn.GRUCell(config.scene_map.evidence_channels + 1, self.cell)
         self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
         self.remember = config.scene_map.memory
+        self.view_side = config.scene_map.view_depth
 
     @property
     def embedding_size(self) -> int:
-        return self.levels * self.size * self.size * self.cell + POSE_SIZE
+        return self.config.scene_map.map_numbers + self.view_side**2 + POSE_SIZE
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
         return torch.zeros(batch * self.levels * self.size * self.size, self.cell, device=device)
@@ -157,7 +158,8 @@ class SceneMapEncoder(Encoder):
         ``evidence`` (N * cells, C + 1): mean lifted feature per cell and log(1 + points); ``seen`` (N * cells,)
         1 where the frame saw the cell, else 0; ``estimate`` (N, POSE_SIZE), the pose head's, and ``pose``, the
         pose the frame is placed with: the estimate, or ``place(estimate)`` (dead reckoning from odometry);
-        with a dense head and ``dense``, ``seg`` (N, labels, H/2, W/2)."""
+        with a dense head and ``dense``, ``seg`` (N, labels, H/2, W/2); with ``model.scene_map.view_depth`` V,
+        ``view`` (N, V * V), the frame's depth input (tanh(depth_scale * d)) at every (H / V)-th pixel."""
         c = self.config
         feats, context = self.backbone(centre(frames).contiguous(memory_format=torch.channels_last))
         estimate = self.pose_head(context, frames)
@@ -186,6 +188,9 @@ class SceneMapEncoder(Encoder):
         out = {"evidence": evidence, "seen": seen, "pose": pose, "estimate": estimate}
         if self.seg is not None and dense:
             out["seg"] = self.seg(feats)
+        if self.view_side:
+            s = frames.shape[-1] // self.view_side
+            out["view"] = frames[:, 3, s // 2 :: s, s // 2 :: s].flatten(1)
         return out
 
     def pose_head(self, context: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
@@ -213,8 +218,12 @@ class SceneMapEncoder(Encoder):
             memory = torch.zeros_like(memory)
         return memory + seen * (self.memory(evidence, memory) - memory)
 
-    def _embedding(self, memory: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
-        return torch.cat([memory.reshape(pose.shape[0], -1), pose], -1)
+    def _embedding(self, memory: torch.Tensor, pose: torch.Tensor, view: torch.Tensor | None = None) -> torch.Tensor:
+        """The embedding's layout: the map (``SceneMapConfig.map_numbers``), the current view's depth if kept
+        (``view_depth``), the pose (the last ``POSE_SIZE``)."""
+        parts = [memory.reshape(pose.shape[0], -1), pose] if view is None else [
+            memory.reshape(pose.shape[0], -1), view, pose]  # fmt: skip
+        return torch.cat(parts, -1)
 
     def encode(
         self, frames: torch.Tensor, motion: torch.Tensor | None = None
@@ -235,11 +244,12 @@ class SceneMapEncoder(Encoder):
         evidence = out["evidence"].view(B, T, cells, -1)
         seen = out["seen"].view(B, T, cells, 1)
         pose = out["pose"].view(B, T, POSE_SIZE)
+        view = out["view"].view(B, T, -1) if "view" in out else None
         memory = self.init_state(B, frames.device)
         embs = []
         for t in range(T):
             memory = self._update(memory, evidence[:, t].reshape(B * cells, -1), seen[:, t].reshape(B * cells, 1))
-            embs.append(self._embedding(memory, pose[:, t]))
+            embs.append(self._embedding(memory, pose[:, t], None if view is None else view[:, t]))
         aux = {"pose": out["estimate"].view(B, T, POSE_SIZE)}
         if "seg" in out:
             aux["seg"] = out["seg"].view(B, T, *out["seg"].shape[1:])
@@ -271,17 +281,21 @@ class SceneMapEncoder(Encoder):
         self, frames: torch.Tensor, place: Callable[[torch.Tensor], torch.Tensor] | None = None
     ) -> dict[str, torch.Tensor]:
         """Frames (N, 4, H, W) -> what each adds to the map: ``evidence`` (N, cells, C + 1), ``seen`` (N, cells, 1)
-        and ``pose`` (N, POSE_SIZE), the state-free part of ``step`` (the backbone, the lifting, the splat).
+        and ``pose`` (N, POSE_SIZE) (and ``view``, with ``view_depth``), the state-free part of ``step`` (the
+        backbone, the lifting, the splat).
         ``place``: the pose head's estimates (N, POSE_SIZE) -> the poses to place the frames with (for a model
         that takes odometry, ``place_step`` from the last frame; default: the estimates)."""
         out = self.frame_evidence(frames, place, dense=False)  # the dense predictions are not returned
         N, cells = frames.shape[0], self.levels * self.size * self.size
-        return {"evidence": out["evidence"].view(N, cells, -1), "seen": out["seen"].view(N, cells, 1),
-                "pose": out["pose"]}  # fmt: skip
+        observed = {"evidence": out["evidence"].view(N, cells, -1), "seen": out["seen"].view(N, cells, 1),
+                    "pose": out["pose"]}  # fmt: skip
+        if "view" in out:
+            observed["view"] = out["view"]
+        return observed
 
     def integrate(self, observed: dict[str, torch.Tensor], state):
         memory = self._update(state, observed["evidence"].flatten(0, 1), observed["seen"].flatten(0, 1))
-        return self._embedding(memory, observed["pose"]), memory
+        return self._embedding(memory, observed["pose"], observed.get("view")), memory
 
     def select_state(self, state, index):
         return state.view(-1, self.levels * self.size * self.size, self.cell)[index].flatten(0, 1)

@@ -56,9 +56,11 @@ def frustum_cells(
 
 
 def memory_grid(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
-    """The map memory of embeddings (B, E) as (B, L, D, G, G)."""
-    G, L, D = config.scene_map.size, config.scene_map.levels, config.scene_map.cell_channels
-    return emb[:, :-POSE_SIZE].reshape(-1, L, G, G, D).permute(0, 1, 4, 2, 3)
+    """The map memory of embeddings (..., E) as (..., L, D, G, G): the one reader of the layout the encoder
+    writes (``SceneMapConfig.map_numbers``; the pose is the embedding's last ``POSE_SIZE`` numbers)."""
+    m = config.scene_map
+    cells = emb[..., : m.map_numbers].reshape(*emb.shape[:-1], m.levels, m.size, m.size, m.cell_channels)
+    return cells.movedim(-1, -3)
 
 
 def seen_cells(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
