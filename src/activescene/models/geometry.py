@@ -11,6 +11,8 @@ import math
 
 import torch
 
+from activescene.scene.camera import intrinsics
+
 MAX_TILT = 0.5
 """Radians: the tilt head's range (tilts are drawn within 12.5 degrees, 0.22 rad)."""
 POSE_FIELDS = ("cos_heading", "sin_heading", "x", "y", "height", "tilt")
@@ -163,11 +165,19 @@ def world_to_ego(xy: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
 
 
 def camera_rays(size: int, stride: int, fov_deg: float, device=None) -> torch.Tensor:
-    """(size // stride, size // stride, 2) rays through pixel (stride * i + stride // 2, ...)'s centre."""
-    f = (size / 2.0) / math.tan(math.radians(fov_deg) / 2.0)
+    """(size // stride, size // stride, 2) rays ((u - cx) / f, (v - cy) / f) through pixel (stride * i + stride // 2,
+    ...)'s centre, with the renderers' pinhole (``scene.camera.intrinsics``)."""
+    K = intrinsics(size, size, fov_deg)
     centres = torch.arange(size // stride, device=device, dtype=torch.float32) * stride + stride // 2 + 0.5
-    r = (centres - size / 2.0) / f
-    return torch.stack(torch.meshgrid(r, r, indexing="xy"), -1)
+    rx, ry = (centres - float(K[0, 2])) / float(K[0, 0]), (centres - float(K[1, 2])) / float(K[1, 1])
+    return torch.stack(torch.meshgrid(rx, ry, indexing="xy"), -1)
+
+
+def tan_half_fov(fov_deg: float) -> float:
+    """tan(fov / 2) = cx / f of the renderers' pinhole (``scene.camera.intrinsics``, which scales with the frame)."""
+    K = intrinsics(2, 2, fov_deg)
+    return float(K[0, 2]) / float(K[0, 0])
+
 
 
 def cell_index(cells: torch.Tensor, level: torch.Tensor, keep: torch.Tensor, size: int, levels: int) -> torch.Tensor:

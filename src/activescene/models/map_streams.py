@@ -46,6 +46,7 @@ from activescene.models.geometry import (
     depth_from_input,
     ego_points,
     ego_to_world,
+    tan_half_fov,
     world_to_ego,
 )
 from activescene.models.registry import register_stream
@@ -190,7 +191,7 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         self._setup_geometry(config)
         H, h = config.scene_map.reader_channels, config.head_hidden
         self.levels, self.samples = config.scene_map.levels, config.scene_map.ray_samples
-        self.tan_half = math.tan(math.radians(config.fov_deg) / 2)
+        self.tan_half = tan_half_fov(config.fov_deg)
         self.register_buffer("depths", torch.linspace(self.near, self.far, self.samples), persistent=False)
         inputs = H + 1 + 2 * HEIGHT_FREQUENCIES
         self.at_surface = config.scene_map.view_depth > 0

@@ -15,7 +15,15 @@ import torch
 import torch.nn.functional as F
 
 from activescene.models.config import ModelConfig
-from activescene.models.geometry import HEIGHT, POSE_SIZE, POSITION, ego_to_world, turn_about_centre, world_to_ego
+from activescene.models.geometry import (
+    HEIGHT,
+    POSE_SIZE,
+    POSITION,
+    ego_to_world,
+    tan_half_fov,
+    turn_about_centre,
+    world_to_ego,
+)
 
 ENTROPY_MAX = math.log(2) + math.log(7) + math.log(5)
 """The uncertainty of a cell never seen: is there an object (one bit), which of 7 colours and 5 shapes."""
@@ -48,7 +56,7 @@ def frustum_cells(
     pose = turned_poses(emb, angles)  # (B, A, POSE_SIZE)
     centres = cell_centres(config, emb.device)  # (G, G, 2)
     ego = world_to_ego(centres[None, None], pose[:, :, None, None])  # (B, A, G, G, 2)
-    tan_half = math.tan(math.radians(config.fov_deg) / 2)
+    tan_half = tan_half_fov(config.fov_deg)
     x, y = ego[..., 0], ego[..., 1]
     near = (pose[..., HEIGHT] / tan_half)[..., None, None]
     far = (pose[..., POSITION].norm(dim=-1) + 0.2)[..., None, None] if far is None else far
