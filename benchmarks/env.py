@@ -84,6 +84,7 @@ def main() -> int:
         "model": args.model,
         "data": str(args.data),
         "envs": args.envs,
+        "steps": args.steps,
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(), "platform": platform.platform()},
         "rows": rows,
     }

@@ -4,6 +4,8 @@
 # (q_target: rollout); the scene model does not change. Needs data/cpu-small/occluded/{train,val}.
 extends: cpu-small.yaml
 model:
+  scene_map:
+    view_depth: 64        # as the bundled cpu-small it starts from: pixels read at their surface (docs/models.md)
   q_values: true
   q_head: views
   q_margin: 0.1            # greedy keeps sweeping unless another move leads by more (chosen on val, docs/active.md)

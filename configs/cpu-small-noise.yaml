@@ -3,6 +3,9 @@
 # drawn from 0 (clean) to 2 (twice the Kinect-class figures), so one model reads clean and noisy frames. Starts from
 # the bundled cpu-small; the val clips stay clean. Needs data/cpu-small/{clear,occluded}/{train,val}.
 extends: cpu-small.yaml
+model:
+  scene_map:
+    view_depth: 64        # as the bundled cpu-small it starts from: pixels read at their surface (docs/models.md)
 train:
   init_from: cpu-small
   sensor_noise: kinect@0-2

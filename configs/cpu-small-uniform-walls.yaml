@@ -4,6 +4,9 @@
 # Needs data/uniform/occluded/{train,val}:
 #   activescene generate --out data/uniform --split occluded --part train --scenes 4000 --resolution 64 --walls uniform
 extends: cpu-small.yaml
+model:
+  scene_map:
+    view_depth: 64        # as the bundled cpu-small it starts from: pixels read at their surface (docs/models.md)
 train:
   train_data: [data/uniform/occluded/train]
   val_data: [data/uniform/occluded/val]

@@ -1,6 +1,6 @@
 """Where pixel -> class loses: the ray's read-out against reading the map where the queried pixel's surface is.
 
-    .venv/bin/python scripts/probe_pixel_readout.py cpu-small --data data/cpu-small/occluded/val --scenes 200
+    .venv/bin/python scripts/probe_pixel_readout.py runs/cpu-small-scene_map --data data/cpu-small/occluded/val
 
 On the evaluation clips (docs/evaluation.md), at the last frame, for every queried pixel: whether the pixel
 stream answers right; whether the position -> class stream answers right when asked at the pixel's true
@@ -13,12 +13,14 @@ the surface along the ray, not the map. Prints one summary (docs/experiments.md,
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from activescene.data.clips import collate, evaluation_dataset, evaluation_items
+from activescene.errors import ActivesceneError, ConfigError
 from activescene.models.geometry import ego_points
 from activescene.models.io import load
 from activescene.models.model import last_step
@@ -34,6 +36,10 @@ def _right(pred: dict, last: dict) -> torch.Tensor:
 @torch.no_grad()
 def probe(model, data: Path | str, scenes: int, batch_size: int = 16) -> dict[str, float]:
     mc = model.config
+    if mc.encoder != "scene_map" or mc.scene_map.view_depth:
+        raise ConfigError("the probe measures a scene_map model's ray read-out (model.scene_map.view_depth: 0), "
+                          "e.g. runs/cpu-small-scene_map or cpu-small-free; this one reads pixels at their "
+                          "surface")  # fmt: skip
     dataset = evaluation_dataset(data, mc.max_objects, mc.resolution, mc.depth_scale, None, mc.rig(), mc.motion_noise())
     items = evaluation_items(min(scenes, len(dataset)), 0)
     pixel, position = model.streams["pixel_to_class"], model.streams["position_to_class"]
@@ -69,7 +75,11 @@ def main() -> int:
     parser.add_argument("--data", type=Path, required=True, help="a val part, e.g. data/cpu-small/occluded/val")
     parser.add_argument("--scenes", type=int, default=200)
     args = parser.parse_args()
-    result = probe(load(args.model).model, args.data, args.scenes)
+    try:
+        result = probe(load(args.model).model, args.data, args.scenes)
+    except ActivesceneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     for key, value in result.items():
         print(f"{key}: {value:.3f}" if isinstance(value, float) else f"{key}: {value}")
     return 0

@@ -22,7 +22,7 @@ train_or_resume runs/cpu-small-active --config configs/cpu-small-active.yaml tra
 learned=$!
 # The thesis's Q stream: an MLP over the embedding, Monte-Carlo returns, trained jointly with the scene model.
 train_or_resume runs/cpu-small-active-mc --config configs/cpu-small.yaml train.threads=1 train.init_from=cpu-small \
-    model.q_values=true train.active=true train.updates=500 train.batch_size=16 train.warmup_updates=50 train.lr=0.0003 \
+    model.scene_map.view_depth=64 model.q_values=true train.active=true train.updates=500 train.batch_size=16 train.warmup_updates=50 train.lr=0.0003 \
     train.epsilon_decay=0.9995 train.val_every=250 train.checkpoint_every=100 \
     "train.train_data=[data/cpu-small/occluded/train]" "train.val_data=[data/cpu-small/occluded/val]" &
 thesis=$!

@@ -18,7 +18,6 @@ $A generate --out data/fresh-s31 --split occluded --part test --scenes 1000 --re
 .venv/bin/python scripts/probe_pixel_readout.py "$SOURCE" --data data/cpu-small/occluded/val --scenes 200
 .venv/bin/python scripts/with_view_depth.py "$SOURCE" --view-depth 64 --out runs/cpu-small-surface
 .venv/bin/python scripts/with_view_depth.py "$SOURCE_ACTIVE" --view-depth 64 --out runs/cpu-small-active-surface
-cp "$SOURCE_ACTIVE/plan.json" runs/cpu-small-active-surface/ 2>/dev/null || true
 $A evaluate runs/cpu-small-surface --data data/cpu-small/occluded/val --part val --quiet --out results/cpu-small/pixel/val
 $A evaluate runs/cpu-small-surface --data data/fresh-s31/occluded/test --quiet --out results/cpu-small/pixel/fresh-seed
 $A evaluate runs/cpu-small-surface --data data/cpu-small --quiet --out results/cpu-small/pixel/test  # last: RUN/eval

@@ -7,23 +7,28 @@ at each queried pixel's surface point (``model.scene_map.view_depth``; docs/expe
 No weight is trained: every tensor is the source model's but the ray read-out's of its pixel -> class stream,
 which in this mode has none (it reads through the position -> class stream), so every other stream answers
 exactly as the source does (tests/test_scene_map.py). Writes ``OUT/checkpoint/`` (weights, model.json,
-checksums; the source's step), which ``activescene evaluate`` and ``activescene bundle`` take as a run.
+checksums; the source's step) and the source's open-loop plan (``plan.json``) if it has one, which
+``activescene evaluate`` and ``activescene bundle`` take as a run. An existing ``OUT/checkpoint`` is refused.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import shutil
+import sys
 from pathlib import Path
 
-from activescene.errors import ConfigError
+from activescene.errors import ActivesceneError, ConfigError
 from activescene.locks import make_folder
 from activescene.models import build_model
-from activescene.models.io import load, save_model
+from activescene.models.io import PLAN_FILE, load, resolve, save_model
 
 
 def with_view_depth(source: str | Path, side: int):
     """(the model, its step): ``source``'s weights under ``view_depth = side``."""
+    if side < 1:
+        raise ConfigError(f"--view-depth {side}: must be positive (the pixels a side of the kept depth)")
     loaded = load(source)
     config = loaded.model.config
     if config.encoder != "scene_map":
@@ -45,9 +50,19 @@ def main() -> int:
     parser.add_argument("--view-depth", type=int, required=True, help="pixels a side of the kept depth (e.g. 64)")
     parser.add_argument("--out", type=Path, required=True, help="run folder to write (OUT/checkpoint/)")
     args = parser.parse_args()
-    model, step = with_view_depth(args.model, args.view_depth)
-    out = make_folder(args.out)
-    save_model(model, out / "checkpoint", step=step)
+    try:
+        if (args.out / "checkpoint").exists():
+            raise ConfigError(f"--out {args.out}: already holds a checkpoint; name a new folder")
+        model, step = with_view_depth(args.model, args.view_depth)
+        out = make_folder(args.out)
+        save_model(model, out / "checkpoint", step=step)
+    except ActivesceneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for plan in (load(args.model).folder / PLAN_FILE, resolve(args.model) / PLAN_FILE):
+        if plan.exists():
+            shutil.copyfile(plan, out / PLAN_FILE)
+            break
     print(f"wrote {out / 'checkpoint'}: {args.model} with model.scene_map.view_depth {args.view_depth} "
           f"(embedding {model.embedding_size} numbers, step {step})")  # fmt: skip
     return 0

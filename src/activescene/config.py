@@ -46,7 +46,10 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, path: str = "") -> T:
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ConfigError(f"{where}: unknown field(s) {unknown}; known fields are {sorted(fields)}")
+        renamed = getattr(cls, "RENAMED", {})  # old names a config of an earlier version may still use
+        moves = [f"{name} is now {renamed[name]}" for name in unknown if name in renamed]
+        hint = f" ({'; '.join(moves)})" if moves else ""
+        raise ConfigError(f"{where}: unknown field(s) {unknown}{hint}; known fields are {sorted(fields)}")
     kwargs = {}
     for name, value in data.items():
         kwargs[name] = _coerce(hints[name], value, f"{path}.{name}" if path else name)

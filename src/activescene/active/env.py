@@ -462,7 +462,8 @@ class ActiveViewVectorEnv(VectorEnv):
     with ``reward="success"``, whose clips draw nothing, when the episode begins, so the read has the whole
     episode to finish. All reads go through that one thread. On two cores that decoding takes about a quarter
     of the throughput; ``cache_scenes=True`` keeps every scene decoded in memory after its first read
-    (``env.index.preload()`` reads them all up front; about 1.2 MB a 64-px scene).
+    (``env.index.preload()``, or ``env.unwrapped.index.preload()`` after ``gym.make_vec``, reads them all up
+    front; about 1.2 MB a 64-px scene).
     """
 
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}

@@ -297,6 +297,8 @@ class SceneIndex:
     (about 9 ms a 64-px scene). ``preload()`` reads them all at once."""
 
     def __init__(self, paths: list[Path | str] | Path | str, cache: bool = False) -> None:
+        if not isinstance(cache, bool):
+            raise ConfigError(f"cache (cache_scenes): expected true or false, got {cache!r}")
         paths = [paths] if isinstance(paths, str | Path) else list(paths)
         self.entries: list[_Entry] = []
         self.first: dict[str, int] = {}
@@ -328,7 +330,8 @@ class SceneIndex:
     def preload(self, progress: Callable[[int, int], None] | None = None) -> None:
         """Read every scene into the cache (``cache=True``); ``progress(done, total)`` after each."""
         if self._cache is None:
-            raise ConfigError("preload() keeps the scenes in memory: make the index with cache=True")
+            raise ConfigError("preload() keeps the scenes in memory: make the index with cache=True (an "
+                              "environment with cache_scenes=True)")  # fmt: skip
         for i in range(len(self)):
             self.read(i)
             if progress is not None:

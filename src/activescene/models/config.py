@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from activescene.config import from_dict
 from activescene.data.clips import ODOMETRY_NOISE
@@ -98,6 +99,16 @@ class SceneMapConfig:
 @dataclass(frozen=True)
 class ModelConfig:
     """Sizes are fields; the thesis sizes are the ``configs/thesis.yaml`` preset."""
+
+    RENAMED: ClassVar[dict[str, str]] = {
+        **{f"map_{name}": f"scene_map.{name}" for name in ("size", "extent", "levels", "cell_channels", "blocks",
+                                                          "stem_channels", "feature_channels", "evidence_channels",
+                                                          "reader_channels")},
+        "map_memory": "scene_map.memory",
+        **{name: f"scene_map.{name}" for name in ("pose_model", "pose_weight", "odometry", "pose_sigma", "ring_radius",
+                                                  "mount_height")},
+    }  # fmt: skip
+    """Names of earlier versions, named in the error that refuses them (nothing is read under them)."""
 
     encoder: str = "cnn_lstm"
     """Registered encoder: the thesis's ``cnn``, ``cnn_lstm``, ``convlstm``, and ``scene_map`` (a top-down map

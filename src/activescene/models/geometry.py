@@ -179,7 +179,6 @@ def tan_half_fov(fov_deg: float) -> float:
     return float(K[0, 2]) / float(K[0, 0])
 
 
-
 def cell_index(cells: torch.Tensor, level: torch.Tensor, keep: torch.Tensor, size: int, levels: int) -> torch.Tensor:
     """The flat grid cell (frame, level, y, x) of every point, -1 where dropped.
 

@@ -182,7 +182,7 @@ def load(source: Path | str, device: str | torch.device = "cpu") -> Loaded:
     path = resolve(source)
     if not path.is_dir():
         if not path.exists() and "/" not in str(source) and str(source) not in ("", ".", ".."):
-            raise ConfigError(f"{source!r}: no such run or model folder, and no bundled model of that name "
+            raise ConfigError(f"'{source}': no such run or model folder, and no bundled model of that name "
                               f"(bundled: {', '.join(bundled_names())})")  # fmt: skip
         raise ConfigError(f"{source}: no such run or model folder")
     if (path / WEIGHTS).exists() or (path / CHECKSUMS).exists():

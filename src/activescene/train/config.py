@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import yaml
 
@@ -20,6 +20,10 @@ from activescene.protocol import EPISODE_FRAMES
 
 @dataclass(frozen=True)
 class TrainConfig:
+    RENAMED: ClassVar[dict[str, str]] = {"steps": "updates", "warmup_steps": "warmup_updates",
+                                         "steps_between_views": "moves"}  # fmt: skip
+    """Names of earlier versions, named in the error that refuses them (nothing is read under them)."""
+
     train_data: tuple[str, ...] = ("data/clear/train", "data/occluded/train")
     """Dataset folders to train on (scenes are drawn uniformly from all of them)."""
     val_data: tuple[str, ...] = ()
@@ -42,7 +46,7 @@ class TrainConfig:
     ``kinect@LEVEL`` or ``kinect@LOW-HIGH`` (each clip's level drawn from the range; ``activescene.data.sensor``,
     docs/world.md); the val clips stay clean."""
     batch_size: int = 32
-    """Clips per step, summed over all ranks."""
+    """Clips per update, summed over all ranks."""
     updates: int = 10000
     """Optimizer updates (one batch each): the run's length; ``val_every``, ``log_every``, ``checkpoint_every``
     and ``warmup_updates`` count them too."""

@@ -160,6 +160,11 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
                               f"begin {sorted({n.split('.')[0] + '.' + n.split('.')[1] for n in names})})")  # fmt: skip
         for name, param in model.named_parameters():
             param.requires_grad_(param.requires_grad and name.startswith(tuple(tc.trainable)))
+        if not any(p.requires_grad for p in model.parameters()):
+            raise ConfigError(
+                f"train.trainable: {list(tc.trainable)} leaves nothing to train"
+                + (" (q_target: rollout trains only q_values.)" if frozen_scene_model(tc) else "")
+            )
     optimizer = make_optimizer(model, tc)
     scheduler = make_scheduler(optimizer, tc)
     start, elapsed_before = 0, 0.0
