@@ -330,9 +330,7 @@ CASES: dict[str, Case] = {
     "train override unknown": Case(train_args("model.colour=red"), "unknown field(s) ['colour']"),
     "train override section": Case(train_args("train.updates.x=1"), "updates is not a section"),
     "train updates 0": Case(train_args("train.updates=0"), "train.updates: must be at least 1, got 0"),
-    "train old name steps": Case(
-        train_args("train.steps=5"), "unknown field(s) ['steps'] (steps is now updates)"
-    ),
+    "train old name steps": Case(train_args("train.steps=5"), "unknown field(s) ['steps'] (steps is now updates)"),
     "train old name map_size": Case(train_args("model.map_size=8"), "(map_size is now scene_map.size)"),
     "train nothing trainable": Case(
         train_args(
