@@ -15,7 +15,7 @@ model:
   scene_map:
     pose_model: free
     odometry: true
-    view_depth: 64        # as the bundled cpu-small it starts from; the bundled cpu-small-free predates it (docs/models.md)
+    view_depth: 64        # as the bundled cpu-small it starts from (docs/models.md)
 train:
   init_from: cpu-small
   train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train, data/free/occluded/train,
