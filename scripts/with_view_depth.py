@@ -26,7 +26,7 @@ from activescene.models.io import PLAN_FILE, load, resolve, save_model
 
 
 def with_view_depth(source: str | Path, side: int):
-    """(the model, its step): ``source``'s weights under ``view_depth = side``."""
+    """(the model, its step, the folder its weights came from): ``source``'s weights under ``view_depth = side``."""
     if side < 1:
         raise ConfigError(f"--view-depth {side}: must be positive (the pixels a side of the kept depth)")
     loaded = load(source)
@@ -41,7 +41,7 @@ def with_view_depth(source: str | Path, side: int):
     if any(not k.startswith("streams.pixel_to_class.") for k in dropped):
         raise ConfigError(f"{source}: tensors {dropped[:3]} have no place in the model with view_depth")
     model.load_state_dict({k: v for k, v in loaded.model.state_dict().items() if k in own})
-    return model.eval(), loaded.step
+    return model.eval(), loaded.step, loaded.folder
 
 
 def main() -> int:
@@ -53,13 +53,13 @@ def main() -> int:
     try:
         if (args.out / "checkpoint").exists():
             raise ConfigError(f"--out {args.out}: already holds a checkpoint; name a new folder")
-        model, step = with_view_depth(args.model, args.view_depth)
+        model, step, folder = with_view_depth(args.model, args.view_depth)
         out = make_folder(args.out)
         save_model(model, out / "checkpoint", step=step)
     except ActivesceneError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    for plan in (load(args.model).folder / PLAN_FILE, resolve(args.model) / PLAN_FILE):
+    for plan in (folder / PLAN_FILE, resolve(args.model) / PLAN_FILE):
         if plan.exists():
             shutil.copyfile(plan, out / PLAN_FILE)
             break

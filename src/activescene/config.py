@@ -32,6 +32,18 @@ def to_dict(config: Any) -> dict[str, Any]:
     return plain(config)
 
 
+def set_dotted(data: dict[str, Any], key: str, value: Any, where: str = "") -> None:
+    """Set ``a.b.c`` in a nested dict in place, making missing sections; ``where`` names the setting in the error
+    when a part of the path is not a section."""
+    *parents, leaf = key.strip().split(".")
+    node = data
+    for part in parents:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"{where or key}: {part} is not a section")
+    node[leaf] = value
+
+
 def from_dict(cls: type[T], data: dict[str, Any] | None, path: str = "") -> T:
     """Build dataclass ``cls`` from ``data``; missing keys take the defaults.
 

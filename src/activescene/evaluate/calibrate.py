@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from activescene.config import from_dict, to_dict
+from activescene.config import from_dict, set_dotted, to_dict
 from activescene.data.clips import collate, evaluation_dataset, evaluation_items
 from activescene.data.read import check_part
 from activescene.devices import resolve_device
@@ -114,11 +114,7 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) 
     config = read_model_config(folder)
     data = to_dict(config)
     for key, value in fields.items():
-        *sections, leaf = key.split(".")
-        node = data
-        for section in sections:
-            node = node[section]
-        node[leaf] = value
+        set_dotted(data, key, value)
     new = from_dict(ModelConfig, data)
     new.validate()
     record = json.loads((folder / CHECKSUMS).read_text())

@@ -64,7 +64,7 @@ from activescene.models.streams import (
     fourier_features,
     masked_mean,
 )
-from activescene.models.view_geometry import memory_grid
+from activescene.models.view_geometry import memory_grid, view_depth
 from activescene.scene.world import OBJECT_SIZE
 
 HEIGHT_FREQUENCIES = 3
@@ -128,11 +128,7 @@ class MapReader(nn.Module):
         grid = memory_grid(self.config, emb).reshape(B * T, L * D, G, G)
         x = torch.cat([grid, self.coords.expand(B * T, -1, -1, -1)], 1)
         pose = emb[..., -POSE_SIZE:].detach()  # the pose head learns from its own loss only
-        depth, side = None, self.config.scene_map.view_depth
-        if side:
-            start = self.config.scene_map.map_numbers
-            depth = emb[..., start : start + side * side].reshape(B, T, side, side)
-        return MapView(self.net(x).view(B, T, L, -1, G, G), pose, depth)
+        return MapView(self.net(x).view(B, T, L, -1, G, G), pose, view_depth(self.config, emb))
 
 
 def mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
@@ -201,10 +197,14 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
             self.value = nn.Linear(inputs, H)
             self.head = mlp(H, h, NC + NS)
 
+    def rays(self, pixel: torch.Tensor) -> torch.Tensor:
+        """Pixels (..., 2) as (u / W, v / H) -> ((u - cx) / f, (v - cy) / f) for square pixels."""
+        return (pixel * 2 - 1) * self.tan_half
+
     def ray_points(self, view: MapView, pixel: torch.Tensor) -> torch.Tensor:
         """Pixels (B, T, N, 2) as (u / W, v / H) -> ego points (B, T, N, K, 3) at the sample depths."""
-        rays = (pixel * 2 - 1) * self.tan_half  # ((u - cx) / f, (v - cy) / f) for square pixels
-        return ego_points(self.depths, rays[..., None, :], view.tilt[:, :, None, None], view.height[:, :, None, None])
+        rays = self.rays(pixel)[..., None, :]
+        return ego_points(self.depths, rays, view.tilt[:, :, None, None], view.height[:, :, None, None])
 
     def forward(self, view, batch):
         if self.at_surface:
@@ -239,8 +239,7 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         at = F.grid_sample(view.depth.reshape(B * T, 1, side, side), (pixel * 2 - 1).reshape(B * T, N, 1, 2),
                            mode="nearest", align_corners=False)  # fmt: skip
         depth = depth_from_input(at.view(B, T, N), self.config.depth_scale)
-        rays = (pixel * 2 - 1) * self.tan_half
-        points = ego_points(depth, rays, view.tilt[:, :, None], view.height[:, :, None])
+        points = ego_points(depth, self.rays(pixel), view.tilt[:, :, None], view.height[:, :, None])
         floor = (points[..., 2] / OBJECT_SIZE).floor().clamp(0, self.levels - 1) * OBJECT_SIZE  # its level's floor
         out = self._position(view, {"position": torch.cat([points[..., :2], floor[..., None]], -1)})
         return {"color": out["color"], "shape": out["shape"], "stop": depth.detach()}

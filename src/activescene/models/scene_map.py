@@ -221,9 +221,8 @@ class SceneMapEncoder(Encoder):
     def _embedding(self, memory: torch.Tensor, pose: torch.Tensor, view: torch.Tensor | None = None) -> torch.Tensor:
         """The embedding's layout: the map (``SceneMapConfig.map_numbers``), the current view's depth if kept
         (``view_depth``), the pose (the last ``POSE_SIZE``)."""
-        parts = [memory.reshape(pose.shape[0], -1), pose] if view is None else [
-            memory.reshape(pose.shape[0], -1), view, pose]  # fmt: skip
-        return torch.cat(parts, -1)
+        kept = [] if view is None else [view]
+        return torch.cat([memory.reshape(pose.shape[0], -1), *kept, pose], -1)
 
     def encode(
         self, frames: torch.Tensor, motion: torch.Tensor | None = None

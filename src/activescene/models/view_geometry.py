@@ -71,6 +71,16 @@ def memory_grid(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
     return cells.movedim(-1, -3)
 
 
+def view_depth(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor | None:
+    """The current view's depth input kept in embeddings (..., E) as (..., V, V) (``SceneMapConfig.view_depth``
+    V; it follows the map), or None where the model keeps none."""
+    m = config.scene_map
+    if not m.view_depth:
+        return None
+    side = m.view_depth
+    return emb[..., m.map_numbers : m.map_numbers + side * side].reshape(*emb.shape[:-1], side, side)
+
+
 def seen_cells(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
     """(B, L, G, G) True where some frame has written into the cell: the memory starts at zero and only the
     cells a frame sees are updated, so a cell never seen holds exactly zero."""

@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 
 import yaml
 
-from activescene.config import check_finite, from_dict, read_config_file, to_dict
+from activescene.config import check_finite, from_dict, read_config_file, set_dotted, to_dict
 from activescene.data.clips import TRAJECTORIES
 from activescene.data.sensor import parse_sensor
 from activescene.devices import parse_device
@@ -180,13 +180,7 @@ def apply_override(data: dict[str, Any], override: str) -> None:
         value = yaml.safe_load(raw)
     except yaml.YAMLError as exc:
         raise ConfigError(f"override {override!r}: the value is not valid YAML ({' '.join(str(exc).split())})") from exc
-    *parents, leaf = key.strip().split(".")
-    node = data
-    for part in parents:
-        node = node.setdefault(part, {})
-        if not isinstance(node, dict):
-            raise ConfigError(f"override {override!r}: {part} is not a section")
-    node[leaf] = value
+    set_dotted(data, key, value, f"override {override!r}")
 
 
 def read_run_file(path: Path | str, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
