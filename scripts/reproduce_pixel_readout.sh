@@ -39,3 +39,7 @@ for rig in ring free path; do
     echo "## $rig rig (data/${rig/ring/cpu-small}/occluded/test)"; echo; cat results/cpu-small/pixel/rigs/$rig/tables.md; echo
 done > results/cpu-small/pixel/rigs/tables.md
 $A bundle runs/cpu-small-free-surface --name cpu-small-free --evaluation results/cpu-small/pixel/rigs/tables.md --force
+for part in ring:fresh-s31 free:fresh-s31-free path:fresh-s31-path; do  # the fresh-seed parts reproduce_rigs.sh made
+    $A evaluate cpu-small-free --data "data/${part##*:}/occluded/test" --out "results/cpu-small/pixel/fresh-seed-free/${part%%:*}" \
+        --quiet
+done
