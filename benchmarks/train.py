@@ -124,7 +124,7 @@ def main() -> int:
             folder = make_data(Path(tmp) / str(resolution), resolution, 6 if args.quick else 48)
             extra = max(0, (resolution // preset.model.resolution).bit_length() - 1)
             mc = dataclasses.replace(preset.model, resolution=resolution, conv_layers=preset.model.conv_layers + extra)
-            dataset = ClipDataset(folder, clip, mc.max_objects, tc.moves, resolution=resolution)
+            dataset = ClipDataset(folder, clip, mc.max_objects, tc.moves, spec=mc.input_spec())
             for workers in sorted({tc.num_workers, 2}):
                 fps = loader_fps(dataset, batch, clip, steps * 2, workers)
                 rows.append({"kind": "loader", "resolution": resolution, "workers": workers, "frames_per_s": fps})

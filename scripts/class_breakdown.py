@@ -32,7 +32,7 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
     c = model.config
     if stream not in model.streams:
         raise SystemExit(f"{run}: the model has no {stream} stream (it has {sorted(model.streams)})")
-    dataset = evaluation_dataset(data, c.max_objects, c.resolution, c.depth_scale)
+    dataset = evaluation_dataset(data, c.max_objects, c.input_spec())
     items = evaluation_items(scenes)
     loader = DataLoader(dataset, batch_sampler=[items[i : i + 50] for i in range(0, len(items), 50)],
                         collate_fn=collate)  # fmt: skip

@@ -40,7 +40,7 @@ def probe(model, data: Path | str, scenes: int, batch_size: int = 16) -> dict[st
         raise ConfigError("the probe measures a scene_map model's ray read-out (model.scene_map.view_depth: 0), "
                           "e.g. runs/cpu-small-scene_map or cpu-small-free; this one reads pixels at their "
                           "surface")  # fmt: skip
-    dataset = evaluation_dataset(data, mc.max_objects, mc.resolution, mc.depth_scale, None, mc.rig(), mc.motion_noise())
+    dataset = evaluation_dataset(data, mc.max_objects, mc.input_spec())
     items = evaluation_items(min(scenes, len(dataset)), 0)
     pixel, position = model.streams["pixel_to_class"], model.streams["position_to_class"]
     rows = []

@@ -28,7 +28,7 @@ from activescene.models.io import load
 def context_maps(model, part: str, clips: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Context maps (N, C, h, w), the true poses (N, 6) and the depth channel at the maps' resolution (N, 1, h, w)
     of ``clips`` random 6-frame clips of ``part``."""
-    ds = ClipDataset(part, length=6, max_objects=10, resolution=model.config.resolution)
+    ds = ClipDataset(part, length=6, max_objects=10, spec=model.config.input_spec())
     rng = np.random.default_rng(seed)
     items = [(int(rng.integers(len(ds))), int(rng.integers(1 << 30))) for _ in range(clips)]
     maps, poses, depths = [], [], []

@@ -26,7 +26,7 @@ from activescene.models.model import last_step
 def diagnose(run: Path, data: Path, scenes: int) -> tuple[np.ndarray, dict[str, dict[str, float]]]:
     model = load(run).model
     c = model.config
-    dataset = evaluation_dataset(data, c.max_objects, c.resolution, c.depth_scale)
+    dataset = evaluation_dataset(data, c.max_objects, c.input_spec())
     items = evaluation_items(scenes)
     confusion = np.zeros((3, 3), np.int64)
     counts = {s: np.zeros(4) for s in ("pixel_to_class", "position_to_class")}

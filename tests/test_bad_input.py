@@ -372,7 +372,7 @@ CASES: dict[str, Case] = {
     "train data missing": Case(train_args("train.train_data=[{tmp}/none]"), "none: no such file or folder"),
     "train data mixed sizes": Case(
         train_args("train.train_data=[{data}/clear/train,{big}/clear/train]"),
-        "images are 48 x 48, the model expects 32 x 32",
+        "images 48 x 48, the model expects 32 x 32 (model.resolution)",
     ),  # fmt: skip
     "train val on test": Case(
         train_args("train.val_data=[{data}/occluded/test]"), "is a test part; validate on the val"
@@ -539,14 +539,15 @@ CASES: dict[str, Case] = {
     # the model's camera against the data's
     "eval other fov": Case(
         ["evaluate", "{run}", "--data", "{wide}"],
-        "its camera has fov_deg 60, the model was built for 90 (model.fov_deg)",
+        "the data do not fit the model's input: fov_deg 60, the model was built for 90 (model.fov_deg)",
     ),  # fmt: skip
     "active other fov": Case(
-        ["evaluate-active", "{run}", "--data", "{wide}", "--policies", "static+1"], "its camera has fov_deg 60"
+        ["evaluate-active", "{run}", "--data", "{wide}", "--policies", "static+1"],
+        "fov_deg 60, the model was built for 90",
     ),  # fmt: skip
-    "train other fov": Case(train_args("train.val_data=[{wide}]"), "its camera has fov_deg 60"),
+    "train other fov": Case(train_args("train.val_data=[{wide}]"), "fov_deg 60, the model was built for 90"),
     "eval free rig": Case(
-        ["evaluate", "{run}", "--data", "{free}"], "its cameras are a free rig, the model was built for the ring"
+        ["evaluate", "{run}", "--data", "{free}"], "a free rig, the model was built for the ring"
     ),  # fmt: skip
     "generate bad rig": Case(
         ["generate", "--out", "{tmp}/d", "--split", "clear", "--part", "val", "--scenes", "1", "--rig", "orbit"],

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -19,6 +22,7 @@ from activescene.data.clips import (
     fixed_trajectory,
     trajectory,
 )
+from activescene.data.spec import InputSpec
 from activescene.errors import DatasetError
 from activescene.scene import SceneConfig, sample_scene
 
@@ -141,7 +145,7 @@ def test_clips_are_pure_functions_of_their_key(tiny_data):
 
 
 def test_evaluation_clips_are_fixed(tiny_data):
-    ds = evaluation_dataset(tiny_data / "occluded" / "test", 10, 32, 0.2)
+    ds = evaluation_dataset(tiny_data / "occluded" / "test", 10, InputSpec(resolution=32))
     items = evaluation_items(len(ds))
     # Pinned: the protocol's clip seeds may never change, or every published table would move.
     assert items[:3] == [(0, 7896617691693857887), (1, 2918264622725855778), (2, 8597659618385908031)]
@@ -151,5 +155,37 @@ def test_evaluation_clips_are_fixed(tiny_data):
 
 
 def test_wrong_resolution_is_refused(tiny_data):
-    with pytest.raises(DatasetError, match="images are 32 x 32, the model expects 64 x 64"):
-        ClipDataset(tiny_data / "clear" / "train", resolution=64)
+    with pytest.raises(DatasetError, match="images 32 x 32, the model expects 64 x 64"):
+        ClipDataset(tiny_data / "clear" / "train", spec=InputSpec(resolution=64))
+
+
+def test_input_spec_names_every_difference_in_one_line(tiny_data, tmp_path):
+    part = tiny_data / "clear" / "train"
+    fits = InputSpec(resolution=32, fov_deg=90.0, rig="ring", radius=1.2, mount_height=0.4)
+    fits.check_part(part)
+    wrong = dataclasses.replace(fits, resolution=64, fov_deg=60.0, radius=1.0)
+    with pytest.raises(DatasetError) as refused:
+        ClipDataset(part, spec=wrong)
+    message = str(refused.value)
+    assert "\n" not in message and message.startswith(f"{part}: the data do not fit the model's input")
+    for phrase in ("images 32 x 32, the model expects 64 x 64 (model.resolution)",
+                   "fov_deg 90, the model was built for 60 (model.fov_deg)",
+                   "radius 1.2, the model was built for 1 (model.scene_map.ring_radius)"):  # fmt: skip
+        assert phrase in message
+    assert "mount_height" not in message  # only what differs
+    # A part is checked against its manifest (what the generator was told), not scene by scene.
+    copy = tmp_path / "part"
+    shutil.copytree(part, copy)
+    manifest = json.loads((copy / "manifest.json").read_text())
+    manifest["config"]["scene"]["camera"]["fov_deg"] = 45.0
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(DatasetError, match="fov_deg 45, the model was built for 90"):
+        fits.check_part(copy)
+    # Off the ring only the rig is named, and a spec without a rig takes any.
+    free = {"width": 32, "height": 32, "fov_deg": 90.0, "rig": "free", "radius": 1.3, "mount_height": 0.5}
+    assert fits.differences(free) == [
+        "a free rig, the model was built for the ring (model.scene_map.pose_model: free reads any rig; docs/world.md)"
+    ]
+    assert dataclasses.replace(fits, rig=None, radius=None, mount_height=None).differences(free) == []
+    with pytest.raises(DatasetError, match="odometry_noise"):
+        ClipDataset(part, spec=InputSpec(odometry_noise=1.5))

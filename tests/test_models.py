@@ -10,6 +10,7 @@ import torch
 
 from activescene.config import from_dict
 from activescene.data.clips import ClipDataset, collate
+from activescene.data.spec import InputSpec
 from activescene.errors import ConfigError
 from activescene.models import ENCODERS, STREAMS, ModelConfig, SceneMapConfig, build_model
 from activescene.models.encoders import conv_input
@@ -26,7 +27,7 @@ from conftest import TINY_MODEL
 
 @pytest.fixture(scope="module")
 def batch(tiny_data):
-    ds = ClipDataset(tiny_data / "clear" / "train", length=4, max_objects=10, resolution=32)
+    ds = ClipDataset(tiny_data / "clear" / "train", length=4, max_objects=10, spec=InputSpec(resolution=32))
     return collate([ds[(i, 100 + i)] for i in range(3)])
 
 

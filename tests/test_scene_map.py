@@ -23,6 +23,7 @@ from activescene.data.clips import (
 )
 from activescene.data.generate import render_scene
 from activescene.data.read import read_scenes
+from activescene.data.spec import InputSpec
 from activescene.errors import ConfigError
 from activescene.models import ModelConfig, build_model, last_step
 from activescene.models.dense import labels_at, pose_loss
@@ -180,8 +181,9 @@ def test_a_ring_pose_model_places_its_estimate_on_the_ring_and_a_free_one_anywhe
     assert (pose[:, POSITION].abs() <= 2).all() and (pose[:, HEIGHT] >= -0.1).all() and (pose[:, HEIGHT] <= 0.9).all()
     assert (pose[:, TILT].abs() <= 0.5).all()
     assert pose[:, HEIGHT].std() > 0.01  # estimated, not given
-    assert tiny_map(pose_model="free").rig() == {"fov_deg": 90.0}
-    assert tiny_map().rig()["rig"] == "ring"
+    free_spec, ring_spec = tiny_map(pose_model="free").input_spec(), tiny_map().input_spec()
+    assert (free_spec.rig, free_spec.radius, free_spec.fov_deg, free_spec.resolution) == (None, None, 90.0, 32)
+    assert (ring_spec.rig, ring_spec.radius, ring_spec.mount_height) == ("ring", 1.2, 0.4)
     with pytest.raises(ConfigError, match="pose_model"):
         tiny_map(pose_model="sphere").validate()
 
@@ -203,7 +205,7 @@ def test_map_embedding_layout_and_cells_unseen_keep_their_memory(tiny_data):
     model = build_model(config).eval()
     G, L, D = config.scene_map.size, config.scene_map.levels, config.scene_map.cell_channels
     assert model.embedding_size == L * G * G * D + POSE_SIZE
-    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, resolution=32)
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, spec=InputSpec(resolution=32))
     frames = collate([ds[(0, 1)]])["frames"]
     blind = frames.clone()
     blind[:, 1:, 3] = 0.0  # no depth after the first frame: nothing lifts, nothing is seen
@@ -225,7 +227,7 @@ def test_the_view_depth_rides_in_the_embedding_and_the_pixel_stream_reads_each_p
     model.load_state_dict({k: v for k, v in plain.state_dict().items() if k in own and own[k].shape == v.shape},
                           strict=False)  # fmt: skip
     assert model.embedding_size == plain.embedding_size + 32 * 32
-    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, resolution=32)
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, spec=InputSpec(resolution=32))
     batch = collate([ds[(0, 1)], ds[(1, 2)]])
     with torch.no_grad():
         emb, base = model.embed(batch["frames"]), plain.embed(batch["frames"])
@@ -281,7 +283,7 @@ def test_focal_loss_prefers_confident_peaks_and_quiet_background():
 def test_every_map_stream_learns_a_fixed_batch(tiny_data):
     """A few dozen updates on one batch lower every stream's loss and the dense losses."""
     torch.manual_seed(0)
-    ds = ClipDataset(tiny_data / "clear" / "train", length=3, max_objects=10, resolution=32)
+    ds = ClipDataset(tiny_data / "clear" / "train", length=3, max_objects=10, spec=InputSpec(resolution=32))
     batch = collate([ds[(i, i)] for i in range(4)])
     model = build_model(tiny_map(dense_weight=1.0))
     opt = torch.optim.AdamW(model.parameters(), 3e-3)
@@ -308,7 +310,7 @@ def test_pixel_depths_by_hand():
 
 def test_hidden_and_in_view_scores_split_the_position_to_class_accuracy(tiny_data):
     torch.manual_seed(0)
-    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, resolution=32)
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, spec=InputSpec(resolution=32))
     batch = collate([ds[(i, i)] for i in range(4)])
     model = build_model(tiny_map()).eval()
     scores = model.score(batch)
@@ -393,7 +395,7 @@ def test_an_odometry_model_places_frames_by_the_motion_and_the_query_api_agrees(
 
     torch.manual_seed(0)
     model = build_model(tiny_map(odometry=True)).eval()
-    ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, resolution=32)
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, spec=InputSpec(resolution=32))
     clip = ds[(1, 3)]
     batch = collate([clip])
     with pytest.raises(ConfigError, match="model.scene_map.odometry"):

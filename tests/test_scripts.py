@@ -12,6 +12,7 @@ import torch
 from activescene.config import from_dict
 from activescene.data.clips import SceneIndex, evaluation_dataset, evaluation_items
 from activescene.data.read import read_scenes
+from activescene.data.spec import InputSpec
 from activescene.models.config import ModelConfig
 from activescene.models.io import save_model
 from activescene.models.model import build_model
@@ -47,7 +48,7 @@ def test_class_breakdown_counts_by_hand(tiny_data, tmp_path):
     got = load_script("class_breakdown").breakdown(tmp_path / "model", data, 4, "position_to_class")
 
     # By hand: the last view of each evaluation clip, and which objects have a pixel in it.
-    clips = evaluation_dataset(data, 10, 32, 0.2)
+    clips = evaluation_dataset(data, 10, InputSpec(resolution=32))
     index = SceneIndex(data)
     tally = {g: np.zeros(4) for g in ("visible", "hidden", "all")}
     for item in evaluation_items(4):
@@ -195,7 +196,7 @@ def test_the_pixel_readout_probe_counts_every_queried_pixel_once(tiny_data):
     model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map"))).eval()
     data = tiny_data / "occluded" / "test"
     result = load_script("probe_pixel_readout").probe(model, data, 4)
-    dataset = evaluation_dataset(data, 10, 32, 0.2)
+    dataset = evaluation_dataset(data, 10, InputSpec(resolution=32))
     expected = sum(int(dataset[item]["pixel_valid"][-1].sum()) for item in evaluation_items(4, 0))
     assert result["queries"] == expected > 0
     assert all(0.0 <= result[k] <= 1.0 for k in ("pixel_stream", "position_at_true_surface", "position_at_ray_stop"))

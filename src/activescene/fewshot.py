@@ -274,8 +274,7 @@ def embed_scenes(
 ) -> torch.Tensor:
     """A ``head``'s inputs for the first ``count`` scenes of ``folder``, each at the last frame of its clip."""
     mc = model.config
-    dataset = evaluation_dataset(folder, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(),
-                                 odometry_noise=mc.motion_noise())  # fmt: skip
+    dataset = evaluation_dataset(folder, mc.max_objects, mc.input_spec())
     if count > len(dataset):
         raise ConfigError(f"{folder}: {count} scenes asked for, it holds {len(dataset)}")
     items = evaluation_items(count, seed)
@@ -482,9 +481,7 @@ def from_scratch(
     fresh = build_model(mc)
     net = make_head(fresh, task.classes, head)
     opt = torch.optim.AdamW([*fresh.parameters(), *net.parameters()], lr)  # the streams the head reads, too
-    clips = ClipDataset(train, EVAL_FRAMES, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale,
-                        camera=mc.rig(), odometry_noise=mc.motion_noise(),
-                        trajectory="sweep")  # fmt: skip
+    clips = ClipDataset(train, EVAL_FRAMES, mc.max_objects, spec=mc.input_spec(), trajectory="sweep")
     labels = labels_of(train, train_scenes, task)
     sampler = StepBatchSampler(train_scenes, batch, steps, seed)
     fresh.train()

@@ -40,11 +40,11 @@ from activescene.data.clips import (
     NO_SHAPE,
     STACK_HAS_ABOVE,
     STACK_HAS_BELOW,
-    check_camera,
     frames_to_input,
     odometry,
 )
 from activescene.data.codec import SceneRecord
+from activescene.data.spec import scene_camera
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.geometry import POSE_SIZE, ego_to_world
@@ -221,7 +221,7 @@ class Scene:
         """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining. A model
         that takes odometry is told the true motion between them (``data.clips.odometry``). A scene of cameras the
         model was not built for (another rig or field of view) is refused, as a dataset of them is."""
-        check_camera(f"scene {record.key}", record.meta, self.model.config.rig())
+        self.model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
         for v in views:
             if not 0 <= int(v) < record.rgb.shape[0]:
                 raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")

@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from activescene.data.clips import check_camera, odometry
+from activescene.data.clips import odometry
 from activescene.data.codec import SceneRecord
+from activescene.data.spec import scene_camera
 from activescene.errors import ConfigError
 from activescene.scene.world import COLOR_RGB, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT
 
@@ -100,7 +101,7 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
     scene = model.observe() if model is not None else None
     motion = None
     if scene is not None:
-        check_camera(f"scene {record.key}", record.meta, model.config.rig())
+        model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
         if model.config.scene_map.odometry:  # told the true motion between the views, as perceive_record does
             motion = odometry(record.meta, np.asarray(views))
     for t, v in enumerate(views):

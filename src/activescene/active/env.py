@@ -50,8 +50,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from activescene.data.clips import (
     ACTIONS,
     SceneIndex,
-    check_camera,
-    check_images,
     collate,
     frames_to_input,
     make_clip,
@@ -197,8 +195,7 @@ def part_shape(index: SceneIndex, data: str | Path, core: FrameModel) -> tuple[i
     """Views, height and width of the scenes an environment draws from, refused (naming ``data``) if their
     images are not the model's size."""
     record = index.read(0)
-    check_images(data, record, core.model.config.resolution)
-    check_camera(data, record.meta, core.model.config.rig())
+    core.model.config.input_spec().check_part(data, lambda: record)
     num_views, height, width = record.rgb.shape[:3]
     return num_views, height, width
 
@@ -358,7 +355,7 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         if not max_turn_deg > 0 or not max_step_m > 0:
             raise ConfigError(f"max_turn_deg and max_step_m must be positive, got {max_turn_deg}, {max_step_m}")
         super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
-        if rig == "free" and self.model.config.rig().get("rig") == "ring":
+        if rig == "free" and self.model.config.input_spec().rig == "ring":
             raise ConfigError("rig 'free' takes the camera off the ring, but this model's pose head places it on "
                               "the ring (model.scene_map.pose_model: ring); use a model that estimates its full pose "
                               "(model.scene_map.pose_model: free, without odometry)")  # fmt: skip

@@ -30,6 +30,7 @@ from torch.utils.data import Dataset, Sampler
 from activescene.data.codec import SceneRecord, decode_sample
 from activescene.data.read import check_sample, list_shards, read_checked
 from activescene.data.sensor import SensorNoise, parse_sensor
+from activescene.data.spec import InputSpec
 from activescene.errors import ConfigError, DatasetError
 from activescene.protocol import EVAL_FRAMES, EVAL_STEP
 from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
@@ -388,7 +389,9 @@ class ClipDataset(Dataset):
     ``length`` frames per clip; ``fixed_step`` (e.g. 2) gives the evaluation
     trajectory instead of random moves from ``moves`` (a ``trajectory`` of kind
     ``walk`` or ``sweep``); ``all_views`` gives every view in order (for active
-    vision, where the moves are chosen online).
+    vision, where the moves are chosen online). ``spec``: the input of the model the clips are for
+    (``ModelConfig.input_spec()``: depth encoding and odometry error), checked against every path's cameras
+    here (``activescene.data.spec``); None: any cameras, depth_scale 0.2, no odometry.
     """
 
     def __init__(
@@ -398,32 +401,26 @@ class ClipDataset(Dataset):
         max_objects: int = 10,
         moves: tuple[int, ...] = ACTIONS,
         fixed_step: int | None = None,
-        resolution: int | None = None,
-        depth_scale: float = 0.2,
+        spec: InputSpec | None = None,
         all_views: bool = False,
         trajectory: str = "walk",
         sensor: SensorNoise | str | None = None,
-        camera: dict[str, float] | None = None,
-        odometry_noise: float = 0.0,
     ) -> None:
         self.sensor = parse_sensor(sensor)
-        if not 0.0 <= odometry_noise < 1.0:
-            raise DatasetError(f"odometry_noise: expected a share in [0, 1), got {odometry_noise}")
-        self.odometry_noise = odometry_noise
+        self.spec = InputSpec() if spec is None else spec
+        if not 0.0 <= self.spec.odometry_noise < 1.0:
+            raise DatasetError(f"odometry_noise: expected a share in [0, 1), got {self.spec.odometry_noise}")
         if trajectory not in TRAJECTORIES:
             raise DatasetError(f"trajectory: expected {' or '.join(TRAJECTORIES)}, got {trajectory!r}")
         self.index = SceneIndex(paths)
         self.trajectory = trajectory
         self.all_views = all_views
         self.length, self.max_objects, self.moves = length, max_objects, moves
-        self.fixed_step, self.depth_scale = fixed_step, depth_scale
-        if resolution is not None or camera is not None:  # every dataset path, before any training starts
-            for path, first in self.index.first.items():
-                if first == len(self.index):
-                    raise DatasetError(f"{path}: no scenes in it")
-                record = self.index.read(first)
-                check_images(path, record, resolution)
-                check_camera(path, record.meta, camera)
+        self.fixed_step = fixed_step
+        for path, first in self.index.first.items():  # every dataset path, before any training starts
+            if first == len(self.index):
+                raise DatasetError(f"{path}: no scenes in it")
+            self.spec.check_part(path, lambda first=first: self.index.read(first))
 
     def __len__(self) -> int:
         return len(self.index)
@@ -439,7 +436,8 @@ class ClipDataset(Dataset):
             views = trajectory(V, self.length, rng, self.moves, self.trajectory)
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
-        return make_clip(record, views, self.max_objects, rng, self.depth_scale, self.sensor, self.odometry_noise)
+        spec = self.spec
+        return make_clip(record, views, self.max_objects, rng, spec.depth_scale, self.sensor, spec.odometry_noise)
 
 
 class StepBatchSampler(Sampler):
@@ -480,52 +478,12 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
 
 
 def evaluation_dataset(
-    path: Path | str, max_objects: int, resolution: int | None, depth_scale: float,
-    sensor: SensorNoise | str | None = None, camera: dict[str, float] | None = None, odometry_noise: float = 0.0,
-) -> ClipDataset:  # fmt: skip
-    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start (``sensor``:
-    seen through that camera model; ``camera``: as ``check_camera``; ``odometry_noise``: as ``make_clip``)."""
-    return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, resolution=resolution,
-                       depth_scale=depth_scale, sensor=sensor, camera=camera,
-                       odometry_noise=odometry_noise)  # fmt: skip
-
-
-RIG_FIELDS = {
-    "fov_deg": "model.fov_deg",
-    "radius": "model.scene_map.ring_radius",
-    "mount_height": "model.scene_map.mount_height",
-}
-"""The scene JSON's camera fields a model is built for, and the model field that holds each."""
-
-
-def check_images(path: Path | str, record: SceneRecord, resolution: int | None) -> None:
-    """Refuse, in one line naming ``path``, data whose images are not ``resolution`` x ``resolution`` (the
-    model's ``resolution``; None: any)."""
-    H, W = record.rgb.shape[1:3]
-    if resolution is not None and (resolution, resolution) != (H, W):
-        raise DatasetError(f"{path}: images are {H} x {W}, the model expects {resolution} x {resolution}; generate "
-                           "data at that --resolution or change model.resolution")  # fmt: skip
-
-
-def check_camera(path: Path | str, meta: dict[str, Any], expected: dict[str, float] | None) -> None:
-    """Refuse, in one line naming ``path``, data whose cameras are not those ``expected`` (the scene JSON's
-    ``camera`` fields of ``RIG_FIELDS``; ``models.config.ModelConfig.rig``): a model lifts pixels with its
-    field of view and places its map with the ring's radius and height."""
-    if not expected:
-        return
-    camera = meta.get("camera", {})
-    rig = camera.get("rig", "ring")
-    if "rig" in expected and rig != expected["rig"]:
-        raise DatasetError(f"{path}: its cameras are a {rig} rig, the model was built for the {expected['rig']} "
-                           "(camera.rig; docs/world.md; model.scene_map.pose_model: free reads any rig)")  # fmt: skip
-    for name, value in expected.items():
-        if name == "rig":
-            continue
-        have = camera.get(name)
-        if have is not None and abs(float(have) - float(value)) > 1e-6:
-            raise DatasetError(f"{path}: its camera has {name} {have:g}, the model was built for {value:g} "
-                               f"({RIG_FIELDS.get(name, name)}); use data of that camera or a model trained on "
-                               "this one")  # fmt: skip
+    path: Path | str, max_objects: int, spec: InputSpec | None = None, sensor: SensorNoise | str | None = None
+) -> ClipDataset:
+    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start, for a model of
+    input ``spec`` (``ModelConfig.input_spec()``, checked against the part; None: any), seen through the
+    ``sensor`` camera model (None: clean)."""
+    return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, spec=spec, sensor=sensor)
 
 
 def collate(items: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:

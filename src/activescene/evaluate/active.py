@@ -66,9 +66,7 @@ def episode_batches(
     of clips (every view of its scenes, on ``device``) with its episodes' start views (B,). Evaluation and
     the plan search read the same episodes through this."""
     mc = model.config
-    dataset = ClipDataset(
-        data, 1, mc.max_objects, resolution=mc.resolution, depth_scale=mc.depth_scale, all_views=True, camera=mc.rig()
-    )
+    dataset = ClipDataset(data, 1, mc.max_objects, spec=mc.input_spec(), all_views=True)
     plan = active_episodes(len(dataset), dataset.index.read(0).rgb.shape[0], episodes, seed)
     chunks = [plan[i : i + batch_size] for i in range(0, episodes, batch_size)]
     loader = DataLoader(dataset, batch_sampler=[[(e["scene"], e["clip_seed"]) for e in c] for c in chunks],

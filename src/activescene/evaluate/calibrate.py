@@ -15,6 +15,7 @@ and re-writes its checksums, so every later listing (``evaluate``,
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -62,9 +63,7 @@ def listing_curve(
     rates = [[] for _ in thresholds]
     total = 0
     for part in parts:
-        dataset = evaluation_dataset(
-            part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(), odometry_noise=mc.motion_noise()
-        )
+        dataset = evaluation_dataset(part, mc.max_objects, mc.input_spec())
         n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
         items = evaluation_items(n, seed)
         total += n
@@ -143,10 +142,9 @@ def pose_sigma_curve(
     for part in parts:
         check_part(part, ("val",), "--data")
     mc, encoder = model.config, model.encoder
-    noise = mc.motion_noise() if odometry_noise is None else odometry_noise
+    spec = mc.input_spec() if odometry_noise is None else replace(mc.input_spec(), odometry_noise=odometry_noise)
     model.eval()
-    data = [evaluation_dataset(part, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(),
-                               odometry_noise=noise) for part in parts]  # fmt: skip
+    data = [evaluation_dataset(part, mc.max_objects, spec) for part in parts]
     rows = {}
     try:
         with bar(len(sigmas) * len(parts), "pose_sigma", progress, "part") as shown:
@@ -169,7 +167,8 @@ def pose_sigma_curve(
     candidates = [s for s in rows if s is not None]
     best = max(candidates, key=lambda s: np.mean([r["position_to_class"] for r in rows[s].values()]), default=None)
     return {"sigmas": [None if s is None else list(s) for s in rows], "rows": list(rows.values()),
-            "best": None if best is None else list(best), "scenes": max_scenes, "odometry_noise": noise}  # fmt: skip
+            "best": None if best is None else list(best), "scenes": max_scenes,
+            "odometry_noise": spec.odometry_noise}  # fmt: skip
 
 
 def curve_table(curve: dict[str, Any]) -> str:

@@ -52,9 +52,7 @@ def score_split(
     """Per-scene (numerator, denominator) of every stream on one part's evaluation clips (docs/evaluation.md),
     the frames seen through the ``sensor`` model (``activescene.data.sensor``; None: clean)."""
     mc = model.config
-    dataset = evaluation_dataset(
-        folder, mc.max_objects, mc.resolution, mc.depth_scale, sensor, mc.rig(), mc.motion_noise()
-    )
+    dataset = evaluation_dataset(folder, mc.max_objects, mc.input_spec(), sensor)
     n = len(dataset) if max_scenes is None else min(max_scenes, len(dataset))
     return score_dataset(
         model, dataset, evaluation_items(n, seed), resolve_device(device), batch_size, num_workers, progress

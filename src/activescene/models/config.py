@@ -7,6 +7,7 @@ from typing import ClassVar
 
 from activescene.config import from_dict
 from activescene.data.clips import ODOMETRY_NOISE
+from activescene.data.spec import InputSpec
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
 
@@ -188,13 +189,17 @@ class ModelConfig:
         odometry error for a model that takes odometry, 0 (nothing drawn) for one that does not."""
         return ODOMETRY_NOISE if self.scene_map.odometry else 0.0
 
-    def rig(self) -> dict[str, float | str]:
-        """The cameras this model is built for, as the scene JSON names them (``data.clips.check_camera``): the
-        field of view always; the ring, its radius and height unless the model estimates its full pose."""
-        if self.encoder == "scene_map" and self.scene_map.pose_model == "free":
-            return {"fov_deg": self.fov_deg}
-        ring = self.scene_map
-        return {"fov_deg": self.fov_deg, "rig": "ring", "radius": ring.ring_radius, "mount_height": ring.mount_height}
+    def input_spec(self) -> InputSpec:
+        """The input this model is built for (``activescene.data.spec``): its image size, field of view and depth
+        encoding always; the ring, its radius and height unless the model estimates its full pose; the error of
+        the motion it is told (``motion_noise``)."""
+        ring = not (self.encoder == "scene_map" and self.scene_map.pose_model == "free")
+        sm = self.scene_map
+        return InputSpec(
+            resolution=self.resolution, fov_deg=self.fov_deg, depth_scale=self.depth_scale,
+            rig="ring" if ring else None, radius=sm.ring_radius if ring else None,
+            mount_height=sm.mount_height if ring else None, odometry_noise=self.motion_noise(),
+        )  # fmt: skip
 
     def validate(self) -> None:
         # The registries are full here: importing this module ran ``activescene.models``' __init__, which imports

@@ -137,17 +137,10 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     torch.manual_seed(tc.seed)
     check_data_parts(tc.train_data, tc.val_data)
     dataset = ClipDataset(
-        list(tc.train_data), tc.clip_length, mc.max_objects, tc.moves, resolution=mc.resolution,
-        depth_scale=mc.depth_scale, all_views=tc.active, trajectory=tc.trajectory, sensor=tc.sensor_noise,
-        camera=mc.rig(),
-        odometry_noise=mc.motion_noise(),
+        list(tc.train_data), tc.clip_length, mc.max_objects, tc.moves, spec=mc.input_spec(), all_views=tc.active,
+        trajectory=tc.trajectory, sensor=tc.sensor_noise,
     )  # fmt: skip
-    val_sets = [
-        evaluation_dataset(
-            p, mc.max_objects, mc.resolution, mc.depth_scale, camera=mc.rig(), odometry_noise=mc.motion_noise()
-        )
-        for p in tc.val_data
-    ]
+    val_sets = [evaluation_dataset(p, mc.max_objects, mc.input_spec()) for p in tc.val_data]
     model = build_model(mc).to(ctx.device)
     if frozen_scene_model(tc):  # only the Q stream learns: the policy cannot cost the scene model anything
         for name, param in model.named_parameters():

@@ -1,0 +1,99 @@
+"""What a model takes in, as one record: the input spec.
+
+A trained model is built for one kind of input: images of one size, one camera's field of view (the pinhole
+it lifts pixels with), one depth encoding, and, unless it estimates its full pose, the ring its cameras stand
+on; a model that takes odometry also expects its motion with a known error. ``InputSpec`` holds these facts.
+``activescene.models.config.ModelConfig.input_spec()`` makes it from the model's config, so every checkpoint's
+``config.json`` records it, and every reader of data for a model (training, evaluation, the environments, the
+query API, the viewer) checks it once against the data's cameras with ``check`` or ``check_part``: one message
+that names every field that differs and the model field that holds it.
+
+A data part's cameras are read from its manifest (``config.scene.camera``, what the generator was told); a
+path without a manifest (a folder of shards, one scene) is read from its first scene's JSON, which records
+the same fields.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from activescene.data.read import find_manifests, load_manifest
+from activescene.errors import DatasetError
+
+MODEL_FIELDS = {
+    "resolution": "model.resolution",
+    "fov_deg": "model.fov_deg",
+    "rig": "model.scene_map.pose_model",
+    "radius": "model.scene_map.ring_radius",
+    "mount_height": "model.scene_map.mount_height",
+}
+"""The model config field that holds each checked fact, named in the message when data differ."""
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    """The input a model is built for; None in a field: any value is accepted."""
+
+    resolution: int | None = None
+    """Image side in pixels (the data's ``camera.width`` and ``camera.height``)."""
+    fov_deg: float | None = None
+    """Horizontal field of view of the pinhole camera (``camera.fov_deg``; ``scene.camera.intrinsics``)."""
+    rig: str | None = None
+    """``ring``: every camera on the ring of ``radius`` and ``mount_height``; None: any rig (a model that
+    estimates its full pose)."""
+    radius: float | None = None
+    """The ring's radius in metres (``camera.radius``), checked for a ``ring`` spec."""
+    mount_height: float | None = None
+    """The ring cameras' height in metres (``camera.mount_height``), checked for a ``ring`` spec."""
+    depth_scale: float = 0.2
+    """Depth enters the model as tanh(depth_scale * depth); not a property of the data, so never checked."""
+    odometry_noise: float = 0.0
+    """The error of the motion the model is told between frames (``data.clips.make_clip``; 0: none drawn)."""
+
+    def differences(self, camera: dict[str, Any]) -> list[str]:
+        """How cameras described as the scene JSON or the manifest does (``width``, ``height``, ``fov_deg``,
+        ``rig``, ``radius``, ``mount_height``) differ from this spec, one phrase per field."""
+        out = []
+        width, height = camera.get("width"), camera.get("height")
+        if self.resolution is not None and width is not None and (width, height) != (self.resolution,) * 2:
+            out.append(f"images {height} x {width}, the model expects {self.resolution} x {self.resolution} "
+                       f"({MODEL_FIELDS['resolution']})")  # fmt: skip
+        have = camera.get("fov_deg")
+        if self.fov_deg is not None and have is not None and abs(float(have) - self.fov_deg) > 1e-6:
+            out.append(f"fov_deg {have:g}, the model was built for {self.fov_deg:g} ({MODEL_FIELDS['fov_deg']})")
+        rig = camera.get("rig", "ring")
+        if self.rig is not None and rig != self.rig:
+            out.append(f"a {rig} rig, the model was built for the {self.rig} ({MODEL_FIELDS['rig']}: free reads any "
+                       "rig; docs/world.md)")  # fmt: skip
+        elif self.rig == "ring":
+            for name in ("radius", "mount_height"):
+                want, have = getattr(self, name), camera.get(name)
+                if want is not None and have is not None and abs(float(have) - want) > 1e-6:
+                    out.append(f"{name} {have:g}, the model was built for {want:g} ({MODEL_FIELDS[name]})")
+        return out
+
+    def check(self, where: str | Path, camera: dict[str, Any]) -> None:
+        """Refuse, in one line naming ``where``, cameras that differ from this spec."""
+        problems = self.differences(camera)
+        if problems:
+            raise DatasetError(f"{where}: the data do not fit the model's input: {'; '.join(problems)}. Use data "
+                               "made for this model or a model trained on this data")  # fmt: skip
+
+    def check_part(self, path: str | Path, first_scene: Any = None) -> None:
+        """``check`` every manifest under ``path`` (its generator's camera config); where there is none,
+        ``first_scene()``'s cameras (a callable returning a ``SceneRecord``; None: nothing to check)."""
+        manifests = find_manifests(Path(path)) if Path(path).is_dir() else []
+        for manifest in manifests:
+            camera = load_manifest(manifest).get("config", {}).get("scene", {}).get("camera", {})
+            self.check(path if len(manifests) == 1 else manifest.parent, camera)
+        if not manifests and first_scene is not None:
+            self.check(path, scene_camera(first_scene()))
+
+
+def scene_camera(record: Any) -> dict[str, Any]:
+    """A scene's cameras as ``InputSpec.differences`` reads them: its JSON's ``camera`` (with ``rig``, ring when
+    absent) and the size of its images."""
+    views, height, width = record.rgb.shape[:3]
+    return {**record.meta.get("camera", {}), "width": width, "height": height}
