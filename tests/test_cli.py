@@ -12,6 +12,9 @@ from pathlib import Path
 import pytest
 
 from activescene.cli import main
+from activescene.config import from_dict
+from activescene.errors import ConfigError
+from activescene.train.config import RunConfig
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
@@ -89,6 +92,22 @@ def test_config_file_overrides_defaults(tmp_path: Path):
     records = list(read_scenes(out))
     assert len(list((out / "clear" / "train").glob("*.tar"))) == 3
     assert all(2 <= len(r.meta["objects"]) <= 3 for r in records)
+
+
+def test_numbers_in_exponent_form_are_numbers(tmp_path: Path):
+    """PyYAML reads 1e-5 as text (YAML 1.1 wants 1.0e-5); a float field takes it, in a file or an override."""
+    from activescene.train.config import apply_override, load_run_config
+
+    config = tmp_path / "run.yaml"
+    config.write_text("train:\n  train_data: [x]\n  lr: 2e-4\n")
+    assert load_run_config(config).train.lr == 2e-4
+    data = {"train": {"train_data": ["x"]}}
+    apply_override(data, "train.lr=1e-5")
+    assert from_dict(RunConfig, data).train.lr == 1e-5
+    for bad in ("1e", "e-5", "fast", "1e-5x"):
+        apply_override(data, f"train.lr={bad}")
+        with pytest.raises(ConfigError, match=f"train.lr: expected a number, got '{bad}'"):
+            from_dict(RunConfig, data)
 
 
 def test_scene_not_found_is_a_clear_error(tmp_path: Path, capsys):

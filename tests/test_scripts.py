@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -90,6 +91,9 @@ def test_paired_difference_of_two_constant_models_by_hand(tiny_data, tmp_path):
             "--max-scenes", "4", "--bootstrap", "100", "--out", str(tmp_path / "p")]  # fmt: skip
     assert main(argv) == 0
     assert "| position -> class | " in (tmp_path / "p" / "paired.md").read_text()
+    record = json.loads((tmp_path / "p" / "paired.json").read_text())
+    assert record["a"] == str(tmp_path / "red") and record["b"] == str(tmp_path / "blue")
+    assert {r["stream"]: r["value"] for r in record["rows"]}["position_to_class"] == pytest.approx(d["value"])
     assert main(["evaluate", str(tmp_path / "red"), "--paired", "--data", str(data)]) == 2
 
 
@@ -200,3 +204,23 @@ def test_the_pixel_readout_probe_counts_every_queried_pixel_once(tiny_data):
     expected = sum(int(dataset[item]["pixel_valid"][-1].sum()) for item in evaluation_items(4, 0))
     assert result["queries"] == expected > 0
     assert all(0.0 <= result[k] <= 1.0 for k in ("pixel_stream", "position_at_true_surface", "position_at_ray_stop"))
+
+
+def test_switches_table_by_hand(tmp_path):
+    def interval(value, low, high):
+        return {"value": value, "low": low, "high": high, "scenes": 30}
+
+    streams = ("position_to_class", "position_to_class/hidden", "enumerate", "pixel_to_class", "class_to_position")
+    split = {s: interval(0.5, 0.4, 0.6) for s in streams} | {"_data": "val-part", "_part": "val"}
+    (tmp_path / "preset").mkdir()
+    (tmp_path / "preset" / "metrics.json").write_text(json.dumps({"runs": [{"splits": {"occluded": split}}]}))
+    rows = [{"stream": s, **interval(-0.1, -0.2, -0.05)} for s in streams]
+    rows[2] = {"stream": "enumerate", **interval(0.01, -0.02, 0.04)}
+    (tmp_path / "rmsprop").mkdir()
+    (tmp_path / "rmsprop" / "paired.json").write_text(json.dumps({"rows": rows}))
+    lines = load_script("switches_table").table(tmp_path, ["rmsprop"]).splitlines()
+    assert lines[0].startswith("| run | position -> class |") and len(lines) == 4
+    assert lines[2].startswith("| preset (val-part, 30 scenes) | 0.500 [0.400, 0.600] |")
+    cells = [c.strip() for c in lines[3].split("|")[1:-1]]
+    assert cells[0].startswith("`train.optimizer: rmsprop`")
+    assert cells[1] == "-0.100 [-0.200, -0.050]*" and cells[3] == "+0.010 [-0.020, +0.040]"

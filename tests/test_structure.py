@@ -102,3 +102,11 @@ def test_every_field_of_every_config_has_a_doc():
                RenderConfig, SensorNoise]  # fmt: skip
     undocumented = [f"{cls.__name__}.{name}" for cls in classes for name, doc in field_docs(cls).items() if not doc]
     assert not undocumented, f"fields without a doc string: {', '.join(undocumented)}"
+
+
+def test_every_script_is_named_in_the_docs():
+    """scripts/ holds what is not a user's verb; each is named in README.md or docs/, so none is an orphan."""
+    root = PACKAGE.parents[1]
+    text = "\n".join(p.read_text(encoding="utf-8") for p in [root / "README.md", *sorted((root / "docs").glob("*.md"))])
+    orphans = [p.name for p in sorted((root / "scripts").iterdir()) if p.is_file() and f"scripts/{p.name}" not in text]
+    assert not orphans, f"scripts named in no doc: {orphans}"

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import errno
+import json
 import sys
 from pathlib import Path
 
@@ -318,9 +319,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         table = paired_table(*args.runs, args.data, rows)
         print(table)
         if args.out:
-            path = make_folder(args.out) / "paired.md"
-            path.write_text(table + "\n", encoding="utf-8")
-            print(f"wrote {path}")
+            folder = make_folder(args.out)
+            (folder / "paired.md").write_text(table + "\n", encoding="utf-8")
+            record = {"a": str(args.runs[0]), "b": str(args.runs[1]), "data": str(args.data), "rows": rows}
+            (folder / "paired.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+            print(f"wrote {folder / 'paired.md'} and {folder / 'paired.json'}")
         return 0
     results = []
     sensor = None if args.sensor_noise == "none" else args.sensor_noise

@@ -9,6 +9,7 @@ read back from JSON compares equal to the one written.
 from __future__ import annotations
 
 import dataclasses
+import re
 import types
 import typing
 from pathlib import Path
@@ -72,6 +73,10 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, path: str = "") -> T:
     return config
 
 
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+"""A decimal number as text, e.g. ``1e-5``, which YAML 1.1 leaves a string (it wants ``1.0e-5``)."""
+
+
 def _coerce(hint: Any, value: Any, path: str) -> Any:
     origin = typing.get_origin(hint)
     if dataclasses.is_dataclass(hint):
@@ -99,6 +104,8 @@ def _coerce(hint: Any, value: Any, path: str) -> Any:
             raise ConfigError(f"{path}: expected {len(args)} values, got {len(value)}")
         return tuple(_coerce(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
     if hint is float:
+        if isinstance(value, str) and _NUMBER.fullmatch(value.strip()):  # PyYAML (YAML 1.1) reads 1e-5 as text
+            return float(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{path}: expected a number, got {value!r}")
         return float(value)
