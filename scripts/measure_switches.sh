@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
-# What each switch for the thesis's original recipe is worth (docs/models.md, "Switches"; results/cpu-small/switches/):
-# the cpu-small preset trained from scratch for a short budget (UPDATES, default 400, warm-up 40), once as it is and
-# once with each switch turned to the thesis's value, two runs at a time on one thread each; then every run paired
-# against its base (the preset's scene_map, or the preset with the thesis's cnn_lstm encoder for model.norm, which
-# only the thesis's encoders read) on the same occluded val clips (SCENES, default 300). Val only: these are
-# choices, not tables. About 75 minutes on 2 cores; rerun it to resume. Needs data/cpu-small/{clear,occluded}/train and occluded/val
+# What each switch of docs/models.md ("Switches for the thesis's original recipe") is worth
+# (results/cpu-small/switches/): the cpu-small preset trained from scratch for a short budget (UPDATES, default 400,
+# warm-up 40), once as it is and once with each switch turned (to the thesis's value where it states one), two runs
+# at a time on one thread each; then every run paired against its base (the preset's scene_map, or, for
+# model.norm, which only the thesis's encoders read, the preset with the cnn_lstm encoder) on the same occluded
+# val clips (SCENES, default 300). Val only: these are choices, not tables. About 75 minutes on 2 cores; rerun it
+# to resume the training. Needs data/cpu-small/{clear,occluded}/train and occluded/val
 # (scripts/reproduce_cpu_small.sh makes them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=${ACTIVESCENE:-.venv/bin/activescene}
+PYTHON=${PYTHON:-.venv/bin/python}
 UPDATES=${UPDATES:-400}
 SCENES=${SCENES:-300}
 RUNS=${RUNS:-runs/switches}
@@ -27,26 +29,25 @@ declare -A switch=(
     [lstm-layer-norm]="model.encoder=cnn_lstm model.norm=layer"
 )
 base() { case $1 in lstm*) echo lstm ;; *) echo preset ;; esac; }  # the run each is paired against
-train() {  # NAME: train one run, or resume it where it stopped; its log is RUNS/NAME.log
+train() {  # NAME: train one run (the same command again resumes it where it stopped); its log is RUNS/NAME.log
     local name=$1
-    if [ -e "$RUNS/$name/checkpoint" ]; then
-        $A train --resume "$RUNS/$name" --quiet > "$RUNS/$name.log" 2>&1
-        return
-    fi
     # shellcheck disable=SC2086  # the switch is a list of overrides
     $A train --config configs/cpu-small.yaml --out "$RUNS/$name" --quiet train.updates="$UPDATES" \
         train.warmup_updates=40 train.threads=1 "train.val_data=[$VAL]" train.val_every="$UPDATES" \
-        train.checkpoint_every=100 ${switch[$name]} > "$RUNS/$name.log" 2>&1
+        train.checkpoint_every=100 ${switch[$name]} >> "$RUNS/$name.log" 2>&1
 }
 mkdir -p "$RUNS" "$OUT"
 for ((i = 0; i < ${#names[@]}; i += 2)); do
-    train "${names[i]}" &
-    if ((i + 1 < ${#names[@]})); then train "${names[i + 1]}" & fi
-    wait
+    train "${names[i]}" & first=$!
+    if ((i + 1 < ${#names[@]})); then
+        train "${names[i + 1]}" & second=$!
+        wait $second  # a run that failed stops the script (set -e) before anything is scored
+    fi
+    wait $first
 done
 [ "${TRAIN_ONLY:-0}" = 1 ] && exit 0
 rows=()
-for name in "${names[@]}"; do
+for name in preset rmsprop constant conv-none raw-queries closest-first position-only lstm lstm-layer-norm; do
     if [ "$(base "$name")" = "$name" ]; then  # a base: its own figures
         $A evaluate "$RUNS/$name" --data $VAL --part val --max-scenes "$SCENES" --out "$OUT/$name" --quiet
         rows+=("$name")
@@ -56,5 +57,5 @@ for name in "${names[@]}"; do
         rows+=("$name:$(base "$name")")
     fi
 done
-.venv/bin/python scripts/switches_table.py "$OUT" "${rows[@]}" > "$OUT/switches.md"
+$PYTHON scripts/switches_table.py "$OUT" "${rows[@]}" > "$OUT/switches.md"
 cat "$OUT/switches.md"

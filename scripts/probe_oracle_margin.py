@@ -11,6 +11,10 @@ it scored against the truth. Printed per frame:
   the threshold; one that is the luck of which listing came out right does not.
 - ``soft oracle``: the move with the best success averaged over thresholds t + (-0.2, -0.1, 0, 0.1, 0.2),
   scored at t;
+- ``oracle's pick, then +k common views`` against ``sweep, then +k common views``: the oracle's move (or the
+  sweep's) is taken, then both paths see the same next ``--after`` views (those the sweep would see two, three,
+  ... moves on). A lead that is information about the scene stays once both maps have seen the same new views;
+  one that is the luck of the listing after one frame does not;
 - how often the oracle takes each move.
 
     .venv/bin/python scripts/probe_oracle_margin.py runs/cpu-small-active --data data/cpu-small/occluded/val
@@ -23,7 +27,7 @@ import argparse
 import numpy as np
 import torch
 
-from activescene.active.rollout import Observations, lookahead, select_views
+from activescene.active.rollout import Observations, enumerate_success, lookahead, select_views
 from activescene.data.clips import ACTIONS
 from activescene.evaluate.active import episode_batches
 from activescene.models.io import load
@@ -38,6 +42,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--frames", type=int, default=5)
     parser.add_argument("--batch-size", type=int, default=25)
+    parser.add_argument("--after", type=int, default=2, help="common views seen after the move")
     args = parser.parse_args()
     model = load(args.model, "cpu").model.eval()
     stream, t0 = model.streams["enumerate"], model.config.list_threshold
@@ -75,6 +80,14 @@ def main() -> None:
                 for d in (-0.1, 0.1):
                     add(f"sweep at t{d:+.1f}", frame, at[d][:, sweep])
                     add(f"oracle at t{d:+.1f}", frame, at[d][pick, best])
+                # Both paths then see the same views, the sweep's own next ones.
+                for name, taken in (("oracle's pick", out.views[pick, best]), ("sweep", out.views[:, sweep])):
+                    _, path = model.encoder.integrate(obs.at(all_rows, taken), state)
+                    for k in range(1, args.after + 1):
+                        common = (views + 5 * (k + 1)) % obs.V
+                        emb, path = model.encoder.integrate(obs.at(all_rows, common), path)
+                        add(f"{name}, then +{k} common", frame, enumerate_success(model, emb, select_views(
+                            batch, all_rows, common)))  # fmt: skip
                 # The episode goes on along the sweep.
                 views = (views + 5) % obs.V
                 _, state = model.encoder.integrate(obs.at(all_rows, views), state)

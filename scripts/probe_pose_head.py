@@ -12,6 +12,7 @@ frames (docs/models.md).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -28,7 +29,9 @@ from activescene.models.io import load
 def context_maps(model, part: str, clips: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Context maps (N, C, h, w), the true poses (N, 6) and the depth channel at the maps' resolution (N, 1, h, w)
     of ``clips`` random 6-frame clips of ``part``."""
-    ds = ClipDataset(part, length=6, max_objects=10, spec=model.config.input_spec())
+    # The frozen ring model reads free-rig parts here on purpose: only the image size and field of view are checked.
+    spec = dataclasses.replace(model.config.input_spec(), rig=None, radius=None, mount_height=None)
+    ds = ClipDataset(part, length=6, max_objects=10, spec=spec)
     rng = np.random.default_rng(seed)
     items = [(int(rng.integers(len(ds))), int(rng.integers(1 << 30))) for _ in range(clips)]
     maps, poses, depths = [], [], []

@@ -1,11 +1,11 @@
-"""The table of scripts/measure_switches.sh: the preset's val figures, then each switch's paired difference.
+"""The table of scripts/measure_switches.sh: each base run's val figures, then each switch's paired difference.
 
-Usage: python scripts/switches_table.py OUT NAME... > OUT/switches.md
+Usage: python scripts/switches_table.py OUT ROW... > OUT/switches.md
 
-Reads ``OUT/preset/metrics.json`` (``activescene evaluate --out``) and ``OUT/NAME/paired.json`` (``activescene
-evaluate NAME preset --paired --out``) for every NAME, and prints one Markdown table: a row for the preset with
-each stream's value and 95% interval, a row per switch with its difference to the preset and the paired 95%
-interval (a star where the interval excludes zero).
+A ROW is a base run's name (``preset``), read from ``OUT/NAME/metrics.json`` (``activescene evaluate --out``),
+or ``NAME:BASE`` for a switch, read from ``OUT/NAME/paired.json`` (``activescene evaluate NAME BASE --paired
+--out``). One Markdown table: a base's row holds each stream's value and 95% interval, a switch's row its
+difference to its base and the paired 95% interval (a star where the interval excludes zero).
 """
 
 from __future__ import annotations
@@ -18,6 +18,9 @@ from activescene.evaluate.report import LABELS
 
 COLUMNS = ("position_to_class", "position_to_class/hidden", "enumerate", "pixel_to_class", "class_to_position")
 SWITCHES = {
+    "preset": "the preset (configs/cpu-small.yaml, scene_map)",
+    "lstm": "the preset with `model.encoder: cnn_lstm`",
+    "lstm-layer-norm": "`model.norm: layer`",
     "rmsprop": "`train.optimizer: rmsprop`, `train.lr: 1e-5` (the thesis's)",
     "constant": "`train.schedule: constant`",
     "conv-none": "`model.conv_norm: none`",
@@ -28,30 +31,32 @@ SWITCHES = {
 """The switch each run name of scripts/measure_switches.sh turns (the run's own override is in its config.json)."""
 
 
-def table(out: Path, names: list[str]) -> str:
-    preset = json.loads((out / "preset" / "metrics.json").read_text())["runs"][0]
-    (split,) = preset["splits"].values()
-    head = "| run | " + " | ".join(LABELS.get(c, c) for c in COLUMNS) + " |"
-    lines = [head, "|---" * (len(COLUMNS) + 1) + "|"]
-    cells = [f"{split[c]['value']:.3f} [{split[c]['low']:.3f}, {split[c]['high']:.3f}]" for c in COLUMNS]
-    lines.append(f"| preset ({split['_data']}, {split[COLUMNS[0]]['scenes']} scenes) | " + " | ".join(cells) + " |")
-    for name in names:
-        rows = {r["stream"]: r for r in json.loads((out / name / "paired.json").read_text())["rows"]}
+def table(out: Path, rows: list[str]) -> str:
+    lines = ["| run | " + " | ".join(LABELS.get(c, c) for c in COLUMNS) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
+    for row in rows:
+        name, _, base = row.partition(":")
+        if not base:
+            (split,) = json.loads((out / name / "metrics.json").read_text())["runs"][0]["splits"].values()
+            cells = [f"{split[c]['value']:.3f} [{split[c]['low']:.3f}, {split[c]['high']:.3f}]" for c in COLUMNS]
+            label = f"**{SWITCHES.get(name, name)}** ({split['_data']}, {split[COLUMNS[0]]['scenes']} scenes)"
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+            continue
+        paired = {r["stream"]: r for r in json.loads((out / name / "paired.json").read_text())["rows"]}
         cells = []
         for c in COLUMNS:
-            r = rows[c]
+            r = paired[c]
             star = "*" if r["low"] > 0 or r["high"] < 0 else ""
             cells.append(f"{r['value']:+.3f} [{r['low']:+.3f}, {r['high']:+.3f}]{star}")
-        lines.append(f"| {SWITCHES.get(name, name)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {SWITCHES.get(name, name)}, minus `{base}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("out", type=Path, help="the folder the evaluations wrote to (OUT/preset, OUT/NAME)")
-    p.add_argument("names", nargs="+", help="the switches' run names")
+    p.add_argument("rows", nargs="+", help="NAME (a base run) or NAME:BASE (a switch, paired against BASE)")
     args = p.parse_args()
-    print(table(args.out, args.names))
+    print(table(args.out, args.rows))
 
 
 if __name__ == "__main__":

@@ -104,7 +104,13 @@ def test_numbers_in_exponent_form_are_numbers(tmp_path: Path):
     data = {"train": {"train_data": ["x"]}}
     apply_override(data, "train.lr=1e-5")
     assert from_dict(RunConfig, data).train.lr == 1e-5
-    for bad in ("1e", "e-5", "fast", "1e-5x"):
+    apply_override(data, "train.updates=1e4")
+    assert from_dict(RunConfig, data).train.updates == 10000
+    apply_override(data, "train.updates=1.25e1")
+    with pytest.raises(ConfigError, match="train.updates: expected an integer, got '1.25e1'"):
+        from_dict(RunConfig, data)
+    data["train"].pop("updates")
+    for bad in ("1e", "e-5", "fast", "1e-5x", "\u0663"):  # the last: an Arabic-Indic digit three
         apply_override(data, f"train.lr={bad}")
         with pytest.raises(ConfigError, match=f"train.lr: expected a number, got '{bad}'"):
             from_dict(RunConfig, data)

@@ -14,6 +14,7 @@ from activescene.data.clips import (
     NO_COLOR,
     NO_SHAPE,
     ClipDataset,
+    SceneIndex,
     StepBatchSampler,
     clip_targets,
     ego_from_world,
@@ -181,6 +182,11 @@ def test_input_spec_names_every_difference_in_one_line(tiny_data, tmp_path):
     (copy / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(DatasetError, match="fov_deg 45, the model was built for 90"):
         fits.check_part(copy)
+    manifest["config"] = None  # a manifest that records no cameras: the first scene's are checked
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    fits.check_part(copy, lambda: SceneIndex(part).read(0))
+    with pytest.raises(DatasetError, match="fov_deg 90, the model was built for 60"):
+        wrong.check_part(copy, lambda: SceneIndex(part).read(0))
     # Off the ring only the rig is named, and a spec without a rig takes any.
     free = {"width": 32, "height": 32, "fov_deg": 90.0, "rig": "free", "radius": 1.3, "mount_height": 0.5}
     assert fits.differences(free) == [

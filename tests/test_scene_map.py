@@ -466,3 +466,45 @@ def test_bad_motion_and_the_wrong_rig_are_refused_in_one_line(tiny_data):
                 {"pose_model": "banana"}):  # fmt: skip
         with pytest.raises(ConfigError, match="pose_model"):
             from_dict(ModelConfig, tiny_model(**bad)).validate()
+
+
+def test_scan_matching_moves_a_displaced_frame_back_and_the_query_api_agrees(tiny_data):
+    """A view seen again, displaced by 6 cm and 3 degrees, is moved back to within a grid step of where it was
+    (and one not displaced stays); a view of another side of the room, which overlaps too little, is not moved;
+    a clip's placement (``encode``) and the query API's, frame by frame, agree."""
+    import math
+
+    from activescene.models.geometry import camera_rays, depth_from_input, heading_of, true_pose
+    from activescene.models.registration import ScanMatcher, _moved
+    from activescene.query import Model
+
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, fixed_step=3)
+    batch = collate([ds[(i, 5)] for i in range(4)])
+    pose, depth = true_pose(batch), depth_from_input(batch["frames"][:, :, 3], 0.2)
+    matcher = ScanMatcher(4, camera_rays(32, 1, 90.0), stride=2)
+    torch.testing.assert_close(matcher.refine(depth[:, 0], pose[:, 0]), pose[:, 0])  # the first: as it is
+    torch.testing.assert_close(matcher.refine(depth[:, 0], pose[:, 0]), pose[:, 0], atol=0.011, rtol=0)
+    shift = torch.tensor([[0.06, -0.04, math.radians(3.0)]]).expand(4, 3)
+    moved = matcher.refine(depth[:, 0], _moved(pose[:, 0], shift[:, None])[:, 0])
+    off = (moved[:, 2:4] - pose[:, 0, 2:4]).norm(dim=-1)
+    turn = (heading_of(moved) - heading_of(pose[:, 0])).abs()
+    assert (off < 0.02).all() and (turn < math.radians(1.0)).all(), (off, turn)
+    opposite = _moved(pose[:, 1], shift[:, None])[:, 0]  # 180 degrees round the ring: other faces of everything
+    torch.testing.assert_close(matcher.refine(depth[:, 1], opposite), opposite)
+
+    torch.manual_seed(0)
+    model = build_model(tiny_map(odometry=True, register=True)).eval()
+    clips = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, spec=model.config.input_spec())
+    clip = clips[(1, 3)]
+    with torch.no_grad():
+        emb = model.embed_batch(collate([clip]))
+        plain = build_model(tiny_map(odometry=True)).eval()
+        plain.load_state_dict(model.state_dict())
+        assert not torch.equal(emb, plain.embed_batch(collate([clip])))  # the matcher moved some frame
+    record = clips.index.read(1)
+    scene = Model(model, "tiny").observe()
+    for t, v in enumerate(clip["views"]):
+        scene.perceive(record.rgb[v], record.depth[v], clip["odometry"][t])
+    torch.testing.assert_close(torch.from_numpy(scene.embedding), emb[0, -1], atol=1e-5, rtol=1e-4)
+    with pytest.raises(ConfigError, match="register"):
+        tiny_map(register=True).validate()  # without odometry

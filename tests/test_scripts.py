@@ -218,9 +218,10 @@ def test_switches_table_by_hand(tmp_path):
     rows[2] = {"stream": "enumerate", **interval(0.01, -0.02, 0.04)}
     (tmp_path / "rmsprop").mkdir()
     (tmp_path / "rmsprop" / "paired.json").write_text(json.dumps({"rows": rows}))
-    lines = load_script("switches_table").table(tmp_path, ["rmsprop"]).splitlines()
+    lines = load_script("switches_table").table(tmp_path, ["preset", "rmsprop:preset"]).splitlines()
     assert lines[0].startswith("| run | position -> class |") and len(lines) == 4
-    assert lines[2].startswith("| preset (val-part, 30 scenes) | 0.500 [0.400, 0.600] |")
+    assert lines[2].startswith("| **the preset (configs/cpu-small.yaml, scene_map)** (val-part, 30 scenes) | "
+                               "0.500 [0.400, 0.600] |")  # fmt: skip
     cells = [c.strip() for c in lines[3].split("|")[1:-1]]
-    assert cells[0].startswith("`train.optimizer: rmsprop`")
+    assert cells[0].startswith("`train.optimizer: rmsprop`") and cells[0].endswith(", minus `preset`")
     assert cells[1] == "-0.100 [-0.200, -0.050]*" and cells[3] == "+0.010 [-0.020, +0.040]"

@@ -73,8 +73,9 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, path: str = "") -> T:
     return config
 
 
-_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
-"""A decimal number as text, e.g. ``1e-5``, which YAML 1.1 leaves a string (it wants ``1.0e-5``)."""
+_NUMBER = re.compile(r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?")
+"""A decimal number as text, e.g. ``1e-5`` or ``1e4``, which PyYAML (YAML 1.1) leaves a string: it reads a
+number in exponent form only with a dot and a signed exponent (``1.0e-5``)."""
 
 
 def _coerce(hint: Any, value: Any, path: str) -> Any:
@@ -110,6 +111,8 @@ def _coerce(hint: Any, value: Any, path: str) -> Any:
             raise ConfigError(f"{path}: expected a number, got {value!r}")
         return float(value)
     if hint is int:
+        if isinstance(value, str) and _NUMBER.fullmatch(value.strip()) and float(value).is_integer():
+            value = float(value)  # 1e4, as PyYAML leaves it
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 return int(value)

@@ -47,7 +47,7 @@ from activescene.data.codec import SceneRecord
 from activescene.data.spec import scene_camera
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
-from activescene.models.geometry import POSE_SIZE, ego_to_world
+from activescene.models.geometry import POSE_SIZE, depth_from_input, ego_to_world
 from activescene.models.io import bundled_path, load
 from activescene.models.model import SceneModel
 from activescene.scene.config import SceneConfig
@@ -151,6 +151,7 @@ class Scene:
         self._state = self._net.encoder.init_state(1, model.device)
         self._emb: torch.Tensor | None = None
         self._placed: tuple[torch.Tensor, torch.Tensor] | None = None  # an odometry model's last pose, variance
+        self._matcher = None  # its scan matcher (model.scene_map.register)
         self.frames = 0
         """How many frames the scene has perceived."""
 
@@ -171,7 +172,6 @@ class Scene:
             for r, d, m in zip(rgb, depth, motions, strict=True):
                 self.perceive(r, d, m)
             return self
-        place = self._placer(motion)
         size = self.model.config.resolution
         if rgb.shape != (size, size, 3) or rgb.dtype != np.uint8:
             raise ConfigError(f"rgb: expected ({size}, {size}, 3) uint8, got {rgb.shape} {rgb.dtype}")
@@ -183,6 +183,7 @@ class Scene:
             raise ConfigError(f"depth: values up to {float(depth.max()):.1f}, but depth is in metres and nothing in "
                               f"the room is over {MAX_DEPTH:.0f} m away; millimetres? pass depth / 1000")  # fmt: skip
         frame = frames_to_input(rgb[None], depth[None], self.model.config.depth_scale)
+        place = self._placer(motion, frame)
         with torch.no_grad():
             x = torch.from_numpy(frame).to(self.model.device)
             if place is None:
@@ -193,9 +194,11 @@ class Scene:
         self.frames += 1
         return self
 
-    def _placer(self, motion):
+    def _placer(self, motion, frame: np.ndarray):
         """How an odometry model places the next frame (``SceneMapEncoder.place``: from the last frame's pose and
-        variance, kept here, and ``motion``); None for a model without odometry."""
+        variance, kept here, and ``motion``; with ``model.scene_map.register``, then matched against the earlier
+        frames by the scene's own scan matcher on the ``frame``'s depth (1, 4, H, W), the network's input); None for a
+        model without odometry."""
         if not self.model.config.scene_map.odometry:
             if motion is not None:
                 raise ConfigError("motion: this model places each frame by its own pose estimate and takes no "
@@ -211,8 +214,18 @@ class Scene:
         else:
             step = torch.tensor(_motion_array(motion, (3,)), dtype=torch.float32)[None]
 
+        refine = None
+        if self.model.config.scene_map.register:
+            encoder = self._net.encoder
+            if self._matcher is None:
+                self._matcher = encoder.matcher(1, self.model.device)
+            metres = depth_from_input(torch.from_numpy(frame[:, 3]).to(self.model.device), encoder.config.depth_scale)
+
+            def refine(pose: torch.Tensor) -> torch.Tensor:
+                return self._matcher.refine(metres, pose)
+
         def place(estimate: torch.Tensor) -> torch.Tensor:
-            self._placed = self._net.encoder.place(self._placed, step.to(estimate.device), estimate)
+            self._placed = self._net.encoder.place(self._placed, step.to(estimate.device), estimate, refine)
             return self._placed[0]
 
         return place
@@ -220,7 +233,7 @@ class Scene:
     def perceive_record(self, record: SceneRecord, views: list[int] | np.ndarray) -> Scene:
         """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining. A model
         that takes odometry is told the true motion between them (``data.clips.odometry``). A scene of cameras the
-        model was not built for (another rig or field of view) is refused, as a dataset of them is."""
+        model was not built for (another image size, rig or field of view) is refused, as a dataset of them is."""
         self.model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
         for v in views:
             if not 0 <= int(v) < record.rgb.shape[0]:

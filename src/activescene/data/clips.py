@@ -417,8 +417,9 @@ class ClipDataset(Dataset):
         self.all_views = all_views
         self.length, self.max_objects, self.moves = length, max_objects, moves
         self.fixed_step = fixed_step
-        for path, first in self.index.first.items():  # every dataset path, before any training starts
-            if first == len(self.index):
+        starts = [*self.index.first.items(), ("", len(self.index))]
+        for (path, first), (_, after) in zip(starts, starts[1:], strict=False):  # every path, before training
+            if first == after:
                 raise DatasetError(f"{path}: no scenes in it")
             self.spec.check_part(path, lambda first=first: self.index.read(first))
 

@@ -3,14 +3,15 @@
 A trained model is built for one kind of input: images of one size, one camera's field of view (the pinhole
 it lifts pixels with), one depth encoding, and, unless it estimates its full pose, the ring its cameras stand
 on; a model that takes odometry also expects its motion with a known error. ``InputSpec`` holds these facts.
-``activescene.models.config.ModelConfig.input_spec()`` makes it from the model's config, so every checkpoint's
-``config.json`` records it, and every reader of data for a model (training, evaluation, the environments, the
+``activescene.models.config.ModelConfig.input_spec()`` makes it from the model's config (which every
+checkpoint's ``config.json`` records), and every reader of data for a model (training, evaluation, the environments, the
 query API, the viewer) checks it once against the data's cameras with ``check`` or ``check_part``: one message
 that names every field that differs and the model field that holds it.
 
 A data part's cameras are read from its manifest (``config.scene.camera``, what the generator was told); a
-path without a manifest (a folder of shards, one scene) is read from its first scene's JSON, which records
-the same fields.
+path without one (a single shard, a manifest that records no cameras) from its first scene's JSON, which records
+the same fields, and a lone scene (the query API, the viewer) from its own. The depth encoding and the
+odometry error are what the clips are made with, not facts of the data, so they are not checked.
 """
 
 from __future__ import annotations
@@ -85,11 +86,20 @@ class InputSpec:
         """``check`` every manifest under ``path`` (its generator's camera config); where there is none,
         ``first_scene()``'s cameras (a callable returning a ``SceneRecord``; None: nothing to check)."""
         manifests = find_manifests(Path(path)) if Path(path).is_dir() else []
-        for manifest in manifests:
-            camera = load_manifest(manifest).get("config", {}).get("scene", {}).get("camera", {})
-            self.check(path if len(manifests) == 1 else manifest.parent, camera)
-        if not manifests and first_scene is not None:
+        cameras = [_manifest_camera(load_manifest(m)) for m in manifests]
+        for manifest, camera in zip(manifests, cameras, strict=True):
+            if camera is not None:
+                self.check(path if len(manifests) == 1 else manifest.parent, camera)
+        if (not manifests or None in cameras) and first_scene is not None:  # no manifest, or one without cameras
             self.check(path, scene_camera(first_scene()))
+
+
+def _manifest_camera(manifest: dict[str, Any]) -> dict[str, Any] | None:
+    """The camera config a manifest's generator was told (``config.scene.camera``), None if it records none."""
+    camera = manifest.get("config")
+    for key in ("scene", "camera"):
+        camera = camera.get(key) if isinstance(camera, dict) else None
+    return camera if isinstance(camera, dict) and "width" in camera else None
 
 
 def scene_camera(record: Any) -> dict[str, Any]:

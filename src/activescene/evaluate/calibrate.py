@@ -32,7 +32,7 @@ from activescene.models.io import CHECKSUMS, CONFIG, model_folder, read_model_co
 from activescene.models.model import SceneModel
 from activescene.progress import bar
 
-DECODING_FIELDS = {"list_threshold", "scene_map.pose_sigma", "q_margin"}
+DECODING_FIELDS = {"list_threshold", "scene_map.pose_sigma", "scene_map.register", "q_margin"}
 """Model config fields that are decision rules, not weights: chosen on val after training (``set_decoding``)."""
 THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7)
 """The candidate thresholds ``calibrate`` tries (0.5, the thesis's, among them)."""

@@ -62,6 +62,10 @@ class SceneMapConfig:
     is then placed by a Kalman filter of the dead-reckoned pose and the head's estimate, so long moves lean on
     the estimate and the drift stays bounded; empty (the default): pure dead reckoning. Measured on a val part
     (docs/world.md, "Odometry"); a decision rule, not a weight: set it on a trained model's model.json."""
+    register: bool = False
+    """With ``odometry``: after each frame is placed (dead reckoning or the filter), move its foot point and
+    heading to where its depth meets the earlier frames' (``activescene.models.registration``: scan matching,
+    no weights). A decision rule, not a weight, chosen on a val part (docs/evaluation.md)."""
     mount_height: float = 0.4
     """``pose_model: ring``: the ring's camera height above the floor, metres (a ``free`` model estimates it)."""
     ring_radius: float = 1.2
@@ -81,6 +85,9 @@ class SceneMapConfig:
         if encoder != "scene_map" and (self.pose_model != "ring" or self.pose_sigma or self.odometry):
             raise ConfigError(f"model.scene_map.pose_model / odometry / pose_sigma: only scene_map estimates a "
                               f"pose; {encoder} has none (leave them at their defaults)")  # fmt: skip
+        if self.register and not self.odometry:
+            raise ConfigError("model.scene_map.register: scan matching corrects the placement by odometry; this "
+                              "model takes none (model.scene_map.odometry: false)")  # fmt: skip
         if self.pose_sigma and (len(self.pose_sigma) != 2 or min(self.pose_sigma) <= 0 or not self.odometry):
             raise ConfigError(f"model.scene_map.pose_sigma: expected (degrees, metres), both positive, for a model "
                               f"with odometry; got {list(self.pose_sigma)} (odometry {self.odometry})")  # fmt: skip

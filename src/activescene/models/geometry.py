@@ -8,6 +8,7 @@ cell indexing and splatting. Nothing here is a layer: these are the functions th
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 
@@ -117,16 +118,20 @@ def place_step(
 
 
 def track_poses(
-    estimates: torch.Tensor, motion: torch.Tensor, noise: float = 0.0, sigma: tuple[float, ...] = ()
-) -> torch.Tensor:
+    estimates: torch.Tensor, motion: torch.Tensor, noise: float = 0.0, sigma: tuple[float, ...] = (),
+    refine: Callable[[int, torch.Tensor], torch.Tensor] | None = None,
+) -> torch.Tensor:  # fmt: skip
     """Per-frame pose estimates (B, T, POSE_SIZE) and the motion into each frame (B, T, MOTION_SIZE; the first
     frame's is not read) -> the poses the frames are placed with (B, T, POSE_SIZE), ``place_step`` frame by
     frame: without ``sigma``, pure dead reckoning from the first frame's estimate (the map is consistent in
     whatever frame the first view fixes, even in a room that does not tell where the camera stands); with it,
-    corrected by every frame's estimate."""
+    corrected by every frame's estimate. ``refine(t, pose)``: frame t's placed pose moved again (scan matching,
+    ``registration.ScanMatcher``)."""
     state, out = None, []
     for t in range(estimates.shape[1]):
         state = place_step(state, motion[:, t], estimates[:, t], noise, sigma)
+        if refine is not None:
+            state = (refine(t, state[0]), state[1])
         out.append(state[0])
     return torch.stack(out, 1)
 

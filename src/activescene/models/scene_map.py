@@ -54,9 +54,13 @@ from activescene.models.geometry import (
     splat,
     track_poses,
 )
+from activescene.models.registration import ScanMatcher
 from activescene.models.registry import register_encoder
 from activescene.models.streams import fourier_features
 from activescene.scene.world import OBJECT_SIZE
+
+REGISTER_STRIDE = 4
+"""``model.scene_map.register`` matches every 4th pixel's depth each way (256 points of a 64-px frame)."""
 
 # ----------------------------------------------------------------------------- backbone
 
@@ -236,7 +240,7 @@ class SceneMapEncoder(Encoder):
         if motion is not None:
 
             def place(estimate):
-                return self.track(estimate.view(B, T, -1), motion).reshape(B * T, -1)
+                return self.track(estimate.view(B, T, -1), motion, frames).reshape(B * T, -1)
 
         out = self.frame_evidence(frames.reshape(B * T, *frames.shape[2:]), place)
         cells = self.levels * self.size * self.size
@@ -257,13 +261,35 @@ class SceneMapEncoder(Encoder):
     def forward(self, frames: torch.Tensor, motion: torch.Tensor | None = None) -> torch.Tensor:
         return self.encode(frames, motion)[0]
 
-    def track(self, estimates: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
-        """Where frames with these estimates (B, T, POSE_SIZE) and motions (B, T, MOTION_SIZE) are placed."""
-        return track_poses(estimates, motion, self.config.motion_noise(), self.config.scene_map.pose_sigma)
+    def track(self, estimates: torch.Tensor, motion: torch.Tensor, frames: torch.Tensor | None = None) -> torch.Tensor:
+        """Where frames with these estimates (B, T, POSE_SIZE) and motions (B, T, MOTION_SIZE) are placed; with
+        ``model.scene_map.register``, each also matched against the earlier frames' depth (``frames`` (B, T, 4,
+        H, W), then needed)."""
+        sm = self.config.scene_map
+        refine = None
+        if sm.register:
+            if frames is None:
+                raise ConfigError("model.scene_map.register matches each frame's depth: pass the frames")
+            depth = depth_from_input(frames[:, :, 3], self.config.depth_scale)
+            matcher = self.matcher(frames.shape[0], frames.device)
 
-    def place(self, previous, motion: torch.Tensor, estimate: torch.Tensor):
-        """One frame's ``geometry.place_step`` with this model's odometry error and ``pose_sigma``."""
-        return place_step(previous, motion, estimate, self.config.motion_noise(), self.config.scene_map.pose_sigma)
+            def refine(t, pose):
+                return matcher.refine(depth[:, t], pose)
+
+        return track_poses(estimates, motion, self.config.motion_noise(), sm.pose_sigma, refine)
+
+    def matcher(self, batch: int, device: torch.device | str = "cpu") -> ScanMatcher:
+        """A scan matcher for ``batch`` clips of this model's frames (``model.scene_map.register``)."""
+        rays = camera_rays(self.config.resolution, 1, self.config.fov_deg, device)
+        return ScanMatcher(batch, rays, REGISTER_STRIDE)
+
+    def place(self, previous, motion: torch.Tensor, estimate: torch.Tensor, refine=None):
+        """One frame's ``geometry.place_step`` with this model's odometry error and ``pose_sigma``; ``refine``
+        (pose -> pose; with ``model.scene_map.register``, the scene's ``ScanMatcher`` on this frame's depth)
+        then moves the placed pose."""
+        pose, variance = place_step(previous, motion, estimate, self.config.motion_noise(),
+                                    self.config.scene_map.pose_sigma)  # fmt: skip
+        return (pose if refine is None else refine(pose)), variance
 
     def _check_motion(self, motion: torch.Tensor | None, batch: tuple[int, ...]) -> None:
         if self.config.scene_map.odometry and motion is None:
