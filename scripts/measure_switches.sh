@@ -5,7 +5,7 @@
 # at a time on one thread each; then every run paired against its base (the preset's scene_map, or, for
 # model.norm, which only the thesis's encoders read, the preset with the cnn_lstm encoder) on the same occluded
 # val clips (SCENES, default 300). Val only: these are choices, not tables. About 75 minutes on 2 cores; rerun it
-# to resume the training. Needs data/cpu-small/{clear,occluded}/train and occluded/val
+# to resume the training. TRAIN_ONLY=1 stops after the training, EVALUATE_ONLY=1 skips it. Needs data/cpu-small/{clear,occluded}/train and occluded/val
 # (scripts/reproduce_cpu_small.sh makes them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,7 +37,7 @@ train() {  # NAME: train one run (the same command again resumes it where it sto
         train.checkpoint_every=100 ${switch[$name]} >> "$RUNS/$name.log" 2>&1
 }
 mkdir -p "$RUNS" "$OUT"
-for ((i = 0; i < ${#names[@]}; i += 2)); do
+[ "${EVALUATE_ONLY:-0}" = 1 ] || for ((i = 0; i < ${#names[@]}; i += 2)); do
     train "${names[i]}" & first=$!
     if ((i + 1 < ${#names[@]})); then
         train "${names[i + 1]}" & second=$!

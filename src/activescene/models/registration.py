@@ -29,9 +29,9 @@ HALF = 3.25
 """Metres: the raster covers the room (walls at 3 m) and a margin."""
 CELL = 0.025
 """Metres: the raster's cell."""
-CAP = 0.05
+CAP = 0.08
 """Metres: a point farther than this from every earlier point costs this much."""
-MIN_OVERLAP = 0.5
+MIN_OVERLAP = 0.7
 """A frame is moved only where at least this share of its points lies near an earlier one once moved: with less
 overlap (two free poses facing each other see different faces of the same objects) the match is not trusted."""
 FLOOR = 0.03

@@ -1,0 +1,68 @@
+"""Choose scan matching's decision rule on val parts (docs/evaluation.md, "Off the ring").
+
+For a model with odometry, scores the first ``--scenes`` scenes of each ``--data`` val part (position -> class,
+enumerate success, class -> position, the last of the evaluation clip's frames) without scan matching and with
+it at each candidate (minimum overlap, distance cap) of ``activescene.models.registration``, and prints one
+Markdown table. The constants are module-level (``MIN_OVERLAP``, ``CAP``), not config fields: the table is how
+their values were chosen.
+
+    .venv/bin/python scripts/calibrate_register.py cpu-small-free --data data/free/occluded/val --scenes 200
+
+``--write``: then turn scan matching on in the model folder's config (``model.scene_map.register: true``, with
+``activescene.evaluate.calibrate.set_decoding``), at the module's constants.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+import torch
+
+from activescene.data.read import check_part
+from activescene.evaluate.calibrate import set_decoding
+from activescene.evaluate.scoring import score_split
+from activescene.models import registration
+from activescene.models.io import load
+
+STREAMS = ("position_to_class", "enumerate", "class_to_position")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("model", help="a model with odometry (a run, a model folder or a bundled name)")
+    p.add_argument("--data", nargs="+", required=True, help="val parts")
+    p.add_argument("--scenes", type=int, default=200)
+    p.add_argument("--candidates", nargs="+", default=["0.5/0.05", "0.7/0.05", "0.85/0.05", "0.7/0.08"],
+                   help="OVERLAP/CAP pairs")  # fmt: skip
+    p.add_argument("--write", action="store_true", help="turn scan matching on in MODEL's folder afterwards")
+    args = p.parse_args()
+    for part in args.data:
+        check_part(part, ("val",), "--data")
+    model = load(args.model, "cpu").model.eval()
+    if not model.config.scene_map.odometry:
+        raise SystemExit(f"{args.model}: scan matching corrects the placement by odometry; this model takes none")
+    header = "| scan matching | " + " | ".join(f"{part}: {s}" for part in args.data for s in STREAMS) + " |"
+    print(header)
+    print("|---" * (1 + len(args.data) * len(STREAMS)) + "|")
+    for candidate in ["off", *args.candidates]:
+        on = candidate != "off"
+        if on:
+            registration.MIN_OVERLAP, registration.CAP = (float(x) for x in candidate.split("/"))
+        config = dataclasses.replace(model.config.scene_map, register=on)
+        object.__setattr__(model.config, "scene_map", config)
+        cells = []
+        with torch.no_grad():
+            for part in args.data:
+                scores = score_split(model, part, 0, args.scenes)
+                cells += [f"{np.sum(scores[s][0]) / np.sum(scores[s][1]):.3f}" for s in STREAMS]
+        label = "off" if not on else f"overlap {registration.MIN_OVERLAP:g}, cap {registration.CAP:g} m"
+        print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
+    if args.write:
+        folder = set_decoding(args.model, {"scene_map.register": True})
+        print(f"wrote model.scene_map.register = true into {folder}")
+
+
+if __name__ == "__main__":
+    main()
