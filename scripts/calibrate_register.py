@@ -9,7 +9,8 @@ their values were chosen.
     .venv/bin/python scripts/calibrate_register.py cpu-small-free --data data/free/occluded/val --scenes 200
 
 ``--write``: then turn scan matching on in the model folder's config (``model.scene_map.register: true``, with
-``activescene.evaluate.calibrate.set_decoding``), at the module's constants.
+``activescene.evaluate.calibrate.set_decoding``; ``--force`` for a bundled model). The model then matches at the
+module's constants, whichever candidate won here: change them in the module to use another.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ import numpy as np
 import torch
 
 from activescene.data.read import check_part
-from activescene.evaluate.calibrate import set_decoding
+from activescene.errors import ConfigError
+from activescene.evaluate.calibrate import check_writable, set_decoding
 from activescene.evaluate.scoring import score_split
 from activescene.models import registration
 from activescene.models.io import load
@@ -33,11 +35,19 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("model", help="a model with odometry (a run, a model folder or a bundled name)")
     p.add_argument("--data", nargs="+", required=True, help="val parts")
-    p.add_argument("--scenes", type=int, default=200)
+    p.add_argument("--scenes", type=int, default=200, help="the first N scenes of each part (default 200)")
     p.add_argument("--candidates", nargs="+", default=["0.5/0.05", "0.7/0.05", "0.85/0.05", "0.7/0.08"],
-                   help="OVERLAP/CAP pairs")  # fmt: skip
-    p.add_argument("--write", action="store_true", help="turn scan matching on in MODEL's folder afterwards")
+                   help="OVERLAP/CAP pairs: the least share of points matched, the distance cap (m)")  # fmt: skip
+    constants = f"overlap {registration.MIN_OVERLAP:g}, cap {registration.CAP:g} m"
+    p.add_argument("--write", action="store_true",
+                   help=f"turn scan matching on in MODEL's folder afterwards ({constants})")  # fmt: skip
+    p.add_argument("--force", action="store_true", help="with --write: also a bundled model")
     args = p.parse_args()
+    if args.write and not args.force:
+        try:
+            check_writable(args.model)  # before the sweep, not after it
+        except ConfigError as exc:
+            raise SystemExit(f"calibrate_register: {exc}") from None
     for part in args.data:
         check_part(part, ("val",), "--data")
     model = load(args.model, "cpu").model.eval()
@@ -60,7 +70,7 @@ def main() -> None:
         label = "off" if not on else f"overlap {registration.MIN_OVERLAP:g}, cap {registration.CAP:g} m"
         print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
     if args.write:
-        folder = set_decoding(args.model, {"scene_map.register": True})
+        folder = set_decoding(args.model, {"scene_map.register": True}, force=args.force)
         print(f"wrote model.scene_map.register = true into {folder}")
 
 

@@ -4,7 +4,7 @@
 # warm-up 40), once as it is and once with each switch turned (to the thesis's value where it states one), two runs
 # at a time on one thread each; then every run paired against its base (the preset's scene_map, or, for
 # model.norm, which only the thesis's encoders read, the preset with the cnn_lstm encoder) on the same occluded
-# val clips (SCENES, default 300). Val only: these are choices, not tables. About 75 minutes on 2 cores; rerun it
+# val clips (SCENES, default 300). Val only: these are choices, not tables. About 110 minutes on 2 cores; rerun it
 # to resume the training. TRAIN_ONLY=1 stops after the training, EVALUATE_ONLY=1 skips it. Needs data/cpu-small/{clear,occluded}/train and occluded/val
 # (scripts/reproduce_cpu_small.sh makes them).
 set -euo pipefail
@@ -41,7 +41,7 @@ mkdir -p "$RUNS" "$OUT"
     train "${names[i]}" & first=$!
     if ((i + 1 < ${#names[@]})); then
         train "${names[i + 1]}" & second=$!
-        wait $second  # a run that failed stops the script (set -e) before anything is scored
+        wait $second || { wait $first; exit 1; }  # a failed run stops the script before anything is scored
     fi
     wait $first
 done

@@ -80,7 +80,7 @@ class InputSpec:
         problems = self.differences(camera)
         if problems:
             raise DatasetError(f"{where}: the data do not fit the model's input: {'; '.join(problems)}. Use data "
-                               "made for this model or a model trained on this data")  # fmt: skip
+                               "made for this model or a model trained on this data.")  # fmt: skip
 
     def check_part(self, path: str | Path, first_scene: Any = None) -> None:
         """``check`` every manifest under ``path`` (its generator's camera config); where there is none,

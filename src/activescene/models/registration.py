@@ -5,10 +5,11 @@ The motion carries an error of a few per cent of its size, which between free po
 degrees a step, and every lifted point of the frame moves with it. ``ScanMatcher`` corrects the foot point and
 heading of each placed frame by a search around them: the frame's depth points above the floor (walls,
 obstacle, objects), seen from above, are turned into the room by each candidate pose, and each candidate costs
-the trimmed mean distance from its points to the nearest point of the earlier frames (a distance transform of
-their top-down occupancy raster, capped at ``CAP``; the ``TRIM`` share of the points nearest count, so the
-part of the frame the earlier ones never saw does not pull it). The best candidate of a coarse grid is refined
-on a finer one. Height and tilt stay the pose head's.
+the summed distance from its points to the nearest point of the earlier frames (a distance transform of their
+top-down occupancy raster), each capped at ``CAP``, so the part of the frame the earlier ones never saw costs
+the same wherever it lands and does not pull. The best candidate of a coarse grid is refined on a finer one,
+and kept only where ``MIN_OVERLAP`` of the points then lie within half the cap of an earlier one. Height and
+tilt stay the pose head's.
 
 It has no weights: the depth and the poses decide. ``model.scene_map.register`` turns it on for a model with
 odometry, a decision rule like ``pose_sigma`` (``activescene.evaluate.calibrate.set_decoding``).
