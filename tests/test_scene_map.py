@@ -390,6 +390,17 @@ def test_dead_reckoning_from_the_true_motion_retraces_every_rig(rig, ray_rendere
     assert np.array_equal(noisy, odometry(meta, views, np.random.default_rng(0), noise=0.05))
 
 
+def perceived_one_by_one(model, record, clip):
+    """The query API's scene after perceiving the clip's views of ``record`` one at a time, each with the clip's
+    odometry: its embedding is what ``encode`` gives for the clip's last frame, if the two paths agree."""
+    from activescene.query import Model
+
+    scene = Model(model, "tiny").observe()
+    for t, v in enumerate(clip["views"]):
+        scene.perceive(record.rgb[v], record.depth[v], clip["odometry"][t])
+    return scene
+
+
 def test_an_odometry_model_places_frames_by_the_motion_and_the_query_api_agrees(tiny_data):
     from activescene.query import Model
 
@@ -407,9 +418,7 @@ def test_an_odometry_model_places_frames_by_the_motion_and_the_query_api_agrees(
     torch.testing.assert_close(emb[0, :, -POSE_SIZE:], expected[0])
     assert not torch.allclose(emb[0, 1:, -POSE_SIZE:], aux["pose"][0, 1:])  # not the per-frame estimates
     record = ds.index.read(1)
-    scene = Model(model, "tiny").observe()
-    for t, v in enumerate(clip["views"]):
-        scene.perceive(record.rgb[v], record.depth[v], clip["odometry"][t])
+    scene = perceived_one_by_one(model, record, clip)
     torch.testing.assert_close(torch.from_numpy(scene.embedding), emb[0, -1], atol=1e-5, rtol=1e-4)
     with pytest.raises(ConfigError, match="pass motion"):
         scene.perceive(record.rgb[0], record.depth[0])
@@ -476,7 +485,6 @@ def test_scan_matching_moves_a_displaced_frame_back_and_the_query_api_agrees(tin
 
     from activescene.models.geometry import camera_rays, depth_from_input, heading_of, true_pose
     from activescene.models.registration import ScanMatcher, _moved
-    from activescene.query import Model
 
     ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, fixed_step=3)
     batch = collate([ds[(i, 5)] for i in range(4)])
@@ -502,9 +510,7 @@ def test_scan_matching_moves_a_displaced_frame_back_and_the_query_api_agrees(tin
         plain.load_state_dict(model.state_dict())
         assert not torch.equal(emb, plain.embed_batch(collate([clip])))  # the matcher moved some frame
     record = clips.index.read(1)
-    scene = Model(model, "tiny").observe()
-    for t, v in enumerate(clip["views"]):
-        scene.perceive(record.rgb[v], record.depth[v], clip["odometry"][t])
+    scene = perceived_one_by_one(model, record, clip)
     torch.testing.assert_close(torch.from_numpy(scene.embedding), emb[0, -1], atol=1e-5, rtol=1e-4)
     with pytest.raises(ConfigError, match="register"):
         tiny_map(register=True).validate()  # without odometry
