@@ -23,6 +23,7 @@ for rig in ring free path; do
 done > $OUT/register/test/tables.md
 $A bundle "$SOURCE" --name cpu-small-free --evaluation $OUT/register/test/tables.md --force \
     --command "bash scripts/reproduce_scan_matching.sh"
+$A evaluate cpu-small-free --data data/fresh-s31/occluded/test --out $OUT/register/fresh-seed/ring --quiet
 for rig in free path; do
     $A evaluate cpu-small-free --data data/fresh-s31-$rig/occluded/test --out $OUT/register/fresh-seed/$rig --quiet
 done
