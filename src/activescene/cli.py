@@ -54,7 +54,9 @@ def device_name(text: str):
 DEVICE_HELP = "cpu (default), cuda, cuda:N, mps or auto (CUDA, else MPS, else the CPU)"
 
 
-def _dataset_config(args: argparse.Namespace):
+def _dataset_config(args: argparse.Namespace, split: str | None = None):
+    """The dataset config of ``--config`` and the options; ``split`` cluttered takes the lattice rig (and its
+    number of views) unless ``--rig`` or ``--views`` say otherwise."""
     from activescene.data.config import DatasetConfig
     from activescene.data.generate import load_config_file
 
@@ -62,10 +64,13 @@ def _dataset_config(args: argparse.Namespace):
     camera = config.scene.camera
     if args.resolution is not None:
         camera = dataclasses.replace(camera, width=args.resolution, height=args.resolution)
+    rig = args.rig or ("lattice" if split == "cluttered" and camera.rig == "ring" else None)
+    if rig is not None:
+        camera = dataclasses.replace(camera, rig=rig)
     if args.views is not None:
         camera = dataclasses.replace(camera, views=args.views)
-    if args.rig is not None:
-        camera = dataclasses.replace(camera, rig=args.rig)
+    elif camera.rig == "lattice":
+        camera = dataclasses.replace(camera, views=camera.lattice_views)
     scene = dataclasses.replace(config.scene, camera=camera)
     if args.walls is not None:
         scene = dataclasses.replace(scene, walls=args.walls)
@@ -87,7 +92,8 @@ def _add_dataset_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resolution", type=positive_int, help="image width and height in pixels (default 128)")
     p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
     p.add_argument("--rig", choices=list(RIGS), help="where the views stand: ring (default, the thesis's), free "
-                   "(every view its own pose) or path (a smooth drive around the room); docs/world.md")  # fmt: skip
+                   "(every view its own pose), path (a smooth drive around the room) or lattice (a grid of foot "
+                   "points x headings; the cluttered split's default); docs/world.md")  # fmt: skip
     p.add_argument("--walls", choices=list(WALLS), help="coloured (default, four colours: the thesis's) or uniform "
                    "(all one grey)")  # fmt: skip
     p.add_argument(
@@ -118,7 +124,7 @@ def _summary(manifest: dict) -> str:
 def cmd_generate(args: argparse.Namespace) -> int:
     from activescene.data.generate import generate
 
-    config = _dataset_config(args)
+    config = _dataset_config(args, args.split)
     manifest = generate(
         args.out, args.split, args.part, args.scenes, config, args.seed, args.workers, args.shards, not args.quiet
     )
@@ -417,8 +423,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("generate", help="render one split/part of a dataset into tar shards (resumable)")
     _add_dataset_options(p)
-    p.add_argument("--split", required=True, choices=["clear", "occluded"],
-                   help="the kind of scene: clear (objects alone) or occluded (a wall slab among them)")  # fmt: skip
+    p.add_argument("--split", required=True, choices=["clear", "occluded", "cluttered"],
+                   help="the kind of scene: clear (objects alone), occluded (a wall slab among them) or cluttered "
+                   "(occluders among objects spread over the room, seen from the lattice rig; docs/world.md)",
+                   )  # fmt: skip
     p.add_argument(
         "--part",
         required=True,

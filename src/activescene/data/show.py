@@ -16,7 +16,7 @@ from activescene.data.codec import SceneRecord
 from activescene.errors import ConfigError
 from activescene.locks import make_folder
 from activescene.render.geometry import wall_rgb
-from activescene.scene.world import COLOR_RGB
+from activescene.scene.world import COLOR_RGB, ROOM_HALF_EXTENT
 
 MARKERS = {"cube": "s", "hollow_cube": "D", "diamond": "h", "cone": "^", "cylinder": "o"}
 
@@ -115,8 +115,9 @@ def top_down(ax, meta: dict, faint: bool = False, highlight: int | None = 0) -> 
     """The room from above on a Matplotlib axis: walls (drawn along the border), camera ring (view ``highlight``
     in yellow; None: none), obstacle, each object's marker (shape) in its colour with its id, and a legend of
     ids. ``faint``: the objects pale, as a background for something drawn on top."""
-    # The walls stand at 3 m, outside the map; drawn along its border to show which is where.
-    e = 1.6
+    # The walls stand at 3 m, outside the map of the thesis's splits; drawn along its border to show which is
+    # where (a cluttered room fills the floor: the map is the whole room).
+    e = ROOM_HALF_EXTENT if meta.get("occluders") else 1.6
     walls = {"x-": ([-e, -e], [-e, e]), "x+": ([e, e], [-e, e]), "y-": ([-e, e], [-e, -e]), "y+": ([-e, e], [e, e])}
     colours = wall_rgb(meta.get("walls", "coloured"))
     for name, (xs, ys) in walls.items():
@@ -130,13 +131,12 @@ def top_down(ax, meta: dict, faint: bool = False, highlight: int | None = 0) -> 
         x, y = np.asarray(view["cam_to_world"])[:2, 3]
         marked = view["index"] == highlight
         ax.plot(x, y, ".", color="yellow" if marked else "0.9", ms=10 if marked else 4)
-    obstacle = meta.get("obstacle")
-    if obstacle is not None:
-        from matplotlib.patches import Polygon
+    from matplotlib.patches import Polygon
 
-        from activescene.scene.types import rectangle_corners
+    from activescene.scene.types import rectangle_corners
 
-        corners = rectangle_corners(obstacle["center"], obstacle["size"][0], obstacle["size"][1], obstacle["yaw"])
+    for box in ([meta["obstacle"]] if meta.get("obstacle") else []) + list(meta.get("occluders", [])):
+        corners = rectangle_corners(box["center"], box["size"][0], box["size"][1], box["yaw"])
         ax.add_patch(Polygon(corners, closed=True, fc="white", ec="black"))
     for obj in meta["objects"]:
         x, y, z = obj["position"]

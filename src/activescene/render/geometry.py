@@ -122,10 +122,10 @@ def object_solid(obj: SceneObject) -> Solid:
 
 
 def scene_solids(scene: Scene) -> list[Solid]:
-    """The obstacle (if any) followed by the objects in id order."""
+    """The obstacles (the occluded split's slab, the cluttered split's occluders) followed by the objects in id
+    order."""
     solids = []
-    if scene.obstacle is not None:
-        o = scene.obstacle
+    for o in scene.obstacles:
         local = box_vertices(np.zeros(3), np.asarray(o.size) / 2.0)
         c, s = math.cos(o.yaw), math.sin(o.yaw)
         rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])

@@ -9,16 +9,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from activescene.config import check_finite
 from activescene.errors import ConfigError
-from activescene.scene.world import NUM_CLASSES, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT, WALLS
+from activescene.scene.world import COLORS, NUM_CLASSES, OBJECT_SIZE, ROOM_HALF_EXTENT, SHAPES, WALL_HEIGHT, WALLS
+
+NUM_COLOURS, NUM_SHAPES = len(COLORS), len(SHAPES)
 
 MAX_RESOLUTION = 1024
 """Largest image side: every view of a scene is rendered into one texture atlas, and one 36-view scene at
 1024 px already holds 113 M pixels per array."""
 MAX_VIEWS = 128
 """Most views on the ring (the renderer's atlas holds at most 128 tiles)."""
-RIGS = ("ring", "free", "path")
+RIGS = ("ring", "free", "path", "lattice")
 """Camera rigs (``camera.rig``, docs/world.md)."""
 
 
@@ -46,8 +50,10 @@ class CameraConfig:
     """Where the views stand: ``ring`` (the thesis's: evenly spaced on a circle of ``radius`` at
     ``mount_height``, one tilt per scene, each looking at the room's centre), ``free`` (every view an
     independent pose: ``free_radius`` from the centre, ``free_height`` high, turned from the centre by up to
-    ``free_yaw_deg``, tilted by up to ``max_tilt_deg``) or ``path`` (consecutive free poses along a smooth
-    random drive around the room, as a robot would move)."""
+    ``free_yaw_deg``, tilted by up to ``max_tilt_deg``), ``path`` (consecutive free poses along a smooth
+    random drive around the room, as a robot would move) or ``lattice`` (a square grid of foot points, each with
+    evenly spaced headings, at ``mount_height`` and no tilt: the poses a robot on the grid can reach by discrete
+    moves, pre-rendered so that active vision replays stored frames; ``views`` must be their number)."""
     free_radius: tuple[float, float] = (1.0, 1.45)
     """``free``/``path``: range of a camera's distance from the room's vertical axis, metres."""
     free_height: tuple[float, float] = (0.25, 0.6)
@@ -57,6 +63,24 @@ class CameraConfig:
     path_step_deg: float = 10.0
     """``path``: mean advance of the camera around the room's centre from one view to the next (each step
     drawn from 0.5 to 1.5 times it)."""
+    lattice_points: int = 4
+    """``lattice``: foot points along each side of the square grid (4: 16 foot points)."""
+    lattice_spacing: float = 1.0
+    """``lattice``: distance between neighbouring foot points, metres (the grid is centred on the room)."""
+    lattice_headings: int = 8
+    """``lattice``: headings at every foot point, evenly spaced from the room's +x axis (8: every 45 degrees)."""
+
+    @property
+    def lattice_views(self) -> int:
+        """How many views a ``lattice`` rig has: foot points times headings."""
+        return self.lattice_points**2 * self.lattice_headings
+
+    def lattice_feet(self) -> np.ndarray:
+        """(P, 2) float64 the lattice's foot points (x, y), row by row: x fastest, from the -x, -y corner."""
+        n, s = self.lattice_points, self.lattice_spacing
+        ticks = (np.arange(n) - (n - 1) / 2.0) * s
+        ys, xs = np.meshgrid(ticks, ticks, indexing="ij")
+        return np.stack([xs.ravel(), ys.ravel()], -1)
 
     def validate(self) -> None:
         if not (1 <= self.width <= MAX_RESOLUTION and 1 <= self.height <= MAX_RESOLUTION):
@@ -85,11 +109,84 @@ class CameraConfig:
             raise ConfigError(f"camera.free_yaw_deg: must lie in [0, 90), got {self.free_yaw_deg}")
         if not 0.0 < self.path_step_deg <= 90.0:
             raise ConfigError(f"camera.path_step_deg: must lie in (0, 90], got {self.path_step_deg}")
+        if self.rig == "lattice":
+            if not (self.lattice_points >= 2 and self.lattice_headings % 4 == 0 and self.lattice_headings >= 4
+                    and self.lattice_spacing > 0.0):  # fmt: skip
+                raise ConfigError(
+                    "camera.lattice_points (>= 2), lattice_headings (a multiple of 4: sideways is a right angle) and "
+                    "lattice_spacing (> 0): got "
+                    f"{self.lattice_points}, {self.lattice_headings}, {self.lattice_spacing}"
+                )
+            reach = (self.lattice_points - 1) / 2.0 * self.lattice_spacing
+            if reach >= ROOM_HALF_EXTENT - 0.05:
+                raise ConfigError(f"camera.lattice_spacing: the grid reaches {reach} m from the centre, into the "
+                                  f"walls at {ROOM_HALF_EXTENT} m")  # fmt: skip
+            if self.views != self.lattice_views:
+                raise ConfigError(
+                    f"camera.views: a lattice of {self.lattice_points} x {self.lattice_points} foot points and "
+                    f"{self.lattice_headings} headings has {self.lattice_views} views, got {self.views}"
+                )
+            if not self.mount_height < WALL_HEIGHT:
+                raise ConfigError(f"camera.mount_height: must be below the walls ({WALL_HEIGHT} m)")
 
     @property
     def nearest(self) -> float:
         """The closest any camera of this rig comes to the room's vertical axis, metres."""
+        if self.rig == "lattice":
+            return float(np.hypot(*self.lattice_feet().T).min())
         return self.radius if self.rig == "ring" else self.free_radius[0]
+
+
+@dataclass(frozen=True)
+class ClutterConfig:
+    """The ``cluttered`` split (docs/world.md): several occluders of different sizes among objects spread over the
+    room, classes that share colours and shapes, seen from a pose lattice. Chosen with the active-vision gate
+    (docs/active.md)."""
+
+    objects: tuple[int, int] = (6, 10)
+    """Fewest and most objects in a scene (inclusive)."""
+    area: float = 2.2
+    """Ground objects' bottom centres and occluders' centres lie in the square [-area, area]^2, metres."""
+    occluders: tuple[int, int] = (3, 5)
+    """Fewest and most occluders (boxes of the obstacle's white) in a scene."""
+    occluder_length: tuple[float, float] = (0.5, 1.2)
+    """Range of an occluder's length, metres (its thickness is ``occluder_thickness``)."""
+    occluder_height: tuple[float, float] = (0.3, 0.8)
+    """Range of an occluder's height, metres: low ones hide what stands on the floor, not what is stacked."""
+    occluder_thickness: float = 0.1
+    """Thickness of every occluder, metres."""
+    occluder_gap: float = 0.3
+    """Smallest distance between two occluders' footprints, metres."""
+    camera_clearance: float = 0.4
+    """Smallest distance of an object's bottom centre, or an occluder's footprint, from any lattice foot point."""
+    colours: int = 3
+    """Colours a scene's classes are drawn from (a random subset): objects share colours with others."""
+    shapes: int = 4
+    """Shapes a scene's classes are drawn from (a random subset): objects share shapes with others."""
+
+    def validate(self) -> None:
+        (lo, hi), (o_lo, o_hi) = self.objects, self.occluders
+        if not 1 <= lo <= hi <= self.colours * self.shapes:
+            raise ConfigError(
+                f"scene.clutter.objects: need 1 <= low <= high <= colours x shapes ({self.colours * self.shapes}), "
+                f"got {self.objects}"
+            )
+        if not 0 <= o_lo <= o_hi <= 12:
+            raise ConfigError(f"scene.clutter.occluders: need 0 <= low <= high <= 12, got {self.occluders}")
+        if not 1 <= self.colours <= NUM_COLOURS or not 1 <= self.shapes <= NUM_SHAPES:
+            raise ConfigError(
+                f"scene.clutter.colours/shapes: need 1..{NUM_COLOURS} and 1..{NUM_SHAPES}, got "
+                f"{self.colours} and {self.shapes}"
+            )
+        if not 0.0 < self.area < ROOM_HALF_EXTENT - OBJECT_SIZE:
+            raise ConfigError(f"scene.clutter.area: must lie in (0, {ROOM_HALF_EXTENT - OBJECT_SIZE}), got {self.area}")
+        for name in ("occluder_length", "occluder_height"):
+            a, b = getattr(self, name)
+            if not 0.0 < a <= b:
+                raise ConfigError(f"scene.clutter.{name}: need 0 < low <= high, got {(a, b)}")
+        if min(self.occluder_thickness, self.camera_clearance) <= 0.0 or self.occluder_gap < 0.0:
+            raise ConfigError("scene.clutter.occluder_thickness and camera_clearance must be positive, occluder_gap "
+                              ">= 0")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -120,6 +217,8 @@ class SceneConfig:
     """Whole-scene redraws before sampling gives up with an error."""
     camera: CameraConfig = field(default_factory=CameraConfig)
     """The ring of cameras (``CameraConfig``)."""
+    clutter: ClutterConfig = field(default_factory=ClutterConfig)
+    """What the ``cluttered`` split puts in a room (``ClutterConfig``); the other splits ignore it."""
     walls: str = "coloured"
     """``coloured``: four walls of four colours, which tell a camera where it looks from (the thesis's); or
     ``uniform``: all one grey, the thesis's open question of what the colours are worth (docs/world.md)."""
@@ -161,7 +260,8 @@ class SceneConfig:
                 f"{self.placement_radius} m with centres {self.min_center_distance} m apart "
                 f"(at most {capacity} by the hexagonal packing bound)"
             )
-        if self.camera.nearest <= self.placement_radius + OBJECT_SIZE:
+        self.clutter.validate()
+        if self.camera.rig != "lattice" and self.camera.nearest <= self.placement_radius + OBJECT_SIZE:
             name = "camera.radius" if self.camera.rig == "ring" else "camera.free_radius"
             raise ConfigError(
                 f"{name} ({self.camera.nearest} m) must exceed scene.placement_radius + object size "

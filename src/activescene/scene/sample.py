@@ -52,6 +52,12 @@ def sample_scene(
     """Draw scene ``index`` of ``split``/``part``; identical arguments give an identical scene."""
     config.validate()
     seed = scene_seed(base_seed, split, part, index)
+    if (split == "cluttered") != (config.camera.rig == "lattice"):
+        raise ConfigError(
+            f"camera.rig: the cluttered split is seen from the lattice rig and the lattice only sees cluttered rooms "
+            f"(its foot points stand where the other splits put objects); got split {split!r} with rig "
+            f"{config.camera.rig!r}"
+        )
     rng = np.random.default_rng(seed)
     cam = config.camera
     tilt = float(rng.uniform(-cam.max_tilt_deg, cam.max_tilt_deg))
@@ -71,8 +77,13 @@ def sample_scene(
             size=(length, thickness, height),
             yaw=float(rng.uniform(0.0, math.pi)),
         )
+    occluders: tuple[Obstacle, ...] = ()
     for _ in range(config.scene_tries):
-        objects = _place_objects(config, rng, obstacle)
+        if split == "cluttered":
+            occluders = _place_occluders(config, rng)
+            objects = None if occluders is None else _place_clutter_objects(config, rng, occluders)
+        else:
+            objects = _place_objects(config, rng, obstacle)
         if objects is not None:
             break
     else:
@@ -81,7 +92,9 @@ def sample_scene(
             f"of {config.placement_tries} tries each; lower scene.max_objects or scene.min_center_distance"
         )
     poses: tuple = ()
-    if cam.rig != "ring":  # from a stream of their own: the objects are the ring's scene's, only the cameras move
+    if cam.rig == "lattice":
+        poses = lattice_poses(cam)
+    elif cam.rig != "ring":  # from a stream of their own: the objects are the ring's scene's, only the cameras move
         poses = free_poses(cam, np.random.default_rng([seed, POSE_STREAM]))
     rig = CameraRig(
         width=cam.width,
@@ -89,7 +102,7 @@ def sample_scene(
         fov_deg=cam.fov_deg,
         radius=cam.radius,
         mount_height=cam.mount_height,
-        tilt_deg=tilt if cam.rig == "ring" else 0.0,
+        tilt_deg=tilt if cam.rig == "ring" else 0.0,  # a lattice's views are level
         phi0_deg=phi0,
         num_views=cam.views,
         rig=cam.rig,
@@ -107,6 +120,7 @@ def sample_scene(
         camera=rig,
         generator=generator_info or {},
         walls=config.walls,
+        occluders=occluders or (),
     )
 
 
@@ -151,18 +165,103 @@ def free_poses(cam: CameraConfig, rng: np.random.Generator) -> tuple[tuple[float
     )
 
 
-def _place_objects(
-    config: SceneConfig, rng: np.random.Generator, obstacle: Obstacle | None
+def lattice_poses(cam: CameraConfig) -> tuple[tuple[float, ...], ...]:
+    """The ``lattice`` rig's poses (``camera.POSE_FIELDS``): view ``p * headings + h`` stands on foot point ``p``
+    of ``CameraConfig.lattice_feet`` and faces heading ``h * 360 / headings`` degrees, level, ``mount_height``
+    high. The same for every scene, so a move between views is a fixed table (``activescene.active.lattice``)."""
+    step = 360.0 / cam.lattice_headings
+    return tuple(
+        (float(x), float(y), float(cam.mount_height), h * step, 0.0)
+        for x, y in cam.lattice_feet()
+        for h in range(cam.lattice_headings)
+    )
+
+
+def _place_occluders(config: SceneConfig, rng: np.random.Generator) -> tuple[Obstacle, ...] | None:
+    """The cluttered split's boxes: each centred uniformly in the area with a uniform yaw, length and height, kept
+    ``occluder_gap`` from the others and ``camera_clearance`` from every lattice foot point."""
+    clutter = config.clutter
+    feet = config.camera.lattice_feet()
+    placed: list[Obstacle] = []
+    for _ in range(int(rng.integers(clutter.occluders[0], clutter.occluders[1] + 1))):
+        for _ in range(config.placement_tries):
+            length = float(rng.uniform(*clutter.occluder_length))
+            height = float(rng.uniform(*clutter.occluder_height))
+            centre = rng.uniform(-clutter.area, clutter.area, 2)
+            yaw = float(rng.uniform(0.0, math.pi))
+            size = (length, clutter.occluder_thickness, height)
+            box = Obstacle(center=(float(centre[0]), float(centre[1]), height / 2.0), size=size, yaw=yaw)
+            footprint = box.footprint()
+            if _point_polygon_distance(feet, footprint) < clutter.camera_clearance:
+                continue
+            if any(polygon_distance(footprint, other.footprint()) < clutter.occluder_gap for other in placed):
+                continue
+            placed.append(box)
+            break
+        else:
+            return None
+    return tuple(placed)
+
+
+def _place_clutter_objects(
+    config: SceneConfig, rng: np.random.Generator, occluders: tuple[Obstacle, ...]
 ) -> tuple[SceneObject, ...] | None:
-    """One attempt at the objects of a scene; ``None`` when a ground object found no spot."""
-    count = int(rng.integers(config.min_objects, config.max_objects + 1))
-    classes = rng.choice(NUM_CLASSES, size=count, replace=False)
+    """The cluttered split's objects: classes from a random ``colours`` x ``shapes`` subset of the palette (so
+    objects share a colour or a shape with others), ground objects uniform in the area, clear of the occluders and
+    the lattice's foot points, stacked as in the other splits."""
+    clutter = config.clutter
+    count = int(rng.integers(clutter.objects[0], clutter.objects[1] + 1))
+    colours = rng.choice(len(COLORS), size=clutter.colours, replace=False)
+    shapes = rng.choice(len(SHAPES), size=clutter.shapes, replace=False)
+    palette = np.array([s * len(COLORS) + c for s in shapes for c in colours])
+    classes = rng.choice(palette, size=count, replace=False)
+    feet = config.camera.lattice_feet()
+    polys = [o.footprint() for o in occluders]
+
+    def spot_ok(spot: np.ndarray, yaw: float) -> bool:
+        if np.hypot(*(feet - spot).T).min() < clutter.camera_clearance:
+            return False
+        footprint = rectangle_corners(spot, OBJECT_SIZE, OBJECT_SIZE, yaw)
+        return all(polygon_distance(footprint, poly) >= config.obstacle_clearance for poly in polys)
+
+    def draw(r: np.random.Generator) -> np.ndarray:
+        return r.uniform(-clutter.area, clutter.area, 2)
+
+    return _place_objects(config, rng, None, count=count, classes=classes, draw=draw, spot_ok=spot_ok)
+
+
+def _point_polygon_distance(points: np.ndarray, poly: np.ndarray) -> float:
+    """Smallest distance from any of ``points`` (N, 2) to the convex polygon ``poly``; 0 when one lies inside."""
+    inside = np.ones(len(points), bool)
+    edges = np.roll(poly, -1, axis=0) - poly
+    for start, edge in zip(poly, edges, strict=True):  # counter-clockwise: inside is left of every edge
+        inside &= edge[0] * (points[:, 1] - start[1]) - edge[1] * (points[:, 0] - start[0]) >= 0.0
+    if inside.any():
+        return 0.0
+    return _points_to_segments(points, poly)
+
+
+def _place_objects(
+    config: SceneConfig,
+    rng: np.random.Generator,
+    obstacle: Obstacle | None,
+    count: int | None = None,
+    classes: np.ndarray | None = None,
+    draw: Any = None,
+    spot_ok: Any = None,
+) -> tuple[SceneObject, ...] | None:
+    """One attempt at the objects of a scene; ``None`` when a ground object found no spot. ``count``, ``classes``,
+    ``draw`` (a ground spot from the generator) and ``spot_ok`` (spot, yaw -> bool) replace the thesis's splits'
+    draws (the cluttered split's)."""
+    if count is None:
+        count = int(rng.integers(config.min_objects, config.max_objects + 1))
+        classes = rng.choice(NUM_CLASSES, size=count, replace=False)
     obstacle_poly = None if obstacle is None else obstacle.footprint()
     placed: list[dict[str, Any]] = []
     ground: list[np.ndarray] = []
     while len(placed) < count:
         yaw = float(rng.uniform(0.0, 2.0 * math.pi)) if config.random_yaw else 0.0
-        spot = _find_ground_spot(config, rng, yaw, ground, obstacle_poly)
+        spot = _find_ground_spot(config, rng, yaw, ground, obstacle_poly, draw, spot_ok)
         if spot is None:
             return None
         ground.append(spot)
@@ -201,13 +300,19 @@ def _find_ground_spot(
     yaw: float,
     ground: list[np.ndarray],
     obstacle_poly: np.ndarray | None,
+    draw: Any = None,
+    spot_ok: Any = None,
 ) -> np.ndarray | None:
     for _ in range(config.placement_tries):
-        # Uniform over the disc: radius ~ R * sqrt(U).
-        r = config.placement_radius * math.sqrt(rng.random())
-        theta = rng.uniform(0.0, 2.0 * math.pi)
-        spot = np.array([r * math.cos(theta), r * math.sin(theta)])
+        if draw is not None:
+            spot = draw(rng)
+        else:  # uniform over the disc: radius ~ R * sqrt(U)
+            r = config.placement_radius * math.sqrt(rng.random())
+            theta = rng.uniform(0.0, 2.0 * math.pi)
+            spot = np.array([r * math.cos(theta), r * math.sin(theta)])
         if any(np.hypot(*(spot - other)) < config.min_center_distance for other in ground):
+            continue
+        if spot_ok is not None and not spot_ok(spot, yaw):
             continue
         if obstacle_poly is not None:
             footprint = rectangle_corners(spot, OBJECT_SIZE, OBJECT_SIZE, yaw)

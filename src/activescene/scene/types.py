@@ -20,7 +20,9 @@ from activescene.scene.config import RIGS
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, WALLS, class_index
 
 SCHEMA = "activescene/scene-v1"
-SPLITS = ("clear", "occluded")
+SPLITS = ("clear", "occluded", "cluttered")
+"""``clear``: objects only; ``occluded``: one wall slab at the centre (the thesis's two); ``cluttered``: several
+occluders among objects spread over the room, seen from a pose lattice (docs/world.md), for active vision."""
 PARTS = ("train", "test", "val")
 """Parts of a split: training scenes, the held-out test scenes of the final tables, and validation scenes for
 every curve, early choice and sweep. Each part is its own seeded stream (``scene_seed``)."""
@@ -94,6 +96,14 @@ class Scene:
     generator: dict[str, Any] = field(default_factory=dict)
     walls: str = "coloured"
     """``coloured`` (four colours, the thesis's) or ``uniform`` (all one grey, ``world.UNIFORM_WALL_RGB``)."""
+    occluders: tuple[Obstacle, ...] = ()
+    """The ``cluttered`` split's boxes (``obstacle`` is then None); every other split has none."""
+
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """Every box in the room that is not an object: the occluded split's slab or the cluttered split's
+        occluders (mask id 255 for all)."""
+        return ((self.obstacle,) if self.obstacle is not None else ()) + self.occluders
 
     def object_by_id(self, object_id: int) -> SceneObject:
         for obj in self.objects:
@@ -114,6 +124,7 @@ class Scene:
             **({"walls": self.walls} if self.walls != "coloured" else {}),  # the thesis's room as it always was
             "light": {"direction": list(self.light_direction)},
             "obstacle": None if self.obstacle is None else self.obstacle.to_dict(),
+            **({"occluders": [o.to_dict() for o in self.occluders]} if self.occluders else {}),
             "objects": [o.to_dict() for o in self.objects],
             "camera": {
                 "width": cam.width,
@@ -156,9 +167,7 @@ class Scene:
                 )
                 for o in data["objects"]
             ),
-            obstacle=None
-            if obstacle is None
-            else Obstacle(center=tuple(obstacle["center"]), size=tuple(obstacle["size"]), yaw=obstacle["yaw"]),
+            obstacle=None if obstacle is None else _obstacle(obstacle),
             camera=CameraRig(
                 width=cam["width"],
                 height=cam["height"],
@@ -173,7 +182,12 @@ class Scene:
             ),
             generator=data.get("generator", {}),
             walls=data.get("walls", "coloured"),
+            occluders=tuple(_obstacle(o) for o in data.get("occluders", ())),
         )
+
+
+def _obstacle(data: dict[str, Any]) -> Obstacle:
+    return Obstacle(center=tuple(data["center"]), size=tuple(data["size"]), yaw=data["yaw"])
 
 
 def rectangle_corners(center: Any, length: float, width: float, yaw: float) -> np.ndarray:
@@ -212,16 +226,24 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         raise SceneValidationError(f"{where}.part: unknown part {data['part']!r}; expected one of {PARTS}")
     _vector(_require(data["light"], "direction", f"{where}.light"), 3, f"{where}.light.direction")
 
-    radius = (data.get("generator") or {}).get("config", {}).get("scene", {}).get("placement_radius", 0.75)
+    scene_config = (data.get("generator") or {}).get("config", {}).get("scene", {})
+    radius = scene_config.get("placement_radius", 0.75)
+    area = (scene_config.get("clutter") or {}).get("area", 2.2) if data["split"] == "cluttered" else None
     obstacle = data["obstacle"]
-    if obstacle is not None:
-        for key, n in (("center", 3), ("size", 3)):
-            _vector(_require(obstacle, key, f"{where}.obstacle"), n, f"{where}.obstacle.{key}")
-        _require(obstacle, "yaw", f"{where}.obstacle")
+    occluders = data.get("occluders", [])
+    if not isinstance(occluders, list):
+        raise SceneValidationError(f"{where}.occluders: expected a list of boxes, got {type(occluders).__name__}")
+    for name, box in [("obstacle", obstacle)] + [(f"occluders[{k}]", o) for k, o in enumerate(occluders)]:
+        if box is not None:
+            for key, n in (("center", 3), ("size", 3)):
+                _vector(_require(box, key, f"{where}.{name}"), n, f"{where}.{name}.{key}")
+            _require(box, "yaw", f"{where}.{name}")
     if data["split"] == "occluded" and obstacle is None:
         raise SceneValidationError(f"{where}.obstacle: the occluded split needs an obstacle")
-    if data["split"] == "clear" and obstacle is not None:
-        raise SceneValidationError(f"{where}.obstacle: the clear split has no obstacle")
+    if data["split"] != "occluded" and obstacle is not None:
+        raise SceneValidationError(f"{where}.obstacle: only the occluded split has the slab")
+    if (data["split"] == "cluttered") != bool(occluders):
+        raise SceneValidationError(f"{where}.occluders: the cluttered split, and only it, has occluders")
 
     cam = data["camera"]
     for key in ("width", "height", "fov_deg", "radius", "mount_height", "tilt_deg", "phi0_deg"):
@@ -289,7 +311,13 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         else:
             if abs(obj["position"][2]) > 1e-6:
                 raise SceneValidationError(f"{at}.position: an object with nothing below must stand on the floor")
-            if math.hypot(*obj["position"][:2]) > radius + 1e-6:
+            if area is not None:
+                if max(abs(obj["position"][0]), abs(obj["position"][1])) > area + 1e-6:
+                    raise SceneValidationError(
+                        f"{at}.position: bottom centre {obj['position'][:2]} is outside the cluttered split's square "
+                        f"of half side {area}"
+                    )
+            elif math.hypot(*obj["position"][:2]) > radius + 1e-6:
                 raise SceneValidationError(
                     f"{at}.position: bottom centre {obj['position'][:2]} is outside the placement disc "
                     f"of radius {radius}"
