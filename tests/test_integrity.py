@@ -23,7 +23,7 @@ from activescene.data.clips import SceneIndex
 from activescene.data.generate import generate, part_dir
 from activescene.data.read import read_scenes
 from activescene.data.verify import verify
-from activescene.errors import CheckpointError, DatasetError
+from activescene.errors import CheckpointError, ConfigError, DatasetError
 from activescene.locks import FolderBusyError, folder_lock
 from activescene.models.io import find_checkpoint, load
 from activescene.train import train
@@ -169,6 +169,28 @@ def test_a_second_writer_is_refused_with_the_holder_named(tmp_path):
         holder.join(30)
     with folder_lock(tmp_path / "part", "dataset part"):  # free again once the holder is gone
         pass
+
+
+def test_a_lock_file_that_is_a_symlink_is_refused_and_its_target_kept(tmp_path):
+    """A ``.lock`` (or ``.lock.manifest``) planted as a link to someone's file must not be written through: the
+    writer is refused with the path named, and the file it points to is unchanged (generate takes both locks)."""
+    from activescene.cli import main
+
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me\n")
+    for name in (".lock", ".lock.manifest"):
+        part = tmp_path / name / "clear" / "val"
+        part.mkdir(parents=True)
+        (part / name).symlink_to(precious)
+        with pytest.raises(ConfigError, match=f"{name}: is a symbolic link"), folder_lock(part, "dataset part"):
+            if name == ".lock.manifest":
+                from activescene.locks import manifest_lock
+
+                with manifest_lock(part):
+                    pass
+        assert main(["generate", "--out", str(tmp_path / name), "--split", "clear", "--part", "val", "--scenes",
+                     "1", "--resolution", "16", "--views", "2", "--quiet"]) == 2  # fmt: skip
+        assert precious.read_text() == "keep me\n"
 
 
 def test_two_generate_commands_into_one_part_one_is_refused(tmp_path):
@@ -426,7 +448,7 @@ def test_verify_finds_the_scenes_of_another_config(tmp_path):
 
 
 @pytest.mark.parametrize("edit", ["remove entry", "remove entry, uncounted", "num_scenes", "num_shards",
-                                  "no sha256", "count", "scenes_per_shard"])  # fmt: skip
+                                  "no sha256", "count", "scenes_per_shard", "outside", "absolute"])  # fmt: skip
 def test_a_manifest_that_disagrees_with_its_counts_is_refused(shard_folder, tmp_path, edit, capsys):
     copy = tmp_path / "part"
     shutil.copytree(shard_folder.parent.parent, copy)
@@ -449,6 +471,14 @@ def test_a_manifest_that_disagrees_with_its_counts_is_refused(shard_folder, tmp_
     elif edit == "count":
         manifest["shards"][0]["count"] = 1
         message = "clear-test-000000.tar holds 1 scenes, shard 0 of 2 scenes at 2 per shard holds 2"
+    elif edit in ("outside", "absolute"):  # the shard moved to where the entry points: only its name is wrong
+        shard = folder / "clear-test-000000.tar"
+        target = copy / "x.tar" if edit == "outside" else tmp_path / "abs" / "x.tar"
+        target.parent.mkdir(exist_ok=True)
+        shutil.move(shard, target)
+        shutil.move(shard.with_suffix(".json"), target.with_suffix(".json"))
+        manifest["shards"][0]["file"] = "../../x.tar" if edit == "outside" else str(target)
+        message = f"shards[0] names {manifest['shards'][0]['file']!r}; a shard is a plain .tar name inside"
     else:
         manifest["scenes_per_shard"] = 1
         message = "scenes_per_shard 1, its config says 2"

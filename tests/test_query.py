@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -442,6 +443,12 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
     slots = few_shot(model, "contains-red", train, test, train_scenes=8, test_scenes=4, steps=5, resamples=20)
     slots.save(tmp_path / "slots")
     assert scene.ask(activescene.load_head(tmp_path / "slots", model)) == scene.ask(slots)
+    for bad in ("x", None, tmp_path / "slots"):  # a head's name or folder is not a head: one line, naming ask
+        with pytest.raises(ConfigError, match="ask: expected a few-shot head"):
+            scene.ask(bad)
+    for bad in ("x", "abc", None, [1.0, 2.0], [True, False, True], [0.0, float("nan"), 0.0]):
+        with pytest.raises(ConfigError, match="position: expected three finite numbers"):
+            scene.to_room(bad)
     custom = Task("two-or-more", lambda meta: int(len(meta["objects"]) >= 2), 2)
     activescene.few_shot(model, custom, train, test, train_scenes=8, test_scenes=4, head="program").save(tmp_path / "c")
     with pytest.raises(ConfigError, match="not a built-in one; pass its Task"):
@@ -455,6 +462,23 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
     other = build_model(model.network.config)
     with pytest.raises(ConfigError, match="a head learned on another model"):
         load_head(folder, other)
+    # A flipped bit anywhere in the head's two files is refused, never answered with; so is a head without
+    # checksums (it cannot be checked).
+    from activescene.errors import CheckpointError
+
+    for name in ("head.json", "head.safetensors"):
+        data = (folder / name).read_bytes()
+        for at in (0, len(data) // 2, len(data) - 1):
+            damaged = tmp_path / f"flip-{name}-{at}"
+            shutil.copytree(folder, damaged)
+            (damaged / name).write_bytes(data[:at] + bytes([data[at] ^ 1]) + data[at + 1 :])
+            with pytest.raises(CheckpointError, match=f"{name}: does not match its SHA-256"):
+                load_head(damaged, model)
+    (tmp_path / "unchecked").mkdir()
+    for name in ("head.json", "head.safetensors"):
+        shutil.copy(folder / name, tmp_path / "unchecked" / name)
+    with pytest.raises(CheckpointError, match="no checksums.json, so the head cannot be checked"):
+        load_head(tmp_path / "unchecked", model)
 
 
 def test_few_shot_cli_takes_a_task_of_ones_own_and_keeps_the_head(tiny_data, tiny_model_dir, tmp_path, monkeypatch,

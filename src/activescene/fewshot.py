@@ -33,7 +33,7 @@ from torch import nn
 
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
 from activescene.data.read import check_part
-from activescene.errors import ConfigError
+from activescene.errors import CheckpointError, ConfigError
 from activescene.evaluate.metrics import summarize
 from activescene.models.model import SceneModel, build_model
 from activescene.models.streams import NC, NS
@@ -348,9 +348,10 @@ class FewShotHead:
             return self.net.eval()(features_of(model, emb, self.kind)).argmax(-1)
 
     def save(self, folder: Path | str) -> Path:
-        """``head.json`` (task name and classes, kind, result; the program for a program head) and
-        ``head.safetensors`` (its weights) in ``folder``. The label function itself is not saved: a built-in
-        task is found again by name, and ``load_head`` asks for the function of a task of one's own."""
+        """``head.json`` (task name and classes, kind, result; the program for a program head),
+        ``head.safetensors`` (its weights) and, last, ``checksums.json`` (their SHA-256, checked by ``load_head``)
+        in ``folder``. The label function itself is not saved: a built-in task is found again by name, and
+        ``load_head`` asks for the function of a task of one's own."""
         from safetensors.torch import save_file
 
         check_head_folder(folder)
@@ -362,9 +363,17 @@ class FewShotHead:
                   "result": self.result}  # fmt: skip
         if isinstance(self.net, ProgramHead):
             record["program"] = self.net.describe()
-        save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, folder / "head.safetensors")
-        (folder / "head.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+        from activescene.models.io import write_checksums
+
+        save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, folder / HEAD_WEIGHTS)
+        (folder / HEAD_RECORD).write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+        write_checksums(folder, HEAD_FILES)  # last: a head whose checksums are there was written whole
         return folder
+
+
+HEAD_RECORD, HEAD_WEIGHTS = "head.json", "head.safetensors"
+HEAD_FILES = (HEAD_RECORD, HEAD_WEIGHTS)
+"""A saved head's files; ``checksums.json`` beside them holds their SHA-256, written last and checked on load."""
 
 
 def model_fingerprint(model: SceneModel) -> str:
@@ -393,11 +402,19 @@ def load_head(folder: Path | str, model: SceneModel | Any, task: Task | None = N
     returns); ``task`` gives the label function of a task of one's own (built-in tasks are found by name)."""
     from safetensors.torch import load_file
 
+    from activescene.models.io import CHECKSUMS, verify_files
+
     folder = Path(folder)
     model = getattr(model, "network", model)
+    if not folder.is_dir() or not (folder / HEAD_RECORD).exists():
+        raise ConfigError(f"{folder}: not a saved few-shot head (no {HEAD_RECORD})")
+    if not (folder / CHECKSUMS).exists():
+        raise CheckpointError(f"{folder}: no {CHECKSUMS}, so the head cannot be checked; refused (a head that "
+                              "FewShotHead.save or few-shot --save writes has one: save it again)")  # fmt: skip
+    verify_files(folder, HEAD_FILES)  # a flipped bit is refused here, never answered with
     try:
-        record = json.loads((folder / "head.json").read_text(encoding="utf-8"))
-        state = load_file(folder / "head.safetensors")
+        record = json.loads((folder / HEAD_RECORD).read_text(encoding="utf-8"))
+        state = load_file(folder / HEAD_WEIGHTS)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, SafetensorError) as exc:
         raise ConfigError(f"{folder}: not a saved few-shot head ({exc})") from exc
     if not isinstance(record, dict) or record.get("format") != "activescene-head-v1":

@@ -55,6 +55,21 @@ def make_folder(folder: Path | str, create: bool = True) -> Path:
     return folder
 
 
+def _open_lock(path: Path):
+    """The lock file at ``path``, opened for reading and appending (created if missing), never through a symbolic
+    link: a link there is refused, so a lock cannot overwrite the file it points to."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW, 0o644)
+    except OSError as exc:
+        if path.is_symlink():
+            raise ConfigError(f"{path}: is a symbolic link; a lock file is never written through one (remove it "
+                              "and rerun)") from None  # fmt: skip
+        if isinstance(exc, IsADirectoryError):
+            raise ConfigError(f"{path}: is a folder, where the writer's lock file goes; remove it and rerun") from None
+        raise
+    return os.fdopen(fd, "a+")
+
+
 def _holder(handle) -> str:
     handle.seek(0)
     try:
@@ -75,7 +90,7 @@ def folder_lock(folder: Path | str, what: str, shared: bool = False) -> Iterator
     created = not Path(folder).exists()
     folder = make_folder(folder)
     path = folder / LOCK_NAME
-    handle = open(path, "a+")  # noqa: SIM115 - held for the whole block
+    handle = _open_lock(path)  # held for the whole block
     try:
         try:
             fcntl.flock(handle, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
@@ -111,6 +126,6 @@ def manifest_lock(folder: Path | str) -> Iterator[None]:
     """A short exclusive hold, waited for, around reading or writing a folder's manifest: fan-out jobs of one
     part take turns to check it against their arguments and to rebuild it from the sidecars."""
     folder = make_folder(folder)
-    with open(folder / (LOCK_NAME + ".manifest"), "a+") as handle:
+    with _open_lock(folder / (LOCK_NAME + ".manifest")) as handle:
         fcntl.flock(handle, fcntl.LOCK_EX)
         yield

@@ -47,7 +47,7 @@ from activescene.data.codec import SceneRecord
 from activescene.data.spec import scene_camera
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
-from activescene.models.geometry import POSE_SIZE, depth_from_input, ego_to_world
+from activescene.models.geometry import POSE_SIZE, ego_to_world
 from activescene.models.io import bundled_path, load
 from activescene.models.model import SceneModel
 from activescene.scene.config import SceneConfig
@@ -150,8 +150,7 @@ class Scene:
         self._net = model.network
         self._state = self._net.encoder.init_state(1, model.device)
         self._emb: torch.Tensor | None = None
-        self._placed: tuple[torch.Tensor, torch.Tensor] | None = None  # an odometry model's last pose, variance
-        self._matcher = None  # its scan matcher (model.scene_map.register)
+        self._tracker = None  # an odometry model's placement of the frames so far (``FrameTracker``)
         self.frames = 0
         """How many frames the scene has perceived."""
 
@@ -214,21 +213,11 @@ class Scene:
         else:
             step = torch.tensor(_motion_array(motion, (3,)), dtype=torch.float32)[None]
 
-        refine = None
-        if self.model.config.scene_map.register:
-            encoder = self._net.encoder
-            if self._matcher is None:
-                self._matcher = encoder.matcher(1, self.model.device)
-            metres = depth_from_input(torch.from_numpy(frame[:, 3]).to(self.model.device), encoder.config.depth_scale)
+        if self._tracker is None:
+            from activescene.models.scene_map import FrameTracker
 
-            def refine(pose: torch.Tensor) -> torch.Tensor:
-                return self._matcher.refine(metres, pose)
-
-        def place(estimate: torch.Tensor) -> torch.Tensor:
-            self._placed = self._net.encoder.place(self._placed, step.to(estimate.device), estimate, refine)
-            return self._placed[0]
-
-        return place
+            self._tracker = FrameTracker(self._net.encoder, self.model.device)
+        return self._tracker.placer(step, torch.from_numpy(frame))
 
     def perceive_record(self, record: SceneRecord, views: list[int] | np.ndarray) -> Scene:
         """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining. A model
@@ -348,6 +337,8 @@ class Scene:
     def ask(self, head) -> int:
         """The answer of a few-shot head (``activescene.few_shot`` or ``load_head``) about this scene: its label,
         an integer in ``0..classes - 1`` (for ``contains-red``: 1 if the model sees a red object)."""
+        if not callable(getattr(head, "predict", None)) or not hasattr(head, "task"):
+            raise ConfigError(f"ask: expected a few-shot head (activescene.few_shot or load_head), got {head!r:.80}")
         return int(head.predict(self._net, self._latest()[:, 0])[0])
 
     # -- where the camera is ----------------------------------------------------------------------------------
@@ -367,8 +358,11 @@ class Scene:
         """A point (x, y, z) in the latest view's ego frame to the room frame (origin at the room's centre on
         the floor, z up), from the model's own pose estimate (``pose``), as a robot without ground truth has
         it; ``ego_to_room`` does it with a known pose."""
-        point = np.asarray(position, dtype=np.float64)
-        if point.shape != (3,) or not np.isfinite(point).all():
+        try:
+            point = np.asarray(position, dtype=np.float64)
+        except (TypeError, ValueError):
+            point = np.empty(0)
+        if point.shape != (3,) or not np.isfinite(point).all() or np.asarray(position).dtype == bool:
             raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
         if self._net.encoder.embedding_kind != "map":
             raise ConfigError(f"to_room: a {self.model.config.encoder} model keeps no pose estimate (scene_map does)")

@@ -87,6 +87,9 @@ def manifest_problems(path: Path, manifest: dict) -> tuple[list[str], list[dict]
         wrong = [k for k, kind in MANIFEST_ENTRY.items() if not isinstance(entry, dict) or not _is(entry.get(k), kind)]
         if wrong:
             problems.append(f"{path}: shards[{i}] lacks or mistypes {wrong}")
+        elif not _plain_shard_name(entry["file"]):
+            problems.append(f"{path}: shards[{i}] names {entry['file']!r:.200}; a shard is a plain .tar name inside "
+                            "its part's folder (no folders, no absolute path)")  # fmt: skip
         else:
             entries.append(entry)
     wrong = [k for k in MANIFEST_COUNTS if not _is(manifest.get(k), int) or manifest[k] < 1]
@@ -123,6 +126,12 @@ def manifest_problems(path: Path, manifest: dict) -> tuple[list[str], list[dict]
     if written is not None and written != listed:
         problems.append(f"{path}: scenes_written {written}, its shards list {listed} scenes (a removed entry?)")
     return problems, entries
+
+
+def _plain_shard_name(name: str) -> bool:
+    """A manifest's shard names a file of its own folder: ``NAME.tar``, no separator, no ``..``."""
+    return (name.endswith(".tar") and name not in (".tar", "..tar") and "/" not in name and "\\" not in name
+            and "\0" not in name and not name.startswith("."))  # fmt: skip
 
 
 def _is(value, kind: type) -> bool:

@@ -324,3 +324,33 @@ class SceneMapEncoder(Encoder):
 
     def select_state(self, state, index):
         return state.view(-1, self.levels * self.size * self.size, self.cell)[index].flatten(0, 1)
+
+
+class FrameTracker:
+    """One clip's placement, a frame at a time, for a model that takes odometry: the last placed pose and its
+    variance, and (``model.scene_map.register``) the scan matcher of the frames so far. ``placer(motion, frame)``
+    gives ``SceneMapEncoder.step`` its ``place`` for the next frame. The query API's ``Scene`` and the active
+    environments keep one per scene they watch."""
+
+    def __init__(self, encoder: SceneMapEncoder, device: torch.device | str) -> None:
+        self.encoder, self.device = encoder, device
+        self.placed: tuple[torch.Tensor, torch.Tensor] | None = None
+        self.matcher: ScanMatcher | None = None
+
+    def placer(self, motion: torch.Tensor, frame: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        """``motion`` (1, MOTION_SIZE): the agent's motion into this frame (zeros for the first); ``frame``
+        (1, 4, H, W): the network's input, whose depth the scan matcher reads."""
+        refine = None
+        if self.encoder.config.scene_map.register:
+            if self.matcher is None:
+                self.matcher = self.encoder.matcher(1, self.device)
+            metres = depth_from_input(frame[:, 3].to(self.device), self.encoder.config.depth_scale)
+
+            def refine(pose: torch.Tensor) -> torch.Tensor:
+                return self.matcher.refine(metres, pose)
+
+        def place(estimate: torch.Tensor) -> torch.Tensor:
+            self.placed = self.encoder.place(self.placed, motion.to(estimate.device), estimate, refine)
+            return self.placed[0]
+
+        return place
