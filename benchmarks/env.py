@@ -8,7 +8,9 @@ read and decoded from their shards at every reset (as in training), then with
 every scene decoded once up front and kept in memory (``cache_scenes=True``,
 ``index.preload()``, outside the timing). A step of the vector environment
 counts ``--envs`` environment steps; episode resets are inside the timing.
-Writes ``benchmarks/results/env.json`` and prints one summary line.
+Then ``ActiveViewContinuous-v0`` on the free rig with a model that takes odometry (``--free-model``, default
+``cpu-small-free``: every frame rendered on the fly, the motion of each move passed to the model, scan matching
+included), for each reward. Writes ``benchmarks/results/env.json`` and prints one summary line.
 
     .venv/bin/python benchmarks/env.py --data data/cpu-small/occluded/val      # about two minutes
 """
@@ -25,7 +27,7 @@ import numpy as np
 import torch
 
 import activescene
-from activescene.active.env import ActiveViewEnv, ActiveViewVectorEnv
+from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv, ActiveViewVectorEnv
 from activescene.models.io import load
 from common import write_result
 
@@ -36,6 +38,17 @@ def single_rate(env: ActiveViewEnv, steps: int, seed: int) -> float:
     start = time.perf_counter()
     for _ in range(steps):
         _, _, _, truncated, _ = env.step(int(rng.integers(7)))
+        if truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def continuous_rate(env: ActiveViewContinuousEnv, steps: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, _, truncated, _ = env.step(rng.uniform(-1.0, 1.0, env.action_space.shape).astype(np.float32))
         if truncated:
             env.reset()
     return steps / (time.perf_counter() - start)
@@ -54,6 +67,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/cpu-small/occluded/val"))
     parser.add_argument("--model", default="cpu-small-active", help="a bundled model or a run folder")
+    parser.add_argument("--free-model", default="cpu-small-free", help="a model with odometry for the free rig")
     parser.add_argument("--envs", type=int, default=16, help="episodes of the vector environment (default 16)")
     parser.add_argument("--steps", type=int, default=300, help="steps of the single environment (default 300)")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
@@ -78,6 +92,12 @@ def main() -> int:
             vector.close()
             rows.append({"reward": reward, "scenes": scenes, "single_steps_per_s": s, "vector_steps_per_s": v,
                          "ratio": v / s})  # fmt: skip
+    free_model, continuous = load(args.free_model).model, []
+    for reward in ("loss", "success"):
+        env = ActiveViewContinuousEnv(args.data, free_model, rig="free", reward=reward)
+        continuous_rate(env, 10, 1)  # warm-up: the renderer's context, first reads
+        continuous.append({"reward": reward, "steps_per_s": continuous_rate(env, max(1, args.steps // 4), 0)})
+        env.close()
     result = {
         "benchmark": "env",
         "version": activescene.__version__,
@@ -87,10 +107,14 @@ def main() -> int:
         "steps": args.steps,
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(), "platform": platform.platform()},
         "rows": rows,
+        "free_model": args.free_model,
+        "continuous_free": continuous,
     }
     summary = "; ".join(f"reward {r['reward']}, scenes {r['scenes']}: single {r['single_steps_per_s']:.0f} "
                         f"steps/s, {args.envs} at once {r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)"
                         for r in rows)  # fmt: skip
+    rates = ", ".join(f"reward {c['reward']} {c['steps_per_s']:.0f} steps/s" for c in continuous)
+    summary += f"; continuous free rig with odometry ({args.free_model}): {rates}"
     write_result(args.out, result, summary)
     return 0
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -13,7 +14,7 @@ from gymnasium.utils.env_checker import check_env
 
 import activescene.active  # noqa: F401 - registers the environments
 from activescene.active import EpsilonGreedy, GreedyQ, RandomMoves, Static, make_policy
-from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv
+from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv, ActiveViewVectorEnv
 from activescene.active.qlearning import discounted_returns, epsilon, q_loss, rewards_from_losses
 from activescene.active.rollout import rollout
 from activescene.config import from_dict
@@ -183,6 +184,37 @@ def test_continuous_environment_renders_views_on_the_fly(tiny_data, q_model):
     assert base.azimuth == pytest.approx((base.index.read(1).meta["views"][2]["azimuth_deg"] + 25) % 360)
     assert not np.array_equal(turned, obs)
     env.close()
+
+
+def test_continuous_environment_tells_an_odometry_model_the_motion(tiny_data):
+    """A model that places its frames by odometry (as cpu-small-free, scan matching included) drives the free rig:
+    ``info["motion"]`` is the move's true motion with the model's 5% error (exact where the move has none), and
+    what the model embeds step by step is what it embeds for the same frames and motions as one clip."""
+    torch.manual_seed(0)
+    config = tiny_model(encoder="scene_map", pose_model="free", odometry=True, register=True)
+    model = build_model(from_dict(ModelConfig, config)).eval()
+    data = tiny_data / "clear" / "train"
+    env = ActiveViewContinuousEnv(data, model, frames=3, rig="free", include_embedding=True)
+    obs, info = env.reset(seed=0, options={"scene": 1, "pose": (1.2, 0.0, 180.0)})
+    assert info["motion"] == (0.0, 0.0, 0.0)
+    frames, motions, embs = [obs["frame"]], [info["motion"]], [obs["embedding"]]
+    obs, _, _, _, info = env.step(np.array([0.0, 0.4, 0.0], np.float32))  # 0.1 m forward, towards the centre
+    right, forward, turn = info["motion"]
+    assert right == 0.0 and turn == 0.0 and forward == pytest.approx(0.1, rel=0.25) and forward != 0.1
+    assert info["pose"][:2] == pytest.approx((1.1, 0.0))
+    frames.append(obs["frame"]), motions.append(info["motion"]), embs.append(obs["embedding"])
+    obs, _, _, _, info = env.step(np.array([0.4, 0.0, 0.5], np.float32))  # 0.1 m to the right, turn 25 degrees
+    right, forward, turn = info["motion"]
+    assert right == pytest.approx(0.1, rel=0.25) and abs(forward) < 1e-9 and turn == pytest.approx(0.436, rel=0.25)
+    frames.append(obs["frame"]), motions.append(info["motion"]), embs.append(obs["embedding"])
+    with torch.no_grad():
+        whole = model.embed(torch.from_numpy(np.stack(frames))[None], torch.tensor(motions, dtype=torch.float32)[None])
+    torch.testing.assert_close(torch.from_numpy(np.stack(embs)), whole[0], atol=1e-4, rtol=1e-4)
+    ring = ActiveViewContinuousEnv(data, model, frames=2)
+    ring.reset(seed=0, options={"scene": 0, "azimuth_deg": 0.0})
+    _, _, _, _, info = ring.step(np.array([0.5], np.float32))  # 25 degrees along the ring, turning to the centre
+    assert info["motion"][2] == pytest.approx(np.radians(25.0), rel=0.25)
+    env.close(), ring.close()
 
 
 def test_continuous_environment_drives_a_free_pose_model_off_the_ring(tiny_data, q_model):
@@ -612,3 +644,46 @@ def test_the_free_drive_refuses_a_bad_start_in_one_line(tiny_data):
     with pytest.raises(ConfigError, match=r"options\['azimuth_deg'\]"):
         env.reset(seed=0, options={"azimuth_deg": "x"})
     env.close()
+
+
+def test_environments_refuse_bad_arguments_options_and_actions(tiny_data, q_model):
+    """Every count is a whole number, every option key known and every value checked, every action of the
+    space's type and shape: each refused in one line that names it, never taken silently."""
+    data = tiny_data / "clear" / "train"
+    for frames in (float("nan"), 2.5, True, 0, "3"):
+        with pytest.raises(ConfigError, match="frames: expected a whole number >= 1"):
+            ActiveViewEnv(data, q_model, frames=frames)
+    env = ActiveViewEnv(data, q_model, frames=3)
+    bad = [({"scene": 1.7}, "options['scene']: expected a whole number >= 0, got 1.7"),
+           ({"scene": "abc"}, "options['scene']: expected a whole number >= 0, got 'abc'"),
+           ({"scene": True}, "options['scene']: expected a whole number"),
+           ({"start": 0.5}, "options['start']: expected a whole number, got 0.5"),
+           ({"scen": 1}, "options ['scen']: not an option of this environment (it takes scene, start)"),
+           ("scene", "options: expected a dict")]  # fmt: skip
+    for options, message in bad:
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            env.reset(options=options)
+    env.reset(seed=0, options={"scene": np.int64(1), "start": -1})
+    assert env.view == env.num_views - 1
+    for action in (True, 1.5, "1", 7):
+        with pytest.raises(ConfigError, match="is not in the action space"):
+            env.step(action)
+    cont = ActiveViewContinuousEnv(data, q_model, frames=2)
+    with pytest.raises(ConfigError, match=re.escape("options ['start']: not an option of this environment")):
+        cont.reset(options={"start": 3})
+    for num_envs in (0, 2.0, float("nan")):
+        with pytest.raises(ConfigError, match="num_envs: expected a whole number >= 1"):
+            ActiveViewVectorEnv(data, q_model, num_envs=num_envs, frames=3)
+    vec = ActiveViewVectorEnv(data, q_model, num_envs=2, frames=3)
+    vec.reset(seed=0)
+    for actions in ([[1, 2]], [1.0, 2.0], [1, 2, 3], [True, False], 1):
+        with pytest.raises(ConfigError, match=r"step: expected 2 whole-number actions, one per episode"):
+            vec.step(actions)
+    with pytest.raises(ConfigError, match=re.escape("options['scene']: expected a whole number >= 0, got 1.5")):
+        vec.reset(options={"scene": [0, 1.5]})
+    with pytest.raises(ConfigError, match=re.escape("options['start']: one value, or one per episode (2)")):
+        vec.reset(options={"start": [0, 1, 2]})
+    with pytest.raises(ConfigError, match=re.escape("options ['seed']: not an option")):
+        vec.reset(options={"seed": 1})
+    vec.reset(options={"scene": [0, 1], "start": 2})
+    vec.close(), cont.close()

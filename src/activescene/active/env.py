@@ -75,7 +75,7 @@ class FrameModel:
     """
 
     def __init__(self, model: SceneModel | str | Path, device: str, observation: str, include_embedding: bool,
-                 reward: str) -> None:  # fmt: skip
+                 reward: str, odometry: bool = False) -> None:  # fmt: skip
         if observation not in OBSERVATIONS:
             raise ConfigError(f"observation {observation!r}: expected one of {', '.join(OBSERVATIONS)}")
         if reward not in REWARDS:
@@ -83,9 +83,10 @@ class FrameModel:
         self.device = resolve_device(device)  # refused before any weights are read
         self.model = model if isinstance(model, SceneModel) else load(model, self.device).model
         self.model.eval()
-        from activescene.active.rollout import check_no_odometry
+        if not odometry:  # the environments that tell the model the agent's motion say so
+            from activescene.active.rollout import check_no_odometry
 
-        check_no_odometry(self.model)
+            check_no_odometry(self.model)
         kind = self.model.encoder.embedding_kind
         if observation == "map" and kind != "map":
             raise ConfigError(f"observation 'map' needs a scene_map model; this one's encoder is "
@@ -114,13 +115,17 @@ class FrameModel:
         return frame
 
     @torch.no_grad()
-    def watch(self, clips: list[dict[str, torch.Tensor]], states: list[Any]):
-        """Returns (observations, loss (N,), success (N,), per-stream losses [N dicts], embeddings (N, E), states)."""
+    def watch(self, clips: list[dict[str, torch.Tensor]], states: list[Any], place=None):
+        """Returns (observations, loss (N,), success (N,), per-stream losses [N dicts], embeddings (N, E), states).
+        ``place``: how an odometry model places the frames (``FrameTracker.placer``; one episode)."""
         from activescene.active.rollout import enumerate_success
 
         model, enc = self.model, self.model.encoder
         batch = {k: v.to(self.device) for k, v in collate(clips).items()}  # one stack per key for all episodes
-        emb, state = enc.step(batch["frames"][:, 0], enc.stack_states(states))
+        if place is None:
+            emb, state = enc.step(batch["frames"][:, 0], enc.stack_states(states))
+        else:
+            emb, state = enc.step(batch["frames"][:, 0], enc.stack_states(states), place)
         N = len(clips)
         new_states = [enc.select_state(state, torch.tensor([i], device=self.device)) for i in range(N)]
         if self.reward == "loss":  # every stream's loss: the thesis's uncertainty (skipped for reward="success")
@@ -191,6 +196,29 @@ class _Upcoming:
         self.scene, self.start, self.rng_state, self.record = scene, start, rng_state, record
 
 
+def whole(what: str, value: Any, low: int | None = 0) -> int:
+    """``value`` as an int, or a one-line ``ConfigError`` naming ``what``: a whole number (not a bool, not a float
+    such as 2.5 or nan) of at least ``low`` (None: any)."""
+    too_small = low is not None and isinstance(value, numbers.Integral) and value < low
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral) or too_small:
+        bound = "" if low is None else f" >= {low}"
+        raise ConfigError(f"{what}: expected a whole number{bound}, got {value!r}")
+    return int(value)
+
+
+def checked_options(options: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
+    """``reset``'s ``options`` as a dict whose keys are all ``allowed``; anything else is refused, so a misspelt
+    option is never ignored."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ConfigError(f"options: expected a dict of {', '.join(allowed)}, got {type(options).__name__}")
+    unknown = sorted(str(k) for k in options if k not in allowed)
+    if unknown:
+        raise ConfigError(f"options {unknown}: not an option of this environment (it takes {', '.join(allowed)})")
+    return dict(options)
+
+
 def part_shape(index: SceneIndex, data: str | Path, core: FrameModel) -> tuple[int, int, int]:
     """Views, height and width of the scenes an environment draws from, refused (naming ``data``) if their
     images are not the model's size."""
@@ -206,14 +234,13 @@ class _ActiveViewBase(gym.Env):
     def __init__(
         self, data: str | Path, model: SceneModel | str | Path, frames: int = EPISODE_FRAMES,
         include_embedding: bool = False, device: str = "cpu", render_mode: str | None = None,
-        observation: str = "frame", reward: str = "loss", cache_scenes: bool = False,
+        observation: str = "frame", reward: str = "loss", cache_scenes: bool = False, odometry: bool = False,
     ) -> None:  # fmt: skip
-        if frames < 1:
-            raise ConfigError(f"frames must be at least 1, got {frames}")
+        frames = whole("frames", frames, 1)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
         self.index = SceneIndex(data, cache=cache_scenes)
-        self.core = FrameModel(model, device, observation, include_embedding, reward)
+        self.core = FrameModel(model, device, observation, include_embedding, reward, odometry)
         self.model, self.device = self.core.model, self.core.device
         self.frames, self.include_embedding, self.render_mode = frames, include_embedding, render_mode
         self.num_views, self.height, self.width = part_shape(self.index, data, self.core)
@@ -235,10 +262,16 @@ class _ActiveViewBase(gym.Env):
     def _move(self, action) -> None:
         raise NotImplementedError
 
+    def _place(self, clip: dict[str, np.ndarray]):
+        """How the model places the current frame (an odometry model's ``FrameTracker.placer``); None: by its own
+        estimate."""
+        return None
+
     # -- the common loop ---------------------------------------------------------------------------------------
     def _observe(self) -> tuple[Any, float, dict[str, Any]]:
         ep = self._episode
-        obs, loss, success, per_stream, states = self.core.watch([self._current()], [ep.state])
+        clip = self._current()
+        obs, loss, success, per_stream, states = self.core.watch([clip], [ep.state], self._place(clip))
         ep.state = states[0]
         ep.last = (float(loss[0]), float(success[0]))
         info: dict[str, Any] = {"scene": ep.record.key, "frame": ep.t + 1}
@@ -248,11 +281,14 @@ class _ActiveViewBase(gym.Env):
             info["success_rate"] = ep.last[1]
         return obs[0], info
 
+    OPTIONS: tuple[str, ...] = ("scene",)
+    """The keys ``reset(options=...)`` takes (each subclass adds its own)."""
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
+        options = checked_options(options, self.OPTIONS)
         scene = options.get("scene")
-        scene = int(self.np_random.integers(len(self.index))) if scene is None else int(scene)
+        scene = int(self.np_random.integers(len(self.index))) if scene is None else whole("options['scene']", scene)
         if not 0 <= scene < len(self.index):
             raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
         ep = self._episode
@@ -268,7 +304,9 @@ class _ActiveViewBase(gym.Env):
             raise RuntimeError("call reset() before step()")
         if ep.t >= self.frames - 1:
             raise RuntimeError(f"the episode is over after {self.frames} frames; call reset()")
-        if not self.action_space.contains(action if not isinstance(action, list) else np.asarray(action, np.float32)):
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(
+            action if not isinstance(action, list) else np.asarray(action, np.float32)
+        ):
             raise ConfigError(f"action {action!r} is not in the action space {self.action_space}")
         self._move(action)
         ep.t += 1
@@ -315,10 +353,13 @@ class ActiveViewEnv(_ActiveViewBase):
     def view(self) -> int:
         return self._episode.view
 
+    OPTIONS = ("scene", "start")
+
     def _start(self, options):
         start = options.get("start")
         views = self.num_views
-        self._episode.view = int(self.np_random.integers(views)) if start is None else int(start) % views
+        self._episode.view = (int(self.np_random.integers(views)) if start is None
+                              else whole("options['start']", start, None) % views)  # fmt: skip
 
     def _move(self, action):
         self._episode.view = (self._episode.view + ACTIONS[int(action)]) % self.num_views
@@ -344,7 +385,14 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
     (``camera.free_radius``: clear of the objects and inside the walls), moved radially onto the nearest
     bound; height and tilt stay the scene's. An episode starts on the ring at a random azimuth facing the
     centre, or at ``options["pose"] = (x, y, heading_deg)``. ``info["pose"]`` is the true pose (x, y,
-    heading_deg), for the agent's odometry or for plotting, never an observation.
+    heading_deg), for plotting, never an observation.
+
+    A model that places its frames by the agent's own motion (``model.scene_map.odometry``, as
+    ``cpu-small-free``) is told the motion of each move as a robot's odometry reports it: the true motion from
+    the last pose to the new one (``data.clips.planar_motion``, after the move is kept inside the bounds), each
+    component with the Gaussian error the model's clips were made with (``ModelConfig.motion_noise``: 5% of its
+    size), drawn from the environment's generator. ``info["motion"]`` is that reported motion (dx right, dy
+    forward in metres, dheading in radians; zeros in the first frame). On either rig.
     """
 
     def __init__(self, data, model, frames: int = EPISODE_FRAMES, include_embedding: bool = False, device: str = "cpu",
@@ -354,14 +402,20 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
             raise ConfigError(f"rig {rig!r}: expected ring (turn along the ring) or free (drive in the plane)")
         if not max_turn_deg > 0 or not max_step_m > 0:
             raise ConfigError(f"max_turn_deg and max_step_m must be positive, got {max_turn_deg}, {max_step_m}")
-        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward)
+        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward,
+                         odometry=True)  # fmt: skip
         if rig == "free" and self.model.config.input_spec().rig == "ring":
             raise ConfigError("rig 'free' takes the camera off the ring, but this model's pose head places it on "
                               "the ring (model.scene_map.pose_model: ring); use a model that estimates its full pose "
-                              "(model.scene_map.pose_model: free, without odometry)")  # fmt: skip
+                              "(model.scene_map.pose_model: free, e.g. cpu-small-free)")  # fmt: skip
         self.rig, self.max_turn_deg, self.max_step_m = rig, max_turn_deg, max_step_m
         self.action_space = spaces.Box(-1.0, 1.0, (1 if rig == "ring" else 3,), np.float32)
         self._renderer = None
+        self.odometry = self.model.config.scene_map.odometry
+        self._tracker = None
+        self._motion = np.zeros(3)
+
+    OPTIONS = ("scene", "azimuth_deg", "pose")
 
     def _start(self, options):
         from activescene.scene.config import CameraConfig
@@ -389,6 +443,19 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
             if not ok:
                 raise ConfigError(f"options['pose']: expected three numbers (x, y metres, heading_deg), got {pose!r}")
             self.pose = self._keep_inside(float(pose[0]), float(pose[1]), float(pose[2]) % 360.0)
+        if self.odometry:
+            from activescene.models.scene_map import FrameTracker
+
+            self._tracker = FrameTracker(self.model.encoder, self.device)
+        self._motion = np.zeros(3)
+
+    def _planar(self) -> tuple[float, float, float]:
+        """The camera's foot point (x, y) and heading (radians) now, on either rig."""
+        if self.rig == "free":
+            x, y, heading = self.pose
+            return x, y, math.radians(heading)
+        phi, r = math.radians(self.azimuth), self.scene.camera.radius
+        return r * math.cos(phi), r * math.sin(phi), phi + math.pi  # the ring faces the centre
 
     def _keep_inside(self, x: float, y: float, heading: float) -> tuple[float, float, float]:
         r = math.hypot(x, y)
@@ -399,6 +466,15 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         return x * scale, y * scale, heading
 
     def _move(self, action):
+        before = self._planar()
+        self._drive(action)
+        if self.odometry:
+            from activescene.data.clips import odometry_error, planar_motion
+
+            self._motion = odometry_error(planar_motion(before, self._planar()), self.np_random,
+                                          self.model.config.motion_noise())  # fmt: skip
+
+    def _drive(self, action):
         a = np.clip(np.asarray(action, np.float32).reshape(-1), -1.0, 1.0).astype(np.float64)
         if self.rig == "ring":
             self.azimuth = (self.azimuth + float(a[0]) * self.max_turn_deg) % 360.0
@@ -409,10 +485,18 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         x, y = x + right * math.sin(h) + forward * math.cos(h), y - right * math.cos(h) + forward * math.sin(h)
         self.pose = self._keep_inside(x, y, (heading + float(a[2]) * self.max_turn_deg) % 360.0)
 
+    def _place(self, clip):
+        if self._tracker is None:
+            return None
+        motion = torch.as_tensor(self._motion, dtype=torch.float32)[None]
+        return self._tracker.placer(motion, torch.from_numpy(clip["frames"][:1]))
+
     def _observe(self):
         obs, info = super()._observe()
         if self.rig == "free":
             info["pose"] = self.pose
+        if self.odometry:
+            info["motion"] = tuple(float(v) for v in self._motion)
         return obs, info
 
     def _current(self):
@@ -472,10 +556,7 @@ class ActiveViewVectorEnv(VectorEnv):
     ) -> None:  # fmt: skip
         # gym.make_vec passes the registered episode length (13 steps); ``frames``, where given, decides.
         frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else EPISODE_FRAMES)
-        if num_envs < 1:
-            raise ConfigError(f"num_envs must be at least 1, got {num_envs}")
-        if frames < 1:
-            raise ConfigError(f"frames must be at least 1, got {frames}")
+        num_envs, frames = whole("num_envs", num_envs, 1), whole("frames", frames, 1)
         self.index = SceneIndex(data, cache=cache_scenes)
         self.core = FrameModel(model, device, observation, include_embedding, reward)
         self.model, self.device = self.core.model, self.core.device
@@ -561,13 +642,16 @@ class ActiveViewVectorEnv(VectorEnv):
             self._rngs = [np.random.default_rng(s) for s in seeds]
             for ep in self._episodes:  # new generators: what the old ones drew ahead is dropped
                 ep.upcoming = None
-        options = dict(options or {})
+        options = checked_options(options, ("scene", "start"))
         pins = {}
         for key in ("scene", "start"):
-            value = options.get(key)
-            n = self.num_envs
-            values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value), n))
-            pins[key] = values
+            value, n = options.get(key), self.num_envs
+            try:
+                values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value, dtype=object), n))
+            except ValueError:
+                raise ConfigError(f"options['{key}']: one value, or one per episode ({n}), got {value!r}") from None
+            pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None)
+                         for v in values]  # fmt: skip
         for i in range(self.num_envs):
             self._begin(i, pins["scene"][i], pins["start"][i])
         obs, results = self._watch(list(range(self.num_envs)))
@@ -577,9 +661,10 @@ class ActiveViewVectorEnv(VectorEnv):
         return self._batch(obs), self._infos()
 
     def step(self, actions):
-        actions = np.asarray(actions).reshape(-1)
-        if len(actions) != self.num_envs:
-            raise ConfigError(f"step: {len(actions)} actions for {self.num_envs} episodes")
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) or actions.dtype.kind not in "iu":
+            raise ConfigError(f"step: expected {self.num_envs} whole-number actions, one per episode (shape "
+                              f"({self.num_envs},)), got shape {actions.shape} of {actions.dtype}")  # fmt: skip
         if ((actions < 0) | (actions >= len(ACTIONS))).any():
             raise ConfigError(f"actions {actions.tolist()}: each must lie in 0..{len(ACTIONS) - 1}")
         if self._episodes[0].record is None:

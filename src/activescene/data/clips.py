@@ -16,6 +16,7 @@ resumed run continues with exactly the batches it would have seen.
 from __future__ import annotations
 
 import io
+import math
 import os
 import tarfile
 from collections.abc import Callable
@@ -253,8 +254,25 @@ def odometry(meta: dict[str, Any], views: np.ndarray, rng: np.random.Generator |
     out[1:, 1] = np.einsum("ti,ti->t", step, base[:-1, :2, 1])  # and y (forward)
     out[1:, 2] = (np.diff(heading) + np.pi) % (2 * np.pi) - np.pi
     if rng is not None and noise > 0:
-        out = out + rng.normal(size=out.shape) * noise * np.abs(out)
+        out = odometry_error(out, rng, noise)
     return out.astype(np.float32)
+
+
+def odometry_error(motion: np.ndarray, rng: np.random.Generator, noise: float = ODOMETRY_NOISE) -> np.ndarray:
+    """``motion`` (..., 3) as a robot's odometry reports it: each component with a Gaussian error of ``noise``
+    times its size."""
+    return motion + rng.normal(size=motion.shape) * noise * np.abs(motion)
+
+
+def planar_motion(before: tuple[float, float, float], after: tuple[float, float, float]) -> np.ndarray:
+    """(3,) the motion from pose ``before`` to ``after`` (each x, y metres in the room, heading radians), as
+    ``odometry`` gives it: the new foot point in the old pose's ego frame (x right, y forward) and the change
+    of heading, wrapped into [-pi, pi)."""
+    (x0, y0, h0), (x1, y1, h1) = before, after
+    dx, dy = x1 - x0, y1 - y0
+    right = dx * math.sin(h0) - dy * math.cos(h0)
+    forward = dx * math.cos(h0) + dy * math.sin(h0)
+    return np.array([right, forward, (h1 - h0 + math.pi) % (2 * math.pi) - math.pi])
 
 
 def make_clip(

@@ -330,9 +330,9 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
     frames = np.arange(1, result["frames"] + 1)
     for name, s in result["policies"].items():
         style = {"ls": "--", "color": "0.4"} if s.get("uses_truth") else {}
-        ax.plot(frames, s["mean"], marker="o", ms=3, label=name + (" (uses the truth)" if s.get("uses_truth") else ""),
-                lw=2.2 if name == result.get("reference") else 1.2, **style)  # fmt: skip
-        ax.fill_between(frames, s["low"], s["high"], alpha=0.15, color=style.get("color"))
+        (line,) = ax.plot(frames, s["mean"], marker="o", ms=3, lw=2.2 if name == result.get("reference") else 1.2,
+                          label=name + (" (uses the truth)" if s.get("uses_truth") else ""), **style)  # fmt: skip
+        ax.fill_between(frames, s["low"], s["high"], alpha=0.15, color=line.get_color())
     ax.set_xlabel("frame")
     ax.set_ylabel("enumeration success rate")
     ax.set_title(f"where to look next: {result['episodes']} episodes (95% bands)")
