@@ -1,5 +1,5 @@
 """Command-line front: ``activescene generate | generate-suite | verify | show | train | evaluate |
-evaluate-active | demo | few-shot | bundle``.
+evaluate-active | gate | search-plan | demo | few-shot | calibrate | bundle``.
 
 Holds no logic beyond turning arguments into configs and calls.
 """
@@ -369,6 +369,21 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_gate(args: argparse.Namespace) -> int:
+    from activescene.active.gate import gate, gate_lines, write_gate
+    from activescene.active.tasks import Recognition
+    from activescene.locks import make_folder
+
+    out = args.out or Path("runs") / "gate"
+    make_folder(out, create=False)  # before the episodes: a bad --out fails at once
+    recognition = Recognition(min_pixels=args.min_pixels, hollow_axis_deg=args.hollow_axis_deg)
+    result = gate(args.data, args.task, args.episodes, args.frames, recognition, args.seed, progress=not args.quiet)
+    paths = write_gate(result, out)
+    print("\n".join(gate_lines(result)))
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0 if result["passed"] else 1
+
+
 def cmd_search_plan(args: argparse.Namespace) -> int:
     from activescene.active.planning import search_plan, write_plan
     from activescene.models.io import PLAN_FILE, bundled_path, load
@@ -529,6 +544,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=count_int, default=0)
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.set_defaults(func=cmd_evaluate_active)
+
+    from activescene.active.tasks import Recognition
+
+    p = sub.add_parser("gate", help="before any training: does the choice of view matter on a lattice part? "
+                       "(oracle, open-loop plan and baselines by a perfect reader; docs/active.md)")  # fmt: skip
+    p.add_argument("--data", required=True, type=Path, help="a lattice part, e.g. data/cluttered/cluttered/val")
+    p.add_argument("--task", required=True, choices=["seek", "census"])
+    p.add_argument("--episodes", type=positive_int, default=2000, help="episodes (default 2000)")
+    p.add_argument("--frames", type=positive_int, help="frames per episode (default: seek 4, census 3; at most 8)")
+    p.add_argument(
+        "--min-pixels",
+        type=positive_int,
+        default=Recognition.min_pixels,
+        help=f"pixels an object needs in a view to be recognised (default {Recognition.min_pixels})",
+    )
+    p.add_argument("--hollow-axis-deg", type=float, default=Recognition.hollow_axis_deg,
+                   help="a hollow cube is recognised only from within this angle of its open axis "
+                   f"(default {Recognition.hollow_axis_deg:g})")  # fmt: skip
+    p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0)")
+    p.add_argument("--out", type=Path, help="output folder (default runs/gate): gate-TASK.json, .md and .png")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=cmd_gate)
 
     p = sub.add_parser("search-plan", help="the best fixed sequence of moves on a val part (an open-loop baseline)")
     p.add_argument("run", type=Path, help="run folder or model (its plan goes to RUN/plan.json)")

@@ -76,8 +76,9 @@ def frames_to_input(rgb: np.ndarray, depth: np.ndarray, depth_scale: float = 0.2
     return x
 
 
-TRAJECTORIES = ("walk", "sweep")
-"""Kinds of training trajectory (``trajectory``, ``train.trajectory``)."""
+TRAJECTORIES = ("walk", "sweep", "lattice")
+"""Kinds of training trajectory (``trajectory``, ``train.trajectory``); ``lattice``: a robot's random walk on a
+lattice rig's moves (``scene.lattice.lattice_walk``), for the cluttered split."""
 
 
 def trajectory(
@@ -435,6 +436,7 @@ class ClipDataset(Dataset):
         self.all_views = all_views
         self.length, self.max_objects, self.moves = length, max_objects, moves
         self.fixed_step = fixed_step
+        self._tables: dict[tuple, np.ndarray] = {}  # trajectory lattice: each rig's move table
         starts = [*self.index.first.items(), ("", len(self.index))]
         for (path, first), (_, after) in zip(starts, starts[1:], strict=False):  # every path, before training
             if first == after:
@@ -451,12 +453,30 @@ class ClipDataset(Dataset):
         V = record.rgb.shape[0]
         if self.all_views:
             views = np.arange(V)
+        elif self.trajectory == "lattice" or record.meta["camera"].get("rig") == "lattice":
+            # On a lattice a step along the view indices means nothing: the evaluation's clips walk it too
+            from activescene.scene.lattice import lattice_walk
+
+            views = lattice_walk(self._moves_of(record.meta), self.length, rng)
         elif self.fixed_step is None:
             views = trajectory(V, self.length, rng, self.moves, self.trajectory)
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
         spec = self.spec
         return make_clip(record, views, self.max_objects, rng, spec.depth_scale, self.sensor, spec.odometry_noise)
+
+    def _moves_of(self, meta: dict[str, Any]) -> np.ndarray:
+        """The move table of a lattice scene's rig (``scene.lattice.move_table``), kept per rig."""
+        from activescene.scene.lattice import lattice_camera, move_table
+
+        try:
+            cam = lattice_camera(meta)
+        except ConfigError as exc:
+            raise DatasetError(f"trajectory lattice: {exc}") from None
+        key = (cam.lattice_points, cam.lattice_spacing, cam.lattice_headings)
+        if key not in self._tables:
+            self._tables[key] = move_table(cam)
+        return self._tables[key]
 
 
 class StepBatchSampler(Sampler):
@@ -499,9 +519,10 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
 def evaluation_dataset(
     path: Path | str, max_objects: int, spec: InputSpec | None = None, sensor: SensorNoise | str | None = None
 ) -> ClipDataset:
-    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start, for a model of
-    input ``spec`` (``ModelConfig.input_spec()``, checked against the part; None: any), seen through the
-    ``sensor`` camera model (None: clean)."""
+    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start (on a lattice
+    rig: a seeded walk on its moves, ``scene.lattice.lattice_walk``), for a model of input ``spec``
+    (``ModelConfig.input_spec()``, checked against the part; None: any), seen through the ``sensor`` camera model
+    (None: clean)."""
     return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, spec=spec, sensor=sensor)
 
 

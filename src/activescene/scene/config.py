@@ -145,7 +145,7 @@ class ClutterConfig:
 
     objects: tuple[int, int] = (6, 10)
     """Fewest and most objects in a scene (inclusive)."""
-    area: float = 2.2
+    area: float = 1.7
     """Ground objects' bottom centres and occluders' centres lie in the square [-area, area]^2, metres."""
     occluders: tuple[int, int] = (3, 5)
     """Fewest and most occluders (boxes of the obstacle's white) in a scene."""

@@ -15,6 +15,9 @@ import numpy as np
 from activescene.errors import ConfigError
 from activescene.scene.config import CameraConfig
 
+WALK_MOVES = (1, 2, 3, 4, 5, 6)
+"""The moves a training clip's walk on the lattice draws from, uniformly (every one but ``stay``)."""
+
 LATTICE_MOVES = ("stay", "forward", "back", "left", "right", "turn_left", "turn_right")
 """The seven moves of a lattice robot, in the order of every action index."""
 
@@ -65,3 +68,25 @@ def move_distances(table: np.ndarray) -> np.ndarray:
             dist[start, nxt] = d
             frontier = nxt.tolist()
     return dist
+
+
+def lattice_camera(meta: dict) -> CameraConfig:
+    """The lattice rig a scene JSON was made with (its generator's camera config); a scene of another rig is a
+    ``ConfigError`` naming it."""
+    cam = (meta.get("generator") or {}).get("config", {}).get("scene", {}).get("camera", {})
+    if meta["camera"].get("rig") != "lattice":
+        raise ConfigError(f"scene {meta['id']}: moves on the lattice need a lattice rig, this scene's rig is "
+                          f"{meta['camera'].get('rig', 'ring')!r} (generate --split cluttered)")  # fmt: skip
+    fields = {k: cam[k] for k in ("lattice_points", "lattice_spacing", "lattice_headings", "views") if k in cam}
+    return CameraConfig(rig="lattice", **fields)
+
+
+def lattice_walk(table: np.ndarray, length: int, rng: np.random.Generator) -> np.ndarray:
+    """(length,) views of a random walk on the lattice: a uniform start, then moves drawn uniformly from
+    ``WALK_MOVES`` (a step off the grid stays put, as the move table says)."""
+    views = np.empty(length, np.int64)
+    views[0] = rng.integers(len(table))
+    moves = rng.choice(np.asarray(WALK_MOVES), size=length - 1)
+    for k, move in enumerate(moves):
+        views[k + 1] = table[views[k], move]
+    return views

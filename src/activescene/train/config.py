@@ -40,7 +40,8 @@ class TrainConfig:
     trajectory: str = "walk"
     """``walk``: each move keeps its sign, so clips wander back and forth (the thesis's). ``sweep``: one
     sign per clip, so each clip circles one way like the evaluation's +2 clip and shows the memory
-    objects it saw before they went out of view (``activescene.data.clips.trajectory``, README)."""
+    objects it saw before they went out of view (``activescene.data.clips.trajectory``, README). ``lattice``:
+    for lattice-rig data (the cluttered split), a robot's random walk on the lattice's moves (``moves`` unused)."""
     sensor_noise: str = "none"
     """The training clips seen through a depth camera's errors, as augmentation: ``none``, ``kinect``,
     ``kinect@LEVEL`` or ``kinect@LOW-HIGH`` (each clip's level drawn from the range; ``activescene.data.sensor``,

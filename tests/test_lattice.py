@@ -1,0 +1,288 @@
+"""The cluttered split, the pose lattice and its moves, the seek and census tasks, the planners and the gate."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from activescene.active.explore import FREE, OCCUPIED, UNKNOWN, RayTable, colour_labels, information_gain
+from activescene.active.gate import gate, paths, sequences
+from activescene.active.tasks import (
+    PRESENT_SHARE,
+    Recognition,
+    SeekEpisode,
+    census_recall,
+    seek_episodes,
+    seek_success,
+    spl,
+)
+from activescene.errors import ConfigError
+from activescene.render import view_annotations
+from activescene.scene import sample_scene
+from activescene.scene.config import CameraConfig, ClutterConfig, SceneConfig
+from activescene.scene.lattice import LATTICE_MOVES, move_distances, move_table
+from activescene.scene.sample import polygon_distance
+from activescene.scene.types import Scene, rectangle_corners
+from activescene.scene.world import COLORS, OBJECT_SIZE
+
+LATTICE = CameraConfig(width=32, height=32, rig="lattice", views=128)
+CLUTTER = SceneConfig(camera=LATTICE)
+SMALL = CameraConfig(width=32, height=32, rig="lattice", lattice_points=2, lattice_headings=4, views=16)
+
+
+def test_lattice_poses_and_moves_by_hand():
+    scene = sample_scene(CLUTTER, 0, "cluttered", "val", 0)
+    poses = scene.camera.view_poses()
+    assert poses.shape == (128, 5) and np.allclose(poses[:, 2], 0.4) and np.allclose(poses[:, 4], 0.0)
+    assert np.allclose(poses[0], [-1.5, -1.5, 0.4, 0.0, 0.0]) and np.allclose(poses[9, :4], [-0.5, -1.5, 0.4, 45.0])
+    table = move_table(LATTICE)
+    m = {name: k for k, name in enumerate(LATTICE_MOVES)}
+    # View 0: the -x, -y corner facing +x. Forward is the next foot point along x, left is +y, back and right
+    # leave the grid (the robot stays), turns change the heading only.
+    assert table[0, m["forward"]] == 8 and table[0, m["left"]] == 32
+    assert table[0, m["back"]] == 0 and table[0, m["right"]] == 0 and table[0, m["stay"]] == 0
+    assert table[0, m["turn_left"]] == 1 and table[0, m["turn_right"]] == 7
+    assert table[1, m["forward"]] == 5 * 8 + 1  # facing 45 degrees: a diagonal step, the heading kept
+    # Every move is undone by its opposite where it is not blocked, so distances are symmetric.
+    dist = move_distances(table)
+    assert (dist >= 0).all() and (dist == dist.T).all() and (np.diag(dist) == 0).all()
+    assert dist[0, 4] == 4 and dist[0, 8] == 1  # a half turn is four turns of 45 degrees; one step forward
+
+
+def test_cluttered_sampler_invariants():
+    clutter = ClutterConfig()
+    feet = LATTICE.lattice_feet()
+    for index in range(30):
+        scene = sample_scene(CLUTTER, 3, "cluttered", "train", index)
+        assert scene.obstacle is None and clutter.occluders[0] <= len(scene.occluders) <= clutter.occluders[1]
+        assert clutter.objects[0] <= len(scene.objects) <= clutter.objects[1]
+        assert len({o.color for o in scene.objects}) <= clutter.colours
+        assert len({o.shape for o in scene.objects}) <= clutter.shapes
+        assert len({o.class_index for o in scene.objects}) == len(scene.objects)
+        for box in scene.occluders:
+            assert clutter.occluder_length[0] <= box.size[0] <= clutter.occluder_length[1]
+            assert clutter.occluder_height[0] <= box.size[2] <= clutter.occluder_height[1]
+        for obj in scene.objects:
+            if obj.below is None:
+                assert max(abs(obj.position[0]), abs(obj.position[1])) <= clutter.area
+                assert np.hypot(*(feet - obj.position[:2]).T).min() >= clutter.camera_clearance
+                square = rectangle_corners(obj.position[:2], OBJECT_SIZE, OBJECT_SIZE, obj.yaw)
+                assert all(polygon_distance(square, b.footprint()) >= CLUTTER.obstacle_clearance - 1e-9
+                           for b in scene.occluders)  # fmt: skip
+        again = Scene.from_dict(json.loads(json.dumps(scene.to_dict())))
+        assert again == scene
+    assert sample_scene(CLUTTER, 3, "cluttered", "train", 4) == sample_scene(CLUTTER, 3, "cluttered", "train", 4)
+
+
+@pytest.mark.parametrize(
+    "split, rig, digest",
+    [("clear", "ring", "05e10f6e9510e724"), ("clear", "free", "8ea1ce952a27817f"),
+     ("occluded", "ring", "df01aae0a5dab5ba"), ("occluded", "free", "7e4ada4312af4a4c")],
+)  # fmt: skip
+def test_the_thesis_splits_draw_as_before(split, rig, digest):
+    """Adding a split and a rig moved no draw of the others: these digests of a scene's JSON (without the
+    generator's record of its config) were taken from the code before the cluttered split existed."""
+    import hashlib
+
+    config = SceneConfig(camera=CameraConfig(width=32, height=32, views=4, rig=rig))
+    data = sample_scene(config, 0, split, "test", 5).to_dict()
+    data.pop("generator")
+    assert "occluders" not in data
+    assert hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16] == digest
+
+
+def test_split_and_rig_go_together():
+    with pytest.raises(ConfigError, match="cluttered split is seen from the lattice"):
+        sample_scene(SceneConfig(camera=CameraConfig(width=32, height=32, views=4)), 0, "cluttered", "val", 0)
+    with pytest.raises(ConfigError, match="lattice only sees cluttered"):
+        sample_scene(CLUTTER, 0, "occluded", "val", 0)
+    with pytest.raises(ConfigError, match="has 128 views, got 36"):
+        CameraConfig(rig="lattice").validate()
+    with pytest.raises(ConfigError, match="multiple of 4"):
+        CameraConfig(rig="lattice", lattice_headings=6, views=96).validate()
+    with pytest.raises(ConfigError, match="colours x shapes"):
+        SceneConfig(clutter=ClutterConfig(colours=2, shapes=2)).validate()
+
+
+def test_cluttered_renders_agree_and_annotate(gl_renderer, ray_renderer):
+    config = dataclasses.replace(CLUTTER, camera=SMALL)
+    scene = sample_scene(config, 1, "cluttered", "val", 2)
+    gl, ray = gl_renderer.render(scene), ray_renderer.render(scene)
+    both = (gl.depth > 0) & (ray.depth > 0)
+    assert np.abs(gl.depth - ray.depth)[both].mean() <= 1e-3
+    assert (gl.mask == ray.mask).mean() >= 0.99 and (gl.mask == 255).any()
+    views = view_annotations(scene, gl)
+    assert all(v["heading_deg"] in (0.0, 90.0, 180.0, 270.0) for v in views)
+    for v, view in enumerate(views):
+        for obj in view["objects"]:
+            assert obj["pixels"] == int((gl.mask[v] == obj["id"]).sum())
+
+
+def _meta(pixels, shape="cube", yaw=0.0, feet=((0.0, 0.0), (1.0, 1.0))):
+    """A scene JSON of one object at (1, 0) seen by views standing on ``feet`` with these pixel counts."""
+    views = []
+    for (x, y), p in zip(feet, pixels, strict=True):
+        pose = np.eye(4)
+        pose[:2, 3] = (x, y)
+        views.append({"cam_to_world": pose.tolist(), "objects": [{"id": 1, "pixels": p}]})
+    return {"objects": [{"shape": shape, "yaw": yaw, "position": [1.0, 0.0, 0.0], "class": 0}], "views": views}
+
+
+def test_recognition_rule_by_hand():
+    rule = Recognition(min_pixels=30, hollow_axis_deg=30.0)
+    assert rule.table(_meta([30, 29]))[:, 0].tolist() == [True, False]
+    # A hollow cube whose open axis points along x: from (0, 0) the view looks along it, from (1, 1) across it.
+    assert rule.table(_meta([50, 50], "hollow_cube", yaw=0.0))[:, 0].tolist() == [True, False]
+    assert rule.table(_meta([50, 50], "hollow_cube", yaw=np.pi / 2))[:, 0].tolist() == [False, True]
+
+
+def test_seek_success_census_recall_and_spl_by_hand():
+    rec = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], bool)  # 4 views, 2 objects
+    present = SeekEpisode(scene=0, start=0, shape="cube", colour="red", target=1)
+    absent = SeekEpisode(scene=0, start=0, shape="cube", colour="blue", target=None)
+    assert seek_success(rec, present, [0, 1, 2, 0]).tolist() == [0, 0, 1, 1]
+    assert seek_success(rec, absent, [0, 1]).tolist() == [1, 1]
+    assert census_recall(rec, [0, 1, 2]).tolist() == [0.0, 0.5, 1.0]
+    distances = np.array([[0, 1, 1, 2], [1, 0, 2, 1], [1, 2, 0, 1], [2, 1, 1, 0]])
+    # Views 0 -> 1 -> 2 -> 3: target first recognised at frame 3 after 2 moves; the shortest way was 1 move.
+    assert spl(present, rec, distances, [0, 1, 2, 3], [1, 2, 3]) == pytest.approx(0.5)
+    assert spl(present, rec, distances, [0, 0, 0, 0], [0, 0, 0]) == 0.0
+    assert spl(absent, rec, distances, [0, 0], [0]) == 1.0
+
+
+def test_seek_queries_are_balanced_per_class():
+    metas = []
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        classes = rng.choice(12, size=int(rng.integers(3, 7)), replace=False)  # a palette of 12 classes
+        metas.append({"objects": [{"class": int(c)} for c in classes], "views": [{}] * 16})
+    episodes = seek_episodes(metas, 3000, seed=1)
+    present = np.array([e.present for e in episodes])
+    assert abs(present.mean() - PRESENT_SHARE) < 0.01
+    from activescene.scene.world import class_index
+
+    share = {}
+    for e in episodes:
+        c = class_index(e.shape, e.colour)
+        if e.target is None:
+            assert c not in {o["class"] for o in metas[e.scene]["objects"]}
+        else:
+            assert metas[e.scene]["objects"][e.target]["class"] == c
+        share.setdefault(c, []).append(e.present)
+    for c, values in share.items():  # every class is present in about the same share of its episodes
+        assert abs(np.mean(values) - PRESENT_SHARE) < 0.06, (c, np.mean(values), len(values))
+
+
+def test_colour_labels_follow_the_palette():
+    from activescene.render.base import linear_to_srgb
+    from activescene.scene.world import COLOR_RGB
+
+    for name in COLORS:
+        for shade in (0.35, 1.0):  # shading scales brightness, not hue
+            linear = np.asarray(COLOR_RGB[name]) * (shade if name not in ("white", "grey") else 1.0)
+            rgb = np.rint(linear_to_srgb(linear) * 255).astype(np.uint8)
+            assert COLORS[int(colour_labels(rgb[None])[0])] == name, (name, shade)
+
+
+def _flat_meta(V=4):
+    cam = {"width": 32, "height": 32, "fov_deg": 90.0, "poses": [[0.0, 0.0, 0.4, 90.0 * k, 0.0] for k in range(V)]}
+    return {"camera": cam, "views": [{"cam_to_world": np.eye(4).tolist()} for _ in range(V)]}
+
+
+def test_scans_and_occupancy_by_hand():
+    rays = RayTable.build(_flat_meta(), columns=8)
+    # A wall 2 m ahead of view 0, seen in every pixel above the horizon... and the floor below it.
+    depth = np.zeros((4, 32, 32), np.float32)
+    depth[0] = 2.0
+    rows = np.arange(32) + 0.5 - 16
+    floor = rows > 0
+    depth[0][floor] = np.minimum(0.4 / (rows[floor] / 16.0), 2.0)[:, None]
+    scans = rays.scans(depth)
+    centre = np.sqrt(1 + (((rays.columns + 0.5) - 16) / 16.0) ** 2) * 2.0
+    assert np.allclose(scans[0], centre, atol=1e-5) and np.isinf(scans[1:]).all()
+    grid = np.zeros(rays.grid**2, np.int8)
+    rays.observe(grid, 0, scans[0])
+    cells = rays.cells[0, 3]  # one ray's cells, a sample every 5 cm
+    hit = int(np.ceil(scans[0, 3] / 0.05)) - 1
+    assert grid[cells[19]] == FREE and grid[cells[hit]] == OCCUPIED and grid[cells[69]] == UNKNOWN
+    # Looking again where everything is known gains nothing; looking the other way gains unknown cells.
+    assert information_gain(rays, grid, 0) < information_gain(rays, grid, 2)
+
+
+@pytest.fixture(scope="module")
+def small_lattice_part(tmp_path_factory):
+    """Three cluttered val scenes on the small lattice (2 x 2 foot points, 4 headings)."""
+    from activescene.data.config import DatasetConfig
+    from activescene.data.generate import generate
+
+    root = tmp_path_factory.mktemp("lattice")
+    config = DatasetConfig(scene=dataclasses.replace(CLUTTER, camera=SMALL), scenes_per_shard=3)
+    generate(root, "cluttered", "val", 3, config, 0, progress=False)
+    return root / "cluttered" / "val"
+
+
+def test_gate_oracle_bounds_every_baseline(small_lattice_part):
+    part = small_lattice_part
+    for task in ("seek", "census"):
+        result = gate(part, task, episodes=12, frames=3, recognition=Recognition(min_pixels=5))
+        oracle = np.array(result["policies"]["oracle"]["mean"])
+        for name, p in result["policies"].items():
+            # The oracle tries every sequence, so it is at least as good as any policy in every episode.
+            assert (np.array(p["mean"]) <= oracle + 1e-9).all(), name
+            assert p["mean"][0] == pytest.approx(oracle[0])  # the first frame is the start view for everyone
+        assert set(result["policies"]) >= {"oracle", "open-loop", "random", "frontier", "info-gain"}
+    assert "query" in gate(part, "seek", episodes=4, frames=2)["policies"]
+
+
+def test_sequences_and_paths():
+    seqs = sequences(3)
+    assert seqs.shape == (49, 2) and len({tuple(s) for s in seqs}) == 49
+    table = move_table(SMALL)
+    p = paths(table, 0, seqs)
+    assert (p[:, 0] == 0).all() and (p[:, 1] == table[0, seqs[:, 0]]).all()
+
+
+def test_gate_command_writes_its_tables_and_refuses_a_ring_part(small_lattice_part, tmp_path, capsys):
+    from activescene.cli import main
+
+    out = tmp_path / "gate"
+    code = main(["gate", "--data", str(small_lattice_part), "--task", "census", "--episodes", "6", "--frames", "2",
+                 "--min-pixels", "5", "--out", str(out), "--quiet"])  # fmt: skip
+    result = json.loads((out / "gate-census.json").read_text())
+    assert code == (0 if result["passed"] else 1)
+    assert result["episodes"] == 6 and len(result["policies"]["oracle"]["low"]) == 2
+    assert (out / "gate-census.md").read_text().startswith("census on ")
+    assert (out / "gate-census.png").read_bytes()[:4] == b"\x89PNG"
+    from activescene.data.config import DatasetConfig
+    from activescene.data.generate import generate
+
+    ring = tmp_path / "ring"
+    cam = CameraConfig(width=16, height=16, views=4)
+    generate(ring, "clear", "val", 1, DatasetConfig(scene=SceneConfig(camera=cam)), 0, progress=False)
+    capsys.readouterr()
+    assert main(["gate", "--data", str(ring / "clear" / "val"), "--task", "seek", "--out", str(out)]) == 2
+    assert "moves on the lattice need a lattice rig" in capsys.readouterr().err
+
+
+def test_training_clips_walk_the_lattice(small_lattice_part, tiny_data):
+    """trajectory lattice: every step of a clip is one of the lattice's moves (never stay), the clip is a pure
+    function of its seed, and a ring part is refused with the scene named."""
+    from activescene.data.clips import ClipDataset
+    from activescene.errors import DatasetError
+
+    ds = ClipDataset(small_lattice_part, length=6, trajectory="lattice")
+    table = move_table(SMALL)
+    for seed in range(5):
+        views = ds[(seed % 3, seed)]["views"]
+        for a, b in zip(views[:-1], views[1:], strict=True):
+            assert b in table[a, 1:]  # a move (a step off the grid stays put: b == a is then allowed)
+        assert (ds[(seed % 3, seed)]["views"] == views).all()
+    from activescene.data.clips import evaluation_dataset
+
+    views = evaluation_dataset(small_lattice_part, 10)[(0, 7)]["views"]  # the evaluation's clips walk it too
+    assert len(views) == 18 and all(b in table[a] for a, b in zip(views[:-1], views[1:], strict=True))
+    with pytest.raises(DatasetError, match="trajectory lattice: scene clear-train-000000: moves on the lattice"):
+        ClipDataset(tiny_data / "clear" / "train", length=3, trajectory="lattice")[(0, 0)]
