@@ -50,6 +50,17 @@ def train_args(*overrides: str, out: str = "{tmp}/run") -> list[str]:
 
 
 CASES: dict[str, Case] = {
+    # counts with an upper bound
+    "train updates 1e12": Case(train_args("train.updates=1000000000000"), "train.updates: at most 100000000"),
+    "active episodes 1e9": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--episodes", "1000000000"],
+        "--episodes: expected 1 to 100000",
+    ),  # fmt: skip
+    # an empty path is never the current folder
+    "gen out empty": Case(gen(out=""), "argument --out: expected a path, got an empty one"),
+    "train out empty": Case(train_args(out=""), "argument --out: expected a path, got an empty one"),
+    "show scene empty": Case(["show", "{data}", "--scene", ""], "argument --scene"),
+    "evaluate data empty": Case(["evaluate", "{run}", "--data", ""], "argument --data: expected a path"),
     # generate: numbers
     "gen views 0": Case(gen("--views", "0"), "argument --views: must be at least 1, got 0"),
     "gen views 129": Case(gen("--views", "129"), "camera.views: need 1..128 views, got 129"),

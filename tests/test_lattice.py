@@ -286,3 +286,97 @@ def test_training_clips_walk_the_lattice(small_lattice_part, tiny_data):
     assert len(views) == 18 and all(b in table[a] for a, b in zip(views[:-1], views[1:], strict=True))
     with pytest.raises(DatasetError, match="trajectory lattice: scene clear-train-000000: moves on the lattice"):
         ClipDataset(tiny_data / "clear" / "train", length=3, trajectory="lattice")[(0, 0)]
+
+
+class _Seen:
+    """A stand-in for the query API's scene: it 'finds' objects from its second frame on, at their true room
+    positions, and lists every object it was told about."""
+
+    def __init__(self, meta, offset):
+        self.meta, self.frames, self.offset = meta, 0, offset
+
+    def perceive(self, rgb, depth, motion=None):
+        self.frames += 1
+
+    def position_of(self, shape, colour):
+        from activescene.query import SceneObject
+
+        for o in self.meta["objects"]:
+            if (o["shape"], o["color"]) == (shape, colour) and self.frames >= 2:
+                x, y, z = o["position"]
+                return SceneObject(shape, colour, o["class"], (x + self.offset, y, z), 1.0)
+        return None
+
+    def to_room(self, position):
+        return tuple(position)
+
+    def objects(self):
+        from activescene.query import SceneObject
+
+        return [SceneObject(o["shape"], o["color"], o["class"], tuple(o["position"]), 1.0)
+                for o in self.meta["objects"][: self.frames]]  # fmt: skip
+
+
+class _Reader:
+    def __init__(self, meta, offset=0.0):
+        self.meta, self.offset = meta, offset
+        self.config = type("C", (), {"scene_map": type("S", (), {"odometry": False})(), "motion_noise": lambda s: 0})()
+
+    def observe(self):
+        return _Seen(self.meta, self.offset)
+
+
+def test_the_model_reader_is_scored_by_hand(small_lattice_part):
+    """seek: right once the answer lands within 0.3 m (never when it is 0.4 m off), an absent query right while
+    nothing is answered; census: recall and precision of the listing by class."""
+    from activescene.active.gate import load_scenes
+    from activescene.evaluate.lattice import census_answers, seek_answers
+
+    scenes, _ = load_scenes(small_lattice_part, 1, Recognition(min_pixels=5), keep_frames=True)
+    scene = scenes[0]
+    obj = scene.meta["objects"][1]
+    present = SeekEpisode(0, 0, obj["shape"], obj["color"], 1)
+    rng = np.random.default_rng(0)
+    assert seek_answers(_Reader(scene.meta), scene, present, [0, 1, 2], rng).tolist() == [0.0, 1.0, 1.0]
+    assert seek_answers(_Reader(scene.meta, 0.25), scene, present, [0, 1, 2], rng).tolist() == [0.0, 1.0, 1.0]
+    assert seek_answers(_Reader(scene.meta, 0.4), scene, present, [0, 1, 2], rng).tolist() == [0.0, 0.0, 0.0]
+    absent = SeekEpisode(0, 0, obj["shape"], obj["color"], None)  # the reader finds it from frame 2: wrong then
+    assert seek_answers(_Reader(scene.meta), scene, absent, [0, 1, 2], rng).tolist() == [1.0, 0.0, 0.0]
+    recall, precision = census_answers(_Reader(scene.meta), scene, [0, 1, 2], rng)
+    n = len(scene.meta["objects"])
+    assert recall.tolist() == pytest.approx([1 / n, 2 / n, min(3, n) / n]) and precision.tolist() == [1.0] * 3
+
+
+def test_evaluate_active_seek_and_census_on_a_lattice_part(small_lattice_part, tmp_path, tiny_data, capsys):
+    """The command on a lattice part: every policy on the same episodes, the oracle's path labelled as reading
+    the truth, SPL for seek, precision for census, paired differences to info-gain; seek on a ring part is
+    refused in one line."""
+    from activescene.cli import main
+    from activescene.config import from_dict
+    from activescene.models import ModelConfig, build_model
+    from activescene.models.io import save_model
+    from conftest import tiny_model
+
+    torch = pytest.importorskip("torch")
+    torch.manual_seed(0)
+    model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free")))
+    save_model(model, tmp_path / "model")
+    for task, frames in (("seek", 3), ("census", 2)):
+        out = tmp_path / task
+        assert main(["evaluate-active", str(tmp_path / "model"), "--data", str(small_lattice_part), "--task", task,
+                     "--episodes", "4", "--frames", str(frames), "--bootstrap", "20", "--out", str(out),
+                     "--quiet"]) == 0  # fmt: skip
+        result = json.loads((out / "active.json").read_text())
+        assert result["task"] == task and result["rig"] == "lattice" and result["reference"] == "info-gain"
+        assert set(result["policies"]) >= {"random", "frontier", "info-gain", "oracle-reader"}
+        assert ("query" in result["policies"]) == (task == "seek")
+        for name, p in result["policies"].items():
+            assert len(p["mean"]) == frames and all(0.0 <= v <= 1.0 for v in p["mean"])
+            assert p["uses_truth"] == (name == "oracle-reader")
+            assert ("spl" in p) == (task == "seek") and ("precision" in p) == (task == "census")
+            assert ("reference_minus" in p) == (name != "info-gain")
+        assert "| oracle-reader (reads the truth) |" in (out / "active.md").read_text()
+    capsys.readouterr()
+    code = main(["evaluate-active", str(tmp_path / "model"), "--data", str(tiny_data / "clear" / "train"), "--task",
+                 "seek", "--episodes", "2"])  # fmt: skip
+    assert code == 2 and "--task seek: needs a lattice part" in capsys.readouterr().err

@@ -29,6 +29,20 @@ def positive_int(text: str) -> int:
     return value
 
 
+def path_arg(text: str) -> Path:
+    """An argparse type: a path, never empty (``''`` would be the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty one")
+    return Path(text)
+
+
+def nonempty(text: str) -> str:
+    """An argparse type: a name, never empty."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a name, got an empty one")
+    return text
+
+
 def count_int(text: str) -> int:
     """An argparse type: an integer of at least 0."""
     try:
@@ -87,8 +101,8 @@ def _add_dataset_options(p: argparse.ArgumentParser) -> None:
     from activescene.scene.config import RIGS
     from activescene.scene.world import WALLS
 
-    p.add_argument("--out", required=True, type=Path, help="dataset root; parts go to OUT/SPLIT/PART/")
-    p.add_argument("--config", type=Path, help="YAML/JSON file overriding DatasetConfig defaults")
+    p.add_argument("--out", required=True, type=path_arg, help="dataset root; parts go to OUT/SPLIT/PART/")
+    p.add_argument("--config", type=path_arg, help="YAML/JSON file overriding DatasetConfig defaults")
     p.add_argument("--resolution", type=positive_int, help="image width and height in pixels (default 128)")
     p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
     p.add_argument("--rig", choices=list(RIGS), help="where the views stand: ring (default, the thesis's), free "
@@ -348,25 +362,55 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate_active(args: argparse.Namespace) -> int:
-    from activescene.evaluate.active import DEFAULT_POLICIES, evaluate_active, write_active_report
+    from activescene.evaluate.active import write_active_report
     from activescene.locks import make_folder
     from activescene.models.io import bundled_path
 
     if args.out:  # before the episodes: a bad --out fails at once, not after them
         make_folder(args.out, create=False)
     explicit = args.policies is not None
-    result = evaluate_active(args.run, args.data, args.episodes, args.frames,
-                             tuple(args.policies) if explicit else DEFAULT_POLICIES, args.seed, args.batch_size,
-                             args.bootstrap, args.device, args.workers, args.allow_incomplete,
-                             args.reference or "greedy", explicit=explicit, progress=not args.quiet,
-                             require_reference=args.reference is not None)  # fmt: skip
+    if _part_rig(args.data) == "lattice":  # seek and census where looking decides (docs/active.md)
+        from activescene.evaluate.lattice import evaluate_lattice
+        from activescene.query import load_model
+
+        result = evaluate_lattice(load_model(args.run, args.device), args.data, args.task, args.episodes,
+                                  args.frames, tuple(args.policies) if explicit else None, args.seed, args.bootstrap,
+                                  args.reference, progress=not args.quiet)  # fmt: skip
+    elif args.task != "census":
+        raise ConfigError(f"--task {args.task}: needs a lattice part (generate --split cluttered); {args.data} is "
+                          f"seen from the {_part_rig(args.data)} rig, where the task is census")  # fmt: skip
+    else:
+        result = _evaluate_ring(args)
     run = Path(args.run)
     bundled = not run.exists() and bundled_path(str(args.run)).is_dir()
     out = args.out or (Path("runs") / str(args.run) / "eval-active" if bundled else run / "eval-active")
+    if result.get("rig") == "lattice" and not args.out:
+        out = out.parent / f"eval-{result['task']}"
     paths = write_active_report(result, out)
     print(paths["md"].read_text())
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return 0
+
+
+def _part_rig(data: Path | str) -> str:
+    """The camera rig of a part, from its manifest's config (``ring`` where it says nothing)."""
+    try:
+        manifest = json.loads((Path(data) / "manifest.json").read_text())
+        return manifest["config"]["scene"]["camera"].get("rig", "ring")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return "ring"  # what the reader then says about the part is the error
+
+
+def _evaluate_ring(args: argparse.Namespace) -> dict:
+    from activescene.evaluate.active import DEFAULT_POLICIES, evaluate_active
+    from activescene.protocol import EPISODE_FRAMES
+
+    explicit = args.policies is not None
+    return evaluate_active(args.run, args.data, args.episodes, args.frames or EPISODE_FRAMES,
+                             tuple(args.policies) if explicit else DEFAULT_POLICIES, args.seed, args.batch_size,
+                             args.bootstrap, args.device, args.workers, args.allow_incomplete,
+                             args.reference or "greedy", explicit=explicit, progress=not args.quiet,
+                             require_reference=args.reference is not None)  # fmt: skip
 
 
 def cmd_gate(args: argparse.Namespace) -> int:
@@ -459,22 +503,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_generate_suite)
 
     p = sub.add_parser("verify", help="re-read every shard; check checksums, schema and arrays")
-    p.add_argument("path", type=Path, help="dataset folder or one shard")
+    p.add_argument("path", type=path_arg, help="dataset folder or one shard")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_verify)
 
     p = sub.add_parser("show", help="contact sheet of one scene (RGB, depth, mask, top-down map)")
-    p.add_argument("path", type=Path, help="dataset folder or one shard")
-    p.add_argument("--scene", help="scene id, e.g. occluded-train-000003 (default: the first)")
-    p.add_argument("--out", type=Path, help="PNG to write (default: SCENE_ID.png)")
-    p.add_argument("--rerun", type=Path, help="write a 3D Rerun recording (.rrd) of the scene (the viz extra); the "
+    p.add_argument("path", type=path_arg, help="dataset folder or one shard")
+    p.add_argument("--scene", type=nonempty, help="scene id, e.g. occluded-train-000003 (default: the first)")
+    p.add_argument("--out", type=path_arg, help="PNG to write (default: SCENE_ID.png)")
+    p.add_argument("--rerun", type=path_arg, help="write a 3D Rerun recording (.rrd) of the scene (the viz extra); the "
                    "contact sheet too only with --out")  # fmt: skip
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("train", help="train a scene-understanding model (CPU, GPU or torchrun)")
-    p.add_argument("--config", type=Path, help="YAML/JSON run config (model and train sections)")
-    p.add_argument("--out", type=Path, default=Path("runs/train"), help="run folder (default runs/train)")
-    p.add_argument("--resume", type=Path, help="continue the run in this folder exactly where it stopped")
+    p.add_argument("--config", type=path_arg, help="YAML/JSON run config (model and train sections)")
+    p.add_argument("--out", type=path_arg, default=Path("runs/train"), help="run folder (default runs/train)")
+    p.add_argument("--resume", type=path_arg, help="continue the run in this folder exactly where it stopped")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--stop-at",
@@ -492,11 +536,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "runs",
         nargs="+",
-        type=Path,
+        type=path_arg,
         help="run folder(s) made by train, model folders or bundled names (cpu-small); a folder also gets its own "
         "tables in FOLDER/eval",
     )
-    p.add_argument("--data", type=Path, help="dataset root with SPLIT/PART, or one test or val folder")
+    p.add_argument("--data", type=path_arg, help="dataset root with SPLIT/PART, or one test or val folder")
     p.add_argument("--combine", action="store_true", help="join the runs' own eval/metrics.json into --out, "
                    "reading no data (runs evaluated at different times)")  # fmt: skip
     p.add_argument("--paired", action="store_true", help="two runs A B on the same clips of one --data part: "
@@ -508,7 +552,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="test (the final tables, default) or val (for choices and sweeps), under a dataset root",
     )
     p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
-    p.add_argument("--out", type=Path, help="also write the combined metrics.json and tables.md here")
+    p.add_argument("--out", type=path_arg, help="also write the combined metrics.json and tables.md here")
     p.add_argument("--batch-size", type=positive_int, default=32)
     p.add_argument("--bootstrap", type=positive_int, default=1000, help="bootstrap resamples (default 1000)")
     p.add_argument("--seed", type=count_int, default=0, help="seed of the evaluation clips and the bootstrap")
@@ -522,17 +566,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("evaluate-active", help="active vs. passive vision: success rate per frame and policy")
-    p.add_argument("run", type=Path, help="run folder (with a Q stream for the greedy policy)")
-    p.add_argument("--data", required=True, type=Path, help="a test (or val) part, e.g. data/cpu-small/occluded/test")
+    p.add_argument("run", type=path_arg, help="run folder (with a Q stream for the greedy policy)")
+    p.add_argument(
+        "--data", required=True, type=path_arg, help="a test (or val) part, e.g. data/cpu-small/occluded/test"
+    )
     p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
-    p.add_argument("--out", type=Path, help="output folder (default RUN/eval-active)")
+    p.add_argument("--out", type=path_arg, help="output folder (default RUN/eval-active)")
+    p.add_argument("--task", choices=["census", "seek"], default="census",
+                   help="census (list the room; the ring's task, the default) or seek (find a queried object; a "
+                   "lattice part, docs/active.md)")  # fmt: skip
     p.add_argument("--episodes", type=positive_int, default=500)
-    p.add_argument("--frames", type=positive_int, default=14)
+    p.add_argument("--frames", type=positive_int, help="frames per episode (default: the ring 14; lattice seek 4, "
+                   "census 3)")  # fmt: skip
     p.add_argument(
         "--policies",
         nargs="+",
-        help="default: greedy open-loop nbv-entropy nbv-coverage static+5 "
-        "static+2 static+1 random oracle (those the model can run); also plan:M1,M2,... and oracle-loss",
+        help="ring, default: greedy open-loop nbv-entropy nbv-coverage static+5 static+2 static+1 random oracle "
+        "(those the model can run); also plan:M1,M2,... and oracle-loss. Lattice: random frontier info-gain query "
+        "oracle-reader and plan:forward,left,... (docs/active.md)",
     )
     p.add_argument(
         "--reference", help="the policy every other is compared with, paired (default greedy, when the model has it)"
@@ -549,7 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("gate", help="before any training: does the choice of view matter on a lattice part? "
                        "(oracle, open-loop plan and baselines by a perfect reader; docs/active.md)")  # fmt: skip
-    p.add_argument("--data", required=True, type=Path, help="a lattice part, e.g. data/cluttered/cluttered/val")
+    p.add_argument("--data", required=True, type=path_arg, help="a lattice part, e.g. data/cluttered/cluttered/val")
     p.add_argument("--task", required=True, choices=["seek", "census"])
     p.add_argument("--episodes", type=positive_int, default=2000, help="episodes (default 2000)")
     p.add_argument("--frames", type=positive_int, help="frames per episode (default: seek 4, census 3; at most 8)")
@@ -563,14 +614,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a hollow cube is recognised only from within this angle of its open axis "
                    f"(default {Recognition.hollow_axis_deg:g})")  # fmt: skip
     p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0)")
-    p.add_argument("--out", type=Path, help="output folder (default runs/gate): gate-TASK.json, .md and .png")
+    p.add_argument("--out", type=path_arg, help="output folder (default runs/gate): gate-TASK.json, .md and .png")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_gate)
 
     p = sub.add_parser("search-plan", help="the best fixed sequence of moves on a val part (an open-loop baseline)")
-    p.add_argument("run", type=Path, help="run folder or model (its plan goes to RUN/plan.json)")
-    p.add_argument("--data", required=True, type=Path, help="a val part, e.g. data/cpu-small/occluded/val")
-    p.add_argument("--out", type=Path, help="the plan's JSON (default RUN/plan.json, read by evaluate-active)")
+    p.add_argument("run", type=path_arg, help="run folder or model (its plan goes to RUN/plan.json)")
+    p.add_argument("--data", required=True, type=path_arg, help="a val part, e.g. data/cpu-small/occluded/val")
+    p.add_argument("--out", type=path_arg, help="the plan's JSON (default RUN/plan.json, read by evaluate-active)")
     p.add_argument("--episodes", type=positive_int, default=300)
     p.add_argument("--frames", type=positive_int, default=14)
     p.add_argument("--beam", type=positive_int, default=8, help="prefixes kept at each step (default 8)")
@@ -581,9 +632,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="a fresh scene, a trained model watching it, one picture of what it answers")
     p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
-    p.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for demo.png (default runs/demo)")
+    p.add_argument("--out", type=path_arg, default=Path("runs/demo"), help="folder for demo.png (default runs/demo)")
     p.add_argument("--seed", type=count_int, help="the scene's seed (default: a fresh one)")
-    p.add_argument("--rerun", type=Path, help="also write a 3D Rerun recording (.rrd): frames, depth in the room, "
+    p.add_argument("--rerun", type=path_arg, help="also write a 3D Rerun recording (.rrd): frames, depth in the room, "
                    "true and estimated camera, the model's map and listing (the viz extra)")  # fmt: skip
     p.set_defaults(func=cmd_demo)
 
@@ -594,9 +645,11 @@ def build_parser() -> argparse.ArgumentParser:
         "MODULE:NAME for a task of your own (a Task, or a function scene JSON -> label)",
     )
     p.add_argument("--classes", type=positive_int, default=2, help="labels of a MODULE:FUNCTION task (default 2)")
-    p.add_argument("--save", type=Path, help="keep the learned head in this folder (activescene.load_head)")
+    p.add_argument("--save", type=path_arg, help="keep the learned head in this folder (activescene.load_head)")
     p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
-    p.add_argument("--data", type=Path, default=Path("data/cpu-small"), help="dataset root (SPLIT/train, SPLIT/test)")
+    p.add_argument(
+        "--data", type=path_arg, default=Path("data/cpu-small"), help="dataset root (SPLIT/train, SPLIT/test)"
+    )
     p.add_argument("--split", default="occluded", help="clear or occluded (default)")
     p.add_argument("--train-scenes", type=positive_int, default=200)
     p.add_argument("--test-scenes", type=positive_int, default=100)
@@ -614,12 +667,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=count_int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--out", type=Path, help="write TASK.json and TASK.md here")
+    p.add_argument("--out", type=path_arg, help="write TASK.json and TASK.md here")
     p.set_defaults(func=cmd_few_shot)
 
     p = sub.add_parser("calibrate", help="choose a trained model's listing threshold on a val part (--write keeps it)")
     p.add_argument("model", help="a run folder, a model folder or a bundled model's name")
-    p.add_argument("--data", required=True, type=Path, nargs="+", help="val parts, pooled (never a test part)")
+    p.add_argument("--data", required=True, type=path_arg, nargs="+", help="val parts, pooled (never a test part)")
     p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--write", action="store_true", help="store the best threshold in the model's model.json")
@@ -628,9 +681,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("bundle", help="ship a trained run's weights inside the package, as a named model")
-    p.add_argument("run", type=Path, help="run folder (its newest complete checkpoint)")
+    p.add_argument("run", type=path_arg, help="run folder (its newest complete checkpoint)")
     p.add_argument("--name", default="cpu-small", help="the bundled model's name (default cpu-small)")
-    p.add_argument("--evaluation", type=Path, help="tables.md to ship beside it (default RUN/eval/tables.md)")
+    p.add_argument("--evaluation", type=path_arg, help="tables.md to ship beside it (default RUN/eval/tables.md)")
     p.add_argument("--command", dest="train_command", help="how the run was trained, recorded in provenance.json")
     p.add_argument("--force", action="store_true", help="replace a bundled model of that name (the shipped ones too)")
     p.set_defaults(func=cmd_bundle)

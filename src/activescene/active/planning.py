@@ -46,8 +46,10 @@ def search_plan(
 
     device = resolve_device(device)
     check_val_part(data)
-    if beam < 1 or frames < 2:
-        raise ConfigError(f"search_plan: beam must be >= 1 and frames >= 2, got {beam} and {frames}")
+    from activescene.evaluate.active import MAX_FRAMES
+
+    if not (1 <= beam <= 1000 and 2 <= frames <= MAX_FRAMES):
+        raise ConfigError(f"search_plan: beam must be 1 to 1000 and frames 2 to {MAX_FRAMES}, got {beam} and {frames}")
     model.eval()
     groups = [(batch, Observations(model, batch["frames"]), start)  # per chunk: batch, observations, start views
               for batch, start in episode_batches(model, data, episodes, seed, batch_size, device)]  # fmt: skip

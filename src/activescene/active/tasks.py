@@ -147,19 +147,21 @@ def first_success(curve: np.ndarray) -> int | None:
 
 
 def spl(episode: SeekEpisode, recognised: np.ndarray, distances: np.ndarray, views: list[int],
-        moves: list[int]) -> float:  # fmt: skip
+        moves: list[int], curve: np.ndarray | None = None) -> float:  # fmt: skip
     """Success weighted by path length: 0 when the episode fails; else l / max(p, l), with l the fewest moves from
     the start to a view that recognises the target and p the moves the agent made (``stay`` is free) up to its
-    first success. An absent query is right from frame 1 (l = p = 0): 1."""
-    curve = seek_success(recognised, episode, views)
+    first success. An absent query right from frame 1 gives 1 (l = p = 0). ``curve``: the success after each
+    frame (a model's answers); default the perfect reader's. A success the rule says no view allows counts
+    with l = p."""
+    curve = seek_success(recognised, episode, views) if curve is None else np.asarray(curve)
     first = first_success(curve)
     if first is None:
         return 0.0
     if episode.target is None:
         return 1.0
     goal = np.flatnonzero(recognised[:, episode.target])
-    shortest = int(distances[episode.start, goal].min())
     taken = sum(1 for m in moves[: first - 1] if m != 0)
+    shortest = int(distances[episode.start, goal].min()) if len(goal) else taken
     return 1.0 if max(taken, shortest) == 0 else shortest / max(taken, shortest)
 
 

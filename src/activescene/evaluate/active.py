@@ -44,6 +44,7 @@ DEFAULT_POLICIES = ("greedy", "open-loop", "nbv-entropy", "nbv-coverage", "stati
 """``greedy`` needs a Q stream and ``open-loop`` a searched plan beside the model (``plan.json``,
 ``activescene search-plan``); both are left out, with a note, where the model has none."""
 MAX_FRAMES = 100
+MAX_EPISODES = 100_000
 START_STREAM, RANDOM_MOVES_STREAM = 4711, 99
 """Seed-sequence words that keep the episodes' start views and the random policy's moves apart from every
 other draw of the same seed (the values are arbitrary, fixed so that published curves can be remade)."""
@@ -136,6 +137,8 @@ def run_episodes(
     and ``actions`` (episodes, frames - 1)."""
     if not 1 <= frames <= MAX_FRAMES:
         raise ConfigError(f"--frames: expected 1 to {MAX_FRAMES}, got {frames}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise ConfigError(f"--episodes: expected 1 to {MAX_EPISODES}, got {episodes}")
     device = resolve_device(device)
     rngs = {p.name: np.random.default_rng([seed, RANDOM_MOVES_STREAM]) for p in policies}  # the same for every model
     out: dict[str, dict[str, list]] = {p.name: {"success": [], "views": [], "actions": []} for p in policies}
@@ -205,6 +208,8 @@ def evaluate_active(
     model = model if model is not None else load(run, device).model
     if not 1 <= frames <= MAX_FRAMES:
         raise ConfigError(f"--frames: expected 1 to {MAX_FRAMES}, got {frames}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise ConfigError(f"--episodes: expected 1 to {MAX_EPISODES}, got {episodes}")
     notes: list[str] = []
     chosen = resolve_policies(run, model, policies, explicit, notes)
     names = [p.name for p in chosen]
@@ -333,15 +338,22 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
         (line,) = ax.plot(frames, s["mean"], marker="o", ms=3, lw=2.2 if name == result.get("reference") else 1.2,
                           label=name + (" (uses the truth)" if s.get("uses_truth") else ""), **style)  # fmt: skip
         ax.fill_between(frames, s["low"], s["high"], alpha=0.15, color=line.get_color())
+    lattice = result.get("rig") == "lattice"  # seek or census on a lattice part (activescene.evaluate.lattice)
     ax.set_xlabel("frame")
-    ax.set_ylabel("enumeration success rate")
-    ax.set_title(f"where to look next: {result['episodes']} episodes (95% bands)")
+    ax.set_ylabel({"seek": "seek success", "census": "census recall"}[result["task"]] if lattice
+                  else "enumeration success rate")  # fmt: skip
+    ax.set_title(f"{result['task'] if lattice else 'where to look next'}: {result['episodes']} episodes (95% bands)")
     ax.set_xticks(frames)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(paths["png"], dpi=120)
     plt.close(fig)
+    if lattice:
+        from activescene.evaluate.lattice import lattice_report
+
+        paths["md"].write_text("\n".join(lattice_report(result)) + "\n")
+        return paths
     lines = [
         f"Enumeration success rate after each frame, {result['episodes']} episodes of {result['frames']} frames on",
         f"`{result['data']}` (the same scenes and start views for every policy; 95% bootstrap intervals"

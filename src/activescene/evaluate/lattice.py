@@ -1,0 +1,242 @@
+"""Seek and census on a lattice part, scored by a model's own answers (``evaluate-active --task``; docs/active.md).
+
+Every policy runs the same episodes (``active.tasks.seek_episodes`` / ``census_starts``: the gate's). Its moves
+come from what it has seen (``active.gate.run_baseline``: the depth scans at its lattice pose, the frames'
+colours), never from the model; the model watches the views the policy takes, through the query API, told the
+agent's motion with its own odometry error, and after every frame it answers:
+
+- ``seek``: ``position_of(shape, colour)`` (None: not there), placed in the room by the model's own pose
+  estimate (``to_room``); success = the right presence answer and, if present, within ``SEEK_RADIUS`` of the
+  target. SPL weighs each success by the fewest moves from the start to a pose that recognises the target (the
+  recognition rule, ``active.tasks.Recognition``) over the moves taken to the first success;
+- ``census``: recall of its listing (``objects()``) against the room's classes, and its precision.
+
+The policies: ``random``, ``frontier``, ``info-gain``, ``query`` (seek) and ``plan:M1,M2,...`` (a fixed
+sequence of ``scene.lattice.LATTICE_MOVES`` names: the gate's open-loop plan, searched on val, is one), and
+``oracle-reader``, the path the gate's oracle takes (the best sequence for the perfect reader, so it reads the
+truth), scored here by the model. The result has ``evaluate-active``'s layout: per policy ``mean``, ``low``,
+``high`` per frame, ``reference_minus`` (paired, against ``reference``), ``spl`` and ``first_success`` (seek),
+``precision`` (census), ``reader`` (the perfect reader's curve on the same views: how much of what the
+views show the model's answers keep), the moves it took and every episode's views and curve.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from activescene.active.gate import BASELINES, LatticeScene, load_scenes, paths, run_baseline, sequences
+from activescene.active.tasks import (
+    SEEK_RADIUS,
+    Recognition,
+    SeekEpisode,
+    census_recall,
+    census_starts,
+    check_budget,
+    first_success,
+    seek_episodes,
+    seek_success,
+    spl,
+)
+from activescene.data.clips import odometry
+from activescene.errors import ConfigError
+from activescene.evaluate.active import MAX_EPISODES
+from activescene.evaluate.metrics import bootstrap_interval, paired_difference
+from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_distances, move_table
+from activescene.scene.world import class_index
+
+ORACLE = "oracle-reader"
+
+
+def lattice_policies(task: str, names: tuple[str, ...] | None) -> list[str]:
+    """The policies of a lattice evaluation, checked (default: every baseline and the oracle's path)."""
+    known = (*BASELINES, "query", ORACLE)
+    if names is None:
+        return [*BASELINES, *(["query"] if task == "seek" else []), ORACLE]
+    for name in names:
+        if name.startswith("plan:"):
+            moves = name[5:].split(",")
+            if not all(m in LATTICE_MOVES for m in moves):
+                raise ConfigError(f"--policies {name}: the moves of a lattice plan are {', '.join(LATTICE_MOVES)}")
+        elif name not in known or (name == "query" and task != "seek"):
+            takes = ", ".join(n for n in known if task == "seek" or n != "query")
+            raise ConfigError(f"--policies {name}: on a lattice part, {task} takes {takes} or plan:M1,M2,...")
+    return list(names)
+
+
+def perceive(model, scene: LatticeScene, views: list[int], rng: np.random.Generator):
+    """The query API's scene after each of ``views`` (yielded frame by frame), told the agent's motion with the
+    model's own odometry error."""
+    odo = model.config.scene_map.odometry
+    motions = odometry(scene.meta, np.asarray(views), rng, model.config.motion_noise()) if odo else None
+    seen = model.observe()
+    for k, v in enumerate(views):
+        seen.perceive(scene.rgb[v], scene.depth[v], None if motions is None else motions[k])
+        yield seen
+
+
+def seek_answers(model, scene: LatticeScene, episode: SeekEpisode, views: list[int], rng) -> np.ndarray:
+    """(len(views),) the model's seek success after each frame."""
+    out = []
+    for seen in perceive(model, scene, views, rng):
+        found = seen.position_of(episode.shape, episode.colour)
+        if episode.target is None or found is None:
+            out.append(float(episode.target is None and found is None))
+            continue
+        room = np.asarray(seen.to_room(found.position)[:2])
+        truth = np.asarray(scene.meta["objects"][episode.target]["position"][:2])
+        out.append(float(np.linalg.norm(room - truth) <= SEEK_RADIUS))
+    return np.array(out)
+
+
+def census_answers(model, scene: LatticeScene, views: list[int], rng) -> tuple[np.ndarray, np.ndarray]:
+    """(recall, precision) of the model's listing after each frame, by class."""
+    truth = {o["class"] for o in scene.meta["objects"]}
+    recall, precision = [], []
+    for seen in perceive(model, scene, views, rng):
+        listed = {class_index(o.shape, o.colour) for o in seen.objects()}
+        recall.append(len(listed & truth) / len(truth))
+        precision.append(len(listed & truth) / len(listed) if listed else 1.0)
+    return np.array(recall), np.array(precision)
+
+
+def _oracle_path(task, episode, scene, table, start, seqs) -> list[int]:
+    visited = paths(table, start, seqs)
+    rec = scene.recognised
+    if task == "seek":
+        if episode.target is None:
+            return visited[0].tolist()
+        curves = np.maximum.accumulate(rec[visited, episode.target], axis=1).astype(float)
+    else:
+        curves = np.logical_or.accumulate(rec[visited], axis=1).mean(axis=2)
+    return visited[int((curves[:, -1] + 1e-3 * curves.sum(axis=1)).argmax())].tolist()
+
+
+def _path(policy, task, episode, scene, rays, table, distances, start, frames, seqs, recognition, seed):
+    """(views, moves) a policy takes in one episode."""
+    if policy == ORACLE:
+        views = _oracle_path(task, episode, scene, table, start, seqs)
+        moves = [int(np.flatnonzero(table[a] == b)[0]) for a, b in zip(views[:-1], views[1:], strict=True)]
+        return views, moves
+    if policy.startswith("plan:"):
+        plan = [LATTICE_MOVES.index(m) for m in policy[5:].split(",")]
+        moves = [plan[k % len(plan)] for k in range(frames - 1)]
+        views = [start]
+        for m in moves:
+            views.append(int(table[views[-1], m]))
+        return views, moves
+    colour = episode.colour if task == "seek" else None
+    return run_baseline(policy, scene, rays, table, distances, start, frames, recognition, colour, seed)
+
+
+def evaluate_lattice(
+    model, data: Path | str, task: str, episodes: int = 1000, frames: int | None = None,
+    policies: tuple[str, ...] | None = None, seed: int = 0, resamples: int = 1000, reference: str | None = None,
+    recognition: Recognition | None = None, progress: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """Score ``policies`` on ``episodes`` ``task`` episodes of the lattice part ``data`` by ``model``'s answers
+    (a query-API ``Model``). ``reference``: the policy every other is compared with, paired (default
+    ``info-gain``)."""
+    if task not in ("seek", "census"):
+        raise ConfigError(f"--task: expected seek or census, got {task!r}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise ConfigError(f"--episodes: expected 1 to {MAX_EPISODES}, got {episodes}")
+    frames = frames or (4 if task == "seek" else 3)
+    check_budget(frames)
+    names = lattice_policies(task, policies)
+    reference = reference or ("info-gain" if "info-gain" in names else None)
+    if reference is not None and reference not in names:
+        raise ConfigError(f"--reference {reference!r}: not one of the policies evaluated ({', '.join(names)})")
+    recognition = recognition or Recognition()
+    scenes, rays = load_scenes(data, episodes, recognition, keep_frames=True)
+    table = move_table(lattice_camera(scenes[0].meta))
+    distances, seqs = move_distances(table), sequences(frames)
+    metas = [s.meta for s in scenes]
+    eps: list[Any] = seek_episodes(metas, episodes, seed) if task == "seek" else census_starts(metas, episodes, seed)
+    runs = {n: {"curve": [], "reader": [], "views": [], "moves": [], "spl": [], "first": [], "precision": []}
+            for n in names}  # fmt: skip
+    for i, e in enumerate(eps):
+        s, start = (e.scene, e.start) if task == "seek" else e
+        scene = scenes[s]
+        for name in names:
+            views, moves = _path(name, task, e, scene, rays, table, distances, start, frames, seqs, recognition,
+                                 seed * 100003 + i)  # fmt: skip
+            rng = np.random.default_rng([seed, i, 17])  # every policy's odometry errors drawn alike
+            run = runs[name]
+            reader = seek_success(scene.recognised, e, views) if task == "seek" else census_recall(
+                scene.recognised, views)  # fmt: skip
+            run["reader"].append(reader)
+            if task == "seek":
+                curve = seek_answers(model, scene, e, views, rng)
+                run["spl"].append(spl(e, scene.recognised, distances, views, moves, curve))
+                run["first"].append(first_success(curve) or 0)
+            else:
+                curve, precision = census_answers(model, scene, views, rng)
+                run["precision"].append(precision)
+            run["curve"].append(curve)
+            run["views"].append(views)
+            run["moves"].append(moves)
+        if progress and (i + 1) % 50 == 0:
+            print(f"  {task}: {i + 1}/{episodes} episodes", file=sys.stderr)
+    summary = {}
+    ones = np.ones(episodes)
+    for name in names:
+        run = runs[name]
+        curve = np.array(run["curve"])
+        bands = [bootstrap_interval(curve[:, f], ones, resamples, seed) for f in range(frames)]
+        taken = np.bincount(np.array(run["moves"], np.int64).ravel(), minlength=len(LATTICE_MOVES))
+        entry: dict[str, Any] = {
+            "mean": curve.mean(0).tolist(), "low": [b[0] for b in bands], "high": [b[1] for b in bands],
+            "reader": np.mean(run["reader"], axis=0).tolist(),
+            "distinct_views": float(np.mean([len(set(v)) for v in run["views"]])),
+            "moves": dict(zip(LATTICE_MOVES, (taken / max(1, taken.sum())).tolist(), strict=True)),
+            "travel": float(np.mean([sum(m != 0 for m in ms) for ms in run["moves"]])),
+            "uses_truth": name == ORACLE,
+            "episodes_success": curve.round(3).tolist(), "episodes_views": run["views"],
+        }  # fmt: skip
+        if task == "seek":
+            value = np.array(run["spl"])
+            entry["spl"] = {"value": float(value.mean()), **dict(zip(("low", "high"), bootstrap_interval(
+                value, ones, resamples, seed), strict=True))}  # fmt: skip
+            found = np.array(run["first"])
+            entry["first_success"] = float(found[found > 0].mean()) if (found > 0).any() else None
+        else:
+            entry["precision"] = np.mean(run["precision"], axis=0).tolist()
+        if reference is not None and name != reference:
+            ref = np.array(runs[reference]["curve"])
+            diffs = [paired_difference((ref[:, f], ones), (curve[:, f], ones), resamples, seed) for f in range(frames)]
+            entry["reference_minus"] = {k: [d[k] for d in diffs] for k in ("value", "low", "high")}
+        summary[name] = entry
+    return {"run": getattr(model, "source", "?"), "data": str(data), "rig": "lattice", "task": task,
+            "episodes": episodes, "frames": frames, "seed": seed, "reference": reference,
+            "recognition": asdict(recognition), "policies": summary}  # fmt: skip
+
+
+def lattice_report(result: dict[str, Any]) -> list[str]:
+    """Markdown: each policy's curve, its interval and paired difference at the last frame, SPL (seek) or
+    precision (census), travel and commonest moves."""
+    from activescene.evaluate.active import commonest
+
+    task, k, ref = result["task"], result["frames"], result.get("reference")
+    what = "success (seek)" if task == "seek" else "recall (census)"
+    lines = [f"{what} after each frame by the model's own answers ({result['run']}), {result['episodes']} episodes "
+             f"on `{result['data']}` (the same episodes for every policy; 95% bootstrap intervals"
+             + (f"; paired differences to {ref})." if ref else ")."), ""]  # fmt: skip
+    extra = "SPL" if task == "seek" else "precision"
+    head = "| policy | " + " | ".join(f"frame {f}" for f in range(1, k + 1)) + f" | 95% interval at {k} |"
+    head += (f" minus {ref} at {k} |" if ref else "") + f" {extra} | perfect reader at {k} | moves made | commonest |"
+    lines += [head, "|---|" + "---|" * (k + 1) + ("---|" if ref else "") + "---|---|---|---|"]
+    for name, s in result["policies"].items():
+        row = f"| {name}{' (reads the truth)' if s.get('uses_truth') else ''} | "
+        row += " | ".join(f"{v:.3f}" for v in s["mean"]) + f" | [{s['low'][-1]:.3f}, {s['high'][-1]:.3f}] |"
+        if ref:
+            d = s.get("reference_minus")
+            row += f" {-d['value'][-1]:+.3f} [{-d['high'][-1]:+.3f}, {-d['low'][-1]:+.3f}] |" if d else " - |"
+        row += f" {s['spl']['value']:.3f} |" if task == "seek" else f" {s['precision'][-1]:.3f} |"
+        row += f" {s['reader'][-1]:.3f} | {s['travel']:.2f} | {commonest(s['moves'])} |"
+        lines.append(row)
+    return lines
