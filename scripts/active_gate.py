@@ -64,8 +64,7 @@ def cmd_run(args: argparse.Namespace) -> None:
         t0 = time.time()
         result = gate(part, task, args.episodes, frames, recognition, progress=True)
         result["seconds"] = round(time.time() - t0, 1)
-        # census after 4 frames is reported beside the gate's 3
-        write_gate(result, out, None if (task, frames) != ("census", 4) else "gate-census-4")
+        write_gate(result, out)  # census after 4 frames goes to gate-census-4, beside the gate's 3
         summary += gate_lines(result) + [""]
         print("\n".join(gate_lines(result)) + "\n", flush=True)
     (out / "gate.md").write_text("\n".join(summary))

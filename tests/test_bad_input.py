@@ -50,6 +50,13 @@ def train_args(*overrides: str, out: str = "{tmp}/run") -> list[str]:
 
 
 CASES: dict[str, Case] = {
+    "sensor noise no level": Case(
+        ["evaluate", "{run}", "--data", "{data}", "--sensor-noise", "kinect@"], "after @ a level or a range"
+    ),  # fmt: skip
+    "evaluate part of a part": Case(
+        ["evaluate", "{run}", "--data", "{data}/occluded/test", "--part", "val"],
+        "--part val: {data}/occluded/test is one part already",
+    ),  # fmt: skip
     # counts with an upper bound
     "train updates 1e12": Case(train_args("train.updates=1000000000000"), "train.updates: at most 100000000"),
     "active episodes 1e9": Case(

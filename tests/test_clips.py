@@ -108,7 +108,7 @@ def test_sweeps_keep_one_direction_per_clip_and_walks_do_not():
         assert np.array_equal(np.abs(walk), np.abs(sweep))  # the same sizes, drawn the same way
     assert set(signs) == {-1, 1}  # both directions occur
     assert not all((moves("walk", s) >= 0).all() or (moves("walk", s) <= 0).all() for s in range(40))
-    with pytest.raises(ValueError, match="expected walk or sweep, got 'spiral'"):
+    with pytest.raises(ValueError, match="expected walk or sweep or lattice, got 'spiral'"):
         trajectory(36, 18, np.random.default_rng(0), kind="spiral")
 
 

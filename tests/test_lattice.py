@@ -251,11 +251,11 @@ def test_gate_command_writes_its_tables_and_refuses_a_ring_part(small_lattice_pa
     out = tmp_path / "gate"
     code = main(["gate", "--data", str(small_lattice_part), "--task", "census", "--episodes", "6", "--frames", "2",
                  "--min-pixels", "5", "--out", str(out), "--quiet"])  # fmt: skip
-    result = json.loads((out / "gate-census.json").read_text())
+    result = json.loads((out / "gate-census-2.json").read_text())
     assert code == (0 if result["passed"] else 1)
     assert result["episodes"] == 6 and len(result["policies"]["oracle"]["low"]) == 2
-    assert (out / "gate-census.md").read_text().startswith("census on ")
-    assert (out / "gate-census.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "gate-census-2.md").read_text().startswith("census on ")
+    assert (out / "gate-census-2.png").read_bytes()[:4] == b"\x89PNG"
     from activescene.data.config import DatasetConfig
     from activescene.data.generate import generate
 
@@ -379,4 +379,54 @@ def test_evaluate_active_seek_and_census_on_a_lattice_part(small_lattice_part, t
     capsys.readouterr()
     code = main(["evaluate-active", str(tmp_path / "model"), "--data", str(tiny_data / "clear" / "train"), "--task",
                  "seek", "--episodes", "2"])  # fmt: skip
-    assert code == 2 and "--task seek: needs a lattice part" in capsys.readouterr().err
+    assert code == 2 and "--task seek: needs one lattice part" in capsys.readouterr().err
+
+
+def test_review_faults_are_refused_or_fixed(small_lattice_part, tmp_path, capsys):
+    """What a fresh-clone review found: verify passes a cluttered part (its occluders are in the mask); a
+    one-frame gate runs; an absurd episode count, a folder of parts and a bad recognition rule are refused in
+    one line; a ring-pose model is refused on a lattice part before any work; a plan of the wrong length too;
+    a cluttered split from the ring rig is refused before any folder is made."""
+    from activescene.cli import main
+    from activescene.config import from_dict
+    from activescene.data.verify import verify
+    from activescene.models import ModelConfig, build_model
+    from activescene.models.io import save_model
+    from conftest import tiny_model
+
+    assert verify(small_lattice_part).ok, verify(small_lattice_part).problems
+    one = gate(small_lattice_part, "census", episodes=3, frames=1, recognition=Recognition(min_pixels=5))
+    assert len(one["policies"]["oracle"]["mean"]) == 1
+    for args, message in [
+        (["--episodes", "1000000000"], "--episodes: expected 1 to 100000"),
+        (["--frames", "9"], "--frames: an exact oracle"),
+        (["--hollow-axis-deg", "-5"], "hollow_axis_deg: expected degrees in (0, 90]"),
+        (["--hollow-axis-deg", "nan"], "hollow_axis_deg: expected degrees in (0, 90]"),
+    ]:
+        capsys.readouterr()
+        assert main(["gate", "--data", str(small_lattice_part), "--task", "seek", "--out", str(tmp_path / "g"),
+                     *args]) == 2  # fmt: skip
+        assert message in capsys.readouterr().err
+    assert main(["gate", "--data", str(small_lattice_part.parent), "--task", "seek", "--out", str(tmp_path)]) == 2
+    assert "not a part (no manifest.json)" in capsys.readouterr().err
+    import torch
+
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map"))), tmp_path / "ring-model")
+    assert main(["evaluate-active", str(tmp_path / "ring-model"), "--data", str(small_lattice_part), "--task",
+                 "seek", "--episodes", "2"]) == 2  # fmt: skip
+    assert "pose_model" in capsys.readouterr().err
+    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free"))),
+               tmp_path / "free-model")  # fmt: skip
+    assert main(["evaluate-active", str(tmp_path / "free-model"), "--data", str(small_lattice_part), "--task",
+                 "seek", "--episodes", "2", "--policies", "plan:back"]) == 2  # fmt: skip
+    assert "1 moves, but 4 frames take 3" in capsys.readouterr().err
+    assert main(["evaluate-active", str(tmp_path / "free-model"), "--data", str(tmp_path / "nope"), "--task",
+                 "seek"]) == 2  # fmt: skip
+    assert "is not a part (no manifest.json)" in capsys.readouterr().err
+    assert main(["generate", "--out", str(tmp_path / "ring"), "--split", "cluttered", "--part", "val", "--scenes",
+                 "1", "--rig", "ring", "--quiet"]) == 2  # fmt: skip
+    assert "the cluttered split is seen from the lattice rig" in capsys.readouterr().err
+    assert not (tmp_path / "ring").exists()
+    with pytest.raises(ConfigError, match="min_pixels"):
+        Recognition(min_pixels=0)

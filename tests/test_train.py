@@ -95,7 +95,7 @@ def test_existing_run_needs_resume_and_missing_checkpoint_is_clear(tiny_data, tm
         read_config(tmp_path / "empty")
     with pytest.raises(ConfigError, match="empty: no checkpoint"):
         load(tmp_path / "empty")
-    with pytest.raises(ConfigError, match="train.trajectory: expected walk or sweep, got 'spiral'"):
+    with pytest.raises(ConfigError, match="train.trajectory: expected walk or sweep or lattice, got 'spiral'"):
         train(tiny_run_config(tiny_data, updates=2, trajectory="spiral"), tmp_path / "spiral", progress=False)
 
 

@@ -330,6 +330,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 0
     if args.data is None:
         raise ConfigError("--data: name the dataset root or the part to evaluate on")
+    if args.part is not None and (Path(args.data) / "manifest.json").exists():
+        raise ConfigError(f"--part {args.part}: {args.data} is one part already (--part picks SPLIT/PART under a "
+                          "dataset root); drop --part or name the root")  # fmt: skip
+    args.part = args.part or "test"
     if args.paired:
         if len(args.runs) != 2:
             raise ConfigError(f"--paired compares two runs, A and B; got {len(args.runs)}")
@@ -369,7 +373,8 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     if args.out:  # before the episodes: a bad --out fails at once, not after them
         make_folder(args.out, create=False)
     explicit = args.policies is not None
-    if _part_rig(args.data) == "lattice":  # seek and census where looking decides (docs/active.md)
+    rig = _part_rig(args.data)
+    if rig == "lattice":  # seek and census where looking decides (docs/active.md)
         from activescene.evaluate.lattice import evaluate_lattice
         from activescene.query import load_model
 
@@ -377,8 +382,9 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
                                   args.frames, tuple(args.policies) if explicit else None, args.seed, args.bootstrap,
                                   args.reference, progress=not args.quiet)  # fmt: skip
     elif args.task != "census":
-        raise ConfigError(f"--task {args.task}: needs a lattice part (generate --split cluttered); {args.data} is "
-                          f"seen from the {_part_rig(args.data)} rig, where the task is census")  # fmt: skip
+        where = (f"{args.data} is seen from the {rig} rig, where the task is census" if rig
+                 else f"{args.data} is not a part (no manifest.json)")  # fmt: skip
+        raise ConfigError(f"--task {args.task}: needs one lattice part (generate --split cluttered); {where}")
     else:
         result = _evaluate_ring(args)
     run = Path(args.run)
@@ -386,19 +392,28 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     out = args.out or (Path("runs") / str(args.run) / "eval-active" if bundled else run / "eval-active")
     if result.get("rig") == "lattice" and not args.out:
         out = out.parent / f"eval-{result['task']}"
-    paths = write_active_report(result, out)
+    if result.get("rig") == "lattice":
+        from activescene.evaluate.lattice import write_lattice_report
+
+        paths = write_lattice_report(result, out)
+    else:
+        paths = write_active_report(result, out)
     print(paths["md"].read_text())
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return 0
 
 
-def _part_rig(data: Path | str) -> str:
-    """The camera rig of a part, from its manifest's config (``ring`` where it says nothing)."""
+def _part_rig(data: Path | str) -> str | None:
+    """The camera rig of a part, from its manifest's config (``ring`` where it says nothing); None where ``data``
+    is no readable part (the reader then says what is wrong)."""
     try:
         manifest = json.loads((Path(data) / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return None
+    try:
         return manifest["config"]["scene"]["camera"].get("rig", "ring")
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return "ring"  # what the reader then says about the part is the error
+    except (KeyError, TypeError, AttributeError):
+        return "ring"
 
 
 def _evaluate_ring(args: argparse.Namespace) -> dict:
@@ -548,7 +563,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--part",
         choices=["test", "val"],
-        default="test",
         help="test (the final tables, default) or val (for choices and sweeps), under a dataset root",
     )
     p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
@@ -566,12 +580,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("evaluate-active", help="active vs. passive vision: success rate per frame and policy")
-    p.add_argument("run", type=path_arg, help="run folder (with a Q stream for the greedy policy)")
+    p.add_argument("run", type=path_arg, help="run folder or bundled model (on the ring, one with a Q stream runs "
+                   "the greedy policy)")  # fmt: skip
     p.add_argument(
         "--data", required=True, type=path_arg, help="a test (or val) part, e.g. data/cpu-small/occluded/test"
     )
     p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
-    p.add_argument("--out", type=path_arg, help="output folder (default RUN/eval-active)")
+    p.add_argument("--out", type=path_arg, help="output folder (default RUN/eval-active; on a lattice part "
+                   "RUN/eval-seek or RUN/eval-census)")  # fmt: skip
     p.add_argument("--task", choices=["census", "seek"], default="census",
                    help="census (list the room; the ring's task, the default) or seek (find a queried object; a "
                    "lattice part, docs/active.md)")  # fmt: skip
@@ -586,7 +602,9 @@ def build_parser() -> argparse.ArgumentParser:
         "oracle-reader and plan:forward,left,... (docs/active.md)",
     )
     p.add_argument(
-        "--reference", help="the policy every other is compared with, paired (default greedy, when the model has it)"
+        "--reference",
+        help="the policy every other is compared with, paired (default greedy, when the model has "
+        "it; on a lattice part info-gain)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--batch-size", type=positive_int, default=50)
@@ -599,7 +617,8 @@ def build_parser() -> argparse.ArgumentParser:
     from activescene.active.tasks import Recognition
 
     p = sub.add_parser("gate", help="before any training: does the choice of view matter on a lattice part? "
-                       "(oracle, open-loop plan and baselines by a perfect reader; docs/active.md)")  # fmt: skip
+                       "(oracle, open-loop plan and baselines by a perfect reader; exit 1 when it fails; "
+                       "docs/active.md)")  # fmt: skip
     p.add_argument("--data", required=True, type=path_arg, help="a lattice part, e.g. data/cluttered/cluttered/val")
     p.add_argument("--task", required=True, choices=["seek", "census"])
     p.add_argument("--episodes", type=positive_int, default=2000, help="episodes (default 2000)")

@@ -8,3 +8,6 @@ EVAL_FRAMES, EVAL_STEP = 18, 2
 
 EPISODE_FRAMES = 14
 """Frames of an active-vision episode: the first view and 13 moves (the thesis's)."""
+
+MAX_EPISODES = 100_000
+"""The most episodes one active-vision evaluation (``evaluate-active``, ``gate``) takes."""

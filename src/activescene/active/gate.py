@@ -40,6 +40,7 @@ from activescene.active.tasks import (
 )
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import paired_difference, summarize
+from activescene.protocol import MAX_EPISODES
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_distances, move_table
 
 SEEK_BASELINE_MAX = 0.60
@@ -82,12 +83,21 @@ def load_scenes(part: Path | str, scenes: int, recognition: Recognition, keep_fr
     return out, rays
 
 
+def check_one_part(part: Path | str) -> None:
+    """The gate and the lattice evaluation read one part (its ``manifest.json``), never a root of several."""
+    part = Path(part)
+    if not part.exists():
+        raise ConfigError(f"--data {part}: no such folder")
+    if not (part / "manifest.json").exists():
+        raise ConfigError(f"--data {part}: not a part (no manifest.json); name one lattice part, e.g. "
+                          "data/cluttered/cluttered/val")  # fmt: skip
+
+
 def sequences(frames: int) -> np.ndarray:
     """(7^(frames - 1), frames - 1) every move sequence of a budget."""
     check_budget(frames)
-    return np.array(list(itertools.product(range(len(LATTICE_MOVES)), repeat=frames - 1)), np.int64).reshape(
-        -1, frames - 1
-    )
+    every = list(itertools.product(range(len(LATTICE_MOVES)), repeat=frames - 1))
+    return np.array(every, np.int64).reshape(len(every), frames - 1)
 
 
 def paths(table: np.ndarray, start: int, seqs: np.ndarray) -> np.ndarray:
@@ -182,6 +192,10 @@ def gate(part: Path | str, task: str, episodes: int = 2000, frames: int | None =
     frames = frames or (4 if task == "seek" else 3)
     if task not in ("seek", "census"):
         raise ConfigError(f"--task: expected seek or census, got {task!r}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise ConfigError(f"--episodes: expected 1 to {MAX_EPISODES}, got {episodes}")
+    check_budget(frames)
+    check_one_part(part)
     scenes, rays = load_scenes(part, episodes, recognition, keep_frames=task == "seek", progress=progress)
     table = move_table(lattice_camera(scenes[0].meta))
     distances = move_distances(table)
@@ -246,6 +260,7 @@ def _summary(task, frames, curves, spls, extra, eps, scenes, recognition, part, 
     best = max(baselines, key=lambda n: curves[n][:, -1].mean())
     result: dict[str, Any] = {
         "part": str(part), "task": task, "frames": frames, "episodes": len(ones), "scenes": len(scenes),
+        "resolution": scenes[0].meta["camera"]["width"],
         "recognition": asdict(recognition), "policies": policies, "best_baseline": best, **extra,
         "oracle_minus_best": paired_difference((curves["oracle"][:, -1], ones), (curves[best][:, -1], ones)),
         "oracle_minus_open_loop": paired_difference((curves["oracle"][:, -1], ones),
@@ -273,8 +288,8 @@ def _summary(task, frames, curves, spls, extra, eps, scenes, recognition, part, 
 def gate_lines(result: dict[str, Any]) -> list[str]:
     """A markdown table of one gate result."""
     k = result["frames"]
-    lines = [f"{result['task']} on {result['part']}, {result['episodes']} episodes, {k} frames "
-             f"(recognition: {result['recognition']})", "",
+    lines = [f"{result['task']} on {result['part']} ({result.get('resolution', '?')} px), {result['episodes']} "
+             f"episodes, {k} frames (recognition: {result['recognition']}, made for 64 px)", "",
              "| policy | " + " | ".join(f"frame {f}" for f in range(1, k + 1)) + " | 95% interval at the last |"
              + (" SPL |" if result["task"] == "seek" else ""),
              "|---|" + "---|" * (k + 1) + ("---|" if result["task"] == "seek" else "")]  # fmt: skip
@@ -304,7 +319,8 @@ def write_gate(result: dict[str, Any], out: Path | str, name: str | None = None)
     from activescene.locks import make_folder
 
     out = make_folder(out)
-    name = name or f"gate-{result['task']}"
+    default = 4 if result["task"] == "seek" else 3
+    name = name or f"gate-{result['task']}" + ("" if result["frames"] == default else f"-{result['frames']}")
     paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
     atomic_write_json(paths[0], result)
     atomic_write_bytes(paths[1], ("\n".join(gate_lines(result)) + "\n").encode())
@@ -321,7 +337,8 @@ def write_gate(result: dict[str, Any], out: Path | str, name: str | None = None)
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"{result['task']} gate, {result['episodes']} episodes, perfect reader", fontsize=10)
+    verdict = "passed" if result["passed"] else "failed"
+    ax.set_title(f"{result['task']} gate, {result['episodes']} episodes, perfect reader: {verdict}", fontsize=10)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)

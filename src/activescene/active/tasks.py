@@ -45,6 +45,12 @@ class Recognition:
     its open end and its side show the same area; within it the opening is the face turned most to the camera.
     (30 was tried first: the seek gate's oracle then fails, docs/active.md.)"""
 
+    def __post_init__(self) -> None:
+        if isinstance(self.min_pixels, bool) or not isinstance(self.min_pixels, int) or self.min_pixels < 1:
+            raise ConfigError(f"min_pixels: expected a whole number of pixels >= 1, got {self.min_pixels!r}")
+        if not (isinstance(self.hollow_axis_deg, int | float) and 0.0 < self.hollow_axis_deg <= 90.0):
+            raise ConfigError(f"hollow_axis_deg: expected degrees in (0, 90], got {self.hollow_axis_deg!r}")
+
     def table(self, meta: dict) -> np.ndarray:
         """(V, N) bool: whether view v recognises object n (``meta['objects']`` order) of one scene's JSON."""
         objects = meta["objects"]
@@ -173,7 +179,7 @@ def check_budget(frames: int, limit: int = 8) -> None:
     """Exact oracles enumerate 7^(frames - 1) move sequences: refuse budgets past ``limit`` frames."""
     if not 1 <= frames <= limit:
         raise ConfigError(
-            f"frames: an exact oracle over 7^(frames - 1) sequences needs 1..{limit} frames, got {frames}"
+            f"--frames: an exact oracle over 7^(frames - 1) move sequences needs 1..{limit} frames, got {frames}"
         )
 
 

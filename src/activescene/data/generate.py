@@ -354,6 +354,9 @@ def plan_part(
         raise ConfigError(f"--workers: need at least 1 worker, got {workers}")
     if base_seed < 0:
         raise ConfigError(f"--seed: must be non-negative, got {base_seed}")
+    from activescene.scene.sample import check_split_rig
+
+    check_split_rig(split, config.scene.camera.rig)  # before any folder or bar
     require_backend(config.render)
     job = Job(Path(root), split, part, num_scenes, base_seed, config)
     if shards is None or isinstance(shards, str):

@@ -21,6 +21,7 @@ from pathlib import Path
 from activescene.data.codec import SceneRecord, decode_sample
 from activescene.data.shards import iter_shard, sha256_bytes
 from activescene.errors import DatasetError
+from activescene.scene.types import SPLITS
 
 
 def list_shards(path: Path | str) -> list[Path]:
@@ -257,7 +258,7 @@ def evaluation_parts(data: Path | str, part: str = "test", allow_incomplete: boo
         found = {manifest.get("split", data.parent.name): (data, manifest)}
     else:
         found = {}
-        for split in ("clear", "occluded"):
+        for split in SPLITS:
             if (data / split / part / "manifest.json").exists():
                 found[split] = (data / split / part, load_manifest(data / split / part / "manifest.json"))
         if not found:

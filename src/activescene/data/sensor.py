@@ -135,10 +135,12 @@ def parse_sensor(spec: str | SensorNoise | None, where: str = "sensor noise") ->
         clean = spec is not None and spec.level == 0 and spec.quantization == 0
         return None if spec is None or clean else spec
     head, *overrides = str(spec).split(",")
-    name, _, level = head.partition("@")
+    name, at, level = head.partition("@")
     if name not in SENSORS:
         raise ConfigError(f"{where} {spec!r}: expected {', '.join(SENSORS)} or NAME@LEVEL, e.g. kinect@0.5")
     sensor = SENSORS[name]
+    if at and not level:  # "kinect@": a level was promised and not given
+        raise ConfigError(f"{where} {spec!r}: after @ a level or a range, e.g. kinect@0.5 or kinect@0-2")
     if level:
         low, dash, high = level.partition("-")
         try:

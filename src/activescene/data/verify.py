@@ -70,7 +70,7 @@ def check_record(record, where: str) -> list[str]:
     present = set(np.unique(record.mask).tolist()) - {0, 255}
     if not present <= ids:
         problems.append(f"{where}: mask holds ids {sorted(present - ids)} that are no object of the scene")
-    if meta["obstacle"] is None and (record.mask == 255).any():
+    if meta["obstacle"] is None and not meta.get("occluders") and (record.mask == 255).any():
         problems.append(f"{where}: mask shows an obstacle in a scene without one")
     counts = np.stack([np.bincount(m.reshape(-1), minlength=256) for m in record.mask])
     for v, view in enumerate(views):

@@ -37,14 +37,13 @@ from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
 from activescene.models.io import PLAN_FILE, load, model_folder
 from activescene.models.model import SceneModel
-from activescene.protocol import EPISODE_FRAMES
+from activescene.protocol import EPISODE_FRAMES, MAX_EPISODES
 
 DEFAULT_POLICIES = ("greedy", "open-loop", "nbv-entropy", "nbv-coverage", "static+5", "static+2", "static+1", "random",
                     "oracle")  # fmt: skip
 """``greedy`` needs a Q stream and ``open-loop`` a searched plan beside the model (``plan.json``,
 ``activescene search-plan``); both are left out, with a note, where the model has none."""
 MAX_FRAMES = 100
-MAX_EPISODES = 100_000
 START_STREAM, RANDOM_MOVES_STREAM = 4711, 99
 """Seed-sequence words that keep the episodes' start views and the random policy's moves apart from every
 other draw of the same seed (the values are arbitrary, fixed so that published curves can be remade)."""
@@ -312,7 +311,10 @@ def report_table(result: dict[str, Any], at: tuple[int, ...] = (2, 5, 8, 14)) ->
     return lines
 
 
-def write_active_report(result: dict[str, Any], out: Path | str, pictures: int = 3) -> dict[str, Path]:
+def write_active_report(result: dict[str, Any], out: Path | str, pictures: int = 3,
+                        table_lines: list[str] | None = None) -> dict[str, Path]:  # fmt: skip
+    """``active.json`` (and ``episodes.json``), ``.csv``, ``.png`` (the curves) and ``.md`` of a result;
+    ``table_lines``: the Markdown lines (default the ring's table), and then no episode pictures."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -349,10 +351,8 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
     fig.tight_layout()
     fig.savefig(paths["png"], dpi=120)
     plt.close(fig)
-    if lattice:
-        from activescene.evaluate.lattice import lattice_report
-
-        paths["md"].write_text("\n".join(lattice_report(result)) + "\n")
+    if table_lines is not None:  # a report of its own (seek and census on a lattice part)
+        paths["md"].write_text("\n".join(table_lines) + "\n")
         return paths
     lines = [
         f"Enumeration success rate after each frame, {result['episodes']} episodes of {result['frames']} frames on",

@@ -29,7 +29,15 @@ from typing import Any
 
 import numpy as np
 
-from activescene.active.gate import BASELINES, LatticeScene, load_scenes, paths, run_baseline, sequences
+from activescene.active.gate import (
+    BASELINES,
+    LatticeScene,
+    check_one_part,
+    load_scenes,
+    paths,
+    run_baseline,
+    sequences,
+)
 from activescene.active.tasks import (
     SEEK_RADIUS,
     Recognition,
@@ -44,8 +52,8 @@ from activescene.active.tasks import (
 )
 from activescene.data.clips import odometry
 from activescene.errors import ConfigError
-from activescene.evaluate.active import MAX_EPISODES
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
+from activescene.protocol import MAX_EPISODES
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_distances, move_table
 from activescene.scene.world import class_index
 
@@ -123,8 +131,7 @@ def _path(policy, task, episode, scene, rays, table, distances, start, frames, s
         moves = [int(np.flatnonzero(table[a] == b)[0]) for a, b in zip(views[:-1], views[1:], strict=True)]
         return views, moves
     if policy.startswith("plan:"):
-        plan = [LATTICE_MOVES.index(m) for m in policy[5:].split(",")]
-        moves = [plan[k % len(plan)] for k in range(frames - 1)]
+        moves = [LATTICE_MOVES.index(m) for m in policy[5:].split(",")]
         views = [start]
         for m in moves:
             views.append(int(table[views[-1], m]))
@@ -148,10 +155,16 @@ def evaluate_lattice(
     frames = frames or (4 if task == "seek" else 3)
     check_budget(frames)
     names = lattice_policies(task, policies)
+    for name in names:
+        if name.startswith("plan:") and len(name[5:].split(",")) != frames - 1:
+            raise ConfigError(f"--policies {name}: {len(name[5:].split(','))} moves, but {frames} frames take "
+                              f"{frames - 1}")  # fmt: skip
     reference = reference or ("info-gain" if "info-gain" in names else None)
     if reference is not None and reference not in names:
         raise ConfigError(f"--reference {reference!r}: not one of the policies evaluated ({', '.join(names)})")
     recognition = recognition or Recognition()
+    check_one_part(data)
+    model.config.input_spec().check_part(data)  # images, field of view, a ring pose head: refused before any work
     scenes, rays = load_scenes(data, episodes, recognition, keep_frames=True)
     table = move_table(lattice_camera(scenes[0].meta))
     distances, seqs = move_distances(table), sequences(frames)
@@ -216,6 +229,13 @@ def evaluate_lattice(
             "recognition": asdict(recognition), "policies": summary}  # fmt: skip
 
 
+def write_lattice_report(result: dict[str, Any], out: Path | str) -> dict[str, Path]:
+    """``evaluate-active``'s files (``active.json``, ``.csv``, ``.png``, ``.md``) for a lattice result."""
+    from activescene.evaluate.active import write_active_report
+
+    return write_active_report(result, out, table_lines=lattice_report(result))
+
+
 def lattice_report(result: dict[str, Any]) -> list[str]:
     """Markdown: each policy's curve, its interval and paired difference at the last frame, SPL (seek) or
     precision (census), travel and commonest moves."""
@@ -226,17 +246,29 @@ def lattice_report(result: dict[str, Any]) -> list[str]:
     lines = [f"{what} after each frame by the model's own answers ({result['run']}), {result['episodes']} episodes "
              f"on `{result['data']}` (the same episodes for every policy; 95% bootstrap intervals"
              + (f"; paired differences to {ref})." if ref else ")."), ""]  # fmt: skip
-    extra = "SPL" if task == "seek" else "precision"
+    extra = "SPL | frames to the first success" if task == "seek" else "precision"
     head = "| policy | " + " | ".join(f"frame {f}" for f in range(1, k + 1)) + f" | 95% interval at {k} |"
     head += (f" minus {ref} at {k} |" if ref else "") + f" {extra} | perfect reader at {k} | moves made | commonest |"
-    lines += [head, "|---|" + "---|" * (k + 1) + ("---|" if ref else "") + "---|---|---|---|"]
+    lines += [head, "|---|" + "---|" * (k + 1) + ("---|" if ref else "") + "---|---|---|---|"
+              + ("---|" if task == "seek" else "")]  # fmt: skip
     for name, s in result["policies"].items():
         row = f"| {name}{' (reads the truth)' if s.get('uses_truth') else ''} | "
         row += " | ".join(f"{v:.3f}" for v in s["mean"]) + f" | [{s['low'][-1]:.3f}, {s['high'][-1]:.3f}] |"
         if ref:
             d = s.get("reference_minus")
-            row += f" {-d['value'][-1]:+.3f} [{-d['high'][-1]:+.3f}, {-d['low'][-1]:+.3f}] |" if d else " - |"
-        row += f" {s['spl']['value']:.3f} |" if task == "seek" else f" {s['precision'][-1]:.3f} |"
+            row += (
+                f" {_signed(-d['value'][-1])} [{_signed(-d['high'][-1])}, {_signed(-d['low'][-1])}] |" if d else " - |"
+            )
+        if task == "seek":
+            first = s.get("first_success")
+            row += f" {s['spl']['value']:.3f} | {'-' if first is None else f'{first:.2f}'} |"
+        else:
+            row += f" {s['precision'][-1]:.3f} |"
         row += f" {s['reader'][-1]:.3f} | {s['travel']:.2f} | {commonest(s['moves'])} |"
         lines.append(row)
     return lines
+
+
+def _signed(value: float) -> str:
+    """``+0.123``; never ``-0.000``."""
+    return f"{value + 0.0:+.3f}" if abs(value) >= 5e-4 else "+0.000"

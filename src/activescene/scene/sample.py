@@ -52,12 +52,7 @@ def sample_scene(
     """Draw scene ``index`` of ``split``/``part``; identical arguments give an identical scene."""
     config.validate()
     seed = scene_seed(base_seed, split, part, index)
-    if (split == "cluttered") != (config.camera.rig == "lattice"):
-        raise ConfigError(
-            f"camera.rig: the cluttered split is seen from the lattice rig and the lattice only sees cluttered rooms "
-            f"(its foot points stand where the other splits put objects); got split {split!r} with rig "
-            f"{config.camera.rig!r}"
-        )
+    check_split_rig(split, config.camera.rig)
     rng = np.random.default_rng(seed)
     cam = config.camera
     tilt = float(rng.uniform(-cam.max_tilt_deg, cam.max_tilt_deg))
@@ -163,6 +158,15 @@ def free_poses(cam: CameraConfig, rng: np.random.Generator) -> tuple[tuple[float
         (float(r * np.cos(a)), float(r * np.sin(a)), float(h), float(y), float(t))
         for r, a, h, y, t in zip(radius, phi, height, heading, tilt, strict=True)
     )
+
+
+def check_split_rig(split: str, rig: str) -> None:
+    """The cluttered split and the lattice rig go together, and only together."""
+    if (split == "cluttered") != (rig == "lattice"):
+        raise ConfigError(
+            f"camera.rig: the cluttered split is seen from the lattice rig and the lattice only sees cluttered rooms "
+            f"(its foot points stand where the other splits put objects); got split {split!r} with rig {rig!r}"
+        )
 
 
 def lattice_poses(cam: CameraConfig) -> tuple[tuple[float, ...], ...]:

@@ -133,9 +133,8 @@ class TrainConfig:
         for name in ("batch_size", "updates", "clip_length", "log_every", "checkpoint_every", "val_every"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name}: must be at least 1, got {getattr(self, name)}")
-        for name, most in (("updates", 10**8), ("batch_size", 2**16), ("clip_length", 1000)):
-            if getattr(self, name) > most:
-                raise ConfigError(f"train.{name}: at most {most}, got {getattr(self, name)} (a typo?)")
+        if self.updates > 10**8:
+            raise ConfigError(f"train.updates: at most 100000000, got {self.updates} (a typo?)")
         for name in ("lr", "weight_decay", "grad_clip", "q_weight", "warmup_updates", "seed", "num_workers", "threads"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
