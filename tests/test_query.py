@@ -320,7 +320,7 @@ def test_the_query_benchmark_runs(tmp_path):
     assert len(result.stdout.strip().splitlines()) == 1 and out.exists()
 
 
-def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path):
+def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path, monkeypatch):
     from activescene.bundle import bundle
     from activescene.models.io import load
     from activescene.train import train
@@ -340,6 +340,25 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path):
     assert load(folder).model.config == load(run).model.config
     with pytest.raises(ConfigError, match="no checkpoint to bundle"):
         bundle(tmp_path / "bundled", "again", root=tmp_path / "elsewhere")
+    # --force replaces it whole (old aside, new in, old removed), one writer at a time; work folders are no models
+    import fcntl
+
+    from activescene.bundle import bundle_lock
+    from activescene.locks import FolderBusyError
+    from activescene.models import io
+
+    again = bundle(run, "tiny", command="made again", root=tmp_path / "bundled", force=True)
+    assert json.loads((again / "provenance.json").read_text())["command"] == "made again"
+    assert sorted(p.name for p in (tmp_path / "bundled").iterdir()) == [".tiny.lock", "tiny"]
+    with open(tmp_path / "bundled" / ".tiny.lock", "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(FolderBusyError, match="another bundle of this name is being written"):
+            bundle(run, "tiny", root=tmp_path / "bundled", force=True)
+    with bundle_lock(tmp_path / "bundled" / "tiny"):
+        pass  # free again
+    shutil.copytree(again, tmp_path / "bundled" / ".tiny.new")  # a killed bundle's leftover
+    monkeypatch.setattr(io, "BUNDLED", tmp_path / "bundled")
+    assert io.bundled_names() == ["tiny"]
 
 
 def test_a_task_may_spell_colour_either_way_and_a_broken_one_is_named(tiny_data):

@@ -67,6 +67,36 @@ def bundle(
     ``force``: the shipped ones are what every user's ``load_model`` gets."""
     check_name(name)
     folder = bundled_path(name) if root is None else Path(root) / name
+    with bundle_lock(folder):
+        return _bundle(run, name, folder, evaluation, command, force)
+
+
+def bundle_lock(folder: Path):
+    """One ``bundle`` of a name at a time: an exclusive lock on ``.NAME.lock`` beside the bundle (the kernel drops
+    it when the process dies); a second writer is refused, naming the holder."""
+    import contextlib
+    import fcntl
+
+    from activescene.locks import FolderBusyError, _holder, _open_lock, make_folder
+
+    @contextlib.contextmanager
+    def held():
+        make_folder(folder.parent)
+        handle = _open_lock(folder.parent / f".{folder.name}.lock")
+        try:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise FolderBusyError(f"bundle {folder.name!r}: another bundle of this name is being written "
+                                      f"({_holder(handle)}); wait for it") from None  # fmt: skip
+            yield
+        finally:
+            handle.close()
+
+    return held()
+
+
+def _bundle(run, name, folder: Path, evaluation, command, force) -> Path:
     if folder.exists() and not force:
         raise ConfigError(f"bundle name {name!r}: {folder} already holds a bundled model; pass --force to replace "
                           "it (it is what load_model gives every user), or choose another --name")  # fmt: skip
@@ -88,7 +118,7 @@ def bundle(
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
                           f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
     evaluation = evaluation or run / "eval" / "tables.md"
-    tmp = folder.with_name(folder.name + ".tmp")
+    tmp = folder.with_name(f".{folder.name}.new")  # hidden, and no bundle name: never listed as a model
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     for file in (WEIGHTS, CONFIG):
@@ -106,6 +136,10 @@ def bundle(
         shutil.copyfile(run / PLAN_FILE, tmp / PLAN_FILE)
         files += (PLAN_FILE,)
     write_checksums(tmp, files, step)
-    shutil.rmtree(folder, ignore_errors=True)
+    aside = folder.with_name(f".{folder.name}.old")  # the old bundle aside, the new one in, then the old removed
+    if folder.exists():  # (a kill between the two renames leaves the old one whole, aside, and the new one whole)
+        shutil.rmtree(aside, ignore_errors=True)
+        folder.rename(aside)
     tmp.rename(folder)
+    shutil.rmtree(aside, ignore_errors=True)
     return folder

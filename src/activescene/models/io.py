@@ -85,7 +85,8 @@ def bundled_path(name: str) -> Path:
 
 def bundled_names() -> list[str]:
     """The models bundled with the package, by name."""
-    return sorted(p.name for p in BUNDLED.iterdir() if (p / CONFIG).exists())
+    return sorted(p.name for p in BUNDLED.iterdir() if (p / CONFIG).exists() and p.name[:1].isalnum()
+                  and "." not in p.name)  # a bundle's work folders (.NAME.new, .NAME.old) are no models  # fmt: skip
 
 
 def resolve(path: Path | str) -> Path:
