@@ -548,3 +548,32 @@ def test_a_corrupt_newest_checkpoint_is_named_and_kept(trained, capsys):
     assert f"resuming from {trained / 'checkpoint'} (step 3) instead" in err and str(kept) in err
     assert (kept / "model.safetensors").read_bytes() == bytes(damaged), "the corrupt checkpoint is kept as it was"
     assert result.step == 3 and not (trained / "checkpoint.tmp").exists()
+
+
+@pytest.mark.parametrize("damage", ["swapped", "duplicated", "orphan"])
+def test_a_generate_rerun_mends_or_names_what_verify_reports(tmp_path, damage, capsys):
+    """Two shards swapped (each with its own sidecar) or one copied over the other are made again by a rerun, so
+    verify then passes; a shard that is no shard of the part is never removed, and the rerun says so and exits 1."""
+    from activescene.cli import main
+
+    argv = ["generate", "--out", str(tmp_path), "--split", "clear", "--part", "test", "--scenes", "4",
+            "--scenes-per-shard", "2", "--resolution", "16", "--views", "2", "--quiet"]  # fmt: skip
+    assert main(argv) == 0
+    folder = tmp_path / "clear" / "test"
+    a, b = folder / "clear-test-000000.tar", folder / "clear-test-000001.tar"
+    if damage == "swapped":
+        for suffix in (".tar", ".json"):
+            x, y = a.with_suffix(suffix), b.with_suffix(suffix)
+            x.rename(tmp_path / "t"), y.rename(x), (tmp_path / "t").rename(y)
+    elif damage == "duplicated":
+        shutil.copyfile(a, b), shutil.copyfile(a.with_suffix(".json"), b.with_suffix(".json"))
+    else:
+        shutil.copyfile(a, folder / "stray.tar")
+    assert not verify(tmp_path).ok
+    capsys.readouterr()
+    assert main(argv) == (1 if damage == "orphan" else 0)
+    if damage == "orphan":
+        assert "stray.tar: a shard that is no shard of this part" in capsys.readouterr().err
+        assert (folder / "stray.tar").exists()
+        (folder / "stray.tar").unlink()
+    assert verify(tmp_path).ok, verify(tmp_path).problems

@@ -67,8 +67,17 @@ def bundle(
     ``force``: the shipped ones are what every user's ``load_model`` gets."""
     check_name(name)
     folder = bundled_path(name) if root is None else Path(root) / name
+    _refuse_existing(folder, name, force)  # every refusal before the lock, so bad input writes nothing there
+    checked = _checked_inputs(run, evaluation)
     with bundle_lock(folder):
-        return _bundle(run, name, folder, evaluation, command, force)
+        _refuse_existing(folder, name, force)  # again, under the lock: another writer may have made it meanwhile
+        return _bundle(name, folder, command, *checked)
+
+
+def _refuse_existing(folder: Path, name: str, force: bool) -> None:
+    if folder.exists() and not force:
+        raise ConfigError(f"bundle name {name!r}: {folder} already holds a bundled model; pass --force to replace "
+                          "it (it is what load_model gives every user), or choose another --name")  # fmt: skip
 
 
 def bundle_lock(folder: Path):
@@ -96,10 +105,8 @@ def bundle_lock(folder: Path):
     return held()
 
 
-def _bundle(run, name, folder: Path, evaluation, command, force) -> Path:
-    if folder.exists() and not force:
-        raise ConfigError(f"bundle name {name!r}: {folder} already holds a bundled model; pass --force to replace "
-                          "it (it is what load_model gives every user), or choose another --name")  # fmt: skip
+def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:
+    """(run, evaluation, checkpoint folder, step), each checked: nothing is written until they are."""
     if evaluation is not None:
         evaluation = Path(evaluation)
         if not evaluation.is_file():
@@ -117,7 +124,10 @@ def _bundle(run, name, folder: Path, evaluation, command, force) -> Path:
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
                           f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
-    evaluation = evaluation or run / "eval" / "tables.md"
+    return run, evaluation or run / "eval" / "tables.md", source, step
+
+
+def _bundle(name: str, folder: Path, command, run: Path, evaluation: Path, source: Path, step: int) -> Path:
     tmp = folder.with_name(f".{folder.name}.new")  # hidden, and no bundle name: never listed as a model
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)

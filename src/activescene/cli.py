@@ -143,8 +143,11 @@ def cmd_generate(args: argparse.Namespace) -> int:
         args.out, args.split, args.part, args.scenes, config, args.seed, args.workers, args.shards, not args.quiet
     )
     print(_summary(manifest))
+    for stranger in manifest.get("_strangers", []):
+        print(f"warning: {stranger}: a shard that is no shard of this part (verify reports it); move it away",
+              file=sys.stderr)  # fmt: skip
     print(f"wrote {Path(args.out) / args.split / args.part}")
-    return 0
+    return 1 if manifest.get("_strangers") else 0
 
 
 def cmd_generate_suite(args: argparse.Namespace) -> int:

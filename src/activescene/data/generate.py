@@ -39,7 +39,7 @@ from activescene.errors import ConfigError, DatasetError
 from activescene.locks import folder_lock, manifest_lock
 from activescene.render.annotate import view_annotations
 from activescene.render.base import Renderer, RenderOutput, make_renderer, require_backend
-from activescene.scene.sample import sample_scene
+from activescene.scene.sample import sample_scene, scene_id
 from activescene.scene.types import PARTS, SPLITS, Scene
 
 MANIFEST_SCHEMA = "activescene/dataset-v1"
@@ -294,13 +294,26 @@ def _shard_done(job: Job, k: int) -> bool:
     try:
         record = json.loads(sidecar.read_text())
         size, digest = record["bytes"], record["sha256"]
+        keys = [s["key"] for s in record["samples"]]
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
-        size = digest = None
+        size = digest = keys = None
     if size != tar.stat().st_size or digest != sha256_file(tar):
         print(f"{tar}: does not match its sidecar {sidecar.name}; making it again", file=sys.stderr)
         sidecar.unlink()
         return False
+    expected = [scene_id(job.split, job.part, i) for i in job.shard_indices(k)]
+    if keys != expected:  # another shard's scenes under this name (swapped or copied): made again
+        print(f"{tar}: holds scenes {keys[:1] if keys else '?'}..., not shard {k}'s {expected[:1]}...; making it "
+              "again", file=sys.stderr)  # fmt: skip
+        sidecar.unlink()
+        return False
     return True
+
+
+def strangers(job: Job) -> list[Path]:
+    """Shards in the part's folder that are no shard of it (an orphan ``verify`` reports): never removed."""
+    own = {job.shard_path(k).name for k in range(job.num_shards)}
+    return sorted(p for p in job.folder.glob("*.tar") if p.name not in own)
 
 
 def generate(
@@ -400,6 +413,7 @@ def _generate_locked(job: Job, selected: list[int], workers: int, lp_threads: in
     with manifest_lock(job.folder):
         manifest = write_manifest(job)
     manifest["_elapsed_s"] = time.perf_counter() - start
+    manifest["_strangers"] = [str(p) for p in strangers(job)]
     manifest["_generated"] = len(indices)
     return manifest
 
