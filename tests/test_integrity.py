@@ -577,3 +577,30 @@ def test_a_generate_rerun_mends_or_names_what_verify_reports(tmp_path, damage, c
         assert (folder / "stray.tar").exists()
         (folder / "stray.tar").unlink()
     assert verify(tmp_path).ok, verify(tmp_path).problems
+
+
+def test_a_full_disk_while_checkpointing_is_one_error_and_the_last_checkpoint_stays(tiny_data, tmp_path, monkeypatch,
+                                                                                    capsys):  # fmt: skip
+    """torch reports a full disk as a RuntimeError: it becomes ENOSPC naming the checkpoint folder (the command's
+    one "disk full" line), the half-written folder is removed, the last whole checkpoint is kept, and the same
+    run resumes from it once there is room."""
+    import errno
+
+    from activescene.train import checkpoint
+
+    run = tmp_path / "run"
+    train(tiny_run_config(tiny_data, updates=1, checkpoint_every=1), run, progress=False)
+    real = torch.save
+
+    def full(*args, **kwargs):
+        raise RuntimeError("[enforce fail at inline_container.cc:626] . PytorchStreamWriter failed writing file "
+                           "data/0: file write failed")  # fmt: skip
+
+    monkeypatch.setattr(checkpoint.torch, "save", full)
+    with pytest.raises(OSError) as caught:
+        train(tiny_run_config(tiny_data, updates=2, checkpoint_every=1), run, resume=True, progress=False)
+    assert caught.value.errno == errno.ENOSPC and "checkpoint.tmp" in caught.value.filename
+    assert find_checkpoint(run)[1] == 1 and not (run / "checkpoint.tmp").exists()
+    monkeypatch.setattr(checkpoint.torch, "save", real)
+    train(tiny_run_config(tiny_data, updates=2, checkpoint_every=1), run, resume=True, progress=False)
+    assert find_checkpoint(run)[1] == 2

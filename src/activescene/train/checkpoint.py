@@ -43,6 +43,21 @@ from activescene.train.config import RunConfig, dump_run_config
 STATE = "state.pt"
 
 
+def disk_error(exc: BaseException, where: Path) -> BaseException:
+    """torch and safetensors report a full disk as a RuntimeError (or their own error) naming no errno: as an
+    ``OSError(ENOSPC)`` naming ``where``, so the command says "disk full" in one line; anything else as it was."""
+    import errno
+
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return exc
+    text = str(exc).lower()
+    if "no space left" in text or "enospc" in text or "file write failed" in text:
+        return OSError(errno.ENOSPC, "No space left on device", str(where))
+    if "quota" in text:
+        return OSError(errno.EDQUOT, "Disk quota exceeded", str(where))
+    return exc
+
+
 def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: int, elapsed_s: float = 0.0) -> Path:
     """Write the checkpoint of ``step`` (and the run's wall-clock seconds so far, ``elapsed_s``) and swap it in."""
     final, tmp, old = (run / name for name in FOLDERS)
@@ -56,8 +71,12 @@ def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: in
         "torch_rng": torch.get_rng_state(),
         "elapsed_s": float(elapsed_s),
     }
-    torch.save(state, tmp / STATE)
-    save_model(model, tmp, extra=(STATE,), step=step)  # checksums.json last: its presence means complete
+    try:
+        torch.save(state, tmp / STATE)
+        save_model(model, tmp, extra=(STATE,), step=step)  # checksums.json last: its presence means complete
+    except Exception as exc:  # torch: RuntimeError; safetensors: its own error
+        shutil.rmtree(tmp, ignore_errors=True)  # the last whole checkpoint stays as it was
+        raise disk_error(exc, tmp) from exc
     shutil.rmtree(old, ignore_errors=True)
     if final.exists():
         final.rename(old)
