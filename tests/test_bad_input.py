@@ -57,6 +57,7 @@ CASES: dict[str, Case] = {
         ["evaluate", "{run}", "--data", "{data}/occluded/test", "--part", "val"],
         "--part val: {data}/occluded/test is one part already",
     ),  # fmt: skip
+    "gen out in proc": Case(gen(out="/proc/activescene-x"), "cannot make this folder"),
     # counts with an upper bound
     "train updates 1e12": Case(train_args("train.updates=1000000000000"), "train.updates: at most 100000000"),
     "active episodes 1e9": Case(

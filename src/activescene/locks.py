@@ -50,8 +50,8 @@ def make_folder(folder: Path | str, create: bool = True) -> Path:
     except (FileExistsError, NotADirectoryError):
         blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), folder)
         raise ConfigError(f"{folder}: cannot make this folder, {blocker} is a file") from None
-    except PermissionError as exc:
-        raise ConfigError(f"{folder}: cannot make this folder ({exc.strerror})") from None
+    except OSError as exc:  # permission, a read-only or special file system (/proc), a name too long
+        raise ConfigError(f"{folder}: cannot make this folder ({exc.strerror or exc})") from None
     return folder
 
 
