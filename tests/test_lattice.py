@@ -430,3 +430,48 @@ def test_review_faults_are_refused_or_fixed(small_lattice_part, tmp_path, capsys
     assert not (tmp_path / "ring").exists()
     with pytest.raises(ConfigError, match="min_pixels"):
         Recognition(min_pixels=0)
+
+
+def test_seek_env_replays_the_lattice_and_rewards_the_answers_change(small_lattice_part):
+    """activescene/Seek-v0: Gymnasium's checker passes; a move goes where the move table says; the rewards of an
+    episode sum to its last success minus its first; a pinned query that is absent is 'present: False'; bad
+    options and actions are refused in one line."""
+    import gymnasium as gym
+    import torch
+    from gymnasium.utils.env_checker import check_env
+
+    import activescene.active  # noqa: F401 - registers the environments
+    from activescene.active.seek_env import SeekEnv
+    from activescene.config import from_dict
+    from activescene.models import ModelConfig, build_model
+    from activescene.query import Model
+    from conftest import tiny_model
+
+    torch.manual_seed(0)
+    net = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free", odometry=True)))
+    model = Model(net, "tiny")
+    env = SeekEnv(small_lattice_part, model, frames=3)
+    check_env(env, skip_render_check=True)
+    table = move_table(SMALL)
+    obs, info = env.reset(seed=0, options={"scene": 1, "start": 5})
+    assert obs["image"].dtype == np.uint8 and obs["image"].shape == (4, 32, 32) and info["view"] == 5
+    first, total = info["success"], 0.0
+    for move in (1, 5):
+        obs, reward, terminated, truncated, info = env.step(move)
+        assert info["view"] == table[5 if move == 1 else table[5, 1], move]
+        total += reward
+    assert truncated and not terminated and total == pytest.approx(info["success"] - first)
+    meta = env.index.read(0).meta
+    absent = next(c for c in range(35) if c not in {o["class"] for o in meta["objects"]})
+    from activescene.scene.world import class_name
+
+    _, info = env.reset(options={"scene": 0, "query": class_name(absent)})
+    assert info["present"] is False
+    with pytest.raises(ConfigError, match="options\\['query'\\]: expected \\(shape, colour\\) names"):
+        env.reset(options={"query": ("sphere", "red")})
+    with pytest.raises(ConfigError, match="not an option of this environment"):
+        env.reset(options={"target": 1})
+    with pytest.raises(ConfigError, match="is not in the action space"):
+        env.step(True)
+    made = gym.make("activescene/Seek-v0", data=small_lattice_part, model=model)
+    assert made.spec.max_episode_steps == 3

@@ -16,6 +16,9 @@ VECTOR_IDS = {"activescene/ActiveView-v0": "activescene.active.env:ActiveViewVec
 """``gym.make_vec(ID, num_envs=N, vectorization_mode="vector_entry_point", ...)``: N episodes, one batched model
 call per step."""
 
+SEEK_STEPS = 3
+"""Steps of a ``Seek-v0`` episode (``seek_env.SEEK_FRAMES`` - 1)."""
+
 EPISODE_STEPS = EPISODE_FRAMES - 1
 """Steps of a default episode (14 frames: the reset frame and 13 moves); ``gym.make`` wraps the environment in a
 ``TimeLimit`` of this many steps. With ``frames=F`` pass ``max_episode_steps=F - 1`` too."""
@@ -29,3 +32,6 @@ def register_environments() -> None:
         if env_id not in gym.registry:
             vector = VECTOR_IDS.get(env_id)
             gym.register(id=env_id, entry_point=entry, max_episode_steps=EPISODE_STEPS, vector_entry_point=vector)
+    if "activescene/Seek-v0" not in gym.registry:  # find a queried object on a lattice part: 4 frames, 3 moves
+        gym.register(id="activescene/Seek-v0", entry_point="activescene.active.seek_env:SeekEnv",
+                     max_episode_steps=SEEK_STEPS)  # fmt: skip

@@ -1,0 +1,140 @@
+"""``activescene/Seek-v0``: find a queried object on a lattice part, a move at a time (docs/active.md).
+
+Each episode draws a scene of the part, a start view and a query (shape, colour): with probability
+``PRESENT_SHARE`` one of the scene's objects, else a class the scene lacks (uniform among them, so over the
+scenes every class is as likely to be present when asked for). The agent moves on the lattice
+(``scene.lattice.LATTICE_MOVES``, a ``Discrete(7)`` action); the scene model watches each view it reaches, told
+the agent's motion with its own odometry error, and answers the query after every frame (the query API's
+``position_of``, placed in the room by its own pose estimate). The reward is the change of the answer's
+success (right presence and, if present, within ``SEEK_RADIUS``), so an episode's rewards sum to its final
+success minus its first frame's. Frames replay the stored views: nothing is rendered.
+
+Observation: ``{"image": (4, H, W) uint8`` (RGB and the encoded depth, the network's input times 255, as
+``ActiveView-v0``'s ``observation="image"``), ``"query": (2,)`` (shape index, colour index)``}``. ``info``: the
+view, the model's ``answer`` (room x, y, or None: not there), ``success``, and ``present`` (whether the query
+is in the room, for analysis; never an observation). ``reset(options=...)`` takes ``scene``, ``start`` and
+``query`` (``(shape, colour)`` names) to pin them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from activescene.active.env import checked_options, whole
+from activescene.active.register import SEEK_STEPS
+from activescene.active.tasks import PRESENT_SHARE, SEEK_RADIUS
+from activescene.data.clips import SceneIndex, frames_to_input, odometry_error, planar_motion
+from activescene.errors import ConfigError
+from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_table
+from activescene.scene.world import COLORS, NUM_CLASSES, SHAPES, class_index, class_name
+
+SEEK_FRAMES = SEEK_STEPS + 1
+"""Frames of a ``Seek-v0`` episode by default: the start and 3 moves (the gate's budget)."""
+
+
+class SeekEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, data: str | Path, model, frames: int = SEEK_FRAMES, device: str = "cpu",
+                 render_mode: str | None = None, cache_scenes: bool = False) -> None:  # fmt: skip
+        from activescene.query import Model, load_model
+
+        self.frames = whole("frames", frames, 1)
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
+        self.render_mode = render_mode
+        self.model = model if isinstance(model, Model) else load_model(model, device)
+        self.index = SceneIndex(data, cache=cache_scenes)
+        first = self.index.read(0)
+        self.table = move_table(lattice_camera(first.meta))  # a lattice part, or a ConfigError naming the scene
+        self.model.config.input_spec().check_part(data, lambda: first)
+        _, height, width = first.rgb.shape[:3]
+        self.observation_space = spaces.Dict({
+            "image": spaces.Box(0, 255, (4, height, width), np.uint8),
+            "query": spaces.MultiDiscrete([len(SHAPES), len(COLORS)]),
+        })  # fmt: skip
+        self.action_space = spaces.Discrete(len(LATTICE_MOVES))
+        self._record = None
+
+    # -- the episode ----------------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = checked_options(options, ("scene", "start", "query"))
+        rng = self.np_random
+        scene = options.get("scene")
+        scene = int(rng.integers(len(self.index))) if scene is None else whole("options['scene']", scene)
+        if not 0 <= scene < len(self.index):
+            raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
+        self._record = self.index.read(scene)
+        views = len(self.table)
+        start = options.get("start")
+        self.view = int(rng.integers(views)) if start is None else whole("options['start']", start, None) % views
+        self.query, self.target = self._draw_query(options.get("query"), rng)
+        self.t, self.seen = 0, self.model.observe()
+        self.pose = self._pose(self.view)
+        self.success = self._watch(np.zeros(3))
+        return self._observation(), self._info()
+
+    def step(self, action):
+        if self._record is None:
+            raise RuntimeError("call reset() before step()")
+        if self.t >= self.frames - 1:
+            raise RuntimeError(f"the episode is over after {self.frames} frames; call reset()")
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
+            raise ConfigError(f"action {action!r} is not in the action space {self.action_space}")
+        self.view = int(self.table[self.view, int(action)])
+        before, self.pose = self.pose, self._pose(self.view)
+        motion = odometry_error(planar_motion(before, self.pose), self.np_random, self.model.config.motion_noise())
+        self.t += 1
+        old = self.success
+        self.success = self._watch(motion)
+        return self._observation(), self.success - old, False, self.t >= self.frames - 1, self._info()
+
+    def render(self):
+        return self._record.rgb[self.view] if self.render_mode == "rgb_array" and self._record is not None else None
+
+    # -- parts ----------------------------------------------------------------------------------------------------
+    def _draw_query(self, given, rng) -> tuple[tuple[str, str], int | None]:
+        objects = self._record.meta["objects"]
+        if given is not None:
+            try:
+                shape, colour = given
+                index = class_index(shape, colour)
+            except (TypeError, ValueError, KeyError):
+                raise ConfigError(f"options['query']: expected (shape, colour) names, got {given!r}") from None
+            target = next((n for n, o in enumerate(objects) if o["class"] == index), None)
+            return (shape, colour), target
+        if rng.random() < PRESENT_SHARE:
+            target = int(rng.integers(len(objects)))
+            return (objects[target]["shape"], objects[target]["color"]), target
+        absent = sorted(set(range(NUM_CLASSES)) - {o["class"] for o in objects})
+        return class_name(int(absent[int(rng.integers(len(absent)))])), None
+
+    def _pose(self, view: int) -> tuple[float, float, float]:
+        x, y, _, heading, _ = self._record.meta["camera"]["poses"][view]
+        return float(x), float(y), float(np.radians(heading))
+
+    def _watch(self, motion: np.ndarray) -> float:
+        odo = self.model.config.scene_map.odometry
+        self.seen.perceive(self._record.rgb[self.view], self._record.depth[self.view], motion if odo else None)
+        found = self.seen.position_of(*self.query)
+        self.answer = None if found is None else tuple(float(v) for v in self.seen.to_room(found.position)[:2])
+        if self.target is None or self.answer is None:
+            return float(self.target is None and self.answer is None)
+        truth = np.asarray(self._record.meta["objects"][self.target]["position"][:2])
+        return float(np.linalg.norm(np.asarray(self.answer) - truth) <= SEEK_RADIUS)
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        r = self._record
+        frame = frames_to_input(r.rgb[self.view][None], r.depth[self.view][None], self.model.config.depth_scale)[0]
+        image = np.clip(np.round(frame * 255.0), 0, 255).astype(np.uint8)
+        return {"image": image, "query": np.array([SHAPES.index(self.query[0]), COLORS.index(self.query[1])])}
+
+    def _info(self) -> dict[str, Any]:
+        return {"view": self.view, "frame": self.t + 1, "answer": self.answer, "success": self.success,
+                "present": self.target is not None}  # fmt: skip
