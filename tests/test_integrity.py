@@ -550,7 +550,7 @@ def test_a_corrupt_newest_checkpoint_is_named_and_kept(trained, capsys):
     assert result.step == 3 and not (trained / "checkpoint.tmp").exists()
 
 
-@pytest.mark.parametrize("damage", ["swapped", "duplicated", "orphan"])
+@pytest.mark.parametrize("damage", ["swapped", "duplicated", "orphan", "first index"])
 def test_a_generate_rerun_mends_or_names_what_verify_reports(tmp_path, damage, capsys):
     """Two shards swapped (each with its own sidecar) or one copied over the other are made again by a rerun, so
     verify then passes; a shard that is no shard of the part is never removed, and the rerun says so and exits 1."""
@@ -567,9 +567,12 @@ def test_a_generate_rerun_mends_or_names_what_verify_reports(tmp_path, damage, c
             x.rename(tmp_path / "t"), y.rename(x), (tmp_path / "t").rename(y)
     elif damage == "duplicated":
         shutil.copyfile(a, b), shutil.copyfile(a.with_suffix(".json"), b.with_suffix(".json"))
+    elif damage == "first index":
+        record = json.loads(a.with_suffix(".json").read_text())
+        a.with_suffix(".json").write_text(json.dumps({**record, "first_index": 2}))
     else:
         shutil.copyfile(a, folder / "stray.tar")
-    assert not verify(tmp_path).ok
+    assert not verify(tmp_path).ok or damage == "first index"  # (the manifest keeps the right index: verify passes)
     capsys.readouterr()
     assert main(argv) == (1 if damage == "orphan" else 0)
     if damage == "orphan":

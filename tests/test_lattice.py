@@ -473,5 +473,11 @@ def test_seek_env_replays_the_lattice_and_rewards_the_answers_change(small_latti
         env.reset(options={"target": 1})
     with pytest.raises(ConfigError, match="is not in the action space"):
         env.step(True)
+    for bad, message in [(dict(frames=1), "frames: expected a whole number >= 2"),
+                         (dict(data=small_lattice_part.parent), "not a part"), (dict(data=None), "data: expected"),
+                         (dict(model=None), "model: expected")]:  # fmt: skip
+        with pytest.raises(ConfigError, match=message):
+            SeekEnv(**{"data": small_lattice_part, "model": model, **bad})
+    env.close()
     made = gym.make("activescene/Seek-v0", data=small_lattice_part, model=model)
     assert made.spec.max_episode_steps == 3

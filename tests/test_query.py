@@ -359,6 +359,12 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path, monkeypatch
     shutil.copytree(again, tmp_path / "bundled" / ".tiny.new")  # a killed bundle's leftover
     monkeypatch.setattr(io, "BUNDLED", tmp_path / "bundled")
     assert io.bundled_names() == ["tiny"]
+    # killed between its two renames: the old one, aside, is still the model of that name, and guarded
+    again.rename(tmp_path / "bundled" / ".tiny.old")
+    assert io.bundled_names() == ["tiny"] and io.bundled_path("tiny").name == ".tiny.old"
+    assert load("tiny").model.config == load(run).model.config
+    with pytest.raises(ConfigError, match="already holds a bundled model"):
+        bundle(run, "tiny", root=tmp_path / "bundled")
 
 
 def test_a_task_may_spell_colour_either_way_and_a_broken_one_is_named(tiny_data):

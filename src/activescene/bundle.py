@@ -13,9 +13,12 @@ when a better run lands is that one command (and a commit).
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import socket
 import subprocess
+import time
 from pathlib import Path
 
 from activescene.errors import ConfigError
@@ -75,7 +78,8 @@ def bundle(
 
 
 def _refuse_existing(folder: Path, name: str, force: bool) -> None:
-    if folder.exists() and not force:
+    aside = folder.with_name(f".{folder.name}.old")  # a bundle killed between its renames: the old one is here
+    if (folder.exists() or aside.exists()) and not force:
         raise ConfigError(f"bundle name {name!r}: {folder} already holds a bundled model; pass --force to replace "
                           "it (it is what load_model gives every user), or choose another --name")  # fmt: skip
 
@@ -98,6 +102,11 @@ def bundle_lock(folder: Path):
             except BlockingIOError:
                 raise FolderBusyError(f"bundle {folder.name!r}: another bundle of this name is being written "
                                       f"({_holder(handle)}); wait for it") from None  # fmt: skip
+            handle.seek(0)
+            handle.truncate()
+            handle.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
+                                     "command": "bundle"}))  # fmt: skip
+            handle.flush()
             yield
         finally:
             handle.close()
@@ -118,7 +127,7 @@ def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:
     run = Path(run)
     found = find_checkpoint(run)
     if found is None:
-        raise ConfigError(f"{run}: no checkpoint to bundle")
+        raise ConfigError(f"{run}: no checkpoint to bundle (bundle takes a training run folder, RUN/checkpoint/)")
     source, step = found
     load(source)  # verified and loadable before anything is copied
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:

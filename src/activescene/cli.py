@@ -143,11 +143,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
         args.out, args.split, args.part, args.scenes, config, args.seed, args.workers, args.shards, not args.quiet
     )
     print(_summary(manifest))
-    for stranger in manifest.get("_strangers", []):
-        print(f"warning: {stranger}: a shard that is no shard of this part (verify reports it); move it away",
-              file=sys.stderr)  # fmt: skip
+    strangers = _warn_strangers(manifest)
     print(f"wrote {Path(args.out) / args.split / args.part}")
-    return 1 if manifest.get("_strangers") else 0
+    return 1 if strangers else 0
 
 
 def cmd_generate_suite(args: argparse.Namespace) -> int:
@@ -161,6 +159,7 @@ def cmd_generate_suite(args: argparse.Namespace) -> int:
         for part, count in counts.items():
             if count:
                 plan_part(args.out, split, part, count, config, args.seed, args.workers, args.shards, f"--{part}")
+    strangers = 0
     for split in ("clear", "occluded"):
         for part, count in (("train", args.train), ("val", args.val), ("test", args.test)):
             if count == 0:
@@ -169,8 +168,17 @@ def cmd_generate_suite(args: argparse.Namespace) -> int:
                 args.out, split, part, count, config, args.seed, args.workers, args.shards, not args.quiet
             )
             print(_summary(manifest))
+            strangers += _warn_strangers(manifest)
     print(f"wrote {args.out}")
-    return 0
+    return 1 if strangers else 0
+
+
+def _warn_strangers(manifest: dict) -> int:
+    """Warn of each ``.tar`` in a part's folder that is no shard of it (never removed); how many."""
+    for stranger in manifest.get("_strangers", []):
+        print(f"warning: {stranger}: a shard that is no shard of this part (verify reports it); move it away",
+              file=sys.stderr)  # fmt: skip
+    return len(manifest.get("_strangers", []))
 
 
 def cmd_verify(args: argparse.Namespace) -> int:

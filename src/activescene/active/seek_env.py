@@ -13,7 +13,8 @@ Observation: ``{"image": (4, H, W) uint8`` (RGB and the encoded depth, the netwo
 ``ActiveView-v0``'s ``observation="image"``), ``"query": (2,)`` (shape index, colour index)``}``. ``info``: the
 view, the model's ``answer`` (room x, y, or None: not there), ``success``, and ``present`` (whether the query
 is in the room, for analysis; never an observation). ``reset(options=...)`` takes ``scene``, ``start`` and
-``query`` (``(shape, colour)`` names) to pin them.
+``query`` (``(shape, colour)`` names) to pin them. With ``gym.make(..., frames=F)`` pass
+``max_episode_steps=F - 1`` too (the registered limit is 3 steps).
 """
 
 from __future__ import annotations
@@ -42,9 +43,15 @@ class SeekEnv(gym.Env):
 
     def __init__(self, data: str | Path, model, frames: int = SEEK_FRAMES, device: str = "cpu",
                  render_mode: str | None = None, cache_scenes: bool = False) -> None:  # fmt: skip
+        from activescene.active.gate import check_one_part
         from activescene.query import Model, load_model
 
-        self.frames = whole("frames", frames, 1)
+        self.frames = whole("frames", frames, 2)  # the start and at least one move
+        if not isinstance(data, str | Path) or not str(data).strip():
+            raise ConfigError(f"data: expected the path of one lattice part, got {data!r}")
+        if not isinstance(model, Model | str | Path):
+            raise ConfigError(f"model: expected a bundled model's name, a run folder or a loaded Model, got {model!r}")
+        check_one_part(data)  # one part: a root of several would mix rigs, or train and val
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
         self.render_mode = render_mode
@@ -94,6 +101,9 @@ class SeekEnv(gym.Env):
         old = self.success
         self.success = self._watch(motion)
         return self._observation(), self.success - old, False, self.t >= self.frames - 1, self._info()
+
+    def close(self):
+        self.index.close()
 
     def render(self):
         return self._record.rgb[self.view] if self.render_mode == "rgb_array" and self._record is not None else None

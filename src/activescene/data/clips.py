@@ -357,6 +357,12 @@ class SceneIndex:
             if progress is not None:
                 progress(i + 1, len(self))
 
+    def close(self) -> None:
+        """Close the shard files kept open for reading (a later read opens them again)."""
+        for handle in self._files.values():
+            handle.close()
+        self._files = {}
+
     def _read(self, i: int) -> SceneRecord:
         if os.getpid() != self._pid:  # a DataLoader worker: open its own handles
             self._files, self._pid = {}, os.getpid()

@@ -295,16 +295,18 @@ def _shard_done(job: Job, k: int) -> bool:
         record = json.loads(sidecar.read_text())
         size, digest = record["bytes"], record["sha256"]
         keys = [s["key"] for s in record["samples"]]
+        placed = (record.get("first_index"), record.get("file"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
-        size = digest = keys = None
+        size = digest = keys = placed = None
     if size != tar.stat().st_size or digest != sha256_file(tar):
         print(f"{tar}: does not match its sidecar {sidecar.name}; making it again", file=sys.stderr)
         sidecar.unlink()
         return False
     expected = [scene_id(job.split, job.part, i) for i in job.shard_indices(k)]
-    if keys != expected:  # another shard's scenes under this name (swapped or copied): made again
-        print(f"{tar}: holds scenes {keys[:1] if keys else '?'}..., not shard {k}'s {expected[:1]}...; making it "
-              "again", file=sys.stderr)  # fmt: skip
+    where = (job.shard_indices(k).start, tar.name)
+    if keys != expected or placed != where:  # another shard's scenes or record under this name: made again
+        print(f"{tar}: its sidecar does not record shard {k} (scenes {expected[0]}..{expected[-1]}, first index "
+              f"{where[0]}); making it again", file=sys.stderr)  # fmt: skip
         sidecar.unlink()
         return False
     return True

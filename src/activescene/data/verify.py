@@ -258,7 +258,8 @@ def verify(path: Path | str, progress: bool = False) -> VerifyReport:
             if orphan.name not in listed:
                 report.problems.append(
                     f"{orphan}: shard not listed in {manifest_path} (a removed entry, or a shard of another run?); "
-                    "rerun the same generate command to rebuild the manifest"
+                    "move it away if it is no shard of this part, else rerun the same generate command to rebuild "
+                    "the manifest"
                 )
         camera = manifest["config"].get("scene", {}).get("camera") if isinstance(manifest["config"], dict) else None
         if not isinstance(camera, dict):

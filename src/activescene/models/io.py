@@ -79,14 +79,17 @@ BUNDLED = Path(__file__).parent / "bundled"
 
 
 def bundled_path(name: str) -> Path:
-    """The folder of a model bundled with the package (``activescene bundle``): ``models/bundled/NAME``."""
-    return BUNDLED / name
+    """The folder of a model bundled with the package (``activescene bundle``): ``models/bundled/NAME``, or, where
+    a ``bundle --force`` was killed between moving the old one aside and the new one in, the old one aside."""
+    path, aside = BUNDLED / name, BUNDLED / f".{name}.old"
+    return aside if not path.exists() and (aside / CONFIG).exists() else path
 
 
 def bundled_names() -> list[str]:
     """The models bundled with the package, by name."""
-    return sorted(p.name for p in BUNDLED.iterdir() if (p / CONFIG).exists() and p.name[:1].isalnum()
-                  and "." not in p.name)  # a bundle's work folders (.NAME.new, .NAME.old) are no models  # fmt: skip
+    names = {p.name for p in BUNDLED.iterdir() if (p / CONFIG).exists() and p.name[:1].isalnum() and "." not in p.name}
+    names |= {p.name[1:-4] for p in BUNDLED.glob(".*.old") if (p / CONFIG).exists()}  # kept aside by a killed bundle
+    return sorted(names)  # a bundle's work folders (.NAME.new) are no models
 
 
 def resolve(path: Path | str) -> Path:
