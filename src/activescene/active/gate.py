@@ -30,6 +30,7 @@ from activescene.active.explore import (
     viewing_views,
 )
 from activescene.active.tasks import (
+    DEFAULT_FRAMES,
     Recognition,
     census_recall,
     census_starts,
@@ -91,6 +92,47 @@ def check_one_part(part: Path | str) -> None:
     if not (part / "manifest.json").exists():
         raise ConfigError(f"--data {part}: not a part (no manifest.json); name one lattice part, e.g. "
                           "data/cluttered/cluttered/val")  # fmt: skip
+
+
+def checked_frames(task: str, episodes: int, frames: int | None) -> int:
+    """``frames`` (default the task's, ``tasks.DEFAULT_FRAMES``) once the task, the episode count and the budget
+    are checked."""
+    if task not in DEFAULT_FRAMES:
+        raise ConfigError(f"--task: expected seek or census, got {task!r}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise ConfigError(f"--episodes: expected 1 to {MAX_EPISODES}, got {episodes}")
+    frames = frames or DEFAULT_FRAMES[task]
+    check_budget(frames)
+    return frames
+
+
+def task_episodes(task: str, metas: list[dict], episodes: int, seed: int) -> tuple[list[Any], list[tuple[int, int]]]:
+    """(episodes, (scene, start view) of each): ``SeekEpisode`` for seek, the (scene, start) pairs for census."""
+    if task == "seek":
+        eps = seek_episodes(metas, episodes, seed)
+        return eps, [(e.scene, e.start) for e in eps]
+    starts = census_starts(metas, episodes, seed)
+    return starts, starts
+
+
+def reader_curve(task: str, episode: Any, recognised: np.ndarray, views: list[int]) -> np.ndarray:
+    """(frames,) the perfect reader's success (seek) or recall (census) after each frame along ``views``."""
+    return seek_success(recognised, episode, views) if task == "seek" else census_recall(recognised, views)
+
+
+def sequence_curves(task: str, episode: Any, recognised: np.ndarray, visited: np.ndarray) -> np.ndarray:
+    """(S, frames) ``reader_curve`` of every path ``visited`` (S, frames) at once."""
+    if task == "census":
+        return np.logical_or.accumulate(recognised[visited], axis=1).mean(axis=2)
+    if episode.target is None:
+        return np.ones(visited.shape)
+    return np.maximum.accumulate(recognised[visited, episode.target], axis=1).astype(np.float64)
+
+
+def sequence_scores(curves: np.ndarray) -> np.ndarray:
+    """What the oracle and the open-loop plan maximise over sequences (..., S, frames): the last frame's figure,
+    ties going to the earlier success."""
+    return curves[..., -1] + 1e-3 * curves.sum(axis=-1)
 
 
 def sequences(frames: int) -> np.ndarray:
@@ -189,34 +231,18 @@ def gate(part: Path | str, task: str, episodes: int = 2000, frames: int | None =
          recognition: Recognition | None = None, seed: int = 0, progress: bool = False) -> dict[str, Any]:  # fmt: skip
     """Score the oracle, the open-loop plan and every baseline on ``episodes`` episodes of a lattice part."""
     recognition = recognition or Recognition()
-    frames = frames or (4 if task == "seek" else 3)
-    if task not in ("seek", "census"):
-        raise ConfigError(f"--task: expected seek or census, got {task!r}")
-    if not 1 <= episodes <= MAX_EPISODES:
-        raise ConfigError(f"--episodes: expected 1 to {MAX_EPISODES}, got {episodes}")
-    check_budget(frames)
+    frames = checked_frames(task, episodes, frames)
     check_one_part(part)
     scenes, rays = load_scenes(part, episodes, recognition, keep_frames=task == "seek", progress=progress)
     table = move_table(lattice_camera(scenes[0].meta))
     distances = move_distances(table)
     seqs = sequences(frames)
-    metas = [s.meta for s in scenes]
-    if task == "seek":
-        eps: list[Any] = seek_episodes(metas, episodes, seed)
-        starts = [(e.scene, e.start) for e in eps]
-    else:
-        eps = starts = census_starts(metas, episodes, seed)
+    eps, starts = task_episodes(task, [s.meta for s in scenes], episodes, seed)
     curves: dict[str, np.ndarray] = {}
     all_seq = np.empty((episodes, len(seqs), frames))  # every sequence's curve per episode (oracle, plan)
     for i, (s, start) in enumerate(starts):
-        visited = paths(table, start, seqs)
-        rec = scenes[s].recognised
-        if task == "seek":
-            e = eps[i]
-            all_seq[i] = 1.0 if e.target is None else np.maximum.accumulate(rec[visited, e.target], axis=1)
-        else:
-            all_seq[i] = np.logical_or.accumulate(rec[visited], axis=1).mean(axis=2)
-    final = all_seq[:, :, -1] + 1e-3 * all_seq.sum(axis=2)  # ties: the earlier the better
+        all_seq[i] = sequence_curves(task, eps[i], scenes[s].recognised, paths(table, start, seqs))
+    final = sequence_scores(all_seq)
     curves["oracle"] = all_seq[np.arange(episodes), final.argmax(axis=1)]
     plan = int(final.mean(axis=0).argmax())
     curves["open-loop"] = all_seq[:, plan]
@@ -229,12 +255,9 @@ def gate(part: Path | str, task: str, episodes: int = 2000, frames: int | None =
             colour = eps[i].colour if task == "seek" else None
             views, moves = run_baseline(name, scenes[s], rays, table, distances, start, frames, recognition,
                                         colour, seed * 100003 + i)  # fmt: skip
-            rec = scenes[s].recognised
+            rows.append(reader_curve(task, eps[i], scenes[s].recognised, views))
             if task == "seek":
-                rows.append(seek_success(rec, eps[i], views))
-                spl_rows.append(spl(eps[i], rec, distances, views, moves))
-            else:
-                rows.append(census_recall(rec, views))
+                spl_rows.append(spl(eps[i], scenes[s].recognised, distances, views, moves))
         curves[name] = np.array(rows)
         if spl_rows:
             spls[name] = spl_rows
@@ -319,7 +342,7 @@ def write_gate(result: dict[str, Any], out: Path | str, name: str | None = None)
     from activescene.locks import make_folder
 
     out = make_folder(out)
-    default = 4 if result["task"] == "seek" else 3
+    default = DEFAULT_FRAMES[result["task"]]
     name = name or f"gate-{result['task']}" + ("" if result["frames"] == default else f"-{result['frames']}")
     paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
     atomic_write_json(paths[0], result)

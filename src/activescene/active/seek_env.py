@@ -28,7 +28,7 @@ from gymnasium import spaces
 
 from activescene.active.env import checked_options, whole
 from activescene.active.register import SEEK_STEPS
-from activescene.active.tasks import PRESENT_SHARE, SEEK_RADIUS
+from activescene.active.tasks import PRESENT_SHARE, answer_success, seek_answer
 from activescene.data.clips import SceneIndex, frames_to_input, odometry_error, planar_motion
 from activescene.errors import ConfigError
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_table
@@ -132,12 +132,8 @@ class SeekEnv(gym.Env):
     def _watch(self, motion: np.ndarray) -> float:
         odo = self.model.config.scene_map.odometry
         self.seen.perceive(self._record.rgb[self.view], self._record.depth[self.view], motion if odo else None)
-        found = self.seen.position_of(*self.query)
-        self.answer = None if found is None else tuple(float(v) for v in self.seen.to_room(found.position)[:2])
-        if self.target is None or self.answer is None:
-            return float(self.target is None and self.answer is None)
-        truth = np.asarray(self._record.meta["objects"][self.target]["position"][:2])
-        return float(np.linalg.norm(np.asarray(self.answer) - truth) <= SEEK_RADIUS)
+        self.answer = seek_answer(self.seen, *self.query)
+        return answer_success(self.answer, self._record.meta, self.target)
 
     def _observation(self) -> dict[str, np.ndarray]:
         r = self._record

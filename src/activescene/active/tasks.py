@@ -31,6 +31,8 @@ PRESENT_SHARE = 0.8
 SEEK_RADIUS = 0.3
 """A ``seek`` answer is right when it is within this distance of the target (metres)."""
 TASKS = ("census", "seek")
+DEFAULT_FRAMES = {"seek": 4, "census": 3}
+"""Each task's budget of frames (the gate's): seek after 4 frames, census after 3."""
 
 
 @dataclass(frozen=True)
@@ -144,6 +146,22 @@ def seek_success(recognised: np.ndarray, episode: SeekEpisode, views: list[int])
 def census_recall(recognised: np.ndarray, views: list[int]) -> np.ndarray:
     """(len(views),) float: the share of the scene's objects recognised in some frame so far."""
     return np.logical_or.accumulate(recognised[views], axis=0).mean(axis=1)
+
+
+def seek_answer(seen, shape: str, colour: str) -> tuple[float, float] | None:
+    """A query-API scene's answer to a seek query: the room position (x, y) of the object, placed by the model's
+    own pose estimate, or None (not there)."""
+    found = seen.position_of(shape, colour)
+    return None if found is None else tuple(float(v) for v in seen.to_room(found.position)[:2])
+
+
+def answer_success(answer: tuple[float, float] | None, meta: dict, target: int | None) -> float:
+    """1.0 when a seek answer is right: "not there" (None) for an absent query; for a present one a room position
+    (x, y) within ``SEEK_RADIUS`` of the target ``meta['objects'][target]``."""
+    if target is None or answer is None:
+        return float(target is None and answer is None)
+    truth = np.asarray(meta["objects"][target]["position"][:2])
+    return float(np.linalg.norm(np.asarray(answer) - truth) <= SEEK_RADIUS)
 
 
 def first_success(curve: np.ndarray) -> int | None:

@@ -33,27 +33,20 @@ from activescene.active.gate import (
     BASELINES,
     LatticeScene,
     check_one_part,
+    checked_frames,
     load_scenes,
     paths,
+    reader_curve,
     run_baseline,
+    sequence_curves,
+    sequence_scores,
     sequences,
+    task_episodes,
 )
-from activescene.active.tasks import (
-    SEEK_RADIUS,
-    Recognition,
-    SeekEpisode,
-    census_recall,
-    census_starts,
-    check_budget,
-    first_success,
-    seek_episodes,
-    seek_success,
-    spl,
-)
+from activescene.active.tasks import Recognition, SeekEpisode, answer_success, first_success, seek_answer, spl
 from activescene.data.clips import odometry
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
-from activescene.protocol import MAX_EPISODES
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_distances, move_table
 from activescene.scene.world import class_index
 
@@ -89,16 +82,8 @@ def perceive(model, scene: LatticeScene, views: list[int], rng: np.random.Genera
 
 def seek_answers(model, scene: LatticeScene, episode: SeekEpisode, views: list[int], rng) -> np.ndarray:
     """(len(views),) the model's seek success after each frame."""
-    out = []
-    for seen in perceive(model, scene, views, rng):
-        found = seen.position_of(episode.shape, episode.colour)
-        if episode.target is None or found is None:
-            out.append(float(episode.target is None and found is None))
-            continue
-        room = np.asarray(seen.to_room(found.position)[:2])
-        truth = np.asarray(scene.meta["objects"][episode.target]["position"][:2])
-        out.append(float(np.linalg.norm(room - truth) <= SEEK_RADIUS))
-    return np.array(out)
+    return np.array([answer_success(seek_answer(seen, episode.shape, episode.colour), scene.meta, episode.target)
+                     for seen in perceive(model, scene, views, rng)])  # fmt: skip
 
 
 def census_answers(model, scene: LatticeScene, views: list[int], rng) -> tuple[np.ndarray, np.ndarray]:
@@ -114,14 +99,7 @@ def census_answers(model, scene: LatticeScene, views: list[int], rng) -> tuple[n
 
 def _oracle_path(task, episode, scene, table, start, seqs) -> list[int]:
     visited = paths(table, start, seqs)
-    rec = scene.recognised
-    if task == "seek":
-        if episode.target is None:
-            return visited[0].tolist()
-        curves = np.maximum.accumulate(rec[visited, episode.target], axis=1).astype(float)
-    else:
-        curves = np.logical_or.accumulate(rec[visited], axis=1).mean(axis=2)
-    return visited[int((curves[:, -1] + 1e-3 * curves.sum(axis=1)).argmax())].tolist()
+    return visited[int(sequence_scores(sequence_curves(task, episode, scene.recognised, visited)).argmax())].tolist()
 
 
 def _path(policy, task, episode, scene, rays, table, distances, start, frames, seqs, recognition, seed):
@@ -148,12 +126,7 @@ def evaluate_lattice(
     """Score ``policies`` on ``episodes`` ``task`` episodes of the lattice part ``data`` by ``model``'s answers
     (a query-API ``Model``). ``reference``: the policy every other is compared with, paired (default
     ``info-gain``)."""
-    if task not in ("seek", "census"):
-        raise ConfigError(f"--task: expected seek or census, got {task!r}")
-    if not 1 <= episodes <= MAX_EPISODES:
-        raise ConfigError(f"--episodes: expected 1 to {MAX_EPISODES}, got {episodes}")
-    frames = frames or (4 if task == "seek" else 3)
-    check_budget(frames)
+    frames = checked_frames(task, episodes, frames)
     names = lattice_policies(task, policies)
     for name in names:
         if name.startswith("plan:") and len(name[5:].split(",")) != frames - 1:
@@ -168,21 +141,17 @@ def evaluate_lattice(
     scenes, rays = load_scenes(data, episodes, recognition, keep_frames=True)
     table = move_table(lattice_camera(scenes[0].meta))
     distances, seqs = move_distances(table), sequences(frames)
-    metas = [s.meta for s in scenes]
-    eps: list[Any] = seek_episodes(metas, episodes, seed) if task == "seek" else census_starts(metas, episodes, seed)
+    eps, starts = task_episodes(task, [s.meta for s in scenes], episodes, seed)
     runs = {n: {"curve": [], "reader": [], "views": [], "moves": [], "spl": [], "first": [], "precision": []}
             for n in names}  # fmt: skip
-    for i, e in enumerate(eps):
-        s, start = (e.scene, e.start) if task == "seek" else e
+    for i, (e, (s, start)) in enumerate(zip(eps, starts, strict=True)):
         scene = scenes[s]
         for name in names:
             views, moves = _path(name, task, e, scene, rays, table, distances, start, frames, seqs, recognition,
                                  seed * 100003 + i)  # fmt: skip
             rng = np.random.default_rng([seed, i, 17])  # every policy's odometry errors drawn alike
             run = runs[name]
-            reader = seek_success(scene.recognised, e, views) if task == "seek" else census_recall(
-                scene.recognised, views)  # fmt: skip
-            run["reader"].append(reader)
+            run["reader"].append(reader_curve(task, e, scene.recognised, views))
             if task == "seek":
                 curve = seek_answers(model, scene, e, views, rng)
                 run["spl"].append(spl(e, scene.recognised, distances, views, moves, curve))
