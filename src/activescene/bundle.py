@@ -13,12 +13,9 @@ when a better run lands is that one command (and a commit).
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
-import socket
 import subprocess
-import time
 from pathlib import Path
 
 from activescene.errors import ConfigError
@@ -87,31 +84,11 @@ def _refuse_existing(folder: Path, name: str, force: bool) -> None:
 def bundle_lock(folder: Path):
     """One ``bundle`` of a name at a time: an exclusive lock on ``.NAME.lock`` beside the bundle (the kernel drops
     it when the process dies); a second writer is refused, naming the holder."""
-    import contextlib
-    import fcntl
+    from activescene.locks import file_lock, make_folder
 
-    from activescene.locks import FolderBusyError, _holder, _open_lock, make_folder
-
-    @contextlib.contextmanager
-    def held():
-        make_folder(folder.parent)
-        handle = _open_lock(folder.parent / f".{folder.name}.lock")
-        try:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise FolderBusyError(f"bundle {folder.name!r}: another bundle of this name is being written "
-                                      f"({_holder(handle)}); wait for it") from None  # fmt: skip
-            handle.seek(0)
-            handle.truncate()
-            handle.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
-                                     "command": "bundle"}))  # fmt: skip
-            handle.flush()
-            yield
-        finally:
-            handle.close()
-
-    return held()
+    make_folder(folder.parent)
+    busy = f"bundle {folder.name!r}: another bundle of this name is being written ({{holder}}); wait for it"
+    return file_lock(folder.parent / f".{folder.name}.lock", busy)
 
 
 def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from activescene import __version__
 from activescene.errors import ActivesceneError, ConfigError
-from activescene.scene.types import PARTS
+from activescene.scene.types import PARTS, SPLITS
 
 
 def positive_int(text: str) -> int:
@@ -262,7 +262,6 @@ def cmd_bundle(args: argparse.Namespace) -> int:
 def cmd_few_shot(args: argparse.Namespace) -> int:
     from activescene.fewshot import few_shot, from_scratch, markdown_rows, task_from_spec
     from activescene.query import load_model
-    from activescene.scene.types import SPLITS
 
     if args.split not in SPLITS:
         raise ConfigError(f"--split: expected one of {SPLITS}, got {args.split!r}")
@@ -401,12 +400,10 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     run = Path(args.run)
     bundled = not run.exists() and bundled_path(str(args.run)).is_dir()
     out = args.out or (Path("runs") / str(args.run) / "eval-active" if bundled else run / "eval-active")
-    if result.get("rig") == "lattice" and not args.out:
-        out = out.parent / f"eval-{result['task']}"
-    if result.get("rig") == "lattice":
+    if rig == "lattice":
         from activescene.evaluate.lattice import write_lattice_report
 
-        paths = write_lattice_report(result, out)
+        paths = write_lattice_report(result, args.out or out.parent / f"eval-{result['task']}")
     else:
         paths = write_active_report(result, out)
     print(paths["md"].read_text())
@@ -508,7 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("generate", help="render one split/part of a dataset into tar shards (resumable)")
     _add_dataset_options(p)
-    p.add_argument("--split", required=True, choices=["clear", "occluded", "cluttered"],
+    p.add_argument("--split", required=True, choices=list(SPLITS),
                    help="the kind of scene: clear (objects alone), occluded (a wall slab among them) or cluttered "
                    "(occluders among objects spread over the room, seen from the lattice rig; docs/world.md)",
                    )  # fmt: skip

@@ -89,15 +89,26 @@ def folder_lock(folder: Path | str, what: str, shared: bool = False) -> Iterator
     """
     created = not Path(folder).exists()
     folder = make_folder(folder)
-    path = folder / LOCK_NAME
+    busy = f"{folder}: another writer holds this {what}: {{holder}}; wait for it or use another folder"
+    try:
+        with file_lock(folder / LOCK_NAME, busy, shared):
+            yield
+    finally:
+        if created:
+            _remove_if_empty(folder)
+
+
+@contextlib.contextmanager
+def file_lock(path: Path, busy: str, shared: bool = False) -> Iterator[None]:
+    """Hold an ``fcntl`` lock on the file ``path`` (created if missing, never through a link) for the ``with``
+    block; an exclusive holder writes who it is into it. Taken: ``FolderBusyError(busy)``, ``{holder}`` in
+    ``busy`` replaced by the holder."""
     handle = _open_lock(path)  # held for the whole block
     try:
         try:
             fcntl.flock(handle, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise FolderBusyError(
-                f"{folder}: another writer holds this {what}: {_holder(handle)}; wait for it or use another folder"
-            ) from None
+            raise FolderBusyError(busy.replace("{holder}", _holder(handle))) from None
         if not shared:
             handle.seek(0)
             handle.truncate()
@@ -107,8 +118,6 @@ def folder_lock(folder: Path | str, what: str, shared: bool = False) -> Iterator
         yield
     finally:
         handle.close()  # releases the lock
-        if created:
-            _remove_if_empty(folder)
 
 
 def _remove_if_empty(folder: Path) -> None:
