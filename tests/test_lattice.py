@@ -289,8 +289,9 @@ def test_training_clips_walk_the_lattice(small_lattice_part, tiny_data):
 
 
 class _Seen:
-    """A stand-in for the query API's scene: it 'finds' objects from its second frame on, at their true room
-    positions, and lists every object it was told about."""
+    """A stand-in for the query API's scene watching views 0, 1, 2, ...: it 'finds' objects from its second frame
+    on, at their true positions (``offset`` metres off along the room's x) in the latest view's ego frame, and
+    lists every object it was told about."""
 
     def __init__(self, meta, offset):
         self.meta, self.frames, self.offset = meta, 0, offset
@@ -303,12 +304,11 @@ class _Seen:
 
         for o in self.meta["objects"]:
             if (o["shape"], o["color"]) == (shape, colour) and self.frames >= 2:
-                x, y, z = o["position"]
-                return SceneObject(shape, colour, o["class"], (x + self.offset, y, z), 1.0)
+                base = np.asarray(self.meta["views"][self.frames - 1]["base_to_world"])
+                room = np.asarray(o["position"]) + [self.offset, 0.0, 0.0]
+                ego = base[:3, :3].T @ (room - base[:3, 3])
+                return SceneObject(shape, colour, o["class"], tuple(ego), 1.0)
         return None
-
-    def to_room(self, position):
-        return tuple(position)
 
     def objects(self):
         from activescene.query import SceneObject
@@ -481,3 +481,160 @@ def test_seek_env_replays_the_lattice_and_rewards_the_answers_change(small_latti
     env.close()
     made = gym.make("activescene/Seek-v0", data=small_lattice_part, model=model)
     assert made.spec.max_episode_steps == 3
+
+
+# -- the learned seek policy (active.greedy) --------------------------------------------------------------------------
+def test_greedy_teacher_utility_by_hand():
+    """A move's utility is the best view quality still reachable after it: over the views taken, and every view
+    within the moves left of the move's view (it can be reached and stayed at)."""
+    from activescene.active.greedy import move_utility
+
+    # four views on a line 0 - 1 - 2 - 3 (one move apart); only view 3 shows the target, half well
+    distances = np.abs(np.subtract.outer(np.arange(4), np.arange(4)))
+    quality = np.array([0.0, 0.0, 0.0, 0.5])
+    nxt = np.array([0, 1, 0, 1, 0, 0, 0])  # from view 0: stay, or step to 1
+    assert move_utility(quality, distances, nxt, [0], 2).tolist() == [0.0, 0.5, 0.0, 0.5, 0.0, 0.0, 0.0]
+    assert move_utility(quality, distances, nxt, [0], 1).tolist() == [0.0] * 7  # 3 is out of reach either way
+    seen = np.array([0.0, 0.0, 0.0, 0.5])
+    assert move_utility(seen, distances, nxt, [3, 0], 0).tolist() == [0.5] * 7  # already seen: nothing to gain
+
+
+def test_greedy_teacher_finds_what_the_oracle_finds(small_lattice_part, monkeypatch):
+    """Without its exploration moves the teacher recognises the target in every present episode where the exact
+    oracle over all move sequences does (quality > 0 exactly where the rule recognises), and its features are
+    finite numbers of the advertised width."""
+    import torch
+
+    import activescene.active.greedy as greedy
+    from activescene.active.gate import load_scenes, sequence_curves
+    from activescene.config import from_dict
+    from activescene.models import ModelConfig, build_model
+    from activescene.query import Model
+    from conftest import tiny_model
+
+    monkeypatch.setattr(greedy, "EXPLORE", 0.0)
+    torch.manual_seed(0)
+    net = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free", odometry=True)))
+    model, rec = Model(net, "tiny"), Recognition(min_pixels=5)
+    scenes, rays = load_scenes(small_lattice_part, 3, rec, keep_frames=True)
+    table = move_table(SMALL)
+    distances = move_distances(table)
+    episodes = [e for e in seek_episodes([s.meta for s in scenes], 24, 0) if e.present]
+    rng = np.random.default_rng(0)
+    for i, e in enumerate(episodes):
+        scene = scenes[e.scene]
+        oracle = sequence_curves("seek", e, scene.recognised, paths(table, e.start, sequences(3)))[:, -1].max()
+        watch, data = greedy.run_episode(model, None, scene, rays, table, distances, e, 3, rec, [0, i], rng, True)
+        assert len(watch.views) == 3 and len(watch.success) == 3
+        assert bool(scene.recognised[watch.views, e.target].any()) == bool(oracle), i
+        for features, utility in data:
+            assert features.shape == (7, len(greedy.FEATURES["seek"])) and np.isfinite(features).all()
+            assert utility.shape == (7,) and np.ptp(utility) > 0
+
+
+def test_greedy_census_teacher_reaches_the_best_sequence(small_lattice_part, monkeypatch):
+    """census's teacher acts on the exact value to go, so without exploration its episode ends at the best mean
+    view quality of every move sequence (brute force), and its utilities by hand on a two-view toy."""
+    import torch
+
+    import activescene.active.greedy as greedy
+    from activescene.active.gate import load_scenes
+    from activescene.config import from_dict
+    from activescene.models import ModelConfig, build_model
+    from activescene.query import Model
+    from conftest import tiny_model
+
+    toy = np.array([[0, 1, 0, 0, 0, 0, 0], [1] * 7])  # view 0 stays or goes forward to 1; 1 stays
+    quality = np.array([[0.5, 0.0], [0.0, 1.0]])  # view 0 shows object 0 half, view 1 object 1 fully
+    assert greedy.census_utility(quality, toy, toy[0], [0], 0).tolist() == [0.25, 0.75, 0.25, 0.25, 0.25, 0.25, 0.25]
+    monkeypatch.setattr(greedy, "EXPLORE", 0.0)
+    torch.manual_seed(0)
+    net = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free", odometry=True)))
+    model, rec = Model(net, "tiny"), Recognition(min_pixels=5)
+    scenes, rays = load_scenes(small_lattice_part, 3, rec, keep_frames=True)
+    table = move_table(SMALL)
+    distances = move_distances(table)
+    rng = np.random.default_rng(0)
+    for i, start in enumerate((0, 5, 11)):
+        scene = scenes[i]
+        q = greedy.view_quality(scene)
+        best = q[paths(table, start, sequences(3))].max(axis=1).mean(axis=1).max()
+        watch, _ = greedy.run_episode(model, None, scene, rays, table, distances, (i, start), 3, rec, [0, i], rng)
+        assert q[watch.views].max(axis=0).mean() == pytest.approx(best)
+        assert len(watch.success) == 3 and all(0.0 <= r <= 1.0 for r in watch.success)
+
+
+def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part, tmp_path, capsys):
+    """train-greedy on a tiny model: every round recorded, a rerun resumes to the same weights (and a fresh run
+    makes the same bytes), the record
+    checks its weights (a flipped byte is refused), evaluate-active runs it as ``greedy`` beside the baselines,
+    and asking a model without one for greedy is one line."""
+    import torch
+
+    from activescene.active.greedy import file_stem, load_scorer
+    from activescene.cli import main
+    from activescene.config import from_dict
+    from activescene.errors import CheckpointError
+    from activescene.models import ModelConfig, build_model
+    from activescene.models.io import save_model
+    from conftest import tiny_model
+
+    STEM = file_stem("seek")
+    torch.manual_seed(0)
+    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free",
+                                                             odometry=True))), tmp_path / "model")  # fmt: skip
+    part = str(small_lattice_part)
+    args = ["train-greedy", str(tmp_path / "model"), "--data", part, "--val", part, "--out", str(tmp_path / "p"),
+            "--rounds", "2", "--episodes", "8", "--scenes", "3", "--val-episodes", "3", "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    record = json.loads((tmp_path / "p" / f"{STEM}.json").read_text())
+    assert [r["round"] for r in record["rounds"]] == [0, 1] and record["policy"] == "greedy"
+    first = (tmp_path / "p" / f"{STEM}.safetensors").read_bytes()
+    (tmp_path / "p" / f"{STEM}.safetensors").unlink()
+    assert main(args) == 0  # both rounds done: the chosen scorer is rewritten from their files, the same
+    assert (tmp_path / "p" / f"{STEM}.safetensors").read_bytes() == first
+    again = [*args[:6], "--out", str(tmp_path / "p2"), *args[8:]]
+    assert main(again) == 0 and (tmp_path / "p2" / f"{STEM}.safetensors").read_bytes() == first  # reproducible
+    scorer, _ = load_scorer(tmp_path / "p")
+    for name in (f"{STEM}.safetensors", f"{STEM}.json"):
+        (tmp_path / "m2").mkdir(exist_ok=True)
+        (tmp_path / "m2" / name).write_bytes((tmp_path / "p" / name).read_bytes())
+    weights = tmp_path / "m2" / f"{STEM}.safetensors"
+    raw = bytearray(weights.read_bytes())
+    raw[-3] ^= 1
+    weights.write_bytes(bytes(raw))
+    with pytest.raises(CheckpointError, match="does not match its SHA-256"):
+        load_scorer(tmp_path / "m2")
+    for name in (f"{STEM}.safetensors", f"{STEM}.json"):  # the policy beside the model: greedy runs
+        (tmp_path / "model" / name).write_bytes((tmp_path / "p" / name).read_bytes())
+    out = tmp_path / "eval"
+    assert main(["evaluate-active", str(tmp_path / "model"), "--data", part, "--task", "seek", "--episodes", "4",
+                 "--frames", "3", "--bootstrap", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    result = json.loads((out / "active.json").read_text())
+    assert {"greedy", "info-gain", "query", "oracle-reader"} <= set(result["policies"])
+    assert result["policies"]["greedy"]["uses_truth"] is False
+    census = ["train-greedy", str(tmp_path / "model"), "--task", "census", "--data", part, "--val", part,
+              "--rounds", "1", "--episodes", "4", "--scenes", "3", "--val-episodes", "2", "--quiet"]  # fmt: skip
+    assert main(census) == 0 and (tmp_path / "model" / f"{file_stem('census')}.json").exists()
+    assert main(["evaluate-active", str(tmp_path / "model"), "--data", part, "--task", "census", "--episodes", "3",
+                 "--bootstrap", "20", "--out", str(tmp_path / "eval-c"), "--quiet"]) == 0  # fmt: skip
+    assert "greedy" in json.loads((tmp_path / "eval-c" / "active.json").read_text())["policies"]
+    capsys.readouterr()
+    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free"))),
+               tmp_path / "bare")  # fmt: skip
+    assert main(["evaluate-active", str(tmp_path / "bare"), "--data", part, "--task", "seek", "--episodes", "2",
+                 "--frames", "3", "--policies", "greedy"]) == 2  # fmt: skip
+    assert "carries no learned seek policy" in capsys.readouterr().err
+
+
+def test_greedy_scorer_fit_lowers_its_loss():
+    """The scorer's regression: on utilities that are a function of one feature, full-batch Adam brings the MSE
+    well below what predicting their mean gives."""
+    from activescene.active.greedy import FEATURES, Scorer, fit
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(size=(64, 7, len(FEATURES["seek"]))).astype(np.float32)
+    y = (x[..., 8] > 0.5).astype(np.float32)  # info_gain above a level
+    scorer = Scorer(x.shape[-1], 16)
+    loss = fit(scorer, x, y, epochs=300, lr=1e-2, seed=0)
+    assert loss < 0.25 * float(((y - y.mean()) ** 2).mean())

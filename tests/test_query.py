@@ -347,8 +347,14 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path, monkeypatch
     from activescene.locks import FolderBusyError
     from activescene.models import io
 
+    (run / "greedy-seek.json").write_text("{}\n")  # a learned lattice policy beside the run travels with it
+    (run / "greedy-seek.safetensors").write_bytes(b"weights")
     again = bundle(run, "tiny", command="made again", root=tmp_path / "bundled", force=True)
     assert json.loads((again / "provenance.json").read_text())["command"] == "made again"
+    listed = json.loads((again / "checksums.json").read_text())["sha256"]
+    assert {"greedy-seek.json", "greedy-seek.safetensors"} <= set(listed) and not (
+        again / "greedy-census.json"
+    ).exists()
     assert sorted(p.name for p in (tmp_path / "bundled").iterdir()) == [".tiny.lock", "tiny"]
     with open(tmp_path / "bundled" / ".tiny.lock", "a") as held:
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)

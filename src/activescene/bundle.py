@@ -21,6 +21,7 @@ from pathlib import Path
 from activescene.errors import ConfigError
 from activescene.models.io import (
     CONFIG,
+    GREEDY_STEM,
     PLAN_FILE,
     WEIGHTS,
     bundled_path,
@@ -131,6 +132,11 @@ def _bundle(name: str, folder: Path, command, run: Path, evaluation: Path, sourc
     if (run / PLAN_FILE).exists():  # the open-loop baseline searched for this model (activescene search-plan)
         shutil.copyfile(run / PLAN_FILE, tmp / PLAN_FILE)
         files += (PLAN_FILE,)
+    stems = (GREEDY_STEM, GREEDY_STEM.replace("seek", "census"))  # learned lattice policies (train-greedy)
+    for extra in (f"{stem}{suffix}" for stem in stems for suffix in (".safetensors", ".json")):
+        if (run / extra).exists():
+            shutil.copyfile(run / extra, tmp / extra)
+            files += (extra,)
     write_checksums(tmp, files, step)
     aside = folder.with_name(f".{folder.name}.old")  # the old bundle aside, the new one in, then the old removed
     if folder.exists():  # (a kill between the two renames leaves the old one whole, aside, and the new one whole)

@@ -1,5 +1,5 @@
 """Command-line front: ``activescene generate | generate-suite | verify | show | train | evaluate |
-evaluate-active | gate | search-plan | demo | few-shot | calibrate | bundle``.
+evaluate-active | gate | train-greedy | search-plan | demo | few-shot | calibrate | bundle``.
 
 Holds no logic beyond turning arguments into configs and calls.
 """
@@ -385,12 +385,15 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     explicit = args.policies is not None
     rig = _part_rig(args.data)
     if rig == "lattice":  # seek and census where looking decides (docs/active.md)
+        from activescene.active.greedy import find_scorer, load_scorer
         from activescene.evaluate.lattice import evaluate_lattice
         from activescene.query import load_model
 
+        found = find_scorer(args.run, args.task)
+        scorer = load_scorer(found, args.task)[0] if found is not None else None
         result = evaluate_lattice(load_model(args.run, args.device), args.data, args.task, args.episodes,
                                   args.frames, tuple(args.policies) if explicit else None, args.seed, args.bootstrap,
-                                  args.reference, progress=not args.quiet)  # fmt: skip
+                                  args.reference, progress=not args.quiet, scorer=scorer)  # fmt: skip
     elif args.task != "census":
         where = (f"{args.data} is seen from the {rig} rig, where the task is census" if rig
                  else f"{args.data} is not a part (no manifest.json)")  # fmt: skip
@@ -449,6 +452,34 @@ def cmd_gate(args: argparse.Namespace) -> int:
     print("\n".join(gate_lines(result)))
     print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0 if result["passed"] else 1
+
+
+def cmd_train_greedy(args: argparse.Namespace) -> int:
+    from activescene.active.greedy import GreedyConfig, file_stem, train_greedy
+    from activescene.active.tasks import DEFAULT_FRAMES, Recognition
+    from activescene.locks import file_lock, make_folder
+    from activescene.models.io import bundled_path
+    from activescene.query import load_model
+
+    if args.out is None and not Path(args.model).is_dir() and bundled_path(str(args.model)).is_dir():
+        raise ConfigError(f"{args.model} is a bundled model; pass --out FOLDER for its {args.task} policy")
+    config = GreedyConfig(rounds=args.rounds, episodes=args.episodes, scenes=args.scenes,
+                          val_episodes=args.val_episodes, seed=args.seed, task=args.task,
+                          frames=DEFAULT_FRAMES[args.task])  # fmt: skip
+    stem = file_stem(args.task)
+    out = make_folder(args.out or args.model)
+    model = load_model(args.model, args.device)
+    busy = f"train-greedy: another train-greedy is writing into {out} ({{holder}}); wait for it"
+    with file_lock(out / f".{stem}.lock", busy):
+        record = train_greedy(model, args.data, args.val, out, config, Recognition(), progress=not args.quiet)
+    for r in record["rounds"]:
+        mark = " (chosen)" if r["round"] == record["chosen_round"] else ""
+        what = "success" if args.task == "seek" else "recall"
+        print(f"round {r['round']}: {r['states']} states, val {what} after {config.frames} frames "
+              f"{r['val_success']:.3f}{mark}")  # fmt: skip
+    print(f"wrote {out / (stem + '.safetensors')} and {out / (stem + '.json')} (TensorBoard: {out / stem / 'tb'}); "
+          f"evaluate-active {args.model} --task {args.task} runs it as greedy")  # fmt: skip
+    return 0
 
 
 def cmd_search_plan(args: argparse.Namespace) -> int:
@@ -622,8 +653,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.set_defaults(func=cmd_evaluate_active)
 
+    from activescene.active.greedy import GreedyConfig
     from activescene.active.tasks import Recognition
 
+    GREEDY_DEFAULTS = GreedyConfig()
     p = sub.add_parser("gate", help="before any training: does the choice of view matter on a lattice part? "
                        "(oracle, open-loop plan and baselines by a perfect reader; exit 1 when it fails; "
                        "docs/active.md)")  # fmt: skip
@@ -644,6 +677,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=path_arg, help="output folder (default runs/gate): gate-TASK.json, .md and .png")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_gate)
+
+    p = sub.add_parser("train-greedy", help="learn where to look for a queried object on a lattice part (the "
+                       "greedy view scorer, DAgger on a frozen scene model; resumable; docs/active.md)")  # fmt: skip
+    p.add_argument("model", type=path_arg, help="the scene model: a run folder (the policy is written into it), a "
+                   "model folder or a bundled model's name (then --out)")  # fmt: skip
+    p.add_argument("--data", required=True, type=path_arg, help="a lattice train part, e.g. "
+                   "data/cluttered/cluttered/train")  # fmt: skip
+    p.add_argument("--val", required=True, type=path_arg, help="a lattice val part (chooses the round)")
+    p.add_argument("--task", choices=["seek", "census"], default="seek", help="seek (default; 4 frames) or census "
+                   "(3 frames)")  # fmt: skip
+    p.add_argument("--out", type=path_arg, help="folder of the policy (default the model's run folder)")
+    p.add_argument("--rounds", type=positive_int, default=GREEDY_DEFAULTS.rounds, help="DAgger rounds (default "
+                   f"{GREEDY_DEFAULTS.rounds})")  # fmt: skip
+    p.add_argument("--episodes", type=positive_int, default=GREEDY_DEFAULTS.episodes,
+                   help=f"episodes per round (default {GREEDY_DEFAULTS.episodes})")  # fmt: skip
+    p.add_argument("--scenes", type=positive_int, default=GREEDY_DEFAULTS.scenes,
+                   help=f"train scenes read (default {GREEDY_DEFAULTS.scenes})")  # fmt: skip
+    p.add_argument("--val-episodes", type=positive_int, default=GREEDY_DEFAULTS.val_episodes,
+                   help=f"val episodes scoring each round (default {GREEDY_DEFAULTS.val_episodes})")  # fmt: skip
+    p.add_argument("--seed", type=count_int, default=0)
+    p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=cmd_train_greedy)
 
     p = sub.add_parser("search-plan", help="the best fixed sequence of moves on a val part (an open-loop baseline)")
     p.add_argument("run", type=path_arg, help="run folder or model (its plan goes to RUN/plan.json)")

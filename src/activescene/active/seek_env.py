@@ -5,15 +5,15 @@ Each episode draws a scene of the part, a start view and a query (shape, colour)
 scenes every class is as likely to be present when asked for). The agent moves on the lattice
 (``scene.lattice.LATTICE_MOVES``, a ``Discrete(7)`` action); the scene model watches each view it reaches, told
 the agent's motion with its own odometry error, and answers the query after every frame (the query API's
-``position_of``, placed in the room by its own pose estimate). The reward is the change of the answer's
+``position_of``, in the ego frame of the latest view). The reward is the change of the answer's
 success (right presence and, if present, within ``SEEK_RADIUS``), so an episode's rewards sum to its final
 success minus its first frame's. Frames replay the stored views: nothing is rendered.
 
 Observation: ``{"image": (4, H, W) uint8`` (RGB and the encoded depth, the network's input times 255, as
 ``ActiveView-v0``'s ``observation="image"``), ``"query": (2,)`` (shape index, colour index)``}``. ``info``: the
-view, the model's ``answer`` (room x, y, or None: not there), ``success``, and ``present`` (whether the query
-is in the room, for analysis; never an observation). ``reset(options=...)`` takes ``scene``, ``start`` and
-``query`` (``(shape, colour)`` names) to pin them. With ``gym.make(..., frames=F)`` pass
+view, the model's ``answer`` (x, y, z in the latest view's ego frame, or None: not there), ``success``, and
+``present`` (whether the query is in the room, for analysis; never an observation). ``reset(options=...)`` takes
+``scene``, ``start`` and ``query`` (``(shape, colour)`` names) to pin them. With ``gym.make(..., frames=F)`` pass
 ``max_episode_steps=F - 1`` too (the registered limit is 3 steps).
 """
 
@@ -133,7 +133,7 @@ class SeekEnv(gym.Env):
         odo = self.model.config.scene_map.odometry
         self.seen.perceive(self._record.rgb[self.view], self._record.depth[self.view], motion if odo else None)
         self.answer = seek_answer(self.seen, *self.query)
-        return answer_success(self.answer, self._record.meta, self.target)
+        return answer_success(self.answer, self._record.meta, self.target, self.view)
 
     def _observation(self) -> dict[str, np.ndarray]:
         r = self._record

@@ -148,20 +148,25 @@ def census_recall(recognised: np.ndarray, views: list[int]) -> np.ndarray:
     return np.logical_or.accumulate(recognised[views], axis=0).mean(axis=1)
 
 
-def seek_answer(seen, shape: str, colour: str) -> tuple[float, float] | None:
-    """A query-API scene's answer to a seek query: the room position (x, y) of the object, placed by the model's
-    own pose estimate, or None (not there)."""
+def seek_answer(seen, shape: str, colour: str) -> tuple[float, float, float] | None:
+    """A query-API scene's answer to a seek query: the object's position (x, y, z) in the ego frame of the latest
+    view (``position_of``, as a robot would walk to it), or None (not there)."""
     found = seen.position_of(shape, colour)
-    return None if found is None else tuple(float(v) for v in seen.to_room(found.position)[:2])
+    return None if found is None else tuple(float(v) for v in found.position)
 
 
-def answer_success(answer: tuple[float, float] | None, meta: dict, target: int | None) -> float:
-    """1.0 when a seek answer is right: "not there" (None) for an absent query; for a present one a room position
-    (x, y) within ``SEEK_RADIUS`` of the target ``meta['objects'][target]``."""
+def answer_success(answer: tuple[float, float, float] | None, meta: dict, target: int | None, view: int) -> float:
+    """1.0 when a seek answer is right: "not there" (None) for an absent query; for a present one an ego position
+    of view ``view`` that lies within ``SEEK_RADIUS`` of the target ``meta['objects'][target]`` on the floor plan
+    (placed with the view's true pose: the answer is scored where it is relative to the robot, as class ->
+    position is, not through the model's estimate of where the robot stands in the room)."""
     if target is None or answer is None:
         return float(target is None and answer is None)
+    from activescene.query import ego_to_room
+
+    room = ego_to_room(meta["views"][view]["base_to_world"], answer)[:2]
     truth = np.asarray(meta["objects"][target]["position"][:2])
-    return float(np.linalg.norm(np.asarray(answer) - truth) <= SEEK_RADIUS)
+    return float(np.linalg.norm(room - truth) <= SEEK_RADIUS)
 
 
 def first_success(curve: np.ndarray) -> int | None:

@@ -5,19 +5,21 @@ come from what it has seen (``active.gate.run_baseline``: the depth scans at its
 colours), never from the model; the model watches the views the policy takes, through the query API, told the
 agent's motion with its own odometry error, and after every frame it answers:
 
-- ``seek``: ``position_of(shape, colour)`` (None: not there), placed in the room by the model's own pose
-  estimate (``to_room``); success = the right presence answer and, if present, within ``SEEK_RADIUS`` of the
-  target. SPL weighs each success by the fewest moves from the start to a pose that recognises the target (the
+- ``seek``: ``position_of(shape, colour)`` (None: not there), in the latest view's ego frame; success = the
+  right presence answer and, if present, within ``SEEK_RADIUS`` of the target (``tasks.answer_success``: where
+  the object is relative to the robot, not through the model's estimate of the robot's place in the room).
+  SPL weighs each success by the fewest moves from the start to a pose that recognises the target (the
   recognition rule, ``active.tasks.Recognition``) over the moves taken to the first success;
 - ``census``: recall of its listing (``objects()``) against the room's classes, and its precision.
 
-The policies: ``random``, ``frontier``, ``info-gain``, ``query`` (seek) and ``plan:M1,M2,...`` (a fixed
-sequence of ``scene.lattice.LATTICE_MOVES`` names: the gate's open-loop plan, searched on val, is one), and
-``oracle-reader``, the path the gate's oracle takes (the best sequence for the perfect reader, so it reads the
-truth), scored here by the model. The result has ``evaluate-active``'s layout: per policy ``mean``, ``low``,
-``high`` per frame, ``reference_minus`` (paired, against ``reference``), ``spl`` and ``first_success`` (seek),
-``precision`` (census), ``reader`` (the perfect reader's curve on the same views: how much of what the
-views show the model's answers keep), the moves it took and every episode's views and curve.
+The policies: ``greedy`` (the learned view scorer of ``active.greedy``, where the model carries one for the task; it
+reads the model's answers as it goes), ``random``, ``frontier``, ``info-gain``, ``query`` (seek) and
+``plan:M1,M2,...`` (a fixed sequence of ``scene.lattice.LATTICE_MOVES`` names: the gate's open-loop plan, searched
+on val, is one), and ``oracle-reader``, the path the gate's oracle takes (the best sequence for the perfect reader,
+so it reads the truth), scored here by the model. The result has ``evaluate-active``'s layout: per policy ``mean``,
+``low``, ``high`` per frame, ``reference_minus`` (paired, against ``reference``), ``spl`` and ``first_success``
+(seek), ``precision`` (census), ``reader`` (the perfect reader's curve on the same views: how much of what the views
+show the model's answers keep), the moves it took and every episode's views and curve.
 """
 
 from __future__ import annotations
@@ -51,18 +53,23 @@ from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_distan
 from activescene.scene.world import class_index
 
 ORACLE = "oracle-reader"
+GREEDY = "greedy"
 
 
-def lattice_policies(task: str, names: tuple[str, ...] | None) -> list[str]:
-    """The policies of a lattice evaluation, checked (default: every baseline and the oracle's path)."""
-    known = (*BASELINES, "query", ORACLE)
+def lattice_policies(task: str, names: tuple[str, ...] | None, learned: bool = False) -> list[str]:
+    """The policies of a lattice evaluation, checked (default: the learned ``greedy`` where the model has one,
+    every baseline and the oracle's path)."""
+    known = (*BASELINES, "query", ORACLE, *([GREEDY] if learned else []))
     if names is None:
-        return [*BASELINES, *(["query"] if task == "seek" else []), ORACLE]
+        return [*([GREEDY] if learned else []), *BASELINES, *(["query"] if task == "seek" else []), ORACLE]
     for name in names:
         if name.startswith("plan:"):
             moves = name[5:].split(",")
             if not all(m in LATTICE_MOVES for m in moves):
                 raise ConfigError(f"--policies {name}: the moves of a lattice plan are {', '.join(LATTICE_MOVES)}")
+        elif name == GREEDY and not learned:
+            raise ConfigError(f"--policies {GREEDY}: this model carries no learned {task} policy "
+                              f"(activescene train-greedy --task {task}, or the bundled cpu-small-seek)")  # fmt: skip
         elif name not in known or (name == "query" and task != "seek"):
             takes = ", ".join(n for n in known if task == "seek" or n != "query")
             raise ConfigError(f"--policies {name}: on a lattice part, {task} takes {takes} or plan:M1,M2,...")
@@ -82,8 +89,8 @@ def perceive(model, scene: LatticeScene, views: list[int], rng: np.random.Genera
 
 def seek_answers(model, scene: LatticeScene, episode: SeekEpisode, views: list[int], rng) -> np.ndarray:
     """(len(views),) the model's seek success after each frame."""
-    return np.array([answer_success(seek_answer(seen, episode.shape, episode.colour), scene.meta, episode.target)
-                     for seen in perceive(model, scene, views, rng)])  # fmt: skip
+    return np.array([answer_success(seek_answer(seen, episode.shape, episode.colour), scene.meta, episode.target, v)
+                     for seen, v in zip(perceive(model, scene, views, rng), views, strict=True)])  # fmt: skip
 
 
 def census_answers(model, scene: LatticeScene, views: list[int], rng) -> tuple[np.ndarray, np.ndarray]:
@@ -102,8 +109,15 @@ def _oracle_path(task, episode, scene, table, start, seqs) -> list[int]:
     return visited[int(sequence_scores(sequence_curves(task, episode, scene.recognised, visited)).argmax())].tolist()
 
 
-def _path(policy, task, episode, scene, rays, table, distances, start, frames, seqs, recognition, seed):
-    """(views, moves) a policy takes in one episode."""
+def _path(policy, task, episode, scene, rays, table, distances, start, frames, seqs, recognition, seed,
+          learned=None):  # fmt: skip
+    """(views, moves) a policy takes in one episode; ``learned``: (model, scorer, noise seed) for ``greedy``."""
+    if policy == GREEDY:
+        from activescene.active.greedy import run_episode
+
+        model, scorer, noise = learned
+        watch, _ = run_episode(model, scorer, scene, rays, table, distances, episode, frames, recognition, noise)
+        return watch.views, watch.moves
     if policy == ORACLE:
         views = _oracle_path(task, episode, scene, table, start, seqs)
         moves = [int(np.flatnonzero(table[a] == b)[0]) for a, b in zip(views[:-1], views[1:], strict=True)]
@@ -121,13 +135,13 @@ def _path(policy, task, episode, scene, rays, table, distances, start, frames, s
 def evaluate_lattice(
     model, data: Path | str, task: str, episodes: int = 1000, frames: int | None = None,
     policies: tuple[str, ...] | None = None, seed: int = 0, resamples: int = 1000, reference: str | None = None,
-    recognition: Recognition | None = None, progress: bool = False,
+    recognition: Recognition | None = None, progress: bool = False, scorer=None,
 ) -> dict[str, Any]:  # fmt: skip
     """Score ``policies`` on ``episodes`` ``task`` episodes of the lattice part ``data`` by ``model``'s answers
     (a query-API ``Model``). ``reference``: the policy every other is compared with, paired (default
-    ``info-gain``)."""
+    ``info-gain``). ``scorer``: the task's learned policy (``active.greedy``), run as ``greedy``."""
     frames = checked_frames(task, episodes, frames)
-    names = lattice_policies(task, policies)
+    names = lattice_policies(task, policies, learned=scorer is not None)
     for name in names:
         if name.startswith("plan:") and len(name[5:].split(",")) != frames - 1:
             raise ConfigError(f"--policies {name}: {len(name[5:].split(','))} moves, but {frames} frames take "
@@ -148,7 +162,7 @@ def evaluate_lattice(
         scene = scenes[s]
         for name in names:
             views, moves = _path(name, task, e, scene, rays, table, distances, start, frames, seqs, recognition,
-                                 seed * 100003 + i)  # fmt: skip
+                                 seed * 100003 + i, (model, scorer, [seed, i, 17]))  # fmt: skip
             rng = np.random.default_rng([seed, i, 17])  # every policy's odometry errors drawn alike
             run = runs[name]
             run["reader"].append(reader_curve(task, e, scene.recognised, views))

@@ -33,6 +33,8 @@ WEIGHTS, CONFIG = "model.safetensors", "model.json"
 PLAN_FILE = "plan.json"
 """A model's best open-loop plan of moves, searched on a val part (``activescene search-plan``), beside its
 weights; ``evaluate-active`` scores it as the ``open-loop`` policy."""
+GREEDY_STEM = "greedy-seek"
+"""A learned seek policy beside a model: ``GREEDY_STEM.safetensors`` and ``.json`` (``active.greedy``)."""
 FOLDERS = ("checkpoint", "checkpoint.tmp", "checkpoint.old")
 """A run's checkpoint and the two folders of its swap (``activescene.train.checkpoint.save_checkpoint``)."""
 
