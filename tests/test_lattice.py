@@ -376,6 +376,10 @@ def test_evaluate_active_seek_and_census_on_a_lattice_part(small_lattice_part, t
             assert ("spl" in p) == (task == "seek") and ("precision" in p) == (task == "census")
             assert ("reference_minus" in p) == (name != "info-gain")
         assert "| oracle-reader (reads the truth) |" in (out / "active.md").read_text()
+        assert (out / "paths.png").stat().st_size > 0 and len(result["pictures"]) == 4  # the rooms from above
+        pic = result["pictures"][0]
+        assert len(pic["policies"]["info-gain"]["poses"]) == frames
+        assert ("answers" in pic["policies"]["info-gain"]) == (task == "seek") == ("query" in pic)
     capsys.readouterr()
     code = main(["evaluate-active", str(tmp_path / "model"), "--data", str(tiny_data / "clear" / "train"), "--task",
                  "seek", "--episodes", "2"])  # fmt: skip

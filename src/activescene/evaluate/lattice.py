@@ -87,10 +87,20 @@ def perceive(model, scene: LatticeScene, views: list[int], rng: np.random.Genera
         yield seen
 
 
-def seek_answers(model, scene: LatticeScene, episode: SeekEpisode, views: list[int], rng) -> np.ndarray:
-    """(len(views),) the model's seek success after each frame."""
-    return np.array([answer_success(seek_answer(seen, episode.shape, episode.colour), scene.meta, episode.target, v)
-                     for seen, v in zip(perceive(model, scene, views, rng), views, strict=True)])  # fmt: skip
+def seek_answers(model, scene: LatticeScene, episode: SeekEpisode, views: list[int], rng,
+                 answers: list | None = None) -> np.ndarray:  # fmt: skip
+    """(len(views),) the model's seek success after each frame; ``answers``: a list that gets each frame's answer
+    on the floor plan ((x, y) in the room, placed by the view's true pose; None: not there)."""
+    from activescene.query import ego_to_room
+
+    out = []
+    for seen, v in zip(perceive(model, scene, views, rng), views, strict=True):
+        answer = seek_answer(seen, episode.shape, episode.colour)
+        out.append(answer_success(answer, scene.meta, episode.target, v))
+        if answers is not None:
+            where = None if answer is None else ego_to_room(scene.meta["views"][v]["base_to_world"], answer)[:2]
+            answers.append(None if where is None else [round(float(c), 3) for c in where])
+    return np.array(out)
 
 
 def census_answers(model, scene: LatticeScene, views: list[int], rng) -> tuple[np.ndarray, np.ndarray]:
@@ -156,8 +166,8 @@ def evaluate_lattice(
     table = move_table(lattice_camera(scenes[0].meta))
     distances, seqs = move_distances(table), sequences(frames)
     eps, starts = task_episodes(task, [s.meta for s in scenes], episodes, seed)
-    runs = {n: {"curve": [], "reader": [], "views": [], "moves": [], "spl": [], "first": [], "precision": []}
-            for n in names}  # fmt: skip
+    runs = {n: {"curve": [], "reader": [], "views": [], "moves": [], "spl": [], "first": [], "precision": [],
+                "answers": []} for n in names}  # fmt: skip
     for i, (e, (s, start)) in enumerate(zip(eps, starts, strict=True)):
         scene = scenes[s]
         for name in names:
@@ -167,7 +177,9 @@ def evaluate_lattice(
             run = runs[name]
             run["reader"].append(reader_curve(task, e, scene.recognised, views))
             if task == "seek":
-                curve = seek_answers(model, scene, e, views, rng)
+                answers: list = []
+                curve = seek_answers(model, scene, e, views, rng, answers if i < PICTURES else None)
+                run["answers"].append(answers)
                 run["spl"].append(spl(e, scene.recognised, distances, views, moves, curve))
                 run["first"].append(first_success(curve) or 0)
             else:
@@ -207,16 +219,115 @@ def evaluate_lattice(
             diffs = [paired_difference((ref[:, f], ones), (curve[:, f], ones), resamples, seed) for f in range(frames)]
             entry["reference_minus"] = {k: [d[k] for d in diffs] for k in ("value", "low", "high")}
         summary[name] = entry
+    pictures = [_picture(task, eps[i], scenes[starts[i][0]].meta, {n: runs[n] for n in names}, i)
+                for i in range(min(PICTURES, episodes))]  # fmt: skip
     return {"run": getattr(model, "source", "?"), "data": str(data), "rig": "lattice", "task": task,
             "episodes": episodes, "frames": frames, "seed": seed, "reference": reference,
-            "recognition": asdict(recognition), "policies": summary}  # fmt: skip
+            "recognition": asdict(recognition), "policies": summary, "pictures": pictures}  # fmt: skip
+
+
+PICTURES = 6
+"""Episodes drawn from above in ``paths.png`` (the first ones)."""
+
+
+def _picture(task: str, episode: Any, meta: dict, runs: dict, i: int) -> dict[str, Any]:
+    """What ``paths.png`` draws of episode ``i``: the room's objects and occluders, the query and target (seek),
+    and each policy's poses (x, y, heading in degrees) and answers."""
+    poses = meta["camera"]["poses"]
+    out: dict[str, Any] = {
+        "scene": meta["id"],
+        "objects": [{"shape": o["shape"], "color": o["color"], "position": o["position"][:2]}
+                    for o in meta["objects"]],
+        "occluders": [o for o in meta.get("occluders", [])],
+        "policies": {n: {"poses": [[poses[v][0], poses[v][1], poses[v][3]] for v in r["views"][i]],
+                         "success": [float(c) for c in r["curve"][i]],
+                         **({"answers": r["answers"][i]} if task == "seek" else {})} for n, r in runs.items()},
+    }  # fmt: skip
+    if task == "seek":
+        out["query"] = [episode.shape, episode.colour]
+        out["target"] = episode.target
+    return out
 
 
 def write_lattice_report(result: dict[str, Any], out: Path | str) -> dict[str, Path]:
-    """``evaluate-active``'s files (``active.json``, ``.csv``, ``.png``, ``.md``) for a lattice result."""
+    """``evaluate-active``'s files (``active.json``, ``.csv``, ``.png``, ``.md``) for a lattice result, and
+    ``paths.png``: the first episodes from above."""
     from activescene.evaluate.active import write_active_report
 
-    return write_active_report(result, out, table_lines=lattice_report(result))
+    paths = write_active_report(result, out, table_lines=lattice_report(result))
+    if result.get("pictures"):
+        paths["paths"] = write_path_pictures(result, Path(out) / "paths.png")
+    return paths
+
+
+def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
+    """The rooms of ``result['pictures']`` from above, one panel per episode: the occluders (grey), every
+    object (its colour; the seek target ringed), each policy's poses joined in order with an arrow for the
+    heading, and for seek the model's answers (crosses; a policy's last answer larger), the panel's title
+    saying which policies succeeded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    from activescene.scene.types import rectangle_corners
+    from activescene.scene.world import ROOM_HALF_EXTENT
+
+    pictures = result["pictures"]
+    cols = min(3, len(pictures))
+    rows = -(-len(pictures) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.8 * rows), squeeze=False)
+    palette = plt.get_cmap("tab10")
+    marker = {"cube": "s", "hollow_cube": "D", "diamond": "d", "cone": "^", "cylinder": "o"}
+    named = {"grey": "0.55", "white": "0.92", "yellow": "gold"}
+    for ax, pic in zip(axes.ravel(), pictures, strict=False):
+        e = ROOM_HALF_EXTENT
+        for box in pic["occluders"]:
+            corners = rectangle_corners(box["center"], box["size"][0], box["size"][1], box["yaw"])
+            ax.add_patch(Polygon(corners, color="0.75", zorder=1))
+        for n, o in enumerate(pic["objects"]):
+            x, y = o["position"]
+            ax.scatter([x], [y], marker=marker.get(o["shape"], "o"), s=60, zorder=3,
+                       color=named.get(o["color"], o["color"]), edgecolors="k", linewidths=0.6)  # fmt: skip
+            if n == pic.get("target"):
+                ax.scatter([x], [y], s=420, facecolors="none", edgecolors="k", linewidths=1.5, zorder=4)
+        good = []
+        for k, (name, run) in enumerate(pic["policies"].items()):
+            c = palette(k % 10)
+            p = np.asarray(run["poses"], dtype=float)
+            jitter = (k - len(pic["policies"]) / 2) * 0.03  # side by side where paths share poses
+            ax.plot(p[:, 0] + jitter, p[:, 1] + jitter, "-", color=c, lw=1.4, zorder=2, label=name)
+            h = np.radians(p[:, 2])
+            ax.quiver(p[:, 0] + jitter, p[:, 1] + jitter, np.cos(h), np.sin(h), color=c, scale=28, width=0.005,
+                      zorder=2)  # fmt: skip
+            for f, a in enumerate(run.get("answers", [])):
+                if a is not None:
+                    ax.scatter([a[0]], [a[1]], marker="x", color=c, s=90 if f == len(p) - 1 else 25, zorder=5)
+            if run["success"] and run["success"][-1] >= 0.5 and "query" in pic:
+                good.append(name)
+        if "query" in pic:
+            q = " ".join(reversed(pic["query"]))
+            ax.set_title(f"{pic['scene']}: seek {q}" + ("" if pic.get("target") is not None else " (absent)")
+                         + f"\nright: {', '.join(good) or 'none'}", fontsize=8)  # fmt: skip
+        else:
+            recall = ", ".join(f"{n} {r['success'][-1]:.2f}" for n, r in pic["policies"].items())
+            ax.set_title(f"{pic['scene']}: census\nrecall: {recall}", fontsize=7)
+        seen = [o["position"] for o in pic["objects"]] + [q[:2] for r in pic["policies"].values() for q in r["poses"]]
+        reach = min(e + 0.1, float(np.abs(np.asarray(seen, dtype=float)).max()) + 0.4)  # the lattice, not the walls
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach, reach)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in axes.ravel()[len(pictures) :]:
+        ax.axis("off")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(7, len(labels)), fontsize=8)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def lattice_report(result: dict[str, Any]) -> list[str]:
