@@ -4,9 +4,10 @@ model's answer fails when the views did show the target.
     python scripts/seek_probe.py MODEL --data data/cluttered/cluttered/val --episodes 200
 
 For each episode the perfect reader says whether the target was recognised in the path's views. Per frame, the
-model's answer is split into: listed (the enumerate stream names the class), placed within SEEK_RADIUS by its own
-pose estimate (the task's answer), placed within SEEK_RADIUS with the true pose (pose error removed), and, for
-absent queries, a false listing. Writes a JSON beside the printed table.
+model's answer is split into: listed (the enumerate stream names the class), its ego answer placed within
+SEEK_RADIUS through its own pose estimate (``to_room``), placed within SEEK_RADIUS with the view's true pose (the
+task's score, ``tasks.answer_success``), and, for absent queries, a false listing. Writes a JSON beside the
+printed table.
 """
 
 from __future__ import annotations
@@ -68,7 +69,12 @@ def main() -> int:
             "listed": float(np.mean([r["listed"] for r in pres])) if pres else None,
             "placed_own_pose": float(np.mean([r["placed_own_pose"] for r in pres])) if pres else None,
             "placed_true_pose": float(np.mean([r["placed_true_pose"] for r in pres])) if pres else None,
-            "listed_and_placed": float(np.mean([r["listed"] and r["placed_own_pose"] for r in pres])) if pres else None,
+            "listed_and_placed_own_pose": float(np.mean([r["listed"] and r["placed_own_pose"] for r in pres]))
+            if pres
+            else None,
+            "listed_and_placed_true_pose": float(np.mean([r["listed"] and r["placed_true_pose"] for r in pres]))
+            if pres
+            else None,
             "median_error_true_pose_m": float(np.median([r["ego_error_m"] for r in pres])) if pres else None,
             "absent": len(absent),
             "absent_listed": float(np.mean([r["listed"] for r in absent])) if absent else None,
@@ -78,14 +84,15 @@ def main() -> int:
         f"perfect reader recognised:"
     )
     print(
-        "| frame | recognised | listed | placed (own pose) | placed (true pose) | both | median error (true pose) "
-        "| absent listed |"
+        "| frame | recognised | listed | placed (own pose) | placed (true pose) | both (own pose) | both (true pose, "
+        "the task's score) | median error (true pose) | absent listed |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for f, o in out.items():
         print(
             f"| {f} | {o['present_recognised']} | {o['listed']:.3f} | {o['placed_own_pose']:.3f} | "
-            f"{o['placed_true_pose']:.3f} | {o['listed_and_placed']:.3f} | {o['median_error_true_pose_m']:.2f} m | "
+            f"{o['placed_true_pose']:.3f} | {o['listed_and_placed_own_pose']:.3f} | "
+            f"{o['listed_and_placed_true_pose']:.3f} | {o['median_error_true_pose_m']:.2f} m | "
             f"{o['absent_listed']:.3f} |"
         )
     if a.out:

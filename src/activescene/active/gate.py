@@ -13,7 +13,6 @@ flattered). Everything is scored by the perfect reader of ``activescene.active.t
 
 from __future__ import annotations
 
-import io
 import itertools
 import sys
 from dataclasses import asdict, dataclass, field
@@ -333,13 +332,9 @@ def gate_lines(result: dict[str, Any]) -> list[str]:
 def write_gate(result: dict[str, Any], out: Path | str, name: str | None = None) -> list[Path]:
     """``NAME.json``, ``NAME.md`` and ``NAME.png`` (each policy's curve with its intervals) of one gate result in
     ``out``; ``name`` defaults to ``gate-TASK``. Each file is written whole, then renamed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from activescene.data.shards import atomic_write_bytes, atomic_write_json
     from activescene.locks import make_folder
+    from activescene.plots import curves_png
 
     out = make_folder(out)
     default = DEFAULT_FRAMES[result["task"]]
@@ -347,24 +342,9 @@ def write_gate(result: dict[str, Any], out: Path | str, name: str | None = None)
     paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
     atomic_write_json(paths[0], result)
     atomic_write_bytes(paths[1], ("\n".join(gate_lines(result)) + "\n").encode())
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    frames = np.arange(1, result["frames"] + 1)
-    for policy, s in result["policies"].items():
-        style = {"ls": "--", "color": "0.4"} if s.get("uses_truth") else {}
-        (line,) = ax.plot(frames, s["mean"], marker="o", ms=3, lw=1.4, label=policy + (" (reads the truth)" if
-                          s.get("uses_truth") else ""), **style)  # fmt: skip
-        ax.fill_between(frames, s["low"], s["high"], alpha=0.12, color=line.get_color())
-    ax.set_xlabel("frame")
-    ax.set_ylabel("success" if result["task"] == "seek" else "recall")
-    ax.set_xticks(frames)
-    ax.set_ylim(0, 1)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
     verdict = "passed" if result["passed"] else "failed"
-    ax.set_title(f"{result['task']} gate, {result['episodes']} episodes, perfect reader: {verdict}", fontsize=10)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(paths[2], buf.getvalue())
+    png = curves_png(result["policies"], result["frames"], "success" if result["task"] == "seek" else "recall",
+                     f"{result['task']} gate, {result['episodes']} episodes, perfect reader: {verdict}", ylim=(0, 1),
+                     size=(7, 4.5), dpi=110)  # fmt: skip
+    atomic_write_bytes(paths[2], png)
     return paths

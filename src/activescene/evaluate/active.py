@@ -315,10 +315,7 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
                         table_lines: list[str] | None = None) -> dict[str, Path]:  # fmt: skip
     """``active.json`` (and ``episodes.json``), ``.csv``, ``.png`` (the curves) and ``.md`` of a result;
     ``table_lines``: the Markdown lines (default the ring's table), and then no episode pictures."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from activescene.plots import curves_png
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -333,24 +330,10 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
         for name, s in result["policies"].items():
             for i, (m, lo, hi) in enumerate(zip(s["mean"], s["low"], s["high"], strict=True)):
                 writer.writerow([name, i + 1, f"{m:.4f}", f"{lo:.4f}", f"{hi:.4f}"])
-    fig, ax = plt.subplots(figsize=(8, 5))
-    frames = np.arange(1, result["frames"] + 1)
-    for name, s in result["policies"].items():
-        style = {"ls": "--", "color": "0.4"} if s.get("uses_truth") else {}
-        (line,) = ax.plot(frames, s["mean"], marker="o", ms=3, lw=2.2 if name == result.get("reference") else 1.2,
-                          label=name + (" (uses the truth)" if s.get("uses_truth") else ""), **style)  # fmt: skip
-        ax.fill_between(frames, s["low"], s["high"], alpha=0.15, color=line.get_color())
     lattice = result.get("rig") == "lattice"  # seek or census on a lattice part (activescene.evaluate.lattice)
-    ax.set_xlabel("frame")
-    ax.set_ylabel({"seek": "seek success", "census": "census recall"}[result["task"]] if lattice
-                  else "enumeration success rate")  # fmt: skip
-    ax.set_title(f"{result['task'] if lattice else 'where to look next'}: {result['episodes']} episodes (95% bands)")
-    ax.set_xticks(frames)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(paths["png"], dpi=120)
-    plt.close(fig)
+    ylabel = {"seek": "seek success", "census": "census recall"}[result["task"]] if lattice else "enumeration success"
+    title = f"{result['task'] if lattice else 'where to look next'}: {result['episodes']} episodes (95% bands)"
+    paths["png"].write_bytes(curves_png(result["policies"], result["frames"], ylabel, title, result.get("reference")))
     if table_lines is not None:  # a report of its own (seek and census on a lattice part)
         paths["md"].write_text("\n".join(table_lines) + "\n")
         return paths
