@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -150,6 +151,7 @@ class Scene:
         self._net = model.network
         self._state = self._net.encoder.init_state(1, model.device)
         self._emb: torch.Tensor | None = None
+        self._read: dict[str, Any] = {}  # the latest frame's map read-out and its enumerate answer, computed once
         self._tracker = None  # an odometry model's placement of the frames so far (``FrameTracker``)
         self.frames = 0
         """How many frames the scene has perceived."""
@@ -190,6 +192,7 @@ class Scene:
             else:
                 emb, self._state = self._net.encoder.step(x, self._state, place)
         self._emb = emb[:, None]  # (1, T = 1, E)
+        self._read = {}
         self.frames += 1
         return self
 
@@ -252,9 +255,16 @@ class Scene:
     def _ask(self, stream: str, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         if stream not in self._net.streams:
             raise ConfigError(f"this model has no {stream} stream (it has {sorted(self._net.streams)})")
+        latest = self._latest()
+        if not batch and stream in self._read:  # a question without a query (enumerate), asked again
+            return self._read[stream]
         with torch.no_grad():
-            view = self._net.read(self._latest())
-            return self._net.streams[stream](view, {k: v.to(self.model.device) for k, v in batch.items()})
+            if "view" not in self._read:
+                self._read["view"] = self._net.read(latest)
+            out = self._net.streams[stream](self._read["view"], {k: v.to(self.model.device) for k, v in batch.items()})
+        if not batch:
+            self._read[stream] = out
+        return out
 
     @staticmethod
     def _class_batch(classes: list[tuple[int, int]]) -> dict[str, torch.Tensor]:
