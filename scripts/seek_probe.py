@@ -26,7 +26,7 @@ from activescene.scene.lattice import lattice_camera, move_table
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("model")
     ap.add_argument("--data", required=True)
     ap.add_argument("--episodes", type=int, default=200)

@@ -600,6 +600,24 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
     again = [*args[:6], "--out", str(tmp_path / "p2"), *args[8:]]
     assert main(again) == 0 and (tmp_path / "p2" / f"{STEM}.safetensors").read_bytes() == first  # reproducible
     scorer, _ = load_scorer(tmp_path / "p")
+    capsys.readouterr()  # a resumed run must be the same run; typos make no folder
+    assert main([*args[:11], "9", *args[12:]]) == 2
+    assert "started with other settings (episodes 8)" in capsys.readouterr().err
+    assert main([*args[:5], str(tmp_path / "nope"), "--out", str(tmp_path / "q"), "--quiet"]) == 2
+    assert "--val " in capsys.readouterr().err and not (tmp_path / "q").exists()
+    record_path = tmp_path / "p" / f"{STEM}.json"
+    good_record = record_path.read_text()
+    for change, message in ((lambda r: {**r, "task": "census"}, "is a 'census' policy"),
+                            (lambda r: {**r, "features": 5}, "unreadable seek policy record"),
+                            (lambda r: {**r, "hidden": -1}, "no scorer width"),
+                            (lambda r: {**r, "model_sha256": "0" * 64}, "other scene-model weights")):  # fmt: skip
+        record_path.write_text(json.dumps(change(json.loads(good_record))))
+        with pytest.raises(CheckpointError, match=message):
+            load_scorer(tmp_path / "p", model_for=tmp_path / "model")
+    record_path.write_text(good_record)
+    npz = tmp_path / "p" / STEM / "round-0.npz"
+    npz.write_bytes(npz.read_bytes()[:100])
+    assert main(args) == 2 and "round 0's files are damaged" in capsys.readouterr().err
     for name in (f"{STEM}.safetensors", f"{STEM}.json"):
         (tmp_path / "m2").mkdir(exist_ok=True)
         (tmp_path / "m2" / name).write_bytes((tmp_path / "p" / name).read_bytes())
@@ -607,7 +625,7 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
     raw = bytearray(weights.read_bytes())
     raw[-3] ^= 1
     weights.write_bytes(bytes(raw))
-    with pytest.raises(CheckpointError, match="does not match its SHA-256"):
+    with pytest.raises(CheckpointError, match="not matching its SHA-256"):
         load_scorer(tmp_path / "m2")
     for name in (f"{STEM}.safetensors", f"{STEM}.json"):  # the policy beside the model: greedy runs
         (tmp_path / "model" / name).write_bytes((tmp_path / "p" / name).read_bytes())

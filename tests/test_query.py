@@ -14,7 +14,7 @@ import torch
 import activescene
 from activescene.config import from_dict
 from activescene.data.read import read_scenes
-from activescene.errors import ActivesceneError, ConfigError
+from activescene.errors import ActivesceneError, CheckpointError, ConfigError
 from activescene.fewshot import SlotHead, Task, few_shot, from_scratch, slot_features, task_by_name
 from activescene.models import ModelConfig, build_model
 from activescene.models.io import save_model
@@ -343,12 +343,18 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path, monkeypatch
     # --force replaces it whole (old aside, new in, old removed), one writer at a time; work folders are no models
     import fcntl
 
+    from activescene.active.greedy import FEATURES, Scorer, save_scorer  # a learned policy beside the run travels
     from activescene.bundle import bundle_lock
     from activescene.locks import FolderBusyError
     from activescene.models import io
 
-    (run / "greedy-seek.json").write_text("{}\n")  # a learned lattice policy beside the run travels with it
-    (run / "greedy-seek.safetensors").write_bytes(b"weights")
+    save_scorer(Scorer(len(FEATURES["seek"]), 8), run, {"task": "seek"})
+    weights = run / "greedy-seek.safetensors"
+    good = weights.read_bytes()
+    weights.write_bytes(good[:-1] + bytes([good[-1] ^ 1]))
+    with pytest.raises(CheckpointError, match="greedy-seek.safetensors: missing, unreadable or not matching"):
+        bundle(run, "tiny", root=tmp_path / "bundled", force=True)  # a corrupt policy is refused, not shipped
+    weights.write_bytes(good)
     again = bundle(run, "tiny", command="made again", root=tmp_path / "bundled", force=True)
     assert json.loads((again / "provenance.json").read_text())["command"] == "made again"
     listed = json.loads((again / "checksums.json").read_text())["sha256"]

@@ -111,6 +111,11 @@ def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
                           f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
+    from activescene.active.greedy import TASKS, file_stem, load_scorer
+
+    for task in TASKS:  # a learned lattice policy beside the run: its weights and its scene model's checked
+        if (run / f"{file_stem(task)}.json").exists():
+            load_scorer(run, task, model_for=run)
     return run, evaluation or run / "eval" / "tables.md", source, step
 
 
@@ -132,7 +137,7 @@ def _bundle(name: str, folder: Path, command, run: Path, evaluation: Path, sourc
     if (run / PLAN_FILE).exists():  # the open-loop baseline searched for this model (activescene search-plan)
         shutil.copyfile(run / PLAN_FILE, tmp / PLAN_FILE)
         files += (PLAN_FILE,)
-    stems = (GREEDY_STEM, GREEDY_STEM.replace("seek", "census"))  # learned lattice policies (train-greedy)
+    stems = (GREEDY_STEM, GREEDY_STEM.replace("seek", "census"))  # learned lattice policies (train-greedy), checked
     for extra in (f"{stem}{suffix}" for stem in stems for suffix in (".safetensors", ".json")):
         if (run / extra).exists():
             shutil.copyfile(run / extra, tmp / extra)

@@ -389,8 +389,9 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
         from activescene.evaluate.lattice import evaluate_lattice
         from activescene.query import load_model
 
-        found = find_scorer(args.run, args.task)
-        scorer = load_scorer(found, args.task)[0] if found is not None else None
+        wanted = not explicit or "greedy" in args.policies  # a policy file is read only when greedy will run
+        found = find_scorer(args.run, args.task) if wanted else None
+        scorer = load_scorer(found, args.task, model_for=args.run)[0] if found is not None else None
         result = evaluate_lattice(load_model(args.run, args.device), args.data, args.task, args.episodes,
                                   args.frames, tuple(args.policies) if explicit else None, args.seed, args.bootstrap,
                                   args.reference, progress=not args.quiet, scorer=scorer)  # fmt: skip
@@ -455,7 +456,7 @@ def cmd_gate(args: argparse.Namespace) -> int:
 
 
 def cmd_train_greedy(args: argparse.Namespace) -> int:
-    from activescene.active.greedy import GreedyConfig, file_stem, train_greedy
+    from activescene.active.greedy import GreedyConfig, check_parts, file_stem, find_scorer, train_greedy
     from activescene.active.tasks import DEFAULT_FRAMES, Recognition
     from activescene.locks import file_lock, make_folder
     from activescene.models.io import bundled_path
@@ -467,8 +468,9 @@ def cmd_train_greedy(args: argparse.Namespace) -> int:
                           val_episodes=args.val_episodes, seed=args.seed, task=args.task,
                           frames=DEFAULT_FRAMES[args.task])  # fmt: skip
     stem = file_stem(args.task)
+    model = load_model(args.model, args.device)  # the model and both parts checked before any folder is made
+    check_parts(model, args.data, args.val)
     out = make_folder(args.out or args.model)
-    model = load_model(args.model, args.device)
     busy = f"train-greedy: another train-greedy is writing into {out} ({{holder}}); wait for it"
     with file_lock(out / f".{stem}.lock", busy):
         record = train_greedy(model, args.data, args.val, out, config, Recognition(), progress=not args.quiet)
@@ -477,8 +479,13 @@ def cmd_train_greedy(args: argparse.Namespace) -> int:
         what = "success" if args.task == "seek" else "recall"
         print(f"round {r['round']}: {r['states']} states, val {what} after {config.frames} frames "
               f"{r['val_success']:.3f}{mark}")  # fmt: skip
+    found = find_scorer(args.model, args.task)
+    if found is not None and found.resolve() == out.resolve():
+        hint = f"evaluate-active {args.model} --task {args.task} runs it as greedy"
+    else:
+        hint = f"to run it as greedy, copy both files beside the model it was trained for ({args.model})"
     print(f"wrote {out / (stem + '.safetensors')} and {out / (stem + '.json')} (TensorBoard: {out / stem / 'tb'}); "
-          f"evaluate-active {args.model} --task {args.task} runs it as greedy")  # fmt: skip
+          f"{hint}")  # fmt: skip
     return 0
 
 
@@ -637,8 +644,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies",
         nargs="+",
         help="ring, default: greedy open-loop nbv-entropy nbv-coverage static+5 static+2 static+1 random oracle "
-        "(those the model can run); also plan:M1,M2,... and oracle-loss. Lattice: random frontier info-gain query "
-        "oracle-reader and plan:forward,left,... (docs/active.md)",
+        "(those the model can run); also plan:M1,M2,... and oracle-loss. Lattice: greedy (where the model carries "
+        "a policy of the task, train-greedy) random frontier info-gain query oracle-reader and plan:forward,left,... "
+        "(docs/active.md)",
     )
     p.add_argument(
         "--reference",
@@ -678,8 +686,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_gate)
 
-    p = sub.add_parser("train-greedy", help="learn where to look for a queried object on a lattice part (the "
-                       "greedy view scorer, DAgger on a frozen scene model; resumable; docs/active.md)")  # fmt: skip
+    p = sub.add_parser("train-greedy", help="learn where to look on a lattice part, for seek or census (the greedy "
+                       "view scorer, DAgger on a frozen scene model; resumable; docs/active.md)")  # fmt: skip
     p.add_argument("model", type=path_arg, help="the scene model: a run folder (the policy is written into it), a "
                    "model folder or a bundled model's name (then --out)")  # fmt: skip
     p.add_argument("--data", required=True, type=path_arg, help="a lattice train part, e.g. "
@@ -696,7 +704,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"train scenes read (default {GREEDY_DEFAULTS.scenes})")  # fmt: skip
     p.add_argument("--val-episodes", type=positive_int, default=GREEDY_DEFAULTS.val_episodes,
                    help=f"val episodes scoring each round (default {GREEDY_DEFAULTS.val_episodes})")  # fmt: skip
-    p.add_argument("--seed", type=count_int, default=0)
+    p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes, exploration and weights "
+                   "(default 0)")  # fmt: skip
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_train_greedy)

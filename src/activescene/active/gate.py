@@ -83,13 +83,14 @@ def load_scenes(part: Path | str, scenes: int, recognition: Recognition, keep_fr
     return out, rays
 
 
-def check_one_part(part: Path | str) -> None:
-    """The gate and the lattice evaluation read one part (its ``manifest.json``), never a root of several."""
+def check_one_part(part: Path | str, flag: str = "--data") -> None:
+    """The gate and the lattice evaluation read one part (its ``manifest.json``), never a root of several;
+    ``flag`` names the argument in the refusal."""
     part = Path(part)
     if not part.exists():
-        raise ConfigError(f"--data {part}: no such folder")
+        raise ConfigError(f"{flag} {part}: no such folder")
     if not (part / "manifest.json").exists():
-        raise ConfigError(f"--data {part}: not a part (no manifest.json); name one lattice part, e.g. "
+        raise ConfigError(f"{flag} {part}: not a part (no manifest.json); name one lattice part, e.g. "
                           "data/cluttered/cluttered/val")  # fmt: skip
 
 

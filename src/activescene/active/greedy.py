@@ -22,10 +22,10 @@ visits itself: **DAgger** (Ross et al., 2011), round 0 driven by the teacher (wi
 later round by the network trained on everything gathered so far. Absent seek queries and states where every move
 has the same utility teach nothing and are not kept.
 
-``train_greedy`` runs the rounds on a train part, scores each round's network on a val part by the scene model's
-own seek answers and keeps the best (val chooses; test is never read); it resumes from the last finished round.
-The network and its record go to ``FOLDER/greedy-TASK.safetensors`` and ``.json`` (the weights' SHA-256 in the
-record, checked on load); ``bundle`` carries them.
+``train_greedy`` runs the rounds on a train part, scores each round's network on a val part by the scene model's own
+answers (seek success, census recall) and keeps the best (val chooses; test is never read); it resumes from the last
+finished round. The network and its record go to ``FOLDER/greedy-TASK.safetensors`` and ``.json`` (the weights'
+SHA-256 in the record, checked on load); ``bundle`` carries them.
 """
 
 from __future__ import annotations
@@ -364,28 +364,64 @@ def find_scorer(run: Path | str, task: str = "seek") -> Path | None:
     return None
 
 
-def load_scorer(folder: Path | str, task: str = "seek") -> tuple[Scorer, dict[str, Any]]:
-    """The ``task`` scorer saved in ``folder``, its weights checked against the record's SHA-256."""
+def model_digest(source: Path | str) -> str | None:
+    """SHA-256 of a model's weights file (a run, model folder or bundled name); None where there is none."""
+    from activescene.models.io import WEIGHTS, model_folder
+
+    try:
+        weights = model_folder(source) / WEIGHTS
+    except ConfigError:
+        return None
+    return hashlib.sha256(weights.read_bytes()).hexdigest() if weights.is_file() else None
+
+
+def load_scorer(folder: Path | str, task: str = "seek", model_for: Path | str | None = None
+                ) -> tuple[Scorer, dict[str, Any]]:  # fmt: skip
+    """The ``task`` scorer saved in ``folder``, its weights checked against the record's SHA-256; with
+    ``model_for``, refused when its record names other scene-model weights than that model's (a policy reads
+    its own model's answers)."""
     from safetensors.torch import load_file
 
     folder, stem = Path(folder), file_stem(task)
     meta, weights = folder / f"{stem}.json", folder / f"{stem}.safetensors"
     try:
         record = json.loads(meta.read_text(encoding="utf-8"))
-        digest, hidden, features = record["sha256"], int(record["hidden"]), record["features"]
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        digest, hidden, features = str(record["sha256"]), int(record["hidden"]), list(record["features"])
+        recorded_task = record.get("task", task)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError,
+            AttributeError) as exc:  # fmt: skip
         raise CheckpointError(f"{meta}: unreadable {task} policy record ({exc})") from exc
+    if recorded_task != task:
+        raise CheckpointError(f"{meta}: the record says it is a {recorded_task!r} policy, not {task}")
     if features != list(FEATURES[task]):
-        raise CheckpointError(f"{meta}: made for other features than this version's ({len(features)} vs "
-                              f"{len(FEATURES[task])}); retrain it with activescene train-greedy")  # fmt: skip
-    if not weights.exists() or hashlib.sha256(weights.read_bytes()).hexdigest() != digest:
-        raise CheckpointError(f"{weights}: missing or does not match its SHA-256 in {meta.name} (corrupt)")
+        extra = sorted(set(map(str, features)) ^ set(FEATURES[task]))
+        raise CheckpointError(f"{meta}: made for other features than this version's (differing: "
+                              f"{', '.join(extra) or 'their order'}); retrain it with train-greedy")  # fmt: skip
+    if not 1 <= hidden <= 4096:
+        raise CheckpointError(f"{meta}: hidden {hidden} is no scorer width (1..4096)")
+    try:
+        ok = hashlib.sha256(weights.read_bytes()).hexdigest() == digest
+    except OSError:
+        ok = False
+    if not ok:
+        raise CheckpointError(f"{weights}: missing, unreadable or not matching its SHA-256 in {meta.name} (corrupt)")
+    if model_for is not None and record.get("model_sha256") not in (None, model_digest(model_for)):
+        raise CheckpointError(f"{meta}: trained on the answers of other scene-model weights than {model_for}'s; "
+                              f"retrain it for this model with activescene train-greedy")  # fmt: skip
     scorer = Scorer(len(features), hidden)
     try:
         scorer.load_state_dict(load_file(str(weights)))
-    except (RuntimeError, OSError) as exc:
-        raise CheckpointError(f"{weights}: not the scorer its record describes ({exc})") from exc
+    except Exception as exc:  # safetensors' own error types, a shape mismatch: one line either way
+        raise CheckpointError(f"{weights}: not the {hidden}-wide scorer its record describes "
+                              f"({str(exc).splitlines()[0][:120]})") from exc  # fmt: skip
     return scorer.eval(), record
+
+
+def check_parts(model, data: Path | str, val: Path | str) -> None:
+    """Both parts exist, are parts, and suit the model (images, field of view, a free pose head)."""
+    for part, flag in ((data, "--data"), (val, "--val")):
+        check_one_part(part, flag)
+        model.config.input_spec().check_part(part)
 
 
 # -- training -------------------------------------------------------------------------------------------------------
@@ -418,6 +454,30 @@ def score_on(model, scorer, scenes, rays, table, distances, episodes, frames, re
     return np.asarray(out)
 
 
+def _check_setup(path: Path, setup: dict[str, Any]) -> None:
+    """A resumed run must be the same run: its settings (but the number of rounds), parts, recognition rule and
+    scene-model weights as recorded by its first start; the record is written on the first start."""
+    if path.exists():
+        try:
+            before = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise CheckpointError(f"{path}: unreadable ({exc}); delete {path.parent} to start over") from exc
+        for key in ("config", "data", "val", "recognition", "model_sha256"):
+            was, now = before.get(key), setup[key]
+            if key == "config" and isinstance(was, dict):
+                diff = [k for k in now if was.get(k) != now[k]]
+                if diff:
+                    given = ", ".join(f"{k} {was.get(k)!r}" for k in diff)
+                    raise ConfigError(f"{path.parent}: started with other settings ({given}); rerun with those, or "
+                                      "choose another --out")  # fmt: skip
+            elif was != now:
+                what = "scene-model weights" if key == "model_sha256" else key
+                raise ConfigError(f"{path.parent}: started with other {what} ({was!r}); rerun with those, or choose "
+                                  "another --out")  # fmt: skip
+        return
+    path.write_text(json.dumps(setup, indent=1) + "\n")
+
+
 def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, config: GreedyConfig | None = None,
                  recognition: Recognition | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """DAgger rounds on the train part ``data`` (``GreedyConfig``), each round's scorer scored on the val part
@@ -429,12 +489,15 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
     config = config or GreedyConfig()
     recognition = recognition or Recognition()
     task, width = config.task, len(FEATURES[config.task])
-    for part in (data, val):
-        check_one_part(part)
-        model.config.input_spec().check_part(part)
+    check_parts(model, data, val)
     out = Path(out)
     work = out / file_stem(task)
     work.mkdir(parents=True, exist_ok=True)
+    source = getattr(model, "source", None)
+    setup = {"config": {k: v for k, v in asdict(config).items() if k != "rounds"}, "data": str(Path(data).resolve()),
+             "val": str(Path(val).resolve()), "recognition": asdict(recognition),
+             "model_sha256": model_digest(source) if source else None}  # fmt: skip
+    _check_setup(work / "setup.json", setup)
     t0 = time.time()
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else (lambda s: None)
     say(f"greedy {task}: reading {config.scenes} train and {config.val_episodes} val scenes")
@@ -449,12 +512,17 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
     for r in range(config.rounds):
         done = work / f"round-{r}.npz"
         if done.exists():  # a finished round: its data and val score, then its scorer
-            saved = np.load(done)
-            xs.append(saved["x"])
-            ys.append(saved["y"])
-            history.append(json.loads((work / f"round-{r}.json").read_text()))
-            scorer = Scorer(width, config.hidden)
-            scorer.load_state_dict(load_file(str(work / f"round-{r}.safetensors")))
+            try:
+                saved = np.load(done)
+                xs.append(saved["x"])
+                ys.append(saved["y"])
+                history.append(json.loads((work / f"round-{r}.json").read_text()))
+                scorer = Scorer(width, config.hidden)
+                scorer.load_state_dict(load_file(str(work / f"round-{r}.safetensors")))
+            except Exception as exc:  # numpy's, json's and safetensors' errors alike: name the files
+                why = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
+                raise CheckpointError(f"{work}: round {r}'s files are damaged ({why}); delete {done.name} and the "
+                                      "later rounds' files to redo them") from exc  # fmt: skip
             scorer.eval()
             say(f"  round {r}: done before (val {history[-1]['val_success']:.3f})")
             continue
@@ -496,7 +564,8 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
     best = max(history, key=lambda h: h["val_success"])
     scorer = Scorer(width, config.hidden)
     scorer.load_state_dict(load_file(str(work / f"round-{best['round']}.safetensors")))
-    record = {"policy": POLICY_NAME, "task": task, "model": getattr(model, "source", "?"), "data": str(data),
+    record = {"policy": POLICY_NAME, "task": task, "model": str(source), "model_sha256": setup["model_sha256"],
+              "data": str(data),
               "val": str(val), "config": asdict(config), "recognition": asdict(recognition),
               "quality_pixels": QUALITY_PIXELS, "rounds": history, "chosen_round": best["round"]}  # fmt: skip
     save_scorer(scorer, out, record)

@@ -68,8 +68,8 @@ def lattice_policies(task: str, names: tuple[str, ...] | None, learned: bool = F
             if not all(m in LATTICE_MOVES for m in moves):
                 raise ConfigError(f"--policies {name}: the moves of a lattice plan are {', '.join(LATTICE_MOVES)}")
         elif name == GREEDY and not learned:
-            raise ConfigError(f"--policies {GREEDY}: this model carries no learned {task} policy "
-                              f"(activescene train-greedy --task {task}, or the bundled cpu-small-seek)")  # fmt: skip
+            raise ConfigError(f"--policies {GREEDY}: this model carries no learned {task} policy (train one with "
+                              f"activescene train-greedy MODEL --task {task}; docs/active.md)")  # fmt: skip
         elif name not in known or (name == "query" and task != "seek"):
             takes = ", ".join(n for n in known if task == "seek" or n != "query")
             raise ConfigError(f"--policies {name}: on a lattice part, {task} takes {takes} or plan:M1,M2,...")
@@ -277,7 +277,7 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
     pictures = result["pictures"]
     cols = min(3, len(pictures))
     rows = -(-len(pictures) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.8 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 5.2 * rows), squeeze=False)
     palette = plt.get_cmap("tab10")
     marker = {"cube": "s", "hollow_cube": "D", "diamond": "d", "cone": "^", "cylinder": "o"}
     named = {"grey": "0.55", "white": "0.92", "yellow": "gold"}
@@ -286,11 +286,13 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
         for box in pic["occluders"]:
             corners = rectangle_corners(box["center"], box["size"][0], box["size"][1], box["yaw"])
             ax.add_patch(Polygon(corners, color="0.75", zorder=1))
-        for n, o in enumerate(pic["objects"]):
+        target = pic.get("target")
+        for n, o in sorted(enumerate(pic["objects"]), key=lambda item: item[0] == target):  # the target on top
             x, y = o["position"]
-            ax.scatter([x], [y], marker=marker.get(o["shape"], "o"), s=60, zorder=3,
+            big = n == target
+            ax.scatter([x], [y], marker=marker.get(o["shape"], "o"), s=90 if big else 60, zorder=4 if big else 3,
                        color=named.get(o["color"], o["color"]), edgecolors="k", linewidths=0.6)  # fmt: skip
-            if n == pic.get("target"):
+            if n == target:
                 ax.scatter([x], [y], s=420, facecolors="none", edgecolors="k", linewidths=1.5, zorder=4)
         good = []
         for k, (name, run) in enumerate(pic["policies"].items()):
@@ -324,8 +326,8 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
         ax.axis("off")
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(7, len(labels)), fontsize=8)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
-    fig.savefig(path, dpi=110)
+    fig.tight_layout(rect=(0, 0.05, 1, 1), h_pad=2.5)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 

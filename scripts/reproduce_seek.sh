@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Seek and census where looking decides (docs/active.md "Seek and census"; results/cluttered/). The cluttered
+# split seen from the pose lattice, the scene model fine-tuned for it (configs/cpu-small-cluttered.yaml), its
+# listing threshold chosen on val, the learned view scorers (train-greedy, seek and census: DAgger on the frozen
+# model, each round scored on val), then the test parts read once: the standard seed and a fresh base seed. About
+# 3 hours on 2 cores: data 40 minutes, the scene model 30, the seek policy 45 and the census one 20 (run side by
+# side, 60), the evaluations 40. Runs and parts that exist resume.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+A=.venv/bin/activescene
+for part in val:2000 train:2000 test:1000; do
+    $A generate --out data/cluttered --split cluttered --part "${part%%:*}" --scenes "${part##*:}" --resolution 64 \
+        --workers 2 --quiet
+done
+$A generate --out data/cluttered-seed7 --split cluttered --part test --scenes 1000 --resolution 64 --seed 7 \
+    --workers 2 --quiet
+
+RUN=runs/cpu-small-cluttered
+if [ -d "$RUN/checkpoint" ]; then $A train --resume "$RUN" --quiet; else
+    $A train --config configs/cpu-small-cluttered.yaml --out "$RUN" --quiet; fi
+$A calibrate "$RUN" --data data/cluttered/cluttered/val --max-scenes 300 --write --quiet   # 0.3
+TRAIN=data/cluttered/cluttered/train VAL=data/cluttered/cluttered/val
+$A train-greedy "$RUN" --data $TRAIN --val $VAL --quiet
+$A train-greedy "$RUN" --task census --rounds 3 --scenes 800 --episodes 1500 --val-episodes 300 \
+    --data $TRAIN --val $VAL --quiet
+.venv/bin/python scripts/seek_probe.py "$RUN" --data $VAL --episodes 200 \
+    --out results/cluttered/cpu-small-cluttered/seek-probe.json
+
+for task in seek census; do
+    $A evaluate-active "$RUN" --data data/cluttered/cluttered/test --task $task --episodes 1000 --quiet \
+        --out results/cluttered/cpu-small-seek/test-$task
+    $A evaluate-active "$RUN" --data data/cluttered-seed7/cluttered/test --task $task --episodes 1000 --quiet \
+        --out results/cluttered/cpu-small-seek/test-seed7-$task
+done
+$A evaluate "$RUN" --data data/cluttered/cluttered/test --out results/cluttered/cpu-small-seek/test --quiet
+$A bundle "$RUN" --name cpu-small-seek --evaluation results/cluttered/cpu-small-seek/test/tables.md \
+    --command "scripts/reproduce_seek.sh" --force
