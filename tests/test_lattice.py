@@ -660,3 +660,47 @@ def test_greedy_scorer_fit_lowers_its_loss():
     scorer = Scorer(x.shape[-1], 16)
     loss = fit(scorer, x, y, epochs=300, lr=1e-2, seed=0)
     assert loss < 0.25 * float(((y - y.mean()) ** 2).mean())
+
+
+def _bundled(name: str) -> bool:
+    from activescene.models.io import bundled_path
+
+    return (bundled_path(name) / "model.safetensors").exists()
+
+
+@pytest.mark.skipif(not _bundled("cpu-small-seek"), reason="no bundled cpu-small-seek")
+def test_the_bundled_seek_model_runs_both_learned_policies_offline(tmp_path, capsys):
+    """cpu-small-seek from the package: its two policies load against its own weights, and evaluate-active runs
+    greedy for seek and census on two fresh 64 x 64 cluttered scenes, every answer a probability-like figure."""
+    from activescene.active.greedy import find_scorer, load_scorer
+    from activescene.cli import main
+    from activescene.data.config import DatasetConfig
+    from activescene.data.generate import generate
+
+    for task in ("seek", "census"):
+        folder = find_scorer("cpu-small-seek", task)
+        assert folder is not None and load_scorer(folder, task, model_for="cpu-small-seek")[1]["task"] == task
+    config = DatasetConfig(scene=dataclasses.replace(CLUTTER, camera=dataclasses.replace(LATTICE, width=64,
+                                                                                         height=64)))  # fmt: skip
+    generate(tmp_path / "d", "cluttered", "val", 2, config, 4242, progress=False)
+    for task in ("seek", "census"):
+        out = tmp_path / task
+        part = str(tmp_path / "d" / "cluttered" / "val")
+        assert main(["evaluate-active", "cpu-small-seek", "--data", part, "--task", task, "--episodes", "4",
+                     "--bootstrap", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+        result = json.loads((out / "active.json").read_text())
+        assert "greedy" in result["policies"] and all(0 <= v <= 1 for v in result["policies"]["greedy"]["mean"])
+    capsys.readouterr()
+
+
+def test_the_evaluation_tables_show_a_split_the_thesis_has_no_table_for():
+    """evaluate's tables.md on a cluttered part: one table of every stream it scored (the thesis's tables are for
+    clear and occluded only; before, such a part gave a header and no table)."""
+    from activescene.evaluate.report import markdown_tables
+
+    metric = {"value": 0.5, "low": 0.4, "high": 0.6, "scenes": 10, "queries": 80.0}
+    run = {"run": "r", "encoder": "scene_map", "step": 3,
+           "splits": {"cluttered": {"position_to_class": metric, "enumerate": metric, "_part": "test"}}}  # fmt: skip
+    text = markdown_tables([run])
+    assert "### Every stream, cluttered - cluttered scenes (10 test scenes)" in text
+    assert "| scene_map | 3 | 0.500 [0.400, 0.600] | 0.500 [0.400, 0.600] |" in text

@@ -110,8 +110,9 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
         thesis_note += ("; " if thesis_note else "") + f"the thesis has no row for {', '.join(missing)}"
     lines = [
         "Evaluation protocol (docs/evaluation.md): held-out scenes, 18 frames along a fixed +2 trajectory from a",
-        "seeded start (the same clips for every model), metrics at the last frame, 95% bootstrap intervals over",
-        f"scenes in brackets; {thesis_note}. Chance for a class (colour and shape) is 1/35.",
+        "seeded start (on a lattice part, a seeded walk of its moves; the same clips for every model), metrics at",
+        "the last frame, 95% bootstrap intervals over scenes in brackets. Chance for a class (colour and shape) is",
+        f"1/35; {thesis_note}.",
         "",
     ]
     shown = {s for _, _, streams in TABLES for s in streams}
@@ -120,6 +121,12 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
         others = sorted({k for r in results for k in r["splits"].get(split, {}) if not k.startswith("_")} - shown)
         if others:
             tables.append((f"Other streams, {split}", split, tuple(others)))
+    thesis_splits = {split for _, split, _ in TABLES}
+    for split in dict.fromkeys(s for r in results for s in r["splits"] if s not in thesis_splits):  # cluttered
+        every = [k for r in results for k in r["splits"].get(split, {}) if not k.startswith("_")]
+        ordered = tuple(dict.fromkeys(k for k in (*[s for _, _, streams in TABLES[:4] for s in streams], *every)
+                                      if k in every))  # fmt: skip
+        tables.append((f"Every stream, {split}", split, ordered))
     for title, split, streams in tables:
         if not any(streams[0] in r["splits"].get(split, {}) for r in results):
             continue
@@ -133,7 +140,7 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
         for r in results:
             if split not in r["splits"]:
                 continue
-            thesis = THESIS[split].get(r["encoder"], {})
+            thesis = THESIS.get(split, {}).get(r["encoder"], {})
             cells = []
             for s in streams:
                 ours = _cell(r["splits"][split].get(s), s)
