@@ -1,0 +1,64 @@
+"""Paired differences between the policies of written evaluate-active results, against any reference.
+
+    python scripts/active_paired.py results/cluttered/cpu-small-seek/test-seek --reference query
+    python scripts/active_paired.py RESULT [RESULT ...] --reference info-gain   # results of the same episodes
+
+``evaluate-active`` compares every policy with one ``--reference``; this reads the per-episode curves it wrote
+(``episodes.json``) and compares each policy with another one, frame by frame, with the same paired bootstrap
+(``evaluate.metrics.paired_difference``), reading no data. Several results are pooled by policy name when they
+scored the same episodes (the same part, episode count, frames and seed); a policy in more than one must have
+the same curves in each (the policies are deterministic), or it is refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from activescene.evaluate.active import load_active_result
+from activescene.evaluate.metrics import paired_difference
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("results", nargs="+", help="evaluate-active output folders (active.json and episodes.json)")
+    ap.add_argument("--reference", required=True, help="the policy every other is compared with")
+    ap.add_argument("--bootstrap", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    curves: dict[str, np.ndarray] = {}
+    key = None
+    for folder in a.results:
+        result = load_active_result(folder)
+        here = (result["data"], result["episodes"], result["frames"], result["seed"], result.get("task"))
+        if key is not None and here != key:
+            sys.exit(f"{folder}: other episodes ({here}) than {a.results[0]} ({key}); pool only results of the same")
+        key = here
+        for name, p in result["policies"].items():
+            c = np.asarray(p["episodes_success"], dtype=np.float64)
+            if name in curves and not np.allclose(curves[name], c):
+                sys.exit(f"{folder}: policy {name} has other curves than in an earlier result")
+            curves[name] = c
+    if a.reference not in curves:
+        sys.exit(f"--reference {a.reference}: not among {', '.join(curves)}")
+    ref = curves[a.reference]
+    ones = np.ones(len(ref))
+    frames = ref.shape[1]
+    print(f"{key[4]} on {key[0]}, {key[1]} episodes: each policy minus {a.reference}, paired 95% intervals")
+    print("| policy | " + " | ".join(f"frame {f + 1}" for f in range(frames)) + " |")
+    print("|---|" + "---|" * frames)
+    for name, c in curves.items():
+        if name == a.reference:
+            continue
+        cells = []
+        for f in range(frames):
+            d = paired_difference((c[:, f], ones), (ref[:, f], ones), a.bootstrap, a.seed)
+            cells.append(f"{d['value']:+.3f} [{d['low']:+.3f}, {d['high']:+.3f}]")
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
