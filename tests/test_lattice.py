@@ -588,7 +588,12 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
     save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free",
                                                              odometry=True))), tmp_path / "model")  # fmt: skip
     part = str(small_lattice_part)
-    args = ["train-greedy", str(tmp_path / "model"), "--data", part, "--val", part, "--out", str(tmp_path / "p"),
+    import shutil
+
+    train_part = str(shutil.copytree(part, tmp_path / "train-part"))  # a second part (the same scenes elsewhere)
+    assert main(["train-greedy", str(tmp_path / "model"), "--data", part, "--val", part]) == 2
+    assert "the same part as --data" in capsys.readouterr().err
+    args = ["train-greedy", str(tmp_path / "model"), "--data", train_part, "--val", part, "--out", str(tmp_path / "p"),
             "--rounds", "2", "--episodes", "8", "--scenes", "3", "--val-episodes", "3", "--quiet"]  # fmt: skip
     assert main(args) == 0
     record = json.loads((tmp_path / "p" / f"{STEM}.json").read_text())
@@ -635,7 +640,7 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
     result = json.loads((out / "active.json").read_text())
     assert {"greedy", "info-gain", "query", "oracle-reader"} <= set(result["policies"])
     assert result["policies"]["greedy"]["uses_truth"] is False
-    census = ["train-greedy", str(tmp_path / "model"), "--task", "census", "--data", part, "--val", part,
+    census = ["train-greedy", str(tmp_path / "model"), "--task", "census", "--data", train_part, "--val", part,
               "--rounds", "1", "--episodes", "4", "--scenes", "3", "--val-episodes", "2", "--quiet"]  # fmt: skip
     assert main(census) == 0 and (tmp_path / "model" / f"{file_stem('census')}.json").exists()
     assert main(["evaluate-active", str(tmp_path / "model"), "--data", part, "--task", "census", "--episodes", "3",

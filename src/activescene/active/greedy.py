@@ -418,10 +418,13 @@ def load_scorer(folder: Path | str, task: str = "seek", model_for: Path | str | 
 
 
 def check_parts(model, data: Path | str, val: Path | str) -> None:
-    """Both parts exist, are parts, and suit the model (images, field of view, a free pose head)."""
+    """Both parts exist, are parts, differ, and suit the model (images, field of view, a free pose head)."""
     for part, flag in ((data, "--data"), (val, "--val")):
         check_one_part(part, flag)
         model.config.input_spec().check_part(part)
+    if Path(data).resolve() == Path(val).resolve():
+        raise ConfigError(f"--val {val}: the same part as --data; the rounds are chosen on held-out scenes (a val "
+                          "part)")  # fmt: skip
 
 
 # -- training -------------------------------------------------------------------------------------------------------
@@ -500,9 +503,10 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
     _check_setup(work / "setup.json", setup)
     t0 = time.time()
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else (lambda s: None)
-    say(f"greedy {task}: reading {config.scenes} train and {config.val_episodes} val scenes")
+    say(f"greedy {task}: reading up to {config.scenes} train and {config.val_episodes} val scenes")
     train_scenes, rays = load_scenes(data, config.scenes, recognition, keep_frames=True)
     val_scenes, _ = load_scenes(val, config.val_episodes, recognition, keep_frames=True)
+    say(f"greedy {task}: {len(train_scenes)} train and {len(val_scenes)} val scenes read")
     table = move_table(lattice_camera(train_scenes[0].meta))
     distances = move_distances(table)
     val_eps, _ = task_episodes(task, [s.meta for s in val_scenes], config.val_episodes, config.seed)
