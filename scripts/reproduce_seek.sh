@@ -24,7 +24,7 @@ $A train-greedy "$RUN" --data $TRAIN --val $VAL --quiet
 $A train-greedy "$RUN" --task census --rounds 3 --scenes 800 --episodes 1500 --val-episodes 300 \
     --data $TRAIN --val $VAL --quiet
 .venv/bin/python scripts/seek_probe.py "$RUN" --data $VAL --episodes 200 \
-    --out results/cluttered/cpu-small-cluttered/seek-probe.json
+    --out results/cluttered/cpu-small-cluttered/seek-probe.json | tail -7 > results/cluttered/cpu-small-cluttered/seek-probe.md
 
 for task in seek census; do
     $A evaluate-active "$RUN" --data data/cluttered/cluttered/test --task $task --episodes 1000 --quiet \
