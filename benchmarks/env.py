@@ -10,9 +10,13 @@ every scene decoded once up front and kept in memory (``cache_scenes=True``,
 counts ``--envs`` environment steps; episode resets are inside the timing.
 Then ``ActiveViewContinuous-v0`` on the free rig with a model that takes odometry (``--free-model``, default
 ``cpu-small-free``: every frame rendered on the fly, the motion of each move passed to the model, scan matching
-included), for each reward. Writes ``benchmarks/results/env.json`` and prints one summary line.
+included), for each reward. With ``--lattice-data`` (a lattice part), ``Seek-v0`` too, with ``--seek-model``
+(default ``cpu-small-seek``), random moves, resets inside the timing (``--seek-only``: that row alone). Writes
+``benchmarks/results/env.json`` and prints one summary line.
 
     .venv/bin/python benchmarks/env.py --data data/cpu-small/occluded/val      # about two minutes
+    activescene generate --out data/bench --split cluttered --part val --scenes 60 --resolution 64
+    .venv/bin/python benchmarks/env.py --seek-only --lattice-data data/bench/cluttered/val
 """
 
 from __future__ import annotations
@@ -63,6 +67,18 @@ def vector_rate(env: ActiveViewVectorEnv, steps: int, seed: int) -> float:
     return steps * env.num_envs / (time.perf_counter() - start)
 
 
+def seek_rate(env, steps: int, seed: int) -> float:
+    """Steps per second of ``Seek-v0`` with random moves (resets inside the timing)."""
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, _, truncated, _ = env.step(int(rng.integers(7)))
+        if truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/cpu-small/occluded/val"))
@@ -71,10 +87,35 @@ def main() -> int:
     parser.add_argument("--envs", type=int, default=16, help="episodes of the vector environment (default 16)")
     parser.add_argument("--steps", type=int, default=300, help="steps of the single environment (default 300)")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    parser.add_argument("--lattice-data", type=Path, help="a lattice part: measure Seek-v0 on it too")
+    parser.add_argument("--seek-model", default="cpu-small-seek", help="the model Seek-v0 watches with")
+    parser.add_argument("--seek-only", action="store_true", help="only the Seek-v0 row (needs --lattice-data)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env.json")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.seek_only and args.lattice_data is None:
+        parser.error("--seek-only needs --lattice-data")
+    seek = None
+    if args.lattice_data is not None:
+        from activescene.active.seek_env import SeekEnv
+
+        seek = {"model": args.seek_model, "data": str(args.lattice_data)}
+        for scenes in ("read", "cached"):  # each reset decodes its scene's 128 views; or all decoded up front
+            env = SeekEnv(args.lattice_data, args.seek_model, cache_scenes=scenes == "cached")
+            if scenes == "cached":
+                env.index.preload()
+            seek_rate(env, 20, 1)  # warm-up: first reads
+            seek[f"{scenes}_steps_per_s"] = seek_rate(env, args.steps, 0)
+            env.close()
+    if args.seek_only:
+        result = {"benchmark": "env", "version": activescene.__version__, "steps": args.steps, "seek": seek,
+                  "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+                              "platform": platform.platform()}}  # fmt: skip
+        write_result(args.out.with_name("env-seek.json"), result, f"Seek-v0 ({args.seek_model}), random moves: "
+                     f"{seek['read_steps_per_s']:.0f} steps/s reading each scene at its reset, "
+                     f"{seek['cached_steps_per_s']:.0f} with every scene decoded up front")  # fmt: skip
+        return 0
     model = load(args.model).model
     rows = []
     for scenes in ("read", "cached"):
@@ -109,12 +150,16 @@ def main() -> int:
         "rows": rows,
         "free_model": args.free_model,
         "continuous_free": continuous,
+        "seek": seek,
     }
     summary = "; ".join(f"reward {r['reward']}, scenes {r['scenes']}: single {r['single_steps_per_s']:.0f} "
                         f"steps/s, {args.envs} at once {r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)"
                         for r in rows)  # fmt: skip
     rates = ", ".join(f"reward {c['reward']} {c['steps_per_s']:.0f} steps/s" for c in continuous)
     summary += f"; continuous free rig with odometry ({args.free_model}): {rates}"
+    if seek is not None:
+        summary += (f"; Seek-v0 ({args.seek_model}) {seek['read_steps_per_s']:.0f} steps/s, "
+                    f"{seek['cached_steps_per_s']:.0f} cached")  # fmt: skip
     write_result(args.out, result, summary)
     return 0
 

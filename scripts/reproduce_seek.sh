@@ -23,14 +23,24 @@ TRAIN=data/cluttered/cluttered/train VAL=data/cluttered/cluttered/val
 $A train-greedy "$RUN" --data $TRAIN --val $VAL --quiet
 $A train-greedy "$RUN" --task census --rounds 3 --scenes 800 --episodes 1500 --val-episodes 300 \
     --data $TRAIN --val $VAL --quiet
-.venv/bin/python scripts/seek_probe.py "$RUN" --data $VAL --episodes 200 \
-    --out results/cluttered/cpu-small-cluttered/seek-probe.json | tail -7 > results/cluttered/cpu-small-cluttered/seek-probe.md
+P=results/cluttered/cpu-small-cluttered
+.venv/bin/python scripts/seek_probe.py "$RUN" --data $VAL --episodes 200 --out $P/seek-probe.json | tail -7 \
+    > $P/seek-probe.md
+.venv/bin/python scripts/seek_probe.py "$RUN" --data $VAL --episodes 200 --list-threshold 0.5 \
+    --out $P/seek-probe-0.5.json | tail -7 > $P/seek-probe-0.5.md
+R=results/cluttered/cpu-small-seek
+$A evaluate-active "$RUN" --data $VAL --task census --episodes 300 --quiet \
+    --policies random frontier info-gain oracle-reader --out $R/val-census-baselines
 
 for task in seek census; do
     $A evaluate-active "$RUN" --data data/cluttered/cluttered/test --task $task --episodes 1000 --quiet \
         --out results/cluttered/cpu-small-seek/test-$task
     $A evaluate-active "$RUN" --data data/cluttered-seed7/cluttered/test --task $task --episodes 1000 --quiet \
         --out results/cluttered/cpu-small-seek/test-seed7-$task
+done
+for part in cluttered/cluttered:test cluttered-seed7/cluttered:test-seed7; do  # the gate's open-loop plan
+    $A evaluate-active "$RUN" --data data/${part%%:*}/test --task seek --episodes 1000 --quiet \
+        --policies greedy plan:back,back,left --reference plan:back,back,left --out $R/${part##*:}-seek-open-loop
 done
 $A evaluate "$RUN" --data data/cluttered/cluttered/test --out results/cluttered/cpu-small-seek/test --quiet
 $A bundle "$RUN" --name cpu-small-seek --evaluation results/cluttered/cpu-small-seek/test/tables.md \

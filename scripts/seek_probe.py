@@ -32,8 +32,14 @@ def main() -> int:
     ap.add_argument("--episodes", type=int, default=200)
     ap.add_argument("--frames", type=int, default=4)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--list-threshold", type=float, help="list at this threshold instead of the model's own")
     a = ap.parse_args()
     model = load_model(a.model)
+    if a.list_threshold is not None:  # the same weights read at another decision rule (e.g. the thesis's 0.5)
+        import dataclasses
+
+        model.config = dataclasses.replace(model.config, list_threshold=a.list_threshold)
+        model.network.config = model.config
     rec = Recognition()
     scenes, rays = load_scenes(a.data, a.episodes, rec, keep_frames=True)
     table = move_table(lattice_camera(scenes[0].meta))
@@ -80,8 +86,8 @@ def main() -> int:
             "absent_listed": float(np.mean([r["listed"] for r in absent])) if absent else None,
         }
     print(
-        f"model {a.model}, {a.episodes} val episodes on the oracle-reader's paths; among present targets the "
-        f"perfect reader recognised:"
+        f"model {a.model} listing at {model.config.list_threshold:g}, {a.episodes} val episodes on the "
+        "oracle-reader's paths; among present targets the perfect reader recognised:"
     )
     print(
         "| frame | recognised | listed | placed (own pose) | placed (true pose) | both (own pose) | both (true pose, "

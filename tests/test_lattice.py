@@ -709,3 +709,25 @@ def test_the_evaluation_tables_show_a_split_the_thesis_has_no_table_for():
     text = markdown_tables([run])
     assert "### Every stream, cluttered - cluttered scenes (10 test scenes)" in text
     assert "| scene_map | 3 | 0.500 [0.400, 0.600] | 0.500 [0.400, 0.600] |" in text
+
+
+@pytest.mark.skipif(not _bundled("cpu-small-seek"), reason="no bundled cpu-small-seek")
+def test_the_cluttered_model_answers_class_at_across_its_whole_map(tmp_path):
+    """cpu-small-seek's room is +-1.7 m of objects: class_at answers at every object's place there (the
+    thesis's 0.85 m disc would refuse most of them), and still refuses a point off its +-2 m map."""
+    import activescene
+    from activescene.data.config import DatasetConfig
+    from activescene.data.generate import generate
+    from activescene.data.read import read_scenes
+
+    config = DatasetConfig(scene=dataclasses.replace(CLUTTER, camera=dataclasses.replace(LATTICE, width=64,
+                                                                                         height=64)))  # fmt: skip
+    generate(tmp_path / "d", "cluttered", "val", 1, config, 4243, progress=False)
+    record = next(iter(read_scenes(tmp_path / "d" / "cluttered" / "val")))
+    scene = activescene.load_model("cpu-small-seek").observe().perceive(record.rgb[0], record.depth[0])
+    base = np.linalg.inv(np.asarray(record.meta["views"][0]["base_to_world"]))
+    far = [o for o in record.meta["objects"] if np.hypot(*o["position"][:2]) > 0.9]
+    assert far, "no object beyond the thesis's disc in this scene"
+    for obj in far:
+        assert scene.class_at(tuple((base @ np.array([*obj["position"], 1.0]))[:3])) is not None
+    assert scene.class_at(tuple((base @ np.array([3.5, 0.0, 0.0, 1.0]))[:3])) is None

@@ -48,6 +48,7 @@ from activescene.data.codec import SceneRecord
 from activescene.data.spec import scene_camera
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
+from activescene.models.config import SceneMapConfig
 from activescene.models.geometry import POSE_SIZE, ego_to_world
 from activescene.models.io import bundled_path, load
 from activescene.models.model import SceneModel
@@ -294,8 +295,10 @@ class Scene:
         """The class of the object whose bottom centre is at ``position`` (ego frame of the latest view), or
         None where no object can stand: farther than ``OBJECT_REACH`` from the room's centre (placed with a
         ``scene_map`` model's own pose estimate; for the thesis's encoders, at (0, ring radius, 0) in every ego
-        frame of the ring), or at a height outside ``OBJECT_HEIGHTS``. With ``top_k``, the
-        k most probable classes (an empty list where no object can stand)."""
+        frame of the ring), or at a height outside ``OBJECT_HEIGHTS``. A model whose map covers a larger room
+        than the thesis's (``scene_map.extent`` above its default, as ``cpu-small-seek``'s +-2 m for the
+        cluttered split) answers anywhere on its map instead. With ``top_k``, the k most probable classes (an
+        empty list where no object can stand)."""
         _check_top_k(top_k)
         try:
             point = torch.as_tensor(position, dtype=torch.float32)
@@ -304,11 +307,14 @@ class Scene:
         if point.shape != (3,) or not torch.isfinite(point).all():
             raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
         x, y, z = (float(v) for v in point)
+        extent = self.model.config.scene_map.extent
         if self._net.encoder.embedding_kind == "map":
-            reach = float(np.hypot(*self.to_room((x, y, z))[:2]))
+            room = self.to_room((x, y, z))[:2]
+            outside = (max(abs(room[0]), abs(room[1])) > extent if extent > SceneMapConfig().extent
+                       else float(np.hypot(*room)) > OBJECT_REACH)  # fmt: skip
         else:
-            reach = float(np.hypot(x, y - self.model.config.scene_map.ring_radius))
-        if reach > OBJECT_REACH or not OBJECT_HEIGHTS[0] <= z <= OBJECT_HEIGHTS[1]:
+            outside = float(np.hypot(x, y - self.model.config.scene_map.ring_radius)) > OBJECT_REACH
+        if outside or not OBJECT_HEIGHTS[0] <= z <= OBJECT_HEIGHTS[1]:
             return [] if top_k else None
         pred = self._ask(
             "position_to_class", {"position": point.view(1, 1, 1, 3), "valid": torch.ones(1, 1, dtype=bool)}
