@@ -196,9 +196,10 @@ def test_a_lock_file_that_is_a_symlink_is_refused_and_its_target_kept(tmp_path):
 def test_two_generate_commands_into_one_part_one_is_refused(tmp_path):
     """The defect of the report: a second generate with other arguments started beside the first."""
     base = [sys.executable, "-m", "activescene", "generate", "--out", str(tmp_path), "--split", "occluded",
-            "--part", "train", "--scenes", "48", "--scenes-per-shard", "2", "--views", "4", "--quiet",
+            "--part", "train", "--scenes", "96", "--scenes-per-shard", "2", "--views", "4", "--quiet",
             "--renderer", "raycast"]  # fmt: skip
-    # 48 scenes: a few seconds of work, so the second command starts (a Python start-up) while the first runs
+    # 96 scenes: several seconds of work, so the second command starts (a Python start-up, 2 to 3 s) while the
+    # first runs
     first = subprocess.Popen([*base, "--resolution", "32"], stderr=subprocess.PIPE, text=True)
     lock = tmp_path / "occluded" / "train" / ".lock"
     deadline = time.time() + 60

@@ -661,7 +661,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.set_defaults(func=cmd_evaluate_active)
 
-    from activescene.active.greedy import GreedyConfig
+    from activescene.active.greedy_config import GreedyConfig
     from activescene.active.tasks import Recognition
 
     GREEDY_DEFAULTS = GreedyConfig()

@@ -35,7 +35,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,7 @@ from activescene.active.gate import (
     sequences,
     task_episodes,
 )
+from activescene.active.greedy_config import GreedyConfig
 from activescene.active.tasks import Recognition, SeekEpisode, answer_success, seek_answer
 from activescene.data.clips import odometry
 from activescene.errors import CheckpointError, ConfigError
@@ -73,7 +74,6 @@ CONE = math.radians(35.0)
 """Half-angle of the cone a view is said to look into (the 64 x 64 camera's half field of view is about 30)."""
 UNSURE = 0.6
 """census: a listed object whose confidence is below this counts as unsure."""
-TASKS = ("seek", "census")
 _COMMON = (*(f"move_{m}" for m in LATTICE_MOVES), "visited", "info_gain", "frontier", "blob_unresolved_in_cone",
            "blob_any_in_cone", "moves_to_blob")  # fmt: skip
 FEATURES = {
@@ -90,34 +90,6 @@ CENSUS_COLOURS = tuple(c for c in COLORS if c != "white")
 def file_stem(task: str) -> str:
     """``greedy-seek`` / ``greedy-census``: the policy's two files beside a model."""
     return GREEDY_STEM.replace("seek", task)
-
-
-@dataclass(frozen=True)
-class GreedyConfig:
-    """The scorer's size and training schedule (``train_greedy``)."""
-
-    hidden: int = 64
-    rounds: int = 4
-    episodes: int = 3000
-    """Episodes gathered in each round."""
-    scenes: int = 2000
-    """Train scenes read (episode i reads scene i mod scenes)."""
-    val_episodes: int = 500
-    epochs: int = 200
-    lr: float = 3e-3
-    frames: int = 4
-    seed: int = 0
-    task: str = "seek"
-
-    def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise ConfigError(f"greedy task: expected seek or census, got {self.task!r}")
-        for name in ("hidden", "rounds", "episodes", "scenes", "val_episodes", "epochs", "frames"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"greedy {name}: expected a whole number >= 1, got {value!r}")
-        if self.frames < 2:
-            raise ConfigError(f"greedy frames: a policy needs at least 2 frames (one move), got {self.frames}")
 
 
 class Scorer(nn.Module):
