@@ -637,7 +637,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", choices=["census", "seek"], default="census",
                    help="census (list the room; the ring's task, the default) or seek (find a queried object; a "
                    "lattice part, docs/active.md)")  # fmt: skip
-    p.add_argument("--episodes", type=positive_int, default=500)
+    p.add_argument("--episodes", type=positive_int, default=500, help="episodes (default 500)")
     p.add_argument("--frames", type=positive_int, help="frames per episode (default: the ring 14; lattice seek 4, "
                    "census 3)")  # fmt: skip
     p.add_argument(
@@ -654,10 +654,12 @@ def build_parser() -> argparse.ArgumentParser:
         "it; on a lattice part info-gain)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--batch-size", type=positive_int, default=50)
-    p.add_argument("--bootstrap", type=positive_int, default=1000)
-    p.add_argument("--seed", type=count_int, default=0)
-    p.add_argument("--workers", type=count_int, default=0)
+    p.add_argument("--batch-size", type=positive_int, default=50, help="ring: episodes run at once (default 50)")
+    p.add_argument("--bootstrap", type=positive_int, default=1000, help="bootstrap resamples of every interval "
+                   "(default 1000)")  # fmt: skip
+    p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0; the same seed and "
+                   "count give the same episodes)")  # fmt: skip
+    p.add_argument("--workers", type=count_int, default=0, help="ring: data-loading workers (default 0)")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.set_defaults(func=cmd_evaluate_active)
 
