@@ -142,8 +142,9 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
     root = tmp_path / "interrupted"
     folder = part_dir(root, "clear", "train")
     args = [sys.executable, "-m", "activescene", "generate", "--out", str(root), "--split", "clear", "--part", "train",
-            "--scenes", "12", "--resolution", "32", "--views", "4", "--scenes-per-shard", "2", "--seed", "3",
+            "--scenes", "40", "--resolution", "32", "--views", "4", "--scenes-per-shard", "2", "--seed", "3",
             "--renderer", "raycast", "--quiet"]  # fmt: skip
+    # 40 scenes: enough work after the second shard that the signal always lands mid-run (12 were sometimes done)
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 60
     while not (folder / "clear-train-000001.json").exists() and time.time() < deadline and proc.poll() is None:
@@ -153,7 +154,7 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr
     done = sorted(p.name for p in folder.glob("*.tar"))
-    assert 2 <= len(done) < 6, f"expected a partial run, found {done}"
+    assert 2 <= len(done) < 20, f"expected a partial run, found {done}"
     # Whatever a reader finds now is whole.
     for shard in list_shards(folder):
         assert len(list(iter_shard(shard))) == 2
