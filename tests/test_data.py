@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -144,13 +145,19 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
     args = [sys.executable, "-m", "activescene", "generate", "--out", str(root), "--split", "clear", "--part", "train",
             "--scenes", "40", "--resolution", "32", "--views", "4", "--scenes-per-shard", "2", "--seed", "3",
             "--renderer", "raycast", "--quiet"]  # fmt: skip
-    # 40 scenes: enough work after the second shard that the signal always lands mid-run (12 were sometimes done)
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    deadline = time.time() + 60
-    while not (folder / "clear-train-000001.json").exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.02)
-    os.killpg(proc.pid, sig)
-    _, stderr = proc.communicate()
+    # 40 scenes: enough work after the second shard that the signal lands mid-run. Under load the run has still
+    # been seen to end cleanly first (exit 0, every shard written); then the interruption is tried again afresh.
+    for _attempt in range(3):
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)  # fmt: skip
+        deadline = time.time() + 60
+        while not (folder / "clear-train-000001.json").exists() and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.02)
+        os.killpg(proc.pid, sig)
+        _, stderr = proc.communicate()
+        if proc.returncode != 0 or len(list(folder.glob("*.tar"))) < 20:
+            break  # interrupted (or a partial run that claims success, which the asserts below refuse)
+        shutil.rmtree(root)  # every shard written: the signal came too late to interrupt anything; try again
     if sig == signal.SIGINT:
         assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr
     done = sorted(p.name for p in folder.glob("*.tar"))
