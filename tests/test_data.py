@@ -159,7 +159,9 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
             break  # interrupted (or a partial run that claims success, which the asserts below refuse)
         shutil.rmtree(root)  # every shard written: the signal came too late to interrupt anything; try again
     if sig == signal.SIGINT:
-        assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr
+        shards = len(list(folder.glob("*.tar")))
+        assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr, (
+            f"exit {proc.returncode} with {shards} shards written; stderr: {stderr[-400:]!r}")  # fmt: skip
     done = sorted(p.name for p in folder.glob("*.tar"))
     assert 2 <= len(done) < 20, f"expected a partial run, found {done}"
     # Whatever a reader finds now is whole.
