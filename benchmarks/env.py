@@ -36,7 +36,9 @@ from activescene.models.io import load
 from common import write_result
 
 
-def single_rate(env: ActiveViewEnv, steps: int, seed: int) -> float:
+def single_rate(env, steps: int, seed: int) -> float:
+    """Steps per second of one discrete-move environment (``ActiveView-v0``, ``Seek-v0``) with random moves, resets
+    inside the timing."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     start = time.perf_counter()
@@ -67,18 +69,6 @@ def vector_rate(env: ActiveViewVectorEnv, steps: int, seed: int) -> float:
     return steps * env.num_envs / (time.perf_counter() - start)
 
 
-def seek_rate(env, steps: int, seed: int) -> float:
-    """Steps per second of ``Seek-v0`` with random moves (resets inside the timing)."""
-    rng = np.random.default_rng(seed)
-    env.reset(seed=seed)
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, _, _, truncated, _ = env.step(int(rng.integers(7)))
-        if truncated:
-            env.reset()
-    return steps / (time.perf_counter() - start)
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/cpu-small/occluded/val"))
@@ -105,8 +95,8 @@ def main() -> int:
             env = SeekEnv(args.lattice_data, args.seek_model, cache_scenes=scenes == "cached")
             if scenes == "cached":
                 env.index.preload()
-            seek_rate(env, 20, 1)  # warm-up: first reads
-            seek[f"{scenes}_steps_per_s"] = seek_rate(env, args.steps, 0)
+            single_rate(env, 20, 1)  # warm-up: first reads
+            seek[f"{scenes}_steps_per_s"] = single_rate(env, args.steps, 0)
             env.close()
     if args.seek_only:
         result = {"benchmark": "env", "version": activescene.__version__, "steps": args.steps, "seek": seek,

@@ -503,26 +503,33 @@ def test_greedy_teacher_utility_by_hand():
     assert move_utility(seen, distances, nxt, [3, 0], 0).tolist() == [0.5] * 7  # already seen: nothing to gain
 
 
-def test_greedy_teacher_finds_what_the_oracle_finds(small_lattice_part, monkeypatch):
-    """Without its exploration moves the teacher recognises the target in every present episode where the exact
-    oracle over all move sequences does (quality > 0 exactly where the rule recognises), and its features are
-    finite numbers of the advertised width."""
+def _teacher_setup(part):
+    """A tiny untrained odometry model, the recognition rule at 5 px, and the small part's scenes and moves."""
     import torch
 
-    import activescene.active.greedy as greedy
-    from activescene.active.gate import load_scenes, sequence_curves
+    from activescene.active.gate import load_scenes
     from activescene.config import from_dict
     from activescene.models import ModelConfig, build_model
     from activescene.query import Model
     from conftest import tiny_model
 
-    monkeypatch.setattr(greedy, "EXPLORE", 0.0)
     torch.manual_seed(0)
     net = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free", odometry=True)))
-    model, rec = Model(net, "tiny"), Recognition(min_pixels=5)
-    scenes, rays = load_scenes(small_lattice_part, 3, rec, keep_frames=True)
+    rec = Recognition(min_pixels=5)
+    scenes, rays = load_scenes(part, 3, rec, keep_frames=True)
     table = move_table(SMALL)
-    distances = move_distances(table)
+    return Model(net, "tiny"), rec, scenes, rays, table, move_distances(table)
+
+
+def test_greedy_teacher_finds_what_the_oracle_finds(small_lattice_part, monkeypatch):
+    """Without its exploration moves the teacher recognises the target in every present episode where the exact
+    oracle over all move sequences does (quality > 0 exactly where the rule recognises), and its features are
+    finite numbers of the advertised width."""
+    import activescene.active.greedy as greedy
+    from activescene.active.gate import sequence_curves
+
+    monkeypatch.setattr(greedy, "EXPLORE", 0.0)
+    model, rec, scenes, rays, table, distances = _teacher_setup(small_lattice_part)
     episodes = [e for e in seek_episodes([s.meta for s in scenes], 24, 0) if e.present]
     rng = np.random.default_rng(0)
     for i, e in enumerate(episodes):
@@ -539,25 +546,13 @@ def test_greedy_teacher_finds_what_the_oracle_finds(small_lattice_part, monkeypa
 def test_greedy_census_teacher_reaches_the_best_sequence(small_lattice_part, monkeypatch):
     """census's teacher acts on the exact value to go, so without exploration its episode ends at the best mean
     view quality of every move sequence (brute force), and its utilities by hand on a two-view toy."""
-    import torch
-
     import activescene.active.greedy as greedy
-    from activescene.active.gate import load_scenes
-    from activescene.config import from_dict
-    from activescene.models import ModelConfig, build_model
-    from activescene.query import Model
-    from conftest import tiny_model
 
     toy = np.array([[0, 1, 0, 0, 0, 0, 0], [1] * 7])  # view 0 stays or goes forward to 1; 1 stays
     quality = np.array([[0.5, 0.0], [0.0, 1.0]])  # view 0 shows object 0 half, view 1 object 1 fully
     assert greedy.census_utility(quality, toy, toy[0], [0], 0).tolist() == [0.25, 0.75, 0.25, 0.25, 0.25, 0.25, 0.25]
     monkeypatch.setattr(greedy, "EXPLORE", 0.0)
-    torch.manual_seed(0)
-    net = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free", odometry=True)))
-    model, rec = Model(net, "tiny"), Recognition(min_pixels=5)
-    scenes, rays = load_scenes(small_lattice_part, 3, rec, keep_frames=True)
-    table = move_table(SMALL)
-    distances = move_distances(table)
+    model, rec, scenes, rays, table, distances = _teacher_setup(small_lattice_part)
     rng = np.random.default_rng(0)
     for i, start in enumerate((0, 5, 11)):
         scene = scenes[i]
