@@ -10,8 +10,10 @@ every scene decoded once up front and kept in memory (``cache_scenes=True``,
 counts ``--envs`` environment steps; episode resets are inside the timing.
 Then ``ActiveViewContinuous-v0`` on the free rig with a model that takes odometry (``--free-model``, default
 ``cpu-small-free``: every frame rendered on the fly, the motion of each move passed to the model, scan matching
-included), for each reward. With ``--lattice-data`` (a lattice part), ``Seek-v0`` too, with ``--seek-model``
-(default ``cpu-small-seek``), random moves, resets inside the timing (``--seek-only``: that row alone). Writes
+included), for each reward. With ``--lattice-data`` (a lattice part), ``Seek-v0`` and ``Census-v0`` too, single
+and vector, with ``--seek-model`` (default ``cpu-small-seek``), random moves, resets inside the timing, and the
+model work per frame in GFLOP beside ``ActiveView-v0``'s model (``--seek-only``: those rows alone, written to
+``env-seek.json``). Writes
 ``benchmarks/results/env.json`` and prints one summary line.
 
     .venv/bin/python benchmarks/env.py --data data/cpu-small/occluded/val      # about two minutes
@@ -69,6 +71,66 @@ def vector_rate(env: ActiveViewVectorEnv, steps: int, seed: int) -> float:
     return steps * env.num_envs / (time.perf_counter() - start)
 
 
+def frame_gflop(model, answer: bool) -> float:
+    """The model's work per frame in GFLOP (PyTorch's FLOP counter over a batch of 16 frames): the encoder's
+    step, the map read-out and the enumerate stream, and with ``answer`` the class -> position stream (a seek
+    query's answer)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    net, batch = model.network, 16
+    enc = net.encoder
+    frames = torch.rand(batch, 4, model.config.resolution, model.config.resolution)
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        state = enc.init_state(batch)
+        emb, _ = enc.step(frames, state, lambda e: e) if model.config.scene_map.odometry else enc.step(frames, state)
+        view = net.read(emb[:, None])
+        net.streams["enumerate"](view, {})
+        if answer:
+            query = {"shape": torch.zeros(batch, 1, dtype=torch.long), "color": torch.zeros(batch, 1, dtype=torch.long),
+                     "valid": torch.ones(batch, 1, dtype=torch.bool)}  # fmt: skip
+            net.streams["class_to_position"](view, query)
+    return counter.get_total_flops() / batch / 1e9
+
+
+def lattice_rates(args) -> dict:
+    """``Seek-v0`` and ``Census-v0``: one environment against the vector version (``--envs`` episodes, one
+    batched model call per step), scenes read at each reset (each decodes its 128 views and their JSON) or all
+    decoded up front; and the model work per frame beside ``ActiveView-v0``'s."""
+    from activescene.active.seek_env import CensusEnv, CensusVectorEnv, SeekEnv, SeekVectorEnv
+    from activescene.query import load_model
+
+    model, rows = load_model(args.seek_model), []
+    for name, single_env, vector_env in (("Seek-v0", SeekEnv, SeekVectorEnv), ("Census-v0", CensusEnv,
+                                                                                CensusVectorEnv)):  # fmt: skip
+        for scenes in ("read", "cached"):
+            cache = scenes == "cached"
+            single = single_env(args.lattice_data, model, cache_scenes=cache)
+            vector = vector_env(args.lattice_data, model, num_envs=args.envs, cache_scenes=cache)
+            if cache:
+                single.index.preload()
+                vector.index.preload()
+            single_rate(single, 20, 1)  # warm-up: first reads
+            vector_rate(vector, 5, 1)
+            s = single_rate(single, args.steps, 0)
+            v = vector_rate(vector, max(1, args.steps * 2 // args.envs), 0)
+            single.close()
+            vector.close()
+            rows.append({"env": name, "scenes": scenes, "single_steps_per_s": s, "vector_steps_per_s": v,
+                         "ratio": v / s})  # fmt: skip
+    active = load_model(args.model)
+    return {"model": args.seek_model, "data": str(args.lattice_data), "rows": rows,
+            "gflop_per_frame": {f"{args.seek_model} (seek answer)": frame_gflop(model, True),
+                                f"{args.model} (ActiveView-v0, success)": frame_gflop(active, False)}}  # fmt: skip
+
+
+def lattice_summary(lattice: dict, envs: int) -> str:
+    rates = ", ".join(f"{r['env']} {r['scenes']}: {r['vector_steps_per_s']:.0f} steps/s with {envs} at once "
+                      f"({r['ratio']:.1f}x one)" for r in lattice["rows"])  # fmt: skip
+    work = ", ".join(f"{name} {g:.3f}" for name, g in lattice["gflop_per_frame"].items())
+    return f"{rates}; GFLOP per frame: {work}"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/cpu-small/occluded/val"))
@@ -77,34 +139,21 @@ def main() -> int:
     parser.add_argument("--envs", type=int, default=16, help="episodes of the vector environment (default 16)")
     parser.add_argument("--steps", type=int, default=300, help="steps of the single environment (default 300)")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    parser.add_argument("--lattice-data", type=Path, help="a lattice part: measure Seek-v0 on it too")
-    parser.add_argument("--seek-model", default="cpu-small-seek", help="the model Seek-v0 watches with")
-    parser.add_argument("--seek-only", action="store_true", help="only the Seek-v0 row (needs --lattice-data)")
+    parser.add_argument("--lattice-data", type=Path, help="a lattice part: measure Seek-v0 and Census-v0 on it too")
+    parser.add_argument("--seek-model", default="cpu-small-seek", help="the model Seek-v0 and Census-v0 watch with")
+    parser.add_argument("--seek-only", action="store_true", help="only the lattice rows (needs --lattice-data)")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "env.json")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.seek_only and args.lattice_data is None:
         parser.error("--seek-only needs --lattice-data")
-    seek = None
-    if args.lattice_data is not None:
-        from activescene.active.seek_env import SeekEnv
-
-        seek = {"model": args.seek_model, "data": str(args.lattice_data)}
-        for scenes in ("read", "cached"):  # each reset decodes its scene's 128 views; or all decoded up front
-            env = SeekEnv(args.lattice_data, args.seek_model, cache_scenes=scenes == "cached")
-            if scenes == "cached":
-                env.index.preload()
-            single_rate(env, 20, 1)  # warm-up: first reads
-            seek[f"{scenes}_steps_per_s"] = single_rate(env, args.steps, 0)
-            env.close()
+    lattice = None if args.lattice_data is None else lattice_rates(args)
     if args.seek_only:
-        result = {"benchmark": "env", "version": activescene.__version__, "steps": args.steps, "seek": seek,
-                  "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                              "platform": platform.platform()}}  # fmt: skip
-        write_result(args.out.with_name("env-seek.json"), result, f"Seek-v0 ({args.seek_model}), random moves: "
-                     f"{seek['read_steps_per_s']:.0f} steps/s reading each scene at its reset, "
-                     f"{seek['cached_steps_per_s']:.0f} with every scene decoded up front")  # fmt: skip
+        result = {"benchmark": "env", "version": activescene.__version__, "steps": args.steps, "envs": args.envs,
+                  "lattice": lattice, "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+                                                  "platform": platform.platform()}}  # fmt: skip
+        write_result(args.out.with_name("env-seek.json"), result, lattice_summary(lattice, args.envs))
         return 0
     model = load(args.model).model
     rows = []
@@ -140,16 +189,15 @@ def main() -> int:
         "rows": rows,
         "free_model": args.free_model,
         "continuous_free": continuous,
-        "seek": seek,
+        "lattice": lattice,
     }
     summary = "; ".join(f"reward {r['reward']}, scenes {r['scenes']}: single {r['single_steps_per_s']:.0f} "
                         f"steps/s, {args.envs} at once {r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)"
                         for r in rows)  # fmt: skip
     rates = ", ".join(f"reward {c['reward']} {c['steps_per_s']:.0f} steps/s" for c in continuous)
     summary += f"; continuous free rig with odometry ({args.free_model}): {rates}"
-    if seek is not None:
-        summary += (f"; Seek-v0 ({args.seek_model}) {seek['read_steps_per_s']:.0f} steps/s, "
-                    f"{seek['cached_steps_per_s']:.0f} cached")  # fmt: skip
+    if lattice is not None:
+        summary += "; " + lattice_summary(lattice, args.envs)
     write_result(args.out, result, summary)
     return 0
 

@@ -5,7 +5,8 @@
 
 ``evaluate-active`` compares every policy with one ``--reference``; this reads the per-episode curves it wrote
 (``episodes.json``) and compares each policy with another one, frame by frame, with the same paired bootstrap
-(``evaluate.metrics.paired_difference``), reading no data. Several results are pooled by policy name when they
+(``evaluate.metrics.paired_difference``), reading no data; seek results that keep each episode's SPL get its
+paired differences too. Several results are pooled by policy name when they
 scored the same episodes (the same part, episode count, frames and seed); a policy in more than one must have
 the same curves in each (the policies are deterministic), or it is refused.
 """
@@ -29,6 +30,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     curves: dict[str, np.ndarray] = {}
+    spls: dict[str, np.ndarray] = {}  # per-episode SPL (seek results written since evaluate-active keeps it)
     key = None
     for folder in a.results:
         result = load_active_result(folder)
@@ -41,6 +43,8 @@ def main() -> int:
             if name in curves and not np.allclose(curves[name], c):
                 sys.exit(f"{folder}: policy {name} has other curves than in an earlier result")
             curves[name] = c
+            if "episodes_spl" in p:
+                spls[name] = np.asarray(p["episodes_spl"], dtype=np.float64)
     if a.reference not in curves:
         sys.exit(f"--reference {a.reference}: not among {', '.join(curves)}")
     ref = curves[a.reference]
@@ -57,6 +61,13 @@ def main() -> int:
             d = paired_difference((c[:, f], ones), (ref[:, f], ones), a.bootstrap, a.seed)
             cells.append(f"{d['value']:+.3f} [{d['low']:+.3f}, {d['high']:+.3f}]")
         print(f"| {name} | " + " | ".join(cells) + " |")
+    if a.reference in spls and len(spls) > 1:
+        print(f"\nSPL: each policy minus {a.reference}, paired 95% intervals")
+        print("| policy | SPL | minus the reference |\n|---|---|---|")
+        for name, value in spls.items():
+            if name != a.reference:
+                d = paired_difference((value, ones), (spls[a.reference], ones), a.bootstrap, a.seed)
+                print(f"| {name} | {value.mean():.3f} | {d['value']:+.3f} [{d['low']:+.3f}, {d['high']:+.3f}] |")
     return 0
 
 

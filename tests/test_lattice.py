@@ -375,6 +375,19 @@ def test_evaluate_active_seek_and_census_on_a_lattice_part(small_lattice_part, t
             assert p["uses_truth"] == (name == "oracle-reader")
             assert ("spl" in p) == (task == "seek") and ("precision" in p) == (task == "census")
             assert ("reference_minus" in p) == (name != "info-gain")
+        from activescene.evaluate.active import load_active_result
+        from activescene.evaluate.metrics import paired_difference
+
+        kept = load_active_result(out)["policies"]
+        assert all(len(p["episodes_moves"]) == 4 for p in kept.values())
+        if task == "seek":  # each episode's SPL is kept, and the paired SPL difference is computed from it
+            ones, ref = np.ones(4), np.array(kept["info-gain"]["episodes_spl"])
+            for name, p in kept.items():
+                value = np.array(p["episodes_spl"])
+                assert p["spl"]["value"] == pytest.approx(value.mean(), abs=1e-4)
+                if name != "info-gain":
+                    want = paired_difference((ref, ones), (value, ones), 20, 0)["value"]
+                    assert p["spl"]["reference_minus"]["value"] == pytest.approx(want, abs=1e-3)
         assert "| oracle-reader (reads the truth) |" in (out / "active.md").read_text()
         assert (out / "paths.png").stat().st_size > 0 and len(result["pictures"]) == 4  # the rooms from above
         pic = result["pictures"][0]
@@ -485,6 +498,115 @@ def test_seek_env_replays_the_lattice_and_rewards_the_answers_change(small_latti
     env.close()
     made = gym.make("activescene/Seek-v0", data=small_lattice_part, model=model)
     assert made.spec.max_episode_steps == 3
+
+
+def test_seek_vector_env_replays_single_episodes(small_lattice_part):
+    """The vector Seek-v0 (one batched model call per step): episode i after reset(seed=s) is the single Seek-v0
+    seeded s + i, through an autoreset, with the same views, queries, successes and rewards and answers equal
+    to float rounding; gym.make_vec builds it; bad actions and options are refused in one line."""
+    import gymnasium as gym
+    import torch
+
+    import activescene.active  # noqa: F401 - registers the environments
+    from activescene.active.seek_env import SeekEnv, SeekVectorEnv
+    from activescene.config import from_dict
+    from activescene.models import ModelConfig, build_model
+    from activescene.query import Model
+    from conftest import tiny_model
+
+    torch.manual_seed(0)
+    # list_threshold 0.001: most slots listed, so most answers are positions, which the test compares
+    config = tiny_model(encoder="scene_map", pose_model="free", odometry=True, list_threshold=0.001)
+    model = Model(build_model(from_dict(ModelConfig, config)), "tiny")
+    n, frames = 3, 3
+    vec = SeekVectorEnv(small_lattice_part, model, num_envs=n, frames=frames)
+    actions = np.random.default_rng(0).integers(7, size=(5, n))
+    _, first = vec.reset(seed=10)
+    infos, rewards = [first], []
+    for a in actions:
+        obs, reward, terminated, truncated, info = vec.step(a)
+        infos.append(info)
+        rewards.append(reward)
+    assert obs["image"].shape == (n, 4, 32, 32) and obs["image"].dtype == np.uint8 and obs["query"].shape == (n, 2)
+    single = SeekEnv(small_lattice_part, model, frames=frames)
+    for i in range(n):
+        _, info = single.reset(seed=10 + i)
+        assert (info["view"], info["success"]) == (first["view"][i], first["success"][i])
+        for k, a in enumerate(actions):
+            if infos[k]["frame"][i] == frames:  # the vector env begins the next episode in this step
+                _, info = single.reset()
+                reward = 0.0
+            else:
+                _, reward, _, _, info = single.step(int(a[i]))
+            got = infos[k + 1]
+            assert info["view"] == got["view"][i] and info["success"] == got["success"][i]
+            assert reward == rewards[k][i] and info["present"] == got["present"][i]
+            answer = np.full(3, np.nan) if info["answer"] is None else np.array(info["answer"])
+            assert np.allclose(answer, got["answer"][i], atol=1e-4, equal_nan=True)
+    assert any(infos[k]["frame"][0] == 1 for k in range(1, len(infos)))  # an autoreset happened
+    assert np.isfinite(np.stack([info["answer"] for info in infos])).any()  # some answers are positions
+    for bad, message in [(np.zeros(n + 1, int), "expected 3 whole-number actions"),
+                         (np.full(n, 7), "each must lie in 0..6"), (np.zeros(n), "whole-number actions")]:  # fmt: skip
+        with pytest.raises(ConfigError, match=message):
+            vec.step(bad)
+    with pytest.raises(ConfigError, match="options\\['query'\\]: a \\(shape, colour\\) pair, or one per episode"):
+        vec.reset(options={"query": [("cube", "red")]})
+    _, info = vec.reset(options={"query": ("cube", "red"), "scene": 0})
+    assert (info["scene"] == 0).all()
+    vec.close()
+    made = gym.make_vec("activescene/Seek-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        data=small_lattice_part, model=model)  # fmt: skip
+    assert made.num_envs == 2 and made.frames == 4
+    made.close()
+
+
+def test_census_env_rewards_the_listings_recall_single_and_vector(small_lattice_part):
+    """activescene/Census-v0: Gymnasium's checker passes; the recall and precision are the listing's, counted by
+    hand from the query API's objects(); the rewards sum to the last recall minus the first; the vector version
+    replays the single one episode by episode; a query option is refused."""
+    import gymnasium as gym
+    import torch
+    from gymnasium.utils.env_checker import check_env
+
+    import activescene.active  # noqa: F401 - registers the environments
+    from activescene.active.seek_env import CensusEnv, CensusVectorEnv
+    from activescene.config import from_dict
+    from activescene.models import ModelConfig, build_model
+    from activescene.query import Model
+    from conftest import tiny_model
+
+    torch.manual_seed(0)
+    config = tiny_model(encoder="scene_map", pose_model="free", odometry=True, list_threshold=0.001)
+    model = Model(build_model(from_dict(ModelConfig, config)), "tiny")
+    env = CensusEnv(small_lattice_part, model)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    assert set(obs) == {"image"} and env.frames == 3
+    total, first, recalls = 0.0, info["recall"], []
+    for move in (1, 4):
+        _, reward, _, truncated, info = env.step(move)
+        total += reward
+        recalls.append(info["recall"])
+    truth = {o["class"] for o in env._record.meta["objects"]}
+    listed = {o.class_index for o in env.seen.objects()}
+    assert info["listed"] == sorted(listed) and info["recall"] == len(listed & truth) / len(truth)
+    assert info["precision"] == (len(listed & truth) / len(listed) if listed else 1.0)
+    assert truncated and total == pytest.approx(info["recall"] - first)
+    with pytest.raises(ConfigError, match="not an option of this environment"):
+        env.reset(options={"query": ("cube", "red")})
+    vec = CensusVectorEnv(small_lattice_part, model, num_envs=2)
+    _, got = vec.reset(seed=3)
+    _, _, _, _, got = vec.step(np.array([1, 0]))
+    _, _, _, _, got = vec.step(np.array([4, 0]))
+    env.reset(seed=3)
+    env.step(1)
+    _, _, _, _, info = env.step(4)
+    assert (got["recall"][0], got["precision"][0], got["listed"][0]) == (info["recall"], info["precision"],
+                                                                        len(info["listed"]))  # fmt: skip
+    assert got["recall"][0] == recalls[-1] and 0 < len(info["listed"]) < 35  # a listing, not all or nothing
+    vec.close()
+    made = gym.make("activescene/Census-v0", data=small_lattice_part, model=model)
+    assert made.spec.max_episode_steps == 2
 
 
 # -- the learned seek policy (active.greedy) --------------------------------------------------------------------------

@@ -103,10 +103,6 @@ class SceneObject:
         return f"{self.colour} {self.shape.replace('_', ' ')}"
 
 
-def _class_answer(color_logits: torch.Tensor, shape_logits: torch.Tensor) -> ClassAnswer:
-    return _top_classes(color_logits, shape_logits, 1)[0]
-
-
 def _top_classes(color_logits: torch.Tensor, shape_logits: torch.Tensor, k: int) -> list[ClassAnswer]:
     """The ``k`` most probable classes by p(colour) * p(shape), most probable first."""
     pc, ps = color_logits[: len(COLORS)].softmax(-1), shape_logits[: len(SHAPES)].softmax(-1)
@@ -117,6 +113,18 @@ def _top_classes(color_logits: torch.Tensor, shape_logits: torch.Tensor, k: int)
         shape, colour = SHAPES[i // len(COLORS)], COLORS[i % len(COLORS)]
         out.append(ClassAnswer(shape, colour, class_index(shape, colour), float(p)))
     return out
+
+
+def listing(pred: dict[str, torch.Tensor], threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The enumerate stream's listing after the latest frame of each clip in a batch: ``pred`` its output for
+    (N, T) embeddings -> the class index of each slot (N, K), by p(colour) * p(shape), and (N, K) True for
+    the slots listed: the slots in order until the first whose has-more falls below ``threshold`` (the model's
+    ``list_threshold``). ``Scene.objects`` and the batched environments read the listing through this."""
+    pc = pred["color"][:, -1, :, : len(COLORS)].softmax(-1)
+    ps = pred["shape"][:, -1, :, : len(SHAPES)].softmax(-1)
+    classes = (ps[..., :, None] * pc[..., None, :]).flatten(-2).argmax(-1)  # index shape * 7 + colour
+    listed = torch.cumprod((pred["more"][:, -1].sigmoid() >= threshold).to(torch.int64), -1).bool()
+    return classes, listed
 
 
 def _motion_array(motion, shape: tuple[int, ...]) -> np.ndarray:
@@ -280,13 +288,13 @@ class Scene:
         (has-more below ``model.list_threshold``)."""
         pred = self._ask("enumerate", {})
         more = pred["more"][0, -1].sigmoid()
+        classes, listed = listing(pred, self.model.config.list_threshold)  # the model's threshold (calibrate)
         out = []
-        for k in range(more.shape[0]):
-            if float(more[k]) < self.model.config.list_threshold:  # the model's listing threshold (calibrate)
-                break
-            answer = _class_answer(pred["color"][0, -1, k], pred["shape"][0, -1, k])
+        for k in range(int(listed[0].sum())):
+            index = int(classes[0, k])
+            shape, colour = SHAPES[index // len(COLORS)], COLORS[index % len(COLORS)]
             position = tuple(float(x) for x in pred["position"][0, -1, k])
-            out.append(SceneObject(answer.shape, answer.colour, answer.class_index, position, float(more[k])))
+            out.append(SceneObject(shape, colour, index, position, float(more[k])))
         return out
 
     def class_at(

@@ -252,7 +252,7 @@ def evaluate_active(
             "reference": reference, "policies": summary}  # fmt: skip
 
 
-EPISODE_KEYS = ("episodes_success", "episodes_views")
+EPISODE_KEYS = ("episodes_success", "episodes_views", "episodes_spl", "episodes_moves")
 """Per-episode arrays of a policy's result: written apart (``episodes.json``, compact), read back by
 ``load_active_result``."""
 

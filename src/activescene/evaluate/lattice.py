@@ -17,9 +17,10 @@ reads the model's answers as it goes), ``random``, ``frontier``, ``info-gain``, 
 ``plan:M1,M2,...`` (a fixed sequence of ``scene.lattice.LATTICE_MOVES`` names: the gate's open-loop plan, searched
 on val, is one), and ``oracle-reader``, the path the gate's oracle takes (the best sequence for the perfect reader,
 so it reads the truth), scored here by the model. The result has ``evaluate-active``'s layout: per policy ``mean``,
-``low``, ``high`` per frame, ``reference_minus`` (paired, against ``reference``), ``spl`` and ``first_success``
-(seek), ``precision`` (census), ``reader`` (the perfect reader's curve on the same views: how much of what the views
-show the model's answers keep), the moves it took and every episode's views and curve.
+``low``, ``high`` per frame, ``reference_minus`` (paired, against ``reference``), ``spl`` (with its paired
+``reference_minus``) and ``first_success`` (seek), ``precision`` (census), ``reader`` (the perfect reader's curve on
+the same views: how much of what the views show the model's answers keep), the moves it took and every episode's
+views, moves, curve and (seek) SPL.
 """
 
 from __future__ import annotations
@@ -206,10 +207,15 @@ def evaluate_lattice(
             "uses_truth": name == ORACLE,
             "episodes_success": curve.round(3).tolist(), "episodes_views": run["views"],
         }  # fmt: skip
+        entry["episodes_moves"] = run["moves"]
         if task == "seek":
             value = np.array(run["spl"])
             entry["spl"] = {"value": float(value.mean()), **dict(zip(("low", "high"), bootstrap_interval(
                 value, ones, resamples, seed), strict=True))}  # fmt: skip
+            entry["episodes_spl"] = value.round(4).tolist()
+            if reference is not None and name != reference:  # SPL paired too: the same episodes, the same draws
+                d = paired_difference((np.array(runs[reference]["spl"]), ones), (value, ones), resamples, seed)
+                entry["spl"]["reference_minus"] = {k: d[k] for k in ("value", "low", "high")}
             found = np.array(run["first"])
             entry["first_success"] = float(found[found > 0].mean()) if (found > 0).any() else None
         else:
@@ -342,7 +348,8 @@ def lattice_report(result: dict[str, Any]) -> list[str]:
     lines = [f"{what} after each frame by the model's own answers ({result['run']}), {result['episodes']} episodes "
              f"on `{result['data']}` (the same episodes for every policy; 95% bootstrap intervals"
              + (f"; paired differences to {ref})." if ref else ")."), ""]  # fmt: skip
-    extra = "SPL | frames to the first success" if task == "seek" else "precision"
+    extra = f"SPL (minus {ref}, paired) | frames to the first success" if task == "seek" else "precision"
+    extra = extra.replace(f" (minus {ref}, paired)", "") if not ref else extra
     head = "| policy | " + " | ".join(f"frame {f}" for f in range(1, k + 1)) + f" | 95% interval at {k} |"
     head += (f" minus {ref} at {k} |" if ref else "") + f" {extra} | perfect reader at {k} | moves made | commonest |"
     lines += [head, "|---|" + "---|" * (k + 1) + ("---|" if ref else "") + "---|---|---|---|"
@@ -357,7 +364,9 @@ def lattice_report(result: dict[str, Any]) -> list[str]:
             )
         if task == "seek":
             first = s.get("first_success")
-            row += f" {s['spl']['value']:.3f} | {'-' if first is None else f'{first:.2f}'} |"
+            d = s["spl"].get("reference_minus")  # the paired SPL difference, in results written since it was kept
+            paired = f" ({_signed(-d['value'])} [{_signed(-d['high'])}, {_signed(-d['low'])}])" if d else ""
+            row += f" {s['spl']['value']:.3f}{paired} | {'-' if first is None else f'{first:.2f}'} |"
         else:
             row += f" {s['precision'][-1]:.3f} |"
         row += f" {s['reader'][-1]:.3f} | {s['travel']:.2f} | {commonest(s['moves'])} |"

@@ -274,15 +274,25 @@ class ClassAttention(nn.Module):
     def forward(self, view: MapView, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         B, T, N, _ = query.shape
         _, _, L, H, G, _ = view.features.shape
-        f = view.features.reshape(B * T * L, H, G, G)
-        keys = self.key(f).view(B * T, L, H, G * G).permute(0, 2, 1, 3).reshape(B * T, H, L * G * G)
-        values = self.val(f).view(B * T, L, H, G * G)
-        zero = torch.zeros_like(values[:, :1])
-        below, above = torch.cat([zero, values[:, :-1]], 1), torch.cat([values[:, 1:], zero], 1)
-        values = torch.cat([values, below, above], 2).permute(0, 1, 3, 2).reshape(B * T, L * G * G, 3 * H)
+        # The 1 x 1 key and value convolutions as one matrix product over the channels, and the attention read
+        # level by level: no copy of the cells into token order (at 16 episodes that copy cost more than the
+        # rest of the stream).
+        f = view.features.reshape(B * T, L, H, G * G)
+        weight = torch.cat([self.key.weight, self.val.weight]).flatten(1)  # (2H, H)
+        bias = torch.cat([self.key.bias, self.val.bias])[:, None]
+        kv = torch.matmul(weight, f) + bias  # (BT, L, 2H, GG)
+        keys, values = kv[:, :, :H], kv[:, :, H:]
         q = self.query(query).flatten(0, 1)  # (BT, N, H)
-        attn = torch.softmax(q @ keys * self.scale, -1)  # (BT, N, tokens)
-        value = attn @ values
+        logits = torch.stack([q @ keys[:, level] for level in range(L)], 2)  # (BT, N, L, GG)
+        attn = torch.softmax(logits.flatten(2) * self.scale, -1)  # (BT, N, tokens)
+        per_level = attn.view(B * T, N, L, G * G)
+
+        def read(levels, offset: int) -> torch.Tensor:  # sum over levels l of attention at l times values at l + offset
+            parts = [per_level[:, :, level] @ values[:, level + offset].transpose(1, 2) for level in levels]
+            return torch.stack(parts).sum(0) if parts else q.new_zeros(B * T, N, H)
+
+        own, below, above = read(range(L), 0), read(range(1, L), -1), read(range(L - 1), 1)
+        value = torch.cat([own, below, above], -1)  # each cell's value beside those below and above it
         where = attn @ self.where
         return value.view(B, T, N, -1), where[..., :2].view(B, T, N, 2), where[..., 2].view(B, T, N)
 

@@ -220,7 +220,9 @@ class SceneMapEncoder(Encoder):
     def _update(self, memory: torch.Tensor, evidence: torch.Tensor, seen: torch.Tensor) -> torch.Tensor:
         if not self.remember:
             memory = torch.zeros_like(memory)
-        return memory + seen * (self.memory(evidence, memory) - memory)
+        rows = seen[:, 0].nonzero()[:, 0]  # a frame sees a few of the cells: the GRU runs on those alone
+        kept = memory[rows]
+        return memory.index_put((rows,), kept + (self.memory(evidence[rows], kept) - kept))
 
     def _embedding(self, memory: torch.Tensor, pose: torch.Tensor, view: torch.Tensor | None = None) -> torch.Tensor:
         """The embedding's layout: the map (``SceneMapConfig.map_numbers``), the current view's depth if kept
