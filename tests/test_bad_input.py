@@ -725,6 +725,33 @@ def test_disk_full_in_training_keeps_the_last_checkpoint_and_resumes(tiny_data, 
     assert find_checkpoint(run)[1] == 6
 
 
+def test_disk_full_in_evaluate_leaves_no_half_written_table(tiny_data, tmp_path, monkeypatch, capsys):
+    """The disk fills up as evaluate writes its tables: one error line naming the file, exit 2, and no empty or
+    half-written metrics.json, tables.md or temporary file left in the run's eval folder or in --out."""
+    import errno
+
+    from activescene.data import shards
+    from activescene.train.loop import train
+
+    run, out = tmp_path / "run", tmp_path / "out"
+    train(tiny_run_config(tiny_data, updates=1), run, progress=False)
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(shards.os, "fsync", full)
+    argv = ["evaluate", str(run), "--data", str(tiny_data), "--max-scenes", "2", "--bootstrap", "10", "--quiet",
+            "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    lines = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
+    assert len(lines) == 1 and lines[0].startswith("activescene evaluate: error: disk full writing"), lines
+    assert "metrics.json" in lines[0]
+    assert [p.name for p in (run / "eval").iterdir()] == [] and not out.exists()
+    monkeypatch.undo()
+    assert main(argv) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "tables.md"]
+
+
 @pytest.mark.parametrize("scenes", [1, 3])
 def test_evaluate_a_handful_of_scenes(prepared, tmp_path, scenes, capsys):
     """A few scenes (some streams ask nothing of one scene): intervals are NaN where no resample has a

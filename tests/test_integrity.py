@@ -608,3 +608,119 @@ def test_a_full_disk_while_checkpointing_is_one_error_and_the_last_checkpoint_st
     monkeypatch.setattr(checkpoint.torch, "save", real)
     train(tiny_run_config(tiny_data, updates=2, checkpoint_every=1), run, resume=True, progress=False)
     assert find_checkpoint(run)[1] == 2
+
+
+def test_symlinked_checkpoint_scratch_folders_are_never_written_through(tiny_data, tmp_path):
+    """``checkpoint.tmp`` and ``checkpoint.old`` planted as links (to a folder, to a file, dangling) before a
+    resumed run: the run resumes and saves, each link is removed as a link, and what it pointed to is kept
+    as it was; a link there is never taken for a checkpoint either."""
+    from activescene.models.io import find_checkpoint
+    from activescene.train.loop import train
+    from conftest import tiny_run_config
+
+    run = tmp_path / "run"
+    config = tiny_run_config(tiny_data, updates=6, checkpoint_every=1)
+    train(config, run, progress=False, stop_at=2)
+    folder = tmp_path / "someone-elses"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("keep me\n")
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me too\n")
+    for tmp_target, old_target in ((folder, precious), (tmp_path / "nowhere", folder)):
+        (run / "checkpoint.tmp").symlink_to(tmp_target)
+        (run / "checkpoint.old").symlink_to(old_target)
+        assert find_checkpoint(run)[0] == run / "checkpoint"
+        updates = 3 if tmp_target == folder else 4
+        train(config, run, progress=False, resume=True, stop_at=updates)
+        assert find_checkpoint(run)[1] == updates
+        assert not (run / "checkpoint.tmp").is_symlink() and not (run / "checkpoint.old").is_symlink()
+        assert sorted(p.name for p in folder.iterdir()) == ["notes.txt"]
+        assert (folder / "notes.txt").read_text() == "keep me\n" and precious.read_text() == "keep me too\n"
+    shutil.copytree(run / "checkpoint", tmp_path / "elsewhere")
+    (run / "checkpoint.old").symlink_to(tmp_path / "elsewhere")  # a whole checkpoint, but not of this run's making
+    assert find_checkpoint(run)[0] == run / "checkpoint"
+
+
+def test_evaluate_never_writes_through_a_link(tiny_data, tmp_path, capsys):
+    """A run whose ``eval`` folder is a link planted to someone's folder is refused before any work, the folder
+    kept as it was; under ``--out``, a ``tables.md`` that is a link to someone's file is replaced by the tables,
+    the file it pointed to unchanged (every result file is written whole, then renamed)."""
+    from activescene.train.loop import train
+    from conftest import tiny_run_config
+
+    run = tmp_path / "run"
+    train(tiny_run_config(tiny_data, updates=1), run, progress=False)
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    (theirs / "tables.md").write_text("their tables\n")
+    (run / "eval").symlink_to(theirs)
+    argv = ["evaluate", str(run), "--data", str(tiny_data), "--max-scenes", "2", "--bootstrap", "10", "--quiet"]
+    assert main(argv) == 2
+    assert f"{run / 'eval'}: is a symbolic link" in capsys.readouterr().err
+    assert sorted(p.name for p in theirs.iterdir()) == ["tables.md"] and (theirs / "tables.md").read_text() == (
+        "their tables\n")  # fmt: skip
+    (run / "eval").unlink()
+    out = tmp_path / "out"
+    out.mkdir()
+    precious = tmp_path / "precious.md"
+    precious.write_text("keep me\n")
+    (out / "tables.md").symlink_to(precious)
+    assert main([*argv, "--out", str(out)]) == 0
+    assert precious.read_text() == "keep me\n"
+    assert not (out / "tables.md").is_symlink() and "position" in (out / "tables.md").read_text()
+    assert (run / "eval" / "tables.md").exists()
+
+
+def test_a_model_json_with_absurd_widths_is_refused_before_any_allocation(tmp_path, capsys):
+    """A model folder whose model.json asks for widths no model has (its checksums rewritten to match, so only
+    the config can tell) is refused in one line naming the field, not sent to the allocator (1.4 TB)."""
+    import hashlib
+
+    from activescene.models.io import bundled_path
+
+    folder = tmp_path / "wide"
+    shutil.copytree(bundled_path("cpu-small"), folder)
+    config = json.loads((folder / "model.json").read_text())
+    config["channels"] = 200_000
+    (folder / "model.json").write_text(json.dumps(config))
+    sums = json.loads((folder / "checksums.json").read_text())
+    sums["sha256"]["model.json"] = hashlib.sha256((folder / "model.json").read_bytes()).hexdigest()
+    (folder / "checksums.json").write_text(json.dumps(sums))
+    assert main(["calibrate", str(folder), "--data", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "model.channels: 200000 is past the most this model takes" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("kill_at", [1, 2, 3])
+def test_calibrate_write_killed_at_any_write_leaves_a_model_that_loads(tmp_path, monkeypatch, kill_at):
+    """``calibrate --write`` (``set_decoding``) killed before its first, second or third write: the folder loads
+    verified with the old rule or the new one (never refused), and the same write rerun completes it."""
+    from activescene.data import shards
+    from activescene.evaluate.calibrate import set_list_threshold
+    from activescene.query import load_model
+
+    from activescene.config import from_dict
+    from activescene.models import ModelConfig, build_model
+    from activescene.models.io import save_model
+    from conftest import tiny_model
+
+    folder = tmp_path / "m"
+    save_model(build_model(from_dict(ModelConfig, tiny_model())), folder)
+    before = load_model(folder).config.list_threshold
+    real, writes = shards.atomic_write_bytes, []
+
+    def killed(path, data):
+        writes.append(path)
+        if len(writes) == kill_at:
+            raise KeyboardInterrupt
+        real(path, data)
+
+    monkeypatch.setattr(shards, "atomic_write_bytes", killed)
+    monkeypatch.setattr("activescene.models.io.atomic_write_bytes", killed)
+    with pytest.raises(KeyboardInterrupt):
+        set_list_threshold(folder, 0.07)
+    monkeypatch.undo()
+    assert load_model(folder).config.list_threshold in (before, 0.07)
+    set_list_threshold(folder, 0.07)
+    assert load_model(folder).config.list_threshold == 0.07
+    assert "replacing" not in json.loads((folder / "checksums.json").read_text())

@@ -291,11 +291,13 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     if args.out:
         import json
 
+        from activescene.data.shards import atomic_write_text
         from activescene.locks import make_folder
 
         out = make_folder(args.out)
-        (out / f"{task.name}.json").write_text(json.dumps({"model": args.model, "results": results}, indent=1) + "\n")
-        (out / f"{task.name}.md").write_text(table + "\n")
+        atomic_write_text(out / f"{task.name}.json", json.dumps({"model": args.model, "results": results}, indent=1)
+                          + "\n")  # fmt: skip
+        atomic_write_text(out / f"{task.name}.md", table + "\n")
         print(f"wrote {out / (task.name + '.json')} and {out / (task.name + '.md')}")
     return 0
 
@@ -347,6 +349,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.paired:
         if len(args.runs) != 2:
             raise ConfigError(f"--paired compares two runs, A and B; got {len(args.runs)}")
+        from activescene.data.shards import atomic_write_text
         from activescene.evaluate.combine import paired_rows, paired_table
 
         rows = paired_rows(*args.runs, args.data, args.max_scenes, args.bootstrap, args.seed, args.device)
@@ -354,13 +357,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(table)
         if args.out:
             folder = make_folder(args.out)
-            (folder / "paired.md").write_text(table + "\n", encoding="utf-8")
             record = {"a": str(args.runs[0]), "b": str(args.runs[1]), "data": str(args.data), "rows": rows}
-            (folder / "paired.json").write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+            atomic_write_text(folder / "paired.md", table + "\n")
+            atomic_write_text(folder / "paired.json", json.dumps(record, indent=1) + "\n")
             print(f"wrote {folder / 'paired.md'} and {folder / 'paired.json'}")
         return 0
     results = []
     sensor = None if args.sensor_noise == "none" else args.sensor_noise
+    for run in args.runs:  # each run folder's own tables go to RUN/eval: never through a link planted there
+        own = Path(run) / ("eval" if sensor is None else f"eval-{sensor}")
+        if Path(run).is_dir() and own.is_symlink():
+            raise ConfigError(f"{own}: is a symbolic link; evaluate writes a run's own tables there and does not "
+                              "follow links it did not make: remove it (or pass --out DIR for the tables)")  # fmt: skip
     for run in args.runs:
         result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
                               args.device, args.max_scenes, args.part, args.allow_incomplete,

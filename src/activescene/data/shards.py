@@ -68,12 +68,22 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename is None:  # a write or fsync names no file: name the one it was for
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
+        raise
     finally:
         tmp.unlink(missing_ok=True)
 
 
 def atomic_write_json(path: Path, data: Any) -> None:
     atomic_write_bytes(path, (json.dumps(data, indent=1) + "\n").encode())
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """``path.write_text(text)`` written whole, then renamed: a reader or a full disk never leaves half a file,
+    and a symbolic link at ``path`` is replaced, not written through."""
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def tar_bytes(samples: list[tuple[str, dict[str, bytes]]]) -> bytes:

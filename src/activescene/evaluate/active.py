@@ -19,6 +19,7 @@ episodes from above, the views each policy took numbered in order.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import sys
 from pathlib import Path
@@ -32,6 +33,7 @@ from activescene.active.policies import OpenLoop, Policy, make_policy
 from activescene.active.rollout import Observations, rollout
 from activescene.data.clips import ACTIONS, ClipDataset, collate
 from activescene.data.read import evaluation_parts
+from activescene.data.shards import atomic_write_bytes, atomic_write_text
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
@@ -322,20 +324,22 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
     paths = {"json": out / "active.json", "csv": out / "active.csv", "png": out / "active.png", "md": out / "active.md",
              "episodes_json": out / "episodes.json"}  # fmt: skip
     summary, episodes = split_episodes(result)
-    paths["json"].write_text(json.dumps(summary, indent=1) + "\n")
-    paths["episodes_json"].write_text(json.dumps(episodes, separators=(",", ":")) + "\n")
-    with open(paths["csv"], "w", newline="") as f:
+    atomic_write_text(paths["json"], json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(paths["episodes_json"], json.dumps(episodes, separators=(",", ":")) + "\n")
+    with io.StringIO(newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["policy", "frame", "mean", "low", "high"])
         for name, s in result["policies"].items():
             for i, (m, lo, hi) in enumerate(zip(s["mean"], s["low"], s["high"], strict=True)):
                 writer.writerow([name, i + 1, f"{m:.4f}", f"{lo:.4f}", f"{hi:.4f}"])
+        atomic_write_text(paths["csv"], f.getvalue())
     lattice = result.get("rig") == "lattice"  # seek or census on a lattice part (activescene.evaluate.lattice)
     ylabel = {"seek": "seek success", "census": "census recall"}[result["task"]] if lattice else "enumeration success"
     title = f"{result['task'] if lattice else 'where to look next'}: {result['episodes']} episodes (95% bands)"
-    paths["png"].write_bytes(curves_png(result["policies"], result["frames"], ylabel, title, result.get("reference")))
+    png = curves_png(result["policies"], result["frames"], ylabel, title, result.get("reference"))
+    atomic_write_bytes(paths["png"], png)
     if table_lines is not None:  # a report of its own (seek and census on a lattice part)
-        paths["md"].write_text("\n".join(table_lines) + "\n")
+        atomic_write_text(paths["md"], "\n".join(table_lines) + "\n")
         return paths
     lines = [
         f"Enumeration success rate after each frame, {result['episodes']} episodes of {result['frames']} frames on",
@@ -352,7 +356,7 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
     plans = [(n, s["plan"]) for n, s in result["policies"].items() if "plan" in s]
     for name, moves in plans:
         lines += ["", f"{name}: the moves " + ", ".join(f"{m:+d}" for m in moves) + " (searched on a val part)."]
-    paths["md"].write_text("\n".join(lines) + "\n")
+    atomic_write_text(paths["md"], "\n".join(lines) + "\n")
     if pictures:
         paths["episodes"] = write_episode_pictures(result, out / "episodes.png", pictures)
     return paths

@@ -14,7 +14,6 @@ and re-writes its checksums, so every later listing (``evaluate``,
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,7 @@ from activescene.data.read import check_part
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
-from activescene.models.io import CHECKSUMS, CONFIG, model_folder, read_model_config, write_checksums
+from activescene.models.io import model_folder, read_model_config, replace_config
 from activescene.models.model import SceneModel
 from activescene.progress import bar
 
@@ -116,9 +115,7 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) 
         set_dotted(data, key, value)
     new = from_dict(ModelConfig, data)
     new.validate()
-    record = json.loads((folder / CHECKSUMS).read_text())
-    (folder / CONFIG).write_text(json.dumps(to_dict(new), indent=1) + "\n")
-    write_checksums(folder, tuple(record["sha256"]), record.get("step"))
+    replace_config(folder, new)  # a kill at any moment leaves a folder that loads, with the old rule or the new
     return folder
 
 

@@ -16,6 +16,7 @@ from typing import Any
 
 from activescene.data.read import evaluation_parts, load_manifest
 from activescene.data.sensor import parse_sensor
+from activescene.data.shards import atomic_write_text
 from activescene.devices import resolve_device
 from activescene.evaluate.metrics import summarize
 from activescene.evaluate.scoring import score_split
@@ -156,7 +157,7 @@ def write_report(results: list[dict[str, Any]], out: Path | str) -> tuple[Path, 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     metrics = out / "metrics.json"
-    metrics.write_text(json.dumps({"runs": results}, indent=1) + "\n")
+    atomic_write_text(metrics, json.dumps({"runs": results}, indent=1) + "\n")
     tables = out / "tables.md"
-    tables.write_text(markdown_tables(results) + "\n")
+    atomic_write_text(tables, markdown_tables(results) + "\n")
     return metrics, tables

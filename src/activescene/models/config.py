@@ -11,6 +11,9 @@ from activescene.data.spec import InputSpec
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
 
+WIDTH_LIMIT = 8192
+"""The widest layer a model may ask for (``ModelConfig.validate``): the bundled models use at most 2,048."""
+
 
 @dataclass(frozen=True)
 class SceneMapConfig:
@@ -258,3 +261,18 @@ class ModelConfig:
         for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")
+        m = self.scene_map
+        for where, value, most in [  # far above any model this project trains: a width past them is a typo or damage
+            *((f"model.{n}", getattr(self, n), WIDTH_LIMIT) for n in ("channels", "embedding", "head_hidden",
+                                                                     "recurrent_size", "q_channels")),
+            *((f"model.scene_map.{n}", getattr(m, n), WIDTH_LIMIT) for n in (
+                "cell_channels", "stem_channels", "feature_channels", "evidence_channels", "reader_channels")),
+            ("model.resolution", self.resolution, 1024), ("model.conv_layers", self.conv_layers, 10),
+            ("model.fc_layers", self.fc_layers, 32), ("model.max_objects", self.max_objects, 100),
+            ("model.enumerate_cap", self.enumerate_cap, 100), ("model.query_frequencies", self.query_frequencies, 64),
+            ("model.scene_map.size", m.size, 256), ("model.scene_map.levels", m.levels, 16),
+            ("model.scene_map.blocks", m.blocks, 32), ("model.scene_map.ray_samples", m.ray_samples, 512),
+        ]:  # fmt: skip
+            if value > most:
+                raise ConfigError(f"{where}: {value} is past the most this model takes ({most}); a typo, or a "
+                                  "damaged model.json?")  # fmt: skip

@@ -22,7 +22,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from activescene.config import from_dict, to_dict
-from activescene.data.shards import sha256_file
+from activescene.data.shards import atomic_write_bytes, sha256_bytes, sha256_file
 from activescene.devices import resolve_device
 from activescene.errors import CheckpointError, ConfigError
 from activescene.models.config import ModelConfig
@@ -50,8 +50,8 @@ def find_checkpoint(run: Path | str, required: tuple[str, ...] = (), warn: bool 
     found, errors = [], []
     for rank, name in enumerate(FOLDERS):
         folder = run / name
-        if not folder.exists():
-            continue
+        if not folder.exists() or (name != "checkpoint" and folder.is_symlink()):
+            continue  # the swap never makes a link: one at its scratch names is not a checkpoint of this run
         if not (folder / CHECKSUMS).exists():
             # The swap renames only complete folders into place (checksums written last), so a "checkpoint"
             # without them was damaged; the .tmp or .old of an interrupted swap without them is a save cut short.
@@ -121,10 +121,32 @@ def write_checksums(folder: Path, files: tuple[str, ...], step: int | None = Non
     (folder / CHECKSUMS).write_text(json.dumps(record, indent=1) + "\n")
 
 
+def replace_config(folder: Path, config: ModelConfig) -> None:
+    """Rewrite a model folder's ``model.json`` (a decision rule changed: no weight) so that a kill at any moment
+    leaves a folder that loads: ``checksums.json`` first lists the new file's SHA-256 with the old one as
+    ``replacing`` (either is whole), then ``model.json`` is replaced, then the checksums without ``replacing``.
+    Every write is whole, then renamed."""
+    verify_files(folder)  # the files as they are now are whole (a rewrite cut short included)
+    record = json.loads((folder / CHECKSUMS).read_text())
+    record.pop("replacing", None)
+    text = (json.dumps(to_dict(config), indent=1) + "\n").encode()
+    old = sha256_file(folder / CONFIG)  # the file there now, which a kill below may leave in place
+    record["sha256"][CONFIG] = sha256_bytes(text)
+    atomic_write_bytes(
+        folder / CHECKSUMS, (json.dumps({**record, "replacing": {CONFIG: old}}, indent=1) + "\n").encode()
+    )
+    atomic_write_bytes(folder / CONFIG, text)
+    atomic_write_bytes(folder / CHECKSUMS, (json.dumps(record, indent=1) + "\n").encode())
+
+
 def verify_files(folder: Path, required: tuple[str, ...] = (WEIGHTS, CONFIG)) -> None:
-    """Check every file ``checksums.json`` lists (and the ``required`` ones) against its SHA-256."""
+    """Check every file ``checksums.json`` lists (and the ``required`` ones) against its SHA-256 (or, for a file
+    whose rewrite a kill cut short, ``replace_config``, the SHA-256 it had before: the old file, whole)."""
     try:
-        listed = json.loads((folder / CHECKSUMS).read_text())["sha256"]
+        record = json.loads((folder / CHECKSUMS).read_text())
+        listed, before = record["sha256"], record.get("replacing", {})
+        if not isinstance(before, dict):
+            raise TypeError("'replacing' is not a mapping")
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise CheckpointError(f"{folder / CHECKSUMS}: unreadable ({exc})") from exc
     for name in sorted(set(listed) | set(required)):
@@ -133,7 +155,7 @@ def verify_files(folder: Path, required: tuple[str, ...] = (WEIGHTS, CONFIG)) ->
             raise CheckpointError(f"{path}: not listed in {CHECKSUMS}")
         if not path.exists():
             raise CheckpointError(f"{path}: missing from the checkpoint")
-        if sha256_file(path) != listed[name]:
+        if sha256_file(path) not in (listed[name], before.get(name)):
             raise CheckpointError(f"{path}: does not match its SHA-256 in {CHECKSUMS} (corrupt or truncated)")
 
 

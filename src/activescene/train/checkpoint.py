@@ -58,10 +58,20 @@ def disk_error(exc: BaseException, where: Path) -> BaseException:
     return exc
 
 
+def clear(path: Path) -> None:
+    """Remove a scratch name of the swap (``checkpoint.tmp``, ``checkpoint.old``): a folder with what is in it, or
+    a file or a symbolic link itself, never what a link points to (``shutil.rmtree`` refuses links, and a write
+    into the name would follow it)."""
+    if path.is_symlink() or path.is_file():
+        path.unlink()
+    elif path.exists():
+        shutil.rmtree(path)
+
+
 def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: int, elapsed_s: float = 0.0) -> Path:
     """Write the checkpoint of ``step`` (and the run's wall-clock seconds so far, ``elapsed_s``) and swap it in."""
     final, tmp, old = (run / name for name in FOLDERS)
-    shutil.rmtree(tmp, ignore_errors=True)
+    clear(tmp)
     tmp.mkdir(parents=True)
     state = {
         "step": step,
@@ -77,11 +87,11 @@ def save_checkpoint(run: Path, model: SceneModel, optimizer, scheduler, step: in
     except Exception as exc:  # torch: RuntimeError; safetensors: its own error
         shutil.rmtree(tmp, ignore_errors=True)  # the last whole checkpoint stays as it was
         raise disk_error(exc, tmp) from exc
-    shutil.rmtree(old, ignore_errors=True)
-    if final.exists():
+    clear(old)
+    if final.exists() or final.is_symlink():
         final.rename(old)
     tmp.rename(final)
-    shutil.rmtree(old, ignore_errors=True)
+    clear(old)
     return final
 
 
@@ -111,7 +121,7 @@ def _corrupt_folders(run: Path, used: Path, required: tuple[str, ...] = ()) -> l
     bad = []
     for name in FOLDERS:
         folder = run / name
-        if folder == used or not folder.is_dir():
+        if folder == used or not folder.is_dir() or (name != "checkpoint" and folder.is_symlink()):
             continue
         if not (folder / CHECKSUMS).exists():
             if name == "checkpoint":
@@ -179,7 +189,7 @@ def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> t
         folder.rename(final)
         folder = final
     for name in FOLDERS[1:]:
-        shutil.rmtree(run / name, ignore_errors=True)
+        clear(run / name)
     model.load_state_dict(load_state_dict(folder))
     state = _load_state(folder / STATE)
     optimizer.load_state_dict(state["optimizer"])
