@@ -695,13 +695,12 @@ def test_a_model_json_with_absurd_widths_is_refused_before_any_allocation(tmp_pa
 def test_calibrate_write_killed_at_any_write_leaves_a_model_that_loads(tmp_path, monkeypatch, kill_at):
     """``calibrate --write`` (``set_decoding``) killed before its first, second or third write: the folder loads
     verified with the old rule or the new one (never refused), and the same write rerun completes it."""
+    from activescene.config import from_dict
     from activescene.data import shards
     from activescene.evaluate.calibrate import set_list_threshold
-    from activescene.query import load_model
-
-    from activescene.config import from_dict
     from activescene.models import ModelConfig, build_model
     from activescene.models.io import save_model
+    from activescene.query import load_model
     from conftest import tiny_model
 
     folder = tmp_path / "m"
