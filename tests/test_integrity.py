@@ -723,3 +723,35 @@ def test_calibrate_write_killed_at_any_write_leaves_a_model_that_loads(tmp_path,
     set_list_threshold(folder, 0.07)
     assert load_model(folder).config.list_threshold == 0.07
     assert "replacing" not in json.loads((folder / "checksums.json").read_text())
+
+
+def test_a_reader_during_a_checkpoint_swap_gets_the_last_whole_checkpoint(tiny_data, tmp_path, monkeypatch):
+    """A run read while its training saves beside it: the swap moves the folders under the read (here, the first
+    read finds its files gone as the newer checkpoint is renamed in), and the reader loads the newest whole
+    checkpoint instead of reporting a corrupt or missing one; damage that no swap explains is still refused."""
+    from activescene.models import io
+    from activescene.train.loop import train
+    from conftest import tiny_run_config
+
+    run = tmp_path / "run"
+    config = tiny_run_config(tiny_data, updates=4, checkpoint_every=1)
+    train(config, run, progress=False, stop_at=1)
+    newer = tmp_path / "newer"
+    train(config, newer, progress=False, stop_at=2)
+    real, calls = io.verify_files, []
+
+    def swapped_under_the_read(folder, *args, **kw):
+        calls.append(folder)
+        if len(calls) == 1:  # the swap of a training run: step 1 aside, step 2 in, step 1 gone
+            (run / "checkpoint").rename(run / "checkpoint.old")
+            shutil.copytree(newer / "checkpoint", run / "checkpoint")
+            shutil.rmtree(run / "checkpoint.old")
+            raise CheckpointError(f"{folder / 'model.safetensors'}: missing from the checkpoint")
+        return real(folder, *args, **kw)
+
+    monkeypatch.setattr(io, "verify_files", swapped_under_the_read)
+    assert io.load(run).step == 2
+    monkeypatch.setattr(io, "verify_files", real)
+    (run / "checkpoint" / "model.safetensors").write_bytes(b"damaged")
+    with pytest.raises(CheckpointError, match="does not match its SHA-256"):
+        io.load(run)

@@ -480,6 +480,20 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
     slots = few_shot(model, "contains-red", train, test, train_scenes=8, test_scenes=4, steps=5, resamples=20)
     slots.save(tmp_path / "slots")
     assert scene.ask(activescene.load_head(tmp_path / "slots", model)) == scene.ask(slots)
+    import safetensors.torch
+    from safetensors import SafetensorError
+
+    def full(*args, **kw):  # what safetensors raises on a full disk: no errno
+        raise SafetensorError("Error while serializing: IoError(Os { code: 28, message: \"No space left on device\" })")
+
+    real = safetensors.torch.save_file
+    safetensors.torch.save_file = full
+    try:  # a full disk: the disk-full OSError naming the file, and no folder of a head half-written
+        with pytest.raises(OSError, match="No space left on device") as caught:
+            slots.save(tmp_path / "full")
+    finally:
+        safetensors.torch.save_file = real
+    assert caught.value.filename == str(tmp_path / "full" / "head.safetensors") and not (tmp_path / "full").exists()
     for bad in ("x", None, tmp_path / "slots"):  # a head's name or folder is not a head: one line, naming ask
         with pytest.raises(ConfigError, match="ask: expected a few-shot head"):
             scene.ask(bad)

@@ -4,6 +4,10 @@ Each error names the file, field or value at fault so that a user can fix the
 input without reading a traceback.
 """
 
+from __future__ import annotations
+
+from pathlib import Path
+
 
 class ActivesceneError(Exception):
     """Base class of every error this package raises on bad input."""
@@ -23,3 +27,18 @@ class DatasetError(ActivesceneError):
 
 class CheckpointError(ActivesceneError):
     """A checkpoint or model folder is missing a file, or a file does not match its checksum."""
+
+
+def disk_error(exc: BaseException, where: Path) -> BaseException:
+    """torch and safetensors report a full disk as a RuntimeError (or their own error) naming no errno: as an
+    ``OSError(ENOSPC)`` naming ``where``, so the command says "disk full" in one line; anything else as it was."""
+    import errno
+
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return exc
+    text = str(exc).lower()
+    if "no space left" in text or "enospc" in text or "file write failed" in text:
+        return OSError(errno.ENOSPC, "No space left on device", str(where))
+    if "quota" in text:
+        return OSError(errno.EDQUOT, "Disk quota exceeded", str(where))
+    return exc

@@ -33,7 +33,7 @@ from torch import nn
 
 from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
 from activescene.data.read import check_part
-from activescene.errors import CheckpointError, ConfigError
+from activescene.errors import CheckpointError, ConfigError, disk_error
 from activescene.evaluate.metrics import summarize
 from activescene.models.model import SceneModel, build_model
 from activescene.models.streams import NC, NS
@@ -355,19 +355,28 @@ class FewShotHead:
         from safetensors.torch import save_file
 
         check_head_folder(folder)
+        from activescene.data.shards import atomic_write_text
         from activescene.locks import make_folder
 
+        made = not Path(folder).exists()
         folder = make_folder(folder)
         record = {"format": "activescene-head-v1", "task": self.task.name, "classes": self.task.classes,
                   "kind": self.kind, "embedding_size": self.embedding_size, "model": self.model_id,
                   "result": self.result}  # fmt: skip
         if isinstance(self.net, ProgramHead):
             record["program"] = self.net.describe()
-        from activescene.models.io import write_checksums
+        from activescene.models.io import CHECKSUMS, write_checksums
 
-        save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, folder / HEAD_WEIGHTS)
-        (folder / HEAD_RECORD).write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
-        write_checksums(folder, HEAD_FILES)  # last: a head whose checksums are there was written whole
+        try:
+            save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, folder / HEAD_WEIGHTS)
+            atomic_write_text(folder / HEAD_RECORD, json.dumps(record, indent=1) + "\n")
+            write_checksums(folder, HEAD_FILES)  # last: a head whose checksums are there was written whole
+        except Exception as exc:  # a full disk (torch and safetensors name no errno): nothing half-written is left
+            for name in (*HEAD_FILES, CHECKSUMS):
+                (folder / name).unlink(missing_ok=True)
+            if made:
+                folder.rmdir()
+            raise disk_error(exc, folder / HEAD_WEIGHTS) from exc
         return folder
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import NamedTuple
 
@@ -24,7 +25,7 @@ from safetensors.torch import load_file, save_file
 from activescene.config import from_dict, to_dict
 from activescene.data.shards import atomic_write_bytes, sha256_bytes, sha256_file
 from activescene.devices import resolve_device
-from activescene.errors import CheckpointError, ConfigError
+from activescene.errors import ActivesceneError, CheckpointError, ConfigError
 from activescene.models.config import ModelConfig
 from activescene.models.model import SceneModel, build_model
 
@@ -118,7 +119,7 @@ def write_checksums(folder: Path, files: tuple[str, ...], step: int | None = Non
     record = {"sha256": {name: sha256_file(folder / name) for name in files}}
     if step is not None:
         record["step"] = step
-    (folder / CHECKSUMS).write_text(json.dumps(record, indent=1) + "\n")
+    atomic_write_bytes(folder / CHECKSUMS, (json.dumps(record, indent=1) + "\n").encode())
 
 
 def replace_config(folder: Path, config: ModelConfig) -> None:
@@ -213,6 +214,38 @@ def load(source: Path | str, device: str | torch.device = "cpu") -> Loaded:
             raise ConfigError(f"'{source}': no such run or model folder, and no bundled model of that name "
                               f"(bundled: {', '.join(bundled_names())})")  # fmt: skip
         raise ConfigError(f"{source}: no such run or model folder")
+    attempts = 0
+    while True:
+        before = swap_state(path)
+        try:
+            return _load_once(source, path, device)
+        except (ActivesceneError, OSError):
+            # A run whose checkpoint was swapped while it was read (a training run saving beside the reader):
+            # the folders changed under the read, so nothing is corrupt; read the last whole checkpoint again.
+            attempts += 1
+            if attempts == SWAP_RETRIES or swap_state(path) == before:
+                raise
+            time.sleep(0.05)
+
+
+SWAP_RETRIES = 5
+"""Reads of a run whose checkpoint swap runs beside them (``load``) before an error is believed."""
+
+
+def swap_state(run: Path) -> tuple:
+    """What a checkpoint swap changes in a run folder: which of its folders exist, and each one's
+    ``checksums.json`` (its inode and modification time)."""
+    state = []
+    for name in FOLDERS:
+        try:
+            stat = (run / name / CHECKSUMS).stat()
+            state.append((name, stat.st_ino, stat.st_mtime_ns))
+        except OSError:
+            state.append((name, (run / name).exists()))
+    return tuple(state)
+
+
+def _load_once(source: Path | str, path: Path, device: torch.device) -> Loaded:
     if (path / WEIGHTS).exists() or (path / CHECKSUMS).exists():
         folder, step = path, None
     else:

@@ -26,7 +26,7 @@ from typing import Any
 import torch
 
 from activescene.config import from_dict
-from activescene.errors import CheckpointError, ConfigError
+from activescene.errors import CheckpointError, ConfigError, disk_error
 from activescene.models.io import (
     CHECKSUMS,
     CONFIG,
@@ -41,21 +41,6 @@ from activescene.models.model import SceneModel
 from activescene.train.config import RunConfig, dump_run_config
 
 STATE = "state.pt"
-
-
-def disk_error(exc: BaseException, where: Path) -> BaseException:
-    """torch and safetensors report a full disk as a RuntimeError (or their own error) naming no errno: as an
-    ``OSError(ENOSPC)`` naming ``where``, so the command says "disk full" in one line; anything else as it was."""
-    import errno
-
-    if isinstance(exc, OSError) and exc.errno is not None:
-        return exc
-    text = str(exc).lower()
-    if "no space left" in text or "enospc" in text or "file write failed" in text:
-        return OSError(errno.ENOSPC, "No space left on device", str(where))
-    if "quota" in text:
-        return OSError(errno.EDQUOT, "Disk quota exceeded", str(where))
-    return exc
 
 
 def clear(path: Path) -> None:
