@@ -484,7 +484,7 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
     from safetensors import SafetensorError
 
     def full(*args, **kw):  # what safetensors raises on a full disk: no errno
-        raise SafetensorError("Error while serializing: IoError(Os { code: 28, message: \"No space left on device\" })")
+        raise SafetensorError('Error while serializing: IoError(Os { code: 28, message: "No space left on device" })')
 
     real = safetensors.torch.save_file
     safetensors.torch.save_file = full
