@@ -173,3 +173,22 @@ def test_every_verb_runs_end_to_end(tmp_path: Path, capsys):
     assert (tmp_path / "head" / "head.json").exists()
     assert main(["demo", "--model", str(run), "--out", str(tmp_path / "demo"), "--seed", "3"]) == 0
     assert (tmp_path / "demo" / "demo.png").exists()
+
+
+def test_the_recording_is_opened_with_a_viewer_that_is_there(tmp_path, monkeypatch):
+    """``show`` and ``demo`` say how to open a recording: ``rerun FILE`` when the viewer is on the PATH, the one
+    beside this Python when the environment is not activated (``.venv/bin/rerun``), else how to install it."""
+    import shutil
+    import sys
+
+    from activescene.viewer import open_command
+
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    monkeypatch.setattr(sys, "executable", str(bin_dir / "python"))
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert open_command("x.rrd") == "rerun (pip install 'activescene[viz]') x.rrd"
+    (bin_dir / "rerun").write_text("")
+    assert open_command("x.rrd") == f"{bin_dir / 'rerun'} x.rrd"
+    monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/rerun")
+    assert open_command("x.rrd") == "rerun x.rrd"

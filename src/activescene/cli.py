@@ -203,9 +203,9 @@ def cmd_show(args: argparse.Namespace) -> int:
         rerun_sdk()  # the SDK is there before the scene is read
     record = read_scene(args.path, args.scene) if args.scene else next(iter(read_scenes(args.path)))
     if args.rerun:
-        from activescene.viewer import record_scene
+        from activescene.viewer import open_command, record_scene
 
-        print(f"wrote {record_scene(record, args.rerun)} (open it with: rerun {args.rerun})")
+        print(f"wrote {record_scene(record, args.rerun)} (open it with: {open_command(args.rerun)})")
         if args.out is None:
             return 0
     out = args.out or Path(f"{record.key}.png")
@@ -228,7 +228,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print("\n".join(result.answers))
     print(f"picture: {result.picture.resolve()}")
     if args.rerun:
-        print(f"3D recording: {Path(args.rerun).resolve()} (open it with: rerun {args.rerun})")
+        from activescene.viewer import open_command
+
+        print(f"3D recording: {Path(args.rerun).resolve()} (open it with: {open_command(args.rerun)})")
     return 0
 
 

@@ -61,6 +61,19 @@ def depth_points(record: SceneRecord, view: int) -> tuple[np.ndarray, np.ndarray
     return world, record.rgb[view][rows, cols]
 
 
+def open_command(recording: Path | str) -> str:
+    """How to open ``recording`` from here: ``rerun FILE`` where the viewer is on the PATH, else the viewer
+    beside this Python (a virtual environment that is not activated, such as ``.venv/bin/rerun``)."""
+    import shutil
+    import sys
+
+    viewer = shutil.which("rerun") and "rerun"
+    beside = Path(sys.executable).parent / "rerun"
+    if not viewer:
+        viewer = str(beside) if beside.exists() else "rerun (pip install 'activescene[viz]')"
+    return f"{viewer} {recording}"
+
+
 def check_rrd_path(out: Path | str) -> Path:
     """``out`` if a recording can be written there: a ``.rrd`` name, not a folder, no file in its way."""
     from activescene.locks import make_folder
