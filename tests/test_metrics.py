@@ -39,3 +39,44 @@ def test_intervals_of_a_few_scenes_are_nan_where_no_resample_asks_the_question()
     assert low == high == 0.5  # the resamples that draw the asking scene all give 1/2; the rest are 0/0, left out
     d = paired_difference((np.zeros(2), np.zeros(2)), (np.zeros(2), np.zeros(2)), resamples=50)
     assert np.isnan(d["value"]) and np.isnan(d["low"]) and np.isnan(d["high"])
+
+
+def test_the_renderer_gap_is_paired_per_scene(tmp_path, capsys):
+    """``evaluate MODEL --data A --against B``: the same scenes drawn by two renderers (here OpenGL and the exact
+    ray caster) give per stream A minus B, equal to the difference of the two scores computed alone; parts of
+    other scenes (another seed) are refused in one line, naming the first scene that differs."""
+    import dataclasses
+    import json
+
+    import torch
+
+    from activescene.cli import main
+    from activescene.config import from_dict
+    from activescene.data.generate import generate
+    from activescene.evaluate.metrics import ratio
+    from activescene.evaluate.scoring import score_split
+    from activescene.models import ModelConfig, build_model
+    from activescene.models.io import save_model
+    from activescene.render.base import RenderConfig
+    from conftest import tiny_dataset_config, tiny_model
+
+    config = tiny_dataset_config()
+    for name, backend, seed in (("gl", "opengl", 0), ("ray", "raycast", 0), ("other", "opengl", 5)):
+        drawn = dataclasses.replace(config, render=RenderConfig(backend=backend))
+        generate(tmp_path / name, "occluded", "test", 3, drawn, seed, progress=False)
+    torch.manual_seed(0)
+    model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map")))
+    save_model(model, tmp_path / "model")
+    gl, ray = (tmp_path / n / "occluded" / "test" for n in ("gl", "ray"))
+    argv = ["evaluate", str(tmp_path / "model"), "--data", str(gl), "--against", str(ray), "--bootstrap", "20",
+            "--out", str(tmp_path / "out")]  # fmt: skip
+    assert main(argv) == 0
+    rows = {r["stream"]: r for r in json.loads((tmp_path / "out" / "renderings.json").read_text())[0]["rows"]}
+    a, b = score_split(model.eval(), gl), score_split(model.eval(), ray)
+    for stream, row in rows.items():
+        assert row["value"] == pytest.approx(ratio(*a[stream]) - ratio(*b[stream]), abs=1e-9)
+        assert row["scenes"] == 3
+    assert "minus on" in capsys.readouterr().out
+    other = tmp_path / "other" / "occluded" / "test"
+    assert main(["evaluate", str(tmp_path / "model"), "--data", str(gl), "--against", str(other)]) == 2
+    assert "its scene 0" in capsys.readouterr().err

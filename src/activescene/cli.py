@@ -348,6 +348,25 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ConfigError(f"--part {args.part}: {args.data} is one part already (--part picks SPLIT/PART under a "
                           "dataset root); drop --part or name the root")  # fmt: skip
     args.part = args.part or "test"
+    if args.against is not None:
+        if args.paired:
+            raise ConfigError("--against compares one model on two renderings, --paired two models on one: pick one")
+        from activescene.data.shards import atomic_write_text
+        from activescene.evaluate.combine import paired_table, rendering_rows
+
+        tables, record = [], []
+        for run in args.runs:
+            rows = rendering_rows(run, args.data, args.against, args.max_scenes, args.bootstrap, args.seed,
+                                  args.device)  # fmt: skip
+            tables.append(paired_table(f"{run} on {args.data}", f"on {args.against}", "the same scenes", rows))
+            record.append({"run": str(run), "data": str(args.data), "against": str(args.against), "rows": rows})
+        print("\n\n".join(tables))
+        if args.out:
+            folder = make_folder(args.out)
+            atomic_write_text(folder / "renderings.md", "\n\n".join(tables) + "\n")
+            atomic_write_text(folder / "renderings.json", json.dumps(record, indent=1) + "\n")
+            print(f"wrote {folder / 'renderings.md'} and {folder / 'renderings.json'}")
+        return 0
     if args.paired:
         if len(args.runs) != 2:
             raise ConfigError(f"--paired compares two runs, A and B; got {len(args.runs)}")
@@ -616,6 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "reading no data (runs evaluated at different times)")  # fmt: skip
     p.add_argument("--paired", action="store_true", help="two runs A B on the same clips of one --data part: "
                    "A minus B per stream with a paired 95%% interval")  # fmt: skip
+    p.add_argument("--against", type=path_arg, help="another rendering of the --data part's scenes (the same "
+                   "--seed and scene settings, another --renderer): each run on --data minus on it, per stream, "
+                   "paired per scene (the renderer gap)")  # fmt: skip
     p.add_argument(
         "--part",
         choices=["test", "val"],

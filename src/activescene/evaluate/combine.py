@@ -6,6 +6,9 @@
 the test parts again. It refuses runs scored on different folders or parts, and a run whose newest checkpoint
 is newer than its evaluation.
 
+``rendering_rows``: one model on two renderings of the same scenes (OpenGL and Cycles, say: the same scene
+seeds, another ``--renderer``), paired per scene the same way, so the renderer gap has its own interval.
+
 ``paired_rows``: two models that differ by less than the width of their own intervals can still differ
 reliably, because both answer the same scenes and the scenes' difficulty is shared. This scores both on the
 evaluation's clips (docs/evaluation.md) and resamples the scenes once for both, so the interval is that of
@@ -62,6 +65,44 @@ def paired_rows(
     check_part(data, ("test", "val"), "--data")
     first = score_split(load(a, device).model, data, seed, scenes, device=device)
     second = score_split(load(b, device).model, data, seed, scenes, device=device)
+    return [{"stream": name, **paired_difference(first[name], second[name], resamples, seed)}
+            for name in sorted(set(first) & set(second))]  # fmt: skip
+
+
+def same_scenes(a: Path | str, b: Path | str, scenes: int | None = None) -> int:
+    """How many scenes two parts share, checked: the first ``scenes`` (default all) of each hold the same objects
+    in the same places seen from the same cameras (two renderings of one part), or a ``ConfigError`` naming the
+    first that differs."""
+    from activescene.data.clips import SceneIndex
+
+    first, second = SceneIndex(a), SceneIndex(b)
+    n = min(len(first), len(second)) if scenes is None else min(scenes, len(first), len(second))
+    for i in range(n):
+        x, y = first.read(i).meta, second.read(i).meta
+        for key in ("objects", "camera"):
+            if x.get(key) != y.get(key):
+                raise ConfigError(f"--against {b}: its scene {i} ({y.get('scene_id', i)}) has other {key} than "
+                                  f"{a}'s; generate it with the same --seed, split, part and scene settings, "
+                                  "another --renderer")  # fmt: skip
+    first.close()
+    second.close()
+    return n
+
+
+def rendering_rows(
+    model: Path | str, data: Path | str, against: Path | str, scenes: int | None = None, resamples: int = 1000,
+    seed: int = 0, device: str = "cpu",
+) -> list[dict[str, Any]]:  # fmt: skip
+    """Per stream: the model on ``data`` minus on ``against`` (the same scenes rendered otherwise), on the same
+    evaluation clips, with the paired 95% interval over the scenes."""
+    from activescene.data.read import check_part
+
+    check_part(data, ("test", "val"), "--data")
+    check_part(against, ("test", "val"), "--against")
+    n = same_scenes(data, against, scenes)
+    net = load(model, device).model
+    first = score_split(net, data, seed, n, device=device)
+    second = score_split(net, against, seed, n, device=device)
     return [{"stream": name, **paired_difference(first[name], second[name], resamples, seed)}
             for name in sorted(set(first) & set(second))]  # fmt: skip
 
