@@ -251,3 +251,16 @@ def test_calibrate_register_scores_off_as_the_evaluation_does(tmp_path, monkeypa
     assert len(lines) == 4 and lines[3].startswith("| overlap 0.5, cap 0.05 m |")
     num, den = score_split(model, val, 0, 3)["position_to_class"]
     assert lines[2].split("|")[2].strip() == f"{float(num.sum() / den.sum()):.3f}"
+
+
+def test_the_renderer_probe_table_has_a_row_per_variant_and_the_opengl_reference(tmp_path, capsys):
+    rows = [{"stream": s, "on_data": 0.5 + i / 10, "on_against": 0.9, "value": i / 10 - 0.4, "low": -0.5, "high": 0.1,
+             "scenes": 60} for i, s in enumerate(("position_to_class", "enumerate", "pixel_to_class",
+                                                  "class_to_position"))]  # fmt: skip
+    for name in ("val-default", "val-hard-shadows"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "renderings.json").write_text(json.dumps([{"run": "m", "rows": rows}]))
+    load_script("renderer_probe_table").main([str(tmp_path / "val-default"), str(tmp_path / "val-hard-shadows")])
+    out = capsys.readouterr().out
+    assert "| hard-shadows | 0.500 (-0.400 [-0.500, +0.100]) | 0.600 (-0.300" in out
+    assert "| OpenGL, the same scenes | 0.900 | 0.900 | 0.900 | 0.900 |" in out and "60 val scenes" in out

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from activescene.errors import ConfigError
-from activescene.evaluate.metrics import paired_difference
+from activescene.evaluate.metrics import paired_difference, ratio
 from activescene.evaluate.report import write_report
 from activescene.evaluate.scoring import score_split
 from activescene.models.io import find_checkpoint, load
@@ -103,7 +103,8 @@ def rendering_rows(
     net = load(model, device).model
     first = score_split(net, data, seed, n, device=device)
     second = score_split(net, against, seed, n, device=device)
-    return [{"stream": name, **paired_difference(first[name], second[name], resamples, seed)}
+    return [{"stream": name, "on_data": ratio(*first[name]), "on_against": ratio(*second[name]),
+             **paired_difference(first[name], second[name], resamples, seed)}
             for name in sorted(set(first) & set(second))]  # fmt: skip
 
 
