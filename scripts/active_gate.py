@@ -21,10 +21,10 @@ import json
 import time
 from pathlib import Path
 
-from activescene.active.gate import gate, gate_lines, write_gate
 from activescene.active.tasks import Recognition
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import generate
+from activescene.evaluate.gate import gate, gate_lines, write_gate
 
 RESOLUTION = 64
 WORLDS = {  # name: scene.clutter changes (the defaults are ClutterConfig's)

@@ -27,9 +27,9 @@ import argparse
 import numpy as np
 import torch
 
+from activescene.active.episodes import episode_batches
 from activescene.active.rollout import Observations, enumerate_success, lookahead, select_views
 from activescene.data.clips import ACTIONS
-from activescene.evaluate.active import episode_batches
 from activescene.models.io import load
 
 BAND = (-0.2, -0.1, 0.0, 0.1, 0.2)

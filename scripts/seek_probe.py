@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-from activescene.active.gate import load_scenes, sequences, task_episodes
+from activescene.active.lattice import load_scenes, sequences, task_episodes
 from activescene.active.tasks import SEEK_RADIUS, Recognition
 from activescene.evaluate.lattice import _oracle_path, perceive
 from activescene.query import ego_to_room, load_model

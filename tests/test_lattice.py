@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from activescene.active.explore import FREE, OCCUPIED, UNKNOWN, RayTable, colour_labels, information_gain
-from activescene.active.gate import gate, paths, sequences
+from activescene.active.lattice import paths, sequences
 from activescene.active.tasks import (
     PRESENT_SHARE,
     Recognition,
@@ -20,6 +20,7 @@ from activescene.active.tasks import (
     spl,
 )
 from activescene.errors import ConfigError
+from activescene.evaluate.gate import gate
 from activescene.render import view_annotations
 from activescene.scene import sample_scene
 from activescene.scene.config import CameraConfig, ClutterConfig, SceneConfig
@@ -329,7 +330,7 @@ class _Reader:
 def test_the_model_reader_is_scored_by_hand(small_lattice_part):
     """seek: right once the answer lands within 0.3 m (never when it is 0.4 m off), an absent query right while
     nothing is answered; census: recall and precision of the listing by class."""
-    from activescene.active.gate import load_scenes
+    from activescene.active.lattice import load_scenes
     from activescene.evaluate.lattice import census_answers, seek_answers
 
     scenes, _ = load_scenes(small_lattice_part, 1, Recognition(min_pixels=5), keep_frames=True)
@@ -629,7 +630,7 @@ def _teacher_setup(part):
     """A tiny untrained odometry model, the recognition rule at 5 px, and the small part's scenes and moves."""
     import torch
 
-    from activescene.active.gate import load_scenes
+    from activescene.active.lattice import load_scenes
     from activescene.config import from_dict
     from activescene.models import ModelConfig, build_model
     from activescene.query import Model
@@ -648,7 +649,7 @@ def test_greedy_teacher_finds_what_the_oracle_finds(small_lattice_part, monkeypa
     oracle over all move sequences does (quality > 0 exactly where the rule recognises), and its features are
     finite numbers of the advertised width."""
     import activescene.active.greedy as greedy
-    from activescene.active.gate import sequence_curves
+    from activescene.active.lattice import sequence_curves
 
     monkeypatch.setattr(greedy, "EXPLORE", 0.0)
     model, rec, scenes, rays, table, distances = _teacher_setup(small_lattice_part)

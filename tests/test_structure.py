@@ -1,7 +1,11 @@
-"""The package's import graph has no circle: every import (at module level or inside a function) is read with
-``ast``, and the strongly connected components of the graph must all be single modules. A module importing
-``from activescene.pkg import submodule`` depends on that submodule only; importing a name from a package's
-``__init__`` depends on the ``__init__`` (so a submodule reaching back up to its own package is a circle)."""
+"""The package's imports go down its layers, and no modules import each other round: every import (at module
+level or inside a function) is read with ``ast``. A module importing ``from activescene.pkg import submodule``
+depends on that submodule only; importing a name from a package's ``__init__`` depends on the ``__init__`` (so
+a submodule reaching back up to its own package is a circle).
+
+The layers, lowest first (each unit, a sub-package or a top-level module, may import only
+units of lower layers, and modules of its own package): what every stage shares (errors, the version, config,
+locks, devices, progress, the protocol, the plots), then the stages in the order the data flows."""
 
 from __future__ import annotations
 
@@ -74,6 +78,55 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
         if v not in index:
             visit(v)
     return found
+
+
+LAYERS = [
+    ("errors", "version"),
+    ("config", "locks", "devices", "progress", "protocol", "plots"),
+    ("scene",),
+    ("render",),
+    ("data",),
+    ("models",),
+    ("query", "viewer"),
+    ("active",),
+    ("evaluate",),
+    ("train",),
+    ("fewshot", "demo", "bundle"),
+    ("cli", "activescene"),
+    ("__main__",),
+]
+"""Units (``activescene.UNIT...``; ``activescene`` is the package's front) from the bottom up."""
+
+
+def unit(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "activescene"
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    rank = {u: i for i, group in enumerate(LAYERS) for u in group}
+    bad = []
+    for a, targets in sorted(graph.items()):
+        for b in sorted(targets):
+            ua, ub = unit(a), unit(b)
+            if ua != ub and rank[ub] >= rank[ua]:
+                bad.append(f"{a} imports {b} ({ua} is not above {ub})")
+    return bad
+
+
+def test_every_import_goes_down_the_layers():
+    known = modules()
+    graph = {name: imports(name, path, known) for name, path in known.items()}
+    units = {unit(m) for m in known}
+    placed = {u for group in LAYERS for u in group}
+    assert units <= placed, f"units with no layer: {sorted(units - placed)}; add them to LAYERS"
+    assert layer_violations(graph) == []
+
+
+def test_the_layer_check_finds_an_import_upwards():
+    assert layer_violations({"activescene.data.x": {"activescene.active.y"}}) == [
+        "activescene.data.x imports activescene.active.y (data is not above active)"]  # fmt: skip
+    assert layer_violations({"activescene.active.y": {"activescene.data.x", "activescene.active.z"}}) == []
 
 
 def test_the_package_imports_have_no_circle():

@@ -8,7 +8,9 @@ model). ``load_model`` is the front door to the last: importing the package
 stays light, torch loads only when a model does.
 """
 
-__version__ = "0.1.0"
+from activescene.version import __version__
+
+__all__ = ["__version__", "few_shot", "load_head", "load_model"]
 
 
 def load_model(name_or_run, device: str = "cpu"):

@@ -13,9 +13,9 @@ import json
 import sys
 from pathlib import Path
 
-from activescene import __version__
 from activescene.errors import ActivesceneError, ConfigError
 from activescene.scene.types import PARTS, SPLITS
+from activescene.version import __version__
 
 
 def positive_int(text: str) -> int:
@@ -470,8 +470,8 @@ def _evaluate_ring(args: argparse.Namespace) -> dict:
 
 
 def cmd_gate(args: argparse.Namespace) -> int:
-    from activescene.active.gate import gate, gate_lines, write_gate
     from activescene.active.tasks import Recognition
+    from activescene.evaluate.gate import gate, gate_lines, write_gate
     from activescene.locks import make_folder
 
     out = args.out or Path("runs") / "gate"

@@ -1,6 +1,6 @@
 """Pictures several commands share: one curve per policy over the frames of an episode, with its 95% band.
 
-``activescene gate`` (``active.gate.write_gate``) and ``evaluate-active`` (``evaluate.active.write_active_report``)
+``activescene gate`` (``evaluate.gate.write_gate``) and ``evaluate-active`` (``evaluate.active.write_active_report``)
 both draw their results this way; the figure is rendered to PNG bytes so each caller writes it as it writes its
 other files (whole, then renamed, for the gate).
 """

@@ -30,7 +30,7 @@ first with one batched model call. In all of them:
 ``reset(seed=...)`` seeds ``self.np_random``, which draws the scene, the
 start and the pixel queries, so identically seeded rollouts are identical.
 ``options={"scene": i, "start": v}`` pins the scene and start (so
-``activescene.evaluate.active.active_episodes`` can be replayed).
+``activescene.active.episodes.active_episodes`` can be replayed).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ queried class and how surely, and where its map places that class even when it d
 angle off the view's heading, in its cone, within reach, with nothing known in between, moves to a close view
 of it). For census: how many objects it lists, and how many of them (and of its unsure ones) lie in the cone.
 
-**The teacher** knows the stored frames (the privileged oracle of the gate, ``active.gate``). A view's quality for
+**The teacher** knows the stored frames (the privileged oracle of the gate, ``evaluate.gate``). A view's quality for
 an object is ``min(pixels, QUALITY_PIXELS) / QUALITY_PIXELS`` where the recognition rule recognises it, else 0; an
 episode's value is the best quality each object had in any of its frames (seek: the target's; census: the mean over
 the room's objects). The utility of a move is the best value the episode can still reach after it, over every
@@ -44,7 +44,8 @@ import torch
 from torch import nn
 
 from activescene.active.explore import ColourBlobs, frontier_gain, information_gain, viewing_views
-from activescene.active.gate import (
+from activescene.active.greedy_config import GreedyConfig
+from activescene.active.lattice import (
     Agent,
     LatticeScene,
     _recognition_reach,
@@ -54,7 +55,6 @@ from activescene.active.gate import (
     sequences,
     task_episodes,
 )
-from activescene.active.greedy_config import GreedyConfig
 from activescene.active.tasks import Recognition, SeekEpisode, answer_success, seek_answer
 from activescene.data.clips import odometry
 from activescene.errors import CheckpointError, ConfigError

@@ -42,11 +42,11 @@ def search_plan(
 ) -> dict[str, Any]:  # fmt: skip
     """The best fixed sequence of ``frames - 1`` moves on ``episodes`` episodes of a val part: ``moves``, the
     mean success after each frame (``mean``) and its mean over frames 2 to ``frames`` (``score``)."""
-    from activescene.evaluate.active import episode_batches
+    from activescene.active.episodes import episode_batches
 
     device = resolve_device(device)
     check_val_part(data)
-    from activescene.evaluate.active import MAX_FRAMES
+    from activescene.active.episodes import MAX_FRAMES
 
     if not (1 <= beam <= 1000 and 2 <= frames <= MAX_FRAMES):
         raise ConfigError(f"search_plan: beam must be 1 to 1000 and frames 2 to {MAX_FRAMES}, got {beam} and {frames}")

@@ -90,7 +90,7 @@ class SeekEnv(gym.Env):
 
     def __init__(self, data: str | Path, model, frames: int | None = None, device: str = "cpu",
                  render_mode: str | None = None, cache_scenes: bool = False) -> None:  # fmt: skip
-        from activescene.active.gate import check_one_part
+        from activescene.active.lattice import check_one_part
         from activescene.query import Model, load_model
 
         self.frames = whole("frames", self.FRAMES if frames is None else frames, 2)  # the start and at least one move
@@ -224,7 +224,7 @@ class SeekVectorEnv(VectorEnv):
     def __init__(self, data: str | Path, model, num_envs: int = 16, frames: int | None = None, device: str = "cpu",
                  render_mode: str | None = None, max_episode_steps: int | None = None,
                  cache_scenes: bool = False) -> None:  # fmt: skip
-        from activescene.active.gate import check_one_part
+        from activescene.active.lattice import check_one_part
         from activescene.query import Model, load_model
 
         # gym.make_vec passes the registered episode length (3 steps); ``frames``, where given, decides.

@@ -13,7 +13,7 @@ stored ground truth (``Recognition``): an object is recognised in a view when it
 ``min_pixels`` pixels there and, for a ``hollow_cube``, the view looks along its open axis (seen across it, a
 hollow cube is a cube). An observer that answers exactly what the rule has recognised is the *perfect reader*:
 its answers are right whenever the target was recognised, and "not there" otherwise (so an absent query is
-always answered right). Every number of the gate (``activescene.active.gate``) is this reader's.
+always answered right). Every number of the gate (``activescene.evaluate.gate``) is this reader's.
 """
 
 from __future__ import annotations

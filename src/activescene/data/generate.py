@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from activescene import __version__
 from activescene.config import from_dict, read_config_file, to_dict
 from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
@@ -41,6 +40,7 @@ from activescene.render.annotate import view_annotations
 from activescene.render.base import Renderer, RenderOutput, make_renderer, require_backend
 from activescene.scene.sample import sample_scene, scene_id
 from activescene.scene.types import PARTS, SPLITS, Scene
+from activescene.version import __version__
 
 MANIFEST_SCHEMA = "activescene/dataset-v1"
 MAX_SCENES = 10_000_000

@@ -1,7 +1,7 @@
 """Seek and census on a lattice part, scored by a model's own answers (``evaluate-active --task``; docs/active.md).
 
 Every policy runs the same episodes (``active.tasks.seek_episodes`` / ``census_starts``: the gate's). Its moves
-come from what it has seen (``active.gate.run_baseline``: the depth scans at its lattice pose, the frames'
+come from what it has seen (``active.lattice.run_baseline``: the depth scans at its lattice pose, the frames'
 colours), never from the model; the model watches the views the policy takes, through the query API, told the
 agent's motion with its own odometry error, and after every frame it answers:
 
@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from activescene.active.gate import (
+from activescene.active.lattice import (
     BASELINES,
     LatticeScene,
     check_one_part,
