@@ -4,7 +4,8 @@
 #   VENV=.venv-blender EXTRAS=dev,blender ACTIVESCENE_SKIP_DEMO=1 bash scripts/setup.sh
 # Test: 200 occluded test scenes of the standard seed (the first 200 of cpu-small's test part), drawn by OpenGL
 # and by Cycles (16 samples, the backend's defaults), read by the bundled cpu-small, paired per scene.
-# Val (the probe, for choices): 60 val scenes drawn by OpenGL and by Cycles with one difference changed at a time.
+# Val (for choices): 200 val scenes by both, and the probe: the first 60 drawn by Cycles with one difference changed
+# at a time.
 # About 20 minutes for the test part and 5 to 15 for each val variant on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,26 +20,33 @@ $B generate --out data/renderers/cycles --part test --scenes 200 --renderer blen
 $A evaluate cpu-small --data data/renderers/cycles/occluded/test --against data/renderers/opengl/occluded/test \
     --out "$R/test" | tail -12
 
-# The probe on val: each variant against the OpenGL rendering of the same 60 scenes.
-$A generate --out data/renderers/opengl --part val --scenes 60 "${common[@]}"
+# Val: 200 scenes drawn by both backends at the defaults, the part the appearance randomisation is chosen on
+# (docs/renderers.md, "Appearance"), then the probe on its first 60: each Cycles variant against the OpenGL
+# rendering of the same scenes.
+$A generate --out data/renderers/opengl --part val --scenes 200 "${common[@]}"
+$B generate --out data/renderers/cycles --part val --scenes 200 --renderer blender --workers 2 "${common[@]}"
+$A evaluate cpu-small --data data/renderers/cycles/occluded/val --against data/renderers/opengl/occluded/val \
+    --out "$R/val" > /dev/null
+$A evaluate cpu-small --data data/renderers/cycles/occluded/val --against data/renderers/opengl/occluded/val \
+    --max-scenes 60 --out "$R/val-default" > /dev/null
 variant() {  # NAME, then generate's arguments for Cycles
     local name=$1
     shift
     $B generate --out "data/renderers/cycles-$name" --part val --scenes 60 --renderer blender --workers 2 \
         "${common[@]}" "$@"
     $A evaluate cpu-small --data "data/renderers/cycles-$name/occluded/val" \
-        --against data/renderers/opengl/occluded/val --out "$R/val-$name" > /dev/null
+        --against data/renderers/opengl/occluded/val --max-scenes 60 --out "$R/val-$name" > /dev/null
 }
 cfg() {  # a DatasetConfig override of the render section: KEY VALUE
     local file="runs/logs/render-$1.json"
     echo "{\"render\": {\"$1\": $2}}" > "$file"
     echo "$file"
 }
-variant default
 variant denoised --samples 128 --denoise
 variant hard-shadows --config "$(cfg blender_sun_angle_deg 0.0)"
 variant no-sky-light --config "$(cfg blender_sky_strength 0.0)"
 variant no-bounces --config "$(cfg blender_bounces 0)"
 variant anti-aliased --config "$(cfg blender_filter_width 1.5)"
-.venv/bin/python scripts/renderer_probe_table.py "$R"/val-* > "$R/val-probe.md"
+.venv/bin/python scripts/renderer_probe_table.py "$R"/val-default \
+    "$R"/val-{denoised,hard-shadows,no-sky-light,no-bounces,anti-aliased} > "$R/val-probe.md"
 cat "$R/val-probe.md"

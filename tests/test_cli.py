@@ -65,6 +65,17 @@ def test_generate_suite_makes_all_six_parts(tmp_path: Path):
             assert manifest["complete"] and manifest["scenes_written"] == n
 
 
+def test_generate_appearance_randomised_records_each_scenes_look(tmp_path: Path, capsys):
+    from activescene.data.read import read_scenes
+
+    assert main(tiny_generate(tmp_path / "d", "occluded", "val", 2, "--appearance", "randomised")) == 0
+    looks = [r.meta["appearance"] for r in read_scenes(tmp_path / "d" / "occluded" / "val")]
+    assert len(looks) == 2 and looks[0] != looks[1] and looks[0]["exposure"] > 0
+    out = tmp_path / "nothing"
+    assert main(tiny_generate(out, "occluded", "val", 2, "--appearance", "randomised", "--renderer", "raycast")) == 2
+    assert "render.appearance: only the opengl backend" in capsys.readouterr().err and not out.exists()
+
+
 def test_bad_arguments_fail_before_any_work(tmp_path: Path, capsys):
     out = tmp_path / "nothing"
     assert main(tiny_generate(out, "clear", "train", 3, "--views", "0")) == 2

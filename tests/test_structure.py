@@ -147,12 +147,13 @@ def test_every_field_of_every_config_has_a_doc():
     from activescene.data.config import DatasetConfig
     from activescene.data.sensor import SensorNoise
     from activescene.models.config import ModelConfig
+    from activescene.render.appearance import AppearanceConfig
     from activescene.render.base import RenderConfig
-    from activescene.scene.config import CameraConfig, SceneConfig
+    from activescene.scene.config import CameraConfig, ClutterConfig, SceneConfig
     from activescene.train.config import RunConfig, TrainConfig
 
-    classes = [RunConfig, ModelConfig, TrainConfig, DatasetConfig, SceneConfig, CameraConfig,
-               RenderConfig, SensorNoise]  # fmt: skip
+    classes = [RunConfig, ModelConfig, TrainConfig, DatasetConfig, SceneConfig, CameraConfig, ClutterConfig,
+               RenderConfig, AppearanceConfig, SensorNoise]  # fmt: skip
     undocumented = [f"{cls.__name__}.{name}" for cls in classes for name, doc in field_docs(cls).items() if not doc]
     assert not undocumented, f"fields without a doc string: {', '.join(undocumented)}"
 

@@ -89,6 +89,10 @@ def _dataset_config(args: argparse.Namespace, split: str | None = None):
     if args.walls is not None:
         scene = dataclasses.replace(scene, walls=args.walls)
     changes = {"backend": args.renderer, "samples": args.samples, "denoise": args.denoise}
+    if args.appearance is not None:
+        from activescene.render.appearance import PRESETS
+
+        changes["appearance"] = PRESETS[args.appearance]
     render = dataclasses.replace(config.render, **{k: v for k, v in changes.items() if v is not None})
     spp = config.scenes_per_shard if args.scenes_per_shard is None else args.scenes_per_shard
     config = dataclasses.replace(config, scene=scene, render=render, scenes_per_shard=spp)
@@ -97,6 +101,7 @@ def _dataset_config(args: argparse.Namespace, split: str | None = None):
 
 
 def _add_dataset_options(p: argparse.ArgumentParser) -> None:
+    from activescene.render.appearance import PRESETS
     from activescene.render.base import RENDERERS  # the backends' registry: its names are the choices
     from activescene.scene.config import RIGS
     from activescene.scene.world import WALLS
@@ -114,6 +119,9 @@ def _add_dataset_options(p: argparse.ArgumentParser) -> None:
         "--renderer", choices=list(RENDERERS),
         help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",
     )  # fmt: skip
+    p.add_argument("--appearance", choices=list(PRESETS), help="the look: plain (default; the config's "
+                   "render.appearance) or randomised (every scene its own light, shadows, exposure, albedo and "
+                   "noise, the bundled models' training data; opengl; docs/renderers.md)")  # fmt: skip
     p.add_argument("--samples", type=positive_int, help="Cycles samples per pixel (blender; default 16)")
     p.add_argument("--denoise", action="store_true", default=None, help="denoise Cycles' colour (blender)")
     p.add_argument("--scenes-per-shard", type=positive_int, help="scenes per tar shard (default 100)")

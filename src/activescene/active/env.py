@@ -502,11 +502,13 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
     def _current(self):
         import dataclasses
 
+        from activescene.config import from_dict
         from activescene.render.annotate import view_annotations
         from activescene.render.base import RenderConfig, make_renderer
 
-        if self._renderer is None:
-            self._renderer = make_renderer(RenderConfig(**self._record.meta["generator"]["config"]["render"]))
+        if self._renderer is None:  # the part's own renderer and settings (a randomised look: the scene's own)
+            render = from_dict(RenderConfig, self._record.meta["generator"]["config"]["render"], "render")
+            self._renderer = make_renderer(render)
         camera = self.scene.camera
         if self.rig == "ring":
             rig = dataclasses.replace(camera, num_views=1, phi0_deg=self.azimuth)

@@ -37,6 +37,7 @@ from activescene.data.workers import RenderWorkers
 from activescene.errors import ConfigError, DatasetError
 from activescene.locks import folder_lock, manifest_lock
 from activescene.render.annotate import view_annotations
+from activescene.render.appearance import dress
 from activescene.render.base import Renderer, RenderOutput, make_renderer, require_backend
 from activescene.scene.sample import sample_scene, scene_id
 from activescene.scene.types import PARTS, SPLITS, Scene
@@ -76,6 +77,7 @@ def render_scene(
 ) -> tuple[Scene, dict[str, Any], RenderOutput]:
     """Sample and render one scene; returns the scene, its full scene-v1 dict and the arrays."""
     scene = sample_scene(config.scene, base_seed, split, part, index, generator_info(config, base_seed))
+    scene = dress(scene, config.render.appearance)  # the plain look: unchanged
     out = renderer.render(scene)
     meta = scene.to_dict()
     meta["views"] = view_annotations(scene, out)

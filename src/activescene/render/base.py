@@ -8,13 +8,14 @@ per-view ground truth is computed (``annotate.py``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from activescene.config import check_finite
 from activescene.errors import ConfigError
+from activescene.render.appearance import AppearanceConfig
 from activescene.scene.types import Scene
 
 
@@ -55,6 +56,9 @@ class RenderConfig:
     """Strength of the sky's light into the open room (camera rays always see the plain sky colour)."""
     blender_roughness: float = 0.45
     """Roughness of every surface's Principled BSDF (Blender)."""
+    appearance: AppearanceConfig = field(default_factory=AppearanceConfig)
+    """Per-scene randomisation of the look (``activescene.render.appearance``; OpenGL only): the defaults are
+    the plain look; ``generate --appearance randomised`` sets the ranges the bundled models were trained with."""
 
     def validate(self) -> None:
         check_finite(self, "render.")  # NaN passes every range check below
@@ -73,6 +77,12 @@ class RenderConfig:
                 raise ConfigError(f"render.{name}: must not be negative, got {getattr(self, name)}")
         if not 0 <= self.blender_roughness <= 1:
             raise ConfigError(f"render.blender_roughness: must lie in 0..1, got {self.blender_roughness}")
+        self.appearance.validate()
+        if self.appearance.randomised and self.backend != "opengl":
+            raise ConfigError(
+                f"render.appearance: only the opengl backend randomises the look; the {self.backend} backend draws "
+                "the plain look (leave render.appearance at its defaults, or --appearance plain)"
+            )
         if self.blender_filter_width <= 0:
             raise ConfigError(f"render.blender_filter_width: must be positive, got {self.blender_filter_width}")
 

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from activescene.errors import ConfigError
+from activescene.render.appearance import refuse_appearance
 from activescene.render.base import RenderConfig, RenderOutput, linear_to_srgb
 from activescene.render.geometry import scene_mesh
 from activescene.render.raycast import solo_pixel_counts
@@ -274,6 +275,7 @@ class BlenderRenderer:
     def render(self, scene: Scene) -> RenderOutput:
         from mathutils import Matrix
 
+        refuse_appearance(scene, self.name)
         cam = scene.camera
         V, H, W = cam.num_views, cam.height, cam.width
         self._reset(scene)

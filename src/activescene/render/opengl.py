@@ -16,15 +16,17 @@ without multisampling, so depth and ids are exact per pixel centre:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import moderngl
 import numpy as np
 
+from activescene.render.appearance import Appearance, add_noise, scene_appearance
 from activescene.render.base import RenderConfig, RenderOutput
-from activescene.render.geometry import scene_mesh
+from activescene.render.geometry import TriangleMesh, scene_mesh
 from activescene.scene.types import Scene
-from activescene.scene.world import ROOM_HALF_EXTENT, SKY_RGB, WALL_HEIGHT
+from activescene.scene.world import FLOOR_RGB, ROOM_HALF_EXTENT, SKY_RGB, WALL_HEIGHT
 
 NEAR, FAR = 0.02, 20.0
 GL_CLIP_DISTANCE0 = 0x3000
@@ -94,6 +96,15 @@ uniform mat4 light_mvp;
 uniform vec3 light_dir;
 uniform vec4 material;     // ambient, diffuse, specular, shininess
 uniform float shadow_texel;
+#ifdef APPEARANCE
+uniform vec3 sun_rgb;      // the sun's colour times its strength (the highlight takes the colour, not the strength)
+uniform vec3 sun_colour;
+uniform vec3 sky_rgb;      // light from above: the sky's colour times its strength
+uniform vec3 bounce_rgb;   // light from below: the floor's colour times its strength
+uniform float blur;        // shadow filter radius, texels
+uniform float exposure;
+uniform float gamma;
+#endif
 in vec3 v_world;
 in vec3 v_normal;
 in vec3 v_albedo;
@@ -116,7 +127,11 @@ float sunlit(vec3 p, vec3 n) {
     float lit = 0.0;
     for (int dx = -1; dx <= 1; ++dx)
         for (int dy = -1; dy <= 1; ++dy) {
+#ifdef APPEARANCE
+            float occluder = texture(shadow_map, s.xy + vec2(dx, dy) * blur * shadow_texel_uv()).r;
+#else
             float occluder = texture(shadow_map, s.xy + vec2(dx, dy) * shadow_texel_uv()).r;
+#endif
             lit += (s.z - 0.0005 <= occluder) ? 1.0 : 0.0;
         }
     return lit / 9.0;
@@ -130,8 +145,14 @@ void main() {
     float lit = ndl > 0.0 ? sunlit(v_world, n) : 0.0;
     vec3 h = normalize(light_dir + to_eye);
     float spec = ndl > 0.0 ? pow(max(dot(n, h), 0.0), material.w) : 0.0;
+#ifdef APPEARANCE
+    vec3 light = material.x + sky_rgb * (0.5 + 0.5 * n.z) + bounce_rgb * (0.5 - 0.5 * n.z) + sun_rgb * (ndl * lit);
+    vec3 c = exposure * (v_albedo * light + sun_colour * (material.z * spec * lit));
+    out_color = vec4(pow(to_srgb(c), vec3(gamma)), 1.0);
+#else
     vec3 c = v_albedo * (material.x + material.y * ndl * lit) + material.z * spec * lit;
     out_color = vec4(to_srgb(c), 1.0);
+#endif
     out_depth_id = vec2(v_zcam, v_id);
 }
 """
@@ -218,11 +239,13 @@ class OpenGLRenderer:
             self.ctx.enable_direct(GL_CLIP_DISTANCE0 + i)
         self.max_size = min(self.ctx.info["GL_MAX_TEXTURE_SIZE"], 8192)
         self.max_targets = min(8, self.ctx.info["GL_MAX_DRAW_BUFFERS"])
-        self._shade = self.ctx.program(
+        shade = (_SHADE % MAX_VIEWS_PER_DRAW).replace("shadow_texel_uv()", f"vec2({1.0 / self.config.shadow_map_size})")
+        self._shade = self.ctx.program(vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW, fragment_shader=shade)
+        # A scene of randomised appearance is drawn by the same shader with its extra terms compiled in; the plain
+        # look keeps the plain shader, so its bytes are what they always were.
+        self._shade_look = self.ctx.program(
             vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW,
-            fragment_shader=(_SHADE % MAX_VIEWS_PER_DRAW).replace(
-                "shadow_texel_uv()", f"vec2({1.0 / self.config.shadow_map_size})"
-            ),
+            fragment_shader=shade.replace("#define MAXV", "#define APPEARANCE\n#define MAXV", 1),
         )
         self._coverage = self.ctx.program(vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW, fragment_shader=_COVERAGE)
         self._shadow = self.ctx.program(vertex_shader=_SHADOW_VERTEX, fragment_shader=_EMPTY_FRAGMENT)
@@ -269,10 +292,14 @@ class OpenGLRenderer:
         W, H, V = cam.width, cam.height, cam.num_views
         K = cam.K
         N = len(scene.objects)
+        look = scene_appearance(scene)
         mesh = scene_mesh(scene, self.config.segments)
+        if look is not None:
+            mesh = _dressed(mesh, look)
+        shade = self._shade if look is None else self._shade_look
         vbo = self.ctx.buffer(mesh.interleaved().tobytes())
         shade_vao, cover_vao, shadow_vao = (
-            self.ctx.vertex_array(prog, [(vbo, *_layout(prog))]) for prog in (self._shade, self._coverage, self._shadow)
+            self.ctx.vertex_array(prog, [(vbo, *_layout(prog))]) for prog in (shade, self._coverage, self._shadow)
         )
 
         light_dir = np.asarray(scene.light_direction, dtype=np.float64)
@@ -290,16 +317,19 @@ class OpenGLRenderer:
         AW, AH = atlas["size"]
         proj = (2 * K[0, 0] / W, 2 * K[0, 2] / W - 1, 2 * K[1, 1] / H, 1 - 2 * K[1, 2] / H)
         depth_ab = ((FAR + NEAR) / (FAR - NEAR), -2 * FAR * NEAR / (FAR - NEAR))
-        for prog in (self._shade, self._coverage):
+        for prog in (shade, self._coverage):
             prog["proj"].value = proj
             prog["depth_ab"].value = depth_ab
-        self._shade["light_mvp"].write(light_mvp.T.astype("f4").tobytes())
-        self._shade["light_dir"].value = tuple(light_dir / np.linalg.norm(light_dir))
+        shade["light_mvp"].write(light_mvp.T.astype("f4").tobytes())
+        shade["light_dir"].value = tuple(light_dir / np.linalg.norm(light_dir))
         c = self.config
-        self._shade["material"].value = (c.ambient, c.diffuse, c.specular, c.shininess)
-        self._shade["shadow_texel"].value = 6.0 / c.shadow_map_size * 1.5
-        self._shade["shadow_map"].value = 0
-        self._shade["Views"].binding = 0
+        if look is None:
+            shade["material"].value = (c.ambient, c.diffuse, c.specular, c.shininess)
+        else:
+            self._set_look(shade, look, scene)
+        shade["shadow_texel"].value = 6.0 / c.shadow_map_size * 1.5
+        shade["shadow_map"].value = 0
+        shade["Views"].binding = 0
         self._coverage["Views"].binding = 0
 
         rgb = np.empty((V, H, W, 3), np.uint8)
@@ -357,7 +387,22 @@ class OpenGLRenderer:
         for vao in (shade_vao, cover_vao, shadow_vao):
             vao.release()
         vbo.release()
+        if look is not None:
+            rgb = add_noise(rgb, depth > 0, look.noise, scene.seed)
         return RenderOutput(rgb=rgb, depth=depth, mask=mask, solo_pixels=solo)
+
+    def _set_look(self, shade: moderngl.Program, look: Appearance, scene: Scene) -> None:
+        c = self.config
+        shade["material"].value = (c.ambient * look.ambient, c.diffuse, c.specular * look.specular,
+                                   c.shininess * look.shininess)  # fmt: skip
+        colour = np.asarray(look.sun_colour)
+        shade["sun_rgb"].value = tuple(c.diffuse * look.sun * colour)
+        shade["sun_colour"].value = tuple(colour)
+        shade["sky_rgb"].value = tuple(look.sky * np.asarray(SKY_RGB))
+        shade["bounce_rgb"].value = tuple(look.bounce * np.asarray(FLOOR_RGB) * np.asarray(look.room_albedo))
+        shade["blur"].value = look.shadow_blur
+        shade["exposure"].value = look.exposure
+        shade["gamma"].value = look.gamma
 
     def _write_views(self, poses: np.ndarray, cols: int, rows: int, W: int, H: int, AW: int, AH: int) -> None:
         data = np.zeros(MAX_VIEWS_PER_DRAW * 24, np.float32)
@@ -403,6 +448,14 @@ def _layout(program: moderngl.Program) -> tuple[str, ...]:
         else:
             parts.append(f"{4 * n}x")
     return (" ".join(parts), *names)
+
+
+def _dressed(mesh: TriangleMesh, look: Appearance) -> TriangleMesh:
+    """The mesh with each object's albedo, and the room's and boxes', times the scene's gains."""
+    gains = np.tile(np.asarray(look.room_albedo, np.float32), (len(mesh.albedo), 1))
+    for k, (first, count) in enumerate(mesh.object_ranges):
+        gains[first : first + count] = look.object_albedo[k]
+    return dataclasses.replace(mesh, albedo=np.clip(mesh.albedo * gains, 0.0, 1.0).astype(np.float32))
 
 
 def _srgb(c: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from activescene.render.appearance import refuse_appearance
 from activescene.render.base import RenderConfig, RenderOutput, linear_to_srgb
 from activescene.render.geometry import ConvexPart, RoundPart, Solid, room_planes, scene_solids
 from activescene.scene.types import Scene
@@ -151,6 +152,7 @@ class RaycastRenderer:
         pass
 
     def render(self, scene: Scene) -> RenderOutput:
+        refuse_appearance(scene, self.name)
         cam = scene.camera
         W, H, V = cam.width, cam.height, cam.num_views
         d_cam = camera_rays(cam)

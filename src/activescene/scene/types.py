@@ -98,6 +98,9 @@ class Scene:
     """``coloured`` (four colours, the thesis's) or ``uniform`` (all one grey, ``world.UNIFORM_WALL_RGB``)."""
     occluders: tuple[Obstacle, ...] = ()
     """The ``cluttered`` split's boxes (``obstacle`` is then None); every other split has none."""
+    appearance: dict[str, Any] | None = None
+    """The shading values this scene was drawn with when the renderer randomises its look
+    (``render.appearance``, ``activescene.render.appearance.Appearance``); None: the plain look."""
 
     @property
     def obstacles(self) -> tuple[Obstacle, ...]:
@@ -125,6 +128,7 @@ class Scene:
             "light": {"direction": list(self.light_direction)},
             "obstacle": None if self.obstacle is None else self.obstacle.to_dict(),
             **({"occluders": [o.to_dict() for o in self.occluders]} if self.occluders else {}),
+            **({"appearance": self.appearance} if self.appearance is not None else {}),
             "objects": [o.to_dict() for o in self.objects],
             "camera": {
                 "width": cam.width,
@@ -183,6 +187,7 @@ class Scene:
             generator=data.get("generator", {}),
             walls=data.get("walls", "coloured"),
             occluders=tuple(_obstacle(o) for o in data.get("occluders", ())),
+            appearance=data.get("appearance"),
         )
 
 
@@ -242,6 +247,10 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         raise SceneValidationError(f"{where}.obstacle: the occluded split needs an obstacle")
     if data["split"] != "occluded" and obstacle is not None:
         raise SceneValidationError(f"{where}.obstacle: only the occluded split has the slab")
+    appearance = data.get("appearance")
+    if appearance is not None and not isinstance(appearance, dict):
+        raise SceneValidationError(f"{where}.appearance: expected a mapping of shading values, got "
+                                   f"{type(appearance).__name__}")  # fmt: skip
     if (data["split"] == "cluttered") != bool(occluders):
         raise SceneValidationError(f"{where}.occluders: the cluttered split, and only it, has occluders")
 

@@ -1,0 +1,242 @@
+"""Appearance randomisation of the fast renderer (docs/renderers.md, "Appearance").
+
+A model trained on one renderer's exact shading reads another's worse (docs/evaluation.md, "Another renderer").
+``AppearanceConfig`` (``render.appearance``) gives a range to each shading value of the OpenGL backend; every
+scene draws its own values from a random stream of its own (the scene's seed and ``APPEARANCE_STREAM``), so the
+objects, cameras and every other draw of the scene are the plain dataset's, only the look changes, and the same
+seed gives the same bytes. The values drawn are the scene's ``appearance`` entry in its JSON (``Appearance``),
+and the renderer reads them from there. The defaults fix every value at the plain look, which is then drawn by
+the plain shader, unchanged to the bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from activescene.config import check_finite
+from activescene.errors import ConfigError
+from activescene.scene.types import Scene
+
+APPEARANCE_STREAM = 2
+"""Seed-sequence word of a scene's appearance draws (``[seed, APPEARANCE_STREAM]``), apart from its other draws;
+its pixel noise comes from ``[seed, APPEARANCE_STREAM, 1]``."""
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class AppearanceConfig:
+    """Ranges of the shading values each scene draws (uniformly, ``shininess`` log-uniformly); a range ``(x, x)``
+    fixes a value. Gains multiply the plain look's ``render`` settings."""
+
+    sun: Range = (1.0, 1.0)
+    """The sun's strength, a gain on ``render.diffuse``."""
+    sun_tint: float = 0.0
+    """Largest change of each of the sun's colour channels, the three then scaled to a mean of 1 (0.1: warm to
+    cool white); the highlight takes the same colour."""
+    ambient: Range = (1.0, 1.0)
+    """The uniform ambient light, a gain on ``render.ambient``."""
+    sky: Range = (0.0, 0.0)
+    """Light from the sky: the sky's colour times this, on a face by how far it turns up ((1 + n_z) / 2), as the
+    open room is lit from above in Cycles."""
+    bounce: Range = (0.0, 0.0)
+    """Light thrown back by the floor: its colour times this, on a face by how far it turns down
+    ((1 - n_z) / 2), an approximation of inter-reflection."""
+    shadow_blur: Range = (1.0, 1.0)
+    """Radius of the shadow filter in shadow-map texels: 1 is the plain look's 3 x 3 filter, larger gives
+    softer shadow edges."""
+    specular: Range = (1.0, 1.0)
+    """The highlight's weight, a gain on ``render.specular``."""
+    shininess: Range = (1.0, 1.0)
+    """The highlight's exponent, a gain on ``render.shininess`` (drawn log-uniformly)."""
+    exposure: Range = (1.0, 1.0)
+    """The linear colour is multiplied by this before the sRGB curve (clipped at white)."""
+    gamma: Range = (1.0, 1.0)
+    """The sRGB value (0..1) is raised to this power: below 1 brightens the shadows."""
+    albedo: float = 0.0
+    """Largest relative change of each colour channel of each object's albedo (0.1: red stays red), and of the
+    room's and the boxes' (one change for all of them)."""
+    noise: Range = (0.0, 0.0)
+    """Pixel noise: the standard deviation, in 8-bit levels, of Gaussian noise on each channel of each pixel
+    that sees a surface (the sky stays clean, as in Cycles)."""
+
+    RANGES = ("sun", "ambient", "sky", "bounce", "shadow_blur", "specular", "shininess", "exposure", "gamma", "noise")
+
+    @property
+    def randomised(self) -> bool:
+        """Whether this config changes the plain look (then every scene records its ``Appearance``)."""
+        return self != AppearanceConfig()
+
+    def validate(self) -> None:
+        check_finite(self, "render.appearance.")
+        for name in self.RANGES:
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo <= hi:
+                raise ConfigError(f"render.appearance.{name}: need 0 <= low <= high, got {(lo, hi)}")
+        for name in ("exposure", "gamma", "shininess"):
+            if getattr(self, name)[0] <= 0.0:
+                raise ConfigError(f"render.appearance.{name}: must be positive, got {getattr(self, name)}")
+        for name, top in (("sun_tint", 0.5), ("albedo", 0.5)):
+            if not 0.0 <= getattr(self, name) <= top:
+                raise ConfigError(f"render.appearance.{name}: must lie in 0..{top}, got {getattr(self, name)}")
+        if self.shadow_blur[1] > 8.0:
+            raise ConfigError(f"render.appearance.shadow_blur: at most 8 texels, got {self.shadow_blur}")
+        if self.noise[1] > 64.0:
+            raise ConfigError(f"render.appearance.noise: at most 64 levels, got {self.noise}")
+
+
+RANDOMISED = AppearanceConfig(
+    sun=(0.8, 1.3),
+    sun_tint=0.1,
+    ambient=(0.6, 1.4),
+    sky=(0.0, 0.6),
+    bounce=(0.0, 0.3),
+    shadow_blur=(1.0, 4.0),
+    specular=(0.0, 1.5),
+    shininess=(0.5, 2.0),
+    exposure=(0.8, 1.3),
+    gamma=(0.85, 1.15),
+    albedo=0.1,
+    noise=(0.0, 12.0),
+)
+"""``generate --appearance randomised``: the ranges the bundled models were trained with (docs/renderers.md,
+"Appearance"; chosen on the Cycles val part)."""
+
+PRESETS = {"plain": AppearanceConfig(), "randomised": RANDOMISED}
+"""``generate --appearance NAME``."""
+
+
+@dataclass(frozen=True)
+class Appearance:
+    """The shading values of one scene (its JSON's ``appearance``), drawn from an ``AppearanceConfig``."""
+
+    sun: float
+    sun_colour: tuple[float, float, float]
+    ambient: float
+    sky: float
+    bounce: float
+    shadow_blur: float
+    specular: float
+    shininess: float
+    exposure: float
+    gamma: float
+    object_albedo: tuple[tuple[float, float, float], ...]
+    """One gain per colour channel of each object, in the order of ``scene.objects``."""
+    room_albedo: tuple[float, float, float]
+    """One gain per colour channel of the walls, the floor and the boxes."""
+    noise: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "appearance", objects: int | None = None) -> Appearance:
+        """Parse a scene's ``appearance`` (of a scene of ``objects`` objects); ``ConfigError`` names the field that
+        is missing or wrong."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        if not isinstance(data, dict) or set(data) != set(names):
+            got = sorted(data) if isinstance(data, dict) else type(data).__name__
+            raise ConfigError(f"{where}: expected the fields {names}, got {got}")
+        shapes = {"sun_colour": (3,), "room_albedo": (3,), "object_albedo": (objects, 3)}
+        values = {}
+        for name in names:
+            try:
+                value = np.asarray(data[name], dtype=np.float64)
+            except (TypeError, ValueError):
+                value = None
+            want = shapes.get(name, ())
+            if value is not None and name == "object_albedo" and value.shape == (0,):
+                value = value.reshape(0, 3)  # a scene of no objects
+            fits = value is not None and value.ndim == len(want)
+            fits = fits and all(w is None or w == s for w, s in zip(want, value.shape, strict=True))
+            if not fits or isinstance(data[name], bool):
+                raise ConfigError(f"{where}.{name}: expected numbers of shape {want}, got {data[name]!r}")
+            if not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise ConfigError(f"{where}.{name}: must be finite and not negative, got {data[name]!r}")
+            values[name] = value
+        for name in ("exposure", "gamma", "shininess"):
+            if values[name] <= 0:
+                raise ConfigError(f"{where}.{name}: must be positive, got {data[name]!r}")
+        return cls(
+            **{n: float(v) for n, v in values.items() if v.ndim == 0},
+            sun_colour=tuple(float(x) for x in values["sun_colour"]),
+            room_albedo=tuple(float(x) for x in values["room_albedo"]),
+            object_albedo=tuple(tuple(float(x) for x in row) for row in values["object_albedo"].reshape(-1, 3)),
+        )
+
+
+def draw(config: AppearanceConfig, seed: int, num_objects: int) -> Appearance:
+    """The appearance of the scene of ``seed`` with ``num_objects`` objects; a pure function of its arguments."""
+    rng = np.random.default_rng([seed, APPEARANCE_STREAM])
+
+    def uniform(name: str) -> float:
+        lo, hi = getattr(config, name)
+        return float(rng.uniform(lo, hi))
+
+    sun = uniform("sun")
+    tint = 1.0 + rng.uniform(-config.sun_tint, config.sun_tint, 3)
+    tint = tint / tint.mean()
+    ambient, sky, bounce, blur, specular = (uniform(n) for n in ("ambient", "sky", "bounce", "shadow_blur", "specular"))
+    lo, hi = config.shininess
+    shininess = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+    exposure, gamma = uniform("exposure"), uniform("gamma")
+    gains = 1.0 + rng.uniform(-config.albedo, config.albedo, (num_objects + 1, 3))
+    return Appearance(
+        sun=sun,
+        sun_colour=tuple(float(x) for x in tint),
+        ambient=ambient,
+        sky=sky,
+        bounce=bounce,
+        shadow_blur=blur,
+        specular=specular,
+        shininess=shininess,
+        exposure=exposure,
+        gamma=gamma,
+        object_albedo=tuple(tuple(float(x) for x in row) for row in gains[:num_objects]),
+        room_albedo=tuple(float(x) for x in gains[num_objects]),
+        noise=uniform("noise"),
+    )
+
+
+def dress(scene: Scene, config: AppearanceConfig) -> Scene:
+    """``scene`` with the appearance it draws from ``config`` (unchanged when ``config`` is the plain look)."""
+    if not config.randomised:
+        return scene
+    return dataclasses.replace(scene, appearance=draw(config, scene.seed, len(scene.objects)).to_dict())
+
+
+def scene_appearance(scene: Scene) -> Appearance | None:
+    """The scene's recorded appearance, or None for the plain look."""
+    if scene.appearance is None:
+        return None
+    return Appearance.from_dict(scene.appearance, f"scene {scene.id}.appearance", len(scene.objects))
+
+
+def refuse_appearance(scene: Scene, backend: str) -> None:
+    """Backends that draw only the plain look refuse a scene that asks for another."""
+    if scene.appearance is not None:
+        raise ConfigError(
+            f"scene {scene.id}: it has a randomised appearance (render.appearance), which only the opengl backend "
+            f"draws; the {backend} backend draws the plain look"
+        )
+
+
+def add_noise(rgb: np.ndarray, hit: np.ndarray, sigma: float, seed: int) -> np.ndarray:
+    """(V, H, W, 3) uint8 ``rgb`` with Gaussian noise of ``sigma`` levels where ``hit`` (V, H, W); the sky is kept."""
+    if sigma <= 0.0:
+        return rgb
+    rng = np.random.default_rng([seed, APPEARANCE_STREAM, 1])
+    noise = rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(sigma)
+    noisy = np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
+    return np.where(hit[..., None], noisy, rgb)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
