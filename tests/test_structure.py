@@ -10,6 +10,7 @@ locks, devices, progress, the protocol, the plots), then the stages in the order
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "activescene"
@@ -158,9 +159,16 @@ def test_every_field_of_every_config_has_a_doc():
     assert not undocumented, f"fields without a doc string: {', '.join(undocumented)}"
 
 
-def test_every_script_is_named_in_the_docs():
-    """scripts/ holds what is not a user's verb; each is named in README.md or docs/, so none is an orphan."""
+def test_every_script_is_named_in_the_docs_and_the_index():
+    """scripts/ holds what is not a user's verb; each is named in README.md or docs/, so none is an orphan, and
+    in scripts/README.md, the index of what each does."""
     root = PACKAGE.parents[1]
     text = "\n".join(p.read_text(encoding="utf-8") for p in [root / "README.md", *sorted((root / "docs").glob("*.md"))])
-    orphans = [p.name for p in sorted((root / "scripts").iterdir()) if p.is_file() and f"scripts/{p.name}" not in text]
+    scripts = [p.name for p in sorted((root / "scripts").iterdir()) if p.is_file() and p.name != "README.md"]
+    orphans = [name for name in scripts if f"scripts/{name}" not in text]
     assert not orphans, f"scripts named in no doc: {orphans}"
+    index = (root / "scripts" / "README.md").read_text(encoding="utf-8")
+    missing = [name for name in scripts if f"`{name}`" not in index]
+    assert not missing, f"scripts missing from scripts/README.md: {missing}"
+    listed = set(re.findall(r"^\| `([\w.-]+\.(?:py|sh))` \|", index, re.M))
+    assert listed <= set(scripts), f"scripts/README.md lists files that are not there: {sorted(listed - set(scripts))}"
