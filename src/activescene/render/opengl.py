@@ -4,10 +4,13 @@ Mesa's llvmpipe on a CPU, the NVIDIA EGL driver on a GPU; the same code. All
 views of a scene are drawn by one instanced draw call into an atlas of tiles:
 the vertex shader maps instance v through camera v and into tile v, and four
 clip distances keep each triangle inside its own tile. Outputs are written
-without multisampling, so depth and ids are exact per pixel centre:
+without multisampling, so depth and ids are exact per pixel centre (the GLSL
+programs are in ``render/shaders.py``):
 
 - colour (RGBA8): Blinn-Phong under a sun with a shadow map, weak ambient,
-  converted to sRGB in the shader;
+  converted to sRGB in the shader (a scene of randomised appearance adds its
+  sky and floor light, exposure and gamma there, its albedo gains to the mesh
+  and its pixel noise after; ``render/appearance.py``);
 - RG32F: planar camera depth (metres) and the instance id;
 - for visible fractions, a second pass draws only the objects, without depth
   test, with MAX blending into one channel per object, so each channel holds
@@ -25,171 +28,13 @@ import numpy as np
 from activescene.render.appearance import Appearance, add_noise, scene_appearance
 from activescene.render.base import RenderConfig, RenderOutput
 from activescene.render.geometry import TriangleMesh, scene_mesh
+from activescene.render.shaders import COVERAGE, EMPTY_FRAGMENT, SHADE, SHADOW_VERTEX, VERTEX
 from activescene.scene.types import Scene
 from activescene.scene.world import FLOOR_RGB, ROOM_HALF_EXTENT, SKY_RGB, WALL_HEIGHT
 
 NEAR, FAR = 0.02, 20.0
 GL_CLIP_DISTANCE0 = 0x3000
 MAX_VIEWS_PER_DRAW = 128  # 96 bytes of uniforms per view within the 16 KiB UBO minimum
-
-_VIEW_BLOCK = """
-layout(std140) uniform Views {
-    mat4 world_to_cam[MAXV];
-    vec4 tile[MAXV];      // atlas clip transform: x' = tile.x * x + tile.y * w, y' = tile.z * y + tile.w * w
-    vec4 cam_pos[MAXV];
-};
-"""
-
-_VERTEX = (
-    """
-#version 330
-#define MAXV %d
-"""
-    + _VIEW_BLOCK
-    + """
-uniform vec4 proj;    // fx' , cx' , fy' , cy' in clip units
-uniform vec2 depth_ab;
-in vec3 in_pos;
-in vec3 in_normal;
-in vec3 in_albedo;
-in float in_id;
-in float in_slot;
-out vec3 v_world;
-out vec3 v_normal;
-out vec3 v_albedo;
-out float v_zcam;
-flat out float v_id;
-flat out float v_slot;
-flat out int v_view;
-void main() {
-    int v = gl_InstanceID;
-    vec4 pc = world_to_cam[v] * vec4(in_pos, 1.0);
-    float z = pc.z;
-    float xc = proj.x * pc.x + proj.y * z;
-    float yc = -proj.z * pc.y + proj.w * z;
-    gl_ClipDistance[0] = z + xc;
-    gl_ClipDistance[1] = z - xc;
-    gl_ClipDistance[2] = z + yc;
-    gl_ClipDistance[3] = z - yc;
-    vec4 t = tile[v];
-    gl_Position = vec4(t.x * xc + t.y * z, t.z * yc + t.w * z, depth_ab.x * z + depth_ab.y, z);
-    v_world = in_pos;
-    v_normal = in_normal;
-    v_albedo = in_albedo;
-    v_zcam = z;
-    v_id = in_id;
-    v_slot = in_slot;
-    v_view = v;
-}
-"""
-)
-
-_SHADE = (
-    """
-#version 330
-#define MAXV %d
-"""
-    + _VIEW_BLOCK
-    + """
-uniform sampler2D shadow_map;
-uniform mat4 light_mvp;
-uniform vec3 light_dir;
-uniform vec4 material;     // ambient, diffuse, specular, shininess
-uniform float shadow_texel;
-#ifdef APPEARANCE
-uniform vec3 sun_rgb;      // the sun's colour times its strength (the highlight takes the colour, not the strength)
-uniform vec3 sun_colour;
-uniform vec3 sky_rgb;      // light from above: the sky's colour times its strength
-uniform vec3 bounce_rgb;   // light from below: the floor's colour times its strength
-uniform float blur;        // shadow filter radius, texels
-uniform float exposure;
-uniform float gamma;
-#endif
-in vec3 v_world;
-in vec3 v_normal;
-in vec3 v_albedo;
-in float v_zcam;
-flat in float v_id;
-flat in float v_slot;
-flat in int v_view;
-layout(location = 0) out vec4 out_color;
-layout(location = 1) out vec2 out_depth_id;
-
-vec3 to_srgb(vec3 c) {
-    c = clamp(c, 0.0, 1.0);
-    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
-}
-
-float sunlit(vec3 p, vec3 n) {
-    // Normal offset against acne, then a small percentage-closer filter.
-    vec4 q = light_mvp * vec4(p + n * 2.0 * shadow_texel, 1.0);
-    vec3 s = q.xyz * 0.5 + 0.5;
-    float lit = 0.0;
-    for (int dx = -1; dx <= 1; ++dx)
-        for (int dy = -1; dy <= 1; ++dy) {
-#ifdef APPEARANCE
-            float occluder = texture(shadow_map, s.xy + vec2(dx, dy) * blur * shadow_texel_uv()).r;
-#else
-            float occluder = texture(shadow_map, s.xy + vec2(dx, dy) * shadow_texel_uv()).r;
-#endif
-            lit += (s.z - 0.0005 <= occluder) ? 1.0 : 0.0;
-        }
-    return lit / 9.0;
-}
-
-void main() {
-    vec3 n = normalize(v_normal);
-    vec3 to_eye = normalize(cam_pos[v_view].xyz - v_world);
-    if (dot(n, to_eye) < 0.0) n = -n;
-    float ndl = max(dot(n, light_dir), 0.0);
-    float lit = ndl > 0.0 ? sunlit(v_world, n) : 0.0;
-    vec3 h = normalize(light_dir + to_eye);
-    float spec = ndl > 0.0 ? pow(max(dot(n, h), 0.0), material.w) : 0.0;
-#ifdef APPEARANCE
-    vec3 light = material.x + sky_rgb * (0.5 + 0.5 * n.z) + bounce_rgb * (0.5 - 0.5 * n.z) + sun_rgb * (ndl * lit);
-    vec3 c = exposure * (v_albedo * light + sun_colour * (material.z * spec * lit));
-    out_color = vec4(pow(to_srgb(c), vec3(gamma)), 1.0);
-#else
-    vec3 c = v_albedo * (material.x + material.y * ndl * lit) + material.z * spec * lit;
-    out_color = vec4(to_srgb(c), 1.0);
-#endif
-    out_depth_id = vec2(v_zcam, v_id);
-}
-"""
-)
-
-_COVERAGE = """
-#version 330
-flat in float v_slot;
-uniform int first_slot;
-layout(location = 0) out vec4 out0;
-layout(location = 1) out vec4 out1;
-layout(location = 2) out vec4 out2;
-layout(location = 3) out vec4 out3;
-layout(location = 4) out vec4 out4;
-layout(location = 5) out vec4 out5;
-layout(location = 6) out vec4 out6;
-layout(location = 7) out vec4 out7;
-vec4 pick(int k, int target) {
-    return (k / 4 == target) ? vec4(equal(ivec4(k - 4 * target), ivec4(0, 1, 2, 3))) : vec4(0.0);
-}
-void main() {
-    int k = int(v_slot + 0.5) - first_slot;
-    out0 = pick(k, 0); out1 = pick(k, 1); out2 = pick(k, 2); out3 = pick(k, 3);
-    out4 = pick(k, 4); out5 = pick(k, 5); out6 = pick(k, 6); out7 = pick(k, 7);
-}
-"""
-
-_SHADOW_VERTEX = """
-#version 330
-uniform mat4 light_mvp;
-in vec3 in_pos;
-void main() { gl_Position = light_mvp * vec4(in_pos, 1.0); }
-"""
-_EMPTY_FRAGMENT = """
-#version 330
-void main() {}
-"""
 
 
 def _atlas_layout(width: int, height: int, views: int, max_size: int) -> tuple[int, int]:
@@ -239,16 +84,16 @@ class OpenGLRenderer:
             self.ctx.enable_direct(GL_CLIP_DISTANCE0 + i)
         self.max_size = min(self.ctx.info["GL_MAX_TEXTURE_SIZE"], 8192)
         self.max_targets = min(8, self.ctx.info["GL_MAX_DRAW_BUFFERS"])
-        shade = (_SHADE % MAX_VIEWS_PER_DRAW).replace("shadow_texel_uv()", f"vec2({1.0 / self.config.shadow_map_size})")
-        self._shade = self.ctx.program(vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW, fragment_shader=shade)
+        shade = (SHADE % MAX_VIEWS_PER_DRAW).replace("shadow_texel_uv()", f"vec2({1.0 / self.config.shadow_map_size})")
+        self._shade = self.ctx.program(vertex_shader=VERTEX % MAX_VIEWS_PER_DRAW, fragment_shader=shade)
         # A scene of randomised appearance is drawn by the same shader with its extra terms compiled in; the plain
         # look keeps the plain shader, so its bytes are what they always were.
         self._shade_look = self.ctx.program(
-            vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW,
+            vertex_shader=VERTEX % MAX_VIEWS_PER_DRAW,
             fragment_shader=shade.replace("#define MAXV", "#define APPEARANCE\n#define MAXV", 1),
         )
-        self._coverage = self.ctx.program(vertex_shader=_VERTEX % MAX_VIEWS_PER_DRAW, fragment_shader=_COVERAGE)
-        self._shadow = self.ctx.program(vertex_shader=_SHADOW_VERTEX, fragment_shader=_EMPTY_FRAGMENT)
+        self._coverage = self.ctx.program(vertex_shader=VERTEX % MAX_VIEWS_PER_DRAW, fragment_shader=COVERAGE)
+        self._shadow = self.ctx.program(vertex_shader=SHADOW_VERTEX, fragment_shader=EMPTY_FRAGMENT)
         n = self.config.shadow_map_size
         self._shadow_depth = self.ctx.depth_texture((n, n))
         self._shadow_depth.compare_func = ""  # sample the stored depth as a plain float

@@ -1,0 +1,123 @@
+"""What every verb shares: argument types that fail with the value named, and the dataset options of
+``generate`` and ``generate-suite``."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from activescene.errors import ConfigError
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def path_arg(text: str) -> Path:
+    """An argparse type: a path, never empty (``''`` would be the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty one")
+    return Path(text)
+
+
+def nonempty(text: str) -> str:
+    """An argparse type: a name, never empty."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a name, got an empty one")
+    return text
+
+
+def count_int(text: str) -> int:
+    """An argparse type: an integer of at least 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {value}")
+    return value
+
+
+def device_name(text: str):
+    """An argparse type: any device ``activescene.devices.resolve_device`` takes (``cpu``, ``cpu:0``, ``cuda``,
+    ``cuda:N``, ``mps``, ``auto``) -> its ``torch.device``, refused when malformed or not on this machine."""
+    from activescene.devices import resolve_device
+
+    try:
+        return resolve_device(text)
+    except ConfigError as exc:  # argparse would hide a ValueError's message behind "invalid value"
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+DEVICE_HELP = "cpu (default), cuda, cuda:N, mps or auto (CUDA, else MPS, else the CPU)"
+
+
+def dataset_config(args: argparse.Namespace, split: str | None = None):
+    """The dataset config of ``--config`` and the options; ``split`` cluttered takes the lattice rig (and its
+    number of views) unless ``--rig`` or ``--views`` say otherwise."""
+    from activescene.data.config import DatasetConfig
+    from activescene.data.generate import load_config_file
+
+    config = load_config_file(args.config) if args.config else DatasetConfig()
+    camera = config.scene.camera
+    if args.resolution is not None:
+        camera = dataclasses.replace(camera, width=args.resolution, height=args.resolution)
+    rig = args.rig or ("lattice" if split == "cluttered" and camera.rig == "ring" else None)
+    if rig is not None:
+        camera = dataclasses.replace(camera, rig=rig)
+    if args.views is not None:
+        camera = dataclasses.replace(camera, views=args.views)
+    elif camera.rig == "lattice":
+        camera = dataclasses.replace(camera, views=camera.lattice_views)
+    scene = dataclasses.replace(config.scene, camera=camera)
+    if args.walls is not None:
+        scene = dataclasses.replace(scene, walls=args.walls)
+    changes = {"backend": args.renderer, "samples": args.samples, "denoise": args.denoise}
+    if args.appearance is not None:
+        from activescene.render.appearance import PRESETS
+
+        changes["appearance"] = PRESETS[args.appearance]
+    render = dataclasses.replace(config.render, **{k: v for k, v in changes.items() if v is not None})
+    spp = config.scenes_per_shard if args.scenes_per_shard is None else args.scenes_per_shard
+    config = dataclasses.replace(config, scene=scene, render=render, scenes_per_shard=spp)
+    config.validate()
+    return config
+
+
+def add_dataset_options(p: argparse.ArgumentParser) -> None:
+    from activescene.render.appearance import PRESETS
+    from activescene.render.base import RENDERERS  # the backends' registry: its names are the choices
+    from activescene.scene.config import RIGS
+    from activescene.scene.world import WALLS
+
+    p.add_argument("--out", required=True, type=path_arg, help="dataset root; parts go to OUT/SPLIT/PART/")
+    p.add_argument("--config", type=path_arg, help="YAML/JSON file overriding DatasetConfig defaults")
+    p.add_argument("--resolution", type=positive_int, help="image width and height in pixels (default 128)")
+    p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
+    p.add_argument("--rig", choices=list(RIGS), help="where the views stand: ring (default, the thesis's), free "
+                   "(every view its own pose), path (a smooth drive around the room) or lattice (a grid of foot "
+                   "points x headings; the cluttered split's default); docs/world.md")  # fmt: skip
+    p.add_argument("--walls", choices=list(WALLS), help="coloured (default, four colours: the thesis's) or uniform "
+                   "(all one grey)")  # fmt: skip
+    p.add_argument(
+        "--renderer", choices=list(RENDERERS),
+        help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",
+    )  # fmt: skip
+    p.add_argument("--appearance", choices=list(PRESETS), help="the look: plain (default; the config's "
+                   "render.appearance) or randomised (every scene its own light, shadows, exposure, albedo and "
+                   "noise, the bundled models' training data; opengl; docs/renderers.md)")  # fmt: skip
+    p.add_argument("--samples", type=positive_int, help="Cycles samples per pixel (blender; default 16)")
+    p.add_argument("--denoise", action="store_true", default=None, help="denoise Cycles' colour (blender)")
+    p.add_argument("--scenes-per-shard", type=positive_int, help="scenes per tar shard (default 100)")
+    p.add_argument("--workers", type=positive_int, default=1, help="rendering processes (default 1)")
+    p.add_argument("--seed", type=count_int, default=0, help="base seed of the dataset (default 0)")
+    p.add_argument("--shards", help="only these shards: '0-9,12' or 'I/N' (every shard k with k %% N == I)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
