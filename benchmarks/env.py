@@ -33,7 +33,8 @@ import numpy as np
 import torch
 
 import activescene
-from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv, ActiveViewVectorEnv
+from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv
+from activescene.active.env_vector import ActiveViewVectorEnv
 from activescene.models.io import load
 from common import write_result
 

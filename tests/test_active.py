@@ -14,7 +14,8 @@ from gymnasium.utils.env_checker import check_env
 
 import activescene.active  # noqa: F401 - registers the environments
 from activescene.active import EpsilonGreedy, GreedyQ, RandomMoves, Static, make_policy
-from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv, ActiveViewVectorEnv
+from activescene.active.env import ActiveViewContinuousEnv, ActiveViewEnv
+from activescene.active.env_vector import ActiveViewVectorEnv
 from activescene.active.qlearning import discounted_returns, epsilon, q_loss, rewards_from_losses
 from activescene.active.rollout import rollout
 from activescene.config import from_dict
@@ -510,7 +511,7 @@ def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data,
 
 @pytest.mark.parametrize("reward", ["loss", "success"])
 def test_vector_env_replays_single_envs(tiny_data, map_model, reward):
-    from activescene.active.env import ActiveViewVectorEnv
+    from activescene.active.env_vector import ActiveViewVectorEnv
 
     vec = gym.make_vec("activescene/ActiveView-v0", num_envs=3, vectorization_mode="vector_entry_point",
                        data=tiny_data / "occluded" / "test", model=map_model, frames=3, reward=reward)  # fmt: skip
@@ -541,7 +542,7 @@ def test_vector_env_replays_single_envs(tiny_data, map_model, reward):
 
 
 def test_cached_scenes_change_nothing_but_the_reads(tiny_data, map_model, monkeypatch):
-    from activescene.active.env import ActiveViewVectorEnv
+    from activescene.active.env_vector import ActiveViewVectorEnv
     from activescene.data.clips import SceneIndex
 
     data = tiny_data / "occluded" / "test"

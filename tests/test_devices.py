@@ -7,7 +7,7 @@ import torch
 
 import activescene
 import activescene.models.io as model_io
-from activescene.active.env import FrameModel
+from activescene.active.frame_model import FrameModel
 from activescene.cli import build_parser, main
 from activescene.devices import parse_device, resolve_device
 from activescene.errors import ConfigError

@@ -13,7 +13,7 @@ IDS = {
 
 
 VECTOR_IDS = {
-    "activescene/ActiveView-v0": "activescene.active.env:ActiveViewVectorEnv",
+    "activescene/ActiveView-v0": "activescene.active.env_vector:ActiveViewVectorEnv",
     "activescene/Seek-v0": "activescene.active.seek_env:SeekVectorEnv",
     "activescene/Census-v0": "activescene.active.seek_env:CensusVectorEnv",
 }

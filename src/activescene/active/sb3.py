@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from activescene.active.env import ActiveViewVectorEnv
+from activescene.active.env_vector import ActiveViewVectorEnv
 
 
 class ActiveViewVecEnv(VecEnv):

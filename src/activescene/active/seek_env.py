@@ -31,7 +31,7 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from activescene.active.env import checked_options, whole
+from activescene.active.frame_model import checked_options, whole
 from activescene.active.register import CENSUS_STEPS, SEEK_STEPS
 from activescene.active.tasks import PRESENT_SHARE, answer_success, seek_answer
 from activescene.data.clips import SceneIndex, frames_to_input, odometry_error, planar_motion

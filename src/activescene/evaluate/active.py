@@ -132,7 +132,7 @@ def run_agent(
     ``act(observations, infos)`` returns the moves (num_envs,) for a batch of observations in the
     ``observation`` convention (``activescene.active.env``), e.g. a Stable-Baselines3 model's
     ``predict(obs, deterministic=True)[0]``. Returns the success after each frame, (episodes, frames)."""
-    from activescene.active.env import ActiveViewVectorEnv
+    from activescene.active.env_vector import ActiveViewVectorEnv
 
     if not 1 <= frames <= MAX_FRAMES:
         raise ConfigError(f"frames: expected 1 to {MAX_FRAMES}, got {frames}")
