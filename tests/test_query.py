@@ -440,6 +440,8 @@ def _slots(colours, shapes, p_more, on=None):
 def test_the_program_head_picks_the_program_that_labels_the_scenes():
     """Labels made by a known program (the number of listed red objects, listing at 0.3) on random listings:
     the head picks that program from 20 scenes, names it, and labels fresh scenes the same way."""
+    from types import SimpleNamespace
+
     from activescene.fewshot import ProgramHead
 
     g = torch.Generator().manual_seed(0)
@@ -453,23 +455,64 @@ def test_the_program_head_picks_the_program_that_labels_the_scenes():
     assert head.describe() == "the number of listed red objects (listing threshold 0.3)"
     assert torch.equal(head(x[20:]).argmax(-1), truth[20:])
     red_cones = ((colours == 0) & (shapes == 3) & (torch.arange(K) < 5)).sum(1).clamp(max=1)
-    class_head = ProgramHead(None, 2)
+    class_head = ProgramHead(SimpleNamespace(config=SimpleNamespace(list_threshold=0.3)), 2)  # calibrated at 0.3
     class_head.fit(x, red_cones)
     assert class_head.describe() == "the number of listed red cones (listing threshold 0.3)"
+    assert ProgramHead(None, 2).fit(x, red_cones) < 1.0  # at the thesis's 0.5 the few red cones in slots 4 and 5
+    # disagree on too few scenes for the labels to overrule the model's threshold (the next test)
     none_blue = ((colours == 2) & (torch.arange(K) < 3)).sum(1).eq(0).long()  # 0.5: the first three slots
     binary = ProgramHead(None, 2)
     binary.fit(x[:20], none_blue[:20])
     assert binary.describe() == "whether the listing has no blue objects (listing threshold 0.5)"
 
 
+def test_the_program_head_keeps_the_models_threshold_unless_the_labels_clearly_prefer_another():
+    """The listing threshold is the model's own (calibrated on val); a program at another one is taken only on a
+    significant McNemar lead over the training scenes where the two disagree, never on a lead of a scene or two."""
+    from types import SimpleNamespace
+
+    from activescene.fewshot import ProgramHead
+    from activescene.fewshot.heads import mcnemar_p
+
+    assert mcnemar_p(0, 0) == 1.0 and abs(mcnemar_p(6, 0) - 2 * 0.5**6) < 1e-12 and mcnemar_p(3, 1) > 0.5
+    g = torch.Generator().manual_seed(1)
+    B, K = 60, 8
+    colours, shapes = torch.randint(0, 7, (B, K), generator=g), torch.randint(0, 5, (B, K), generator=g)
+    p = torch.tensor([0.9, 0.8, 0.6, 0.45, 0.35, 0.1, 0.05, 0.02]).expand(B, K)
+    x = _slots(colours, shapes, p)
+    at_03 = ((colours == 0) & (torch.arange(K) < 5)).sum(1)  # red objects listed at 0.3
+    at_05 = ((colours == 0) & (torch.arange(K) < 3)).sum(1)
+    differ = torch.nonzero(at_03 != at_05).flatten()
+    few = torch.cat([torch.nonzero(at_03 == at_05).flatten()[:10], differ[:2]])  # 0.3 right on 2 more scenes
+    kept = ProgramHead(None, 11)
+    assert kept.fit(x[few], at_03[few]) < 1.0
+    assert kept.describe() == "the number of listed red objects (listing threshold 0.5)"
+    assert "not clearly better" in kept.choice_note and "2 training scenes right against 0" in kept.choice_note
+    model = SimpleNamespace(config=SimpleNamespace(list_threshold=0.32))  # calibrated: the nearest, 0.3
+    own = ProgramHead(model, 11)
+    assert own.fit(x[few], at_03[few]) == 1.0 and own.choice_note == "the model's listing threshold 0.3"
+    many = torch.cat([few, differ[2:8]])
+    clear = ProgramHead(None, 11)
+    assert clear.fit(x[many], at_03[many]) == 1.0 and "clearly prefer" in clear.choice_note
+
+
 def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tmp_path):
     from activescene.fewshot import load_head
+    from activescene.fewshot import markdown_rows as fewshot_rows
 
     model = activescene.load_model(tiny_model_dir)
     train, test = tiny_data / "clear" / "train", tiny_data / "occluded" / "test"
     head = activescene.few_shot(model, "count-objects", train, test, train_scenes=8, test_scenes=4, head="program",
                                 resamples=20)  # fmt: skip
     assert head.result["program"].startswith(("the number of listed", "whether the listing has no", "always "))
+    assert head.result["program_choice"].startswith(("the model's listing threshold", "threshold "))
+    assert "draws" not in head.result  # 8 of the 8 training scenes: one draw
+    two = activescene.few_shot(model, "count-objects", train, test, train_scenes=4, test_scenes=4, head="program",
+                               resamples=20)  # fmt: skip
+    draws = two.result["draws"]  # the default 5, as many as 8 scenes hold: two disjoint sets of 4
+    assert draws["count"] == 2 == len(draws["accuracy"]) == len(draws["programs"])
+    assert draws["accuracy"][0] == two.result["value"] and draws["min"] <= draws["median"] <= draws["max"]
+    assert "to" in fewshot_rows([two.result]).splitlines()[2].split("|")[7]
     record = next(iter(read_scenes(test)))
     scene = model.observe().perceive_record(record, [0, 1, 2])
     answer = scene.ask(head)

@@ -85,6 +85,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--head", default="slots", help="slots (default: a linear layer on what enumerate lists), "
                    "program (a one-line program over the listing, picked: for few labels) or cells (the decoded map, "
                    "or the vector embedding); docs/query.md")  # fmt: skip
+    p.add_argument("--draws", type=positive_int, help="disjoint sets of --train-scenes labelled scenes to learn from, "
+                   "for the spread a figure from few labels has (default 5 for program, 1 otherwise)")  # fmt: skip
     p.add_argument("--test-part", default="test", help="the part scored: test (default) or val, where heads "
                    "and settings are chosen")  # fmt: skip
     p.add_argument(
@@ -234,7 +236,7 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     train = Path(args.data) / args.split / "train"
     test = Path(args.data) / args.split / args.test_part
     head = few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed,
-                    head=args.head, progress=not args.quiet)  # fmt: skip
+                    head=args.head, progress=not args.quiet, draws=args.draws)  # fmt: skip
     results = [head.result]
     if "warning" in head.result:
         print(f"note: {head.result['warning']}", file=sys.stderr)
