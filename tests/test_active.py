@@ -543,7 +543,7 @@ def test_vector_env_replays_single_envs(tiny_data, map_model, reward):
 
 def test_cached_scenes_change_nothing_but_the_reads(tiny_data, map_model, monkeypatch):
     from activescene.active.env_vector import ActiveViewVectorEnv
-    from activescene.data.clips import SceneIndex
+    from activescene.data.index import SceneIndex
 
     data = tiny_data / "occluded" / "test"
     runs, reads = [], []

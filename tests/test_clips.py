@@ -11,19 +11,16 @@ import numpy as np
 import pytest
 
 from activescene.data.clips import (
-    NO_COLOR,
-    NO_SHAPE,
     ClipDataset,
-    SceneIndex,
     StepBatchSampler,
-    clip_targets,
-    ego_from_world,
     evaluation_dataset,
     evaluation_items,
     fixed_trajectory,
     trajectory,
 )
+from activescene.data.index import SceneIndex
 from activescene.data.spec import InputSpec
+from activescene.data.targets import NO_COLOR, NO_SHAPE, clip_targets, ego_from_world
 from activescene.errors import DatasetError
 from activescene.scene import SceneConfig, sample_scene
 

@@ -19,8 +19,8 @@ import pytest
 import torch
 
 from activescene.cli import main
-from activescene.data.clips import SceneIndex
 from activescene.data.generate import generate, part_dir
+from activescene.data.index import SceneIndex
 from activescene.data.read import read_scenes
 from activescene.data.verify import verify
 from activescene.errors import CheckpointError, ConfigError, DatasetError

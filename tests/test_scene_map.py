@@ -9,21 +9,20 @@ import pytest
 import torch
 
 from activescene.config import from_dict
-from activescene.data.clips import (
+from activescene.data.clips import ClipDataset, collate
+from activescene.data.generate import render_scene
+from activescene.data.read import read_scenes
+from activescene.data.spec import InputSpec
+from activescene.data.targets import (
     SEG_OBSTACLE,
     SEG_ROOM,
     SEG_SKY,
-    ClipDataset,
-    collate,
     ego_from_world,
     odometry,
     pixel_depths,
     pixel_labels,
     view_poses,
 )
-from activescene.data.generate import render_scene
-from activescene.data.read import read_scenes
-from activescene.data.spec import InputSpec
 from activescene.errors import ConfigError
 from activescene.models import ModelConfig, build_model, last_step
 from activescene.models.dense import labels_at, pose_loss

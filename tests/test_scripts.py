@@ -11,7 +11,8 @@ import pytest
 import torch
 
 from activescene.config import from_dict
-from activescene.data.clips import SceneIndex, evaluation_dataset, evaluation_items
+from activescene.data.clips import evaluation_dataset, evaluation_items
+from activescene.data.index import SceneIndex
 from activescene.data.read import read_scenes
 from activescene.data.spec import InputSpec
 from activescene.models.config import ModelConfig

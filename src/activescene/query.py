@@ -36,16 +36,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from activescene.data.clips import (
-    NO_COLOR,
-    NO_SHAPE,
-    STACK_HAS_ABOVE,
-    STACK_HAS_BELOW,
-    frames_to_input,
-    odometry,
-)
 from activescene.data.codec import SceneRecord
 from activescene.data.spec import scene_camera
+from activescene.data.targets import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input, odometry
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.config import SceneMapConfig
@@ -233,7 +226,7 @@ class Scene:
 
     def perceive_record(self, record: SceneRecord, views: list[int] | np.ndarray) -> Scene:
         """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining. A model
-        that takes odometry is told the true motion between them (``data.clips.odometry``). A scene of cameras the
+        that takes odometry is told the true motion between them (``data.targets.odometry``). A scene of cameras the
         model was not built for (another image size, rig or field of view) is refused, as a dataset of them is."""
         self.model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
         for v in views:

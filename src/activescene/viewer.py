@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from activescene.data.clips import odometry
 from activescene.data.codec import SceneRecord
 from activescene.data.spec import scene_camera
+from activescene.data.targets import odometry
 from activescene.errors import ConfigError
 from activescene.scene.world import COLOR_RGB, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT
 

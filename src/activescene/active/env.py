@@ -46,11 +46,9 @@ import torch
 from gymnasium import spaces
 
 from activescene.active.frame_model import EpisodeState, FrameModel, checked_options, part_shape, view_clip, whole
-from activescene.data.clips import (
-    ACTIONS,
-    SceneIndex,
-)
+from activescene.data.clips import ACTIONS
 from activescene.data.codec import SceneRecord
+from activescene.data.index import SceneIndex
 from activescene.errors import ConfigError
 from activescene.models.model import SceneModel
 from activescene.protocol import EPISODE_FRAMES
@@ -201,7 +199,7 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
 
     A model that places its frames by the agent's own motion (``model.scene_map.odometry``, as
     ``cpu-small-free``) is told the motion of each move as a robot's odometry reports it: the true motion from
-    the last pose to the new one (``data.clips.planar_motion``, after the move is kept inside the bounds), each
+    the last pose to the new one (``data.targets.planar_motion``, after the move is kept inside the bounds), each
     component with the Gaussian error the model's clips were made with (``ModelConfig.motion_noise``: 5% of its
     size), drawn from the environment's generator. ``info["motion"]`` is that reported motion (dx right, dy
     forward in metres, dheading in radians; zeros in the first frame). On either rig.
@@ -281,7 +279,7 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         before = self._planar()
         self._drive(action)
         if self.odometry:
-            from activescene.data.clips import odometry_error, planar_motion
+            from activescene.data.targets import odometry_error, planar_motion
 
             self._motion = odometry_error(planar_motion(before, self._planar()), self.np_random,
                                           self.model.config.motion_noise())  # fmt: skip

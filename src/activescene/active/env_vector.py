@@ -21,10 +21,8 @@ from activescene.active.frame_model import (
     view_clip,
     whole,
 )
-from activescene.data.clips import (
-    ACTIONS,
-    SceneIndex,
-)
+from activescene.data.clips import ACTIONS
+from activescene.data.index import SceneIndex
 from activescene.errors import ConfigError
 from activescene.models.model import SceneModel
 from activescene.protocol import EPISODE_FRAMES

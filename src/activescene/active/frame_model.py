@@ -13,14 +13,10 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from activescene.data.clips import (
-    SceneIndex,
-    collate,
-    frames_to_input,
-    make_clip,
-    object_labels,
-)
+from activescene.data.clips import collate, make_clip
 from activescene.data.codec import SceneRecord
+from activescene.data.index import SceneIndex
+from activescene.data.targets import frames_to_input, object_labels
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.io import load

@@ -56,7 +56,7 @@ from activescene.active.lattice import (
     task_episodes,
 )
 from activescene.active.tasks import Recognition, SeekEpisode, answer_success, seek_answer
-from activescene.data.clips import odometry
+from activescene.data.targets import odometry
 from activescene.errors import CheckpointError, ConfigError
 from activescene.models.io import GREEDY_STEM
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_distances, move_table

@@ -34,7 +34,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from activescene.active.frame_model import checked_options, whole
 from activescene.active.register import CENSUS_STEPS, SEEK_STEPS
 from activescene.active.tasks import PRESENT_SHARE, answer_success, seek_answer
-from activescene.data.clips import SceneIndex, frames_to_input, odometry_error, planar_motion
+from activescene.data.index import SceneIndex
+from activescene.data.targets import frames_to_input, odometry_error, planar_motion
 from activescene.errors import ConfigError
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_table
 from activescene.scene.world import COLORS, NUM_CLASSES, SHAPES, class_index, class_name

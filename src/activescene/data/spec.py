@@ -23,6 +23,9 @@ from typing import Any
 from activescene.data.read import find_manifests, load_manifest
 from activescene.errors import DatasetError
 
+DEPTH_SCALE = 0.2
+"""Depth enters a network as tanh(DEPTH_SCALE * depth) (``data.targets.depth_to_input``): every model's default."""
+
 MODEL_FIELDS = {
     "resolution": "model.resolution",
     "fov_deg": "model.fov_deg",
@@ -48,7 +51,7 @@ class InputSpec:
     """The ring's radius in metres (``camera.radius``), checked for a ``ring`` spec."""
     mount_height: float | None = None
     """The ring cameras' height in metres (``camera.mount_height``), checked for a ``ring`` spec."""
-    depth_scale: float = 0.2
+    depth_scale: float = DEPTH_SCALE
     """Depth enters the model as tanh(depth_scale * depth); not a property of the data, so never checked."""
     odometry_noise: float = 0.0
     """The error of the motion the model is told between frames (``data.clips.make_clip``; 0: none drawn)."""

@@ -337,7 +337,7 @@ def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3, co
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from activescene.data.clips import SceneIndex
+    from activescene.data.index import SceneIndex
     from activescene.data.show import top_down
 
     index = SceneIndex(result["data"])

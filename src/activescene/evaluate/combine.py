@@ -73,7 +73,7 @@ def same_scenes(a: Path | str, b: Path | str, scenes: int | None = None) -> int:
     """How many scenes two parts share, checked: the first ``scenes`` (default all) of each hold the same objects
     in the same places seen from the same cameras (two renderings of one part), or a ``ConfigError`` naming the
     first that differs."""
-    from activescene.data.clips import SceneIndex
+    from activescene.data.index import SceneIndex
 
     first, second = SceneIndex(a), SceneIndex(b)
     n = min(len(first), len(second)) if scenes is None else min(scenes, len(first), len(second))

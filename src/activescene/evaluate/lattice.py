@@ -47,7 +47,7 @@ from activescene.active.lattice import (
     task_episodes,
 )
 from activescene.active.tasks import Recognition, SeekEpisode, answer_success, first_success, seek_answer, spl
-from activescene.data.clips import odometry
+from activescene.data.targets import odometry
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_distances, move_table

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from activescene.config import from_dict
-from activescene.data.clips import ODOMETRY_NOISE
-from activescene.data.spec import InputSpec
+from activescene.data.spec import DEPTH_SCALE, InputSpec
+from activescene.data.targets import ODOMETRY_NOISE
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
 
@@ -57,7 +57,7 @@ class SceneMapConfig:
     docs/world.md)."""
     odometry: bool = False
     """Take the agent's own motion into each frame as an input (a clip's ``odometry``, with its error,
-    ``data.clips.ODOMETRY_NOISE``), as a robot has it: every frame after the first is placed from the last by
+    ``data.targets.ODOMETRY_NOISE``), as a robot has it: every frame after the first is placed from the last by
     the motion (``geometry.place_step``), so the map needs no room that tells where the camera stands (uniform
     walls). False: each frame is placed by its own estimate."""
     pose_sigma: tuple[float, ...] = ()
@@ -164,7 +164,7 @@ class ModelConfig:
     """Pairing of enumerated and true objects: ``hungarian`` (SciPy) or ``closest_first``."""
     match_class_weight: float = 1.0
     """Weight of the class term in the matching cost (0: position only, as in the thesis)."""
-    depth_scale: float = 0.2
+    depth_scale: float = DEPTH_SCALE
     """Depth input is tanh(depth_scale * depth)."""
     dense_weight: float = 0.0
     """Weight of the per-pixel class loss (``activescene.models.dense``; 0: no dense head, the thesis's)."""

@@ -1,7 +1,7 @@
 """Dense auxiliary supervision: what every pixel shows, and where the camera stands.
 
 A stream's query gives a frame a handful of labels; the renderer knows the class
-of every pixel (mask and scene JSON, ``activescene.data.clips.pixel_labels``), so
+of every pixel (mask and scene JSON, ``activescene.data.targets.pixel_labels``), so
 a per-pixel class head on an encoder's convolutional features gives it
 thousands. Encoders return their dense predictions from ``encode``; this module
 turns them into losses beside the streams'. Nothing here is an input: the
@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from activescene.data.clips import SEG_LABELS, SEG_OBSTACLE, SEG_ROOM, SEG_SKY
+from activescene.data.targets import SEG_LABELS, SEG_OBSTACLE, SEG_ROOM, SEG_SKY
 
 BACKGROUND_WEIGHT = 0.1
 """Weight of floor/walls, obstacle and sky in the per-pixel loss: they cover most pixels and are easy."""
@@ -52,7 +52,7 @@ def seg_loss(logits: torch.Tensor, seg: torch.Tensor) -> torch.Tensor:
 
 def pose_loss(pose: torch.Tensor, batch: dict[str, torch.Tensor], full: bool = False) -> torch.Tensor:
     """Poses (B, T, POSE_SIZE) (``geometry.POSE_FIELDS``) against the views' true poses in ``batch``
-    (``data.clips.view_poses``, (B, T) each): 1 - cos of the heading's error plus the absolute tilt error, and
+    (``data.targets.view_poses``, (B, T) each): 1 - cos of the heading's error plus the absolute tilt error, and
     with ``full`` (a model that estimates where it stands) the absolute errors of the foot point and height,
     metres. A ring model's heading error is its azimuth's."""
     cosine = pose[..., 0] * torch.cos(batch["heading"]) + pose[..., 1] * torch.sin(batch["heading"])

@@ -34,7 +34,7 @@ def ring_pose(azimuth: torch.Tensor, tilt: torch.Tensor, radius: float, height: 
 
 
 def true_pose(targets: dict) -> torch.Tensor:
-    """The pose (..., POSE_SIZE) of the views whose camera targets ``targets`` holds (``data.clips.view_poses``:
+    """The pose (..., POSE_SIZE) of the views whose camera targets ``targets`` holds (``data.targets.view_poses``:
     ``heading``, ``camera_x``, ``camera_y``, ``camera_height``, ``tilt``; arrays or tensors of one shape): what a
     perfect pose head would estimate. For tests and ablations; no model reads it."""
     part = {k: torch.as_tensor(targets[k]) for k in ("heading", "camera_x", "camera_y", "camera_height", "tilt")}
@@ -93,7 +93,7 @@ def place_step(
     The first frame is placed by its estimate. Without ``sigma``, every later one by dead reckoning: the last
     pose moved by the motion, the estimate not read. With ``sigma`` = (degrees, metres), the error of the
     estimate's heading and foot point, by a Kalman filter (one variance for the heading, one for each axis of
-    the foot point): the motion's error is ``noise`` times its size (``data.clips.ODOMETRY_NOISE``) plus the
+    the foot point): the motion's error is ``noise`` times its size (``data.targets.ODOMETRY_NOISE``) plus the
     step turned by the heading's error, and the dead-reckoned pose is pulled towards the estimate by the gain.
     A short move leans on the motion, a long one (free poses) on the estimate, and the drift stays bounded.
     """
