@@ -23,7 +23,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
-from activescene.active.greedy import find_scorer, load_scorer
+from activescene.active.greedy_store import find_scorer, load_scorer
 from activescene.active.lattice import load_scenes
 from activescene.active.seek_env import SeekEnv
 from activescene.active.tasks import Recognition, seek_episodes

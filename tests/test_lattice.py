@@ -693,7 +693,8 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
     and asking a model without one for greedy is one line."""
     import torch
 
-    from activescene.active.greedy import file_stem, load_scorer
+    from activescene.active.greedy import file_stem
+    from activescene.active.greedy_store import load_scorer
     from activescene.cli import main
     from activescene.config import from_dict
     from activescene.errors import CheckpointError
@@ -775,7 +776,8 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
 def test_greedy_scorer_fit_lowers_its_loss():
     """The scorer's regression: on utilities that are a function of one feature, full-batch Adam brings the MSE
     well below what predicting their mean gives."""
-    from activescene.active.greedy import FEATURES, Scorer, fit
+    from activescene.active.greedy import FEATURES, Scorer
+    from activescene.active.greedy_train import fit
 
     rng = np.random.default_rng(0)
     x = rng.uniform(size=(64, 7, len(FEATURES["seek"]))).astype(np.float32)
@@ -795,7 +797,7 @@ def _bundled(name: str) -> bool:
 def test_the_bundled_seek_model_runs_both_learned_policies_offline(tmp_path, capsys):
     """cpu-small-seek from the package: its two policies load against its own weights, and evaluate-active runs
     greedy for seek and census on two fresh 64 x 64 cluttered scenes, every answer a probability-like figure."""
-    from activescene.active.greedy import find_scorer, load_scorer
+    from activescene.active.greedy_store import find_scorer, load_scorer
     from activescene.cli import main
     from activescene.data.config import DatasetConfig
     from activescene.data.generate import generate

@@ -343,7 +343,8 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path, monkeypatch
     # --force replaces it whole (old aside, new in, old removed), one writer at a time; work folders are no models
     import fcntl
 
-    from activescene.active.greedy import FEATURES, Scorer, save_scorer  # a learned policy beside the run travels
+    from activescene.active.greedy import FEATURES, Scorer
+    from activescene.active.greedy_store import save_scorer  # a learned policy beside the run travels
     from activescene.bundle import bundle_lock
     from activescene.locks import FolderBusyError
     from activescene.models import io

@@ -111,8 +111,9 @@ def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
                           f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
-    from activescene.active.greedy import file_stem, load_scorer
+    from activescene.active.greedy import file_stem
     from activescene.active.greedy_config import TASKS
+    from activescene.active.greedy_store import load_scorer
 
     for task in TASKS:  # a learned lattice policy beside the run: its weights and its scene model's checked
         if (run / f"{file_stem(task)}.json").exists():

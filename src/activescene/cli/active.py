@@ -123,7 +123,7 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     explicit = args.policies is not None
     rig = _part_rig(args.data)
     if rig == "lattice":  # seek and census where looking decides (docs/active.md)
-        from activescene.active.greedy import find_scorer, load_scorer
+        from activescene.active.greedy_store import find_scorer, load_scorer
         from activescene.evaluate.lattice import evaluate_lattice
         from activescene.query import load_model
 
@@ -194,7 +194,10 @@ def cmd_gate(args: argparse.Namespace) -> int:
 
 
 def cmd_train_greedy(args: argparse.Namespace) -> int:
-    from activescene.active.greedy import GreedyConfig, check_parts, file_stem, find_scorer, train_greedy
+    from activescene.active.greedy import file_stem
+    from activescene.active.greedy_config import GreedyConfig
+    from activescene.active.greedy_store import find_scorer
+    from activescene.active.greedy_train import check_parts, train_greedy
     from activescene.active.tasks import DEFAULT_FRAMES, Recognition
     from activescene.locks import file_lock, make_folder
     from activescene.models.io import bundled_path
