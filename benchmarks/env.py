@@ -98,7 +98,8 @@ def lattice_rates(args) -> dict:
     """``Seek-v0`` and ``Census-v0``: one environment against the vector version (``--envs`` episodes, one
     batched model call per step), scenes read at each reset (each decodes its 128 views and their JSON) or all
     decoded up front; and the model work per frame beside ``ActiveView-v0``'s."""
-    from activescene.active.seek_env import CensusEnv, CensusVectorEnv, SeekEnv, SeekVectorEnv
+    from activescene.active.census_env import CensusEnv, CensusVectorEnv
+    from activescene.active.seek_env import SeekEnv, SeekVectorEnv
     from activescene.query import load_model
 
     model, rows = load_model(args.seek_model), []

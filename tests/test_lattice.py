@@ -570,7 +570,7 @@ def test_census_env_rewards_the_listings_recall_single_and_vector(small_lattice_
     from gymnasium.utils.env_checker import check_env
 
     import activescene.active  # noqa: F401 - registers the environments
-    from activescene.active.seek_env import CensusEnv, CensusVectorEnv
+    from activescene.active.census_env import CensusEnv, CensusVectorEnv
     from activescene.config import from_dict
     from activescene.models import ModelConfig, build_model
     from activescene.query import Model

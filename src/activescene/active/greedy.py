@@ -22,10 +22,11 @@ visits itself: **DAgger** (Ross et al., 2011), round 0 driven by the teacher (wi
 later round by the network trained on everything gathered so far. Absent seek queries and states where every move
 has the same utility teach nothing and are not kept.
 
-``active.greedy_train.train_greedy`` runs the rounds on a train part, scores each round's network on a val part by the scene model's own
-answers (seek success, census recall) and keeps the best (val chooses; test is never read); it resumes from the last
-finished round. The network and its record go to ``FOLDER/greedy-TASK.safetensors`` and ``.json`` (the weights'
-SHA-256 in the record, checked on load; ``active.greedy_store``); ``bundle`` carries them.
+``active.greedy_train.train_greedy`` runs the rounds on a train part, scores each round's network on a val part
+by the scene model's own answers (seek success, census recall) and keeps the best (val chooses; test is never
+read); it resumes from the last finished round. The network and its record go to
+``FOLDER/greedy-TASK.safetensors`` and ``.json`` (the weights' SHA-256 in the record, checked on load;
+``active.greedy_store``); ``bundle`` carries them.
 """
 
 from __future__ import annotations
