@@ -173,7 +173,8 @@ def test_a_scene_with_a_bad_appearance_names_the_field(gl_renderer, scene, chang
 
 
 def test_a_randomised_part_holds_the_plain_parts_scenes_with_their_looks(tmp_path):
-    from activescene.data.generate import generate, part_dir
+    from activescene.data.generate import generate
+    from activescene.data.manifest import part_dir
     from activescene.data.read import read_scenes
     from conftest import tiny_dataset_config
 

@@ -17,7 +17,8 @@ import pytest
 
 from activescene.data import generate, list_shards, read_scene, read_scenes, verify
 from activescene.data.codec import DEPTH_SCALE, decode_sample, encode_sample
-from activescene.data.generate import part_dir, render_scene, scene_files
+from activescene.data.generate import render_scene, scene_files
+from activescene.data.manifest import part_dir
 from activescene.data.shards import iter_shard, tar_bytes, write_shard
 from activescene.data.show import contact_sheet
 from activescene.errors import ConfigError, DatasetError
@@ -239,7 +240,7 @@ def test_a_worker_that_cannot_make_its_renderer_reports_why(monkeypatch, tmp_pat
 
 
 def gen_job(root):
-    from activescene.data.generate import Job
+    from activescene.data.manifest import Job
 
     return Job(root, "clear", "test", 2, 0, tiny_dataset_config())
 
@@ -259,7 +260,7 @@ def test_temporaries_of_dead_writers_are_found_and_live_ones_kept(tmp_path):
     assert dead_temporaries(target) == [left]
 
 
-def test_a_dataset_with_the_old_shard_names_reads_verifies_and_resumes(tmp_path):
+def test_a_dataset_with_the_old_shard_names_reads_and_verifies(tmp_path):
     """Datasets made before the split and part were in the shard names carry shard-KKKKKK.tar."""
     folder = make(tmp_path, 4)
     for shard in sorted(folder.glob("occluded-train-*.tar")):
@@ -275,5 +276,9 @@ def test_a_dataset_with_the_old_shard_names_reads_verifies_and_resumes(tmp_path)
     (folder / "manifest.json").write_text(json.dumps(manifest))
     assert [r.key for r in read_scenes(folder)] == [f"occluded-train-{i:06d}" for i in range(4)]
     assert verify(folder).ok
+    # generate knows only today's names: a rerun writes the part again under them and names the old files as
+    # strangers (never removed; verify reports them until they are moved away)
     again = generate(tmp_path, "occluded", "train", 4, CONFIG, base_seed=3, progress=False)
-    assert again["_generated"] == 0 and [s["file"] for s in again["shards"]] == ["shard-000000.tar", "shard-000001.tar"]
+    assert again["_generated"] == 4 and [s["file"] for s in again["shards"]] == [
+        "occluded-train-000000.tar", "occluded-train-000001.tar"]  # fmt: skip
+    assert [Path(p).name for p in again["_strangers"]] == ["shard-000000.tar", "shard-000001.tar"]

@@ -19,8 +19,9 @@ import pytest
 import torch
 
 from activescene.cli import main
-from activescene.data.generate import generate, part_dir
+from activescene.data.generate import generate
 from activescene.data.index import SceneIndex
+from activescene.data.manifest import part_dir
 from activescene.data.read import read_scenes
 from activescene.data.verify import verify
 from activescene.errors import CheckpointError, ConfigError, DatasetError

@@ -2,7 +2,8 @@
 
 from activescene.data.codec import SceneRecord
 from activescene.data.config import DatasetConfig
-from activescene.data.generate import generate, part_dir
+from activescene.data.generate import generate
+from activescene.data.manifest import part_dir
 from activescene.data.read import list_shards, read_scene, read_scenes
 from activescene.data.verify import verify
 

@@ -28,7 +28,7 @@ import numpy as np
 from activescene.config import from_dict, to_dict
 from activescene.data.codec import decode_sample
 from activescene.data.config import DatasetConfig
-from activescene.data.generate import _first_difference, identity_difference
+from activescene.data.manifest import first_difference, identity_difference
 from activescene.data.read import find_manifests, load_manifest, load_sidecar, manifest_problems
 from activescene.data.shards import iter_shard, sha256_bytes, sha256_file
 from activescene.errors import ActivesceneError, ConfigError
@@ -181,7 +181,7 @@ def _check_origin(meta: dict, made_with: dict, where: str) -> list[str]:
     mine = _generator_config(generator.get("config"), made_with["config"]["scenes_per_shard"])
     listed = {k: made_with["config"][k] for k in ("scene", "render", "png_level")}
     if mine != listed:
-        key, a, b = _first_difference(mine, listed, "config")
+        key, a, b = first_difference(mine, listed, "config")
         problems.append(f"{where}: made with {key} = {a!r:.200}, the manifest says {b!r:.200}")
     return problems
 

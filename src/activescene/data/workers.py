@@ -46,7 +46,7 @@ def receive_message(stream: BinaryIO) -> Any:
 
 
 class RenderWorkers:
-    """``workers`` processes that render scenes of ``job`` (a ``generate.Job``), ``threads`` each."""
+    """``workers`` processes that render scenes of ``job`` (a ``data.manifest.Job``), ``threads`` each."""
 
     def __init__(self, job, workers: int, threads: int | None = 1) -> None:
         self.procs: list[subprocess.Popen] = []
