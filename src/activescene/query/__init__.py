@@ -23,13 +23,12 @@ and sort them. Each comes from one of the model's streams (docs/models.md):
 ``class_to_position``, ``above`` / ``below`` from ``stacking`` and
 ``neighbour_class``. Confidences are the model's own probabilities: colour
 times shape for a class, has-more for a listed object, the probability of the
-stacking answer for a neighbour.
+stacking answer for a neighbour. The answers' types and the listing rule live in ``query.answers``.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,8 +44,12 @@ from activescene.models.config import SceneMapConfig
 from activescene.models.geometry import POSE_SIZE, ego_to_world
 from activescene.models.io import bundled_path, load
 from activescene.models.model import SceneModel
+from activescene.query.answers import ClassAnswer, SceneObject, ego_to_room, listing, top_classes
 from activescene.scene.config import SceneConfig
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
+
+__all__ = ["BUNDLED", "ClassAnswer", "Model", "Scene", "SceneObject", "ego_to_room", "listing", "load_model",
+           "provenance"]  # fmt: skip
 
 BUNDLED = "cpu-small"
 """Names of the models shipped inside the package (``activescene/models/bundled/NAME``)."""
@@ -59,65 +62,6 @@ OBJECT_HEIGHTS = (-OBJECT_SIZE / 2, 1.5 * OBJECT_SIZE)
 half an object's slack either way."""
 MAX_DEPTH = 20.0
 """Depth above this many metres is refused as a unit mistake (the room's farthest point is under 6 m away)."""
-
-
-def ego_to_room(base_to_world: np.ndarray, position) -> np.ndarray:
-    """A point (x, y, z) in a view's ego frame to the room frame, with that view's true ``base_to_world``
-    (4 x 4, the scene JSON's ``views[i].base_to_world``); ``Scene.to_room`` does it from the model's own pose
-    estimate instead."""
-    base = np.asarray(base_to_world, dtype=np.float64)
-    return base[:3, :3] @ np.asarray(position, dtype=np.float64) + base[:3, 3]
-
-
-@dataclass(frozen=True)
-class ClassAnswer:
-    """A class the model names: ``shape`` and ``colour`` as the dataset spells them, ``class_index``
-    (shape_index * 7 + colour_index) and ``confidence`` (p(colour) * p(shape))."""
-
-    shape: str
-    colour: str
-    class_index: int
-    confidence: float
-
-
-@dataclass(frozen=True)
-class SceneObject:
-    """An object of the scene: its class, its ``position`` (x, y, z) in metres in the ego frame of the latest view
-    (the centre of its bottom face), and the model's ``confidence`` in it."""
-
-    shape: str
-    colour: str
-    class_index: int
-    position: tuple[float, float, float]
-    confidence: float
-
-    @property
-    def name(self) -> str:
-        return f"{self.colour} {self.shape.replace('_', ' ')}"
-
-
-def _top_classes(color_logits: torch.Tensor, shape_logits: torch.Tensor, k: int) -> list[ClassAnswer]:
-    """The ``k`` most probable classes by p(colour) * p(shape), most probable first."""
-    pc, ps = color_logits[: len(COLORS)].softmax(-1), shape_logits[: len(SHAPES)].softmax(-1)
-    joint = (ps[:, None] * pc[None, :]).flatten()  # index shape * 7 + colour, the class index
-    top = joint.topk(min(k, joint.numel()))
-    out = []
-    for p, i in zip(top.values.tolist(), top.indices.tolist(), strict=True):
-        shape, colour = SHAPES[i // len(COLORS)], COLORS[i % len(COLORS)]
-        out.append(ClassAnswer(shape, colour, class_index(shape, colour), float(p)))
-    return out
-
-
-def listing(pred: dict[str, torch.Tensor], threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """The enumerate stream's listing after the latest frame of each clip in a batch: ``pred`` its output for
-    (N, T) embeddings -> the class index of each slot (N, K), by p(colour) * p(shape), and (N, K) True for
-    the slots listed: the slots in order until the first whose has-more falls below ``threshold`` (the model's
-    ``list_threshold``). ``Scene.objects`` and the batched environments read the listing through this."""
-    pc = pred["color"][:, -1, :, : len(COLORS)].softmax(-1)
-    ps = pred["shape"][:, -1, :, : len(SHAPES)].softmax(-1)
-    classes = (ps[..., :, None] * pc[..., None, :]).flatten(-2).argmax(-1)  # index shape * 7 + colour
-    listed = torch.cumprod((pred["more"][:, -1].sigmoid() >= threshold).to(torch.int64), -1).bool()
-    return classes, listed
 
 
 def _motion_array(motion, shape: tuple[int, ...]) -> np.ndarray:
@@ -320,7 +264,7 @@ class Scene:
         pred = self._ask(
             "position_to_class", {"position": point.view(1, 1, 1, 3), "valid": torch.ones(1, 1, dtype=bool)}
         )
-        top = _top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
+        top = top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
         return top if top_k else top[0]
 
     def pixel_class(self, u: float, v: float, top_k: int | None = None) -> ClassAnswer | list[ClassAnswer]:
@@ -334,7 +278,7 @@ class Scene:
         pixel = torch.tensor([[[[u / size, v / size]]]], dtype=torch.float32)
         pred = self._ask("pixel_to_class", {"pixel": pixel, "pixel_valid": torch.ones(1, 1, 1, dtype=bool),
                                             "valid": torch.ones(1, 1, dtype=bool)})  # fmt: skip
-        top = _top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
+        top = top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
         return top if top_k else top[0]
 
     def position_of(self, shape: str, colour: str, listed_only: bool = True) -> SceneObject | None:
