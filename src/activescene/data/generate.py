@@ -31,7 +31,7 @@ from activescene.data.codec import encode_sample
 from activescene.data.config import DatasetConfig
 from activescene.data.manifest import (
     Job,
-    check_existing,
+    check_identity,
     load_manifest_dict,
     shard_done,
     strangers,
@@ -178,13 +178,13 @@ def plan_part(
     else:
         selected = parse_shards(",".join(str(k) for k in shards), job.num_shards)
     if check_existing:
-        check_existing(job)  # read only here; checked again under the lock when writing
+        check_identity(job)  # read only here; checked again under the lock when writing
     return job, selected
 
 
 def _generate_locked(job: Job, selected: list[int], workers: int, lp_threads: int | None, progress: bool) -> dict:
     with manifest_lock(job.folder):
-        check_existing(job)
+        check_identity(job)
         current = load_manifest_dict(job.folder)
         if not current.get("shards") and not writer_alive(current.get("started_by")):
             write_manifest(job, started=True)  # a live fan-out sibling's record is left as it is

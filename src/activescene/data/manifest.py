@@ -70,7 +70,7 @@ class Job:
         }
 
 
-def check_existing(job: Job) -> None:
+def check_identity(job: Job) -> None:
     """Refuse to write into a folder made with other arguments, naming the first field that differs. A
     manifest with no finished shard is replaced only when the run that wrote it is gone (a run that failed
     before its first shard): a fan-out job (``--shards I/N``) still rendering its first shard has written
