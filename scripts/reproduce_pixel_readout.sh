@@ -18,9 +18,9 @@ done
 $A generate --out data/cpu-small --split occluded --part val --scenes 500 --resolution 64 --workers 2 --quiet
 $A generate --out data/fresh-s31 --split occluded --part test --scenes 1000 --resolution 64 --seed 31 --workers 2 --quiet
 .venv/bin/python scripts/probe_pixel_readout.py "$SOURCE" --data data/cpu-small/occluded/val --scenes 200
-.venv/bin/python scripts/with_view_depth.py "$SOURCE" --view-depth 64 --out runs/cpu-small-surface
-.venv/bin/python scripts/with_view_depth.py "$SOURCE_ACTIVE" --view-depth 64 --out runs/cpu-small-active-surface
-.venv/bin/python scripts/with_view_depth.py "$SOURCE_FREE" --view-depth 64 --out runs/cpu-small-free-surface
+.venv/bin/activescene convert "$SOURCE" --view-depth 64 --out runs/cpu-small-surface
+.venv/bin/activescene convert "$SOURCE_ACTIVE" --view-depth 64 --out runs/cpu-small-active-surface
+.venv/bin/activescene convert "$SOURCE_FREE" --view-depth 64 --out runs/cpu-small-free-surface
 $A evaluate runs/cpu-small-surface --data data/cpu-small/occluded/val --part val --quiet --out results/cpu-small/pixel/val
 $A evaluate runs/cpu-small-surface --data data/fresh-s31/occluded/test --quiet --out results/cpu-small/pixel/fresh-seed
 $A evaluate runs/cpu-small-surface --data data/cpu-small --quiet --out results/cpu-small/pixel/test  # last: RUN/eval

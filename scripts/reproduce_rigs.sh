@@ -26,11 +26,11 @@ train_or_resume runs/cpu-small-uniform-walls-odometry --config configs/cpu-small
 # Decision rules on val, as for every model (docs/world.md "Odometry", docs/query.md): how far the pose head is
 # trusted against the odometry (pure dead reckoning or a Kalman filter), then the listing threshold.
 RIG_VAL="data/cpu-small/occluded/val data/free/occluded/val data/path/occluded/val"
-.venv/bin/python scripts/calibrate_pose_sigma.py runs/cpu-small-free --data $RIG_VAL \
-    --out results/cpu-small/rigs/val/pose-sigma --write
+$A calibrate runs/cpu-small-free --rule pose-sigma --data $RIG_VAL --out results/cpu-small/rigs/val/pose-sigma \
+    --write --quiet
 $A calibrate runs/cpu-small-free --data $RIG_VAL --max-scenes 300 --quiet --write
-.venv/bin/python scripts/calibrate_pose_sigma.py runs/cpu-small-uniform-walls-odometry \
-    --data data/uniform/occluded/val --out results/cpu-small/walls/val-pose-sigma
+$A calibrate runs/cpu-small-uniform-walls-odometry --rule pose-sigma --data data/uniform/occluded/val \
+    --out results/cpu-small/walls/val-pose-sigma --quiet
 
 # The test parts, once.
 $A evaluate runs/cpu-small-free cpu-small --data data/cpu-small/occluded/test --out results/cpu-small/rigs/test/ring \

@@ -11,10 +11,10 @@ A=.venv/bin/activescene
 SOURCE=${SOURCE:-runs/cpu-small-free-surface}
 OUT=results/cpu-small/rigs
 mkdir -p $OUT/val/register
-.venv/bin/python scripts/calibrate_register.py "$SOURCE" --data data/free/occluded/val --scenes 200 \
-    --candidates 0.5/0.05 0.7/0.05 0.85/0.05 0.7/0.08 > $OUT/val/register/free.md
-.venv/bin/python scripts/calibrate_register.py "$SOURCE" --data data/cpu-small/occluded/val data/path/occluded/val \
-    --scenes 100 --candidates 0.7/0.08 --write | tee $OUT/val/register/ring-path.md
+$A calibrate "$SOURCE" --rule register --data data/free/occluded/val --max-scenes 200 --quiet \
+    > $OUT/val/register/free.md
+$A calibrate "$SOURCE" --rule register --data data/cpu-small/occluded/val data/path/occluded/val --max-scenes 100 \
+    --quiet --write | tee $OUT/val/register/ring-path.md
 for rig in ring free path; do
     $A evaluate "$SOURCE" --data data/${rig/ring/cpu-small}/occluded/test --out $OUT/register/test/$rig --quiet
 done

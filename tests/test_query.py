@@ -685,6 +685,55 @@ def test_the_pose_filter_is_chosen_on_val_and_kept_as_a_decision_rule(tmp_path):
         set_decoding(folder, {"channels": 8})
 
 
+def test_calibrate_chooses_every_rule_from_the_command_line_and_convert_keeps_the_answers(tmp_path, capsys):
+    """``calibrate --rule pose-sigma | register``: the tables, the "off" / dead-reckoning rows equal to what the
+    evaluation scores, the figures in --out, --write keeping the choice; ``convert --view-depth`` writes a run
+    whose position -> class answers are the source's to the bit."""
+    import json
+
+    from activescene.cli import main
+    from activescene.config import from_dict
+    from activescene.data.generate import generate
+    from activescene.evaluate.scoring import score_split
+    from activescene.models import ModelConfig, build_model, registration
+    from activescene.models.io import load, save_model
+    from conftest import tiny_dataset_config, tiny_model
+
+    torch.manual_seed(0)
+    model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", odometry=True))).eval()
+    save_model(model, tmp_path / "m")
+    generate(tmp_path / "d", "occluded", "val", 3, tiny_dataset_config(), progress=False)
+    val = tmp_path / "d" / "occluded" / "val"
+    kept = registration.MIN_OVERLAP, registration.CAP
+    assert main(["calibrate", str(tmp_path / "m"), "--data", str(val), "--rule", "register", "--max-scenes", "3",
+                 "--out", str(tmp_path / "reg"), "--quiet"]) == 0  # fmt: skip
+    assert kept == (registration.MIN_OVERLAP, registration.CAP)  # the sweep's constants are restored
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
+    assert len(lines) == 1 + 1 + 4 and lines[1].startswith("| off")  # the header, off and four candidates
+    num, den = score_split(model, val, 0, 3)["position_to_class"]
+    assert lines[1].split("|")[2].strip() == f"{float(num.sum() / den.sum()):.3f}"
+    curve = json.loads((tmp_path / "reg" / "register.json").read_text())
+    assert curve["register"] == (curve["best"] is not None) and (tmp_path / "reg" / "tables.md").exists()
+    assert main(["calibrate", str(tmp_path / "m"), "--data", str(val), "--rule", "pose-sigma", "--max-scenes", "3",
+                 "--write", "--quiet"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "| dead reckoning" in out and "wrote model.scene_map.pose_sigma" in out
+    chosen = load(tmp_path / "m").model.config.scene_map.pose_sigma
+    assert chosen in ((), (2.0, 0.05), (5.0, 0.1), (10.0, 0.2), (20.0, 0.4))  # a candidate, never "no odometry"
+    assert main(["calibrate", str(tmp_path / "m"), "--data", str(val), "--rule", "register", "--exact-motion"]) != 0
+    assert "--exact-motion: only for --rule pose-sigma" in capsys.readouterr().err
+    assert main(["calibrate", str(tmp_path / "m"), "--data", str(val), "--rule", "thresholds"]) != 0
+    assert "--rule: expected one of list-threshold, pose-sigma, register" in capsys.readouterr().err
+    assert main(["convert", str(tmp_path / "m"), "--view-depth", "8", "--out", str(tmp_path / "surface")]) == 0
+    converted = load(tmp_path / "surface").model
+    assert converted.config.scene_map.view_depth == 8
+    source = load(tmp_path / "m").model
+    a, b = score_split(source, val, 0, 3), score_split(converted, val, 0, 3)
+    assert np.array_equal(a["position_to_class"][0], b["position_to_class"][0])
+    assert main(["convert", str(tmp_path / "m"), "--view-depth", "8", "--out", str(tmp_path / "surface")]) != 0
+    assert "already holds a checkpoint" in capsys.readouterr().err
+
+
 @pytest.mark.skipif(not (bundled_path("cpu-small-free") / "model.safetensors").exists(), reason="no bundled model")
 @pytest.mark.parametrize("rig", ["free", "path"])
 def test_the_bundled_free_model_reads_fresh_scenes_off_the_ring(rig, gl_renderer):

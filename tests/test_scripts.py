@@ -228,32 +228,6 @@ def test_switches_table_by_hand(tmp_path):
     assert cells[1] == "-0.100 [-0.200, -0.050]*" and cells[3] == "+0.010 [-0.020, +0.040]"
 
 
-def test_calibrate_register_scores_off_as_the_evaluation_does(tmp_path, monkeypatch, capsys):
-    """Its "off" row is what ``score_split`` gives the model without scan matching; a row per candidate
-    follows."""
-    import sys
-
-    from activescene.data.generate import generate
-    from activescene.evaluate.scoring import score_split
-    from activescene.models import registration
-    from conftest import tiny_dataset_config, tiny_model
-
-    torch.manual_seed(0)
-    model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", odometry=True))).eval()
-    save_model(model, tmp_path / "m")
-    generate(tmp_path / "d", "occluded", "val", 3, tiny_dataset_config(), progress=False)
-    val = tmp_path / "d" / "occluded" / "val"
-    monkeypatch.setattr(registration, "MIN_OVERLAP", registration.MIN_OVERLAP)  # restored after the test
-    monkeypatch.setattr(registration, "CAP", registration.CAP)
-    monkeypatch.setattr(sys, "argv", ["calibrate_register", str(tmp_path / "m"), "--data", str(val),
-                                      "--scenes", "3", "--candidates", "0.5/0.05"])  # fmt: skip
-    load_script("calibrate_register").main()
-    lines = capsys.readouterr().out.strip().splitlines()
-    assert len(lines) == 4 and lines[3].startswith("| overlap 0.5, cap 0.05 m |")
-    num, den = score_split(model, val, 0, 3)["position_to_class"]
-    assert lines[2].split("|")[2].strip() == f"{float(num.sum() / den.sum()):.3f}"
-
-
 def test_the_renderer_probe_table_has_a_row_per_variant_and_the_opengl_reference(tmp_path, capsys):
     rows = [{"stream": s, "on_data": 0.5 + i / 10, "on_against": 0.9, "value": i / 10 - 0.4, "low": -0.5, "high": 0.1,
              "scenes": 60} for i, s in enumerate(("position_to_class", "enumerate", "pixel_to_class",

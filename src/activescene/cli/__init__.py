@@ -1,5 +1,5 @@
 """Command-line front: ``activescene generate | generate-suite | verify | show | train | evaluate |
-evaluate-active | gate | train-greedy | search-plan | demo | few-shot | calibrate | bundle``.
+evaluate-active | gate | train-greedy | search-plan | demo | few-shot | calibrate | convert | bundle``.
 
 Holds no logic beyond turning arguments into configs and calls. Each job's verbs are a module of their own
 (``data``, ``models``, ``active``; their shared argument types in ``args``); this one builds the parser from

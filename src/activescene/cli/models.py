@@ -1,4 +1,4 @@
-"""The model verbs: ``train``, ``evaluate``, ``few-shot``, ``calibrate`` and ``bundle``."""
+"""The model verbs: ``train``, ``evaluate``, ``few-shot``, ``calibrate``, ``convert`` and ``bundle``."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from activescene.scene.types import SPLITS
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    """Add ``train``, ``evaluate``, ``few-shot``, ``calibrate``, ``bundle`` to the parser's sub-commands."""
+    """Add the model verbs (``train`` .. ``bundle``, the module docstring) to the parser's sub-commands."""
     p = sub.add_parser("train", help="train a scene-understanding model (CPU, GPU or torchrun)")
     p.add_argument("--config", type=path_arg, help="YAML/JSON run config (model and train sections)")
     p.add_argument("--out", type=path_arg, default=Path("runs/train"), help="run folder (default runs/train)")
@@ -100,15 +100,30 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=path_arg, help="write TASK.json and TASK.md here")
     p.set_defaults(func=cmd_few_shot)
 
-    p = sub.add_parser("calibrate", help="choose a trained model's listing threshold on a val part (--write keeps it)")
+    p = sub.add_parser("calibrate", help="choose a trained model's decision rules on val parts (--write keeps them)")
     p.add_argument("model", help="a run folder, a model folder or a bundled model's name")
-    p.add_argument("--data", required=True, type=path_arg, nargs="+", help="val parts, pooled (never a test part)")
-    p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes")
+    p.add_argument("--data", required=True, type=path_arg, nargs="+", help="val parts (never a test part)")
+    p.add_argument("--rule", default="list-threshold",
+                   help="list-threshold (default: where the listing stops, the parts pooled), pose-sigma (how far a "
+                   "model with odometry trusts its own pose estimates) or register (scan matching on or off); "
+                   "docs/evaluation.md")  # fmt: skip
+    p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes of each part (default: all for "
+                   "list-threshold, 100 for pose-sigma, 200 for register)")  # fmt: skip
+    p.add_argument("--exact-motion", action="store_true", help="pose-sigma: tell the exact motion (no odometry "
+                   "error; for analysis, never with --write)")  # fmt: skip
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
-    p.add_argument("--write", action="store_true", help="store the best threshold in the model's model.json")
+    p.add_argument("--write", action="store_true", help="store the best in the model's model.json")
     p.add_argument("--force", action="store_true", help="with --write, also into a model bundled with the package")
+    p.add_argument("--out", type=path_arg, help="also write the table (tables.md) and the figures (RULE.json) here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("convert", help="a trained scene_map model with the current view's depth kept in its embedding "
+                       "(pixel -> class read at each pixel's surface; no training), written as a run")  # fmt: skip
+    p.add_argument("model", help="a run folder, a model folder or a bundled model's name (a scene_map model)")
+    p.add_argument("--view-depth", type=positive_int, required=True, help="pixels a side of the kept depth (e.g. 64)")
+    p.add_argument("--out", type=path_arg, required=True, help="run folder to write (OUT/checkpoint/)")
+    p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser("bundle", help="ship a trained run's weights inside the package, as a named model")
     p.add_argument("run", type=path_arg, help="run folder (its newest complete checkpoint)")
@@ -263,21 +278,64 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from activescene.evaluate.calibrate import curve_table, listing_curve, set_list_threshold
+    from activescene.evaluate import calibrate as cal
     from activescene.models.io import load
 
+    if args.rule not in cal.RULES:
+        raise ConfigError(f"--rule: expected one of {', '.join(cal.RULES)}, got {args.rule!r}")
+    if args.exact_motion and (args.rule != "pose-sigma" or args.write):
+        raise ConfigError("--exact-motion: only for --rule pose-sigma, and never with --write (it scores a motion "
+                          "no robot has; choose with its error)")  # fmt: skip
     if args.write and not args.force:  # refused before the work, not after it
-        from activescene.evaluate.calibrate import check_writable
+        cal.check_writable(args.model)
+    if args.out:
+        from activescene.locks import make_folder
 
-        check_writable(args.model)
+        make_folder(args.out, create=False)  # before the work: a bad --out fails at once
     model = load(args.model, args.device).model
-    curve = listing_curve(model, args.data, max_scenes=args.max_scenes, device=args.device, progress=not args.quiet)
-    print(curve_table(curve))
-    if args.write:
-        folder = set_list_threshold(args.model, curve["best"], force=args.force)
-        print(f"wrote model.list_threshold {curve['best']} into {folder / 'model.json'} (checksums re-written)")
+    progress = not args.quiet
+    if args.rule == "list-threshold":
+        curve = cal.listing_curve(model, args.data, max_scenes=args.max_scenes, device=args.device,
+                                  progress=progress)  # fmt: skip
+        table, best, field = cal.curve_table(curve), curve["best"], "list_threshold"
+        said = f"best threshold {best} (the model has {curve['current']})"
+    elif args.rule == "pose-sigma":
+        curve = cal.pose_sigma_curve(model, args.data, list(cal.POSE_SIGMAS), args.max_scenes or 100,
+                                     progress=progress, odometry_noise=0.0 if args.exact_motion else None)  # fmt: skip
+        table, best, field = cal.pose_sigma_table(curve), tuple(curve["best"]), "scene_map.pose_sigma"
+        said = f"best pose_sigma {list(best)} (the model has {list(model.config.scene_map.pose_sigma)})"
     else:
-        print(f"best threshold {curve['best']} (the model has {curve['current']}); --write stores it in the model")
+        curve = cal.register_curve(model, args.data, max_scenes=args.max_scenes or 200, progress=progress)
+        table, best, field = cal.register_table(curve), curve["register"], "scene_map.register"
+        said = (f"best: scan matching {'on' if best else 'off'} (the model has it "
+                f"{'on' if model.config.scene_map.register else 'off'}); when on, it matches at the constants of "
+                f"activescene.models.registration (overlap {curve['constants'][0]:g}, cap {curve['constants'][1]:g} "
+                "m), whichever candidate won")  # fmt: skip
+    print(table)
+    if args.out:
+        import json
+
+        from activescene.data.shards import atomic_write_text
+        from activescene.locks import make_folder
+
+        out = make_folder(args.out)
+        atomic_write_text(out / "tables.md", table + "\n")
+        atomic_write_text(out / f"{args.rule}.json", json.dumps(curve, indent=1) + "\n")
+        print(f"wrote {out / 'tables.md'} and {out / (args.rule + '.json')}")
+    if args.write:
+        folder = cal.set_decoding(args.model, {field: best}, force=args.force)
+        print(f"wrote model.{field} {best} into {folder / 'model.json'} (checksums re-written)")
+    else:
+        print(f"{said}; --write stores it in the model")
+    return 0
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from activescene.models.convert import write_view_depth_run
+
+    folder, model, step = write_view_depth_run(args.model, args.view_depth, args.out)
+    print(f"wrote {folder}: {args.model} with model.scene_map.view_depth {args.view_depth} (embedding "
+          f"{model.embedding_size} numbers, step {step}; no weight trained)")  # fmt: skip
     return 0
 
 

@@ -1,4 +1,9 @@
-"""``activescene calibrate``: choose a trained model's listing threshold on a val part.
+"""``activescene calibrate``: choose a trained model's decision rules on val parts (``--rule``, ``RULES``).
+
+``list-threshold`` (the default, below), ``pose-sigma`` (how far a model with odometry trusts its own pose
+estimates, ``pose_sigma_curve``) and ``register`` (scan matching on or off, ``register_curve``): each scores the
+evaluation protocol's clips of val parts with every candidate, prints the table and with ``--write`` keeps the
+best in the model's ``model.json`` (``set_decoding``). The listing threshold:
 
 The enumerate stream lists objects until its has-more probability drops below
 a threshold. The thesis stops at 0.5, but a detector's confidences are rarely
@@ -33,6 +38,14 @@ from activescene.progress import bar
 
 DECODING_FIELDS = {"list_threshold", "scene_map.pose_sigma", "scene_map.register", "q_margin"}
 """Model config fields that are decision rules, not weights: chosen on val after training (``set_decoding``)."""
+RULES = ("list-threshold", "pose-sigma", "register")
+"""The decision rules ``activescene calibrate --rule`` chooses."""
+POSE_SIGMAS = (None, (), (2.0, 0.05), (5.0, 0.1), (10.0, 0.2), (20.0, 0.4))
+"""``pose-sigma`` candidates (heading degrees, foot-point metres): None, no odometry (each frame by its own
+estimate, for reference only); ``()``, pure dead reckoning; else the Kalman filter's estimate errors."""
+REGISTER_CANDIDATES = ((0.5, 0.05), (0.7, 0.05), (0.85, 0.05), (0.7, 0.08))
+"""``register`` candidates (least share of points matched, distance cap in metres) beside scan matching off."""
+REGISTER_STREAMS = ("position_to_class", "enumerate", "class_to_position")
 THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7)
 """The candidate thresholds ``calibrate`` tries (0.5, the thesis's, among them)."""
 
@@ -179,4 +192,83 @@ def curve_table(curve: dict[str, Any]) -> str:
     if curve["best"] in (min(curve["thresholds"]), max(curve["thresholds"])):
         lines += ["", f"note: the best threshold, {curve['best']}, is at the edge of the thresholds tried: the best "
                   "may lie beyond them (few scenes, or an untrained model)"]  # fmt: skip
+    return "\n".join(lines)
+
+
+def pose_sigma_table(curve: dict[str, Any]) -> str:
+    """``pose_sigma_curve``'s figures as a markdown table, one column per val part, the best marked."""
+    names = [Path(p).parent.parent.name + "/" + Path(p).parent.name for p in curve["rows"][0]]
+    motion = (
+        "the exact motion" if curve["odometry_noise"] == 0 else f"odometry with its error ({curve['odometry_noise']:g})"
+    )
+    lines = [f"Position -> class / enumerate on the first {curve['scenes']} scenes of each val part, the last of the "
+             f"evaluation clip's 18 frames ({motion}):", "",
+             "| pose_sigma (deg, m) | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]  # fmt: skip
+    for sigma, row in zip(curve["sigmas"], curve["rows"], strict=True):
+        label = ("no odometry: each frame's own estimate" if sigma is None else
+                 "dead reckoning" if not sigma else f"{sigma[0]:g}, {sigma[1]:g}")  # fmt: skip
+        cells = [f"{r['position_to_class']:.3f} / {r['enumerate']:.3f}" for r in row.values()]
+        mark = " (best)" if sigma == curve["best"] else ""
+        lines.append(f"| {label}{mark} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+@torch.no_grad()
+def register_curve(
+    model: SceneModel, parts: list[Path | str], candidates: tuple[tuple[float, float], ...] = REGISTER_CANDIDATES,
+    max_scenes: int = 200, progress: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """Position -> class, enumerate success and class -> position error (the last of the evaluation clip's
+    frames) on the first ``max_scenes`` scenes of each val part, for a model with odometry without scan matching
+    (``off``) and with it at each candidate (least overlap, distance cap: ``models.registration``'s constants,
+    set for the sweep and restored after). ``best``: the row of the highest position -> class averaged over the
+    parts (``off`` on a tie); ``register``: whether scan matching is on in it."""
+    import dataclasses
+
+    from activescene.evaluate.scoring import score_split
+    from activescene.models import registration
+
+    if not model.config.scene_map.odometry:
+        raise ConfigError("scan matching corrects the placement by odometry; this model takes none")
+    for part in parts:
+        check_part(part, ("val",), "--data")
+    mc, encoder = model.config, model.encoder
+    kept = registration.MIN_OVERLAP, registration.CAP
+    rows: list[dict[str, Any]] = []
+    model.eval()
+    try:
+        with bar((1 + len(candidates)) * len(parts), "register", progress, "part") as shown:
+            for candidate in (None, *candidates):
+                if candidate is not None:
+                    registration.MIN_OVERLAP, registration.CAP = (float(x) for x in candidate)
+                placing = dataclasses.replace(mc.scene_map, register=candidate is not None)
+                config = dataclasses.replace(mc, scene_map=placing)
+                model.config = encoder.config = config
+                row = {}
+                for part in parts:
+                    scores = score_split(model, part, 0, max_scenes)
+                    row[str(part)] = {s: float(np.sum(scores[s][0]) / max(np.sum(scores[s][1]), 1e-9))
+                                      for s in REGISTER_STREAMS}  # fmt: skip
+                    shown.update()
+                rows.append({"candidate": None if candidate is None else list(candidate), "parts": row})
+    finally:
+        registration.MIN_OVERLAP, registration.CAP = kept
+        model.config = encoder.config = mc
+    mean = [np.mean([r["position_to_class"] for r in row["parts"].values()]) for row in rows]
+    best = max(range(len(rows)), key=lambda i: (round(float(mean[i]), 6), -i))
+    return {"rows": rows, "best": rows[best]["candidate"], "register": rows[best]["candidate"] is not None,
+            "scenes": max_scenes, "constants": list(kept)}  # fmt: skip
+
+
+def register_table(curve: dict[str, Any]) -> str:
+    """``register_curve``'s figures as a markdown table, the best row marked."""
+    parts = list(curve["rows"][0]["parts"])
+    lines = ["| scan matching | " + " | ".join(f"{part}: {s}" for part in parts for s in REGISTER_STREAMS) + " |",
+             "|---" * (1 + len(parts) * len(REGISTER_STREAMS)) + "|"]  # fmt: skip
+    for row in curve["rows"]:
+        c = row["candidate"]
+        label = "off" if c is None else f"overlap {c[0]:g}, cap {c[1]:g} m"
+        label += " (best)" if c == curve["best"] else ""
+        cells = [f"{row['parts'][part][s]:.3f}" for part in parts for s in REGISTER_STREAMS]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
