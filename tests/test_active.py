@@ -595,7 +595,9 @@ def test_an_agent_replays_the_evaluation_episodes(tiny_data, map_model, tmp_path
     assert np.allclose(success, result["policies"]["static+2"]["episodes_success"], atol=1e-4)
 
 
-def test_stable_baselines3_learns_on_the_batched_environment(tiny_data, map_model):
+def test_stable_baselines3_trains_on_the_batched_environment(tiny_data, map_model):
+    """PPO runs its rollouts and updates on the batched environment: its weights change (192 steps are too few
+    for the policy to get better, which is not what this checks) and it acts in the action space."""
     sb3 = pytest.importorskip("stable_baselines3")
     from activescene.active.sb3 import ActiveViewVecEnv
 
@@ -604,8 +606,10 @@ def test_stable_baselines3_learns_on_the_batched_environment(tiny_data, map_mode
     # uint8 images as they are (NatureCNN needs 36 px or more: the tiny scenes' 32 px go to an MLP, scaled by 1/255)
     assert sb3.common.preprocessing.is_image_space(env.observation_space)
     agent = sb3.PPO("MlpPolicy", env, n_steps=24, batch_size=32, n_epochs=1, seed=0)
+    before = [p.detach().clone() for p in agent.policy.parameters()]
     agent.learn(total_timesteps=192)
     assert agent.num_timesteps >= 192
+    assert any(not torch.equal(a, b) for a, b in zip(before, agent.policy.parameters(), strict=True))
     obs = env.reset()
     actions, _ = agent.predict(obs, deterministic=True)
     assert actions.shape == (4,) and env.observation_space.dtype == np.uint8

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# cpu-small-looks: the bundled cpu-small fine-tuned on rooms of randomised appearance (render.appearance,
+# docs/renderers.md "Appearance"), chosen on the Cycles val part and read once on the test parts
+# (docs/evaluation.md, "Another renderer"). Run scripts/renderer_gap.sh first: it makes the Cycles and OpenGL
+# renderings of the same val and test scenes this reads. About 15 minutes of data, 15 of training and 30 of
+# evaluation on 2 cores.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+A=.venv/bin/activescene
+R=results/renderers
+RUN=${RUN:-runs/cpu-small-looks}
+
+# Training data: the first 2,000 scenes of each of cpu-small's train parts, each drawn with its own look, and 100
+# val scenes each (the training's own val curve).
+$A generate-suite --out data/looks --resolution 64 --train 2000 --val 100 --test 0 --appearance randomised \
+    --workers 2 --quiet
+$A train --config configs/cpu-small-looks.yaml --out "$RUN"
+
+# Val, where the choice is made: the gap on Cycles renders of the val scenes, and the new model against the old
+# one on both renderings, paired per scene.
+$A evaluate "$RUN" --data data/renderers/cycles/occluded/val --against data/renderers/opengl/occluded/val \
+    --out "$R/val-looks" --quiet | tail -12
+$A evaluate "$RUN" cpu-small --paired --data data/renderers/cycles/occluded/val --out "$R/val-looks-vs-plain-cycles" \
+    --quiet | tail -12
+$A evaluate "$RUN" cpu-small --paired --data data/renderers/opengl/occluded/val --out "$R/val-looks-vs-plain-opengl" \
+    --quiet | tail -12
+
+# Test, read once: the renderer gap on the 200 test scenes, a fresh base seed's (7) Cycles part, and the OpenGL
+# test parts of cpu-small's evaluation (1,000 scenes of each split).
+$A evaluate "$RUN" --data data/renderers/cycles/occluded/test --against data/renderers/opengl/occluded/test \
+    --out "$R/test-looks" --quiet | tail -12
+$A evaluate "$RUN" cpu-small --data data/renderers/cycles-seed7/occluded/test --out "$R/test-seed7-cycles" --quiet
+$A evaluate "$RUN" --data data/renderers/cycles-seed7/occluded/test \
+    --against data/renderers/opengl-seed7/occluded/test --out "$R/test-seed7-looks" --quiet | tail -12
+$A generate-suite --out data/cpu-small --resolution 64 --train 0 --val 500 --test 1000 --workers 2 --quiet
+$A evaluate "$RUN" --data data/cpu-small --out results/cpu-small-looks --quiet
