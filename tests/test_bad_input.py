@@ -58,6 +58,31 @@ CASES: dict[str, Case] = {
         "--part val: {data}/occluded/test is one part already",
     ),  # fmt: skip
     "gen out in proc": Case(gen(out="/proc/activescene-x"), "cannot make this folder"),
+    "calibrate out in proc": Case(
+        ["calibrate", "{run}", "--data", "{data}/occluded/val", "--out", "/proc/activescene-x"],
+        "--out /proc/activescene-x: cannot make this folder",
+    ),  # fmt: skip
+    "few-shot out in proc": Case(
+        ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--out", "/proc/activescene-x"],
+        "--out /proc/activescene-x: cannot make this folder",
+    ),  # fmt: skip
+    "few-shot save in proc": Case(
+        ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--save", "/proc/activescene-x"],
+        "--save /proc/activescene-x: cannot make this folder",
+    ),  # fmt: skip
+    "calibrate empty model": Case(["calibrate", "", "--data", "{data}/occluded/val"], "model: an empty name"),
+    "calibrate pose-sigma without odometry": Case(
+        ["calibrate", "{run}", "--data", "{data}/occluded/val", "--rule", "pose-sigma"], "this model takes none"
+    ),  # fmt: skip
+    "calibrate exact motion on another rule": Case(
+        ["calibrate", "{run}", "--data", "{data}/occluded/val", "--exact-motion"], "--exact-motion: only for"
+    ),  # fmt: skip
+    "convert a file as out": Case(
+        ["convert", "{run}", "--view-depth", "8", "--out", "{file}"], "--out {file}: cannot make this folder"
+    ),  # fmt: skip
+    "convert a model with no map": Case(
+        ["convert", "{run}", "--view-depth", "8", "--out", "{tmp}/c"], "model has no map to read pixels from"
+    ),  # fmt: skip
     # counts with an upper bound
     "train updates 1e12": Case(train_args("train.updates=1000000000000"), "train.updates: at most 100000000"),
     "active episodes 1e9": Case(

@@ -674,6 +674,10 @@ def test_the_pose_filter_is_chosen_on_val_and_kept_as_a_decision_rule(tmp_path):
     generate(tmp_path / "d", "occluded", "val", 4, tiny_dataset_config(), progress=False)
     val = tmp_path / "d" / "occluded" / "val"
     curve = pose_sigma_curve(model, [val], [(), (5.0, 0.1)], max_scenes=4)
+    assert curve["scenes"] == 4 and curve["scored"] == {str(val): 4}
+    matching = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", odometry=True, register=True)))
+    with_none = pose_sigma_curve(matching.eval(), [val], [None, ()], max_scenes=2)  # no odometry: no matching
+    assert len(with_none["rows"]) == 2 and with_none["scenes"] == 2 and matching.config.scene_map.register
     num, den = score_split(model, val)["position_to_class"]
     assert curve["rows"][0][str(val)]["position_to_class"] == pytest.approx(float(num.sum() / den.sum()), abs=1e-6)
     assert curve["best"] in ([], [5.0, 0.1]) and model.encoder.config.scene_map.pose_sigma == ()

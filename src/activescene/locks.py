@@ -23,6 +23,7 @@ import json
 import os
 import socket
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -36,22 +37,30 @@ class FolderBusyError(ActivesceneError):
     """Another process is writing into the folder."""
 
 
-def make_folder(folder: Path | str, create: bool = True) -> Path:
-    """``folder`` made with its parents; a file in the way is a ``ConfigError`` naming it. ``create=False``
-    only checks that it could be made."""
+def make_folder(folder: Path | str, create: bool = True, what: str = "") -> Path:
+    """``folder`` made with its parents; a file in the way is a ``ConfigError`` naming it (and ``what``, e.g.
+    ``--out``). ``create=False`` only checks, before any work, that it could be made: nothing is in the way and
+    its nearest existing folder takes a new folder (one is made there and removed again, so a read-only or
+    special file system such as /proc is refused now, not after the work)."""
     folder = Path(folder)
+    name = f"{what} {folder}" if what else str(folder)
     if not create:
         blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
         if blocker is not None:
-            raise ConfigError(f"{folder}: cannot make this folder, {blocker} is a file")
+            raise ConfigError(f"{name}: cannot make this folder, {blocker} is a file")
+        base = next((p for p in (folder, *folder.parents) if p.is_dir()), Path("."))
+        try:
+            os.rmdir(tempfile.mkdtemp(prefix=".activescene-probe-", dir=base))
+        except OSError as exc:
+            raise ConfigError(f"{name}: cannot make this folder ({exc.strerror or exc})") from None
         return folder
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), folder)
-        raise ConfigError(f"{folder}: cannot make this folder, {blocker} is a file") from None
+        raise ConfigError(f"{name}: cannot make this folder, {blocker} is a file") from None
     except OSError as exc:  # permission, a read-only or special file system (/proc), a name too long
-        raise ConfigError(f"{folder}: cannot make this folder ({exc.strerror or exc})") from None
+        raise ConfigError(f"{name}: cannot make this folder ({exc.strerror or exc})") from None
     return folder
 
 

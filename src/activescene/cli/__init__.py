@@ -58,6 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"activescene {args.command}: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the output piped into a reader that stopped (| head): no traceback, nothing lost
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's own flush at exit is quiet
+        return 141
     except OSError as exc:  # the disk, not the input: one line, and what the user can do about it
         reason = WRITE_FAULTS.get(exc.errno)
         if reason is None:

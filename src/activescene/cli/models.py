@@ -243,10 +243,15 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     if args.test_part not in ("test", "val"):
         raise ConfigError(f"--test-part: expected test or val, got {args.test_part!r}")
     task = task_from_spec(args.task, args.classes)
+    from activescene.locks import make_folder
+
     if args.save:
         from activescene.fewshot import check_head_folder
 
         check_head_folder(args.save)  # before the work
+        make_folder(args.save, create=False, what="--save")
+    if args.out:
+        make_folder(args.out, create=False, what="--out")
     model = load_model(args.model).network
     train = Path(args.data) / args.split / "train"
     test = Path(args.data) / args.split / args.test_part
@@ -255,6 +260,8 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     results = [head.result]
     if "warning" in head.result:
         print(f"note: {head.result['warning']}", file=sys.stderr)
+    if "draws_note" in head.result:
+        print(f"note: {head.result['draws_note']}", file=sys.stderr)
     if args.save:
         print(f"saved the head in {head.save(args.save)} (activescene.load_head)")
     if args.baseline_steps:
@@ -291,7 +298,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.out:
         from activescene.locks import make_folder
 
-        make_folder(args.out, create=False)  # before the work: a bad --out fails at once
+        make_folder(args.out, create=False, what="--out")  # before the work: a bad --out fails at once
     model = load(args.model, args.device).model
     progress = not args.quiet
     if args.rule == "list-threshold":
@@ -311,20 +318,24 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                 f"{'on' if model.config.scene_map.register else 'off'}); when on, it matches at the constants of "
                 f"activescene.models.registration (overlap {curve['constants'][0]:g}, cap {curve['constants'][1]:g} "
                 "m), whichever candidate won")  # fmt: skip
-    print(table)
-    if args.out:
+    if args.out:  # the files before the table: a closed pipe on stdout loses nothing
         import json
 
         from activescene.data.shards import atomic_write_text
         from activescene.locks import make_folder
 
-        out = make_folder(args.out)
+        out = make_folder(args.out, what="--out")
         atomic_write_text(out / "tables.md", table + "\n")
         atomic_write_text(out / f"{args.rule}.json", json.dumps(curve, indent=1) + "\n")
-        print(f"wrote {out / 'tables.md'} and {out / (args.rule + '.json')}")
     if args.write:
         folder = cal.set_decoding(args.model, {field: best}, force=args.force)
+    print(table)
+    if args.out:
+        print(f"wrote {out / 'tables.md'} and {out / (args.rule + '.json')}")
+    if args.write:
         print(f"wrote model.{field} {best} into {folder / 'model.json'} (checksums re-written)")
+        if args.rule == "register" and best:
+            print(f"note: {said.split('; ', 1)[1]}")
     else:
         print(f"{said}; --write stores it in the model")
     return 0

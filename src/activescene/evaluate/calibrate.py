@@ -155,18 +155,21 @@ def pose_sigma_curve(
     spec = mc.input_spec() if odometry_noise is None else replace(mc.input_spec(), odometry_noise=odometry_noise)
     model.eval()
     data = [evaluation_dataset(part, mc.max_objects, spec) for part in parts]
-    rows = {}
+    rows, scored = {}, {}
     try:
         with bar(len(sigmas) * len(parts), "pose_sigma", progress, "part") as shown:
             for sigma in sigmas:
                 # None: embed_batch passes no motion, so every frame is placed by its own estimate.
-                placing = dict(odometry=False, pose_sigma=()) if sigma is None else dict(pose_sigma=tuple(sigma))
+                # (and no scan matching, which corrects the placement by odometry)
+                placing = (dict(odometry=False, pose_sigma=(), register=False) if sigma is None
+                           else dict(pose_sigma=tuple(sigma)))  # fmt: skip
                 config = dataclasses.replace(mc, scene_map=dataclasses.replace(mc.scene_map, **placing))
                 config.validate()
                 model.config = encoder.config = config
                 row = {}
                 for part, dataset in zip(parts, data, strict=True):
                     items = evaluation_items(min(max_scenes, len(dataset)), seed)
+                    scored[str(part)] = len(items)
                     scores = score_dataset(model, dataset, items, next(model.parameters()).device)
                     row[str(part)] = {name: float(scores[name][0].sum() / max(scores[name][1].sum(), 1e-9))
                                       for name in ("position_to_class", "enumerate")}  # fmt: skip
@@ -177,7 +180,7 @@ def pose_sigma_curve(
     candidates = [s for s in rows if s is not None]
     best = max(candidates, key=lambda s: np.mean([r["position_to_class"] for r in rows[s].values()]), default=None)
     return {"sigmas": [None if s is None else list(s) for s in rows], "rows": list(rows.values()),
-            "best": None if best is None else list(best), "scenes": max_scenes,
+            "best": None if best is None else list(best), "scenes": max(scored.values()), "scored": scored,
             "odometry_noise": spec.odometry_noise}  # fmt: skip
 
 
@@ -235,6 +238,7 @@ def register_curve(
     mc, encoder = model.config, model.encoder
     kept = registration.MIN_OVERLAP, registration.CAP
     rows: list[dict[str, Any]] = []
+    scored: dict[str, int] = {}
     model.eval()
     try:
         with bar((1 + len(candidates)) * len(parts), "register", progress, "part") as shown:
@@ -247,6 +251,7 @@ def register_curve(
                 row = {}
                 for part in parts:
                     scores = score_split(model, part, 0, max_scenes)
+                    scored[str(part)] = len(scores["position_to_class"][1])
                     row[str(part)] = {s: float(np.sum(scores[s][0]) / max(np.sum(scores[s][1]), 1e-9))
                                       for s in REGISTER_STREAMS}  # fmt: skip
                     shown.update()
@@ -257,7 +262,7 @@ def register_curve(
     mean = [np.mean([r["position_to_class"] for r in row["parts"].values()]) for row in rows]
     best = max(range(len(rows)), key=lambda i: (round(float(mean[i]), 6), -i))
     return {"rows": rows, "best": rows[best]["candidate"], "register": rows[best]["candidate"] is not None,
-            "scenes": max_scenes, "constants": list(kept)}  # fmt: skip
+            "scenes": max(scored.values()), "scored": scored, "constants": list(kept)}  # fmt: skip
 
 
 def register_table(curve: dict[str, Any]) -> str:

@@ -120,7 +120,7 @@ def few_shot(
     held = len(ClipDataset(train, 1).index)
     if held < train_scenes:
         raise ConfigError(f"{train}: {train_scenes} scenes asked for, it holds {held}")
-    draws = min(draws, held // train_scenes)
+    asked, draws = draws, min(draws, held // train_scenes)
     torch.manual_seed(seed)
     start = time.perf_counter()
     for p in model.parameters():
@@ -157,6 +157,9 @@ def few_shot(
                            "median": float(np.median(accuracy))}  # fmt: skip
         if isinstance(net, ProgramHead):
             result["draws"]["programs"] = [h.describe() for h, _ in heads]
+    if draws < asked:
+        result["draws_note"] = (f"{asked} label draws asked for; {train} holds {held} scenes, {draws} disjoint "
+                                f"set{'s' if draws > 1 else ''} of {train_scenes}")  # fmt: skip
     if len(torch.unique(y_train)) == 1:
         result["warning"] = (f"every one of the {train_scenes} training labels is {int(y_train[0])}: the head can "
                              "only learn that constant; label more scenes, or scenes of both kinds")  # fmt: skip

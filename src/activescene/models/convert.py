@@ -46,6 +46,7 @@ def write_view_depth_run(source: str | Path, side: int, out: str | Path) -> tupl
     out = Path(out)
     if (out / "checkpoint").exists():
         raise ConfigError(f"--out {out}: already holds a checkpoint; name a new folder")
+    make_folder(out, create=False, what="--out")  # before the model loads
     model, step, folder = with_view_depth(source, side)
     out = make_folder(out)
     save_model(model, out / "checkpoint", step=step)

@@ -96,8 +96,11 @@ def bundled_names() -> list[str]:
 
 
 def resolve(path: Path | str) -> Path:
-    """A folder, or the name of a bundled model (``"cpu-small"``) when no such folder exists."""
+    """A folder, or the name of a bundled model (``"cpu-small"``) when no such folder exists; an empty name is
+    refused (it would be the working folder)."""
     name = str(path)
+    if isinstance(path, str) and not path.strip():
+        raise ConfigError("model: an empty name; name a run folder, a model folder or a bundled model (cpu-small)")
     if not Path(path).exists() and "/" not in name and name not in ("", ".", "..") and bundled_path(name).is_dir():
         return bundled_path(name)
     return Path(path)
