@@ -4,9 +4,10 @@
 #   VENV=.venv-blender EXTRAS=dev,blender ACTIVESCENE_SKIP_DEMO=1 bash scripts/setup.sh
 # Test: 200 occluded test scenes of the standard seed (the first 200 of cpu-small's test part), drawn by OpenGL
 # and by Cycles (16 samples, the backend's defaults), read by the bundled cpu-small, paired per scene.
-# Val (for choices): 200 val scenes by both, and the probe: the first 60 drawn by Cycles with one difference changed
+# Val (for choices): 200 val scenes by both, and the probe: the first 40 drawn by Cycles with one difference changed
 # at a time.
-# About 20 minutes for the test part and 5 to 15 for each val variant on 2 cores.
+# About 15 minutes for the test part, 15 for the val part and 3 to 30 for each val variant on 2 cores (128 samples
+# with the denoiser are the slowest).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
@@ -21,21 +22,19 @@ $A evaluate cpu-small --data data/renderers/cycles/occluded/test --against data/
     --out "$R/test" | tail -12
 
 # Val: 200 scenes drawn by both backends at the defaults, the part the appearance randomisation is chosen on
-# (docs/renderers.md, "Appearance"), then the probe on its first 60: each Cycles variant against the OpenGL
-# rendering of the same scenes.
+# (docs/renderers.md, "Appearance").
 $A generate --out data/renderers/opengl --part val --scenes 200 "${common[@]}"
 $B generate --out data/renderers/cycles --part val --scenes 200 --renderer blender --workers 2 "${common[@]}"
 $A evaluate cpu-small --data data/renderers/cycles/occluded/val --against data/renderers/opengl/occluded/val \
     --out "$R/val" > /dev/null
-$A evaluate cpu-small --data data/renderers/cycles/occluded/val --against data/renderers/opengl/occluded/val \
-    --max-scenes 60 --out "$R/val-default" > /dev/null
+# The probe: the first 40 val scenes drawn by Cycles with one difference changed at a time, each read by
+# cpu-small and (once scripts/reproduce_looks.sh has trained it) cpu-small-looks against the OpenGL rendering of
+# the same scenes; one table per model (results/renderers/probe-MODEL.md).
 variant() {  # NAME, then generate's arguments for Cycles
     local name=$1
     shift
-    $B generate --out "data/renderers/cycles-$name" --part val --scenes 60 --renderer blender --workers 2 \
+    $B generate --out "data/renderers/cycles-$name" --part val --scenes 40 --renderer blender --workers 2 \
         "${common[@]}" "$@"
-    $A evaluate cpu-small --data "data/renderers/cycles-$name/occluded/val" \
-        --against data/renderers/opengl/occluded/val --max-scenes 60 --out "$R/val-$name" > /dev/null
 }
 cfg() {  # a DatasetConfig override of the render section: KEY VALUE
     local file="runs/logs/render-$1.json"
@@ -47,6 +46,16 @@ variant hard-shadows --config "$(cfg blender_sun_angle_deg 0.0)"
 variant no-sky-light --config "$(cfg blender_sky_strength 0.0)"
 variant no-bounces --config "$(cfg blender_bounces 0)"
 variant anti-aliased --config "$(cfg blender_filter_width 1.5)"
-.venv/bin/python scripts/renderer_probe_table.py "$R"/val-default \
-    "$R"/val-{denoised,hard-shadows,no-sky-light,no-bounces,anti-aliased} > "$R/val-probe.md"
-cat "$R/val-probe.md"
+VARIANTS="default denoised hard-shadows no-sky-light no-bounces anti-aliased"
+for model in cpu-small cpu-small-looks; do
+    tag=${model#cpu-small-}; tag=${tag/cpu-small/plain}
+    for name in $VARIANTS; do
+        data=data/renderers/cycles-$name/occluded/val
+        [ "$name" = default ] && data=data/renderers/cycles/occluded/val
+        $A evaluate "$model" --data "$data" --against data/renderers/opengl/occluded/val --max-scenes 40 \
+            --out "$R/probe-$tag/val-$name" --quiet > /dev/null
+    done
+    .venv/bin/python scripts/renderer_probe_table.py $(for n in $VARIANTS; do echo "$R/probe-$tag/val-$n"; done) \
+        > "$R/probe-$tag.md"
+    cat "$R/probe-$tag.md"
+done

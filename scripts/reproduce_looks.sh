@@ -2,8 +2,8 @@
 # cpu-small-looks: the bundled cpu-small fine-tuned on rooms of randomised appearance (render.appearance,
 # docs/renderers.md "Appearance"), chosen on the Cycles val part and read once on the test parts
 # (docs/evaluation.md, "Another renderer"). Run scripts/renderer_gap.sh first: it makes the Cycles and OpenGL
-# renderings of the same val and test scenes this reads. About 15 minutes of data, 15 of training and 30 of
-# evaluation on 2 cores.
+# renderings of the same val and test scenes this reads. About 15 minutes of data, 40 of training (one thread)
+# and 40 of rendering and evaluation on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
@@ -25,12 +25,19 @@ $A evaluate "$RUN" cpu-small --paired --data data/renderers/cycles/occluded/val 
 $A evaluate "$RUN" cpu-small --paired --data data/renderers/opengl/occluded/val --out "$R/val-looks-vs-plain-opengl" \
     --quiet | tail -12
 
-# Test, read once: the renderer gap on the 200 test scenes, a fresh base seed's (7) Cycles part, and the OpenGL
-# test parts of cpu-small's evaluation (1,000 scenes of each split).
+# Test, read once: the renderer gap on the 200 test scenes, on a fresh base seed's (7) 100 test scenes drawn by
+# both backends, and the OpenGL test parts of cpu-small's evaluation (1,000 scenes of each split).
 $A evaluate "$RUN" --data data/renderers/cycles/occluded/test --against data/renderers/opengl/occluded/test \
     --out "$R/test-looks" --quiet | tail -12
-$A evaluate "$RUN" cpu-small --data data/renderers/cycles-seed7/occluded/test --out "$R/test-seed7-cycles" --quiet
-$A evaluate "$RUN" --data data/renderers/cycles-seed7/occluded/test \
-    --against data/renderers/opengl-seed7/occluded/test --out "$R/test-seed7-looks" --quiet | tail -12
-$A generate-suite --out data/cpu-small --resolution 64 --train 0 --val 500 --test 1000 --workers 2 --quiet
+common=(--split occluded --resolution 64 --quiet)
+$A generate --out data/renderers/opengl-seed7 --part test --scenes 100 --seed 7 "${common[@]}"
+.venv-blender/bin/activescene generate --out data/renderers/cycles-seed7 --part test --scenes 100 --seed 7 \
+    --renderer blender --workers 2 "${common[@]}"
+for model in cpu-small "$RUN"; do
+    tag=$([ "$model" = cpu-small ] && echo plain || echo looks)
+    $A evaluate "$model" --data data/renderers/cycles-seed7/occluded/test \
+        --against data/renderers/opengl-seed7/occluded/test --out "$R/test-seed7-$tag" --quiet | tail -12
+done
+$A generate-suite --out data/cpu-small --resolution 64 --train 100 --val 500 --test 1000 --workers 2 --quiet
 $A evaluate "$RUN" --data data/cpu-small --out results/cpu-small-looks --quiet
+$A bundle "$RUN" --name cpu-small-looks --force --command "bash scripts/reproduce_looks.sh"

@@ -264,15 +264,17 @@ def test_the_demo_writes_a_picture_and_answers(tiny_model_dir, tmp_path):
     assert "What is there?" in text and "What is stacked?" in text and "What is at" in text
 
 
-@pytest.mark.skipif(not (bundled_path("cpu-small") / "model.safetensors").exists(), reason="no bundled model")
-def test_the_bundled_model_loads_and_still_scores_above_its_floor():
-    """A regression guard for the bundle: on 20 fixed fresh scenes its position -> class accuracy stays above
-    a floor well under what its evaluation reports (README)."""
+@pytest.mark.parametrize("name", ["cpu-small", "cpu-small-looks"])
+def test_the_bundled_model_loads_and_still_scores_above_its_floor(name):
+    """A regression guard for the bundles of the scene model: on 20 fixed fresh scenes position -> class stays
+    above a floor well under what their evaluations report (README, docs/evaluation.md)."""
     from activescene.demo import fresh_scene, trajectory_views
     from activescene.query import provenance
 
-    model = activescene.load_model("cpu-small")
-    assert provenance()["step"] == model.step > 0
+    if not (bundled_path(name) / "model.safetensors").exists():
+        pytest.skip(f"no bundled {name}")
+    model = activescene.load_model(name)
+    assert provenance(name)["step"] == model.step > 0
     right = total = 0
     for seed in range(20):
         record = fresh_scene(model.config.resolution, seed=1000 + seed)

@@ -104,8 +104,8 @@ RANDOMISED = AppearanceConfig(
     albedo=0.1,
     noise=(0.0, 12.0),
 )
-"""``generate --appearance randomised``: the ranges the bundled models were trained with (docs/renderers.md,
-"Appearance"; chosen on the Cycles val part)."""
+"""``generate --appearance randomised``: the ranges ``cpu-small-looks`` was fine-tuned with (docs/renderers.md,
+"Appearance"), set from what OpenGL and Cycles differ in and checked on the Cycles val part, not tuned there."""
 
 PRESETS = {"plain": AppearanceConfig(), "randomised": RANDOMISED}
 """``generate --appearance NAME``."""
