@@ -194,6 +194,7 @@ def test_a_lock_file_that_is_a_symlink_is_refused_and_its_target_kept(tmp_path):
         assert precious.read_text() == "keep me\n"
 
 
+@pytest.mark.slow  # two generate processes racing for one part: about 10 s
 def test_two_generate_commands_into_one_part_one_is_refused(tmp_path):
     """The defect of the report: a second generate with other arguments started beside the first."""
     base = [sys.executable, "-m", "activescene", "generate", "--out", str(tmp_path), "--split", "occluded",

@@ -686,6 +686,7 @@ def test_greedy_census_teacher_reaches_the_best_sequence(small_lattice_part, mon
         assert len(watch.success) == 3 and all(0.0 <= r <= 1.0 for r in watch.success)
 
 
+@pytest.mark.slow  # DAgger rounds, a kill and a resume: about 6 s
 def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part, tmp_path, capsys):
     """train-greedy on a tiny model: every round recorded, a rerun resumes to the same weights (and a fresh run
     makes the same bytes), the record
@@ -793,6 +794,7 @@ def _bundled(name: str) -> bool:
     return (bundled_path(name) / "model.safetensors").exists()
 
 
+@pytest.mark.slow  # the bundled model on episodes of both tasks: about 4 s
 @pytest.mark.skipif(not _bundled("cpu-small-seek"), reason="no bundled cpu-small-seek")
 def test_the_bundled_seek_model_runs_both_learned_policies_offline(tmp_path, capsys):
     """cpu-small-seek from the package: its two policies load against its own weights, and evaluate-active runs

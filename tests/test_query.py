@@ -264,7 +264,7 @@ def test_the_demo_writes_a_picture_and_answers(tiny_model_dir, tmp_path):
     assert "What is there?" in text and "What is stacked?" in text and "What is at" in text
 
 
-@pytest.mark.parametrize("name", ["cpu-small", "cpu-small-looks"])
+@pytest.mark.parametrize("name", ["cpu-small", pytest.param("cpu-small-looks", marks=pytest.mark.slow)])
 def test_the_bundled_model_loads_and_still_scores_above_its_floor(name):
     """A regression guard for the bundles of the scene model: on 20 fixed fresh scenes position -> class stays
     above a floor well under what their evaluations report (README, docs/evaluation.md)."""
