@@ -29,7 +29,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from activescene import __version__
-from activescene.data.clips import ClipDataset, StepBatchSampler, collate
+from activescene.data.clips import ClipDataset, UpdateBatchSampler, collate
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import generate
 from activescene.data.shards import sha256_bytes
@@ -48,7 +48,7 @@ def make_data(root: Path, resolution: int, scenes: int) -> Path:
 
 
 def loader_for(dataset, batch: int, steps: int, workers: int) -> DataLoader:
-    sampler = StepBatchSampler(len(dataset), batch, steps, seed=0)
+    sampler = UpdateBatchSampler(len(dataset), batch, steps, seed=0)
     return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate, num_workers=workers,
                       prefetch_factor=4 if workers else None)  # fmt: skip
 

@@ -12,7 +12,7 @@ import pytest
 
 from activescene.data.clips import (
     ClipDataset,
-    StepBatchSampler,
+    UpdateBatchSampler,
     evaluation_dataset,
     evaluation_items,
     fixed_trajectory,
@@ -123,14 +123,14 @@ def test_clip_dataset_follows_its_trajectory_kind(tiny_data):
 
 
 def test_step_batches_are_a_function_of_the_step_and_split_over_ranks():
-    full = StepBatchSampler(100, 8, 10, seed=3)
-    assert full.batch(7) == StepBatchSampler(100, 8, 10, seed=3, start=7).batch(7)
-    assert list(StepBatchSampler(100, 8, 10, seed=3, start=4))[0] == full.batch(4)
-    assert full.batch(1) != full.batch(2) and full.batch(1) != StepBatchSampler(100, 8, 10, seed=4).batch(1)
-    ranks = [StepBatchSampler(100, 8, 10, seed=3, rank=r, world_size=2).batch(5) for r in (0, 1)]
+    full = UpdateBatchSampler(100, 8, 10, seed=3)
+    assert full.batch(7) == UpdateBatchSampler(100, 8, 10, seed=3, start=7).batch(7)
+    assert list(UpdateBatchSampler(100, 8, 10, seed=3, start=4))[0] == full.batch(4)
+    assert full.batch(1) != full.batch(2) and full.batch(1) != UpdateBatchSampler(100, 8, 10, seed=4).batch(1)
+    ranks = [UpdateBatchSampler(100, 8, 10, seed=3, rank=r, world_size=2).batch(5) for r in (0, 1)]
     assert sorted(ranks[0] + ranks[1]) == sorted(full.batch(5)) and len(ranks[0]) == 4
     with pytest.raises(ValueError, match="divisible"):
-        StepBatchSampler(100, 7, 10, seed=0, world_size=2)
+        UpdateBatchSampler(100, 7, 10, seed=0, world_size=2)
 
 
 def test_clips_are_pure_functions_of_their_key(tiny_data):

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from activescene.data.clips import ACTIONS, PER_STEP_KEYS
+from activescene.data.clips import ACTIONS, PER_FRAME_KEYS
 from activescene.errors import ConfigError
 from activescene.models.geometry import POSE_SIZE
 from activescene.models.model import SceneModel
@@ -40,7 +40,7 @@ def view_batch(batch: dict[str, torch.Tensor], views: torch.Tensor) -> dict[str,
 
 def select_views(batch: dict[str, torch.Tensor], rows: torch.Tensor, views: torch.Tensor) -> dict[str, torch.Tensor]:
     """Targets of view ``views[i]`` of scene ``rows[i]`` of the all-view batch, as a T = 1 clip of len(rows)."""
-    return {k: (v[rows, views][:, None] if k in PER_STEP_KEYS else v[rows]) for k, v in batch.items()}
+    return {k: (v[rows, views][:, None] if k in PER_FRAME_KEYS else v[rows]) for k, v in batch.items()}
 
 
 def check_no_odometry(model: SceneModel) -> None:

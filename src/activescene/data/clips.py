@@ -5,8 +5,8 @@ start, moves drawn from an action set; ``walk`` or ``sweep``), with every stream
 ego frame of each frame's view (``data.targets``; docs/data.md). ``ClipDataset`` is map-style
 with random access into the tar shards (``data.index.SceneIndex``: member offsets read once from the
 tar headers); the item key is ``(scene, clip_seed)``, so a clip is a pure
-function of its key. ``StepBatchSampler`` draws the global batch of training
-step s from (seed, s) alone and hands each rank its slice: batches are the
+function of its key. ``UpdateBatchSampler`` draws the global batch of training
+update s from (seed, s) alone and hands each rank its slice: batches are the
 same for any number of loader workers, the ranks see disjoint clips, and a
 resumed run continues with exactly the batches it would have seen.
 ``evaluation_clip`` is the fixed protocol of docs/evaluation.md: 18 frames along
@@ -33,7 +33,7 @@ from activescene.protocol import EVAL_FRAMES, EVAL_STEP
 ACTIONS = (-5, -2, -1, 0, 1, 2, 5)
 """Moves along the ring of views (docs/active.md)."""
 
-PER_STEP_KEYS = (
+PER_FRAME_KEYS = (
     "frames",
     "views",
     "position",
@@ -49,7 +49,7 @@ PER_STEP_KEYS = (
     "tilt",
     "odometry",
 )
-"""Clip arrays with a step axis after the batch axis (B, T, ...); the rest are per scene (B, ...)."""
+"""Clip arrays with a frame axis after the batch axis (B, T, ...); the rest are per scene (B, ...)."""
 
 
 TRAJECTORIES = ("walk", "sweep", "lattice")
@@ -156,7 +156,7 @@ class ClipDataset(Dataset):
         if self.all_views:
             views = np.arange(V)
         elif self.trajectory == "lattice" or record.meta["camera"].get("rig") == "lattice":
-            # On a lattice a step along the view indices means nothing: the evaluation's clips walk it too
+            # On a lattice a move along the view indices means nothing: the evaluation's clips walk it too
             from activescene.scene.lattice import lattice_walk
 
             views = lattice_walk(self._moves_of(record.meta), self.length, rng)
@@ -181,31 +181,32 @@ class ClipDataset(Dataset):
         return self._tables[key]
 
 
-class StepBatchSampler(Sampler):
-    """Batches of ``(scene, clip_seed)`` for steps ``start .. total - 1``; step s depends on (seed, s) only.
+class UpdateBatchSampler(Sampler):
+    """Batches of ``(scene, clip_seed)`` for training updates ``start .. total - 1``; update s depends on (seed, s)
+    only.
 
-    The global batch of a step is split over ``world_size`` ranks; this rank
+    The global batch of an update is split over ``world_size`` ranks; this rank
     gets every ``world_size``-th item starting at ``rank``.
     """
 
     def __init__(
-        self, num_scenes: int, global_batch: int, total_steps: int, seed: int, start: int = 0, rank: int = 0,
+        self, num_scenes: int, global_batch: int, total_updates: int, seed: int, start: int = 0, rank: int = 0,
         world_size: int = 1,
     ) -> None:  # fmt: skip
         if global_batch % world_size:
             raise ValueError(f"batch size {global_batch} must be divisible by the {world_size} ranks")
-        self.num_scenes, self.global_batch, self.total = num_scenes, global_batch, total_steps
+        self.num_scenes, self.global_batch, self.total = num_scenes, global_batch, total_updates
         self.seed, self.start, self.rank, self.world = seed, start, rank, world_size
 
-    def batch(self, step: int) -> list[tuple[int, int]]:
-        rng = np.random.default_rng([self.seed, step])
+    def batch(self, update: int) -> list[tuple[int, int]]:
+        rng = np.random.default_rng([self.seed, update])
         scenes = rng.integers(self.num_scenes, size=self.global_batch)
         seeds = rng.integers(2**63, size=self.global_batch)
         return [(int(a), int(b)) for a, b in zip(scenes, seeds, strict=True)][self.rank :: self.world]
 
     def __iter__(self):
-        for step in range(self.start, self.total):
-            yield self.batch(step)
+        for update in range(self.start, self.total):
+            yield self.batch(update)
 
     def __len__(self) -> int:
         return max(0, self.total - self.start)

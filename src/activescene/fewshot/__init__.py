@@ -26,7 +26,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
+from activescene.data.clips import ClipDataset, UpdateBatchSampler, collate, evaluation_dataset, evaluation_items
 from activescene.data.read import check_part
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import summarize
@@ -204,7 +204,7 @@ def from_scratch(
     opt = torch.optim.AdamW([*fresh.parameters(), *net.parameters()], lr)  # the streams the head reads, too
     clips = ClipDataset(train, EVAL_FRAMES, mc.max_objects, spec=mc.input_spec(), trajectory="sweep")
     labels = labels_of(train, train_scenes, task)
-    sampler = StepBatchSampler(train_scenes, batch, steps, seed)
+    sampler = UpdateBatchSampler(train_scenes, batch, steps, seed)
     fresh.train()
     with bar(steps, f"from scratch {task.name}", progress, "step") as shown:
         for step in range(steps):

@@ -17,7 +17,7 @@ import dataclasses
 import torch
 from torch import nn
 
-from activescene.data.clips import PER_STEP_KEYS
+from activescene.data.clips import PER_FRAME_KEYS
 from activescene.models import encoders as _encoders  # noqa: F401 - registers the encoders
 from activescene.models import map_streams as _map_streams  # noqa: F401 - registers the map streams
 from activescene.models import scene_map as _scene_map  # noqa: F401 - registers the scene_map encoder
@@ -33,7 +33,7 @@ from activescene.models.view_scorer import ViewScorer
 
 def last_step(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The batch with its per-step targets cut to the last step (T = 1)."""
-    return {k: (v[:, -1:] if k in PER_STEP_KEYS else v) for k, v in batch.items()}
+    return {k: (v[:, -1:] if k in PER_FRAME_KEYS else v) for k, v in batch.items()}
 
 
 class SceneModel(nn.Module):

@@ -24,7 +24,7 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
-from activescene.data.clips import ClipDataset, StepBatchSampler, collate, evaluation_dataset, evaluation_items
+from activescene.data.clips import ClipDataset, UpdateBatchSampler, collate, evaluation_dataset, evaluation_items
 from activescene.data.read import check_part
 from activescene.data.shards import atomic_write_bytes
 from activescene.errors import ConfigError
@@ -187,7 +187,7 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     wrapped = DistributedDataParallel(objective) if ctx.distributed else objective
 
     end = tc.updates if stop_at is None else min(stop_at, tc.updates)
-    sampler = StepBatchSampler(len(dataset), tc.batch_size, end, tc.seed, start, ctx.rank, ctx.world_size)
+    sampler = UpdateBatchSampler(len(dataset), tc.batch_size, end, tc.seed, start, ctx.rank, ctx.world_size)
     loader = DataLoader(
         dataset, batch_sampler=sampler, collate_fn=collate, num_workers=tc.num_workers,
         persistent_workers=False, prefetch_factor=4 if tc.num_workers else None, pin_memory=ctx.device.type == "cuda",
