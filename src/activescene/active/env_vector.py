@@ -17,6 +17,7 @@ from activescene.active.frame_model import (
     FrameModel,
     Upcoming,
     checked_options,
+    episode_pins,
     part_shape,
     view_clip,
     whole,
@@ -143,16 +144,7 @@ class ActiveViewVectorEnv(VectorEnv):
             self._rngs = [np.random.default_rng(s) for s in seeds]
             for ep in self._episodes:  # new generators: what the old ones drew ahead is dropped
                 ep.upcoming = None
-        options = checked_options(options, ("scene", "start"))
-        pins = {}
-        for key in ("scene", "start"):
-            value, n = options.get(key), self.num_envs
-            try:
-                values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value, dtype=object), n))
-            except ValueError:
-                raise ConfigError(f"options['{key}']: one value, or one per episode ({n}), got {value!r}") from None
-            pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None)
-                         for v in values]  # fmt: skip
+        pins = episode_pins(checked_options(options, ("scene", "start")), self.num_envs)
         for i in range(self.num_envs):
             self._begin(i, pins["scene"][i], pins["start"][i])
         obs, results = self._watch(list(range(self.num_envs)))

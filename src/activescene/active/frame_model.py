@@ -168,6 +168,21 @@ def whole(what: str, value: Any, low: int | None = 0) -> int:
     return int(value)
 
 
+def episode_pins(options: dict[str, Any], n: int) -> dict[str, list[int | None]]:
+    """A batched ``reset``'s ``scene`` and ``start`` options, each one value or one per episode, as ``n`` whole
+    numbers or None (not pinned) per key; anything else is a one-line ``ConfigError`` naming the option."""
+    pins = {}
+    for key in ("scene", "start"):
+        value = options.get(key)
+        try:
+            values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value, dtype=object), n))
+        except ValueError:
+            raise ConfigError(f"options['{key}']: one value, or one per episode ({n}), got {value!r}") from None
+        pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None)
+                     for v in values]  # fmt: skip
+    return pins
+
+
 def checked_options(options: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
     """``reset``'s ``options`` as a dict whose keys are all ``allowed``; anything else is refused, so a misspelt
     option is never ignored."""

@@ -31,7 +31,7 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from activescene.active.frame_model import checked_options, whole
+from activescene.active.frame_model import checked_options, episode_pins, whole
 from activescene.active.register import SEEK_STEPS
 from activescene.active.tasks import PRESENT_SHARE, answer_success, seek_answer
 from activescene.data.index import SceneIndex
@@ -377,15 +377,7 @@ class SeekVectorEnv(VectorEnv):
             self._rngs = [np.random.default_rng(whole("seed", s)) for s in seeds]
             self._successors = [None] * n  # new generators: what the old ones drew ahead is dropped
         options = checked_options(options, self.OPTIONS)
-        pins = {}
-        for key in ("scene", "start"):
-            value = options.get(key)
-            try:
-                values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value, dtype=object), n))
-            except ValueError:
-                raise ConfigError(f"options['{key}']: one value, or one per episode ({n}), got {value!r}") from None
-            pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None)
-                         for v in values]  # fmt: skip
+        pins = episode_pins(options, n)
         query = options.get("query")
         one = query is None or (len(query) == 2 and all(isinstance(q, str) for q in query))
         if not one and (not isinstance(query, list | tuple) or len(query) != n):
