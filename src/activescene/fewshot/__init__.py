@@ -90,11 +90,12 @@ def _score(logits: torch.Tensor, labels: torch.Tensor, task: Task, resamples: in
     return result
 
 
-def check_parts(train: Path | str, test: Path | str) -> None:
+def check_parts(train: Path | str, test: Path | str) -> tuple[dict, dict]:
     """A head learns from a finished train part and is scored on a finished val part (choices) or test part (the
-    final tables); anything else (a root, a test part to learn from, an unfinished part) is one clear error."""
-    check_part(train, ("train",), "few-shot train scenes")
-    check_part(test, ("test", "val"), "few-shot scored scenes")
+    final tables); anything else (a root, a test part to learn from, an unfinished part) is one clear error.
+    Returns both parts' manifests."""
+    learned = check_part(train, ("train",), "few-shot train scenes")
+    return learned, check_part(test, ("test", "val"), "few-shot scored scenes")
 
 
 def few_shot(
@@ -112,12 +113,12 @@ def few_shot(
     what it picked, so a figure from few labels comes with the spread a user would get from other labels."""
     model = getattr(model, "network", model)  # what activescene.load_model returns, or the SceneModel
     task = task_by_name(task) if isinstance(task, str) else task
-    check_parts(train, test)
+    made, _ = check_parts(train, test)
     if draws is None:
         draws = 5 if head == "program" else 1
     if draws < 1:
         raise ConfigError(f"few-shot draws: at least 1, got {draws}")
-    held = len(ClipDataset(train, 1).index)
+    held = int(made["num_scenes"])  # a finished part: the manifest's count, no shard read for it
     if held < train_scenes:
         raise ConfigError(f"{train}: {train_scenes} scenes asked for, it holds {held}")
     asked, draws = draws, min(draws, held // train_scenes)
