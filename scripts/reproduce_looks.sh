@@ -25,18 +25,20 @@ $A evaluate "$RUN" cpu-small --paired --data data/renderers/cycles/occluded/val 
 $A evaluate "$RUN" cpu-small --paired --data data/renderers/opengl/occluded/val --out "$R/val-looks-vs-plain-opengl" \
     --quiet | tail -12
 
-# Test, read once: the renderer gap on the 200 test scenes, on a fresh base seed's (7) 100 test scenes drawn by
-# both backends, and the OpenGL test parts of cpu-small's evaluation (1,000 scenes of each split).
+# Test, read once: the renderer gap on the 200 test scenes, on two fresh base seeds' (7, 53) 100 test scenes drawn
+# by both backends, and the OpenGL test parts of cpu-small's evaluation (1,000 scenes of each split).
 $A evaluate "$RUN" --data data/renderers/cycles/occluded/test --against data/renderers/opengl/occluded/test \
     --out "$R/test-looks" --quiet | tail -12
 common=(--split occluded --resolution 64 --quiet)
-$A generate --out data/renderers/opengl-seed7 --part test --scenes 100 --seed 7 "${common[@]}"
-.venv-blender/bin/activescene generate --out data/renderers/cycles-seed7 --part test --scenes 100 --seed 7 \
-    --renderer blender --workers 2 "${common[@]}"
-for model in cpu-small "$RUN"; do
-    tag=$([ "$model" = cpu-small ] && echo plain || echo looks)
-    $A evaluate "$model" --data data/renderers/cycles-seed7/occluded/test \
-        --against data/renderers/opengl-seed7/occluded/test --out "$R/test-seed7-$tag" --quiet | tail -12
+for seed in 7 53; do  # 7: also the ring's fresh seed (reproduce_cpu_small_active.sh); 53: used nowhere else
+    $A generate --out data/renderers/opengl-seed$seed --part test --scenes 100 --seed $seed "${common[@]}"
+    .venv-blender/bin/activescene generate --out data/renderers/cycles-seed$seed --part test --scenes 100 \
+        --seed $seed --renderer blender --workers 2 "${common[@]}"
+    for model in cpu-small "$RUN"; do
+        tag=$([ "$model" = cpu-small ] && echo plain || echo looks)
+        $A evaluate "$model" --data data/renderers/cycles-seed$seed/occluded/test \
+            --against data/renderers/opengl-seed$seed/occluded/test --out "$R/test-seed$seed-$tag" --quiet | tail -12
+    done
 done
 $A generate-suite --out data/cpu-small --resolution 64 --train 100 --val 500 --test 1000 --workers 2 --quiet
 $A evaluate "$RUN" --data data/cpu-small --out results/cpu-small-looks --quiet
