@@ -2,6 +2,7 @@
 
     python scripts/active_paired.py results/cluttered/cpu-small-seek/test-seek --reference query
     python scripts/active_paired.py RESULT [RESULT ...] --reference info-gain   # results of the same episodes
+    python scripts/active_paired.py RESULT --reference greedy --out results/.../paired.md  # also as a file
 
 ``evaluate-active`` compares every policy with one ``--reference``; this reads the per-episode curves it wrote
 (``episodes.json``) and compares each policy with another one, frame by frame, with the same paired bootstrap
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +30,7 @@ def main() -> int:
     ap.add_argument("--reference", required=True, help="the policy every other is compared with")
     ap.add_argument("--bootstrap", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, help="also write the tables to this Markdown file")
     a = ap.parse_args()
     curves: dict[str, np.ndarray] = {}
     spls: dict[str, np.ndarray] = {}  # per-episode SPL (seek results written since evaluate-active keeps it)
@@ -50,6 +53,8 @@ def main() -> int:
     ref = curves[a.reference]
     ones = np.ones(len(ref))
     frames = ref.shape[1]
+    lines: list[str] = []
+    print = lines.append  # noqa: A001 - the tables go to stdout and, with --out, to a file
     print(f"{key[4]} on {key[0]}, {key[1]} episodes: each policy minus {a.reference}, paired 95% intervals")
     print("| policy | " + " | ".join(f"frame {f + 1}" for f in range(frames)) + " |")
     print("|---|" + "---|" * frames)
@@ -68,6 +73,12 @@ def main() -> int:
             if name != a.reference:
                 d = paired_difference((value, ones), (spls[a.reference], ones), a.bootstrap, a.seed)
                 print(f"| {name} | {value.mean():.3f} | {d['value']:+.3f} [{d['low']:+.3f}, {d['high']:+.3f}] |")
+    text = "\n".join(lines) + "\n"
+    sys.stdout.write(text)
+    if a.out is not None:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        command = f"python scripts/active_paired.py {' '.join(a.results)} --reference {a.reference}"
+        a.out.write_text(f"<!-- {command} -->\n{text}")
     return 0
 
 

@@ -42,6 +42,12 @@ for part in cluttered/cluttered:test cluttered-seed7/cluttered:test-seed7; do  #
     $A evaluate-active "$RUN" --data data/${part%%:*}/test --task seek --episodes 1000 --quiet \
         --policies greedy plan:back,back,left --reference plan:back,back,left --out $R/${part##*:}-seek-open-loop
 done
+for part in test test-seed7; do  # docs/active.md's "greedy minus it" columns: every policy against greedy, paired
+    .venv/bin/python scripts/active_paired.py $R/$part-seek $R/$part-seek-open-loop --reference greedy \
+        --out $R/paired-$part-seek.md > /dev/null
+    .venv/bin/python scripts/active_paired.py $R/$part-census --reference greedy --out $R/paired-$part-census.md \
+        > /dev/null
+done
 $A evaluate "$RUN" --data data/cluttered/cluttered/test --out results/cluttered/cpu-small-seek/test --quiet
 $A bundle "$RUN" --name cpu-small-seek --evaluation results/cluttered/cpu-small-seek/test/tables.md \
     --command "scripts/reproduce_seek.sh" --force
