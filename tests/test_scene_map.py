@@ -485,7 +485,7 @@ def test_scan_matching_moves_a_displaced_frame_back_and_the_query_api_agrees(tin
     from activescene.models.geometry import camera_rays, depth_from_input, heading_of, true_pose
     from activescene.models.registration import ScanMatcher, _moved
 
-    ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, fixed_step=3)
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=4, max_objects=10, fixed_stride=3)
     batch = collate([ds[(i, 5)] for i in range(4)])
     pose, depth = true_pose(batch), depth_from_input(batch["frames"][:, :, 3], 0.2)
     matcher = ScanMatcher(4, camera_rays(32, 1, 90.0), stride=2)

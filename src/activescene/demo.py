@@ -23,12 +23,12 @@ from activescene.data.config import DatasetConfig
 from activescene.data.generate import render_scene
 from activescene.data.show import MARKERS, mosaic, png_path, top_down
 from activescene.locks import make_folder
-from activescene.protocol import EVAL_FRAMES, EVAL_STEP
+from activescene.protocol import EVAL_FRAMES, EVAL_STRIDE
 from activescene.query import Model, Scene, SceneObject, ego_to_room
 from activescene.render.base import make_renderer
 from activescene.scene.world import COLOR_RGB, OBJECT_SIZE
 
-TRAJECTORY = (EVAL_FRAMES, EVAL_STEP)
+TRAJECTORY = (EVAL_FRAMES, EVAL_STRIDE)
 """Frames and step of the clip the model watches: the evaluation protocol's."""
 
 

@@ -3,7 +3,7 @@
 docs/evaluation.md and docs/active.md describe them; every default that means one of these uses it.
 """
 
-EVAL_FRAMES, EVAL_STEP = 18, 2
+EVAL_FRAMES, EVAL_STRIDE = 18, 2
 """The evaluation clip: 18 frames along +2 views from a seeded start (the thesis's)."""
 
 EPISODE_FRAMES = 14

@@ -28,7 +28,7 @@ from activescene.data.sensor import SensorNoise, parse_sensor
 from activescene.data.spec import DEPTH_SCALE, InputSpec
 from activescene.data.targets import clip_targets, frames_to_input, odometry, pixel_depths, pixel_labels, view_poses
 from activescene.errors import ConfigError, DatasetError
-from activescene.protocol import EVAL_FRAMES, EVAL_STEP
+from activescene.protocol import EVAL_FRAMES, EVAL_STRIDE
 
 ACTIONS = (-5, -2, -1, 0, 1, 2, 5)
 """Moves along the ring of views (docs/active.md)."""
@@ -76,8 +76,8 @@ def trajectory(
     return (start + np.concatenate([[0], np.cumsum(drawn)])) % num_views
 
 
-def fixed_trajectory(num_views: int, length: int, start: int, step: int) -> np.ndarray:
-    return (start + step * np.arange(length)) % num_views
+def fixed_trajectory(num_views: int, length: int, start: int, stride: int) -> np.ndarray:
+    return (start + stride * np.arange(length)) % num_views
 
 
 def make_clip(
@@ -107,7 +107,7 @@ def make_clip(
 class ClipDataset(Dataset):
     """Map-style clips: item ``(scene, clip_seed)`` is a pure function of that pair.
 
-    ``length`` frames per clip; ``fixed_step`` (e.g. 2) gives the evaluation
+    ``length`` frames per clip; ``fixed_stride`` (e.g. 2) gives the evaluation
     trajectory instead of random moves from ``moves`` (a ``trajectory`` of kind
     ``walk`` or ``sweep``); ``all_views`` gives every view in order (for active
     vision, where the moves are chosen online). ``spec``: the input of the model the clips are for
@@ -121,7 +121,7 @@ class ClipDataset(Dataset):
         length: int = 9,
         max_objects: int = 10,
         moves: tuple[int, ...] = ACTIONS,
-        fixed_step: int | None = None,
+        fixed_stride: int | None = None,
         spec: InputSpec | None = None,
         all_views: bool = False,
         trajectory: str = "walk",
@@ -137,7 +137,7 @@ class ClipDataset(Dataset):
         self.trajectory = trajectory
         self.all_views = all_views
         self.length, self.max_objects, self.moves = length, max_objects, moves
-        self.fixed_step = fixed_step
+        self.fixed_stride = fixed_stride
         self._tables: dict[tuple, np.ndarray] = {}  # trajectory lattice: each rig's move table
         starts = [*self.index.first.items(), ("", len(self.index))]
         for (path, first), (_, after) in zip(starts, starts[1:], strict=False):  # every path, before training
@@ -160,10 +160,10 @@ class ClipDataset(Dataset):
             from activescene.scene.lattice import lattice_walk
 
             views = lattice_walk(self._moves_of(record.meta), self.length, rng)
-        elif self.fixed_step is None:
+        elif self.fixed_stride is None:
             views = trajectory(V, self.length, rng, self.moves, self.trajectory)
         else:
-            views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_step)
+            views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_stride)
         spec = self.spec
         return make_clip(record, views, self.max_objects, rng, spec.depth_scale, self.sensor, spec.odometry_noise)
 
@@ -222,11 +222,11 @@ def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
 def evaluation_dataset(
     path: Path | str, max_objects: int, spec: InputSpec | None = None, sensor: SensorNoise | str | None = None
 ) -> ClipDataset:
-    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STEP`` from a seeded start (on a lattice
+    """docs/evaluation.md clips: ``EVAL_FRAMES`` frames along ``EVAL_STRIDE`` from a seeded start (on a lattice
     rig: a seeded walk on its moves, ``scene.lattice.lattice_walk``), for a model of input ``spec``
     (``ModelConfig.input_spec()``, checked against the part; None: any), seen through the ``sensor`` camera model
     (None: clean)."""
-    return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_step=EVAL_STEP, spec=spec, sensor=sensor)
+    return ClipDataset(path, EVAL_FRAMES, max_objects, fixed_stride=EVAL_STRIDE, spec=spec, sensor=sensor)
 
 
 def collate(items: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
