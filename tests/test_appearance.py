@@ -14,6 +14,7 @@ from activescene.render.appearance import (
     Appearance,
     AppearanceConfig,
     add_noise,
+    add_pixel_noise,
     draw,
     dress,
 )
@@ -34,7 +35,7 @@ def identity(objects: int, **changes) -> Appearance:
     """The plain look written as an appearance, with ``changes``."""
     plain = dict(sun=1.0, sun_colour=(1.0, 1.0, 1.0), ambient=1.0, sky=0.0, bounce=0.0, shadow_blur=1.0,
                  specular=1.0, shininess=1.0, exposure=1.0, gamma=1.0, object_albedo=((1.0, 1.0, 1.0),) * objects,
-                 room_albedo=(1.0, 1.0, 1.0), noise=0.0)  # fmt: skip
+                 room_albedo=(1.0, 1.0, 1.0), pixel_noise=0.0)  # fmt: skip
     return Appearance(**{**plain, **changes})
 
 
@@ -115,16 +116,30 @@ def test_each_value_does_what_it_says(gl_renderer, scene):
     assert 0 < changed.mean() < 0.25, "softer shadows change only the pixels near shadow edges"
 
 
-def test_noise_has_the_asked_spread_and_leaves_the_sky(gl_renderer, scene):
+def test_pixel_noise_is_the_readers_with_the_asked_spread_and_leaves_the_sky(gl_renderer, scene):
     plain = gl_renderer.render(scene)
-    noisy = gl_renderer.render(with_look(scene, identity(len(scene.objects), noise=8.0)))
+    look = with_look(scene, identity(len(scene.objects), pixel_noise=8.0))
+    rendered = gl_renderer.render(look)
+    assert np.array_equal(rendered.rgb, plain.rgb), "the renderer stores the noiseless image"
+    meta = look.to_dict()
+    noisy = add_pixel_noise(rendered.rgb, rendered.depth, meta, "x.json")
+    assert np.array_equal(noisy, add_pixel_noise(rendered.rgb, rendered.depth, meta, "x.json")), "seeded"
+    other = add_pixel_noise(rendered.rgb, rendered.depth, {**meta, "seed": meta["seed"] + 1}, "x.json")
+    assert not np.array_equal(noisy, other)
     hit = plain.depth > 0
-    diff = noisy.rgb.astype(float) - plain.rgb
+    diff = noisy.astype(float) - plain.rgb
     mid = hit[..., None] & (plain.rgb > 40) & (plain.rgb < 215)  # away from clipping at black and white
     assert abs(diff[mid].std() - 8.0) < 0.5 and abs(diff[mid].mean()) < 0.3
-    assert np.array_equal(noisy.rgb[~hit], plain.rgb[~hit])
+    assert np.array_equal(noisy[~hit], plain.rgb[~hit])
     rgb = np.full((1, 2, 2, 3), 100, np.uint8)
     assert np.array_equal(add_noise(rgb, np.ones((1, 2, 2), bool), 0.0, 1), rgb)
+    # A part written when the noise was stored records ``noise``, not ``pixel_noise``: read as it is.
+    legacy = {**meta, "appearance": {k if k != "pixel_noise" else "noise": v for k, v in meta["appearance"].items()}}
+    assert add_pixel_noise(rendered.rgb, rendered.depth, legacy, "x.json") is rendered.rgb
+    for bad in (-1.0, 100.0, "loud", True):
+        broken = {**meta, "appearance": {**meta["appearance"], "pixel_noise": bad}}
+        with pytest.raises(ConfigError, match=r"x\.json: appearance\.pixel_noise"):
+            add_pixel_noise(rendered.rgb, rendered.depth, broken, "x.json")
 
 
 @pytest.mark.parametrize(
@@ -132,7 +147,7 @@ def test_noise_has_the_asked_spread_and_leaves_the_sky(gl_renderer, scene):
     [
         ({"sun": (1.2, 0.8)}, "render.appearance.sun"),
         ({"exposure": (0.0, 1.0)}, "render.appearance.exposure"),
-        ({"noise": (0.0, 100.0)}, "render.appearance.noise"),
+        ({"pixel_noise": (0.0, 100.0)}, "render.appearance.pixel_noise"),
         ({"albedo": 0.9}, "render.appearance.albedo"),
         ({"gamma": (float("nan"), 1.0)}, "render.appearance.gamma"),
     ],
@@ -154,7 +169,7 @@ def test_only_opengl_randomises(scene):
 @pytest.mark.parametrize(
     "change, field",
     [
-        ({"noise": "loud"}, "noise"),
+        ({"pixel_noise": "loud"}, "pixel_noise"),
         ({"exposure": -1.0}, "exposure"),
         ({"gamma": 0.0}, "gamma"),
         ({"sun_colour": [1.0, 1.0]}, "sun_colour"),
@@ -167,7 +182,7 @@ def test_a_scene_with_a_bad_appearance_names_the_field(gl_renderer, scene, chang
     with pytest.raises(ConfigError, match=rf"scene {scene.id}\.appearance\.{field}"):
         gl_renderer.render(dataclasses.replace(scene, appearance=record))
     missing = draw(RANDOMISED, scene.seed, len(scene.objects)).to_dict()
-    del missing["noise"]
+    del missing["pixel_noise"]
     with pytest.raises(ConfigError, match=rf"scene {scene.id}\.appearance: expected the fields"):
         gl_renderer.render(dataclasses.replace(scene, appearance=missing))
 
@@ -190,4 +205,16 @@ def test_a_randomised_part_holds_the_plain_parts_scenes_with_their_looks(tmp_pat
         assert a.meta["objects"] == p.meta["objects"] and a.meta["views"] == p.meta["views"]
         assert np.array_equal(a.depth, p.depth) and np.array_equal(a.mask, p.mask)
         assert not np.array_equal(a.rgb, p.rgb) and np.array_equal(a.rgb, b.rgb)
-    assert parts["looks"][0].meta["generator"]["config"]["render"]["appearance"]["noise"] == list(RANDOMISED.noise)
+    looks = parts["looks"][0].meta["generator"]["config"]["render"]["appearance"]
+    assert looks["pixel_noise"] == list(RANDOMISED.pixel_noise)
+    # The shard stores the noiseless image; what is read is it plus the scene's own noise.
+    from activescene.data.codec import _decode_png
+    from activescene.data.read import iter_checked, list_shards
+
+    shard = list_shards(part_dir(tmp_path / "looks", "occluded", "val"))[0]
+    key, files = next(iter_checked(shard))
+    record = parts["looks"][0]
+    assert key == record.key and record.meta["appearance"]["pixel_noise"] > 0
+    stored = _decode_png(files["rgb.png"], key).reshape(record.rgb.shape)
+    assert not np.array_equal(stored, record.rgb)
+    assert np.array_equal(add_pixel_noise(stored, record.depth, record.meta, key), record.rgb)

@@ -4,7 +4,8 @@ A sample is four files sharing the scene id as key:
 
 - ``KEY.json``: the scene-v1 JSON, with ``views`` and an ``arrays`` entry that
   says how each array is stored;
-- ``KEY.rgb.png``: the V views stacked vertically, (V * H, W, 3) 8-bit;
+- ``KEY.rgb.png``: the V views stacked vertically, (V * H, W, 3) 8-bit (a
+  randomised look's pixel noise is added when it is read, not stored);
 - ``KEY.depth.png``: (V * H, W) 16-bit grey, depth in units of 0.1 mm (the
   convention of RGB-D datasets such as TUM's, finer: quantisation error at
   most 0.05 mm, range up to 6.5535 m, 0 = no hit);
@@ -25,7 +26,8 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from activescene.errors import DatasetError
+from activescene.errors import ConfigError, DatasetError
+from activescene.render.appearance import add_pixel_noise
 
 DEPTH_SCALE = 1e-4
 """Metres per unit of the 16-bit depth PNG."""
@@ -133,11 +135,16 @@ def decode_sample(key: str, files: dict[str, bytes], source: str = "") -> SceneR
                 f"{where}.{name}.png: expected {np.dtype(dtype).name} of {shape}, got {image.dtype} of {image.shape}"
             )
         arrays[name] = image.reshape(shape)
+    depth = dequantize_depth(arrays["depth"])
+    try:  # a randomised look's pixel noise is drawn here, not stored (render/appearance.py)
+        rgb = add_pixel_noise(arrays["rgb"], depth, meta, f"{where}.json")
+    except ConfigError as exc:
+        raise DatasetError(str(exc)) from exc
     return SceneRecord(
         key=key,
         meta=meta,
-        rgb=arrays["rgb"],
-        depth=dequantize_depth(arrays["depth"]),
+        rgb=rgb,
+        depth=depth,
         mask=arrays["mask"],
         source=source,
     )

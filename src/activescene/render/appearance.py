@@ -7,6 +7,11 @@ objects, cameras and every other draw of the scene are the plain dataset's, only
 seed gives the same bytes. The values drawn are the scene's ``appearance`` entry in its JSON (``Appearance``),
 and the renderer reads them from there. The defaults fix every value at the plain look, which is then drawn by
 the plain shader, unchanged to the bit.
+
+Pixel noise is the one value the renderer does not draw: the PNGs hold the noiseless image and the reader adds
+the scene's noise (``add_pixel_noise``, called by ``activescene.data.codec.decode_sample``), seeded by the
+scene, so every reader sees the same noisy pixels and a part is a third of the bytes and twice as fast to write
+(a PNG of noise compresses badly; docs/renderers.md, "Appearance").
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from activescene.scene.types import Scene
 
 APPEARANCE_STREAM = 2
 """Seed-sequence word of a scene's appearance draws (``[seed, APPEARANCE_STREAM]``), apart from its other draws;
-its pixel noise comes from ``[seed, APPEARANCE_STREAM, 1]``."""
+its pixel noise, added when the scene is read, comes from ``[seed, APPEARANCE_STREAM, 1]``."""
 
 Range = tuple[float, float]
 
@@ -61,11 +66,13 @@ class AppearanceConfig:
     albedo: float = 0.0
     """Largest relative change of each colour channel of each object's albedo (0.1: red stays red), and of the
     room's and the boxes' (one change for all of them)."""
-    noise: Range = (0.0, 0.0)
+    pixel_noise: Range = (0.0, 0.0)
     """Pixel noise: the standard deviation, in 8-bit levels, of Gaussian noise on each channel of each pixel
-    that sees a surface (the sky stays clean, as in Cycles)."""
+    that sees a surface (the sky stays clean, as in Cycles); added by the reader, not stored."""
 
-    RANGES = ("sun", "ambient", "sky", "bounce", "shadow_blur", "specular", "shininess", "exposure", "gamma", "noise")
+    RANGES = (
+        "sun", "ambient", "sky", "bounce", "shadow_blur", "specular", "shininess", "exposure", "gamma", "pixel_noise",
+    )  # fmt: skip
 
     @property
     def randomised(self) -> bool:
@@ -86,8 +93,8 @@ class AppearanceConfig:
                 raise ConfigError(f"render.appearance.{name}: must lie in 0..{top}, got {getattr(self, name)}")
         if self.shadow_blur[1] > 8.0:
             raise ConfigError(f"render.appearance.shadow_blur: at most 8 texels, got {self.shadow_blur}")
-        if self.noise[1] > 64.0:
-            raise ConfigError(f"render.appearance.noise: at most 64 levels, got {self.noise}")
+        if self.pixel_noise[1] > 64.0:
+            raise ConfigError(f"render.appearance.pixel_noise: at most 64 levels, got {self.pixel_noise}")
 
 
 RANDOMISED = AppearanceConfig(
@@ -102,7 +109,7 @@ RANDOMISED = AppearanceConfig(
     exposure=(0.8, 1.3),
     gamma=(0.85, 1.15),
     albedo=0.1,
-    noise=(0.0, 12.0),
+    pixel_noise=(0.0, 12.0),
 )
 """``generate --appearance randomised``: the ranges ``cpu-small-looks`` was fine-tuned with (docs/renderers.md,
 "Appearance"), set from what OpenGL and Cycles differ in and checked on the Cycles val part, not tuned there."""
@@ -129,7 +136,8 @@ class Appearance:
     """One gain per colour channel of each object, in the order of ``scene.objects``."""
     room_albedo: tuple[float, float, float]
     """One gain per colour channel of the walls, the floor and the boxes."""
-    noise: float
+    pixel_noise: float
+    """Added by the reader (``add_pixel_noise``), not by the renderer."""
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
@@ -199,7 +207,7 @@ def draw(config: AppearanceConfig, seed: int, num_objects: int) -> Appearance:
         gamma=gamma,
         object_albedo=tuple(tuple(float(x) for x in row) for row in gains[:num_objects]),
         room_albedo=tuple(float(x) for x in gains[num_objects]),
-        noise=uniform("noise"),
+        pixel_noise=uniform("pixel_noise"),
     )
 
 
@@ -231,9 +239,27 @@ def add_noise(rgb: np.ndarray, hit: np.ndarray, sigma: float, seed: int) -> np.n
     if sigma <= 0.0:
         return rgb
     rng = np.random.default_rng([seed, APPEARANCE_STREAM, 1])
-    noise = rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(sigma)
-    noisy = np.clip(np.rint(rgb.astype(np.float32) + noise), 0, 255).astype(np.uint8)
-    return np.where(hit[..., None], noisy, rgb)
+    noise = rng.standard_normal(rgb.shape, dtype=np.float32)
+    noise *= np.float32(sigma)
+    noise += rgb
+    np.rint(noise, out=noise)
+    np.clip(noise, 0, 255, out=noise)
+    return np.where(hit[..., None], noise.astype(np.uint8), rgb)
+
+
+def add_pixel_noise(rgb: np.ndarray, depth: np.ndarray, meta: dict[str, Any], where: str) -> np.ndarray:
+    """A read scene's (V, H, W, 3) ``rgb`` with the pixel noise its JSON ``meta`` asks for (``appearance``'s
+    ``pixel_noise``, on the pixels of ``depth`` > 0), or ``rgb`` itself. A part written before the noise moved to
+    the reader has its noise in the PNGs and the field ``noise`` instead: it is read as stored."""
+    look = meta.get("appearance")
+    if not isinstance(look, dict) or "pixel_noise" not in look:
+        return rgb
+    sigma, seed = look["pixel_noise"], meta.get("seed")
+    if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not 0.0 <= sigma <= 64.0:
+        raise ConfigError(f"{where}: appearance.pixel_noise must be a number of levels in 0..64, got {sigma!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{where}: the scene's seed must be a whole number, not negative, got {seed!r}")
+    return add_noise(rgb, depth > 0, float(sigma), seed)
 
 
 def _plain(value: Any) -> Any:

@@ -9,8 +9,8 @@ programs are in ``render/shaders.py``):
 
 - colour (RGBA8): Blinn-Phong under a sun with a shadow map, weak ambient,
   converted to sRGB in the shader (a scene of randomised appearance adds its
-  sky and floor light, exposure and gamma there, its albedo gains to the mesh
-  and its pixel noise after; ``render/appearance.py``);
+  sky and floor light, exposure and gamma there and its albedo gains to the
+  mesh; its pixel noise is added when the scene is read, ``render/appearance.py``);
 - RG32F: planar camera depth (metres) and the instance id;
 - for visible fractions, a second pass draws only the objects, without depth
   test, with MAX blending into one channel per object, so each channel holds
@@ -25,7 +25,7 @@ import math
 import moderngl
 import numpy as np
 
-from activescene.render.appearance import Appearance, add_noise, scene_appearance
+from activescene.render.appearance import Appearance, scene_appearance
 from activescene.render.base import RenderConfig, RenderOutput
 from activescene.render.geometry import TriangleMesh, scene_mesh
 from activescene.render.shaders import COVERAGE, EMPTY_FRAGMENT, SHADE, SHADOW_VERTEX, VERTEX
@@ -232,8 +232,6 @@ class OpenGLRenderer:
         for vao in (shade_vao, cover_vao, shadow_vao):
             vao.release()
         vbo.release()
-        if look is not None:
-            rgb = add_noise(rgb, depth > 0, look.noise, scene.seed)
         return RenderOutput(rgb=rgb, depth=depth, mask=mask, solo_pixels=solo)
 
     def _set_look(self, shade: moderngl.Program, look: Appearance, scene: Scene) -> None:
