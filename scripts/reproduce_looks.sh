@@ -7,7 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
-R=results/renderers
+R=results/renderers/looks
 RUN=${RUN:-runs/cpu-small-looks}
 
 # Training data: the first 2,000 scenes of each of cpu-small's train parts, each drawn with its own look, and 100
@@ -35,11 +35,12 @@ for seed in 7 53; do  # 7: also the ring's fresh seed (reproduce_cpu_small_activ
     .venv-blender/bin/activescene generate --out data/renderers/cycles-seed$seed --part test --scenes 100 \
         --seed $seed --renderer blender --workers 2 "${common[@]}"
     for model in cpu-small "$RUN"; do
-        tag=$([ "$model" = cpu-small ] && echo plain || echo looks)
+        # cpu-small's beside the gap's own (results/renderers/test-seed*-plain), the new model's with its others
+        OUT=$([ "$model" = cpu-small ] && echo results/renderers/test-seed$seed-plain || echo $R/test-seed$seed-looks)
         $A evaluate "$model" --data data/renderers/cycles-seed$seed/occluded/test \
-            --against data/renderers/opengl-seed$seed/occluded/test --out "$R/test-seed$seed-$tag" --quiet | tail -12
+            --against data/renderers/opengl-seed$seed/occluded/test --out "$OUT" --quiet | tail -12
     done
 done
 $A generate-suite --out data/cpu-small --resolution 64 --train 100 --val 500 --test 1000 --workers 2 --quiet
-$A evaluate "$RUN" --data data/cpu-small --out results/cpu-small-looks --quiet
+$A evaluate "$RUN" --data data/cpu-small --out $R/opengl-test --quiet
 $A bundle "$RUN" --name cpu-small-looks --force --command "bash scripts/reproduce_looks.sh"

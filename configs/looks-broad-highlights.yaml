@@ -1,0 +1,23 @@
+# A randomised look tried on the Cycles val part and not kept (docs/experiments.md, section 8, "Two more
+# randomisations"): the bundled randomisation (render/appearance.py RANDOMISED) with highlights as broad as
+# Cycles' roughness 0.45 (a Phong exponent of about 8) among the narrow ones: shininess gains 0.15 to 2
+# (exponents 5 to 64) instead of 0.5 to 2. A generate --config file:
+#   activescene generate-suite --out data/looks-v2 --config configs/looks-broad-highlights.yaml --resolution 64 \
+#       --train 2000 --val 100 --test 0 --workers 2
+#   activescene train --config configs/cpu-small-looks.yaml --out runs/cpu-small-looks-v2 \
+#       'train.train_data=[data/looks-v2/clear/train, data/looks-v2/occluded/train]' \
+#       'train.val_data=[data/looks-v2/clear/val, data/looks-v2/occluded/val]'
+render:
+  appearance:
+    sun: [0.8, 1.3]
+    sun_tint: 0.1
+    ambient: [0.6, 1.4]
+    sky: [0.0, 0.6]
+    bounce: [0.0, 0.3]
+    shadow_blur: [1.0, 4.0]
+    specular: [0.0, 1.5]
+    shininess: [0.15, 2.0]
+    exposure: [0.8, 1.3]
+    gamma: [0.85, 1.15]
+    albedo: 0.1
+    pixel_noise: [0.0, 12.0]
