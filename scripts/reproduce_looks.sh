@@ -3,7 +3,8 @@
 # docs/renderers.md "Appearance"), chosen on the Cycles val part and read once on the test parts
 # (docs/evaluation.md, "Another renderer"). Run scripts/renderer_gap.sh first: it makes the Cycles and OpenGL
 # renderings of the same val and test scenes this reads. About 15 minutes of data, 40 of training (one thread)
-# and 40 of rendering and evaluation on 2 cores.
+# and 40 of rendering and evaluation on 2 cores; then the measured option of Cycles scenes in the training data
+# (about 30 minutes more).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
@@ -44,3 +45,20 @@ done
 $A generate-suite --out data/cpu-small --resolution 64 --train 100 --val 500 --test 1000 --workers 2 --quiet
 $A evaluate "$RUN" --data data/cpu-small --out $R/opengl-test --quiet
 $A bundle "$RUN" --name cpu-small-looks --force --command "bash scripts/reproduce_looks.sh"
+
+# The measured option beside the randomisation: 200 Cycles renders of occluded train scenes in the same
+# fine-tuning's data (configs/cpu-small-looks-cycles.yaml; about 10 minutes of Cycles and 16 of training), read
+# on val, then once on the test part, each against cpu-small-looks on the same clips (not bundled: the issue's fix
+# is the fast renderer's, and this says how much a few Cycles scenes add to it).
+L=results/renderers/looks-cycles
+.venv-blender/bin/activescene generate --out data/renderers/cycles --part train --scenes 200 --renderer blender \
+    --workers 2 "${common[@]}"
+$A train --config configs/cpu-small-looks-cycles.yaml --out runs/cpu-small-looks-cycles
+for part in val test; do
+    $A evaluate runs/cpu-small-looks-cycles --data data/renderers/cycles/occluded/$part \
+        --against data/renderers/opengl/occluded/$part --out $L/$part-looks-cycles --quiet | tail -12
+    for look in cycles opengl; do
+        $A evaluate runs/cpu-small-looks-cycles "$RUN" --paired --data data/renderers/$look/occluded/$part \
+            --out $L/$part-vs-looks-$look --quiet | tail -12
+    done
+done

@@ -1,0 +1,9 @@
+# cpu-small-looks with Cycles images in its training data: the same fine-tuning (1,000 updates from cpu-small on
+# the randomised looks) with 200 Cycles renders of occluded train scenes beside the 4,000 randomised ones (clips
+# drawn uniformly over the scenes, so about 1 in 21 is a Cycles clip). The measured option beside the
+# randomisation (docs/evaluation.md, "Another renderer"): how much do a few Cycles scenes buy? Its data:
+#   .venv-blender/bin/activescene generate --out data/renderers/cycles --part train --scenes 200 \
+#       --renderer blender --workers 2 --split occluded --resolution 64
+extends: cpu-small-looks.yaml
+train:
+  train_data: [data/looks/clear/train, data/looks/occluded/train, data/renderers/cycles/occluded/train]
