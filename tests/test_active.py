@@ -187,6 +187,32 @@ def test_continuous_environment_renders_views_on_the_fly(tiny_data, q_model):
     env.close()
 
 
+def test_continuous_environment_adds_a_randomised_looks_pixel_noise_frame_by_frame(tmp_path, q_model):
+    """The reader adds a randomised look's pixel noise to stored views; a view rendered on the fly gets it too, at
+    the stored view's pose the same view plus noise of its own, and each frame's noise is its own."""
+    import dataclasses
+
+    from activescene.data.generate import generate
+    from activescene.render.appearance import RANDOMISED
+    from conftest import tiny_dataset_config
+
+    config = tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4)
+    config = dataclasses.replace(config, render=dataclasses.replace(config.render, appearance=RANDOMISED))
+    generate(tmp_path, "clear", "train", 2, config, base_seed=1, progress=False)
+    env = ActiveViewContinuousEnv(tmp_path / "clear" / "train", q_model, frames=3, render_mode="rgb_array")
+    meta = env.index.read(1).meta
+    assert meta["appearance"]["pixel_noise"] > 1.0
+    stored = env.index.read(1).rgb[2]  # as read: with the noise
+    env.reset(seed=0, options={"scene": 1, "azimuth_deg": meta["views"][2]["azimuth_deg"]})
+    first = env.render().astype(int)
+    hit = env.index.read(1).depth[2] > 0
+    assert 0 < np.abs(first - stored)[hit].mean() < 3 * meta["appearance"]["pixel_noise"]
+    assert np.abs(first - stored)[~hit].max() <= 2, "the sky stays clean"
+    env.step(np.array([0.0], np.float32))  # no turn: the same view, another frame
+    assert not np.array_equal(env.render(), first), "each frame draws its own noise"
+    env.close()
+
+
 def test_continuous_environment_tells_an_odometry_model_the_motion(tiny_data):
     """A model that places its frames by odometry (as cpu-small-free, scan matching included) drives the free rig:
     ``info["motion"]`` is the move's true motion with the model's 5% error (exact where the move has none), and

@@ -142,6 +142,24 @@ def test_pixel_noise_is_the_readers_with_the_asked_spread_and_leaves_the_sky(gl_
             add_pixel_noise(rendered.rgb, rendered.depth, broken, "x.json")
 
 
+def test_a_manifest_of_stored_noise_still_reads_and_both_names_are_refused():
+    from activescene.config import from_dict
+
+    legacy = {**{k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(RANDOMISED).items()}}
+    legacy["noise"] = legacy.pop("pixel_noise")
+    assert from_dict(AppearanceConfig, legacy, "render.appearance") == RANDOMISED
+    with pytest.raises(ConfigError, match=r"render\.appearance: both noise and pixel_noise"):
+        from_dict(AppearanceConfig, {**legacy, "pixel_noise": [0.0, 1.0]}, "render.appearance")
+    meta = {"seed": 3, "appearance": {"noise": 4.0, "pixel_noise": 4.0}}
+    with pytest.raises(ConfigError, match="both noise .* and pixel_noise"):
+        add_pixel_noise(np.zeros((1, 2, 2, 3), np.uint8), np.ones((1, 2, 2)), meta, "x.json")
+    rgb = np.full((1, 2, 2, 3), 100, np.uint8)
+    numpy_typed = {"seed": np.int64(3), "appearance": {"pixel_noise": np.float32(4.0)}}
+    plain_typed = {"seed": 3, "appearance": {"pixel_noise": 4.0}}
+    assert np.array_equal(add_pixel_noise(rgb, np.ones((1, 2, 2)), numpy_typed, "x"),
+                          add_pixel_noise(rgb, np.ones((1, 2, 2)), plain_typed, "x"))  # fmt: skip
+
+
 @pytest.mark.parametrize(
     "changes, field",
     [

@@ -57,6 +57,12 @@ def from_dict(cls: type[T], data: dict[str, Any] | None, path: str = "") -> T:
         raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    aliases = getattr(cls, "ALIASES", {})  # old names that still mean the same thing (the files they are in are read)
+    for old, new in aliases.items():
+        if old in data:
+            if new in data:
+                raise ConfigError(f"{where}: both {old} and {new}, which is its newer name; keep one")
+            data = {(new if k == old else k): v for k, v in data.items()}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         renamed = getattr(cls, "RENAMED", {})  # old names a config of an earlier version may still use

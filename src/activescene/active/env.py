@@ -52,6 +52,7 @@ from activescene.data.index import SceneIndex
 from activescene.errors import ConfigError
 from activescene.models.model import SceneModel
 from activescene.protocol import EPISODE_FRAMES
+from activescene.render.appearance import add_pixel_noise
 
 
 class _ActiveViewBase(gym.Env):
@@ -329,8 +330,10 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         scene = dataclasses.replace(self.scene, camera=rig)
         out = self._renderer.render(scene)
         meta = {**self._record.meta, "views": view_annotations(scene, out)}
-        record = SceneRecord(self._record.key, meta, out.rgb, out.depth, out.mask)
-        self._rgb = out.rgb[0]
+        # A randomised look's pixel noise, as a reader adds it to stored views; each frame draws its own.
+        rgb = add_pixel_noise(out.rgb, out.depth, meta, self._record.key, frame=self._episode.t)
+        record = SceneRecord(self._record.key, meta, rgb, out.depth, out.mask)
+        self._rgb = rgb[0]
         return view_clip(record, 0, self.model, self.np_random, self.core.lean)
 
     def close(self):

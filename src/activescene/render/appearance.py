@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -69,6 +70,9 @@ class AppearanceConfig:
     pixel_noise: Range = (0.0, 0.0)
     """Pixel noise: the standard deviation, in 8-bit levels, of Gaussian noise on each channel of each pixel
     that sees a surface (the sky stays clean, as in Cycles); added by the reader, not stored."""
+
+    ALIASES: ClassVar[dict[str, str]] = {"noise": "pixel_noise"}
+    """Parts written when the renderer stored the noise name the range ``noise``; their manifests still read."""
 
     RANGES = (
         "sun", "ambient", "sky", "bounce", "shadow_blur", "specular", "shininess", "exposure", "gamma", "pixel_noise",
@@ -234,11 +238,12 @@ def refuse_appearance(scene: Scene, backend: str) -> None:
         )
 
 
-def add_noise(rgb: np.ndarray, hit: np.ndarray, sigma: float, seed: int) -> np.ndarray:
-    """(V, H, W, 3) uint8 ``rgb`` with Gaussian noise of ``sigma`` levels where ``hit`` (V, H, W); the sky is kept."""
+def add_noise(rgb: np.ndarray, hit: np.ndarray, sigma: float, seed: int, frame: int | None = None) -> np.ndarray:
+    """(V, H, W, 3) uint8 ``rgb`` with Gaussian noise of ``sigma`` levels where ``hit`` (V, H, W); the sky is kept.
+    ``frame``: a frame rendered on the fly (the continuous environments), whose noise is its own."""
     if sigma <= 0.0:
         return rgb
-    rng = np.random.default_rng([seed, APPEARANCE_STREAM, 1])
+    rng = np.random.default_rng([seed, APPEARANCE_STREAM, 1] + ([] if frame is None else [frame]))
     noise = rng.standard_normal(rgb.shape, dtype=np.float32)
     noise *= np.float32(sigma)
     noise += rgb
@@ -247,19 +252,27 @@ def add_noise(rgb: np.ndarray, hit: np.ndarray, sigma: float, seed: int) -> np.n
     return np.where(hit[..., None], noise.astype(np.uint8), rgb)
 
 
-def add_pixel_noise(rgb: np.ndarray, depth: np.ndarray, meta: dict[str, Any], where: str) -> np.ndarray:
+def add_pixel_noise(
+    rgb: np.ndarray, depth: np.ndarray, meta: dict[str, Any], where: str, frame: int | None = None
+) -> np.ndarray:
     """A read scene's (V, H, W, 3) ``rgb`` with the pixel noise its JSON ``meta`` asks for (``appearance``'s
     ``pixel_noise``, on the pixels of ``depth`` > 0), or ``rgb`` itself. A part written before the noise moved to
-    the reader has its noise in the PNGs and the field ``noise`` instead: it is read as stored."""
+    the reader has its noise in the PNGs and the field ``noise`` instead: it is read as stored. ``frame``: the
+    index of a frame rendered on the fly (``add_noise``)."""
+    if not isinstance(meta, dict):
+        raise ConfigError(f"{where}: expected the scene's JSON object, got {type(meta).__name__}")
     look = meta.get("appearance")
     if not isinstance(look, dict) or "pixel_noise" not in look:
         return rgb
+    if "noise" in look:
+        raise ConfigError(f"{where}: appearance has both noise (stored in the PNGs) and pixel_noise (added on "
+                          "reading); a scene has one")  # fmt: skip
     sigma, seed = look["pixel_noise"], meta.get("seed")
-    if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not 0.0 <= sigma <= 64.0:
-        raise ConfigError(f"{where}: appearance.pixel_noise must be a number of levels in 0..64, got {sigma!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"{where}: the scene's seed must be a whole number, not negative, got {seed!r}")
-    return add_noise(rgb, depth > 0, float(sigma), seed)
+    if isinstance(sigma, bool) or not isinstance(sigma, numbers.Real) or not 0.0 <= float(sigma) <= 64.0:
+        raise ConfigError(f"{where}: appearance.pixel_noise must be a number of levels in 0..64, got {sigma!r:.60}")
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or int(seed) < 0:
+        raise ConfigError(f"{where}: the scene's seed must be a whole number, not negative, got {seed!r:.60}")
+    return add_noise(rgb, depth > 0, float(sigma), int(seed), frame)
 
 
 def _plain(value: Any) -> Any:
