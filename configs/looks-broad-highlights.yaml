@@ -1,12 +1,14 @@
 # A randomised look tried on the Cycles val part and not kept (docs/experiments.md, section 8, "Two more
 # randomisations"): the bundled randomisation (render/appearance.py RANDOMISED) with highlights as broad as
 # Cycles' roughness 0.45 (a Phong exponent of about 8) among the narrow ones: shininess gains 0.15 to 2
-# (exponents 5 to 64) instead of 0.5 to 2. A generate --config file:
-#   activescene generate-suite --out data/looks-v2 --config configs/looks-broad-highlights.yaml --resolution 64 \
+# (exponents 5 to 64) instead of 0.5 to 2. A generate --config file; the whole recipe, evaluation included, is
+# VARIANTS=1 bash scripts/reproduce_looks.sh (the runs measured were trained from this data while it lay at
+# data/looks, so their config.json names that folder):
+#   activescene generate-suite --out data/looks-broad-highlights --config configs/looks-broad-highlights.yaml --resolution 64 \
 #       --train 2000 --val 100 --test 0 --workers 2
-#   activescene train --config configs/cpu-small-looks.yaml --out runs/cpu-small-looks-v2 \
-#       'train.train_data=[data/looks-v2/clear/train, data/looks-v2/occluded/train]' \
-#       'train.val_data=[data/looks-v2/clear/val, data/looks-v2/occluded/val]'
+#   activescene train --config configs/cpu-small-looks.yaml --out runs/cpu-small-looks-broad-highlights \
+#       'train.train_data=[data/looks-broad-highlights/clear/train, data/looks-broad-highlights/occluded/train]' \
+#       'train.val_data=[data/looks-broad-highlights/clear/val, data/looks-broad-highlights/occluded/val]'
 render:
   appearance:
     sun: [0.8, 1.3]

@@ -32,6 +32,11 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, help="also write the tables to this Markdown file")
     a = ap.parse_args()
+    if a.out is not None and a.out.is_dir():
+        sys.exit(f"--out {a.out}: is a folder; name a .md file")
+    missing = [r for r in a.results if not Path(r).is_dir()]
+    if missing:
+        sys.exit(f"no such result folder: {', '.join(missing)}")
     curves: dict[str, np.ndarray] = {}
     spls: dict[str, np.ndarray] = {}  # per-episode SPL (seek results written since evaluate-active keeps it)
     key = None
@@ -77,7 +82,8 @@ def main() -> int:
     sys.stdout.write(text)
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        command = f"python scripts/active_paired.py {' '.join(a.results)} --reference {a.reference}"
+        command = (f"python scripts/active_paired.py {' '.join(a.results)} --reference {a.reference} "
+                   f"--bootstrap {a.bootstrap} --seed {a.seed}")  # fmt: skip
         a.out.write_text(f"<!-- {command} -->\n{text}")
     return 0
 

@@ -24,6 +24,7 @@ val-only probes (docs/experiments.md, section 8), a minute each on 2 cores.
 from __future__ import annotations
 
 import argparse
+import sys
 from itertools import islice
 
 import numpy as np
@@ -31,7 +32,8 @@ import torch
 from torch.utils.data import DataLoader
 
 from activescene.data.clips import collate, evaluation_dataset, evaluation_items
-from activescene.data.read import read_scenes
+from activescene.data.read import check_part, read_scenes
+from activescene.errors import ActivesceneError
 from activescene.models.io import load
 from activescene.models.model import last_step
 from activescene.render.appearance import AppearanceConfig, dress
@@ -154,6 +156,12 @@ def fit(args: argparse.Namespace) -> None:
         r.close()
 
 
+def positive(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of scenes, at least 1, got {text!r}")
+    return int(text)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     verbs = parser.add_subparsers(dest="verb", required=True)
@@ -163,15 +171,20 @@ def main() -> None:
     p.set_defaults(run=confusion)
     p = verbs.add_parser("contrast", help="how each part's rendering shades the objects")
     p.add_argument("parts", nargs="+")
-    p.add_argument("--scenes", type=int, default=60)
+    p.add_argument("--scenes", type=positive, default=60)
     p.set_defaults(run=contrast)
     p = verbs.add_parser("fit", help="another renderer's images as a sum of the OpenGL look's light terms")
     p.add_argument("part")
-    p.add_argument("--scenes", type=int, default=40)
+    p.add_argument("--scenes", type=positive, default=40)
     p.set_defaults(run=fit)
     args = parser.parse_args()
     torch.set_num_threads(2)
-    args.run(args)
+    try:
+        for part in getattr(args, "parts", None) or [args.part]:
+            check_part(part, ("train", "val", "test"), "part")
+        args.run(args)
+    except ActivesceneError as exc:
+        sys.exit(f"renderer_looks_probe: {exc}")
 
 
 if __name__ == "__main__":

@@ -36,3 +36,5 @@ for head in slots cells train-20-slots train-20-program; do
     one_table results/few-shot/val/$head/*.md > results/few-shot/val/$head.md
 done
 one_table results/few-shot/train-20-program/*.md > results/few-shot/train-20-program.md
+# The tasks answered from cpu-small's own listed objects, no training (docs/query.md; 100 val scenes, seconds).
+.venv/bin/python scripts/tasks_from_answers.py --data data/cpu-small/occluded/val > results/few-shot/val/tasks-from-answers.md

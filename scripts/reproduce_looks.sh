@@ -62,3 +62,35 @@ for part in val test; do
             --out $L/$part-vs-looks-$look --quiet | tail -12
     done
 done
+
+# What cpu-small-looks still misreads on Cycles val, and how the renderings shade the objects (val only;
+# docs/experiments.md, section 8; a few minutes).
+P=results/renderers/looks-probe
+mkdir -p $P
+probe=".venv/bin/python scripts/renderer_looks_probe.py"
+$probe confusion "$RUN" data/renderers/opengl/occluded/val data/renderers/cycles/occluded/val > $P/confusion-val-looks.md
+$probe fit data/renderers/cycles-denoised/occluded/val > $P/fit-cycles-denoised-val.md
+$probe fit data/renderers/cycles/occluded/val > $P/fit-cycles-val.md
+$probe fit data/renderers/opengl/occluded/val --scenes 20 > $P/fit-opengl-val.md
+
+# Two more randomisations aimed at what the probe found, each trained as cpu-small-looks and read on the Cycles val
+# part only (VARIANTS=1; about 25 minutes each).
+if [ "${VARIANTS:-0}" = 1 ]; then
+    parts=(data/renderers/opengl/occluded/val data/looks/occluded/val)
+    for name in broad-highlights fitted-light; do
+        $A generate-suite --out data/looks-$name --config configs/looks-$name.yaml --resolution 64 --train 2000 \
+            --val 100 --test 0 --workers 2 --quiet
+        $A train --config configs/cpu-small-looks.yaml --out runs/cpu-small-looks-$name \
+            "train.train_data=[data/looks-$name/clear/train, data/looks-$name/occluded/train]" \
+            "train.val_data=[data/looks-$name/clear/val, data/looks-$name/occluded/val]"
+        $A evaluate runs/cpu-small-looks-$name --data data/renderers/cycles/occluded/val \
+            --against data/renderers/opengl/occluded/val --out results/renderers/looks-$name/val-looks --quiet
+        $A evaluate runs/cpu-small-looks-$name "$RUN" --paired --data data/renderers/cycles/occluded/val \
+            --out results/renderers/looks-$name/val-vs-looks-cycles --quiet
+        parts+=(data/looks-$name/occluded/val)
+    done
+    $probe confusion runs/cpu-small-looks-broad-highlights data/renderers/opengl/occluded/val \
+        data/renderers/cycles/occluded/val > $P/confusion-val-looks-broad-highlights.md
+    $probe contrast "${parts[@]}" data/renderers/cycles/occluded/val data/renderers/cycles-denoised/occluded/val \
+        > $P/contrast-val.md
+fi

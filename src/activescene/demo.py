@@ -29,7 +29,7 @@ from activescene.render.base import make_renderer
 from activescene.scene.world import COLOR_RGB, OBJECT_SIZE
 
 TRAJECTORY = (EVAL_FRAMES, EVAL_STRIDE)
-"""Frames and step of the clip the model watches: the evaluation protocol's."""
+"""Frames and stride of the clip the model watches: the evaluation protocol's."""
 
 
 def fresh_scene(resolution: int, seed: int | None = None, split: str = "occluded") -> SceneRecord:
@@ -47,9 +47,9 @@ def fresh_scene(resolution: int, seed: int | None = None, split: str = "occluded
 
 
 def trajectory_views(record: SceneRecord, start: int = 0) -> list[int]:
-    frames, step = TRAJECTORY
+    frames, stride = TRAJECTORY
     V = record.rgb.shape[0]
-    return [(start + step * i) % V for i in range(frames)]
+    return [(start + stride * i) % V for i in range(frames)]
 
 
 @dataclass
