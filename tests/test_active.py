@@ -238,6 +238,8 @@ def test_continuous_environment_tells_an_odometry_model_the_motion(tiny_data):
         whole = model.embed(torch.from_numpy(np.stack(frames))[None], torch.tensor(motions, dtype=torch.float32)[None])
     torch.testing.assert_close(torch.from_numpy(np.stack(embs)), whole[0], atol=1e-4, rtol=1e-4)
     ring = ActiveViewContinuousEnv(data, model, frames=2)
+    with pytest.raises(ConfigError, match=r"options\['pose'\]: the ring rig keeps its ring"):
+        ring.reset(seed=0, options={"scene": 0, "pose": (1.0, 0.0, 180.0)})
     ring.reset(seed=0, options={"scene": 0, "azimuth_deg": 0.0})
     _, _, _, _, info = ring.step(np.array([0.5], np.float32))  # 25 degrees along the ring, turning to the centre
     assert info["motion"][2] == pytest.approx(np.radians(25.0), rel=0.25)

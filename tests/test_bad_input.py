@@ -349,6 +349,9 @@ CASES: dict[str, Case] = {
         files={"x.png/keep": ""},
     ),  # fmt: skip
     "show not a tar": Case(["show", "{file}"], "not a .tar shard"),
+    "show out in proc": Case(
+        ["show", "{data}", "--out", "/proc/x.png", "--scene", "clear-train-000000"], "--out /proc/x.png: cannot"
+    ),  # fmt: skip
     # train: configs and overrides
     "train config missing": Case(["train", "--config", "{tmp}/none.yaml", "--out", "{tmp}/run"], "no such config file"),
     "train config dir": Case(["train", "--config", "{tmp}", "--out", "{tmp}/run"], "is a folder, not a config file"),
@@ -834,3 +837,83 @@ def test_rerunning_generate_over_damaged_files(tmp_path, damage, error, capsys):
         return
     assert code == 0, err
     assert main(["verify", str(part)]) == 0
+
+
+def test_show_and_demo_replace_a_link_at_their_output_and_leave_its_target(prepared, tmp_path, capsys):
+    """A picture is written beside its name and renamed onto it: a symlink there is replaced, and the file it
+    pointed to (outside, someone's) is not written through."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me\n")
+    link = tmp_path / "scene.png"
+    link.symlink_to(victim)
+    assert main(["show", str(prepared["data"]), "--scene", "clear-train-000000", "--out", str(link)]) == 0
+    assert victim.read_text() == "keep me\n" and not link.is_symlink() and link.read_bytes()[:4] == b"\x89PNG"
+    import matplotlib.pyplot as plt
+
+    from activescene.data.show import save_figure
+    from activescene.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="cannot write there"):
+        save_figure(plt.figure(), Path("/proc/x.png"))
+    assert not list(tmp_path.glob(".scene.*")), "no temporary file left"
+
+
+def test_resume_drops_a_damaged_line_of_the_training_log(prepared, tmp_path):
+    """A kill while a log record was written leaves half a line: the resumed run drops it and goes on."""
+    run = tmp_path / "run"
+    shutil.copytree(prepared["run"], run)
+    log = run / "log.jsonl"
+    lines = log.read_text().splitlines()
+    log.write_text("\n".join(lines) + "\n" + lines[-1][: len(lines[-1]) // 2] + "\nnot json\n")
+    from activescene.train.loop import _truncate_log
+
+    _truncate_log(run, 10**9)
+    assert log.read_text().splitlines() == lines
+
+
+def test_the_query_api_names_what_it_refuses(prepared):
+    """Wrong kinds of argument are one ConfigError that names them, not a Python error."""
+    import numpy as np
+
+    import activescene
+    from activescene.data.read import read_scenes
+    from activescene.errors import ConfigError
+    from activescene.models.io import load
+    from activescene.query import Model
+
+    net = load(prepared["run"], "cpu")
+    scene = Model(net.model, "run").observe()
+    record = next(iter(read_scenes(prepared["data"] / "clear" / "val")))
+    for views in ([1.7], [True], ["0"]):
+        with pytest.raises(ConfigError, match="expected a whole number"):
+            scene.perceive_record(record, views)
+    scene.perceive_record(record, [0, np.int64(1)])
+    for u, v in (("a", 3), (None, 3), (np.array([1, 2]), 3), (True, False)):
+        with pytest.raises(ConfigError, match="pixel .*expected two numbers"):
+            scene.pixel_class(u, v)
+    for obj in ("cube", None, ("cube",)):
+        with pytest.raises(ConfigError, match="object: expected"):
+            scene.below(obj)
+    with pytest.raises(ConfigError, match="position: expected three finite numbers"):
+        scene.class_at((True, True, False))
+    with pytest.raises(ConfigError, match="load_model: expected"):
+        activescene.load_model(None)
+
+
+def test_a_head_is_asked_only_of_the_model_it_was_learned_on(prepared):
+    """Two models of one architecture: a head of the first, asked of a scene of the second, is refused."""
+    import torch
+
+    from activescene.errors import ConfigError
+    from activescene.fewshot.store import FewShotHead, model_fingerprint
+    from activescene.fewshot.tasks import task_by_name
+    from activescene.models.io import load
+
+    first, second = load(prepared["run"], "cpu").model, load(prepared["run"], "cpu").model
+    with torch.no_grad():
+        next(second.parameters()).add_(1.0)
+    net = torch.nn.Linear(first.embedding_size, 2)
+    head = FewShotHead(task_by_name("contains-red"), "linear", net, {}, first.embedding_size, model_fingerprint(first))
+    emb = torch.zeros(1, first.embedding_size)
+    with pytest.raises(ConfigError, match="learned on another model"):
+        head.predict(second, emb)

@@ -21,8 +21,7 @@ import numpy as np
 from activescene.data.codec import SceneRecord
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import render_scene
-from activescene.data.show import MARKERS, mosaic, png_path, top_down
-from activescene.locks import make_folder
+from activescene.data.show import MARKERS, mosaic, png_path, save_figure, top_down
 from activescene.protocol import EVAL_FRAMES, EVAL_STRIDE
 from activescene.query import Model, Scene, SceneObject, ego_to_room
 from activescene.render.base import make_renderer
@@ -163,7 +162,5 @@ def run_demo(model: Model, out: Path | str, seed: int | None = None, rerun: Path
     text.set_title(f"questions and answers ({model.source}, step {model.step})")
     fig.tight_layout()
     path = png_path(out)
-    make_folder(path.parent)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)
     return DemoResult(path, answers, listed)

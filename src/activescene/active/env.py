@@ -238,6 +238,9 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
                                   or not math.isfinite(start)):  # fmt: skip
             raise ConfigError(f"options['azimuth_deg']: expected a finite number of degrees, got {start!r}")
         self.azimuth = float(self.np_random.uniform(0.0, 360.0)) if start is None else float(start) % 360.0
+        if self.rig != "free" and options.get("pose") is not None:
+            raise ConfigError("options['pose']: the ring rig keeps its ring; start it with options['azimuth_deg'] "
+                              "(a pose is for rig='free')")  # fmt: skip
         if self.rig == "free":
             camera = self._record.meta.get("generator", {}).get("config", {}).get("scene", {}).get("camera", {})
             self.reach = tuple(camera.get("free_radius", CameraConfig.free_radius))

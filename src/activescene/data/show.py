@@ -93,10 +93,35 @@ def contact_sheet(record: SceneRecord, out: Path | str, max_views: int | None = 
         where = f"{cam['rig']} rig, view 0 at {meta['views'][0]['azimuth_deg']:.1f} deg"
     fig.suptitle(f"{meta['id']}  |  {len(meta['objects'])} objects, {where}  |  seed {meta['seed']}", fontsize=12)
     out = png_path(out)
-    make_folder(out.parent)
-    fig.savefig(out, bbox_inches="tight")
-    plt.close(fig)
+    save_figure(fig, out, bbox_inches="tight")
     return out
+
+
+def save_figure(fig, out: Path, **options) -> None:
+    """Write ``fig`` to ``out`` whole: into a new file beside it, then renamed onto it, so a link at ``out`` is
+    replaced, never written through, and a failed write leaves what was there. An output that cannot be written
+    is a ``ConfigError`` naming it. Closes the figure."""
+    import os
+    import tempfile
+
+    import matplotlib.pyplot as plt
+
+    try:
+        make_folder(out.parent)
+        handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".png", dir=out.parent)
+    except OSError as exc:
+        plt.close(fig)
+        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from exc
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            fig.savefig(stream, format="png", **options)
+        os.replace(temporary, out)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from exc
+    finally:
+        plt.close(fig)
+        if os.path.exists(temporary):
+            os.unlink(temporary)
 
 
 def png_path(out: Path | str) -> Path:

@@ -4,6 +4,7 @@ and, last, ``checksums.json``; ``load_head`` checks them and the model the head 
 from __future__ import annotations
 
 import json
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,9 @@ class FewShotHead:
             raise ConfigError(f"few-shot head {self.task.name}: it reads embeddings of {self.embedding_size} "
                               f"numbers, this model's have {model.embedding_size}; ask it of the model it was "
                               "learned on")  # fmt: skip
+        if self.model_id and fingerprint_of(model) != self.model_id:
+            raise ConfigError(f"few-shot head {self.task.name}: learned on another model (weights {self.model_id}, "
+                              f"this one's {fingerprint_of(model)}); ask it of its own model")  # fmt: skip
         with torch.no_grad():
             return self.net.eval()(features_of(model, emb, self.kind)).argmax(-1)
 
@@ -88,6 +92,17 @@ def model_fingerprint(model: SceneModel) -> str:
         digest.update(name.encode())
         digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
     return digest.hexdigest()[:16]
+
+
+_FINGERPRINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def fingerprint_of(model: SceneModel) -> str:
+    """``model_fingerprint``, computed once per model object (a frozen scene model's weights do not change while
+    its heads are asked)."""
+    if model not in _FINGERPRINTS:
+        _FINGERPRINTS[model] = model_fingerprint(model)
+    return _FINGERPRINTS[model]
 
 
 def check_head_folder(folder: Path | str) -> None:

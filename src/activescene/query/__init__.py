@@ -29,6 +29,7 @@ stacking answer for a neighbour. The answers' types and the listing rule live in
 from __future__ import annotations
 
 import json
+import numbers
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +175,8 @@ class Scene:
         model was not built for (another image size, rig or field of view) is refused, as a dataset of them is."""
         self.model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
         for v in views:
+            if isinstance(v, bool | np.bool_) or not isinstance(v, numbers.Integral):
+                raise ConfigError(f"view {v!r:.40}: expected a whole number, the index of a view")
             if not 0 <= int(v) < record.rgb.shape[0]:
                 raise ConfigError(f"view {v}: the scene has views 0..{record.rgb.shape[0] - 1}")
         views = [int(v) for v in views]
@@ -249,7 +252,8 @@ class Scene:
             point = torch.as_tensor(position, dtype=torch.float32)
         except (TypeError, ValueError, RuntimeError):
             point = torch.zeros(0)  # refused just below, naming what was given
-        if point.shape != (3,) or not torch.isfinite(point).all():
+        booleans = isinstance(position, tuple | list) and any(isinstance(v, bool | np.bool_) for v in position)
+        if point.shape != (3,) or not torch.isfinite(point).all() or booleans or np.asarray(position).dtype == bool:
             raise ConfigError(f"position: expected three finite numbers (x, y, z) in metres, got {position!r}")
         x, y, z = (float(v) for v in point)
         extent = self.model.config.scene_map.extent
@@ -273,6 +277,8 @@ class Scene:
         probable classes."""
         _check_top_k(top_k)
         size = self.model.config.resolution
+        if not all(isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_) for x in (u, v)):
+            raise ConfigError(f"pixel ({u!r:.40}, {v!r:.40}): expected two numbers (u along columns, v down rows)")
         if not (0 <= u < size and 0 <= v < size):
             raise ConfigError(f"pixel ({u}, {v}): outside the {size} x {size} view")
         pixel = torch.tensor([[[[u / size, v / size]]]], dtype=torch.float32)
@@ -332,7 +338,7 @@ class Scene:
         return float(xy[0]), float(xy[1]), float(point[2])
 
     def _neighbour(self, obj: SceneObject | tuple[str, str], wanted: int) -> SceneObject | None:
-        shape, colour = (obj.shape, obj.colour) if isinstance(obj, SceneObject) else obj
+        shape, colour = _shape_and_colour(obj)
         s, c = _class_of(shape, colour)
         batch = self._class_batch([(s, c)])
         stack = self._ask("stacking", batch)["stack"][0, -1, 0].softmax(-1)
@@ -356,7 +362,7 @@ class Scene:
 
     def neighbour(self, obj: SceneObject | tuple[str, str]) -> ClassAnswer | None:
         """The class of the object directly on or under ``obj``, or None if the model says there is none."""
-        shape, colour = (obj.shape, obj.colour) if isinstance(obj, SceneObject) else obj
+        shape, colour = _shape_and_colour(obj)
         pred = self._ask("neighbour_class", self._class_batch([_class_of(shape, colour)]))
         pc, ps = pred["color"][0, -1, 0].softmax(-1), pred["shape"][0, -1, 0].softmax(-1)
         c, s = int(pc.argmax()), int(ps.argmax())
@@ -390,9 +396,20 @@ def load_model(name_or_run: str | Path, device: str | torch.device = "cpu") -> M
     lacks is refused with a one-line ``ConfigError`` naming it, before any weights are read; so are weights
     without their ``checksums.json``.
     """
+    if not isinstance(name_or_run, str | Path):
+        raise ConfigError(f"load_model: expected a bundled model's name or a folder, got {name_or_run!r:.60}")
     device = resolve_device(device)
     loaded = load(name_or_run, device)
     return Model(loaded.model, str(name_or_run), loaded.step, device)
+
+
+def _shape_and_colour(obj) -> tuple[str, str]:
+    """An object of ``objects()`` or a (shape, colour) pair, as the questions about an object take it."""
+    if isinstance(obj, SceneObject):
+        return obj.shape, obj.colour
+    if isinstance(obj, tuple | list) and len(obj) == 2 and all(isinstance(x, str) for x in obj):
+        return obj[0], obj[1]
+    raise ConfigError(f"object: expected one of objects() or a (shape, colour) pair, got {obj!r:.60}")
 
 
 def provenance(name: str = BUNDLED) -> dict:

@@ -308,10 +308,19 @@ def _writer(run: Path, start: int):
 
 
 def _truncate_log(run: Path, step: int) -> None:
-    """Keep the records of ``log.jsonl`` up to ``step``, so that a resumed run logs each step once."""
+    """Keep the records of ``log.jsonl`` up to ``step``, so that a resumed run logs each step once. A line that is
+    not a whole record (a kill while it was written, or damage) is dropped: the steps after the checkpoint are
+    logged again anyway, and the checkpoint, not the log, is what a resumed run continues from."""
     path = run / "log.jsonl"
     if path.exists():
-        kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
+        kept = []
+        for line in path.read_text(errors="replace").splitlines():
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(record, dict) and isinstance(record.get("step"), int) and record["step"] <= step:
+                kept.append(line)
         atomic_write_bytes(path, "".join(line + "\n" for line in kept).encode())
 
 
