@@ -349,6 +349,10 @@ CASES: dict[str, Case] = {
         files={"x.png/keep": ""},
     ),  # fmt: skip
     "show not a tar": Case(["show", "{file}"], "not a .tar shard"),
+    "generate samples for opengl": Case(
+        ["generate", "--out", "{tmp}/g", "--split", "clear", "--part", "val", "--scenes", "1", "--samples", "4"],
+        "--samples: a Cycles setting",
+    ),  # fmt: skip
     "show out in proc": Case(
         ["show", "{data}", "--out", "/proc/x.png", "--scene", "clear-train-000000"], "--out /proc/x.png: cannot"
     ),  # fmt: skip

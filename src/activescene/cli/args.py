@@ -85,6 +85,10 @@ def dataset_config(args: argparse.Namespace, split: str | None = None):
 
         changes["appearance"] = PRESETS[args.appearance]
     render = dataclasses.replace(config.render, **{k: v for k, v in changes.items() if v is not None})
+    if render.backend != "blender" and (args.samples is not None or args.denoise):
+        flag = "--samples" if args.samples is not None else "--denoise"
+        raise ConfigError(f"{flag}: a Cycles setting, which the {render.backend} renderer has no use for; add "
+                          "--renderer blender")  # fmt: skip
     spp = config.scenes_per_shard if args.scenes_per_shard is None else args.scenes_per_shard
     config = dataclasses.replace(config, scene=scene, render=render, scenes_per_shard=spp)
     config.validate()
