@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from activescene.data.codec import SceneRecord
+from activescene.data.shards import atomic_write_bytes
 from activescene.errors import ConfigError
 from activescene.locks import make_folder
 from activescene.render.geometry import wall_rgb
@@ -98,30 +99,23 @@ def contact_sheet(record: SceneRecord, out: Path | str, max_views: int | None = 
 
 
 def save_figure(fig, out: Path, **options) -> None:
-    """Write ``fig`` to ``out`` whole: into a new file beside it, then renamed onto it, so a link at ``out`` is
-    replaced, never written through, and a failed write leaves what was there. An output that cannot be written
-    is a ``ConfigError`` naming it. Closes the figure."""
-    import os
-    import tempfile
+    """Write ``fig`` to ``out`` whole (``atomic_write_bytes``: beside it, then renamed onto it), so a link at
+    ``out`` is replaced, never written through, and a failed write leaves what was there. An output that cannot
+    be written is a ``ConfigError`` naming it. Closes the figure."""
+    import io
 
     import matplotlib.pyplot as plt
 
+    buffer = io.BytesIO()
     try:
-        make_folder(out.parent)
-        handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".png", dir=out.parent)
-    except OSError as exc:
-        plt.close(fig)
-        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from exc
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            fig.savefig(stream, format="png", **options)
-        os.replace(temporary, out)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from exc
+        fig.savefig(buffer, format="png", **options)
     finally:
         plt.close(fig)
-        if os.path.exists(temporary):
-            os.unlink(temporary)
+    make_folder(out.parent)
+    try:
+        atomic_write_bytes(out, buffer.getvalue())
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from exc
 
 
 def png_path(out: Path | str) -> Path:
