@@ -41,7 +41,14 @@ from activescene.fewshot.heads import (
     make_head,
     slot_features,
 )
-from activescene.fewshot.store import HEAD_FILES, FewShotHead, check_head_folder, load_head, model_fingerprint
+from activescene.fewshot.store import (
+    HEAD_FILES,
+    FewShotHead,
+    check_head_folder,
+    fingerprint_of,
+    load_head,
+    model_fingerprint,
+)
 from activescene.fewshot.tasks import Task, labels_of, task_by_name, task_from_spec, with_colour
 from activescene.models.model import SceneModel, build_model
 from activescene.models.streams import NC, NS
@@ -164,7 +171,7 @@ def few_shot(
     if len(torch.unique(y_train)) == 1:
         result["warning"] = (f"every one of the {train_scenes} training labels is {int(y_train[0])}: the head can "
                              "only learn that constant; label more scenes, or scenes of both kinds")  # fmt: skip
-    return FewShotHead(task, head, net, result, model.embedding_size, model_fingerprint(model))
+    return FewShotHead(task, head, net, result, model.embedding_size, fingerprint_of(model, fresh=True))
 
 
 def _learn(

@@ -97,10 +97,11 @@ def model_fingerprint(model: SceneModel) -> str:
 _FINGERPRINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def fingerprint_of(model: SceneModel) -> str:
-    """``model_fingerprint``, computed once per model object (a frozen scene model's weights do not change while
-    its heads are asked)."""
-    if model not in _FINGERPRINTS:
+def fingerprint_of(model: SceneModel, fresh: bool = False) -> str:
+    """``model_fingerprint``, kept per model object so that asking a head does not hash the weights again (a
+    frozen scene model's weights do not change while its heads are asked); ``fresh`` hashes them anew, as
+    learning or loading a head does."""
+    if fresh or model not in _FINGERPRINTS:
         _FINGERPRINTS[model] = model_fingerprint(model)
     return _FINGERPRINTS[model]
 
@@ -143,7 +144,7 @@ def load_head(folder: Path | str, model: SceneModel | Any, task: Task | None = N
         except ConfigError as exc:
             raise ConfigError(f"{folder}: head of the task {record['task']!r}, not a built-in one; pass its Task "
                               "(load_head(folder, model, task=...))") from exc  # fmt: skip
-    mine = model_fingerprint(model)
+    mine = fingerprint_of(model, fresh=True)
     if record.get("model") and record["model"] != mine:
         raise ConfigError(f"{folder}: a head learned on another model (weights {record['model']}, this one's "
                           f"{mine}); load it with the model it was learned on")  # fmt: skip
