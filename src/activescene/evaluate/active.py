@@ -338,7 +338,7 @@ def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3, co
     import matplotlib.pyplot as plt
 
     from activescene.data.index import SceneIndex
-    from activescene.data.show import top_down
+    from activescene.data.show import save_figure, top_down
 
     index = SceneIndex(result["data"])
     names = [n for n in (result.get("reference"), *PICTURED) if n in result["policies"]]
@@ -378,6 +378,5 @@ def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3, co
     fig.suptitle("views taken in order (1 = the start, a star) and the listing's success after frames "
                  + ", ".join(map(str, shown)), fontsize=10)  # fmt: skip
     fig.tight_layout()
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
+    save_figure(fig, out, dpi=90)
     return out

@@ -277,6 +277,7 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
 
+    from activescene.data.show import save_figure
     from activescene.scene.types import rectangle_corners
     from activescene.scene.world import ROOM_HALF_EXTENT
 
@@ -333,8 +334,7 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(7, len(labels)), fontsize=8)
     fig.tight_layout(rect=(0, 0.05, 1, 1), h_pad=2.5)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, bbox_inches="tight")
     return path
 
 

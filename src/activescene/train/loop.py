@@ -397,6 +397,8 @@ def _plot_curves(run: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from activescene.data.show import save_figure
+
     records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines() if line.strip()]
     losses = [r for r in records if "loss" in r]
     vals = [r for r in records if any(k.startswith("val/") for k in r)]
@@ -419,5 +421,4 @@ def _plot_curves(run: Path) -> None:
         ax.set_title("validation (accuracy / success rate; class_to_position in m)")
         ax.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(run / "curves.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, run / "curves.png", dpi=110)
