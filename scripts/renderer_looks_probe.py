@@ -120,7 +120,7 @@ def linear(srgb: np.ndarray) -> np.ndarray:
 
 def term(**gains: float) -> AppearanceConfig:
     """The OpenGL look with only ``gains`` lit (every other light term 0; no exposure, gamma or albedo change)."""
-    off = {name: (0.0, 0.0) for name in ("sun", "ambient", "sky", "bounce", "specular")}
+    off = {name: (0.0, 0.0) for name in ("sun", "ambient", "sky", "bounce", "specular", "reflection")}
     return AppearanceConfig(**{**off, **{k: (v, v) for k, v in gains.items()}}, shadow_blur=(2.5, 2.5))
 
 
@@ -129,6 +129,7 @@ def fit(args: argparse.Namespace) -> None:
 
     terms = {"ambient": term(ambient=1.0), "sun": term(sun=1.0), "sky": term(sky=1.0), "bounce": term(bounce=1.0)}
     terms.update({f"highlight x{g}": term(specular=1.0, shininess=g) for g in (0.15, 0.5, 2.0)})
+    terms["sky's reflection"] = term(reflection=1.0)
     renderers = {name: make_renderer(RenderConfig(appearance=look)) for name, look in terms.items()}
     rng = np.random.default_rng(0)
     gains: dict[str, list[np.ndarray]] = {"surfaces": [], "objects": []}

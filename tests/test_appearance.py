@@ -116,6 +116,37 @@ def test_each_value_does_what_it_says(gl_renderer, scene):
     assert 0 < changed.mean() < 0.25, "softer shadows change only the pixels near shadow edges"
 
 
+def test_reflection_mirrors_the_sky_most_at_grazing_angles(gl_renderer, scene):
+    from activescene.scene.world import SKY_RGB
+
+    n = len(scene.objects)
+    plain = gl_renderer.render(scene)
+    base = plain.rgb.astype(float)
+    mirrored = gl_renderer.render(with_look(scene, identity(n, reflection=1.0))).rgb.astype(float)
+    # The cameras look down at the floor at a grazing angle, and a ray mirrored there points up at the sky: the
+    # room (mostly its dark floor) takes the sky's colour, blue more than red, as Cycles' floor does.
+    floor = (plain.mask == 0) & (plain.depth > 0)
+    gain = (mirrored - base)[floor].mean(0)
+    assert floor.any() and gain[2] > gain[0] > 2, gain
+    sky = np.asarray(SKY_RGB) / max(SKY_RGB)
+    assert np.corrcoef(gain, sky)[0, 1] > 0.9, "the floor gains the sky's colour"
+    # A face seen head on mirrors only F0 = 4%: it changes far less than one seen edge on.
+    objects = (plain.mask > 0) & (plain.mask < 255)
+    change = np.abs(mirrored - base).sum(-1)
+    assert change[objects].mean() < change[floor].mean()
+    assert np.array_equal(mirrored[plain.depth == 0], base[plain.depth == 0]), "the sky itself is not a surface"
+
+
+def test_reflection_is_drawn_last_and_left_out_of_the_json_when_off(scene):
+    with_reflection = dataclasses.replace(RANDOMISED, reflection=(0.0, 1.0))
+    a, b = draw(RANDOMISED, scene.seed, len(scene.objects)), draw(with_reflection, scene.seed, len(scene.objects))
+    assert a.reflection == 0.0 and 0.0 <= b.reflection <= 1.0
+    assert dataclasses.replace(b, reflection=0.0) == a, "the values drawn before it are the ones drawn without it"
+    assert "reflection" not in a.to_dict(), "a look without it writes the JSON it wrote before"
+    assert Appearance.from_dict(b.to_dict(), objects=len(scene.objects)) == b
+    assert Appearance.from_dict(a.to_dict(), objects=len(scene.objects)) == a
+
+
 def test_pixel_noise_is_the_readers_with_the_asked_spread_and_leaves_the_sky(gl_renderer, scene):
     plain = gl_renderer.render(scene)
     look = with_look(scene, identity(len(scene.objects), pixel_noise=8.0))
@@ -168,6 +199,7 @@ def test_a_manifest_of_stored_noise_still_reads_and_both_names_are_refused():
         ({"pixel_noise": (0.0, 100.0)}, "render.appearance.pixel_noise"),
         ({"albedo": 0.9}, "render.appearance.albedo"),
         ({"gamma": (float("nan"), 1.0)}, "render.appearance.gamma"),
+        ({"reflection": (0.0, 30.0)}, "render.appearance.reflection"),
     ],
 )
 def test_bad_ranges_are_refused_by_name(changes, field):
@@ -193,6 +225,7 @@ def test_only_opengl_randomises(scene):
         ({"sun_colour": [1.0, 1.0]}, "sun_colour"),
         ({"object_albedo": [[1.0, 1.0, 1.0]]}, "object_albedo"),
         ({"sky": True}, "sky"),
+        ({"reflection": -0.5}, "reflection"),
     ],
 )
 def test_a_scene_with_a_bad_appearance_names_the_field(gl_renderer, scene, change, field):

@@ -28,6 +28,9 @@ from activescene.config import check_finite
 from activescene.errors import ConfigError
 from activescene.scene.types import Scene
 
+FRESNEL_F0 = 0.04
+"""Reflectance at normal incidence of ``reflection``'s Fresnel term (a dielectric of index 1.5)."""
+
 APPEARANCE_STREAM = 2
 """Seed-sequence word of a scene's appearance draws (``[seed, APPEARANCE_STREAM]``), apart from its other draws;
 its pixel noise, added when the scene is read, comes from ``[seed, APPEARANCE_STREAM, 1]``."""
@@ -70,12 +73,19 @@ class AppearanceConfig:
     pixel_noise: Range = (0.0, 0.0)
     """Pixel noise: the standard deviation, in 8-bit levels, of Gaussian noise on each channel of each pixel
     that sees a surface (the sky stays clean, as in Cycles); added by the reader, not stored."""
+    reflection: Range = (0.0, 0.0)
+    """Reflection of the surroundings, a gain on Schlick's Fresnel term (F0 = 0.04, a dielectric's, as Cycles'
+    Principled BSDF): each surface mirrors the sky where its reflected ray points up and the lit floor where it
+    points down (a soft horizon, for a rough surface), most at grazing angles, and its diffuse light is weighted
+    by 1 - F, so a top face seen from the side takes the sky's colour as in Cycles. Drawn after every other
+    value, so a config without it draws what it drew before."""
 
     ALIASES: ClassVar[dict[str, str]] = {"noise": "pixel_noise"}
     """Parts written when the renderer stored the noise name the range ``noise``; their manifests still read."""
 
     RANGES = (
         "sun", "ambient", "sky", "bounce", "shadow_blur", "specular", "shininess", "exposure", "gamma", "pixel_noise",
+        "reflection",
     )  # fmt: skip
 
     @property
@@ -99,6 +109,9 @@ class AppearanceConfig:
             raise ConfigError(f"render.appearance.shadow_blur: at most 8 texels, got {self.shadow_blur}")
         if self.pixel_noise[1] > 64.0:
             raise ConfigError(f"render.appearance.pixel_noise: at most 64 levels, got {self.pixel_noise}")
+        if self.reflection[1] > 1.0 / FRESNEL_F0:
+            raise ConfigError(f"render.appearance.reflection: at most {1.0 / FRESNEL_F0:g} (a mirror at every angle), "
+                              f"got {self.reflection}")  # fmt: skip
 
 
 RANDOMISED = AppearanceConfig(
@@ -142,15 +155,23 @@ class Appearance:
     """One gain per colour channel of the walls, the floor and the boxes."""
     pixel_noise: float
     """Added by the reader (``add_pixel_noise``), not by the renderer."""
+    reflection: float = 0.0
+
+    OPTIONAL: ClassVar[dict[str, float]] = {"reflection": 0.0}
+    """Fields added after parts were written: a scene's JSON leaves them out at this value (so a config without
+    them writes the bytes it wrote before), and a JSON without them reads as this value."""
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)
+                if not (f.name in self.OPTIONAL and getattr(self, f.name) == self.OPTIONAL[f.name])}  # fmt: skip
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "appearance", objects: int | None = None) -> Appearance:
         """Parse a scene's ``appearance`` (of a scene of ``objects`` objects); ``ConfigError`` names the field that
         is missing or wrong."""
         names = [f.name for f in dataclasses.fields(cls)]
+        if isinstance(data, dict):
+            data = {**cls.OPTIONAL, **data}
         if not isinstance(data, dict) or set(data) != set(names):
             got = sorted(data) if isinstance(data, dict) else type(data).__name__
             raise ConfigError(f"{where}: expected the fields {names}, got {got}")
@@ -212,6 +233,7 @@ def draw(config: AppearanceConfig, seed: int, num_objects: int) -> Appearance:
         object_albedo=tuple(tuple(float(x) for x in row) for row in gains[:num_objects]),
         room_albedo=tuple(float(x) for x in gains[num_objects]),
         pixel_noise=uniform("pixel_noise"),
+        reflection=uniform("reflection"),
     )
 
 

@@ -246,6 +246,14 @@ class OpenGLRenderer:
         shade["blur"].value = look.shadow_blur
         shade["exposure"].value = look.exposure
         shade["gamma"].value = look.gamma
+        # What a reflected ray sees: the sky's colour above the horizon, below it the floor as lit by the ambient,
+        # the sky and the sun (its shadows aside).
+        sun_z = max(scene.light_direction[2] / float(np.linalg.norm(scene.light_direction)), 0.0)
+        floor = np.asarray(FLOOR_RGB) * np.asarray(look.room_albedo)
+        lit = c.ambient * look.ambient + look.sky * np.asarray(SKY_RGB) + c.diffuse * look.sun * sun_z * colour
+        shade["reflection"].value = look.reflection
+        shade["sky_seen"].value = tuple(float(x) for x in SKY_RGB)
+        shade["floor_seen"].value = tuple(float(x) for x in floor * lit)
 
     def _write_views(self, poses: np.ndarray, cols: int, rows: int, W: int, H: int, AW: int, AH: int) -> None:
         data = np.zeros(MAX_VIEWS_PER_DRAW * 24, np.float32)

@@ -75,6 +75,9 @@ uniform vec3 bounce_rgb;   // light from below: the floor's colour times its str
 uniform float blur;        // shadow filter radius, texels
 uniform float exposure;
 uniform float gamma;
+uniform float reflection;  // gain on the Fresnel reflection of the surroundings (0: none)
+uniform vec3 sky_seen;     // what a reflected ray sees above the horizon: the sky's colour
+uniform vec3 floor_seen;   // ... and below it: the lit floor
 #endif
 in vec3 v_world;
 in vec3 v_normal;
@@ -118,7 +121,11 @@ void main() {
     float spec = ndl > 0.0 ? pow(max(dot(n, h), 0.0), material.w) : 0.0;
 #ifdef APPEARANCE
     vec3 light = material.x + sky_rgb * (0.5 + 0.5 * n.z) + bounce_rgb * (0.5 - 0.5 * n.z) + sun_rgb * (ndl * lit);
-    vec3 c = exposure * (v_albedo * light + sun_colour * (material.z * spec * lit));
+    // Schlick's Fresnel with F0 = 0.04; a rough surface's reflection of the sky and the floor, soft at the horizon.
+    float fresnel = reflection * (0.04 + 0.96 * pow(1.0 - max(dot(n, to_eye), 0.0), 5.0));
+    vec3 mirrored = mix(floor_seen, sky_seen, smoothstep(-0.25, 0.25, reflect(-to_eye, n).z));
+    vec3 c = exposure * ((1.0 - fresnel) * v_albedo * light + fresnel * mirrored
+                         + sun_colour * (material.z * spec * lit));
     out_color = vec4(pow(to_srgb(c), vec3(gamma)), 1.0);
 #else
     vec3 c = v_albedo * (material.x + material.y * ndl * lit) + material.z * spec * lit;
