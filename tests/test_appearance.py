@@ -138,8 +138,8 @@ def test_reflection_mirrors_the_sky_most_at_grazing_angles(gl_renderer, scene):
 
 
 def test_reflection_is_drawn_last_and_left_out_of_the_json_when_off(scene):
-    with_reflection = dataclasses.replace(RANDOMISED, reflection=(0.0, 1.0))
-    a, b = draw(RANDOMISED, scene.seed, len(scene.objects)), draw(with_reflection, scene.seed, len(scene.objects))
+    without = dataclasses.replace(RANDOMISED, reflection=(0.0, 0.0))  # the first randomisation (configs/looks-v1.yaml)
+    a, b = draw(without, scene.seed, len(scene.objects)), draw(RANDOMISED, scene.seed, len(scene.objects))
     assert a.reflection == 0.0 and 0.0 <= b.reflection <= 1.0
     assert dataclasses.replace(b, reflection=0.0) == a, "the values drawn before it are the ones drawn without it"
     assert "reflection" not in a.to_dict(), "a look without it writes the JSON it wrote before"

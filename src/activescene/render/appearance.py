@@ -127,9 +127,11 @@ RANDOMISED = AppearanceConfig(
     gamma=(0.85, 1.15),
     albedo=0.1,
     pixel_noise=(0.0, 12.0),
+    reflection=(0.0, 1.0),
 )
 """``generate --appearance randomised``: the ranges ``cpu-small-looks`` was fine-tuned with (docs/renderers.md,
-"Appearance"), set from what OpenGL and Cycles differ in and checked on the Cycles val part, not tuned there."""
+"Appearance"), set from what OpenGL and Cycles differ in and checked on the Cycles val part, not tuned there.
+The first randomisation had no ``reflection`` (``configs/looks-v1.yaml``; docs/experiments.md, section 8)."""
 
 PRESETS = {"plain": AppearanceConfig(), "randomised": RANDOMISED}
 """``generate --appearance NAME``."""
