@@ -7,7 +7,10 @@ feature map as small as at 64), the frames per second of whole training steps
 second the DataLoader delivers with no training, every read checked against
 the shards' SHA-256 (docs/data.md); the share of the loader's time those checks
 take is measured too. The loader should deliver at least twice what training
-consumes. A small dataset is generated into a temporary folder first. Writes
+consumes. The loader is measured again on the same scenes drawn with the
+randomised look (``--appearance randomised``), whose pixel noise the reader
+draws as it decodes each scene (docs/renderers.md, "Appearance"). A small
+dataset is generated into a temporary folder first. Writes
 ``benchmarks/results/train.json`` and prints one summary line.
 
     .venv/bin/python benchmarks/train.py                  # about 5 minutes on 2 cores
@@ -35,14 +38,17 @@ from activescene.data.generate import generate
 from activescene.data.shards import sha256_bytes
 from activescene.evaluate.scoring import to_device
 from activescene.models import ENCODERS, build_model
+from activescene.render.appearance import RANDOMISED, AppearanceConfig
+from activescene.render.base import RenderConfig
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.train.config import load_run_config
 from activescene.train.loop import make_optimizer
 from common import write_result
 
 
-def make_data(root: Path, resolution: int, scenes: int) -> Path:
-    config = DatasetConfig(scene=SceneConfig(camera=CameraConfig(width=resolution, height=resolution)))
+def make_data(root: Path, resolution: int, scenes: int, appearance: AppearanceConfig | None = None) -> Path:
+    render = RenderConfig(appearance=appearance or AppearanceConfig())
+    config = DatasetConfig(scene=SceneConfig(camera=CameraConfig(width=resolution, height=resolution)), render=render)
     generate(root, "occluded", "train", scenes, config, base_seed=0, workers=2, progress=False)
     return root / "occluded" / "train"
 
@@ -125,10 +131,15 @@ def main() -> int:
             extra = max(0, (resolution // preset.model.resolution).bit_length() - 1)
             mc = dataclasses.replace(preset.model, resolution=resolution, conv_layers=preset.model.conv_layers + extra)
             dataset = ClipDataset(folder, clip, mc.max_objects, tc.moves, spec=mc.input_spec())
-            for workers in sorted({tc.num_workers, 2}):
-                fps = loader_fps(dataset, batch, clip, steps * 2, workers)
-                rows.append({"kind": "loader", "resolution": resolution, "workers": workers, "frames_per_s": fps})
-                print(f"  loader {resolution}px, {workers} workers: {fps:.0f} frames/s", file=sys.stderr)
+            looks = make_data(Path(tmp) / f"{resolution}-randomised", resolution, 6 if args.quick else 48, RANDOMISED)
+            for appearance, part in (("plain", folder), ("randomised", looks)):
+                read = ClipDataset(part, clip, mc.max_objects, tc.moves, spec=mc.input_spec())
+                for workers in sorted({tc.num_workers, 2}):
+                    fps = loader_fps(read, batch, clip, steps * 2, workers)
+                    rows.append({"kind": "loader", "appearance": appearance, "resolution": resolution,
+                                 "workers": workers, "frames_per_s": fps})  # fmt: skip
+                    print(f"  loader {resolution}px, {appearance} look, {workers} workers: {fps:.0f} frames/s",
+                          file=sys.stderr)  # fmt: skip
             share = check_share(dataset, 4 if args.quick else 40)
             rows.append({"kind": "checks", "resolution": resolution, "share_of_load_time": share})
             print(f"  SHA-256 checks: {100 * share:.1f}% of a clip's load time at {resolution}px", file=sys.stderr)
@@ -143,7 +154,7 @@ def main() -> int:
     slowest_margin = {}
     for resolution in args.resolutions:
         loader = next(r["frames_per_s"] for r in rows if r["kind"] == "loader" and r["resolution"] == resolution
-                      and r["workers"] == tc.num_workers)  # fmt: skip
+                      and r["workers"] == tc.num_workers and r["appearance"] == "plain")  # fmt: skip
         fastest = max(r["frames_per_s"] for r in rows if r["kind"] == "train" and r["resolution"] == resolution)
         slowest_margin[resolution] = loader / fastest
     result = {

@@ -1,9 +1,9 @@
-# A randomised look tried on the Cycles val part and not kept (docs/experiments.md, section 8, "Two more
-# randomisations"): the bundled randomisation (render/appearance.py RANDOMISED) with highlights as broad as
-# Cycles' roughness 0.45 (a Phong exponent of about 8) among the narrow ones: shininess gains 0.15 to 2
-# (exponents 5 to 64) instead of 0.5 to 2. A generate --config file; the whole recipe, evaluation included, is
-# VARIANTS=1 bash scripts/reproduce_looks.sh (the runs measured were trained from this data while it lay at
-# data/looks, so their config.json names that folder):
+# A randomised look tried on the Cycles val part and not kept (docs/experiments.md, section 8, "What the first
+# randomisation misread, and three more randomisations"): the first randomisation (configs/looks-v1.yaml) with
+# highlights as broad as Cycles' roughness 0.45 (a Phong exponent of about 8) among the narrow ones: shininess
+# gains 0.15 to 2 (exponents 5 to 64) instead of 0.5 to 2. A generate --config file; the whole recipe,
+# evaluation included, is VARIANTS=1 bash scripts/reproduce_looks.sh (the runs measured were trained from this
+# data while it lay at data/looks, so their config.json names that folder):
 #   activescene generate-suite --out data/looks-broad-highlights --config configs/looks-broad-highlights.yaml --resolution 64 \
 #       --train 2000 --val 100 --test 0 --workers 2
 #   activescene train --config configs/cpu-small-looks.yaml --out runs/cpu-small-looks-broad-highlights \

@@ -14,11 +14,11 @@ shape, the mean, and the median and 90th percentile of the standard deviation ("
 luminance (0..255) over its pixels, in every
 third view of the first ``--scenes`` scenes (objects of at least 30 pixels): how bright and how evenly each
 rendering shades the object. ``fit`` explains another renderer's images of a part by the OpenGL look's light
-terms: it renders each scene once per term alone (the ambient, the sun, the sky's and the floor's light, and
-highlights of three exponents; ``render.appearance`` with every other term 0) and fits the part's linear
-colour as a non-negative sum of them (pixels that see a surface, and the objects' pixels apart), printing each
-term's gain over the scenes: where a randomisation's ranges should lie to cover that renderer. All three are
-val-only probes (docs/experiments.md, section 8), a minute each on 2 cores.
+terms: it renders each scene once per term alone (the ambient, the sun, the sky's and the floor's light,
+highlights of three exponents and the sky's reflection; ``render.appearance`` with every other term 0) and fits
+the part's linear colour as a non-negative sum of them (pixels that see a surface, and the objects' pixels
+apart), printing each term's gain over the scenes: where a randomisation's ranges should lie to cover that
+renderer. All three are val-only probes (docs/experiments.md, section 8), a minute each on 2 cores.
 """
 
 from __future__ import annotations

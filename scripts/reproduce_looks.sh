@@ -11,6 +11,8 @@ cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
 R=results/renderers/looks
 RUN=${RUN:-runs/cpu-small-looks}
+# A runs/cpu-small-looks left from the first randomisation (before render.appearance.reflection) has the same
+# training config and would be taken as finished: move it to runs/cpu-small-looks-v1 first.
 
 # Training data: the first 2,000 scenes of each of cpu-small's train parts, each drawn with its own look, and 100
 # val scenes each (the training's own val curve).
@@ -88,6 +90,16 @@ done
 $A evaluate $V1 --data data/cpu-small --out $R1/opengl-test --quiet
 $probe confusion $V1 data/renderers/opengl/occluded/val data/renderers/cycles/occluded/val \
     > $P/confusion-val-looks-v1.md
+# the probe of scripts/renderer_gap.sh (its Cycles variants of 40 val scenes) read by the first randomisation
+PROBED="default denoised hard-shadows no-sky-light no-bounces anti-aliased"
+for name in $PROBED; do
+    data=data/renderers/cycles-$name/occluded/val
+    [ "$name" = default ] && data=data/renderers/cycles/occluded/val
+    $A evaluate $V1 --data "$data" --against data/renderers/opengl/occluded/val --max-scenes 40 \
+        --out results/renderers/probe-looks-v1/val-$name --quiet > /dev/null
+done
+.venv/bin/python scripts/renderer_probe_table.py $(for n in $PROBED; do echo results/renderers/probe-looks-v1/val-$n; done) \
+    > results/renderers/probe-looks-v1.md
 
 # ... two randomisations aimed at what the probe found in the first one's misreadings, each trained as it was and
 # read on the Cycles val part only (about 25 minutes each) ...

@@ -226,6 +226,7 @@ def test_only_opengl_randomises(scene):
         ({"object_albedo": [[1.0, 1.0, 1.0]]}, "object_albedo"),
         ({"sky": True}, "sky"),
         ({"reflection": -0.5}, "reflection"),
+        ({"reflection": 30.0}, "reflection"),
     ],
 )
 def test_a_scene_with_a_bad_appearance_names_the_field(gl_renderer, scene, change, field):

@@ -862,6 +862,23 @@ def test_show_and_demo_replace_a_link_at_their_output_and_leave_its_target(prepa
     assert not list(tmp_path.glob(".scene.*")), "no temporary file left"
 
 
+def test_trainings_curves_replace_a_link_and_leave_its_target(tmp_path):
+    """train's curves.png goes through the same writer as show's picture (as do evaluate-active's and the
+    lattice's): a link at RUN/curves.png is replaced, its target untouched."""
+    from activescene.train.loop import _plot_curves
+
+    run = tmp_path / "run"
+    run.mkdir()
+    lines = [{"step": s, "loss": 3.0 - s, "enumerate": 1.0} for s in range(3)] + [{"step": 2, "val/occluded/x": 0.5}]
+    (run / "log.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me\n")
+    (run / "curves.png").symlink_to(victim)
+    _plot_curves(run)
+    assert victim.read_text() == "keep me\n"
+    assert not (run / "curves.png").is_symlink() and (run / "curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
 def test_resume_drops_a_damaged_line_of_the_training_log(prepared, tmp_path):
     """A kill while a log record was written leaves half a line: the resumed run drops it and goes on."""
     run = tmp_path / "run"

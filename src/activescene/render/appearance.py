@@ -77,8 +77,9 @@ class AppearanceConfig:
     """Reflection of the surroundings, a gain on Schlick's Fresnel term (F0 = 0.04, a dielectric's, as Cycles'
     Principled BSDF): each surface mirrors the sky where its reflected ray points up and the lit floor where it
     points down (a soft horizon, for a rough surface), most at grazing angles, and its diffuse light is weighted
-    by 1 - F, so a top face seen from the side takes the sky's colour as in Cycles. Drawn after every other
-    value, so a config without it draws what it drew before."""
+    by 1 - F, so a top face seen from the side takes the sky's colour as in Cycles; F is at most 1, and at
+    ``1 / FRESNEL_F0`` every surface is a mirror. Drawn after every other value, so a config without it draws
+    what it drew before."""
 
     ALIASES: ClassVar[dict[str, str]] = {"noise": "pixel_noise"}
     """Parts written when the renderer stored the noise name the range ``noise``; their manifests still read."""
@@ -110,7 +111,7 @@ class AppearanceConfig:
         if self.pixel_noise[1] > 64.0:
             raise ConfigError(f"render.appearance.pixel_noise: at most 64 levels, got {self.pixel_noise}")
         if self.reflection[1] > 1.0 / FRESNEL_F0:
-            raise ConfigError(f"render.appearance.reflection: at most {1.0 / FRESNEL_F0:g} (a mirror at every angle), "
+            raise ConfigError(f"render.appearance.reflection: at most {1.0 / FRESNEL_F0:g} (every surface a mirror), "
                               f"got {self.reflection}")  # fmt: skip
 
 
@@ -160,8 +161,8 @@ class Appearance:
     reflection: float = 0.0
 
     OPTIONAL: ClassVar[dict[str, float]] = {"reflection": 0.0}
-    """Fields added after parts were written: a scene's JSON leaves them out at this value (so a config without
-    them writes the bytes it wrote before), and a JSON without them reads as this value."""
+    """Fields added after parts were written: a scene's ``appearance`` leaves them out at this value (so a look
+    without them records the values it recorded before), and one without them reads as this value."""
 
     def to_dict(self) -> dict[str, Any]:
         return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)
@@ -197,6 +198,8 @@ class Appearance:
         for name in ("exposure", "gamma", "shininess"):
             if values[name] <= 0:
                 raise ConfigError(f"{where}.{name}: must be positive, got {data[name]!r}")
+        if values["reflection"] > 1.0 / FRESNEL_F0:
+            raise ConfigError(f"{where}.reflection: at most {1.0 / FRESNEL_F0:g}, got {data['reflection']!r}")
         return cls(
             **{n: float(v) for n, v in values.items() if v.ndim == 0},
             sun_colour=tuple(float(x) for x in values["sun_colour"]),

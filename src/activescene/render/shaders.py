@@ -124,7 +124,7 @@ void main() {
     // Schlick's Fresnel with F0 = 0.04; a rough surface's reflection of the sky and the floor, soft at the horizon.
     float grazing = 1.0 - max(dot(n, to_eye), 0.0);
     float grazing2 = grazing * grazing;  // the fifth power by products: llvmpipe's pow is an exp2 of a log2
-    float fresnel = reflection * (0.04 + 0.96 * grazing2 * grazing2 * grazing);
+    float fresnel = min(reflection * (0.04 + 0.96 * grazing2 * grazing2 * grazing), 1.0);
     vec3 mirrored = mix(floor_seen, sky_seen, smoothstep(-0.25, 0.25, reflect(-to_eye, n).z));
     vec3 c = exposure * ((1.0 - fresnel) * v_albedo * light + fresnel * mirrored
                          + sun_colour * (material.z * spec * lit));
