@@ -85,6 +85,22 @@ CASES: dict[str, Case] = {
     ),  # fmt: skip
     # counts with an upper bound
     "train updates 1e12": Case(train_args("train.updates=1000000000000"), "train.updates: at most 100000000"),
+    "train depth scale 0": Case(train_args("model.depth_scale=0"), "model.depth_scale: must be positive"),
+    "train enumerate cap 0": Case(train_args("model.enumerate_cap=0"), "model.enumerate_cap: must be at least 1"),
+    "train streams twice": Case(train_args("model.streams=[enumerate,enumerate]"), "model.streams: each stream once"),
+    "eval bootstrap 1e9": Case(
+        ["evaluate", "{run}", "--data", "{data}", "--bootstrap", "1000000000"], "at most 100,000"
+    ),
+    "gen shadow map huge": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "render.shadow_map_size: must lie in 16..8192",
+        files={"c.yaml": "render:\n  shadow_map_size: 65536\n"},
+    ),  # fmt: skip
+    "gen shininess 0": Case(
+        gen("--config", "{tmp}/c.yaml"),
+        "render.shininess: must be positive",
+        files={"c.yaml": "render:\n  shininess: 0\n"},
+    ),  # fmt: skip
     "active episodes 1e9": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--episodes", "1000000000"],
         "--episodes: expected 1 to 100000",
@@ -938,3 +954,105 @@ def test_a_head_is_asked_only_of_the_model_it_was_learned_on(prepared):
     emb = torch.zeros(1, first.embedding_size)
     with pytest.raises(ConfigError, match="learned on another model"):
         head.predict(second, emb)
+
+
+def _reseal(part: Path, edit) -> None:
+    """Edit the first scene's JSON inside the part's first shard with ``edit(meta)``, and write the checksums
+    (sidecar, manifest) to match, as a careful forger would: only the content checks can tell."""
+    from activescene.data.shards import iter_shard, sha256_bytes, write_shard
+
+    shard = sorted(part.glob("*.tar"))[0]
+    samples = [(key, dict(files)) for key, files in iter_shard(shard)]
+    meta = json.loads(samples[0][1]["json"])
+    edit(meta)
+    samples[0][1]["json"] = json.dumps(meta, separators=(",", ":")).encode()
+    record = write_shard(shard, samples)
+    sidecar_path = shard.with_suffix(".json")
+    sidecar = json.loads(sidecar_path.read_text())
+    sidecar.update(bytes=record["bytes"], sha256=record["sha256"], samples=record["samples"])
+    sidecar_path.write_text(json.dumps(sidecar))
+    manifest = json.loads((part / "manifest.json").read_text())
+    entry = next(e for e in manifest["shards"] if e["file"] == shard.name)
+    entry.update(bytes=record["bytes"], sha256=record["sha256"])
+    manifest["bytes"] = sum(e["bytes"] for e in manifest["shards"])
+    (part / "manifest.json").write_text(json.dumps(manifest))
+    assert sha256_bytes(shard.read_bytes()) == record["sha256"]
+
+
+@pytest.mark.parametrize(
+    "look, edit, message",
+    [
+        ("plain", lambda m: m.update(appearance={"pixel_noise": 30.0}), "the manifest's look is plain"),
+        ("randomised", lambda m: m.pop("appearance"), "has no appearance"),
+        ("randomised", lambda m: m["appearance"].update(reflection=20.0), "appearance.reflection = 20.0"),
+        ("randomised", lambda m: m["appearance"].update(gamma=50.0), "appearance.gamma = 50.0"),
+    ],
+    ids=["plain-gains-a-look", "look-removed", "reflection", "gamma"],
+)
+def test_verify_reports_a_look_edited_into_or_out_of_a_scene(tmp_path, look, edit, message):
+    """A scene's appearance is a pure function of its seed and the manifest's render.appearance: one edited in
+    a shard whose checksums were written to match (it would change every pixel the reader gives) is reported."""
+    from activescene.data.verify import verify
+    from activescene.render.appearance import RANDOMISED
+    from activescene.render.base import RenderConfig
+
+    config = tiny_dataset_config(resolution=32, views=2)
+    if look == "randomised":
+        config = dataclasses.replace(config, render=RenderConfig(appearance=RANDOMISED))
+    generate(tmp_path, "occluded", "val", 2, config, progress=False)
+    part = tmp_path / "occluded" / "val"
+    assert verify(part).ok
+    _reseal(part, edit)
+    report = verify(part)
+    assert not report.ok and any(message in p for p in report.problems), report.problems
+
+
+def test_a_report_file_that_is_a_folder_is_refused_before_anything_is_written(prepared, tmp_path, capsys):
+    """evaluate-active checks every file of its report before the episodes (and the writer again before the
+    first file), and the gate's writer before its first: one line, exit 2, nothing half rewritten."""
+    from activescene.errors import ConfigError
+    from activescene.evaluate.gate import DEFAULT_FRAMES, write_gate
+
+    out = tmp_path / "ea"
+    (out / "active.png" / "keep").mkdir(parents=True)
+    argv = ["evaluate-active", str(prepared["run"]), "--data", str(prepared["data"] / "occluded" / "val"),
+            "--episodes", "2", "--frames", "2", "--policies", "random", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "active.png: is a folder where a file is written" in lines[0], lines
+    assert sorted(p.name for p in out.iterdir()) == ["active.png"], "nothing else written"
+    (tmp_path / "g" / "gate-seek.png").mkdir(parents=True)
+    with pytest.raises(ConfigError, match="gate-seek.png: is a folder"):
+        write_gate({"task": "seek", "frames": DEFAULT_FRAMES["seek"]}, tmp_path / "g")
+    assert sorted(p.name for p in (tmp_path / "g").iterdir()) == ["gate-seek.png"]
+
+
+def test_the_query_api_and_the_environments_name_what_they_were_given(prepared):
+    """Arguments of the wrong kind are one-line errors naming them, not Python's: perceive_record's record and
+    views, a sequence of no frames, an environment's model, a dataset root for one part, seeds that are not
+    numbers."""
+    import gymnasium as gym
+
+    import activescene.active  # noqa: F401  (registers the environments)
+    from activescene.active.env_vector import ActiveViewVectorEnv
+    from activescene.data.read import read_scenes
+    from activescene.errors import ConfigError
+    from activescene.query import load_model
+
+    scene = load_model(str(prepared["run"])).observe()
+    record = next(iter(read_scenes(prepared["data"] / "occluded" / "val")))
+    with pytest.raises(ConfigError, match="record: expected a scene as read_scenes yields it"):
+        scene.perceive_record("x", [0])
+    with pytest.raises(ConfigError, match="views: expected a list of view indices"):
+        scene.perceive_record(record, 3)
+    with pytest.raises(ConfigError, match="a sequence of no frames"):
+        scene.perceive(record.rgb[:0], record.depth[:0])
+    part = str(prepared["data"] / "occluded" / "val")
+    with pytest.raises(ConfigError, match="model: expected a bundled model's name"):
+        gym.make("activescene/ActiveView-v0", data=part, model=None)
+    with pytest.raises(ConfigError, match="not a part \\(no manifest.json here\\)"):
+        gym.make("activescene/ActiveView-v0", data=str(prepared["data"]), model=str(prepared["run"]))
+    env = ActiveViewVectorEnv(part, str(prepared["run"]), num_envs=2)
+    with pytest.raises(ConfigError, match="seed: expected a whole number"):
+        env.reset(seed=["a", "b"])
+    env.close()

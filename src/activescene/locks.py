@@ -37,6 +37,14 @@ class FolderBusyError(ActivesceneError):
     """Another process is writing into the folder."""
 
 
+def refuse_folders(paths, what: str = "--out") -> None:
+    """A ``ConfigError`` naming the first of ``paths`` (files a command is about to write) that is a folder, so a
+    report is refused before any of its files is rewritten, not half-written."""
+    for path in paths:
+        if Path(path).is_dir():
+            raise ConfigError(f"{what} {path}: is a folder where a file is written; move it aside")
+
+
 def make_folder(folder: Path | str, create: bool = True, what: str = "") -> Path:
     """``folder`` made with its parents; a file in the way is a ``ConfigError`` naming it (and ``what``, e.g.
     ``--out``). ``create=False`` only checks, before any work, that it could be made: nothing is in the way and

@@ -45,7 +45,15 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from activescene.active.frame_model import EpisodeState, FrameModel, checked_options, part_shape, view_clip, whole
+from activescene.active.frame_model import (
+    EpisodeState,
+    FrameModel,
+    checked_options,
+    one_part,
+    part_shape,
+    view_clip,
+    whole,
+)
 from activescene.data.clips import ACTIONS
 from activescene.data.codec import SceneRecord
 from activescene.data.index import SceneIndex
@@ -66,6 +74,7 @@ class _ActiveViewBase(gym.Env):
         frames = whole("frames", frames, 1)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
+        one_part(data)
         self.index = SceneIndex(data, cache=cache_scenes)
         self.core = FrameModel(model, device, observation, include_embedding, reward, odometry)
         self.model, self.device = self.core.model, self.core.device

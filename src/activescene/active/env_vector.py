@@ -18,6 +18,7 @@ from activescene.active.frame_model import (
     Upcoming,
     checked_options,
     episode_pins,
+    one_part,
     part_shape,
     view_clip,
     whole,
@@ -59,6 +60,7 @@ class ActiveViewVectorEnv(VectorEnv):
         # gym.make_vec passes the registered episode length (13 steps); ``frames``, where given, decides.
         frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else EPISODE_FRAMES)
         num_envs, frames = whole("num_envs", num_envs, 1), whole("frames", frames, 1)
+        one_part(data)
         self.index = SceneIndex(data, cache=cache_scenes)
         self.core = FrameModel(model, device, observation, include_embedding, reward)
         self.model, self.device = self.core.model, self.core.device
@@ -138,10 +140,14 @@ class ActiveViewVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
-            seeds = list(seed) if isinstance(seed, list | tuple) else [seed + i for i in range(self.num_envs)]
+            seeds = (
+                list(seed)
+                if isinstance(seed, list | tuple)
+                else [whole("seed", seed) + i for i in range(self.num_envs)]
+            )
             if len(seeds) != self.num_envs:
                 raise ConfigError(f"reset(seed=...): {len(seeds)} seeds for {self.num_envs} episodes")
-            self._rngs = [np.random.default_rng(s) for s in seeds]
+            self._rngs = [np.random.default_rng(whole("seed", s)) for s in seeds]
             for ep in self._episodes:  # new generators: what the old ones drew ahead is dropped
                 ep.upcoming = None
         pins = episode_pins(checked_options(options, ("scene", "start")), self.num_envs)

@@ -43,6 +43,10 @@ class FrameModel:
         if reward not in REWARDS:
             raise ConfigError(f"reward {reward!r}: expected loss or success")
         self.device = resolve_device(device)  # refused before any weights are read
+        if not isinstance(model, SceneModel | str | Path) or not str(model).strip():
+            raise ConfigError(
+                f"model: expected a bundled model's name, a run folder or a SceneModel, got {model!r:.60}"
+            )
         self.model = model if isinstance(model, SceneModel) else load(model, self.device).model
         self.model.eval()
         if not odometry:  # the environments that tell the model the agent's motion say so
@@ -181,6 +185,16 @@ def episode_pins(options: dict[str, Any], n: int) -> dict[str, list[int | None]]
         pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None)
                      for v in values]  # fmt: skip
     return pins
+
+
+def one_part(data: Any) -> None:
+    """An environment draws its episodes from one part (a folder with ``manifest.json``), never a root of
+    several, which would mix splits and train, val and test scenes (as ``evaluate-active`` refuses one)."""
+    if not isinstance(data, str | Path) or not str(data).strip():
+        raise ConfigError(f"data: expected the path of one part, got {data!r:.60}")
+    if Path(data).is_dir() and not (Path(data) / "manifest.json").exists():
+        raise ConfigError(f"data {data}: not a part (no manifest.json here); name one part, e.g. "
+                          f"{Path(data) / 'occluded' / 'val'}")  # fmt: skip
 
 
 def checked_options(options: Any, allowed: tuple[str, ...]) -> dict[str, Any]:

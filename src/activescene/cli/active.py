@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from activescene.cli.args import DEVICE_HELP, count_int, device_name, path_arg, positive_int
+from activescene.cli.args import DEVICE_HELP, bootstrap_count, count_int, device_name, path_arg, positive_int
 from activescene.errors import ConfigError
 
 
@@ -42,7 +42,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--batch-size", type=positive_int, default=50, help="ring: episodes run at once (default 50)")
-    p.add_argument("--bootstrap", type=positive_int, default=1000, help="bootstrap resamples of every interval "
+    p.add_argument("--bootstrap", type=bootstrap_count, default=1000, help="bootstrap resamples of every interval "
                    "(default 1000)")  # fmt: skip
     p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0; the same seed and "
                    "count give the same episodes)")  # fmt: skip
@@ -114,12 +114,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_evaluate_active(args: argparse.Namespace) -> int:
-    from activescene.evaluate.active import write_active_report
-    from activescene.locks import make_folder
+    from activescene.evaluate.active import REPORT_FILES, write_active_report
+    from activescene.locks import make_folder, refuse_folders
     from activescene.models.io import bundled_path
 
     if args.out:  # before the episodes: a bad --out fails at once, not after them
         make_folder(args.out, create=False)
+        refuse_folders(Path(args.out) / f for f in REPORT_FILES)
     explicit = args.policies is not None
     rig = _part_rig(args.data)
     if rig == "lattice":  # seek and census where looking decides (docs/active.md)

@@ -26,6 +26,19 @@ def positive_int(text: str) -> int:
     return _whole_number(text, 1, "must be at least 1")
 
 
+MAX_BOOTSTRAP = 100_000
+"""The most bootstrap resamples an interval takes (``--bootstrap``): 1,000 is the protocol's; far more only
+allocates (a resample is a row of every scene's score)."""
+
+
+def bootstrap_count(text: str) -> int:
+    """An argparse type: bootstrap resamples, 1 to ``MAX_BOOTSTRAP``."""
+    value = _whole_number(text, 1, "must be at least 1")
+    if value > MAX_BOOTSTRAP:
+        raise argparse.ArgumentTypeError(f"at most {MAX_BOOTSTRAP:,}, got {value}")
+    return value
+
+
 def path_arg(text: str) -> Path:
     """An argparse type: a path, never empty (``''`` would be the current folder)."""
     if not text.strip():

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from activescene.cli.args import DEVICE_HELP, count_int, device_name, path_arg, positive_int
+from activescene.cli.args import DEVICE_HELP, bootstrap_count, count_int, device_name, path_arg, positive_int
 from activescene.errors import ActivesceneError, ConfigError
 from activescene.scene.types import SPLITS
 
@@ -55,7 +55,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
     p.add_argument("--out", type=path_arg, help="also write the combined metrics.json and tables.md here")
     p.add_argument("--batch-size", type=positive_int, default=32)
-    p.add_argument("--bootstrap", type=positive_int, default=1000, help="bootstrap resamples (default 1000)")
+    p.add_argument("--bootstrap", type=bootstrap_count, default=1000, help="bootstrap resamples (default 1000)")
     p.add_argument("--seed", type=count_int, default=0, help="seed of the evaluation clips and the bootstrap")
     p.add_argument("--workers", type=count_int, default=0, help="data-loader workers")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)

@@ -32,6 +32,7 @@ from activescene.data.manifest import first_difference, identity_difference
 from activescene.data.read import find_manifests, load_manifest, load_sidecar, manifest_problems
 from activescene.data.shards import iter_shard, sha256_bytes, sha256_file
 from activescene.errors import ActivesceneError, ConfigError
+from activescene.render.appearance import AppearanceConfig, draw
 from activescene.scene.sample import scene_id, scene_seed
 from activescene.scene.types import validate_scene_dict
 
@@ -183,7 +184,32 @@ def _check_origin(meta: dict, made_with: dict, where: str) -> list[str]:
     if mine != listed:
         key, a, b = first_difference(mine, listed, "config")
         problems.append(f"{where}: made with {key} = {a!r:.200}, the manifest says {b!r:.200}")
+    elif not problems:
+        problems.extend(_check_appearance(meta, listed["render"], where))
     return problems
+
+
+def _check_appearance(meta: dict, render: dict, where: str) -> list[str]:
+    """The scene's ``appearance`` is the one its seed draws from the manifest's ``render.appearance`` (a pure
+    function of both), or absent for the plain look: a look edited into or out of a scene is reported."""
+    look = render.get("appearance") if isinstance(render, dict) else None
+    try:
+        config = from_dict(AppearanceConfig, look, "render.appearance")
+    except ConfigError as exc:
+        return [f"{where}: the manifest's {exc}"]
+    stored = meta.get("appearance")
+    if not config.randomised:
+        return [] if stored is None else [f"{where}: has an appearance, but the manifest's look is plain"]
+    objects = meta.get("objects")
+    if stored is None or not isinstance(objects, list):
+        return [f"{where}: has no appearance, but the manifest's render.appearance is randomised"]
+    expected = draw(config, meta["seed"], len(objects)).to_dict()
+    if isinstance(stored, dict) and "noise" in stored:  # a part written when the renderer stored the noise
+        expected["noise"] = expected.pop("pixel_noise")
+    if stored != expected:
+        key, a, b = first_difference(stored, expected, "appearance")
+        return [f"{where}: {key} = {a!r:.80}, its seed draws {b!r:.80} from the manifest's render.appearance"]
+    return []
 
 
 @functools.lru_cache(maxsize=64)

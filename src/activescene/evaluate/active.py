@@ -275,16 +275,22 @@ def report_table(result: dict[str, Any], at: tuple[int, ...] = (2, 5, 8, 14)) ->
     return lines
 
 
+REPORT_FILES = ("active.json", "active.csv", "active.png", "active.md", "episodes.json", "episodes.png", "paths.png")
+"""The files ``write_active_report`` (and a lattice report, ``paths.png``) writes into its folder."""
+
+
 def write_active_report(result: dict[str, Any], out: Path | str, pictures: int = 3,
                         table_lines: list[str] | None = None) -> dict[str, Path]:  # fmt: skip
     """``active.json`` (and ``episodes.json``), ``.csv``, ``.png`` (the curves) and ``.md`` of a result;
     ``table_lines``: the Markdown lines (default the ring's table), and then no episode pictures."""
+    from activescene.locks import refuse_folders
     from activescene.plots import curves_png
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "active.json", "csv": out / "active.csv", "png": out / "active.png", "md": out / "active.md",
              "episodes_json": out / "episodes.json"}  # fmt: skip
+    refuse_folders(out / name for name in REPORT_FILES)  # before any file is rewritten
     summary, episodes = split_episodes(result)
     atomic_write_text(paths["json"], json.dumps(summary, indent=1) + "\n")
     atomic_write_text(paths["episodes_json"], json.dumps(episodes, separators=(",", ":")) + "\n")

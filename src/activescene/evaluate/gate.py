@@ -149,13 +149,14 @@ def write_gate(result: dict[str, Any], out: Path | str, name: str | None = None)
     """``NAME.json``, ``NAME.md`` and ``NAME.png`` (each policy's curve with its intervals) of one gate result in
     ``out``; ``name`` defaults to ``gate-TASK``. Each file is written whole, then renamed."""
     from activescene.data.shards import atomic_write_bytes, atomic_write_json
-    from activescene.locks import make_folder
+    from activescene.locks import make_folder, refuse_folders
     from activescene.plots import curves_png
 
     out = make_folder(out)
     default = DEFAULT_FRAMES[result["task"]]
     name = name or f"gate-{result['task']}" + ("" if result["frames"] == default else f"-{result['frames']}")
     paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
+    refuse_folders(paths)  # before any file is rewritten
     atomic_write_json(paths[0], result)
     atomic_write_bytes(paths[1], ("\n".join(gate_lines(result)) + "\n").encode())
     verdict = "passed" if result["passed"] else "failed"

@@ -218,6 +218,15 @@ class ModelConfig:
             raise ConfigError(f"model.encoder: unknown encoder {self.encoder!r}; registered: {sorted(ENCODERS)}")
         if not 0.0 < self.list_threshold < 1.0:
             raise ConfigError(f"model.list_threshold: must lie in (0, 1), got {self.list_threshold}")
+        if not self.depth_scale > 0.0:  # tanh(0 * depth) is 0: a model blind to depth
+            raise ConfigError(f"model.depth_scale: must be positive (depth input tanh(depth_scale * d)), got "
+                              f"{self.depth_scale}")  # fmt: skip
+        if self.enumerate_cap < 1:
+            raise ConfigError(
+                f"model.enumerate_cap: must be at least 1 (the listing's length), got {self.enumerate_cap}"
+            )
+        if len(set(self.streams)) != len(self.streams):
+            raise ConfigError(f"model.streams: each stream once, got {list(self.streams)}")
         unknown = [s for s in self.streams if s not in STREAMS]
         if unknown:
             raise ConfigError(f"model.streams: unknown stream(s) {unknown}; registered: {list(STREAMS)}")

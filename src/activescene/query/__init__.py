@@ -116,6 +116,8 @@ class Scene:
             if depth.ndim != 3 or len(depth) != len(rgb):
                 raise ConfigError(f"rgb {rgb.shape} is a sequence of frames; depth must be one of the same "
                                   f"length, (T, H, W), got {depth.shape}")  # fmt: skip
+            if len(rgb) == 0:
+                raise ConfigError("rgb: a sequence of no frames; pass at least one")
             motions = [None] * len(rgb) if motion is None else _motion_array(motion, (len(rgb), 3))
             for r, d, m in zip(rgb, depth, motions, strict=True):
                 self.perceive(r, d, m)
@@ -173,6 +175,11 @@ class Scene:
         """Perceive the ``views`` (indices) of a dataset scene in order; returns the scene, for chaining. A model
         that takes odometry is told the true motion between them (``data.targets.odometry``). A scene of cameras the
         model was not built for (another image size, rig or field of view) is refused, as a dataset of them is."""
+        if not isinstance(record, SceneRecord):
+            raise ConfigError(f"record: expected a scene as read_scenes yields it (a SceneRecord), got "
+                              f"{type(record).__name__}")  # fmt: skip
+        if isinstance(views, str | bytes) or not isinstance(views, list | tuple | range | np.ndarray):
+            raise ConfigError(f"views: expected a list of view indices, got {views!r:.40}")
         self.model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
         for v in views:
             if isinstance(v, bool | np.bool_) or not isinstance(v, numbers.Integral):

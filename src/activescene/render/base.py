@@ -64,8 +64,8 @@ class RenderConfig:
         check_finite(self, "render.")  # NaN passes every range check below
         if self.backend not in RENDERERS:
             raise ConfigError(f"render.backend: unknown renderer {self.backend!r}; expected one of {sorted(RENDERERS)}")
-        if self.shadow_map_size < 16:
-            raise ConfigError(f"render.shadow_map_size: must be at least 16, got {self.shadow_map_size}")
+        if not 16 <= self.shadow_map_size <= 8192:
+            raise ConfigError(f"render.shadow_map_size: must lie in 16..8192 texels, got {self.shadow_map_size}")
         if self.segments < 8:
             raise ConfigError(f"render.segments: must be at least 8, got {self.segments}")
         if self.samples < 1:
@@ -75,6 +75,8 @@ class RenderConfig:
         for name in ("ambient", "diffuse", "specular", "shininess", "blender_sky_strength"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"render.{name}: must not be negative, got {getattr(self, name)}")
+        if self.shininess <= 0:  # pow(x, 0) is 1: a highlight over every lit face
+            raise ConfigError(f"render.shininess: must be positive (the highlight's exponent), got {self.shininess}")
         if not 0 <= self.blender_roughness <= 1:
             raise ConfigError(f"render.blender_roughness: must lie in 0..1, got {self.blender_roughness}")
         self.appearance.validate()
