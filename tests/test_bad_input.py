@@ -216,6 +216,16 @@ CASES: dict[str, Case] = {
     "bundle evaluation missing": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/none.md"], "--evaluation {tmp}/none.md: no such file"
     ),  # fmt: skip
+    "bundle evaluation stale": Case(
+        ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"],
+        "its tables are of step 999",
+        files={"e.md": "| encoder | step |\n|---|---|\n| cnn | 999 |\n"},
+    ),  # fmt: skip
+    "bundle evaluation no table": Case(
+        ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"],
+        "holds no table",
+        files={"e.md": "train:\n  updates: 2\n"},
+    ),  # fmt: skip
     "bundle evaluation not text": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"], "not UTF-8 text", files={"e.md": "\udcff"}
     ),  # fmt: skip
@@ -1056,3 +1066,38 @@ def test_the_query_api_and_the_environments_name_what_they_were_given(prepared):
     with pytest.raises(ConfigError, match="seed: expected a whole number"):
         env.reset(seed=["a", "b"])
     env.close()
+
+
+def test_calibrate_write_waits_for_no_training_of_its_run(prepared, tmp_path):
+    """A decision rule written into a run while a training holds it would be lost at its next checkpoint:
+    set_decoding (calibrate --write) takes the run's lock, and a held one is a one-line refusal naming it."""
+    from activescene.evaluate.calibrate import set_decoding
+    from activescene.locks import FolderBusyError, folder_lock
+    from activescene.models.io import read_model_config
+
+    run = tmp_path / "run"
+    shutil.copytree(prepared["run"], run)
+    with folder_lock(run, "run folder"), pytest.raises(FolderBusyError, match="another writer holds this run"):
+        set_decoding(run, {"list_threshold": 0.3})
+    set_decoding(run, {"list_threshold": 0.3})
+    assert read_model_config(run / "checkpoint").list_threshold == 0.3
+
+
+def test_a_manifest_edited_to_fit_the_model_does_not_let_its_scenes_through(prepared, tmp_path, capsys):
+    """The scenes' own cameras are checked against the model as well as the manifest's record of them: a
+    manifest edited to say the model's field of view over scenes drawn with another is refused, not read."""
+    config = tiny_dataset_config(resolution=32, views=6)
+    camera = dataclasses.replace(config.scene.camera, fov_deg=60.0)
+    config = dataclasses.replace(config, scene=dataclasses.replace(config.scene, camera=camera))
+    generate(tmp_path / "wide", "occluded", "test", 2, config, progress=False)
+    manifest_path = tmp_path / "wide" / "occluded" / "test" / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    argv = ["evaluate", str(prepared["run"]), "--data", str(tmp_path / "wide"), "--max-scenes", "2",
+            "--out", str(tmp_path / "out")]  # fmt: skip
+    assert main(argv) == 2 and "fov_deg 60" in capsys.readouterr().err
+    manifest["config"]["scene"]["camera"]["fov_deg"] = 90.0
+    manifest_path.write_text(json.dumps(manifest))
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "fov" in err[0] and "60" in err[0], err
+    assert not (tmp_path / "out").exists()

@@ -107,6 +107,9 @@ def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:
     if found is None:
         raise ConfigError(f"{run}: no checkpoint to bundle (bundle takes a training run folder, RUN/checkpoint/)")
     source, step = found
+    shipped = evaluation or run / "eval" / "tables.md"
+    if shipped.is_file():
+        _check_evaluation(shipped, step, "--evaluation" if evaluation is not None else "")
     load(source)  # verified and loadable before anything is copied
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:
         raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
@@ -119,6 +122,30 @@ def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:
         if (run / f"{file_stem(task)}.json").exists():
             load_scorer(run, task, model_for=run)
     return run, evaluation or run / "eval" / "tables.md", source, step
+
+
+def table_steps(text: str) -> set[str]:
+    """The values of every ``step`` column in the Markdown tables of ``text`` (evaluate's tables.md)."""
+    steps: set[str] = set()
+    for block in text.split("\n\n"):
+        rows = [line for line in block.splitlines() if line.startswith("|")]
+        head = [c.strip() for c in rows[0].strip("|").split("|")] if rows else []
+        if "step" in head and len(rows) > 2:
+            k = head.index("step")
+            steps.update([c.strip() for c in row.strip("|").split("|")][k] for row in rows[2:])
+    return steps
+
+
+def _check_evaluation(path: Path, step: int, flag: str) -> None:
+    """The tables shipped beside a model are its own: some table, and every step they name the checkpoint's."""
+    text = path.read_text(encoding="utf-8", errors="replace")
+    name = f"{flag} {path}".strip()
+    if not any(line.startswith("|") for line in text.splitlines()):
+        raise ConfigError(f"{name}: holds no table; name the tables.md of an evaluate run")
+    stale = sorted(table_steps(text) - {str(step)})
+    if stale:
+        raise ConfigError(f"{name}: its tables are of step {', '.join(stale)}, the checkpoint bundled is step {step}; "
+                          "evaluate the run again")  # fmt: skip
 
 
 def _bundle(name: str, folder: Path, command, run: Path, evaluation: Path, source: Path, step: int) -> Path:

@@ -86,14 +86,15 @@ class InputSpec:
                                "made for this model or a model trained on this data.")  # fmt: skip
 
     def check_part(self, path: str | Path, first_scene: Any = None) -> None:
-        """``check`` every manifest under ``path`` (its generator's camera config); where there is none,
-        ``first_scene()``'s cameras (a callable returning a ``SceneRecord``; None: nothing to check)."""
+        """``check`` every manifest under ``path`` (its generator's camera config), and ``first_scene()``'s own
+        cameras (a callable returning a ``SceneRecord``; None: nothing more to check), so a manifest edited to fit
+        the model does not let scenes that do not fit through."""
         manifests = find_manifests(Path(path)) if Path(path).is_dir() else []
         cameras = [_manifest_camera(load_manifest(m)) for m in manifests]
         for manifest, camera in zip(manifests, cameras, strict=True):
             if camera is not None:
                 self.check(path if len(manifests) == 1 else manifest.parent, camera)
-        if (not manifests or None in cameras) and first_scene is not None:  # no manifest, or one without cameras
+        if first_scene is not None:
             self.check(path, scene_camera(first_scene()))
 
 

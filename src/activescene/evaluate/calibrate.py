@@ -128,6 +128,13 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) 
         set_dotted(data, key, value)
     new = from_dict(ModelConfig, data)
     new.validate()
+    run = Path(path)
+    if (run / "checkpoint").is_dir():  # a run: a training that holds it would replace the checkpoint under us
+        from activescene.locks import folder_lock
+
+        with folder_lock(run, "run folder"):
+            replace_config(model_folder(path), new)
+        return folder
     replace_config(folder, new)  # a kill at any moment leaves a folder that loads, with the old rule or the new
     return folder
 
