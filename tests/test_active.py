@@ -671,7 +671,7 @@ def test_the_bundled_policy_keeps_the_scene_model_and_looks_around(tmp_path):
 def test_the_free_drive_refuses_a_bad_start_in_one_line(tiny_data):
     free_model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free")))
     env = ActiveViewContinuousEnv(tiny_data / "clear" / "train", free_model.eval(), frames=2, rig="free")
-    for bad in ("abc", 5, (1, 2, "x"), ("1", "1", "1"), (1, 2), (np.nan, 1, 0)):
+    for bad in ("abc", 5, (1, 2, "x"), ("1", "1", "1"), (1, 2), (np.nan, 1, 0), (100.0, 0.0, 0.0), (0.0, 0.0, 0.0)):
         with pytest.raises(ConfigError, match=r"options\['pose'\]"):
             env.reset(seed=0, options={"pose": bad})
     with pytest.raises(ConfigError, match=r"options\['azimuth_deg'\]"):

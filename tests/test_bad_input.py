@@ -1101,3 +1101,28 @@ def test_a_manifest_edited_to_fit_the_model_does_not_let_its_scenes_through(prep
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fov" in err[0] and "60" in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+def test_an_output_at_a_loop_of_links_is_one_line(prepared, tmp_path, capsys):
+    """--out at a link to nothing or a loop of links names it, for evaluate as for show and train."""
+    (tmp_path / "loop1").symlink_to(tmp_path / "loop2")
+    (tmp_path / "loop2").symlink_to(tmp_path / "loop1")
+    argv = ["evaluate", str(prepared["run"]), "--data", str(prepared["data"]), "--max-scenes", "2",
+            "--bootstrap", "10", "--out", str(tmp_path / "loop1")]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a link to nothing (or a loop of links)" in err[0], err
+
+
+def test_a_link_at_a_runs_tensorboard_folder_is_replaced(tmp_path):
+    """RUN/tb as a link to someone's folder: the run's events go into a folder of its own, the target gains none."""
+    from activescene.train.loop import _writer
+
+    run, victim = tmp_path / "run", tmp_path / "victim"
+    run.mkdir()
+    victim.mkdir()
+    (run / "tb").symlink_to(victim)
+    writer = _writer(run, 0)
+    writer.add_scalar("x", 1.0, 0)
+    writer.close()
+    assert not list(victim.iterdir()) and not (run / "tb").is_symlink() and list((run / "tb").iterdir())

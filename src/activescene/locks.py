@@ -52,6 +52,9 @@ def make_folder(folder: Path | str, create: bool = True, what: str = "") -> Path
     special file system such as /proc is refused now, not after the work)."""
     folder = Path(folder)
     name = f"{what} {folder}" if what else str(folder)
+    dangling = next((p for p in (folder, *folder.parents) if p.is_symlink() and not p.exists()), None)
+    if dangling is not None:  # a link to nothing, or a loop of links: neither a file nor a folder to write into
+        raise ConfigError(f"{name}: cannot make this folder, {dangling} is a link to nothing (or a loop of links)")
     if not create:
         blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
         if blocker is not None:

@@ -204,7 +204,8 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
     of ``max_turn_deg``. The foot point is then kept between the free rig's distances from the room's centre
     (``camera.free_radius``: clear of the objects and inside the walls), moved radially onto the nearest
     bound; height and tilt stay the scene's. An episode starts on the ring at a random azimuth facing the
-    centre, or at ``options["pose"] = (x, y, heading_deg)``. ``info["pose"]`` is the true pose (x, y,
+    centre, or at ``options["pose"] = (x, y, heading_deg)`` (within those bounds, or refused). ``info["pose"]``
+    is the true pose (x, y,
     heading_deg), for plotting, never an observation.
 
     A model that places its frames by the agent's own motion (``model.scene_map.odometry``, as
@@ -265,6 +266,10 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
                 ok = False
             if not ok:
                 raise ConfigError(f"options['pose']: expected three numbers (x, y metres, heading_deg), got {pose!r}")
+            low, high = self.reach
+            if not low - 1e-6 <= math.hypot(float(pose[0]), float(pose[1])) <= high + 1e-6:
+                raise ConfigError(f"options['pose'] {tuple(float(v) for v in pose)}: the camera stands {low:g} to "
+                                  f"{high:g} m from the room's centre (the free rig's camera.free_radius)")  # fmt: skip
             self.pose = self._keep_inside(float(pose[0]), float(pose[1]), float(pose[2]) % 360.0)
         if self.odometry:
             from activescene.models.scene_map import FrameTracker

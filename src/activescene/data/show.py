@@ -98,10 +98,11 @@ def contact_sheet(record: SceneRecord, out: Path | str, max_views: int | None = 
     return out
 
 
-def save_figure(fig, out: Path, **options) -> None:
+def save_figure(fig, out: Path, what: str = "--out", **options) -> None:
     """Write ``fig`` to ``out`` whole (``atomic_write_bytes``: beside it, then renamed onto it), so a link at
     ``out`` is replaced, never written through, and a failed write leaves what was there. An output that cannot
-    be written is a ``ConfigError`` naming it. Closes the figure."""
+    be written is a ``ConfigError`` naming it (after ``what``, the argument it came from; "" for a file a
+    command names itself). Closes the figure."""
     import io
 
     import matplotlib.pyplot as plt
@@ -115,7 +116,7 @@ def save_figure(fig, out: Path, **options) -> None:
     try:
         atomic_write_bytes(out, buffer.getvalue())
     except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write there ({exc.strerror or exc})") from exc
+        raise ConfigError(f"{what} {out}: cannot write there ({exc.strerror or exc})".strip()) from exc
 
 
 def png_path(out: Path | str) -> Path:

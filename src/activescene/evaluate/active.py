@@ -283,11 +283,10 @@ def write_active_report(result: dict[str, Any], out: Path | str, pictures: int =
                         table_lines: list[str] | None = None) -> dict[str, Path]:  # fmt: skip
     """``active.json`` (and ``episodes.json``), ``.csv``, ``.png`` (the curves) and ``.md`` of a result;
     ``table_lines``: the Markdown lines (default the ring's table), and then no episode pictures."""
-    from activescene.locks import refuse_folders
+    from activescene.locks import make_folder, refuse_folders
     from activescene.plots import curves_png
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_folder(out, what="--out")
     paths = {"json": out / "active.json", "csv": out / "active.csv", "png": out / "active.png", "md": out / "active.md",
              "episodes_json": out / "episodes.json"}  # fmt: skip
     refuse_folders(out / name for name in REPORT_FILES)  # before any file is rewritten

@@ -154,8 +154,9 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
 
 
 def write_report(results: list[dict[str, Any]], out: Path | str) -> tuple[Path, Path]:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from activescene.locks import make_folder
+
+    out = make_folder(out, what="--out")
     metrics = out / "metrics.json"
     atomic_write_text(metrics, json.dumps({"runs": results}, indent=1) + "\n")
     tables = out / "tables.md"

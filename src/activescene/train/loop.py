@@ -303,6 +303,8 @@ def _validate(
 def _writer(run: Path, start: int):
     from torch.utils.tensorboard import SummaryWriter
 
+    if (run / "tb").is_symlink():  # a link the run did not make: replaced, never written through
+        (run / "tb").unlink()
     # purge_step: TensorBoard drops the events a resumed run logs again after its checkpoint.
     return SummaryWriter(str(run / "tb"), purge_step=start if start else None)
 
@@ -421,4 +423,4 @@ def _plot_curves(run: Path) -> None:
         ax.set_title("validation (accuracy / success rate; class_to_position in m)")
         ax.legend(fontsize=6)
     fig.tight_layout()
-    save_figure(fig, run / "curves.png", dpi=110)
+    save_figure(fig, run / "curves.png", what="", dpi=110)
