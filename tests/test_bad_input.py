@@ -216,6 +216,16 @@ CASES: dict[str, Case] = {
     "bundle evaluation missing": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/none.md"], "--evaluation {tmp}/none.md: no such file"
     ),  # fmt: skip
+    "eval out in checkpoint": Case(
+        ["evaluate", "{run}", "--data", "{data}", "--out", "{run}/checkpoint/tables"], "the run's checkpoint"
+    ),  # fmt: skip
+    "eval out in data": Case(["evaluate", "{run}", "--data", "{data}", "--out", "{data}/tables"], "the data it reads"),
+    "active out in data": Case(
+        ["evaluate-active", "{run}", "--data", "{data}/occluded/val", "--out", "{data}/occluded/val/a"],
+        "the data it reads",
+    ),  # fmt: skip
+    "show out in data": Case(["show", "{data}/clear/train", "--out", "{data}/clear/train/x.png"], "the data it reads"),
+    "train out in data": Case(train_args(out="{data}/clear/train/myrun"), "the data it reads"),
     "bundle evaluation stale": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"],
         "its tables are of step 999",

@@ -6,7 +6,15 @@ import argparse
 import json
 from pathlib import Path
 
-from activescene.cli.args import DEVICE_HELP, bootstrap_count, count_int, device_name, path_arg, positive_int
+from activescene.cli.args import (
+    DEVICE_HELP,
+    bootstrap_count,
+    count_int,
+    device_name,
+    path_arg,
+    positive_int,
+    refuse_inside_inputs,
+)
 from activescene.errors import ConfigError
 
 
@@ -121,6 +129,7 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
     if args.out:  # before the episodes: a bad --out fails at once, not after them
         make_folder(args.out, create=False)
         refuse_folders(Path(args.out) / f for f in REPORT_FILES)
+        refuse_inside_inputs(args.out, data=(args.data,), models=(args.run,))
     explicit = args.policies is not None
     rig = _part_rig(args.data)
     if rig == "lattice":  # seek and census where looking decides (docs/active.md)

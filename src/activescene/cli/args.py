@@ -39,6 +39,33 @@ def bootstrap_count(text: str) -> int:
     return value
 
 
+def refuse_inside_inputs(out, flag: str = "--out", data=(), models=()) -> None:
+    """A ``ConfigError`` when the output ``out`` lies in what the command reads: a data part or root, a model's
+    checkpoint (or a model folder) and the package's bundled models, where a file written would be swept away
+    by the next checkpoint swap, taken for a scene part or shipped with a model. A run folder itself may hold
+    outputs (``RUN/eval``)."""
+    from activescene.models.io import BUNDLED, FOLDERS
+
+    if out is None:
+        return
+    protected = [(BUNDLED, "the package's bundled models")]
+    parts = [Path(d) for d in data if d is not None]  # a part, or a root of parts (a folder of no part is no data)
+    protected += [
+        (d, "the data it reads") for d in parts if any(d.glob("manifest.json")) or any(d.glob("**/manifest.json"))
+    ]
+    for m in models:
+        folder = Path(m)
+        if (folder / FOLDERS[0]).is_dir():  # a run: its checkpoint folders, each replaced whole at a save
+            protected += [(folder / name, "the run's checkpoint, replaced whole at its next save") for name in FOLDERS]
+        elif folder.is_dir():
+            protected.append((folder, "the model folder it reads"))
+    where = Path(out).resolve()
+    for path, what in protected:
+        path = path.resolve()
+        if where == path or path in where.parents:
+            raise ConfigError(f"{flag} {out}: inside {path} ({what}); write the output elsewhere")
+
+
 def path_arg(text: str) -> Path:
     """An argparse type: a path, never empty (``''`` would be the current folder)."""
     if not text.strip():

@@ -135,6 +135,10 @@ def cmd_show(args: argparse.Namespace) -> int:
 
         check_rrd_path(args.rerun)
         rerun_sdk()  # the SDK is there before the scene is read
+    from activescene.cli.args import refuse_inside_inputs
+
+    refuse_inside_inputs(args.out, data=(args.path,))
+    refuse_inside_inputs(args.rerun, "--rerun", data=(args.path,))
     record = read_scene(args.path, args.scene) if args.scene else next(iter(read_scenes(args.path)))
     if args.rerun:
         from activescene.viewer import open_command, record_scene

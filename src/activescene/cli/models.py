@@ -7,7 +7,15 @@ import json
 import sys
 from pathlib import Path
 
-from activescene.cli.args import DEVICE_HELP, bootstrap_count, count_int, device_name, path_arg, positive_int
+from activescene.cli.args import (
+    DEVICE_HELP,
+    bootstrap_count,
+    count_int,
+    device_name,
+    path_arg,
+    positive_int,
+    refuse_inside_inputs,
+)
 from activescene.errors import ActivesceneError, ConfigError
 from activescene.scene.types import SPLITS
 
@@ -146,6 +154,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         config = load_run_config(args.config, args.overrides)
         run = args.out
+        inputs = [*config.train.train_data, *config.train.val_data]
+        refuse_inside_inputs(run, data=inputs, models=[config.train.init_from] if config.train.init_from else [])
     if args.print_config:
         from activescene.config import describe
 
@@ -163,6 +173,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     if args.out:  # before the evaluation: a bad --out fails at once, not after it
         make_folder(args.out, create=False)
+        refuse_inside_inputs(args.out, data=(args.data, args.against), models=args.runs)
     if args.combine:
         if args.out is None:
             raise ConfigError("--combine writes the joined tables to --out DIR; name it")
@@ -299,6 +310,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         from activescene.locks import make_folder
 
         make_folder(args.out, create=False, what="--out")  # before the work: a bad --out fails at once
+        refuse_inside_inputs(args.out, data=args.data, models=(args.model,))
     model = load(args.model, args.device).model
     progress = not args.quiet
     if args.rule == "list-threshold":
