@@ -311,7 +311,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
         make_folder(args.out, create=False, what="--out")  # before the work: a bad --out fails at once
         refuse_inside_inputs(args.out, data=args.data, models=(args.model,))
-    model = load(args.model, args.device).model
+    loaded = load(args.model, args.device)
+    model = loaded.model
     progress = not args.quiet
     if args.rule == "list-threshold":
         curve = cal.listing_curve(model, args.data, max_scenes=args.max_scenes, device=args.device,
@@ -340,7 +341,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         atomic_write_text(out / "tables.md", table + "\n")
         atomic_write_text(out / f"{args.rule}.json", json.dumps(curve, indent=1) + "\n")
     if args.write:
-        folder = cal.set_decoding(args.model, {field: best}, force=args.force)
+        folder = cal.set_decoding(args.model, {field: best}, force=args.force, step=loaded.step)
     print(table)
     if args.out:
         print(f"wrote {out / 'tables.md'} and {out / (args.rule + '.json')}")

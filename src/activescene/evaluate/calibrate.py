@@ -111,11 +111,12 @@ def set_list_threshold(path: Path | str, threshold: float, force: bool = False) 
     return set_decoding(path, {"list_threshold": float(threshold)}, force)
 
 
-def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) -> Path:
+def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False, step: int | None = None) -> Path:
     """Write decision rules (model config fields that change no weight, by their dotted names under ``model``:
     ``list_threshold``, ``scene_map.pose_sigma``, ``q_margin``) into a model folder's (or a run's newest
     checkpoint's) ``model.json`` and re-write its checksums; returns the folder. Refused for a bundled model
-    unless ``force``, as ``set_list_threshold``."""
+    unless ``force``, as ``set_list_threshold``; with ``step``, the step of the weights the rule was chosen for,
+    refused if the run's newest checkpoint is another (a training went on meanwhile)."""
     if not set(fields) <= DECODING_FIELDS:
         raise ConfigError(f"only decision rules are set on a trained model ({sorted(DECODING_FIELDS)}), got "
                           f"{sorted(fields)}")  # fmt: skip
@@ -131,8 +132,13 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False) 
     run = Path(path)
     if (run / "checkpoint").is_dir():  # a run: a training that holds it would replace the checkpoint under us
         from activescene.locks import folder_lock
+        from activescene.models.io import find_checkpoint
 
         with folder_lock(run, "run folder"):
+            found = find_checkpoint(run)
+            if step is not None and found is not None and found[1] != step:
+                raise ConfigError(f"{run}: the rule was chosen for the weights of step {step}, its newest checkpoint "
+                                  f"is now step {found[1]}; calibrate again")  # fmt: skip
             replace_config(model_folder(path), new)
         return folder
     replace_config(folder, new)  # a kill at any moment leaves a folder that loads, with the old rule or the new
