@@ -132,8 +132,8 @@ def main() -> int:
             mc = dataclasses.replace(preset.model, resolution=resolution, conv_layers=preset.model.conv_layers + extra)
             dataset = ClipDataset(folder, clip, mc.max_objects, tc.moves, spec=mc.input_spec())
             looks = make_data(Path(tmp) / f"{resolution}-randomised", resolution, 6 if args.quick else 48, RANDOMISED)
-            for appearance, part in (("plain", folder), ("randomised", looks)):
-                read = ClipDataset(part, clip, mc.max_objects, tc.moves, spec=mc.input_spec())
+            randomised = ClipDataset(looks, clip, mc.max_objects, tc.moves, spec=mc.input_spec())
+            for appearance, read in (("plain", dataset), ("randomised", randomised)):
                 for workers in sorted({tc.num_workers, 2}):
                     fps = loader_fps(read, batch, clip, steps * 2, workers)
                     rows.append({"kind": "loader", "appearance": appearance, "resolution": resolution,

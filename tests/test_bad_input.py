@@ -1070,7 +1070,7 @@ def test_the_query_api_and_the_environments_name_what_they_were_given(prepared):
     part = str(prepared["data"] / "occluded" / "val")
     with pytest.raises(ConfigError, match="model: expected a bundled model's name"):
         gym.make("activescene/ActiveView-v0", data=part, model=None)
-    with pytest.raises(ConfigError, match="not a part \\(no manifest.json here\\)"):
+    with pytest.raises(ConfigError, match="not a part \\(no manifest.json\\)"):
         gym.make("activescene/ActiveView-v0", data=str(prepared["data"]), model=str(prepared["run"]))
     env = ActiveViewVectorEnv(part, str(prepared["run"]), num_envs=2)
     with pytest.raises(ConfigError, match="seed: expected a whole number"):

@@ -18,6 +18,7 @@ from activescene.active.frame_model import (
     Upcoming,
     checked_options,
     episode_pins,
+    episode_rngs,
     one_part,
     part_shape,
     view_clip,
@@ -140,14 +141,7 @@ class ActiveViewVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
-            seeds = (
-                list(seed)
-                if isinstance(seed, list | tuple)
-                else [whole("seed", seed) + i for i in range(self.num_envs)]
-            )
-            if len(seeds) != self.num_envs:
-                raise ConfigError(f"reset(seed=...): {len(seeds)} seeds for {self.num_envs} episodes")
-            self._rngs = [np.random.default_rng(whole("seed", s)) for s in seeds]
+            self._rngs = episode_rngs(seed, self.num_envs)
             for ep in self._episodes:  # new generators: what the old ones drew ahead is dropped
                 ep.upcoming = None
         pins = episode_pins(checked_options(options, ("scene", "start")), self.num_envs)

@@ -172,6 +172,15 @@ def whole(what: str, value: Any, low: int | None = 0) -> int:
     return int(value)
 
 
+def episode_rngs(seed: Any, n: int) -> list[np.random.Generator]:
+    """A batched ``reset``'s ``seed``: one whole number s (episode i seeded with s + i, as a single environment's
+    reset with seed s + i) or one per episode, as generators; anything else a one-line ``ConfigError``."""
+    seeds = list(seed) if isinstance(seed, list | tuple) else [whole("seed", seed) + i for i in range(n)]
+    if len(seeds) != n:
+        raise ConfigError(f"reset(seed=...): {len(seeds)} seeds for {n} episodes")
+    return [np.random.default_rng(whole("seed", s)) for s in seeds]
+
+
 def episode_pins(options: dict[str, Any], n: int) -> dict[str, list[int | None]]:
     """A batched ``reset``'s ``scene`` and ``start`` options, each one value or one per episode, as ``n`` whole
     numbers or None (not pinned) per key; anything else is a one-line ``ConfigError`` naming the option."""
@@ -187,14 +196,17 @@ def episode_pins(options: dict[str, Any], n: int) -> dict[str, list[int | None]]
     return pins
 
 
-def one_part(data: Any) -> None:
-    """An environment draws its episodes from one part (a folder with ``manifest.json``), never a root of
-    several, which would mix splits and train, val and test scenes (as ``evaluate-active`` refuses one)."""
+def one_part(data: Any, flag: str = "data", example: str = "data/cpu-small/occluded/val") -> None:
+    """The environments, the gate and the lattice evaluation read one part (a folder with ``manifest.json``),
+    never a root of several, which would mix rigs, splits, and train, val and test scenes; ``flag`` names the
+    argument in the refusal and ``example`` is a part to name instead."""
     if not isinstance(data, str | Path) or not str(data).strip():
-        raise ConfigError(f"data: expected the path of one part, got {data!r:.60}")
-    if Path(data).is_dir() and not (Path(data) / "manifest.json").exists():
-        raise ConfigError(f"data {data}: not a part (no manifest.json here); name one part, e.g. "
-                          f"{Path(data) / 'occluded' / 'val'}")  # fmt: skip
+        raise ConfigError(f"{flag}: expected the path of one part, got {data!r:.60}")
+    part = Path(data)
+    if not part.exists():
+        raise ConfigError(f"{flag} {part}: no such folder")
+    if not (part / "manifest.json").exists():
+        raise ConfigError(f"{flag} {part}: not a part (no manifest.json); name one part, e.g. {example}")
 
 
 def checked_options(options: Any, allowed: tuple[str, ...]) -> dict[str, Any]:

@@ -76,12 +76,9 @@ def load_scenes(part: Path | str, scenes: int, recognition: Recognition, keep_fr
 def check_one_part(part: Path | str, flag: str = "--data") -> None:
     """The gate and the lattice evaluation read one part (its ``manifest.json``), never a root of several;
     ``flag`` names the argument in the refusal."""
-    part = Path(part)
-    if not part.exists():
-        raise ConfigError(f"{flag} {part}: no such folder")
-    if not (part / "manifest.json").exists():
-        raise ConfigError(f"{flag} {part}: not a part (no manifest.json); name one lattice part, e.g. "
-                          "data/cluttered/cluttered/val")  # fmt: skip
+    from activescene.active.frame_model import one_part
+
+    one_part(part, flag, "data/cluttered/cluttered/val")
 
 
 def checked_frames(task: str, episodes: int, frames: int | None) -> int:

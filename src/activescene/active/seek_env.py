@@ -31,7 +31,7 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from activescene.active.frame_model import checked_options, episode_pins, whole
+from activescene.active.frame_model import checked_options, episode_pins, episode_rngs, whole
 from activescene.active.register import SEEK_STEPS
 from activescene.active.tasks import PRESENT_SHARE, answer_success, seek_answer
 from activescene.data.index import SceneIndex
@@ -95,11 +95,9 @@ class SeekEnv(gym.Env):
         from activescene.query import Model, load_model
 
         self.frames = whole("frames", self.FRAMES if frames is None else frames, 2)  # the start and at least one move
-        if not isinstance(data, str | Path) or not str(data).strip():
-            raise ConfigError(f"data: expected the path of one lattice part, got {data!r}")
         if not isinstance(model, Model | str | Path):
             raise ConfigError(f"model: expected a bundled model's name, a run folder or a loaded Model, got {model!r}")
-        check_one_part(data)  # one part: a root of several would mix rigs, or train and val
+        check_one_part(data, "data")  # one part: a root of several would mix rigs, or train and val
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
         self.render_mode = render_mode
@@ -231,13 +229,11 @@ class SeekVectorEnv(VectorEnv):
         # gym.make_vec passes the registered episode length (3 steps); ``frames``, where given, decides.
         frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else self.single.FRAMES)
         self.num_envs, self.frames = whole("num_envs", num_envs, 1), whole("frames", frames, 2)
-        if not isinstance(data, str | Path) or not str(data).strip():
-            raise ConfigError(f"data: expected the path of one lattice part, got {data!r}")
         if not isinstance(model, Model | str | Path):
             raise ConfigError(f"model: expected a bundled model's name, a run folder or a loaded Model, got {model!r}")
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
-        check_one_part(data)
+        check_one_part(data, "data")
         self.render_mode = render_mode
         self.model = model if isinstance(model, Model) else load_model(model, device)
         config = self.model.config
@@ -371,10 +367,7 @@ class SeekVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         n = self.num_envs
         if seed is not None:
-            seeds = list(seed) if isinstance(seed, list | tuple) else [whole("seed", seed) + i for i in range(n)]
-            if len(seeds) != n:
-                raise ConfigError(f"reset(seed=...): {len(seeds)} seeds for {n} episodes")
-            self._rngs = [np.random.default_rng(whole("seed", s)) for s in seeds]
+            self._rngs = episode_rngs(seed, n)
             self._successors = [None] * n  # new generators: what the old ones drew ahead is dropped
         options = checked_options(options, self.OPTIONS)
         pins = episode_pins(options, n)

@@ -44,15 +44,14 @@ def refuse_inside_inputs(out, flag: str = "--out", data=(), models=()) -> None:
     checkpoint (or a model folder) and the package's bundled models, where a file written would be swept away
     by the next checkpoint swap, taken for a scene part or shipped with a model. A run folder itself may hold
     outputs (``RUN/eval``)."""
+    from activescene.data.read import find_manifests
     from activescene.models.io import BUNDLED, FOLDERS
 
     if out is None:
         return
     protected = [(BUNDLED, "the package's bundled models")]
     parts = [Path(d) for d in data if d is not None]  # a part, or a root of parts (a folder of no part is no data)
-    protected += [
-        (d, "the data it reads") for d in parts if any(d.glob("manifest.json")) or any(d.glob("**/manifest.json"))
-    ]
+    protected += [(d, "the data it reads") for d in parts if d.is_dir() and find_manifests(d)]
     for m in models:
         folder = Path(m)
         if (folder / FOLDERS[0]).is_dir():  # a run: its checkpoint folders, each replaced whole at a save

@@ -135,11 +135,12 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False, 
         from activescene.models.io import find_checkpoint
 
         with folder_lock(run, "run folder"):
-            found = find_checkpoint(run)
+            found = find_checkpoint(run)  # the newest now, which a training may have written since the read above
+            folder = folder if found is None else found[0]
             if step is not None and found is not None and found[1] != step:
                 raise ConfigError(f"{run}: the rule was chosen for the weights of step {step}, its newest checkpoint "
                                   f"is now step {found[1]}; calibrate again")  # fmt: skip
-            replace_config(model_folder(path), new)
+            replace_config(folder, new)
         return folder
     replace_config(folder, new)  # a kill at any moment leaves a folder that loads, with the old rule or the new
     return folder
