@@ -3,7 +3,7 @@
 # takes the agent's own motion as an input (model.scene_map.odometry: every frame after the first is placed by dead reckoning
 # from the first frame's estimate; the motion carries a 5% error, data.clips.ODOMETRY_NOISE), so it reads any rig
 # with a 90 degree field of view (the ring, free poses, smooth drives: camera.rig, docs/world.md). Starts from the
-# bundled cpu-small (the pose head starts fresh) and trains on ring, free and path scenes together. The dataset's
+# cpu-small-plain (the pose head starts fresh) and trains on ring, free and path scenes together. The dataset's
 # poses are never an input. (Grey-walled rooms are left to cpu-small-uniform-walls-odometry: where nothing tells
 # where the camera stands, a full-pose head learns the average place, the room's centre, and its map would start
 # there, off the object disc.)
@@ -17,7 +17,7 @@ model:
     odometry: true
     view_depth: 64        # as the bundled cpu-small it starts from (docs/models.md)
 train:
-  init_from: cpu-small
+  init_from: cpu-small-plain
   train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train, data/free/occluded/train,
                data/path/occluded/train]
   val_data: [data/cpu-small/occluded/val, data/free/occluded/val, data/path/occluded/val]

@@ -6,11 +6,11 @@
 extends: cpu-small.yaml
 model:
   scene_map:
-    view_depth: 64        # as the bundled cpu-small it starts from: pixels read at their surface (docs/models.md)
+    view_depth: 64        # as cpu-small-plain, which it starts from: pixels read at their surface (docs/models.md)
 train:
   train_data: [data/uniform/occluded/train]
   val_data: [data/uniform/occluded/val]
-  init_from: cpu-small
+  init_from: cpu-small-plain
   updates: 1000
   lr: 0.001
   warmup_updates: 50

@@ -1,6 +1,6 @@
 """How well can a pose head read where the camera stands off the ring? A probe on frozen features.
 
-The bundled ``cpu-small`` backbone (trained on the ring) gives the quarter-resolution context map of frames from a
+The ``cpu-small-plain`` backbone (trained on the ring) gives the quarter-resolution context map of frames from a
 free-rig part; two small heads are trained on it to estimate the heading and the foot point, one from the map's
 mean (what the ring's pose head reads) and one from the map itself with the frame's depth (what ``pose_model:
 free`` reads, ``activescene.models.scene_map``). Prints each head's median position and heading error on val
@@ -76,7 +76,7 @@ def decode(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", default="cpu-small")
+    parser.add_argument("--model", default="cpu-small-plain")
     parser.add_argument("--train", default="data/free/occluded/train")
     parser.add_argument("--val", default="data/free/occluded/val")
     parser.add_argument("--clips", type=int, default=400, help="training clips of 6 frames")

@@ -1,6 +1,6 @@
 """Which look a model misreads on another renderer: the shapes it confuses, and how the renderings shade objects.
 
-    .venv/bin/python scripts/renderer_looks_probe.py confusion cpu-small-looks \
+    .venv/bin/python scripts/renderer_looks_probe.py confusion runs/cpu-small-looks \
         data/renderers/opengl/occluded/val data/renderers/cycles/occluded/val
     .venv/bin/python scripts/renderer_looks_probe.py contrast \
         data/renderers/opengl/occluded/val data/looks/occluded/val data/renderers/cycles/occluded/val

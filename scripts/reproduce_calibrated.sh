@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
-# The bundled cpu-small with its listing threshold chosen on occluded val (activescene calibrate), scored on the
-# occluded test part once (results/cpu-small/calibrated/). The bundle itself keeps the thesis's 0.5, the
-# threshold every other table in results/ was measured with. About 4 minutes on 2 cores.
+# MODEL (default cpu-small-plain, the bundled cpu-small before the randomised look took the name) with its listing threshold chosen on occluded val (activescene calibrate), scored on the
+# occluded test part once (OUT, default results/cpu-small/calibrated/; MODEL=cpu-small OUT=results/renderers/looks/calibrated
+# for today's cpu-small). The bundles keep the thesis's 0.5, the threshold every other table in results/ was measured with. About 4 minutes on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
+MODEL=${MODEL:-cpu-small-plain}
+OUT=${OUT:-results/cpu-small/calibrated}
 rm -rf runs/cpu-small-calibrated
-mkdir -p results/cpu-small/calibrated
-cp -r src/activescene/models/bundled/cpu-small runs/cpu-small-calibrated
-$A calibrate runs/cpu-small-calibrated --data data/cpu-small/occluded/val --write --quiet | tee results/cpu-small/calibrated/calibrate.md
-$A evaluate runs/cpu-small-calibrated --data data/cpu-small/occluded/test --out results/cpu-small/calibrated --quiet
+mkdir -p "$OUT" runs
+cp -r "src/activescene/models/bundled/$MODEL" runs/cpu-small-calibrated
+$A calibrate runs/cpu-small-calibrated --data data/cpu-small/occluded/val --write --quiet | tee "$OUT/calibrate.md"
+$A evaluate runs/cpu-small-calibrated --data data/cpu-small/occluded/test --out "$OUT" --quiet

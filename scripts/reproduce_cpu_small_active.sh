@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Active vision on cpu-small (results/cpu-small/active/, docs/active.md): data, the learned policy on top of the
-# bundled cpu-small scene model, the thesis's Monte-Carlo Q stream for comparison, the best open-loop plan
+# cpu-small-plain scene model (the bundled cpu-small before the randomised look took the name), the thesis's Monte-Carlo Q stream for comparison, the best open-loop plan
 # (searched on val), then every policy on 500 occluded test episodes and on a test part of an unseen base seed.
 # About 70 minutes on 2 cores: the two trainings run side by side, one thread each (about 55 minutes), the plan
 # search and the evaluations take the rest. Runs that exist resume.
@@ -21,7 +21,7 @@ train_or_resume() {  # RUN ARGS...
 train_or_resume runs/cpu-small-active --config configs/cpu-small-active.yaml train.threads=1 &
 learned=$!
 # The thesis's Q stream: an MLP over the embedding, Monte-Carlo returns, trained jointly with the scene model.
-train_or_resume runs/cpu-small-active-mc --config configs/cpu-small.yaml train.threads=1 train.init_from=cpu-small \
+train_or_resume runs/cpu-small-active-mc --config configs/cpu-small.yaml train.threads=1 train.init_from=cpu-small-plain \
     model.scene_map.view_depth=64 model.q_values=true train.active=true train.updates=500 train.batch_size=16 train.warmup_updates=50 train.lr=0.0003 \
     train.epsilon_decay=0.9995 train.val_every=250 train.checkpoint_every=100 \
     "train.train_data=[data/cpu-small/occluded/train]" "train.val_data=[data/cpu-small/occluded/val]" &

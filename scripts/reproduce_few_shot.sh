@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Few-shot streams on the bundled cpu-small model (results/few-shot/): for each task, a new head on the frozen
+# Few-shot streams on cpu-small-plain (the bundled cpu-small before the randomised look took the name) (results/few-shot/): for each task, a new head on the frozen
 # embedding (3,000 updates, the thesis's) trained on the first 200 occluded training scenes and scored on the
 # first 100 occluded test scenes, beside the same head on a fresh encoder trained from raw frames on the same
 # 200 scenes (BASELINE_STEPS updates of 8 clips of 18 frames, about 15 minutes each on one core); then
@@ -8,7 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene
-MODEL=${MODEL:-cpu-small}
+MODEL=${MODEL:-cpu-small-plain}
 TASKS=${TASKS:-contains-red contains-cone count-objects any-stacked count-stacked}
 export OMP_NUM_THREADS=${THREADS:-1}
 few_shot() { $A few-shot "$@" --model "$MODEL" --data data/cpu-small; }
@@ -31,10 +31,11 @@ for task in $TASKS; do
     few_shot "$task" --head program --train-scenes 20 --test-scenes 200 --out results/few-shot/train-20-program
 done
 one_table() { cat "$@" | awk 'NR == 1 || NR == 2 || !/^\| task|^\|---/'; }  # the tables, one header kept
-one_table $(ls results/few-shot/*.md results/few-shot/train-*/*.md | grep -v summary.md) > results/few-shot/summary.md
+one_table $(ls results/few-shot/*.md results/few-shot/train-*/*.md | grep -v 'summary.md\|train-20-program.md') \
+    > results/few-shot/summary.md  # each task's own files (train-20-program.md is their table again)
 for head in slots cells train-20-slots train-20-program; do
     one_table results/few-shot/val/$head/*.md > results/few-shot/val/$head.md
 done
 one_table results/few-shot/train-20-program/*.md > results/few-shot/train-20-program.md
-# The tasks answered from cpu-small's own listed objects, no training (docs/query.md; 100 val scenes, seconds).
-.venv/bin/python scripts/tasks_from_answers.py --data data/cpu-small/occluded/val > results/few-shot/val/tasks-from-answers.md
+# The tasks answered from the model's own listed objects, no training (docs/query.md; 100 val scenes, seconds).
+.venv/bin/python scripts/tasks_from_answers.py --model "$MODEL" --data data/cpu-small/occluded/val > results/few-shot/val/tasks-from-answers.md

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# cpu-small-looks: the bundled cpu-small fine-tuned on rooms of randomised appearance (render.appearance,
+# The bundled cpu-small (its run runs/cpu-small-looks): cpu-small-plain fine-tuned on rooms of randomised appearance (render.appearance,
 # docs/renderers.md "Appearance"), chosen on the Cycles val part and read once on the test parts
 # (docs/evaluation.md, "Another renderer"). Run scripts/renderer_gap.sh first: it makes the Cycles and OpenGL
 # renderings of the same val and test scenes this reads. About 5 minutes of data, 20 of training and 40 of
@@ -25,7 +25,7 @@ $A train --config configs/cpu-small-looks.yaml --out "$RUN"
 $A evaluate "$RUN" --data data/renderers/cycles/occluded/val --against data/renderers/opengl/occluded/val \
     --out "$R/val-looks" --quiet | tail -12
 for look in cycles opengl; do
-    $A evaluate "$RUN" cpu-small --paired --data data/renderers/$look/occluded/val \
+    $A evaluate "$RUN" cpu-small-plain --paired --data data/renderers/$look/occluded/val \
         --out "$R/val-looks-vs-plain-$look" --quiet | tail -12
 done
 
@@ -38,19 +38,19 @@ for seed in 7 53; do  # 7: also the ring's fresh seed (reproduce_cpu_small_activ
     $A generate --out data/renderers/opengl-seed$seed --part test --scenes 100 --seed $seed "${common[@]}"
     .venv-blender/bin/activescene generate --out data/renderers/cycles-seed$seed --part test --scenes 100 \
         --seed $seed --renderer blender --workers 2 "${common[@]}"
-    for model in cpu-small "$RUN"; do
-        # cpu-small's beside the gap's own (results/renderers/test-seed*-plain), the new model's with its others
-        OUT=$([ "$model" = cpu-small ] && echo results/renderers/test-seed$seed-plain || echo $R/test-seed$seed-looks)
+    for model in cpu-small-plain "$RUN"; do
+        # cpu-small-plain's beside the gap's own (results/renderers/test-seed*-plain), the new model's with its others
+        OUT=$([ "$model" = cpu-small-plain ] && echo results/renderers/test-seed$seed-plain || echo $R/test-seed$seed-looks)
         $A evaluate "$model" --data data/renderers/cycles-seed$seed/occluded/test \
             --against data/renderers/opengl-seed$seed/occluded/test --out "$OUT" --quiet | tail -12
     done
 done
-$A generate-suite --out data/cpu-small --resolution 64 --train 100 --val 500 --test 1000 --workers 2 --quiet
+$A generate-suite --out data/cpu-small --resolution 64 --train 200 --val 500 --test 1000 --workers 2 --quiet
 $A evaluate "$RUN" --data data/cpu-small --out $R/opengl-test --quiet
-$A bundle "$RUN" --name cpu-small-looks --force --evaluation $R/opengl-test/tables.md \
+$A bundle "$RUN" --name cpu-small --force --evaluation $R/opengl-test/tables.md \
     --command "bash scripts/reproduce_looks.sh"
 
-# What cpu-small-looks still misreads on Cycles val, and how Cycles lights the objects in the OpenGL look's terms
+# What the model still misreads on Cycles val, and how Cycles lights the objects in the OpenGL look's terms
 # (val only; docs/experiments.md, section 8; a few minutes).
 P=results/renderers/looks-probe
 mkdir -p $P
@@ -59,10 +59,24 @@ $probe confusion "$RUN" data/renderers/opengl/occluded/val data/renderers/cycles
 $probe fit data/renderers/cycles-denoised/occluded/val > $P/fit-cycles-denoised-val.md
 $probe fit data/renderers/cycles/occluded/val > $P/fit-cycles-val.md
 $probe fit data/renderers/opengl/occluded/val --scenes 20 > $P/fit-opengl-val.md
+
+# The bundled model's other tables beside cpu-small-plain's (docs/query.md, README): its listing threshold chosen
+# on occluded val and the test part read with it, and the few-shot tasks on its frozen embedding with the heads
+# val chose for cpu-small-plain (200 train scenes and the first 100 test scenes; contains-red from 20 scenes with
+# the program head on 200), no fresh-encoder baseline (it does not depend on the model), and the depth camera's
+# noise levels on the occluded test part. About 15 minutes.
+MODEL=cpu-small OUT=$R/calibrated bash scripts/reproduce_calibrated.sh
+for task in contains-red contains-cone count-objects any-stacked count-stacked; do
+    $A few-shot $task --model cpu-small --data data/cpu-small --out $R/few-shot --quiet
+done
+$A few-shot contains-red --model cpu-small --data data/cpu-small --head program --train-scenes 20 --test-scenes 200 \
+    --out $R/few-shot/train-20-program --quiet
+.venv/bin/python scripts/sensor_noise_table.py --models cpu-small --data data/cpu-small/occluded/test \
+    --levels 0 0.5 1 2 --out $R/sensor/test  # through the depth camera (docs/evaluation.md), beside cpu-small-plain's
 [ "${VARIANTS:-0}" = 1 ] || exit 0
 
 # The way there (VARIANTS=1), val first and test only for the first randomisation, as measured: the first
-# randomisation, without reflections (configs/looks-v1.yaml, the cpu-small-looks of the first bundle), with the
+# randomisation, without reflections (configs/looks-v1.yaml, the first bundled cpu-small-looks), with the
 # same tables as the bundled one's in results/renderers/looks-v1, and the bundled one against it per scene ...
 V1=runs/cpu-small-looks-v1
 R1=results/renderers/looks-v1
@@ -80,7 +94,7 @@ for part in val test; do
     done
 done
 for look in cycles opengl; do
-    $A evaluate $V1 cpu-small --paired --data data/renderers/$look/occluded/val --out $R1/val-looks-vs-plain-$look \
+    $A evaluate $V1 cpu-small-plain --paired --data data/renderers/$look/occluded/val --out $R1/val-looks-vs-plain-$look \
         --quiet | tail -12
 done
 for seed in 7 53; do

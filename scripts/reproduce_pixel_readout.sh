@@ -24,13 +24,13 @@ $A generate --out data/fresh-s31 --split occluded --part test --scenes 1000 --re
 $A evaluate runs/cpu-small-surface --data data/cpu-small/occluded/val --part val --quiet --out results/cpu-small/pixel/val
 $A evaluate runs/cpu-small-surface --data data/fresh-s31/occluded/test --quiet --out results/cpu-small/pixel/fresh-seed
 $A evaluate runs/cpu-small-surface --data data/cpu-small --quiet --out results/cpu-small/pixel/test  # last: RUN/eval
-$A bundle runs/cpu-small-surface --name cpu-small --force
+$A bundle runs/cpu-small-surface --name cpu-small-plain --force  # cpu-small until the randomised look took the name
 $A bundle runs/cpu-small-active-surface --name cpu-small-active --force \
     --evaluation src/activescene/models/bundled/cpu-small-active/evaluation.md
 # cpu-small-free: paired on ring val against the ray read-out, then every rig's test part once.
 $A evaluate runs/cpu-small-free-surface "$SOURCE_FREE" --paired --data data/cpu-small/occluded/val --max-scenes 200 \
     --out results/cpu-small/pixel/free-val-ring --quiet
-$A evaluate runs/cpu-small-free-surface cpu-small --data data/cpu-small/occluded/test --out results/cpu-small/pixel/rigs/ring \
+$A evaluate runs/cpu-small-free-surface cpu-small-plain --data data/cpu-small/occluded/test --out results/cpu-small/pixel/rigs/ring \
     --quiet
 for rig in free path; do
     $A evaluate runs/cpu-small-free-surface --data data/$rig/occluded/test --out results/cpu-small/pixel/rigs/$rig --quiet

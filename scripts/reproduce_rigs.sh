@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Off the ring and without coloured walls (docs/evaluation.md "Off the ring" and "Without coloured walls";
-# results/cpu-small/rigs/, results/cpu-small/walls/). Two fine-tunings of the bundled cpu-small: one that estimates
+# results/cpu-small/rigs/, results/cpu-small/walls/). Two fine-tunings of cpu-small-plain: one that estimates
 # its full pose, takes odometry and reads every rig (configs/cpu-small-free.yaml), and one that takes odometry on
 # grey walls (configs/cpu-small-uniform-walls-odometry.yaml). Choices on val; the test parts read once. About 100
 # minutes on 2 cores: data 10 (beside the cpu-small and uniform suites of scripts/reproduce_sensor_and_walls.sh),
@@ -33,12 +33,12 @@ $A calibrate runs/cpu-small-uniform-walls-odometry --rule pose-sigma --data data
     --out results/cpu-small/walls/val-pose-sigma --quiet
 
 # The test parts, once.
-$A evaluate runs/cpu-small-free cpu-small --data data/cpu-small/occluded/test --out results/cpu-small/rigs/test/ring \
+$A evaluate runs/cpu-small-free cpu-small-plain --data data/cpu-small/occluded/test --out results/cpu-small/rigs/test/ring \
     --quiet
 for rig in free path; do
     $A evaluate runs/cpu-small-free --data data/$rig/occluded/test --out results/cpu-small/rigs/test/$rig --quiet
 done
-$A evaluate cpu-small runs/cpu-small-uniform-walls runs/cpu-small-uniform-walls-odometry \
+$A evaluate cpu-small-plain runs/cpu-small-uniform-walls runs/cpu-small-uniform-walls-odometry \
     --data data/uniform/occluded/test --out results/cpu-small/walls --quiet
 # One file of the three rigs' tables, shipped beside the bundled model.
 for rig in ring free path; do

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# What a consumer depth camera's errors and uniform walls cost the bundled cpu-small, and what fine-tuning on them
+# What a consumer depth camera's errors and uniform walls cost cpu-small-plain (the bundled cpu-small
+# before the randomised look took the name), and what fine-tuning on them
 # gives back (docs/evaluation.md "Through a depth camera" and "Without coloured walls"; results/cpu-small/sensor/;
 # the walls table comes from scripts/reproduce_rigs.sh). Choices on val; the test parts read once. About 100
 # minutes on 2 cores: data 15, the two fine-tunings side by side (one thread each) 40, the third 25, the
@@ -33,14 +34,14 @@ train_or_resume runs/cpu-small-noise-mix --config configs/cpu-small-noise.yaml "
 
 # Accuracy against noise level: val (for the level range and the look), then test once.
 for part in val test; do
-    .venv/bin/python scripts/sensor_noise_table.py --models cpu-small runs/cpu-small-noise \
+    .venv/bin/python scripts/sensor_noise_table.py --models cpu-small-plain runs/cpu-small-noise \
         --data data/cpu-small/occluded/$part --levels 0 0.5 1 2 --out results/cpu-small/sensor/$part
 done
-.venv/bin/python scripts/sensor_noise_table.py --components --models cpu-small --data data/cpu-small/occluded/val \
+.venv/bin/python scripts/sensor_noise_table.py --components --models cpu-small-plain --data data/cpu-small/occluded/val \
     --levels 1 --max-scenes 100 --out results/cpu-small/sensor/val
 for part in val test; do  # val first (it was looked at before the test part was read, once)
     .venv/bin/python scripts/sensor_noise_table.py --models runs/cpu-small-noise-mix --data data/cpu-small/occluded/$part \
         --levels 0 0.5 1 2 --out results/cpu-small/sensor/$part-clean-share
 done
 # The walls table (results/cpu-small/walls/) is written by scripts/reproduce_rigs.sh, which runs after this one and
-# adds the fine-tuning with odometry beside cpu-small and runs/cpu-small-uniform-walls.
+# adds the fine-tuning with odometry beside cpu-small-plain and runs/cpu-small-uniform-walls.

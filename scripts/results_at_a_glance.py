@@ -1,7 +1,10 @@
-"""The README's "results at a glance" table, from an evaluation's metrics.json.
+"""The README's "results at a glance" table, from evaluations' metrics.json files.
 
-    .venv/bin/python scripts/results_at_a_glance.py results/cpu-small/metrics.json \
-        --runs cpu-small-scene_map cpu-small-cnn_lstm cpu-small-cnn
+    .venv/bin/python scripts/results_at_a_glance.py results/renderers/looks/opengl-test/metrics.json \
+        results/cpu-small/pixel/test/metrics.json results/cpu-small/metrics.json \
+        --runs cpu-small-looks cpu-small-surface cpu-small-scene_map-memoryless cpu-small-cnn_lstm \
+        --names "cpu-small (4000 + 1000 updates)" "cpu-small-plain (4000 updates)" \
+        "scene_map-memoryless (4000 updates)" "cnn_lstm (4000 updates)"
 
 One row per metric, one column per run (occluded test part, last frame, 95%
 intervals) and the thesis's CNN+RNN beside them; then the clear part's
@@ -28,15 +31,18 @@ def cell(metric: dict | None) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("metrics", type=Path)
+    parser.add_argument("metrics", type=Path, nargs="+", help="metrics.json files, read in order")
     parser.add_argument("--runs", nargs="+", required=True, help="run folder names, in column order")
+    parser.add_argument("--names", nargs="+", help="column headings, one per run (default: run name and updates)")
     args = parser.parse_args()
-    results = {Path(r["run"]).name: r for r in json.loads(args.metrics.read_text())["runs"]}
+    if args.names is not None and len(args.names) != len(args.runs):
+        raise SystemExit(f"--names: {len(args.names)} headings for {len(args.runs)} runs")
+    results = {Path(r["run"]).name: r for path in args.metrics for r in json.loads(path.read_text())["runs"]}
     missing = [r for r in args.runs if r not in results]
     if missing:
-        raise SystemExit(f"{args.metrics}: no runs {missing}; it holds {sorted(results)}")
+        raise SystemExit(f"{' '.join(map(str, args.metrics))}: no runs {missing}; they hold {sorted(results)}")
     runs = [results[r] for r in args.runs]
-    names = [f"{Path(r['run']).name.removeprefix('cpu-small-')} ({r['step']} updates)" for r in runs]
+    names = args.names or [f"{Path(r['run']).name.removeprefix('cpu-small-')} ({r['step']} updates)" for r in runs]
     scenes = runs[0]["splits"]["occluded"]["position_to_class"]["scenes"]
     print(f"| occluded test, {scenes} scenes | " + " | ".join(names) + " | thesis CNN+RNN |")
     print("|---|" + "---|" * (len(runs) + 1))

@@ -264,7 +264,7 @@ def test_the_demo_writes_a_picture_and_answers(tiny_model_dir, tmp_path):
     assert "What is there?" in text and "What is stacked?" in text and "What is at" in text
 
 
-@pytest.mark.parametrize("name", ["cpu-small", pytest.param("cpu-small-looks", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", ["cpu-small", pytest.param("cpu-small-plain", marks=pytest.mark.slow)])
 def test_the_bundled_model_loads_and_still_scores_above_its_floor(name):
     """A regression guard for the bundles of the scene model: on 20 fixed fresh scenes position -> class stays
     above a floor well under what their evaluations report (README, docs/evaluation.md)."""
@@ -297,18 +297,25 @@ def test_to_room_from_the_models_own_pose_matches_the_truth():
     from activescene.query import ego_to_room
 
     model = activescene.load_model("cpu-small")
-    for seed in range(3):
+    errors = []
+    for seed in range(5):
         record = fresh_scene(model.config.resolution, seed=2000 + seed)
         views = trajectory_views(record)
         scene = model.observe().perceive_record(record, views)
         truth = record.meta["views"][views[-1]]
         error = (scene.pose()["azimuth_deg"] - truth["azimuth_deg"] + 180) % 360 - 180
-        assert abs(error) < 10, f"azimuth off by {error:.1f} degrees"
+        errors.append(abs(error))
+        assert abs(error) < 20, f"azimuth off by {error:.1f} degrees"
         base = np.asarray(truth["base_to_world"])
         for obj in record.meta["objects"]:
             ego = (np.linalg.inv(base) @ np.array([*obj["position"], 1.0]))[:3]
             assert np.allclose(ego_to_room(base, ego), obj["position"], atol=1e-9)
-            assert np.linalg.norm(np.subtract(scene.to_room(ego), obj["position"])) < 0.25
+            # the room position turns with the estimate's azimuth error about the camera (a chord of that angle
+            # at the object's distance), plus 0.1 m for the estimate's position
+            chord = 2 * np.linalg.norm(ego[:2]) * np.sin(np.radians(abs(error)) / 2)
+            off = np.linalg.norm(np.subtract(scene.to_room(ego), obj["position"]))
+            assert 1e-6 < off < 0.1 + 1.2 * chord  # never exactly the truth: the estimate, not the true pose
+    assert np.median(errors) < 8, f"azimuth errors {np.round(errors, 1)} degrees"
 
 
 @pytest.mark.slow

@@ -155,7 +155,7 @@ def add_dataset_options(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument("--appearance", choices=list(PRESETS), help="the look: plain (default; the config's "
                    "render.appearance) or randomised (every scene its own light, shadows, reflections, exposure, "
-                   "albedo and noise, cpu-small-looks' training data; opengl; docs/renderers.md)")  # fmt: skip
+                   "albedo and noise, the bundled cpu-small's training data; opengl; docs/renderers.md)")  # fmt: skip
     p.add_argument("--samples", type=positive_int, help="Cycles samples per pixel (blender; default 16)")
     p.add_argument("--denoise", action="store_true", default=None, help="denoise Cycles' colour (blender)")
     p.add_argument("--scenes-per-shard", type=positive_int, help="scenes per tar shard (default 100)")

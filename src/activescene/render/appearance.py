@@ -130,7 +130,7 @@ RANDOMISED = AppearanceConfig(
     pixel_noise=(0.0, 12.0),
     reflection=(0.0, 1.0),
 )
-"""``generate --appearance randomised``: the ranges ``cpu-small-looks`` was fine-tuned with (docs/renderers.md,
+"""``generate --appearance randomised``: the ranges the bundled ``cpu-small`` was fine-tuned with (docs/renderers.md,
 "Appearance"), set from what OpenGL and Cycles differ in and checked on the Cycles val part, not tuned there.
 The first randomisation had no ``reflection`` (``configs/looks-v1.yaml``; docs/experiments.md, section 8)."""
 
