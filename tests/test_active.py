@@ -650,7 +650,7 @@ def test_the_bundled_policy_keeps_the_scene_model_and_looks_around(tmp_path):
     from activescene.models.io import load
     from conftest import tiny_dataset_config
 
-    active, scene = load("cpu-small-active").model, load("cpu-small").model
+    active, scene = load("cpu-small-active").model, load("cpu-small-plain").model
     weights = active.state_dict()
     assert all(torch.equal(v, weights[k]) for k, v in scene.state_dict().items()), "the scene model moved"
     assert active.config.q_head == "views" and active.config.q_margin > 0
