@@ -1,4 +1,4 @@
-# cpu-small-free: the cpu-small model off the ring. It estimates its full camera pose from each frame
+# cpu-small-free: the cpu-small-plain model off the ring. It estimates its full camera pose from each frame
 # (model.scene_map.pose_model: free: foot point, heading, height and tilt, from where the walls and depth lie in the frame) and
 # takes the agent's own motion as an input (model.scene_map.odometry: every frame after the first is placed by dead reckoning
 # from the first frame's estimate; the motion carries a 5% error, data.clips.ODOMETRY_NOISE), so it reads any rig
@@ -15,7 +15,7 @@ model:
   scene_map:
     pose_model: free
     odometry: true
-    view_depth: 64        # as the bundled cpu-small it starts from (docs/models.md)
+    view_depth: 64        # as cpu-small-plain, which it starts from (docs/models.md)
 train:
   init_from: cpu-small-plain
   train_data: [data/cpu-small/clear/train, data/cpu-small/occluded/train, data/free/occluded/train,

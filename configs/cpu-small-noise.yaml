@@ -1,4 +1,4 @@
-# cpu-small-noise: the cpu-small model fine-tuned on frames seen through a consumer depth camera's errors
+# cpu-small-noise: the cpu-small-plain model fine-tuned on frames seen through a consumer depth camera's errors
 # (train.sensor_noise, activescene.data.sensor, docs/world.md "Sensor noise"): each training clip's noise level is
 # drawn from 0 (clean) to 2 (twice the Kinect-class figures), so one model reads clean and noisy frames. Starts from
 # cpu-small-plain; the val clips stay clean. Needs data/cpu-small/{clear,occluded}/{train,val}.

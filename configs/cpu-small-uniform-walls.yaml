@@ -1,5 +1,5 @@
 # cpu-small-uniform-walls: what the coloured walls are worth (the thesis's open question, docs/world.md). The
-# cpu-small model fine-tuned for 1,000 updates on occluded rooms whose four walls are one grey (scene.walls:
+# cpu-small-plain model fine-tuned for 1,000 updates on occluded rooms whose four walls are one grey (scene.walls:
 # uniform), so nothing in a frame tells which way the camera faces but the objects and the obstacle; no odometry.
 # Needs data/uniform/occluded/{train,val}:
 #   activescene generate --out data/uniform --split occluded --part train --scenes 4000 --resolution 64 --walls uniform

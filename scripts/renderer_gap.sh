@@ -48,8 +48,8 @@ variant no-sky-light --config "$(cfg blender_sky_strength 0.0)"
 variant no-bounces --config "$(cfg blender_bounces 0)"
 variant anti-aliased --config "$(cfg blender_filter_width 1.5)"
 VARIANTS="default denoised hard-shadows no-sky-light no-bounces anti-aliased"
-for model in cpu-small-plain cpu-small; do
-    tag=${model#cpu-small-}; tag=${tag/cpu-small/plain}
+for pair in cpu-small-plain:plain cpu-small:looks; do
+    model=${pair%%:*} tag=${pair##*:}
     for name in $VARIANTS; do
         data=data/renderers/cycles-$name/occluded/val
         [ "$name" = default ] && data=data/renderers/cycles/occluded/val

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # MODEL (default cpu-small-plain, the bundled cpu-small before the randomised look took the name) with its listing threshold chosen on occluded val (activescene calibrate), scored on the
 # occluded test part once (OUT, default results/cpu-small/calibrated/; MODEL=cpu-small OUT=results/renderers/looks/calibrated
-# for today's cpu-small). The bundles keep the thesis's 0.5, the threshold every other table in results/ was measured with. About 4 minutes on 2 cores.
+# for today's cpu-small). cpu-small and cpu-small-plain keep the thesis's 0.5, the threshold their other tables in results/ were measured with. About 4 minutes on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 A=.venv/bin/activescene

@@ -45,7 +45,7 @@ for seed in 7 53; do  # 7: also the ring's fresh seed (reproduce_cpu_small_activ
             --against data/renderers/opengl-seed$seed/occluded/test --out "$OUT" --quiet | tail -12
     done
 done
-$A generate-suite --out data/cpu-small --resolution 64 --train 200 --val 500 --test 1000 --workers 2 --quiet
+$A generate-suite --out data/cpu-small --resolution 64 --train 4000 --val 500 --test 1000 --workers 2 --quiet
 $A evaluate "$RUN" --data data/cpu-small --out $R/opengl-test --quiet
 $A bundle "$RUN" --name cpu-small --force --evaluation $R/opengl-test/tables.md \
     --command "bash scripts/reproduce_looks.sh"

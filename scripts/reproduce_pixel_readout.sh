@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # pixel -> class read at each queried pixel's surface point (docs/experiments.md, section 7; results/cpu-small/pixel/):
-# the probe of where the ray read-out loses, then cpu-small, cpu-small-active and cpu-small-free with the current
+# the probe of where the ray read-out loses, then cpu-small-plain, cpu-small-active and cpu-small-free with the current
 # view's depth kept in their embedding (model.scene_map.view_depth 64; no training, every other answer unchanged),
-# scored on val, once on the test parts (and cpu-small on a test part of an unseen base seed), and bundled in their
+# scored on val, once on the test parts (and cpu-small-plain on a test part of an unseen base seed), and bundled in their
 # place. About 20 minutes on 2 cores, most of it evaluation. SOURCE, SOURCE_ACTIVE, SOURCE_FREE: the models to start
 # from (the runs scripts/reproduce_cpu_small.sh, reproduce_cpu_small_active.sh and reproduce_rigs.sh train, with
 # their data).

@@ -5,7 +5,7 @@ clean frame), the docs/evaluation.md protocol on one part; writes ``sensor.json`
 metrics with 95% intervals, and each model's drop from its own clean figure) and ``sensor.png`` (accuracy
 against level) to ``--out``.
 
-    .venv/bin/python scripts/sensor_noise_table.py --models cpu-small runs/cpu-small-noise \\
+    .venv/bin/python scripts/sensor_noise_table.py --models cpu-small-plain runs/cpu-small-noise \\
         --data data/cpu-small/occluded/val --levels 0 0.5 1 2 --out results/cpu-small/sensor/val
 """
 

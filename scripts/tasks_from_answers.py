@@ -1,6 +1,6 @@
 """The few-shot tasks answered with no training at all, from a model's own answers (``Scene.objects()``).
 
-    .venv/bin/python scripts/tasks_from_answers.py --model cpu-small --data data/cpu-small/occluded/val
+    .venv/bin/python scripts/tasks_from_answers.py --model cpu-small-plain --data data/cpu-small/occluded/val
 
 A diagnosis for the few-shot heads (docs/query.md): if a model's listed objects
 already answer ``contains-red`` or ``count-stacked``, the embedding holds the

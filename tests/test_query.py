@@ -92,6 +92,8 @@ def test_bad_frames_and_questions_are_refused_clearly(tiny_model_dir, record):
         scene.pixel_class(40, 3)
     with pytest.raises(ConfigError, match="no such run or model folder, and no bundled model of that name"):
         activescene.load_model("no-such-model")
+    with pytest.raises(ConfigError, match="it was renamed cpu-small"):  # a bundle shipped under another name
+        activescene.load_model("cpu-small-looks")
 
 
 def test_nothing_there_is_an_answer(tiny_model_dir, record):

@@ -88,6 +88,11 @@ def bundled_path(name: str) -> Path:
     return aside if not path.exists() and (aside / CONFIG).exists() else path
 
 
+# Bundled models that were shipped under another name: load_model of the old name says where it went.
+RENAMED = {"cpu-small-looks": "cpu-small (the randomised-look model became the default; the thesis's recipe is "
+                              "cpu-small-plain)"}  # fmt: skip
+
+
 def bundled_names() -> list[str]:
     """The models bundled with the package, by name."""
     names = {p.name for p in BUNDLED.iterdir() if (p / CONFIG).exists() and p.name[:1].isalnum() and "." not in p.name}
@@ -214,8 +219,9 @@ def load(source: Path | str, device: str | torch.device = "cpu") -> Loaded:
     path = resolve(source)
     if not path.is_dir():
         if not path.exists() and "/" not in str(source) and str(source) not in ("", ".", ".."):
+            renamed = f"; it was renamed {RENAMED[str(source)]}" if str(source) in RENAMED else ""
             raise ConfigError(f"'{source}': no such run or model folder, and no bundled model of that name "
-                              f"(bundled: {', '.join(bundled_names())})")  # fmt: skip
+                              f"(bundled: {', '.join(bundled_names())}){renamed}")  # fmt: skip
         raise ConfigError(f"{source}: no such run or model folder")
     attempts = 0
     while True:
