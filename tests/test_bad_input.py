@@ -112,6 +112,12 @@ CASES: dict[str, Case] = {
     "evaluate data empty": Case(["evaluate", "{run}", "--data", ""], "argument --data: expected a path"),
     # generate: numbers
     "gen views 0": Case(gen("--views", "0"), "argument --views: must be at least 1, got 0"),
+    "gen four of a class": Case(gen("--max-per-class", "4"), "scene.max_per_class: need an integer 1..3, got 4"),
+    "gen repeat probability": Case(
+        gen("--max-per-class", "2", "--config", "{tmp}/c.yaml"),
+        "scene.repeat_probability: must lie in [0, 1]",
+        files={"c.yaml": "scene:\n  repeat_probability: 1.5\n"},
+    ),  # fmt: skip
     "gen views 129": Case(gen("--views", "129"), "camera.views: need 1..128 views, got 129"),
     "gen views text": Case(gen("--views", "many"), "argument --views: expected a whole number, got 'many'"),
     "gen resolution 0": Case(gen("--resolution", "0"), "argument --resolution: must be at least 1"),
@@ -172,7 +178,7 @@ CASES: dict[str, Case] = {
     ),  # fmt: skip
     "gen config too many objects": Case(
         gen("--config", "{tmp}/c.yaml"),
-        "cannot all have unique classes",
+        "classes with at most 1 of each",
         files={"c.yaml": "scene:\n  max_objects: 40\n"},
     ),  # fmt: skip
     "gen config png level": Case(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -776,3 +777,71 @@ def test_the_bundled_free_model_reads_fresh_scenes_off_the_ring(rig, gl_renderer
             right += answer is not None and (answer.shape, answer.colour) == (obj["shape"], obj["color"])
             total += 1
     assert right / total > 0.75, f"position -> class {right / total:.2f} on 8 fresh {rig} scenes"
+
+
+@pytest.fixture(scope="module")
+def repeated_part(tmp_path_factory):
+    """8 occluded scenes at 64 x 64 on the 36-view ring where a class may come up to three times."""
+    from activescene.data.generate import generate
+    from activescene.scene.config import SceneConfig
+    from conftest import tiny_dataset_config
+
+    root = tmp_path_factory.mktemp("repeated")
+    config = tiny_dataset_config(resolution=64, views=36, scenes_per_shard=4)
+    scene = SceneConfig(camera=config.scene.camera, max_per_class=3)
+    generate(root, "occluded", "val", 8, dataclasses.replace(config, scene=scene), progress=False)
+    return root / "occluded" / "val"
+
+
+@pytest.mark.skipif(not (bundled_path("cpu-small") / "model.safetensors").exists(), reason="no bundled model")
+def test_positions_of_lists_each_instance_of_a_repeated_class(repeated_part):
+    """The enumerate stream is a detection map, so it can list a class twice though it was trained on scenes
+    that hold every class once: ``positions_of`` gives each listed instance, every one near a true instance
+    of its class when matched one to one (a class's instances are distinct places)."""
+    from scipy.optimize import linear_sum_assignment
+
+    from activescene.data.targets import ego_from_world
+    from activescene.scene.types import repeated_classes
+    from activescene.scene.world import class_name
+
+    model, views = activescene.load_model("cpu-small"), list(range(0, 36, 2))
+    cases = twice = 0
+    errors: list[float] = []
+    for record in read_scenes(repeated_part):
+        scene = model.observe().perceive_record(record, views)
+        base = np.asarray(record.meta["views"][views[-1]]["base_to_world"])
+        for index, count in repeated_classes(record.meta).items():
+            truth = ego_from_world(base, np.array([o["position"] for o in record.meta["objects"]
+                                                   if o["class"] == index]))  # fmt: skip
+            assert len(truth) == count >= 2
+            listed = scene.positions_of(*class_name(index))
+            assert all(o.class_index == index for o in listed)
+            if listed:
+                cost = np.linalg.norm(np.array([o.position for o in listed])[:, None] - truth[None], axis=-1)
+                rows, cols = linear_sum_assignment(cost)
+                errors.extend(cost[rows, cols].tolist())
+            cases, twice = cases + 1, twice + (len(listed) >= 2)
+    assert cases >= 5 and twice >= 0.7 * cases, f"{twice} of {cases} repeated classes listed at least twice"
+    # Over 30 such scenes: 38 of 43 repeated classes listed exactly as often as they occur, each instance matched
+    # within 0.049 m at the median and 0.25 m in 99% of cases.
+    assert np.median(errors) < 0.1 and np.mean(np.array(errors) < 0.25) >= 0.85, np.round(errors, 2)
+
+
+def test_models_refuse_parts_with_repeated_classes_before_any_work(repeated_part, tiny_model_dir):
+    """Class -> position, stacking and neighbour class ask by class: a part generated with max_per_class above
+    1 is refused by every reader of data for a model (its input spec), naming the part and the field, and a
+    lone scene's clip targets and the lattice tasks refuse a scene that holds a class twice."""
+    from activescene.active.tasks import census_starts, seek_episodes
+    from activescene.data.targets import clip_targets
+    from activescene.errors import DatasetError, SceneValidationError
+    from activescene.scene.types import repeated_classes
+
+    spec = activescene.load_model(tiny_model_dir).config.input_spec()
+    with pytest.raises(DatasetError, match=f"{repeated_part}: generated with scene.max_per_class 3"):
+        dataclasses.replace(spec, resolution=None, radius=None).check_part(repeated_part)
+    record = next(r for r in read_scenes(repeated_part) if repeated_classes(r.meta))
+    with pytest.raises(SceneValidationError, match=f"scene {record.meta['id']}: 2 objects of one class|3 objects"):
+        clip_targets(record.meta, record.mask, np.arange(2), 10, np.random.default_rng(0))
+    for task in (lambda metas: seek_episodes(metas, 4), lambda metas: census_starts(metas, 4)):
+        with pytest.raises(SceneValidationError, match="does not read yet: it expects each class at most once"):
+            task([record.meta])

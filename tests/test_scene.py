@@ -153,7 +153,9 @@ def test_validation_duplicate_class_and_tall_stack():
     [
         ({"views": 0}, {}, "camera.views"),
         ({"width": 0}, {}, "resolution must lie in 1..1024 pixels"),
-        ({}, {"max_objects": 40}, "unique classes"),
+        ({}, {"max_objects": 40}, "35 classes with at most 1 of each"),
+        ({}, {"max_per_class": 4}, "max_per_class: need an integer 1..3"),
+        ({}, {"max_per_class": 0}, "max_per_class: need an integer 1..3"),
         ({}, {"max_objects": 34, "min_objects": 30}, "cannot fit"),
         ({}, {"min_objects": 6, "max_objects": 5}, "below scene.min_objects"),
         ({}, {"stack_probability": 1.5}, "stack_probability"),
@@ -191,3 +193,45 @@ def test_polygon_distance_by_hand():
 def test_camera_config_validation():
     with pytest.raises(ConfigError, match="fov_deg"):
         CameraConfig(fov_deg=180).validate()
+
+
+def test_a_class_may_repeat_up_to_max_per_class():
+    """With ``max_per_class`` 3 a scene holds a class up to three times (and over 200 scenes some do, twice and
+    three times), the bound is written in the scene JSON and checked on reading; 1 is the thesis's world, whose
+    scenes draw exactly as before (their digests: test_lattice.py)."""
+    config = SceneConfig(max_per_class=3)
+    seen = set()
+    for i in range(200):
+        scene = sample_scene(config, 7, "occluded", "train", i)
+        counts = np.bincount([o.class_index for o in scene.objects], minlength=NUM_CLASSES)
+        assert counts.max() <= 3
+        seen.update(counts[counts > 1].tolist())
+        data = scene.to_dict()
+        assert data["max_per_class"] == 3 and Scene.from_dict(data) == scene
+    assert seen == {2, 3}
+    assert "max_per_class" not in sample_scene(CONFIG, 7, "occluded", "train", 0).to_dict()
+    # The same seed with the bound left at 1 gives the thesis's scene, whatever a larger bound would draw.
+    assert sample_scene(SceneConfig(max_per_class=1), 7, "clear", "val", 3) == sample_scene(
+        CONFIG, 7, "clear", "val", 3
+    )
+
+
+def test_repeated_classes_are_refused_beyond_the_scenes_bound():
+    data = sample_scene(CONFIG, 0, "clear", "train", 0).to_dict()
+    first = data["objects"][0]
+    for k in (1, 2):
+        data["objects"][k].update(shape=first["shape"], color=first["color"], **{"class": first["class"]})
+    with pytest.raises(SceneValidationError, match=r"duplicate class .* the scene allows a class once"):
+        Scene.from_dict(data)
+    data["max_per_class"] = 2
+    with pytest.raises(
+        SceneValidationError,
+        match=r"objects\[2\]: duplicate class .*also object id 1, 2; the scene allows a class 2 times",
+    ):
+        Scene.from_dict(data)
+    data["max_per_class"] = 3
+    assert len(Scene.from_dict(data).objects) == len(data["objects"])
+    for bad in (0, 4, True, 2.0):
+        data["max_per_class"] = bad
+        with pytest.raises(SceneValidationError, match="max_per_class: expected an integer 1..3"):
+            Scene.from_dict(data)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from activescene.errors import ConfigError
+from activescene.scene.types import refuse_repeated_classes
 from activescene.scene.world import NUM_CLASSES, class_index
 
 PRESENT_SHARE = 0.8
@@ -95,6 +96,8 @@ def seek_episodes(metas: list[dict], episodes: int, seed: int = 0) -> list[SeekE
     """
     if episodes < 1 or not metas:
         raise ConfigError(f"seek_episodes: need at least one episode and one scene, got {episodes} and {len(metas)}")
+    for meta in metas:
+        refuse_repeated_classes(meta, "the seek task (its target is the one object of the asked class)")
     rng = np.random.default_rng([seed, 7])
     order = rng.permutation(episodes)
     absent = set(order[: int(round(episodes * (1.0 - PRESENT_SHARE)))].tolist())
@@ -130,6 +133,8 @@ def seek_episodes(metas: list[dict], episodes: int, seed: int = 0) -> list[SeekE
 
 def census_starts(metas: list[dict], episodes: int, seed: int = 0) -> list[tuple[int, int]]:
     """(scene, start view) of ``episodes`` census episodes: scene i mod len(metas), start uniform."""
+    for meta in metas:
+        refuse_repeated_classes(meta, "the census task (it scores a listing by the room's set of classes)")
     rng = np.random.default_rng([seed, 11])
     scenes = [i % len(metas) for i in range(episodes)]
     return [(s, int(v)) for s, v in zip(scenes, rng.integers(0, [len(metas[s]["views"]) for s in scenes]), strict=True)]

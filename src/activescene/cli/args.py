@@ -118,6 +118,8 @@ def dataset_config(args: argparse.Namespace, split: str | None = None):
     scene = dataclasses.replace(config.scene, camera=camera)
     if args.walls is not None:
         scene = dataclasses.replace(scene, walls=args.walls)
+    if args.max_per_class is not None:
+        scene = dataclasses.replace(scene, max_per_class=args.max_per_class)
     changes = {"backend": args.renderer, "samples": args.samples, "denoise": args.denoise}
     if args.appearance is not None:
         from activescene.render.appearance import PRESETS
@@ -149,6 +151,8 @@ def add_dataset_options(p: argparse.ArgumentParser) -> None:
                    "points x headings; the cluttered split's default); docs/world.md")  # fmt: skip
     p.add_argument("--walls", choices=list(WALLS), help="coloured (default, four colours: the thesis's) or uniform "
                    "(all one grey)")  # fmt: skip
+    p.add_argument("--max-per-class", type=positive_int, help="most objects of one class in a scene, 1 (default, "
+                   "the thesis's: every class at most once) to 3 (scene.max_per_class; docs/world.md)")  # fmt: skip
     p.add_argument(
         "--renderer", choices=list(RENDERERS),
         help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",

@@ -55,6 +55,9 @@ class InputSpec:
     """Depth enters the model as tanh(depth_scale * depth); not a property of the data, so never checked."""
     odometry_noise: float = 0.0
     """The error of the motion the model is told between frames (``data.clips.make_clip``; 0: none drawn)."""
+    max_per_class: int = 1
+    """Most objects of one class the model reads in a scene (its class queries expect one: 1, the thesis's
+    world); a part generated with a larger ``scene.max_per_class`` is refused (docs/world.md, "Duplicates")."""
 
     def differences(self, camera: dict[str, Any]) -> list[str]:
         """How cameras described as the scene JSON or the manifest does (``width``, ``height``, ``fov_deg``,
@@ -90,19 +93,33 @@ class InputSpec:
         cameras (a callable returning a ``SceneRecord``; None: nothing more to check), so a manifest edited to fit
         the model does not let scenes that do not fit through."""
         manifests = find_manifests(Path(path)) if Path(path).is_dir() else []
-        cameras = [_manifest_camera(load_manifest(m)) for m in manifests]
-        for manifest, camera in zip(manifests, cameras, strict=True):
+        records = [load_manifest(m) for m in manifests]
+        for manifest, record in zip(manifests, records, strict=True):
+            where = path if len(manifests) == 1 else manifest.parent
+            camera = _manifest_camera(record)
             if camera is not None:
-                self.check(path if len(manifests) == 1 else manifest.parent, camera)
+                self.check(where, camera)
+            per_class = _manifest_scene(record).get("max_per_class", 1)
+            if isinstance(per_class, int) and per_class > self.max_per_class:
+                raise DatasetError(f"{where}: generated with scene.max_per_class {per_class} (a class may appear "
+                                   f"{per_class} times in a scene); the model reads each class at most "
+                                   f"{'once' if self.max_per_class == 1 else f'{self.max_per_class} times'}, as its "
+                                   "class queries expect (docs/world.md, \"Duplicates\"). Use data generated with "
+                                   "scene.max_per_class 1.")  # fmt: skip
         if first_scene is not None:
             self.check(path, scene_camera(first_scene()))
 
 
+def _manifest_scene(manifest: dict[str, Any]) -> dict[str, Any]:
+    """The scene config a manifest's generator was told (``config.scene``); empty if it records none."""
+    config = manifest.get("config")
+    scene = config.get("scene") if isinstance(config, dict) else None
+    return scene if isinstance(scene, dict) else {}
+
+
 def _manifest_camera(manifest: dict[str, Any]) -> dict[str, Any] | None:
     """The camera config a manifest's generator was told (``config.scene.camera``), None if it records none."""
-    camera = manifest.get("config")
-    for key in ("scene", "camera"):
-        camera = camera.get(key) if isinstance(camera, dict) else None
+    camera = _manifest_scene(manifest).get("camera")
     return camera if isinstance(camera, dict) and "width" in camera else None
 
 

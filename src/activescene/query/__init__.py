@@ -294,11 +294,22 @@ class Scene:
         top = top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
         return top if top_k else top[0]
 
+    def positions_of(self, shape: str, colour: str) -> list[SceneObject]:
+        """Every object of this class the model lists (``objects``), most confident first, each with its own
+        place: the answer for a class a scene may hold more than once (``scene.max_per_class``, docs/world.md
+        "Duplicates"); an empty list when none is listed. Needs the enumerate stream."""
+        _class_of(shape, colour)
+        if "enumerate" not in self._net.streams:
+            raise ConfigError("positions_of: this model has no enumerate stream, which lists each object")
+        index = class_index(shape, colour)
+        return [o for o in self.objects() if o.class_index == index]
+
     def position_of(self, shape: str, colour: str, listed_only: bool = True) -> SceneObject | None:
         """Where the model places the object of this class, with the confidence of its listing; None when the
         model's ``objects`` does not list the class (the scene holds none, as far as the model can tell). With
         ``listed_only=False`` (or a model without the enumerate stream) the place is given for any class, with
-        confidence 0 where it is not listed."""
+        confidence 0 where it is not listed. The class -> position stream answers one place per class: in a
+        scene that holds the class more than once, ``positions_of`` gives each listed one."""
         s, c = _class_of(shape, colour)
         index = class_index(shape, colour)
         listed = {o.class_index: o.confidence for o in self.objects()} if "enumerate" in self._net.streams else None

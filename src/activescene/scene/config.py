@@ -20,6 +20,8 @@ NUM_COLOURS, NUM_SHAPES = len(COLORS), len(SHAPES)
 MAX_RESOLUTION = 1024
 """Largest image side: every view of a scene is rendered into one texture atlas, and one 36-view scene at
 1024 px already holds 113 M pixels per array."""
+MAX_PER_CLASS = 3
+"""Most instances of one class in a scene (``scene.max_per_class``)."""
 MAX_VIEWS = 128
 """Most views on the ring (the renderer's atlas holds at most 128 tiles)."""
 RIGS = ("ring", "free", "path", "lattice")
@@ -164,13 +166,12 @@ class ClutterConfig:
     shapes: int = 4
     """Shapes a scene's classes are drawn from (a random subset): objects share shapes with others."""
 
-    def validate(self) -> None:
+    def validate(self, max_per_class: int = 1) -> None:
         (lo, hi), (o_lo, o_hi) = self.objects, self.occluders
-        if not 1 <= lo <= hi <= self.colours * self.shapes:
-            raise ConfigError(
-                f"scene.clutter.objects: need 1 <= low <= high <= colours x shapes ({self.colours * self.shapes}), "
-                f"got {self.objects}"
-            )
+        room = self.colours * self.shapes * max_per_class
+        if not 1 <= lo <= hi <= room:
+            bound = "colours x shapes" + (" x scene.max_per_class" if max_per_class > 1 else "")
+            raise ConfigError(f"scene.clutter.objects: need 1 <= low <= high <= {bound} ({room}), got {self.objects}")
         if not 0 <= o_lo <= o_hi <= 12:
             raise ConfigError(f"scene.clutter.occluders: need 0 <= low <= high <= 12, got {self.occluders}")
         if not 1 <= self.colours <= NUM_COLOURS or not 1 <= self.shapes <= NUM_SHAPES:
@@ -219,6 +220,12 @@ class SceneConfig:
     """The ring of cameras (``CameraConfig``)."""
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     """What the ``cluttered`` split puts in a room (``ClutterConfig``); the other splits ignore it."""
+    max_per_class: int = 1
+    """Most objects of one class (shape and colour) in a scene, 1 to 3: 1 is the thesis's world, every class at
+    most once; above 1 a scene may hold the same class twice or three times (docs/world.md, "Duplicates")."""
+    repeat_probability: float = 0.3
+    """With ``max_per_class`` above 1: the chance that an object takes the class of one drawn before it (one
+    with room left) instead of a class not yet in the scene. Ignored at 1."""
     walls: str = "coloured"
     """``coloured``: four walls of four colours, which tell a camera where it looks from (the thesis's); or
     ``uniform``: all one grey, the thesis's open question of what the colours are worth (docs/world.md)."""
@@ -232,9 +239,14 @@ class SceneConfig:
             raise ConfigError(f"scene.min_objects: need at least 1, got {self.min_objects}")
         if self.max_objects < self.min_objects:
             raise ConfigError(f"scene.max_objects ({self.max_objects}) is below scene.min_objects ({self.min_objects})")
-        if self.max_objects > NUM_CLASSES:
+        if isinstance(self.max_per_class, bool) or self.max_per_class not in range(1, MAX_PER_CLASS + 1):
+            raise ConfigError(f"scene.max_per_class: need an integer 1..{MAX_PER_CLASS}, got {self.max_per_class!r}")
+        if not 0.0 <= self.repeat_probability <= 1.0:
+            raise ConfigError(f"scene.repeat_probability: must lie in [0, 1], got {self.repeat_probability}")
+        if self.max_objects > NUM_CLASSES * self.max_per_class:
             raise ConfigError(
-                f"scene.max_objects: {self.max_objects} objects cannot all have unique classes; there are {NUM_CLASSES}"
+                f"scene.max_objects: {self.max_objects} objects cannot be drawn from {NUM_CLASSES} classes with at "
+                f"most {self.max_per_class} of each (scene.max_per_class)"
             )
         if self.max_objects > 254:
             raise ConfigError("scene.max_objects: mask ids 1..254 allow at most 254 objects")
@@ -260,7 +272,7 @@ class SceneConfig:
                 f"{self.placement_radius} m with centres {self.min_center_distance} m apart "
                 f"(at most {capacity} by the hexagonal packing bound)"
             )
-        self.clutter.validate()
+        self.clutter.validate(self.max_per_class)
         if self.camera.rig != "lattice" and self.camera.nearest <= self.placement_radius + OBJECT_SIZE:
             name = "camera.radius" if self.camera.rig == "ring" else "camera.free_radius"
             raise ConfigError(

@@ -116,6 +116,7 @@ def sample_scene(
         generator=generator_info or {},
         walls=config.walls,
         occluders=occluders or (),
+        max_per_class=config.max_per_class,
     )
 
 
@@ -218,7 +219,7 @@ def _place_clutter_objects(
     colours = rng.choice(len(COLORS), size=clutter.colours, replace=False)
     shapes = rng.choice(len(SHAPES), size=clutter.shapes, replace=False)
     palette = np.array([s * len(COLORS) + c for s in shapes for c in colours])
-    classes = rng.choice(palette, size=count, replace=False)
+    classes = draw_classes(rng, palette, count, config.max_per_class, config.repeat_probability)
     feet = config.camera.lattice_feet()
     polys = [o.footprint() for o in occluders]
 
@@ -232,6 +233,26 @@ def _place_clutter_objects(
         return r.uniform(-clutter.area, clutter.area, 2)
 
     return _place_objects(config, rng, None, count=count, classes=classes, draw=draw, spot_ok=spot_ok)
+
+
+def draw_classes(rng: np.random.Generator, pool: np.ndarray, count: int, per_class: int,
+                 repeat: float = 0.0) -> np.ndarray:  # fmt: skip
+    """``count`` classes from ``pool`` with at most ``per_class`` of each. With ``per_class`` 1, distinct classes
+    uniformly (the draw the thesis's world always made: the same numbers from the same generator). Above 1, one
+    object after another: with probability ``repeat`` the class of an object already drawn (uniform over the
+    objects whose class has room left, so a class twice is likelier to come a third time), else a class not yet
+    in the scene, uniformly (or a repeat where every class of ``pool`` is in)."""
+    if per_class == 1:
+        return rng.choice(pool, size=count, replace=False)
+    out: list[int] = []
+    for _ in range(count):
+        room = [c for c in out if out.count(c) < per_class]
+        fresh = [c for c in pool.tolist() if c not in out]
+        if room and (not fresh or rng.random() < repeat):
+            out.append(room[int(rng.integers(len(room)))])
+        else:
+            out.append(fresh[int(rng.integers(len(fresh)))])
+    return np.array(out, dtype=np.int64)
 
 
 def _point_polygon_distance(points: np.ndarray, poly: np.ndarray) -> float:
@@ -259,7 +280,7 @@ def _place_objects(
     draws (the cluttered split's)."""
     if count is None:
         count = int(rng.integers(config.min_objects, config.max_objects + 1))
-        classes = rng.choice(NUM_CLASSES, size=count, replace=False)
+        classes = draw_classes(rng, np.arange(NUM_CLASSES), count, config.max_per_class, config.repeat_probability)
     obstacle_poly = None if obstacle is None else obstacle.footprint()
     placed: list[dict[str, Any]] = []
     ground: list[np.ndarray] = []

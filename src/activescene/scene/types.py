@@ -16,7 +16,7 @@ import numpy as np
 
 from activescene.errors import SceneValidationError
 from activescene.scene.camera import POSE_FIELDS, CameraRig, rotation_z
-from activescene.scene.config import RIGS
+from activescene.scene.config import MAX_PER_CLASS, RIGS
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, WALLS, class_index
 
 SCHEMA = "activescene/scene-v1"
@@ -98,6 +98,9 @@ class Scene:
     """``coloured`` (four colours, the thesis's) or ``uniform`` (all one grey, ``world.UNIFORM_WALL_RGB``)."""
     occluders: tuple[Obstacle, ...] = ()
     """The ``cluttered`` split's boxes (``obstacle`` is then None); every other split has none."""
+    max_per_class: int = 1
+    """Most objects of one class the scene may hold (``scene.max_per_class``; 1: every class at most once,
+    the thesis's world)."""
     appearance: dict[str, Any] | None = None
     """The shading values this scene was drawn with when the renderer randomises its look
     (``render.appearance``, ``activescene.render.appearance.Appearance``); None: the plain look."""
@@ -125,6 +128,7 @@ class Scene:
             "seed": self.seed,
             "generator": self.generator,
             **({"walls": self.walls} if self.walls != "coloured" else {}),  # the thesis's room as it always was
+            **({"max_per_class": self.max_per_class} if self.max_per_class != 1 else {}),
             "light": {"direction": list(self.light_direction)},
             "obstacle": None if self.obstacle is None else self.obstacle.to_dict(),
             **({"occluders": [o.to_dict() for o in self.occluders]} if self.occluders else {}),
@@ -186,8 +190,31 @@ class Scene:
             ),
             generator=data.get("generator", {}),
             walls=data.get("walls", "coloured"),
+            max_per_class=data.get("max_per_class", 1),
             occluders=tuple(_obstacle(o) for o in data.get("occluders", ())),
             appearance=data.get("appearance"),
+        )
+
+
+def repeated_classes(meta: dict[str, Any]) -> dict[int, int]:
+    """Class index -> count of every class a scene's JSON holds more than once (``scene.max_per_class`` above 1;
+    empty for the thesis's world)."""
+    classes = [obj["class"] if "class" in obj else class_index(obj["shape"], obj["color"]) for obj in meta["objects"]]
+    counts = np.bincount(np.asarray(classes, dtype=np.int64), minlength=1)
+    return {int(c): int(counts[c]) for c in np.flatnonzero(counts > 1)}
+
+
+def refuse_repeated_classes(meta: dict[str, Any], what: str) -> None:
+    """Refuse, naming the scene, the class and ``what`` refused it, a scene that holds a class more than once,
+    for the readers that ask by class and expect one object per class (docs/world.md, "Duplicates")."""
+    repeated = repeated_classes(meta)
+    if repeated:
+        index, n = next(iter(repeated.items()))
+        shape, colour = SHAPES[index // len(COLORS)], COLORS[index % len(COLORS)]
+        raise SceneValidationError(
+            f"scene {meta.get('id')}: {n} objects of one class ({colour} {shape}; scene.max_per_class above 1), "
+            f'which {what} does not read yet: it expects each class at most once (docs/world.md, "Duplicates"); '
+            "use data generated with scene.max_per_class 1"
         )
 
 
@@ -233,6 +260,10 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
 
     scene_config = (data.get("generator") or {}).get("config", {}).get("scene", {})
     radius = scene_config.get("placement_radius", 0.75)
+    per_class = data.get("max_per_class", 1)
+    if isinstance(per_class, bool) or not isinstance(per_class, int) or not 1 <= per_class <= MAX_PER_CLASS:
+        raise SceneValidationError(f"{where}.max_per_class: expected an integer 1..{MAX_PER_CLASS}, got "
+                                   f"{per_class!r}")  # fmt: skip
     area = (scene_config.get("clutter") or {}).get("area", 2.2) if data["split"] == "cluttered" else None
     obstacle = data["obstacle"]
     occluders = data.get("occluders", [])
@@ -278,7 +309,7 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
     if not isinstance(objects, list) or not objects:
         raise SceneValidationError(f"{where}.objects: expected a non-empty list")
     by_id: dict[int, dict[str, Any]] = {}
-    classes: dict[int, int] = {}
+    classes: dict[int, list[int]] = {}
     for i, obj in enumerate(objects):
         at = f"{where}.objects[{i}]"
         for key in ("id", "shape", "color", "class", "position", "yaw", "size", "below", "above"):
@@ -292,11 +323,13 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
             raise SceneValidationError(
                 f"{at}.class: {obj['class']} does not match {obj['shape']}/{obj['color']} ({cls})"
             )
-        if cls in classes:
+        if len(classes.get(cls, ())) >= per_class:
+            bound = "once" if per_class == 1 else f"{per_class} times"
             raise SceneValidationError(
-                f"{at}: duplicate class {obj['color']} {obj['shape']} (also object id {classes[cls]})"
+                f"{at}: duplicate class {obj['color']} {obj['shape']} (also object id "
+                f"{', '.join(map(str, classes[cls]))}; the scene allows a class {bound}: max_per_class)"
             )
-        classes[cls] = obj["id"]
+        classes.setdefault(cls, []).append(obj["id"])
         if not isinstance(obj["id"], int) or not 1 <= obj["id"] <= 254 or obj["id"] in by_id:
             raise SceneValidationError(f"{at}.id: ids must be unique integers in 1..254, got {obj['id']!r}")
         _vector(obj["position"], 3, f"{at}.position")
