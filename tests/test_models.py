@@ -156,6 +156,70 @@ def test_success_rate_by_hand():
     assert success_rate([3, 2, 1], truth) == 1.0
     assert success_rate([], truth) == 0.0
     assert success_rate([7, 8], truth) == 0.0
+    # A class the scene holds twice takes two listings; a third is a duplicate (docs/world.md, "Duplicates").
+    twice = [1, 1, 2]
+    assert enumeration_counts([1, 1, 1, 2], twice) == {"correct": 3, "wrong": 0, "duplicates": 1, "missed": 0}
+    assert enumeration_counts([1, 2], twice) == {"correct": 2, "wrong": 0, "duplicates": 0, "missed": 1}
+    assert success_rate([1, 2], twice) == pytest.approx(2 / 3) and success_rate([2, 1, 1], twice) == 1.0
+
+
+def _query_batch(classes, positions):
+    """One scene, one step: objects of ``classes`` (shape * 7 + colour) at ``positions``, padded to 4 slots."""
+    n = len(classes)
+    pad = 4 - n
+    cls = torch.tensor(list(classes) + [0] * pad)
+    return {"shape": (cls // NC)[None], "color": (cls % NC)[None],
+            "valid": torch.tensor([True] * n + [False] * pad)[None],
+            "position": torch.tensor(list(positions) + [[9.0, 9.0, 9.0]] * pad, dtype=torch.float32)[None, None],
+            "stack": torch.tensor([1, 1, 2, 0])[None],
+            "neighbour_color": torch.zeros(1, 4, dtype=torch.int64),
+            "neighbour_shape": torch.zeros(1, 4, dtype=torch.int64)}  # fmt: skip
+
+
+def test_with_every_class_unique_class_to_position_trains_as_before():
+    """The nearest object of the asked class is the object itself: the same distances and the same gradients,
+    bit for bit, as the per-object distance the thesis's world was trained with."""
+    from activescene.models.streams import nearest_of_class
+
+    torch.manual_seed(0)
+    B, T, N = 6, 5, 10
+    cls = torch.stack([torch.randperm(35)[:N] for _ in range(B)])
+    valid = torch.arange(N)[None] < torch.randint(4, N + 1, (B, 1))
+    batch = {"shape": cls // NC, "color": cls % NC, "valid": valid, "position": torch.randn(B, T, N, 3)}
+    mask = valid[:, None].expand(-1, T, -1)
+    old, new = (torch.randn(B, T, N, 3, requires_grad=True) for _ in range(2))
+    with torch.no_grad():
+        new.copy_(old)
+    before = (old - batch["position"]).norm(dim=-1)
+    after = nearest_of_class(new, batch)
+    assert torch.equal(before[mask], after[mask])
+    (before * mask).sum().backward()
+    (after * mask).sum().backward()
+    assert torch.equal(old.grad, new.grad)
+
+
+def test_class_queries_of_a_repeated_class_by_hand():
+    """Class -> position is scored against the nearest object of the asked class (the only one where the class
+    is unique, so the thesis's world scores as before); stacking and neighbour class skip a repeated class."""
+    from activescene.models.streams import ClassToPosition, Stacking, nearest_of_class, unique_class
+
+    config = tiny_config()
+    # Objects 0 and 1 share class 3, object 2 is class 5 alone; slot 3 is padding.
+    batch = _query_batch([3, 3, 5], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    answer = torch.tensor([[0.9, 0.0, 0.0], [0.9, 0.0, 0.0], [0.0, 2.5, 0.0], [0.0, 0.0, 0.0]])[None, None]
+    assert nearest_of_class(answer, batch)[0, 0, :3].tolist() == pytest.approx([0.1, 0.1, 0.5])
+    num, den = ClassToPosition(config).score({"position": answer}, batch)
+    assert num.item() == pytest.approx(0.7) and den.item() == 3
+    assert ClassToPosition(config).loss({"position": answer}, batch).item() == pytest.approx(0.7 / 3)
+    assert unique_class(batch)[0].tolist() == [False, False, True, False]
+    logits = torch.zeros(1, 1, 4, 3)
+    logits[0, 0, :, 1] = 5.0  # says "has an object below" for every query: right for 0 and 1, wrong for 2
+    num, den = Stacking(config).score({"stack": logits}, batch)
+    assert (num.item(), den.item()) == (0.0, 1.0)  # only object 2, the unique class, is asked
+    # With every class unique, both are the plain per-object figures.
+    unique = _query_batch([3, 4, 5], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    assert nearest_of_class(answer, unique)[0, 0, :3].tolist() == pytest.approx([0.9, 0.1, 0.5])
+    assert unique_class(unique)[0].tolist() == [True, True, True, False]
 
 
 def test_enumerate_score_reads_predictions_until_has_more_drops():

@@ -828,20 +828,27 @@ def test_positions_of_lists_each_instance_of_a_repeated_class(repeated_part):
 
 
 def test_models_refuse_parts_with_repeated_classes_before_any_work(repeated_part, tiny_model_dir):
-    """Class -> position, stacking and neighbour class ask by class: a part generated with max_per_class above
-    1 is refused by every reader of data for a model (its input spec), naming the part and the field, and a
-    lone scene's clip targets and the lattice tasks refuse a scene that holds a class twice."""
+    """A part generated with max_per_class above the model's (``model.max_per_class``, 1 unless trained for
+    more) is refused by every reader of data for a model (its input spec), naming the part and the field; a
+    lone shard (no manifest) is refused at its first scene that holds a class twice; and the lattice tasks,
+    which ask by class, refuse such scenes. A spec that takes 3 reads them."""
     from activescene.active.tasks import census_starts, seek_episodes
-    from activescene.data.targets import clip_targets
+    from activescene.data.clips import ClipDataset
     from activescene.errors import DatasetError, SceneValidationError
     from activescene.scene.types import repeated_classes
 
-    spec = activescene.load_model(tiny_model_dir).config.input_spec()
+    spec = dataclasses.replace(activescene.load_model(tiny_model_dir).config.input_spec(), resolution=None,
+                               radius=None)  # fmt: skip
     with pytest.raises(DatasetError, match=f"{repeated_part}: generated with scene.max_per_class 3"):
-        dataclasses.replace(spec, resolution=None, radius=None).check_part(repeated_part)
-    record = next(r for r in read_scenes(repeated_part) if repeated_classes(r.meta))
-    with pytest.raises(SceneValidationError, match=f"scene {record.meta['id']}: 2 objects of one class|3 objects"):
-        clip_targets(record.meta, record.mask, np.arange(2), 10, np.random.default_rng(0))
+        ClipDataset(repeated_part, 4, 10, spec=spec)
+    records = list(read_scenes(repeated_part))
+    first = next(k for k, r in enumerate(records) if repeated_classes(r.meta))
+    shard = sorted(repeated_part.glob("*.tar"))[first // 4]
+    lone = ClipDataset(shard, 4, 10, spec=spec)
+    with pytest.raises(SceneValidationError, match=f"scene {records[first].meta['id']}: [23] objects of one class"):
+        [lone[(k, 0)] for k in range(len(lone))]
+    taking = ClipDataset(repeated_part, 4, 10, spec=dataclasses.replace(spec, max_per_class=3))
+    assert taking[(first, 0)]["valid"].sum() == len(records[first].meta["objects"])
     for task in (lambda metas: seek_episodes(metas, 4), lambda metas: census_starts(metas, 4)):
-        with pytest.raises(SceneValidationError, match="does not read yet: it expects each class at most once"):
-            task([record.meta])
+        with pytest.raises(SceneValidationError, match="does not read: it expects each class at most once"):
+            task([records[first].meta])

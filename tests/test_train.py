@@ -220,3 +220,35 @@ def test_a_ring_model_fine_tunes_into_one_that_estimates_its_full_pose(tiny_data
 
     assert val_labels(("a/cpu-small/occluded/val", "a/free/occluded/val")) == ["cpu-small/occluded", "free/occluded"]
     assert val_labels(("a/clear/val", "a/occluded/val")) == ["clear", "occluded"]
+
+
+def test_a_model_for_repeated_classes_trains_on_them_and_others_refuse_them(tmp_path):
+    """On scenes where a class comes up to three times, a model with model.max_per_class 3 trains (the loss
+    falls, every stream's figure is finite) and one left at 1 is refused before a file of its run is written."""
+    import dataclasses
+    import math
+    from collections import Counter
+
+    from activescene.data.generate import generate
+    from activescene.data.read import read_scenes
+    from activescene.errors import DatasetError
+    from conftest import tiny_dataset_config
+
+    config = tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4)
+    config = dataclasses.replace(config, scene=dataclasses.replace(config.scene, max_per_class=3))
+    generate(tmp_path / "data", "clear", "train", 8, config, base_seed=1, progress=False)
+    generate(tmp_path / "data", "clear", "val", 4, config, base_seed=1, progress=False)
+    with pytest.raises(DatasetError, match="generated with scene.max_per_class 3 .* at most once"):
+        train(tiny_run_config(tmp_path / "data"), tmp_path / "refused", progress=False)
+    assert not (tmp_path / "refused" / "checkpoint").exists()
+    run = tiny_run_config(tmp_path / "data", updates=40, checkpoint_every=40, model={"max_per_class": 3})
+    train(run, tmp_path / "run", progress=False)
+    losses = list(logged_losses(tmp_path / "run").values())
+    assert sum(losses[-8:]) / 8 < 0.9 * sum(losses[:8]) / 8, losses
+    scores = evaluate_run(tmp_path / "run", tmp_path / "data", part="val", resamples=10)["splits"]["clear"]
+    assert all(math.isfinite(m["value"]) for k, m in scores.items() if not k.startswith("_"))
+    metas = [r.meta for r in read_scenes(tmp_path / "data" / "clear" / "val")]
+    unique = sum(n == 1 for m in metas for n in Counter(o["class"] for o in m["objects"]).values())
+    assert scores["position_to_class"]["queries"] == sum(len(m["objects"]) for m in metas)
+    assert scores["stacking"]["queries"] == scores["neighbour_class"]["queries"] == unique  # repeated: not asked
+    assert unique < scores["position_to_class"]["queries"]

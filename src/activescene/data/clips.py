@@ -29,6 +29,7 @@ from activescene.data.spec import DEPTH_SCALE, InputSpec
 from activescene.data.targets import clip_targets, frames_to_input, odometry, pixel_depths, pixel_labels, view_poses
 from activescene.errors import ConfigError, DatasetError
 from activescene.protocol import EVAL_FRAMES, EVAL_STRIDE
+from activescene.scene.types import refuse_repeated_classes
 
 ACTIONS = (-5, -2, -1, 0, 1, 2, 5)
 """Moves along the ring of views (docs/active.md)."""
@@ -165,6 +166,7 @@ class ClipDataset(Dataset):
         else:
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_stride)
         spec = self.spec
+        refuse_repeated_classes(record.meta, "this model (model.max_per_class)", spec.max_per_class)
         return make_clip(record, views, self.max_objects, rng, spec.depth_scale, self.sensor, spec.odometry_noise)
 
     def _moves_of(self, meta: dict[str, Any]) -> np.ndarray:

@@ -56,8 +56,8 @@ class InputSpec:
     odometry_noise: float = 0.0
     """The error of the motion the model is told between frames (``data.clips.make_clip``; 0: none drawn)."""
     max_per_class: int = 1
-    """Most objects of one class the model reads in a scene (its class queries expect one: 1, the thesis's
-    world); a part generated with a larger ``scene.max_per_class`` is refused (docs/world.md, "Duplicates")."""
+    """Most objects of one class the model reads in a scene (``model.max_per_class``; 1, the thesis's world); a
+    part generated with a larger ``scene.max_per_class`` is refused (docs/world.md, "Duplicates")."""
 
     def differences(self, camera: dict[str, Any]) -> list[str]:
         """How cameras described as the scene JSON or the manifest does (``width``, ``height``, ``fov_deg``,
@@ -101,11 +101,11 @@ class InputSpec:
                 self.check(where, camera)
             per_class = _manifest_scene(record).get("max_per_class", 1)
             if isinstance(per_class, int) and per_class > self.max_per_class:
+                most = "once" if self.max_per_class == 1 else f"{self.max_per_class} times"
                 raise DatasetError(f"{where}: generated with scene.max_per_class {per_class} (a class may appear "
-                                   f"{per_class} times in a scene); the model reads each class at most "
-                                   f"{'once' if self.max_per_class == 1 else f'{self.max_per_class} times'}, as its "
-                                   "class queries expect (docs/world.md, \"Duplicates\"). Use data generated with "
-                                   "scene.max_per_class 1.")  # fmt: skip
+                                   f"{per_class} times in a scene); the model reads each class at most {most} "
+                                   "(model.max_per_class; docs/world.md, \"Duplicates\"). Use data generated with "
+                                   "a bound the model takes, or train one with that model.max_per_class.")  # fmt: skip
         if first_scene is not None:
             self.check(path, scene_camera(first_scene()))
 

@@ -12,7 +12,6 @@ import numpy as np
 
 from activescene.data.spec import DEPTH_SCALE
 from activescene.errors import DatasetError
-from activescene.scene.types import refuse_repeated_classes
 from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
 
 STACK_ALONE, STACK_HAS_BELOW, STACK_HAS_ABOVE = 0, 1, 2
@@ -70,7 +69,6 @@ def clip_targets(
     object in that view drawn at random, as (u / W, v / H) of its centre, with
     ``pixel_valid`` (T, N) False where the object is not in view.
     """
-    refuse_repeated_classes(meta, "a model's clip (class -> position, stacking and neighbour class ask by class)")
     objects = meta["objects"]
     n = len(objects)
     T, N = len(views), max_objects

@@ -10,6 +10,7 @@ from activescene.data.spec import DEPTH_SCALE, InputSpec
 from activescene.data.targets import ODOMETRY_NOISE
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
+from activescene.scene.config import MAX_PER_CLASS
 
 WIDTH_LIMIT = 8192
 """The widest layer a model may ask for (``ModelConfig.validate``): the bundled models use at most 2,048."""
@@ -155,6 +156,11 @@ class ModelConfig:
     which the built model's config then lists by name."""
     max_objects: int = 10
     """Object slots per scene in the targets (scenes with more are refused)."""
+    max_per_class: int = 1
+    """Most objects of one class the model reads in a scene (data generated with a larger
+    ``scene.max_per_class`` is refused): 1, the thesis's world; up to 3, where class -> position is trained and
+    scored against the nearest object of the asked class and stacking and neighbour class skip repeated classes
+    (docs/world.md, "Duplicates"). Changes no weight."""
     enumerate_cap: int = 12
     """The enumerate stream stops after this many objects."""
     list_threshold: float = 0.5
@@ -209,6 +215,7 @@ class ModelConfig:
             resolution=self.resolution, fov_deg=self.fov_deg, depth_scale=self.depth_scale,
             rig="ring" if ring else None, radius=sm.ring_radius if ring else None,
             mount_height=sm.mount_height if ring else None, odometry_noise=self.motion_noise(),
+            max_per_class=self.max_per_class,
         )  # fmt: skip
 
     def validate(self) -> None:
@@ -267,6 +274,8 @@ class ModelConfig:
             raise ConfigError(
                 f"model.dense_layer: must lie in 1..conv_layers ({self.conv_layers}), got {self.dense_layer}"
             )
+        if isinstance(self.max_per_class, bool) or self.max_per_class not in range(1, MAX_PER_CLASS + 1):
+            raise ConfigError(f"model.max_per_class: need an integer 1..{MAX_PER_CLASS}, got {self.max_per_class!r}")
         for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")

@@ -19,6 +19,9 @@ removes the sampling noise of the original's few random queries.
 
 from __future__ import annotations
 
+from collections import Counter
+from collections.abc import Iterable
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -102,6 +105,27 @@ class Stream(nn.Module):
         self.config = config
 
 
+def same_class(batch) -> torch.Tensor:
+    """(B, N, N) True where objects i and j of a scene are both real and of one class (the diagonal for every
+    real object): a class query asks about every object of its class (docs/world.md, "Duplicates")."""
+    cls = batch["shape"] * NC + batch["color"]
+    valid = batch["valid"]
+    return (cls[:, :, None] == cls[:, None, :]) & valid[:, :, None] & valid[:, None, :]
+
+
+def unique_class(batch) -> torch.Tensor:
+    """(B, N) True for the real objects whose class is theirs alone in the scene: the ones stacking and
+    neighbour class are asked about (for a repeated class the answer would be two objects')."""
+    return batch["valid"] & (same_class(batch).sum(-1) == 1)
+
+
+def nearest_of_class(position: torch.Tensor, batch) -> torch.Tensor:
+    """(B, T, N) distance from each object's class query answer ``position`` (B, T, N, 3) to the nearest object
+    of that class at each step: the object's own distance where its class is unique."""
+    dist = (position[:, :, :, None] - batch["position"][:, :, None]).norm(dim=-1)  # (B, T, N, N)
+    return dist.masked_fill(~same_class(batch)[:, None], float("inf")).amin(-1).nan_to_num(posinf=0.0)
+
+
 def _class_accuracy(color_logits, shape_logits, color, shape, mask):
     hit = (color_logits.argmax(-1) == color) & (shape_logits.argmax(-1) == shape) & mask
     return hit.sum(-1).float(), mask.sum(-1).float()
@@ -109,7 +133,8 @@ def _class_accuracy(color_logits, shape_logits, color, shape, mask):
 
 @register_stream("class_to_position")
 class ClassToPosition(Stream):
-    """Class query -> ego xyz of the object's reference point; loss: Euclidean distance."""
+    """Class query -> ego xyz of the object's reference point; loss: Euclidean distance (to the nearest object of
+    the class, where a scene holds it more than once)."""
 
     label = "class -> position L2 (m)"
     higher_is_better = False
@@ -122,11 +147,11 @@ class ClassToPosition(Stream):
         return {"position": self.head(emb, class_query(batch, emb.shape[1]))}
 
     def loss(self, pred, batch, per_step=False):
-        dist = (pred["position"] - batch["position"]).norm(dim=-1)
+        dist = nearest_of_class(pred["position"], batch)
         return masked_mean(dist, batch["valid"][:, None].expand_as(dist), per_step)
 
     def score(self, pred, batch):
-        dist = (pred["position"][:, -1] - batch["position"][:, -1]).norm(dim=-1)
+        dist = nearest_of_class(pred["position"], batch)[:, -1]
         mask = batch["valid"]
         return (dist * mask).sum(-1), mask.sum(-1).float()
 
@@ -225,11 +250,12 @@ class Stacking(Stream):
     def loss(self, pred, batch, per_step=False):
         T = pred["stack"].shape[1]
         ce = cross_entropy(pred["stack"], batch["stack"][:, None].expand(-1, T, -1))
-        return masked_mean(ce, batch["valid"][:, None].expand_as(ce), per_step)
+        return masked_mean(ce, unique_class(batch)[:, None].expand_as(ce), per_step)
 
     def score(self, pred, batch):
-        hit = (pred["stack"][:, -1].argmax(-1) == batch["stack"]) & batch["valid"]
-        return hit.sum(-1).float(), batch["valid"].sum(-1).float()
+        asked = unique_class(batch)
+        hit = (pred["stack"][:, -1].argmax(-1) == batch["stack"]) & asked
+        return hit.sum(-1).float(), asked.sum(-1).float()
 
 
 @register_stream("neighbour_class")
@@ -250,7 +276,7 @@ class NeighbourClass(Stream):
         T = pred["color"].shape[1]
         ce = cross_entropy(pred["color"], batch["neighbour_color"][:, None].expand(-1, T, -1))
         ce = ce + cross_entropy(pred["shape"], batch["neighbour_shape"][:, None].expand(-1, T, -1))
-        return masked_mean(ce, batch["valid"][:, None].expand_as(ce), per_step)
+        return masked_mean(ce, unique_class(batch)[:, None].expand_as(ce), per_step)
 
     def score(self, pred, batch):
         return _class_accuracy(
@@ -258,7 +284,7 @@ class NeighbourClass(Stream):
             pred["shape"][:, -1],
             batch["neighbour_color"],
             batch["neighbour_shape"],
-            batch["valid"],
+            unique_class(batch),
         )
 
 
@@ -281,23 +307,25 @@ def match_closest_first(cost: np.ndarray) -> np.ndarray:
     return perm
 
 
-def enumeration_counts(pred_classes: list[int], true_classes: set[int]) -> dict[str, int]:
-    """docs/evaluation.md: a prediction is correct when its class is in the scene and not predicted before."""
-    seen: set[int] = set()
+def enumeration_counts(pred_classes: list[int], true_classes: Iterable[int]) -> dict[str, int]:
+    """docs/evaluation.md: a prediction is correct when its class is in the scene and not predicted before as
+    often as the scene holds it (``true_classes`` counts each object: a class twice takes two listings; each
+    further one is a duplicate)."""
+    left = Counter(true_classes)
     counts = {"correct": 0, "wrong": 0, "duplicates": 0}
     for c in pred_classes:
-        if c not in true_classes:
+        if c not in left:
             counts["wrong"] += 1
-        elif c in seen:
+        elif left[c] == 0:
             counts["duplicates"] += 1
         else:
             counts["correct"] += 1
-            seen.add(c)
-    counts["missed"] = len(true_classes - seen)
+            left[c] -= 1
+    counts["missed"] = sum(left.values())
     return counts
 
 
-def success_rate(pred_classes: list[int], true_classes: set[int]) -> float:
+def success_rate(pred_classes: list[int], true_classes: Iterable[int]) -> float:
     """correct / (correct + wrong + duplicates + missed) for one scene."""
     c = enumeration_counts(pred_classes, true_classes)
     total = c["correct"] + c["wrong"] + c["duplicates"] + c["missed"]
@@ -402,7 +430,7 @@ class Enumerate(Stream):
         truth = (batch["shape"] * NC + batch["color"]).tolist()
         valid = batch["valid"].tolist()
         rates = [
-            success_rate(listed, {c for c, v in zip(truth[b], valid[b], strict=True) if v})
+            success_rate(listed, [c for c, v in zip(truth[b], valid[b], strict=True) if v])
             for b, listed in enumerate(self.listed(pred, step, threshold))
         ]
         return torch.tensor(rates, dtype=torch.float32)

@@ -204,17 +204,17 @@ def repeated_classes(meta: dict[str, Any]) -> dict[int, int]:
     return {int(c): int(counts[c]) for c in np.flatnonzero(counts > 1)}
 
 
-def refuse_repeated_classes(meta: dict[str, Any], what: str) -> None:
-    """Refuse, naming the scene, the class and ``what`` refused it, a scene that holds a class more than once,
-    for the readers that ask by class and expect one object per class (docs/world.md, "Duplicates")."""
-    repeated = repeated_classes(meta)
-    if repeated:
-        index, n = next(iter(repeated.items()))
+def refuse_repeated_classes(meta: dict[str, Any], what: str, allowed: int = 1) -> None:
+    """Refuse, naming the scene, the class and ``what`` refused it, a scene that holds a class more than
+    ``allowed`` times, for the readers that ask by class (docs/world.md, "Duplicates")."""
+    over = {index: n for index, n in repeated_classes(meta).items() if n > allowed}
+    if over:
+        index, n = next(iter(over.items()))
         shape, colour = SHAPES[index // len(COLORS)], COLORS[index % len(COLORS)]
+        most = "once" if allowed == 1 else f"{allowed} times"
         raise SceneValidationError(
-            f"scene {meta.get('id')}: {n} objects of one class ({colour} {shape}; scene.max_per_class above 1), "
-            f'which {what} does not read yet: it expects each class at most once (docs/world.md, "Duplicates"); '
-            "use data generated with scene.max_per_class 1"
+            f"scene {meta.get('id')}: {n} objects of one class ({colour} {shape}), which {what} does not read: it "
+            f'expects each class at most {most} (docs/world.md, "Duplicates")'
         )
 
 
