@@ -34,9 +34,25 @@ def hand_scene() -> tuple[dict, np.ndarray]:
     base1 = np.eye(4)
     base1[:3, 0], base1[:3, 1], base1[:3, 3] = [-1, 0, 0], [0, -1, 0], [0, 1.2, 0]
     objects = [
-        {"id": 1, "shape": "cube", "color": "red", "position": [0.3, 0.2, 0.0], "below": None, "above": 2},
-        {"id": 2, "shape": "cone", "color": "green", "position": [0.3, 0.2, 0.2], "below": 1, "above": None},
-        {"id": 3, "shape": "cylinder", "color": "blue", "position": [-0.4, 0.0, 0.0], "below": None, "above": None},
+        {"id": 1, "shape": "cube", "color": "red", "position": [0.3, 0.2, 0.0], "below": None, "above": 2, "yaw": 0.5},
+        {
+            "id": 2,
+            "shape": "cone",
+            "color": "green",
+            "position": [0.3, 0.2, 0.2],
+            "below": 1,
+            "above": None,
+            "yaw": 1.0,
+        },
+        {
+            "id": 3,
+            "shape": "cylinder",
+            "color": "blue",
+            "position": [-0.4, 0.0, 0.0],
+            "below": None,
+            "above": None,
+            "yaw": 2.0,
+        },
     ]
     meta = {
         "id": "hand",
@@ -63,6 +79,11 @@ def test_ego_targets_equal_hand_computed_values():
     assert np.allclose(t["position"][1, :3], [[-0.3, 1.0, 0.0], [-0.3, 1.0, 0.2], [0.4, 1.2, 0.0]])
     assert t["pixel_valid"].tolist() == [[True, False, False, False], [False, False, True, False]]
     assert np.allclose(t["pixel"][0, 0], [2.5 / 4, 1.5 / 4]) and np.allclose(t["pixel"][1, 2], [0.5 / 4, 3.5 / 4])
+    # Yaw in the ego frame: the world yaw less the angle of the ego x axis (view 0: world +y, 90 degrees; view 1:
+    # world -x, 180 degrees); only the cube has a symmetry period (90 degrees), the cone and cylinder none.
+    assert np.allclose(t["yaw"][:, 0], [0.5 - math.pi / 2, 0.5 - math.pi])
+    assert np.allclose(t["yaw"][0, 2], 2.0 - math.pi / 2)
+    assert np.allclose(t["yaw_period"], [math.pi / 2, 0, 0, 0])
 
 
 def test_ego_frame_of_a_sampled_scene_matches_the_camera():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -284,3 +285,59 @@ def test_a_stream_registered_outside_the_package_is_built_trained_and_scored(bat
     model.eval()
     assert model.score(batch)["count"][0].shape == (3,)
     assert "count" in build_model(tiny_config(encoder="cnn")).config.streams  # every registered stream by default
+
+
+def test_yaw_errors_are_taken_modulo_the_shapes_symmetry_by_hand():
+    """A cube's yaw is defined modulo 90 degrees, a hollow cube's modulo 180, a diamond's modulo 60; a cone's is
+    not asked. The answer is the cosine and sine of the yaw scaled to one turn per period."""
+    from activescene.models.streams import YAW_PERIODS, yaw_errors, yaw_from_pair, yaw_pair, yaw_target
+
+    deg = math.radians
+    cube, hollow, diamond = deg(90), deg(180), deg(60)
+    assert sorted(YAW_PERIODS) == sorted([cube, hollow, diamond])
+    truth = torch.tensor([deg(10), deg(10), deg(10), deg(50)])
+    period = torch.tensor([cube, hollow, diamond, 0.0])
+    said = torch.tensor([deg(95), deg(185), deg(65), deg(0)])  # 85, 175, 55 degrees off: 5 modulo each symmetry
+    asked = torch.where(period > 0, period, cube)  # the cone's pair is never read: any period will do
+    pair = yaw_target(said, asked)
+    assert yaw_errors(pair, truth, period).tolist() == pytest.approx([5.0, 5.0, 5.0, 0.0], abs=1e-4)
+    # An answer half a period off is the worst: 45, 90 and 30 degrees.
+    far = yaw_target(truth + period / 2, asked)
+    assert yaw_errors(far, truth, period)[:3].tolist() == pytest.approx([45.0, 90.0, 30.0], abs=1e-3)
+    assert yaw_from_pair(yaw_target(torch.tensor(deg(100)), torch.tensor(cube)), cube).item() == pytest.approx(deg(10))
+    # Each object reads the pair of its own period out of an answer holding one per period.
+    answer = torch.stack([yaw_target(torch.tensor(deg(20.0 * (k + 1))), torch.tensor(p)) for k, p in
+                          enumerate(YAW_PERIODS)])[None]  # fmt: skip
+    for k, p in enumerate(YAW_PERIODS):
+        assert torch.allclose(yaw_pair(answer, torch.tensor([p])), answer[:, k])
+
+
+def test_the_map_yaw_stream_turns_its_room_answer_into_the_ego_frame():
+    """The map is laid out in the room, so its yaw head answers in the room frame and the stream turns each
+    period's pair by the pose's heading: for a camera facing room +x (ego x = room -y), an object of room yaw
+    psi has ego yaw psi + 90 degrees."""
+    from activescene.models.map_streams import MapView, MapYaw
+    from activescene.models.streams import YAW_PERIODS, yaw_from_pair, yaw_target
+
+    config = tiny_config(encoder="scene_map", streams=("yaw",))
+    stream = MapYaw(config)
+    psi = math.radians(20)
+    room = torch.cat([yaw_target(torch.tensor(psi), torch.tensor(p)) for p in YAW_PERIODS])
+    with torch.no_grad():  # a head that answers the room yaw psi wherever it is asked
+        last = stream.head[-1]
+        last.weight.zero_()
+        last.bias.copy_(room)
+    G, L, H = config.scene_map.size, config.scene_map.levels, config.scene_map.reader_channels
+    pose = torch.tensor([[[1.0, 0.0, 0.0, 0.0, 0.4, 0.0]]])  # heading along room +x
+    view = MapView(torch.zeros(1, 1, L, H, G, G), pose, None)
+    out = stream(view, {"position": torch.zeros(1, 1, 1, 3)})["yaw"][0, 0, 0]
+    for k, p in enumerate(YAW_PERIODS):
+        want = (psi + math.pi / 2 + p / 2) % p - p / 2  # psi + 90 degrees, modulo the period
+        assert yaw_from_pair(out[k], p).item() == pytest.approx(want, abs=1e-5)
+
+
+def test_every_metric_says_which_way_is_better():
+    from activescene.evaluate.report import HIGHER_IS_BETTER
+
+    assert HIGHER_IS_BETTER["yaw"] is False and HIGHER_IS_BETTER["yaw/within_10_deg"] is True
+    assert HIGHER_IS_BETTER["class_to_position"] is False and HIGHER_IS_BETTER["position_to_class/hidden"] is True

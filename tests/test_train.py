@@ -252,3 +252,33 @@ def test_a_model_for_repeated_classes_trains_on_them_and_others_refuse_them(tmp_
     assert scores["position_to_class"]["queries"] == sum(len(m["objects"]) for m in metas)
     assert scores["stacking"]["queries"] == scores["neighbour_class"]["queries"] == unique  # repeated: not asked
     assert unique < scores["position_to_class"]["queries"]
+
+
+def test_the_optional_yaw_stream_learns_and_is_scored(tiny_data, tmp_path):
+    """A config that names no stream trains the thesis's set, without yaw; one that names yaw trains it (its loss
+    falls), scores it (mean error modulo symmetry and the share within 10 degrees, in the evaluation's
+    metrics) and answers it (``SceneObject.yaw``, None for a cone or a cylinder)."""
+    import math
+
+    import activescene
+    from activescene.data.read import read_scenes
+    from activescene.models import build_model
+    from activescene.models.registry import OPTIONAL_STREAMS
+
+    assert "yaw" in OPTIONAL_STREAMS
+    assert "yaw" not in build_model(tiny_run_config(tiny_data).model).config.streams
+    streams = ("position_to_class", "enumerate", "yaw")
+    config = tiny_run_config(tiny_data, updates=60, checkpoint_every=60, model={"streams": streams})
+    train(config, tmp_path / "run", progress=False)
+    lines = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    yaw = [r["yaw"] for r in lines if "yaw" in r and "lr" in r]  # the training steps' lines
+    assert len(yaw) == 60 and sum(yaw[-8:]) / 8 < 0.9 * sum(yaw[:8]) / 8, yaw
+    scores = evaluate_run(tmp_path / "run", tiny_data, resamples=10)["splits"]["occluded"]
+    assert 0 <= scores["yaw"]["value"] <= 90 and 0 <= scores["yaw/within_10_deg"]["value"] <= 1
+    scene = activescene.load_model(tmp_path / "run").observe()
+    record = next(iter(read_scenes(tiny_data / "occluded" / "test")))
+    listed = scene.perceive_record(record, [0, 1, 2]).objects()
+    assert {o.shape for o in listed} & {"cube", "hollow_cube", "diamond"}, listed
+    for obj in listed:
+        half = {"cube": 45, "hollow_cube": 90, "diamond": 30}.get(obj.shape)
+        assert (obj.yaw is None) == (half is None) and (half is None or abs(math.degrees(obj.yaw)) <= half + 1e-3)

@@ -41,6 +41,7 @@ PER_FRAME_KEYS = (
     "pixel",
     "pixel_valid",
     "pixel_depth",
+    "yaw",
     "seg",
     "azimuth",
     "heading",

@@ -12,7 +12,7 @@ import numpy as np
 
 from activescene.data.spec import DEPTH_SCALE
 from activescene.errors import DatasetError
-from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES
+from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES, YAW_SYMMETRY_DEG
 
 STACK_ALONE, STACK_HAS_BELOW, STACK_HAS_ABOVE = 0, 1, 2
 NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
@@ -67,7 +67,10 @@ def clip_targets(
     = none). Per step and object: ``position`` (T, N, 3), the reference point
     in the ego frame of that step's view; ``pixel`` (T, N, 2), one pixel of the
     object in that view drawn at random, as (u / W, v / H) of its centre, with
-    ``pixel_valid`` (T, N) False where the object is not in view.
+    ``pixel_valid`` (T, N) False where the object is not in view; ``yaw`` (T, N), the object's yaw in the ego
+    frame of that step's view (radians, the angle of its local x axis from the ego x axis) and ``yaw_period``
+    (N,) the turn that brings its shape onto itself (radians; 0 for a shape with no yaw to ask about,
+    ``world.YAW_SYMMETRY_DEG``).
     """
     objects = meta["objects"]
     n = len(objects)
@@ -82,7 +85,13 @@ def clip_targets(
         "position": np.zeros((T, N, 3), np.float32),
         "pixel": np.zeros((T, N, 2), np.float32),
         "pixel_valid": np.zeros((T, N), bool),
+        "yaw": np.zeros((T, N), np.float32),
+        "yaw_period": np.zeros(N, np.float32),
     }
+    for k, obj in enumerate(objects):
+        period = YAW_SYMMETRY_DEG[obj["shape"]]
+        out["yaw_period"][k] = 0.0 if period is None else math.radians(period)
+    world_yaw = np.array([o["yaw"] for o in objects], dtype=np.float64)
     world = np.array([o["position"] for o in objects], dtype=np.float64)
     for k, obj in enumerate(objects):
         other = obj["below"] if obj["below"] is not None else obj["above"]
@@ -100,6 +109,7 @@ def clip_targets(
     for t, v in enumerate(views):
         base = np.asarray(meta["views"][v]["base_to_world"])
         out["position"][t, :n] = ego_from_world(base, world)
+        out["yaw"][t, :n] = world_yaw - math.atan2(base[1, 0], base[0, 0])  # the base frame is level
         # Every object's pixels in row-major order at once: a stable sort groups the flat mask by id.
         flat = mask[v].ravel()
         order = np.argsort(flat, kind="stable")

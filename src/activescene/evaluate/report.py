@@ -57,7 +57,8 @@ def _labels() -> tuple[dict[str, str], dict[str, bool]]:
         stream = next(iter(kinds.values()))  # every kind of a stream shares its metric
         labels[name], higher[name] = stream.label, stream.higher_is_better
         for extra, label in stream.extra_labels.items():
-            labels[extra], higher[extra] = label, stream.higher_is_better
+            labels[extra] = label
+            higher[extra] = getattr(stream, "extra_higher_is_better", {}).get(extra, stream.higher_is_better)
     return labels, higher
 
 

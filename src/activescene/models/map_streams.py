@@ -53,6 +53,7 @@ from activescene.models.registry import register_stream
 from activescene.models.streams import (
     NC,
     NS,
+    YAW_PERIODS,
     ClassToPosition,
     Enumerate,
     NeighbourClass,
@@ -60,6 +61,7 @@ from activescene.models.streams import (
     PositionToClass,
     Stacking,
     Stream,
+    Yaw,
     class_query,
     fourier_features,
     masked_mean,
@@ -168,6 +170,33 @@ class MapPositionToClass(_MapGeometry, PositionToClass):
         feats = view.sample(self.to_map(view, position[..., :2]), position[..., 2] / OBJECT_SIZE)
         out = self.head(torch.cat([feats, height_features(position[..., 2])], -1))
         return {"color": out[..., :NC], "shape": out[..., NC:]}
+
+
+@register_stream("yaw", kind="map", optional=True)
+class MapYaw(_MapGeometry, Yaw):
+    """The map's features at the object's point, on the level of its height, and the height -> for each
+    symmetry period the object's yaw in the room frame (the map's), as the cosine and sine of the yaw scaled to
+    one turn per period; turned into the latest view's ego frame by the pose estimate's heading (exactly: a
+    rotation of each pair by the scaled heading)."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        Stream.__init__(self, config)
+        self._setup_geometry(config)
+        self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES, config.head_hidden,
+                        2 * len(YAW_PERIODS))  # fmt: skip
+        self.register_buffer("turns", 2 * math.pi / torch.tensor(YAW_PERIODS), persistent=False)
+
+    def forward(self, view, batch):
+        position = batch["position"]
+        feats = view.sample(self.to_map(view, position[..., :2]), position[..., 2] / OBJECT_SIZE)
+        room = self.head(torch.cat([feats, height_features(position[..., 2])], -1))
+        room = room.view(*room.shape[:-1], len(YAW_PERIODS), 2)
+        # The ego x axis points a quarter turn clockwise of the heading (ego y, the way the camera faces).
+        axis = torch.atan2(view.pose[..., 1], view.pose[..., 0]) - math.pi / 2  # (B, T)
+        angle = -axis[:, :, None, None] * self.turns  # (B, T, 1, periods)
+        c, s = torch.cos(angle), torch.sin(angle)
+        x, y = room[..., 0], room[..., 1]
+        return {"yaw": torch.stack([c * x - s * y, s * x + c * y], -1)}
 
 
 @register_stream("pixel_to_class", kind="map")

@@ -25,7 +25,7 @@ from activescene.models import streams as _streams  # noqa: F401 - registers the
 from activescene.models.config import ModelConfig
 from activescene.models.dense import dense_losses
 from activescene.models.map_streams import MapReader
-from activescene.models.registry import ENCODERS, STREAMS, build_stream
+from activescene.models.registry import ENCODERS, build_stream, default_streams
 from activescene.models.streams import QValues
 from activescene.models.view_geometry import detection_maps
 from activescene.models.view_scorer import ViewScorer
@@ -40,8 +40,8 @@ class SceneModel(nn.Module):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         config.validate()
-        if not config.streams:  # every registered stream, named in the config the model is saved with
-            config = dataclasses.replace(config, streams=tuple(STREAMS))
+        if not config.streams:  # every registered stream but the optional ones, named in the saved config
+            config = dataclasses.replace(config, streams=default_streams())
         self.config = config
         self.encoder = ENCODERS[config.encoder](config)
         self.reader = MapReader(config) if self.encoder.embedding_kind == "map" else None

@@ -11,6 +11,9 @@ from collections.abc import Callable
 ENCODERS: dict[str, Callable] = {}
 STREAMS: dict[str, dict[str, Callable]] = {}
 """stream name -> {embedding kind -> stream class}."""
+OPTIONAL_STREAMS: set[str] = set()
+"""Streams a model has only when its config names them (``model.streams``): questions beyond the thesis's, so
+that a config that names none still trains the thesis's set, as it always did."""
 
 
 def register_encoder(name: str) -> Callable:
@@ -24,16 +27,23 @@ def register_encoder(name: str) -> Callable:
     return wrap
 
 
-def register_stream(name: str, kind: str = "vector") -> Callable:
+def register_stream(name: str, kind: str = "vector", optional: bool = False) -> Callable:
     """Class decorator: ``@register_stream("stacking")`` makes the stream buildable by that name for encoders
-    whose embedding is of ``kind``."""
+    whose embedding is of ``kind``; an ``optional`` one is built only where ``model.streams`` names it."""
 
     def wrap(cls):
         STREAMS.setdefault(name, {})[kind] = cls
+        if optional:
+            OPTIONAL_STREAMS.add(name)
         cls.name = name
         return cls
 
     return wrap
+
+
+def default_streams() -> tuple[str, ...]:
+    """The streams of a model whose config names none: every registered one but the optional ones."""
+    return tuple(name for name in STREAMS if name not in OPTIONAL_STREAMS)
 
 
 def embedding_kind(encoder: str) -> str:

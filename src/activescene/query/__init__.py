@@ -28,7 +28,9 @@ stacking answer for a neighbour. The answers' types and the listing rule live in
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import numbers
 from pathlib import Path
 from typing import Any
@@ -45,9 +47,10 @@ from activescene.models.config import SceneMapConfig
 from activescene.models.geometry import POSE_SIZE, ego_to_world
 from activescene.models.io import bundled_path, load
 from activescene.models.model import SceneModel
+from activescene.models.streams import YAW_PERIODS, yaw_from_pair
 from activescene.query.answers import ClassAnswer, SceneObject, ego_to_room, listing, top_classes
 from activescene.scene.config import SceneConfig
-from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, class_index
+from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, YAW_SYMMETRY_DEG, class_index
 
 __all__ = ["BUNDLED", "ClassAnswer", "Model", "Scene", "SceneObject", "ego_to_room", "listing", "load_model",
            "provenance"]  # fmt: skip
@@ -242,6 +245,24 @@ class Scene:
             shape, colour = SHAPES[index // len(COLORS)], COLORS[index % len(COLORS)]
             position = tuple(float(x) for x in pred["position"][0, -1, k])
             out.append(SceneObject(shape, colour, index, position, float(more[k])))
+        return self._with_yaw(out)
+
+    def _with_yaw(self, objects: list[SceneObject]) -> list[SceneObject]:
+        """``objects`` with the yaw stream's answer at each one's place (a model with that stream; a shape with a
+        symmetry period), else as they are."""
+        if "yaw" not in self._net.streams or not objects:
+            return objects
+        points = torch.tensor([o.position for o in objects], dtype=torch.float32)
+        answer = self._ask("yaw", {"position": points.view(1, 1, -1, 3),
+                                   "valid": torch.ones(1, len(objects), dtype=bool)})["yaw"][0, -1]  # fmt: skip
+        out = []
+        for k, obj in enumerate(objects):
+            degrees = YAW_SYMMETRY_DEG[obj.shape]
+            if degrees is not None:
+                period = math.radians(degrees)
+                pair = answer[k, YAW_PERIODS.index(min(YAW_PERIODS, key=lambda p: abs(p - period)))]
+                obj = dataclasses.replace(obj, yaw=float(yaw_from_pair(pair, period)))
+            out.append(obj)
         return out
 
     def class_at(

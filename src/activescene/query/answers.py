@@ -34,13 +34,17 @@ class ClassAnswer:
 @dataclass(frozen=True)
 class SceneObject:
     """An object of the scene: its class, its ``position`` (x, y, z) in metres in the ego frame of the latest view
-    (the centre of its bottom face), and the model's ``confidence`` in it."""
+    (the centre of its bottom face), the model's ``confidence`` in it, and ``yaw``: which way it faces in the ego
+    frame (radians, the angle of its own x axis from the ego x axis), modulo its shape's symmetry, so within
+    half a period of 0 (``world.YAW_SYMMETRY_DEG``); None for a cone or a cylinder, or from a model without the
+    yaw stream."""
 
     shape: str
     colour: str
     class_index: int
     position: tuple[float, float, float]
     confidence: float
+    yaw: float | None = None
 
     @property
     def name(self) -> str:

@@ -20,6 +20,17 @@ COLOR_RGB: dict[str, tuple[float, float, float]] = {
     "purple": (1.0, 0.0, 1.0),
 }
 
+YAW_SYMMETRY_DEG: dict[str, float | None] = {
+    "cube": 90.0,
+    "hollow_cube": 180.0,
+    "diamond": 60.0,
+    "cone": None,
+    "cylinder": None,
+}
+"""The turn about its vertical axis that brings each shape onto itself: its yaw is defined only modulo this
+(None: any turn does, so it has no yaw to ask about). The hollow cube's open axis is its local x axis, the
+diamond's vertices lie every 60 degrees."""
+
 OBJECT_SIZE = 0.2
 """Edge of every object's bounding cube, metres."""
 
