@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -513,3 +514,35 @@ def test_scan_matching_moves_a_displaced_frame_back_and_the_query_api_agrees(tin
     torch.testing.assert_close(torch.from_numpy(scene.embedding), emb[0, -1], atol=1e-5, rtol=1e-4)
     with pytest.raises(ConfigError, match="register"):
         tiny_map(register=True).validate()  # without odometry
+
+
+def test_orientation_in_the_map_starts_as_the_model_was_and_turns_with_the_heading(tiny_data):
+    """``scene_map.orientation`` adds to every cell's value a zero-initialised map of the frame's orientation
+    pairs turned into the room frame: a model fine-tuned with it embeds exactly as before at the start; and the
+    pairs written for one feature turn with the pose's heading by the heading times each period's turns (a
+    quarter turn of the camera is a full turn of a cube's 90-degree pair, so it writes the same)."""
+    from activescene.models.streams import YAW_PERIODS
+
+    torch.manual_seed(0)
+    plain = build_model(tiny_map()).eval()
+    oriented = build_model(tiny_map(orientation=True)).eval()
+    missing, unexpected = oriented.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and sorted(missing) == ["encoder.orient.bias", "encoder.orient.weight",
+                                                  "encoder.orient_value.weight"]  # fmt: skip
+    ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, spec=InputSpec(resolution=32))
+    frames = collate([ds[(0, 1)]])["frames"]
+    with torch.no_grad():
+        assert torch.equal(plain.embed(frames), oriented.embed(frames))
+    encoder = oriented.encoder
+    feats = torch.randn(1, encoder.orient.in_channels, 2, 2)
+    kept = torch.ones(4, dtype=torch.bool)
+    pose = torch.tensor([[1.0, 0.0, 0.0, 0.0, 0.4, 0.0]])  # heading along room +x
+    turned = torch.tensor([[0.0, 1.0, 0.0, 0.0, 0.4, 0.0]])  # a quarter turn anticlockwise
+    with torch.no_grad():
+        a = encoder._room_orientation(feats, pose, kept).view(4, len(YAW_PERIODS), 2)
+        b = encoder._room_orientation(feats, turned, kept).view(4, len(YAW_PERIODS), 2)
+    for k, period in enumerate(YAW_PERIODS):
+        angle = torch.tensor(2 * math.pi / period * math.pi / 2)  # the quarter turn, scaled to this period
+        c, s = torch.cos(angle), torch.sin(angle)
+        x, y = a[:, k, 0], a[:, k, 1]
+        assert torch.allclose(b[:, k], torch.stack([c * x - s * y, s * x + c * y], -1), atol=1e-5)

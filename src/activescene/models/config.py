@@ -49,6 +49,13 @@ class SceneMapConfig:
     """Keep the current view's depth in the embedding, subsampled to this many pixels a side (0: none, the map and
     the pose alone). The pixel -> class stream then reads the map where the queried pixel's surface is instead
     of along its whole ray; no other stream reads it."""
+    orientation: bool = False
+    """Write which way what a frame sees faces into the map: a 1 x 1 convolution gives every lifted feature, per
+    yaw symmetry period (``streams.YAW_PERIODS``), a (cos, sin) pair of its orientation in the frame's ego
+    frame, turned into the room frame by the pose's heading (exactly, a rotation of each pair by the heading
+    times the turns per period) and added to the cell's value through a linear map that starts at zero (so a
+    model fine-tuned with it starts as it was). Without it the map cannot hold a room-frame orientation: what a
+    frame writes does not depend on which way the frame faced (docs/world.md, "Orientation")."""
     pose_weight: float = 1.0
     """Weight of the loss of its pose head (the camera's pose as targets)."""
     pose_model: str = "ring"

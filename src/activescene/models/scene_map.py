@@ -56,7 +56,7 @@ from activescene.models.geometry import (
 )
 from activescene.models.registration import ScanMatcher
 from activescene.models.registry import register_encoder
-from activescene.models.streams import fourier_features
+from activescene.models.streams import YAW_PERIODS, fourier_features
 from activescene.scene.world import OBJECT_SIZE
 
 REGISTER_STRIDE = 4
@@ -142,6 +142,12 @@ class SceneMapEncoder(Encoder):
             nn.Linear(cf + 1 + 2 * self.height_frequencies, config.scene_map.evidence_channels), nn.LeakyReLU(0.1),
             nn.Linear(config.scene_map.evidence_channels, config.scene_map.evidence_channels),
         )  # fmt: skip
+        self.orient = self.orient_value = None
+        if config.scene_map.orientation:
+            self.orient = nn.Conv2d(cf, 2 * len(YAW_PERIODS), 1)
+            self.orient_value = nn.Linear(2 * len(YAW_PERIODS), config.scene_map.evidence_channels, bias=False)
+            nn.init.zeros_(self.orient_value.weight)  # a fine-tuned model starts as it was
+            self.register_buffer("yaw_turns", 2 * math.pi / torch.tensor(YAW_PERIODS), persistent=False)
         self.memory = nn.GRUCell(config.scene_map.evidence_channels + 1, self.cell)
         self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
         self.remember = config.scene_map.memory
@@ -185,6 +191,8 @@ class SceneMapEncoder(Encoder):
                                  self.height_frequencies, math.pi)  # fmt: skip
         point_features = feats.flatten(2).transpose(1, 2).flatten(0, 1)[kept]
         values = self.value(torch.cat([point_features, local], -1))
+        if self.orient is not None:
+            values = values + self.orient_value(self._room_orientation(feats, geometry_pose, kept))
         sums, counts = splat(values, index[kept], N * self.levels * self.size * self.size)
         mean = sums / counts[:, None].clamp_min(1.0)
         evidence = torch.cat([mean, torch.log1p(counts)[:, None]], -1)
@@ -196,6 +204,18 @@ class SceneMapEncoder(Encoder):
             s = frames.shape[-1] // self.view_side
             out["view"] = frames[:, 3, s // 2 :: s, s // 2 :: s].flatten(1)
         return out
+
+    def _room_orientation(self, feats: torch.Tensor, pose: torch.Tensor, kept: torch.Tensor) -> torch.Tensor:
+        """Per kept point (P, 2 * periods): the orientation pairs the ``orient`` convolution gives in each frame's
+        ego frame, turned into the room frame by its pose's heading (an ego yaw plus the ego x axis's angle)."""
+        N, periods = feats.shape[0], len(YAW_PERIODS)
+        ego = self.orient(feats).flatten(2).transpose(1, 2).reshape(N, -1, periods, 2)
+        axis = torch.atan2(pose[:, 1], pose[:, 0]) - math.pi / 2  # the ego x axis, a quarter turn from the heading
+        angle = axis[:, None, None] * self.yaw_turns  # (N, 1, periods)
+        c, s = torch.cos(angle), torch.sin(angle)
+        x, y = ego[..., 0], ego[..., 1]
+        room = torch.stack([c * x - s * y, s * x + c * y], -1)
+        return room.flatten(2).flatten(0, 1)[kept]
 
     def pose_head(self, context: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
         """The backbone's context map (N, C, H/4, W/4) of frames (N, 4, H, W) -> pose estimates (N, POSE_SIZE).

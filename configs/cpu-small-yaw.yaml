@@ -1,0 +1,24 @@
+# cpu-small-yaw: can the map read which way an object faces? cpu-small-plain fine-tuned for 600 updates on the
+# occluded rooms with the optional yaw stream beside the thesis's six (docs/world.md "Orientation", docs/models.md):
+# the probe before a model of the extended world (issue 39) is trained for it. Chosen and read on val only.
+#   activescene generate --out data/cpu-small --split occluded --part train --scenes 4000 --resolution 64 --workers 2
+#   activescene generate --out data/cpu-small --split occluded --part val --scenes 500 --resolution 64 --workers 2
+#   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw
+# and the ablation without orientation in the map (the first try: the map then cannot hold a room-frame yaw):
+#   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw-no-orientation \
+#       model.scene_map.orientation=false
+extends: cpu-small.yaml
+model:
+  streams: [class_to_position, position_to_class, pixel_to_class, stacking, neighbour_class, enumerate, yaw]
+  scene_map:
+    view_depth: 64        # as cpu-small-plain, which it starts from (docs/models.md)
+    orientation: true     # frames write which way what they see faces, turned into the room (the map's) frame
+train:
+  train_data: [data/cpu-small/occluded/train]
+  val_data: [data/cpu-small/occluded/val]
+  init_from: cpu-small-plain
+  updates: 600
+  lr: 0.001
+  warmup_updates: 50
+  val_every: 300
+  checkpoint_every: 150
