@@ -4,15 +4,19 @@
 #   activescene generate --out data/cpu-small --split occluded --part train --scenes 4000 --resolution 64 --workers 2
 #   activescene generate --out data/cpu-small --split occluded --part val --scenes 500 --resolution 64 --workers 2
 #   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw
-# and the ablation without orientation in the map (the first try: the map then cannot hold a room-frame yaw):
+# then 1,800 more updates from it:
+#   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw-long \
+#       train.init_from=runs/cpu-small-yaw train.updates=1800 train.warmup_updates=0
+# and the ablation without the orientation memory (the map alone cannot hold a room-frame yaw):
 #   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw-no-orientation \
 #       model.scene_map.orientation=false
+# Each is read on val with: activescene evaluate RUN --data data/cpu-small/occluded/val --out results/yaw/val-NAME
 extends: cpu-small.yaml
 model:
   streams: [class_to_position, position_to_class, pixel_to_class, stacking, neighbour_class, enumerate, yaw]
   scene_map:
     view_depth: 64        # as cpu-small-plain, which it starts from (docs/models.md)
-    orientation: true     # frames write which way what they see faces, turned into the room (the map's) frame
+    orientation: true     # an orientation memory beside the map: each cell's mean of the turned yaw pairs
 train:
   train_data: [data/cpu-small/occluded/train]
   val_data: [data/cpu-small/occluded/val]

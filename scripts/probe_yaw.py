@@ -8,7 +8,8 @@ val part's crops: mean error modulo symmetry and the share within 10 degrees, be
 scores (chance). If a CNN that sees the object's own pixels cannot read its yaw, no map read-out can; if it can,
 the loss lies between the pixels and the map (docs/world.md, "Orientation").
 
-    .venv/bin/python scripts/probe_yaw.py --train data/cpu-small/occluded/train --val data/cpu-small/occluded/val
+    .venv/bin/python scripts/probe_yaw.py --train data/cpu-small/occluded/train --val data/cpu-small/occluded/val \
+        --train-scenes 4000 --val-scenes 300 --epochs 12 --json results/yaw/probe-crops-val.json
 """
 
 from __future__ import annotations
@@ -106,7 +107,9 @@ def main() -> int:
             optimiser.step()
         model.eval()
         print(f"epoch {epoch + 1}: val {score(model, *val)}", flush=True)
-    result = {"train_crops": len(x), "val_crops": len(val[0]), "crop": args.crop, "min_pixels": args.min_pixels,
+    result = {"train": args.train, "val": args.val, "train_scenes": args.train_scenes, "val_scenes": args.val_scenes,
+              "views": args.views, "epochs": args.epochs,
+              "train_crops": len(x), "val_crops": len(val[0]), "crop": args.crop, "min_pixels": args.min_pixels,
               "cnn": score(model, *val), "constant": score(constant, *val),
               "periods_deg": [round(math.degrees(p)) for p in YAW_PERIODS], "seconds": time.time() - start}  # fmt: skip
     print(json.dumps(result, indent=1))

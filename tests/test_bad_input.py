@@ -112,6 +112,11 @@ CASES: dict[str, Case] = {
     "evaluate data empty": Case(["evaluate", "{run}", "--data", ""], "argument --data: expected a path"),
     # generate: numbers
     "gen views 0": Case(gen("--views", "0"), "argument --views: must be at least 1, got 0"),
+    "gen clutter past the classes": Case(
+        gen("--max-per-class", "2", "--config", "{tmp}/c.yaml"),
+        "colours x shapes x scene.max_per_class (24)",
+        files={"c.yaml": "scene:\n  clutter:\n    objects: [20, 30]\n"},
+    ),  # fmt: skip
     "gen four of a class": Case(gen("--max-per-class", "4"), "scene.max_per_class: need an integer 1..3, got 4"),
     "gen repeat probability": Case(
         gen("--max-per-class", "2", "--config", "{tmp}/c.yaml"),

@@ -106,6 +106,13 @@ def test_split_and_rig_go_together():
         CameraConfig(rig="lattice", lattice_headings=6, views=96).validate()
     with pytest.raises(ConfigError, match="colours x shapes"):
         SceneConfig(clutter=ClutterConfig(colours=2, shapes=2)).validate()
+    # A class up to three times leaves room for three times the objects, read from a file as built in Python.
+    from activescene.config import from_dict
+
+    many = {"max_per_class": 3, "clutter": {"objects": [14, 20]}}
+    assert from_dict(SceneConfig, many).clutter.objects == (14, 20)
+    with pytest.raises(ConfigError, match=r"colours x shapes x scene.max_per_class \(24\)"):
+        from_dict(SceneConfig, {"max_per_class": 2, "clutter": {"objects": [14, 30]}})
 
 
 def test_cluttered_renders_agree_and_annotate(gl_renderer, ray_renderer):

@@ -341,3 +341,15 @@ def test_every_metric_says_which_way_is_better():
 
     assert HIGHER_IS_BETTER["yaw"] is False and HIGHER_IS_BETTER["yaw/within_10_deg"] is True
     assert HIGHER_IS_BETTER["class_to_position"] is False and HIGHER_IS_BETTER["position_to_class/hidden"] is True
+
+
+def test_an_orientation_memory_nothing_reads_is_refused():
+    with pytest.raises(ConfigError, match="read by the yaw stream alone; name yaw in model.streams"):
+        tiny_config(encoder="scene_map", scene_map={**TINY_MODEL["scene_map"], "orientation": True}).validate()
+    with pytest.raises(ConfigError, match="only scene_map keeps a map; cnn has none"):
+        tiny_config(encoder="cnn", streams=("yaw",), scene_map={**TINY_MODEL["scene_map"], "orientation": True})
+    model = build_model(tiny_config(encoder="scene_map", streams=("yaw",),
+                                    scene_map={**TINY_MODEL["scene_map"], "orientation": True}))  # fmt: skip
+    low, high = model.encoder.embedding_bounds  # its mean pairs and point counts are not bounded by 2
+    assert low < -1e30 and high > 1e30
+    assert build_model(tiny_config(encoder="scene_map")).encoder.embedding_bounds == (-2.0, 2.0)

@@ -516,23 +516,41 @@ def test_scan_matching_moves_a_displaced_frame_back_and_the_query_api_agrees(tin
         tiny_map(register=True).validate()  # without odometry
 
 
-def test_orientation_in_the_map_starts_as_the_model_was_and_turns_with_the_heading(tiny_data):
-    """``scene_map.orientation`` adds to every cell's value a zero-initialised map of the frame's orientation
-    pairs turned into the room frame: a model fine-tuned with it embeds exactly as before at the start; and the
-    pairs written for one feature turn with the pose's heading by the heading times each period's turns (a
-    quarter turn of the camera is a full turn of a cube's 90-degree pair, so it writes the same)."""
+def test_the_orientation_memory_keeps_the_map_as_it_was_and_turns_with_the_heading(tiny_data):
+    """``scene_map.orientation`` keeps, beside the map, each cell's running mean of the frames' orientation pairs
+    turned into the room frame: the map and the pose of a model fine-tuned with it are exactly as before; the
+    memory's mean is the points' mean over frames; and the pairs written for one feature turn with the pose's
+    heading by the heading times each period's turns."""
+    from activescene.models.config import ORIENTATION_WIDTH
     from activescene.models.streams import YAW_PERIODS
+    from activescene.models.view_geometry import orientation_grid
 
     torch.manual_seed(0)
     plain = build_model(tiny_map()).eval()
-    oriented = build_model(tiny_map(orientation=True)).eval()
-    missing, unexpected = oriented.load_state_dict(plain.state_dict(), strict=False)
-    assert not unexpected and sorted(missing) == ["encoder.orient.bias", "encoder.orient.weight",
-                                                  "encoder.orient_value.weight"]  # fmt: skip
+    oriented = build_model(tiny_map(orientation=True, streams=("position_to_class", "yaw"))).eval()
+    missing, _ = oriented.load_state_dict(plain.state_dict(), strict=False)
+    assert {"encoder.orient.weight", "encoder.orient.bias"} <= set(missing)
+    sm = oriented.config.scene_map
+    assert oriented.embedding_size == plain.embedding_size + sm.levels * sm.size**2 * ORIENTATION_WIDTH
     ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, spec=InputSpec(resolution=32))
     frames = collate([ds[(0, 1)]])["frames"]
     with torch.no_grad():
-        assert torch.equal(plain.embed(frames), oriented.embed(frames))
+        a, b = plain.embed(frames), oriented.embed(frames)
+    maps = sm.map_numbers
+    assert torch.equal(a[..., :maps], b[..., :maps]) and torch.equal(a[..., -POSE_SIZE:], b[..., -POSE_SIZE:])
+    memory = orientation_grid(oriented.config, b)  # (B, T, L, 7, G, G)
+    points = torch.expm1(memory[0, :, :, -1])
+    assert (points[1:] >= points[:-1] - 1e-3).all() and points[-1].sum() > 0  # points only accumulate
+    # The running mean by hand: a cell with 2 points of mean pair p, then a frame of 3 points summing to q.
+    enc = oriented.encoder
+    D, E = enc.cell, sm.evidence_channels + 1
+    p, q = torch.arange(6.0) / 10, torch.ones(6) * 0.9
+    state = torch.cat([torch.zeros(1, D), p[None], torch.log1p(torch.tensor([[2.0]]))], -1)
+    evidence = torch.cat([torch.zeros(1, E), q[None], torch.tensor([[3.0]])], -1)
+    after = enc._update(state, evidence, torch.ones(1, 1))
+    assert torch.allclose(after[0, D:-1], (2 * p + q) / 5) and torch.allclose(
+        torch.expm1(after[0, -1]), torch.tensor(5.0)
+    )
     encoder = oriented.encoder
     feats = torch.randn(1, encoder.orient.in_channels, 2, 2)
     kept = torch.ones(4, dtype=torch.bool)

@@ -104,7 +104,8 @@ def dataset_config(args: argparse.Namespace, split: str | None = None):
     from activescene.data.config import DatasetConfig
     from activescene.data.generate import load_config_file
 
-    config = load_config_file(args.config) if args.config else DatasetConfig()
+    early = {} if args.max_per_class is None else {"max_per_class": args.max_per_class}  # bounds the file's counts
+    config = load_config_file(args.config, early) if args.config else DatasetConfig()
     camera = config.scene.camera
     if args.resolution is not None:
         camera = dataclasses.replace(camera, width=args.resolution, height=args.resolution)

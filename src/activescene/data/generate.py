@@ -269,9 +269,14 @@ def _progress(total: int, label: str, enabled: bool, skipped: int):
     return tqdm(total=total, desc=f"{label}{note}", unit="scene", file=sys.stderr, smoothing=0.1)
 
 
-def load_config_file(path: Path | str) -> DatasetConfig:
-    """A ``DatasetConfig`` from a YAML or JSON file of overrides."""
+def load_config_file(path: Path | str, scene: dict[str, Any] | None = None) -> DatasetConfig:
+    """A ``DatasetConfig`` from a YAML or JSON file of overrides, with ``scene`` fields (a command's flags) over
+    the file's before it is checked, so a flag can make the file's values possible."""
     data = read_config_file(path)
+    if scene:
+        if not isinstance(data.get("scene", {}), dict):
+            raise ConfigError(f"{path}: scene: expected a mapping of fields, got {type(data['scene']).__name__}")
+        data = {**data, "scene": {**data.get("scene", {}), **scene}}
     try:
         return from_dict(DatasetConfig, data)
     except ConfigError as exc:

@@ -100,7 +100,10 @@ class InputSpec:
             if camera is not None:
                 self.check(where, camera)
             per_class = _manifest_scene(record).get("max_per_class", 1)
-            if isinstance(per_class, int) and per_class > self.max_per_class:
+            if isinstance(per_class, bool) or not isinstance(per_class, int):
+                raise DatasetError(f"{manifest}: config.scene.max_per_class: expected a whole number, got "
+                                   f"{per_class!r:.40}")  # fmt: skip
+            if per_class > self.max_per_class:
                 most = "once" if self.max_per_class == 1 else f"{self.max_per_class} times"
                 raise DatasetError(f"{where}: generated with scene.max_per_class {per_class} (a class may appear "
                                    f"{per_class} times in a scene); the model reads each class at most {most} "

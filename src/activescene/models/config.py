@@ -16,6 +16,11 @@ WIDTH_LIMIT = 8192
 """The widest layer a model may ask for (``ModelConfig.validate``): the bundled models use at most 2,048."""
 
 
+ORIENTATION_WIDTH = 7
+"""Numbers per cell of the orientation memory: a (cos, sin) pair for each of the three yaw symmetry periods and
+log(1 + points written)."""
+
+
 @dataclass(frozen=True)
 class SceneMapConfig:
     """``model.scene_map``: what only the ``scene_map`` encoder reads (``activescene.models.scene_map``): the map's
@@ -50,12 +55,12 @@ class SceneMapConfig:
     the pose alone). The pixel -> class stream then reads the map where the queried pixel's surface is instead
     of along its whole ray; no other stream reads it."""
     orientation: bool = False
-    """Write which way what a frame sees faces into the map: a 1 x 1 convolution gives every lifted feature, per
-    yaw symmetry period (``streams.YAW_PERIODS``), a (cos, sin) pair of its orientation in the frame's ego
-    frame, turned into the room frame by the pose's heading (exactly, a rotation of each pair by the heading
-    times the turns per period) and added to the cell's value through a linear map that starts at zero (so a
-    model fine-tuned with it starts as it was). Without it the map cannot hold a room-frame orientation: what a
-    frame writes does not depend on which way the frame faced (docs/world.md, "Orientation")."""
+    """Keep an orientation memory beside the map: a 1 x 1 convolution gives every lifted feature, per yaw symmetry
+    period (``streams.YAW_PERIODS``), a (cos, sin) pair of its orientation in the frame's ego frame; the pairs
+    are turned into the room frame by the pose's heading (exactly) and every cell keeps their running mean over
+    the frames and the log of how many points it holds. The yaw stream reads that mean where the object is, a
+    short path from the pixels (docs/world.md, "Orientation"). What a frame writes into the map itself does not
+    depend on which way the frame faced, so the map alone cannot hold a room-frame yaw."""
     pose_weight: float = 1.0
     """Weight of the loss of its pose head (the camera's pose as targets)."""
     pose_model: str = "ring"
@@ -89,6 +94,13 @@ class SceneMapConfig:
         out as (levels, size, size, cell_channels) (``view_geometry.memory_grid`` reads them back)."""
         return self.levels * self.size * self.size * self.cell_channels
 
+    @property
+    def orientation_numbers(self) -> int:
+        """How many numbers of an embedding the orientation memory is (``orientation``; 0 without it): after the
+        map, laid out as (levels, size, size, 2 * periods + 1), each cell's mean pairs and log(1 + points)
+        (``view_geometry.orientation_grid``)."""
+        return self.levels * self.size * self.size * ORIENTATION_WIDTH if self.orientation else 0
+
     def check(self, encoder: str) -> None:
         """Refuse what cannot be built; ``encoder``: the model's (the pose fields are scene_map's alone)."""
         if self.pose_model not in ("ring", "free"):
@@ -96,6 +108,8 @@ class SceneMapConfig:
         if encoder != "scene_map" and (self.pose_model != "ring" or self.pose_sigma or self.odometry):
             raise ConfigError(f"model.scene_map.pose_model / odometry / pose_sigma: only scene_map estimates a "
                               f"pose; {encoder} has none (leave them at their defaults)")  # fmt: skip
+        if encoder != "scene_map" and self.orientation:
+            raise ConfigError(f"model.scene_map.orientation: only scene_map keeps a map; {encoder} has none")
         if self.register and not self.odometry:
             raise ConfigError("model.scene_map.register: scan matching corrects the placement by odometry; this "
                               "model takes none (model.scene_map.odometry: false)")  # fmt: skip
@@ -159,8 +173,8 @@ class ModelConfig:
     query_frequencies: int = 4
     """Fourier frequencies of position and pixel queries (0: the raw coordinates)."""
     streams: tuple[str, ...] = ()
-    """Supervised streams to build and train; empty: every registered one (``activescene.models.STREAMS``),
-    which the built model's config then lists by name."""
+    """Supervised streams to build and train; empty: every registered one but the optional ones (``yaw``;
+    ``activescene.models.registry.default_streams``), which the built model's config then lists by name."""
     max_objects: int = 10
     """Object slots per scene in the targets (scenes with more are refused)."""
     max_per_class: int = 1
@@ -257,6 +271,9 @@ class ModelConfig:
         if self.matching not in ("hungarian", "closest_first"):
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
         self.scene_map.check(self.encoder)
+        if self.scene_map.orientation and "yaw" not in self.streams:
+            raise ConfigError("model.scene_map.orientation: the orientation memory is read by the yaw stream alone; "
+                              "name yaw in model.streams (or leave orientation off)")  # fmt: skip
         if self.encoder == "scene_map":
             if self.resolution % 4:
                 raise ConfigError(f"model.resolution: scene_map needs a multiple of 4, got {self.resolution}")

@@ -66,7 +66,7 @@ from activescene.models.streams import (
     fourier_features,
     masked_mean,
 )
-from activescene.models.view_geometry import memory_grid, view_depth
+from activescene.models.view_geometry import memory_grid, orientation_grid, view_depth
 from activescene.scene.world import OBJECT_SIZE
 
 HEIGHT_FREQUENCIES = 3
@@ -82,6 +82,8 @@ class MapView:
     pose: torch.Tensor
     depth: torch.Tensor | None = None
     """With ``model.scene_map.view_depth`` V: the current view's depth input (tanh(depth_scale * d)), (B, T, V, V)."""
+    orientation: torch.Tensor | None = None
+    """With ``model.scene_map.orientation``: each cell's mean room-frame yaw pairs, (B, T, L, 2 * periods, G, G)."""
 
     @property
     def tilt(self) -> torch.Tensor:
@@ -91,13 +93,14 @@ class MapView:
     def height(self) -> torch.Tensor:
         return self.pose[..., HEIGHT]
 
-    def sample(self, grid: torch.Tensor, level: torch.Tensor) -> torch.Tensor:
-        """Features at room points given in map units (B, T, ..., 2), [-1, 1] spanning the map (bilinear, zero
-        outside), and at continuous levels (B, T, ...) (linear between the levels, clamped to them).
-        Returns (B, T, ..., C)."""
-        B, T, L, C, G, _ = self.features.shape
+    def sample(self, grid: torch.Tensor, level: torch.Tensor, of: torch.Tensor | None = None) -> torch.Tensor:
+        """Features (or the per-level cells ``of``, (B, T, L, C, G, G)) at room points given in map units (B, T,
+        ..., 2), [-1, 1] spanning the map (bilinear, zero outside), and at continuous levels (B, T, ...) (linear
+        between the levels, clamped to them). Returns (B, T, ..., C)."""
+        cells = self.features if of is None else of
+        B, T, L, C, G, _ = cells.shape
         points = grid.reshape(B * T, -1, 1, 2)
-        out = F.grid_sample(self.features.reshape(B * T, L * C, G, G), points, align_corners=False,
+        out = F.grid_sample(cells.reshape(B * T, L * C, G, G), points, align_corners=False,
                             padding_mode="zeros")  # fmt: skip
         per_level = out[..., 0].view(B * T, L, C, -1).permute(0, 3, 1, 2)  # (BT, points, L, C)
         level = level.reshape(B * T, -1, 1).clamp(0, L - 1)
@@ -130,7 +133,9 @@ class MapReader(nn.Module):
         grid = memory_grid(self.config, emb).reshape(B * T, L * D, G, G)
         x = torch.cat([grid, self.coords.expand(B * T, -1, -1, -1)], 1)
         pose = emb[..., -POSE_SIZE:].detach()  # the pose head learns from its own loss only
-        return MapView(self.net(x).view(B, T, L, -1, G, G), pose, view_depth(self.config, emb))
+        oriented = orientation_grid(self.config, emb)
+        oriented = None if oriented is None else oriented[:, :, :, :-1]  # the mean pairs, not the point counts
+        return MapView(self.net(x).view(B, T, L, -1, G, G), pose, view_depth(self.config, emb), oriented)
 
 
 def mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
@@ -177,19 +182,26 @@ class MapYaw(_MapGeometry, Yaw):
     """The map's features at the object's point, on the level of its height, and the height -> for each
     symmetry period the object's yaw in the room frame (the map's), as the cosine and sine of the yaw scaled to
     one turn per period; turned into the latest view's ego frame by the pose estimate's heading (exactly: a
-    rotation of each pair by the scaled heading)."""
+    rotation of each pair by the scaled heading). With ``scene_map.orientation`` the orientation memory's mean
+    pairs there are read too, and are the answer the head corrects."""
 
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self._setup_geometry(config)
-        self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES, config.head_hidden,
-                        2 * len(YAW_PERIODS))  # fmt: skip
+        pairs = 2 * len(YAW_PERIODS)
+        memory = pairs if config.scene_map.orientation else 0  # the orientation memory's mean pairs, read too
+        self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES + memory, config.head_hidden,
+                        pairs)  # fmt: skip
         self.register_buffer("turns", 2 * math.pi / torch.tensor(YAW_PERIODS), persistent=False)
 
     def forward(self, view, batch):
         position = batch["position"]
-        feats = view.sample(self.to_map(view, position[..., :2]), position[..., 2] / OBJECT_SIZE)
-        room = self.head(torch.cat([feats, height_features(position[..., 2])], -1))
+        where, level = self.to_map(view, position[..., :2]), position[..., 2] / OBJECT_SIZE
+        inputs = [view.sample(where, level), height_features(position[..., 2])]
+        memory = None if view.orientation is None else view.sample(where, level, view.orientation)
+        room = self.head(torch.cat(inputs + ([] if memory is None else [memory]), -1))
+        if memory is not None:  # the memory's own mean pairs, corrected by the head: the short path to the pixels
+            room = room + memory
         room = room.view(*room.shape[:-1], len(YAW_PERIODS), 2)
         # The ego x axis points a quarter turn clockwise of the heading (ego y, the way the camera faces).
         axis = torch.atan2(view.pose[..., 1], view.pose[..., 0]) - math.pi / 2  # (B, T)

@@ -15,7 +15,9 @@ see keep what they held, so objects that leave the view or hide behind the
 obstacle stay on the map.
 
 The scene embedding is the map (``levels * size**2 * cell_channels``
-numbers) and the current pose estimate (``geometry.POSE_FIELDS``), so it
+numbers), the orientation memory (``scene_map.orientation``: per cell the mean
+room-frame yaw pairs and log(1 + points)), the current view's depth
+(``view_depth``) and the current pose estimate (``geometry.POSE_FIELDS``), so it
 answers in the ego frame of the latest view (``activescene.models.map_streams``).
 
 The intrinsics are the dataset's (``ModelConfig.fov_deg``, checked against its
@@ -30,12 +32,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from activescene.errors import ConfigError
-from activescene.models.config import ModelConfig
+from activescene.models.config import ORIENTATION_WIDTH, ModelConfig
 from activescene.models.dense import DenseHead
 from activescene.models.encoders import Encoder, centre, conv_norm, he_conv
 from activescene.models.geometry import (
@@ -113,9 +116,16 @@ class SceneMapEncoder(Encoder):
     """Per-frame dense CNN, lifted by depth and the estimated pose into a top-down map with a memory."""
 
     embedding_kind = "map"
-    embedding_bounds = (-2.0, 2.0)
-    """The memory is a gated mix of GRU states in (-1, 1); the view's depth, where kept, in [0, 1); the pose a unit
-    vector, a foot point within 2 m of the room's centre, a height within 0.9 m and a tilt within 0.5 rad."""
+
+    @property
+    def embedding_bounds(self) -> tuple[float, float]:
+        """The memory is a gated mix of GRU states in (-1, 1); the view's depth, where kept, in [0, 1); the pose a
+        unit vector, a foot point within 2 m of the room's centre, a height within 0.9 m and a tilt within 0.5 rad:
+        (-2, 2). The orientation memory (``orientation``) holds the convolution's pairs, unbounded, and
+        log(1 + points): then any float32, as the thesis's encoders' embeddings."""
+        if self.orient is None:
+            return (-2.0, 2.0)
+        return float(-np.finfo(np.float32).max), float(np.finfo(np.float32).max)
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -142,11 +152,10 @@ class SceneMapEncoder(Encoder):
             nn.Linear(cf + 1 + 2 * self.height_frequencies, config.scene_map.evidence_channels), nn.LeakyReLU(0.1),
             nn.Linear(config.scene_map.evidence_channels, config.scene_map.evidence_channels),
         )  # fmt: skip
-        self.orient = self.orient_value = None
+        self.orient = None
+        self.orient_width = ORIENTATION_WIDTH if config.scene_map.orientation else 0
         if config.scene_map.orientation:
             self.orient = nn.Conv2d(cf, 2 * len(YAW_PERIODS), 1)
-            self.orient_value = nn.Linear(2 * len(YAW_PERIODS), config.scene_map.evidence_channels, bias=False)
-            nn.init.zeros_(self.orient_value.weight)  # a fine-tuned model starts as it was
             self.register_buffer("yaw_turns", 2 * math.pi / torch.tensor(YAW_PERIODS), persistent=False)
         self.memory = nn.GRUCell(config.scene_map.evidence_channels + 1, self.cell)
         self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
@@ -155,17 +164,20 @@ class SceneMapEncoder(Encoder):
 
     @property
     def embedding_size(self) -> int:
-        return self.config.scene_map.map_numbers + self.view_side**2 + POSE_SIZE
+        sm = self.config.scene_map
+        return sm.map_numbers + sm.orientation_numbers + self.view_side**2 + POSE_SIZE
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
-        return torch.zeros(batch * self.levels * self.size * self.size, self.cell, device=device)
+        """Per cell: the map memory's ``cell_channels``, then (``orientation``) the mean pairs and log(1 + points)."""
+        return torch.zeros(batch * self.levels * self.size * self.size, self.cell + self.orient_width, device=device)
 
     def frame_evidence(
         self, frames: torch.Tensor, place: Callable[[torch.Tensor], torch.Tensor] | None = None, dense: bool = True
     ) -> dict[str, torch.Tensor]:
         """Frames (N, 4, H, W) -> what each frame adds to the map, and its dense predictions.
 
-        ``evidence`` (N * cells, C + 1): mean lifted feature per cell and log(1 + points); ``seen`` (N * cells,)
+        ``evidence`` (N * cells, C + 1, and with ``orientation`` 2 * periods + 1 more: the turned yaw pairs' sums
+        and the points): mean lifted feature per cell and log(1 + points); ``seen`` (N * cells,)
         1 where the frame saw the cell, else 0; ``estimate`` (N, POSE_SIZE), the pose head's, and ``pose``, the
         pose the frame is placed with: the estimate, or ``place(estimate)`` (dead reckoning from odometry);
         with a dense head and ``dense``, ``seg`` (N, labels, H/2, W/2); with ``model.scene_map.view_depth`` V,
@@ -191,11 +203,12 @@ class SceneMapEncoder(Encoder):
                                  self.height_frequencies, math.pi)  # fmt: skip
         point_features = feats.flatten(2).transpose(1, 2).flatten(0, 1)[kept]
         values = self.value(torch.cat([point_features, local], -1))
-        if self.orient is not None:
-            values = values + self.orient_value(self._room_orientation(feats, geometry_pose, kept))
         sums, counts = splat(values, index[kept], N * self.levels * self.size * self.size)
         mean = sums / counts[:, None].clamp_min(1.0)
         evidence = torch.cat([mean, torch.log1p(counts)[:, None]], -1)
+        if self.orient is not None:  # the orientation memory's part: the turned pairs' sums and the points
+            turned, _ = splat(self._room_orientation(feats, geometry_pose, kept), index[kept], len(counts))
+            evidence = torch.cat([evidence, turned, counts[:, None]], -1)
         seen = (counts > 0).to(mean.dtype)[:, None]
         out = {"evidence": evidence, "seen": seen, "pose": pose, "estimate": estimate}
         if self.seg is not None and dense:
@@ -242,13 +255,26 @@ class SceneMapEncoder(Encoder):
             memory = torch.zeros_like(memory)
         rows = seen[:, 0].nonzero()[:, 0]  # a frame sees a few of the cells: the GRU runs on those alone
         kept = memory[rows]
-        return memory.index_put((rows,), kept + (self.memory(evidence[rows], kept) - kept))
+        if self.orient is None:
+            return memory.index_put((rows,), kept + (self.memory(evidence[rows], kept) - kept))
+        D, E = self.cell, evidence.shape[1] - 2 * len(YAW_PERIODS) - 1  # the GRU's part, then the orientation's
+        state = kept[:, :D] + (self.memory(evidence[rows, :E], kept[:, :D]) - kept[:, :D])
+        before = torch.expm1(kept[:, -1:])  # points so far; their mean pairs, then this frame's sums and points
+        points = before + evidence[rows, -1:]
+        mean = (kept[:, D:-1] * before + evidence[rows, E:-1]) / points.clamp_min(1.0)
+        return memory.index_put((rows,), torch.cat([state, mean, torch.log1p(points)], -1))
 
     def _embedding(self, memory: torch.Tensor, pose: torch.Tensor, view: torch.Tensor | None = None) -> torch.Tensor:
-        """The embedding's layout: the map (``SceneMapConfig.map_numbers``), the current view's depth if kept
-        (``view_depth``), the pose (the last ``POSE_SIZE``)."""
+        """The embedding's layout: the map (``SceneMapConfig.map_numbers``), the orientation memory if kept
+        (``orientation_numbers``), the current view's depth if kept (``view_depth``), the pose (the last
+        ``POSE_SIZE``)."""
         kept = [] if view is None else [view]
-        return torch.cat([memory.reshape(pose.shape[0], -1), *kept, pose], -1)
+        B = pose.shape[0]
+        if self.orient is None:
+            return torch.cat([memory.reshape(B, -1), *kept, pose], -1)
+        cells = memory.view(B, -1, memory.shape[-1])
+        return torch.cat([cells[..., : self.cell].reshape(B, -1), cells[..., self.cell :].reshape(B, -1), *kept, pose],
+                         -1)  # fmt: skip
 
     def encode(
         self, frames: torch.Tensor, motion: torch.Tensor | None = None
@@ -327,7 +353,8 @@ class SceneMapEncoder(Encoder):
     def observe(
         self, frames: torch.Tensor, place: Callable[[torch.Tensor], torch.Tensor] | None = None
     ) -> dict[str, torch.Tensor]:
-        """Frames (N, 4, H, W) -> what each adds to the map: ``evidence`` (N, cells, C + 1), ``seen`` (N, cells, 1)
+        """Frames (N, 4, H, W) -> what each adds to the map: ``evidence`` (N, cells, C + 1, as
+        ``frame_evidence``'s), ``seen`` (N, cells, 1)
         and ``pose`` (N, POSE_SIZE) (and ``view``, with ``view_depth``), the state-free part of ``step`` (the
         backbone, the lifting, the splat).
         ``place``: the pose head's estimates (N, POSE_SIZE) -> the poses to place the frames with (for a model
@@ -345,7 +372,7 @@ class SceneMapEncoder(Encoder):
         return self._embedding(memory, observed["pose"], observed.get("view")), memory
 
     def select_state(self, state, index):
-        return state.view(-1, self.levels * self.size * self.size, self.cell)[index].flatten(0, 1)
+        return state.view(-1, self.levels * self.size * self.size, state.shape[-1])[index].flatten(0, 1)
 
 
 class FrameTracker:

@@ -73,12 +73,22 @@ def memory_grid(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:
 
 def view_depth(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor | None:
     """The current view's depth input kept in embeddings (..., E) as (..., V, V) (``SceneMapConfig.view_depth``
-    V; it follows the map), or None where the model keeps none."""
+    V; it follows the map and the orientation memory), or None where the model keeps none."""
     m = config.scene_map
     if not m.view_depth:
         return None
-    side = m.view_depth
-    return emb[..., m.map_numbers : m.map_numbers + side * side].reshape(*emb.shape[:-1], side, side)
+    side, start = m.view_depth, m.map_numbers + m.orientation_numbers
+    return emb[..., start : start + side * side].reshape(*emb.shape[:-1], side, side)
+
+
+def orientation_grid(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor | None:
+    """The orientation memory of embeddings (..., E) as (..., L, 2 * periods + 1, G, G) (``scene_map.orientation``;
+    it follows the map): each cell's mean room-frame orientation pairs and log(1 + points); None without it."""
+    m = config.scene_map
+    if not m.orientation:
+        return None
+    cells = emb[..., m.map_numbers : m.map_numbers + m.orientation_numbers]
+    return cells.reshape(*emb.shape[:-1], m.levels, m.size, m.size, -1).movedim(-1, -3)
 
 
 def seen_cells(config: ModelConfig, emb: torch.Tensor) -> torch.Tensor:

@@ -166,12 +166,12 @@ class ClutterConfig:
     shapes: int = 4
     """Shapes a scene's classes are drawn from (a random subset): objects share shapes with others."""
 
-    def validate(self, max_per_class: int = 1) -> None:
+    def validate(self) -> None:
+        """What holds whatever the scene's other fields: how many objects the classes leave room for depends on
+        ``scene.max_per_class`` and is checked with the scene (``SceneConfig.validate``)."""
         (lo, hi), (o_lo, o_hi) = self.objects, self.occluders
-        room = self.colours * self.shapes * max_per_class
-        if not 1 <= lo <= hi <= room:
-            bound = "colours x shapes" + (" x scene.max_per_class" if max_per_class > 1 else "")
-            raise ConfigError(f"scene.clutter.objects: need 1 <= low <= high <= {bound} ({room}), got {self.objects}")
+        if not 1 <= lo <= hi:
+            raise ConfigError(f"scene.clutter.objects: need 1 <= low <= high, got {self.objects}")
         if not 0 <= o_lo <= o_hi <= 12:
             raise ConfigError(f"scene.clutter.occluders: need 0 <= low <= high <= 12, got {self.occluders}")
         if not 1 <= self.colours <= NUM_COLOURS or not 1 <= self.shapes <= NUM_SHAPES:
@@ -272,7 +272,12 @@ class SceneConfig:
                 f"{self.placement_radius} m with centres {self.min_center_distance} m apart "
                 f"(at most {capacity} by the hexagonal packing bound)"
             )
-        self.clutter.validate(self.max_per_class)
+        self.clutter.validate()
+        room = self.clutter.colours * self.clutter.shapes * self.max_per_class
+        if self.clutter.objects[1] > room:
+            bound = "colours x shapes" + (" x scene.max_per_class" if self.max_per_class > 1 else "")
+            raise ConfigError(f"scene.clutter.objects: need 1 <= low <= high <= {bound} ({room}), got "
+                              f"{self.clutter.objects}")  # fmt: skip
         if self.camera.rig != "lattice" and self.camera.nearest <= self.placement_radius + OBJECT_SIZE:
             name = "camera.radius" if self.camera.rig == "ring" else "camera.free_radius"
             raise ConfigError(
