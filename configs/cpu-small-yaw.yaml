@@ -1,6 +1,6 @@
 # cpu-small-yaw: can the map read which way an object faces? cpu-small-plain fine-tuned for 600 updates on the
 # occluded rooms with the optional yaw stream beside the thesis's six (docs/world.md "Orientation", docs/models.md):
-# the probe before a model of the extended world (issue 39) is trained for it. Chosen and read on val only.
+# the probe before a model of the extended world (duplicates, yaw, more shapes) is trained for it. Chosen and read on val only.
 #   activescene generate --out data/cpu-small --split occluded --part train --scenes 4000 --resolution 64 --workers 2
 #   activescene generate --out data/cpu-small --split occluded --part val --scenes 500 --resolution 64 --workers 2
 #   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw
