@@ -10,6 +10,9 @@
 # and the ablation without the orientation memory (the map alone cannot hold a room-frame yaw):
 #   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw-no-orientation \
 #       model.scene_map.orientation=false
+# and the pairs from a CNN of their own on the frames:
+#   activescene train --config configs/cpu-small-yaw.yaml --out runs/cpu-small-yaw-frames \
+#       model.scene_map.orientation_input=frames
 # Each is read on val with: activescene evaluate RUN --data data/cpu-small/occluded/val --out results/yaw/val-NAME
 extends: cpu-small.yaml
 model:

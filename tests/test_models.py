@@ -353,3 +353,18 @@ def test_an_orientation_memory_nothing_reads_is_refused():
     low, high = model.encoder.embedding_bounds  # its mean pairs and point counts are not bounded by 2
     assert low < -1e30 and high > 1e30
     assert build_model(tiny_config(encoder="scene_map")).encoder.embedding_bounds == (-2.0, 2.0)
+
+
+def test_the_orientation_memory_reads_the_features_or_its_own_cnn_on_the_frames(batch):
+    scene_map = {**TINY_MODEL["scene_map"], "orientation": True}
+    with pytest.raises(ConfigError, match="orientation_input: expected features or frames, got 'pixels'"):
+        tiny_config(encoder="scene_map", streams=("yaw",), scene_map={**scene_map, "orientation_input": "pixels"})
+    for source in ("features", "frames"):
+        torch.manual_seed(0)
+        model = build_model(tiny_config(encoder="scene_map", streams=("yaw",),
+                                        scene_map={**scene_map, "orientation_input": source}))  # fmt: skip
+        losses = model(batch)
+        losses["loss"].backward()
+        assert torch.isfinite(losses["yaw"])
+        grads = [p.grad for p in model.encoder.orient.parameters()]
+        assert all(g is not None and torch.isfinite(g).all() for g in grads) and any(g.abs().sum() > 0 for g in grads)

@@ -61,6 +61,10 @@ class SceneMapConfig:
     the frames and the log of how many points it holds. The yaw stream reads that mean where the object is, a
     short path from the pixels (docs/world.md, "Orientation"). What a frame writes into the map itself does not
     depend on which way the frame faced, so the map alone cannot hold a room-frame yaw."""
+    orientation_input: str = "features"
+    """What the orientation memory's pairs are read from: ``features``, a 1 x 1 convolution on the backbone's
+    half-resolution features; ``frames``, a small CNN of its own (four 3 x 3 convolutions, one of stride 2) on
+    the RGB-D frame, as the crop probe reads the object's pixels (docs/world.md, "Orientation")."""
     pose_weight: float = 1.0
     """Weight of the loss of its pose head (the camera's pose as targets)."""
     pose_model: str = "ring"
@@ -108,6 +112,9 @@ class SceneMapConfig:
         if encoder != "scene_map" and (self.pose_model != "ring" or self.pose_sigma or self.odometry):
             raise ConfigError(f"model.scene_map.pose_model / odometry / pose_sigma: only scene_map estimates a "
                               f"pose; {encoder} has none (leave them at their defaults)")  # fmt: skip
+        if self.orientation_input not in ("features", "frames"):
+            raise ConfigError(f"model.scene_map.orientation_input: expected features or frames, got "
+                              f"{self.orientation_input!r}")  # fmt: skip
         if encoder != "scene_map" and self.orientation:
             raise ConfigError(f"model.scene_map.orientation: only scene_map keeps a map; {encoder} has none")
         if self.register and not self.odometry:

@@ -155,7 +155,15 @@ class SceneMapEncoder(Encoder):
         self.orient = None
         self.orient_width = ORIENTATION_WIDTH if config.scene_map.orientation else 0
         if config.scene_map.orientation:
-            self.orient = nn.Conv2d(cf, 2 * len(YAW_PERIODS), 1)
+            pairs = 2 * len(YAW_PERIODS)
+            if config.scene_map.orientation_input == "features":  # the backbone's half-resolution features
+                self.orient = nn.Conv2d(cf, pairs, 1)
+            else:  # its own small CNN on the RGB-D frame, down to the features' half resolution
+                self.orient = nn.Sequential(
+                    nn.Conv2d(4, 32, 3, 1, 1), nn.LeakyReLU(0.1), nn.Conv2d(32, 32, 3, 2, 1), nn.LeakyReLU(0.1),
+                    nn.Conv2d(32, 32, 3, 1, 1), nn.LeakyReLU(0.1), nn.Conv2d(32, 32, 3, 1, 2, dilation=2),
+                    nn.LeakyReLU(0.1), nn.Conv2d(32, pairs, 1),
+                )  # fmt: skip
             self.register_buffer("yaw_turns", 2 * math.pi / torch.tensor(YAW_PERIODS), persistent=False)
         self.memory = nn.GRUCell(config.scene_map.evidence_channels + 1, self.cell)
         self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
@@ -207,7 +215,8 @@ class SceneMapEncoder(Encoder):
         mean = sums / counts[:, None].clamp_min(1.0)
         evidence = torch.cat([mean, torch.log1p(counts)[:, None]], -1)
         if self.orient is not None:  # the orientation memory's part: the turned pairs' sums and the points
-            turned, _ = splat(self._room_orientation(feats, geometry_pose, kept), index[kept], len(counts))
+            seen_by = feats if self.config.scene_map.orientation_input == "features" else centre(frames)
+            turned, _ = splat(self._room_orientation(seen_by, geometry_pose, kept), index[kept], len(counts))
             evidence = torch.cat([evidence, turned, counts[:, None]], -1)
         seen = (counts > 0).to(mean.dtype)[:, None]
         out = {"evidence": evidence, "seen": seen, "pose": pose, "estimate": estimate}
@@ -219,8 +228,9 @@ class SceneMapEncoder(Encoder):
         return out
 
     def _room_orientation(self, feats: torch.Tensor, pose: torch.Tensor, kept: torch.Tensor) -> torch.Tensor:
-        """Per kept point (P, 2 * periods): the orientation pairs the ``orient`` convolution gives in each frame's
-        ego frame, turned into the room frame by its pose's heading (an ego yaw plus the ego x axis's angle)."""
+        """Per kept point (P, 2 * periods): the orientation pairs the ``orient`` convolution gives, from ``feats``
+        (the backbone's features or the frames, ``orientation_input``), in each frame's ego frame, turned into
+        the room frame by its pose's heading (an ego yaw plus the ego x axis's angle)."""
         N, periods = feats.shape[0], len(YAW_PERIODS)
         ego = self.orient(feats).flatten(2).transpose(1, 2).reshape(N, -1, periods, 2)
         axis = torch.atan2(pose[:, 1], pose[:, 0]) - math.pi / 2  # the ego x axis, a quarter turn from the heading
