@@ -17,12 +17,13 @@ instance's distance to a true one of its class, matched one to one (Hungarian).
 from __future__ import annotations
 
 import argparse
-import json
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+from activescene.data.shards import atomic_write_json
 
 
 def draw(args: argparse.Namespace) -> dict:
@@ -105,7 +106,7 @@ def main() -> int:
     result = draw(args) if args.command == "draw" else listing(args)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=1) + "\n")
+        atomic_write_json(args.json, result)  # the project's writer: a killed run leaves no half file
     return 0
 
 

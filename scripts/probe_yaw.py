@@ -25,6 +25,7 @@ import torch
 from torch import nn
 
 from activescene.data.read import read_scenes
+from activescene.data.shards import atomic_write_json
 from activescene.data.targets import clip_targets, depth_to_input
 from activescene.models.streams import YAW_PERIODS, yaw_errors, yaw_pair, yaw_target
 
@@ -115,7 +116,7 @@ def main() -> int:
     print(json.dumps(result, indent=1))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=1) + "\n")
+        atomic_write_json(args.json, result)  # the project's writer: a killed run leaves no half file
     return 0
 
 

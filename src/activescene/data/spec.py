@@ -22,6 +22,7 @@ from typing import Any
 
 from activescene.data.read import find_manifests, load_manifest
 from activescene.errors import DatasetError
+from activescene.scene.config import times
 
 DEPTH_SCALE = 0.2
 """Depth enters a network as tanh(DEPTH_SCALE * depth) (``data.targets.depth_to_input``): every model's default."""
@@ -104,9 +105,9 @@ class InputSpec:
                 raise DatasetError(f"{manifest}: config.scene.max_per_class: expected a whole number, got "
                                    f"{per_class!r:.40}")  # fmt: skip
             if per_class > self.max_per_class:
-                most = "once" if self.max_per_class == 1 else f"{self.max_per_class} times"
                 raise DatasetError(f"{where}: generated with scene.max_per_class {per_class} (a class may appear "
-                                   f"{per_class} times in a scene); the model reads each class at most {most} "
+                                   f"{per_class} times in a scene); the model reads each class at most "
+                                   f"{times(self.max_per_class)} "
                                    "(model.max_per_class; docs/world.md, \"Duplicates\"). Use data generated with "
                                    "a bound the model takes, or train one with that model.max_per_class.")  # fmt: skip
         if first_scene is not None:

@@ -10,7 +10,7 @@ from activescene.data.spec import DEPTH_SCALE, InputSpec
 from activescene.data.targets import ODOMETRY_NOISE
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
-from activescene.scene.config import MAX_PER_CLASS
+from activescene.scene.config import MAX_PER_CLASS, is_per_class
 
 WIDTH_LIMIT = 8192
 """The widest layer a model may ask for (``ModelConfig.validate``): the bundled models use at most 2,048."""
@@ -305,7 +305,7 @@ class ModelConfig:
             raise ConfigError(
                 f"model.dense_layer: must lie in 1..conv_layers ({self.conv_layers}), got {self.dense_layer}"
             )
-        if isinstance(self.max_per_class, bool) or self.max_per_class not in range(1, MAX_PER_CLASS + 1):
+        if not is_per_class(self.max_per_class):
             raise ConfigError(f"model.max_per_class: need an integer 1..{MAX_PER_CLASS}, got {self.max_per_class!r}")
         for name in ("channels", "embedding", "fc_layers", "head_hidden", "recurrent_size", "max_objects"):
             if getattr(self, name) < 1:

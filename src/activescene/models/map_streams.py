@@ -63,8 +63,10 @@ from activescene.models.streams import (
     Stream,
     Yaw,
     class_query,
+    ego_x_angle,
     fourier_features,
     masked_mean,
+    turn_yaw_pairs,
 )
 from activescene.models.view_geometry import memory_grid, orientation_grid, view_depth
 from activescene.scene.world import OBJECT_SIZE
@@ -192,7 +194,6 @@ class MapYaw(_MapGeometry, Yaw):
         memory = pairs if config.scene_map.orientation else 0  # the orientation memory's mean pairs, read too
         self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES + memory, config.head_hidden,
                         pairs)  # fmt: skip
-        self.register_buffer("turns", 2 * math.pi / torch.tensor(YAW_PERIODS), persistent=False)
 
     def forward(self, view, batch):
         position = batch["position"]
@@ -203,12 +204,8 @@ class MapYaw(_MapGeometry, Yaw):
         if memory is not None:  # the memory's own mean pairs, corrected by the head: the short path to the pixels
             room = room + memory
         room = room.view(*room.shape[:-1], len(YAW_PERIODS), 2)
-        # The ego x axis points a quarter turn clockwise of the heading (ego y, the way the camera faces).
-        axis = torch.atan2(view.pose[..., 1], view.pose[..., 0]) - math.pi / 2  # (B, T)
-        angle = -axis[:, :, None, None] * self.turns  # (B, T, 1, periods)
-        c, s = torch.cos(angle), torch.sin(angle)
-        x, y = room[..., 0], room[..., 1]
-        return {"yaw": torch.stack([c * x - s * y, s * x + c * y], -1)}
+        axis = ego_x_angle(view.pose)[:, :, None].expand(room.shape[:3])  # (B, T, N)
+        return {"yaw": turn_yaw_pairs(room, -axis)}
 
 
 @register_stream("pixel_to_class", kind="map")

@@ -59,7 +59,7 @@ from activescene.models.geometry import (
 )
 from activescene.models.registration import ScanMatcher
 from activescene.models.registry import register_encoder
-from activescene.models.streams import YAW_PERIODS, fourier_features
+from activescene.models.streams import YAW_PERIODS, ego_x_angle, fourier_features, turn_yaw_pairs
 from activescene.scene.world import OBJECT_SIZE
 
 REGISTER_STRIDE = 4
@@ -164,7 +164,6 @@ class SceneMapEncoder(Encoder):
                     nn.Conv2d(32, 32, 3, 1, 1), nn.LeakyReLU(0.1), nn.Conv2d(32, 32, 3, 1, 2, dilation=2),
                     nn.LeakyReLU(0.1), nn.Conv2d(32, pairs, 1),
                 )  # fmt: skip
-            self.register_buffer("yaw_turns", 2 * math.pi / torch.tensor(YAW_PERIODS), persistent=False)
         self.memory = nn.GRUCell(config.scene_map.evidence_channels + 1, self.cell)
         self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
         self.remember = config.scene_map.memory
@@ -233,11 +232,7 @@ class SceneMapEncoder(Encoder):
         the room frame by its pose's heading (an ego yaw plus the ego x axis's angle)."""
         N, periods = feats.shape[0], len(YAW_PERIODS)
         ego = self.orient(feats).flatten(2).transpose(1, 2).reshape(N, -1, periods, 2)
-        axis = torch.atan2(pose[:, 1], pose[:, 0]) - math.pi / 2  # the ego x axis, a quarter turn from the heading
-        angle = axis[:, None, None] * self.yaw_turns  # (N, 1, periods)
-        c, s = torch.cos(angle), torch.sin(angle)
-        x, y = ego[..., 0], ego[..., 1]
-        room = torch.stack([c * x - s * y, s * x + c * y], -1)
+        room = turn_yaw_pairs(ego, ego_x_angle(pose)[:, None].expand(ego.shape[:2]))
         return room.flatten(2).flatten(0, 1)[kept]
 
     def pose_head(self, context: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:

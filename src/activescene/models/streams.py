@@ -30,6 +30,7 @@ from scipy.optimize import linear_sum_assignment
 from torch import nn
 
 from activescene.models.config import ModelConfig
+from activescene.models.geometry import heading_of
 from activescene.models.registry import register_stream
 from activescene.scene.world import COLORS, SHAPES, YAW_SYMMETRY_DEG
 
@@ -253,6 +254,24 @@ def yaw_pair(answer: torch.Tensor, period: torch.Tensor) -> torch.Tensor:
 def yaw_from_pair(pair: torch.Tensor, period: float) -> torch.Tensor:
     """Yaw (radians, in (-period / 2, period / 2]) from an answer's (cos, sin) pair for ``period``."""
     return torch.atan2(pair[..., 1], pair[..., 0]) * period / (2 * torch.pi)
+
+
+def turn_yaw_pairs(pairs: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Yaw answers ``pairs`` (..., len(YAW_PERIODS), 2), one (cos, sin) pair per period, turned by ``angle``
+    (..., radians; a frame's turn): each pair by the angle times its period's turns, so a yaw ``psi`` comes out
+    as ``psi + angle``. From a frame's ego frame into the room frame with the angle of its ego x axis
+    (``ego_x_angle``), back with its negative."""
+    turns = 2 * torch.pi / torch.tensor(YAW_PERIODS, dtype=pairs.dtype, device=pairs.device)
+    scaled = angle[..., None] * turns
+    c, s = torch.cos(scaled), torch.sin(scaled)
+    x, y = pairs[..., 0], pairs[..., 1]
+    return torch.stack([c * x - s * y, s * x + c * y], -1)
+
+
+def ego_x_angle(pose: torch.Tensor) -> torch.Tensor:
+    """The angle (...,) of the ego x axis in the room frame for poses (..., POSE_SIZE): a quarter turn clockwise of
+    the heading (ego y, the way the camera faces)."""
+    return heading_of(pose) - torch.pi / 2
 
 
 @register_stream("yaw", optional=True)

@@ -47,7 +47,7 @@ from activescene.models.config import SceneMapConfig
 from activescene.models.geometry import POSE_SIZE, ego_to_world
 from activescene.models.io import bundled_path, load
 from activescene.models.model import SceneModel
-from activescene.models.streams import YAW_PERIODS, yaw_from_pair
+from activescene.models.streams import yaw_from_pair, yaw_pair
 from activescene.query.answers import ClassAnswer, SceneObject, ego_to_room, listing, top_classes
 from activescene.scene.config import SceneConfig
 from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, YAW_SYMMETRY_DEG, class_index
@@ -260,7 +260,7 @@ class Scene:
             degrees = YAW_SYMMETRY_DEG[obj.shape]
             if degrees is not None:
                 period = math.radians(degrees)
-                pair = answer[k, YAW_PERIODS.index(min(YAW_PERIODS, key=lambda p: abs(p - period)))]
+                pair = yaw_pair(answer[k], torch.tensor(period, dtype=answer.dtype))
                 obj = dataclasses.replace(obj, yaw=float(yaw_from_pair(pair, period)))
             out.append(obj)
         return out

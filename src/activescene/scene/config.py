@@ -22,6 +22,19 @@ MAX_RESOLUTION = 1024
 1024 px already holds 113 M pixels per array."""
 MAX_PER_CLASS = 3
 """Most instances of one class in a scene (``scene.max_per_class``)."""
+
+
+def is_per_class(value: object) -> bool:
+    """Whether ``value`` is a bound a scene or a model may take for ``max_per_class``: a whole number (not a bool)
+    in 1..``MAX_PER_CLASS``."""
+    return isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= MAX_PER_CLASS
+
+
+def times(n: int) -> str:
+    """``once`` or ``N times``: how often a class may come, in a message."""
+    return "once" if n == 1 else f"{n} times"
+
+
 MAX_VIEWS = 128
 """Most views on the ring (the renderer's atlas holds at most 128 tiles)."""
 RIGS = ("ring", "free", "path", "lattice")
@@ -239,7 +252,7 @@ class SceneConfig:
             raise ConfigError(f"scene.min_objects: need at least 1, got {self.min_objects}")
         if self.max_objects < self.min_objects:
             raise ConfigError(f"scene.max_objects ({self.max_objects}) is below scene.min_objects ({self.min_objects})")
-        if isinstance(self.max_per_class, bool) or self.max_per_class not in range(1, MAX_PER_CLASS + 1):
+        if not is_per_class(self.max_per_class):
             raise ConfigError(f"scene.max_per_class: need an integer 1..{MAX_PER_CLASS}, got {self.max_per_class!r}")
         if not 0.0 <= self.repeat_probability <= 1.0:
             raise ConfigError(f"scene.repeat_probability: must lie in [0, 1], got {self.repeat_probability}")

@@ -16,8 +16,8 @@ import numpy as np
 
 from activescene.errors import SceneValidationError
 from activescene.scene.camera import POSE_FIELDS, CameraRig, rotation_z
-from activescene.scene.config import MAX_PER_CLASS, RIGS
-from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, WALLS, class_index
+from activescene.scene.config import MAX_PER_CLASS, RIGS, is_per_class, times
+from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, WALLS, class_index, class_name
 
 SCHEMA = "activescene/scene-v1"
 SPLITS = ("clear", "occluded", "cluttered")
@@ -210,11 +210,10 @@ def refuse_repeated_classes(meta: dict[str, Any], what: str, allowed: int = 1) -
     over = {index: n for index, n in repeated_classes(meta).items() if n > allowed}
     if over:
         index, n = next(iter(over.items()))
-        shape, colour = SHAPES[index // len(COLORS)], COLORS[index % len(COLORS)]
-        most = "once" if allowed == 1 else f"{allowed} times"
+        shape, colour = class_name(index)
         raise SceneValidationError(
             f"scene {meta.get('id')}: {n} objects of one class ({colour} {shape}), which {what} does not read: it "
-            f'expects each class at most {most} (docs/world.md, "Duplicates")'
+            f'expects each class at most {times(allowed)} (docs/world.md, "Duplicates")'
         )
 
 
@@ -261,7 +260,7 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
     scene_config = (data.get("generator") or {}).get("config", {}).get("scene", {})
     radius = scene_config.get("placement_radius", 0.75)
     per_class = data.get("max_per_class", 1)
-    if isinstance(per_class, bool) or not isinstance(per_class, int) or not 1 <= per_class <= MAX_PER_CLASS:
+    if not is_per_class(per_class):
         raise SceneValidationError(f"{where}.max_per_class: expected an integer 1..{MAX_PER_CLASS}, got "
                                    f"{per_class!r}")  # fmt: skip
     area = (scene_config.get("clutter") or {}).get("area", 2.2) if data["split"] == "cluttered" else None
@@ -324,10 +323,9 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
                 f"{at}.class: {obj['class']} does not match {obj['shape']}/{obj['color']} ({cls})"
             )
         if len(classes.get(cls, ())) >= per_class:
-            bound = "once" if per_class == 1 else f"{per_class} times"
             raise SceneValidationError(
                 f"{at}: duplicate class {obj['color']} {obj['shape']} (also object id "
-                f"{', '.join(map(str, classes[cls]))}; the scene allows a class {bound}: max_per_class)"
+                f"{', '.join(map(str, classes[cls]))}; the scene allows a class {times(per_class)}: max_per_class)"
             )
         classes.setdefault(cls, []).append(obj["id"])
         if not isinstance(obj["id"], int) or not 1 <= obj["id"] <= 254 or obj["id"] in by_id:
