@@ -2,7 +2,7 @@
 # rooms of randomised appearance (every scene its own sun, ambient, sky and floor light, shadow softness,
 # highlight, reflection of the sky and the floor, exposure, gamma, albedo and pixel noise; render.appearance,
 # docs/renderers.md "Appearance"), so that it reads Cycles renders of its rooms as well as its own renderer's
-# (docs/evaluation.md, "Another renderer"). Same scenes as cpu-small's data, other looks:
+# (docs/results.md, "Another renderer"). Same scenes as cpu-small's data, other looks:
 #   activescene generate-suite --out data/looks --resolution 64 --train 2000 --val 100 --test 0 --appearance randomised --workers 2
 extends: cpu-small.yaml
 model:

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The renderer gap (issue: the scene model on Cycles renders of the same rooms; docs/evaluation.md, "Another
+# The renderer gap (issue: the scene model on Cycles renders of the same rooms; docs/results.md, "Another
 # renderer", and docs/experiments.md, "Where the renderer gap is"). Needs the blender extra in .venv-blender:
 #   VENV=.venv-blender EXTRAS=dev,blender ACTIVESCENE_SKIP_DEMO=1 bash scripts/setup.sh
 # Test: 200 occluded test scenes of the standard seed (the first 200 of cpu-small's test part), drawn by OpenGL

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The bundled cpu-small (its run runs/cpu-small-looks): cpu-small-plain fine-tuned on rooms of randomised appearance (render.appearance,
 # docs/renderers.md "Appearance"), chosen on the Cycles val part and read once on the test parts
-# (docs/evaluation.md, "Another renderer"). Run scripts/renderer_gap.sh first: it makes the Cycles and OpenGL
+# (docs/results.md, "Another renderer"). Run scripts/renderer_gap.sh first: it makes the Cycles and OpenGL
 # renderings of the same val and test scenes this reads. About 5 minutes of data, 20 of training and 40 of
 # rendering and evaluation on 2 cores. With VARIANTS=1, then the randomisations measured on the way (the first,
 # without reflections, and two tried after it) and the measured option of Cycles scenes in the training data
@@ -72,7 +72,7 @@ done
 $A few-shot contains-red --model cpu-small --data data/cpu-small --head program --train-scenes 20 --test-scenes 200 \
     --out $R/few-shot/train-20-program --quiet
 .venv/bin/python scripts/sensor_noise_table.py --models cpu-small --data data/cpu-small/occluded/test \
-    --levels 0 0.5 1 2 --out $R/sensor/test  # through the depth camera (docs/evaluation.md), beside cpu-small-plain's
+    --levels 0 0.5 1 2 --out $R/sensor/test  # through the depth camera (docs/results.md), beside cpu-small-plain's
 [ "${VARIANTS:-0}" = 1 ] || exit 0
 
 # The way there (VARIANTS=1), val first and test only for the first randomisation, as measured: the first

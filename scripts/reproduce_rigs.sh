@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Off the ring and without coloured walls (docs/evaluation.md "Off the ring" and "Without coloured walls";
+# Off the ring and without coloured walls (docs/results.md "Off the ring" and "Without coloured walls";
 # results/cpu-small/rigs/, results/cpu-small/walls/). Two fine-tunings of cpu-small-plain: one that estimates
 # its full pose, takes odometry and reads every rig (configs/cpu-small-free.yaml), and one that takes odometry on
 # grey walls (configs/cpu-small-uniform-walls-odometry.yaml). Choices on val; the test parts read once. About 100

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Scan matching for cpu-small-free (docs/evaluation.md, "Off the ring"; results/cpu-small/rigs/val/register/,
+# Scan matching for cpu-small-free (docs/results.md, "Off the ring"; results/cpu-small/rigs/val/register/,
 # results/cpu-small/rigs/register/): chosen on the free val part and checked on the ring and path ones, written
 # into the model (a decision rule: no weight changes), each rig's test part read once, the bundle rebuilt, and the
 # bundle scored on the fresh parts of base seed 31. About 90 minutes on 2 cores, most of it evaluation. SOURCE: the

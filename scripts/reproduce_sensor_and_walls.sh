@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # What a consumer depth camera's errors and uniform walls cost cpu-small-plain (the bundled cpu-small
 # before the randomised look took the name), and what fine-tuning on them
-# gives back (docs/evaluation.md "Through a depth camera" and "Without coloured walls"; results/cpu-small/sensor/;
+# gives back (docs/results.md "Through a depth camera" and "Without coloured walls"; results/cpu-small/sensor/;
 # the walls table comes from scripts/reproduce_rigs.sh). Choices on val; the test parts read once. About 100
 # minutes on 2 cores: data 15, the two fine-tunings side by side (one thread each) 40, the third 25, the
 # evaluations 20. Runs that exist resume.
@@ -29,7 +29,7 @@ train_or_resume runs/cpu-small-uniform-walls --config configs/cpu-small-uniform-
 walls=$!
 wait $noise
 wait $walls
-# The same fine-tuning with half the clips left clean (val only, so far: docs/evaluation.md).
+# The same fine-tuning with half the clips left clean (val only, so far: docs/results.md).
 train_or_resume runs/cpu-small-noise-mix --config configs/cpu-small-noise.yaml "train.sensor_noise=kinect@0-2,clean_share=0.5"
 
 # Accuracy against noise level: val (for the level range and the look), then test once.

@@ -1,6 +1,6 @@
 """Appearance randomisation of the fast renderer (docs/renderers.md, "Appearance").
 
-A model trained on one renderer's exact shading reads another's worse (docs/evaluation.md, "Another renderer").
+A model trained on one renderer's exact shading reads another's worse (docs/results.md, "Another renderer").
 ``AppearanceConfig`` (``render.appearance``) gives a range to each shading value of the OpenGL backend; every
 scene draws its own values from a random stream of its own (the scene's seed and ``APPEARANCE_STREAM``), so the
 objects, cameras and every other draw of the scene are the plain dataset's, only the look changes, and the same
@@ -85,9 +85,18 @@ class AppearanceConfig:
     """Parts written when the renderer stored the noise name the range ``noise``; their manifests still read."""
 
     RANGES = (
-        "sun", "ambient", "sky", "bounce", "shadow_blur", "specular", "shininess", "exposure", "gamma", "pixel_noise",
+        "sun",
+        "ambient",
+        "sky",
+        "bounce",
+        "shadow_blur",
+        "specular",
+        "shininess",
+        "exposure",
+        "gamma",
+        "pixel_noise",
         "reflection",
-    )  # fmt: skip
+    )
 
     @property
     def randomised(self) -> bool:
@@ -111,8 +120,10 @@ class AppearanceConfig:
         if self.pixel_noise[1] > 64.0:
             raise ConfigError(f"render.appearance.pixel_noise: at most 64 levels, got {self.pixel_noise}")
         if self.reflection[1] > 1.0 / FRESNEL_F0:
-            raise ConfigError(f"render.appearance.reflection: at most {1.0 / FRESNEL_F0:g} (every surface a mirror), "
-                              f"got {self.reflection}")  # fmt: skip
+            raise ConfigError(
+                f"render.appearance.reflection: at most {1.0 / FRESNEL_F0:g} (every surface a mirror), "
+                f"got {self.reflection}"
+            )
 
 
 RANDOMISED = AppearanceConfig(
@@ -165,8 +176,11 @@ class Appearance:
     without them records the values it recorded before), and one without them reads as this value."""
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)
-                if not (f.name in self.OPTIONAL and getattr(self, f.name) == self.OPTIONAL[f.name])}  # fmt: skip
+        return {
+            f.name: _plain(getattr(self, f.name))
+            for f in dataclasses.fields(self)
+            if not (f.name in self.OPTIONAL and getattr(self, f.name) == self.OPTIONAL[f.name])
+        }
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "appearance", objects: int | None = None) -> Appearance:
@@ -292,8 +306,10 @@ def add_pixel_noise(
     if not isinstance(look, dict) or "pixel_noise" not in look:
         return rgb
     if "noise" in look:
-        raise ConfigError(f"{where}: appearance has both noise (stored in the PNGs) and pixel_noise (added on "
-                          "reading); a scene has one")  # fmt: skip
+        raise ConfigError(
+            f"{where}: appearance has both noise (stored in the PNGs) and pixel_noise (added on "
+            "reading); a scene has one"
+        )
     sigma, seed = look["pixel_noise"], meta.get("seed")
     if isinstance(sigma, bool) or not isinstance(sigma, numbers.Real) or not 0.0 <= float(sigma) <= 64.0:
         raise ConfigError(f"{where}: appearance.pixel_noise must be a number of levels in 0..64, got {sigma!r:.60}")
