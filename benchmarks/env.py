@@ -88,8 +88,11 @@ def frame_gflop(model, answer: bool) -> float:
         view = net.read(emb[:, None])
         net.streams["enumerate"](view, {})
         if answer:
-            query = {"shape": torch.zeros(batch, 1, dtype=torch.long), "color": torch.zeros(batch, 1, dtype=torch.long),
-                     "valid": torch.ones(batch, 1, dtype=torch.bool)}  # fmt: skip
+            query = {
+                "shape": torch.zeros(batch, 1, dtype=torch.long),
+                "color": torch.zeros(batch, 1, dtype=torch.long),
+                "valid": torch.ones(batch, 1, dtype=torch.bool),
+            }
             net.streams["class_to_position"](view, query)
     return counter.get_total_flops() / batch / 1e9
 
@@ -99,12 +102,15 @@ def lattice_rates(args) -> dict:
     batched model call per step), scenes read at each reset (each decodes its 128 views and their JSON) or all
     decoded up front; and the model work per frame beside ``ActiveView-v0``'s."""
     from activescene.active.census_env import CensusEnv, CensusVectorEnv
-    from activescene.active.seek_env import SeekEnv, SeekVectorEnv
+    from activescene.active.seek_env import SeekEnv
+    from activescene.active.seek_env_vector import SeekVectorEnv
     from activescene.query import load_model
 
     model, rows = load_model(args.seek_model), []
-    for name, single_env, vector_env in (("Seek-v0", SeekEnv, SeekVectorEnv), ("Census-v0", CensusEnv,
-                                                                                CensusVectorEnv)):  # fmt: skip
+    for name, single_env, vector_env in (
+        ("Seek-v0", SeekEnv, SeekVectorEnv),
+        ("Census-v0", CensusEnv, CensusVectorEnv),
+    ):
         for scenes in ("read", "cached"):
             cache = scenes == "cached"
             single = single_env(args.lattice_data, model, cache_scenes=cache)
@@ -118,17 +124,26 @@ def lattice_rates(args) -> dict:
             v = vector_rate(vector, max(1, args.steps * 2 // args.envs), 0)
             single.close()
             vector.close()
-            rows.append({"env": name, "scenes": scenes, "single_steps_per_s": s, "vector_steps_per_s": v,
-                         "ratio": v / s})  # fmt: skip
+            rows.append(
+                {"env": name, "scenes": scenes, "single_steps_per_s": s, "vector_steps_per_s": v, "ratio": v / s}
+            )
     active = load_model(args.model)
-    return {"model": args.seek_model, "data": str(args.lattice_data), "rows": rows,
-            "gflop_per_frame": {f"{args.seek_model} (seek answer)": frame_gflop(model, True),
-                                f"{args.model} (ActiveView-v0, success)": frame_gflop(active, False)}}  # fmt: skip
+    return {
+        "model": args.seek_model,
+        "data": str(args.lattice_data),
+        "rows": rows,
+        "gflop_per_frame": {
+            f"{args.seek_model} (seek answer)": frame_gflop(model, True),
+            f"{args.model} (ActiveView-v0, success)": frame_gflop(active, False),
+        },
+    }
 
 
 def lattice_summary(lattice: dict, envs: int) -> str:
-    rates = ", ".join(f"{r['env']} {r['scenes']}: {r['vector_steps_per_s']:.0f} steps/s with {envs} at once "
-                      f"({r['ratio']:.1f}x one)" for r in lattice["rows"])  # fmt: skip
+    rates = ", ".join(
+        f"{r['env']} {r['scenes']}: {r['vector_steps_per_s']:.0f} steps/s with {envs} at once ({r['ratio']:.1f}x one)"
+        for r in lattice["rows"]
+    )
     work = ", ".join(f"{name} {g:.3f}" for name, g in lattice["gflop_per_frame"].items())
     return f"{rates}; GFLOP per frame: {work}"
 
@@ -152,9 +167,18 @@ def main() -> int:
         parser.error("--seek-only needs --lattice-data")
     lattice = None if args.lattice_data is None else lattice_rates(args)
     if args.seek_only:
-        result = {"benchmark": "env", "version": activescene.__version__, "steps": args.steps, "envs": args.envs,
-                  "lattice": lattice, "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                                                  "platform": platform.platform()}}  # fmt: skip
+        result = {
+            "benchmark": "env",
+            "version": activescene.__version__,
+            "steps": args.steps,
+            "envs": args.envs,
+            "lattice": lattice,
+            "machine": {
+                "cpus": os.cpu_count(),
+                "torch_threads": torch.get_num_threads(),
+                "platform": platform.platform(),
+            },
+        }
         write_result(args.out.with_name("env-seek.json"), result, lattice_summary(lattice, args.envs))
         return 0
     model = load(args.model).model
@@ -172,8 +196,9 @@ def main() -> int:
             s = single_rate(single, args.steps, 0)
             v = vector_rate(vector, max(1, args.steps * 2 // args.envs), 0)
             vector.close()
-            rows.append({"reward": reward, "scenes": scenes, "single_steps_per_s": s, "vector_steps_per_s": v,
-                         "ratio": v / s})  # fmt: skip
+            rows.append(
+                {"reward": reward, "scenes": scenes, "single_steps_per_s": s, "vector_steps_per_s": v, "ratio": v / s}
+            )
     free_model, continuous = load(args.free_model).model, []
     for reward in ("loss", "success"):
         env = ActiveViewContinuousEnv(args.data, free_model, rig="free", reward=reward)
@@ -193,9 +218,11 @@ def main() -> int:
         "continuous_free": continuous,
         "lattice": lattice,
     }
-    summary = "; ".join(f"reward {r['reward']}, scenes {r['scenes']}: single {r['single_steps_per_s']:.0f} "
-                        f"steps/s, {args.envs} at once {r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)"
-                        for r in rows)  # fmt: skip
+    summary = "; ".join(
+        f"reward {r['reward']}, scenes {r['scenes']}: single {r['single_steps_per_s']:.0f} "
+        f"steps/s, {args.envs} at once {r['vector_steps_per_s']:.0f} steps/s ({r['ratio']:.1f}x)"
+        for r in rows
+    )
     rates = ", ".join(f"reward {c['reward']} {c['steps_per_s']:.0f} steps/s" for c in continuous)
     summary += f"; continuous free rig with odometry ({args.free_model}): {rates}"
     if lattice is not None:

@@ -46,8 +46,15 @@ def main() -> int:
         t2 = time.perf_counter()
         listed = scene.objects()
         t3 = time.perf_counter()
-        rounds.append({"load_s": t1 - t0, "perceive_18_s": t2 - t1, "objects_s": t3 - t2, "total_s": t3 - t0,
-                       "objects": len(listed)})  # fmt: skip
+        rounds.append(
+            {
+                "load_s": t1 - t0,
+                "perceive_18_s": t2 - t1,
+                "objects_s": t3 - t2,
+                "total_s": t3 - t0,
+                "objects": len(listed),
+            }
+        )
     median = {k: statistics.median(r[k] for r in rounds) for k in ("load_s", "perceive_18_s", "objects_s", "total_s")}
     result = {
         "benchmark": "query",
@@ -58,8 +65,10 @@ def main() -> int:
         "rounds": rounds,
         "median": median,
     }
-    summary = (f"query: load {median['load_s']:.3f} s + 18 frames {median['perceive_18_s']:.3f} s + objects() "
-               f"{median['objects_s']:.3f} s = {median['total_s']:.3f} s (median of {args.repeats})")  # fmt: skip
+    summary = (
+        f"query: load {median['load_s']:.3f} s + 18 frames {median['perceive_18_s']:.3f} s + objects() "
+        f"{median['objects_s']:.3f} s = {median['total_s']:.3f} s (median of {args.repeats})"
+    )
     write_result(args.out, result, summary)
     return 0
 

@@ -55,8 +55,9 @@ def make_data(root: Path, resolution: int, scenes: int, appearance: AppearanceCo
 
 def loader_for(dataset, batch: int, steps: int, workers: int) -> DataLoader:
     sampler = UpdateBatchSampler(len(dataset), batch, steps, seed=0)
-    return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate, num_workers=workers,
-                      prefetch_factor=4 if workers else None)  # fmt: skip
+    return DataLoader(
+        dataset, batch_sampler=sampler, collate_fn=collate, num_workers=workers, prefetch_factor=4 if workers else None
+    )
 
 
 def train_fps(model_config, dataset, batch: int, clip: int, steps: int, warmup: int, device: str) -> float:
@@ -136,10 +137,19 @@ def main() -> int:
             for appearance, read in (("plain", dataset), ("randomised", randomised)):
                 for workers in sorted({tc.num_workers, 2}):
                     fps = loader_fps(read, batch, clip, steps * 2, workers)
-                    rows.append({"kind": "loader", "appearance": appearance, "resolution": resolution,
-                                 "workers": workers, "frames_per_s": fps})  # fmt: skip
-                    print(f"  loader {resolution}px, {appearance} look, {workers} workers: {fps:.0f} frames/s",
-                          file=sys.stderr)  # fmt: skip
+                    rows.append(
+                        {
+                            "kind": "loader",
+                            "appearance": appearance,
+                            "resolution": resolution,
+                            "workers": workers,
+                            "frames_per_s": fps,
+                        }
+                    )
+                    print(
+                        f"  loader {resolution}px, {appearance} look, {workers} workers: {fps:.0f} frames/s",
+                        file=sys.stderr,
+                    )
             share = check_share(dataset, 4 if args.quick else 40)
             rows.append({"kind": "checks", "resolution": resolution, "share_of_load_time": share})
             print(f"  SHA-256 checks: {100 * share:.1f}% of a clip's load time at {resolution}px", file=sys.stderr)
@@ -147,14 +157,31 @@ def main() -> int:
                 config = dataclasses.replace(mc, encoder=encoder)
                 fps = train_fps(config, dataset, batch, clip, steps, 2, args.device)
                 params = sum(p.numel() for p in build_model(config).parameters())
-                rows.append({"kind": "train", "encoder": encoder, "resolution": resolution, "frames_per_s": fps,
-                             "parameters": params, "batch": batch, "clip": clip})  # fmt: skip
-                print(f"  train {encoder} {resolution}px: {fps:.0f} frames/s ({params / 1e6:.2f} M parameters)",
-                      file=sys.stderr)  # fmt: skip
+                rows.append(
+                    {
+                        "kind": "train",
+                        "encoder": encoder,
+                        "resolution": resolution,
+                        "frames_per_s": fps,
+                        "parameters": params,
+                        "batch": batch,
+                        "clip": clip,
+                    }
+                )
+                print(
+                    f"  train {encoder} {resolution}px: {fps:.0f} frames/s ({params / 1e6:.2f} M parameters)",
+                    file=sys.stderr,
+                )
     slowest_margin = {}
     for resolution in args.resolutions:
-        loader = next(r["frames_per_s"] for r in rows if r["kind"] == "loader" and r["resolution"] == resolution
-                      and r["workers"] == tc.num_workers and r["appearance"] == "plain")  # fmt: skip
+        loader = next(
+            r["frames_per_s"]
+            for r in rows
+            if r["kind"] == "loader"
+            and r["resolution"] == resolution
+            and r["workers"] == tc.num_workers
+            and r["appearance"] == "plain"
+        )
         fastest = max(r["frames_per_s"] for r in rows if r["kind"] == "train" and r["resolution"] == resolution)
         slowest_margin[resolution] = loader / fastest
     result = {
@@ -169,8 +196,12 @@ def main() -> int:
     trained = [r for r in rows if r["kind"] == "train"]
     train_rows = ", ".join(f"{r['encoder']}@{r['resolution']} {r['frames_per_s']:.0f}" for r in trained)
     margins = ", ".join(f"{k}px {v:.1f}x" for k, v in slowest_margin.items())
-    write_result(args.out, result, f"train: frames/s {train_rows} on {result['device']}; loader "
-                 f"({tc.num_workers} workers) delivers {margins} the fastest encoder's need")  # fmt: skip
+    write_result(
+        args.out,
+        result,
+        f"train: frames/s {train_rows} on {result['device']}; loader "
+        f"({tc.num_workers} workers) delivers {margins} the fastest encoder's need",
+    )
     return 0
 
 

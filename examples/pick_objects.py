@@ -51,11 +51,15 @@ def main() -> None:
             room = scene.to_room(obj.position)
         except ConfigError:  # the thesis's encoders keep no pose: use the view's true pose instead
             room = ego_to_room(base, obj.position)
-        print(f"  pick the {obj.name}: ego ({obj.position[0]:+.2f}, {obj.position[1]:+.2f}, {obj.position[2]:+.2f}) m, "
-              f"room ({room[0]:+.2f}, {room[1]:+.2f}, {room[2]:+.2f}) m, confidence {obj.confidence:.2f}")  # fmt: skip
+        print(
+            f"  pick the {obj.name}: ego ({obj.position[0]:+.2f}, {obj.position[1]:+.2f}, {obj.position[2]:+.2f}) m, "
+            f"room ({room[0]:+.2f}, {room[1]:+.2f}, {room[2]:+.2f}) m, confidence {obj.confidence:.2f}"
+        )
     truth = [o for o in record.meta["objects"] if o["color"] in args.ripe and o["above"] is None]
-    places = [f"{o['color']} {o['shape']} at room ({o['position'][0]:+.2f}, {o['position'][1]:+.2f}, "
-              f"{o['position'][2]:+.2f})" for o in truth]  # fmt: skip
+    places = [
+        f"{o['color']} {o['shape']} at room ({o['position'][0]:+.2f}, {o['position'][1]:+.2f}, {o['position'][2]:+.2f})"
+        for o in truth
+    ]
     print("  truth: " + (", ".join(places) or "none"))
 
 

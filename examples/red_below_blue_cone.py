@@ -44,11 +44,18 @@ def main() -> None:
     found = red_objects_below_a_blue_cone(scene)
     print(f"scene {record.key}: the model names {len(found)} red object(s) below a blue cone")
     for obj in found:
-        print(f"  {obj.name} at ego ({obj.position[0]:+.2f}, {obj.position[1]:+.2f}, {obj.position[2]:+.2f}) m, "
-              f"confidence {obj.confidence:.2f}")  # fmt: skip
+        print(
+            f"  {obj.name} at ego ({obj.position[0]:+.2f}, {obj.position[1]:+.2f}, {obj.position[2]:+.2f}) m, "
+            f"confidence {obj.confidence:.2f}"
+        )
     by_id = {o["id"]: o for o in record.meta["objects"]}
-    truth = [o for o in record.meta["objects"] if o["color"] == "red" and o["above"] is not None
-             and (by_id[o["above"]]["shape"], by_id[o["above"]]["color"]) == ("cone", "blue")]  # fmt: skip
+    truth = [
+        o
+        for o in record.meta["objects"]
+        if o["color"] == "red"
+        and o["above"] is not None
+        and (by_id[o["above"]]["shape"], by_id[o["above"]]["color"]) == ("cone", "blue")
+    ]
     print("  truth: " + (", ".join(f"red {o['shape']}" for o in truth) or "none in this scene"))
 
 

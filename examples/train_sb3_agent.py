@@ -39,10 +39,10 @@ def main() -> int:
     parser.add_argument("--out", type=Path, help="save the agent here (a .zip)")
     args = parser.parse_args()
     torch.manual_seed(args.seed)
-    env = ActiveViewVecEnv(args.train, args.model, num_envs=args.envs, observation="map", reward="success",
-                           seed=args.seed)  # fmt: skip
-    agent = PPO("MlpPolicy", env, n_steps=64, batch_size=256, n_epochs=4, learning_rate=3e-4, seed=args.seed,
-                verbose=1)  # fmt: skip
+    env = ActiveViewVecEnv(
+        args.train, args.model, num_envs=args.envs, observation="map", reward="success", seed=args.seed
+    )
+    agent = PPO("MlpPolicy", env, n_steps=64, batch_size=256, n_epochs=4, learning_rate=3e-4, seed=args.seed, verbose=1)
     agent.learn(total_timesteps=args.steps, progress_bar=False)
     if args.out:
         agent.save(args.out)
@@ -51,8 +51,9 @@ def main() -> int:
         return agent.predict(observations, deterministic=True)[0]
 
     success = run_agent(act, args.eval, args.model, episodes=args.episodes, observation="map", seed=args.seed)
-    baselines = evaluate_active(args.model, args.eval, episodes=args.episodes, policies=("greedy", "static+5"),
-                                seed=args.seed, reference=None)["policies"]  # fmt: skip
+    baselines = evaluate_active(
+        args.model, args.eval, episodes=args.episodes, policies=("greedy", "static+5"), seed=args.seed, reference=None
+    )["policies"]
     print(f"\nenumeration success after each frame, {args.episodes} episodes of {args.eval}:")
     print("frame        " + " ".join(f"{f:>5d}" for f in range(1, success.shape[1] + 1)))
     print("PPO agent    " + " ".join(f"{v:5.3f}" for v in success.mean(0)))

@@ -45,8 +45,9 @@ def main() -> int:
     torch.manual_seed(args.seed)
     model = load_model(args.model)
     env = make_vec_env(lambda: SeekEnv(args.train, model, cache_scenes=True), n_envs=args.envs, seed=args.seed)
-    agent = PPO("MultiInputPolicy", env, n_steps=48, batch_size=96, n_epochs=4, learning_rate=3e-4, seed=args.seed,
-                verbose=1)  # fmt: skip
+    agent = PPO(
+        "MultiInputPolicy", env, n_steps=48, batch_size=96, n_epochs=4, learning_rate=3e-4, seed=args.seed, verbose=1
+    )
     agent.learn(total_timesteps=args.steps, progress_bar=False)
     if args.out:
         agent.save(args.out)
@@ -56,8 +57,9 @@ def main() -> int:
     play = SeekEnv(args.eval, model)
     curves = []
     for e in episodes:
-        obs, info = play.reset(seed=args.seed, options={"scene": e.scene, "start": e.start,
-                                                        "query": (e.shape, e.colour)})  # fmt: skip
+        obs, info = play.reset(
+            seed=args.seed, options={"scene": e.scene, "start": e.start, "query": (e.shape, e.colour)}
+        )
         curve = [info["success"]]
         for _ in range(play.frames - 1):
             obs, _, _, _, info = play.step(int(agent.predict(obs, deterministic=True)[0]))
@@ -67,8 +69,9 @@ def main() -> int:
     found = find_scorer(args.model, "seek")
     scorer = load_scorer(found, "seek", model_for=args.model)[0] if found else None
     policies = ("greedy", "info-gain") if scorer else ("info-gain",)
-    others = evaluate_lattice(model, args.eval, "seek", args.episodes, policies=policies, seed=args.seed,
-                              reference=None, scorer=scorer)["policies"]  # fmt: skip
+    others = evaluate_lattice(
+        model, args.eval, "seek", args.episodes, policies=policies, seed=args.seed, reference=None, scorer=scorer
+    )["policies"]
     print(f"\nseek success after each frame, {args.episodes} episodes of {args.eval}:")
     print("frame        " + " ".join(f"{f:>5d}" for f in range(1, len(curves[0]) + 1)))
     print("PPO agent    " + " ".join(f"{v:5.3f}" for v in np.mean(curves, axis=0)))

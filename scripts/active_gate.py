@@ -82,19 +82,26 @@ def cmd_sweep(args: argparse.Namespace) -> None:
             seek = gate(part, "seek", args.scenes, 4, rec)
             census = gate(part, "census", args.scenes, 3, rec)
             row = {
-                "world": name, "clutter": clutter, "min_pixels": min_pixels, "hollow_axis_deg": hollow,
+                "world": name,
+                "clutter": clutter,
+                "min_pixels": min_pixels,
+                "hollow_axis_deg": hollow,
                 "seek_oracle": seek["policies"]["oracle"]["mean"][-1],
                 "seek_best": seek["best_baseline"],
                 "seek_best_value": seek["policies"][seek["best_baseline"]]["mean"][-1],
                 "census_oracle": census["policies"]["oracle"]["mean"][-1],
                 "census_open_loop": census["policies"]["open-loop"]["mean"][-1],
-                "seek_passed": seek["passed"], "census_passed": census["passed"],
-            }  # fmt: skip
+                "seek_passed": seek["passed"],
+                "census_passed": census["passed"],
+            }
             row["census_gap"] = row["census_oracle"] - row["census_open_loop"]
             rows.append(row)
-            print(f"{name}, min_pixels {min_pixels}, hollow {hollow:g}: seek oracle {row['seek_oracle']:.3f}, "
-                  f"best baseline {row['seek_best']} {row['seek_best_value']:.3f}; census oracle "
-                  f"{row['census_oracle']:.3f}, open-loop {row['census_open_loop']:.3f}", flush=True)  # fmt: skip
+            print(
+                f"{name}, min_pixels {min_pixels}, hollow {hollow:g}: seek oracle {row['seek_oracle']:.3f}, "
+                f"best baseline {row['seek_best']} {row['seek_best_value']:.3f}; census oracle "
+                f"{row['census_oracle']:.3f}, open-loop {row['census_open_loop']:.3f}",
+                flush=True,
+            )
     (out / "sweep.json").write_text(json.dumps({"scenes": args.scenes, "rows": rows}, indent=1) + "\n")
     lines = [
         f"Gate sweep on {args.scenes} val scenes per world (seek after 4 frames, census after 3).",
@@ -103,11 +110,22 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        verdict = "passes" if r["seek_passed"] and r["census_passed"] else (
-            "seek only" if r["seek_passed"] else "census only" if r["census_passed"] else "fails")  # fmt: skip
-        cells = [r["world"], r["min_pixels"], f"{r['hollow_axis_deg']:g}", f"{r['seek_oracle']:.3f}",
-                 f"{r['seek_best']} {r['seek_best_value']:.3f}", f"{r['census_oracle']:.3f}",
-                 f"{r['census_open_loop']:.3f}", f"{r['census_gap']:.3f}", verdict]  # fmt: skip
+        verdict = (
+            "passes"
+            if r["seek_passed"] and r["census_passed"]
+            else ("seek only" if r["seek_passed"] else "census only" if r["census_passed"] else "fails")
+        )
+        cells = [
+            r["world"],
+            r["min_pixels"],
+            f"{r['hollow_axis_deg']:g}",
+            f"{r['seek_oracle']:.3f}",
+            f"{r['seek_best']} {r['seek_best_value']:.3f}",
+            f"{r['census_oracle']:.3f}",
+            f"{r['census_open_loop']:.3f}",
+            f"{r['census_gap']:.3f}",
+            verdict,
+        ]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     (out / "sweep.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {out / 'sweep.md'}")

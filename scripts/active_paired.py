@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from activescene.evaluate.active import load_active_result
+from activescene.evaluate.active_report import load_active_result
 from activescene.evaluate.metrics import paired_difference
 
 
@@ -82,8 +82,10 @@ def main() -> int:
     sys.stdout.write(text)
     if a.out is not None:
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        command = (f"python scripts/active_paired.py {' '.join(a.results)} --reference {a.reference} "
-                   f"--bootstrap {a.bootstrap} --seed {a.seed}")  # fmt: skip
+        command = (
+            f"python scripts/active_paired.py {' '.join(a.results)} --reference {a.reference} "
+            f"--bootstrap {a.bootstrap} --seed {a.seed}"
+        )
         a.out.write_text(f"<!-- {command} -->\n{text}")
     return 0
 

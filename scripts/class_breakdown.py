@@ -34,8 +34,9 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
         raise SystemExit(f"{run}: the model has no {stream} stream (it has {sorted(model.streams)})")
     dataset = evaluation_dataset(data, c.max_objects, c.input_spec())
     items = evaluation_items(scenes)
-    loader = DataLoader(dataset, batch_sampler=[items[i : i + 50] for i in range(0, len(items), 50)],
-                        collate_fn=collate)  # fmt: skip
+    loader = DataLoader(
+        dataset, batch_sampler=[items[i : i + 50] for i in range(0, len(items), 50)], collate_fn=collate
+    )
     counts = {g: torch.zeros(4) for g in ("visible", "hidden", "all")}
     head = model.streams[stream]
     for batch in loader:
@@ -46,8 +47,9 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
         color = pred["color"][:, -1].argmax(-1) == batch["color"]
         shape = pred["shape"][:, -1].argmax(-1) == batch["shape"]
         for group, mask in (("visible", asked & seen), ("hidden", asked & ~seen), ("all", asked)):
-            counts[group] += torch.stack([mask.sum(), (color & mask).sum(), (shape & mask).sum(),
-                                          (color & shape & mask).sum()]).float()  # fmt: skip
+            counts[group] += torch.stack(
+                [mask.sum(), (color & mask).sum(), (shape & mask).sum(), (color & shape & mask).sum()]
+            ).float()
     total = counts["all"][0].clamp_min(1)
     return {
         g: {
@@ -55,7 +57,7 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
             "color": float(n[1] / n[0].clamp_min(1)),
             "shape": float(n[2] / n[0].clamp_min(1)),
             "class": float(n[3] / n[0].clamp_min(1)),
-        }  # fmt: skip
+        }
         for g, n in counts.items()
     }
 

@@ -67,8 +67,10 @@ def main() -> None:
                 target = out.views.reshape(-1)
                 current = select_views(batch, rows_a, target)
                 pred = stream(model.read(out.embedding.reshape(B * len(ACTIONS), 1, -1)), current)
-                at = {d: stream.success_rates(pred, current, threshold=min(max(t0 + d, 0.01), 0.99)).view(B, -1)
-                      for d in BAND}  # fmt: skip
+                at = {
+                    d: stream.success_rates(pred, current, threshold=min(max(t0 + d, 0.01), 0.99)).view(B, -1)
+                    for d in BAND
+                }
                 best = at[0.0].argmax(-1)
                 soft = torch.stack([at[d] for d in BAND]).mean(0).argmax(-1)
                 pick = torch.arange(B)
@@ -86,8 +88,11 @@ def main() -> None:
                     for k in range(1, args.after + 1):
                         common = (views + 5 * (k + 1)) % obs.V
                         emb, path = model.encoder.integrate(obs.at(all_rows, common), path)
-                        add(f"{name}, then +{k} common", frame, enumerate_success(model, emb, select_views(
-                            batch, all_rows, common)))  # fmt: skip
+                        add(
+                            f"{name}, then +{k} common",
+                            frame,
+                            enumerate_success(model, emb, select_views(batch, all_rows, common)),
+                        )
                 # The episode goes on along the sweep.
                 views = (views + 5) % obs.V
                 _, state = model.encoder.integrate(obs.at(all_rows, views), state)

@@ -37,9 +37,11 @@ def _right(pred: dict, last: dict) -> torch.Tensor:
 def probe(model, data: Path | str, scenes: int, batch_size: int = 16) -> dict[str, float]:
     mc = model.config
     if mc.encoder != "scene_map" or mc.scene_map.view_depth:
-        raise ConfigError("the probe measures a scene_map model's ray read-out (model.scene_map.view_depth: 0), "
-                          "e.g. runs/cpu-small-scene_map or cpu-small-free; this one reads pixels at their "
-                          "surface")  # fmt: skip
+        raise ConfigError(
+            "the probe measures a scene_map model's ray read-out (model.scene_map.view_depth: 0), "
+            "e.g. runs/cpu-small-scene_map or cpu-small-free; this one reads pixels at their "
+            "surface"
+        )
     dataset = evaluation_dataset(data, mc.max_objects, mc.input_spec())
     items = evaluation_items(min(scenes, len(dataset)), 0)
     pixel, position = model.streams["pixel_to_class"], model.streams["position_to_class"]
@@ -63,10 +65,16 @@ def probe(model, data: Path | str, scenes: int, batch_size: int = 16) -> dict[st
             rows.append([float(v) for v in values])
     r = np.array(rows)
     far = r[:, 3] > 0.1
-    return {"queries": len(r), "pixel_stream": r[:, 0].mean(), "position_at_true_surface": r[:, 1].mean(),
-            "position_at_ray_stop": r[:, 2].mean(), "median_stop_error_m": float(np.median(r[:, 3])),
-            "share_stop_off_by_over_0.1m": far.mean(), "pixel_stream_when_stop_off": r[far, 0].mean(),
-            "pixel_stream_when_stop_close": r[~far, 0].mean()}  # fmt: skip
+    return {
+        "queries": len(r),
+        "pixel_stream": r[:, 0].mean(),
+        "position_at_true_surface": r[:, 1].mean(),
+        "position_at_ray_stop": r[:, 2].mean(),
+        "median_stop_error_m": float(np.median(r[:, 3])),
+        "share_stop_off_by_over_0.1m": far.mean(),
+        "pixel_stream_when_stop_off": r[far, 0].mean(),
+        "pixel_stream_when_stop_close": r[~far, 0].mean(),
+    }
 
 
 def main() -> int:

@@ -61,9 +61,13 @@ class MapHead(nn.Module):
     def __init__(self, channels: int) -> None:
         super().__init__()
         self.conv = nn.Sequential(
-            nn.Conv2d(channels + 1, channels, 3, 2, 1), nn.LeakyReLU(0.1), nn.Conv2d(channels, 32, 3, 2, 1),
-            nn.LeakyReLU(0.1), nn.AdaptiveAvgPool2d(4), nn.Flatten(),
-        )  # fmt: skip
+            nn.Conv2d(channels + 1, channels, 3, 2, 1),
+            nn.LeakyReLU(0.1),
+            nn.Conv2d(channels, 32, 3, 2, 1),
+            nn.LeakyReLU(0.1),
+            nn.AdaptiveAvgPool2d(4),
+            nn.Flatten(),
+        )
         self.net = nn.Sequential(nn.Linear(32 * 16, 128), nn.LeakyReLU(0.1), nn.Linear(128, 4))
 
     def forward(self, maps, depth):
@@ -103,8 +107,10 @@ def main() -> None:
             unit, position = decode(head(val[0], val[2]))
         error = (position - val[1][:, 2:4]).norm(dim=-1)
         turn = torch.rad2deg(torch.acos((unit * val[1][:, :2]).sum(-1).clamp(-1, 1)))
-        print(f"{name}: median position error {error.median():.3f} m (mean {error.mean():.3f}), median heading "
-              f"error {turn.median():.1f} deg, on {len(error)} val frames ({time.time() - start:.0f} s)")  # fmt: skip
+        print(
+            f"{name}: median position error {error.median():.3f} m (mean {error.mean():.3f}), median heading "
+            f"error {turn.median():.1f} deg, on {len(error)} val frames ({time.time() - start:.0f} s)"
+        )
 
 
 if __name__ == "__main__":

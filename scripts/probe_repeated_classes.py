@@ -40,16 +40,25 @@ def draw(args: argparse.Namespace) -> dict:
             triple += max(counts.values()) >= 3
             shared += sum(n for n in counts.values() if n > 1)
             objects += sum(counts.values())
-        rows.append({"max_per_class": bound, "scenes_with_a_repeat": repeated / args.scenes,
-                     "scenes_with_a_triple": triple / args.scenes,
-                     "objects_sharing_their_class": shared / objects})  # fmt: skip
-    print(f"{args.scenes} {args.split} train scenes of base seed {args.seed}, repeat_probability "
-          f"{SceneConfig().repeat_probability}\n")  # fmt: skip
+        rows.append(
+            {
+                "max_per_class": bound,
+                "scenes_with_a_repeat": repeated / args.scenes,
+                "scenes_with_a_triple": triple / args.scenes,
+                "objects_sharing_their_class": shared / objects,
+            }
+        )
+    print(
+        f"{args.scenes} {args.split} train scenes of base seed {args.seed}, repeat_probability "
+        f"{SceneConfig().repeat_probability}\n"
+    )
     print("| max_per_class | scenes with a repeated class | with a class three times | objects sharing their class |")
     print("|---|---|---|---|")
     for r in rows:
-        print(f"| {r['max_per_class']} | {r['scenes_with_a_repeat']:.3f} | {r['scenes_with_a_triple']:.3f} | "
-              f"{r['objects_sharing_their_class']:.3f} |")  # fmt: skip
+        print(
+            f"| {r['max_per_class']} | {r['scenes_with_a_repeat']:.3f} | {r['scenes_with_a_triple']:.3f} | "
+            f"{r['objects_sharing_their_class']:.3f} |"
+        )
     return {"scenes": args.scenes, "split": args.split, "seed": args.seed, "rows": rows}
 
 
@@ -71,8 +80,9 @@ def listing(args: argparse.Namespace) -> dict:
         scene = model.observe().perceive_record(record, views)
         base = np.asarray(record.meta["views"][views[-1]]["base_to_world"])
         for index, count in repeated.items():
-            truth = ego_from_world(base, np.array([o["position"] for o in record.meta["objects"]
-                                                   if o["class"] == index]))  # fmt: skip
+            truth = ego_from_world(
+                base, np.array([o["position"] for o in record.meta["objects"] if o["class"] == index])
+            )
             listed = scene.positions_of(*class_name(index))
             outcome["exactly" if len(listed) == count else "fewer" if len(listed) < count else "more"] += 1
             if listed:
@@ -83,11 +93,20 @@ def listing(args: argparse.Namespace) -> dict:
     if not total:
         raise SystemExit(f"{args.part}: no scene holds a repeated class (generate it with --max-per-class 2 or 3)")
     e = np.array(errors)
-    print(f"{args.model} on {args.part}: {total} repeated classes; listed exactly as often as they occur "
-          f"{outcome['exactly']}, fewer {outcome['fewer']}, more {outcome['more']}; {len(e)} listed instances "
-          f"matched, median distance {np.median(e):.3f} m, within 0.25 m {np.mean(e < 0.25):.3f}")  # fmt: skip
-    return {"model": args.model, "part": str(args.part), "repeated_classes": total, **dict(outcome),
-            "matched": len(e), "median_m": float(np.median(e)), "within_0.25": float(np.mean(e < 0.25))}  # fmt: skip
+    print(
+        f"{args.model} on {args.part}: {total} repeated classes; listed exactly as often as they occur "
+        f"{outcome['exactly']}, fewer {outcome['fewer']}, more {outcome['more']}; {len(e)} listed instances "
+        f"matched, median distance {np.median(e):.3f} m, within 0.25 m {np.mean(e < 0.25):.3f}"
+    )
+    return {
+        "model": args.model,
+        "part": str(args.part),
+        "repeated_classes": total,
+        **dict(outcome),
+        "matched": len(e),
+        "median_m": float(np.median(e)),
+        "within_0.25": float(np.mean(e < 0.25)),
+    }
 
 
 def main() -> int:

@@ -27,7 +27,7 @@ from torch import nn
 from activescene.data.read import read_scenes
 from activescene.data.shards import atomic_write_json
 from activescene.data.targets import clip_targets, depth_to_input
-from activescene.models.streams import YAW_PERIODS, yaw_errors, yaw_pair, yaw_target
+from activescene.models.yaw import YAW_PERIODS, yaw_errors, yaw_pair, yaw_target
 
 
 def crops(part: str, scenes: int, views: int, size: int, min_pixels: int, seed: int):
@@ -41,8 +41,9 @@ def crops(part: str, scenes: int, views: int, size: int, min_pixels: int, seed: 
             break
         chosen = rng.choice(record.rgb.shape[0], size=min(views, record.rgb.shape[0]), replace=False)
         targets = clip_targets(record.meta, record.mask, chosen, len(record.meta["objects"]), rng)
-        frames = np.concatenate([record.rgb[chosen].transpose(0, 3, 1, 2) / 255.0,
-                                 depth_to_input(record.depth[chosen])[:, None]], 1).astype(np.float32)  # fmt: skip
+        frames = np.concatenate(
+            [record.rgb[chosen].transpose(0, 3, 1, 2) / 255.0, depth_to_input(record.depth[chosen])[:, None]], 1
+        ).astype(np.float32)
         padded = np.pad(frames, ((0, 0), (0, 0), (half, half), (half, half)))
         for t in range(len(chosen)):
             for j, obj in enumerate(record.meta["objects"]):
@@ -60,18 +61,30 @@ def crops(part: str, scenes: int, views: int, size: int, min_pixels: int, seed: 
 
 def net(size: int) -> nn.Module:
     return nn.Sequential(
-        nn.Conv2d(4, 32, 3, padding=1), nn.LeakyReLU(0.1), nn.Conv2d(32, 32, 3, padding=1), nn.LeakyReLU(0.1),
-        nn.MaxPool2d(2), nn.Conv2d(32, 64, 3, padding=1), nn.LeakyReLU(0.1), nn.MaxPool2d(2),
-        nn.Flatten(), nn.Linear(64 * (size // 4) ** 2, 128), nn.LeakyReLU(0.1), nn.Linear(128, 2 * len(YAW_PERIODS)),
-    )  # fmt: skip
+        nn.Conv2d(4, 32, 3, padding=1),
+        nn.LeakyReLU(0.1),
+        nn.Conv2d(32, 32, 3, padding=1),
+        nn.LeakyReLU(0.1),
+        nn.MaxPool2d(2),
+        nn.Conv2d(32, 64, 3, padding=1),
+        nn.LeakyReLU(0.1),
+        nn.MaxPool2d(2),
+        nn.Flatten(),
+        nn.Linear(64 * (size // 4) ** 2, 128),
+        nn.LeakyReLU(0.1),
+        nn.Linear(128, 2 * len(YAW_PERIODS)),
+    )
 
 
 def score(model: nn.Module, x: torch.Tensor, yaw: torch.Tensor, period: torch.Tensor) -> dict[str, float]:
     with torch.no_grad():
         answer = torch.cat([model(x[i : i + 512]) for i in range(0, len(x), 512)]).view(-1, len(YAW_PERIODS), 2)
     errors = yaw_errors(yaw_pair(answer, period), yaw, period)
-    return {"mean_deg": float(errors.mean()), "median_deg": float(errors.median()),
-            "within_10_deg": float((errors <= 10).float().mean())}  # fmt: skip
+    return {
+        "mean_deg": float(errors.mean()),
+        "median_deg": float(errors.median()),
+        "within_10_deg": float((errors <= 10).float().mean()),
+    }
 
 
 def main() -> int:
@@ -108,11 +121,22 @@ def main() -> int:
             optimiser.step()
         model.eval()
         print(f"epoch {epoch + 1}: val {score(model, *val)}", flush=True)
-    result = {"train": args.train, "val": args.val, "train_scenes": args.train_scenes, "val_scenes": args.val_scenes,
-              "views": args.views, "epochs": args.epochs,
-              "train_crops": len(x), "val_crops": len(val[0]), "crop": args.crop, "min_pixels": args.min_pixels,
-              "cnn": score(model, *val), "constant": score(constant, *val),
-              "periods_deg": [round(math.degrees(p)) for p in YAW_PERIODS], "seconds": time.time() - start}  # fmt: skip
+    result = {
+        "train": args.train,
+        "val": args.val,
+        "train_scenes": args.train_scenes,
+        "val_scenes": args.val_scenes,
+        "views": args.views,
+        "epochs": args.epochs,
+        "train_crops": len(x),
+        "val_crops": len(val[0]),
+        "crop": args.crop,
+        "min_pixels": args.min_pixels,
+        "cnn": score(model, *val),
+        "constant": score(constant, *val),
+        "periods_deg": [round(math.degrees(p)) for p in YAW_PERIODS],
+        "seconds": time.time() - start,
+    }
     print(json.dumps(result, indent=1))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

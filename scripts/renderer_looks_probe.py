@@ -50,8 +50,9 @@ def pixel_answers(model, part: str) -> np.ndarray:
     mc = model.config
     dataset = evaluation_dataset(part, mc.max_objects, mc.input_spec())
     items = evaluation_items(len(dataset), 0)
-    loader = DataLoader(dataset, batch_sampler=[items[i : i + 32] for i in range(0, len(items), 32)],
-                        collate_fn=collate)  # fmt: skip
+    loader = DataLoader(
+        dataset, batch_sampler=[items[i : i + 32] for i in range(0, len(items), 32)], collate_fn=collate
+    )
     stream = model.streams["pixel_to_class"]
     rows = []
     for batch in loader:
@@ -67,8 +68,16 @@ def pixel_answers(model, part: str) -> np.ndarray:
         b = torch.arange(B)[:, None]
         around = torch.stack([padded[b, rows_ + 1 + dy, cols + 1 + dx] for dy in (-1, 0, 1) for dx in (-1, 0, 1)], -1)
         step = around.max(-1).values - around.min(-1).values
-        table = torch.stack([step, last["shape"].float(), pred["shape"][:, -1].argmax(-1).float(),
-                             last["color"].float(), pred["color"][:, -1].argmax(-1).float()], -1)  # fmt: skip
+        table = torch.stack(
+            [
+                step,
+                last["shape"].float(),
+                pred["shape"][:, -1].argmax(-1).float(),
+                last["color"].float(),
+                pred["color"][:, -1].argmax(-1).float(),
+            ],
+            -1,
+        )
         rows.append(table[valid].numpy())
     return np.concatenate(rows)
 
@@ -78,13 +87,17 @@ def confusion(args: argparse.Namespace) -> None:
     for part in args.parts:
         a = pixel_answers(model, part)
         shape_ok, colour_ok = a[:, 1] == a[:, 2], a[:, 3] == a[:, 4]
-        print(f"\n## {part}: {len(a)} pixel queries; class {np.mean(shape_ok & colour_ok):.3f}, "
-              f"shape {shape_ok.mean():.3f}, colour {colour_ok.mean():.3f}\n")  # fmt: skip
+        print(
+            f"\n## {part}: {len(a)} pixel queries; class {np.mean(shape_ok & colour_ok):.3f}, "
+            f"shape {shape_ok.mean():.3f}, colour {colour_ok.mean():.3f}\n"
+        )
         print("| depth step at the pixel | queries | class | shape | colour |\n|---|---|---|---|---|")
         for lo, hi, label in EDGE_BINS:
             s = (a[:, 0] >= lo) & (a[:, 0] < hi)
-            print(f"| {label} | {s.sum()} | {np.mean(shape_ok[s] & colour_ok[s]):.3f} | {shape_ok[s].mean():.3f} | "
-                  f"{colour_ok[s].mean():.3f} |")  # fmt: skip
+            print(
+                f"| {label} | {s.sum()} | {np.mean(shape_ok[s] & colour_ok[s]):.3f} | {shape_ok[s].mean():.3f} | "
+                f"{colour_ok[s].mean():.3f} |"
+            )
         matrix = np.zeros((len(SHAPES), len(SHAPES)), int)
         np.add.at(matrix, (a[:, 1].astype(int), a[:, 2].astype(int)), 1)
         print("\n| true \\ said | " + " | ".join(SHAPES) + " |\n|---|" + "---|" * len(SHAPES))
@@ -108,8 +121,13 @@ def contrast(args: argparse.Namespace) -> None:
                     pixels = luminance[v][record.mask[v] == obj["id"]]
                     if pixels.size >= 30:
                         found[SHAPES[obj["class"] // len(COLORS)]].append((pixels.mean(), pixels.std()))
-        cells = [f"{np.mean([m for m, _ in v]):.1f} / {np.median([s for _, s in v]):.1f} / "
-                 f"{np.percentile([s for _, s in v], 90):.1f}" if v else "-" for v in found.values()]  # fmt: skip
+        cells = [
+            f"{np.mean([m for m, _ in v]):.1f} / {np.median([s for _, s in v]):.1f} / "
+            f"{np.percentile([s for _, s in v], 90):.1f}"
+            if v
+            else "-"
+            for v in found.values()
+        ]
         print(f"| {part} | " + " | ".join(cells) + " |")
 
 

@@ -25,11 +25,14 @@ def main(folders: list[str]) -> int:
         (record,) = json.loads((Path(folder) / "renderings.json").read_text())
         rows = {r["stream"]: r for r in record["rows"]}
         reference = reference or rows
-        cells = [f"{rows[s]['on_data']:.3f} ({rows[s]['value']:+.3f} [{rows[s]['low']:+.3f}, {rows[s]['high']:+.3f}])"
-                 for s in STREAMS]  # fmt: skip
+        cells = [
+            f"{rows[s]['on_data']:.3f} ({rows[s]['value']:+.3f} [{rows[s]['low']:+.3f}, {rows[s]['high']:+.3f}])"
+            for s in STREAMS
+        ]
         lines.append(f"| {Path(folder).name.removeprefix('val-')} | " + " | ".join(cells) + " |")
-    lines.append("| OpenGL, the same scenes | " + " | ".join(f"{reference[s]['on_against']:.3f}" for s in STREAMS)
-                 + " |")  # fmt: skip
+    lines.append(
+        "| OpenGL, the same scenes | " + " | ".join(f"{reference[s]['on_against']:.3f}" for s in STREAMS) + " |"
+    )
     print(
         f"{record['run']} on {len(folders)} Cycles renderings of {reference[STREAMS[0]]['scenes']} val scenes: "
         "its figure and, in brackets, minus its figure on the OpenGL rendering (paired 95% interval)\n"

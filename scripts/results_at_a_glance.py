@@ -19,8 +19,18 @@ from pathlib import Path
 
 from activescene.evaluate.report import LABELS, THESIS
 
-ROWS = [(key, LABELS[key]) for key in ("position_to_class", "pixel_to_class", "enumerate", "class_to_position",
-                                       "stacking", "neighbour_class", "position_to_class/hidden")]  # fmt: skip
+ROWS = [
+    (key, LABELS[key])
+    for key in (
+        "position_to_class",
+        "pixel_to_class",
+        "enumerate",
+        "class_to_position",
+        "stacking",
+        "neighbour_class",
+        "position_to_class/hidden",
+    )
+]
 
 
 def cell(metric: dict | None) -> str:

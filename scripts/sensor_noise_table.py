@@ -18,8 +18,10 @@ from pathlib import Path
 from activescene.evaluate.report import LABELS, evaluate_run
 from activescene.locks import make_folder
 
-METRICS = tuple((key, LABELS[key]) for key in ("position_to_class", "position_to_class/hidden", "pixel_to_class",
-                                               "enumerate", "class_to_position"))  # fmt: skip
+METRICS = tuple(
+    (key, LABELS[key])
+    for key in ("position_to_class", "position_to_class/hidden", "pixel_to_class", "enumerate", "class_to_position")
+)
 
 
 def main() -> None:
@@ -29,8 +31,12 @@ def main() -> None:
     parser.add_argument("--levels", nargs="+", type=float, default=[0.0, 0.5, 1.0, 2.0])
     parser.add_argument("--out", required=True, type=Path)
     parser.add_argument("--max-scenes", type=int)
-    parser.add_argument("--components", action="store_true", help="instead: each error of the camera model alone, "
-                        "at the first --levels value, for each model (components.md)")  # fmt: skip
+    parser.add_argument(
+        "--components",
+        action="store_true",
+        help="instead: each error of the camera model alone, "
+        "at the first --levels value, for each model (components.md)",
+    )
     args = parser.parse_args()
     out = make_folder(args.out)
     part = "val" if args.data.name == "val" else "test"
@@ -41,16 +47,18 @@ def main() -> None:
     for model in args.models:
         for level in args.levels:
             sensor = None if level == 0 else f"kinect@{level:g}"
-            result = evaluate_run(model, args.data, max_scenes=args.max_scenes, part=part, progress=True,
-                                  sensor=sensor)  # fmt: skip
+            result = evaluate_run(model, args.data, max_scenes=args.max_scenes, part=part, progress=True, sensor=sensor)
             (split,) = result["splits"].values()
             rows.append({"model": model, "level": level, **{k: split[k] for k, _ in METRICS if k in split}})
             print(f"{model} at level {level:g}: position -> class {split['position_to_class']['value']:.3f}")
     (out / "sensor.json").write_text(json.dumps({"data": str(args.data), "rows": rows}, indent=1) + "\n")
-    lines = [f"Accuracy through the Kinect-class depth camera model (`{args.data}`, level 0 = clean frames; "
-             "95% bootstrap intervals; in brackets after the value, the drop from the same model's clean figure)",
-             "", "| model | level | " + " | ".join(name for _, name in METRICS) + " |",
-             "|---|---|" + "---|" * len(METRICS)]  # fmt: skip
+    lines = [
+        f"Accuracy through the Kinect-class depth camera model (`{args.data}`, level 0 = clean frames; "
+        "95% bootstrap intervals; in brackets after the value, the drop from the same model's clean figure)",
+        "",
+        "| model | level | " + " | ".join(name for _, name in METRICS) + " |",
+        "|---|---|" + "---|" * len(METRICS),
+    ]
     clean = {r["model"]: r for r in rows if r["level"] == 0}
     for r in rows:
         cells = []
@@ -71,10 +79,14 @@ def main() -> None:
 
 
 COMPONENTS = {
-    "axial noise": ("axial_a", "axial_b"), "missing depth behind edges": ("edge_dropout",),
-    "missing depth at grazing angles": ("grazing_dropout",), "holes": ("holes",), "quantisation": ("quantization",),
-    "RGB noise": ("rgb_sigma",), "exposure": ("exposure",),
-}  # fmt: skip
+    "axial noise": ("axial_a", "axial_b"),
+    "missing depth behind edges": ("edge_dropout",),
+    "missing depth at grazing angles": ("grazing_dropout",),
+    "holes": ("holes",),
+    "quantisation": ("quantization",),
+    "RGB noise": ("rgb_sigma",),
+    "exposure": ("exposure",),
+}
 
 
 def components(args, out: Path, part: str) -> None:
@@ -90,8 +102,11 @@ def components(args, out: Path, part: str) -> None:
     for model in args.models:
         cells = []
         for fields in [(), *COMPONENTS.values()]:
-            sensor = None if not fields else dataclasses.replace(
-                kinect, **{**off, **{f: getattr(kinect, f) for f in fields}})  # fmt: skip
+            sensor = (
+                None
+                if not fields
+                else dataclasses.replace(kinect, **{**off, **{f: getattr(kinect, f) for f in fields}})
+            )
             result = evaluate_run(model, args.data, max_scenes=args.max_scenes, part=part, sensor=sensor)
             (split,) = result["splits"].values()
             cells.append(f"{split['position_to_class']['value']:.3f}")

@@ -42,10 +42,16 @@ def diagnose(run: Path, data: Path, scenes: int) -> tuple[np.ndarray, dict[str, 
             pred = model.streams[stream](view, last)
             color = pred["color"][:, -1].argmax(-1) == batch["color"]
             shape = pred["shape"][:, -1].argmax(-1) == batch["shape"]
-            counts[stream] += [int(seen.sum()), int((color & seen).sum()), int((shape & seen).sum()),
-                               int((color & shape & seen).sum())]  # fmt: skip
-    rates = {s: {"colour": n[1] / n[0], "shape": n[2] / n[0], "class": n[3] / n[0], "objects": n[0]}
-             for s, n in counts.items()}  # fmt: skip
+            counts[stream] += [
+                int(seen.sum()),
+                int((color & seen).sum()),
+                int((shape & seen).sum()),
+                int((color & shape & seen).sum()),
+            ]
+    rates = {
+        s: {"colour": n[1] / n[0], "shape": n[2] / n[0], "class": n[3] / n[0], "objects": n[0]}
+        for s, n in counts.items()
+    }
     return confusion, rates
 
 

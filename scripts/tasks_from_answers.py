@@ -31,8 +31,11 @@ def answered_scene(scene) -> dict:
     """The model's answers about ``scene`` as a scene JSON of its listed objects (``color``, ``shape``, and
     ``below`` set where ``Scene.below`` names a support), so a task's own label function scores them."""
     objects = scene.objects()
-    return {"objects": [{"color": o.colour, "shape": o.shape, "below": 0 if scene.below(o) is not None else None}
-                        for o in objects]}  # fmt: skip
+    return {
+        "objects": [
+            {"color": o.colour, "shape": o.shape, "below": 0 if scene.below(o) is not None else None} for o in objects
+        ]
+    }
 
 
 def score(model, data, tasks, scenes: int, seed: int = 0) -> dict[str, dict]:

@@ -21,7 +21,8 @@ from activescene.active.rollout import rollout
 from activescene.config import from_dict
 from activescene.data.clips import ACTIONS, ClipDataset, collate
 from activescene.errors import ActivesceneError, ConfigError, DatasetError
-from activescene.evaluate.active import evaluate_active, write_active_report
+from activescene.evaluate.active import evaluate_active
+from activescene.evaluate.active_report import write_active_report
 from activescene.models import ModelConfig, build_model
 from activescene.models.io import bundled_path, save_model
 from activescene.train import train
@@ -75,8 +76,9 @@ def test_policies_share_one_interface():
     assert len(set(EpsilonGreedy(1.0).select(_situation(q.repeat(100, 1), batch=200), rng).tolist())) > 3
     assert make_policy("static-5").step == -5 and make_policy("random").name == "random"
     plan = make_policy("plan:+5,-2,+1")
-    assert [int(plan.select(_situation(step=t), rng)[0]) for t in range(5)] == [ACTIONS.index(m) for m in
-                                                                                 (5, -2, 1, 1, 1)]  # fmt: skip
+    assert [int(plan.select(_situation(step=t), rng)[0]) for t in range(5)] == [
+        ACTIONS.index(m) for m in (5, -2, 1, 1, 1)
+    ]
     assert make_policy("oracle").uses_truth and not make_policy("nbv-entropy").uses_truth
     with pytest.raises(ValueError, match="not one of the moves"):
         make_policy("static+3")
@@ -278,8 +280,15 @@ def test_continuous_environment_drives_a_free_pose_model_off_the_ring(tiny_data,
 @pytest.mark.slow
 def test_active_training_runs_and_logs_the_q_loss(tiny_data, tmp_path):
     supervised = train(tiny_run_config(tiny_data, updates=2), tmp_path / "supervised", progress=False).model
-    config = tiny_run_config(tiny_data, updates=3, active=True, episode_frames=4, model={"q_values": True},
-                             init_from=str(tmp_path / "supervised"), lr=0.0)  # fmt: skip
+    config = tiny_run_config(
+        tiny_data,
+        updates=3,
+        active=True,
+        episode_frames=4,
+        model={"q_values": True},
+        init_from=str(tmp_path / "supervised"),
+        lr=0.0,
+    )
     result = train(config, tmp_path / "run", progress=False)
     assert (tmp_path / "run" / "config.json").exists()
     assert np.isfinite(result.metrics["q_values"]) and result.metrics["epsilon"] == pytest.approx(0.9999 ** (2 * 4))
@@ -294,9 +303,15 @@ def test_active_training_runs_and_logs_the_q_loss(tiny_data, tmp_path):
 
 def test_evaluate_active_gives_curves_for_every_policy(tiny_data, q_model, tmp_path):
     save_model(q_model, tmp_path / "run" / "checkpoint")
-    result = evaluate_active(tmp_path / "run", tiny_data / "occluded" / "test", episodes=6, frames=4,
-                             policies=("greedy", "random", "static+1", "static+2"), batch_size=4,
-                             resamples=50)  # fmt: skip
+    result = evaluate_active(
+        tmp_path / "run",
+        tiny_data / "occluded" / "test",
+        episodes=6,
+        frames=4,
+        policies=("greedy", "random", "static+1", "static+2"),
+        batch_size=4,
+        resamples=50,
+    )
     for s in result["policies"].values():
         assert len(s["mean"]) == 4 and all(
             lo <= m <= hi for m, lo, hi in zip(s["mean"], s["low"], s["high"], strict=True)
@@ -371,8 +386,16 @@ def test_cached_observations_give_the_same_episodes(tiny_data, map_model):
     batch = collate([ds[(i, i)] for i in range(4)])
     starts = torch.tensor([0, 1, 2, 5])
     cached = rollout(map_model, batch, starts, 4, Static(1), np.random.default_rng(0), score=True)
-    lazy = rollout(map_model, batch, starts, 4, Static(1), np.random.default_rng(0), score=True,
-                   observations=Observations(map_model, batch["frames"], cache=False))  # fmt: skip
+    lazy = rollout(
+        map_model,
+        batch,
+        starts,
+        4,
+        Static(1),
+        np.random.default_rng(0),
+        score=True,
+        observations=Observations(map_model, batch["frames"], cache=False),
+    )
     assert torch.allclose(cached.losses, lazy.losses, atol=1e-5) and torch.equal(cached.success, lazy.success)
 
 
@@ -389,8 +412,9 @@ def test_lookahead_scores_each_move_as_taking_it_would(tiny_data, map_model):
     out = lookahead(map_model, obs, batch, state, starts)
     assert out.success.shape == (3, 7) and torch.equal(out.views[:, 3], starts)
     for a, move in enumerate(ACTIONS):
-        taken = rollout(map_model, batch, starts, 2, Static(move), np.random.default_rng(0), score=True,
-                        observations=obs)  # fmt: skip
+        taken = rollout(
+            map_model, batch, starts, 2, Static(move), np.random.default_rng(0), score=True, observations=obs
+        )
         assert torch.allclose(taken.success[:, 1], out.success[:, a]) and torch.allclose(
             taken.losses[:, 1], out.loss[:, a], atol=1e-5
         )
@@ -400,8 +424,16 @@ def test_lookahead_scores_each_move_as_taking_it_would(tiny_data, map_model):
 def test_the_oracle_is_best_at_the_second_frame_and_says_it_uses_the_truth(tiny_data, map_model, tmp_path):
     save_model(map_model, tmp_path / "run" / "checkpoint")
     names = ("oracle", "static+1", "static-1", "static+2", "random", "nbv-entropy", "nbv-coverage", "greedy")
-    result = evaluate_active(tmp_path / "run", tiny_data / "occluded" / "test", episodes=8, frames=3, policies=names,
-                             batch_size=4, resamples=50, explicit=True)  # fmt: skip
+    result = evaluate_active(
+        tmp_path / "run",
+        tiny_data / "occluded" / "test",
+        episodes=8,
+        frames=3,
+        policies=names,
+        batch_size=4,
+        resamples=50,
+        explicit=True,
+    )
     oracle = np.array(result["policies"]["oracle"]["episodes_success"])
     for name in names[1:]:
         other = np.array(result["policies"][name]["episodes_success"])
@@ -420,16 +452,32 @@ def test_the_best_plan_is_the_best_fixed_sequence(tiny_data, map_model, tmp_path
     from conftest import tiny_dataset_config
 
     val = tmp_path / "data"
-    generate(val, "occluded", "val", 3, tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4),
-             base_seed=5, progress=False)  # fmt: skip
+    generate(
+        val,
+        "occluded",
+        "val",
+        3,
+        tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4),
+        base_seed=5,
+        progress=False,
+    )
     part = val / "occluded" / "val"
     # Beam 49 keeps every two-move prefix: the search is exhaustive, so no fixed sequence scores more.
     plan = search_plan(map_model, part, episodes=5, frames=3, beam=49)
     assert len(plan["moves"]) == 2 and len(plan["mean"]) == 3
     save_model(map_model, tmp_path / "run" / "checkpoint")
     every = [f"plan:{a:+d},{b:+d}" for a in ACTIONS for b in ACTIONS]
-    result = evaluate_active(tmp_path / "run", part, episodes=5, frames=3, policies=tuple(every), batch_size=5,
-                             resamples=10, explicit=True, reference=None)  # fmt: skip
+    result = evaluate_active(
+        tmp_path / "run",
+        part,
+        episodes=5,
+        frames=3,
+        policies=tuple(every),
+        batch_size=5,
+        resamples=10,
+        explicit=True,
+        reference=None,
+    )
     best = max(np.mean(s["mean"][1:]) for s in result["policies"].values())
     assert plan["score"] == pytest.approx(best, abs=1e-6)
     with pytest.raises(ActivesceneError, match="is a test part; expected val"):
@@ -491,7 +539,8 @@ def test_soft_success_averages_the_listing_over_thresholds(tiny_data, map_model)
     import copy
 
     from activescene.active.rollout import SOFT_BAND, enumerate_success, view_batch
-    from activescene.models.streams import NC, success_rate
+    from activescene.models.matching import success_rate
+    from activescene.models.streams import NC
 
     model = copy.deepcopy(map_model)
     with torch.no_grad():  # objectness near 0.5 everywhere, so what is listed depends on the threshold
@@ -512,8 +561,11 @@ def test_soft_success_averages_the_listing_over_thresholds(tiny_data, map_model)
                 if pred["more"][b, 0, k].sigmoid() < threshold:
                     break
                 listed.append(int(pred["shape"][b, 0, k].argmax() * NC + pred["color"][b, 0, k].argmax()))
-            truth = {int(s * NC + c) for s, c, v in zip(current["shape"][b], current["color"][b], current["valid"][b],
-                                                      strict=True) if v}  # fmt: skip
+            truth = {
+                int(s * NC + c)
+                for s, c, v in zip(current["shape"][b], current["color"][b], current["valid"][b], strict=True)
+                if v
+            }
             by_hand[b] += success_rate(listed, truth) / len(SOFT_BAND)
     assert np.allclose(soft.numpy(), by_hand, atol=1e-6)
     assert not np.allclose(by_hand, enumerate_success(model, emb, current).numpy())  # the band changes the listing
@@ -521,12 +573,26 @@ def test_soft_success_averages_the_listing_over_thresholds(tiny_data, map_model)
 
 @pytest.mark.parametrize("reward", ["success", "soft_success"])
 def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data, tmp_path, reward):
-    supervised = train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "sup",
-                       progress=False).model  # fmt: skip
+    supervised = train(
+        tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "sup", progress=False
+    ).model
     q_head = {"encoder": "scene_map", "q_values": True, "q_head": "views", "q_channels": 4}
-    config = tiny_run_config(tiny_data, updates=12, active=True, q_target="rollout", reward=reward, horizon=2,
-                             target_frames=2, episode_frames=4, episodes_per_scene=2, batch_size=2, lr=0.01,
-                             init_from=str(tmp_path / "sup"), checkpoint_every=12, model=q_head)  # fmt: skip
+    config = tiny_run_config(
+        tiny_data,
+        updates=12,
+        active=True,
+        q_target="rollout",
+        reward=reward,
+        horizon=2,
+        target_frames=2,
+        episode_frames=4,
+        episodes_per_scene=2,
+        batch_size=2,
+        lr=0.01,
+        init_from=str(tmp_path / "sup"),
+        checkpoint_every=12,
+        model=q_head,
+    )
     result = train(config, tmp_path / "run", progress=False)
     start = dict(supervised.named_parameters())
     for name, value in result.model.named_parameters():
@@ -541,8 +607,15 @@ def test_rollout_training_fits_the_returns_and_leaves_the_scene_model(tiny_data,
 def test_vector_env_replays_single_envs(tiny_data, map_model, reward):
     from activescene.active.env_vector import ActiveViewVectorEnv
 
-    vec = gym.make_vec("activescene/ActiveView-v0", num_envs=3, vectorization_mode="vector_entry_point",
-                       data=tiny_data / "occluded" / "test", model=map_model, frames=3, reward=reward)  # fmt: skip
+    vec = gym.make_vec(
+        "activescene/ActiveView-v0",
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        data=tiny_data / "occluded" / "test",
+        model=map_model,
+        frames=3,
+        reward=reward,
+    )
     assert isinstance(vec.unwrapped, ActiveViewVectorEnv)
     obs, info = vec.reset(seed=10)
     steps = [vec.step(np.array([6, 1, 3])) for _ in range(2)]
@@ -595,12 +668,17 @@ def test_cached_scenes_change_nothing_but_the_reads(tiny_data, map_model, monkey
         SceneIndex(data).preload()
 
 
-@pytest.mark.parametrize(("observation", "shape", "dtype"), [
-    ("frame", (4, 32, 32), np.float32), ("image", (4, 32, 32), np.uint8), ("embedding", None, np.float32),
-    ("map", (2 * (4 + 3), 8, 8), np.float32)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("observation", "shape", "dtype"),
+    [
+        ("frame", (4, 32, 32), np.float32),
+        ("image", (4, 32, 32), np.uint8),
+        ("embedding", None, np.float32),
+        ("map", (2 * (4 + 3), 8, 8), np.float32),
+    ],
+)
 def test_observation_options(tiny_data, map_model, observation, shape, dtype):
-    env = ActiveViewEnv(tiny_data / "occluded" / "test", map_model, frames=3, observation=observation,
-                        reward="success")  # fmt: skip
+    env = ActiveViewEnv(tiny_data / "occluded" / "test", map_model, frames=3, observation=observation, reward="success")
     check_env(env, skip_render_check=True)
     obs, info = env.reset(seed=0)
     assert obs.dtype == dtype and obs.shape == (shape or (map_model.embedding_size,))
@@ -615,10 +693,24 @@ def test_an_agent_replays_the_evaluation_episodes(tiny_data, map_model, tmp_path
     from activescene.evaluate.active import run_agent
 
     save_model(map_model, tmp_path / "run" / "checkpoint")
-    result = evaluate_active(tmp_path / "run", tiny_data / "occluded" / "test", episodes=5, frames=3,
-                             policies=("static+2",), batch_size=5, resamples=10, explicit=True)  # fmt: skip
-    success = run_agent(lambda obs, info: np.full(len(obs), ACTIONS.index(2)), tiny_data / "occluded" / "test",
-                        map_model, episodes=5, frames=3, num_envs=2)  # fmt: skip
+    result = evaluate_active(
+        tmp_path / "run",
+        tiny_data / "occluded" / "test",
+        episodes=5,
+        frames=3,
+        policies=("static+2",),
+        batch_size=5,
+        resamples=10,
+        explicit=True,
+    )
+    success = run_agent(
+        lambda obs, info: np.full(len(obs), ACTIONS.index(2)),
+        tiny_data / "occluded" / "test",
+        map_model,
+        episodes=5,
+        frames=3,
+        num_envs=2,
+    )
     assert success.shape == (5, 3)
     assert np.allclose(success, result["policies"]["static+2"]["episodes_success"], atol=1e-4)
 
@@ -629,8 +721,9 @@ def test_stable_baselines3_trains_on_the_batched_environment(tiny_data, map_mode
     sb3 = pytest.importorskip("stable_baselines3")
     from activescene.active.sb3 import ActiveViewVecEnv
 
-    env = ActiveViewVecEnv(tiny_data / "occluded" / "test", map_model, num_envs=4, frames=4, observation="image",
-                           reward="success")  # fmt: skip
+    env = ActiveViewVecEnv(
+        tiny_data / "occluded" / "test", map_model, num_envs=4, frames=4, observation="image", reward="success"
+    )
     # uint8 images as they are (NatureCNN needs 36 px or more: the tiny scenes' 32 px go to an MLP, scaled by 1/255)
     assert sb3.common.preprocessing.is_image_space(env.observation_space)
     agent = sb3.PPO("MlpPolicy", env, n_steps=24, batch_size=32, n_epochs=1, seed=0)
@@ -656,15 +749,26 @@ def test_the_bundled_policy_keeps_the_scene_model_and_looks_around(tmp_path):
     assert active.config.q_head == "views" and active.config.q_margin > 0
     plan = load_plan("cpu-small-active")
     assert plan is not None and len(plan.moves) == 13
-    generate(tmp_path, "occluded", "test", 2, tiny_dataset_config(resolution=64, views=36), base_seed=3,
-             progress=False)  # fmt: skip
-    env = gym.make("activescene/ActiveView-v0", data=tmp_path / "occluded" / "test", model="cpu-small-active",
-                   observation="map", reward="success")  # fmt: skip
+    generate(tmp_path, "occluded", "test", 2, tiny_dataset_config(resolution=64, views=36), base_seed=3, progress=False)
+    env = gym.make(
+        "activescene/ActiveView-v0",
+        data=tmp_path / "occluded" / "test",
+        model="cpu-small-active",
+        observation="map",
+        reward="success",
+    )
     obs, info = env.reset(seed=0)
     q = env.unwrapped.model.action_values(torch.zeros(1, active.embedding_size), 36)
     assert obs.shape[1:] == (16, 16) and q.shape == (1, 7)
-    result = evaluate_active("cpu-small-active", tmp_path / "occluded" / "test", episodes=2, frames=4,
-                             policies=("greedy", "open-loop", "static+5"), resamples=10, explicit=True)  # fmt: skip
+    result = evaluate_active(
+        "cpu-small-active",
+        tmp_path / "occluded" / "test",
+        episodes=2,
+        frames=4,
+        policies=("greedy", "open-loop", "static+5"),
+        resamples=10,
+        explicit=True,
+    )
     assert set(result["policies"]) == {"greedy", "open-loop", "static+5"}
 
 
@@ -687,12 +791,14 @@ def test_environments_refuse_bad_arguments_options_and_actions(tiny_data, q_mode
         with pytest.raises(ConfigError, match="frames: expected a whole number >= 1"):
             ActiveViewEnv(data, q_model, frames=frames)
     env = ActiveViewEnv(data, q_model, frames=3)
-    bad = [({"scene": 1.7}, "options['scene']: expected a whole number >= 0, got 1.7"),
-           ({"scene": "abc"}, "options['scene']: expected a whole number >= 0, got 'abc'"),
-           ({"scene": True}, "options['scene']: expected a whole number"),
-           ({"start": 0.5}, "options['start']: expected a whole number, got 0.5"),
-           ({"scen": 1}, "options ['scen']: not an option of this environment (it takes scene, start)"),
-           ("scene", "options: expected a dict")]  # fmt: skip
+    bad = [
+        ({"scene": 1.7}, "options['scene']: expected a whole number >= 0, got 1.7"),
+        ({"scene": "abc"}, "options['scene']: expected a whole number >= 0, got 'abc'"),
+        ({"scene": True}, "options['scene']: expected a whole number"),
+        ({"start": 0.5}, "options['start']: expected a whole number, got 0.5"),
+        ({"scen": 1}, "options ['scen']: not an option of this environment (it takes scene, start)"),
+        ("scene", "options: expected a dict"),
+    ]
     for options, message in bad:
         with pytest.raises(ConfigError, match=re.escape(message)):
             env.reset(options=options)

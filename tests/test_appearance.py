@@ -33,9 +33,21 @@ def scene():
 
 def identity(objects: int, **changes) -> Appearance:
     """The plain look written as an appearance, with ``changes``."""
-    plain = dict(sun=1.0, sun_colour=(1.0, 1.0, 1.0), ambient=1.0, sky=0.0, bounce=0.0, shadow_blur=1.0,
-                 specular=1.0, shininess=1.0, exposure=1.0, gamma=1.0, object_albedo=((1.0, 1.0, 1.0),) * objects,
-                 room_albedo=(1.0, 1.0, 1.0), pixel_noise=0.0)  # fmt: skip
+    plain = dict(
+        sun=1.0,
+        sun_colour=(1.0, 1.0, 1.0),
+        ambient=1.0,
+        sky=0.0,
+        bounce=0.0,
+        shadow_blur=1.0,
+        specular=1.0,
+        shininess=1.0,
+        exposure=1.0,
+        gamma=1.0,
+        object_albedo=((1.0, 1.0, 1.0),) * objects,
+        room_albedo=(1.0, 1.0, 1.0),
+        pixel_noise=0.0,
+    )
     return Appearance(**{**plain, **changes})
 
 
@@ -187,8 +199,10 @@ def test_a_manifest_of_stored_noise_still_reads_and_both_names_are_refused():
     rgb = np.full((1, 2, 2, 3), 100, np.uint8)
     numpy_typed = {"seed": np.int64(3), "appearance": {"pixel_noise": np.float32(4.0)}}
     plain_typed = {"seed": 3, "appearance": {"pixel_noise": 4.0}}
-    assert np.array_equal(add_pixel_noise(rgb, np.ones((1, 2, 2)), numpy_typed, "x"),
-                          add_pixel_noise(rgb, np.ones((1, 2, 2)), plain_typed, "x"))  # fmt: skip
+    assert np.array_equal(
+        add_pixel_noise(rgb, np.ones((1, 2, 2)), numpy_typed, "x"),
+        add_pixel_noise(rgb, np.ones((1, 2, 2)), plain_typed, "x"),
+    )
 
 
 @pytest.mark.parametrize(

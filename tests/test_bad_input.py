@@ -52,37 +52,37 @@ def train_args(*overrides: str, out: str = "{tmp}/run") -> list[str]:
 CASES: dict[str, Case] = {
     "sensor noise no level": Case(
         ["evaluate", "{run}", "--data", "{data}", "--sensor-noise", "kinect@"], "after @ a level or a range"
-    ),  # fmt: skip
+    ),
     "evaluate part of a part": Case(
         ["evaluate", "{run}", "--data", "{data}/occluded/test", "--part", "val"],
         "--part val: {data}/occluded/test is one part already",
-    ),  # fmt: skip
+    ),
     "gen out in proc": Case(gen(out="/proc/activescene-x"), "cannot make this folder"),
     "calibrate out in proc": Case(
         ["calibrate", "{run}", "--data", "{data}/occluded/val", "--out", "/proc/activescene-x"],
         "--out /proc/activescene-x: cannot make this folder",
-    ),  # fmt: skip
+    ),
     "few-shot out in proc": Case(
         ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--out", "/proc/activescene-x"],
         "--out /proc/activescene-x: cannot make this folder",
-    ),  # fmt: skip
+    ),
     "few-shot save in proc": Case(
         ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--save", "/proc/activescene-x"],
         "--save /proc/activescene-x: cannot make this folder",
-    ),  # fmt: skip
+    ),
     "calibrate empty model": Case(["calibrate", "", "--data", "{data}/occluded/val"], "model: an empty name"),
     "calibrate pose-sigma without odometry": Case(
         ["calibrate", "{run}", "--data", "{data}/occluded/val", "--rule", "pose-sigma"], "this model takes none"
-    ),  # fmt: skip
+    ),
     "calibrate exact motion on another rule": Case(
         ["calibrate", "{run}", "--data", "{data}/occluded/val", "--exact-motion"], "--exact-motion: only for"
-    ),  # fmt: skip
+    ),
     "convert a file as out": Case(
         ["convert", "{run}", "--view-depth", "8", "--out", "{file}"], "--out {file}: cannot make this folder"
-    ),  # fmt: skip
+    ),
     "convert a model with no map": Case(
         ["convert", "{run}", "--view-depth", "8", "--out", "{tmp}/c"], "model has no map to read pixels from"
-    ),  # fmt: skip
+    ),
     # counts with an upper bound
     "train updates 1e12": Case(train_args("train.updates=1000000000000"), "train.updates: at most 100000000"),
     "train depth scale 0": Case(train_args("model.depth_scale=0"), "model.depth_scale: must be positive"),
@@ -95,16 +95,16 @@ CASES: dict[str, Case] = {
         gen("--config", "{tmp}/c.yaml"),
         "render.shadow_map_size: must lie in 16..8192",
         files={"c.yaml": "render:\n  shadow_map_size: 65536\n"},
-    ),  # fmt: skip
+    ),
     "gen shininess 0": Case(
         gen("--config", "{tmp}/c.yaml"),
         "render.shininess: must be positive",
         files={"c.yaml": "render:\n  shininess: 0\n"},
-    ),  # fmt: skip
+    ),
     "active episodes 1e9": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--episodes", "1000000000"],
         "--episodes: expected 1 to 100000",
-    ),  # fmt: skip
+    ),
     # an empty path is never the current folder
     "gen out empty": Case(gen(out=""), "argument --out: expected a path, got an empty one"),
     "train out empty": Case(train_args(out=""), "argument --out: expected a path, got an empty one"),
@@ -116,13 +116,13 @@ CASES: dict[str, Case] = {
         gen("--max-per-class", "2", "--config", "{tmp}/c.yaml"),
         "colours x shapes x scene.max_per_class (24)",
         files={"c.yaml": "scene:\n  clutter:\n    objects: [20, 30]\n"},
-    ),  # fmt: skip
+    ),
     "gen four of a class": Case(gen("--max-per-class", "4"), "scene.max_per_class: need an integer 1..3, got 4"),
     "gen repeat probability": Case(
         gen("--max-per-class", "2", "--config", "{tmp}/c.yaml"),
         "scene.repeat_probability: must lie in [0, 1]",
         files={"c.yaml": "scene:\n  repeat_probability: 1.5\n"},
-    ),  # fmt: skip
+    ),
     "gen views 129": Case(gen("--views", "129"), "camera.views: need 1..128 views, got 129"),
     "gen views text": Case(gen("--views", "many"), "argument --views: expected a whole number, got 'many'"),
     "gen resolution 0": Case(gen("--resolution", "0"), "argument --resolution: must be at least 1"),
@@ -130,19 +130,19 @@ CASES: dict[str, Case] = {
     "gen scenes 0": Case(
         ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "0"],
         "argument --scenes: must be at least 1",
-    ),  # fmt: skip
+    ),
     "gen scenes 1e12": Case(
         ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "1000000000000"],
         "--scenes: need 1..10,000,000 scenes",
-    ),  # fmt: skip
+    ),
     "gen scenes 1e10": Case(
         ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "10000000000"],
         "--scenes: need 1..10,000,000 scenes",
-    ),  # fmt: skip
+    ),
     "gen scenes float": Case(
         ["generate", "--out", "{tmp}/out", "--split", "clear", "--part", "train", "--scenes", "2.5"],
         "argument --scenes: expected a whole number",
-    ),  # fmt: skip
+    ),
     "gen workers 0": Case(gen("--workers", "0"), "argument --workers: must be at least 1"),
     "gen seed -1": Case(gen("--seed", "-1"), "argument --seed: must not be negative"),
     "gen scenes per shard 0": Case(gen("--scenes-per-shard", "0"), "argument --scenes-per-shard: must be at least 1"),
@@ -150,11 +150,11 @@ CASES: dict[str, Case] = {
     "gen split": Case(
         ["generate", "--out", "{tmp}/o", "--split", "foggy", "--part", "train", "--scenes", "1"],
         "argument --split: invalid choice: 'foggy'",
-    ),  # fmt: skip
+    ),
     "gen part": Case(
         ["generate", "--out", "{tmp}/o", "--split", "clear", "--part", "dev", "--scenes", "1"],
         "argument --part: invalid choice: 'dev'",
-    ),  # fmt: skip
+    ),
     "gen renderer": Case(gen("--renderer", "vulkan"), "argument --renderer: invalid choice: 'vulkan'"),
     "gen no out": Case(["generate", *GEN], "the following arguments are required: --out"),
     # generate: shards
@@ -174,82 +174,82 @@ CASES: dict[str, Case] = {
         gen("--config", "{tmp}/c.yaml"),
         "c.yaml: scene: unknown field(s) ['max_objcts']",
         files={"c.yaml": "scene:\n  max_objcts: 4\n"},
-    ),  # fmt: skip
+    ),
     "gen config type": Case(
         gen("--config", "{tmp}/c.yaml"), "scene.max_objects", files={"c.yaml": "scene:\n  max_objects: ten\n"}
     ),
     "gen config list": Case(
         gen("--config", "{tmp}/c.yaml"), "expected a mapping of fields, got list", files={"c.yaml": "- 1\n- 2\n"}
-    ),  # fmt: skip
+    ),
     "gen config too many objects": Case(
         gen("--config", "{tmp}/c.yaml"),
         "classes with at most 1 of each",
         files={"c.yaml": "scene:\n  max_objects: 40\n"},
-    ),  # fmt: skip
+    ),
     "gen config png level": Case(
         gen("--config", "{tmp}/c.yaml"), "png_level: must lie in 0..9", files={"c.yaml": "png_level: 12\n"}
-    ),  # fmt: skip
+    ),
     "gen config fov": Case(
         gen("--config", "{tmp}/c.yaml"),
         "camera.fov_deg: must lie in (0, 180)",
         files={"c.yaml": "scene:\n  camera:\n    fov_deg: 190\n"},
-    ),  # fmt: skip
+    ),
     "gen config not utf8": Case(gen("--config", "{tmp}/c.yaml"), "c.yaml: unreadable", files={"c.yaml": "\udcff"}),
     "gen config nan radius": Case(
         gen("--config", "{tmp}/c.yaml"),
         "scene.placement_radius: must be a finite number, got nan",
         files={"c.yaml": "scene: {placement_radius: .nan}\n"},
-    ),  # fmt: skip
+    ),
     "gen config nan diffuse": Case(
         gen("--config", "{tmp}/c.yaml"),
         "render.diffuse: must be a finite number, got nan",
         files={"c.yaml": "render: {diffuse: .nan}\n"},
-    ),  # fmt: skip
+    ),
     "gen config inf ambient": Case(
         gen("--config", "{tmp}/c.yaml"),
         "render.ambient: must be a finite number, got inf",
         files={"c.yaml": "render: {ambient: .inf}\n"},
-    ),  # fmt: skip
+    ),
     "gen config negative ambient": Case(
         gen("--config", "{tmp}/c.yaml"),
         "render.ambient: must not be negative, got -1.0",
         files={"c.yaml": "render: {ambient: -1.0}\n"},
-    ),  # fmt: skip
+    ),
     "gen config inf sun": Case(
         gen("--config", "{tmp}/c.yaml"),
         "scene.sun_elevation_deg: must be a finite number, got (30.0, inf)",
         files={"c.yaml": "scene: {sun_elevation_deg: [30.0, .inf]}\n"},
-    ),  # fmt: skip
+    ),
     "train resume config not utf8": Case(
         ["train", "--resume", "{tmp}/r"], "config.json: not valid JSON", files={"r/config.json": "\udcff"}
-    ),  # fmt: skip
+    ),
     "bundle over a shipped model": Case(["bundle", "{run}", "--name", "cpu-small"], "already holds a bundled model"),
     "bundle evaluation missing": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/none.md"], "--evaluation {tmp}/none.md: no such file"
-    ),  # fmt: skip
+    ),
     "eval out in checkpoint": Case(
         ["evaluate", "{run}", "--data", "{data}", "--out", "{run}/checkpoint/tables"], "the run's checkpoint"
-    ),  # fmt: skip
+    ),
     "eval out in data": Case(["evaluate", "{run}", "--data", "{data}", "--out", "{data}/tables"], "the data it reads"),
     "active out in data": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/val", "--out", "{data}/occluded/val/a"],
         "the data it reads",
-    ),  # fmt: skip
+    ),
     "show out in data": Case(["show", "{data}/clear/train", "--out", "{data}/clear/train/x.png"], "the data it reads"),
     "train out in data": Case(train_args(out="{data}/clear/train/myrun"), "the data it reads"),
     "bundle evaluation stale": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"],
         "its tables are of step 999",
         files={"e.md": "| encoder | step |\n|---|---|\n| cnn | 999 |\n"},
-    ),  # fmt: skip
+    ),
     "bundle evaluation no table": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"],
         "holds no table",
         files={"e.md": "train:\n  updates: 2\n"},
-    ),  # fmt: skip
+    ),
     "bundle evaluation not text": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"], "not UTF-8 text", files={"e.md": "\udcff"}
-    ),  # fmt: skip
+    ),
     "active out is a file": Case(
         [
             "evaluate-active",
@@ -264,7 +264,7 @@ CASES: dict[str, Case] = {
             "{file}",
         ],
         "is a file",
-    ),  # fmt: skip
+    ),
     "active unknown reference": Case(
         [
             "evaluate-active",
@@ -281,14 +281,14 @@ CASES: dict[str, Case] = {
             "nope",
         ],
         "--reference 'nope': not one of the policies evaluated",
-    ),  # fmt: skip
+    ),
     "plan out is a folder": Case(
         ["search-plan", "{run}", "--data", "{data}/occluded/val", "--episodes", "2", "--frames", "2", "--out", "{tmp}"],
         "is a folder; name the plan's .json file",
-    ),  # fmt: skip
+    ),
     "train into someone's folder": Case(
         train_args(out="{tmp}/mine"), "not empty and not a run folder", files={"mine/log.jsonl": "my notes"}
-    ),  # fmt: skip
+    ),
     # generate: output folders
     "gen out is a file": Case(gen(out="{file}"), "is a file"),
     "gen out under a file": Case(gen(out="{file}/sub"), "is a file"),
@@ -314,11 +314,11 @@ CASES: dict[str, Case] = {
             "--quiet",
         ],
         "different 'base_seed'",
-    ),  # fmt: skip
+    ),
     # generate-suite
     "suite all zero": Case(
         ["generate-suite", "--out", "{tmp}/s", "--train", "0", "--val", "0", "--test", "0"], "nothing to generate"
-    ),  # fmt: skip
+    ),
     "suite negative": Case(
         ["generate-suite", "--out", "{tmp}/s", "--train", "-1"], "argument --train: must not be negative"
     ),
@@ -340,7 +340,7 @@ CASES: dict[str, Case] = {
             "--quiet",
         ],
         "is a file",
-    ),  # fmt: skip
+    ),
     "suite views 0": Case(
         ["generate-suite", "--out", "{tmp}/s", "--views", "0"], "argument --views: must be at least 1"
     ),
@@ -362,7 +362,7 @@ CASES: dict[str, Case] = {
             "--quiet",
         ],
         "--test: need 1..10,000,000 scenes in one part, got 20,000,000",
-    ),  # fmt: skip
+    ),
     "suite late part made otherwise": Case(
         [
             "generate-suite",
@@ -383,7 +383,7 @@ CASES: dict[str, Case] = {
             "--quiet",
         ],
         "occluded/test holds a dataset made with a different",
-    ),  # fmt: skip
+    ),
     # verify: problems are reported with exit code 1
     "verify missing": Case(["verify", "{tmp}/nothing"], "nothing: no such file or folder", code=1),
     "verify empty folder": Case(["verify", "{tmp}"], "no manifest.json here or below", code=1),
@@ -394,15 +394,15 @@ CASES: dict[str, Case] = {
         ["show", "{data}", "--out", "{tmp}/x.png", "--scene", "clear-train-000000"],
         "is a folder",
         files={"x.png/keep": ""},
-    ),  # fmt: skip
+    ),
     "show not a tar": Case(["show", "{file}"], "not a .tar shard"),
     "generate samples for opengl": Case(
         ["generate", "--out", "{tmp}/g", "--split", "clear", "--part", "val", "--scenes", "1", "--samples", "4"],
         "--samples: a Cycles setting",
-    ),  # fmt: skip
+    ),
     "show out in proc": Case(
         ["show", "{data}", "--out", "/proc/x.png", "--scene", "clear-train-000000"], "--out /proc/x.png: cannot"
-    ),  # fmt: skip
+    ),
     # train: configs and overrides
     "train config missing": Case(["train", "--config", "{tmp}/none.yaml", "--out", "{tmp}/run"], "no such config file"),
     "train config dir": Case(["train", "--config", "{tmp}", "--out", "{tmp}/run"], "is a folder, not a config file"),
@@ -410,17 +410,17 @@ CASES: dict[str, Case] = {
         ["train", "--config", "{tmp}/c.yaml", "--out", "{tmp}/run"],
         "c.yaml: not valid YAML",
         files={"c.yaml": "model: {encoder: cnn\n"},
-    ),  # fmt: skip
+    ),
     "train config bad json": Case(
         ["train", "--config", "{tmp}/c.json", "--out", "{tmp}/run"],
         "c.json: not valid JSON",
         files={"c.json": '{"model": }'},
-    ),  # fmt: skip
+    ),
     "train config unknown section": Case(
         ["train", "--config", "{tmp}/c.yaml", "--out", "{tmp}/run"],
         "unknown field(s) ['optimiser']",
         files={"c.yaml": "optimiser: {}\n"},
-    ),  # fmt: skip
+    ),
     "train override not yaml": Case(
         train_args("train.updates=[1"), "override 'train.updates=[1': the value is not valid YAML"
     ),
@@ -471,7 +471,7 @@ CASES: dict[str, Case] = {
     "train data mixed sizes": Case(
         train_args("train.train_data=[{data}/clear/train,{big}/clear/train]"),
         "images 48 x 48, the model expects 32 x 32 (model.resolution)",
-    ),  # fmt: skip
+    ),
     "train val on test": Case(
         train_args("train.val_data=[{data}/occluded/test]"), "is a test part; validate on the val"
     ),
@@ -485,10 +485,10 @@ CASES: dict[str, Case] = {
     "train resume overrides": Case(["train", "--resume", "{run}", "train.updates=9"], "--resume continues a run"),
     "train resume no checkpoint": Case(
         ["train", "--resume", "{tmp}/r"], "nothing to resume", files={"r/config.json": "{}"}
-    ),  # fmt: skip
+    ),
     "train resume bad config": Case(
         ["train", "--resume", "{tmp}/r"], "config.json: not valid JSON", files={"r/config.json": "{"}
-    ),  # fmt: skip
+    ),
     # evaluate
     "eval run missing": Case(["evaluate", "{tmp}/none", "--data", "{data}"], "none: no such run or model folder"),
     "eval data missing": Case(["evaluate", "{run}", "--data", "{tmp}/none"], "none: no such folder"),
@@ -515,39 +515,39 @@ CASES: dict[str, Case] = {
     ),
     "active episodes 0": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--episodes", "0"], "argument --episodes"
-    ),  # fmt: skip
+    ),
     "active root": Case(["evaluate-active", "{run}", "--data", "{data}", "--policies", "random"], "name one part"),
     "active train part": Case(["evaluate-active", "{run}", "--data", "{data}/clear/train"], "a train part"),
     "active greedy without q": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "greedy"],
         "no Q stream, so no greedy",
-    ),  # fmt: skip
+    ),
     "active plan without plan": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "open-loop"], "no plan.json"
-    ),  # fmt: skip
+    ),
     "active frames too many": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--frames", "1000"],
         "--frames: expected 1 to 100",
-    ),  # fmt: skip
+    ),
     "active bad plan": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "plan:+5,x"], "expected moves like"
-    ),  # fmt: skip
+    ),
     "active bad margin": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "greedy@x"], "greedy@MARGIN"
-    ),  # fmt: skip
+    ),
     "plan on test part": Case(["search-plan", "{run}", "--data", "{data}/occluded/test"], "is a test part"),
     "plan on root": Case(["search-plan", "{run}", "--data", "{data}"], "is a dataset root"),
     "active policy": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "lazy"], "unknown policy 'lazy'"
-    ),  # fmt: skip
+    ),
     "active static step": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--policies", "static+3"],
         "static step 3 is not one of the moves",
-    ),  # fmt: skip
+    ),
     "active device": Case(
         ["evaluate-active", "{run}", "--data", "{data}/occluded/test", "--device", "gpu"],
         "expected cpu, cuda or cuda:N",
-    ),  # fmt: skip
+    ),
     # bundle: names are plain identifiers, so no name reaches outside models/bundled/NAME
     "bundle empty name": Case(["bundle", "{run}", "--name", ""], "activescene bundle: error: bundle name ''"),
     "bundle name ..": Case(["bundle", "{run}", "--name", ".."], "bundle name '..': expected a plain identifier"),
@@ -558,12 +558,12 @@ CASES: dict[str, Case] = {
     # train: which parts it reads
     "train data test part": Case(
         train_args("train.train_data=[{data}/occluded/test]"), "train.train_data: {data}/occluded/test is a test part"
-    ),  # fmt: skip
+    ),
     "train data val part": Case(train_args("train.train_data=[{data}/clear/val]"), "is a val part; expected train"),
     "train data root": Case(train_args("train.train_data=[{data}]"), "train.train_data: {data} is a dataset root"),
     "train data unfinished": Case(
         train_args("train.train_data=[{partial_train}]"), "train.train_data: {partial_train} is incomplete (2 of 4"
-    ),  # fmt: skip
+    ),
     "train data not a part": Case(train_args("train.train_data=[{tmp}]"), "is not a dataset part"),
     "train val root": Case(train_args("train.val_data=[{data}]"), "train.val_data: {data} is a dataset root"),
     "train val unfinished": Case(train_args("train.val_data=[{partial}]"), "train.val_data: {partial} is incomplete"),
@@ -583,51 +583,51 @@ CASES: dict[str, Case] = {
     "few-shot no scored part": Case(
         ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--split", "clear"],
         "few-shot scored scenes: {data}/clear/test: no such file or folder",
-    ),  # fmt: skip
+    ),
     "few-shot data is a part": Case(
         ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}/occluded/test"],
         "few-shot train scenes: {data}/occluded/test/occluded/train: no such file or folder",
-    ),  # fmt: skip
+    ),
     # outputs checked before the work
     "eval out is a file": Case(["evaluate", "{run}", "--data", "{data}", "--out", "{file}"], "is a file"),
     "show out is a dir": Case(["show", "{data}", "--out", "{tmp}"], "is a folder; name a .png file"),
     # unreadable records
     "eval manifest not utf8": Case(
         ["evaluate", "{run}", "--data", "{tmp}/d"], "unreadable manifest", files={"d/manifest.json": "\udcff"}
-    ),  # fmt: skip
+    ),
     "eval manifest a folder": Case(
         ["evaluate", "{run}", "--data", "{tmp}/d"], "unreadable manifest", files={"d/manifest.json/keep": ""}
-    ),  # fmt: skip
+    ),
     "show rerun not rrd": Case(["show", "{data}", "--rerun", "{tmp}/x.png"], "--rerun {tmp}/x.png: name a .rrd file"),
     "demo rerun a folder": Case(["demo", "--out", "{tmp}/d", "--rerun", "{tmp}"], "is a folder; name a .rrd file"),
     "calibrate write a bundle": Case(
         ["calibrate", "cpu-small", "--data", "{data}/occluded/val", "--write"], "a model bundled with the package"
-    ),  # fmt: skip
+    ),
     "calibrate test part": Case(["calibrate", "{run}", "--data", "{data}/occluded/test"], "is a test part"),
     "calibrate part twice": Case(
         ["calibrate", "{run}", "--data", "{data}/occluded/val", "{data}/occluded/val"], "a part named twice"
-    ),  # fmt: skip
+    ),
     "few-shot empty module": Case(["few-shot", ":x", "--model", "{run}", "--data", "{data}"], "expected MODULE:NAME"),
     "few-shot relative module": Case(["few-shot", ".:x", "--model", "{run}", "--data", "{data}"], "MODULE:NAME"),
     "few-shot no module": Case(
         ["few-shot", "no_such_module_zz:x", "--model", "{run}", "--data", "{data}"], "cannot import 'no_such_module_zz'"
-    ),  # fmt: skip
+    ),
     "few-shot save not empty": Case(
         ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--save", "{tmp}/h"],
         "not empty",
         files={"h/notes.txt": "mine"},
-    ),  # fmt: skip
+    ),
     "plan out someone's file": Case(
         ["search-plan", "{run}", "--data", "{data}/occluded/val", "--out", "{tmp}/mine.json"],
         "exists and is not a plan",
         files={"mine.json": '{"my": "data"}'},
-    ),  # fmt: skip
+    ),
     "plan out not json": Case(
         ["search-plan", "{run}", "--data", "{data}/occluded/val", "--out", "{tmp}/p.txt"], "name a .json file"
-    ),  # fmt: skip
+    ),
     "unrecognized argument": Case(
         ["evaluate", "{run}", "--data", "{data}", "--bogus"], "activescene evaluate: error: unrecognized arguments"
-    ),  # fmt: skip
+    ),
     # demo
     "demo out is a file": Case(["demo", "--out", "{file}"], "is a file"),
     "demo seed -1": Case(["demo", "--out", "{tmp}/d", "--seed", "-1"], "argument --seed: must not be negative"),
@@ -638,27 +638,25 @@ CASES: dict[str, Case] = {
     "eval other fov": Case(
         ["evaluate", "{run}", "--data", "{wide}"],
         "the data do not fit the model's input: fov_deg 60, the model was built for 90 (model.fov_deg)",
-    ),  # fmt: skip
+    ),
     "active other fov": Case(
         ["evaluate-active", "{run}", "--data", "{wide}", "--policies", "static+1"],
         "fov_deg 60, the model was built for 90",
-    ),  # fmt: skip
+    ),
     "train other fov": Case(train_args("train.val_data=[{wide}]"), "fov_deg 60, the model was built for 90"),
-    "eval free rig": Case(
-        ["evaluate", "{run}", "--data", "{free}"], "a free rig, the model was built for the ring"
-    ),  # fmt: skip
+    "eval free rig": Case(["evaluate", "{run}", "--data", "{free}"], "a free rig, the model was built for the ring"),
     "generate bad rig": Case(
         ["generate", "--out", "{tmp}/d", "--split", "clear", "--part", "val", "--scenes", "1", "--rig", "orbit"],
         "argument --rig: invalid choice: 'orbit'",
-    ),  # fmt: skip
+    ),
     # sensor noise
     "eval sensor unknown": Case(
         ["evaluate", "{run}", "--data", "{data}", "--sensor-noise", "loud"],
         "--sensor-noise 'loud': expected none, kinect",
-    ),  # fmt: skip
+    ),
     "eval sensor level": Case(
         ["evaluate", "{run}", "--data", "{data}", "--sensor-noise", "kinect@x"], "after @ a level or a range"
-    ),  # fmt: skip
+    ),
     "train sensor unknown": Case(train_args("train.sensor_noise=loud"), "train.sensor_noise 'loud'"),
     # no command
     "no command": Case([], "the following arguments are required: command"),
@@ -680,18 +678,47 @@ def prepared(tmp_path_factory, tiny_data):
     )
     generate(root / "ptrain", "clear", "train", 4, tiny_dataset_config(scenes_per_shard=2), shards="0", progress=False)
     wide = tiny_dataset_config(resolution=32, views=6, scenes_per_shard=4)
-    wide = dataclasses.replace(wide, scene=dataclasses.replace(wide.scene, camera=dataclasses.replace(
-        wide.scene.camera, fov_deg=60.0)))  # fmt: skip
+    wide = dataclasses.replace(
+        wide, scene=dataclasses.replace(wide.scene, camera=dataclasses.replace(wide.scene.camera, fov_deg=60.0))
+    )
     generate(root / "wide", "occluded", "val", 4, wide, base_seed=1, progress=False)
-    assert main(["generate", "--out", str(root / "free"), "--split", "occluded", "--part", "val", "--scenes", "2",
-                 "--resolution", "32", "--views", "6", "--rig", "free", "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "generate",
+                "--out",
+                str(root / "free"),
+                "--split",
+                "occluded",
+                "--part",
+                "val",
+                "--scenes",
+                "2",
+                "--resolution",
+                "32",
+                "--views",
+                "6",
+                "--rig",
+                "free",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     run = root / "run"
     train(tiny_run_config(data, updates=2, train_data=[str(data / "clear" / "train")]), run, progress=False)
     (root / "afile.txt").write_text("not a folder\n")
-    return {"data": data, "big": root / "big", "partial": root / "partial" / "occluded" / "test", "run": run,
-            "partial_train": root / "ptrain" / "clear" / "train", "wide": root / "wide" / "occluded" / "val",
-            "free": root / "free" / "occluded" / "val",
-            "file": root / "afile.txt", "config": tiny_run_config(data)}  # fmt: skip
+    return {
+        "data": data,
+        "big": root / "big",
+        "partial": root / "partial" / "occluded" / "test",
+        "run": run,
+        "partial_train": root / "ptrain" / "clear" / "train",
+        "wide": root / "wide" / "occluded" / "val",
+        "free": root / "free" / "occluded" / "val",
+        "file": root / "afile.txt",
+        "config": tiny_run_config(data),
+    }
 
 
 def _fill(text: str, places: dict[str, Path]) -> str:
@@ -819,8 +846,19 @@ def test_disk_full_in_evaluate_leaves_no_half_written_table(tiny_data, tmp_path,
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(shards.os, "fsync", full)
-    argv = ["evaluate", str(run), "--data", str(tiny_data), "--max-scenes", "2", "--bootstrap", "10", "--quiet",
-            "--out", str(out)]  # fmt: skip
+    argv = [
+        "evaluate",
+        str(run),
+        "--data",
+        str(tiny_data),
+        "--max-scenes",
+        "2",
+        "--bootstrap",
+        "10",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 2
     lines = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
     assert len(lines) == 1 and lines[0].startswith("activescene evaluate: error: disk full writing"), lines
@@ -835,8 +873,19 @@ def test_disk_full_in_evaluate_leaves_no_half_written_table(tiny_data, tmp_path,
 def test_evaluate_a_handful_of_scenes(prepared, tmp_path, scenes, capsys):
     """A few scenes (some streams ask nothing of one scene): intervals are NaN where no resample has a
     question, and the tables are written, not an IndexError from the bootstrap."""
-    argv = ["evaluate", str(prepared["run"]), "--data", str(prepared["data"]), "--max-scenes", str(scenes),
-            "--bootstrap", "50", "--quiet", "--out", str(tmp_path / "eval")]  # fmt: skip
+    argv = [
+        "evaluate",
+        str(prepared["run"]),
+        "--data",
+        str(prepared["data"]),
+        "--max-scenes",
+        str(scenes),
+        "--bootstrap",
+        "50",
+        "--quiet",
+        "--out",
+        str(tmp_path / "eval"),
+    ]
     assert main(argv) == 0, capsys.readouterr().err
     metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text(encoding="utf-8"))
     assert {r["splits"]["occluded"]["enumerate"]["scenes"] for r in metrics["runs"]} == {scenes}
@@ -1046,8 +1095,20 @@ def test_a_report_file_that_is_a_folder_is_refused_before_anything_is_written(pr
 
     out = tmp_path / "ea"
     (out / "active.png" / "keep").mkdir(parents=True)
-    argv = ["evaluate-active", str(prepared["run"]), "--data", str(prepared["data"] / "occluded" / "val"),
-            "--episodes", "2", "--frames", "2", "--policies", "random", "--out", str(out)]  # fmt: skip
+    argv = [
+        "evaluate-active",
+        str(prepared["run"]),
+        "--data",
+        str(prepared["data"] / "occluded" / "val"),
+        "--episodes",
+        "2",
+        "--frames",
+        "2",
+        "--policies",
+        "random",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "active.png: is a folder where a file is written" in lines[0], lines
@@ -1113,8 +1174,16 @@ def test_a_manifest_edited_to_fit_the_model_does_not_let_its_scenes_through(prep
     generate(tmp_path / "wide", "occluded", "test", 2, config, progress=False)
     manifest_path = tmp_path / "wide" / "occluded" / "test" / "manifest.json"
     manifest = json.loads(manifest_path.read_text())
-    argv = ["evaluate", str(prepared["run"]), "--data", str(tmp_path / "wide"), "--max-scenes", "2",
-            "--out", str(tmp_path / "out")]  # fmt: skip
+    argv = [
+        "evaluate",
+        str(prepared["run"]),
+        "--data",
+        str(tmp_path / "wide"),
+        "--max-scenes",
+        "2",
+        "--out",
+        str(tmp_path / "out"),
+    ]
     assert main(argv) == 2 and "fov_deg 60" in capsys.readouterr().err
     manifest["config"]["scene"]["camera"]["fov_deg"] = 90.0
     manifest_path.write_text(json.dumps(manifest))
@@ -1128,8 +1197,18 @@ def test_an_output_at_a_loop_of_links_is_one_line(prepared, tmp_path, capsys):
     """--out at a link to nothing or a loop of links names it, for evaluate as for show and train."""
     (tmp_path / "loop1").symlink_to(tmp_path / "loop2")
     (tmp_path / "loop2").symlink_to(tmp_path / "loop1")
-    argv = ["evaluate", str(prepared["run"]), "--data", str(prepared["data"]), "--max-scenes", "2",
-            "--bootstrap", "10", "--out", str(tmp_path / "loop1")]  # fmt: skip
+    argv = [
+        "evaluate",
+        str(prepared["run"]),
+        "--data",
+        str(prepared["data"]),
+        "--max-scenes",
+        "2",
+        "--bootstrap",
+        "10",
+        "--out",
+        str(tmp_path / "loop1"),
+    ]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "a link to nothing (or a loop of links)" in err[0], err

@@ -33,8 +33,22 @@ def test_missing_bpy_fails_with_the_install_command(monkeypatch, tmp_path, capsy
     monkeypatch.setitem(sys.modules, "bpy", None)  # import bpy now raises ImportError
     with pytest.raises(ConfigError, match=r"pip install 'activescene\[blender\]'"):
         make_renderer(RenderConfig(backend="blender"))
-    code = main(["generate", "--out", str(tmp_path), "--split", "clear", "--part", "test", "--scenes", "1",
-                 "--renderer", "blender", "--quiet"])  # fmt: skip
+    code = main(
+        [
+            "generate",
+            "--out",
+            str(tmp_path),
+            "--split",
+            "clear",
+            "--part",
+            "test",
+            "--scenes",
+            "1",
+            "--renderer",
+            "blender",
+            "--quiet",
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "activescene[blender]" in err
     assert not any(tmp_path.rglob("*.tar")), "nothing may be written before the renderer is known to work"

@@ -23,8 +23,23 @@ def run(*args: str) -> subprocess.CompletedProcess:
 
 def tiny_generate(out: Path, split: str = "clear", part: str = "train", scenes: int = 2, *extra: str) -> list[str]:
     """Arguments of a tiny ``generate`` (32 x 32, 4 views, no progress bar)."""
-    return ["generate", "--out", str(out), "--split", split, "--part", part, "--scenes", str(scenes),
-            "--resolution", "32", "--views", "4", "--quiet", *extra]  # fmt: skip
+    return [
+        "generate",
+        "--out",
+        str(out),
+        "--split",
+        split,
+        "--part",
+        part,
+        "--scenes",
+        str(scenes),
+        "--resolution",
+        "32",
+        "--views",
+        "4",
+        "--quiet",
+        *extra,
+    ]
 
 
 def test_module_help_lists_the_commands():
@@ -56,8 +71,24 @@ def test_generate_show_verify(tmp_path: Path):
 
 def test_generate_suite_makes_all_six_parts(tmp_path: Path):
     out = tmp_path / "suite"
-    code = main(["generate-suite", "--out", str(out), "--train", "2", "--val", "1", "--test", "1", "--resolution",
-                 "32", "--views", "4", "--quiet"])  # fmt: skip
+    code = main(
+        [
+            "generate-suite",
+            "--out",
+            str(out),
+            "--train",
+            "2",
+            "--val",
+            "1",
+            "--test",
+            "1",
+            "--resolution",
+            "32",
+            "--views",
+            "4",
+            "--quiet",
+        ]
+    )
     assert code == 0
     for split in ("clear", "occluded"):
         for part, n in (("train", 2), ("val", 1), ("test", 1)):
@@ -158,12 +189,39 @@ def test_every_verb_runs_end_to_end(tmp_path: Path, capsys):
     from conftest import tiny_run_config
 
     data, run = tmp_path / "data", tmp_path / "run"
-    assert main(["generate-suite", "--out", str(data), "--train", "4", "--val", "4", "--test", "4",
-                 "--resolution", "32", "--views", "6", "--scenes-per-shard", "2", "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "generate-suite",
+                "--out",
+                str(data),
+                "--train",
+                "4",
+                "--val",
+                "4",
+                "--test",
+                "4",
+                "--resolution",
+                "32",
+                "--views",
+                "6",
+                "--scenes-per-shard",
+                "2",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert main(["verify", str(data)]) == 0
     assert main(["show", str(data / "occluded" / "val"), "--out", str(tmp_path / "scene.png")]) == 0
-    config = tiny_run_config(data, updates=2, train_data=[str(data / "clear" / "train")],
-                             val_data=[str(data / "occluded" / "val")], val_every=2, val_scenes=4)  # fmt: skip
+    config = tiny_run_config(
+        data,
+        updates=2,
+        train_data=[str(data / "clear" / "train")],
+        val_data=[str(data / "occluded" / "val")],
+        val_every=2,
+        val_scenes=4,
+    )
     (tmp_path / "run.yaml").write_text(yaml.safe_dump(dump_run_config(config)))
     assert main(["train", "--config", str(tmp_path / "run.yaml"), "--print-config"]) == 0
     assert "train.updates: 2" in capsys.readouterr().out
@@ -171,16 +229,74 @@ def test_every_verb_runs_end_to_end(tmp_path: Path, capsys):
     assert main(["evaluate", str(run), "--data", str(data), "--quiet", "--bootstrap", "50"]) == 0
     assert (run / "eval" / "tables.md").exists()
     assert main(["calibrate", str(run), "--data", str(data / "occluded" / "val"), "--quiet"]) == 0
-    assert main(["search-plan", str(run), "--data", str(data / "occluded" / "val"), "--episodes", "4", "--frames",
-                 "3", "--beam", "2", "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "search-plan",
+                str(run),
+                "--data",
+                str(data / "occluded" / "val"),
+                "--episodes",
+                "4",
+                "--frames",
+                "3",
+                "--beam",
+                "2",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert (run / "plan.json").exists()
-    assert main(["evaluate-active", str(run), "--data", str(data / "occluded" / "test"), "--episodes", "4",
-                 "--frames", "3", "--policies", "random", "static+1", "open-loop", "--bootstrap", "20",
-                 "--out", str(tmp_path / "active"), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "evaluate-active",
+                str(run),
+                "--data",
+                str(data / "occluded" / "test"),
+                "--episodes",
+                "4",
+                "--frames",
+                "3",
+                "--policies",
+                "random",
+                "static+1",
+                "open-loop",
+                "--bootstrap",
+                "20",
+                "--out",
+                str(tmp_path / "active"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "active" / "active.md").exists()
-    assert main(["few-shot", "contains-red", "--model", str(run), "--data", str(data), "--train-scenes", "4",
-                 "--test-scenes", "4", "--head", "program", "--test-part", "val", "--save", str(tmp_path / "head"),
-                 "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "few-shot",
+                "contains-red",
+                "--model",
+                str(run),
+                "--data",
+                str(data),
+                "--train-scenes",
+                "4",
+                "--test-scenes",
+                "4",
+                "--head",
+                "program",
+                "--test-part",
+                "val",
+                "--save",
+                str(tmp_path / "head"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "head" / "head.json").exists()
     assert main(["demo", "--model", str(run), "--out", str(tmp_path / "demo"), "--seed", "3"]) == 0
     assert (tmp_path / "demo" / "demo.png").exists()

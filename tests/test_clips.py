@@ -187,9 +187,11 @@ def test_input_spec_names_every_difference_in_one_line(tiny_data, tmp_path):
         ClipDataset(part, spec=wrong)
     message = str(refused.value)
     assert "\n" not in message and message.startswith(f"{part}: the data do not fit the model's input")
-    for phrase in ("images 32 x 32, the model expects 64 x 64 (model.resolution)",
-                   "fov_deg 90, the model was built for 60 (model.fov_deg)",
-                   "radius 1.2, the model was built for 1 (model.scene_map.ring_radius)"):  # fmt: skip
+    for phrase in (
+        "images 32 x 32, the model expects 64 x 64 (model.resolution)",
+        "fov_deg 90, the model was built for 60 (model.fov_deg)",
+        "radius 1.2, the model was built for 1 (model.scene_map.ring_radius)",
+    ):
         assert phrase in message
     assert "mount_height" not in message  # only what differs
     # A part is checked against its manifest (what the generator was told), not scene by scene.

@@ -143,14 +143,37 @@ def test_resume_after_a_partial_run_matches_a_clean_run(tmp_path):
 def test_resume_after_an_interrupted_process(tmp_path, sig):
     root = tmp_path / "interrupted"
     folder = part_dir(root, "clear", "train")
-    args = [sys.executable, "-m", "activescene", "generate", "--out", str(root), "--split", "clear", "--part", "train",
-            "--scenes", "40", "--resolution", "32", "--views", "4", "--scenes-per-shard", "2", "--seed", "3",
-            "--renderer", "raycast", "--quiet"]  # fmt: skip
+    args = [
+        sys.executable,
+        "-m",
+        "activescene",
+        "generate",
+        "--out",
+        str(root),
+        "--split",
+        "clear",
+        "--part",
+        "train",
+        "--scenes",
+        "40",
+        "--resolution",
+        "32",
+        "--views",
+        "4",
+        "--scenes-per-shard",
+        "2",
+        "--seed",
+        "3",
+        "--renderer",
+        "raycast",
+        "--quiet",
+    ]
     # 40 scenes: enough work after the second shard that the signal lands mid-run. Under load the run has still
     # been seen to end cleanly first (exit 0, every shard written); then the interruption is tried again afresh.
     for _attempt in range(3):
-        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)  # fmt: skip
+        proc = subprocess.Popen(
+            args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
+        )
         deadline = time.time() + 60
         while not (folder / "clear-train-000001.json").exists() and time.time() < deadline and proc.poll() is None:
             time.sleep(0.02)
@@ -162,7 +185,8 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
     if sig == signal.SIGINT:
         shards = len(list(folder.glob("*.tar")))
         assert proc.returncode == 130 and "interrupted; rerun the same command to resume" in stderr, (
-            f"exit {proc.returncode} with {shards} shards written; stderr: {stderr[-400:]!r}")  # fmt: skip
+            f"exit {proc.returncode} with {shards} shards written; stderr: {stderr[-400:]!r}"
+        )
     done = sorted(p.name for p in folder.glob("*.tar"))
     assert 2 <= len(done) < 20, f"expected a partial run, found {done}"
     # Whatever a reader finds now is whole.
@@ -280,5 +304,7 @@ def test_a_dataset_with_the_old_shard_names_reads_and_verifies(tmp_path):
     # strangers (never removed; verify reports them until they are moved away)
     again = generate(tmp_path, "occluded", "train", 4, CONFIG, base_seed=3, progress=False)
     assert again["_generated"] == 4 and [s["file"] for s in again["shards"]] == [
-        "occluded-train-000000.tar", "occluded-train-000001.tar"]  # fmt: skip
+        "occluded-train-000000.tar",
+        "occluded-train-000001.tar",
+    ]
     assert [Path(p).name for p in again["_strangers"]] == ["shard-000000.tar", "shard-000001.tar"]

@@ -45,9 +45,14 @@ def _error(call, *args, **kwargs) -> str:
 
 @pytest.mark.parametrize(
     ("name", "expected"),
-    [("cpu", torch.device("cpu")), ("cpu:0", torch.device("cpu")), (torch.device("cpu"), torch.device("cpu")),
-     (torch.device("cpu:0"), torch.device("cpu")), ("auto", torch.device("cpu"))],
-)  # fmt: skip
+    [
+        ("cpu", torch.device("cpu")),
+        ("cpu:0", torch.device("cpu")),
+        (torch.device("cpu"), torch.device("cpu")),
+        (torch.device("cpu:0"), torch.device("cpu")),
+        ("auto", torch.device("cpu")),
+    ],
+)
 def test_cpu_names_resolve_to_the_cpu(cpu_only, name, expected):
     dev = resolve_device(name)
     assert isinstance(dev, torch.device) and dev == expected
@@ -78,8 +83,25 @@ def test_cuda_names_and_indices(two_gpus):
     assert "cuda:3" in _error(resolve_device, torch.device("cuda", 3))
 
 
-@pytest.mark.parametrize("name", ["tpu", "gpu", "cuda:x", "cuda:", "cuda:-1", "CUDA", "", " cpu", "cpu:1", "mps:1",
-                                  "cuda:0:1", 0, None, torch.device("meta")])  # fmt: skip
+@pytest.mark.parametrize(
+    "name",
+    [
+        "tpu",
+        "gpu",
+        "cuda:x",
+        "cuda:",
+        "cuda:-1",
+        "CUDA",
+        "",
+        " cpu",
+        "cpu:1",
+        "mps:1",
+        "cuda:0:1",
+        0,
+        None,
+        torch.device("meta"),
+    ],
+)
 def test_malformed_names_are_refused_naming_the_value(name):
     message = _error(resolve_device, name)
     shown = repr(str(name)) if isinstance(name, torch.device) else repr(name)
@@ -157,11 +179,13 @@ def test_train_device(cpu_only, tmp_path):
 @pytest.mark.parametrize("verb", DEVICE_VERBS)
 @pytest.mark.parametrize(
     ("device", "expected"),
-    [("mps", "device 'mps': no MPS device on this machine"),
-     ("cuda", "device 'cuda': no CUDA device on this machine"),
-     ("tpu", "device 'tpu': expected cpu, cuda or cuda:N"),
-     ("cuda:x", "device 'cuda:x': expected cpu, cuda or cuda:N")],
-)  # fmt: skip
+    [
+        ("mps", "device 'mps': no MPS device on this machine"),
+        ("cuda", "device 'cuda': no CUDA device on this machine"),
+        ("tpu", "device 'tpu': expected cpu, cuda or cuda:N"),
+        ("cuda:x", "device 'cuda:x': expected cpu, cuda or cuda:N"),
+    ],
+)
 def test_every_device_option_gives_the_same_line(cpu_only, verb, device, expected, tmp_path, capsys):
     code = main([verb, "cpu-small", "--data", str(tmp_path), "--device", device])
     err = capsys.readouterr().err

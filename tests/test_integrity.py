@@ -52,8 +52,10 @@ def flip_and_check(folder, tmp_path, positions) -> list[str]:
         shard.write_bytes(bytes(data))
         if verify(copy).ok:
             missed.append(f"verify missed byte {at}")
-        for name, read in (("read_scenes", lambda c=copy: list(read_scenes(c))),
-                           ("index", lambda c=copy: [SceneIndex(c).read(i) for i in range(2)])):  # fmt: skip
+        for name, read in (
+            ("read_scenes", lambda c=copy: list(read_scenes(c))),
+            ("index", lambda c=copy: [SceneIndex(c).read(i) for i in range(2)]),
+        ):
             try:
                 read()
                 missed.append(f"{name} missed byte {at}")
@@ -189,17 +191,54 @@ def test_a_lock_file_that_is_a_symlink_is_refused_and_its_target_kept(tmp_path):
 
                 with manifest_lock(part):
                     pass
-        assert main(["generate", "--out", str(tmp_path / name), "--split", "clear", "--part", "val", "--scenes",
-                     "1", "--resolution", "16", "--views", "2", "--quiet"]) == 2  # fmt: skip
+        assert (
+            main(
+                [
+                    "generate",
+                    "--out",
+                    str(tmp_path / name),
+                    "--split",
+                    "clear",
+                    "--part",
+                    "val",
+                    "--scenes",
+                    "1",
+                    "--resolution",
+                    "16",
+                    "--views",
+                    "2",
+                    "--quiet",
+                ]
+            )
+            == 2
+        )
         assert precious.read_text() == "keep me\n"
 
 
 @pytest.mark.slow  # two generate processes racing for one part: about 10 s
 def test_two_generate_commands_into_one_part_one_is_refused(tmp_path):
     """The defect of the report: a second generate with other arguments started beside the first."""
-    base = [sys.executable, "-m", "activescene", "generate", "--out", str(tmp_path), "--split", "occluded",
-            "--part", "train", "--scenes", "96", "--scenes-per-shard", "2", "--views", "4", "--quiet",
-            "--renderer", "raycast"]  # fmt: skip
+    base = [
+        sys.executable,
+        "-m",
+        "activescene",
+        "generate",
+        "--out",
+        str(tmp_path),
+        "--split",
+        "occluded",
+        "--part",
+        "train",
+        "--scenes",
+        "96",
+        "--scenes-per-shard",
+        "2",
+        "--views",
+        "4",
+        "--quiet",
+        "--renderer",
+        "raycast",
+    ]
     # 96 scenes: several seconds of work, so the second command starts (a Python start-up, 2 to 3 s) while the
     # first runs
     first = subprocess.Popen([*base, "--resolution", "32"], stderr=subprocess.PIPE, text=True)
@@ -231,8 +270,10 @@ def trained(tiny_data, tmp_path):
     return run
 
 
-@pytest.mark.parametrize("damage", ["flip weights", "flip header", "truncate", "empty", "no state", "no config",
-                                    "flip state", "unsafe state"])  # fmt: skip
+@pytest.mark.parametrize(
+    "damage",
+    ["flip weights", "flip header", "truncate", "empty", "no state", "no config", "flip state", "unsafe state"],
+)
 def test_every_corrupt_checkpoint_is_refused(trained, damage, capsys):
     ckpt = trained / "checkpoint"
     weights = ckpt / "model.safetensors"
@@ -349,9 +390,27 @@ def test_a_killed_process_group_of_workers_leaks_nothing_and_resumes(tmp_path):
     semaphores are left in /dev/shm, no temporaries survive the rerun, and the rerun's shards are whole."""
     shm = Path("/dev/shm")
     before = set(shm.glob("sem.*")) if shm.is_dir() else set()
-    args = [sys.executable, "-m", "activescene", "generate", "--out", str(tmp_path), "--split", "clear",
-            "--part", "train", "--scenes", "24", "--scenes-per-shard", "2", "--resolution", "48", "--workers", "2",
-            "--quiet"]  # fmt: skip
+    args = [
+        sys.executable,
+        "-m",
+        "activescene",
+        "generate",
+        "--out",
+        str(tmp_path),
+        "--split",
+        "clear",
+        "--part",
+        "train",
+        "--scenes",
+        "24",
+        "--scenes-per-shard",
+        "2",
+        "--resolution",
+        "48",
+        "--workers",
+        "2",
+        "--quiet",
+    ]
     proc = subprocess.Popen(args, start_new_session=True, stderr=subprocess.DEVNULL)
     folder = tmp_path / "clear" / "train"
     deadline = time.time() + 60
@@ -370,9 +429,30 @@ def test_a_killed_process_group_of_workers_leaks_nothing_and_resumes(tmp_path):
 
 
 def _gen_args(out, *extra):
-    return [sys.executable, "-m", "activescene", "generate", "--out", str(out), "--split", "clear", "--part", "test",
-            "--scenes", "8", "--scenes-per-shard", "2", "--views", "4", "--resolution", "32", "--quiet",
-            "--renderer", "raycast", *extra]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "activescene",
+        "generate",
+        "--out",
+        str(out),
+        "--split",
+        "clear",
+        "--part",
+        "test",
+        "--scenes",
+        "8",
+        "--scenes-per-shard",
+        "2",
+        "--views",
+        "4",
+        "--resolution",
+        "32",
+        "--quiet",
+        "--renderer",
+        "raycast",
+        *extra,
+    ]
 
 
 def test_fan_out_jobs_started_together_with_other_seeds_one_is_refused(tmp_path):
@@ -395,8 +475,15 @@ def test_fan_out_jobs_started_together_with_other_seeds_one_is_refused(tmp_path)
 
 
 def test_fan_out_jobs_with_one_seed_share_the_part(tmp_path):
-    jobs = [subprocess.Popen(_gen_args(tmp_path, "--shards", f"{i}/2", "--seed", "3"), stderr=subprocess.PIPE,
-                             stdout=subprocess.DEVNULL, text=True) for i in range(2)]  # fmt: skip
+    jobs = [
+        subprocess.Popen(
+            _gen_args(tmp_path, "--shards", f"{i}/2", "--seed", "3"),
+            stderr=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            text=True,
+        )
+        for i in range(2)
+    ]
     assert [job.wait(120) for job in jobs] == [0, 0], [job.stderr.read() for job in jobs]
     assert verify(tmp_path).ok
     assert json.loads((tmp_path / "clear" / "test" / "manifest.json").read_text())["complete"]
@@ -406,8 +493,16 @@ def _mixed_part(tmp_path, base_seed=2, config=None, keep_identity=True):
     """A part whose shard 1 another job made (``base_seed``, ``config``), listed in the manifest of shard 0's
     job: the folder two fan-out jobs with other arguments left before they were refused."""
     config = config or tiny_dataset_config(scenes_per_shard=2)
-    generate(tmp_path / "a", "clear", "test", 4, tiny_dataset_config(scenes_per_shard=2), base_seed=1, shards="0",
-             progress=False)  # fmt: skip
+    generate(
+        tmp_path / "a",
+        "clear",
+        "test",
+        4,
+        tiny_dataset_config(scenes_per_shard=2),
+        base_seed=1,
+        shards="0",
+        progress=False,
+    )
     generate(tmp_path / "b", "clear", "test", 4, config, base_seed=base_seed, shards="1", progress=False)
     mine, other = part_dir(tmp_path / "a", "clear", "test"), part_dir(tmp_path / "b", "clear", "test")
     for path in other.glob("clear-test-000001.*"):
@@ -434,10 +529,19 @@ def test_verify_finds_the_scenes_of_another_seed(tmp_path, keep_identity):
     if keep_identity:  # the reader, and a rerun of the first job, check what the sidecar says made the shard
         with pytest.raises(DatasetError, match="clear-test-000001.tar: made with base_seed 2"):
             list(read_scenes(folder))
-        with pytest.raises(DatasetError, match="clear-test-000001.json: written by a generate job with a different "
-                                               "'base_seed' [(]2 instead of 1[)]"):  # fmt: skip
-            generate(folder.parent.parent, "clear", "test", 4, tiny_dataset_config(scenes_per_shard=2), base_seed=1,
-                     progress=False)  # fmt: skip
+        with pytest.raises(
+            DatasetError,
+            match="clear-test-000001.json: written by a generate job with a different 'base_seed' [(]2 instead of 1[)]",
+        ):
+            generate(
+                folder.parent.parent,
+                "clear",
+                "test",
+                4,
+                tiny_dataset_config(scenes_per_shard=2),
+                base_seed=1,
+                progress=False,
+            )
 
 
 def test_verify_finds_the_scenes_of_another_config(tmp_path):
@@ -445,13 +549,26 @@ def test_verify_finds_the_scenes_of_another_config(tmp_path):
     other = dataclasses.replace(other, scene=dataclasses.replace(other.scene, max_objects=5))
     folder = _mixed_part(tmp_path, base_seed=1, config=other, keep_identity=False)
     problems = verify(folder).problems
-    assert any("scene clear-test-000002: made with config.scene.max_objects = 5, the manifest says 10" in p
-               for p in problems), problems  # fmt: skip
+    assert any(
+        "scene clear-test-000002: made with config.scene.max_objects = 5, the manifest says 10" in p for p in problems
+    ), problems
     assert not any("seed" in p for p in problems), problems
 
 
-@pytest.mark.parametrize("edit", ["remove entry", "remove entry, uncounted", "num_scenes", "num_shards",
-                                  "no sha256", "count", "scenes_per_shard", "outside", "absolute"])  # fmt: skip
+@pytest.mark.parametrize(
+    "edit",
+    [
+        "remove entry",
+        "remove entry, uncounted",
+        "num_scenes",
+        "num_shards",
+        "no sha256",
+        "count",
+        "scenes_per_shard",
+        "outside",
+        "absolute",
+    ],
+)
 def test_a_manifest_that_disagrees_with_its_counts_is_refused(shard_folder, tmp_path, edit, capsys):
     copy = tmp_path / "part"
     shutil.copytree(shard_folder.parent.parent, copy)
@@ -503,8 +620,9 @@ def test_a_manifest_that_disagrees_with_its_counts_is_refused(shard_folder, tmp_
 def test_an_unfinished_part_reads_what_it_lists(tmp_path):
     """A part ``generate`` has not finished lists fewer shards, and says so: it is read (training may take it;
     evaluation refuses it), and verify reports it incomplete."""
-    generate(tmp_path, "clear", "test", 4, tiny_dataset_config(scenes_per_shard=2), base_seed=1, shards="1",
-             progress=False)  # fmt: skip
+    generate(
+        tmp_path, "clear", "test", 4, tiny_dataset_config(scenes_per_shard=2), base_seed=1, shards="1", progress=False
+    )
     assert [r.key for r in read_scenes(tmp_path)] == ["clear-test-000002", "clear-test-000003"]
     assert [p for p in verify(tmp_path).problems if "incomplete, 1 of 2 shards" not in p] == []
 
@@ -559,8 +677,24 @@ def test_a_generate_rerun_mends_or_names_what_verify_reports(tmp_path, damage, c
     verify then passes; a shard that is no shard of the part is never removed, and the rerun says so and exits 1."""
     from activescene.cli import main
 
-    argv = ["generate", "--out", str(tmp_path), "--split", "clear", "--part", "test", "--scenes", "4",
-            "--scenes-per-shard", "2", "--resolution", "16", "--views", "2", "--quiet"]  # fmt: skip
+    argv = [
+        "generate",
+        "--out",
+        str(tmp_path),
+        "--split",
+        "clear",
+        "--part",
+        "test",
+        "--scenes",
+        "4",
+        "--scenes-per-shard",
+        "2",
+        "--resolution",
+        "16",
+        "--views",
+        "2",
+        "--quiet",
+    ]
     assert main(argv) == 0
     folder = tmp_path / "clear" / "test"
     a, b = folder / "clear-test-000000.tar", folder / "clear-test-000001.tar"
@@ -585,8 +719,9 @@ def test_a_generate_rerun_mends_or_names_what_verify_reports(tmp_path, damage, c
     assert verify(tmp_path).ok, verify(tmp_path).problems
 
 
-def test_a_full_disk_while_checkpointing_is_one_error_and_the_last_checkpoint_stays(tiny_data, tmp_path, monkeypatch,
-                                                                                    capsys):  # fmt: skip
+def test_a_full_disk_while_checkpointing_is_one_error_and_the_last_checkpoint_stays(
+    tiny_data, tmp_path, monkeypatch, capsys
+):
     """torch reports a full disk as a RuntimeError: it becomes ENOSPC naming the checkpoint folder (the command's
     one "disk full" line), the half-written folder is removed, the last whole checkpoint is kept, and the same
     run resumes from it once there is room."""
@@ -599,8 +734,10 @@ def test_a_full_disk_while_checkpointing_is_one_error_and_the_last_checkpoint_st
     real = torch.save
 
     def full(*args, **kwargs):
-        raise RuntimeError("[enforce fail at inline_container.cc:626] . PytorchStreamWriter failed writing file "
-                           "data/0: file write failed")  # fmt: skip
+        raise RuntimeError(
+            "[enforce fail at inline_container.cc:626] . PytorchStreamWriter failed writing file "
+            "data/0: file write failed"
+        )
 
     monkeypatch.setattr(checkpoint.torch, "save", full)
     with pytest.raises(OSError) as caught:
@@ -660,7 +797,8 @@ def test_evaluate_never_writes_through_a_link(tiny_data, tmp_path, capsys):
     assert main(argv) == 2
     assert f"{run / 'eval'}: is a symbolic link" in capsys.readouterr().err
     assert sorted(p.name for p in theirs.iterdir()) == ["tables.md"] and (theirs / "tables.md").read_text() == (
-        "their tables\n")  # fmt: skip
+        "their tables\n"
+    )
     (run / "eval").unlink()
     out = tmp_path / "out"
     out.mkdir()

@@ -71,8 +71,10 @@ def test_cluttered_sampler_invariants():
                 assert max(abs(obj.position[0]), abs(obj.position[1])) <= clutter.area
                 assert np.hypot(*(feet - obj.position[:2]).T).min() >= clutter.camera_clearance
                 square = rectangle_corners(obj.position[:2], OBJECT_SIZE, OBJECT_SIZE, obj.yaw)
-                assert all(polygon_distance(square, b.footprint()) >= CLUTTER.obstacle_clearance - 1e-9
-                           for b in scene.occluders)  # fmt: skip
+                assert all(
+                    polygon_distance(square, b.footprint()) >= CLUTTER.obstacle_clearance - 1e-9
+                    for b in scene.occluders
+                )
         again = Scene.from_dict(json.loads(json.dumps(scene.to_dict())))
         assert again == scene
     assert sample_scene(CLUTTER, 3, "cluttered", "train", 4) == sample_scene(CLUTTER, 3, "cluttered", "train", 4)
@@ -80,9 +82,13 @@ def test_cluttered_sampler_invariants():
 
 @pytest.mark.parametrize(
     "split, rig, digest",
-    [("clear", "ring", "05e10f6e9510e724"), ("clear", "free", "8ea1ce952a27817f"),
-     ("occluded", "ring", "df01aae0a5dab5ba"), ("occluded", "free", "7e4ada4312af4a4c")],
-)  # fmt: skip
+    [
+        ("clear", "ring", "05e10f6e9510e724"),
+        ("clear", "free", "8ea1ce952a27817f"),
+        ("occluded", "ring", "df01aae0a5dab5ba"),
+        ("occluded", "free", "7e4ada4312af4a4c"),
+    ],
+)
 def test_the_thesis_splits_draw_as_before(split, rig, digest):
     """Adding a split and a rig moved no draw of the others: these digests of a scene's JSON (without the
     generator's record of its config) were taken from the code before the cluttered split existed."""
@@ -257,8 +263,24 @@ def test_gate_command_writes_its_tables_and_refuses_a_ring_part(small_lattice_pa
     from activescene.cli import main
 
     out = tmp_path / "gate"
-    code = main(["gate", "--data", str(small_lattice_part), "--task", "census", "--episodes", "6", "--frames", "2",
-                 "--min-pixels", "5", "--out", str(out), "--quiet"])  # fmt: skip
+    code = main(
+        [
+            "gate",
+            "--data",
+            str(small_lattice_part),
+            "--task",
+            "census",
+            "--episodes",
+            "6",
+            "--frames",
+            "2",
+            "--min-pixels",
+            "5",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     result = json.loads((out / "gate-census-2.json").read_text())
     assert code == (0 if result["passed"] else 1)
     assert result["episodes"] == 6 and len(result["policies"]["oracle"]["low"]) == 2
@@ -321,8 +343,10 @@ class _Seen:
     def objects(self):
         from activescene.query import SceneObject
 
-        return [SceneObject(o["shape"], o["color"], o["class"], tuple(o["position"]), 1.0)
-                for o in self.meta["objects"][: self.frames]]  # fmt: skip
+        return [
+            SceneObject(o["shape"], o["color"], o["class"], tuple(o["position"]), 1.0)
+            for o in self.meta["objects"][: self.frames]
+        ]
 
 
 class _Reader:
@@ -371,9 +395,28 @@ def test_evaluate_active_seek_and_census_on_a_lattice_part(small_lattice_part, t
     save_model(model, tmp_path / "model")
     for task, frames in (("seek", 3), ("census", 2)):
         out = tmp_path / task
-        assert main(["evaluate-active", str(tmp_path / "model"), "--data", str(small_lattice_part), "--task", task,
-                     "--episodes", "4", "--frames", str(frames), "--bootstrap", "20", "--out", str(out),
-                     "--quiet"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "evaluate-active",
+                    str(tmp_path / "model"),
+                    "--data",
+                    str(small_lattice_part),
+                    "--task",
+                    task,
+                    "--episodes",
+                    "4",
+                    "--frames",
+                    str(frames),
+                    "--bootstrap",
+                    "20",
+                    "--out",
+                    str(out),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
         result = json.loads((out / "active.json").read_text())
         assert result["task"] == task and result["rig"] == "lattice" and result["reference"] == "info-gain"
         assert set(result["policies"]) >= {"random", "frontier", "info-gain", "oracle-reader"}
@@ -383,7 +426,7 @@ def test_evaluate_active_seek_and_census_on_a_lattice_part(small_lattice_part, t
             assert p["uses_truth"] == (name == "oracle-reader")
             assert ("spl" in p) == (task == "seek") and ("precision" in p) == (task == "census")
             assert ("reference_minus" in p) == (name != "info-gain")
-        from activescene.evaluate.active import load_active_result
+        from activescene.evaluate.active_report import load_active_result
         from activescene.evaluate.metrics import paired_difference
 
         kept = load_active_result(out)["policies"]
@@ -402,8 +445,18 @@ def test_evaluate_active_seek_and_census_on_a_lattice_part(small_lattice_part, t
         assert len(pic["policies"]["info-gain"]["poses"]) == frames
         assert ("answers" in pic["policies"]["info-gain"]) == (task == "seek") == ("query" in pic)
     capsys.readouterr()
-    code = main(["evaluate-active", str(tmp_path / "model"), "--data", str(tiny_data / "clear" / "train"), "--task",
-                 "seek", "--episodes", "2"])  # fmt: skip
+    code = main(
+        [
+            "evaluate-active",
+            str(tmp_path / "model"),
+            "--data",
+            str(tiny_data / "clear" / "train"),
+            "--task",
+            "seek",
+            "--episodes",
+            "2",
+        ]
+    )
     assert code == 2 and "--task seek: needs one lattice part" in capsys.readouterr().err
 
 
@@ -429,8 +482,10 @@ def test_review_faults_are_refused_or_fixed(small_lattice_part, tmp_path, capsys
         (["--hollow-axis-deg", "nan"], "hollow_axis_deg: expected degrees in (0, 90]"),
     ]:
         capsys.readouterr()
-        assert main(["gate", "--data", str(small_lattice_part), "--task", "seek", "--out", str(tmp_path / "g"),
-                     *args]) == 2  # fmt: skip
+        assert (
+            main(["gate", "--data", str(small_lattice_part), "--task", "seek", "--out", str(tmp_path / "g"), *args])
+            == 2
+        )
         assert message in capsys.readouterr().err
     assert main(["gate", "--data", str(small_lattice_part.parent), "--task", "seek", "--out", str(tmp_path)]) == 2
     assert "not a part (no manifest.json)" in capsys.readouterr().err
@@ -438,19 +493,66 @@ def test_review_faults_are_refused_or_fixed(small_lattice_part, tmp_path, capsys
 
     torch.manual_seed(0)
     save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map"))), tmp_path / "ring-model")
-    assert main(["evaluate-active", str(tmp_path / "ring-model"), "--data", str(small_lattice_part), "--task",
-                 "seek", "--episodes", "2"]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "evaluate-active",
+                str(tmp_path / "ring-model"),
+                "--data",
+                str(small_lattice_part),
+                "--task",
+                "seek",
+                "--episodes",
+                "2",
+            ]
+        )
+        == 2
+    )
     assert "pose_model" in capsys.readouterr().err
-    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free"))),
-               tmp_path / "free-model")  # fmt: skip
-    assert main(["evaluate-active", str(tmp_path / "free-model"), "--data", str(small_lattice_part), "--task",
-                 "seek", "--episodes", "2", "--policies", "plan:back"]) == 2  # fmt: skip
+    save_model(
+        build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free"))), tmp_path / "free-model"
+    )
+    assert (
+        main(
+            [
+                "evaluate-active",
+                str(tmp_path / "free-model"),
+                "--data",
+                str(small_lattice_part),
+                "--task",
+                "seek",
+                "--episodes",
+                "2",
+                "--policies",
+                "plan:back",
+            ]
+        )
+        == 2
+    )
     assert "1 moves, but 4 frames take 3" in capsys.readouterr().err
-    assert main(["evaluate-active", str(tmp_path / "free-model"), "--data", str(tmp_path / "nope"), "--task",
-                 "seek"]) == 2  # fmt: skip
+    assert (
+        main(["evaluate-active", str(tmp_path / "free-model"), "--data", str(tmp_path / "nope"), "--task", "seek"]) == 2
+    )
     assert "is not a part (no manifest.json)" in capsys.readouterr().err
-    assert main(["generate", "--out", str(tmp_path / "ring"), "--split", "cluttered", "--part", "val", "--scenes",
-                 "1", "--rig", "ring", "--quiet"]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "generate",
+                "--out",
+                str(tmp_path / "ring"),
+                "--split",
+                "cluttered",
+                "--part",
+                "val",
+                "--scenes",
+                "1",
+                "--rig",
+                "ring",
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     assert "the cluttered split is seen from the lattice rig" in capsys.readouterr().err
     assert not (tmp_path / "ring").exists()
     with pytest.raises(ConfigError, match="min_pixels"):
@@ -498,9 +600,12 @@ def test_seek_env_replays_the_lattice_and_rewards_the_answers_change(small_latti
         env.reset(options={"target": 1})
     with pytest.raises(ConfigError, match="is not in the action space"):
         env.step(True)
-    for bad, message in [(dict(frames=1), "frames: expected a whole number >= 2"),
-                         (dict(data=small_lattice_part.parent), "not a part"), (dict(data=None), "data: expected"),
-                         (dict(model=None), "model: expected")]:  # fmt: skip
+    for bad, message in [
+        (dict(frames=1), "frames: expected a whole number >= 2"),
+        (dict(data=small_lattice_part.parent), "not a part"),
+        (dict(data=None), "data: expected"),
+        (dict(model=None), "model: expected"),
+    ]:
         with pytest.raises(ConfigError, match=message):
             SeekEnv(**{"data": small_lattice_part, "model": model, **bad})
     env.close()
@@ -516,7 +621,8 @@ def test_seek_vector_env_replays_single_episodes(small_lattice_part):
     import torch
 
     import activescene.active  # noqa: F401 - registers the environments
-    from activescene.active.seek_env import SeekEnv, SeekVectorEnv
+    from activescene.active.seek_env import SeekEnv
+    from activescene.active.seek_env_vector import SeekVectorEnv
     from activescene.config import from_dict
     from activescene.models import ModelConfig, build_model
     from activescene.query import Model
@@ -553,8 +659,11 @@ def test_seek_vector_env_replays_single_episodes(small_lattice_part):
             assert np.allclose(answer, got["answer"][i], atol=1e-4, equal_nan=True)
     assert any(infos[k]["frame"][0] == 1 for k in range(1, len(infos)))  # an autoreset happened
     assert np.isfinite(np.stack([info["answer"] for info in infos])).any()  # some answers are positions
-    for bad, message in [(np.zeros(n + 1, int), "expected 3 whole-number actions"),
-                         (np.full(n, 7), "each must lie in 0..6"), (np.zeros(n), "whole-number actions")]:  # fmt: skip
+    for bad, message in [
+        (np.zeros(n + 1, int), "expected 3 whole-number actions"),
+        (np.full(n, 7), "each must lie in 0..6"),
+        (np.zeros(n), "whole-number actions"),
+    ]:
         with pytest.raises(ConfigError, match=message):
             vec.step(bad)
     with pytest.raises(ConfigError, match="options\\['query'\\]: a \\(shape, colour\\) pair, or one per episode"):
@@ -562,8 +671,9 @@ def test_seek_vector_env_replays_single_episodes(small_lattice_part):
     _, info = vec.reset(options={"query": ("cube", "red"), "scene": 0})
     assert (info["scene"] == 0).all()
     vec.close()
-    made = gym.make_vec("activescene/Seek-v0", num_envs=2, vectorization_mode="vector_entry_point",
-                        data=small_lattice_part, model=model)  # fmt: skip
+    made = gym.make_vec(
+        "activescene/Seek-v0", num_envs=2, vectorization_mode="vector_entry_point", data=small_lattice_part, model=model
+    )
     assert made.num_envs == 2 and made.frames == 4
     made.close()
 
@@ -609,8 +719,11 @@ def test_census_env_rewards_the_listings_recall_single_and_vector(small_lattice_
     env.reset(seed=3)
     env.step(1)
     _, _, _, _, info = env.step(4)
-    assert (got["recall"][0], got["precision"][0], got["listed"][0]) == (info["recall"], info["precision"],
-                                                                        len(info["listed"]))  # fmt: skip
+    assert (got["recall"][0], got["precision"][0], got["listed"][0]) == (
+        info["recall"],
+        info["precision"],
+        len(info["listed"]),
+    )
     assert got["recall"][0] == recalls[-1] and 0 < len(info["listed"]) < 35  # a listing, not all or nothing
     vec.close()
     made = gym.make("activescene/Census-v0", data=small_lattice_part, model=model)
@@ -712,16 +825,35 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
 
     STEM = file_stem("seek")
     torch.manual_seed(0)
-    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free",
-                                                             odometry=True))), tmp_path / "model")  # fmt: skip
+    save_model(
+        build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free", odometry=True))),
+        tmp_path / "model",
+    )
     part = str(small_lattice_part)
     import shutil
 
     train_part = str(shutil.copytree(part, tmp_path / "train-part"))  # a second part (the same scenes elsewhere)
     assert main(["train-greedy", str(tmp_path / "model"), "--data", part, "--val", part]) == 2
     assert "the same part as --data" in capsys.readouterr().err
-    args = ["train-greedy", str(tmp_path / "model"), "--data", train_part, "--val", part, "--out", str(tmp_path / "p"),
-            "--rounds", "2", "--episodes", "8", "--scenes", "3", "--val-episodes", "3", "--quiet"]  # fmt: skip
+    args = [
+        "train-greedy",
+        str(tmp_path / "model"),
+        "--data",
+        train_part,
+        "--val",
+        part,
+        "--out",
+        str(tmp_path / "p"),
+        "--rounds",
+        "2",
+        "--episodes",
+        "8",
+        "--scenes",
+        "3",
+        "--val-episodes",
+        "3",
+        "--quiet",
+    ]
     assert main(args) == 0
     record = json.loads((tmp_path / "p" / f"{STEM}.json").read_text())
     assert [r["round"] for r in record["rounds"]] == [0, 1] and record["policy"] == "greedy"
@@ -739,10 +871,12 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
     assert "--val " in capsys.readouterr().err and not (tmp_path / "q").exists()
     record_path = tmp_path / "p" / f"{STEM}.json"
     good_record = record_path.read_text()
-    for change, message in ((lambda r: {**r, "task": "census"}, "is a 'census' policy"),
-                            (lambda r: {**r, "features": 5}, "unreadable seek policy record"),
-                            (lambda r: {**r, "hidden": -1}, "no scorer width"),
-                            (lambda r: {**r, "model_sha256": "0" * 64}, "other scene-model weights")):  # fmt: skip
+    for change, message in (
+        (lambda r: {**r, "task": "census"}, "is a 'census' policy"),
+        (lambda r: {**r, "features": 5}, "unreadable seek policy record"),
+        (lambda r: {**r, "hidden": -1}, "no scorer width"),
+        (lambda r: {**r, "model_sha256": "0" * 64}, "other scene-model weights"),
+    ):
         record_path.write_text(json.dumps(change(json.loads(good_record))))
         with pytest.raises(CheckpointError, match=message):
             load_scorer(tmp_path / "p", model_for=tmp_path / "model")
@@ -762,22 +896,95 @@ def test_greedy_trains_resumes_and_is_run_by_evaluate_active(small_lattice_part,
     for name in (f"{STEM}.safetensors", f"{STEM}.json"):  # the policy beside the model: greedy runs
         (tmp_path / "model" / name).write_bytes((tmp_path / "p" / name).read_bytes())
     out = tmp_path / "eval"
-    assert main(["evaluate-active", str(tmp_path / "model"), "--data", part, "--task", "seek", "--episodes", "4",
-                 "--frames", "3", "--bootstrap", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "evaluate-active",
+                str(tmp_path / "model"),
+                "--data",
+                part,
+                "--task",
+                "seek",
+                "--episodes",
+                "4",
+                "--frames",
+                "3",
+                "--bootstrap",
+                "20",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     result = json.loads((out / "active.json").read_text())
     assert {"greedy", "info-gain", "query", "oracle-reader"} <= set(result["policies"])
     assert result["policies"]["greedy"]["uses_truth"] is False
-    census = ["train-greedy", str(tmp_path / "model"), "--task", "census", "--data", train_part, "--val", part,
-              "--rounds", "1", "--episodes", "4", "--scenes", "3", "--val-episodes", "2", "--quiet"]  # fmt: skip
+    census = [
+        "train-greedy",
+        str(tmp_path / "model"),
+        "--task",
+        "census",
+        "--data",
+        train_part,
+        "--val",
+        part,
+        "--rounds",
+        "1",
+        "--episodes",
+        "4",
+        "--scenes",
+        "3",
+        "--val-episodes",
+        "2",
+        "--quiet",
+    ]
     assert main(census) == 0 and (tmp_path / "model" / f"{file_stem('census')}.json").exists()
-    assert main(["evaluate-active", str(tmp_path / "model"), "--data", part, "--task", "census", "--episodes", "3",
-                 "--bootstrap", "20", "--out", str(tmp_path / "eval-c"), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "evaluate-active",
+                str(tmp_path / "model"),
+                "--data",
+                part,
+                "--task",
+                "census",
+                "--episodes",
+                "3",
+                "--bootstrap",
+                "20",
+                "--out",
+                str(tmp_path / "eval-c"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert "greedy" in json.loads((tmp_path / "eval-c" / "active.json").read_text())["policies"]
     capsys.readouterr()
-    save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free"))),
-               tmp_path / "bare")  # fmt: skip
-    assert main(["evaluate-active", str(tmp_path / "bare"), "--data", part, "--task", "seek", "--episodes", "2",
-                 "--frames", "3", "--policies", "greedy"]) == 2  # fmt: skip
+    save_model(
+        build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map", pose_model="free"))), tmp_path / "bare"
+    )
+    assert (
+        main(
+            [
+                "evaluate-active",
+                str(tmp_path / "bare"),
+                "--data",
+                part,
+                "--task",
+                "seek",
+                "--episodes",
+                "2",
+                "--frames",
+                "3",
+                "--policies",
+                "greedy",
+            ]
+        )
+        == 2
+    )
     assert "carries no learned seek policy" in capsys.readouterr().err
 
 
@@ -814,14 +1021,31 @@ def test_the_bundled_seek_model_runs_both_learned_policies_offline(tmp_path, cap
     for task in ("seek", "census"):
         folder = find_scorer("cpu-small-seek", task)
         assert folder is not None and load_scorer(folder, task, model_for="cpu-small-seek")[1]["task"] == task
-    config = DatasetConfig(scene=dataclasses.replace(CLUTTER, camera=dataclasses.replace(LATTICE, width=64,
-                                                                                         height=64)))  # fmt: skip
+    config = DatasetConfig(scene=dataclasses.replace(CLUTTER, camera=dataclasses.replace(LATTICE, width=64, height=64)))
     generate(tmp_path / "d", "cluttered", "val", 2, config, 4242, progress=False)
     for task in ("seek", "census"):
         out = tmp_path / task
         part = str(tmp_path / "d" / "cluttered" / "val")
-        assert main(["evaluate-active", "cpu-small-seek", "--data", part, "--task", task, "--episodes", "4",
-                     "--bootstrap", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "evaluate-active",
+                    "cpu-small-seek",
+                    "--data",
+                    part,
+                    "--task",
+                    task,
+                    "--episodes",
+                    "4",
+                    "--bootstrap",
+                    "20",
+                    "--out",
+                    str(out),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
         result = json.loads((out / "active.json").read_text())
         assert "greedy" in result["policies"] and all(0 <= v <= 1 for v in result["policies"]["greedy"]["mean"])
     capsys.readouterr()
@@ -833,8 +1057,12 @@ def test_the_evaluation_tables_show_a_split_the_thesis_has_no_table_for():
     from activescene.evaluate.report import markdown_tables
 
     metric = {"value": 0.5, "low": 0.4, "high": 0.6, "scenes": 10, "queries": 80.0}
-    run = {"run": "r", "encoder": "scene_map", "step": 3,
-           "splits": {"cluttered": {"position_to_class": metric, "enumerate": metric, "_part": "test"}}}  # fmt: skip
+    run = {
+        "run": "r",
+        "encoder": "scene_map",
+        "step": 3,
+        "splits": {"cluttered": {"position_to_class": metric, "enumerate": metric, "_part": "test"}},
+    }
     text = markdown_tables([run])
     assert "### Every stream, cluttered - cluttered scenes (10 test scenes)" in text
     assert "| scene_map | 3 | 0.500 [0.400, 0.600] | 0.500 [0.400, 0.600] |" in text
@@ -849,8 +1077,7 @@ def test_the_cluttered_model_answers_class_at_across_its_whole_map(tmp_path):
     from activescene.data.generate import generate
     from activescene.data.read import read_scenes
 
-    config = DatasetConfig(scene=dataclasses.replace(CLUTTER, camera=dataclasses.replace(LATTICE, width=64,
-                                                                                         height=64)))  # fmt: skip
+    config = DatasetConfig(scene=dataclasses.replace(CLUTTER, camera=dataclasses.replace(LATTICE, width=64, height=64)))
     generate(tmp_path / "d", "cluttered", "val", 1, config, 4243, progress=False)
     record = next(iter(read_scenes(tmp_path / "d" / "cluttered" / "val")))
     scene = activescene.load_model("cpu-small-seek").observe().perceive(record.rgb[0], record.depth[0])

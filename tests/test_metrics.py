@@ -68,8 +68,18 @@ def test_the_renderer_gap_is_paired_per_scene(tmp_path, capsys):
     model = build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map")))
     save_model(model, tmp_path / "model")
     gl, ray = (tmp_path / n / "occluded" / "test" for n in ("gl", "ray"))
-    argv = ["evaluate", str(tmp_path / "model"), "--data", str(gl), "--against", str(ray), "--bootstrap", "20",
-            "--out", str(tmp_path / "out")]  # fmt: skip
+    argv = [
+        "evaluate",
+        str(tmp_path / "model"),
+        "--data",
+        str(gl),
+        "--against",
+        str(ray),
+        "--bootstrap",
+        "20",
+        "--out",
+        str(tmp_path / "out"),
+    ]
     assert main(argv) == 0
     rows = {r["stream"]: r for r in json.loads((tmp_path / "out" / "renderings.json").read_text())[0]["rows"]}
     a, b = score_split(model.eval(), gl), score_split(model.eval(), ray)

@@ -15,14 +15,8 @@ from activescene.data.spec import InputSpec
 from activescene.errors import ConfigError
 from activescene.models import ENCODERS, STREAMS, ModelConfig, SceneMapConfig, build_model
 from activescene.models.encoders import conv_input
-from activescene.models.streams import (
-    NC,
-    Enumerate,
-    enumeration_counts,
-    match_closest_first,
-    match_hungarian,
-    success_rate,
-)
+from activescene.models.matching import enumeration_counts, match_closest_first, match_hungarian, success_rate
+from activescene.models.streams import NC, Enumerate
 from conftest import TINY_MODEL
 
 
@@ -53,11 +47,12 @@ def test_every_encoder_and_stream_trains_without_nans(batch, encoder, stream):
     assert num.shape == den.shape == (3,) and torch.isfinite(num).all()
 
 
-VARIANTS = {**{name: {"encoder": name} for name in ENCODERS},
-            **{f"{name}+dense": {"encoder": name, "dense_weight": 1.0} for name in ENCODERS},
-            "cnn_lstm+skip": {"encoder": "cnn_lstm", "recurrent_skip": True},
-            "scene_map+memoryless": {"encoder": "scene_map",
-                                     "scene_map": {**TINY_MODEL["scene_map"], "memory": False}}}  # fmt: skip
+VARIANTS = {
+    **{name: {"encoder": name} for name in ENCODERS},
+    **{f"{name}+dense": {"encoder": name, "dense_weight": 1.0} for name in ENCODERS},
+    "cnn_lstm+skip": {"encoder": "cnn_lstm", "recurrent_skip": True},
+    "scene_map+memoryless": {"encoder": "scene_map", "scene_map": {**TINY_MODEL["scene_map"], "memory": False}},
+}
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
@@ -85,8 +80,14 @@ def test_conv_input_centres_and_only_changes_the_memory_layout():
 def test_cnn_has_no_memory_and_lstm_has(batch):
     torch.manual_seed(0)
     frames = batch["frames"].clone()
-    for encoder, remembers in (("cnn", False), ("cnn_lstm", True), ("cnn_lstm+skip", True), ("convlstm", True),
-                               ("scene_map", True), ("scene_map+memoryless", False)):  # fmt: skip
+    for encoder, remembers in (
+        ("cnn", False),
+        ("cnn_lstm", True),
+        ("cnn_lstm+skip", True),
+        ("convlstm", True),
+        ("scene_map", True),
+        ("scene_map+memoryless", False),
+    ):
         model = build_model(tiny_config(**VARIANTS[encoder])).eval()
         with torch.no_grad():
             a = model.embed(frames)
@@ -169,12 +170,15 @@ def _query_batch(classes, positions):
     n = len(classes)
     pad = 4 - n
     cls = torch.tensor(list(classes) + [0] * pad)
-    return {"shape": (cls // NC)[None], "color": (cls % NC)[None],
-            "valid": torch.tensor([True] * n + [False] * pad)[None],
-            "position": torch.tensor(list(positions) + [[9.0, 9.0, 9.0]] * pad, dtype=torch.float32)[None, None],
-            "stack": torch.tensor([1, 1, 2, 0])[None],
-            "neighbour_color": torch.zeros(1, 4, dtype=torch.int64),
-            "neighbour_shape": torch.zeros(1, 4, dtype=torch.int64)}  # fmt: skip
+    return {
+        "shape": (cls // NC)[None],
+        "color": (cls % NC)[None],
+        "valid": torch.tensor([True] * n + [False] * pad)[None],
+        "position": torch.tensor(list(positions) + [[9.0, 9.0, 9.0]] * pad, dtype=torch.float32)[None, None],
+        "stack": torch.tensor([1, 1, 2, 0])[None],
+        "neighbour_color": torch.zeros(1, 4, dtype=torch.int64),
+        "neighbour_shape": torch.zeros(1, 4, dtype=torch.int64),
+    }
 
 
 def test_with_every_class_unique_class_to_position_trains_as_before():
@@ -290,7 +294,7 @@ def test_a_stream_registered_outside_the_package_is_built_trained_and_scored(bat
 def test_yaw_errors_are_taken_modulo_the_shapes_symmetry_by_hand():
     """A cube's yaw is defined modulo 90 degrees, a hollow cube's modulo 180, a diamond's modulo 60; a cone's is
     not asked. The answer is the cosine and sine of the yaw scaled to one turn per period."""
-    from activescene.models.streams import YAW_PERIODS, yaw_errors, yaw_from_pair, yaw_pair, yaw_target
+    from activescene.models.yaw import YAW_PERIODS, yaw_errors, yaw_from_pair, yaw_pair, yaw_target
 
     deg = math.radians
     cube, hollow, diamond = deg(90), deg(180), deg(60)
@@ -306,8 +310,9 @@ def test_yaw_errors_are_taken_modulo_the_shapes_symmetry_by_hand():
     assert yaw_errors(far, truth, period)[:3].tolist() == pytest.approx([45.0, 90.0, 30.0], abs=1e-3)
     assert yaw_from_pair(yaw_target(torch.tensor(deg(100)), torch.tensor(cube)), cube).item() == pytest.approx(deg(10))
     # Each object reads the pair of its own period out of an answer holding one per period.
-    answer = torch.stack([yaw_target(torch.tensor(deg(20.0 * (k + 1))), torch.tensor(p)) for k, p in
-                          enumerate(YAW_PERIODS)])[None]  # fmt: skip
+    answer = torch.stack(
+        [yaw_target(torch.tensor(deg(20.0 * (k + 1))), torch.tensor(p)) for k, p in enumerate(YAW_PERIODS)]
+    )[None]
     for k, p in enumerate(YAW_PERIODS):
         assert torch.allclose(yaw_pair(answer, torch.tensor([p])), answer[:, k])
 
@@ -316,8 +321,9 @@ def test_the_map_yaw_stream_turns_its_room_answer_into_the_ego_frame():
     """The map is laid out in the room, so its yaw head answers in the room frame and the stream turns each
     period's pair by the pose's heading: for a camera facing room +x (ego x = room -y), an object of room yaw
     psi has ego yaw psi + 90 degrees."""
-    from activescene.models.map_streams import MapView, MapYaw
-    from activescene.models.streams import YAW_PERIODS, yaw_from_pair, yaw_target
+    from activescene.models.map_reader import MapView
+    from activescene.models.map_streams import MapYaw
+    from activescene.models.yaw import YAW_PERIODS, yaw_from_pair, yaw_target
 
     config = tiny_config(encoder="scene_map", streams=("yaw",))
     stream = MapYaw(config)
@@ -348,8 +354,9 @@ def test_an_orientation_memory_nothing_reads_is_refused():
         tiny_config(encoder="scene_map", scene_map={**TINY_MODEL["scene_map"], "orientation": True}).validate()
     with pytest.raises(ConfigError, match="only scene_map keeps a map; cnn has none"):
         tiny_config(encoder="cnn", streams=("yaw",), scene_map={**TINY_MODEL["scene_map"], "orientation": True})
-    model = build_model(tiny_config(encoder="scene_map", streams=("yaw",),
-                                    scene_map={**TINY_MODEL["scene_map"], "orientation": True}))  # fmt: skip
+    model = build_model(
+        tiny_config(encoder="scene_map", streams=("yaw",), scene_map={**TINY_MODEL["scene_map"], "orientation": True})
+    )
     low, high = model.encoder.embedding_bounds  # its mean pairs and point counts are not bounded by 2
     assert low < -1e30 and high > 1e30
     assert build_model(tiny_config(encoder="scene_map")).encoder.embedding_bounds == (-2.0, 2.0)
@@ -361,8 +368,9 @@ def test_the_orientation_memory_reads_the_features_or_its_own_cnn_on_the_frames(
         tiny_config(encoder="scene_map", streams=("yaw",), scene_map={**scene_map, "orientation_input": "pixels"})
     for source in ("features", "frames"):
         torch.manual_seed(0)
-        model = build_model(tiny_config(encoder="scene_map", streams=("yaw",),
-                                        scene_map={**scene_map, "orientation_input": source}))  # fmt: skip
+        model = build_model(
+            tiny_config(encoder="scene_map", streams=("yaw",), scene_map={**scene_map, "orientation_input": source})
+        )
         losses = model(batch)
         losses["loss"].backward()
         assert torch.isfinite(losses["yaw"])

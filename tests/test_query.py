@@ -18,8 +18,8 @@ from activescene.data.read import read_scenes
 from activescene.errors import ActivesceneError, CheckpointError, ConfigError
 from activescene.fewshot import SlotHead, Task, few_shot, from_scratch, slot_features, task_by_name
 from activescene.models import ModelConfig, build_model
-from activescene.models.io import save_model
-from activescene.query import ClassAnswer, SceneObject, bundled_path
+from activescene.models.io import bundled_path, save_model
+from activescene.query import ClassAnswer, SceneObject
 from conftest import TINY_MODEL
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +50,14 @@ def test_every_question_answers_with_plain_dataclasses(tiny_model_dir, record):
     answer = scene.class_at((0.1, 1.2, 0.0))
     assert isinstance(answer, ClassAnswer) and 0 < answer.confidence <= 1
     assert answer.class_index == 7 * ["cube", "hollow_cube", "diamond", "cone", "cylinder"].index(answer.shape) + [
-        "red", "green", "blue", "yellow", "white", "grey", "purple"].index(answer.colour)  # fmt: skip
+        "red",
+        "green",
+        "blue",
+        "yellow",
+        "white",
+        "grey",
+        "purple",
+    ].index(answer.colour)
     where = scene.position_of("cone", "red", listed_only=False)
     assert where.shape == "cone" and where.colour == "red" and len(where.position) == 3
     assert isinstance(scene.pixel_class(10.5, 20.0), ClassAnswer)
@@ -100,7 +107,7 @@ def test_bad_frames_and_questions_are_refused_clearly(tiny_model_dir, record):
 def test_nothing_there_is_an_answer(tiny_model_dir, record):
     """Where no object can stand, ``class_at`` says None; ``position_of`` an unlisted class says None; top_k
     lists the most probable classes in order, the first being the plain answer."""
-    from activescene.query import OBJECT_REACH
+    from activescene.query.scene import OBJECT_REACH
 
     scene = activescene.load_model(tiny_model_dir).observe().perceive_record(record, [0, 2])
     radius = scene.model.config.scene_map.ring_radius
@@ -122,7 +129,14 @@ def test_nothing_there_is_an_answer(tiny_model_dir, record):
         for colour in ("red", "blue"):
             answer = scene.position_of(shape, colour)
             index = 7 * ["cube", "hollow_cube", "diamond", "cone", "cylinder"].index(shape) + [
-                "red", "green", "blue", "yellow", "white", "grey", "purple"].index(colour)  # fmt: skip
+                "red",
+                "green",
+                "blue",
+                "yellow",
+                "white",
+                "grey",
+                "purple",
+            ].index(colour)
             assert (answer is None) == (index not in listed)
             assert scene.position_of(shape, colour, listed_only=False) is not None
 
@@ -151,9 +165,20 @@ def test_an_empty_room_gets_answers_too(tiny_model_dir):
 def test_the_examples_run(script, tiny_data, tmp_path):
     torch.manual_seed(0)
     save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
-    result = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--model", str(tmp_path / "m"),
-                             "--data", str(tiny_data / "occluded" / "test"), "--scene", "1"],
-                            capture_output=True, text=True)  # fmt: skip
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / script),
+            "--model",
+            str(tmp_path / "m"),
+            "--data",
+            str(tiny_data / "occluded" / "test"),
+            "--scene",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 0, result.stderr
     assert "scene occluded-test-000001" in result.stdout and "truth:" in result.stdout
 
@@ -189,8 +214,17 @@ def test_few_shot_on_a_frozen_embedding_learns_a_trivial_task(tiny_data, tiny_mo
     labels = [contains.label(r.meta) for r in read_scenes(test)]
     result = few_shot(model, contains, train, test, train_scenes=8, test_scenes=4, steps=20, resamples=50).result
     assert result["positive_rate"] == pytest.approx(np.mean(labels)) and result["low"] <= result["value"]
-    scratch = from_scratch(activescene.load_model(tiny_model_dir).network, always, train, test, train_scenes=8,
-                           test_scenes=4, steps=5, batch=2, resamples=50)  # fmt: skip
+    scratch = from_scratch(
+        activescene.load_model(tiny_model_dir).network,
+        always,
+        train,
+        test,
+        train_scenes=8,
+        test_scenes=4,
+        steps=5,
+        batch=2,
+        resamples=50,
+    )
     assert scratch["method"] == "from scratch" and 0 <= scratch["value"] <= 1
 
 
@@ -246,8 +280,9 @@ def test_the_from_scratch_baseline_trains_the_stream_its_head_reads(tiny_data, t
 
 
 def test_tasks_label_scenes_by_hand():
-    meta = {"objects": [{"color": "red", "shape": "cone", "below": None}, {"color": "blue", "shape": "cube",
-                                                                          "below": 1}]}  # fmt: skip
+    meta = {
+        "objects": [{"color": "red", "shape": "cone", "below": None}, {"color": "blue", "shape": "cube", "below": 1}]
+    }
     assert task_by_name("contains-red").label(meta) == 1 and task_by_name("contains-green").label(meta) == 0
     assert task_by_name("contains-cone").label(meta) == 1 and task_by_name("contains-diamond").label(meta) == 0
     assert task_by_name("count-objects").label(meta) == 2 and task_by_name("any-stacked").label(meta) == 1
@@ -326,8 +361,20 @@ def test_the_query_benchmark_runs(tmp_path):
     torch.manual_seed(0)
     save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
     out = tmp_path / "query.json"
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "query.py"), "--model", str(tmp_path / "m"),
-                             "--repeats", "1", "--out", str(out)], capture_output=True, text=True)  # fmt: skip
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "query.py"),
+            "--model",
+            str(tmp_path / "m"),
+            "--repeats",
+            "1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 0, result.stderr
     assert len(result.stdout.strip().splitlines()) == 1 and out.exists()
 
@@ -343,8 +390,13 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path, monkeypatch
     (run / "eval").mkdir()
     (run / "eval" / "tables.md").write_text("| a table |\n")
     folder = bundle(run, "tiny", command="how it was made", root=tmp_path / "bundled")
-    assert {p.name for p in folder.iterdir()} == {"model.safetensors", "model.json", "checksums.json",
-                                                 "provenance.json", "evaluation.md"}  # fmt: skip
+    assert {p.name for p in folder.iterdir()} == {
+        "model.safetensors",
+        "model.json",
+        "checksums.json",
+        "provenance.json",
+        "evaluation.md",
+    }
     import json
 
     provenance = json.loads((folder / "provenance.json").read_text())
@@ -515,13 +567,15 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
 
     model = activescene.load_model(tiny_model_dir)
     train, test = tiny_data / "clear" / "train", tiny_data / "occluded" / "test"
-    head = activescene.few_shot(model, "count-objects", train, test, train_scenes=8, test_scenes=4, head="program",
-                                resamples=20)  # fmt: skip
+    head = activescene.few_shot(
+        model, "count-objects", train, test, train_scenes=8, test_scenes=4, head="program", resamples=20
+    )
     assert head.result["program"].startswith(("the number of listed", "whether the listing has no", "always "))
     assert head.result["program_choice"].startswith(("the model's listing threshold", "threshold "))
     assert "draws" not in head.result  # 8 of the 8 training scenes: one draw
-    two = activescene.few_shot(model, "count-objects", train, test, train_scenes=4, test_scenes=4, head="program",
-                               resamples=20)  # fmt: skip
+    two = activescene.few_shot(
+        model, "count-objects", train, test, train_scenes=4, test_scenes=4, head="program", resamples=20
+    )
     draws = two.result["draws"]  # the default 5, as many as 8 scenes hold: two disjoint sets of 4
     assert draws["count"] == 2 == len(draws["accuracy"]) == len(draws["programs"])
     assert draws["accuracy"][0] == two.result["value"] and draws["min"] <= draws["median"] <= draws["max"]
@@ -588,8 +642,9 @@ def test_a_few_shot_head_is_asked_saved_and_loaded(tiny_data, tiny_model_dir, tm
         load_head(tmp_path / "unchecked", model)
 
 
-def test_few_shot_cli_takes_a_task_of_ones_own_and_keeps_the_head(tiny_data, tiny_model_dir, tmp_path, monkeypatch,
-                                                                   capsys):  # fmt: skip
+def test_few_shot_cli_takes_a_task_of_ones_own_and_keeps_the_head(
+    tiny_data, tiny_model_dir, tmp_path, monkeypatch, capsys
+):
     from activescene.cli import main
 
     (tmp_path / "mytasks.py").write_text("def many(meta):\n    return int(len(meta['objects']) >= 3)\n")
@@ -599,8 +654,25 @@ def test_few_shot_cli_takes_a_task_of_ones_own_and_keeps_the_head(tiny_data, tin
     (data / "clear").mkdir(parents=True)
     (data / "clear" / "train").symlink_to(tiny_data / "clear" / "train")
     (data / "clear" / "test").symlink_to(tiny_data / "occluded" / "test")
-    argv = ["few-shot", "mytasks:many", "--model", str(tiny_model_dir), "--data", str(data), "--split", "clear",
-            "--train-scenes", "4", "--test-scenes", "2", "--head", "program", "--save", "head", "--quiet"]  # fmt: skip
+    argv = [
+        "few-shot",
+        "mytasks:many",
+        "--model",
+        str(tiny_model_dir),
+        "--data",
+        str(data),
+        "--split",
+        "clear",
+        "--train-scenes",
+        "4",
+        "--test-scenes",
+        "2",
+        "--head",
+        "program",
+        "--save",
+        "head",
+        "--quiet",
+    ]
     assert main(argv) == 0, capsys.readouterr().err
     out = capsys.readouterr().out
     assert "| mytasks:many | frozen embedding | program: " in out and (tmp_path / "head" / "head.json").exists()
@@ -621,8 +693,7 @@ def test_the_rerun_recording_holds_the_scene_and_the_models_beliefs(tiny_data, t
     save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
     path = record_scene(record, tmp_path / "scene.rrd", [0, 1, 2], activescene.load_model(tmp_path / "m"))
     rows = read_entities(path)
-    for entity in ("camera", "camera/image", "camera/image/rgb", "camera/image/depth", "points", "estimate",
-                   "listed"):  # fmt: skip
+    for entity in ("camera", "camera/image", "camera/image/rgb", "camera/image/depth", "points", "estimate", "listed"):
         assert rows[f"/room/{entity}"] == 3, entity
     assert rows["/map/objectness"] == 3 and rows["/room/truth"] == 1
     plain = read_entities(record_scene(record, tmp_path / "plain.rrd"))
@@ -721,8 +792,24 @@ def test_calibrate_chooses_every_rule_from_the_command_line_and_convert_keeps_th
     generate(tmp_path / "d", "occluded", "val", 3, tiny_dataset_config(), progress=False)
     val = tmp_path / "d" / "occluded" / "val"
     kept = registration.MIN_OVERLAP, registration.CAP
-    assert main(["calibrate", str(tmp_path / "m"), "--data", str(val), "--rule", "register", "--max-scenes", "3",
-                 "--out", str(tmp_path / "reg"), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "calibrate",
+                str(tmp_path / "m"),
+                "--data",
+                str(val),
+                "--rule",
+                "register",
+                "--max-scenes",
+                "3",
+                "--out",
+                str(tmp_path / "reg"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert kept == (registration.MIN_OVERLAP, registration.CAP)  # the sweep's constants are restored
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
     assert len(lines) == 1 + 1 + 4 and lines[1].startswith("| off")  # the header, off and four candidates
@@ -730,8 +817,23 @@ def test_calibrate_chooses_every_rule_from_the_command_line_and_convert_keeps_th
     assert lines[1].split("|")[2].strip() == f"{float(num.sum() / den.sum()):.3f}"
     curve = json.loads((tmp_path / "reg" / "register.json").read_text())
     assert curve["register"] == (curve["best"] is not None) and (tmp_path / "reg" / "tables.md").exists()
-    assert main(["calibrate", str(tmp_path / "m"), "--data", str(val), "--rule", "pose-sigma", "--max-scenes", "3",
-                 "--write", "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "calibrate",
+                str(tmp_path / "m"),
+                "--data",
+                str(val),
+                "--rule",
+                "pose-sigma",
+                "--max-scenes",
+                "3",
+                "--write",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "| dead reckoning" in out and "wrote model.scene_map.pose_sigma" in out
     chosen = load(tmp_path / "m").model.config.scene_map.pose_sigma
@@ -763,8 +865,9 @@ def test_the_bundled_free_model_reads_fresh_scenes_off_the_ring(rig, gl_renderer
 
     model = activescene.load_model("cpu-small-free")
     config = tiny_dataset_config(resolution=64, views=36)
-    config = dataclasses.replace(config, scene=dataclasses.replace(
-        config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig)))  # fmt: skip
+    config = dataclasses.replace(
+        config, scene=dataclasses.replace(config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig))
+    )
     right = total = 0
     for index in range(8):
         _, meta, out = render_scene(config, 4242, "occluded", "test", index, gl_renderer)
@@ -811,8 +914,9 @@ def test_positions_of_lists_each_instance_of_a_repeated_class(repeated_part):
         scene = model.observe().perceive_record(record, views)
         base = np.asarray(record.meta["views"][views[-1]]["base_to_world"])
         for index, count in repeated_classes(record.meta).items():
-            truth = ego_from_world(base, np.array([o["position"] for o in record.meta["objects"]
-                                                   if o["class"] == index]))  # fmt: skip
+            truth = ego_from_world(
+                base, np.array([o["position"] for o in record.meta["objects"] if o["class"] == index])
+            )
             assert len(truth) == count >= 2
             listed = scene.positions_of(*class_name(index))
             assert all(o.class_index == index for o in listed)
@@ -837,8 +941,7 @@ def test_models_refuse_parts_with_repeated_classes_before_any_work(repeated_part
     from activescene.errors import DatasetError, SceneValidationError
     from activescene.scene.types import repeated_classes
 
-    spec = dataclasses.replace(activescene.load_model(tiny_model_dir).config.input_spec(), resolution=None,
-                               radius=None)  # fmt: skip
+    spec = dataclasses.replace(activescene.load_model(tiny_model_dir).config.input_spec(), resolution=None, radius=None)
     with pytest.raises(DatasetError, match=f"{repeated_part}: generated with scene.max_per_class 3"):
         ClipDataset(repeated_part, 4, 10, spec=spec)
     records = list(read_scenes(repeated_part))

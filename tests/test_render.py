@@ -177,8 +177,12 @@ def test_uniform_walls_are_one_grey_and_the_ring_room_keeps_its_colours(gl_rende
     assert uniform.to_dict()["walls"] == "uniform"
     for scene, grey in ((uniform, True), (coloured, False)):
         out = gl_renderer.render(scene)
-        p = np.concatenate([_back_project(scene, out.depth[v], v)[(out.mask[v] == 0) & (out.depth[v] > 0)]
-                            for v in range(scene.camera.num_views)])  # fmt: skip
+        p = np.concatenate(
+            [
+                _back_project(scene, out.depth[v], v)[(out.mask[v] == 0) & (out.depth[v] > 0)]
+                for v in range(scene.camera.num_views)
+            ]
+        )
         rgb = np.concatenate([out.rgb[v][(out.mask[v] == 0) & (out.depth[v] > 0)] for v in range(4)]) / 255.0
         wall = p[:, 2] > 0.05  # room pixels above the floor
         saturation = np.array([colorsys.rgb_to_hsv(*c)[1] for c in rgb[wall]])

@@ -45,7 +45,8 @@ from activescene.models.geometry import (
     turn_about_centre,
     world_to_ego,
 )
-from activescene.models.map_streams import MapEnumerate, MapView, focal_loss
+from activescene.models.map_reader import MapView
+from activescene.models.map_streams import MapEnumerate, focal_loss
 from conftest import tiny_dataset_config, tiny_model
 
 
@@ -102,16 +103,18 @@ def test_free_poses_place_the_ego_frame_as_the_scene_json_does(rig, ray_renderer
     """Off the ring, the true pose (foot point, heading) maps the room to every view's ego frame exactly as its
     base_to_world does, and lifted pixels land on their objects with the view's own height and tilt."""
     config = tiny_dataset_config(48, 6)
-    config = dataclasses.replace(config, scene=dataclasses.replace(
-        config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig)))  # fmt: skip
+    config = dataclasses.replace(
+        config, scene=dataclasses.replace(config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig))
+    )
     _, meta, out = render_scene(config, 3, "occluded", "test", 0, ray_renderer)
     depth, mask = out.depth, out.mask
     points = np.array([o["position"] for o in meta["objects"]])
     poses = true_pose(view_poses(meta, np.arange(6))).double()
     for v, view in enumerate(meta["views"]):
         ego = ego_from_world(np.asarray(view["base_to_world"]), points)
-        np.testing.assert_allclose(world_to_ego(torch.from_numpy(points[:, :2]), poses[v]).numpy(), ego[:, :2],
-                                   atol=1e-6)  # fmt: skip
+        np.testing.assert_allclose(
+            world_to_ego(torch.from_numpy(points[:, :2]), poses[v]).numpy(), ego[:, :2], atol=1e-6
+        )
     rays = camera_rays(48, 1, meta["camera"]["fov_deg"])
     checked = 0
     for v in range(6):
@@ -154,14 +157,25 @@ def test_pixel_labels_by_hand():
 
 
 def test_pose_loss_is_zero_at_the_truth_and_grows_with_the_error():
-    truth = {"heading": torch.tensor([[0.3, 2.0]]), "camera_x": torch.tensor([[1.0, -0.5]]),
-             "camera_y": torch.tensor([[0.2, 1.1]]), "camera_height": torch.tensor([[0.4, 0.3]]),
-             "tilt": torch.tensor([[0.1, 0.1]])}  # fmt: skip
+    truth = {
+        "heading": torch.tensor([[0.3, 2.0]]),
+        "camera_x": torch.tensor([[1.0, -0.5]]),
+        "camera_y": torch.tensor([[0.2, 1.1]]),
+        "camera_height": torch.tensor([[0.4, 0.3]]),
+        "tilt": torch.tensor([[0.1, 0.1]]),
+    }
     exact = true_pose(truth)
     assert pose_loss(exact, truth).item() == pytest.approx(0.0, abs=1e-6)
     assert pose_loss(exact, truth, full=True).item() == pytest.approx(0.0, abs=1e-6)
-    off = true_pose({**truth, "heading": truth["heading"] + 0.5, "tilt": truth["tilt"] + 0.2,
-                     "camera_x": truth["camera_x"] - 0.1, "camera_height": truth["camera_height"] + 0.05})  # fmt: skip
+    off = true_pose(
+        {
+            **truth,
+            "heading": truth["heading"] + 0.5,
+            "tilt": truth["tilt"] + 0.2,
+            "camera_x": truth["camera_x"] - 0.1,
+            "camera_height": truth["camera_height"] + 0.05,
+        }
+    )
     assert pose_loss(off, truth).item() == pytest.approx(1 - np.cos(0.5) + 0.2, abs=1e-6)  # a ring model's terms
     assert pose_loss(off, truth, full=True).item() == pytest.approx(1 - np.cos(0.5) + 0.2 + 0.1 + 0.05, abs=1e-6)
 
@@ -224,8 +238,9 @@ def test_the_view_depth_rides_in_the_embedding_and_the_pixel_stream_reads_each_p
     plain = build_model(tiny_map()).eval()
     model = build_model(tiny_map(view_depth=32)).eval()
     own = model.state_dict()
-    model.load_state_dict({k: v for k, v in plain.state_dict().items() if k in own and own[k].shape == v.shape},
-                          strict=False)  # fmt: skip
+    model.load_state_dict(
+        {k: v for k, v in plain.state_dict().items() if k in own and own[k].shape == v.shape}, strict=False
+    )
     assert model.embedding_size == plain.embedding_size + 32 * 32
     ds = ClipDataset(tiny_data / "occluded" / "test", length=3, max_objects=10, spec=InputSpec(resolution=32))
     batch = collate([ds[(0, 1)], ds[(1, 2)]])
@@ -367,8 +382,9 @@ def test_dead_reckoning_from_the_true_motion_retraces_every_rig(rig, ray_rendere
     """The motion a clip tells, chained from the first view's true pose, gives every later view's true pose; with
     its error, each component is off by a share of its own size."""
     config = tiny_dataset_config(32, 8)
-    config = dataclasses.replace(config, scene=dataclasses.replace(
-        config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig)))  # fmt: skip
+    config = dataclasses.replace(
+        config, scene=dataclasses.replace(config.scene, camera=dataclasses.replace(config.scene.camera, rig=rig))
+    )
     _, meta, _ = render_scene(config, 5, "occluded", "test", 0, ray_renderer)
     views = np.array([0, 2, 3, 7, 5, 1])
     truth = true_pose(view_poses(meta, views)).double()
@@ -471,8 +487,11 @@ def test_bad_motion_and_the_wrong_rig_are_refused_in_one_line(tiny_data):
     ring = Model(build_model(tiny_map()).eval(), "tiny").observe()
     with pytest.raises(DatasetError, match="free rig, the model was built for the ring"):
         ring.perceive_record(dataclasses.replace(record, meta=free_meta), [0, 1])
-    for bad in ({"encoder": "cnn", "pose_model": "free"}, {"encoder": "cnn", "pose_sigma": (5.0, 0.1)},
-                {"pose_model": "banana"}):  # fmt: skip
+    for bad in (
+        {"encoder": "cnn", "pose_model": "free"},
+        {"encoder": "cnn", "pose_sigma": (5.0, 0.1)},
+        {"pose_model": "banana"},
+    ):
         with pytest.raises(ConfigError, match="pose_model"):
             from_dict(ModelConfig, tiny_model(**bad)).validate()
 
@@ -522,8 +541,8 @@ def test_the_orientation_memory_keeps_the_map_as_it_was_and_turns_with_the_headi
     memory's mean is the points' mean over frames; and the pairs written for one feature turn with the pose's
     heading by the heading times each period's turns."""
     from activescene.models.config import ORIENTATION_WIDTH
-    from activescene.models.streams import YAW_PERIODS
     from activescene.models.view_geometry import orientation_grid
+    from activescene.models.yaw import YAW_PERIODS
 
     torch.manual_seed(0)
     plain = build_model(tiny_map()).eval()

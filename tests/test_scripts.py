@@ -88,8 +88,20 @@ def test_paired_difference_of_two_constant_models_by_hand(tiny_data, tmp_path):
     d = rows["position_to_class"]
     assert d["value"] == pytest.approx((reds - blues) / total) and d["scenes"] == 4
     assert d["low"] <= d["value"] <= d["high"]
-    argv = ["evaluate", str(tmp_path / "red"), str(tmp_path / "blue"), "--paired", "--data", str(data),
-            "--max-scenes", "4", "--bootstrap", "100", "--out", str(tmp_path / "p")]  # fmt: skip
+    argv = [
+        "evaluate",
+        str(tmp_path / "red"),
+        str(tmp_path / "blue"),
+        "--paired",
+        "--data",
+        str(data),
+        "--max-scenes",
+        "4",
+        "--bootstrap",
+        "100",
+        "--out",
+        str(tmp_path / "p"),
+    ]
     assert main(argv) == 0
     assert "| position -> class | " in (tmp_path / "p" / "paired.md").read_text()
     record = json.loads((tmp_path / "p" / "paired.json").read_text())
@@ -104,8 +116,13 @@ def test_the_paired_table_names_the_better_run_by_each_metrics_direction():
     def row(stream, low, high):
         return {"stream": stream, "value": (low + high) / 2, "low": low, "high": high, "scenes": 9}
 
-    rows = [row("position_to_class", 0.01, 0.03), row("enumerate", -0.03, -0.01), row("stacking", -0.01, 0.02),
-            row("class_to_position", -0.03, -0.01), row("class_to_position", 0.01, 0.02)]  # fmt: skip
+    rows = [
+        row("position_to_class", 0.01, 0.03),
+        row("enumerate", -0.03, -0.01),
+        row("stacking", -0.01, 0.02),
+        row("class_to_position", -0.03, -0.01),
+        row("class_to_position", 0.01, 0.02),
+    ]
     better = [line.split(" | ")[2] for line in paired_table("a", "b", "d", rows).splitlines()[4:]]
     assert better == ["A", "B", "-", "A", "B"]  # a smaller position error is the better one
 
@@ -167,9 +184,22 @@ def test_sensor_noise_table_scores_every_model_at_every_level(tiny_data, tmp_pat
 
     save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
     script = load_script("sensor_noise_table")
-    monkeypatch.setattr(sys, "argv", ["sensor_noise_table", "--models", str(tmp_path / "m"), "--data",
-                                      str(tiny_data / "occluded" / "test"), "--levels", "0", "2", "--out",
-                                      str(tmp_path / "out")])  # fmt: skip
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        [
+            "sensor_noise_table",
+            "--models",
+            str(tmp_path / "m"),
+            "--data",
+            str(tiny_data / "occluded" / "test"),
+            "--levels",
+            "0",
+            "2",
+            "--out",
+            str(tmp_path / "out"),
+        ],
+    )
     script.main()
     rows = json.loads((tmp_path / "out" / "sensor.json").read_text())["rows"]
     assert [r["level"] for r in rows] == [0.0, 2.0]
@@ -183,12 +213,28 @@ def test_probe_oracle_margin_puts_the_oracle_above_the_sweep(tiny_data, tmp_path
 
     torch.manual_seed(0)
     save_model(build_model(from_dict(ModelConfig, {**TINY_MODEL, "encoder": "scene_map"})), tmp_path / "m")
-    monkeypatch.setattr(sys, "argv", ["probe_oracle_margin", str(tmp_path / "m"), "--data",
-                                      str(tiny_data / "occluded" / "test"), "--episodes", "4", "--frames", "3",
-                                      "--batch-size", "2"])  # fmt: skip
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        [
+            "probe_oracle_margin",
+            str(tmp_path / "m"),
+            "--data",
+            str(tiny_data / "occluded" / "test"),
+            "--episodes",
+            "4",
+            "--frames",
+            "3",
+            "--batch-size",
+            "2",
+        ],
+    )
     load_script("probe_oracle_margin").main()
-    lines = {line[:33].strip(): [float(x) for x in line[33:].split()] for line in capsys.readouterr().out.splitlines()
-             if line[:1].isalpha() and len(line) > 33 and not line.startswith(("success", "the oracle"))}  # fmt: skip
+    lines = {
+        line[:33].strip(): [float(x) for x in line[33:].split()]
+        for line in capsys.readouterr().out.splitlines()
+        if line[:1].isalpha() and len(line) > 33 and not line.startswith(("success", "the oracle"))
+    }
     assert len(lines["sweep"]) == 2  # frames 2 and 3
     assert all(o >= s for o, s in zip(lines["oracle"], lines["sweep"], strict=True)), "the best of 7 moves"
 
@@ -221,17 +267,27 @@ def test_switches_table_by_hand(tmp_path):
     (tmp_path / "rmsprop" / "paired.json").write_text(json.dumps({"rows": rows}))
     lines = load_script("switches_table").table(tmp_path, ["preset", "rmsprop:preset"]).splitlines()
     assert lines[0].startswith("| run | position -> class |") and len(lines) == 4
-    assert lines[2].startswith("| **the preset (configs/cpu-small.yaml, scene_map)** (val-part, 30 scenes) | "
-                               "0.500 [0.400, 0.600] |")  # fmt: skip
+    assert lines[2].startswith(
+        "| **the preset (configs/cpu-small.yaml, scene_map)** (val-part, 30 scenes) | 0.500 [0.400, 0.600] |"
+    )
     cells = [c.strip() for c in lines[3].split("|")[1:-1]]
     assert cells[0].startswith("`train.optimizer: rmsprop`") and cells[0].endswith(", minus `preset`")
     assert cells[1] == "-0.100 [-0.200, -0.050]*" and cells[3] == "+0.010 [-0.020, +0.040]"
 
 
 def test_the_renderer_probe_table_has_a_row_per_variant_and_the_opengl_reference(tmp_path, capsys):
-    rows = [{"stream": s, "on_data": 0.5 + i / 10, "on_against": 0.9, "value": i / 10 - 0.4, "low": -0.5, "high": 0.1,
-             "scenes": 60} for i, s in enumerate(("position_to_class", "enumerate", "pixel_to_class",
-                                                  "class_to_position"))]  # fmt: skip
+    rows = [
+        {
+            "stream": s,
+            "on_data": 0.5 + i / 10,
+            "on_against": 0.9,
+            "value": i / 10 - 0.4,
+            "low": -0.5,
+            "high": 0.1,
+            "scenes": 60,
+        }
+        for i, s in enumerate(("position_to_class", "enumerate", "pixel_to_class", "class_to_position"))
+    ]
     for name in ("val-default", "val-hard-shadows"):
         (tmp_path / name).mkdir()
         (tmp_path / name / "renderings.json").write_text(json.dumps([{"run": "m", "rows": rows}]))

@@ -98,11 +98,20 @@ def test_a_level_range_draws_one_level_per_clip():
     assert min(spreads) < 0.5 * full and max(spreads) > 1.5 * full  # some clips near clean, some near twice
 
 
-@pytest.mark.parametrize(("spec", "message"), [
-    ("kinekt", "expected none, kinect"), ("kinect@loud", "a level or a range"), ("kinect@-1", "a level or a range"),
-    ("kinect@300", "at most 1"), ("kinect@2-1", "must not be larger"), ("kinect@nan", "finite"),
-    ("kinect,loud=1", "not FIELD=VALUE"), ("kinect,holes=x", "holes must be a number"),
-    ("kinect,clean_share=2", "clean_share: must lie in 0..1")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("kinekt", "expected none, kinect"),
+        ("kinect@loud", "a level or a range"),
+        ("kinect@-1", "a level or a range"),
+        ("kinect@300", "at most 1"),
+        ("kinect@2-1", "must not be larger"),
+        ("kinect@nan", "finite"),
+        ("kinect,loud=1", "not FIELD=VALUE"),
+        ("kinect,holes=x", "holes must be a number"),
+        ("kinect,clean_share=2", "clean_share: must lie in 0..1"),
+    ],
+)
 def test_bad_sensor_names_are_refused(spec, message):
     with pytest.raises(ConfigError, match=message):
         parse_sensor(spec, "--sensor-noise")
@@ -116,8 +125,15 @@ def test_evaluate_through_the_sensor_writes_its_own_tables(tiny_data, tmp_path, 
     from conftest import tiny_model
 
     save_model(build_model(from_dict(ModelConfig, tiny_model(encoder="scene_map"))), tmp_path / "run" / "checkpoint")
-    args = ["evaluate", str(tmp_path / "run"), "--data", str(tiny_data / "occluded" / "test"), "--quiet",
-            "--bootstrap", "10"]  # fmt: skip
+    args = [
+        "evaluate",
+        str(tmp_path / "run"),
+        "--data",
+        str(tiny_data / "occluded" / "test"),
+        "--quiet",
+        "--bootstrap",
+        "10",
+    ]
     assert main([*args, "--sensor-noise", "kinect@2"]) == 0
     noisy = (tmp_path / "run" / "eval-kinect@2" / "metrics.json").read_text()
     assert '"sensor_noise": "kinect@2"' in noisy and not (tmp_path / "run" / "eval").exists()

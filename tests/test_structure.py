@@ -126,7 +126,8 @@ def test_every_import_goes_down_the_layers():
 
 def test_the_layer_check_finds_an_import_upwards():
     assert layer_violations({"activescene.data.x": {"activescene.active.y"}}) == [
-        "activescene.data.x imports activescene.active.y (data is not above active)"]  # fmt: skip
+        "activescene.data.x imports activescene.active.y (data is not above active)"
+    ]
     assert layer_violations({"activescene.active.y": {"activescene.data.x", "activescene.active.z"}}) == []
 
 
@@ -153,8 +154,18 @@ def test_every_field_of_every_config_has_a_doc():
     from activescene.scene.config import CameraConfig, ClutterConfig, SceneConfig
     from activescene.train.config import RunConfig, TrainConfig
 
-    classes = [RunConfig, ModelConfig, TrainConfig, DatasetConfig, SceneConfig, CameraConfig, ClutterConfig,
-               RenderConfig, AppearanceConfig, SensorNoise]  # fmt: skip
+    classes = [
+        RunConfig,
+        ModelConfig,
+        TrainConfig,
+        DatasetConfig,
+        SceneConfig,
+        CameraConfig,
+        ClutterConfig,
+        RenderConfig,
+        AppearanceConfig,
+        SensorNoise,
+    ]
     undocumented = [f"{cls.__name__}.{name}" for cls in classes for name, doc in field_docs(cls).items() if not doc]
     assert not undocumented, f"fields without a doc string: {', '.join(undocumented)}"
 
@@ -172,3 +183,30 @@ def test_every_script_is_named_in_the_docs_and_the_index():
     assert not missing, f"scripts missing from scripts/README.md: {missing}"
     listed = set(re.findall(r"^\| `([\w.-]+\.(?:py|sh))` \|", index, re.M))
     assert listed <= set(scripts), f"scripts/README.md lists files that are not there: {sorted(listed - set(scripts))}"
+
+
+MAX_MODULE_LINES = 450
+"""A module past this many lines holds several jobs; split it by job (issue 40's house rule)."""
+
+
+def test_no_module_is_over_the_size_of_one_job():
+    long = {
+        name: n
+        for name, path in modules().items()
+        if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES
+    }
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split them by job): {long}"
+
+
+def test_no_formatter_is_switched_off():
+    """ruff format lays out every line; a ``fmt: skip`` or ``fmt: off`` hides a line from it (and from review)."""
+    root = PACKAGE.parents[1]
+    marker = "# fmt: " + "(?:skip|off)"
+    found = [
+        f"{path.relative_to(root)}:{i}"
+        for folder in ("src", "tests", "benchmarks", "scripts", "examples")
+        for path in sorted((root / folder).rglob("*.py"))
+        for i, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if re.search(marker, line)
+    ]
+    assert not found, f"formatter switched off at: {found[:10]}"

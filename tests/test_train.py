@@ -106,8 +106,9 @@ def _free_port() -> int:
 
 
 def _ddp_worker(rank: int, world: int, port: int, root: str, out: str) -> None:
-    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
-                      LOCAL_RANK=str(rank))  # fmt: skip
+    os.environ.update(
+        MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world), LOCAL_RANK=str(rank)
+    )
     torch.set_num_threads(1)
     config = tiny_run_config(Path(root), updates=4, checkpoint_every=2)
     result = train(config, Path(out) / "run", progress=False)
@@ -133,12 +134,18 @@ def test_train_and_evaluate_from_the_command_line(tiny_data, tmp_path):
     config.write_text(yaml.safe_dump(dump_run_config(base)))
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "activescene"]
-    result = subprocess.run([*cmd, "train", "--config", str(config), "--out", str(run), "--quiet", "train.updates=3",
-                             "model.encoder=cnn"], capture_output=True, text=True)  # fmt: skip
+    result = subprocess.run(
+        [*cmd, "train", "--config", str(config), "--out", str(run), "--quiet", "train.updates=3", "model.encoder=cnn"],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 0, result.stderr
     assert read_config(run).model.encoder == "cnn" and read_config(run).train.updates == 3
-    result = subprocess.run([*cmd, "evaluate", str(run), "--data", str(tiny_data), "--bootstrap", "50",
-                             "--out", str(tmp_path / "report")], capture_output=True, text=True)  # fmt: skip
+    result = subprocess.run(
+        [*cmd, "evaluate", str(run), "--data", str(tiny_data), "--bootstrap", "50", "--out", str(tmp_path / "report")],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 0, result.stderr
     tables = (tmp_path / "report" / "tables.md").read_text()
     assert "Table 3.2 - occluded scenes (4 test scenes)" in tables and "/ 0.54" in tables  # the thesis's cnn value
@@ -147,8 +154,9 @@ def test_train_and_evaluate_from_the_command_line(tiny_data, tmp_path):
     for stream in ("position_to_class", "enumerate", "class_to_position", "stacking"):
         m = occluded[stream]
         assert m["low"] <= m["value"] <= m["high"] and m["scenes"] == 4
-    bad = subprocess.run([*cmd, "evaluate", str(tmp_path / "nope"), "--data", str(tiny_data)], capture_output=True,
-                         text=True)  # fmt: skip
+    bad = subprocess.run(
+        [*cmd, "evaluate", str(tmp_path / "nope"), "--data", str(tiny_data)], capture_output=True, text=True
+    )
     assert bad.returncode == 2 and "nope: no such run or model folder" in bad.stderr
 
 
@@ -163,10 +171,23 @@ def test_tables_tell_two_runs_of_one_encoder_apart():
     from activescene.evaluate.report import markdown_tables
 
     metric = {"value": 0.5, "low": 0.4, "high": 0.6, "scenes": 10}
-    splits = {"occluded": {s: metric for s in ("position_to_class", "neighbour_class", "class_to_position",
-                                               "enumerate", "pixel_to_class", "stacking")}}  # fmt: skip
-    runs = [{"run": f"runs/{name}", "encoder": enc, "step": 5, "splits": splits}
-            for name, enc in [("a", "cnn"), ("b", "cnn_lstm"), ("b-noskip", "cnn_lstm")]]  # fmt: skip
+    splits = {
+        "occluded": {
+            s: metric
+            for s in (
+                "position_to_class",
+                "neighbour_class",
+                "class_to_position",
+                "enumerate",
+                "pixel_to_class",
+                "stacking",
+            )
+        }
+    }
+    runs = [
+        {"run": f"runs/{name}", "encoder": enc, "step": 5, "splits": splits}
+        for name, enc in [("a", "cnn"), ("b", "cnn_lstm"), ("b-noskip", "cnn_lstm")]
+    ]
     rows = [line for line in markdown_tables(runs).splitlines() if line.startswith("| c")]
     labels = {line.split(" | ")[0] for line in rows}
     assert labels == {"| cnn", "| cnn_lstm (b)", "| cnn_lstm (b-noskip)"}
@@ -188,27 +209,42 @@ def test_a_preset_extends_another_section_by_section(tmp_path):
 def test_trainable_fine_tunes_one_stream_and_nothing_else(tiny_data, tmp_path):
     """train.trainable: from a trained run, only the named stream's weights move (its ray sampled at another
     count of points, which changes no tensor's shape); every other tensor stays bit for bit."""
-    base = train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "base",
-                 progress=False).model  # fmt: skip
-    config = tiny_run_config(tiny_data, updates=3, model={"encoder": "scene_map", "ray_samples": 40},
-                             init_from=str(tmp_path / "base"), trainable=["streams.pixel_to_class."])  # fmt: skip
+    base = train(
+        tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "base", progress=False
+    ).model
+    config = tiny_run_config(
+        tiny_data,
+        updates=3,
+        model={"encoder": "scene_map", "ray_samples": 40},
+        init_from=str(tmp_path / "base"),
+        trainable=["streams.pixel_to_class."],
+    )
     tuned = train(config, tmp_path / "tuned", progress=False).model
     assert tuned.streams["pixel_to_class"].depths.numel() == 40
     before, after = base.state_dict(), tuned.state_dict()
     moved = sorted(k for k in before if not torch.equal(before[k], after[k]))
     assert moved and all(k.startswith("streams.pixel_to_class.") for k in moved), moved
     with pytest.raises(ConfigError, match=r"train.trainable: \['streams.pixle.'\] name no parameter"):
-        train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}, trainable=["streams.pixle."]),
-              tmp_path / "typo", progress=False)  # fmt: skip
+        train(
+            tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}, trainable=["streams.pixle."]),
+            tmp_path / "typo",
+            progress=False,
+        )
 
 
 def test_a_ring_model_fine_tunes_into_one_that_estimates_its_full_pose(tiny_data, tmp_path, capsys):
     """init_from a ring-pose run into pose_model: free: every tensor of the same shape is carried over, the pose
     head (a new map reader, 3 -> 7 outputs) starts fresh and is named; the val parts are told apart in the log."""
-    ring = train(tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "ring",
-                 progress=False).model  # fmt: skip
-    config = tiny_run_config(tiny_data, updates=1, lr=0.0, model={"encoder": "scene_map", "pose_model": "free"},
-                             init_from=str(tmp_path / "ring"))  # fmt: skip
+    ring = train(
+        tiny_run_config(tiny_data, updates=1, model={"encoder": "scene_map"}), tmp_path / "ring", progress=False
+    ).model
+    config = tiny_run_config(
+        tiny_data,
+        updates=1,
+        lr=0.0,
+        model={"encoder": "scene_map", "pose_model": "free"},
+        init_from=str(tmp_path / "ring"),
+    )
     free = train(config, tmp_path / "free", progress=False).model
     assert "7 tensors start fresh (encoder.pose_map.0.weight" in capsys.readouterr().err
     carried = {k: v for k, v in ring.state_dict().items() if not k.startswith("encoder.pose.")}

@@ -41,26 +41,37 @@ NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 def check_name(name: str) -> str:
     """``name`` if it is a plain identifier, else a one-line ``ConfigError``."""
     if not isinstance(name, str) or not NAME.fullmatch(name):
-        raise ConfigError(f"bundle name {name!r}: expected a plain identifier (letters, digits, '-', '_'; "
-                          f"at most 64, starting with a letter or digit), like cpu-small")  # fmt: skip
+        raise ConfigError(
+            f"bundle name {name!r}: expected a plain identifier (letters, digits, '-', '_'; "
+            f"at most 64, starting with a letter or digit), like cpu-small"
+        )
     return name
 
 
 def _commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-                             cwd=Path(__file__).parent)  # fmt: skip
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=Path(__file__).parent
+        )
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
-                           cwd=Path(__file__).parent).stdout.strip()  # fmt: skip
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--untracked-files=no"],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).parent,
+    ).stdout.strip()
     return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
 
 
 def bundle(
-    run: Path | str, name: str, evaluation: Path | str | None = None, command: str | None = None,
-    root: Path | str | None = None, force: bool = False,
-) -> Path:  # fmt: skip
+    run: Path | str,
+    name: str,
+    evaluation: Path | str | None = None,
+    command: str | None = None,
+    root: Path | str | None = None,
+    force: bool = False,
+) -> Path:
     """Copy ``run``'s newest checkpoint into the package as the bundled model ``name``; returns its folder.
 
     ``command`` records how the run was trained (default: retraining from its merged config); ``root`` puts the
@@ -78,8 +89,10 @@ def bundle(
 def _refuse_existing(folder: Path, name: str, force: bool) -> None:
     aside = folder.with_name(f".{folder.name}.old")  # a bundle killed between its renames: the old one is here
     if (folder.exists() or aside.exists()) and not force:
-        raise ConfigError(f"bundle name {name!r}: {folder} already holds a bundled model; pass --force to replace "
-                          "it (it is what load_model gives every user), or choose another --name")  # fmt: skip
+        raise ConfigError(
+            f"bundle name {name!r}: {folder} already holds a bundled model; pass --force to replace "
+            "it (it is what load_model gives every user), or choose another --name"
+        )
 
 
 def bundle_lock(folder: Path):
@@ -112,8 +125,10 @@ def _checked_inputs(run, evaluation) -> tuple[Path, Path, Path, int]:
         _check_evaluation(shipped, step, "--evaluation" if evaluation is not None else "")
     load(source)  # verified and loadable before anything is copied
     if (source / WEIGHTS).stat().st_size > MAX_BYTES:
-        raise ConfigError(f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
-                          f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take")  # fmt: skip
+        raise ConfigError(
+            f"{source / WEIGHTS}: {(source / WEIGHTS).stat().st_size / 2**20:.1f} MiB, over the "
+            f"{MAX_BYTES / 2**20:.0f} MiB a bundled model may take"
+        )
     from activescene.active.greedy import file_stem
     from activescene.active.greedy_config import TASKS
     from activescene.active.greedy_store import load_scorer
@@ -144,8 +159,10 @@ def _check_evaluation(path: Path, step: int, flag: str) -> None:
         raise ConfigError(f"{name}: holds no table; name the tables.md of an evaluate run")
     stale = sorted(table_steps(text) - {str(step)})
     if stale:
-        raise ConfigError(f"{name}: its tables are of step {', '.join(stale)}, the checkpoint bundled is step {step}; "
-                          "evaluate the run again")  # fmt: skip
+        raise ConfigError(
+            f"{name}: its tables are of step {', '.join(stale)}, the checkpoint bundled is step {step}; "
+            "evaluate the run again"
+        )
 
 
 def _bundle(name: str, folder: Path, command, run: Path, evaluation: Path, source: Path, step: int) -> Path:
@@ -156,8 +173,14 @@ def _bundle(name: str, folder: Path, command, run: Path, evaluation: Path, sourc
         shutil.copyfile(source / file, tmp / file)  # package files: the default mode, not the checkpoint's
     config = json.loads((run / "config.json").read_text()) if (run / "config.json").exists() else {}
     command = command or f"activescene train --config {run}/config.json --out {run}"
-    provenance = {"name": name, "run": str(run), "step": step, "commit": _commit(), "command": command,
-                  "config": config}  # fmt: skip
+    provenance = {
+        "name": name,
+        "run": str(run),
+        "step": step,
+        "commit": _commit(),
+        "command": command,
+        "config": config,
+    }
     (tmp / "provenance.json").write_text(json.dumps(provenance, indent=1) + "\n")
     files = (WEIGHTS, CONFIG, "provenance.json")
     if evaluation.exists():

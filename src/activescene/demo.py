@@ -73,8 +73,11 @@ def _questions(scene: Scene, record: SceneRecord, base: np.ndarray) -> list[str]
         verdict = "again" if (o.shape, o.colour) in named else "right" if (o.shape, o.colour) in truth else "wrong"
         named.add((o.shape, o.colour))
         lines.append(f"  a {o.name} ({o.confidence:.2f}; {verdict})")
-    missed = [f"{o['color']} {o['shape'].replace('_', ' ')}" for o in objects
-              if (o["shape"], o["color"]) not in {(x.shape, x.colour) for x in listed}]  # fmt: skip
+    missed = [
+        f"{o['color']} {o['shape'].replace('_', ' ')}"
+        for o in objects
+        if (o["shape"], o["color"]) not in {(x.shape, x.colour) for x in listed}
+    ]
     lines.append(f"  {len(listed)} listed, {len(objects)} there" + (f"; missed: {', '.join(missed)}" if missed else ""))
     lines.append("What is stacked?")
     found = [(o, b) for o in listed if (b := scene.below(o)) is not None]
@@ -85,8 +88,11 @@ def _questions(scene: Scene, record: SceneRecord, base: np.ndarray) -> list[str]
         lines.append(f"  the {o.name} stands on the {b.name} ({b.confidence:.2f}; {verdict})")
     if not found:
         lines.append("  nothing, says the model")
-    stacks = [f"{a['color']} {a['shape']} on {by_id[a['below']]['color']} {by_id[a['below']]['shape']}"
-              for a in objects if a["below"] is not None]  # fmt: skip
+    stacks = [
+        f"{a['color']} {a['shape']} on {by_id[a['below']]['color']} {by_id[a['below']]['shape']}"
+        for a in objects
+        if a["below"] is not None
+    ]
     lines.append("  truth: " + (", ".join(stacks).replace("_", " ") or "no stacks"))
     red = next((o for o in objects if o["color"] == "red"), None)
     red_listed = next((o for o in listed if o.colour == "red"), None)
@@ -150,8 +156,9 @@ def run_demo(model: Model, out: Path | str, seed: int | None = None, rerun: Path
         if z > 0.5 * OBJECT_SIZE:  # on top of another: drawn offset, as the truth's map draws stacks
             x, y = x + 0.07, y + 0.07
         ax.plot(x, y, MARKERS[obj.shape], color=COLOR_RGB[obj.colour], mec="white", mew=2, ms=12)
-        ax.annotate(f"{obj.confidence:.2f}", (x, y), xytext=(7, -10), textcoords="offset points", color="white",
-                    fontsize=8)  # fmt: skip
+        ax.annotate(
+            f"{obj.confidence:.2f}", (x, y), xytext=(7, -10), textcoords="offset points", color="white", fontsize=8
+        )
     x, y = np.asarray(record.meta["views"][views[-1]]["cam_to_world"])[:2, 3]
     ax.plot(x, y, "*", color="yellow", ms=16, mec="black")
     ax.set_title("what the model lists (confidences), last camera *")

@@ -82,8 +82,9 @@ def _open_lock(path: Path):
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW, 0o644)
     except OSError as exc:
         if path.is_symlink():
-            raise ConfigError(f"{path}: is a symbolic link; a lock file is never written through one (remove it "
-                              "and rerun)") from None  # fmt: skip
+            raise ConfigError(
+                f"{path}: is a symbolic link; a lock file is never written through one (remove it and rerun)"
+            ) from None
         if isinstance(exc, IsADirectoryError):
             raise ConfigError(f"{path}: is a folder, where the writer's lock file goes; remove it and rerun") from None
         raise
@@ -132,8 +133,16 @@ def file_lock(path: Path, busy: str, shared: bool = False) -> Iterator[None]:
         if not shared:
             handle.seek(0)
             handle.truncate()
-            handle.write(json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time(),
-                                     "command": " ".join(os.path.basename(a) for a in sys.argv[:3])}))  # fmt: skip
+            handle.write(
+                json.dumps(
+                    {
+                        "pid": os.getpid(),
+                        "host": socket.gethostname(),
+                        "since": time.time(),
+                        "command": " ".join(os.path.basename(a) for a in sys.argv[:3]),
+                    }
+                )
+            )
             handle.flush()
         yield
     finally:

@@ -99,13 +99,24 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
     rec.save(str(out))
     rec.log("room", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     half = ROOM_HALF_EXTENT
-    rec.log("room/walls", rr.Boxes3D(centers=[[0, 0, WALL_HEIGHT / 2]], half_sizes=[[half, half, WALL_HEIGHT / 2]],
-                                     colors=[[90, 90, 90]]), static=True)  # fmt: skip
+    rec.log(
+        "room/walls",
+        rr.Boxes3D(
+            centers=[[0, 0, WALL_HEIGHT / 2]], half_sizes=[[half, half, WALL_HEIGHT / 2]], colors=[[90, 90, 90]]
+        ),
+        static=True,
+    )
     truth = record.meta["objects"]
-    rec.log("room/truth", rr.Boxes3D(
-        centers=[[o["position"][0], o["position"][1], o["position"][2] + OBJECT_SIZE / 2] for o in truth],
-        half_sizes=[[OBJECT_SIZE / 2] * 3 for _ in truth], colors=[_rgb8(o["color"]) for o in truth],
-        labels=[f"{o['color']} {o['shape']}" for o in truth]), static=True)  # fmt: skip
+    rec.log(
+        "room/truth",
+        rr.Boxes3D(
+            centers=[[o["position"][0], o["position"][1], o["position"][2] + OBJECT_SIZE / 2] for o in truth],
+            half_sizes=[[OBJECT_SIZE / 2] * 3 for _ in truth],
+            colors=[_rgb8(o["color"]) for o in truth],
+            labels=[f"{o['color']} {o['shape']}" for o in truth],
+        ),
+        static=True,
+    )
     cam = record.meta["camera"]
     K = np.asarray(cam["K"], dtype=np.float32)
     for v in views:
@@ -121,8 +132,12 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
         rec.set_time("frame", sequence=t)
         pose = np.asarray(record.meta["views"][v]["cam_to_world"], dtype=np.float32)
         rec.log("room/camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
-        rec.log("room/camera/image", rr.Pinhole(image_from_camera=K, width=cam["width"], height=cam["height"],
-                                                camera_xyz=rr.ViewCoordinates.RDF))  # fmt: skip
+        rec.log(
+            "room/camera/image",
+            rr.Pinhole(
+                image_from_camera=K, width=cam["width"], height=cam["height"], camera_xyz=rr.ViewCoordinates.RDF
+            ),
+        )
         rec.log("room/camera/image/rgb", rr.Image(record.rgb[v]))
         rec.log("room/camera/image/depth", rr.DepthImage(record.depth[v], meter=1.0))
         points, colours = depth_points(record, v)
@@ -143,13 +158,21 @@ def _log_beliefs(rr, rec, scene) -> None:
     except ConfigError:  # the thesis's encoders keep no pose: their answers stay in the ego frame, not drawn
         return
     where = [[pose["x"], pose["y"], pose["height"]]]
-    rec.log("room/estimate", rr.Points3D(where, radii=0.04, colors=[[255, 140, 0]],
-                                         labels=["where the model thinks it stands"]))  # fmt: skip
+    rec.log(
+        "room/estimate",
+        rr.Points3D(where, radii=0.04, colors=[[255, 140, 0]], labels=["where the model thinks it stands"]),
+    )
     listed = scene.objects()
     centres = [np.add(scene.to_room(o.position), (0, 0, OBJECT_SIZE / 2)) for o in listed]
-    rec.log("room/listed", rr.Boxes3D(centers=centres or np.zeros((0, 3)), half_sizes=[[OBJECT_SIZE / 2 * 1.1] * 3
-                                      for _ in listed], colors=[_rgb8(o.colour) for o in listed],
-                                      labels=[f"{o.name} {o.confidence:.2f}" for o in listed]))  # fmt: skip
+    rec.log(
+        "room/listed",
+        rr.Boxes3D(
+            centers=centres or np.zeros((0, 3)),
+            half_sizes=[[OBJECT_SIZE / 2 * 1.1] * 3 for _ in listed],
+            colors=[_rgb8(o.colour) for o in listed],
+            labels=[f"{o.name} {o.confidence:.2f}" for o in listed],
+        ),
+    )
     net = scene.model.network
     if "enumerate" in net.streams and net.reader is not None:
         import torch

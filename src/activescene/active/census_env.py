@@ -10,7 +10,8 @@ import numpy as np
 from gymnasium import spaces
 
 from activescene.active.register import CENSUS_STEPS
-from activescene.active.seek_env import SeekEnv, SeekVectorEnv
+from activescene.active.seek_env import SeekEnv
+from activescene.active.seek_env_vector import SeekVectorEnv
 
 CENSUS_FRAMES = CENSUS_STEPS + 1
 """Frames of a ``Census-v0`` episode by default: the start and 2 moves (census@3, the gate's budget)."""
@@ -57,8 +58,13 @@ class CensusEnv(SeekEnv):
         return {"image": self._image()}
 
     def _info(self) -> dict[str, Any]:
-        return {"view": self.view, "frame": self.t + 1, "recall": self.recall, "precision": self.precision,
-                "listed": self.listed}  # fmt: skip
+        return {
+            "view": self.view,
+            "frame": self.t + 1,
+            "recall": self.recall,
+            "precision": self.precision,
+            "listed": self.listed,
+        }
 
 
 class CensusVectorEnv(SeekVectorEnv):
@@ -89,6 +95,11 @@ class CensusVectorEnv(SeekVectorEnv):
         return {"image": np.clip(np.round(frames * 255.0), 0, 255).astype(np.uint8)}
 
     def _infos(self) -> dict[str, np.ndarray]:
-        return {"scene": self._scenes.copy(), "view": self._views.copy(), "frame": self._t + 1,
-                "recall": self._success.copy(), "precision": self._precision.copy(),
-                "listed": np.array(self._listed)}  # fmt: skip
+        return {
+            "scene": self._scenes.copy(),
+            "view": self._views.copy(),
+            "frame": self._t + 1,
+            "recall": self._success.copy(),
+            "precision": self._precision.copy(),
+            "listed": np.array(self._listed),
+        }

@@ -67,10 +67,18 @@ class _ActiveViewBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
-        self, data: str | Path, model: SceneModel | str | Path, frames: int = EPISODE_FRAMES,
-        include_embedding: bool = False, device: str = "cpu", render_mode: str | None = None,
-        observation: str = "frame", reward: str = "loss", cache_scenes: bool = False, odometry: bool = False,
-    ) -> None:  # fmt: skip
+        self,
+        data: str | Path,
+        model: SceneModel | str | Path,
+        frames: int = EPISODE_FRAMES,
+        include_embedding: bool = False,
+        device: str = "cpu",
+        render_mode: str | None = None,
+        observation: str = "frame",
+        reward: str = "loss",
+        cache_scenes: bool = False,
+        odometry: bool = False,
+    ) -> None:
         frames = whole("frames", frames, 1)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
@@ -162,11 +170,19 @@ class ActiveViewEnv(_ActiveViewBase):
     ``cache_scenes=True`` keeps every scene decoded in memory after its first read (``SceneIndex(cache=True)``;
     ``env.unwrapped.index.preload()`` reads them all up front)."""
 
-    def __init__(self, data, model, frames: int = EPISODE_FRAMES, include_embedding: bool = False, device: str = "cpu",
-                 render_mode: str | None = None, observation: str = "frame", reward: str = "loss",
-                 cache_scenes: bool = False) -> None:  # fmt: skip
-        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward,
-                         cache_scenes)  # fmt: skip
+    def __init__(
+        self,
+        data,
+        model,
+        frames: int = EPISODE_FRAMES,
+        include_embedding: bool = False,
+        device: str = "cpu",
+        render_mode: str | None = None,
+        observation: str = "frame",
+        reward: str = "loss",
+        cache_scenes: bool = False,
+    ) -> None:
+        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward, cache_scenes)
         self.action_space = spaces.Discrete(len(ACTIONS))
 
     @property
@@ -178,8 +194,9 @@ class ActiveViewEnv(_ActiveViewBase):
     def _start(self, options):
         start = options.get("start")
         views = self.num_views
-        self._episode.view = (int(self.np_random.integers(views)) if start is None
-                              else whole("options['start']", start, None) % views)  # fmt: skip
+        self._episode.view = (
+            int(self.np_random.integers(views)) if start is None else whole("options['start']", start, None) % views
+        )
 
     def _move(self, action):
         self._episode.view = (self._episode.view + ACTIONS[int(action)]) % self.num_views
@@ -216,19 +233,33 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
     forward in metres, dheading in radians; zeros in the first frame). On either rig.
     """
 
-    def __init__(self, data, model, frames: int = EPISODE_FRAMES, include_embedding: bool = False, device: str = "cpu",
-                 render_mode: str | None = None, max_turn_deg: float = 50.0, observation: str = "frame",
-                 reward: str = "loss", rig: str = "ring", max_step_m: float = 0.25) -> None:  # fmt: skip
+    def __init__(
+        self,
+        data,
+        model,
+        frames: int = EPISODE_FRAMES,
+        include_embedding: bool = False,
+        device: str = "cpu",
+        render_mode: str | None = None,
+        max_turn_deg: float = 50.0,
+        observation: str = "frame",
+        reward: str = "loss",
+        rig: str = "ring",
+        max_step_m: float = 0.25,
+    ) -> None:
         if rig not in ("ring", "free"):
             raise ConfigError(f"rig {rig!r}: expected ring (turn along the ring) or free (drive in the plane)")
         if not max_turn_deg > 0 or not max_step_m > 0:
             raise ConfigError(f"max_turn_deg and max_step_m must be positive, got {max_turn_deg}, {max_step_m}")
-        super().__init__(data, model, frames, include_embedding, device, render_mode, observation, reward,
-                         odometry=True)  # fmt: skip
+        super().__init__(
+            data, model, frames, include_embedding, device, render_mode, observation, reward, odometry=True
+        )
         if rig == "free" and self.model.config.input_spec().rig == "ring":
-            raise ConfigError("rig 'free' takes the camera off the ring, but this model's pose head places it on "
-                              "the ring (model.scene_map.pose_model: ring); use a model that estimates its full pose "
-                              "(model.scene_map.pose_model: free, e.g. cpu-small-free)")  # fmt: skip
+            raise ConfigError(
+                "rig 'free' takes the camera off the ring, but this model's pose head places it on "
+                "the ring (model.scene_map.pose_model: ring); use a model that estimates its full pose "
+                "(model.scene_map.pose_model: free, e.g. cpu-small-free)"
+            )
         self.rig, self.max_turn_deg, self.max_step_m = rig, max_turn_deg, max_step_m
         self.action_space = spaces.Box(-1.0, 1.0, (1 if rig == "ring" else 3,), np.float32)
         self._renderer = None
@@ -244,13 +275,16 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
 
         self.scene = Scene.from_dict(self._record.meta)
         start = options.get("azimuth_deg")
-        if start is not None and (isinstance(start, bool) or not isinstance(start, numbers.Real)
-                                  or not math.isfinite(start)):  # fmt: skip
+        if start is not None and (
+            isinstance(start, bool) or not isinstance(start, numbers.Real) or not math.isfinite(start)
+        ):
             raise ConfigError(f"options['azimuth_deg']: expected a finite number of degrees, got {start!r}")
         self.azimuth = float(self.np_random.uniform(0.0, 360.0)) if start is None else float(start) % 360.0
         if self.rig != "free" and options.get("pose") is not None:
-            raise ConfigError("options['pose']: the ring rig keeps its ring; start it with options['azimuth_deg'] "
-                              "(a pose is for rig='free')")  # fmt: skip
+            raise ConfigError(
+                "options['pose']: the ring rig keeps its ring; start it with options['azimuth_deg'] "
+                "(a pose is for rig='free')"
+            )
         if self.rig == "free":
             camera = self._record.meta.get("generator", {}).get("config", {}).get("scene", {}).get("camera", {})
             self.reach = tuple(camera.get("free_radius", CameraConfig.free_radius))
@@ -268,8 +302,10 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
                 raise ConfigError(f"options['pose']: expected three numbers (x, y metres, heading_deg), got {pose!r}")
             low, high = self.reach
             if not low - 1e-6 <= math.hypot(float(pose[0]), float(pose[1])) <= high + 1e-6:
-                raise ConfigError(f"options['pose'] {tuple(float(v) for v in pose)}: the camera stands {low:g} to "
-                                  f"{high:g} m from the room's centre (the free rig's camera.free_radius)")  # fmt: skip
+                raise ConfigError(
+                    f"options['pose'] {tuple(float(v) for v in pose)}: the camera stands {low:g} to "
+                    f"{high:g} m from the room's centre (the free rig's camera.free_radius)"
+                )
             self.pose = self._keep_inside(float(pose[0]), float(pose[1]), float(pose[2]) % 360.0)
         if self.odometry:
             from activescene.models.scene_map import FrameTracker
@@ -299,8 +335,9 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
         if self.odometry:
             from activescene.data.targets import odometry_error, planar_motion
 
-            self._motion = odometry_error(planar_motion(before, self._planar()), self.np_random,
-                                          self.model.config.motion_noise())  # fmt: skip
+            self._motion = odometry_error(
+                planar_motion(before, self._planar()), self.np_random, self.model.config.motion_noise()
+            )
 
     def _drive(self, action):
         a = np.clip(np.asarray(action, np.float32).reshape(-1), -1.0, 1.0).astype(np.float64)
@@ -342,8 +379,9 @@ class ActiveViewContinuousEnv(_ActiveViewBase):
             rig = dataclasses.replace(camera, num_views=1, phi0_deg=self.azimuth)
         else:
             x, y, heading = self.pose
-            rig = dataclasses.replace(camera, num_views=1, rig="free",
-                                      poses=((x, y, camera.mount_height, heading, camera.tilt_deg),))  # fmt: skip
+            rig = dataclasses.replace(
+                camera, num_views=1, rig="free", poses=((x, y, camera.mount_height, heading, camera.tilt_deg),)
+            )
         scene = dataclasses.replace(self.scene, camera=rig)
         out = self._renderer.render(scene)
         meta = {**self._record.meta, "views": view_annotations(scene, out)}

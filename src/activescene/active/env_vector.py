@@ -54,10 +54,19 @@ class ActiveViewVectorEnv(VectorEnv):
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
-        self, data: str | Path, model: SceneModel | str | Path, num_envs: int = 16, frames: int | None = None,
-        device: str = "cpu", observation: str = "frame", reward: str = "loss", include_embedding: bool = False,
-        render_mode: str | None = None, max_episode_steps: int | None = None, cache_scenes: bool = False,
-    ) -> None:  # fmt: skip
+        self,
+        data: str | Path,
+        model: SceneModel | str | Path,
+        num_envs: int = 16,
+        frames: int | None = None,
+        device: str = "cpu",
+        observation: str = "frame",
+        reward: str = "loss",
+        include_embedding: bool = False,
+        render_mode: str | None = None,
+        max_episode_steps: int | None = None,
+        cache_scenes: bool = False,
+    ) -> None:
         # gym.make_vec passes the registered episode length (13 steps); ``frames``, where given, decides.
         frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else EPISODE_FRAMES)
         num_envs, frames = whole("num_envs", num_envs, 1), whole("frames", frames, 1)
@@ -123,9 +132,11 @@ class ActiveViewVectorEnv(VectorEnv):
         return obs, results
 
     def _batch(self, obs: list[Any]):
-        return gym.vector.utils.concatenate(self.single_observation_space, obs,
-                                            gym.vector.utils.create_empty_array(self.single_observation_space,
-                                                                                self.num_envs))  # fmt: skip
+        return gym.vector.utils.concatenate(
+            self.single_observation_space,
+            obs,
+            gym.vector.utils.create_empty_array(self.single_observation_space, self.num_envs),
+        )
 
     def _infos(self) -> dict[str, np.ndarray]:
         eps = self._episodes
@@ -156,8 +167,10 @@ class ActiveViewVectorEnv(VectorEnv):
     def step(self, actions):
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,) or actions.dtype.kind not in "iu":
-            raise ConfigError(f"step: expected {self.num_envs} whole-number actions, one per episode (shape "
-                              f"({self.num_envs},)), got shape {actions.shape} of {actions.dtype}")  # fmt: skip
+            raise ConfigError(
+                f"step: expected {self.num_envs} whole-number actions, one per episode (shape "
+                f"({self.num_envs},)), got shape {actions.shape} of {actions.dtype}"
+            )
         if ((actions < 0) | (actions >= len(ACTIONS))).any():
             raise ConfigError(f"actions {actions.tolist()}: each must lie in 0..{len(ACTIONS) - 1}")
         if self._episodes[0].record is None:
@@ -169,8 +182,11 @@ class ActiveViewVectorEnv(VectorEnv):
             else:
                 ep.view = (ep.view + ACTIONS[int(actions[i])]) % self.num_views
                 ep.t += 1
-        ending = [] if self.core.lean else [
-            i for i, ep in enumerate(self._episodes) if not self._done[i] and ep.t >= self.frames - 1]  # fmt: skip
+        ending = (
+            []
+            if self.core.lean
+            else [i for i, ep in enumerate(self._episodes) if not self._done[i] and ep.t >= self.frames - 1]
+        )
         obs, results = self._watch(list(range(self.num_envs)), ending)
         rewards = np.zeros(self.num_envs, np.float32)
         for i, (ep, r) in enumerate(zip(self._episodes, results, strict=True)):

@@ -41,8 +41,12 @@ def episode_batches(
     dataset = ClipDataset(data, 1, mc.max_objects, spec=mc.input_spec(), all_views=True)
     plan = active_episodes(len(dataset), dataset.index.read(0).rgb.shape[0], episodes, seed)
     chunks = [plan[i : i + batch_size] for i in range(0, episodes, batch_size)]
-    loader = DataLoader(dataset, batch_sampler=[[(e["scene"], e["clip_seed"]) for e in c] for c in chunks],
-                        collate_fn=collate, num_workers=num_workers)  # fmt: skip
+    loader = DataLoader(
+        dataset,
+        batch_sampler=[[(e["scene"], e["clip_seed"]) for e in c] for c in chunks],
+        collate_fn=collate,
+        num_workers=num_workers,
+    )
     for chunk, batch in zip(chunks, loader, strict=True):
         yield {k: v.to(device) for k, v in batch.items()}, torch.tensor([e["start"] for e in chunk], device=device)
 

@@ -189,8 +189,7 @@ class ColourBlobs:
         return np.stack([(j + 0.5) * BLOB_CELL - ROOM_HALF_EXTENT, (i + 0.5) * BLOB_CELL - ROOM_HALF_EXTENT], -1)
 
 
-def viewing_views(rays: RayTable, grid: np.ndarray, point: np.ndarray, reach: float,
-                  half_angle: float) -> np.ndarray:  # fmt: skip
+def viewing_views(rays: RayTable, grid: np.ndarray, point: np.ndarray, reach: float, half_angle: float) -> np.ndarray:
     """Views that look at ``point`` (2,) from at most ``reach`` metres, within ``half_angle`` of their heading,
     with no occupied cell known in between."""
     along = point[None, :] - rays.feet

@@ -36,8 +36,15 @@ class FrameModel:
     the new states.
     """
 
-    def __init__(self, model: SceneModel | str | Path, device: str, observation: str, include_embedding: bool,
-                 reward: str, odometry: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model: SceneModel | str | Path,
+        device: str,
+        observation: str,
+        include_embedding: bool,
+        reward: str,
+        odometry: bool = False,
+    ) -> None:
         if observation not in OBSERVATIONS:
             raise ConfigError(f"observation {observation!r}: expected one of {', '.join(OBSERVATIONS)}")
         if reward not in REWARDS:
@@ -55,8 +62,9 @@ class FrameModel:
             check_no_odometry(self.model)
         kind = self.model.encoder.embedding_kind
         if observation == "map" and kind != "map":
-            raise ConfigError(f"observation 'map' needs a scene_map model; this one's encoder is "
-                              f"{self.model.config.encoder}")  # fmt: skip
+            raise ConfigError(
+                f"observation 'map' needs a scene_map model; this one's encoder is {self.model.config.encoder}"
+            )
         if "enumerate" not in self.model.streams and reward == "success":
             raise ConfigError("reward 'success' scores the enumerate stream, which this model has not")
         self.observation, self.include_embedding, self.reward = observation, include_embedding, reward
@@ -111,8 +119,10 @@ class FrameModel:
             success = np.full(N, np.nan)
         frames = batch["frames"][:, 0]
         if self.include_embedding:
-            obs = [{"frame": frames[i].cpu().numpy(), "embedding": emb[i].cpu().numpy().astype(np.float32)}
-                   for i in range(N)]  # fmt: skip
+            obs = [
+                {"frame": frames[i].cpu().numpy(), "embedding": emb[i].cpu().numpy().astype(np.float32)}
+                for i in range(N)
+            ]
         elif self.observation == "image":
             images = (frames * 255).round().clamp(0, 255).to(torch.uint8).cpu().numpy()
             obs = list(images)
@@ -191,8 +201,7 @@ def episode_pins(options: dict[str, Any], n: int) -> dict[str, list[int | None]]
             values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value, dtype=object), n))
         except ValueError:
             raise ConfigError(f"options['{key}']: one value, or one per episode ({n}), got {value!r}") from None
-        pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None)
-                     for v in values]  # fmt: skip
+        pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None) for v in values]
     return pins
 
 

@@ -63,14 +63,32 @@ CONE = math.radians(35.0)
 """Half-angle of the cone a view is said to look into (the 64 x 64 camera's half field of view is about 30)."""
 UNSURE = 0.6
 """census: a listed object whose confidence is below this counts as unsure."""
-_COMMON = (*(f"move_{m}" for m in LATTICE_MOVES), "visited", "info_gain", "frontier", "blob_unresolved_in_cone",
-           "blob_any_in_cone", "moves_to_blob")  # fmt: skip
+_COMMON = (
+    *(f"move_{m}" for m in LATTICE_MOVES),
+    "visited",
+    "info_gain",
+    "frontier",
+    "blob_unresolved_in_cone",
+    "blob_any_in_cone",
+    "moves_to_blob",
+)
 FEATURES = {
-    "seek": (*_COMMON, "guess_distance", "guess_angle", "guess_in_cone", "guess_in_reach", "guess_clear",
-             "moves_to_guess", "listed_confidence", "listed", "frames_left", "known",
-             *(f"shape_{s}" for s in SHAPES)),
+    "seek": (
+        *_COMMON,
+        "guess_distance",
+        "guess_angle",
+        "guess_in_cone",
+        "guess_in_reach",
+        "guess_clear",
+        "moves_to_guess",
+        "listed_confidence",
+        "listed",
+        "frames_left",
+        "known",
+        *(f"shape_{s}" for s in SHAPES),
+    ),
     "census": (*_COMMON, "listed_count", "listed_in_cone", "unsure_in_cone", "frames_left", "known"),
-}  # fmt: skip
+}
 """The numbers each move is scored by, per task (``move_features``)."""
 CENSUS_COLOURS = tuple(c for c in COLORS if c != "white")
 """census: the colours whose blobs are kept (white is the occluders')."""
@@ -88,8 +106,9 @@ class Scorer(nn.Module):
     def __init__(self, features: int, hidden: int = 64, seed: int = 0) -> None:
         super().__init__()
         torch.manual_seed(seed)
-        self.net = nn.Sequential(nn.Linear(features, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
-                                 nn.Linear(hidden, 1))  # fmt: skip
+        self.net = nn.Sequential(
+            nn.Linear(features, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1)
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x).squeeze(-1)
@@ -102,8 +121,18 @@ class Watch:
     as ``evaluate.lattice.perceive`` draws it), and its answers (seek: success after each frame; census: the
     recall of its listing)."""
 
-    def __init__(self, model, scene: LatticeScene, rays, table, distances, episode, recognition: Recognition,
-                 frames: int, noise_seed) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model,
+        scene: LatticeScene,
+        rays,
+        table,
+        distances,
+        episode,
+        recognition: Recognition,
+        frames: int,
+        noise_seed,
+    ) -> None:
         self.model, self.scene, self.rays, self.table, self.distances = model, scene, rays, table, distances
         self.episode, self.recognition, self.frames, self.noise_seed = episode, recognition, frames, noise_seed
         self.task = "seek" if isinstance(episode, SeekEpisode) else "census"
@@ -149,8 +178,9 @@ def _in_cone(rays, views: np.ndarray, points: np.ndarray, reach: float) -> np.nd
     """(len(views), len(points)) bool: the point lies within ``CONE`` of the view's heading and ``reach`` of it."""
     along = points[None, :, :] - rays.feet[views][:, None, :]
     dist = np.hypot(along[..., 0], along[..., 1])
-    off = np.abs((np.arctan2(along[..., 1], along[..., 0]) - rays.headings[views][:, None] + math.pi)
-                 % (2 * math.pi) - math.pi)  # fmt: skip
+    off = np.abs(
+        (np.arctan2(along[..., 1], along[..., 0]) - rays.headings[views][:, None] + math.pi) % (2 * math.pi) - math.pi
+    )
     return (off <= CONE) & (dist <= reach)
 
 
@@ -236,8 +266,9 @@ def view_quality(scene: LatticeScene) -> np.ndarray:
     return np.where(scene.recognised, np.minimum(pixels, QUALITY_PIXELS) / QUALITY_PIXELS, 0.0)
 
 
-def move_utility(quality: np.ndarray, distances: np.ndarray, nxt: np.ndarray, taken: list[int],
-                 moves_left: int) -> np.ndarray:  # fmt: skip
+def move_utility(
+    quality: np.ndarray, distances: np.ndarray, nxt: np.ndarray, taken: list[int], moves_left: int
+) -> np.ndarray:
     """(7,) seek's teacher: the best view quality (``quality`` (V,), the target's) the episode can still have
     after each move, over the views taken and every view within ``moves_left`` moves of the move's view."""
     reachable = distances[nxt] <= moves_left  # (7, V)
@@ -245,8 +276,9 @@ def move_utility(quality: np.ndarray, distances: np.ndarray, nxt: np.ndarray, ta
     return np.maximum(ahead, quality[taken].max())
 
 
-def census_utility(quality: np.ndarray, table: np.ndarray, nxt: np.ndarray, taken: list[int],
-                   moves_left: int) -> np.ndarray:  # fmt: skip
+def census_utility(
+    quality: np.ndarray, table: np.ndarray, nxt: np.ndarray, taken: list[int], moves_left: int
+) -> np.ndarray:
     """(7,) census's teacher: the best mean over the objects of their best quality (``quality`` (V, N)) the
     episode can still reach after each move, over every sequence of the ``moves_left`` moves after it."""
     so_far = quality[taken].max(axis=0)  # (N,)
@@ -264,9 +296,20 @@ def choose_move(scorer: Scorer, features: np.ndarray) -> int:
         return int(scorer(torch.from_numpy(features)).argmax())
 
 
-def run_episode(model, scorer: Scorer | None, scene, rays, table, distances, episode, frames: int,
-                recognition: Recognition, noise_seed, rng: np.random.Generator | None = None,
-                collect: bool = False) -> tuple[Watch, list[tuple[np.ndarray, np.ndarray]]]:  # fmt: skip
+def run_episode(
+    model,
+    scorer: Scorer | None,
+    scene,
+    rays,
+    table,
+    distances,
+    episode,
+    frames: int,
+    recognition: Recognition,
+    noise_seed,
+    rng: np.random.Generator | None = None,
+    collect: bool = False,
+) -> tuple[Watch, list[tuple[np.ndarray, np.ndarray]]]:
     """One episode (a ``SeekEpisode``, or census's (scene, start)), moves by ``scorer`` (None: the teacher, with
     ``EXPLORE`` random moves drawn from ``rng``). With ``collect``, the (features, teacher utilities) of every
     state that teaches something."""
@@ -281,8 +324,11 @@ def run_episode(model, scorer: Scorer | None, scene, rays, table, distances, epi
         left = frames - len(w.views) - 1
         if quality is not None:
             nxt = table[w.agent.view]
-            utility = (move_utility(quality, distances, nxt, w.views, left) if w.task == "seek"
-                       else census_utility(quality, table, nxt, w.views, left))  # fmt: skip
+            utility = (
+                move_utility(quality, distances, nxt, w.views, left)
+                if w.task == "seek"
+                else census_utility(quality, table, nxt, w.views, left)
+            )
             if collect and np.ptp(utility) > 1e-9:
                 data.append((feats, utility.astype(np.float32)))
         if scorer is not None:

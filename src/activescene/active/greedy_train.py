@@ -30,8 +30,9 @@ def check_parts(model, data: Path | str, val: Path | str) -> None:
         check_one_part(part, flag)
         model.config.input_spec().check_part(part)
     if Path(data).resolve() == Path(val).resolve():
-        raise ConfigError(f"--val {val}: the same part as --data; the rounds are chosen on held-out scenes (a val "
-                          "part)")  # fmt: skip
+        raise ConfigError(
+            f"--val {val}: the same part as --data; the rounds are chosen on held-out scenes (a val part)"
+        )
 
 
 # -- training -------------------------------------------------------------------------------------------------------
@@ -58,8 +59,9 @@ def score_on(model, scorer, scenes, rays, table, distances, episodes, frames, re
     paths."""
     out = []
     for i, e in enumerate(episodes):
-        w, _ = run_episode(model, scorer, scenes[_scene_of(e)], rays, table, distances, e, frames, recognition,
-                           [seed, i, 17])  # fmt: skip
+        w, _ = run_episode(
+            model, scorer, scenes[_scene_of(e)], rays, table, distances, e, frames, recognition, [seed, i, 17]
+        )
         out.append(w.success[-1])
     return np.asarray(out)
 
@@ -78,18 +80,28 @@ def _check_setup(path: Path, setup: dict[str, Any]) -> None:
                 diff = [k for k in now if was.get(k) != now[k]]
                 if diff:
                     given = ", ".join(f"{k} {was.get(k)!r}" for k in diff)
-                    raise ConfigError(f"{path.parent}: started with other settings ({given}); rerun with those, or "
-                                      "choose another --out")  # fmt: skip
+                    raise ConfigError(
+                        f"{path.parent}: started with other settings ({given}); rerun with those, or "
+                        "choose another --out"
+                    )
             elif was != now:
                 what = "scene-model weights" if key == "model_sha256" else key
-                raise ConfigError(f"{path.parent}: started with other {what} ({was!r}); rerun with those, or choose "
-                                  "another --out")  # fmt: skip
+                raise ConfigError(
+                    f"{path.parent}: started with other {what} ({was!r}); rerun with those, or choose another --out"
+                )
         return
     path.write_text(json.dumps(setup, indent=1) + "\n")
 
 
-def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, config: GreedyConfig | None = None,
-                 recognition: Recognition | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
+def train_greedy(
+    model,
+    data: Path | str,
+    val: Path | str,
+    out: Path | str,
+    config: GreedyConfig | None = None,
+    recognition: Recognition | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
     """DAgger rounds on the train part ``data`` (``GreedyConfig``), each round's scorer scored on the val part
     ``val`` by ``model``'s own answers; the best round's scorer saved into ``out``. Resumes from
     ``out/greedy-TASK/`` (each finished round's data, scorer and val score)."""
@@ -104,9 +116,13 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
     work = out / file_stem(task)
     work.mkdir(parents=True, exist_ok=True)
     source = getattr(model, "source", None)
-    setup = {"config": {k: v for k, v in asdict(config).items() if k != "rounds"}, "data": str(Path(data).resolve()),
-             "val": str(Path(val).resolve()), "recognition": asdict(recognition),
-             "model_sha256": model_digest(source) if source else None}  # fmt: skip
+    setup = {
+        "config": {k: v for k, v in asdict(config).items() if k != "rounds"},
+        "data": str(Path(data).resolve()),
+        "val": str(Path(val).resolve()),
+        "recognition": asdict(recognition),
+        "model_sha256": model_digest(source) if source else None,
+    }
     _check_setup(work / "setup.json", setup)
     t0 = time.time()
     say = (lambda s: print(s, file=sys.stderr, flush=True)) if progress else (lambda s: None)
@@ -132,8 +148,10 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
                 scorer.load_state_dict(load_file(str(work / f"round-{r}.safetensors")))
             except Exception as exc:  # numpy's, json's and safetensors' errors alike: name the files
                 why = str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__
-                raise CheckpointError(f"{work}: round {r}'s files are damaged ({why}); delete {done.name} and the "
-                                      "later rounds' files to redo them") from exc  # fmt: skip
+                raise CheckpointError(
+                    f"{work}: round {r}'s files are damaged ({why}); delete {done.name} and the "
+                    "later rounds' files to redo them"
+                ) from exc
             scorer.eval()
             say(f"  round {r}: done before (val {history[-1]['val_success']:.3f})")
             continue
@@ -142,15 +160,29 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
         gathered_x, gathered_y = [], []
         start = time.time()
         for i, e in enumerate(eps):
-            _, data_i = run_episode(model, scorer, train_scenes[_scene_of(e)], rays, table, distances, e,
-                                    config.frames, recognition, [config.seed, r, i, 29], rng, collect=True)  # fmt: skip
+            _, data_i = run_episode(
+                model,
+                scorer,
+                train_scenes[_scene_of(e)],
+                rays,
+                table,
+                distances,
+                e,
+                config.frames,
+                recognition,
+                [config.seed, r, i, 29],
+                rng,
+                collect=True,
+            )
             for f, u in data_i:
                 gathered_x.append(f)
                 gathered_y.append(u)
             if progress and (i + 1) % 200 == 0:
                 rate = (time.time() - start) / (i + 1)
-                say(f"  round {r}: {i + 1}/{len(eps)} episodes, {len(gathered_x)} states, "
-                    f"ETA {rate * (len(eps) - i - 1) / 60:.1f} min for this round")  # fmt: skip
+                say(
+                    f"  round {r}: {i + 1}/{len(eps)} episodes, {len(gathered_x)} states, "
+                    f"ETA {rate * (len(eps) - i - 1) / 60:.1f} min for this round"
+                )
         x = np.stack(gathered_x) if gathered_x else np.zeros((0, len(LATTICE_MOVES), width), np.float32)
         y = np.stack(gathered_y) if gathered_y else np.zeros((0, len(LATTICE_MOVES)), np.float32)
         xs.append(x)
@@ -158,10 +190,18 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
         scorer = Scorer(width, config.hidden, seed=config.seed + r)
         loss = fit(scorer, np.concatenate(xs), np.concatenate(ys), config.epochs, config.lr, config.seed + r)
         scorer.eval()
-        val_success = float(score_on(model, scorer, val_scenes, rays, table, distances, val_eps, config.frames,
-                                     recognition, config.seed).mean())  # fmt: skip
-        entry = {"round": r, "states": int(sum(len(a) for a in xs)), "loss": loss, "val_success": val_success,
-                 "minutes": (time.time() - t0) / 60}  # fmt: skip
+        val_success = float(
+            score_on(
+                model, scorer, val_scenes, rays, table, distances, val_eps, config.frames, recognition, config.seed
+            ).mean()
+        )
+        entry = {
+            "round": r,
+            "states": int(sum(len(a) for a in xs)),
+            "loss": loss,
+            "val_success": val_success,
+            "minutes": (time.time() - t0) / 60,
+        }
         history.append(entry)
         save_file(scorer.state_dict(), str(work / f"round-{r}.safetensors"))
         (work / f"round-{r}.json").write_text(json.dumps(entry) + "\n")
@@ -169,15 +209,26 @@ def train_greedy(model, data: Path | str, val: Path | str, out: Path | str, conf
         (work / f"round-{r}.tmp.npz").replace(done)  # last: a round is done once its data are
         writer.add_scalar(f"greedy-{task}/loss", loss, r)
         writer.add_scalar(f"greedy-{task}/val", val_success, r)
-        say(f"  round {r}: {entry['states']} states, loss {loss:.4f}, val {'success' if task == 'seek' else 'recall'}"
-            f" after {config.frames} frames {val_success:.3f} ({entry['minutes']:.1f} min)")  # fmt: skip
+        say(
+            f"  round {r}: {entry['states']} states, loss {loss:.4f}, val {'success' if task == 'seek' else 'recall'}"
+            f" after {config.frames} frames {val_success:.3f} ({entry['minutes']:.1f} min)"
+        )
     writer.close()
     best = max(history, key=lambda h: h["val_success"])
     scorer = Scorer(width, config.hidden)
     scorer.load_state_dict(load_file(str(work / f"round-{best['round']}.safetensors")))
-    record = {"policy": POLICY_NAME, "task": task, "model": str(source), "model_sha256": setup["model_sha256"],
-              "data": str(data),
-              "val": str(val), "config": asdict(config), "recognition": asdict(recognition),
-              "quality_pixels": QUALITY_PIXELS, "rounds": history, "chosen_round": best["round"]}  # fmt: skip
+    record = {
+        "policy": POLICY_NAME,
+        "task": task,
+        "model": str(source),
+        "model_sha256": setup["model_sha256"],
+        "data": str(data),
+        "val": str(val),
+        "config": asdict(config),
+        "recognition": asdict(recognition),
+        "quality_pixels": QUALITY_PIXELS,
+        "rounds": history,
+        "chosen_round": best["round"],
+    }
     save_scorer(scorer, out, record)
     return record

@@ -51,8 +51,9 @@ class LatticeScene:
     depth: np.ndarray | None
 
 
-def load_scenes(part: Path | str, scenes: int, recognition: Recognition, keep_frames: bool,
-                progress: bool = False) -> tuple[list[LatticeScene], RayTable]:  # fmt: skip
+def load_scenes(
+    part: Path | str, scenes: int, recognition: Recognition, keep_frames: bool, progress: bool = False
+) -> tuple[list[LatticeScene], RayTable]:
     """The first ``scenes`` scenes of a lattice part, with their recognition tables and scans."""
     from activescene.data.read import read_scenes
 
@@ -198,9 +199,18 @@ def _recognition_reach(f: float, min_pixels: int) -> float:
     return 0.2 * f * float(np.sqrt(0.8 / max(min_pixels, 1)))
 
 
-def run_baseline(policy: str, scene: LatticeScene, rays: RayTable, table: np.ndarray, distances: np.ndarray,
-                 start: int, frames: int, recognition: Recognition, colour: str | None,
-                 seed: int) -> tuple[list[int], list[int]]:  # fmt: skip
+def run_baseline(
+    policy: str,
+    scene: LatticeScene,
+    rays: RayTable,
+    table: np.ndarray,
+    distances: np.ndarray,
+    start: int,
+    frames: int,
+    recognition: Recognition,
+    colour: str | None,
+    seed: int,
+) -> tuple[list[int], list[int]]:
     """(views, moves) of one baseline episode of ``frames`` frames."""
     blobs = ColourBlobs(rays, colour) if policy == "query" else None
     agent = Agent(rays, scene, table, distances, start, blobs=blobs, rng=np.random.default_rng(seed))

@@ -37,9 +37,16 @@ def check_val_part(data: Path | str) -> None:
 
 @torch.no_grad()
 def search_plan(
-    model: SceneModel, data: Path | str, episodes: int = 300, frames: int = EPISODE_FRAMES, beam: int = 8,
-    seed: int = 0, batch_size: int = 100, device: str = "cpu", progress: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+    model: SceneModel,
+    data: Path | str,
+    episodes: int = 300,
+    frames: int = EPISODE_FRAMES,
+    beam: int = 8,
+    seed: int = 0,
+    batch_size: int = 100,
+    device: str = "cpu",
+    progress: bool = False,
+) -> dict[str, Any]:
     """The best fixed sequence of ``frames - 1`` moves on ``episodes`` episodes of a val part: ``moves``, the
     mean success after each frame (``mean``) and its mean over frames 2 to ``frames`` (``score``)."""
     from activescene.active.episodes import episode_batches
@@ -51,8 +58,10 @@ def search_plan(
     if not (1 <= beam <= 1000 and 2 <= frames <= MAX_FRAMES):
         raise ConfigError(f"search_plan: beam must be 1 to 1000 and frames 2 to {MAX_FRAMES}, got {beam} and {frames}")
     model.eval()
-    groups = [(batch, Observations(model, batch["frames"]), start)  # per chunk: batch, observations, start views
-              for batch, start in episode_batches(model, data, episodes, seed, batch_size, device)]  # fmt: skip
+    groups = [
+        (batch, Observations(model, batch["frames"]), start)  # per chunk: batch, observations, start views
+        for batch, start in episode_batches(model, data, episodes, seed, batch_size, device)
+    ]
     V = groups[0][0]["frames"].shape[1]  # every view of each scene: (B, V, 4, H, W)
 
     def advance(states, views_list):
@@ -91,8 +100,16 @@ def search_plan(
     if bar is not None:
         bar.close()
     score, best, means, _, _ = beams[0]
-    return {"moves": list(best), "mean": means, "score": score / (frames - 1), "episodes": episodes,
-            "frames": frames, "beam": beam, "seed": seed, "data": str(data)}  # fmt: skip
+    return {
+        "moves": list(best),
+        "mean": means,
+        "score": score / (frames - 1),
+        "episodes": episodes,
+        "frames": frames,
+        "beam": beam,
+        "seed": seed,
+        "data": str(data),
+    }
 
 
 def write_plan(result: dict[str, Any], path: Path | str) -> Path:

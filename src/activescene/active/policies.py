@@ -146,8 +146,9 @@ class NextBestView(Policy):
 
         model = situation.model
         if model.encoder.embedding_kind != "map":
-            raise ConfigError(f"{self.name} reads the map of a scene_map model; this model's encoder is "
-                              f"{model.config.encoder}")  # fmt: skip
+            raise ConfigError(
+                f"{self.name} reads the map of a scene_map model; this model's encoder is {model.config.encoder}"
+            )
         step_rad = 2 * math.pi / situation.num_views
         moves = torch.tensor(ACTIONS, dtype=torch.float32) * step_rad
         emb, past = situation.embedding, situation.history  # past: (B, t + 1, POSE_SIZE) pose estimates so far

@@ -14,7 +14,7 @@ IDS = {
 
 VECTOR_IDS = {
     "activescene/ActiveView-v0": "activescene.active.env_vector:ActiveViewVectorEnv",
-    "activescene/Seek-v0": "activescene.active.seek_env:SeekVectorEnv",
+    "activescene/Seek-v0": "activescene.active.seek_env_vector:SeekVectorEnv",
     "activescene/Census-v0": "activescene.active.census_env:CensusVectorEnv",
 }
 """``gym.make_vec(ID, num_envs=N, vectorization_mode="vector_entry_point", ...)``: N episodes, one batched model
@@ -40,8 +40,14 @@ def register_environments() -> None:
             vector = VECTOR_IDS.get(env_id)
             gym.register(id=env_id, entry_point=entry, max_episode_steps=EPISODE_STEPS, vector_entry_point=vector)
     # On a lattice part: find a queried object (4 frames, 3 moves); list a cluttered room (3 frames, 2 moves).
-    for env_id, entry, steps in [("activescene/Seek-v0", "seek_env:SeekEnv", SEEK_STEPS),
-                                 ("activescene/Census-v0", "census_env:CensusEnv", CENSUS_STEPS)]:  # fmt: skip
+    for env_id, entry, steps in [
+        ("activescene/Seek-v0", "seek_env:SeekEnv", SEEK_STEPS),
+        ("activescene/Census-v0", "census_env:CensusEnv", CENSUS_STEPS),
+    ]:
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=f"activescene.active.{entry}", max_episode_steps=steps,
-                         vector_entry_point=VECTOR_IDS[env_id])  # fmt: skip
+            gym.register(
+                id=env_id,
+                entry_point=f"activescene.active.{entry}",
+                max_episode_steps=steps,
+                vector_entry_point=VECTOR_IDS[env_id],
+            )

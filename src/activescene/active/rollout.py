@@ -46,8 +46,10 @@ def select_views(batch: dict[str, torch.Tensor], rows: torch.Tensor, views: torc
 def check_no_odometry(model: SceneModel) -> None:
     """Active vision and its environments observe views by index and do not pass the agent's motion yet."""
     if model.config.scene_map.odometry:
-        raise ConfigError("this model places its frames by the agent's motion (model.scene_map.odometry), which active "
-                          "vision does not pass yet; use a model without odometry")  # fmt: skip
+        raise ConfigError(
+            "this model places its frames by the agent's motion (model.scene_map.odometry), which active "
+            "vision does not pass yet; use a model without odometry"
+        )
 
 
 class Observations:
@@ -66,8 +68,9 @@ class Observations:
             with torch.no_grad():
                 flat = frames.flatten(0, 1)
                 parts = [model.encoder.observe(flat[i : i + chunk]) for i in range(0, len(flat), chunk)]
-            self.cached = {k: torch.cat([p[k] for p in parts]).view(self.B, self.V, *parts[0][k].shape[1:])
-                           for k in parts[0]}  # fmt: skip
+            self.cached = {
+                k: torch.cat([p[k] for p in parts]).view(self.B, self.V, *parts[0][k].shape[1:]) for k in parts[0]
+            }
 
     def at(self, rows: torch.Tensor, views: torch.Tensor) -> dict[str, torch.Tensor]:
         """The observation of view ``views[i]`` of scene ``rows[i]``: a dict of (len(rows), ...) tensors."""
@@ -94,9 +97,15 @@ class Outcomes:
 
 @torch.no_grad()
 def lookahead(
-    model: SceneModel, observations: Observations, batch: dict[str, torch.Tensor], state: Any, views: torch.Tensor,
-    scenes: torch.Tensor | None = None, moves: tuple[int, ...] = ACTIONS, losses: bool = True,
-) -> Outcomes:  # fmt: skip
+    model: SceneModel,
+    observations: Observations,
+    batch: dict[str, torch.Tensor],
+    state: Any,
+    views: torch.Tensor,
+    scenes: torch.Tensor | None = None,
+    moves: tuple[int, ...] = ACTIONS,
+    losses: bool = True,
+) -> Outcomes:
     """Try every move from the current ``state`` of B episodes at ``views`` (B,) of the batch's scenes ``scenes``
     (B,; default episode i in scene i): integrate each move's frame and score it against the truth (the summed
     loss only with ``losses``, else NaN). The state itself is left as it is."""
@@ -112,10 +121,16 @@ def lookahead(
     else:
         loss = torch.full((B * A,), float("nan"), device=device)
     maps = model.encoder.embedding_kind == "map"
-    success, detections = enumerate_success(model, emb, current, True) if maps else (
-        enumerate_success(model, emb, current), None)  # fmt: skip
-    return Outcomes(success.view(B, A), loss.view(B, A), target.view(B, A), emb.view(B, A, -1),
-                    None if detections is None else detections.view(B, A, *detections.shape[1:]))  # fmt: skip
+    success, detections = (
+        enumerate_success(model, emb, current, True) if maps else (enumerate_success(model, emb, current), None)
+    )
+    return Outcomes(
+        success.view(B, A),
+        loss.view(B, A),
+        target.view(B, A),
+        emb.view(B, A, -1),
+        None if detections is None else detections.view(B, A, *detections.shape[1:]),
+    )
 
 
 SOFT_BAND = (-0.2, -0.1, 0.0, 0.1, 0.2)
@@ -123,9 +138,12 @@ SOFT_BAND = (-0.2, -0.1, 0.0, 0.1, 0.2)
 
 
 def enumerate_success(
-    model: SceneModel, emb: torch.Tensor, current: dict[str, torch.Tensor], detections: bool = False,
+    model: SceneModel,
+    emb: torch.Tensor,
+    current: dict[str, torch.Tensor],
+    detections: bool = False,
     soft: bool = False,
-) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
     """(B,) the enumerate stream's success rate on embeddings (B, E) against the targets of a T = 1 clip; with
     ``detections`` (map models) also its detection maps (B, L, 15, G, G), which a view-scoring Q head reads.
 
@@ -198,9 +216,16 @@ class Episodes:
 
 
 def rollout(
-    model: SceneModel, batch: dict[str, torch.Tensor], starts: torch.Tensor, frames: int, policy: Policy,
-    rng: np.random.Generator, train: bool = False, score: bool = False, observations: Observations | None = None,
-) -> Episodes:  # fmt: skip
+    model: SceneModel,
+    batch: dict[str, torch.Tensor],
+    starts: torch.Tensor,
+    frames: int,
+    policy: Policy,
+    rng: np.random.Generator,
+    train: bool = False,
+    score: bool = False,
+    observations: Observations | None = None,
+) -> Episodes:
     """Run ``len(starts)`` episodes of ``frames`` frames from the start views ``starts`` (B,).
 
     ``observations`` (of this batch) may be shared between the rollouts of several policies; by default they
@@ -229,8 +254,9 @@ def rollout(
             if i == frames - 1:
                 break
             poses.append(emb[:, -POSE_SIZE:].detach())
-            situation = Situation(i, views, emb, model, V, torch.stack(poses, 1), acts[-1] if acts else None, state,
-                                  observations, batch)  # fmt: skip
+            situation = Situation(
+                i, views, emb, model, V, torch.stack(poses, 1), acts[-1] if acts else None, state, observations, batch
+            )
             q = situation.q_values()
             if q is not None:
                 qs.append(q)

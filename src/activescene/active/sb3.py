@@ -48,8 +48,10 @@ class ActiveViewVecEnv(VecEnv):
     def step_wait(self):
         obs, rewards, terminated, truncated, info = self.env.step(self._actions)
         done = terminated | truncated
-        infos: list[dict[str, Any]] = [{"success_rate": float(info["success_rate"][i]),
-                                        "scene": int(info["scene"][i])} for i in range(self.num_envs)]  # fmt: skip
+        infos: list[dict[str, Any]] = [
+            {"success_rate": float(info["success_rate"][i]), "scene": int(info["scene"][i])}
+            for i in range(self.num_envs)
+        ]
         if done.any():
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i]

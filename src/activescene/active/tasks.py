@@ -180,8 +180,14 @@ def first_success(curve: np.ndarray) -> int | None:
     return int(hits[0]) + 1 if len(hits) else None
 
 
-def spl(episode: SeekEpisode, recognised: np.ndarray, distances: np.ndarray, views: list[int],
-        moves: list[int], curve: np.ndarray | None = None) -> float:  # fmt: skip
+def spl(
+    episode: SeekEpisode,
+    recognised: np.ndarray,
+    distances: np.ndarray,
+    views: list[int],
+    moves: list[int],
+    curve: np.ndarray | None = None,
+) -> float:
     """Success weighted by path length: 0 when the episode fails; else l / max(p, l), with l the fewest moves from
     the start to a view that recognises the target and p the moves the agent made (``stay`` is free) up to its
     first success. An absent query right from frame 1 gives 1 (l = p = 0). ``curve``: the success after each

@@ -2,8 +2,8 @@
 evaluate-active | gate | train-greedy | search-plan | demo | few-shot | calibrate | convert | bundle``.
 
 Holds no logic beyond turning arguments into configs and calls. Each job's verbs are a module of their own
-(``data``, ``models``, ``active``; their shared argument types in ``args``); this one builds the parser from
-them and runs a verb with the project's one-line errors.
+(``data``, ``models``, ``release``, ``active``; their shared argument types in ``args``); this one builds the
+parser from them and runs a verb with the project's one-line errors.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import argparse
 import errno
 import sys
 
-from activescene.cli import active, data, models
+from activescene.cli import active, data, models, release
 from activescene.errors import ActivesceneError
 from activescene.version import __version__
 
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"activescene {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    for verbs in (data, models, active):
+    for verbs in (data, models, release, active):
         verbs.add_commands(sub)
     return parser
 
@@ -47,8 +47,11 @@ def main(argv: list[str] | None = None) -> int:
         args.overrides = [*args.overrides, *(e for e in extra if "=" in e and not e.startswith("-"))]
         extra = [e for e in extra if not ("=" in e and not e.startswith("-"))]
     if extra:
-        print(f"activescene {args.command}: error: unrecognized arguments: {' '.join(extra)} "
-              f"(see activescene {args.command} --help)", file=sys.stderr)  # fmt: skip
+        print(
+            f"activescene {args.command}: error: unrecognized arguments: {' '.join(extra)} "
+            f"(see activescene {args.command} --help)",
+            file=sys.stderr,
+        )
         return 2
     try:
         return args.func(args)
@@ -68,9 +71,11 @@ def main(argv: list[str] | None = None) -> int:
         if reason is None:
             raise
         where = f" writing {exc.filename}" if exc.filename else ""
-        print(f"activescene {args.command}: error: {reason}{where}; every file finished before it is kept "
-              "(each is written whole, then renamed), so fix that and rerun the same command to resume",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"activescene {args.command}: error: {reason}{where}; every file finished before it is kept "
+            "(each is written whole, then renamed), so fix that and rerun the same command to resume",
+            file=sys.stderr,
+        )
         return 2
 
 

@@ -21,20 +21,31 @@ from activescene.errors import ConfigError
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add ``evaluate-active``, ``gate``, ``train-greedy``, ``search-plan`` to the parser's sub-commands."""
     p = sub.add_parser("evaluate-active", help="active vs. passive vision: success rate per frame and policy")
-    p.add_argument("run", type=path_arg, help="run folder or bundled model (on the ring, one with a Q stream runs "
-                   "the greedy policy)")  # fmt: skip
+    p.add_argument(
+        "run",
+        type=path_arg,
+        help="run folder or bundled model (on the ring, one with a Q stream runs the greedy policy)",
+    )
     p.add_argument(
         "--data", required=True, type=path_arg, help="a test (or val) part, e.g. data/cpu-small/occluded/test"
     )
     p.add_argument("--allow-incomplete", action="store_true", help="evaluate a part whose generation is unfinished")
-    p.add_argument("--out", type=path_arg, help="output folder (default RUN/eval-active; on a lattice part "
-                   "RUN/eval-seek or RUN/eval-census)")  # fmt: skip
-    p.add_argument("--task", choices=["census", "seek"], default="census",
-                   help="census (list the room; the ring's task, the default) or seek (find a queried object; a "
-                   "lattice part, docs/active.md)")  # fmt: skip
+    p.add_argument(
+        "--out",
+        type=path_arg,
+        help="output folder (default RUN/eval-active; on a lattice part RUN/eval-seek or RUN/eval-census)",
+    )
+    p.add_argument(
+        "--task",
+        choices=["census", "seek"],
+        default="census",
+        help="census (list the room; the ring's task, the default) or seek (find a queried object; a "
+        "lattice part, docs/active.md)",
+    )
     p.add_argument("--episodes", type=positive_int, default=500, help="episodes (default 500)")
-    p.add_argument("--frames", type=positive_int, help="frames per episode (default: the ring 14; lattice seek 4, "
-                   "census 3)")  # fmt: skip
+    p.add_argument(
+        "--frames", type=positive_int, help="frames per episode (default: the ring 14; lattice seek 4, census 3)"
+    )
     p.add_argument(
         "--policies",
         nargs="+",
@@ -50,10 +61,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--batch-size", type=positive_int, default=50, help="ring: episodes run at once (default 50)")
-    p.add_argument("--bootstrap", type=bootstrap_count, default=1000, help="bootstrap resamples of every interval "
-                   "(default 1000)")  # fmt: skip
-    p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0; the same seed and "
-                   "count give the same episodes)")  # fmt: skip
+    p.add_argument(
+        "--bootstrap", type=bootstrap_count, default=1000, help="bootstrap resamples of every interval (default 1000)"
+    )
+    p.add_argument(
+        "--seed",
+        type=count_int,
+        default=0,
+        help="seed of the episodes (default 0; the same seed and count give the same episodes)",
+    )
     p.add_argument("--workers", type=count_int, default=0, help="ring: data-loading workers (default 0)")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.set_defaults(func=cmd_evaluate_active)
@@ -63,9 +79,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     GREEDY_DEFAULTS = GreedyConfig()
 
-    p = sub.add_parser("gate", help="before any training: does the choice of view matter on a lattice part? "
-                       "(oracle, open-loop plan and baselines by a perfect reader; exit 1 when it fails; "
-                       "docs/active.md)")  # fmt: skip
+    p = sub.add_parser(
+        "gate",
+        help="before any training: does the choice of view matter on a lattice part? "
+        "(oracle, open-loop plan and baselines by a perfect reader; exit 1 when it fails; "
+        "docs/active.md)",
+    )
     p.add_argument("--data", required=True, type=path_arg, help="a lattice part, e.g. data/cluttered/cluttered/val")
     p.add_argument("--task", required=True, choices=["seek", "census"])
     p.add_argument("--episodes", type=positive_int, default=2000, help="episodes (default 2000)")
@@ -76,34 +95,64 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         default=Recognition.min_pixels,
         help=f"pixels an object needs in a view to be recognised (default {Recognition.min_pixels})",
     )
-    p.add_argument("--hollow-axis-deg", type=float, default=Recognition.hollow_axis_deg,
-                   help="a hollow cube is recognised only from within this angle of its open axis "
-                   f"(default {Recognition.hollow_axis_deg:g})")  # fmt: skip
+    p.add_argument(
+        "--hollow-axis-deg",
+        type=float,
+        default=Recognition.hollow_axis_deg,
+        help="a hollow cube is recognised only from within this angle of its open axis "
+        f"(default {Recognition.hollow_axis_deg:g})",
+    )
     p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0)")
     p.add_argument("--out", type=path_arg, help="output folder (default runs/gate): gate-TASK.json, .md and .png")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_gate)
 
-    p = sub.add_parser("train-greedy", help="learn where to look on a lattice part, for seek or census (the greedy "
-                       "view scorer, DAgger on a frozen scene model; resumable; docs/active.md)")  # fmt: skip
-    p.add_argument("model", type=path_arg, help="the scene model: a run folder (the policy is written into it), a "
-                   "model folder or a bundled model's name (then --out)")  # fmt: skip
-    p.add_argument("--data", required=True, type=path_arg, help="a lattice train part, e.g. "
-                   "data/cluttered/cluttered/train")  # fmt: skip
+    p = sub.add_parser(
+        "train-greedy",
+        help="learn where to look on a lattice part, for seek or census (the greedy "
+        "view scorer, DAgger on a frozen scene model; resumable; docs/active.md)",
+    )
+    p.add_argument(
+        "model",
+        type=path_arg,
+        help="the scene model: a run folder (the policy is written into it), a "
+        "model folder or a bundled model's name (then --out)",
+    )
+    p.add_argument(
+        "--data", required=True, type=path_arg, help="a lattice train part, e.g. data/cluttered/cluttered/train"
+    )
     p.add_argument("--val", required=True, type=path_arg, help="a lattice val part (chooses the round)")
-    p.add_argument("--task", choices=["seek", "census"], default="seek", help="seek (default; 4 frames) or census "
-                   "(3 frames)")  # fmt: skip
+    p.add_argument(
+        "--task", choices=["seek", "census"], default="seek", help="seek (default; 4 frames) or census (3 frames)"
+    )
     p.add_argument("--out", type=path_arg, help="folder of the policy (default the model's run folder)")
-    p.add_argument("--rounds", type=positive_int, default=GREEDY_DEFAULTS.rounds, help="DAgger rounds (default "
-                   f"{GREEDY_DEFAULTS.rounds})")  # fmt: skip
-    p.add_argument("--episodes", type=positive_int, default=GREEDY_DEFAULTS.episodes,
-                   help=f"episodes per round (default {GREEDY_DEFAULTS.episodes})")  # fmt: skip
-    p.add_argument("--scenes", type=positive_int, default=GREEDY_DEFAULTS.scenes,
-                   help=f"train scenes read (default {GREEDY_DEFAULTS.scenes})")  # fmt: skip
-    p.add_argument("--val-episodes", type=positive_int, default=GREEDY_DEFAULTS.val_episodes,
-                   help=f"val episodes scoring each round (default {GREEDY_DEFAULTS.val_episodes})")  # fmt: skip
-    p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes, exploration and weights "
-                   "(default 0)")  # fmt: skip
+    p.add_argument(
+        "--rounds",
+        type=positive_int,
+        default=GREEDY_DEFAULTS.rounds,
+        help=f"DAgger rounds (default {GREEDY_DEFAULTS.rounds})",
+    )
+    p.add_argument(
+        "--episodes",
+        type=positive_int,
+        default=GREEDY_DEFAULTS.episodes,
+        help=f"episodes per round (default {GREEDY_DEFAULTS.episodes})",
+    )
+    p.add_argument(
+        "--scenes",
+        type=positive_int,
+        default=GREEDY_DEFAULTS.scenes,
+        help=f"train scenes read (default {GREEDY_DEFAULTS.scenes})",
+    )
+    p.add_argument(
+        "--val-episodes",
+        type=positive_int,
+        default=GREEDY_DEFAULTS.val_episodes,
+        help=f"val episodes scoring each round (default {GREEDY_DEFAULTS.val_episodes})",
+    )
+    p.add_argument(
+        "--seed", type=count_int, default=0, help="seed of the episodes, exploration and weights (default 0)"
+    )
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=cmd_train_greedy)
@@ -122,7 +171,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_evaluate_active(args: argparse.Namespace) -> int:
-    from activescene.evaluate.active import REPORT_FILES, write_active_report
+    from activescene.evaluate.active_report import REPORT_FILES, write_active_report
     from activescene.locks import make_folder, refuse_folders
     from activescene.models.io import bundled_path
 
@@ -140,12 +189,25 @@ def cmd_evaluate_active(args: argparse.Namespace) -> int:
         wanted = not explicit or "greedy" in args.policies  # a policy file is read only when greedy will run
         found = find_scorer(args.run, args.task) if wanted else None
         scorer = load_scorer(found, args.task, model_for=args.run)[0] if found is not None else None
-        result = evaluate_lattice(load_model(args.run, args.device), args.data, args.task, args.episodes,
-                                  args.frames, tuple(args.policies) if explicit else None, args.seed, args.bootstrap,
-                                  args.reference, progress=not args.quiet, scorer=scorer)  # fmt: skip
+        result = evaluate_lattice(
+            load_model(args.run, args.device),
+            args.data,
+            args.task,
+            args.episodes,
+            args.frames,
+            tuple(args.policies) if explicit else None,
+            args.seed,
+            args.bootstrap,
+            args.reference,
+            progress=not args.quiet,
+            scorer=scorer,
+        )
     elif args.task != "census":
-        where = (f"{args.data} is seen from the {rig} rig, where the task is census" if rig
-                 else f"{args.data} is not a part (no manifest.json)")  # fmt: skip
+        where = (
+            f"{args.data} is seen from the {rig} rig, where the task is census"
+            if rig
+            else f"{args.data} is not a part (no manifest.json)"
+        )
         raise ConfigError(f"--task {args.task}: needs one lattice part (generate --split cluttered); {where}")
     else:
         result = _evaluate_ring(args)
@@ -181,11 +243,23 @@ def _evaluate_ring(args: argparse.Namespace) -> dict:
     from activescene.protocol import EPISODE_FRAMES
 
     explicit = args.policies is not None
-    return evaluate_active(args.run, args.data, args.episodes, args.frames or EPISODE_FRAMES,
-                             tuple(args.policies) if explicit else DEFAULT_POLICIES, args.seed, args.batch_size,
-                             args.bootstrap, args.device, args.workers, args.allow_incomplete,
-                             args.reference or "greedy", explicit=explicit, progress=not args.quiet,
-                             require_reference=args.reference is not None)  # fmt: skip
+    return evaluate_active(
+        args.run,
+        args.data,
+        args.episodes,
+        args.frames or EPISODE_FRAMES,
+        tuple(args.policies) if explicit else DEFAULT_POLICIES,
+        args.seed,
+        args.batch_size,
+        args.bootstrap,
+        args.device,
+        args.workers,
+        args.allow_incomplete,
+        args.reference or "greedy",
+        explicit=explicit,
+        progress=not args.quiet,
+        require_reference=args.reference is not None,
+    )
 
 
 def cmd_gate(args: argparse.Namespace) -> int:
@@ -215,9 +289,15 @@ def cmd_train_greedy(args: argparse.Namespace) -> int:
 
     if args.out is None and not Path(args.model).is_dir() and bundled_path(str(args.model)).is_dir():
         raise ConfigError(f"{args.model} is a bundled model; pass --out FOLDER for its {args.task} policy")
-    config = GreedyConfig(rounds=args.rounds, episodes=args.episodes, scenes=args.scenes,
-                          val_episodes=args.val_episodes, seed=args.seed, task=args.task,
-                          frames=DEFAULT_FRAMES[args.task])  # fmt: skip
+    config = GreedyConfig(
+        rounds=args.rounds,
+        episodes=args.episodes,
+        scenes=args.scenes,
+        val_episodes=args.val_episodes,
+        seed=args.seed,
+        task=args.task,
+        frames=DEFAULT_FRAMES[args.task],
+    )
     stem = file_stem(args.task)
     model = load_model(args.model, args.device)  # the model and both parts checked before any folder is made
     check_parts(model, args.data, args.val)
@@ -228,15 +308,18 @@ def cmd_train_greedy(args: argparse.Namespace) -> int:
     for r in record["rounds"]:
         mark = " (chosen)" if r["round"] == record["chosen_round"] else ""
         what = "success" if args.task == "seek" else "recall"
-        print(f"round {r['round']}: {r['states']} states, val {what} after {config.frames} frames "
-              f"{r['val_success']:.3f}{mark}")  # fmt: skip
+        print(
+            f"round {r['round']}: {r['states']} states, val {what} after {config.frames} frames "
+            f"{r['val_success']:.3f}{mark}"
+        )
     found = find_scorer(args.model, args.task)
     if found is not None and found.resolve() == out.resolve():
         hint = f"evaluate-active {args.model} --task {args.task} runs it as greedy"
     else:
         hint = f"to run it as greedy, copy both files beside the model it was trained for ({args.model})"
-    print(f"wrote {out / (stem + '.safetensors')} and {out / (stem + '.json')} (TensorBoard: {out / stem / 'tb'}); "
-          f"{hint}")  # fmt: skip
+    print(
+        f"wrote {out / (stem + '.safetensors')} and {out / (stem + '.json')} (TensorBoard: {out / stem / 'tb'}); {hint}"
+    )
     return 0
 
 
@@ -265,8 +348,9 @@ def cmd_search_plan(args: argparse.Namespace) -> int:
 
         make_folder(Path(args.out).parent, create=False)
     model = load(args.run, args.device).model
-    result = search_plan(model, args.data, args.episodes, args.frames, args.beam, args.seed, device=args.device,
-                         progress=not args.quiet)  # fmt: skip
+    result = search_plan(
+        model, args.data, args.episodes, args.frames, args.beam, args.seed, device=args.device, progress=not args.quiet
+    )
     path = write_plan(result, target)
     moves = " ".join(f"{m:+d}" for m in result["moves"])
     print(f"best open-loop plan on {args.data} ({args.episodes} episodes): {moves}")

@@ -129,8 +129,9 @@ def dataset_config(args: argparse.Namespace, split: str | None = None):
     render = dataclasses.replace(config.render, **{k: v for k, v in changes.items() if v is not None})
     if render.backend != "blender" and (args.samples is not None or args.denoise):
         flag = "--samples" if args.samples is not None else "--denoise"
-        raise ConfigError(f"{flag}: a Cycles setting, which the {render.backend} renderer has no use for; add "
-                          "--renderer blender")  # fmt: skip
+        raise ConfigError(
+            f"{flag}: a Cycles setting, which the {render.backend} renderer has no use for; add --renderer blender"
+        )
     spp = config.scenes_per_shard if args.scenes_per_shard is None else args.scenes_per_shard
     config = dataclasses.replace(config, scene=scene, render=render, scenes_per_shard=spp)
     config.validate()
@@ -147,20 +148,34 @@ def add_dataset_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=path_arg, help="YAML/JSON file overriding DatasetConfig defaults")
     p.add_argument("--resolution", type=positive_int, help="image width and height in pixels (default 128)")
     p.add_argument("--views", type=positive_int, help="views per scene (default 36)")
-    p.add_argument("--rig", choices=list(RIGS), help="where the views stand: ring (default, the thesis's), free "
-                   "(every view its own pose), path (a smooth drive around the room) or lattice (a grid of foot "
-                   "points x headings; the cluttered split's default); docs/world.md")  # fmt: skip
-    p.add_argument("--walls", choices=list(WALLS), help="coloured (default, four colours: the thesis's) or uniform "
-                   "(all one grey)")  # fmt: skip
-    p.add_argument("--max-per-class", type=positive_int, help="most objects of one class in a scene, 1 (default, "
-                   "the thesis's: every class at most once) to 3 (scene.max_per_class; docs/world.md)")  # fmt: skip
     p.add_argument(
-        "--renderer", choices=list(RENDERERS),
+        "--rig",
+        choices=list(RIGS),
+        help="where the views stand: ring (default, the thesis's), free "
+        "(every view its own pose), path (a smooth drive around the room) or lattice (a grid of foot "
+        "points x headings; the cluttered split's default); docs/world.md",
+    )
+    p.add_argument(
+        "--walls", choices=list(WALLS), help="coloured (default, four colours: the thesis's) or uniform (all one grey)"
+    )
+    p.add_argument(
+        "--max-per-class",
+        type=positive_int,
+        help="most objects of one class in a scene, 1 (default, "
+        "the thesis's: every class at most once) to 3 (scene.max_per_class; docs/world.md)",
+    )
+    p.add_argument(
+        "--renderer",
+        choices=list(RENDERERS),
         help="rendering backend: opengl (default, fast), raycast (exact, slow), blender (Cycles; needs the extra)",
-    )  # fmt: skip
-    p.add_argument("--appearance", choices=list(PRESETS), help="the look: plain (default; the config's "
-                   "render.appearance) or randomised (every scene its own light, shadows, reflections, exposure, "
-                   "albedo and noise, the bundled cpu-small's training data; opengl; docs/renderers.md)")  # fmt: skip
+    )
+    p.add_argument(
+        "--appearance",
+        choices=list(PRESETS),
+        help="the look: plain (default; the config's "
+        "render.appearance) or randomised (every scene its own light, shadows, reflections, exposure, "
+        "albedo and noise, the bundled cpu-small's training data; opengl; docs/renderers.md)",
+    )
     p.add_argument("--samples", type=positive_int, help="Cycles samples per pixel (blender; default 16)")
     p.add_argument("--denoise", action="store_true", default=None, help="denoise Cycles' colour (blender)")
     p.add_argument("--scenes-per-shard", type=positive_int, help="scenes per tar shard (default 100)")

@@ -15,10 +15,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add ``generate``, ``generate-suite``, ``verify``, ``show``, ``demo`` to the parser's sub-commands."""
     p = sub.add_parser("generate", help="render one split/part of a dataset into tar shards (resumable)")
     add_dataset_options(p)
-    p.add_argument("--split", required=True, choices=list(SPLITS),
-                   help="the kind of scene: clear (objects alone), occluded (a wall slab among them) or cluttered "
-                   "(occluders among objects spread over the room, seen from the lattice rig; docs/world.md)",
-                   )  # fmt: skip
+    p.add_argument(
+        "--split",
+        required=True,
+        choices=list(SPLITS),
+        help="the kind of scene: clear (objects alone), occluded (a wall slab among them) or cluttered "
+        "(occluders among objects spread over the room, seen from the lattice rig; docs/world.md)",
+    )
     p.add_argument(
         "--part",
         required=True,
@@ -44,16 +47,23 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("path", type=path_arg, help="dataset folder or one shard")
     p.add_argument("--scene", type=nonempty, help="scene id, e.g. occluded-train-000003 (default: the first)")
     p.add_argument("--out", type=path_arg, help="PNG to write (default: SCENE_ID.png)")
-    p.add_argument("--rerun", type=path_arg, help="write a 3D Rerun recording (.rrd) of the scene (the viz extra); the "
-                   "contact sheet too only with --out")  # fmt: skip
+    p.add_argument(
+        "--rerun",
+        type=path_arg,
+        help="write a 3D Rerun recording (.rrd) of the scene (the viz extra); the contact sheet too only with --out",
+    )
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("demo", help="a fresh scene, a trained model watching it, one picture of what it answers")
     p.add_argument("--model", default="cpu-small", help="a bundled model (default cpu-small) or a run folder")
     p.add_argument("--out", type=path_arg, default=Path("runs/demo"), help="folder for demo.png (default runs/demo)")
     p.add_argument("--seed", type=count_int, help="the scene's seed (default: a fresh one)")
-    p.add_argument("--rerun", type=path_arg, help="also write a 3D Rerun recording (.rrd): frames, depth in the room, "
-                   "true and estimated camera, the model's map and listing (the viz extra)")  # fmt: skip
+    p.add_argument(
+        "--rerun",
+        type=path_arg,
+        help="also write a 3D Rerun recording (.rrd): frames, depth in the room, "
+        "true and estimated camera, the model's map and listing (the viz extra)",
+    )
     p.set_defaults(func=cmd_demo)
 
 
@@ -110,8 +120,10 @@ def cmd_generate_suite(args: argparse.Namespace) -> int:
 def _warn_strangers(manifest: dict) -> int:
     """Warn of each ``.tar`` in a part's folder that is no shard of it (never removed); how many."""
     for stranger in manifest.get("_strangers", []):
-        print(f"warning: {stranger}: a shard that is no shard of this part (verify reports it); move it away",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"warning: {stranger}: a shard that is no shard of this part (verify reports it); move it away",
+            file=sys.stderr,
+        )
     return len(manifest.get("_strangers", []))
 
 

@@ -1,4 +1,4 @@
-"""The model verbs: ``train``, ``evaluate``, ``few-shot``, ``calibrate``, ``convert`` and ``bundle``."""
+"""The model verbs: ``train``, ``evaluate`` and ``few-shot`` (``calibrate``, ``convert``, ``bundle``: ``release``)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from activescene.scene.types import SPLITS
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    """Add the model verbs (``train`` .. ``bundle``, the module docstring) to the parser's sub-commands."""
+    """Add the model verbs (``train``, ``evaluate``, ``few-shot``) to the parser's sub-commands."""
     p = sub.add_parser("train", help="train a scene-understanding model (CPU, GPU or torchrun)")
     p.add_argument("--config", type=path_arg, help="YAML/JSON run config (model and train sections)")
     p.add_argument("--out", type=path_arg, default=Path("runs/train"), help="run folder (default runs/train)")
@@ -33,9 +33,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="stop after this many updates (with a checkpoint) while the schedule follows train.updates: "
         "a time slice of a longer run, continued with --resume",
     )
-    p.add_argument("--print-config", action="store_true",
-                   help="print every field of the run config in effect (file and overrides), with its default and "
-                   "doc, and exit without training")  # fmt: skip
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print every field of the run config in effect (file and overrides), with its default and "
+        "doc, and exit without training",
+    )
     p.add_argument("overrides", nargs="*", help="key=value overrides, e.g. train.updates=100 model.encoder=cnn")
     p.set_defaults(func=cmd_train)
 
@@ -48,13 +51,23 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "tables in FOLDER/eval",
     )
     p.add_argument("--data", type=path_arg, help="dataset root with SPLIT/PART, or one test or val folder")
-    p.add_argument("--combine", action="store_true", help="join the runs' own eval/metrics.json into --out, "
-                   "reading no data (runs evaluated at different times)")  # fmt: skip
-    p.add_argument("--paired", action="store_true", help="two runs A B on the same clips of one --data part: "
-                   "A minus B per stream with a paired 95%% interval")  # fmt: skip
-    p.add_argument("--against", type=path_arg, help="another rendering of the --data part's scenes (the same "
-                   "--seed and scene settings, another --renderer): each run on --data minus on it, per stream, "
-                   "paired per scene (the renderer gap)")  # fmt: skip
+    p.add_argument(
+        "--combine",
+        action="store_true",
+        help="join the runs' own eval/metrics.json into --out, reading no data (runs evaluated at different times)",
+    )
+    p.add_argument(
+        "--paired",
+        action="store_true",
+        help="two runs A B on the same clips of one --data part: A minus B per stream with a paired 95%% interval",
+    )
+    p.add_argument(
+        "--against",
+        type=path_arg,
+        help="another rendering of the --data part's scenes (the same "
+        "--seed and scene settings, another --renderer): each run on --data minus on it, per stream, "
+        "paired per scene (the renderer gap)",
+    )
     p.add_argument(
         "--part",
         choices=["test", "val"],
@@ -68,9 +81,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=count_int, default=0, help="data-loader workers")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes of each part")
-    p.add_argument("--sensor-noise", default="none", metavar="MODEL",
-                   help="see the frames through a depth camera's errors: none (default), kinect, or kinect@LEVEL "
-                   "(e.g. kinect@2, twice the noise; docs/world.md); the tables go to RUN/eval-MODEL")  # fmt: skip
+    p.add_argument(
+        "--sensor-noise",
+        default="none",
+        metavar="MODEL",
+        help="see the frames through a depth camera's errors: none (default), kinect, or kinect@LEVEL "
+        "(e.g. kinect@2, twice the noise; docs/world.md); the tables go to RUN/eval-MODEL",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_evaluate)
 
@@ -90,13 +107,24 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--train-scenes", type=positive_int, default=200)
     p.add_argument("--test-scenes", type=positive_int, default=100)
     p.add_argument("--steps", type=positive_int, default=3000, help="updates of the new head (the thesis: 3,000)")
-    p.add_argument("--head", default="slots", help="slots (default: a linear layer on what enumerate lists), "
-                   "program (a one-line program over the listing, picked: for few labels) or cells (the decoded map, "
-                   "or the vector embedding); docs/query.md")  # fmt: skip
-    p.add_argument("--draws", type=positive_int, help="disjoint sets of --train-scenes labelled scenes to learn from, "
-                   "for the spread a figure from few labels has (default 5 for program, 1 otherwise)")  # fmt: skip
-    p.add_argument("--test-part", default="test", help="the part scored: test (default) or val, where heads "
-                   "and settings are chosen")  # fmt: skip
+    p.add_argument(
+        "--head",
+        default="slots",
+        help="slots (default: a linear layer on what enumerate lists), "
+        "program (a one-line program over the listing, picked: for few labels) or cells (the decoded map, "
+        "or the vector embedding); docs/query.md",
+    )
+    p.add_argument(
+        "--draws",
+        type=positive_int,
+        help="disjoint sets of --train-scenes labelled scenes to learn from, "
+        "for the spread a figure from few labels has (default 5 for program, 1 otherwise)",
+    )
+    p.add_argument(
+        "--test-part",
+        default="test",
+        help="the part scored: test (default) or val, where heads and settings are chosen",
+    )
     p.add_argument(
         "--baseline-steps",
         type=count_int,
@@ -107,39 +135,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--out", type=path_arg, help="write TASK.json and TASK.md here")
     p.set_defaults(func=cmd_few_shot)
-
-    p = sub.add_parser("calibrate", help="choose a trained model's decision rules on val parts (--write keeps them)")
-    p.add_argument("model", help="a run folder, a model folder or a bundled model's name")
-    p.add_argument("--data", required=True, type=path_arg, nargs="+", help="val parts (never a test part)")
-    p.add_argument("--rule", default="list-threshold",
-                   help="list-threshold (default: where the listing stops, the parts pooled), pose-sigma (how far a "
-                   "model with odometry trusts its own pose estimates) or register (scan matching on or off); "
-                   "docs/evaluation.md")  # fmt: skip
-    p.add_argument("--max-scenes", type=positive_int, help="only the first N scenes of each part (default: all for "
-                   "list-threshold, 100 for pose-sigma, 200 for register)")  # fmt: skip
-    p.add_argument("--exact-motion", action="store_true", help="pose-sigma: tell the exact motion (no odometry "
-                   "error; for analysis, never with --write)")  # fmt: skip
-    p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
-    p.add_argument("--write", action="store_true", help="store the best in the model's model.json")
-    p.add_argument("--force", action="store_true", help="with --write, also into a model bundled with the package")
-    p.add_argument("--out", type=path_arg, help="also write the table (tables.md) and the figures (RULE.json) here")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_calibrate)
-
-    p = sub.add_parser("convert", help="a trained scene_map model with the current view's depth kept in its embedding "
-                       "(pixel -> class read at each pixel's surface; no training), written as a run")  # fmt: skip
-    p.add_argument("model", help="a run folder, a model folder or a bundled model's name (a scene_map model)")
-    p.add_argument("--view-depth", type=positive_int, required=True, help="pixels a side of the kept depth (e.g. 64)")
-    p.add_argument("--out", type=path_arg, required=True, help="run folder to write (OUT/checkpoint/)")
-    p.set_defaults(func=cmd_convert)
-
-    p = sub.add_parser("bundle", help="ship a trained run's weights inside the package, as a named model")
-    p.add_argument("run", type=path_arg, help="run folder (its newest complete checkpoint)")
-    p.add_argument("--name", default="cpu-small", help="the bundled model's name (default cpu-small)")
-    p.add_argument("--evaluation", type=path_arg, help="tables.md to ship beside it (default RUN/eval/tables.md)")
-    p.add_argument("--command", dest="train_command", help="how the run was trained, recorded in provenance.json")
-    p.add_argument("--force", action="store_true", help="replace a bundled model of that name (the shipped ones too)")
-    p.set_defaults(func=cmd_bundle)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -186,8 +181,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.data is None:
         raise ConfigError("--data: name the dataset root or the part to evaluate on")
     if args.part is not None and (Path(args.data) / "manifest.json").exists():
-        raise ConfigError(f"--part {args.part}: {args.data} is one part already (--part picks SPLIT/PART under a "
-                          "dataset root); drop --part or name the root")  # fmt: skip
+        raise ConfigError(
+            f"--part {args.part}: {args.data} is one part already (--part picks SPLIT/PART under a "
+            "dataset root); drop --part or name the root"
+        )
     args.part = args.part or "test"
     if args.against is not None:
         if args.paired:
@@ -197,8 +194,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         tables, record = [], []
         for run in args.runs:
-            rows = rendering_rows(run, args.data, args.against, args.max_scenes, args.bootstrap, args.seed,
-                                  args.device)  # fmt: skip
+            rows = rendering_rows(run, args.data, args.against, args.max_scenes, args.bootstrap, args.seed, args.device)
             tables.append(paired_table(f"{run} on {args.data}", f"on {args.against}", "the same scenes", rows))
             record.append({"run": str(run), "data": str(args.data), "against": str(args.against), "rows": rows})
         print("\n\n".join(tables))
@@ -229,12 +225,25 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for run in args.runs:  # each run folder's own tables go to RUN/eval: never through a link planted there
         own = Path(run) / ("eval" if sensor is None else f"eval-{sensor}")
         if Path(run).is_dir() and own.is_symlink():
-            raise ConfigError(f"{own}: is a symbolic link; evaluate writes a run's own tables there and does not "
-                              "follow links it did not make: remove it (or pass --out DIR for the tables)")  # fmt: skip
+            raise ConfigError(
+                f"{own}: is a symbolic link; evaluate writes a run's own tables there and does not "
+                "follow links it did not make: remove it (or pass --out DIR for the tables)"
+            )
     for run in args.runs:
-        result = evaluate_run(run, args.data, args.batch_size, args.bootstrap, args.seed, args.workers,
-                              args.device, args.max_scenes, args.part, args.allow_incomplete,
-                              progress=not args.quiet, sensor=sensor)  # fmt: skip
+        result = evaluate_run(
+            run,
+            args.data,
+            args.batch_size,
+            args.bootstrap,
+            args.seed,
+            args.workers,
+            args.device,
+            args.max_scenes,
+            args.part,
+            args.allow_incomplete,
+            progress=not args.quiet,
+            sensor=sensor,
+        )
         if Path(run).is_dir():  # a run or model folder of the user's; a bundled name's tables go to --out only
             write_report([result], Path(run) / ("eval" if sensor is None else f"eval-{sensor}"))
         results.append(result)
@@ -266,8 +275,19 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     model = load_model(args.model).network
     train = Path(args.data) / args.split / "train"
     test = Path(args.data) / args.split / args.test_part
-    head = few_shot(model, task, train, test, args.train_scenes, args.test_scenes, args.steps, seed=args.seed,
-                    head=args.head, progress=not args.quiet, draws=args.draws)  # fmt: skip
+    head = few_shot(
+        model,
+        task,
+        train,
+        test,
+        args.train_scenes,
+        args.test_scenes,
+        args.steps,
+        seed=args.seed,
+        head=args.head,
+        progress=not args.quiet,
+        draws=args.draws,
+    )
     results = [head.result]
     if "warning" in head.result:
         print(f"note: {head.result['warning']}", file=sys.stderr)
@@ -276,9 +296,20 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     if args.save:
         print(f"saved the head in {head.save(args.save)} (activescene.load_head)")
     if args.baseline_steps:
-        results.append(from_scratch(load_model(args.model).network, task, train, test, args.train_scenes,
-                                    args.test_scenes, args.baseline_steps, seed=args.seed, head=args.head,
-                                    progress=not args.quiet))  # fmt: skip
+        results.append(
+            from_scratch(
+                load_model(args.model).network,
+                task,
+                train,
+                test,
+                args.train_scenes,
+                args.test_scenes,
+                args.baseline_steps,
+                seed=args.seed,
+                head=args.head,
+                progress=not args.quiet,
+            )
+        )
     table = markdown_rows(results)
     print(table)
     if args.out:
@@ -288,84 +319,9 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
         from activescene.locks import make_folder
 
         out = make_folder(args.out)
-        atomic_write_text(out / f"{task.name}.json", json.dumps({"model": args.model, "results": results}, indent=1)
-                          + "\n")  # fmt: skip
+        atomic_write_text(
+            out / f"{task.name}.json", json.dumps({"model": args.model, "results": results}, indent=1) + "\n"
+        )
         atomic_write_text(out / f"{task.name}.md", table + "\n")
         print(f"wrote {out / (task.name + '.json')} and {out / (task.name + '.md')}")
-    return 0
-
-
-def cmd_calibrate(args: argparse.Namespace) -> int:
-    from activescene.evaluate import calibrate as cal
-    from activescene.models.io import load
-
-    if args.rule not in cal.RULES:
-        raise ConfigError(f"--rule: expected one of {', '.join(cal.RULES)}, got {args.rule!r}")
-    if args.exact_motion and (args.rule != "pose-sigma" or args.write):
-        raise ConfigError("--exact-motion: only for --rule pose-sigma, and never with --write (it scores a motion "
-                          "no robot has; choose with its error)")  # fmt: skip
-    if args.write and not args.force:  # refused before the work, not after it
-        cal.check_writable(args.model)
-    if args.out:
-        from activescene.locks import make_folder
-
-        make_folder(args.out, create=False, what="--out")  # before the work: a bad --out fails at once
-        refuse_inside_inputs(args.out, data=args.data, models=(args.model,))
-    loaded = load(args.model, args.device)
-    model = loaded.model
-    progress = not args.quiet
-    if args.rule == "list-threshold":
-        curve = cal.listing_curve(model, args.data, max_scenes=args.max_scenes, device=args.device,
-                                  progress=progress)  # fmt: skip
-        table, best, field = cal.curve_table(curve), curve["best"], "list_threshold"
-        said = f"best threshold {best} (the model has {curve['current']})"
-    elif args.rule == "pose-sigma":
-        curve = cal.pose_sigma_curve(model, args.data, list(cal.POSE_SIGMAS), args.max_scenes or 100,
-                                     progress=progress, odometry_noise=0.0 if args.exact_motion else None)  # fmt: skip
-        table, best, field = cal.pose_sigma_table(curve), tuple(curve["best"]), "scene_map.pose_sigma"
-        said = f"best pose_sigma {list(best)} (the model has {list(model.config.scene_map.pose_sigma)})"
-    else:
-        curve = cal.register_curve(model, args.data, max_scenes=args.max_scenes or 200, progress=progress)
-        table, best, field = cal.register_table(curve), curve["register"], "scene_map.register"
-        said = (f"best: scan matching {'on' if best else 'off'} (the model has it "
-                f"{'on' if model.config.scene_map.register else 'off'}); when on, it matches at the constants of "
-                f"activescene.models.registration (overlap {curve['constants'][0]:g}, cap {curve['constants'][1]:g} "
-                "m), whichever candidate won")  # fmt: skip
-    if args.out:  # the files before the table: a closed pipe on stdout loses nothing
-        import json
-
-        from activescene.data.shards import atomic_write_text
-        from activescene.locks import make_folder
-
-        out = make_folder(args.out, what="--out")
-        atomic_write_text(out / "tables.md", table + "\n")
-        atomic_write_text(out / f"{args.rule}.json", json.dumps(curve, indent=1) + "\n")
-    if args.write:
-        folder = cal.set_decoding(args.model, {field: best}, force=args.force, step=loaded.step)
-    print(table)
-    if args.out:
-        print(f"wrote {out / 'tables.md'} and {out / (args.rule + '.json')}")
-    if args.write:
-        print(f"wrote model.{field} {best} into {folder / 'model.json'} (checksums re-written)")
-        if args.rule == "register" and best:
-            print(f"note: {said.split('; ', 1)[1]}")
-    else:
-        print(f"{said}; --write stores it in the model")
-    return 0
-
-
-def cmd_convert(args: argparse.Namespace) -> int:
-    from activescene.models.convert import write_view_depth_run
-
-    folder, model, step = write_view_depth_run(args.model, args.view_depth, args.out)
-    print(f"wrote {folder}: {args.model} with model.scene_map.view_depth {args.view_depth} (embedding "
-          f"{model.embedding_size} numbers, step {step}; no weight trained)")  # fmt: skip
-    return 0
-
-
-def cmd_bundle(args: argparse.Namespace) -> int:
-    from activescene.bundle import bundle
-
-    folder = bundle(args.run, args.name, args.evaluation, args.train_command, force=args.force)
-    print(f"bundled {args.run} as {args.name!r} in {folder}")
     return 0

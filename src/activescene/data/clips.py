@@ -83,9 +83,14 @@ def fixed_trajectory(num_views: int, length: int, start: int, stride: int) -> np
 
 
 def make_clip(
-    record: SceneRecord, views: np.ndarray, max_objects: int, rng: np.random.Generator,
-    depth_scale: float = DEPTH_SCALE, sensor: SensorNoise | None = None, odometry_noise: float = 0.0,
-) -> dict[str, np.ndarray]:  # fmt: skip
+    record: SceneRecord,
+    views: np.ndarray,
+    max_objects: int,
+    rng: np.random.Generator,
+    depth_scale: float = DEPTH_SCALE,
+    sensor: SensorNoise | None = None,
+    odometry_noise: float = 0.0,
+) -> dict[str, np.ndarray]:
     """Network input (T, 4, H, W) and targets of ``record`` along ``views``: the streams' (``clip_targets``),
     the queried pixels' depth ``pixel_depth`` (T, N), every pixel's class ``seg`` (T, H, W) uint8
     (``pixel_labels``) and the camera's (``view_poses``). ``sensor``: the input frames as that camera would
@@ -193,9 +198,15 @@ class UpdateBatchSampler(Sampler):
     """
 
     def __init__(
-        self, num_scenes: int, global_batch: int, total_updates: int, seed: int, start: int = 0, rank: int = 0,
+        self,
+        num_scenes: int,
+        global_batch: int,
+        total_updates: int,
+        seed: int,
+        start: int = 0,
+        rank: int = 0,
         world_size: int = 1,
-    ) -> None:  # fmt: skip
+    ) -> None:
         if global_batch % world_size:
             raise ValueError(f"batch size {global_batch} must be divisible by the {world_size} ranks")
         self.num_scenes, self.global_batch, self.total = num_scenes, global_batch, total_updates
@@ -218,8 +229,10 @@ class UpdateBatchSampler(Sampler):
 def evaluation_items(num_scenes: int, seed: int = 0) -> list[tuple[int, int]]:
     """The fixed clip keys of an evaluation: one per scene, seeded by (seed, scene)."""
     # int() before the shift: NumPy 1 refuses uint64 >> int (the values are the same under NumPy 2).
-    return [(i, int(np.random.SeedSequence([seed, i]).generate_state(2, np.uint32).view(np.uint64)[0]) >> 1)
-            for i in range(num_scenes)]  # fmt: skip
+    return [
+        (i, int(np.random.SeedSequence([seed, i]).generate_state(2, np.uint32).view(np.uint64)[0]) >> 1)
+        for i in range(num_scenes)
+    ]
 
 
 def evaluation_dataset(

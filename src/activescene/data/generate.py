@@ -135,8 +135,7 @@ def generate(
     ``lp_threads`` sets llvmpipe's threads per worker (default: 1 when
     ``workers > 1``). Config errors are raised before any file is written.
     """
-    job, selected = plan_part(root, split, part, num_scenes, config, base_seed, workers, shards,
-                              check_existing=False)  # fmt: skip
+    job, selected = plan_part(root, split, part, num_scenes, config, base_seed, workers, shards, check_existing=False)
     # Fan-out jobs (--shards) share the folder; a plain run writes every shard and must be alone in it.
     with folder_lock(job.folder, "dataset part", shared=shards is not None):
         try:
@@ -148,10 +147,17 @@ def generate(
 
 
 def plan_part(
-    root: Path | str, split: str, part: str, num_scenes: int, config: DatasetConfig | None = None,
-    base_seed: int = 0, workers: int = 1, shards: Sequence[int] | str | None = None, what: str = "--scenes",
+    root: Path | str,
+    split: str,
+    part: str,
+    num_scenes: int,
+    config: DatasetConfig | None = None,
+    base_seed: int = 0,
+    workers: int = 1,
+    shards: Sequence[int] | str | None = None,
+    what: str = "--scenes",
     check_existing: bool = True,
-) -> tuple[Job, list[int]]:  # fmt: skip
+) -> tuple[Job, list[int]]:
     """Every check ``generate`` makes before it writes (arguments, the backend, the shard selection, a folder
     made with other arguments), writing nothing: ``generate-suite`` runs it for every part before the first.
     ``what`` names the argument that gave ``num_scenes``; ``check_existing=False`` leaves the folder's own check

@@ -66,8 +66,10 @@ class SceneIndex:
     def preload(self, progress: Callable[[int, int], None] | None = None) -> None:
         """Read every scene into the cache (``cache=True``); ``progress(done, total)`` after each."""
         if self._cache is None:
-            raise ConfigError("preload() keeps the scenes in memory: make the index with cache=True (an "
-                              "environment with cache_scenes=True)")  # fmt: skip
+            raise ConfigError(
+                "preload() keeps the scenes in memory: make the index with cache=True (an "
+                "environment with cache_scenes=True)"
+            )
         for i in range(len(self)):
             self.read(i)
             if progress is not None:

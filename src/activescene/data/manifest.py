@@ -212,8 +212,11 @@ def shard_done(job: Job, k: int) -> bool:
     expected = [scene_id(job.split, job.part, i) for i in job.shard_indices(k)]
     where = (job.shard_indices(k).start, tar.name)
     if keys != expected or placed != where:  # another shard's scenes or record under this name: made again
-        print(f"{tar}: its sidecar does not record shard {k} (scenes {expected[0]}..{expected[-1]}, first index "
-              f"{where[0]}); making it again", file=sys.stderr)  # fmt: skip
+        print(
+            f"{tar}: its sidecar does not record shard {k} (scenes {expected[0]}..{expected[-1]}, first index "
+            f"{where[0]}); making it again",
+            file=sys.stderr,
+        )
         sidecar.unlink()
         return False
     return True

@@ -89,8 +89,10 @@ def manifest_problems(path: Path, manifest: dict) -> tuple[list[str], list[dict]
         if wrong:
             problems.append(f"{path}: shards[{i}] lacks or mistypes {wrong}")
         elif not _plain_shard_name(entry["file"]):
-            problems.append(f"{path}: shards[{i}] names {entry['file']!r:.200}; a shard is a plain .tar name inside "
-                            "its part's folder (no folders, no absolute path)")  # fmt: skip
+            problems.append(
+                f"{path}: shards[{i}] names {entry['file']!r:.200}; a shard is a plain .tar name inside "
+                "its part's folder (no folders, no absolute path)"
+            )
         else:
             entries.append(entry)
     wrong = [k for k in MANIFEST_COUNTS if not _is(manifest.get(k), int) or manifest[k] < 1]
@@ -107,13 +109,16 @@ def manifest_problems(path: Path, manifest: dict) -> tuple[list[str], list[dict]
     for entry in entries:
         first, count = entry["first_index"], entry["count"]
         if first % per or not 0 <= first < n:
-            problems.append(f"{path}: {entry['file']} starts at scene {first}, not at a shard of {n} scenes, {per} "
-                            "per shard")  # fmt: skip
+            problems.append(
+                f"{path}: {entry['file']} starts at scene {first}, not at a shard of {n} scenes, {per} per shard"
+            )
         elif first in seen:
             problems.append(f"{path}: {entry['file']}: shard {first // per} is listed twice")
         elif count != min(per, n - first):
-            problems.append(f"{path}: {entry['file']} holds {count} scenes, shard {first // per} of {n} scenes at "
-                            f"{per} per shard holds {min(per, n - first)}")  # fmt: skip
+            problems.append(
+                f"{path}: {entry['file']} holds {count} scenes, shard {first // per} of {n} scenes at "
+                f"{per} per shard holds {min(per, n - first)}"
+            )
         seen.add(first)
     listed = sum(e["count"] for e in entries)
     if manifest.get("complete", False) and (len(entries) < num_shards or listed < n):
@@ -131,8 +136,14 @@ def manifest_problems(path: Path, manifest: dict) -> tuple[list[str], list[dict]
 
 def _plain_shard_name(name: str) -> bool:
     """A manifest's shard names a file of its own folder: ``NAME.tar``, no separator, no ``..``."""
-    return (name.endswith(".tar") and name not in (".tar", "..tar") and "/" not in name and "\\" not in name
-            and "\0" not in name and not name.startswith("."))  # fmt: skip
+    return (
+        name.endswith(".tar")
+        and name not in (".tar", "..tar")
+        and "/" not in name
+        and "\\" not in name
+        and "\0" not in name
+        and not name.startswith(".")
+    )
 
 
 def _is(value, kind: type) -> bool:
@@ -195,8 +206,10 @@ def read_checked(shard: Path) -> tuple[bytes, list[dict]]:
     sidecar = load_sidecar(shard)
     data = Path(shard).read_bytes()
     if sha256_bytes(data) != sidecar.get("sha256"):
-        raise DatasetError(f"{shard}: its SHA-256 differs from its sidecar's{_first_damage(shard, data, sidecar)}; "
-                           "corrupt shard, run `activescene verify`")  # fmt: skip
+        raise DatasetError(
+            f"{shard}: its SHA-256 differs from its sidecar's{_first_damage(shard, data, sidecar)}; "
+            "corrupt shard, run `activescene verify`"
+        )
     return data, sidecar["samples"]
 
 
@@ -296,10 +309,12 @@ def check_part(path: Path | str, allowed: tuple[str, ...], what: str, allow_inco
     manifest = load_manifest(path / "manifest.json")
     part = manifest.get("part")
     if part not in allowed:
-        raise DatasetError(f"{what}: {path} is a {part} part; expected {' or '.join(allowed)} "
-                           f"({PART_ROLES.get(allowed[0], '')})")  # fmt: skip
+        raise DatasetError(
+            f"{what}: {path} is a {part} part; expected {' or '.join(allowed)} ({PART_ROLES.get(allowed[0], '')})"
+        )
     if not manifest.get("complete", False) and not allow_incomplete:
         written, total = manifest.get("scenes_written"), manifest.get("num_scenes")
-        raise DatasetError(f"{what}: {path} is incomplete ({written} of {total} scenes); finish it with the same "
-                           "generate command")  # fmt: skip
+        raise DatasetError(
+            f"{what}: {path} is incomplete ({written} of {total} scenes); finish it with the same generate command"
+        )
     return manifest

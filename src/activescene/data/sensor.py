@@ -73,14 +73,16 @@ class SensorNoise:
         check_finite(self, "sensor noise ")
         for f in dataclasses.fields(self):
             if f.name != "min_level" and getattr(self, f.name) < 0:
-                raise ConfigError(f"sensor noise {f.name}: must be a finite number, not negative, got "
-                                  f"{getattr(self, f.name)}")  # fmt: skip
+                raise ConfigError(
+                    f"sensor noise {f.name}: must be a finite number, not negative, got {getattr(self, f.name)}"
+                )
         if self.clean_share > 1:
             raise ConfigError(f"sensor noise clean_share: must lie in 0..1, got {self.clean_share}")
         for name in ("edge_dropout", "grazing_dropout", "holes", "exposure"):
             if getattr(self, name) * self.level > 1:
-                raise ConfigError(f"sensor noise {name} x level: must be at most 1, got "
-                                  f"{getattr(self, name)} x {self.level}")  # fmt: skip
+                raise ConfigError(
+                    f"sensor noise {name} x level: must be at most 1, got {getattr(self, name)} x {self.level}"
+                )
         if self.min_level > self.level:
             raise ConfigError(f"sensor noise level range {self.min_level}-{self.level}: the first must not be larger")
         if self.grazing_deg > 90:
@@ -144,16 +146,18 @@ def parse_sensor(spec: str | SensorNoise | None, where: str = "sensor noise") ->
     if level:
         low, dash, high = level.partition("-")
         try:
-            sensor = dataclasses.replace(sensor, level=float(high if dash else low),
-                                         min_level=float(low) if dash else -1.0)  # fmt: skip
+            sensor = dataclasses.replace(
+                sensor, level=float(high if dash else low), min_level=float(low) if dash else -1.0
+            )
         except ValueError as exc:
             raise ConfigError(f"{where} {spec!r}: after @ a level or a range, e.g. kinect@0.5 or kinect@0-2") from exc
     fields = {f.name for f in dataclasses.fields(SensorNoise)} - {"level", "min_level"}
     for item in overrides:
         key, eq, value = item.partition("=")
         if key not in fields or not eq:
-            raise ConfigError(f"{where} {spec!r}: {item!r} is not FIELD=VALUE of a sensor field "
-                              f"({', '.join(sorted(fields))})")  # fmt: skip
+            raise ConfigError(
+                f"{where} {spec!r}: {item!r} is not FIELD=VALUE of a sensor field ({', '.join(sorted(fields))})"
+            )
         try:
             sensor = dataclasses.replace(sensor, **{key: float(value)})
         except ValueError as exc:

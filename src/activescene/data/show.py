@@ -161,8 +161,15 @@ def top_down(ax, meta: dict, faint: bool = False, highlight: int | None = 0) -> 
     for obj in meta["objects"]:
         x, y, z = obj["position"]
         offset = 0.07 if z > 0 else 0.0
-        ax.plot(x + offset, y + offset, MARKERS[obj["shape"]], color=COLOR_RGB[obj["color"]], mec="black", ms=9,
-                alpha=0.35 if faint else 1.0)  # fmt: skip
+        ax.plot(
+            x + offset,
+            y + offset,
+            MARKERS[obj["shape"]],
+            color=COLOR_RGB[obj["color"]],
+            mec="black",
+            ms=9,
+            alpha=0.35 if faint else 1.0,
+        )
         ax.annotate(
             str(obj["id"]),
             (x + offset, y + offset),

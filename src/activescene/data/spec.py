@@ -66,15 +66,19 @@ class InputSpec:
         out = []
         width, height = camera.get("width"), camera.get("height")
         if self.resolution is not None and width is not None and (width, height) != (self.resolution,) * 2:
-            out.append(f"images {height} x {width}, the model expects {self.resolution} x {self.resolution} "
-                       f"({MODEL_FIELDS['resolution']})")  # fmt: skip
+            out.append(
+                f"images {height} x {width}, the model expects {self.resolution} x {self.resolution} "
+                f"({MODEL_FIELDS['resolution']})"
+            )
         have = camera.get("fov_deg")
         if self.fov_deg is not None and have is not None and abs(float(have) - self.fov_deg) > 1e-6:
             out.append(f"fov_deg {have:g}, the model was built for {self.fov_deg:g} ({MODEL_FIELDS['fov_deg']})")
         rig = camera.get("rig", "ring")
         if self.rig is not None and rig != self.rig:
-            out.append(f"a {rig} rig, the model was built for the {self.rig} ({MODEL_FIELDS['rig']}: free reads any "
-                       "rig; docs/world.md)")  # fmt: skip
+            out.append(
+                f"a {rig} rig, the model was built for the {self.rig} ({MODEL_FIELDS['rig']}: free reads any "
+                "rig; docs/world.md)"
+            )
         elif self.rig == "ring":
             for name in ("radius", "mount_height"):
                 want, have = getattr(self, name), camera.get(name)
@@ -86,8 +90,10 @@ class InputSpec:
         """Refuse, in one line naming ``where``, cameras that differ from this spec."""
         problems = self.differences(camera)
         if problems:
-            raise DatasetError(f"{where}: the data do not fit the model's input: {'; '.join(problems)}. Use data "
-                               "made for this model or a model trained on this data.")  # fmt: skip
+            raise DatasetError(
+                f"{where}: the data do not fit the model's input: {'; '.join(problems)}. Use data "
+                "made for this model or a model trained on this data."
+            )
 
     def check_part(self, path: str | Path, first_scene: Any = None) -> None:
         """``check`` every manifest under ``path`` (its generator's camera config), and ``first_scene()``'s own
@@ -102,14 +108,17 @@ class InputSpec:
                 self.check(where, camera)
             per_class = _manifest_scene(record).get("max_per_class", 1)
             if isinstance(per_class, bool) or not isinstance(per_class, int):
-                raise DatasetError(f"{manifest}: config.scene.max_per_class: expected a whole number, got "
-                                   f"{per_class!r:.40}")  # fmt: skip
+                raise DatasetError(
+                    f"{manifest}: config.scene.max_per_class: expected a whole number, got {per_class!r:.40}"
+                )
             if per_class > self.max_per_class:
-                raise DatasetError(f"{where}: generated with scene.max_per_class {per_class} (a class may appear "
-                                   f"{per_class} times in a scene); the model reads each class at most "
-                                   f"{times(self.max_per_class)} "
-                                   "(model.max_per_class; docs/world.md, \"Duplicates\"). Use data generated with "
-                                   "a bound the model takes, or train one with that model.max_per_class.")  # fmt: skip
+                raise DatasetError(
+                    f"{where}: generated with scene.max_per_class {per_class} (a class may appear "
+                    f"{per_class} times in a scene); the model reads each class at most "
+                    f"{times(self.max_per_class)} "
+                    '(model.max_per_class; docs/world.md, "Duplicates"). Use data generated with '
+                    "a bound the model takes, or train one with that model.max_per_class."
+                )
         if first_scene is not None:
             self.check(path, scene_camera(first_scene()))
 

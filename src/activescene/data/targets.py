@@ -45,10 +45,14 @@ def object_labels(meta: dict[str, Any], max_objects: int) -> dict[str, np.ndarra
     the enumerate stream is scored on."""
     objects = meta["objects"]
     if len(objects) > max_objects:
-        raise DatasetError(f"scene {meta['id']}: {len(objects)} objects, more than the model's max_objects="
-                           f"{max_objects}")  # fmt: skip
-    out = {"valid": np.zeros(max_objects, bool), "color": np.zeros(max_objects, np.int64),
-           "shape": np.zeros(max_objects, np.int64)}  # fmt: skip
+        raise DatasetError(
+            f"scene {meta['id']}: {len(objects)} objects, more than the model's max_objects={max_objects}"
+        )
+    out = {
+        "valid": np.zeros(max_objects, bool),
+        "color": np.zeros(max_objects, np.int64),
+        "shape": np.zeros(max_objects, np.int64),
+    }
     for k, obj in enumerate(objects):
         out["valid"][k] = True
         out["color"][k] = COLORS.index(obj["color"])
@@ -182,8 +186,9 @@ ODOMETRY_NOISE = 0.05
 Gaussian of this share of its size, as wheel odometry errs in proportion to the way driven."""
 
 
-def odometry(meta: dict[str, Any], views: np.ndarray, rng: np.random.Generator | None = None,
-             noise: float = ODOMETRY_NOISE) -> np.ndarray:  # fmt: skip
+def odometry(
+    meta: dict[str, Any], views: np.ndarray, rng: np.random.Generator | None = None, noise: float = ODOMETRY_NOISE
+) -> np.ndarray:
     """The agent's own motion into each frame, (T, 3) float32 (``models.geometry.MOTION_SIZE``): the new foot
     point in the previous view's ego frame (x right, y forward, metres) and the change of heading (radians);
     zero for the first frame. With ``rng``, each component carries a Gaussian error of ``noise`` times its size

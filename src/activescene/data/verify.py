@@ -93,9 +93,12 @@ def check_record(record, where: str) -> list[str]:
 
 
 def verify_shard(
-    shard: Path, expected_ids: list[str] | None = None, report: VerifyReport | None = None,
-    camera: dict | None = None, made_with: dict | None = None,
-) -> VerifyReport:  # fmt: skip
+    shard: Path,
+    expected_ids: list[str] | None = None,
+    report: VerifyReport | None = None,
+    camera: dict | None = None,
+    made_with: dict | None = None,
+) -> VerifyReport:
     """Check one shard against its sidecar (scenes, members, hashes, count), each sample's content, and, with
     ``camera`` (the manifest's camera config), the scenes' camera against the manifest's; with ``made_with``
     (``Job.identity()`` of the manifest), each scene's split, part, seed and generator (base seed, version,
@@ -155,8 +158,10 @@ def _check_camera(meta: dict, camera: dict, where: str) -> list[str]:
     mine = (cam.get("width"), cam.get("height"), cam.get("num_views", len(meta.get("views") or [])))
     listed = (camera.get("width"), camera.get("height"), camera.get("views"))
     if mine != listed:
-        return [f"{where}: camera {mine[0]} x {mine[1]}, {mine[2]} views; the manifest says "
-                f"{listed[0]} x {listed[1]}, {listed[2]} views"]  # fmt: skip
+        return [
+            f"{where}: camera {mine[0]} x {mine[1]}, {mine[2]} views; the manifest says "
+            f"{listed[0]} x {listed[1]}, {listed[2]} views"
+        ]
     return []
 
 
@@ -172,13 +177,16 @@ def _check_origin(meta: dict, made_with: dict, where: str) -> list[str]:
     generator = meta.get("generator") if isinstance(meta.get("generator"), dict) else {}
     if meta.get("seed") != scene_seed(base_seed, split, part, index):
         made = generator.get("base_seed")
-        problems.append(f"{where}: seed {meta.get('seed')} is not the one the manifest's base_seed {base_seed} "
-                        f"gives index {index} (made with base_seed {made}?)")  # fmt: skip
+        problems.append(
+            f"{where}: seed {meta.get('seed')} is not the one the manifest's base_seed {base_seed} "
+            f"gives index {index} (made with base_seed {made}?)"
+        )
     elif generator.get("base_seed") != base_seed:
         problems.append(f"{where}: generator base_seed {generator.get('base_seed')!r}, the manifest's is {base_seed}")
     if made_with["version"] is not None and generator.get("version") != made_with["version"]:
-        problems.append(f"{where}: made by activescene {generator.get('version')!r}, the manifest says "
-                        f"{made_with['version']!r}")  # fmt: skip
+        problems.append(
+            f"{where}: made by activescene {generator.get('version')!r}, the manifest says {made_with['version']!r}"
+        )
     mine = _generator_config(generator.get("config"), made_with["config"]["scenes_per_shard"])
     listed = {k: made_with["config"][k] for k in ("scene", "render", "png_level")}
     if mine != listed:
@@ -328,6 +336,12 @@ def verify(path: Path | str, progress: bool = False) -> VerifyReport:
 
 def _identity(manifest: dict, made_with: dict) -> dict:
     """The manifest's ``Job.identity()``, as the sidecars of its shards record it."""
-    return {"schema": manifest.get("schema"), "split": manifest["split"], "part": manifest["part"],
-            "num_scenes": manifest["num_scenes"], "base_seed": made_with["base_seed"],
-            "version": made_with["version"], "config": made_with["config"]}  # fmt: skip
+    return {
+        "schema": manifest.get("schema"),
+        "split": manifest["split"],
+        "part": manifest["part"],
+        "num_scenes": manifest["num_scenes"],
+        "base_seed": made_with["base_seed"],
+        "version": made_with["version"],
+        "config": made_with["config"],
+    }

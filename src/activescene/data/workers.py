@@ -58,8 +58,9 @@ class RenderWorkers:
                 to_parent, from_child = os.pipe()
                 proc = subprocess.Popen(
                     [sys.executable, "-m", "activescene.data.render_worker", str(to_child), str(from_child)],
-                    pass_fds=(to_child, from_child), stdin=subprocess.DEVNULL,
-                )  # fmt: skip
+                    pass_fds=(to_child, from_child),
+                    stdin=subprocess.DEVNULL,
+                )
                 os.close(to_child)
                 os.close(from_child)
                 self.procs.append(proc)

@@ -11,15 +11,13 @@ The result holds, per policy, the mean success after each frame with a 95%
 bootstrap band, the paired difference to a ``reference`` policy (the learned
 one, by default) after each frame with its paired 95% interval, how many
 different views the policy saw and which moves it took, and the views and
-success of every episode. ``write_active_report`` turns it into a PNG of the
+success of every episode. ``evaluate.active_report.write_active_report`` turns it into a PNG of the
 curves, a CSV, a Markdown summary, ``active.json`` and ``episodes.png``: a few
 episodes from above, the views each policy took numbered in order.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import sys
 from pathlib import Path
@@ -33,7 +31,6 @@ from activescene.active.policies import OpenLoop, Policy, make_policy
 from activescene.active.rollout import Observations, rollout
 from activescene.data.clips import ACTIONS
 from activescene.data.read import evaluation_parts
-from activescene.data.shards import atomic_write_bytes, atomic_write_text
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
@@ -41,8 +38,17 @@ from activescene.models.io import PLAN_FILE, load, model_folder
 from activescene.models.model import SceneModel
 from activescene.protocol import EPISODE_FRAMES, MAX_EPISODES
 
-DEFAULT_POLICIES = ("greedy", "open-loop", "nbv-entropy", "nbv-coverage", "static+5", "static+2", "static+1", "random",
-                    "oracle")  # fmt: skip
+DEFAULT_POLICIES = (
+    "greedy",
+    "open-loop",
+    "nbv-entropy",
+    "nbv-coverage",
+    "static+5",
+    "static+2",
+    "static+1",
+    "random",
+    "oracle",
+)
 """``greedy`` needs a Q stream and ``open-loop`` a searched plan beside the model (``plan.json``,
 ``activescene search-plan``); both are left out, with a note, where the model has none."""
 
@@ -93,9 +99,17 @@ def resolve_policies(
 
 
 def run_episodes(
-    model: SceneModel, data: Path | str, policies: list[Policy], episodes: int, frames: int, seed: int = 0,
-    batch_size: int = 50, device: str = "cpu", num_workers: int = 0, progress: bool = False,
-) -> dict[str, dict[str, np.ndarray]]:  # fmt: skip
+    model: SceneModel,
+    data: Path | str,
+    policies: list[Policy],
+    episodes: int,
+    frames: int,
+    seed: int = 0,
+    batch_size: int = 50,
+    device: str = "cpu",
+    num_workers: int = 0,
+    progress: bool = False,
+) -> dict[str, dict[str, np.ndarray]]:
     """Every policy on the same episodes: per policy ``success`` (episodes, frames), ``views`` (episodes, frames)
     and ``actions`` (episodes, frames - 1)."""
     if not 1 <= frames <= MAX_FRAMES:
@@ -113,8 +127,9 @@ def run_episodes(
     for batch, start in episode_batches(model, data, episodes, seed, batch_size, device, num_workers):
         observations = Observations(model, batch["frames"])
         for policy in policies:
-            result = rollout(model, batch, start, frames, policy, rngs[policy.name], score=True,
-                             observations=observations)  # fmt: skip
+            result = rollout(
+                model, batch, start, frames, policy, rngs[policy.name], score=True, observations=observations
+            )
             for key, value in (("success", result.success), ("views", result.views), ("actions", result.actions)):
                 out[policy.name][key].append(value.cpu().numpy())
             if bar is not None:
@@ -125,9 +140,16 @@ def run_episodes(
 
 
 def run_agent(
-    act, data: Path | str, model: SceneModel | str | Path, episodes: int = 500, frames: int = EPISODE_FRAMES,
-    seed: int = 0, num_envs: int = 50, observation: str = "frame", device: str = "cpu",
-) -> np.ndarray:  # fmt: skip
+    act,
+    data: Path | str,
+    model: SceneModel | str | Path,
+    episodes: int = 500,
+    frames: int = EPISODE_FRAMES,
+    seed: int = 0,
+    num_envs: int = 50,
+    observation: str = "frame",
+    device: str = "cpu",
+) -> np.ndarray:
     """Any agent on the episodes every policy watches (``active_episodes``), through the vector environment:
     ``act(observations, infos)`` returns the moves (num_envs,) for a batch of observations in the
     ``observation`` convention (``activescene.active.env``), e.g. a Stable-Baselines3 model's
@@ -137,15 +159,17 @@ def run_agent(
     if not 1 <= frames <= MAX_FRAMES:
         raise ConfigError(f"frames: expected 1 to {MAX_FRAMES}, got {frames}")
     n = min(num_envs, episodes)
-    env = ActiveViewVectorEnv(data, model, num_envs=n, frames=frames, observation=observation, reward="success",
-                              device=device)  # fmt: skip
+    env = ActiveViewVectorEnv(
+        data, model, num_envs=n, frames=frames, observation=observation, reward="success", device=device
+    )
     plan = active_episodes(len(env.index), env.num_views, episodes, seed)
     rows = []
     for i in range(0, episodes, n):
         chunk = plan[i : i + n]
         chunk = chunk + [chunk[-1]] * (n - len(chunk))  # the last batch padded, the padding dropped below
-        obs, info = env.reset(seed=seed + i, options={"scene": [e["scene"] for e in chunk],
-                                                      "start": [e["start"] for e in chunk]})  # fmt: skip
+        obs, info = env.reset(
+            seed=seed + i, options={"scene": [e["scene"] for e in chunk], "start": [e["start"] for e in chunk]}
+        )
         success = [info["success_rate"]]
         for _ in range(frames - 1):
             obs, _, _, _, info = env.step(np.asarray(act(obs, info)).reshape(-1))
@@ -156,11 +180,23 @@ def run_agent(
 
 @torch.no_grad()
 def evaluate_active(
-    run: Path | str, data: Path | str, episodes: int = 500, frames: int = EPISODE_FRAMES,
-    policies: tuple[str, ...] = DEFAULT_POLICIES, seed: int = 0, batch_size: int = 50, resamples: int = 1000,
-    device: str = "cpu", num_workers: int = 0, allow_incomplete: bool = False, reference: str | None = "greedy",
-    explicit: bool = False, progress: bool = False, model: SceneModel | None = None, require_reference: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+    run: Path | str,
+    data: Path | str,
+    episodes: int = 500,
+    frames: int = EPISODE_FRAMES,
+    policies: tuple[str, ...] = DEFAULT_POLICIES,
+    seed: int = 0,
+    batch_size: int = 50,
+    resamples: int = 1000,
+    device: str = "cpu",
+    num_workers: int = 0,
+    allow_incomplete: bool = False,
+    reference: str | None = "greedy",
+    explicit: bool = False,
+    progress: bool = False,
+    model: SceneModel | None = None,
+    require_reference: bool = False,
+) -> dict[str, Any]:
     """Score ``policies`` on ``episodes`` episodes of ``data`` (one part). ``explicit``: the policies were asked
     for by name, so one the model cannot run is an error (default ones are dropped with a note); so is a
     ``reference`` not among them with ``require_reference`` (else no paired column)."""
@@ -208,180 +244,17 @@ def evaluate_active(
             entry["plan"] = list(policy.moves)
         if reference is not None and name != reference:
             ref = runs[reference]["success"]
-            diffs = [paired_difference((ref[:, f], ones), (success[:, f], ones), resamples, seed)
-                     for f in range(frames)]  # fmt: skip
+            diffs = [
+                paired_difference((ref[:, f], ones), (success[:, f], ones), resamples, seed) for f in range(frames)
+            ]
             entry["reference_minus"] = {k: [d[k] for d in diffs] for k in ("value", "low", "high")}
         summary[name] = entry
-    return {"run": str(run), "data": str(data), "episodes": episodes, "frames": frames, "seed": seed,
-            "reference": reference, "policies": summary}  # fmt: skip
-
-
-EPISODE_KEYS = ("episodes_success", "episodes_views", "episodes_spl", "episodes_moves")
-"""Per-episode arrays of a policy's result: written apart (``episodes.json``, compact), read back by
-``load_active_result``."""
-
-
-def split_episodes(result: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The result without its per-episode arrays, and those arrays by policy."""
-    summary = {**result, "policies": {n: {k: v for k, v in s.items() if k not in EPISODE_KEYS}
-                                      for n, s in result["policies"].items()}}  # fmt: skip
-    episodes = {n: {k: s[k] for k in EPISODE_KEYS if k in s} for n, s in result["policies"].items()}
-    return summary, episodes
-
-
-def load_active_result(folder: Path | str) -> dict[str, Any]:
-    """A result written by ``write_active_report``, per-episode arrays included (to redraw or compare it)."""
-    folder = Path(folder)
-    result = json.loads((folder / "active.json").read_text())
-    episodes_path = folder / "episodes.json"
-    if episodes_path.exists():
-        for name, arrays in json.loads(episodes_path.read_text()).items():
-            result["policies"][name].update(arrays)
-    return result
-
-
-def commonest(moves: dict[str, float], top: int = 2) -> str:
-    """The ``top`` most frequent moves and their shares, e.g. ``+5 (81%), -5 (12%)``."""
-    ranked = sorted(moves.items(), key=lambda kv: -kv[1])[:top]
-    return ", ".join(f"{move} ({share:.0%})" for move, share in ranked if share > 0) or "-"
-
-
-def _cell(s: dict[str, Any], f: int) -> str:
-    return f"{s['mean'][f]:.3f} [{s['low'][f]:.3f}, {s['high'][f]:.3f}]"
-
-
-def report_table(result: dict[str, Any], at: tuple[int, ...] = (2, 5, 8, 14)) -> list[str]:
-    """Markdown rows: each policy's success at the frames ``at`` (1-based), its paired difference to the
-    reference at frame 5, different views seen, commonest moves."""
-    frames = result["frames"]
-    at = tuple(f for f in at if f <= frames) or (frames,)
-    ref = result.get("reference")
-    f5 = min(5, frames)
-    head = "| policy | " + " | ".join(f"frame {f}" for f in at) + " |"
-    sep = "|---|" + "---|" * len(at)
-    if ref:
-        head += f" {ref} minus it, frame {f5} |"
-        sep += "---|"
-    lines = [head + " different views seen | commonest moves |", sep + "---|---|"]
-    for name, s in result["policies"].items():
-        label = f"{name} (uses the truth)" if s.get("uses_truth") else name
-        row = f"| {label} | " + " | ".join(_cell(s, f - 1) for f in at) + " |"
-        if ref:
-            d = s.get("reference_minus")
-            k = f5 - 1
-            row += f" {d['value'][k]:+.3f} [{d['low'][k]:+.3f}, {d['high'][k]:+.3f}] |" if d else " - |"
-        row += f" {s['distinct_views']:.1f} | {commonest(s['moves'])} |"
-        lines.append(row)
-    return lines
-
-
-REPORT_FILES = ("active.json", "active.csv", "active.png", "active.md", "episodes.json", "episodes.png", "paths.png")
-"""The files ``write_active_report`` (and a lattice report, ``paths.png``) writes into its folder."""
-
-
-def write_active_report(result: dict[str, Any], out: Path | str, pictures: int = 3,
-                        table_lines: list[str] | None = None) -> dict[str, Path]:  # fmt: skip
-    """``active.json`` (and ``episodes.json``), ``.csv``, ``.png`` (the curves) and ``.md`` of a result;
-    ``table_lines``: the Markdown lines (default the ring's table), and then no episode pictures."""
-    from activescene.locks import make_folder, refuse_folders
-    from activescene.plots import curves_png
-
-    out = make_folder(out, what="--out")
-    paths = {"json": out / "active.json", "csv": out / "active.csv", "png": out / "active.png", "md": out / "active.md",
-             "episodes_json": out / "episodes.json"}  # fmt: skip
-    refuse_folders(out / name for name in REPORT_FILES)  # before any file is rewritten
-    summary, episodes = split_episodes(result)
-    atomic_write_text(paths["json"], json.dumps(summary, indent=1) + "\n")
-    atomic_write_text(paths["episodes_json"], json.dumps(episodes, separators=(",", ":")) + "\n")
-    with io.StringIO(newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["policy", "frame", "mean", "low", "high"])
-        for name, s in result["policies"].items():
-            for i, (m, lo, hi) in enumerate(zip(s["mean"], s["low"], s["high"], strict=True)):
-                writer.writerow([name, i + 1, f"{m:.4f}", f"{lo:.4f}", f"{hi:.4f}"])
-        atomic_write_text(paths["csv"], f.getvalue())
-    lattice = result.get("rig") == "lattice"  # seek or census on a lattice part (activescene.evaluate.lattice)
-    ylabel = {"seek": "seek success", "census": "census recall"}[result["task"]] if lattice else "enumeration success"
-    title = f"{result['task'] if lattice else 'where to look next'}: {result['episodes']} episodes (95% bands)"
-    png = curves_png(result["policies"], result["frames"], ylabel, title, result.get("reference"))
-    atomic_write_bytes(paths["png"], png)
-    if table_lines is not None:  # a report of its own (seek and census on a lattice part)
-        atomic_write_text(paths["md"], "\n".join(table_lines) + "\n")
-        return paths
-    lines = [
-        f"Enumeration success rate after each frame, {result['episodes']} episodes of {result['frames']} frames on",
-        f"`{result['data']}` (the same scenes and start views for every policy; 95% bootstrap intervals"
-        + (
-            f"; the difference to {result['reference']} with a paired 95% interval)."
-            if result.get("reference")
-            else ")."
-        ),
-        "Thesis (figure 4.1): greedy peaked at 0.87 after 5 frames; static +2 reached about 0.81 by frame 14.",
-        "",
-        *report_table(result),
-    ]
-    plans = [(n, s["plan"]) for n, s in result["policies"].items() if "plan" in s]
-    for name, moves in plans:
-        lines += ["", f"{name}: the moves " + ", ".join(f"{m:+d}" for m in moves) + " (searched on a val part)."]
-    atomic_write_text(paths["md"], "\n".join(lines) + "\n")
-    if pictures:
-        paths["episodes"] = write_episode_pictures(result, out / "episodes.png", pictures)
-    return paths
-
-
-PICTURED = ("open-loop", "nbv-entropy", "static+5", "oracle")
-"""Beside the reference, the policies ``episodes.png`` shows where the result has them (else the first ones)."""
-
-
-def write_episode_pictures(result: dict[str, Any], out: Path, count: int = 3, columns: int = 5) -> Path:
-    """``count`` episodes (rows) for up to ``columns`` policies (the reference and ``PICTURED``): the room from
-    above, the views the policy took numbered in order (1 = the start, a star), and its success after frames
-    2, 5 and the last."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from activescene.data.index import SceneIndex
-    from activescene.data.show import save_figure, top_down
-
-    index = SceneIndex(result["data"])
-    names = [n for n in (result.get("reference"), *PICTURED) if n in result["policies"]]
-    names += [n for n in result["policies"] if n not in names]
-    names = list(dict.fromkeys(names))[:columns]
-    count = min(count, result["episodes"])
-    frames = result["frames"]
-    shown = sorted({min(2, frames), min(5, frames), frames})
-    fig, axes = plt.subplots(count, len(names), figsize=(3.2 * len(names), 3.5 * count), squeeze=False)
-    for row in range(count):
-        meta = index.read(row % len(index)).meta
-        where = {v["index"]: np.asarray(v["cam_to_world"])[:2, 3] for v in meta["views"]}
-        for col, name in enumerate(names):
-            s = result["policies"][name]
-            ax = axes[row, col]
-            path, success = s["episodes_views"][row], s["episodes_success"][row]
-            top_down(ax, meta, faint=True, highlight=None)
-            xy = np.array([where[v] for v in path])
-            ax.plot(xy[:, 0], xy[:, 1], "-", color="yellow", lw=0.8, alpha=0.6)
-            ax.plot(*where[path[0]], "*", color="yellow", ms=12, mec="black")
-            order: dict[int, list[int]] = {}
-            for k, v in enumerate(path):
-                order.setdefault(v, []).append(k + 1)
-            for v, ks in order.items():
-                x, y = where[v] * 1.17
-                ax.annotate(",".join(map(str, ks)), (x, y), color="yellow", fontsize=7, fontweight="bold",
-                            ha="center", va="center")  # fmt: skip
-            ax.set_xlim(-1.75, 1.75)
-            ax.set_ylim(-1.75, 1.75)
-            ax.set_aspect("equal")
-            ax.set_xticks([])
-            ax.set_yticks([])
-            scores = ", ".join(f"f{f} {success[f - 1]:.2f}" for f in shown)
-            ax.set_title(f"{name}\nsuccess {scores}", fontsize=8)
-            if col == 0:
-                ax.set_ylabel(meta["id"], fontsize=8)
-    fig.suptitle("views taken in order (1 = the start, a star) and the listing's success after frames "
-                 + ", ".join(map(str, shown)), fontsize=10)  # fmt: skip
-    fig.tight_layout()
-    save_figure(fig, out, dpi=90)
-    return out
+    return {
+        "run": str(run),
+        "data": str(data),
+        "episodes": episodes,
+        "frames": frames,
+        "seed": seed,
+        "reference": reference,
+        "policies": summary,
+    }

@@ -52,10 +52,15 @@ THRESHOLDS = (0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.7)
 
 @torch.no_grad()
 def listing_curve(
-    model: SceneModel, data: Path | str | list, thresholds: tuple[float, ...] = THRESHOLDS,
-    max_scenes: int | None = None, batch_size: int = 25, seed: int = 0, device: str | torch.device = "cpu",
+    model: SceneModel,
+    data: Path | str | list,
+    thresholds: tuple[float, ...] = THRESHOLDS,
+    max_scenes: int | None = None,
+    batch_size: int = 25,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
     progress: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """Enumerate success (docs/evaluation.md) on the evaluation clips of one or more val parts (pooled over
     their scenes) at each threshold, and the best one (ties: the one nearest 0.5). The listing at every
     threshold comes from the same forward pass."""
@@ -90,8 +95,14 @@ def listing_curve(
                 shown.update(len(batch["frames"]))
     success = [float(np.concatenate(r).mean()) for r in rates]
     best = max(range(len(thresholds)), key=lambda j: (round(success[j], 6), -abs(thresholds[j] - 0.5)))
-    return {"data": ", ".join(str(p) for p in parts), "scenes": total, "thresholds": list(thresholds),
-            "success": success, "best": thresholds[best], "current": mc.list_threshold}  # fmt: skip
+    return {
+        "data": ", ".join(str(p) for p in parts),
+        "scenes": total,
+        "thresholds": list(thresholds),
+        "success": success,
+        "best": thresholds[best],
+        "current": mc.list_threshold,
+    }
 
 
 def check_writable(path: Path | str) -> None:
@@ -100,8 +111,10 @@ def check_writable(path: Path | str) -> None:
 
     folder = model_folder(path)
     if bundled_path("x").parent.resolve() in folder.resolve().parents:
-        raise ConfigError(f"{path}: a model bundled with the package; --write would change what every user's "
-                          "load_model gives. Copy it (cp -r) and calibrate the copy, or pass --force")  # fmt: skip
+        raise ConfigError(
+            f"{path}: a model bundled with the package; --write would change what every user's "
+            "load_model gives. Copy it (cp -r) and calibrate the copy, or pass --force"
+        )
 
 
 def set_list_threshold(path: Path | str, threshold: float, force: bool = False) -> Path:
@@ -118,8 +131,9 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False, 
     unless ``force``, as ``set_list_threshold``; with ``step``, the step of the weights the rule was chosen for,
     refused if the run's newest checkpoint is another (a training went on meanwhile)."""
     if not set(fields) <= DECODING_FIELDS:
-        raise ConfigError(f"only decision rules are set on a trained model ({sorted(DECODING_FIELDS)}), got "
-                          f"{sorted(fields)}")  # fmt: skip
+        raise ConfigError(
+            f"only decision rules are set on a trained model ({sorted(DECODING_FIELDS)}), got {sorted(fields)}"
+        )
     if not force:
         check_writable(path)
     folder = model_folder(path)
@@ -138,8 +152,10 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False, 
             found = find_checkpoint(run)  # the newest now, which a training may have written since the read above
             folder = folder if found is None else found[0]
             if step is not None and found is not None and found[1] != step:
-                raise ConfigError(f"{run}: the rule was chosen for the weights of step {step}, its newest checkpoint "
-                                  f"is now step {found[1]}; calibrate again")  # fmt: skip
+                raise ConfigError(
+                    f"{run}: the rule was chosen for the weights of step {step}, its newest checkpoint "
+                    f"is now step {found[1]}; calibrate again"
+                )
             replace_config(folder, new)
         return folder
     replace_config(folder, new)  # a kill at any moment leaves a folder that loads, with the old rule or the new
@@ -148,9 +164,14 @@ def set_decoding(path: Path | str, fields: dict[str, Any], force: bool = False, 
 
 @torch.no_grad()
 def pose_sigma_curve(
-    model: SceneModel, parts: list[Path | str], sigmas: list[tuple[float, ...] | None], max_scenes: int = 100,
-    seed: int = 0, progress: bool = False, odometry_noise: float | None = None,
-) -> dict[str, Any]:  # fmt: skip
+    model: SceneModel,
+    parts: list[Path | str],
+    sigmas: list[tuple[float, ...] | None],
+    max_scenes: int = 100,
+    seed: int = 0,
+    progress: bool = False,
+    odometry_noise: float | None = None,
+) -> dict[str, Any]:
     """Position -> class and enumerate success (docs/evaluation.md, the last of the evaluation clip's frames) on
     the first ``max_scenes`` scenes of each val part, for a model that takes odometry placed with each candidate
     ``pose_sigma`` (``()``: pure dead reckoning; ``None``: no odometry, each frame placed by its own estimate, for
@@ -175,8 +196,11 @@ def pose_sigma_curve(
             for sigma in sigmas:
                 # None: embed_batch passes no motion, so every frame is placed by its own estimate.
                 # (and no scan matching, which corrects the placement by odometry)
-                placing = (dict(odometry=False, pose_sigma=(), register=False) if sigma is None
-                           else dict(pose_sigma=tuple(sigma)))  # fmt: skip
+                placing = (
+                    dict(odometry=False, pose_sigma=(), register=False)
+                    if sigma is None
+                    else dict(pose_sigma=tuple(sigma))
+                )
                 config = dataclasses.replace(mc, scene_map=dataclasses.replace(mc.scene_map, **placing))
                 config.validate()
                 model.config = encoder.config = config
@@ -185,30 +209,44 @@ def pose_sigma_curve(
                     items = evaluation_items(min(max_scenes, len(dataset)), seed)
                     scored[str(part)] = len(items)
                     scores = score_dataset(model, dataset, items, next(model.parameters()).device)
-                    row[str(part)] = {name: float(scores[name][0].sum() / max(scores[name][1].sum(), 1e-9))
-                                      for name in ("position_to_class", "enumerate")}  # fmt: skip
+                    row[str(part)] = {
+                        name: float(scores[name][0].sum() / max(scores[name][1].sum(), 1e-9))
+                        for name in ("position_to_class", "enumerate")
+                    }
                     shown.update()
                 rows[None if sigma is None else tuple(sigma)] = row
     finally:
         model.config = encoder.config = mc
     candidates = [s for s in rows if s is not None]
     best = max(candidates, key=lambda s: np.mean([r["position_to_class"] for r in rows[s].values()]), default=None)
-    return {"sigmas": [None if s is None else list(s) for s in rows], "rows": list(rows.values()),
-            "best": None if best is None else list(best), "scenes": max(scored.values()), "scored": scored,
-            "odometry_noise": spec.odometry_noise}  # fmt: skip
+    return {
+        "sigmas": [None if s is None else list(s) for s in rows],
+        "rows": list(rows.values()),
+        "best": None if best is None else list(best),
+        "scenes": max(scored.values()),
+        "scored": scored,
+        "odometry_noise": spec.odometry_noise,
+    }
 
 
 def curve_table(curve: dict[str, Any]) -> str:
     """The curve as a markdown table, the best threshold marked."""
-    lines = [f"Enumerate success on {curve['scenes']} scenes of {curve['data']} (evaluation clips, last frame; "
-             "per scene correct / (correct + wrong + duplicates + missed), docs/evaluation.md):", "",
-             "| threshold | success |", "|---|---|"]  # fmt: skip
+    lines = [
+        f"Enumerate success on {curve['scenes']} scenes of {curve['data']} (evaluation clips, last frame; "
+        "per scene correct / (correct + wrong + duplicates + missed), docs/evaluation.md):",
+        "",
+        "| threshold | success |",
+        "|---|---|",
+    ]
     for t, s in zip(curve["thresholds"], curve["success"], strict=True):
         mark = " (best)" if t == curve["best"] else (" (current)" if t == curve["current"] else "")
         lines.append(f"| {t:.2f}{mark} | {s:.3f} |")
     if curve["best"] in (min(curve["thresholds"]), max(curve["thresholds"])):
-        lines += ["", f"note: the best threshold, {curve['best']}, is at the edge of the thresholds tried: the best "
-                  "may lie beyond them (few scenes, or an untrained model)"]  # fmt: skip
+        lines += [
+            "",
+            f"note: the best threshold, {curve['best']}, is at the edge of the thresholds tried: the best "
+            "may lie beyond them (few scenes, or an untrained model)",
+        ]
     return "\n".join(lines)
 
 
@@ -218,12 +256,21 @@ def pose_sigma_table(curve: dict[str, Any]) -> str:
     motion = (
         "the exact motion" if curve["odometry_noise"] == 0 else f"odometry with its error ({curve['odometry_noise']:g})"
     )
-    lines = [f"Position -> class / enumerate on the first {curve['scenes']} scenes of each val part, the last of the "
-             f"evaluation clip's 18 frames ({motion}):", "",
-             "| pose_sigma (deg, m) | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]  # fmt: skip
+    lines = [
+        f"Position -> class / enumerate on the first {curve['scenes']} scenes of each val part, the last of the "
+        f"evaluation clip's 18 frames ({motion}):",
+        "",
+        "| pose_sigma (deg, m) | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
     for sigma, row in zip(curve["sigmas"], curve["rows"], strict=True):
-        label = ("no odometry: each frame's own estimate" if sigma is None else
-                 "dead reckoning" if not sigma else f"{sigma[0]:g}, {sigma[1]:g}")  # fmt: skip
+        label = (
+            "no odometry: each frame's own estimate"
+            if sigma is None
+            else "dead reckoning"
+            if not sigma
+            else f"{sigma[0]:g}, {sigma[1]:g}"
+        )
         cells = [f"{r['position_to_class']:.3f} / {r['enumerate']:.3f}" for r in row.values()]
         mark = " (best)" if sigma == curve["best"] else ""
         lines.append(f"| {label}{mark} | " + " | ".join(cells) + " |")
@@ -232,9 +279,12 @@ def pose_sigma_table(curve: dict[str, Any]) -> str:
 
 @torch.no_grad()
 def register_curve(
-    model: SceneModel, parts: list[Path | str], candidates: tuple[tuple[float, float], ...] = REGISTER_CANDIDATES,
-    max_scenes: int = 200, progress: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+    model: SceneModel,
+    parts: list[Path | str],
+    candidates: tuple[tuple[float, float], ...] = REGISTER_CANDIDATES,
+    max_scenes: int = 200,
+    progress: bool = False,
+) -> dict[str, Any]:
     """Position -> class, enumerate success and class -> position error (the last of the evaluation clip's
     frames) on the first ``max_scenes`` scenes of each val part, for a model with odometry without scan matching
     (``off``) and with it at each candidate (least overlap, distance cap: ``models.registration``'s constants,
@@ -266,8 +316,9 @@ def register_curve(
                 for part in parts:
                     scores = score_split(model, part, 0, max_scenes)
                     scored[str(part)] = len(scores["position_to_class"][1])
-                    row[str(part)] = {s: float(np.sum(scores[s][0]) / max(np.sum(scores[s][1]), 1e-9))
-                                      for s in REGISTER_STREAMS}  # fmt: skip
+                    row[str(part)] = {
+                        s: float(np.sum(scores[s][0]) / max(np.sum(scores[s][1]), 1e-9)) for s in REGISTER_STREAMS
+                    }
                     shown.update()
                 rows.append({"candidate": None if candidate is None else list(candidate), "parts": row})
     finally:
@@ -275,15 +326,23 @@ def register_curve(
         model.config = encoder.config = mc
     mean = [np.mean([r["position_to_class"] for r in row["parts"].values()]) for row in rows]
     best = max(range(len(rows)), key=lambda i: (round(float(mean[i]), 6), -i))
-    return {"rows": rows, "best": rows[best]["candidate"], "register": rows[best]["candidate"] is not None,
-            "scenes": max(scored.values()), "scored": scored, "constants": list(kept)}  # fmt: skip
+    return {
+        "rows": rows,
+        "best": rows[best]["candidate"],
+        "register": rows[best]["candidate"] is not None,
+        "scenes": max(scored.values()),
+        "scored": scored,
+        "constants": list(kept),
+    }
 
 
 def register_table(curve: dict[str, Any]) -> str:
     """``register_curve``'s figures as a markdown table, the best row marked."""
     parts = list(curve["rows"][0]["parts"])
-    lines = ["| scan matching | " + " | ".join(f"{part}: {s}" for part in parts for s in REGISTER_STREAMS) + " |",
-             "|---" * (1 + len(parts) * len(REGISTER_STREAMS)) + "|"]  # fmt: skip
+    lines = [
+        "| scan matching | " + " | ".join(f"{part}: {s}" for part in parts for s in REGISTER_STREAMS) + " |",
+        "|---" * (1 + len(parts) * len(REGISTER_STREAMS)) + "|",
+    ]
     for row in curve["rows"]:
         c = row["candidate"]
         label = "off" if c is None else f"overlap {c[0]:g}, cap {c[1]:g} m"

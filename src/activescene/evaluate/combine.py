@@ -47,8 +47,10 @@ def combine_runs(runs: list[Path | str], out: Path | str) -> tuple[Path, Path]:
             raise ConfigError(f"{path}: not one run's evaluation ({exc})") from exc
         found = find_checkpoint(run)
         if found is not None and found[1] != result["step"]:
-            raise ConfigError(f"{path}: scores step {result['step']}, the run's newest checkpoint is step "
-                              f"{found[1]}; evaluate it again")  # fmt: skip
+            raise ConfigError(
+                f"{path}: scores step {result['step']}, the run's newest checkpoint is step "
+                f"{found[1]}; evaluate it again"
+            )
         if results and scored_on(result) != scored_on(results[0]):
             raise ConfigError(f"{path}: scored on {scored_on(result)}, {runs[0]} on {scored_on(results[0])}")
         results.append(result)
@@ -56,17 +58,24 @@ def combine_runs(runs: list[Path | str], out: Path | str) -> tuple[Path, Path]:
 
 
 def paired_rows(
-    a: Path | str, b: Path | str, data: Path | str, scenes: int | None = None, resamples: int = 1000,
-    seed: int = 0, device: str = "cpu",
-) -> list[dict[str, Any]]:  # fmt: skip
+    a: Path | str,
+    b: Path | str,
+    data: Path | str,
+    scenes: int | None = None,
+    resamples: int = 1000,
+    seed: int = 0,
+    device: str = "cpu",
+) -> list[dict[str, Any]]:
     """Per stream: A minus B on the same clips of one part, with the paired 95% interval."""
     from activescene.data.read import check_part
 
     check_part(data, ("test", "val"), "--data")
     first = score_split(load(a, device).model, data, seed, scenes, device=device)
     second = score_split(load(b, device).model, data, seed, scenes, device=device)
-    return [{"stream": name, **paired_difference(first[name], second[name], resamples, seed)}
-            for name in sorted(set(first) & set(second))]  # fmt: skip
+    return [
+        {"stream": name, **paired_difference(first[name], second[name], resamples, seed)}
+        for name in sorted(set(first) & set(second))
+    ]
 
 
 def same_scenes(a: Path | str, b: Path | str, scenes: int | None = None) -> int:
@@ -81,18 +90,25 @@ def same_scenes(a: Path | str, b: Path | str, scenes: int | None = None) -> int:
         x, y = first.read(i).meta, second.read(i).meta
         for key in ("objects", "camera"):
             if x.get(key) != y.get(key):
-                raise ConfigError(f"--against {b}: its scene {i} ({y.get('scene_id', i)}) has other {key} than "
-                                  f"{a}'s; generate it with the same --seed, split, part and scene settings, "
-                                  "another --renderer")  # fmt: skip
+                raise ConfigError(
+                    f"--against {b}: its scene {i} ({y.get('scene_id', i)}) has other {key} than "
+                    f"{a}'s; generate it with the same --seed, split, part and scene settings, "
+                    "another --renderer"
+                )
     first.close()
     second.close()
     return n
 
 
 def rendering_rows(
-    model: Path | str, data: Path | str, against: Path | str, scenes: int | None = None, resamples: int = 1000,
-    seed: int = 0, device: str = "cpu",
-) -> list[dict[str, Any]]:  # fmt: skip
+    model: Path | str,
+    data: Path | str,
+    against: Path | str,
+    scenes: int | None = None,
+    resamples: int = 1000,
+    seed: int = 0,
+    device: str = "cpu",
+) -> list[dict[str, Any]]:
     """Per stream: the model on ``data`` minus on ``against`` (the same scenes rendered otherwise), on the same
     evaluation clips, with the paired 95% interval over the scenes."""
     from activescene.data.read import check_part
@@ -103,9 +119,15 @@ def rendering_rows(
     net = load(model, device).model
     first = score_split(net, data, seed, n, device=device)
     second = score_split(net, against, seed, n, device=device)
-    return [{"stream": name, "on_data": ratio(*first[name]), "on_against": ratio(*second[name]),
-             **paired_difference(first[name], second[name], resamples, seed)}
-            for name in sorted(set(first) & set(second))]  # fmt: skip
+    return [
+        {
+            "stream": name,
+            "on_data": ratio(*first[name]),
+            "on_against": ratio(*second[name]),
+            **paired_difference(first[name], second[name], resamples, seed),
+        }
+        for name in sorted(set(first) & set(second))
+    ]
 
 
 def paired_table(a: Path | str, b: Path | str, data: Path | str, rows: list[dict[str, Any]]) -> str:
@@ -113,8 +135,12 @@ def paired_table(a: Path | str, b: Path | str, data: Path | str, rows: list[dict
     direction from its stream, ``Stream.higher_is_better``), ``-`` where it holds zero."""
     from activescene.evaluate.report import HIGHER_IS_BETTER, LABELS
 
-    lines = [f"{a} minus {b}, {data}", "", "| stream | difference [95% paired interval] | better | scenes |",
-             "|---|---|---|---|"]  # fmt: skip
+    lines = [
+        f"{a} minus {b}, {data}",
+        "",
+        "| stream | difference [95% paired interval] | better | scenes |",
+        "|---|---|---|---|",
+    ]
     for r in rows:
         up = HIGHER_IS_BETTER.get(r["stream"], True)
         a_better, b_better = (r["low"] > 0, r["high"] < 0) if up else (r["high"] < 0, r["low"] > 0)

@@ -42,8 +42,15 @@ SEEK_ORACLE_MIN = 0.95
 CENSUS_GAP_MIN = 0.25
 
 
-def gate(part: Path | str, task: str, episodes: int = 2000, frames: int | None = None,
-         recognition: Recognition | None = None, seed: int = 0, progress: bool = False) -> dict[str, Any]:  # fmt: skip
+def gate(
+    part: Path | str,
+    task: str,
+    episodes: int = 2000,
+    frames: int | None = None,
+    recognition: Recognition | None = None,
+    seed: int = 0,
+    progress: bool = False,
+) -> dict[str, Any]:
     """Score the oracle, the open-loop plan and every baseline on ``episodes`` episodes of a lattice part."""
     recognition = recognition or Recognition()
     frames = checked_frames(task, episodes, frames)
@@ -68,8 +75,9 @@ def gate(part: Path | str, task: str, episodes: int = 2000, frames: int | None =
         rows, spl_rows = [], []
         for i, (s, start) in enumerate(starts):
             colour = eps[i].colour if task == "seek" else None
-            views, moves = run_baseline(name, scenes[s], rays, table, distances, start, frames, recognition,
-                                        colour, seed * 100003 + i)  # fmt: skip
+            views, moves = run_baseline(
+                name, scenes[s], rays, table, distances, start, frames, recognition, colour, seed * 100003 + i
+            )
             rows.append(reader_curve(task, eps[i], scenes[s].recognised, views))
             if task == "seek":
                 spl_rows.append(spl(eps[i], scenes[s].recognised, distances, views, moves))
@@ -97,20 +105,32 @@ def _summary(task, frames, curves, spls, extra, eps, scenes, recognition, part, 
     baselines = [n for n in curves if n not in ("oracle", "open-loop")] + ["open-loop"]
     best = max(baselines, key=lambda n: curves[n][:, -1].mean())
     result: dict[str, Any] = {
-        "part": str(part), "task": task, "frames": frames, "episodes": len(ones), "scenes": len(scenes),
+        "part": str(part),
+        "task": task,
+        "frames": frames,
+        "episodes": len(ones),
+        "scenes": len(scenes),
         "resolution": scenes[0].meta["camera"]["width"],
-        "recognition": asdict(recognition), "policies": policies, "best_baseline": best, **extra,
+        "recognition": asdict(recognition),
+        "policies": policies,
+        "best_baseline": best,
+        **extra,
         "oracle_minus_best": paired_difference((curves["oracle"][:, -1], ones), (curves[best][:, -1], ones)),
-        "oracle_minus_open_loop": paired_difference((curves["oracle"][:, -1], ones),
-                                                    (curves["open-loop"][:, -1], ones)),
-    }  # fmt: skip
+        "oracle_minus_open_loop": paired_difference(
+            (curves["oracle"][:, -1], ones), (curves["open-loop"][:, -1], ones)
+        ),
+    }
     if task == "seek":
         present = np.array([e.present for e in eps])
         result["present_share"] = float(present.mean())
-        reach = np.array([
-            distances[e.start, np.flatnonzero(scenes[e.scene].recognised[:, e.target])].min()
-            if e.present and scenes[e.scene].recognised[:, e.target].any() else -1 for e in eps
-        ])  # fmt: skip
+        reach = np.array(
+            [
+                distances[e.start, np.flatnonzero(scenes[e.scene].recognised[:, e.target])].min()
+                if e.present and scenes[e.scene].recognised[:, e.target].any()
+                else -1
+                for e in eps
+            ]
+        )
         result["recognisable_anywhere"] = float((reach[present] >= 0).mean())
         result["moves_to_recognise"] = {str(k): int((reach[present] == k).sum()) for k in range(-1, 8)}
         oracle, base = curves["oracle"][:, -1].mean(), curves[best][:, -1].mean()
@@ -126,11 +146,16 @@ def _summary(task, frames, curves, spls, extra, eps, scenes, recognition, part, 
 def gate_lines(result: dict[str, Any]) -> list[str]:
     """A markdown table of one gate result."""
     k = result["frames"]
-    lines = [f"{result['task']} on {result['part']} ({result.get('resolution', '?')} px), {result['episodes']} "
-             f"episodes, {k} frames (recognition: {result['recognition']}, made for 64 px)", "",
-             "| policy | " + " | ".join(f"frame {f}" for f in range(1, k + 1)) + " | 95% interval at the last |"
-             + (" SPL |" if result["task"] == "seek" else ""),
-             "|---|" + "---|" * (k + 1) + ("---|" if result["task"] == "seek" else "")]  # fmt: skip
+    lines = [
+        f"{result['task']} on {result['part']} ({result.get('resolution', '?')} px), {result['episodes']} "
+        f"episodes, {k} frames (recognition: {result['recognition']}, made for 64 px)",
+        "",
+        "| policy | "
+        + " | ".join(f"frame {f}" for f in range(1, k + 1))
+        + " | 95% interval at the last |"
+        + (" SPL |" if result["task"] == "seek" else ""),
+        "|---|" + "---|" * (k + 1) + ("---|" if result["task"] == "seek" else ""),
+    ]
     for name, p in result["policies"].items():
         row = f"| {name} | " + " | ".join(f"{v:.3f}" for v in p["mean"])
         row += f" | [{p['final']['low']:.3f}, {p['final']['high']:.3f}] |"
@@ -138,10 +163,13 @@ def gate_lines(result: dict[str, Any]) -> list[str]:
             row += f" {p['spl']['value']:.3f} |" if "spl" in p else " - |"
         lines.append(row)
     d, o = result["oracle_minus_best"], result["oracle_minus_open_loop"]
-    lines += ["", f"best baseline: {result['best_baseline']}; oracle minus it {d['value']:+.3f} "
-              f"[{d['low']:+.3f}, {d['high']:+.3f}]; oracle minus open-loop {o['value']:+.3f} "
-              f"[{o['low']:+.3f}, {o['high']:+.3f}]; gate ({result['rule']}): "
-              f"{'passed' if result['passed'] else 'FAILED'}"]  # fmt: skip
+    lines += [
+        "",
+        f"best baseline: {result['best_baseline']}; oracle minus it {d['value']:+.3f} "
+        f"[{d['low']:+.3f}, {d['high']:+.3f}]; oracle minus open-loop {o['value']:+.3f} "
+        f"[{o['low']:+.3f}, {o['high']:+.3f}]; gate ({result['rule']}): "
+        f"{'passed' if result['passed'] else 'FAILED'}",
+    ]
     return lines
 
 
@@ -160,8 +188,14 @@ def write_gate(result: dict[str, Any], out: Path | str, name: str | None = None)
     atomic_write_json(paths[0], result)
     atomic_write_bytes(paths[1], ("\n".join(gate_lines(result)) + "\n").encode())
     verdict = "passed" if result["passed"] else "failed"
-    png = curves_png(result["policies"], result["frames"], "success" if result["task"] == "seek" else "recall",
-                     f"{result['task']} gate, {result['episodes']} episodes, perfect reader: {verdict}", ylim=(0, 1),
-                     size=(7, 4.5), dpi=110)  # fmt: skip
+    png = curves_png(
+        result["policies"],
+        result["frames"],
+        "success" if result["task"] == "seek" else "recall",
+        f"{result['task']} gate, {result['episodes']} episodes, perfect reader: {verdict}",
+        ylim=(0, 1),
+        size=(7, 4.5),
+        dpi=110,
+    )
     atomic_write_bytes(paths[2], png)
     return paths

@@ -69,8 +69,10 @@ def lattice_policies(task: str, names: tuple[str, ...] | None, learned: bool = F
             if not all(m in LATTICE_MOVES for m in moves):
                 raise ConfigError(f"--policies {name}: the moves of a lattice plan are {', '.join(LATTICE_MOVES)}")
         elif name == GREEDY and not learned:
-            raise ConfigError(f"--policies {GREEDY}: this model carries no learned {task} policy (train one with "
-                              f"activescene train-greedy MODEL --task {task}; docs/active.md)")  # fmt: skip
+            raise ConfigError(
+                f"--policies {GREEDY}: this model carries no learned {task} policy (train one with "
+                f"activescene train-greedy MODEL --task {task}; docs/active.md)"
+            )
         elif name not in known or (name == "query" and task != "seek"):
             takes = ", ".join(n for n in known if task == "seek" or n != "query")
             raise ConfigError(f"--policies {name}: on a lattice part, {task} takes {takes} or plan:M1,M2,...")
@@ -88,8 +90,9 @@ def perceive(model, scene: LatticeScene, views: list[int], rng: np.random.Genera
         yield seen
 
 
-def seek_answers(model, scene: LatticeScene, episode: SeekEpisode, views: list[int], rng,
-                 answers: list | None = None) -> np.ndarray:  # fmt: skip
+def seek_answers(
+    model, scene: LatticeScene, episode: SeekEpisode, views: list[int], rng, answers: list | None = None
+) -> np.ndarray:
     """(len(views),) the model's seek success after each frame; ``answers``: a list that gets each frame's answer
     on the floor plan ((x, y) in the room, placed by the view's true pose; None: not there)."""
     from activescene.query import ego_to_room
@@ -120,8 +123,7 @@ def _oracle_path(task, episode, scene, table, start, seqs) -> list[int]:
     return visited[int(sequence_scores(sequence_curves(task, episode, scene.recognised, visited)).argmax())].tolist()
 
 
-def _path(policy, task, episode, scene, rays, table, distances, start, frames, seqs, recognition, seed,
-          learned=None):  # fmt: skip
+def _path(policy, task, episode, scene, rays, table, distances, start, frames, seqs, recognition, seed, learned=None):
     """(views, moves) a policy takes in one episode; ``learned``: (model, scorer, noise seed) for ``greedy``."""
     if policy == GREEDY:
         from activescene.active.greedy import run_episode
@@ -144,10 +146,19 @@ def _path(policy, task, episode, scene, rays, table, distances, start, frames, s
 
 
 def evaluate_lattice(
-    model, data: Path | str, task: str, episodes: int = 1000, frames: int | None = None,
-    policies: tuple[str, ...] | None = None, seed: int = 0, resamples: int = 1000, reference: str | None = None,
-    recognition: Recognition | None = None, progress: bool = False, scorer=None,
-) -> dict[str, Any]:  # fmt: skip
+    model,
+    data: Path | str,
+    task: str,
+    episodes: int = 1000,
+    frames: int | None = None,
+    policies: tuple[str, ...] | None = None,
+    seed: int = 0,
+    resamples: int = 1000,
+    reference: str | None = None,
+    recognition: Recognition | None = None,
+    progress: bool = False,
+    scorer=None,
+) -> dict[str, Any]:
     """Score ``policies`` on ``episodes`` ``task`` episodes of the lattice part ``data`` by ``model``'s answers
     (a query-API ``Model``). ``reference``: the policy every other is compared with, paired (default
     ``info-gain``). ``scorer``: the task's learned policy (``active.greedy``), run as ``greedy``."""
@@ -155,8 +166,9 @@ def evaluate_lattice(
     names = lattice_policies(task, policies, learned=scorer is not None)
     for name in names:
         if name.startswith("plan:") and len(name[5:].split(",")) != frames - 1:
-            raise ConfigError(f"--policies {name}: {len(name[5:].split(','))} moves, but {frames} frames take "
-                              f"{frames - 1}")  # fmt: skip
+            raise ConfigError(
+                f"--policies {name}: {len(name[5:].split(','))} moves, but {frames} frames take {frames - 1}"
+            )
     reference = reference or ("info-gain" if "info-gain" in names else None)
     if reference is not None and reference not in names:
         raise ConfigError(f"--reference {reference!r}: not one of the policies evaluated ({', '.join(names)})")
@@ -167,13 +179,28 @@ def evaluate_lattice(
     table = move_table(lattice_camera(scenes[0].meta))
     distances, seqs = move_distances(table), sequences(frames)
     eps, starts = task_episodes(task, [s.meta for s in scenes], episodes, seed)
-    runs = {n: {"curve": [], "reader": [], "views": [], "moves": [], "spl": [], "first": [], "precision": [],
-                "answers": []} for n in names}  # fmt: skip
+    runs = {
+        n: {"curve": [], "reader": [], "views": [], "moves": [], "spl": [], "first": [], "precision": [], "answers": []}
+        for n in names
+    }
     for i, (e, (s, start)) in enumerate(zip(eps, starts, strict=True)):
         scene = scenes[s]
         for name in names:
-            views, moves = _path(name, task, e, scene, rays, table, distances, start, frames, seqs, recognition,
-                                 seed * 100003 + i, (model, scorer, [seed, i, 17]))  # fmt: skip
+            views, moves = _path(
+                name,
+                task,
+                e,
+                scene,
+                rays,
+                table,
+                distances,
+                start,
+                frames,
+                seqs,
+                recognition,
+                seed * 100003 + i,
+                (model, scorer, [seed, i, 17]),
+            )
             rng = np.random.default_rng([seed, i, 17])  # every policy's odometry errors drawn alike
             run = runs[name]
             run["reader"].append(reader_curve(task, e, scene.recognised, views))
@@ -199,19 +226,24 @@ def evaluate_lattice(
         bands = [bootstrap_interval(curve[:, f], ones, resamples, seed) for f in range(frames)]
         taken = np.bincount(np.array(run["moves"], np.int64).ravel(), minlength=len(LATTICE_MOVES))
         entry: dict[str, Any] = {
-            "mean": curve.mean(0).tolist(), "low": [b[0] for b in bands], "high": [b[1] for b in bands],
+            "mean": curve.mean(0).tolist(),
+            "low": [b[0] for b in bands],
+            "high": [b[1] for b in bands],
             "reader": np.mean(run["reader"], axis=0).tolist(),
             "distinct_views": float(np.mean([len(set(v)) for v in run["views"]])),
             "moves": dict(zip(LATTICE_MOVES, (taken / max(1, taken.sum())).tolist(), strict=True)),
             "travel": float(np.mean([sum(m != 0 for m in ms) for ms in run["moves"]])),
             "uses_truth": name == ORACLE,
-            "episodes_success": curve.round(3).tolist(), "episodes_views": run["views"],
-        }  # fmt: skip
+            "episodes_success": curve.round(3).tolist(),
+            "episodes_views": run["views"],
+        }
         entry["episodes_moves"] = run["moves"]
         if task == "seek":
             value = np.array(run["spl"])
-            entry["spl"] = {"value": float(value.mean()), **dict(zip(("low", "high"), bootstrap_interval(
-                value, ones, resamples, seed), strict=True))}  # fmt: skip
+            entry["spl"] = {
+                "value": float(value.mean()),
+                **dict(zip(("low", "high"), bootstrap_interval(value, ones, resamples, seed), strict=True)),
+            }
             entry["episodes_spl"] = value.round(4).tolist()
             if reference is not None and name != reference:  # SPL paired too: the same episodes, the same draws
                 d = paired_difference((np.array(runs[reference]["spl"]), ones), (value, ones), resamples, seed)
@@ -225,11 +257,23 @@ def evaluate_lattice(
             diffs = [paired_difference((ref[:, f], ones), (curve[:, f], ones), resamples, seed) for f in range(frames)]
             entry["reference_minus"] = {k: [d[k] for d in diffs] for k in ("value", "low", "high")}
         summary[name] = entry
-    pictures = [_picture(task, eps[i], scenes[starts[i][0]].meta, {n: runs[n] for n in names}, i)
-                for i in range(min(PICTURES, episodes))]  # fmt: skip
-    return {"run": getattr(model, "source", "?"), "data": str(data), "rig": "lattice", "task": task,
-            "episodes": episodes, "frames": frames, "seed": seed, "reference": reference,
-            "recognition": asdict(recognition), "policies": summary, "pictures": pictures}  # fmt: skip
+    pictures = [
+        _picture(task, eps[i], scenes[starts[i][0]].meta, {n: runs[n] for n in names}, i)
+        for i in range(min(PICTURES, episodes))
+    ]
+    return {
+        "run": getattr(model, "source", "?"),
+        "data": str(data),
+        "rig": "lattice",
+        "task": task,
+        "episodes": episodes,
+        "frames": frames,
+        "seed": seed,
+        "reference": reference,
+        "recognition": asdict(recognition),
+        "policies": summary,
+        "pictures": pictures,
+    }
 
 
 PICTURES = 6
@@ -242,13 +286,17 @@ def _picture(task: str, episode: Any, meta: dict, runs: dict, i: int) -> dict[st
     poses = meta["camera"]["poses"]
     out: dict[str, Any] = {
         "scene": meta["id"],
-        "objects": [{"shape": o["shape"], "color": o["color"], "position": o["position"][:2]}
-                    for o in meta["objects"]],
+        "objects": [{"shape": o["shape"], "color": o["color"], "position": o["position"][:2]} for o in meta["objects"]],
         "occluders": [o for o in meta.get("occluders", [])],
-        "policies": {n: {"poses": [[poses[v][0], poses[v][1], poses[v][3]] for v in r["views"][i]],
-                         "success": [float(c) for c in r["curve"][i]],
-                         **({"answers": r["answers"][i]} if task == "seek" else {})} for n, r in runs.items()},
-    }  # fmt: skip
+        "policies": {
+            n: {
+                "poses": [[poses[v][0], poses[v][1], poses[v][3]] for v in r["views"][i]],
+                "success": [float(c) for c in r["curve"][i]],
+                **({"answers": r["answers"][i]} if task == "seek" else {}),
+            }
+            for n, r in runs.items()
+        },
+    }
     if task == "seek":
         out["query"] = [episode.shape, episode.colour]
         out["target"] = episode.target
@@ -258,7 +306,7 @@ def _picture(task: str, episode: Any, meta: dict, runs: dict, i: int) -> dict[st
 def write_lattice_report(result: dict[str, Any], out: Path | str) -> dict[str, Path]:
     """``evaluate-active``'s files (``active.json``, ``.csv``, ``.png``, ``.md``) for a lattice result, and
     ``paths.png``: the first episodes from above."""
-    from activescene.evaluate.active import write_active_report
+    from activescene.evaluate.active_report import write_active_report
 
     paths = write_active_report(result, out, table_lines=lattice_report(result))
     if result.get("pictures"):
@@ -297,8 +345,16 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
         for n, o in sorted(enumerate(pic["objects"]), key=lambda item: item[0] == target):  # the target on top
             x, y = o["position"]
             big = n == target
-            ax.scatter([x], [y], marker=marker.get(o["shape"], "o"), s=90 if big else 60, zorder=4 if big else 3,
-                       color=named.get(o["color"], o["color"]), edgecolors="k", linewidths=0.6)  # fmt: skip
+            ax.scatter(
+                [x],
+                [y],
+                marker=marker.get(o["shape"], "o"),
+                s=90 if big else 60,
+                zorder=4 if big else 3,
+                color=named.get(o["color"], o["color"]),
+                edgecolors="k",
+                linewidths=0.6,
+            )
             if n == target:
                 ax.scatter([x], [y], s=420, facecolors="none", edgecolors="k", linewidths=1.5, zorder=4)
         good = []
@@ -308,8 +364,9 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
             jitter = (k - len(pic["policies"]) / 2) * 0.03  # side by side where paths share poses
             ax.plot(p[:, 0] + jitter, p[:, 1] + jitter, "-", color=c, lw=1.4, zorder=2, label=name)
             h = np.radians(p[:, 2])
-            ax.quiver(p[:, 0] + jitter, p[:, 1] + jitter, np.cos(h), np.sin(h), color=c, scale=28, width=0.005,
-                      zorder=2)  # fmt: skip
+            ax.quiver(
+                p[:, 0] + jitter, p[:, 1] + jitter, np.cos(h), np.sin(h), color=c, scale=28, width=0.005, zorder=2
+            )
             for f, a in enumerate(run.get("answers", [])):
                 if a is not None:
                     ax.scatter([a[0]], [a[1]], marker="x", color=c, s=90 if f == len(p) - 1 else 25, zorder=5)
@@ -317,8 +374,12 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
                 good.append(name)
         if "query" in pic:
             q = " ".join(reversed(pic["query"]))
-            ax.set_title(f"{pic['scene']}: seek {q}" + ("" if pic.get("target") is not None else " (absent)")
-                         + f"\nright: {', '.join(good) or 'none'}", fontsize=8)  # fmt: skip
+            ax.set_title(
+                f"{pic['scene']}: seek {q}"
+                + ("" if pic.get("target") is not None else " (absent)")
+                + f"\nright: {', '.join(good) or 'none'}",
+                fontsize=8,
+            )
         else:
             recall = ", ".join(f"{n} {r['success'][-1]:.2f}" for n, r in pic["policies"].items())
             ax.set_title(f"{pic['scene']}: census\nrecall: {recall}", fontsize=7)
@@ -341,19 +402,24 @@ def write_path_pictures(result: dict[str, Any], path: Path) -> Path:
 def lattice_report(result: dict[str, Any]) -> list[str]:
     """Markdown: each policy's curve, its interval and paired difference at the last frame, SPL (seek) or
     precision (census), travel and commonest moves."""
-    from activescene.evaluate.active import commonest
+    from activescene.evaluate.active_report import commonest
 
     task, k, ref = result["task"], result["frames"], result.get("reference")
     what = "success (seek)" if task == "seek" else "recall (census)"
-    lines = [f"{what} after each frame by the model's own answers ({result['run']}), {result['episodes']} episodes "
-             f"on `{result['data']}` (the same episodes for every policy; 95% bootstrap intervals"
-             + (f"; paired differences to {ref})." if ref else ")."), ""]  # fmt: skip
+    lines = [
+        f"{what} after each frame by the model's own answers ({result['run']}), {result['episodes']} episodes "
+        f"on `{result['data']}` (the same episodes for every policy; 95% bootstrap intervals"
+        + (f"; paired differences to {ref})." if ref else ")."),
+        "",
+    ]
     extra = f"SPL (minus {ref}, paired) | frames to the first success" if task == "seek" else "precision"
     extra = extra.replace(f" (minus {ref}, paired)", "") if not ref else extra
     head = "| policy | " + " | ".join(f"frame {f}" for f in range(1, k + 1)) + f" | 95% interval at {k} |"
     head += (f" minus {ref} at {k} |" if ref else "") + f" {extra} | perfect reader at {k} | moves made | commonest |"
-    lines += [head, "|---|" + "---|" * (k + 1) + ("---|" if ref else "") + "---|---|---|---|"
-              + ("---|" if task == "seek" else "")]  # fmt: skip
+    lines += [
+        head,
+        "|---|" + "---|" * (k + 1) + ("---|" if ref else "") + "---|---|---|---|" + ("---|" if task == "seek" else ""),
+    ]
     for name, s in result["policies"].items():
         row = f"| {name}{' (reads the truth)' if s.get('uses_truth') else ''} | "
         row += " | ".join(f"{v:.3f}" for v in s["mean"]) + f" | [{s['low'][-1]:.3f}, {s['high'][-1]:.3f}] |"

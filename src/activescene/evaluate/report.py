@@ -26,22 +26,58 @@ from activescene.models.registry import STREAMS
 # docs/evaluation.md (thesis tables 3.1, 3.2, A.1, A.2).
 THESIS = {
     "clear": {
-        "cnn": {"position_to_class": 0.81, "neighbour_class": 0.82, "class_to_position": 0.106, "enumerate": 0.71,
-                "pixel_to_class": 0.80, "stacking": 0.95},
-        "cnn_lstm": {"position_to_class": 0.94, "neighbour_class": 0.87, "class_to_position": 0.093,
-                     "enumerate": 0.89, "pixel_to_class": 0.92, "stacking": 0.99},
-        "convlstm": {"position_to_class": 0.83, "neighbour_class": 0.76, "class_to_position": 0.119,
-                     "enumerate": 0.71, "pixel_to_class": 0.79, "stacking": 0.97},
+        "cnn": {
+            "position_to_class": 0.81,
+            "neighbour_class": 0.82,
+            "class_to_position": 0.106,
+            "enumerate": 0.71,
+            "pixel_to_class": 0.80,
+            "stacking": 0.95,
+        },
+        "cnn_lstm": {
+            "position_to_class": 0.94,
+            "neighbour_class": 0.87,
+            "class_to_position": 0.093,
+            "enumerate": 0.89,
+            "pixel_to_class": 0.92,
+            "stacking": 0.99,
+        },
+        "convlstm": {
+            "position_to_class": 0.83,
+            "neighbour_class": 0.76,
+            "class_to_position": 0.119,
+            "enumerate": 0.71,
+            "pixel_to_class": 0.79,
+            "stacking": 0.97,
+        },
     },
     "occluded": {
-        "cnn": {"position_to_class": 0.54, "neighbour_class": 0.63, "class_to_position": 0.207, "enumerate": 0.43,
-                "pixel_to_class": 0.54, "stacking": 0.73},
-        "cnn_lstm": {"position_to_class": 0.92, "neighbour_class": 0.86, "class_to_position": 0.110,
-                     "enumerate": 0.85, "pixel_to_class": 0.89, "stacking": 0.95},
-        "convlstm": {"position_to_class": 0.69, "neighbour_class": 0.70, "class_to_position": 0.180,
-                     "enumerate": 0.60, "pixel_to_class": 0.67, "stacking": 0.93},
+        "cnn": {
+            "position_to_class": 0.54,
+            "neighbour_class": 0.63,
+            "class_to_position": 0.207,
+            "enumerate": 0.43,
+            "pixel_to_class": 0.54,
+            "stacking": 0.73,
+        },
+        "cnn_lstm": {
+            "position_to_class": 0.92,
+            "neighbour_class": 0.86,
+            "class_to_position": 0.110,
+            "enumerate": 0.85,
+            "pixel_to_class": 0.89,
+            "stacking": 0.95,
+        },
+        "convlstm": {
+            "position_to_class": 0.69,
+            "neighbour_class": 0.70,
+            "class_to_position": 0.180,
+            "enumerate": 0.60,
+            "pixel_to_class": 0.67,
+            "stacking": 0.93,
+        },
     },
-}  # fmt: skip
+}
 TABLES = [
     ("Table 3.1", "clear", ("position_to_class", "neighbour_class", "class_to_position", "enumerate")),
     ("Table 3.2", "occluded", ("position_to_class", "neighbour_class", "class_to_position", "enumerate")),
@@ -68,10 +104,19 @@ LABELS, HIGHER_IS_BETTER = _labels()
 
 
 def evaluate_run(
-    run: Path | str, data: Path | str, batch_size: int = 32, resamples: int = 1000, seed: int = 0,
-    num_workers: int = 0, device: str = "cpu", max_scenes: int | None = None, part: str = "test",
-    allow_incomplete: bool = False, progress: bool = False, sensor: str | None = None,
-) -> dict[str, Any]:  # fmt: skip
+    run: Path | str,
+    data: Path | str,
+    batch_size: int = 32,
+    resamples: int = 1000,
+    seed: int = 0,
+    num_workers: int = 0,
+    device: str = "cpu",
+    max_scenes: int | None = None,
+    part: str = "test",
+    allow_incomplete: bool = False,
+    progress: bool = False,
+    sensor: str | None = None,
+) -> dict[str, Any]:
     parse_sensor(sensor, "--sensor-noise")  # refused before any weights are read
     device = resolve_device(device)  # once: "auto" means one device for loading and scoring
     model, step, _ = load(run, device)
@@ -126,8 +171,9 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
     thesis_splits = {split for _, split, _ in TABLES}
     for split in dict.fromkeys(s for r in results for s in r["splits"] if s not in thesis_splits):  # cluttered
         every = [k for r in results for k in r["splits"].get(split, {}) if not k.startswith("_")]
-        ordered = tuple(dict.fromkeys(k for k in (*[s for _, _, streams in TABLES[:4] for s in streams], *every)
-                                      if k in every))  # fmt: skip
+        ordered = tuple(
+            dict.fromkeys(k for k in (*[s for _, _, streams in TABLES[:4] for s in streams], *every) if k in every)
+        )
         tables.append((f"Every stream, {split}", split, ordered))
     for title, split, streams in tables:
         if not any(streams[0] in r["splits"].get(split, {}) for r in results):

@@ -25,9 +25,14 @@ def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str,
 
 @torch.no_grad()
 def score_dataset(
-    model: SceneModel, dataset: ClipDataset, items: list[tuple[int, int]], device: torch.device, batch_size: int = 16,
-    num_workers: int = 0, progress: str | None = None,
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    model: SceneModel,
+    dataset: ClipDataset,
+    items: list[tuple[int, int]],
+    device: torch.device,
+    batch_size: int = 16,
+    num_workers: int = 0,
+    progress: str | None = None,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per-scene (numerator, denominator) arrays of every stream's metric over ``items``; ``progress``: the
     label of a progress bar (scenes, rate, ETA), none without it."""
     was_training = model.training
@@ -45,10 +50,16 @@ def score_dataset(
 
 
 def score_split(
-    model: SceneModel, folder: Path | str, seed: int = 0, max_scenes: int | None = None, batch_size: int = 32,
-    num_workers: int = 0, device: str | torch.device = "cpu", progress: str | None = None,
+    model: SceneModel,
+    folder: Path | str,
+    seed: int = 0,
+    max_scenes: int | None = None,
+    batch_size: int = 32,
+    num_workers: int = 0,
+    device: str | torch.device = "cpu",
+    progress: str | None = None,
     sensor: str | None = None,
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per-scene (numerator, denominator) of every stream on one part's evaluation clips (docs/evaluation.md),
     the frames seen through the ``sensor`` model (``activescene.data.sensor``; None: clean)."""
     mc = model.config

@@ -55,10 +55,34 @@ from activescene.models.streams import NC, NS
 from activescene.progress import bar
 from activescene.protocol import EVAL_FRAMES
 
-__all__ = ["HEADS", "HEAD_FILES", "NC", "NS", "PROGRAM_THRESHOLDS", "CellHead", "FewShotHead", "ProgramHead",
-           "SlotHead", "Task", "cell_features", "check_head_folder", "check_parts", "embed_scenes", "features_of",
-           "few_shot", "from_scratch", "labels_of", "load_head", "make_head", "markdown_rows",
-           "model_fingerprint", "slot_features", "task_by_name", "task_from_spec", "with_colour"]  # fmt: skip
+__all__ = [
+    "HEADS",
+    "HEAD_FILES",
+    "NC",
+    "NS",
+    "PROGRAM_THRESHOLDS",
+    "CellHead",
+    "FewShotHead",
+    "ProgramHead",
+    "SlotHead",
+    "Task",
+    "cell_features",
+    "check_head_folder",
+    "check_parts",
+    "embed_scenes",
+    "features_of",
+    "few_shot",
+    "from_scratch",
+    "labels_of",
+    "load_head",
+    "make_head",
+    "markdown_rows",
+    "model_fingerprint",
+    "slot_features",
+    "task_by_name",
+    "task_from_spec",
+    "with_colour",
+]
 
 
 @torch.no_grad()
@@ -106,10 +130,21 @@ def check_parts(train: Path | str, test: Path | str) -> tuple[dict, dict]:
 
 
 def few_shot(
-    model: SceneModel, task: Task | str, train: Path | str, test: Path | str, train_scenes: int = 200,
-    test_scenes: int = 100, steps: int = 3000, batch: int = 32, lr: float = 1e-3, seed: int = 0,
-    resamples: int = 1000, head: str = "slots", progress: bool = False, draws: int | None = None,
-) -> FewShotHead:  # fmt: skip
+    model: SceneModel,
+    task: Task | str,
+    train: Path | str,
+    test: Path | str,
+    train_scenes: int = 200,
+    test_scenes: int = 100,
+    steps: int = 3000,
+    batch: int = 32,
+    lr: float = 1e-3,
+    seed: int = 0,
+    resamples: int = 1000,
+    head: str = "slots",
+    progress: bool = False,
+    draws: int | None = None,
+) -> FewShotHead:
     """Train a new head on the frozen embedding, scored on the test scenes with a 95% interval (the head's
     ``result``). ``task``: a ``Task`` or a built-in task's name; ``head``: ``slots``, ``cells`` (trained by
     gradient for ``steps`` updates) or ``program`` (picked, for few labels); ``progress``: bars with an ETA.
@@ -143,8 +178,17 @@ def few_shot(
             x_all[d * train_scenes : (d + 1) * train_scenes],
             y_all[d * train_scenes : (d + 1) * train_scenes],
         )
-        net = _learn(make_head(model, task.classes, head), x_train, y_train, steps, batch, lr, seed,
-                     f"head {task.name}" + (f" ({d + 1}/{draws})" if draws > 1 else ""), progress)  # fmt: skip
+        net = _learn(
+            make_head(model, task.classes, head),
+            x_train,
+            y_train,
+            steps,
+            batch,
+            lr,
+            seed,
+            f"head {task.name}" + (f" ({d + 1}/{draws})" if draws > 1 else ""),
+            progress,
+        )
         with torch.no_grad():
             heads.append((net, float((net(x_test).argmax(-1) == y_test).float().mean())))
     net = heads[0][0]
@@ -154,30 +198,52 @@ def few_shot(
         result["train_accuracy"] = float((net(x_train).argmax(-1) == y_train).float().mean())
     if isinstance(net, ProgramHead):
         steps = 0
-    result.update(task=task.name, method="frozen embedding", head=head, steps=steps, train_scenes=train_scenes,
-                  minutes=(time.perf_counter() - start) / 60)  # fmt: skip
+    result.update(
+        task=task.name,
+        method="frozen embedding",
+        head=head,
+        steps=steps,
+        train_scenes=train_scenes,
+        minutes=(time.perf_counter() - start) / 60,
+    )
     if isinstance(net, ProgramHead):
         result["program"] = net.describe()
         result["program_choice"] = net.choice_note
     if draws > 1:
         accuracy = [a for _, a in heads]
-        result["draws"] = {"count": draws, "accuracy": accuracy, "min": min(accuracy), "max": max(accuracy),
-                           "median": float(np.median(accuracy))}  # fmt: skip
+        result["draws"] = {
+            "count": draws,
+            "accuracy": accuracy,
+            "min": min(accuracy),
+            "max": max(accuracy),
+            "median": float(np.median(accuracy)),
+        }
         if isinstance(net, ProgramHead):
             result["draws"]["programs"] = [h.describe() for h, _ in heads]
     if draws < asked:
-        result["draws_note"] = (f"{asked} label draws asked for; {train} holds {held} scenes, {draws} disjoint "
-                                f"set{'s' if draws > 1 else ''} of {train_scenes}")  # fmt: skip
+        result["draws_note"] = (
+            f"{asked} label draws asked for; {train} holds {held} scenes, {draws} disjoint "
+            f"set{'s' if draws > 1 else ''} of {train_scenes}"
+        )
     if len(torch.unique(y_train)) == 1:
-        result["warning"] = (f"every one of the {train_scenes} training labels is {int(y_train[0])}: the head can "
-                             "only learn that constant; label more scenes, or scenes of both kinds")  # fmt: skip
+        result["warning"] = (
+            f"every one of the {train_scenes} training labels is {int(y_train[0])}: the head can "
+            "only learn that constant; label more scenes, or scenes of both kinds"
+        )
     return FewShotHead(task, head, net, result, model.embedding_size, fingerprint_of(model, fresh=True))
 
 
 def _learn(
-    net: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, steps: int, batch: int, lr: float, seed: int, what: str,
+    net: torch.nn.Module,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    steps: int,
+    batch: int,
+    lr: float,
+    seed: int,
+    what: str,
     progress: bool,
-) -> torch.nn.Module:  # fmt: skip
+) -> torch.nn.Module:
     """A head learned from features ``x`` and labels ``y``: a program picked, or ``steps`` AdamW updates."""
     if isinstance(net, ProgramHead):
         net.fit(x, y)
@@ -197,10 +263,20 @@ def _learn(
 
 
 def from_scratch(
-    model: SceneModel, task: Task, train: Path | str, test: Path | str, train_scenes: int = 200,
-    test_scenes: int = 100, steps: int = 1000, batch: int = 8, lr: float = 1e-3, seed: int = 0,
-    resamples: int = 1000, head: str = "slots", progress: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+    model: SceneModel,
+    task: Task,
+    train: Path | str,
+    test: Path | str,
+    train_scenes: int = 200,
+    test_scenes: int = 100,
+    steps: int = 1000,
+    batch: int = 8,
+    lr: float = 1e-3,
+    seed: int = 0,
+    resamples: int = 1000,
+    head: str = "slots",
+    progress: bool = False,
+) -> dict[str, Any]:
     """The baseline: a fresh model of ``model``'s config and the same head, every weight trained on the same
     scenes, from raw frames (sweeps of 18 frames over the training scenes; the label at the last frame)."""
     check_parts(train, test)
@@ -229,22 +305,33 @@ def from_scratch(
     with torch.no_grad():
         logits = net(embed_scenes(fresh, test, test_scenes, seed, head=head, progress=progress))
     result = _score(logits, labels_of(test, test_scenes, task), task, resamples, seed)
-    result.update(task=task.name, method="from scratch", head=head, steps=steps, train_scenes=train_scenes,
-                  minutes=(time.perf_counter() - start) / 60)  # fmt: skip
+    result.update(
+        task=task.name,
+        method="from scratch",
+        head=head,
+        steps=steps,
+        train_scenes=train_scenes,
+        minutes=(time.perf_counter() - start) / 60,
+    )
     return result
 
 
 def markdown_rows(results: list[dict[str, Any]]) -> str:
     """A results table, one row per result; ``over label draws``: the test accuracy's range over the disjoint
     sets of labelled scenes (``few_shot``'s ``draws``), ``-`` for one."""
-    lines = ["| task | method | head | train scenes | updates | accuracy [95%] | over label draws | "
-             "positive / majority rate | minutes |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| task | method | head | train scenes | updates | accuracy [95%] | over label draws | "
+        "positive / majority rate | minutes |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in results:
         rate = r.get("positive_rate", r.get("majority_rate"))
         head = f"{r['head']}: {r['program']}" if r.get("program") else r["head"]
         d = r.get("draws")
         spread = f"{d['min']:.3f} to {d['max']:.3f} ({d['count']})" if d else "-"
-        lines.append(f"| {r['task']} | {r['method']} | {head} | {r['train_scenes']} | {r['steps']} | "
-                     f"{r['value']:.3f} [{r['low']:.3f}, {r['high']:.3f}] | {spread} | {rate:.2f} | "
-                     f"{r['minutes']:.1f} |")  # fmt: skip
+        lines.append(
+            f"| {r['task']} | {r['method']} | {head} | {r['train_scenes']} | {r['steps']} | "
+            f"{r['value']:.3f} [{r['low']:.3f}, {r['high']:.3f}] | {spread} | {rate:.2f} | "
+            f"{r['minutes']:.1f} |"
+        )
     return "\n".join(lines)

@@ -71,8 +71,9 @@ class CellHead(nn.Module):
             self.cells = nn.Sequential(nn.Conv2d(channels, hidden, 1), nn.LeakyReLU(0.1))
             self.out = nn.Linear(2 * hidden, classes)
         else:
-            self.mlp = nn.Sequential(nn.Linear(model.embedding_size, hidden), nn.LeakyReLU(0.1),
-                                     nn.Linear(hidden, classes))  # fmt: skip
+            self.mlp = nn.Sequential(
+                nn.Linear(model.embedding_size, hidden), nn.LeakyReLU(0.1), nn.Linear(hidden, classes)
+            )
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         if not self.on_map:
@@ -104,8 +105,9 @@ def _programs(classes: int, colours: int = NC, shapes: int = NS) -> list[tuple[f
     constants = [(0.5, "const", c, "const") for c in range(classes)]
     whats = [("all", 0), ("on", 0)] + [("colour", i) for i in range(colours)] + [("shape", j) for j in range(shapes)]
     whats += [("class", k) for k in range(colours * shapes)]
-    return constants + [(t, what, which, out) for t in PROGRAM_THRESHOLDS for what, which in whats
-                        for out in ("count", "none")]  # fmt: skip
+    return constants + [
+        (t, what, which, out) for t in PROGRAM_THRESHOLDS for what, which in whats for out in ("count", "none")
+    ]
 
 
 class ProgramHead(nn.Module):
@@ -139,9 +141,13 @@ class ProgramHead(nn.Module):
         listed = features[..., 0].sigmoid() >= t
         listed = torch.cumprod(listed.int(), -1).bool()  # a listing stops at the first slot below the threshold
         colour, shape = features[..., 1 : 1 + NC].argmax(-1), features[..., 1 + NC : 1 + NC + NS].argmax(-1)
-        keep = {"all": listed, "on": listed & (features[..., -1] > 0.5), "colour": listed & (colour == which),
-                "shape": listed & (shape == which),
-                "class": listed & (shape * NC + colour == which)}[what]  # fmt: skip
+        keep = {
+            "all": listed,
+            "on": listed & (features[..., -1] > 0.5),
+            "colour": listed & (colour == which),
+            "shape": listed & (shape == which),
+            "class": listed & (shape * NC + colour == which),
+        }[what]
         count = keep.sum(-1)
         return (count == 0).long() if out == "none" else count.clamp(max=self.classes - 1)
 
@@ -187,8 +193,11 @@ class ProgramHead(nn.Module):
         return f"{said} (listing threshold {t})"
 
 
-HEADS = {"slots": (slot_features, SlotHead), "cells": (cell_features, CellHead),
-         "program": (slot_features, ProgramHead)}  # fmt: skip
+HEADS = {
+    "slots": (slot_features, SlotHead),
+    "cells": (cell_features, CellHead),
+    "program": (slot_features, ProgramHead),
+}
 """Each kind of few-shot head: what it reads of embeddings, and the head."""
 
 

@@ -36,12 +36,16 @@ class FewShotHead:
     def predict(self, model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
         """(B,) labels for embeddings (B, E) of ``model``."""
         if model.embedding_size != self.embedding_size:
-            raise ConfigError(f"few-shot head {self.task.name}: it reads embeddings of {self.embedding_size} "
-                              f"numbers, this model's have {model.embedding_size}; ask it of the model it was "
-                              "learned on")  # fmt: skip
+            raise ConfigError(
+                f"few-shot head {self.task.name}: it reads embeddings of {self.embedding_size} "
+                f"numbers, this model's have {model.embedding_size}; ask it of the model it was "
+                "learned on"
+            )
         if self.model_id and fingerprint_of(model) != self.model_id:
-            raise ConfigError(f"few-shot head {self.task.name}: learned on another model (weights {self.model_id}, "
-                              f"this one's {fingerprint_of(model)}); ask it of its own model")  # fmt: skip
+            raise ConfigError(
+                f"few-shot head {self.task.name}: learned on another model (weights {self.model_id}, "
+                f"this one's {fingerprint_of(model)}); ask it of its own model"
+            )
         with torch.no_grad():
             return self.net.eval()(features_of(model, emb, self.kind)).argmax(-1)
 
@@ -58,9 +62,15 @@ class FewShotHead:
 
         made = not Path(folder).exists()
         folder = make_folder(folder)
-        record = {"format": "activescene-head-v1", "task": self.task.name, "classes": self.task.classes,
-                  "kind": self.kind, "embedding_size": self.embedding_size, "model": self.model_id,
-                  "result": self.result}  # fmt: skip
+        record = {
+            "format": "activescene-head-v1",
+            "task": self.task.name,
+            "classes": self.task.classes,
+            "kind": self.kind,
+            "embedding_size": self.embedding_size,
+            "model": self.model_id,
+            "result": self.result,
+        }
         if isinstance(self.net, ProgramHead):
             record["program"] = self.net.describe()
         from activescene.models.io import CHECKSUMS, write_checksums
@@ -128,8 +138,10 @@ def load_head(folder: Path | str, model: SceneModel | Any, task: Task | None = N
     if not folder.is_dir() or not (folder / HEAD_RECORD).exists():
         raise ConfigError(f"{folder}: not a saved few-shot head (no {HEAD_RECORD})")
     if not (folder / CHECKSUMS).exists():
-        raise CheckpointError(f"{folder}: no {CHECKSUMS}, so the head cannot be checked; refused (a head that "
-                              "FewShotHead.save or few-shot --save writes has one: save it again)")  # fmt: skip
+        raise CheckpointError(
+            f"{folder}: no {CHECKSUMS}, so the head cannot be checked; refused (a head that "
+            "FewShotHead.save or few-shot --save writes has one: save it again)"
+        )
     verify_files(folder, HEAD_FILES)  # a flipped bit is refused here, never answered with
     try:
         record = json.loads((folder / HEAD_RECORD).read_text(encoding="utf-8"))
@@ -142,12 +154,16 @@ def load_head(folder: Path | str, model: SceneModel | Any, task: Task | None = N
         try:
             task = task_by_name(record["task"])
         except ConfigError as exc:
-            raise ConfigError(f"{folder}: head of the task {record['task']!r}, not a built-in one; pass its Task "
-                              "(load_head(folder, model, task=...))") from exc  # fmt: skip
+            raise ConfigError(
+                f"{folder}: head of the task {record['task']!r}, not a built-in one; pass its Task "
+                "(load_head(folder, model, task=...))"
+            ) from exc
     mine = fingerprint_of(model, fresh=True)
     if record.get("model") and record["model"] != mine:
-        raise ConfigError(f"{folder}: a head learned on another model (weights {record['model']}, this one's "
-                          f"{mine}); load it with the model it was learned on")  # fmt: skip
+        raise ConfigError(
+            f"{folder}: a head learned on another model (weights {record['model']}, this one's "
+            f"{mine}); load it with the model it was learned on"
+        )
     net = make_head(model, int(record["classes"]), record["kind"])
     try:
         net.load_state_dict(state)

@@ -26,8 +26,9 @@ class Task:
 
 def with_colour(meta: dict) -> dict:
     """The scene JSON with each object's ``color`` also under ``colour``, the spelling of the query API."""
-    objects = [{**o, "colour": o["color"]} if isinstance(o, dict) and "color" in o else o
-               for o in meta.get("objects", [])]  # fmt: skip
+    objects = [
+        {**o, "colour": o["color"]} if isinstance(o, dict) and "color" in o else o for o in meta.get("objects", [])
+    ]
     return {**meta, "objects": objects}
 
 

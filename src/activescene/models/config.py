@@ -56,7 +56,7 @@ class SceneMapConfig:
     of along its whole ray; no other stream reads it."""
     orientation: bool = False
     """Keep an orientation memory beside the map: a 1 x 1 convolution gives every lifted feature, per yaw symmetry
-    period (``streams.YAW_PERIODS``), a (cos, sin) pair of its orientation in the frame's ego frame; the pairs
+    period (``yaw.YAW_PERIODS``), a (cos, sin) pair of its orientation in the frame's ego frame; the pairs
     are turned into the room frame by the pose's heading (exactly) and every cell keeps their running mean over
     the frames and the log of how many points it holds. The yaw stream reads that mean where the object is, a
     short path from the pixels (docs/world.md, "Orientation"). What a frame writes into the map itself does not
@@ -110,24 +110,41 @@ class SceneMapConfig:
         if self.pose_model not in ("ring", "free"):
             raise ConfigError(f"model.scene_map.pose_model: expected ring or free, got {self.pose_model!r}")
         if encoder != "scene_map" and (self.pose_model != "ring" or self.pose_sigma or self.odometry):
-            raise ConfigError(f"model.scene_map.pose_model / odometry / pose_sigma: only scene_map estimates a "
-                              f"pose; {encoder} has none (leave them at their defaults)")  # fmt: skip
+            raise ConfigError(
+                f"model.scene_map.pose_model / odometry / pose_sigma: only scene_map estimates a "
+                f"pose; {encoder} has none (leave them at their defaults)"
+            )
         if self.orientation_input not in ("features", "frames"):
-            raise ConfigError(f"model.scene_map.orientation_input: expected features or frames, got "
-                              f"{self.orientation_input!r}")  # fmt: skip
+            raise ConfigError(
+                f"model.scene_map.orientation_input: expected features or frames, got {self.orientation_input!r}"
+            )
         if encoder != "scene_map" and self.orientation:
             raise ConfigError(f"model.scene_map.orientation: only scene_map keeps a map; {encoder} has none")
         if self.register and not self.odometry:
-            raise ConfigError("model.scene_map.register: scan matching corrects the placement by odometry; this "
-                              "model takes none (model.scene_map.odometry: false)")  # fmt: skip
+            raise ConfigError(
+                "model.scene_map.register: scan matching corrects the placement by odometry; this "
+                "model takes none (model.scene_map.odometry: false)"
+            )
         if self.pose_sigma and (len(self.pose_sigma) != 2 or min(self.pose_sigma) <= 0 or not self.odometry):
-            raise ConfigError(f"model.scene_map.pose_sigma: expected (degrees, metres), both positive, for a model "
-                              f"with odometry; got {list(self.pose_sigma)} (odometry {self.odometry})")  # fmt: skip
+            raise ConfigError(
+                f"model.scene_map.pose_sigma: expected (degrees, metres), both positive, for a model "
+                f"with odometry; got {list(self.pose_sigma)} (odometry {self.odometry})"
+            )
         if encoder == "scene_map" and self.pose_weight <= 0:
-            raise ConfigError("model.scene_map.pose_weight: scene_map places what it sees with its pose estimate; "
-                              "a weight of 0 would leave the pose head untrained")  # fmt: skip
-        for name in ("size", "levels", "cell_channels", "stem_channels", "feature_channels", "evidence_channels",
-                     "reader_channels", "ray_samples"):  # fmt: skip
+            raise ConfigError(
+                "model.scene_map.pose_weight: scene_map places what it sees with its pose estimate; "
+                "a weight of 0 would leave the pose head untrained"
+            )
+        for name in (
+            "size",
+            "levels",
+            "cell_channels",
+            "stem_channels",
+            "feature_channels",
+            "evidence_channels",
+            "reader_channels",
+            "ray_samples",
+        ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.scene_map.{name}: must be positive, got {getattr(self, name)}")
         if self.view_depth < 0:
@@ -141,13 +158,26 @@ class ModelConfig:
     """Sizes are fields; the thesis sizes are the ``configs/thesis.yaml`` preset."""
 
     RENAMED: ClassVar[dict[str, str]] = {
-        **{f"map_{name}": f"scene_map.{name}" for name in ("size", "extent", "levels", "cell_channels", "blocks",
-                                                          "stem_channels", "feature_channels", "evidence_channels",
-                                                          "reader_channels")},
+        **{
+            f"map_{name}": f"scene_map.{name}"
+            for name in (
+                "size",
+                "extent",
+                "levels",
+                "cell_channels",
+                "blocks",
+                "stem_channels",
+                "feature_channels",
+                "evidence_channels",
+                "reader_channels",
+            )
+        },
         "map_memory": "scene_map.memory",
-        **{name: f"scene_map.{name}" for name in ("pose_model", "pose_weight", "odometry", "pose_sigma", "ring_radius",
-                                                  "mount_height")},
-    }  # fmt: skip
+        **{
+            name: f"scene_map.{name}"
+            for name in ("pose_model", "pose_weight", "odometry", "pose_sigma", "ring_radius", "mount_height")
+        },
+    }
     """Names of earlier versions, named in the error that refuses them (nothing is read under them)."""
 
     encoder: str = "cnn_lstm"
@@ -240,11 +270,15 @@ class ModelConfig:
         ring = not (self.encoder == "scene_map" and self.scene_map.pose_model == "free")
         sm = self.scene_map
         return InputSpec(
-            resolution=self.resolution, fov_deg=self.fov_deg, depth_scale=self.depth_scale,
-            rig="ring" if ring else None, radius=sm.ring_radius if ring else None,
-            mount_height=sm.mount_height if ring else None, odometry_noise=self.motion_noise(),
+            resolution=self.resolution,
+            fov_deg=self.fov_deg,
+            depth_scale=self.depth_scale,
+            rig="ring" if ring else None,
+            radius=sm.ring_radius if ring else None,
+            mount_height=sm.mount_height if ring else None,
+            odometry_noise=self.motion_noise(),
             max_per_class=self.max_per_class,
-        )  # fmt: skip
+        )
 
     def validate(self) -> None:
         # The registries are full here: importing this module ran ``activescene.models``' __init__, which imports
@@ -254,8 +288,9 @@ class ModelConfig:
         if not 0.0 < self.list_threshold < 1.0:
             raise ConfigError(f"model.list_threshold: must lie in (0, 1), got {self.list_threshold}")
         if not self.depth_scale > 0.0:  # tanh(0 * depth) is 0: a model blind to depth
-            raise ConfigError(f"model.depth_scale: must be positive (depth input tanh(depth_scale * d)), got "
-                              f"{self.depth_scale}")  # fmt: skip
+            raise ConfigError(
+                f"model.depth_scale: must be positive (depth input tanh(depth_scale * d)), got {self.depth_scale}"
+            )
         if self.enumerate_cap < 1:
             raise ConfigError(
                 f"model.enumerate_cap: must be at least 1 (the listing's length), got {self.enumerate_cap}"
@@ -279,18 +314,21 @@ class ModelConfig:
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
         self.scene_map.check(self.encoder)
         if self.scene_map.orientation and "yaw" not in self.streams:
-            raise ConfigError("model.scene_map.orientation: the orientation memory is read by the yaw stream alone; "
-                              "name yaw in model.streams (or leave orientation off)")  # fmt: skip
+            raise ConfigError(
+                "model.scene_map.orientation: the orientation memory is read by the yaw stream alone; "
+                "name yaw in model.streams (or leave orientation off)"
+            )
         if self.encoder == "scene_map":
             if self.resolution % 4:
                 raise ConfigError(f"model.resolution: scene_map needs a multiple of 4, got {self.resolution}")
             side = self.scene_map.view_depth
             if side and (side > self.resolution or self.resolution % side):
-                raise ConfigError(f"model.scene_map.view_depth: {side} must divide the resolution "
-                                  f"({self.resolution})")  # fmt: skip
+                raise ConfigError(f"model.scene_map.view_depth: {side} must divide the resolution ({self.resolution})")
             if self.scene_map.odometry and (self.q_values or self.q_head != "mlp"):
-                raise ConfigError("model.scene_map.odometry: active vision does not pass the agent's motion yet; a "
-                                  "model with odometry has no Q stream")  # fmt: skip
+                raise ConfigError(
+                    "model.scene_map.odometry: active vision does not pass the agent's motion yet; a "
+                    "model with odometry has no Q stream"
+                )
         if self.q_head not in ("mlp", "views"):
             raise ConfigError(f"model.q_head: expected mlp or views, got {self.q_head!r}")
         if self.q_head == "views" and self.encoder != "scene_map":
@@ -312,16 +350,26 @@ class ModelConfig:
                 raise ConfigError(f"model.{name}: must be positive, got {getattr(self, name)}")
         m = self.scene_map
         for where, value, most in [  # far above any model this project trains: a width past them is a typo or damage
-            *((f"model.{n}", getattr(self, n), WIDTH_LIMIT) for n in ("channels", "embedding", "head_hidden",
-                                                                     "recurrent_size", "q_channels")),
-            *((f"model.scene_map.{n}", getattr(m, n), WIDTH_LIMIT) for n in (
-                "cell_channels", "stem_channels", "feature_channels", "evidence_channels", "reader_channels")),
-            ("model.resolution", self.resolution, 1024), ("model.conv_layers", self.conv_layers, 10),
-            ("model.fc_layers", self.fc_layers, 32), ("model.max_objects", self.max_objects, 100),
-            ("model.enumerate_cap", self.enumerate_cap, 100), ("model.query_frequencies", self.query_frequencies, 64),
-            ("model.scene_map.size", m.size, 256), ("model.scene_map.levels", m.levels, 16),
-            ("model.scene_map.blocks", m.blocks, 32), ("model.scene_map.ray_samples", m.ray_samples, 512),
-        ]:  # fmt: skip
+            *(
+                (f"model.{n}", getattr(self, n), WIDTH_LIMIT)
+                for n in ("channels", "embedding", "head_hidden", "recurrent_size", "q_channels")
+            ),
+            *(
+                (f"model.scene_map.{n}", getattr(m, n), WIDTH_LIMIT)
+                for n in ("cell_channels", "stem_channels", "feature_channels", "evidence_channels", "reader_channels")
+            ),
+            ("model.resolution", self.resolution, 1024),
+            ("model.conv_layers", self.conv_layers, 10),
+            ("model.fc_layers", self.fc_layers, 32),
+            ("model.max_objects", self.max_objects, 100),
+            ("model.enumerate_cap", self.enumerate_cap, 100),
+            ("model.query_frequencies", self.query_frequencies, 64),
+            ("model.scene_map.size", m.size, 256),
+            ("model.scene_map.levels", m.levels, 16),
+            ("model.scene_map.blocks", m.blocks, 32),
+            ("model.scene_map.ray_samples", m.ray_samples, 512),
+        ]:
             if value > most:
-                raise ConfigError(f"{where}: {value} is past the most this model takes ({most}); a typo, or a "
-                                  "damaged model.json?")  # fmt: skip
+                raise ConfigError(
+                    f"{where}: {value} is past the most this model takes ({most}); a typo, or a damaged model.json?"
+                )

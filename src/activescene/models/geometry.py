@@ -39,8 +39,9 @@ def true_pose(targets: dict) -> torch.Tensor:
     perfect pose head would estimate. For tests and ablations; no model reads it."""
     part = {k: torch.as_tensor(targets[k]) for k in ("heading", "camera_x", "camera_y", "camera_height", "tilt")}
     h = part["heading"]
-    return torch.stack([torch.cos(h), torch.sin(h), part["camera_x"], part["camera_y"], part["camera_height"],
-                        part["tilt"]], -1)  # fmt: skip
+    return torch.stack(
+        [torch.cos(h), torch.sin(h), part["camera_x"], part["camera_y"], part["camera_height"], part["tilt"]], -1
+    )
 
 
 def azimuth_of(pose: torch.Tensor) -> torch.Tensor:
@@ -83,9 +84,12 @@ def compose(pose: torch.Tensor, motion: torch.Tensor) -> torch.Tensor:
 
 
 def place_step(
-    previous: tuple[torch.Tensor, torch.Tensor] | None, motion: torch.Tensor, estimate: torch.Tensor,
-    noise: float = 0.0, sigma: tuple[float, ...] = (),
-) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    previous: tuple[torch.Tensor, torch.Tensor] | None,
+    motion: torch.Tensor,
+    estimate: torch.Tensor,
+    noise: float = 0.0,
+    sigma: tuple[float, ...] = (),
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Where a frame is placed, given the last frame's (pose (N, POSE_SIZE), variance (N, 2)) or None for the
     first, the motion into it (N, MOTION_SIZE) and the pose head's estimate for it (N, POSE_SIZE) -> its pose
     and variance. Height and tilt are always the estimate's.
@@ -118,9 +122,12 @@ def place_step(
 
 
 def track_poses(
-    estimates: torch.Tensor, motion: torch.Tensor, noise: float = 0.0, sigma: tuple[float, ...] = (),
+    estimates: torch.Tensor,
+    motion: torch.Tensor,
+    noise: float = 0.0,
+    sigma: tuple[float, ...] = (),
     refine: Callable[[int, torch.Tensor], torch.Tensor] | None = None,
-) -> torch.Tensor:  # fmt: skip
+) -> torch.Tensor:
     """Per-frame pose estimates (B, T, POSE_SIZE) and the motion into each frame (B, T, MOTION_SIZE; the first
     frame's is not read) -> the poses the frames are placed with (B, T, POSE_SIZE), ``place_step`` frame by
     frame: without ``sigma``, pure dead reckoning from the first frame's estimate (the map is consistent in

@@ -70,8 +70,10 @@ def find_checkpoint(run: Path | str, required: tuple[str, ...] = (), warn: bool 
         step, _, folder = max(found)
         if warn:
             for error in errors:
-                print(f"warning: passed over a damaged checkpoint ({error}); loading {folder} (step {step})",
-                      file=sys.stderr)  # fmt: skip
+                print(
+                    f"warning: passed over a damaged checkpoint ({error}); loading {folder} (step {step})",
+                    file=sys.stderr,
+                )
         return folder, step
     if errors:
         raise CheckpointError(errors[0])
@@ -89,8 +91,10 @@ def bundled_path(name: str) -> Path:
 
 
 # Bundled models that were shipped under another name: load_model of the old name says where it went.
-RENAMED = {"cpu-small-looks": "cpu-small (the randomised-look model became the default; the thesis's recipe is "
-                              "cpu-small-plain)"}  # fmt: skip
+RENAMED = {
+    "cpu-small-looks": "cpu-small (the randomised-look model became the default; the thesis's recipe is "
+    "cpu-small-plain)"
+}
 
 
 def bundled_names() -> list[str]:
@@ -220,8 +224,10 @@ def load(source: Path | str, device: str | torch.device = "cpu") -> Loaded:
     if not path.is_dir():
         if not path.exists() and "/" not in str(source) and str(source) not in ("", ".", ".."):
             renamed = f"; it was renamed {RENAMED[str(source)]}" if str(source) in RENAMED else ""
-            raise ConfigError(f"'{source}': no such run or model folder, and no bundled model of that name "
-                              f"(bundled: {', '.join(bundled_names())}){renamed}")  # fmt: skip
+            raise ConfigError(
+                f"'{source}': no such run or model folder, and no bundled model of that name "
+                f"(bundled: {', '.join(bundled_names())}){renamed}"
+            )
         raise ConfigError(f"{source}: no such run or model folder")
     attempts = 0
     while True:
@@ -260,14 +266,17 @@ def _load_once(source: Path | str, path: Path, device: torch.device) -> Loaded:
     else:
         found = find_checkpoint(path, warn=True)
         if found is None:
-            raise ConfigError(f"{source}: no checkpoint ({path / 'checkpoint' / WEIGHTS} is missing); train first "
-                              "or pick another run")  # fmt: skip
+            raise ConfigError(
+                f"{source}: no checkpoint ({path / 'checkpoint' / WEIGHTS} is missing); train first or pick another run"
+            )
         folder, step = found
     if not (folder / WEIGHTS).exists():
         raise ConfigError(f"{source}: no checkpoint ({folder / WEIGHTS} is missing); train first or pick another run")
     if not (folder / CHECKSUMS).exists():
-        raise CheckpointError(f"{folder}: no {CHECKSUMS}, so its weights cannot be checked; refused (a folder "
-                              "that `activescene train` or `bundle` writes has one)")  # fmt: skip
+        raise CheckpointError(
+            f"{folder}: no {CHECKSUMS}, so its weights cannot be checked; refused (a folder "
+            "that `activescene train` or `bundle` writes has one)"
+        )
     verify_files(folder)
     model = build_model(read_model_config(folder))
     try:

@@ -30,7 +30,6 @@ Each stream keeps the loss and the metric of its vector twin in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -38,22 +37,19 @@ from torch import nn
 
 from activescene.errors import ConfigError
 from activescene.models.config import ModelConfig
-from activescene.models.encoders import conv_norm, he_conv
 from activescene.models.geometry import (
-    HEIGHT,
     POSE_SIZE,
-    TILT,
     depth_from_input,
     ego_points,
     ego_to_world,
     tan_half_fov,
     world_to_ego,
 )
+from activescene.models.map_reader import MapView
 from activescene.models.registry import register_stream
 from activescene.models.streams import (
     NC,
     NS,
-    YAW_PERIODS,
     ClassToPosition,
     Enumerate,
     NeighbourClass,
@@ -61,88 +57,24 @@ from activescene.models.streams import (
     PositionToClass,
     Stacking,
     Stream,
-    Yaw,
     class_query,
-    ego_x_angle,
     fourier_features,
     masked_mean,
-    turn_yaw_pairs,
 )
-from activescene.models.view_geometry import memory_grid, orientation_grid, view_depth
+from activescene.models.yaw import YAW_PERIODS, Yaw, ego_x_angle, turn_yaw_pairs
 from activescene.scene.world import OBJECT_SIZE
 
 HEIGHT_FREQUENCIES = 3
 
 
-@dataclass
-class MapView:
-    """The decoded map of every step: ``features`` (B, T, L, C, G, G), per height level, over the room (rows
-    y, columns x, as the grid is stored), and the pose estimate ``pose`` (B, T, POSE_SIZE)
-    (``geometry.POSE_FIELDS``)."""
-
-    features: torch.Tensor
-    pose: torch.Tensor
-    depth: torch.Tensor | None = None
-    """With ``model.scene_map.view_depth`` V: the current view's depth input (tanh(depth_scale * d)), (B, T, V, V)."""
-    orientation: torch.Tensor | None = None
-    """With ``model.scene_map.orientation``: each cell's mean room-frame yaw pairs, (B, T, L, 2 * periods, G, G)."""
-
-    @property
-    def tilt(self) -> torch.Tensor:
-        return self.pose[..., TILT]
-
-    @property
-    def height(self) -> torch.Tensor:
-        return self.pose[..., HEIGHT]
-
-    def sample(self, grid: torch.Tensor, level: torch.Tensor, of: torch.Tensor | None = None) -> torch.Tensor:
-        """Features (or the per-level cells ``of``, (B, T, L, C, G, G)) at room points given in map units (B, T,
-        ..., 2), [-1, 1] spanning the map (bilinear, zero outside), and at continuous levels (B, T, ...) (linear
-        between the levels, clamped to them). Returns (B, T, ..., C)."""
-        cells = self.features if of is None else of
-        B, T, L, C, G, _ = cells.shape
-        points = grid.reshape(B * T, -1, 1, 2)
-        out = F.grid_sample(cells.reshape(B * T, L * C, G, G), points, align_corners=False,
-                            padding_mode="zeros")  # fmt: skip
-        per_level = out[..., 0].view(B * T, L, C, -1).permute(0, 3, 1, 2)  # (BT, points, L, C)
-        level = level.reshape(B * T, -1, 1).clamp(0, L - 1)
-        weights = F.relu(1 - (level - torch.arange(L, device=level.device, dtype=level.dtype)).abs())  # sum 1
-        picked = (per_level * weights[..., None]).sum(2)
-        return picked.reshape(*grid.shape[:-1], C)
-
-
-class MapReader(nn.Module):
-    """Embedding (B, T, E) of a ``scene_map`` encoder -> ``MapView``: three convolutions over the cells, which
-    see every level and give features per level."""
-
-    def __init__(self, config: ModelConfig) -> None:
-        super().__init__()
-        self.config = config
-        m = config.scene_map
-        G, L, D, H = m.size, m.levels, m.cell_channels, m.reader_channels
-        self.size, self.levels, self.cell = G, L, D
-        centres = (torch.arange(G, dtype=torch.float32) + 0.5) / G * 2 - 1
-        self.register_buffer("coords", torch.stack(torch.meshgrid(centres, centres, indexing="xy"), 0), False)
-        self.net = nn.Sequential(
-            he_conv(L * D + 2, H, 3, stride=1), conv_norm(config.conv_norm, H), nn.LeakyReLU(0.1),
-            he_conv(H, H, 3, stride=1), conv_norm(config.conv_norm, H), nn.LeakyReLU(0.1),
-            he_conv(H, L * H, 3, stride=1),
-        )  # fmt: skip
-
-    def forward(self, emb: torch.Tensor) -> MapView:
-        B, T, _ = emb.shape
-        G, L, D = self.size, self.levels, self.cell
-        grid = memory_grid(self.config, emb).reshape(B * T, L * D, G, G)
-        x = torch.cat([grid, self.coords.expand(B * T, -1, -1, -1)], 1)
-        pose = emb[..., -POSE_SIZE:].detach()  # the pose head learns from its own loss only
-        oriented = orientation_grid(self.config, emb)
-        oriented = None if oriented is None else oriented[:, :, :, :-1]  # the mean pairs, not the point counts
-        return MapView(self.net(x).view(B, T, L, -1, G, G), pose, view_depth(self.config, emb), oriented)
-
-
 def mlp(inputs: int, hidden: int, out: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(inputs, hidden), nn.LeakyReLU(0.1), nn.Linear(hidden, hidden), nn.LeakyReLU(0.1),
-                         nn.Linear(hidden, out))  # fmt: skip
+    return nn.Sequential(
+        nn.Linear(inputs, hidden),
+        nn.LeakyReLU(0.1),
+        nn.Linear(hidden, hidden),
+        nn.LeakyReLU(0.1),
+        nn.Linear(hidden, out),
+    )
 
 
 def height_features(z: torch.Tensor) -> torch.Tensor:
@@ -192,8 +124,9 @@ class MapYaw(_MapGeometry, Yaw):
         self._setup_geometry(config)
         pairs = 2 * len(YAW_PERIODS)
         memory = pairs if config.scene_map.orientation else 0  # the orientation memory's mean pairs, read too
-        self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES + memory, config.head_hidden,
-                        pairs)  # fmt: skip
+        self.head = mlp(
+            config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES + memory, config.head_hidden, pairs
+        )
 
     def forward(self, view, batch):
         position = batch["position"]
@@ -267,15 +200,21 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         parameters, so its weights are saved once)."""
         if self.at_surface:
             if "position_to_class" not in streams:
-                raise ConfigError("model.scene_map.view_depth: pixel_to_class then reads through position_to_class; "
-                                  "add that stream to model.streams")  # fmt: skip
+                raise ConfigError(
+                    "model.scene_map.view_depth: pixel_to_class then reads through position_to_class; "
+                    "add that stream to model.streams"
+                )
             object.__setattr__(self, "_position", streams["position_to_class"])
 
     def _read_at_surface(self, view: MapView, pixel: torch.Tensor) -> dict[str, torch.Tensor]:
         B, T, N = pixel.shape[:3]
         side = view.depth.shape[-1]
-        at = F.grid_sample(view.depth.reshape(B * T, 1, side, side), (pixel * 2 - 1).reshape(B * T, N, 1, 2),
-                           mode="nearest", align_corners=False)  # fmt: skip
+        at = F.grid_sample(
+            view.depth.reshape(B * T, 1, side, side),
+            (pixel * 2 - 1).reshape(B * T, N, 1, 2),
+            mode="nearest",
+            align_corners=False,
+        )
         depth = depth_from_input(at.view(B, T, N), self.config.depth_scale)
         points = ego_points(depth, self.rays(pixel), view.tilt[:, :, None], view.height[:, :, None])
         floor = (points[..., 2] / OBJECT_SIZE).floor().clamp(0, self.levels - 1) * OBJECT_SIZE  # its level's floor
@@ -298,15 +237,17 @@ class ClassAttention(nn.Module):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         H, G, L = config.scene_map.reader_channels, config.scene_map.size, config.scene_map.levels
-        self.query = nn.Sequential(nn.Linear(NC + NS, config.head_hidden), nn.LeakyReLU(0.1),
-                                   nn.Linear(config.head_hidden, H))  # fmt: skip
+        self.query = nn.Sequential(
+            nn.Linear(NC + NS, config.head_hidden), nn.LeakyReLU(0.1), nn.Linear(config.head_hidden, H)
+        )
         self.key = nn.Conv2d(H, H, 1)
         self.val = nn.Conv2d(H, H, 1)
         centres = (torch.arange(G, dtype=torch.float32) + 0.5) / G * 2 - 1
         cells = torch.stack(torch.meshgrid(centres, centres, indexing="xy"), -1).reshape(-1, 2)
         levels = torch.arange(L, dtype=torch.float32)
-        self.register_buffer("where", torch.cat([cells.repeat(L, 1), levels.repeat_interleave(G * G)[:, None]], -1),
-                             False)  # (L * G * G, 3): x, y, level of every token  # fmt: skip
+        self.register_buffer(
+            "where", torch.cat([cells.repeat(L, 1), levels.repeat_interleave(G * G)[:, None]], -1), False
+        )  # (L * G * G, 3): x, y, level of every token
         self.scale = 1 / math.sqrt(H)
 
     def forward(self, view: MapView, query: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -433,8 +374,14 @@ class MapEnumerate(_MapGeometry, Enumerate):
         room = (cells / G * 2 - 1) * self.extent
         ego = world_to_ego(room, view.pose[:, :, None])
         position = torch.cat([ego, (level.to(ego.dtype) * OBJECT_SIZE)[..., None]], -1)
-        return {"more": top, "color": picked[..., 1 : 1 + NC], "shape": picked[..., 1 + NC : 1 + NC + NS],
-                "position": position, "maps": maps, "pose": view.pose}  # fmt: skip
+        return {
+            "more": top,
+            "color": picked[..., 1 : 1 + NC],
+            "shape": picked[..., 1 + NC : 1 + NC + NS],
+            "position": position,
+            "maps": maps,
+            "pose": view.pose,
+        }
 
     def slots(self, view: MapView) -> dict[str, torch.Tensor]:
         """The ``enumerate_cap`` peaks of every step, as ``forward`` lists them (no query is needed)."""
@@ -467,8 +414,9 @@ class MapEnumerate(_MapGeometry, Enumerate):
         color = batch["color"][:, None].expand(-1, T, -1)
         shape = batch["shape"][:, None].expand(-1, T, -1)
         ce = F.cross_entropy(at[..., 1 : 1 + NC].flatten(0, 2), color.flatten(), reduction="none").view(B, T, -1)
-        ce = ce + F.cross_entropy(at[..., 1 + NC : 1 + NC + NS].flatten(0, 2), shape.flatten(),
-                                  reduction="none").view(B, T, -1)  # fmt: skip
+        ce = ce + F.cross_entropy(at[..., 1 + NC : 1 + NC + NS].flatten(0, 2), shape.flatten(), reduction="none").view(
+            B, T, -1
+        )
         l1 = (torch.tanh(at[..., -2:]) - (cells - cell.to(cells.dtype))).abs().sum(-1)
         parts = masked_mean(ce + l1, inside, per_step)
         return (focal if per_step else focal.mean()) + parts

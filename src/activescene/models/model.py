@@ -22,9 +22,10 @@ from activescene.models import encoders as _encoders  # noqa: F401 - registers t
 from activescene.models import map_streams as _map_streams  # noqa: F401 - registers the map streams
 from activescene.models import scene_map as _scene_map  # noqa: F401 - registers the scene_map encoder
 from activescene.models import streams as _streams  # noqa: F401 - registers the streams
+from activescene.models import yaw as _yaw  # noqa: F401 - registers the yaw stream
 from activescene.models.config import ModelConfig
 from activescene.models.dense import dense_losses
-from activescene.models.map_streams import MapReader
+from activescene.models.map_reader import MapReader
 from activescene.models.registry import ENCODERS, build_stream, default_streams
 from activescene.models.streams import QValues
 from activescene.models.view_geometry import detection_maps
@@ -71,8 +72,13 @@ class SceneModel(nn.Module):
         """What the streams read from embeddings (B, T, E): the embeddings themselves, or the decoded map."""
         return emb if self.reader is None else self.reader(emb)
 
-    def action_values(self, emb: torch.Tensor, num_views: int, detections: torch.Tensor | None = None,
-                      history: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+    def action_values(
+        self,
+        emb: torch.Tensor,
+        num_views: int,
+        detections: torch.Tensor | None = None,
+        history: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """The Q stream's values (B, 7) of the moves from embeddings (B, E), on a ring of ``num_views`` views; a
         view-scoring head also reads the enumerate stream's detection maps (B, L, 15, G, G), computed here
         unless given, and the pose part (B, T, 3) of every embedding of the episode so far (``history``)."""

@@ -59,7 +59,8 @@ from activescene.models.geometry import (
 )
 from activescene.models.registration import ScanMatcher
 from activescene.models.registry import register_encoder
-from activescene.models.streams import YAW_PERIODS, ego_x_angle, fourier_features, turn_yaw_pairs
+from activescene.models.streams import fourier_features
+from activescene.models.yaw import YAW_PERIODS, ego_x_angle, turn_yaw_pairs
 from activescene.scene.world import OBJECT_SIZE
 
 REGISTER_STRIDE = 4
@@ -72,9 +73,12 @@ class ResidualBlock(nn.Module):
     def __init__(self, channels: int, norm: str) -> None:
         super().__init__()
         self.body = nn.Sequential(
-            he_conv(channels, channels, 3, stride=1), conv_norm(norm, channels), nn.LeakyReLU(0.1),
-            he_conv(channels, channels, 3, stride=1), conv_norm(norm, channels),
-        )  # fmt: skip
+            he_conv(channels, channels, 3, stride=1),
+            conv_norm(norm, channels),
+            nn.LeakyReLU(0.1),
+            he_conv(channels, channels, 3, stride=1),
+            conv_norm(norm, channels),
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.leaky_relu(x + self.body(x), 0.1)
@@ -96,9 +100,13 @@ class DenseBackbone(nn.Module):
         self.down = nn.Sequential(he_conv(c1, c2, 3), conv_norm(norm, c2), nn.LeakyReLU(0.1))
         self.blocks = nn.Sequential(*[ResidualBlock(c2, norm) for _ in range(m.blocks)])
         self.fuse = nn.Sequential(
-            nn.Conv2d(c1 + c2, cf, 1), conv_norm(norm, cf), nn.LeakyReLU(0.1),
-            he_conv(cf, cf, 3, stride=1), conv_norm(norm, cf), nn.LeakyReLU(0.1),
-        )  # fmt: skip
+            nn.Conv2d(c1 + c2, cf, 1),
+            conv_norm(norm, cf),
+            nn.LeakyReLU(0.1),
+            he_conv(cf, cf, 3, stride=1),
+            conv_norm(norm, cf),
+            nn.LeakyReLU(0.1),
+        )
         self.global_channels = c2
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -143,15 +151,20 @@ class SceneMapEncoder(Encoder):
             self.pose = nn.Sequential(nn.Linear(c2, h), nn.LeakyReLU(0.1), nn.Linear(h, 3))
         else:  # where the camera stands needs where in the frame the walls are: the map itself, with its depth
             self.pose_map = nn.Sequential(
-                nn.Conv2d(c2 + 1, c2, 3, 2, 1), nn.LeakyReLU(0.1), nn.Conv2d(c2, 32, 3, 2, 1), nn.LeakyReLU(0.1),
-                nn.AdaptiveAvgPool2d(4), nn.Flatten(),
-            )  # fmt: skip
+                nn.Conv2d(c2 + 1, c2, 3, 2, 1),
+                nn.LeakyReLU(0.1),
+                nn.Conv2d(c2, 32, 3, 2, 1),
+                nn.LeakyReLU(0.1),
+                nn.AdaptiveAvgPool2d(4),
+                nn.Flatten(),
+            )
             self.pose = nn.Sequential(nn.Linear(32 * 16, h), nn.LeakyReLU(0.1), nn.Linear(h, 7))
         self.height_frequencies = 3
         self.value = nn.Sequential(
-            nn.Linear(cf + 1 + 2 * self.height_frequencies, config.scene_map.evidence_channels), nn.LeakyReLU(0.1),
+            nn.Linear(cf + 1 + 2 * self.height_frequencies, config.scene_map.evidence_channels),
+            nn.LeakyReLU(0.1),
             nn.Linear(config.scene_map.evidence_channels, config.scene_map.evidence_channels),
-        )  # fmt: skip
+        )
         self.orient = None
         self.orient_width = ORIENTATION_WIDTH if config.scene_map.orientation else 0
         if config.scene_map.orientation:
@@ -160,10 +173,16 @@ class SceneMapEncoder(Encoder):
                 self.orient = nn.Conv2d(cf, pairs, 1)
             else:  # its own small CNN on the RGB-D frame, down to the features' half resolution
                 self.orient = nn.Sequential(
-                    nn.Conv2d(4, 32, 3, 1, 1), nn.LeakyReLU(0.1), nn.Conv2d(32, 32, 3, 2, 1), nn.LeakyReLU(0.1),
-                    nn.Conv2d(32, 32, 3, 1, 1), nn.LeakyReLU(0.1), nn.Conv2d(32, 32, 3, 1, 2, dilation=2),
-                    nn.LeakyReLU(0.1), nn.Conv2d(32, pairs, 1),
-                )  # fmt: skip
+                    nn.Conv2d(4, 32, 3, 1, 1),
+                    nn.LeakyReLU(0.1),
+                    nn.Conv2d(32, 32, 3, 2, 1),
+                    nn.LeakyReLU(0.1),
+                    nn.Conv2d(32, 32, 3, 1, 1),
+                    nn.LeakyReLU(0.1),
+                    nn.Conv2d(32, 32, 3, 1, 2, dilation=2),
+                    nn.LeakyReLU(0.1),
+                    nn.Conv2d(32, pairs, 1),
+                )
         self.memory = nn.GRUCell(config.scene_map.evidence_channels + 1, self.cell)
         self.register_buffer("rays", camera_rays(config.resolution, 2, config.fov_deg), persistent=False)
         self.remember = config.scene_map.memory
@@ -206,8 +225,9 @@ class SceneMapEncoder(Encoder):
         cells = (world + c.scene_map.extent) / (2 * c.scene_map.extent) * self.size - 0.5
         index = cell_index(cells, level, keep, self.size, self.levels).flatten()
         kept = index >= 0  # about a third of the points: only they are worth the value MLP and the scatter
-        local = fourier_features((z - level * OBJECT_SIZE).flatten()[kept, None] / OBJECT_SIZE,
-                                 self.height_frequencies, math.pi)  # fmt: skip
+        local = fourier_features(
+            (z - level * OBJECT_SIZE).flatten()[kept, None] / OBJECT_SIZE, self.height_frequencies, math.pi
+        )
         point_features = feats.flatten(2).transpose(1, 2).flatten(0, 1)[kept]
         values = self.value(torch.cat([point_features, local], -1))
         sums, counts = splat(values, index[kept], N * self.levels * self.size * self.size)
@@ -278,8 +298,9 @@ class SceneMapEncoder(Encoder):
         if self.orient is None:
             return torch.cat([memory.reshape(B, -1), *kept, pose], -1)
         cells = memory.view(B, -1, memory.shape[-1])
-        return torch.cat([cells[..., : self.cell].reshape(B, -1), cells[..., self.cell :].reshape(B, -1), *kept, pose],
-                         -1)  # fmt: skip
+        return torch.cat(
+            [cells[..., : self.cell].reshape(B, -1), cells[..., self.cell :].reshape(B, -1), *kept, pose], -1
+        )
 
     def encode(
         self, frames: torch.Tensor, motion: torch.Tensor | None = None
@@ -340,15 +361,18 @@ class SceneMapEncoder(Encoder):
         """One frame's ``geometry.place_step`` with this model's odometry error and ``pose_sigma``; ``refine``
         (pose -> pose; with ``model.scene_map.register``, the scene's ``ScanMatcher`` on this frame's depth)
         then moves the placed pose."""
-        pose, variance = place_step(previous, motion, estimate, self.config.motion_noise(),
-                                    self.config.scene_map.pose_sigma)  # fmt: skip
+        pose, variance = place_step(
+            previous, motion, estimate, self.config.motion_noise(), self.config.scene_map.pose_sigma
+        )
         return (pose if refine is None else refine(pose)), variance
 
     def _check_motion(self, motion: torch.Tensor | None, batch: tuple[int, ...]) -> None:
         if self.config.scene_map.odometry and motion is None:
-            raise ConfigError("this model places its frames by the agent's own motion (model.scene_map.odometry): "
-                              "pass the motion into each frame (odometry, (..., 3): dx, dy in metres, dheading in "
-                              "radians)")  # fmt: skip
+            raise ConfigError(
+                "this model places its frames by the agent's own motion (model.scene_map.odometry): "
+                "pass the motion into each frame (odometry, (..., 3): dx, dy in metres, dheading in "
+                "radians)"
+            )
         if motion is not None and tuple(motion.shape) != (*batch, MOTION_SIZE):
             raise ConfigError(f"motion: expected shape {(*batch, MOTION_SIZE)}, got {tuple(motion.shape)}")
 
@@ -366,8 +390,11 @@ class SceneMapEncoder(Encoder):
         that takes odometry, ``place_step`` from the last frame; default: the estimates)."""
         out = self.frame_evidence(frames, place, dense=False)  # the dense predictions are not returned
         N, cells = frames.shape[0], self.levels * self.size * self.size
-        observed = {"evidence": out["evidence"].view(N, cells, -1), "seen": out["seen"].view(N, cells, 1),
-                    "pose": out["pose"]}  # fmt: skip
+        observed = {
+            "evidence": out["evidence"].view(N, cells, -1),
+            "seen": out["seen"].view(N, cells, 1),
+            "pose": out["pose"],
+        }
         if "view" in out:
             observed["view"] = out["view"]
         return observed

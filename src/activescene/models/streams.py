@@ -19,20 +19,15 @@ removes the sampling noise of the original's few random queries.
 
 from __future__ import annotations
 
-import math
-from collections import Counter
-from collections.abc import Iterable
-
 import numpy as np
 import torch
 import torch.nn.functional as F
-from scipy.optimize import linear_sum_assignment
 from torch import nn
 
 from activescene.models.config import ModelConfig
-from activescene.models.geometry import heading_of
+from activescene.models.matching import match_closest_first, match_hungarian, success_rate
 from activescene.models.registry import register_stream
-from activescene.scene.world import COLORS, SHAPES, YAW_SYMMETRY_DEG
+from activescene.scene.world import COLORS, SHAPES
 
 NC, NS = len(COLORS), len(SHAPES)
 
@@ -165,8 +160,9 @@ class _ToClass(Stream):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
-        self.head = QueryHead(config.embedding, self.query_size, config.head_hidden, NC + NS,
-                              config.query_frequencies, self.query_base)  # fmt: skip
+        self.head = QueryHead(
+            config.embedding, self.query_size, config.head_hidden, NC + NS, config.query_frequencies, self.query_base
+        )
 
     def query(self, batch):
         raise NotImplementedError
@@ -219,107 +215,6 @@ class PositionToClass(_ToClass):
             f"{self.name}/in_view": _class_accuracy(color, shape, batch["color"], batch["shape"], mask & seen),
             f"{self.name}/hidden": _class_accuracy(color, shape, batch["color"], batch["shape"], mask & ~seen),
         }
-
-
-YAW_PERIODS = tuple(math.radians(d) for d in dict.fromkeys(YAW_SYMMETRY_DEG.values()) if d is not None)
-"""The symmetry periods a yaw answer is given for (radians; cube, hollow cube, diamond): one (cos, sin) pair
-each, the answer for an object being the pair of its shape's period."""
-
-
-def yaw_errors(pair: torch.Tensor, yaw: torch.Tensor, period: torch.Tensor) -> torch.Tensor:
-    """Angular error in degrees, modulo each object's symmetry, of yaw answers ``pair`` (..., 2): the cosine and
-    sine of the yaw scaled by 2 pi / period (so that one turn of the answer is one period of the shape) against
-    the true ego-frame ``yaw`` (...,) of objects of ``period`` (..., radians; 0: no yaw, error 0)."""
-    turns = 2 * torch.pi / period.clamp_min(1e-6)
-    off = torch.atan2(pair[..., 1], pair[..., 0]) - yaw * turns
-    off = torch.atan2(torch.sin(off), torch.cos(off)).abs()  # wrapped into [0, pi]
-    return torch.where(period > 0, torch.rad2deg(off / turns), torch.zeros_like(off))
-
-
-def yaw_target(yaw: torch.Tensor, period: torch.Tensor) -> torch.Tensor:
-    """(..., 2) the cosine and sine of the ego yaw scaled by 2 pi / period: equal for every pose of the shape
-    that looks the same."""
-    angle = yaw * 2 * torch.pi / period.clamp_min(1e-6)
-    return torch.stack([torch.cos(angle), torch.sin(angle)], -1)
-
-
-def yaw_pair(answer: torch.Tensor, period: torch.Tensor) -> torch.Tensor:
-    """The (cos, sin) pair (..., 2) of each object's own period out of a yaw answer (..., len(YAW_PERIODS), 2);
-    ``period`` (...,) radians (0: any pair; its error is 0 anyway)."""
-    table = torch.tensor(YAW_PERIODS, device=period.device, dtype=period.dtype)
-    index = (period[..., None] - table).abs().argmin(-1)
-    return answer.gather(-2, index[..., None, None].expand(*index.shape, 1, 2)).squeeze(-2)
-
-
-def yaw_from_pair(pair: torch.Tensor, period: float) -> torch.Tensor:
-    """Yaw (radians, in (-period / 2, period / 2]) from an answer's (cos, sin) pair for ``period``."""
-    return torch.atan2(pair[..., 1], pair[..., 0]) * period / (2 * torch.pi)
-
-
-def turn_yaw_pairs(pairs: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """Yaw answers ``pairs`` (..., len(YAW_PERIODS), 2), one (cos, sin) pair per period, turned by ``angle``
-    (..., radians; a frame's turn): each pair by the angle times its period's turns, so a yaw ``psi`` comes out
-    as ``psi + angle``. From a frame's ego frame into the room frame with the angle of its ego x axis
-    (``ego_x_angle``), back with its negative."""
-    turns = 2 * torch.pi / torch.tensor(YAW_PERIODS, dtype=pairs.dtype, device=pairs.device)
-    scaled = angle[..., None] * turns
-    c, s = torch.cos(scaled), torch.sin(scaled)
-    x, y = pairs[..., 0], pairs[..., 1]
-    return torch.stack([c * x - s * y, s * x + c * y], -1)
-
-
-def ego_x_angle(pose: torch.Tensor) -> torch.Tensor:
-    """The angle (...,) of the ego x axis in the room frame for poses (..., POSE_SIZE): a quarter turn clockwise of
-    the heading (ego y, the way the camera faces)."""
-    return heading_of(pose) - torch.pi / 2
-
-
-@register_stream("yaw", optional=True)
-class Yaw(Stream):
-    """Ego xyz of an object -> which way it faces, modulo its shape's symmetry (``world.YAW_SYMMETRY_DEG``): for
-    each period of ``YAW_PERIODS`` the cosine and sine of the yaw scaled to one turn per period, the object's
-    answer being its own period's pair; loss: squared distance to the true pair. Cones and cylinders, which
-    look the same at every turn, are not asked. Optional: built where ``model.streams`` names it (docs/world.md,
-    "Orientation")."""
-
-    label = "yaw, mean error modulo symmetry (deg)"
-    higher_is_better = False
-    extra_labels = {"yaw/within_10_deg": "yaw within 10 degrees (share)"}
-    extra_higher_is_better = {"yaw/within_10_deg": True}  # a share, where the stream's own metric is an error
-
-    def __init__(self, config: ModelConfig) -> None:
-        super().__init__(config)
-        self.head = QueryHead(config.embedding, 3, config.head_hidden, 2 * len(YAW_PERIODS), config.query_frequencies)
-
-    def forward(self, emb, batch):
-        out = self.head(emb, batch["position"])
-        return {"yaw": out.view(*out.shape[:-1], len(YAW_PERIODS), 2)}
-
-    @staticmethod
-    def asked(batch) -> torch.Tensor:
-        """(B, T, N) the objects with a yaw to ask about."""
-        mask = batch["valid"] & (batch["yaw_period"] > 0)
-        return mask[:, None].expand(-1, batch["yaw"].shape[1], -1)
-
-    def loss(self, pred, batch, per_step=False):
-        period = batch["yaw_period"][:, None].expand_as(batch["yaw"])
-        target = yaw_target(batch["yaw"], period)
-        return masked_mean(((yaw_pair(pred["yaw"], period) - target) ** 2).sum(-1), self.asked(batch), per_step)
-
-    def _errors(self, pred, batch) -> tuple[torch.Tensor, torch.Tensor]:
-        period = batch["yaw_period"]
-        errors = yaw_errors(yaw_pair(pred["yaw"][:, -1], period), batch["yaw"][:, -1], period)
-        return errors, self.asked(batch)[:, -1]
-
-    def score(self, pred, batch):
-        errors, mask = self._errors(pred, batch)
-        return (errors * mask).sum(-1), mask.sum(-1).float()
-
-    def extra_scores(self, pred, batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """The share of the asked objects whose yaw is within 10 degrees: at least a half exactly when the median
-        error is at most 10 degrees."""
-        errors, mask = self._errors(pred, batch)
-        return {f"{self.name}/within_10_deg": (((errors <= 10) & mask).sum(-1).float(), mask.sum(-1).float())}
 
 
 @register_stream("pixel_to_class")
@@ -390,50 +285,6 @@ class NeighbourClass(Stream):
             batch["neighbour_shape"],
             unique_class(batch),
         )
-
-
-def match_hungarian(cost: np.ndarray) -> np.ndarray:
-    """perm[k] = true object paired with prediction k, minimising the summed cost (n x n)."""
-    rows, cols = linear_sum_assignment(cost)
-    perm = np.empty(len(rows), np.int64)
-    perm[rows] = cols
-    return perm
-
-
-def match_closest_first(cost: np.ndarray) -> np.ndarray:
-    """Prediction k in order takes the cheapest true object still left (the thesis's closest first)."""
-    left = list(range(cost.shape[1]))
-    perm = np.empty(cost.shape[0], np.int64)
-    for k in range(cost.shape[0]):
-        j = min(left, key=lambda c: cost[k, c])
-        perm[k] = j
-        left.remove(j)
-    return perm
-
-
-def enumeration_counts(pred_classes: list[int], true_classes: Iterable[int]) -> dict[str, int]:
-    """docs/evaluation.md: a prediction is correct when its class is in the scene and not predicted before as
-    often as the scene holds it (``true_classes`` counts each object: a class twice takes two listings; each
-    further one is a duplicate)."""
-    left = Counter(true_classes)
-    counts = {"correct": 0, "wrong": 0, "duplicates": 0}
-    for c in pred_classes:
-        if c not in left:
-            counts["wrong"] += 1
-        elif left[c] == 0:
-            counts["duplicates"] += 1
-        else:
-            counts["correct"] += 1
-            left[c] -= 1
-    counts["missed"] = sum(left.values())
-    return counts
-
-
-def success_rate(pred_classes: list[int], true_classes: Iterable[int]) -> float:
-    """correct / (correct + wrong + duplicates + missed) for one scene."""
-    c = enumeration_counts(pred_classes, true_classes)
-    total = c["correct"] + c["wrong"] + c["duplicates"] + c["missed"]
-    return c["correct"] / total if total else 1.0
 
 
 @register_stream("enumerate")
@@ -551,8 +402,9 @@ class QValues(nn.Module):
         super().__init__()
         self.detach = config.q_detach_embedding
         h = config.head_hidden
-        self.net = nn.Sequential(nn.Linear(embedding, h), nn.LeakyReLU(0.1), nn.Linear(h, h), nn.LeakyReLU(0.1),
-                                 nn.Linear(h, actions))  # fmt: skip
+        self.net = nn.Sequential(
+            nn.Linear(embedding, h), nn.LeakyReLU(0.1), nn.Linear(h, h), nn.LeakyReLU(0.1), nn.Linear(h, actions)
+        )
 
     def forward(self, emb: torch.Tensor) -> torch.Tensor:
         return self.net(emb.detach() if self.detach else emb)

@@ -55,10 +55,13 @@ class ViewScorer(nn.Module):
         L, D, C = config.scene_map.levels, config.scene_map.cell_channels, config.q_channels
         self.register_buffer("moves", torch.tensor(moves, dtype=torch.float32), persistent=False)
         self.net = nn.Sequential(
-            he_conv(L * (D + 3), C, 3), nn.LeakyReLU(0.1),
-            he_conv(C, C, 3), nn.LeakyReLU(0.1),
-            nn.AdaptiveAvgPool2d(4), nn.Flatten(),
-        )  # fmt: skip
+            he_conv(L * (D + 3), C, 3),
+            nn.LeakyReLU(0.1),
+            he_conv(C, C, 3),
+            nn.LeakyReLU(0.1),
+            nn.AdaptiveAvgPool2d(4),
+            nn.Flatten(),
+        )
         self.move = nn.Embedding(len(moves), 16 * C)
         nn.init.zeros_(self.move.weight)
         self.register_buffer("bins", torch.linspace(0, math.pi, HISTORY_BINS), persistent=False)
@@ -78,16 +81,18 @@ class ViewScorer(nn.Module):
         soft = torch.exp(-0.5 * ((diff.abs()[..., None] - self.bins) / width) ** 2)  # (B, A, T, bins)
         return soft.sum(2)
 
-    def forward(self, emb: torch.Tensor, detections: torch.Tensor, num_views: int,
-                history: torch.Tensor | None = None) -> torch.Tensor:  # fmt: skip
+    def forward(
+        self, emb: torch.Tensor, detections: torch.Tensor, num_views: int, history: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Embeddings (B, E), the enumerate stream's detection maps (B, L, 15, G, G), the ring's views and the
         pose part of every embedding so far (B, T, POSE_SIZE) -> (B, 7) values of the moves."""
         B, A = emb.shape[0], len(self.moves)
         angles = self.moves * (2 * math.pi / num_views)
         x = cell_features(self.config, emb, detections)
         grids = view_grids(self.config, emb, angles)  # (B, A, G, G, 2)
-        seen_from_there = F.grid_sample(x.repeat_interleave(A, 0), grids.flatten(0, 1), align_corners=False,
-                                        padding_mode="zeros")  # fmt: skip
+        seen_from_there = F.grid_sample(
+            x.repeat_interleave(A, 0), grids.flatten(0, 1), align_corners=False, padding_mode="zeros"
+        )
         features = self.net(seen_from_there) + self.move.weight.repeat(B, 1)
         features = features + self.history(self.novelty(emb, history, angles)).flatten(0, 1)
         return self.head(features).view(B, A)

@@ -236,8 +236,12 @@ class OpenGLRenderer:
 
     def _set_look(self, shade: moderngl.Program, look: Appearance, scene: Scene) -> None:
         c = self.config
-        shade["material"].value = (c.ambient * look.ambient, c.diffuse, c.specular * look.specular,
-                                   c.shininess * look.shininess)  # fmt: skip
+        shade["material"].value = (
+            c.ambient * look.ambient,
+            c.diffuse,
+            c.specular * look.specular,
+            c.shininess * look.shininess,
+        )
         colour = np.asarray(look.sun_colour)
         shade["sun_rgb"].value = tuple(c.diffuse * look.sun * colour)
         shade["sun_colour"].value = tuple(colour)

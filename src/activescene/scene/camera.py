@@ -60,8 +60,16 @@ class CameraRig:
             return np.asarray(self.poses, np.float64).reshape(self.num_views, len(POSE_FIELDS))
         phi = np.radians((self.phi0_deg + np.arange(self.num_views) * 360.0 / self.num_views) % 360.0)
         ones = np.ones_like(phi)
-        return np.stack([self.radius * np.cos(phi), self.radius * np.sin(phi), self.mount_height * ones,
-                         (np.degrees(phi) + 180.0) % 360.0, self.tilt_deg * ones], -1)  # fmt: skip
+        return np.stack(
+            [
+                self.radius * np.cos(phi),
+                self.radius * np.sin(phi),
+                self.mount_height * ones,
+                (np.degrees(phi) + 180.0) % 360.0,
+                self.tilt_deg * ones,
+            ],
+            -1,
+        )
 
     def _axes(self, views: np.ndarray) -> tuple[np.ndarray, ...]:
         """Closed-form axes of ``views`` (n,): foot point, right, forward, down, horizontal forward, height."""

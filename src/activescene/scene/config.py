@@ -116,8 +116,10 @@ class CameraConfig:
             raise ConfigError(f"camera.rig: expected {', '.join(RIGS)}, got {self.rig!r}")
         (r0, r1), (h0, h1) = self.free_radius, self.free_height
         if not 0.0 < r0 <= r1 < ROOM_HALF_EXTENT - 0.05:
-            raise ConfigError(f"camera.free_radius: need 0 < low <= high < {ROOM_HALF_EXTENT - 0.05} (inside the "
-                              f"walls), got {self.free_radius}")  # fmt: skip
+            raise ConfigError(
+                f"camera.free_radius: need 0 < low <= high < {ROOM_HALF_EXTENT - 0.05} (inside the "
+                f"walls), got {self.free_radius}"
+            )
         if not 0.0 < h0 <= h1 < WALL_HEIGHT:
             raise ConfigError(f"camera.free_height: need 0 < low <= high < {WALL_HEIGHT}, got {self.free_height}")
         if not 0.0 <= self.free_yaw_deg < 90.0:
@@ -125,8 +127,12 @@ class CameraConfig:
         if not 0.0 < self.path_step_deg <= 90.0:
             raise ConfigError(f"camera.path_step_deg: must lie in (0, 90], got {self.path_step_deg}")
         if self.rig == "lattice":
-            if not (self.lattice_points >= 2 and self.lattice_headings % 4 == 0 and self.lattice_headings >= 4
-                    and self.lattice_spacing > 0.0):  # fmt: skip
+            if not (
+                self.lattice_points >= 2
+                and self.lattice_headings % 4 == 0
+                and self.lattice_headings >= 4
+                and self.lattice_spacing > 0.0
+            ):
                 raise ConfigError(
                     "camera.lattice_points (>= 2), lattice_headings (a multiple of 4: sideways is a right angle) and "
                     "lattice_spacing (> 0): got "
@@ -134,8 +140,10 @@ class CameraConfig:
                 )
             reach = (self.lattice_points - 1) / 2.0 * self.lattice_spacing
             if reach >= ROOM_HALF_EXTENT - 0.05:
-                raise ConfigError(f"camera.lattice_spacing: the grid reaches {reach} m from the centre, into the "
-                                  f"walls at {ROOM_HALF_EXTENT} m")  # fmt: skip
+                raise ConfigError(
+                    f"camera.lattice_spacing: the grid reaches {reach} m from the centre, into the "
+                    f"walls at {ROOM_HALF_EXTENT} m"
+                )
             if self.views != self.lattice_views:
                 raise ConfigError(
                     f"camera.views: a lattice of {self.lattice_points} x {self.lattice_points} foot points and "
@@ -199,8 +207,9 @@ class ClutterConfig:
             if not 0.0 < a <= b:
                 raise ConfigError(f"scene.clutter.{name}: need 0 < low <= high, got {(a, b)}")
         if min(self.occluder_thickness, self.camera_clearance) <= 0.0 or self.occluder_gap < 0.0:
-            raise ConfigError("scene.clutter.occluder_thickness and camera_clearance must be positive, occluder_gap "
-                              ">= 0")  # fmt: skip
+            raise ConfigError(
+                "scene.clutter.occluder_thickness and camera_clearance must be positive, occluder_gap >= 0"
+            )
 
 
 @dataclass(frozen=True)
@@ -289,8 +298,9 @@ class SceneConfig:
         room = self.clutter.colours * self.clutter.shapes * self.max_per_class
         if self.clutter.objects[1] > room:
             bound = "colours x shapes" + (" x scene.max_per_class" if self.max_per_class > 1 else "")
-            raise ConfigError(f"scene.clutter.objects: need 1 <= low <= high <= {bound} ({room}), got "
-                              f"{self.clutter.objects}")  # fmt: skip
+            raise ConfigError(
+                f"scene.clutter.objects: need 1 <= low <= high <= {bound} ({room}), got {self.clutter.objects}"
+            )
         if self.camera.rig != "lattice" and self.camera.nearest <= self.placement_radius + OBJECT_SIZE:
             name = "camera.radius" if self.camera.rig == "ring" else "camera.free_radius"
             raise ConfigError(

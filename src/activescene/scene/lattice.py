@@ -75,8 +75,10 @@ def lattice_camera(meta: dict) -> CameraConfig:
     ``ConfigError`` naming it."""
     cam = (meta.get("generator") or {}).get("config", {}).get("scene", {}).get("camera", {})
     if meta["camera"].get("rig") != "lattice":
-        raise ConfigError(f"scene {meta['id']}: moves on the lattice need a lattice rig, this scene's rig is "
-                          f"{meta['camera'].get('rig', 'ring')!r} (generate --split cluttered)")  # fmt: skip
+        raise ConfigError(
+            f"scene {meta['id']}: moves on the lattice need a lattice rig, this scene's rig is "
+            f"{meta['camera'].get('rig', 'ring')!r} (generate --split cluttered)"
+        )
     fields = {k: cam[k] for k in ("lattice_points", "lattice_spacing", "lattice_headings", "views") if k in cam}
     return CameraConfig(rig="lattice", **fields)
 

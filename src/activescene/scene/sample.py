@@ -135,8 +135,15 @@ def free_poses(cam: CameraConfig, rng: np.random.Generator) -> tuple[tuple[float
     a view, from a uniform start.
     """
     V = cam.views
-    bounds = np.array([cam.free_radius, cam.free_height, (-cam.free_yaw_deg, cam.free_yaw_deg),
-                       (-cam.max_tilt_deg, cam.max_tilt_deg)], np.float64)  # fmt: skip
+    bounds = np.array(
+        [
+            cam.free_radius,
+            cam.free_height,
+            (-cam.free_yaw_deg, cam.free_yaw_deg),
+            (-cam.max_tilt_deg, cam.max_tilt_deg),
+        ],
+        np.float64,
+    )
     low, high = bounds[:, 0], bounds[:, 1]
     if cam.rig == "free":
         theta = rng.uniform(0.0, 360.0, V)
@@ -235,8 +242,9 @@ def _place_clutter_objects(
     return _place_objects(config, rng, None, count=count, classes=classes, draw=draw, spot_ok=spot_ok)
 
 
-def draw_classes(rng: np.random.Generator, pool: np.ndarray, count: int, per_class: int,
-                 repeat: float = 0.0) -> np.ndarray:  # fmt: skip
+def draw_classes(
+    rng: np.random.Generator, pool: np.ndarray, count: int, per_class: int, repeat: float = 0.0
+) -> np.ndarray:
     """``count`` classes from ``pool`` with at most ``per_class`` of each. With ``per_class`` 1, distinct classes
     uniformly (the draw the thesis's world always made: the same numbers from the same generator). Above 1, one
     object after another: with probability ``repeat`` the class of an object already drawn (uniform over the

@@ -261,8 +261,7 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
     radius = scene_config.get("placement_radius", 0.75)
     per_class = data.get("max_per_class", 1)
     if not is_per_class(per_class):
-        raise SceneValidationError(f"{where}.max_per_class: expected an integer 1..{MAX_PER_CLASS}, got "
-                                   f"{per_class!r}")  # fmt: skip
+        raise SceneValidationError(f"{where}.max_per_class: expected an integer 1..{MAX_PER_CLASS}, got {per_class!r}")
     area = (scene_config.get("clutter") or {}).get("area", 2.2) if data["split"] == "cluttered" else None
     obstacle = data["obstacle"]
     occluders = data.get("occluders", [])
@@ -279,8 +278,9 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         raise SceneValidationError(f"{where}.obstacle: only the occluded split has the slab")
     appearance = data.get("appearance")
     if appearance is not None and not isinstance(appearance, dict):
-        raise SceneValidationError(f"{where}.appearance: expected a mapping of shading values, got "
-                                   f"{type(appearance).__name__}")  # fmt: skip
+        raise SceneValidationError(
+            f"{where}.appearance: expected a mapping of shading values, got {type(appearance).__name__}"
+        )
     if (data["split"] == "cluttered") != bool(occluders):
         raise SceneValidationError(f"{where}.occluders: the cluttered split, and only it, has occluders")
 

@@ -166,8 +166,11 @@ def load_training_state(run: Path, model: SceneModel, optimizer, scheduler) -> t
     folder, step = resume_point(run)
     for bad, reason in _corrupt_folders(run, folder, (STATE,)):
         kept = _set_aside(bad)
-        print(f"warning: {bad} is corrupt ({reason}); resuming from {folder} (step {step}) instead; the corrupt "
-              f"one is kept as {kept}", file=sys.stderr)  # fmt: skip
+        print(
+            f"warning: {bad} is corrupt ({reason}); resuming from {folder} (step {step}) instead; the corrupt "
+            f"one is kept as {kept}",
+            file=sys.stderr,
+        )
     final = run / "checkpoint"
     if folder != final:
         shutil.rmtree(final, ignore_errors=True)

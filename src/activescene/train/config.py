@@ -20,8 +20,11 @@ from activescene.protocol import EPISODE_FRAMES
 
 @dataclass(frozen=True)
 class TrainConfig:
-    RENAMED: ClassVar[dict[str, str]] = {"steps": "updates", "warmup_steps": "warmup_updates",
-                                         "steps_between_views": "moves"}  # fmt: skip
+    RENAMED: ClassVar[dict[str, str]] = {
+        "steps": "updates",
+        "warmup_steps": "warmup_updates",
+        "steps_between_views": "moves",
+    }
     """Names of earlier versions, named in the error that refuses them (nothing is read under them)."""
 
     train_data: tuple[str, ...] = ("data/clear/train", "data/occluded/train")
@@ -148,8 +151,10 @@ class TrainConfig:
         if self.q_target not in ("monte_carlo", "rollout"):
             raise ConfigError(f"train.q_target: expected monte_carlo or rollout, got {self.q_target!r}")
         if self.horizon < 1 or self.target_frames < 1:
-            raise ConfigError(f"train.horizon and train.target_frames: must be at least 1, got {self.horizon} and "
-                              f"{self.target_frames}")  # fmt: skip
+            raise ConfigError(
+                f"train.horizon and train.target_frames: must be at least 1, got {self.horizon} and "
+                f"{self.target_frames}"
+            )
         if self.reward not in ("loss", "success", "soft_success"):
             raise ConfigError(f"train.reward: expected loss, success or soft_success, got {self.reward!r}")
         if self.episodes_per_scene < 1:

@@ -39,8 +39,10 @@ def setup(device: str = "auto") -> Context:
     dev = resolve_device(device, "train.device")  # malformed or absent: one line, before anything is written
     use_cuda = dev.type == "cuda"
     if world > 1 and dev.index is not None and use_cuda:
-        raise ConfigError(f"train.device: {device}, but torchrun gives each of its {world} processes its own GPU "
-                          "(LOCAL_RANK); use cuda or auto")  # fmt: skip
+        raise ConfigError(
+            f"train.device: {device}, but torchrun gives each of its {world} processes its own GPU "
+            "(LOCAL_RANK); use cuda or auto"
+        )
     if world > 1 and dev.type == "mps":  # gloo cannot reduce MPS tensors
         if device != "auto":
             raise ConfigError(f"train.device: {device}, but mps trains in one process only; use cpu under torchrun")

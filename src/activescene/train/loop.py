@@ -137,9 +137,15 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     torch.manual_seed(tc.seed)
     check_data_parts(tc.train_data, tc.val_data)
     dataset = ClipDataset(
-        list(tc.train_data), tc.clip_length, mc.max_objects, tc.moves, spec=mc.input_spec(), all_views=tc.active,
-        trajectory=tc.trajectory, sensor=tc.sensor_noise,
-    )  # fmt: skip
+        list(tc.train_data),
+        tc.clip_length,
+        mc.max_objects,
+        tc.moves,
+        spec=mc.input_spec(),
+        all_views=tc.active,
+        trajectory=tc.trajectory,
+        sensor=tc.sensor_noise,
+    )
     val_sets = [evaluation_dataset(p, mc.max_objects, mc.input_spec()) for p in tc.val_data]
     model = build_model(mc).to(ctx.device)
     if frozen_scene_model(tc):  # only the Q stream learns: the policy cannot cost the scene model anything
@@ -149,8 +155,10 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
         names = [name for name, _ in model.named_parameters()]
         unmatched = [p for p in tc.trainable if not any(n.startswith(p) for n in names)]
         if unmatched:
-            raise ConfigError(f"train.trainable: {unmatched} name no parameter of this model (its parameters "
-                              f"begin {sorted({n.split('.')[0] + '.' + n.split('.')[1] for n in names})})")  # fmt: skip
+            raise ConfigError(
+                f"train.trainable: {unmatched} name no parameter of this model (its parameters "
+                f"begin {sorted({n.split('.')[0] + '.' + n.split('.')[1] for n in names})})"
+            )
         for name, param in model.named_parameters():
             param.requires_grad_(param.requires_grad and name.startswith(tuple(tc.trainable)))
         if not any(p.requires_grad for p in model.parameters()):
@@ -163,8 +171,9 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     start, elapsed_before = 0, 0.0
     if tc.init_from and not resume:  # before anything is written: a bad init_from leaves no run folder behind
         own = model.state_dict()  # tensors of another shape (a new pose head's outputs) start fresh too
-        given = {k: v for k, v in load(tc.init_from).model.state_dict().items()
-                 if k not in own or own[k].shape == v.shape}  # fmt: skip
+        given = {
+            k: v for k, v in load(tc.init_from).model.state_dict().items() if k not in own or own[k].shape == v.shape
+        }
         missing = model.load_state_dict(given, strict=False).missing_keys
         if missing and ctx.is_main:
             print(f"init_from {tc.init_from}: {len(missing)} tensors start fresh ({missing[0]}, ...)", file=sys.stderr)
@@ -189,9 +198,14 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     end = tc.updates if stop_at is None else min(stop_at, tc.updates)
     sampler = UpdateBatchSampler(len(dataset), tc.batch_size, end, tc.seed, start, ctx.rank, ctx.world_size)
     loader = DataLoader(
-        dataset, batch_sampler=sampler, collate_fn=collate, num_workers=tc.num_workers,
-        persistent_workers=False, prefetch_factor=4 if tc.num_workers else None, pin_memory=ctx.device.type == "cuda",
-    )  # fmt: skip
+        dataset,
+        batch_sampler=sampler,
+        collate_fn=collate,
+        num_workers=tc.num_workers,
+        persistent_workers=False,
+        prefetch_factor=4 if tc.num_workers else None,
+        pin_memory=ctx.device.type == "cuda",
+    )
     writer = _writer(run, start) if ctx.is_main else None
     bar = _progress(tc.updates, start, progress and ctx.is_main)
     amp = tc.amp and ctx.device.type == "cuda"
@@ -218,9 +232,13 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
             if ctx.is_main and (done % tc.log_every == 0 or done == end):
                 elapsed = time.perf_counter() - window_start
                 last = {k: float(v.detach()) for k, v in losses.items()}
-                last.update(step=done, lr=scheduler.get_last_lr()[0], grad_norm=float(grad_norm),
-                            frames_per_s=window_steps * frames_per_step / max(elapsed, 1e-9),
-                            minutes=(time.perf_counter() - run_start) / 60)  # fmt: skip
+                last.update(
+                    step=done,
+                    lr=scheduler.get_last_lr()[0],
+                    grad_norm=float(grad_norm),
+                    frames_per_s=window_steps * frames_per_step / max(elapsed, 1e-9),
+                    minutes=(time.perf_counter() - run_start) / 60,
+                )
                 _log(run, writer, last)
                 window_start, window_steps = time.perf_counter(), 0
                 if bar is not None:
@@ -292,8 +310,9 @@ def _validate(
             was = model.training
             model.eval()
             with torch.no_grad():
-                success = run_episodes(model, path, [GreedyQ()], tc.val_scenes, tc.episode_frames,
-                                       device=str(device))["greedy"]["success"]  # fmt: skip
+                success = run_episodes(model, path, [GreedyQ()], tc.val_scenes, tc.episode_frames, device=str(device))[
+                    "greedy"
+                ]["success"]
             model.train(was)
             out[f"val/{label}/greedy_frame5"] = float(success[:, min(4, tc.episode_frames - 1)].mean())
             out[f"val/{label}/greedy_mean"] = float(success[:, 1:].mean())
@@ -332,8 +351,10 @@ def _refuse_foreign_folder(run: Path) -> None:
         return
     entries = [p for p in run.iterdir() if not p.name.startswith(".lock")]
     if entries and not (run / "config.json").is_file():
-        raise ConfigError(f"{run}: not empty and not a run folder (no config.json; it holds {entries[0].name}); "
-                          "train into an empty or new --out, nothing here is touched")  # fmt: skip
+        raise ConfigError(
+            f"{run}: not empty and not a run folder (no config.json; it holds {entries[0].name}); "
+            "train into an empty or new --out, nothing here is touched"
+        )
 
 
 def _same_run_again(run: Path, config: RunConfig, loud: bool) -> bool:
@@ -347,14 +368,17 @@ def _same_run_again(run: Path, config: RunConfig, loud: bool) -> bool:
     same = read_config(run) == config  # a folder of files that are no run's was refused before the lock
     if any((run / name).exists() for name in FOLDERS):
         if not same:
-            raise ConfigError(f"{run} already holds a run with another config; pass --resume to continue it or "
-                              "choose another --out")  # fmt: skip
+            raise ConfigError(
+                f"{run} already holds a run with another config; pass --resume to continue it or choose another --out"
+            )
         if loud:
             print(f"{run} holds a checkpoint of this same config: resuming it (as --resume would)", file=sys.stderr)
         return True
     if not same:
-        raise ConfigError(f"{run} holds the start of another run (its config.json differs, no checkpoint yet); "
-                          "choose another --out, or delete the folder to start this one there")  # fmt: skip
+        raise ConfigError(
+            f"{run} holds the start of another run (its config.json differs, no checkpoint yet); "
+            "choose another --out, or delete the folder to start this one there"
+        )
     return False  # the same run killed before its first checkpoint: it starts again
 
 

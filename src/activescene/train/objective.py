@@ -171,5 +171,9 @@ class RolloutObjective(nn.Module):
         # stream does not spend itself on how good the state is (what every move of it shares).
         centred = torch.nn.functional.mse_loss
         q_loss_value = centred(q - q.mean(-1, keepdim=True), target - target.mean(-1, keepdim=True))
-        return {"q_values": q_loss_value, "loss": tc.q_weight * q_loss_value, "epsilon": torch.tensor(eps),
-                "mean_return": target.amax(-1).mean()}  # fmt: skip
+        return {
+            "q_values": q_loss_value,
+            "loss": tc.q_weight * q_loss_value,
+            "epsilon": torch.tensor(eps),
+            "mean_return": target.amax(-1).mean(),
+        }
