@@ -20,12 +20,13 @@ if [ ${#need[@]} -gt 0 ]; then
     fi
 fi
 
-# VENV and EXTRAS pick the environment (default: dev tools, Stable-Baselines3 (rl) and the Rerun viewer (viz)): e.g.
+# VENV and EXTRAS pick the environment (default: dev tools, Stable-Baselines3 (rl), the Rerun viewer (viz) and
+# trimesh for mesh shapes (meshes)): e.g.
 # VENV=.venv-blender EXTRAS=dev,blender for the Blender
 # backend, whose bpy pins numpy<2 (kept apart, so that the default environment has NumPy 2).
 PYTHON="${PYTHON:-python3}"
 VENV="${VENV:-.venv}"
-EXTRAS="${EXTRAS:-dev,rl,viz}"
+EXTRAS="${EXTRAS:-dev,rl,viz,meshes}"
 [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
 "$VENV/bin/python" -m pip install -q --upgrade pip
 # PyTorch first, pinned here only (the package asks for torch>=2.3): this version's CPU build lies

@@ -20,7 +20,7 @@ from activescene.data.clips import (
 )
 from activescene.data.index import SceneIndex
 from activescene.data.spec import InputSpec
-from activescene.data.targets import NO_COLOR, NO_SHAPE, clip_targets, ego_from_world
+from activescene.data.targets import NO_COLOR, clip_targets, ego_from_world
 from activescene.errors import DatasetError
 from activescene.scene import SceneConfig, sample_scene
 
@@ -72,7 +72,7 @@ def test_ego_targets_equal_hand_computed_values():
     assert t["color"][:3].tolist() == [0, 1, 2] and t["shape"][:3].tolist() == [0, 3, 4]
     assert t["stack"][:3].tolist() == [2, 1, 0]  # cube has one above, cone one below, cylinder alone
     assert t["neighbour_color"][:3].tolist() == [1, 0, NO_COLOR]
-    assert t["neighbour_shape"][:3].tolist() == [3, 0, NO_SHAPE]
+    assert t["neighbour_shape"][:3].tolist() == [3, 0, 5]  # 5: none (one past the thesis's five shapes)
     # View 0: ego x = world y, ego y = 1.2 - world x (distance towards the centre), z = z.
     assert np.allclose(t["position"][0, :3], [[0.2, 0.9, 0.0], [0.2, 0.9, 0.2], [0.0, 1.6, 0.0]])
     # View 1: ego x = -world x, ego y = 1.2 - world y.

@@ -62,7 +62,7 @@ def test_cluttered_sampler_invariants():
         assert clutter.objects[0] <= len(scene.objects) <= clutter.objects[1]
         assert len({o.color for o in scene.objects}) <= clutter.colours
         assert len({o.shape for o in scene.objects}) <= clutter.shapes
-        assert len({o.class_index for o in scene.objects}) == len(scene.objects)
+        assert len({(o.shape, o.color) for o in scene.objects}) == len(scene.objects)
         for box in scene.occluders:
             assert clutter.occluder_length[0] <= box.size[0] <= clutter.occluder_length[1]
             assert clutter.occluder_height[0] <= box.size[2] <= clutter.occluder_height[1]

@@ -491,7 +491,10 @@ def test_a_damaged_newest_checkpoint_is_named_when_passed_over(tiny_data, tmp_pa
 
 def _slots(colours, shapes, p_more, on=None):
     """Hand-made slot features (B, K, 49): has-more logit, one-hot colour, shape and class, height."""
-    from activescene.fewshot import NC, NS
+    from activescene.fewshot import NC
+    from activescene.scene.world import THESIS
+
+    NS = THESIS.num_shapes
 
     colours, shapes, p_more = (torch.as_tensor(a) for a in (colours, shapes, p_more))
     on = torch.zeros_like(p_more) if on is None else torch.as_tensor(on, dtype=torch.float32)
@@ -508,6 +511,7 @@ def test_the_program_head_picks_the_program_that_labels_the_scenes():
     from types import SimpleNamespace
 
     from activescene.fewshot import ProgramHead
+    from activescene.scene.world import THESIS
 
     g = torch.Generator().manual_seed(0)
     B, K = 60, 8
@@ -520,7 +524,10 @@ def test_the_program_head_picks_the_program_that_labels_the_scenes():
     assert head.describe() == "the number of listed red objects (listing threshold 0.3)"
     assert torch.equal(head(x[20:]).argmax(-1), truth[20:])
     red_cones = ((colours == 0) & (shapes == 3) & (torch.arange(K) < 5)).sum(1).clamp(max=1)
-    class_head = ProgramHead(SimpleNamespace(config=SimpleNamespace(list_threshold=0.3)), 2)  # calibrated at 0.3
+    # calibrated at 0.3
+    class_head = ProgramHead(
+        SimpleNamespace(config=SimpleNamespace(list_threshold=0.3, world=THESIS)), 2
+    )  # calibrated at 0.3
     class_head.fit(x, red_cones)
     assert class_head.describe() == "the number of listed red cones (listing threshold 0.3)"
     assert ProgramHead(None, 2).fit(x, red_cones) < 1.0  # at the thesis's 0.5 the few red cones in slots 4 and 5
@@ -538,6 +545,7 @@ def test_the_program_head_keeps_the_models_threshold_unless_the_labels_clearly_p
 
     from activescene.fewshot import ProgramHead
     from activescene.fewshot.heads import mcnemar_p
+    from activescene.scene.world import THESIS
 
     assert mcnemar_p(0, 0) == 1.0 and abs(mcnemar_p(6, 0) - 2 * 0.5**6) < 1e-12 and mcnemar_p(3, 1) > 0.5
     g = torch.Generator().manual_seed(1)
@@ -553,7 +561,7 @@ def test_the_program_head_keeps_the_models_threshold_unless_the_labels_clearly_p
     assert kept.fit(x[few], at_03[few]) < 1.0
     assert kept.describe() == "the number of listed red objects (listing threshold 0.5)"
     assert "not clearly better" in kept.choice_note and "2 training scenes right against 0" in kept.choice_note
-    model = SimpleNamespace(config=SimpleNamespace(list_threshold=0.32))  # calibrated: the nearest, 0.3
+    model = SimpleNamespace(config=SimpleNamespace(list_threshold=0.32, world=THESIS))  # calibrated: the nearest, 0.3
     own = ProgramHead(model, 11)
     assert own.fit(x[few], at_03[few]) == 1.0 and own.choice_note == "the model's listing threshold 0.3"
     many = torch.cat([few, differ[2:8]])

@@ -32,7 +32,7 @@ def test_sampler_invariants(split):
         objs = s.objects
         counts.add(len(objs))
         assert CONFIG.min_objects <= len(objs) <= CONFIG.max_objects
-        assert len({o.class_index for o in objs}) == len(objs), "classes must be unique"
+        assert len({(o.shape, o.color) for o in objs}) == len(objs), "classes must be unique"
         assert [o.id for o in objs] == list(range(1, len(objs) + 1))
         by_id = {o.id: o for o in objs}
         ground = [o for o in objs if o.below is None]
@@ -203,7 +203,7 @@ def test_a_class_may_repeat_up_to_max_per_class():
     seen = set()
     for i in range(200):
         scene = sample_scene(config, 7, "occluded", "train", i)
-        counts = np.bincount([o.class_index for o in scene.objects], minlength=NUM_CLASSES)
+        counts = np.bincount([class_index(o.shape, o.color) for o in scene.objects], minlength=NUM_CLASSES)
         assert counts.max() <= 3
         seen.update(counts[counts > 1].tolist())
         data = scene.to_dict()

@@ -15,9 +15,6 @@ from activescene.data.generate import render_scene
 from activescene.data.read import read_scenes
 from activescene.data.spec import InputSpec
 from activescene.data.targets import (
-    SEG_OBSTACLE,
-    SEG_ROOM,
-    SEG_SKY,
     ego_from_world,
     odometry,
     pixel_depths,
@@ -47,6 +44,7 @@ from activescene.models.geometry import (
 )
 from activescene.models.map_reader import MapView
 from activescene.models.map_streams import MapEnumerate, focal_loss
+from activescene.scene.world import EXTENDED
 from conftest import tiny_dataset_config, tiny_model
 
 
@@ -152,7 +150,10 @@ def test_pixel_labels_by_hand():
     meta = {"objects": [{"id": 1, "class": 17}, {"id": 3, "class": 4}]}
     mask = np.array([[0, 1, 3], [255, 0, 0]], np.uint8)
     depth = np.array([[2.0, 1.0, 1.0], [1.0, 0.0, 3.0]], np.float32)
-    assert pixel_labels(meta, mask, depth).tolist() == [[SEG_ROOM, 17, 4], [SEG_OBSTACLE, SEG_SKY, SEG_ROOM]]
+    room, obstacle, sky = 35, 36, 37  # past the thesis's 35 classes
+    assert pixel_labels(meta, mask, depth).tolist() == [[room, 17, 4], [obstacle, sky, room]]
+    extended = {**meta, "world": EXTENDED.to_dict()}  # 56 classes: the background labels move past them
+    assert pixel_labels(extended, mask, depth).tolist() == [[56, 17, 4], [57, 58, 56]]
     assert labels_at(torch.arange(16).view(4, 4), 2).tolist() == [[5, 7], [13, 15]]
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from activescene.data.codec import SceneRecord
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import render_scene
-from activescene.data.show import MARKERS, mosaic, png_path, save_figure, top_down
+from activescene.data.show import marker, mosaic, png_path, save_figure, top_down
 from activescene.protocol import EVAL_FRAMES, EVAL_STRIDE
 from activescene.query import Model, Scene, SceneObject, ego_to_room
 from activescene.render.base import make_renderer
@@ -155,7 +155,7 @@ def run_demo(model: Model, out: Path | str, seed: int | None = None, rerun: Path
         x, y, z = ego_to_room(base, obj.position)
         if z > 0.5 * OBJECT_SIZE:  # on top of another: drawn offset, as the truth's map draws stacks
             x, y = x + 0.07, y + 0.07
-        ax.plot(x, y, MARKERS[obj.shape], color=COLOR_RGB[obj.colour], mec="white", mew=2, ms=12)
+        ax.plot(x, y, marker(obj.shape), color=COLOR_RGB[obj.colour], mec="white", mew=2, ms=12)
         ax.annotate(
             f"{obj.confidence:.2f}", (x, y), xytext=(7, -10), textcoords="offset points", color="white", fontsize=8
         )

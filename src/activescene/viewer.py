@@ -125,7 +125,7 @@ def record_scene(record: SceneRecord, out: Path | str, views: list[int] | None =
     scene = model.observe() if model is not None else None
     motion = None
     if scene is not None:
-        model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
+        model.config.input_spec().check(f"scene {record.key}", scene_camera(record), record.meta)
         if model.config.scene_map.odometry:  # told the true motion between the views, as perceive_record does
             motion = odometry(record.meta, np.asarray(views))
     for t, v in enumerate(views):

@@ -35,7 +35,7 @@ from activescene.data.index import SceneIndex
 from activescene.data.targets import frames_to_input, odometry_error, planar_motion
 from activescene.errors import ConfigError
 from activescene.scene.lattice import LATTICE_MOVES, lattice_camera, move_table
-from activescene.scene.world import COLORS, NUM_CLASSES, SHAPES, class_index, class_name
+from activescene.scene.world import COLORS, NUM_CLASSES, SHAPES, THESIS, class_index, class_name
 
 SEEK_FRAMES = SEEK_STEPS + 1
 """Frames of a ``Seek-v0`` episode by default: the start and 3 moves (the gate's budget)."""
@@ -67,6 +67,17 @@ def check_streams(model, streams: tuple[str, ...], env: str) -> None:
         raise ConfigError(
             f"{env} answers with the {' and '.join(streams)} streams; this model lacks "
             f"{', '.join(missing)} (it has {sorted(model.network.streams)})"
+        )
+
+
+def check_thesis_world(model, env: str) -> None:
+    """Refuse a model of another world than the thesis's: the seek and census tasks (their queries, the class
+    draws of ``active.tasks``) are defined on its 35 classes."""
+    world = model.config.world
+    if world.shape_names != THESIS.shape_names:
+        raise ConfigError(
+            f"{env}: the seek and census tasks are defined on the thesis's world; this model names the shapes of "
+            f"world {world.name!r} ({', '.join(world.shape_names)})"
         )
 
 
@@ -109,6 +120,7 @@ class SeekEnv(gym.Env):
         self.render_mode = render_mode
         self.model = model if isinstance(model, Model) else load_model(model, device)
         check_streams(self.model, self.STREAMS, type(self).__name__)
+        check_thesis_world(self.model, type(self).__name__)
         self.index = SceneIndex(data, cache=cache_scenes)
         first = self.index.read(0)
         self.table = move_table(lattice_camera(first.meta))  # a lattice part, or a ConfigError naming the scene

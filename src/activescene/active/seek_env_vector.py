@@ -14,7 +14,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from activescene.active.frame_model import checked_options, episode_pins, episode_rngs, whole
-from activescene.active.seek_env import SeekEnv, check_streams, draw_query, query_array, view_pose
+from activescene.active.seek_env import SeekEnv, check_streams, check_thesis_world, draw_query, query_array, view_pose
 from activescene.active.tasks import answer_success
 from activescene.data.index import SceneIndex
 from activescene.data.targets import frames_to_input, odometry_error, planar_motion
@@ -88,6 +88,7 @@ class SeekVectorEnv(VectorEnv):
                 "(model.scene_map.register), which the vector Seek-v0 does not batch; use Seek-v0"
             )
         check_streams(self.model, self.single.STREAMS, type(self).__name__)
+        check_thesis_world(self.model, type(self).__name__)
         self.index = SceneIndex(data, cache=cache_scenes)
         first = self.index.read(0)
         self.table = move_table(lattice_camera(first.meta))

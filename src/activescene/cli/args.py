@@ -105,6 +105,10 @@ def dataset_config(args: argparse.Namespace, split: str | None = None):
     from activescene.data.generate import load_config_file
 
     early = {} if args.max_per_class is None else {"max_per_class": args.max_per_class}  # bounds the file's counts
+    if args.world is not None:
+        early["world"] = args.world
+    if args.catalogue is not None:
+        early["catalogue"] = str(Path(args.catalogue).expanduser().resolve())
     config = load_config_file(args.config, early) if args.config else DatasetConfig()
     camera = config.scene.camera
     if args.resolution is not None:
@@ -121,6 +125,8 @@ def dataset_config(args: argparse.Namespace, split: str | None = None):
         scene = dataclasses.replace(scene, walls=args.walls)
     if args.max_per_class is not None:
         scene = dataclasses.replace(scene, max_per_class=args.max_per_class)
+    if args.world is not None or args.catalogue is not None:
+        scene = dataclasses.replace(scene, **{k: early[k] for k in ("world", "catalogue") if k in early})
     changes = {"backend": args.renderer, "samples": args.samples, "denoise": args.denoise}
     if args.appearance is not None:
         from activescene.render.appearance import PRESETS
@@ -142,7 +148,7 @@ def add_dataset_options(p: argparse.ArgumentParser) -> None:
     from activescene.render.appearance import PRESETS
     from activescene.render.base import RENDERERS  # the backends' registry: its names are the choices
     from activescene.scene.config import RIGS
-    from activescene.scene.world import WALLS
+    from activescene.scene.world import WALLS, WORLDS
 
     p.add_argument("--out", required=True, type=path_arg, help="dataset root; parts go to OUT/SPLIT/PART/")
     p.add_argument("--config", type=path_arg, help="YAML/JSON file overriding DatasetConfig defaults")
@@ -163,6 +169,17 @@ def add_dataset_options(p: argparse.ArgumentParser) -> None:
         type=positive_int,
         help="most objects of one class in a scene, 1 (default, "
         "the thesis's: every class at most once) to 3 (scene.max_per_class; docs/world.md)",
+    )
+    p.add_argument(
+        "--world",
+        choices=list(WORLDS),
+        help="the shapes objects are drawn from: thesis (default, its five) or extended (and a sphere, a "
+        "torus and a pyramid; scene.world; docs/world.md)",
+    )
+    p.add_argument(
+        "--catalogue",
+        type=path_arg,
+        help="a catalogue file of the world's shapes, built-in or meshes (scene.catalogue; docs/world.md)",
     )
     p.add_argument(
         "--renderer",

@@ -177,6 +177,8 @@ def plan_part(
     from activescene.scene.sample import check_split_rig
 
     check_split_rig(split, config.scene.camera.rig)  # before any folder or bar
+    if split == "cluttered":
+        config.scene.check_clutter_world()
     require_backend(config.render)
     job = Job(Path(root), split, part, num_scenes, base_seed, config)
     if shards is None or isinstance(shards, str):

@@ -19,7 +19,21 @@ from activescene.locks import make_folder
 from activescene.render.geometry import wall_rgb
 from activescene.scene.world import COLOR_RGB, ROOM_HALF_EXTENT
 
-MARKERS = {"cube": "s", "hollow_cube": "D", "diamond": "h", "cone": "^", "cylinder": "o"}
+MARKERS = {
+    "cube": "s",
+    "hollow_cube": "D",
+    "diamond": "h",
+    "cone": "^",
+    "cylinder": "o",
+    "sphere": "8",
+    "torus": "d",
+    "pyramid": "p",
+}
+"""The top-down map's marker of each built-in shape (``marker``: a mesh shape's is a star)."""
+
+
+def marker(shape: str) -> str:
+    return MARKERS.get(shape, "*")
 
 
 def mosaic(images: np.ndarray, cols: int, pad: int = 2, fill: float | int = 255) -> np.ndarray:
@@ -164,7 +178,7 @@ def top_down(ax, meta: dict, faint: bool = False, highlight: int | None = 0) -> 
         ax.plot(
             x + offset,
             y + offset,
-            MARKERS[obj["shape"]],
+            marker(obj["shape"]),
             color=COLOR_RGB[obj["color"]],
             mec="black",
             ms=9,

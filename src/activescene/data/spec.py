@@ -23,6 +23,7 @@ from typing import Any
 from activescene.data.read import find_manifests, load_manifest
 from activescene.errors import DatasetError
 from activescene.scene.config import times
+from activescene.scene.world import world_of
 
 DEPTH_SCALE = 0.2
 """Depth enters a network as tanh(DEPTH_SCALE * depth) (``data.targets.depth_to_input``): every model's default."""
@@ -59,6 +60,18 @@ class InputSpec:
     max_per_class: int = 1
     """Most objects of one class the model reads in a scene (``model.max_per_class``; 1, the thesis's world); a
     part generated with a larger ``scene.max_per_class`` is refused (docs/world.md, "Duplicates")."""
+    shapes: tuple[str, ...] | None = None
+    """The shapes the model's class heads name, in class order (``model.world``); a scene of a world with other
+    shapes, or the same in another order, is refused (docs/world.md, "Worlds"). None: any."""
+
+    def world_differences(self, meta: dict[str, Any]) -> list[str]:
+        """How the world of a scene's JSON differs from the model's (``shapes``), as a phrase, or nothing."""
+        if self.shapes is None:
+            return []
+        have = world_of(meta).shape_names
+        if have == self.shapes:
+            return []
+        return [f"shapes {', '.join(have)}, the model names {', '.join(self.shapes)} (model.world)"]
 
     def differences(self, camera: dict[str, Any]) -> list[str]:
         """How cameras described as the scene JSON or the manifest does (``width``, ``height``, ``fov_deg``,
@@ -86,9 +99,10 @@ class InputSpec:
                     out.append(f"{name} {have:g}, the model was built for {want:g} ({MODEL_FIELDS[name]})")
         return out
 
-    def check(self, where: str | Path, camera: dict[str, Any]) -> None:
-        """Refuse, in one line naming ``where``, cameras that differ from this spec."""
-        problems = self.differences(camera)
+    def check(self, where: str | Path, camera: dict[str, Any], meta: dict[str, Any] | None = None) -> None:
+        """Refuse, in one line naming ``where``, cameras that differ from this spec, and the world of the scene JSON
+        ``meta`` (when given)."""
+        problems = self.differences(camera) + ([] if meta is None else self.world_differences(meta))
         if problems:
             raise DatasetError(
                 f"{where}: the data do not fit the model's input: {'; '.join(problems)}. Use data "
@@ -120,7 +134,8 @@ class InputSpec:
                     "a bound the model takes, or train one with that model.max_per_class."
                 )
         if first_scene is not None:
-            self.check(path, scene_camera(first_scene()))
+            record = first_scene()
+            self.check(path, scene_camera(record), record.meta)
 
 
 def _manifest_scene(manifest: dict[str, Any]) -> dict[str, Any]:

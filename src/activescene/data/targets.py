@@ -12,13 +12,22 @@ import numpy as np
 
 from activescene.data.spec import DEPTH_SCALE
 from activescene.errors import DatasetError
-from activescene.scene.world import COLORS, MASK_OBSTACLE, NUM_CLASSES, SHAPES, YAW_SYMMETRY_DEG
+from activescene.scene.world import COLORS, MASK_OBSTACLE, World, world_of
 
 STACK_ALONE, STACK_HAS_BELOW, STACK_HAS_ABOVE = 0, 1, 2
-NO_COLOR, NO_SHAPE = len(COLORS), len(SHAPES)
-SEG_ROOM, SEG_OBSTACLE, SEG_SKY = NUM_CLASSES, NUM_CLASSES + 1, NUM_CLASSES + 2
-"""Per-pixel labels beyond the 35 object classes (``pixel_labels``): floor and walls, the obstacle, open sky."""
-SEG_LABELS = NUM_CLASSES + 3
+NO_COLOR = len(COLORS)
+"""The neighbour's colour where there is none; its shape is then the world's shape count (``no_shape``)."""
+
+
+def no_shape(world: World) -> int:
+    """The neighbour shape label that means "none" (one past the world's shapes: 5 in the thesis's world)."""
+    return world.num_shapes
+
+
+def background_labels(num_classes: int) -> tuple[int, int, int]:
+    """The per-pixel labels beyond a world's object classes (``pixel_labels``): floor and walls, the obstacle, open
+    sky (35, 36, 37 in the thesis's world); ``num_classes + 3`` labels in all."""
+    return num_classes, num_classes + 1, num_classes + 2
 
 
 def depth_to_input(depth: np.ndarray, scale: float = DEPTH_SCALE) -> np.ndarray:
@@ -53,10 +62,11 @@ def object_labels(meta: dict[str, Any], max_objects: int) -> dict[str, np.ndarra
         "color": np.zeros(max_objects, np.int64),
         "shape": np.zeros(max_objects, np.int64),
     }
+    shapes = world_of(meta).shape_names
     for k, obj in enumerate(objects):
         out["valid"][k] = True
         out["color"][k] = COLORS.index(obj["color"])
-        out["shape"][k] = SHAPES.index(obj["shape"])
+        out["shape"][k] = shapes.index(obj["shape"])
     return out
 
 
@@ -67,16 +77,18 @@ def clip_targets(
 
     Per object (N = max_objects, padding has ``valid`` False): ``color`` and
     ``shape`` indices, ``stack`` (0 alone, 1 has an object below, 2 above),
-    ``neighbour_color``/``neighbour_shape`` of the object above or below (7 / 5
-    = none). Per step and object: ``position`` (T, N, 3), the reference point
+    ``neighbour_color``/``neighbour_shape`` of the object above or below (7 / the
+    world's shape count, 5 in the thesis's = none). Per step and object: ``position`` (T, N, 3), the reference point
     in the ego frame of that step's view; ``pixel`` (T, N, 2), one pixel of the
     object in that view drawn at random, as (u / W, v / H) of its centre, with
     ``pixel_valid`` (T, N) False where the object is not in view; ``yaw`` (T, N), the object's yaw in the ego
     frame of that step's view (radians, the angle of its local x axis from the ego x axis) and ``yaw_period``
     (N,) the turn that brings its shape onto itself (radians; 0 for a shape with no yaw to ask about,
-    ``world.YAW_SYMMETRY_DEG``).
+    ``world.YAW_SYMMETRY_DEG``, the scene's world's).
     """
     objects = meta["objects"]
+    scene_world = world_of(meta)
+    shapes, symmetry = scene_world.shape_names, scene_world.symmetry
     n = len(objects)
     T, N = len(views), max_objects
     H, W = mask.shape[1:]
@@ -85,7 +97,7 @@ def clip_targets(
         **object_labels(meta, max_objects),
         "stack": np.zeros(N, np.int64),
         "neighbour_color": np.full(N, NO_COLOR, np.int64),
-        "neighbour_shape": np.full(N, NO_SHAPE, np.int64),
+        "neighbour_shape": np.full(N, no_shape(scene_world), np.int64),
         "position": np.zeros((T, N, 3), np.float32),
         "pixel": np.zeros((T, N, 2), np.float32),
         "pixel_valid": np.zeros((T, N), bool),
@@ -93,7 +105,7 @@ def clip_targets(
         "yaw_period": np.zeros(N, np.float32),
     }
     for k, obj in enumerate(objects):
-        period = YAW_SYMMETRY_DEG[obj["shape"]]
+        period = symmetry[obj["shape"]]
         out["yaw_period"][k] = 0.0 if period is None else math.radians(period)
     world_yaw = np.array([o["yaw"] for o in objects], dtype=np.float64)
     world = np.array([o["position"] for o in objects], dtype=np.float64)
@@ -108,7 +120,7 @@ def clip_targets(
         )
         if other is not None:
             out["neighbour_color"][k] = COLORS.index(by_id[other]["color"])
-            out["neighbour_shape"][k] = SHAPES.index(by_id[other]["shape"])
+            out["neighbour_shape"][k] = shapes.index(by_id[other]["shape"])
     ids = np.array([o["id"] for o in objects])
     for t, v in enumerate(views):
         base = np.asarray(meta["views"][v]["base_to_world"])
@@ -139,15 +151,17 @@ def pixel_depths(depth: np.ndarray, pixel: np.ndarray, valid: np.ndarray) -> np.
 def pixel_labels(meta: dict[str, Any], mask: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """The semantic class of every pixel, (..., H, W) uint8, from the instance mask and the scene JSON.
 
-    0..34 the object's class (``shape_idx * 7 + color_idx``), then ``SEG_ROOM`` (floor and walls),
-    ``SEG_OBSTACLE`` and ``SEG_SKY`` (rays that hit nothing: depth 0). Nothing new is rendered.
+    0..34 the object's class (``shape_idx * 7 + color_idx``; the scene's world's classes), then the
+    ``background_labels``: floor and walls, the obstacle, and rays that hit nothing (depth 0). Nothing new is
+    rendered.
     """
-    lut = np.full(256, SEG_ROOM, np.uint8)
-    lut[MASK_OBSTACLE] = SEG_OBSTACLE
+    room, obstacle, sky = background_labels(world_of(meta).num_classes)
+    lut = np.full(256, room, np.uint8)
+    lut[MASK_OBSTACLE] = obstacle
     for obj in meta["objects"]:
         lut[obj["id"]] = obj["class"]
     labels = lut[mask]
-    labels[(mask == 0) & (depth <= 0)] = SEG_SKY
+    labels[(mask == 0) & (depth <= 0)] = sky
     return labels
 
 

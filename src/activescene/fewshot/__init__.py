@@ -51,7 +51,7 @@ from activescene.fewshot.store import (
 )
 from activescene.fewshot.tasks import Task, labels_of, task_by_name, task_from_spec, with_colour
 from activescene.models.model import SceneModel, build_model
-from activescene.models.streams import NC, NS
+from activescene.models.streams import NC
 from activescene.progress import bar
 from activescene.protocol import EVAL_FRAMES
 
@@ -59,7 +59,6 @@ __all__ = [
     "HEADS",
     "HEAD_FILES",
     "NC",
-    "NS",
     "PROGRAM_THRESHOLDS",
     "CellHead",
     "FewShotHead",

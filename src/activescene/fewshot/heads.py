@@ -12,12 +12,13 @@ from torch import nn
 
 from activescene.errors import ConfigError
 from activescene.models.model import SceneModel
-from activescene.models.streams import NC, NS
-from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES
+from activescene.models.streams import NC
+from activescene.scene.world import COLORS, OBJECT_SIZE, THESIS
 
 
 def slot_features(model: SceneModel, emb: torch.Tensor) -> torch.Tensor:
-    """What the ``enumerate`` stream lists of embeddings (B, E), one row per slot (B, K, 2 + NC + NS + NC * NS):
+    """What the ``enumerate`` stream lists of embeddings (B, E), one row per slot (B, K, 2 + NC + S + NC * S, S the
+    model's shapes):
     the slot's has-more logit, its colour, shape and class (colour x shape) probabilities, and its height above
     the floor in object heights (one on another stands at one). Pose-free, like the questions."""
     stream = model.streams["enumerate"]
@@ -46,7 +47,8 @@ class SlotHead(nn.Module):
     def __init__(self, model: SceneModel, classes: int) -> None:
         super().__init__()
         self.cap = model.config.enumerate_cap
-        per_slot = NC + NS + NC * NS + 1
+        shapes = model.config.num_shapes
+        per_slot = NC + shapes + NC * shapes + 1
         self.out = nn.Linear(2 * per_slot + 2 * (self.cap + 1), classes)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
@@ -97,7 +99,7 @@ def mcnemar_p(better: int, worse: int) -> float:
     return 1.0 if n == 0 else float(binomtest(better, n, 0.5).pvalue)
 
 
-def _programs(classes: int, colours: int = NC, shapes: int = NS) -> list[tuple[float, str, int, str]]:
+def _programs(classes: int, colours: int = NC, shapes: int = THESIS.num_shapes) -> list[tuple[float, str, int, str]]:
     """The program library, simplest first: (threshold, what it counts, which one, output). First the constant
     answers (``const``: always label ``which``), then ``what``: ``all`` listed objects, those ``on`` another, of
     one ``colour``, ``shape`` or ``class``; ``output``: ``count`` (the number, capped at the last label) or
@@ -127,7 +129,8 @@ class ProgramHead(nn.Module):
     def __init__(self, model: SceneModel | None, classes: int) -> None:
         super().__init__()
         self.classes = classes
-        self.library = _programs(classes)
+        self.shape_names = (THESIS if model is None else model.config.world).shape_names
+        self.library = _programs(classes, shapes=len(self.shape_names))
         own = 0.5 if model is None else float(model.config.list_threshold)  # None: the thesis's 0.5
         self.model_threshold = min(PROGRAM_THRESHOLDS, key=lambda t: (abs(t - own), PROGRAM_THRESHOLDS.index(t)))
         self.choice_note = ""
@@ -140,7 +143,8 @@ class ProgramHead(nn.Module):
             return torch.full(features.shape[:-2], which, dtype=torch.long, device=features.device)
         listed = features[..., 0].sigmoid() >= t
         listed = torch.cumprod(listed.int(), -1).bool()  # a listing stops at the first slot below the threshold
-        colour, shape = features[..., 1 : 1 + NC].argmax(-1), features[..., 1 + NC : 1 + NC + NS].argmax(-1)
+        ns = len(self.shape_names)
+        colour, shape = features[..., 1 : 1 + NC].argmax(-1), features[..., 1 + NC : 1 + NC + ns].argmax(-1)
         keep = {
             "all": listed,
             "on": listed & (features[..., -1] > 0.5),
@@ -184,9 +188,9 @@ class ProgramHead(nn.Module):
         if what == "colour":
             noun = f"{COLORS[which]} objects"
         elif what == "shape":
-            noun = f"{SHAPES[which]}s"
+            noun = f"{self.shape_names[which]}s"
         elif what == "class":  # class index = shape * 7 + colour
-            noun = f"{COLORS[which % NC]} {SHAPES[which // NC]}s"
+            noun = f"{COLORS[which % NC]} {self.shape_names[which // NC]}s"
         else:
             noun = {"all": "objects", "on": "objects on another"}[what]
         said = f"the number of listed {noun}" if out == "count" else f"whether the listing has no {noun}"

@@ -12,7 +12,7 @@ import torch
 
 from activescene.data.clips import ClipDataset
 from activescene.errors import ConfigError
-from activescene.scene.world import COLORS, SHAPES
+from activescene.scene.world import BUILTIN_SHAPES, COLORS
 
 
 @dataclass(frozen=True)
@@ -39,9 +39,12 @@ def task_by_name(name: str) -> Task:
         what = name.removeprefix("contains-")
         if what in COLORS:
             return Task(name, lambda meta: int(any(o["color"] == what for o in meta["objects"])), 2)
-        if what in SHAPES:
+        if what in BUILTIN_SHAPES:
             return Task(name, lambda meta: int(any(o["shape"] == what for o in meta["objects"])), 2)
-        raise ConfigError(f"task {name!r}: {what!r} is neither a colour {list(COLORS)} nor a shape {list(SHAPES)}")
+        raise ConfigError(
+            f"task {name!r}: {what!r} is neither a colour {list(COLORS)} nor a built-in shape {list(BUILTIN_SHAPES)} "
+            "(a catalogue's mesh: write a task of your own, MODULE:NAME)"
+        )
     if name == "count-objects":
         return Task(name, lambda meta: len(meta["objects"]), 11)  # 0..10 objects: the head picks the count
     if name == "any-stacked":

@@ -11,6 +11,7 @@ from activescene.data.targets import ODOMETRY_NOISE
 from activescene.errors import ConfigError
 from activescene.models.registry import ENCODERS, STREAMS
 from activescene.scene.config import MAX_PER_CLASS, is_per_class
+from activescene.scene.world import THESIS, YAW_SYMMETRY_DEG, Shape, World
 
 WIDTH_LIMIT = 8192
 """The widest layer a model may ask for (``ModelConfig.validate``): the bundled models use at most 2,048."""
@@ -219,6 +220,11 @@ class ModelConfig:
     ``scene.max_per_class`` is refused): 1, the thesis's world; up to 3, where class -> position is trained and
     scored against the nearest object of the asked class and stacking and neighbour class skip repeated classes
     (docs/world.md, "Duplicates"). Changes no weight."""
+    world: World | str = THESIS
+    """The shapes the class heads name, in class order: a preset's name (``thesis``, the default, or
+    ``extended``; ``scene.world``), a catalogue file's path (``scene.catalogue``: its names and symmetries are
+    kept, not its meshes), or the world as a model's config.json records it. Data of another world is refused
+    (docs/world.md, "Worlds")."""
     enumerate_cap: int = 12
     """The enumerate stream stops after this many objects."""
     list_threshold: float = 0.5
@@ -257,6 +263,13 @@ class ModelConfig:
     def __post_init__(self) -> None:
         if isinstance(self.scene_map, dict):  # ModelConfig(scene_map={...}), as a config file gives it
             object.__setattr__(self, "scene_map", from_dict(SceneMapConfig, self.scene_map, "model.scene_map"))
+        if isinstance(self.world, str | dict):
+            object.__setattr__(self, "world", model_world(self.world))
+
+    @property
+    def num_shapes(self) -> int:
+        """Shapes the class heads name (``world``): 5 in the thesis's world."""
+        return self.world.num_shapes
 
     def motion_noise(self) -> float:
         """The error of the motion this model's clips tell it (``data.clips.make_clip``'s ``odometry_noise``): the
@@ -278,6 +291,7 @@ class ModelConfig:
             mount_height=sm.mount_height if ring else None,
             odometry_noise=self.motion_noise(),
             max_per_class=self.max_per_class,
+            shapes=self.world.shape_names,
         )
 
     def validate(self) -> None:
@@ -313,6 +327,13 @@ class ModelConfig:
         if self.matching not in ("hungarian", "closest_first"):
             raise ConfigError(f"model.matching: expected hungarian or closest_first, got {self.matching!r}")
         self.scene_map.check(self.encoder)
+        periods = {d for d in YAW_SYMMETRY_DEG.values() if d is not None}  # the yaw stream's answer pairs
+        other = sorted({d for d in self.world.symmetry.values() if d is not None} - periods)
+        if "yaw" in self.streams and other:
+            raise ConfigError(
+                f"model.streams: the yaw stream answers for symmetries of {sorted(periods)} degrees; world "
+                f"{self.world.name!r} has shapes of {other} (leave yaw out, or give those shapes one of them)"
+            )
         if self.scene_map.orientation and "yaw" not in self.streams:
             raise ConfigError(
                 "model.scene_map.orientation: the orientation memory is read by the yaw stream alone; "
@@ -373,3 +394,27 @@ class ModelConfig:
                 raise ConfigError(
                     f"{where}: {value} is past the most this model takes ({most}); a typo, or a damaged model.json?"
                 )
+
+
+def model_world(world: World | str | dict) -> World:
+    """``model.world`` as a model keeps it: a preset by name, a catalogue file's shapes (names and symmetries, not
+    the meshes: a model reads names), or a world as config.json records it."""
+    if isinstance(world, World):
+        return world
+    if isinstance(world, dict):
+        try:
+            world = World.from_dict(world)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"model.world: expected a name and a list of shapes, got {world!r:.80}") from exc
+        if not world.shapes or len(set(world.shape_names)) != world.num_shapes:
+            raise ConfigError(f"model.world: expected shapes of distinct names, got {list(world.shape_names)}")
+        return world
+    from activescene.scene.catalogue import resolve_world
+    from activescene.scene.world import WORLDS
+
+    if world in WORLDS:
+        return WORLDS[world]
+    if not world.endswith((".yaml", ".yml", ".json")):
+        raise ConfigError(f"model.world: unknown world {world!r}; presets: {', '.join(WORLDS)}, or a catalogue file")
+    found = resolve_world("thesis", world)
+    return World(found.name, tuple(Shape(s.name, s.symmetry_deg) for s in found.shapes))

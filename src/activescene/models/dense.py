@@ -15,26 +15,28 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from activescene.data.targets import SEG_LABELS, SEG_OBSTACLE, SEG_ROOM, SEG_SKY
+from activescene.data.targets import background_labels
 
 BACKGROUND_WEIGHT = 0.1
 """Weight of floor/walls, obstacle and sky in the per-pixel loss: they cover most pixels and are easy."""
 
 
 class DenseHead(nn.Module):
-    """A 1 x 1 convolution: features (N, C, h, w) -> per-pixel class logits (N, SEG_LABELS, h, w)."""
+    """A 1 x 1 convolution: features (N, C, h, w) -> per-pixel class logits (N, classes + 3, h, w): the world's
+    object classes, then floor and walls, the obstacle and the sky (``data.targets.background_labels``)."""
 
-    def __init__(self, channels: int) -> None:
+    def __init__(self, channels: int, num_classes: int) -> None:
         super().__init__()
-        self.conv = nn.Conv2d(channels, SEG_LABELS, 1)
+        self.conv = nn.Conv2d(channels, num_classes + 3, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.conv(x)
 
 
-def label_weights(device=None) -> torch.Tensor:
-    w = torch.ones(SEG_LABELS, device=device)
-    w[[SEG_ROOM, SEG_OBSTACLE, SEG_SKY]] = BACKGROUND_WEIGHT
+def label_weights(labels: int, device=None) -> torch.Tensor:
+    """Per-label weights of ``labels`` per-pixel labels (a world's classes and the three background ones)."""
+    w = torch.ones(labels, device=device)
+    w[list(background_labels(labels - 3))] = BACKGROUND_WEIGHT
     return w
 
 
@@ -47,7 +49,8 @@ def labels_at(seg: torch.Tensor, size: int) -> torch.Tensor:
 def seg_loss(logits: torch.Tensor, seg: torch.Tensor) -> torch.Tensor:
     """Weighted cross-entropy of logits (B, T, labels, h, w) against the clip's labels (B, T, H, W)."""
     target = labels_at(seg, logits.shape[-1]).long()
-    return F.cross_entropy(logits.flatten(0, 1), target.flatten(0, 1), weight=label_weights(logits.device))
+    weights = label_weights(logits.shape[2], logits.device)
+    return F.cross_entropy(logits.flatten(0, 1), target.flatten(0, 1), weight=weights)
 
 
 def pose_loss(pose: torch.Tensor, batch: dict[str, torch.Tensor], full: bool = False) -> torch.Tensor:

@@ -152,7 +152,7 @@ class CNNEncoder(Encoder):
         side = config.resolution // 2**config.conv_layers
         self.features_size = config.channels * side * side
         self.fc = FullyConnected(self.features_size, config)
-        self.dense = DenseHead(config.channels) if config.dense_weight > 0 else None
+        self.dense = DenseHead(config.channels, config.world.num_classes) if config.dense_weight > 0 else None
         self.tap = 3 * config.dense_layer  # modules per conv layer: convolution, normalisation, activation
 
     def features(self, frames: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -265,7 +265,7 @@ class ConvLSTMEncoder(Encoder):
         side = config.resolution // 2**config.conv_layers
         self.fc = FullyConnected(config.channels * side * side, config)
         self.channels = config.channels
-        self.dense = DenseHead(config.channels) if config.dense_weight > 0 else None
+        self.dense = DenseHead(config.channels, config.world.num_classes) if config.dense_weight > 0 else None
 
     def init_state(self, batch: int, device: torch.device | str = "cpu"):
         zeros = torch.zeros(batch, self.channels, self.side, self.side, device=device)

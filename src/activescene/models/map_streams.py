@@ -49,7 +49,6 @@ from activescene.models.map_reader import MapView
 from activescene.models.registry import register_stream
 from activescene.models.streams import (
     NC,
-    NS,
     ClassToPosition,
     Enumerate,
     NeighbourClass,
@@ -102,7 +101,7 @@ class MapPositionToClass(_MapGeometry, PositionToClass):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self._setup_geometry(config)
-        self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES, config.head_hidden, NC + NS)
+        self.head = mlp(config.scene_map.reader_channels + 1 + 2 * HEIGHT_FREQUENCIES, config.head_hidden, NC + self.ns)
 
     def forward(self, view, batch):
         position = batch["position"]
@@ -166,7 +165,7 @@ class MapPixelToClass(_MapGeometry, PixelToClass):
         if not self.at_surface:
             self.opacity = nn.Sequential(nn.Linear(inputs, h), nn.LeakyReLU(0.1), nn.Linear(h, 1))
             self.value = nn.Linear(inputs, H)
-            self.head = mlp(H, h, NC + NS)
+            self.head = mlp(H, h, NC + self.ns)
 
     def rays(self, pixel: torch.Tensor) -> torch.Tensor:
         """Pixels (..., 2) as (u / W, v / H) -> ((u - cx) / f, (v - cy) / f) for square pixels."""
@@ -238,7 +237,7 @@ class ClassAttention(nn.Module):
         super().__init__()
         H, G, L = config.scene_map.reader_channels, config.scene_map.size, config.scene_map.levels
         self.query = nn.Sequential(
-            nn.Linear(NC + NS, config.head_hidden), nn.LeakyReLU(0.1), nn.Linear(config.head_hidden, H)
+            nn.Linear(NC + config.num_shapes, config.head_hidden), nn.LeakyReLU(0.1), nn.Linear(config.head_hidden, H)
         )
         self.key = nn.Conv2d(H, H, 1)
         self.val = nn.Conv2d(H, H, 1)
@@ -284,10 +283,10 @@ class MapClassToPosition(_MapGeometry, ClassToPosition):
         Stream.__init__(self, config)
         self._setup_geometry(config)
         self.attend = ClassAttention(config)
-        self.head = mlp(3 * config.scene_map.reader_channels + NC + NS, config.head_hidden, 3)
+        self.head = mlp(3 * config.scene_map.reader_channels + NC + self.ns, config.head_hidden, 3)
 
     def forward(self, view, batch):
-        query = class_query(batch, view.features.shape[1])
+        query = class_query(batch, view.features.shape[1], self.ns)
         value, where, level = self.attend(view, query)
         out = self.head(torch.cat([value, query], -1))
         room = (where + 0.1 * torch.tanh(out[..., :2])) * self.extent
@@ -303,10 +302,10 @@ class MapStacking(Stacking):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self.attend = ClassAttention(config)
-        self.head = mlp(3 * config.scene_map.reader_channels + NC + NS, config.head_hidden, 3)
+        self.head = mlp(3 * config.scene_map.reader_channels + NC + self.ns, config.head_hidden, 3)
 
     def forward(self, view, batch):
-        query = class_query(batch, view.features.shape[1])
+        query = class_query(batch, view.features.shape[1], self.ns)
         value, _, _ = self.attend(view, query)
         return {"stack": self.head(torch.cat([value, query], -1))}
 
@@ -318,10 +317,10 @@ class MapNeighbourClass(NeighbourClass):
     def __init__(self, config: ModelConfig) -> None:
         Stream.__init__(self, config)
         self.attend = ClassAttention(config)
-        self.head = mlp(3 * config.scene_map.reader_channels + NC + NS, config.head_hidden, NC + 1 + NS + 1)
+        self.head = mlp(3 * config.scene_map.reader_channels + NC + self.ns, config.head_hidden, NC + 1 + self.ns + 1)
 
     def forward(self, view, batch):
-        query = class_query(batch, view.features.shape[1])
+        query = class_query(batch, view.features.shape[1], self.ns)
         value, _, _ = self.attend(view, query)
         out = self.head(torch.cat([value, query], -1))
         return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :]}
@@ -346,7 +345,7 @@ class MapEnumerate(_MapGeometry, Enumerate):
         self._setup_geometry(config)
         G, L, H = config.scene_map.size, config.scene_map.levels, config.scene_map.reader_channels
         self.size, self.levels = G, L
-        self.outputs = 1 + NC + NS + 2
+        self.outputs = 1 + NC + self.ns + 2
         self.head = nn.Sequential(nn.Conv2d(H, H, 1), nn.LeakyReLU(0.1), nn.Conv2d(H, self.outputs, 1))
         nn.init.constant_(self.head[-1].bias[:1], -4.0)  # objectness starts near 0.02 (CenterNet)
         self.match = None
@@ -377,7 +376,7 @@ class MapEnumerate(_MapGeometry, Enumerate):
         return {
             "more": top,
             "color": picked[..., 1 : 1 + NC],
-            "shape": picked[..., 1 + NC : 1 + NC + NS],
+            "shape": picked[..., 1 + NC : 1 + NC + self.ns],
             "position": position,
             "maps": maps,
             "pose": view.pose,
@@ -414,9 +413,9 @@ class MapEnumerate(_MapGeometry, Enumerate):
         color = batch["color"][:, None].expand(-1, T, -1)
         shape = batch["shape"][:, None].expand(-1, T, -1)
         ce = F.cross_entropy(at[..., 1 : 1 + NC].flatten(0, 2), color.flatten(), reduction="none").view(B, T, -1)
-        ce = ce + F.cross_entropy(at[..., 1 + NC : 1 + NC + NS].flatten(0, 2), shape.flatten(), reduction="none").view(
-            B, T, -1
-        )
+        ce = ce + F.cross_entropy(
+            at[..., 1 + NC : 1 + NC + self.ns].flatten(0, 2), shape.flatten(), reduction="none"
+        ).view(B, T, -1)
         l1 = (torch.tanh(at[..., -2:]) - (cells - cell.to(cells.dtype))).abs().sum(-1)
         parts = masked_mean(ce + l1, inside, per_step)
         return (focal if per_step else focal.mean()) + parts

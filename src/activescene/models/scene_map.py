@@ -142,7 +142,7 @@ class SceneMapEncoder(Encoder):
         self.size, self.levels, self.cell = G, L, config.scene_map.cell_channels
         self.backbone = DenseBackbone(config)
         cf = config.scene_map.feature_channels
-        self.seg = DenseHead(cf) if config.dense_weight > 0 else None
+        self.seg = DenseHead(cf, config.world.num_classes) if config.dense_weight > 0 else None
         h = config.head_hidden
         self.pose_model = config.scene_map.pose_model
         c2 = self.backbone.global_channels

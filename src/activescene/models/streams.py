@@ -27,14 +27,16 @@ from torch import nn
 from activescene.models.config import ModelConfig
 from activescene.models.matching import match_closest_first, match_hungarian, success_rate
 from activescene.models.registry import register_stream
-from activescene.scene.world import COLORS, SHAPES
+from activescene.scene.world import COLORS
 
-NC, NS = len(COLORS), len(SHAPES)
+NC = len(COLORS)
+"""Colours every class head names (the seven of every world); the shapes are the model's world's
+(``ModelConfig.num_shapes``, a stream's ``ns``)."""
 
 
-def class_query(batch: dict[str, torch.Tensor], steps: int) -> torch.Tensor:
-    """(B, T, N, 12) one-hot colour and shape of every object slot."""
-    q = torch.cat([F.one_hot(batch["color"], NC), F.one_hot(batch["shape"], NS)], -1).float()
+def class_query(batch: dict[str, torch.Tensor], steps: int, shapes: int) -> torch.Tensor:
+    """(B, T, N, 7 + shapes) one-hot colour and shape of every object slot."""
+    q = torch.cat([F.one_hot(batch["color"], NC), F.one_hot(batch["shape"], shapes)], -1).float()
     return q[:, None].expand(-1, steps, -1, -1)
 
 
@@ -101,6 +103,7 @@ class Stream(nn.Module):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config
+        self.ns = config.num_shapes  # the shapes its class answers and queries name (the model's world)
 
 
 def same_class(batch) -> torch.Tensor:
@@ -139,10 +142,10 @@ class ClassToPosition(Stream):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
-        self.head = QueryHead(config.embedding, NC + NS, config.head_hidden, 3)
+        self.head = QueryHead(config.embedding, NC + self.ns, config.head_hidden, 3)
 
     def forward(self, emb, batch):
-        return {"position": self.head(emb, class_query(batch, emb.shape[1]))}
+        return {"position": self.head(emb, class_query(batch, emb.shape[1], self.ns))}
 
     def loss(self, pred, batch, per_step=False):
         dist = nearest_of_class(pred["position"], batch)
@@ -161,7 +164,12 @@ class _ToClass(Stream):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
         self.head = QueryHead(
-            config.embedding, self.query_size, config.head_hidden, NC + NS, config.query_frequencies, self.query_base
+            config.embedding,
+            self.query_size,
+            config.head_hidden,
+            NC + self.ns,
+            config.query_frequencies,
+            self.query_base,
         )
 
     def query(self, batch):
@@ -241,10 +249,10 @@ class Stacking(Stream):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
-        self.head = QueryHead(config.embedding, NC + NS, config.head_hidden, 3)
+        self.head = QueryHead(config.embedding, NC + self.ns, config.head_hidden, 3)
 
     def forward(self, emb, batch):
-        return {"stack": self.head(emb, class_query(batch, emb.shape[1]))}
+        return {"stack": self.head(emb, class_query(batch, emb.shape[1], self.ns))}
 
     def loss(self, pred, batch, per_step=False):
         T = pred["stack"].shape[1]
@@ -265,10 +273,10 @@ class NeighbourClass(Stream):
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
-        self.head = QueryHead(config.embedding, NC + NS, config.head_hidden, NC + 1 + NS + 1)
+        self.head = QueryHead(config.embedding, NC + self.ns, config.head_hidden, NC + 1 + self.ns + 1)
 
     def forward(self, emb, batch):
-        out = self.head(emb, class_query(batch, emb.shape[1]))
+        out = self.head(emb, class_query(batch, emb.shape[1], self.ns))
         return {"color": out[..., : NC + 1], "shape": out[..., NC + 1 :]}
 
     def loss(self, pred, batch, per_step=False):
@@ -304,25 +312,25 @@ class Enumerate(Stream):
         super().__init__(config)
         h = config.head_hidden
         self.start = nn.Linear(config.embedding, 2 * h)
-        self.cell = nn.LSTMCell(config.embedding + NC + NS + 3, h)
-        self.out = nn.Linear(h, 1 + NC + NS + 3)
+        self.cell = nn.LSTMCell(config.embedding + NC + self.ns + 3, h)
+        self.out = nn.Linear(h, 1 + NC + self.ns + 3)
         self.match = match_hungarian if config.matching == "hungarian" else match_closest_first
 
     def unroll(self, emb: torch.Tensor, steps: int) -> dict[str, torch.Tensor]:
         """emb (R, E) -> predictions (R, steps, ...)."""
         h, c = torch.tanh(self.start(emb)).chunk(2, -1)
-        prev = emb.new_zeros(emb.shape[0], NC + NS + 3)
+        prev = emb.new_zeros(emb.shape[0], NC + self.ns + 3)
         outs = []
         for _ in range(steps):
             h, c = self.cell(torch.cat([emb, prev], -1), (h, c))
             o = self.out(h)
             outs.append(o)
-            prev = torch.cat([o[:, 1 : 1 + NC].softmax(-1), o[:, 1 + NC : 1 + NC + NS].softmax(-1), o[:, -3:]], -1)
+            prev = torch.cat([o[:, 1 : 1 + NC].softmax(-1), o[:, 1 + NC : 1 + NC + self.ns].softmax(-1), o[:, -3:]], -1)
         o = torch.stack(outs, 1)
         return {
             "more": o[..., 0],
             "color": o[..., 1 : 1 + NC],
-            "shape": o[..., 1 + NC : 1 + NC + NS],
+            "shape": o[..., 1 + NC : 1 + NC + self.ns],
             "position": o[..., -3:],
         }
 

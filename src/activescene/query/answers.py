@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from activescene.scene.world import COLORS, SHAPES, class_index
+from activescene.scene.world import COLORS, World
 
 
 def ego_to_room(base_to_world: np.ndarray, position) -> np.ndarray:
@@ -51,15 +51,15 @@ class SceneObject:
         return f"{self.colour} {self.shape.replace('_', ' ')}"
 
 
-def top_classes(color_logits: torch.Tensor, shape_logits: torch.Tensor, k: int) -> list[ClassAnswer]:
-    """The ``k`` most probable classes by p(colour) * p(shape), most probable first."""
-    pc, ps = color_logits[: len(COLORS)].softmax(-1), shape_logits[: len(SHAPES)].softmax(-1)
+def top_classes(color_logits: torch.Tensor, shape_logits: torch.Tensor, k: int, world: World) -> list[ClassAnswer]:
+    """The ``k`` most probable classes of ``world`` (the model's) by p(colour) * p(shape), most probable first."""
+    pc, ps = color_logits[: len(COLORS)].softmax(-1), shape_logits[: world.num_shapes].softmax(-1)
     joint = (ps[:, None] * pc[None, :]).flatten()  # index shape * 7 + colour, the class index
     top = joint.topk(min(k, joint.numel()))
     out = []
     for p, i in zip(top.values.tolist(), top.indices.tolist(), strict=True):
-        shape, colour = SHAPES[i // len(COLORS)], COLORS[i % len(COLORS)]
-        out.append(ClassAnswer(shape, colour, class_index(shape, colour), float(p)))
+        shape, colour = world.class_name(i)
+        out.append(ClassAnswer(shape, colour, i, float(p)))
     return out
 
 
@@ -68,8 +68,8 @@ def listing(pred: dict[str, torch.Tensor], threshold: float) -> tuple[torch.Tens
     (N, T) embeddings -> the class index of each slot (N, K), by p(colour) * p(shape), and (N, K) True for
     the slots listed: the slots in order until the first whose has-more falls below ``threshold`` (the model's
     ``list_threshold``). ``Scene.objects`` and the batched environments read the listing through this."""
-    pc = pred["color"][:, -1, :, : len(COLORS)].softmax(-1)
-    ps = pred["shape"][:, -1, :, : len(SHAPES)].softmax(-1)
+    pc = pred["color"][:, -1].softmax(-1)  # the enumerate stream names exactly the model's colours and shapes
+    ps = pred["shape"][:, -1].softmax(-1)
     classes = (ps[..., :, None] * pc[..., None, :]).flatten(-2).argmax(-1)  # index shape * 7 + colour
     listed = torch.cumprod((pred["more"][:, -1].sigmoid() >= threshold).to(torch.int64), -1).bool()
     return classes, listed

@@ -13,7 +13,7 @@ import torch
 
 from activescene.data.codec import SceneRecord
 from activescene.data.spec import scene_camera
-from activescene.data.targets import NO_COLOR, NO_SHAPE, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input, odometry
+from activescene.data.targets import NO_COLOR, STACK_HAS_ABOVE, STACK_HAS_BELOW, frames_to_input, odometry
 from activescene.devices import resolve_device
 from activescene.errors import ConfigError
 from activescene.models.config import SceneMapConfig
@@ -22,7 +22,7 @@ from activescene.models.model import SceneModel
 from activescene.models.yaw import yaw_from_pair, yaw_pair
 from activescene.query.answers import ClassAnswer, SceneObject, listing, top_classes
 from activescene.scene.config import SceneConfig
-from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, YAW_SYMMETRY_DEG, class_index
+from activescene.scene.world import COLORS, OBJECT_SIZE, World
 
 OBJECT_REACH = SceneConfig().placement_radius + OBJECT_SIZE / 2
 """Metres from the room's centre within which an object's bottom centre can be (the scenes' placement disc
@@ -53,12 +53,13 @@ def _check_top_k(top_k: int | None) -> None:
         raise ConfigError(f"top_k: expected a whole number >= 1 (or None), got {top_k!r}")
 
 
-def _class_of(shape: str, colour: str) -> tuple[int, int]:
-    if shape not in SHAPES:
-        raise ConfigError(f"shape {shape!r}: expected one of {list(SHAPES)}")
+def _class_of(world: World, shape: str, colour: str) -> tuple[int, int]:
+    """(shape index, colour index) of a class the model's ``world`` names, or a one-line error naming it."""
+    if shape not in world.shape_names:
+        raise ConfigError(f"shape {shape!r}: expected one of {list(world.shape_names)} (the model's world)")
     if colour not in COLORS:
         raise ConfigError(f"colour {colour!r}: expected one of {list(COLORS)}")
-    return SHAPES.index(shape), COLORS.index(colour)
+    return world.shape_names.index(shape), COLORS.index(colour)
 
 
 class Scene:
@@ -67,6 +68,7 @@ class Scene:
     def __init__(self, model: Model) -> None:
         self.model = model
         self._net = model.network
+        self._world = model.config.world  # the classes the model names
         self._state = self._net.encoder.init_state(1, model.device)
         self._emb: torch.Tensor | None = None
         self._read: dict[str, Any] = {}  # the latest frame's map read-out and its enumerate answer, computed once
@@ -160,7 +162,7 @@ class Scene:
             )
         if isinstance(views, str | bytes) or not isinstance(views, list | tuple | range | np.ndarray):
             raise ConfigError(f"views: expected a list of view indices, got {views!r:.40}")
-        self.model.config.input_spec().check(f"scene {record.key}", scene_camera(record))
+        self.model.config.input_spec().check(f"scene {record.key}", scene_camera(record), record.meta)
         for v in views:
             if isinstance(v, bool | np.bool_) or not isinstance(v, numbers.Integral):
                 raise ConfigError(f"view {v!r:.40}: expected a whole number, the index of a view")
@@ -221,7 +223,7 @@ class Scene:
         out = []
         for k in range(int(listed[0].sum())):
             index = int(classes[0, k])
-            shape, colour = SHAPES[index // len(COLORS)], COLORS[index % len(COLORS)]
+            shape, colour = self._world.class_name(index)
             position = tuple(float(x) for x in pred["position"][0, -1, k])
             out.append(SceneObject(shape, colour, index, position, float(more[k])))
         return self._with_yaw(out)
@@ -237,7 +239,7 @@ class Scene:
         )["yaw"][0, -1]
         out = []
         for k, obj in enumerate(objects):
-            degrees = YAW_SYMMETRY_DEG[obj.shape]
+            degrees = self._world.symmetry[obj.shape]
             if degrees is not None:
                 period = math.radians(degrees)
                 pair = yaw_pair(answer[k], torch.tensor(period, dtype=answer.dtype))
@@ -279,7 +281,7 @@ class Scene:
         pred = self._ask(
             "position_to_class", {"position": point.view(1, 1, 1, 3), "valid": torch.ones(1, 1, dtype=bool)}
         )
-        top = top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
+        top = top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1, self._world)
         return top if top_k else top[0]
 
     def pixel_class(self, u: float, v: float, top_k: int | None = None) -> ClassAnswer | list[ClassAnswer]:
@@ -297,17 +299,17 @@ class Scene:
             "pixel_to_class",
             {"pixel": pixel, "pixel_valid": torch.ones(1, 1, 1, dtype=bool), "valid": torch.ones(1, 1, dtype=bool)},
         )
-        top = top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1)
+        top = top_classes(pred["color"][0, -1, 0], pred["shape"][0, -1, 0], top_k or 1, self._world)
         return top if top_k else top[0]
 
     def positions_of(self, shape: str, colour: str) -> list[SceneObject]:
         """Every object of this class the model lists (``objects``), most confident first, each with its own
         place: the answer for a class a scene may hold more than once (``scene.max_per_class``, docs/world.md
         "Duplicates"); an empty list when none is listed. Needs the enumerate stream."""
-        _class_of(shape, colour)
+        _class_of(self._world, shape, colour)
         if "enumerate" not in self._net.streams:
             raise ConfigError("positions_of: this model has no enumerate stream, which lists each object")
-        index = class_index(shape, colour)
+        index = self._world.class_index(shape, colour)
         return [o for o in self.objects() if o.class_index == index]
 
     def position_of(self, shape: str, colour: str, listed_only: bool = True) -> SceneObject | None:
@@ -316,8 +318,8 @@ class Scene:
         ``listed_only=False`` (or a model without the enumerate stream) the place is given for any class, with
         confidence 0 where it is not listed. The class -> position stream answers one place per class: in a
         scene that holds the class more than once, ``positions_of`` gives each listed one."""
-        s, c = _class_of(shape, colour)
-        index = class_index(shape, colour)
+        s, c = _class_of(self._world, shape, colour)
+        index = self._world.class_index(shape, colour)
         listed = {o.class_index: o.confidence for o in self.objects()} if "enumerate" in self._net.streams else None
         if listed_only and listed is not None and index not in listed:
             return None
@@ -368,16 +370,17 @@ class Scene:
 
     def _neighbour(self, obj: SceneObject | tuple[str, str], wanted: int) -> SceneObject | None:
         shape, colour = _shape_and_colour(obj)
-        s, c = _class_of(shape, colour)
+        s, c = _class_of(self._world, shape, colour)
         batch = self._class_batch([(s, c)])
         stack = self._ask("stacking", batch)["stack"][0, -1, 0].softmax(-1)
         if int(stack.argmax()) != wanted:
             return None
         pred = self._ask("neighbour_class", batch)
         pc, ps = pred["color"][0, -1, 0].softmax(-1), pred["shape"][0, -1, 0].softmax(-1)
-        pc, ps = pc[:NO_COLOR] / pc[:NO_COLOR].sum(), ps[:NO_SHAPE] / ps[:NO_SHAPE].sum()  # there is one: which?
+        none = self._world.num_shapes  # the shape label that means "no neighbour"
+        pc, ps = pc[:NO_COLOR] / pc[:NO_COLOR].sum(), ps[:none] / ps[:none].sum()  # there is one: which?
         nc, ns = int(pc.argmax()), int(ps.argmax())
-        other = self.position_of(SHAPES[ns], COLORS[nc], listed_only=False)
+        other = self.position_of(self._world.shape_names[ns], COLORS[nc], listed_only=False)
         confidence = float(stack[wanted] * pc[nc] * ps[ns])
         return SceneObject(other.shape, other.colour, other.class_index, other.position, confidence)
 
@@ -392,12 +395,13 @@ class Scene:
     def neighbour(self, obj: SceneObject | tuple[str, str]) -> ClassAnswer | None:
         """The class of the object directly on or under ``obj``, or None if the model says there is none."""
         shape, colour = _shape_and_colour(obj)
-        pred = self._ask("neighbour_class", self._class_batch([_class_of(shape, colour)]))
+        pred = self._ask("neighbour_class", self._class_batch([_class_of(self._world, shape, colour)]))
         pc, ps = pred["color"][0, -1, 0].softmax(-1), pred["shape"][0, -1, 0].softmax(-1)
         c, s = int(pc.argmax()), int(ps.argmax())
-        if c == NO_COLOR or s == NO_SHAPE:
+        if c == NO_COLOR or s == self._world.num_shapes:
             return None
-        return ClassAnswer(SHAPES[s], COLORS[c], class_index(SHAPES[s], COLORS[c]), float(pc[c] * ps[s]))
+        name = self._world.shape_names[s]
+        return ClassAnswer(name, COLORS[c], self._world.class_index(name, COLORS[c]), float(pc[c] * ps[s]))
 
 
 class Model:

@@ -2,8 +2,10 @@
 
 Each solid is a list of parts in world coordinates: ``ConvexPart`` (a convex
 polyhedron, kept both as triangles and as half-spaces; SciPy's ``ConvexHull``
-gives both), or ``RoundPart`` (an upright cylinder or cone, exact for the ray
-caster, tessellated for rasterisers). The room is a floor and four inward
+gives both), ``RoundPart`` (an upright cylinder or cone, exact for the ray
+caster, tessellated for rasterisers), or ``MeshPart`` (triangles with a normal
+at each corner: the sphere, the torus and every mesh file of a catalogue, the
+same triangles for every backend). The room is a floor and four inward
 walls. Colours are linear RGB; ``instance`` is the mask id.
 """
 
@@ -15,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from activescene.scene.catalogue import load_mesh
 from activescene.scene.types import Scene, SceneObject, world_from_object
 from activescene.scene.world import (
     COLOR_RGB,
@@ -27,9 +30,11 @@ from activescene.scene.world import (
     MASK_ROOM,
     OBSTACLE_RGB,
     ROOM_HALF_EXTENT,
+    THESIS,
     UNIFORM_WALL_RGB,
     WALL_HEIGHT,
     WALL_RGB,
+    World,
 )
 
 
@@ -54,10 +59,26 @@ class RoundPart:
 
 
 @dataclass(frozen=True)
+class MeshPart:
+    """Triangles ``corners`` (t, 3, 3) with a unit normal at each corner ``normals`` (t, 3, 3), interpolated across
+    a triangle by every backend, and their bounding box ``low``, ``high`` (3,) for the ray caster."""
+
+    corners: np.ndarray
+    normals: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+def mesh_part(corners: np.ndarray, normals: np.ndarray) -> MeshPart:
+    flat = corners.reshape(-1, 3)
+    return MeshPart(corners, normals, flat.min(0), flat.max(0))
+
+
+@dataclass(frozen=True)
 class Solid:
     instance: int
     albedo: tuple[float, float, float]
-    parts: list[ConvexPart | RoundPart] = field(default_factory=list)
+    parts: list[ConvexPart | RoundPart | MeshPart] = field(default_factory=list)
 
 
 def convex_part(vertices: np.ndarray) -> ConvexPart:
@@ -78,8 +99,71 @@ def box_vertices(center: np.ndarray, half: np.ndarray) -> np.ndarray:
     return center + signs * half
 
 
-def local_parts(shape: str, size: float) -> list[tuple[str, np.ndarray | tuple]]:
-    """Parts of a shape in its local frame (bottom centre at the origin), before yaw."""
+SPHERE_SEGMENTS = (32, 16)
+"""Facets of the sphere around and from pole to pole."""
+TORUS_RADII = (0.07, 0.03)
+"""The torus's ring radius and tube radius for the 0.2 m object: it stands on its rim, its axis along its local
+x axis (so a half turn brings it onto itself), 0.2 m tall and wide and 0.06 m thick."""
+TORUS_SEGMENTS = (32, 12)
+"""Facets of the torus around its ring and around its tube."""
+
+
+def _grid_triangles(points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two triangles per cell of a (rows, cols, 3) grid of points and normals, the last column closing onto the
+    first: (t, 3, 3) corners and normals, counter-clockwise seen along the normals."""
+    a, b = points, np.roll(points, -1, axis=1)
+    na, nb = normals, np.roll(normals, -1, axis=1)
+    c, d = a[1:], b[1:]
+    nc, nd = na[1:], nb[1:]
+    a, b, na, nb = a[:-1], b[:-1], na[:-1], nb[:-1]
+    corners = np.concatenate([np.stack([a, b, d], -2), np.stack([a, d, c], -2)]).reshape(-1, 3, 3)
+    normals = np.concatenate([np.stack([na, nb, nd], -2), np.stack([na, nd, nc], -2)]).reshape(-1, 3, 3)
+    return corners, normals
+
+
+def sphere_triangles(size: float) -> tuple[np.ndarray, np.ndarray]:
+    """A sphere filling the object's cube, resting on z = 0: (t, 3, 3) corners and normals."""
+    around, poles = SPHERE_SEGMENTS
+    theta = np.linspace(0.0, math.pi, poles + 1)[:, None]  # from the south pole up
+    phi = (np.arange(around) * 2 * math.pi / around)[None, :]
+    normal = np.stack(np.broadcast_arrays(np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), -np.cos(theta)), -1)
+    corners, normals = _grid_triangles(normal * size / 2 + [0.0, 0.0, size / 2], normal)
+    keep = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1) > 1e-12
+    return corners[keep], normals[keep]  # the poles' cells are triangles: their second halves have no area
+
+
+def torus_triangles(size: float) -> tuple[np.ndarray, np.ndarray]:
+    """The standing torus (``TORUS_RADII``): (t, 3, 3) corners and normals."""
+    s = size / 0.2
+    ring, tube = TORUS_RADII[0] * s, TORUS_RADII[1] * s
+    around, section = TORUS_SEGMENTS
+    u = (np.arange(around + 1) * 2 * math.pi / around)[:, None]  # around the ring, in the y-z plane
+    v = (np.arange(section) * 2 * math.pi / section)[None, :]  # around the tube
+    radial = np.stack(np.broadcast_arrays(np.zeros_like(u), np.cos(u), np.sin(u)), -1)  # (around + 1, 1, 3)
+    axis = np.array([1.0, 0.0, 0.0])
+    normal = np.cos(v)[..., None] * radial + np.sin(v)[..., None] * axis
+    centre = radial * ring + [0.0, 0.0, ring + tube]
+    points = centre + tube * normal
+    corners, normals = _grid_triangles(points.swapaxes(0, 1), normal.swapaxes(0, 1))
+    return corners, normals
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n, 3) unit normals at a mesh's vertices: the area-weighted mean of its faces' normals."""
+    face = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    out = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(out, faces[:, k], face)
+    length = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.where(length > 0, out / np.maximum(length, 1e-300), [0.0, 0.0, 1.0])
+
+
+def local_parts(shape: str, size: float, world: World = THESIS) -> list[tuple[str, np.ndarray | tuple]]:
+    """Parts of a shape of ``world`` in its local frame (bottom centre at the origin), before yaw."""
+    found = world.shape(shape) if shape in world.shape_names else None
+    if found is not None and found.mesh is not None:
+        vertices, faces = load_mesh(found, size)
+        return [("mesh", (vertices[faces], vertex_normals(vertices, faces)[faces]))]
     s = size / 0.2  # every figure below is for the 0.2 m object
     h = 0.1 * s
     if shape == "cube":
@@ -106,15 +190,25 @@ def local_parts(shape: str, size: float) -> list[tuple[str, np.ndarray | tuple]]
         return [("round", (h, 2 * h, False))]
     if shape == "cone":
         return [("round", (h, 2 * h, True))]
+    if shape == "pyramid":
+        base = box_vertices(np.array([0, 0, 0]), np.array([h, h, 0]))[::2]  # the four corners at z = 0
+        return [("convex", np.concatenate([base, [[0.0, 0.0, 2 * h]]]))]
+    if shape == "sphere":
+        return [("mesh", sphere_triangles(size))]
+    if shape == "torus":
+        return [("mesh", torus_triangles(size))]
     raise ValueError(f"unknown shape {shape!r}")
 
 
-def object_solid(obj: SceneObject) -> Solid:
+def object_solid(obj: SceneObject, world: World = THESIS) -> Solid:
     pose = world_from_object(obj)
-    parts: list[ConvexPart | RoundPart] = []
-    for kind, data in local_parts(obj.shape, obj.size):
+    parts: list[ConvexPart | RoundPart | MeshPart] = []
+    for kind, data in local_parts(obj.shape, obj.size, world):
         if kind == "convex":
             parts.append(convex_part(data @ pose[:3, :3].T + pose[:3, 3]))
+        elif kind == "mesh":
+            corners, normals = data
+            parts.append(mesh_part(corners @ pose[:3, :3].T + pose[:3, 3], normals @ pose[:3, :3].T))
         else:
             radius, height, apex = data
             parts.append(RoundPart((obj.position[0], obj.position[1]), obj.position[2], radius, height, apex))
@@ -130,7 +224,7 @@ def scene_solids(scene: Scene) -> list[Solid]:
         c, s = math.cos(o.yaw), math.sin(o.yaw)
         rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
         solids.append(Solid(MASK_OBSTACLE, OBSTACLE_RGB, [convex_part(local @ rot.T + np.asarray(o.center))]))
-    solids.extend(object_solid(o) for o in scene.objects)
+    solids.extend(object_solid(o, scene.world) for o in scene.objects)
     return solids
 
 
@@ -262,7 +356,12 @@ def scene_mesh(scene: Scene, segments: int = 64) -> TriangleMesh:
     for solid in scene_solids(scene):
         slot = slot_of.get(solid.instance, -1) if solid.instance != MASK_OBSTACLE else -1
         for part in solid.parts:
-            p, n = _convex_triangles(part) if isinstance(part, ConvexPart) else _round_triangles(part, segments)
+            if isinstance(part, MeshPart):
+                p, n = part.corners.reshape(-1, 3), part.normals.reshape(-1, 3)
+            elif isinstance(part, ConvexPart):
+                p, n = _convex_triangles(part)
+            else:
+                p, n = _round_triangles(part, segments)
             chunks.append((p, n, solid.albedo, solid.instance, slot))
     positions = np.concatenate([c[0] for c in chunks]).astype(np.float32)
     normals = np.concatenate([c[1] for c in chunks]).astype(np.float32)

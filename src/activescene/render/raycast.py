@@ -15,7 +15,7 @@ import numpy as np
 
 from activescene.render.appearance import refuse_appearance
 from activescene.render.base import RenderConfig, RenderOutput, linear_to_srgb
-from activescene.render.geometry import ConvexPart, RoundPart, Solid, room_planes, scene_solids
+from activescene.render.geometry import ConvexPart, MeshPart, RoundPart, Solid, room_planes, scene_solids
 from activescene.scene.types import Scene
 from activescene.scene.world import SKY_RGB
 
@@ -84,11 +84,64 @@ def intersect_round(part: RoundPart, o: np.ndarray, d: np.ndarray) -> tuple[np.n
     return best, normal
 
 
+MESH_CHUNK = 1 << 21
+"""Ray-triangle pairs tested at once by ``intersect_mesh`` (bounds its memory)."""
+
+
+def intersect_mesh(part: MeshPart, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest hit of rays with a triangle mesh (Moller-Trumbore, either side of a triangle), the rays first
+    culled by the mesh's bounding box; the normal is the corners' interpolated at the hit, turned towards the
+    ray, as a rasteriser shades it."""
+    o = np.broadcast_to(o, d.shape)
+    best = np.full(len(d), np.inf)
+    normal = np.zeros_like(d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t0, t1 = (part.low - o) * inv, (part.high - o) * inv
+    near = np.nan_to_num(np.minimum(t0, t1), nan=-np.inf).max(1)
+    far = np.nan_to_num(np.maximum(t0, t1), nan=np.inf).min(1)
+    rays = np.flatnonzero((near <= far) & (far > EPS))
+    if not len(rays):
+        return best, normal
+    p0 = part.corners[:, 0]
+    e1, e2 = part.corners[:, 1] - p0, part.corners[:, 2] - p0
+    step = max(1, MESH_CHUNK // len(p0))
+    for start in range(0, len(rays), step):
+        r = rays[start : start + step]
+        dr, orr = d[r][:, None], o[r][:, None]  # (R, 1, 3)
+        pvec = np.cross(dr, e2)  # (R, F, 3)
+        det = (e1 * pvec).sum(-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv_det = 1.0 / det
+            tvec = orr - p0
+            u = (tvec * pvec).sum(-1) * inv_det
+            qvec = np.cross(tvec, e1)
+            v = (dr * qvec).sum(-1) * inv_det
+            t = (e2 * qvec).sum(-1) * inv_det
+            ok = (np.abs(det) > 1e-14) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > EPS)
+        t = np.where(ok, t, np.inf)
+        face = t.argmin(1)
+        rows = np.arange(len(r))
+        hit_t = t[rows, face]
+        hit = np.isfinite(hit_t)
+        uu, vv = u[rows, face][:, None], v[rows, face][:, None]
+        n = part.normals[face]
+        n = (1 - uu - vv) * n[:, 0] + uu * n[:, 1] + vv * n[:, 2]
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        n = np.where(((n * d[r]).sum(1) > 0)[:, None], -n, n)
+        best[r] = np.where(hit, hit_t, np.inf)
+        normal[r] = np.where(hit[:, None], n, 0.0)
+    return best, normal
+
+
 def intersect_solid(solid: Solid, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     best = np.full(len(d), np.inf)
     normal = np.zeros_like(d)
     for part in solid.parts:
-        fn = intersect_convex if isinstance(part, ConvexPart) else intersect_round
+        if isinstance(part, MeshPart):
+            fn = intersect_mesh
+        else:
+            fn = intersect_convex if isinstance(part, ConvexPart) else intersect_round
         t, n = fn(part, o, d)
         closer = t < best
         best = np.where(closer, t, best)

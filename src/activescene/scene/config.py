@@ -13,9 +13,9 @@ import numpy as np
 
 from activescene.config import check_finite
 from activescene.errors import ConfigError
-from activescene.scene.world import COLORS, NUM_CLASSES, OBJECT_SIZE, ROOM_HALF_EXTENT, SHAPES, WALL_HEIGHT, WALLS
+from activescene.scene.world import COLORS, OBJECT_SIZE, ROOM_HALF_EXTENT, WALL_HEIGHT, WALLS, World
 
-NUM_COLOURS, NUM_SHAPES = len(COLORS), len(SHAPES)
+NUM_COLOURS = len(COLORS)
 
 MAX_RESOLUTION = 1024
 """Largest image side: every view of a scene is rendered into one texture atlas, and one 36-view scene at
@@ -189,16 +189,16 @@ class ClutterConfig:
 
     def validate(self) -> None:
         """What holds whatever the scene's other fields: how many objects the classes leave room for depends on
-        ``scene.max_per_class`` and is checked with the scene (``SceneConfig.validate``)."""
+        ``scene.max_per_class`` and the world's shapes, and is checked with the scene (``SceneConfig.validate``)."""
         (lo, hi), (o_lo, o_hi) = self.objects, self.occluders
         if not 1 <= lo <= hi:
             raise ConfigError(f"scene.clutter.objects: need 1 <= low <= high, got {self.objects}")
         if not 0 <= o_lo <= o_hi <= 12:
             raise ConfigError(f"scene.clutter.occluders: need 0 <= low <= high <= 12, got {self.occluders}")
-        if not 1 <= self.colours <= NUM_COLOURS or not 1 <= self.shapes <= NUM_SHAPES:
+        if not 1 <= self.colours <= NUM_COLOURS or self.shapes < 1:
             raise ConfigError(
-                f"scene.clutter.colours/shapes: need 1..{NUM_COLOURS} and 1..{NUM_SHAPES}, got "
-                f"{self.colours} and {self.shapes}"
+                f"scene.clutter.colours/shapes: need 1..{NUM_COLOURS} and at least 1 (at most the world's shapes), "
+                f"got {self.colours} and {self.shapes}"
             )
         if not 0.0 < self.area < ROOM_HALF_EXTENT - OBJECT_SIZE:
             raise ConfigError(f"scene.clutter.area: must lie in (0, {ROOM_HALF_EXTENT - OBJECT_SIZE}), got {self.area}")
@@ -251,9 +251,31 @@ class SceneConfig:
     walls: str = "coloured"
     """``coloured``: four walls of four colours, which tell a camera where it looks from (the thesis's); or
     ``uniform``: all one grey, the thesis's open question of what the colours are worth (docs/world.md)."""
+    world: str = "thesis"
+    """The shapes objects are drawn from (``world.WORLDS``): ``thesis``, its five primitives (35 classes), or
+    ``extended``, those and a sphere, a torus and a pyramid (56 classes; docs/world.md, "Worlds")."""
+    catalogue: str | None = None
+    """A catalogue file naming the world's shapes, built-in or meshes, instead of a preset
+    (``activescene.scene.catalogue``; docs/world.md, "Worlds")."""
+
+    def resolved_world(self) -> World:
+        """The ``World`` of ``world`` or ``catalogue`` (a catalogue is read and its meshes hashed once)."""
+        from activescene.scene.catalogue import resolve_world
+
+        return resolve_world(self.world, self.catalogue)
+
+    def check_clutter_world(self) -> None:
+        """The cluttered split's draw of ``clutter.shapes`` shapes needs a world of at least that many (checked
+        for that split alone: the others ignore the clutter section)."""
+        world = self.resolved_world()
+        if self.clutter.shapes > world.num_shapes:
+            raise ConfigError(
+                f"scene.clutter.shapes: {self.clutter.shapes} shapes, but world {world.name!r} has {world.num_shapes}"
+            )
 
     def validate(self) -> None:
         check_finite(self, "scene.")  # NaN passes every range check below
+        world = self.resolved_world()
         self.camera.validate()
         if self.walls not in WALLS:
             raise ConfigError(f"scene.walls: expected {' or '.join(WALLS)}, got {self.walls!r}")
@@ -265,10 +287,10 @@ class SceneConfig:
             raise ConfigError(f"scene.max_per_class: need an integer 1..{MAX_PER_CLASS}, got {self.max_per_class!r}")
         if not 0.0 <= self.repeat_probability <= 1.0:
             raise ConfigError(f"scene.repeat_probability: must lie in [0, 1], got {self.repeat_probability}")
-        if self.max_objects > NUM_CLASSES * self.max_per_class:
+        if self.max_objects > world.num_classes * self.max_per_class:
             raise ConfigError(
-                f"scene.max_objects: {self.max_objects} objects cannot be drawn from {NUM_CLASSES} classes with at "
-                f"most {self.max_per_class} of each (scene.max_per_class)"
+                f"scene.max_objects: {self.max_objects} objects cannot be drawn from {world.num_classes} classes "
+                f"with at most {self.max_per_class} of each (scene.max_per_class)"
             )
         if self.max_objects > 254:
             raise ConfigError("scene.max_objects: mask ids 1..254 allow at most 254 objects")

@@ -17,7 +17,7 @@ from activescene.errors import ConfigError
 from activescene.scene.camera import CameraRig
 from activescene.scene.config import CameraConfig, SceneConfig
 from activescene.scene.types import PARTS, SPLITS, Obstacle, Scene, SceneObject, rectangle_corners
-from activescene.scene.world import COLORS, NUM_CLASSES, OBJECT_SIZE, SHAPES
+from activescene.scene.world import COLORS, OBJECT_SIZE, World
 
 
 class PlacementError(RuntimeError):
@@ -51,8 +51,11 @@ def sample_scene(
 ) -> Scene:
     """Draw scene ``index`` of ``split``/``part``; identical arguments give an identical scene."""
     config.validate()
+    world = config.resolved_world()
     seed = scene_seed(base_seed, split, part, index)
     check_split_rig(split, config.camera.rig)
+    if split == "cluttered":
+        config.check_clutter_world()
     rng = np.random.default_rng(seed)
     cam = config.camera
     tilt = float(rng.uniform(-cam.max_tilt_deg, cam.max_tilt_deg))
@@ -76,9 +79,9 @@ def sample_scene(
     for _ in range(config.scene_tries):
         if split == "cluttered":
             occluders = _place_occluders(config, rng)
-            objects = None if occluders is None else _place_clutter_objects(config, rng, occluders)
+            objects = None if occluders is None else _place_clutter_objects(config, world, rng, occluders)
         else:
-            objects = _place_objects(config, rng, obstacle)
+            objects = _place_objects(config, world, rng, obstacle)
         if objects is not None:
             break
     else:
@@ -117,6 +120,7 @@ def sample_scene(
         walls=config.walls,
         occluders=occluders or (),
         max_per_class=config.max_per_class,
+        world=world,
     )
 
 
@@ -216,7 +220,7 @@ def _place_occluders(config: SceneConfig, rng: np.random.Generator) -> tuple[Obs
 
 
 def _place_clutter_objects(
-    config: SceneConfig, rng: np.random.Generator, occluders: tuple[Obstacle, ...]
+    config: SceneConfig, world: World, rng: np.random.Generator, occluders: tuple[Obstacle, ...]
 ) -> tuple[SceneObject, ...] | None:
     """The cluttered split's objects: classes from a random ``colours`` x ``shapes`` subset of the palette (so
     objects share a colour or a shape with others), ground objects uniform in the area, clear of the occluders and
@@ -224,7 +228,7 @@ def _place_clutter_objects(
     clutter = config.clutter
     count = int(rng.integers(clutter.objects[0], clutter.objects[1] + 1))
     colours = rng.choice(len(COLORS), size=clutter.colours, replace=False)
-    shapes = rng.choice(len(SHAPES), size=clutter.shapes, replace=False)
+    shapes = rng.choice(world.num_shapes, size=clutter.shapes, replace=False)
     palette = np.array([s * len(COLORS) + c for s in shapes for c in colours])
     classes = draw_classes(rng, palette, count, config.max_per_class, config.repeat_probability)
     feet = config.camera.lattice_feet()
@@ -239,7 +243,7 @@ def _place_clutter_objects(
     def draw(r: np.random.Generator) -> np.ndarray:
         return r.uniform(-clutter.area, clutter.area, 2)
 
-    return _place_objects(config, rng, None, count=count, classes=classes, draw=draw, spot_ok=spot_ok)
+    return _place_objects(config, world, rng, None, count=count, classes=classes, draw=draw, spot_ok=spot_ok)
 
 
 def draw_classes(
@@ -276,6 +280,7 @@ def _point_polygon_distance(points: np.ndarray, poly: np.ndarray) -> float:
 
 def _place_objects(
     config: SceneConfig,
+    world: World,
     rng: np.random.Generator,
     obstacle: Obstacle | None,
     count: int | None = None,
@@ -288,7 +293,9 @@ def _place_objects(
     draws (the cluttered split's)."""
     if count is None:
         count = int(rng.integers(config.min_objects, config.max_objects + 1))
-        classes = draw_classes(rng, np.arange(NUM_CLASSES), count, config.max_per_class, config.repeat_probability)
+        classes = draw_classes(
+            rng, np.arange(world.num_classes), count, config.max_per_class, config.repeat_probability
+        )
     obstacle_poly = None if obstacle is None else obstacle.footprint()
     placed: list[dict[str, Any]] = []
     ground: list[np.ndarray] = []
@@ -312,7 +319,7 @@ def _place_objects(
             placed.append(top)
     objects = []
     for spec, cls in zip(placed, classes, strict=True):
-        shape, color = SHAPES[cls // len(COLORS)], COLORS[cls % len(COLORS)]
+        shape, color = world.class_name(int(cls))
         objects.append(
             SceneObject(
                 id=spec["id"],

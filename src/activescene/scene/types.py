@@ -17,7 +17,7 @@ import numpy as np
 from activescene.errors import SceneValidationError
 from activescene.scene.camera import POSE_FIELDS, CameraRig, rotation_z
 from activescene.scene.config import MAX_PER_CLASS, RIGS, is_per_class, times
-from activescene.scene.world import COLORS, OBJECT_SIZE, SHAPES, WALLS, class_index, class_name
+from activescene.scene.world import COLORS, OBJECT_SIZE, THESIS, WALLS, World, world_of
 
 SCHEMA = "activescene/scene-v1"
 SPLITS = ("clear", "occluded", "cluttered")
@@ -42,20 +42,17 @@ class SceneObject:
     above: int | None = None
 
     @property
-    def class_index(self) -> int:
-        return class_index(self.shape, self.color)
-
-    @property
     def center(self) -> np.ndarray:
         """(3,) the centre of the object's bounding cube (position + size / 2 up)."""
         return np.asarray(self.position, dtype=np.float64) + np.array([0.0, 0.0, self.size / 2.0])
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, world: World = THESIS) -> dict[str, Any]:
+        """The object's JSON; ``class`` is its class id in ``world`` (the scene's)."""
         return {
             "id": self.id,
             "shape": self.shape,
             "color": self.color,
-            "class": self.class_index,
+            "class": world.class_index(self.shape, self.color),
             "position": list(self.position),
             "yaw": self.yaw,
             "size": self.size,
@@ -104,6 +101,8 @@ class Scene:
     appearance: dict[str, Any] | None = None
     """The shading values this scene was drawn with when the renderer randomises its look
     (``render.appearance``, ``activescene.render.appearance.Appearance``); None: the plain look."""
+    world: World = THESIS
+    """The shapes its objects are drawn from (``scene.world`` / ``scene.catalogue``; docs/world.md, "Worlds")."""
 
     @property
     def obstacles(self) -> tuple[Obstacle, ...]:
@@ -133,7 +132,8 @@ class Scene:
             "obstacle": None if self.obstacle is None else self.obstacle.to_dict(),
             **({"occluders": [o.to_dict() for o in self.occluders]} if self.occluders else {}),
             **({"appearance": self.appearance} if self.appearance is not None else {}),
-            "objects": [o.to_dict() for o in self.objects],
+            **({"world": self.world.to_dict()} if self.world != THESIS else {}),  # the thesis's scenes as they were
+            "objects": [o.to_dict(self.world) for o in self.objects],
             "camera": {
                 "width": cam.width,
                 "height": cam.height,
@@ -193,13 +193,17 @@ class Scene:
             max_per_class=data.get("max_per_class", 1),
             occluders=tuple(_obstacle(o) for o in data.get("occluders", ())),
             appearance=data.get("appearance"),
+            world=world_of(data),
         )
 
 
 def repeated_classes(meta: dict[str, Any]) -> dict[int, int]:
     """Class index -> count of every class a scene's JSON holds more than once (``scene.max_per_class`` above 1;
     empty for the thesis's world)."""
-    classes = [obj["class"] if "class" in obj else class_index(obj["shape"], obj["color"]) for obj in meta["objects"]]
+    world = world_of(meta)
+    classes = [
+        obj["class"] if "class" in obj else world.class_index(obj["shape"], obj["color"]) for obj in meta["objects"]
+    ]
     counts = np.bincount(np.asarray(classes, dtype=np.int64), minlength=1)
     return {int(c): int(counts[c]) for c in np.flatnonzero(counts > 1)}
 
@@ -210,11 +214,24 @@ def refuse_repeated_classes(meta: dict[str, Any], what: str, allowed: int = 1) -
     over = {index: n for index, n in repeated_classes(meta).items() if n > allowed}
     if over:
         index, n = next(iter(over.items()))
-        shape, colour = class_name(index)
+        shape, colour = world_of(meta).class_name(index)
         raise SceneValidationError(
             f"scene {meta.get('id')}: {n} objects of one class ({colour} {shape}), which {what} does not read: it "
             f'expects each class at most {times(allowed)} (docs/world.md, "Duplicates")'
         )
+
+
+def _world(data: dict[str, Any], where: str) -> World:
+    """The scene's world (``world``; none: the thesis's), named in the error when malformed."""
+    try:
+        world = world_of(data)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise SceneValidationError(
+            f"{where}.world: expected a name and a list of shapes (name, symmetry_deg), got {data.get('world')!r:.80}"
+        ) from exc
+    if not world.shapes or len(set(world.shape_names)) != world.num_shapes:
+        raise SceneValidationError(f"{where}.world: expected shapes of distinct names, got {world.shape_names}")
+    return world
 
 
 def _obstacle(data: dict[str, Any]) -> Obstacle:
@@ -257,6 +274,7 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         raise SceneValidationError(f"{where}.part: unknown part {data['part']!r}; expected one of {PARTS}")
     _vector(_require(data["light"], "direction", f"{where}.light"), 3, f"{where}.light.direction")
 
+    world = _world(data, where)
     scene_config = (data.get("generator") or {}).get("config", {}).get("scene", {})
     radius = scene_config.get("placement_radius", 0.75)
     per_class = data.get("max_per_class", 1)
@@ -313,11 +331,13 @@ def validate_scene_dict(data: dict[str, Any]) -> None:
         at = f"{where}.objects[{i}]"
         for key in ("id", "shape", "color", "class", "position", "yaw", "size", "below", "above"):
             _require(obj, key, at)
-        if obj["shape"] not in SHAPES:
-            raise SceneValidationError(f"{at}.shape: unknown shape {obj['shape']!r}; expected one of {SHAPES}")
+        if obj["shape"] not in world.shape_names:
+            raise SceneValidationError(
+                f"{at}.shape: unknown shape {obj['shape']!r}; world {world.name!r} has {', '.join(world.shape_names)}"
+            )
         if obj["color"] not in COLORS:
             raise SceneValidationError(f"{at}.color: unknown colour {obj['color']!r}; expected one of {COLORS}")
-        cls = class_index(obj["shape"], obj["color"])
+        cls = world.class_index(obj["shape"], obj["color"])
         if obj["class"] != cls:
             raise SceneValidationError(
                 f"{at}.class: {obj['class']} does not match {obj['shape']}/{obj['color']} ({cls})"
