@@ -790,19 +790,23 @@ def test_environments_refuse_bad_arguments_options_and_actions(tiny_data, q_mode
     for frames in (float("nan"), 2.5, True, 0, "3"):
         with pytest.raises(ConfigError, match="frames: expected a whole number >= 1"):
             ActiveViewEnv(data, q_model, frames=frames)
+    with pytest.raises(ConfigError, match="frames: at most 10,000, got 1000000000"):
+        ActiveViewEnv(data, q_model, frames=10**9)
     env = ActiveViewEnv(data, q_model, frames=3)
     bad = [
         ({"scene": 1.7}, "options['scene']: expected a whole number >= 0, got 1.7"),
         ({"scene": "abc"}, "options['scene']: expected a whole number >= 0, got 'abc'"),
         ({"scene": True}, "options['scene']: expected a whole number"),
-        ({"start": 0.5}, "options['start']: expected a whole number, got 0.5"),
+        ({"start": 0.5}, "options['start']: expected a whole number >= 0, got 0.5"),
+        ({"start": -1}, "options['start']: expected a whole number >= 0, got -1"),  # never taken modulo the views
+        ({"start": 6}, "options['start'] = 6 outside 0..5 (the part's views)"),
         ({"scen": 1}, "options ['scen']: not an option of this environment (it takes scene, start)"),
         ("scene", "options: expected a dict"),
     ]
     for options, message in bad:
         with pytest.raises(ConfigError, match=re.escape(message)):
             env.reset(options=options)
-    env.reset(seed=0, options={"scene": np.int64(1), "start": -1})
+    env.reset(seed=0, options={"scene": np.int64(1), "start": np.int64(5)})
     assert env.view == env.num_views - 1
     for action in (True, 1.5, "1", 7):
         with pytest.raises(ConfigError, match="is not in the action space"):

@@ -237,6 +237,39 @@ CASES: dict[str, Case] = {
     ),
     "show out in data": Case(["show", "{data}/clear/train", "--out", "{data}/clear/train/x.png"], "the data it reads"),
     "train out in data": Case(train_args(out="{data}/clear/train/myrun"), "the data it reads"),
+    "train max_objects below the data's": Case(
+        train_args("model.max_objects=1"), "hold up to 10 objects, more than the model's max_objects=1"
+    ),
+    "few-shot out in data": Case(
+        ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--out", "{data}/clear/train/fs"],
+        "the data it reads",
+    ),
+    "few-shot save in a bundled model": Case(
+        ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--save", "{bundled}/cpu-small/h"],
+        "--save {bundled}/cpu-small/h: inside {bundled} (the package's bundled models)",
+    ),
+    "demo out in a bundled model": Case(
+        ["demo", "--model", "{run}", "--out", "{bundled}/cpu-small"], "(the package's bundled models)"
+    ),
+    "demo out in a part": Case(["demo", "--model", "{run}", "--out", "{data}/occluded/test"], "(a data part)"),
+    "gate out in its part": Case(
+        ["gate", "--data", "{data}/occluded/test", "--task", "seek", "--out", "{data}/occluded/test/g"],
+        "the data it reads",
+    ),
+    "convert out in a part": Case(
+        ["convert", "{run}", "--view-depth", "8", "--out", "{data}/clear/train/conv"], "(a data part)"
+    ),
+    "search-plan into a bundled model": Case(
+        [
+            "search-plan",
+            "cpu-small-active",
+            "--data",
+            "{data}/occluded/test",
+            "--out",
+            "{bundled}/cpu-small-active/plan.json",
+        ],
+        "(the package's bundled models)",
+    ),
     "bundle evaluation stale": Case(
         ["bundle", "{run}", "--name", "zz", "--evaluation", "{tmp}/e.md"],
         "its tables are of step 999",
@@ -736,7 +769,7 @@ def _tree(folder: Path) -> set[str]:
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_bad_input_is_one_clear_line(name, prepared, tmp_path, capsys):
     case = CASES[name]
-    places = {k: v for k, v in prepared.items() if k != "config"} | {"tmp": tmp_path}
+    places = {k: v for k, v in prepared.items() if k != "config"} | {"tmp": tmp_path, "bundled": BUNDLED}
     places["yaml"] = tmp_path / "run.yaml"
     places["yaml"].write_text(yaml.safe_dump(dump_run_config(prepared["config"])))
     for rel, text in case.files.items():
@@ -829,6 +862,24 @@ def test_disk_full_in_training_keeps_the_last_checkpoint_and_resumes(tiny_data, 
     monkeypatch.setattr(checkpoint, "save_model", real)
     assert main(["train", "--resume", str(run), "--quiet"]) == 0
     assert find_checkpoint(run)[1] == 6
+
+
+def test_torch_s_short_write_on_a_full_disk_is_called_disk_full(tmp_path, monkeypatch):
+    """torch's zip writer reports a write cut short by a full disk as "unexpected pos" with no errno (the battery's
+    3 MB file system): disk full where the file system is nearly full, and left as it was where it is not."""
+    import errno
+    import shutil
+    from collections import namedtuple
+
+    from activescene.errors import disk_error
+
+    short = RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 963904 vs 963796")
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(3 << 20, (3 << 20) - 4096, 4096))
+    found = disk_error(short, tmp_path / "run" / "checkpoint.tmp" / "state.pt")
+    assert isinstance(found, OSError) and found.errno == errno.ENOSPC and found.filename.endswith("state.pt")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(1 << 40, 1 << 30, 1 << 39))
+    assert disk_error(short, tmp_path) is short  # room enough: not a full disk, so not called one
 
 
 def test_disk_full_in_evaluate_leaves_no_half_written_table(tiny_data, tmp_path, monkeypatch, capsys):
@@ -982,9 +1033,9 @@ def test_resume_drops_a_damaged_line_of_the_training_log(prepared, tmp_path):
     log = run / "log.jsonl"
     lines = log.read_text().splitlines()
     log.write_text("\n".join(lines) + "\n" + lines[-1][: len(lines[-1]) // 2] + "\nnot json\n")
-    from activescene.train.loop import _truncate_log
+    from activescene.train.run_folder import truncate_log
 
-    _truncate_log(run, 10**9)
+    truncate_log(run, 10**9)
     assert log.read_text().splitlines() == lines
 
 

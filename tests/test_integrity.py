@@ -829,6 +829,15 @@ def test_a_model_json_with_absurd_widths_is_refused_before_any_allocation(tmp_pa
     assert main(["calibrate", str(folder), "--data", str(folder)]) == 2
     err = capsys.readouterr().err
     assert "model.channels: 200000 is past the most this model takes" in err and "Traceback" not in err
+    # every width within its limit, their product gigabytes: the model is counted on the meta device against the
+    # weights' header first
+    config.update(channels=8192, scene_map={**config["scene_map"], "stem_channels": 8192, "feature_channels": 8192})
+    (folder / "model.json").write_text(json.dumps(config))
+    sums["sha256"]["model.json"] = hashlib.sha256((folder / "model.json").read_bytes()).hexdigest()
+    (folder / "checksums.json").write_text(json.dumps(sums))
+    assert main(["calibrate", str(folder), "--data", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "the two do not belong together (refused before building it)" in err and "Traceback" not in err, err
 
 
 @pytest.mark.parametrize("kill_at", [1, 2, 3])
@@ -895,3 +904,21 @@ def test_a_reader_during_a_checkpoint_swap_gets_the_last_whole_checkpoint(tiny_d
     (run / "checkpoint" / "model.safetensors").write_bytes(b"damaged")
     with pytest.raises(CheckpointError, match="does not match its SHA-256"):
         io.load(run)
+
+
+def test_a_resumed_run_keeps_the_decision_rules_calibrate_wrote(tiny_data, tmp_path, capsys):
+    """calibrate --write puts a listing threshold into the checkpoint's model.json, not the run's config.json: the
+    resumed training keeps it in the checkpoints it writes next (it went back to 0.5 before), and says so."""
+    from activescene.evaluate.calibrate import set_decoding
+    from activescene.models.io import load
+    from activescene.train import train
+    from conftest import tiny_run_config
+
+    run = tmp_path / "run"
+    config = tiny_run_config(tiny_data, updates=6, checkpoint_every=3)
+    train(config, run, progress=False, stop_at=3)
+    set_decoding(run, {"list_threshold": 0.3}, step=3)
+    train(config, run, resume=True, progress=False)
+    loaded = load(run)
+    assert loaded.step == 6 and loaded.model.config.list_threshold == 0.3
+    assert "keeping the checkpoint's calibrated model.list_threshold 0.3 (config.json: 0.5)" in capsys.readouterr().err

@@ -442,6 +442,10 @@ def test_bundle_ships_a_run_with_its_provenance(tiny_data, tmp_path, monkeypatch
     assert load("tiny").model.config == load(run).model.config
     with pytest.raises(ConfigError, match="already holds a bundled model"):
         bundle(run, "tiny", root=tmp_path / "bundled")
+    # the next --force after such a kill puts the model back under its name, takes the name's one lock and removes
+    # the old one aside (it went into .tiny.old, under a lock of its own, which a second bundle did not see)
+    assert bundle(run, "tiny", force=True) == tmp_path / "bundled" / "tiny"
+    assert sorted(p.name for p in (tmp_path / "bundled").iterdir()) == [".tiny.lock", "tiny"]  # no work folder left
 
 
 def test_a_task_may_spell_colour_either_way_and_a_broken_one_is_named(tiny_data):

@@ -24,7 +24,6 @@ from activescene.models.io import (
     GREEDY_STEM,
     PLAN_FILE,
     WEIGHTS,
-    bundled_path,
     find_checkpoint,
     load,
     write_checksums,
@@ -78,7 +77,10 @@ def bundle(
     bundle elsewhere than in the package (tests). A bundled model of that name is replaced only with
     ``force``: the shipped ones are what every user's ``load_model`` gets."""
     check_name(name)
-    folder = bundled_path(name) if root is None else Path(root) / name
+    from activescene.models import io
+
+    folder = (io.BUNDLED if root is None else Path(root)) / name  # never the old one aside: that is bundled_path's
+    # fallback for readers, and writing there would take another lock and leave no model of the name
     _refuse_existing(folder, name, force)  # every refusal before the lock, so bad input writes nothing there
     checked = _checked_inputs(run, evaluation)
     with bundle_lock(folder):

@@ -41,4 +41,19 @@ def disk_error(exc: BaseException, where: Path) -> BaseException:
         return OSError(errno.ENOSPC, "No space left on device", str(where))
     if "quota" in text:
         return OSError(errno.EDQUOT, "Disk quota exceeded", str(where))
+    if "unexpected pos" in text and _nearly_full(where):  # torch's zip writer after a short write: no errno kept
+        return OSError(errno.ENOSPC, "No space left on device", str(where))
     return exc
+
+
+def _nearly_full(where: Path, margin: int = 64 * 2**20) -> bool:
+    """Whether the file system holding ``where`` (or its nearest existing parent) has under ``margin`` bytes free."""
+    import shutil
+
+    path = Path(where)
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    try:
+        return shutil.disk_usage(path).free < margin
+    except OSError:
+        return False

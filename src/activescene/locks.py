@@ -63,7 +63,8 @@ def make_folder(folder: Path | str, create: bool = True, what: str = "") -> Path
         try:
             os.rmdir(tempfile.mkdtemp(prefix=".activescene-probe-", dir=base))
         except OSError as exc:
-            raise ConfigError(f"{name}: cannot make this folder ({exc.strerror or exc})") from None
+            doing = "cannot write into this folder" if base == folder else f"cannot make this folder in {base}"
+            raise ConfigError(f"{name}: {doing} ({exc.strerror or exc})") from None
         return folder
     try:
         folder.mkdir(parents=True, exist_ok=True)

@@ -11,3 +11,7 @@ EPISODE_FRAMES = 14
 
 MAX_EPISODES = 100_000
 """The most episodes one active-vision evaluation (``evaluate-active``, ``gate``) takes."""
+
+MAX_FRAMES = 100
+"""The most frames of an episode an active-vision evaluation or plan search (``evaluate-active``,
+``search-plan``) runs."""

@@ -83,7 +83,7 @@ def check_rrd_path(out: Path | str) -> Path:
         raise ConfigError(f"--rerun {out}: is a folder; name a .rrd file")
     if out.suffix.lower() != ".rrd":
         raise ConfigError(f"--rerun {out}: name a .rrd file")
-    make_folder(out.parent, create=False)
+    make_folder(out.parent, create=False, what=f"--rerun {out}: its folder")
     return out
 
 

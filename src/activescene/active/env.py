@@ -46,11 +46,13 @@ import torch
 from gymnasium import spaces
 
 from activescene.active.frame_model import (
+    MAX_EPISODE_FRAMES,
     EpisodeState,
     FrameModel,
     checked_options,
     one_part,
     part_shape,
+    start_view,
     view_clip,
     whole,
 )
@@ -79,7 +81,7 @@ class _ActiveViewBase(gym.Env):
         cache_scenes: bool = False,
         odometry: bool = False,
     ) -> None:
-        frames = whole("frames", frames, 1)
+        frames = whole("frames", frames, 1, MAX_EPISODE_FRAMES)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
         one_part(data)
@@ -194,9 +196,7 @@ class ActiveViewEnv(_ActiveViewBase):
     def _start(self, options):
         start = options.get("start")
         views = self.num_views
-        self._episode.view = (
-            int(self.np_random.integers(views)) if start is None else whole("options['start']", start, None) % views
-        )
+        self._episode.view = int(self.np_random.integers(views)) if start is None else start_view(start, views)
 
     def _move(self, action):
         self._episode.view = (self._episode.view + ACTIONS[int(action)]) % self.num_views

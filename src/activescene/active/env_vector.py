@@ -13,6 +13,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from activescene.active.frame_model import (
+    MAX_EPISODE_FRAMES,
     EpisodeState,
     FrameModel,
     Upcoming,
@@ -21,6 +22,7 @@ from activescene.active.frame_model import (
     episode_rngs,
     one_part,
     part_shape,
+    start_view,
     view_clip,
     whole,
 )
@@ -69,7 +71,7 @@ class ActiveViewVectorEnv(VectorEnv):
     ) -> None:
         # gym.make_vec passes the registered episode length (13 steps); ``frames``, where given, decides.
         frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else EPISODE_FRAMES)
-        num_envs, frames = whole("num_envs", num_envs, 1), whole("frames", frames, 1)
+        num_envs, frames = whole("num_envs", num_envs, 1), whole("frames", frames, 1, MAX_EPISODE_FRAMES)
         one_part(data)
         self.index = SceneIndex(data, cache=cache_scenes)
         self.core = FrameModel(model, device, observation, include_embedding, reward)
@@ -97,7 +99,7 @@ class ActiveViewVectorEnv(VectorEnv):
             if not 0 <= scene < len(self.index):
                 raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
             record = self._reader.submit(self.index.read, scene).result()
-            start = int(rng.integers(self.num_views)) if start is None else int(start) % self.num_views
+            start = int(rng.integers(self.num_views)) if start is None else start_view(start, self.num_views)
         ep.record = record
         ep.scene = scene
         ep.state = self.model.encoder.init_state(1, self.device)

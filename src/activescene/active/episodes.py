@@ -15,7 +15,6 @@ from torch.utils.data import DataLoader
 from activescene.data.clips import ClipDataset, collate
 from activescene.models.model import SceneModel
 
-MAX_FRAMES = 100
 START_STREAM, RANDOM_MOVES_STREAM = 4711, 99
 """Seed-sequence words that keep the episodes' start views and the random policy's moves apart from every
 other draw of the same seed (the values are arbitrary, fixed so that published curves can be remade)."""

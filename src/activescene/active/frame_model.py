@@ -172,14 +172,29 @@ class Upcoming:
         self.scene, self.start, self.rng_state, self.record = scene, start, rng_state, record
 
 
-def whole(what: str, value: Any, low: int | None = 0) -> int:
+MAX_EPISODE_FRAMES = 10_000
+"""Most frames of an environment's episode: a bound against a count typed wrong (1e9), far past any task's."""
+
+
+def whole(what: str, value: Any, low: int | None = 0, high: int | None = None) -> int:
     """``value`` as an int, or a one-line ``ConfigError`` naming ``what``: a whole number (not a bool, not a float
-    such as 2.5 or nan) of at least ``low`` (None: any)."""
+    such as 2.5 or nan) of at least ``low`` (None: any) and at most ``high`` (None: any)."""
     too_small = low is not None and isinstance(value, numbers.Integral) and value < low
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral) or too_small:
         bound = "" if low is None else f" >= {low}"
         raise ConfigError(f"{what}: expected a whole number{bound}, got {value!r}")
+    if high is not None and value > high:
+        raise ConfigError(f"{what}: at most {high:,}, got {value!r}")
     return int(value)
+
+
+def start_view(value: Any, views: int) -> int:
+    """``options['start']`` as a view index in 0..views - 1, or a one-line ``ConfigError`` (a view past the last
+    is refused, as a scene past the last is, never taken modulo: on a lattice that has no meaning)."""
+    view = whole("options['start']", value)
+    if view >= views:
+        raise ConfigError(f"options['start'] = {view} outside 0..{views - 1} (the part's views)")
+    return view
 
 
 def episode_rngs(seed: Any, n: int) -> list[np.random.Generator]:
@@ -201,7 +216,7 @@ def episode_pins(options: dict[str, Any], n: int) -> dict[str, list[int | None]]
             values = [None] * n if value is None else list(np.broadcast_to(np.asarray(value, dtype=object), n))
         except ValueError:
             raise ConfigError(f"options['{key}']: one value, or one per episode ({n}), got {value!r}") from None
-        pins[key] = [v if v is None else whole(f"options['{key}']", v, 0 if key == "scene" else None) for v in values]
+        pins[key] = [v if v is None else whole(f"options['{key}']", v) for v in values]
     return pins
 
 

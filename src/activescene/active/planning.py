@@ -53,7 +53,7 @@ def search_plan(
 
     device = resolve_device(device)
     check_val_part(data)
-    from activescene.active.episodes import MAX_FRAMES
+    from activescene.protocol import MAX_FRAMES
 
     if not (1 <= beam <= 1000 and 2 <= frames <= MAX_FRAMES):
         raise ConfigError(f"search_plan: beam must be 1 to 1000 and frames 2 to {MAX_FRAMES}, got {beam} and {frames}")

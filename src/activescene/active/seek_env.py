@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from activescene.active.frame_model import checked_options, whole
+from activescene.active.frame_model import MAX_EPISODE_FRAMES, checked_options, start_view, whole
 from activescene.active.register import SEEK_STEPS
 from activescene.active.tasks import PRESENT_SHARE, answer_success, seek_answer
 from activescene.data.index import SceneIndex
@@ -111,7 +111,8 @@ class SeekEnv(gym.Env):
         from activescene.active.lattice import check_one_part
         from activescene.query import Model, load_model
 
-        self.frames = whole("frames", self.FRAMES if frames is None else frames, 2)  # the start and at least one move
+        frames = self.FRAMES if frames is None else frames
+        self.frames = whole("frames", frames, 2, MAX_EPISODE_FRAMES)  # the start and at least one move
         if not isinstance(model, Model | str | Path):
             raise ConfigError(f"model: expected a bundled model's name, a run folder or a loaded Model, got {model!r}")
         check_one_part(data, "data")  # one part: a root of several would mix rigs, or train and val
@@ -151,7 +152,7 @@ class SeekEnv(gym.Env):
         self._record = self.index.read(scene)
         views = len(self.table)
         start = options.get("start")
-        self.view = int(rng.integers(views)) if start is None else whole("options['start']", start, None) % views
+        self.view = int(rng.integers(views)) if start is None else start_view(start, views)
         self._draw_task(options, rng)
         self.t, self.seen = 0, self.model.observe()
         self.pose = self._pose(self.view)

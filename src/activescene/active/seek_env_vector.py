@@ -13,7 +13,14 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from activescene.active.frame_model import checked_options, episode_pins, episode_rngs, whole
+from activescene.active.frame_model import (
+    MAX_EPISODE_FRAMES,
+    checked_options,
+    episode_pins,
+    episode_rngs,
+    start_view,
+    whole,
+)
 from activescene.active.seek_env import SeekEnv, check_streams, check_thesis_world, draw_query, query_array, view_pose
 from activescene.active.tasks import answer_success
 from activescene.data.index import SceneIndex
@@ -73,7 +80,7 @@ class SeekVectorEnv(VectorEnv):
 
         # gym.make_vec passes the registered episode length (3 steps); ``frames``, where given, decides.
         frames = frames if frames is not None else (max_episode_steps + 1 if max_episode_steps else self.single.FRAMES)
-        self.num_envs, self.frames = whole("num_envs", num_envs, 1), whole("frames", frames, 2)
+        self.num_envs, self.frames = whole("num_envs", num_envs, 1), whole("frames", frames, 2, MAX_EPISODE_FRAMES)
         if not isinstance(model, Model | str | Path):
             raise ConfigError(f"model: expected a bundled model's name, a run folder or a loaded Model, got {model!r}")
         if render_mode not in (None, "rgb_array"):
@@ -129,7 +136,7 @@ class SeekVectorEnv(VectorEnv):
             if not 0 <= scene < len(self.index):
                 raise ConfigError(f"options['scene'] = {scene} outside 0..{len(self.index) - 1}")
             record = self._reader.submit(self.index.read, scene).result()
-            start = int(rng.integers(len(self.table))) if start is None else start % len(self.table)
+            start = int(rng.integers(len(self.table))) if start is None else start_view(start, len(self.table))
         self._records[i], self._scenes[i], self._views[i], self._t[i] = record, scene, start, 0
         self._draw_task(i, query, rng)
         self._poses[i] = view_pose(record.meta, start)

@@ -11,11 +11,13 @@ from activescene.cli.args import (
     bootstrap_count,
     count_int,
     device_name,
+    int_between,
     path_arg,
     positive_int,
     refuse_inside_inputs,
 )
 from activescene.errors import ConfigError
+from activescene.protocol import MAX_FRAMES
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -33,7 +35,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out",
         type=path_arg,
-        help="output folder (default RUN/eval-active; on a lattice part RUN/eval-seek or RUN/eval-census)",
+        help="output folder (default RUN/eval-active; on a lattice part RUN/eval-seek or RUN/eval-census; "
+        "for a bundled model ./runs/NAME/...)",
     )
     p.add_argument(
         "--task",
@@ -162,8 +165,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True, type=path_arg, help="a val part, e.g. data/cpu-small/occluded/val")
     p.add_argument("--out", type=path_arg, help="the plan's JSON (default RUN/plan.json, read by evaluate-active)")
     p.add_argument("--episodes", type=positive_int, default=300)
-    p.add_argument("--frames", type=positive_int, default=14)
-    p.add_argument("--beam", type=positive_int, default=8, help="prefixes kept at each step (default 8)")
+    p.add_argument(
+        "--frames",
+        type=int_between(2, MAX_FRAMES),
+        default=14,
+        help=f"frames per episode, 2 to {MAX_FRAMES} (default 14)",
+    )
+    p.add_argument("--beam", type=int_between(1, 1000), default=8, help="prefixes kept at each step (default 8)")
     p.add_argument("--seed", type=count_int, default=0, help="seed of the episodes (default 0)")
     p.add_argument("--device", type=device_name, default="cpu", help=DEVICE_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -269,6 +277,7 @@ def cmd_gate(args: argparse.Namespace) -> int:
 
     out = args.out or Path("runs") / "gate"
     make_folder(out, create=False)  # before the episodes: a bad --out fails at once
+    refuse_inside_inputs(out, data=(args.data,))
     recognition = Recognition(min_pixels=args.min_pixels, hollow_axis_deg=args.hollow_axis_deg)
     result = gate(args.data, args.task, args.episodes, args.frames, recognition, args.seed, progress=not args.quiet)
     paths = write_gate(result, out)
@@ -347,6 +356,7 @@ def cmd_search_plan(args: argparse.Namespace) -> int:
         from activescene.locks import make_folder
 
         make_folder(Path(args.out).parent, create=False)
+    refuse_inside_inputs(target, data=(args.data,))  # the package's bundled models too: their checksums break
     model = load(args.run, args.device).model
     result = search_plan(
         model, args.data, args.episodes, args.frames, args.beam, args.seed, device=args.device, progress=not args.quiet

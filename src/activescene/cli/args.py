@@ -39,11 +39,24 @@ def bootstrap_count(text: str) -> int:
     return value
 
 
+def int_between(low: int, high: int):
+    """An argparse type: a whole number in ``low``..``high``, refused with the range when parsed, not after the
+    work it would bound has started."""
+
+    def parse(text: str) -> int:
+        value = _whole_number(text, low, f"must be {low} to {high}")
+        if value > high:
+            raise argparse.ArgumentTypeError(f"must be {low} to {high}, got {value}")
+        return value
+
+    return parse
+
+
 def refuse_inside_inputs(out, flag: str = "--out", data=(), models=()) -> None:
-    """A ``ConfigError`` when the output ``out`` lies in what the command reads: a data part or root, a model's
-    checkpoint (or a model folder) and the package's bundled models, where a file written would be swept away
-    by the next checkpoint swap, taken for a scene part or shipped with a model. A run folder itself may hold
-    outputs (``RUN/eval``)."""
+    """A ``ConfigError`` when the output ``out`` lies in what the command reads (a data part or root, a model's
+    checkpoint or a model folder), in any data part, or in the package's bundled models, where a file written
+    would be swept away by the next checkpoint swap, taken for a scene part or shipped with a model. A run
+    folder itself may hold outputs (``RUN/eval``)."""
     from activescene.data.read import find_manifests
     from activescene.models.io import BUNDLED, FOLDERS
 
@@ -59,6 +72,9 @@ def refuse_inside_inputs(out, flag: str = "--out", data=(), models=()) -> None:
         elif folder.is_dir():
             protected.append((folder, "the model folder it reads"))
     where = Path(out).resolve()
+    part = next((p for p in (where, *where.parents) if (p / "manifest.json").is_file()), None)
+    if part is not None:  # any data part, read or not: a file there is taken for a part's, and verify cannot tell
+        protected.append((part, "a data part"))
     for path, what in protected:
         path = path.resolve()
         if where == path or path in where.parents:

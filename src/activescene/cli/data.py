@@ -6,7 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from activescene.cli.args import add_dataset_options, count_int, dataset_config, nonempty, path_arg, positive_int
+from activescene.cli.args import (
+    add_dataset_options,
+    count_int,
+    dataset_config,
+    nonempty,
+    path_arg,
+    positive_int,
+    refuse_inside_inputs,
+)
 from activescene.errors import ConfigError
 from activescene.scene.types import PARTS, SPLITS
 
@@ -46,7 +54,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("show", help="contact sheet of one scene (RGB, depth, mask, top-down map)")
     p.add_argument("path", type=path_arg, help="dataset folder or one shard")
     p.add_argument("--scene", type=nonempty, help="scene id, e.g. occluded-train-000003 (default: the first)")
-    p.add_argument("--out", type=path_arg, help="PNG to write (default: SCENE_ID.png)")
+    p.add_argument("--out", type=path_arg, help="PNG to write (default: runs/show/SCENE_ID.png)")
     p.add_argument(
         "--rerun",
         type=path_arg,
@@ -147,7 +155,6 @@ def cmd_show(args: argparse.Namespace) -> int:
 
         check_rrd_path(args.rerun)
         rerun_sdk()  # the SDK is there before the scene is read
-    from activescene.cli.args import refuse_inside_inputs
 
     refuse_inside_inputs(args.out, data=(args.path,))
     refuse_inside_inputs(args.rerun, "--rerun", data=(args.path,))
@@ -158,7 +165,9 @@ def cmd_show(args: argparse.Namespace) -> int:
         print(f"wrote {record_scene(record, args.rerun)} (open it with: {open_command(args.rerun)})")
         if args.out is None:
             return 0
-    out = args.out or Path(f"{record.key}.png")
+    out = (
+        args.out or Path("runs") / "show" / f"{record.key}.png"
+    )  # beside the other commands' outputs, not in the working folder
     print(f"wrote {contact_sheet(record, out)}")
     return 0
 
@@ -169,6 +178,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from activescene.query import load_model
 
     make_folder(args.out, create=False)  # before the model loads: a bad --out fails at once
+    refuse_inside_inputs(args.out, models=(args.model,) if Path(str(args.model)).is_dir() else ())
+    refuse_inside_inputs(args.rerun, "--rerun")
     if args.rerun:
         from activescene.viewer import check_rrd_path, rerun_sdk
 

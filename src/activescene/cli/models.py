@@ -263,15 +263,23 @@ def cmd_few_shot(args: argparse.Namespace) -> int:
     if args.test_part not in ("test", "val"):
         raise ConfigError(f"--test-part: expected test or val, got {args.test_part!r}")
     task = task_from_spec(args.task, args.classes)
+    if not Path(args.data).is_dir():
+        raise ConfigError(
+            f"--data {args.data}: no such folder (the root of the dataset the scenes come from, default "
+            "data/cpu-small; on the quick start's data: --data data/smoke --model runs/smoke)"
+        )
     from activescene.locks import make_folder
 
+    reads = {"data": (args.data,), "models": (args.model,) if Path(args.model).is_dir() else ()}
     if args.save:
         from activescene.fewshot import check_head_folder
 
         check_head_folder(args.save)  # before the work
         make_folder(args.save, create=False, what="--save")
+        refuse_inside_inputs(args.save, "--save", **reads)
     if args.out:
         make_folder(args.out, create=False, what="--out")
+        refuse_inside_inputs(args.out, **reads)
     model = load_model(args.model).network
     train = Path(args.data) / args.split / "train"
     test = Path(args.data) / args.split / args.test_part

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from activescene.cli.args import (
     DEVICE_HELP,
@@ -135,6 +136,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def cmd_convert(args: argparse.Namespace) -> int:
     from activescene.models.convert import write_view_depth_run
 
+    refuse_inside_inputs(args.out, models=(args.model,) if Path(args.model).is_dir() else ())
     folder, model, step = write_view_depth_run(args.model, args.view_depth, args.out)
     print(
         f"wrote {folder}: {args.model} with model.scene_map.view_depth {args.view_depth} (embedding "

@@ -60,6 +60,9 @@ class InputSpec:
     max_per_class: int = 1
     """Most objects of one class the model reads in a scene (``model.max_per_class``; 1, the thesis's world); a
     part generated with a larger ``scene.max_per_class`` is refused (docs/world.md, "Duplicates")."""
+    max_objects: int | None = None
+    """Object slots the model's targets hold (``model.max_objects``); a part whose generator may draw more
+    (``scene.max_objects``, the cluttered split's ``scene.clutter.objects``) is refused before any work."""
     shapes: tuple[str, ...] | None = None
     """The shapes the model's class heads name, in class order (``model.world``); a scene of a world with other
     shapes, or the same in another order, is refused (docs/world.md, "Worlds"). None: any."""
@@ -125,6 +128,12 @@ class InputSpec:
                 raise DatasetError(
                     f"{manifest}: config.scene.max_per_class: expected a whole number, got {per_class!r:.40}"
                 )
+            most = _most_objects(record)
+            if self.max_objects is not None and most is not None and most > self.max_objects:
+                raise DatasetError(
+                    f"{where}: its scenes hold up to {most} objects, more than the model's max_objects="
+                    f"{self.max_objects} (model.max_objects); raise it (it changes no weight of a model that lists)"
+                )
             if per_class > self.max_per_class:
                 raise DatasetError(
                     f"{where}: generated with scene.max_per_class {per_class} (a class may appear "
@@ -143,6 +152,18 @@ def _manifest_scene(manifest: dict[str, Any]) -> dict[str, Any]:
     config = manifest.get("config")
     scene = config.get("scene") if isinstance(config, dict) else None
     return scene if isinstance(scene, dict) else {}
+
+
+def _most_objects(manifest: dict[str, Any]) -> int | None:
+    """The most objects a part's generator may put in a scene (its manifest's ``config.scene``), None if it
+    records none."""
+    scene = _manifest_scene(manifest)
+    if manifest.get("split") == "cluttered":
+        objects = (scene.get("clutter") or {}).get("objects")
+        most = objects[1] if isinstance(objects, list) and len(objects) == 2 else None
+    else:
+        most = scene.get("max_objects")
+    return most if isinstance(most, int) and not isinstance(most, bool) else None
 
 
 def _manifest_camera(manifest: dict[str, Any]) -> dict[str, Any] | None:

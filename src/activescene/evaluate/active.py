@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from activescene.active.episodes import MAX_FRAMES, RANDOM_MOVES_STREAM, active_episodes, episode_batches
+from activescene.active.episodes import RANDOM_MOVES_STREAM, active_episodes, episode_batches
 from activescene.active.policies import OpenLoop, Policy, make_policy
 from activescene.active.rollout import Observations, rollout
 from activescene.data.clips import ACTIONS
@@ -36,7 +36,7 @@ from activescene.errors import ConfigError
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference
 from activescene.models.io import PLAN_FILE, load, model_folder
 from activescene.models.model import SceneModel
-from activescene.protocol import EPISODE_FRAMES, MAX_EPISODES
+from activescene.protocol import EPISODE_FRAMES, MAX_EPISODES, MAX_FRAMES
 
 DEFAULT_POLICIES = (
     "greedy",

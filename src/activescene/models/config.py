@@ -291,6 +291,7 @@ class ModelConfig:
             mount_height=sm.mount_height if ring else None,
             odometry_noise=self.motion_noise(),
             max_per_class=self.max_per_class,
+            max_objects=self.max_objects,
             shapes=self.world.shape_names,
         )
 

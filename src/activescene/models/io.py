@@ -278,7 +278,9 @@ def _load_once(source: Path | str, path: Path, device: torch.device) -> Loaded:
             "that `activescene train` or `bundle` writes has one)"
         )
     verify_files(folder)
-    model = build_model(read_model_config(folder))
+    config = read_model_config(folder)
+    check_size(folder, config)
+    model = build_model(config)
     try:
         model.load_state_dict(load_state_dict(folder, device))
     except RuntimeError as exc:
@@ -289,6 +291,32 @@ def _load_once(source: Path | str, path: Path, device: torch.device) -> Loaded:
             "version of activescene?"
         ) from exc
     return Loaded(model.to(device).eval(), _saved_step(folder) if step is None else step, folder)
+
+
+def check_size(folder: Path, config) -> None:
+    """Refuse, before any weight is allocated, a model.json that builds another number of numbers than its weights
+    file holds: each width may be within its limit and their product still ask for gigabytes (the model is built
+    on the meta device, which allocates nothing; the file's header lists its tensors' shapes)."""
+    import math
+
+    from safetensors import safe_open
+
+    try:
+        with torch.device("meta"):
+            skeleton = build_model(config)
+    except Exception:  # noqa: BLE001 - a module that cannot be built on meta: the real build and load decide
+        return
+    wanted = sum(t.numel() for t in skeleton.state_dict().values())
+    try:
+        with safe_open(str(folder / WEIGHTS), "pt") as f:
+            have = sum(math.prod(f.get_slice(k).get_shape()) for k in f.keys())  # noqa: SIM118 - no __iter__
+    except Exception as exc:  # noqa: BLE001 - safetensors raises its own kinds on a damaged header
+        raise CheckpointError(f"{folder / WEIGHTS}: unreadable weights ({type(exc).__name__}: {exc})"[:300]) from exc
+    if wanted != have:
+        raise CheckpointError(
+            f"{folder / WEIGHTS}: holds {have:,} numbers, the model its model.json describes {wanted:,}; the two do "
+            "not belong together (refused before building it)"
+        )
 
 
 def _saved_step(folder: Path) -> int:

@@ -11,9 +11,9 @@ checkpoints, the merged config and, at the end, ``curves.png``.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -26,16 +26,22 @@ from torch.utils.data import DataLoader
 
 from activescene.data.clips import ClipDataset, UpdateBatchSampler, collate, evaluation_dataset, evaluation_items
 from activescene.data.read import check_part
-from activescene.data.shards import atomic_write_bytes
 from activescene.errors import ConfigError
 from activescene.evaluate.scoring import score_dataset, to_device
 from activescene.locks import folder_lock
 from activescene.models.io import FOLDERS, load
 from activescene.models.model import SceneModel, build_model
 from activescene.train import distributed
-from activescene.train.checkpoint import load_training_state, read_config, resume_point, save_checkpoint, write_config
+from activescene.train.checkpoint import load_training_state, resume_point, save_checkpoint, write_config
 from activescene.train.config import RunConfig, TrainConfig
 from activescene.train.objective import ActiveObjective, RolloutObjective, SupervisedObjective
+from activescene.train.run_folder import (
+    clear_leftovers,
+    kept_decoding,
+    refuse_foreign_folder,
+    same_run_again,
+    truncate_log,
+)
 
 
 def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
@@ -90,7 +96,7 @@ def train(
     if tc.batch_size % ctx.world_size:
         raise ConfigError(f"train.batch_size {tc.batch_size} must be divisible by the {ctx.world_size} ranks")
     if not resume:
-        _refuse_foreign_folder(run)  # before the lock: a folder of someone's files gets no lock file either
+        refuse_foreign_folder(run)  # before the lock: a folder of someone's files gets no lock file either
     # Rank 0 writes the run folder, and holds its lock while it does: a second run into it is refused.
     with folder_lock(run, "run folder") if ctx.is_main else contextlib.nullcontext():
         return _train(config, run, ctx, resume, progress, stop_at)
@@ -129,9 +135,11 @@ def check_data_parts(train_data: tuple[str, ...], val_data: tuple[str, ...]) -> 
 def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop_at: int | None) -> TrainResult:
     tc, mc = config.train, config.model
     if not resume:
-        resume = _same_run_again(run, config, ctx.is_main)
+        resume = same_run_again(run, config, ctx.is_main)
     if resume:
-        resume_point(run)  # refused before the data are read
+        folder, _ = resume_point(run)  # refused before the data are read
+        mc = kept_decoding(mc, folder, ctx.is_main)
+        config = dataclasses.replace(config, model=mc)
     if tc.threads:
         torch.set_num_threads(tc.threads)
     torch.manual_seed(tc.seed)
@@ -180,12 +188,12 @@ def _train(config: RunConfig, run: Path, ctx, resume: bool, progress: bool, stop
     if resume:
         start, elapsed_before = load_training_state(run, model, optimizer, scheduler)
         if ctx.is_main:
-            _truncate_log(run, start)  # steps logged after the checkpoint are trained (and logged) again
+            truncate_log(run, start)  # steps logged after the checkpoint are trained (and logged) again
     else:
         if ctx.is_main:
             if any((run / name).exists() for name in FOLDERS):
                 raise ConfigError(f"{run} already holds a run; pass --resume to continue it or choose another --out")
-            _clear_leftovers(run)  # a run killed before its first checkpoint: nothing of it can be resumed
+            clear_leftovers(run)  # a run killed before its first checkpoint: nothing of it can be resumed
             write_config(run, config)
     if not tc.active:
         objective = SupervisedObjective(model)
@@ -326,66 +334,6 @@ def _writer(run: Path, start: int):
         (run / "tb").unlink()
     # purge_step: TensorBoard drops the events a resumed run logs again after its checkpoint.
     return SummaryWriter(str(run / "tb"), purge_step=start if start else None)
-
-
-def _truncate_log(run: Path, step: int) -> None:
-    """Keep the records of ``log.jsonl`` up to ``step``, so that a resumed run logs each step once. A line that is
-    not a whole record (a kill while it was written, or damage) is dropped: the steps after the checkpoint are
-    logged again anyway, and the checkpoint, not the log, is what a resumed run continues from."""
-    path = run / "log.jsonl"
-    if path.exists():
-        kept = []
-        for line in path.read_text(errors="replace").splitlines():
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(record, dict) and isinstance(record.get("step"), int) and record["step"] <= step:
-                kept.append(line)
-        atomic_write_bytes(path, "".join(line + "\n" for line in kept).encode())
-
-
-def _refuse_foreign_folder(run: Path) -> None:
-    """A folder that holds files but no run (no ``config.json``) is someone's: refused, nothing touched."""
-    if not run.is_dir():
-        return
-    entries = [p for p in run.iterdir() if not p.name.startswith(".lock")]
-    if entries and not (run / "config.json").is_file():
-        raise ConfigError(
-            f"{run}: not empty and not a run folder (no config.json; it holds {entries[0].name}); "
-            "train into an empty or new --out, nothing here is touched"
-        )
-
-
-def _same_run_again(run: Path, config: RunConfig, loud: bool) -> bool:
-    """Whether a fresh ``train`` into ``run`` continues it: True when ``run`` holds a checkpoint of this very
-    config (the same command, rerun after an interrupt, resumes as ``--resume`` would); another run's folder is
-    refused, naming it, and nothing in it is touched (``train`` refused a folder of no run's files already)."""
-    if not run.is_dir():
-        return False
-    if not any(p for p in run.iterdir() if not p.name.startswith(".lock")):
-        return False
-    same = read_config(run) == config  # a folder of files that are no run's was refused before the lock
-    if any((run / name).exists() for name in FOLDERS):
-        if not same:
-            raise ConfigError(
-                f"{run} already holds a run with another config; pass --resume to continue it or choose another --out"
-            )
-        if loud:
-            print(f"{run} holds a checkpoint of this same config: resuming it (as --resume would)", file=sys.stderr)
-        return True
-    if not same:
-        raise ConfigError(
-            f"{run} holds the start of another run (its config.json differs, no checkpoint yet); "
-            "choose another --out, or delete the folder to start this one there"
-        )
-    return False  # the same run killed before its first checkpoint: it starts again
-
-
-def _clear_leftovers(run: Path) -> None:
-    for name in ("log.jsonl", "curves.png"):
-        (run / name).unlink(missing_ok=True)
-    shutil.rmtree(run / "tb", ignore_errors=True)
 
 
 def _log(run: Path, writer, record: dict[str, Any]) -> None:
