@@ -144,3 +144,26 @@ def test_blender_shards_work_downstream(tmp_path):
     assert rec.rgb.shape == (4, 32, 32, 3) and rec.depth.shape == (4, 32, 32)
     ids = {o["id"] for o in rec.meta["objects"]}
     assert set(np.unique(rec.mask)) - {0, 255} <= ids
+
+
+@pytest.mark.blender
+@needs_bpy
+def test_blender_draws_the_extended_world_and_meshes_as_opengl_does(gl_renderer, tmp_path):
+    """The sphere, the torus, the pyramid and a catalogue's mesh: Cycles' masks and depths agree with OpenGL's
+    (the same triangles go to both)."""
+    trimesh = pytest.importorskip("trimesh", reason="mesh shapes need the meshes extra (trimesh)")
+    trimesh.creation.box(extents=(1.0, 2.0, 4.0)).export(tmp_path / "slab.obj")
+    (tmp_path / "c.json").write_text(
+        '{"name": "boxes", "shapes": ["sphere", "torus", "pyramid", {"name": "slab", "mesh": "slab.obj"}]}'
+    )
+    blender = make_renderer(FAST)
+    try:
+        for world in ({"world": "extended"}, {"catalogue": str(tmp_path / "c.json")}):
+            config = dataclasses.replace(CONFIG, **world)
+            scene = sample_scene(config, 5, "clear", "val", 0)
+            gl, bl = gl_renderer.render(scene), blender.render(scene)
+            assert (gl.mask == bl.mask).mean() >= 0.99, scene.world.name
+            both = (gl.depth > 0) & (bl.depth > 0)
+            assert np.abs(gl.depth - bl.depth)[both].mean() <= 1e-3, scene.world.name
+    finally:
+        blender.close()

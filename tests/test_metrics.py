@@ -8,6 +8,26 @@ import pytest
 from activescene.evaluate.metrics import bootstrap_interval, paired_difference, summarize
 
 
+def test_a_median_from_per_scene_histograms_by_hand():
+    """A numerator of counts per scene is a histogram of errors (K bins over [0, 90] degrees): its metric is the
+    median of the pooled errors, linear within the bin, resampled scene by scene."""
+    from activescene.evaluate.metrics import histogram_median
+
+    counts = np.zeros((3, 360))  # quarter-degree bins
+    counts[0, [4, 200]] = 1  # scene 0: an error in [1, 1.25) and one in [50, 50.25)
+    counts[1, 40] = 2  # scene 1: two in [10, 10.25)
+    counts[2, 40] = 1  # scene 2: one more there
+    pooled = counts.sum(0)  # 5 errors: 1.x, 10.x (3 of them), 50.x: the median is the third, in [10, 10.25)
+    assert 10.0 <= histogram_median(pooled) <= 10.25
+    flat = np.zeros(4)
+    flat[[0, 3]] = 1  # one error in [0, 22.5), one in [67.5, 90): the median lies at half of the pooled count
+    assert histogram_median(flat) == pytest.approx(22.5)
+    assert np.isnan(histogram_median(np.zeros(8)))
+    summary = summarize(counts, counts.sum(1), resamples=500)
+    assert summary["value"] == histogram_median(pooled) and summary["low"] <= summary["value"] <= summary["high"]
+    assert summary["low"] >= 1.0 and summary["high"] <= 50.25 and summary["queries"] == 5
+
+
 def test_paired_difference_cancels_what_the_scenes_share():
     # Scene difficulty varies widely, and model A gets exactly one more of each scene's 10 queries right.
     rng = np.random.default_rng(0)

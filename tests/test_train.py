@@ -311,6 +311,9 @@ def test_the_optional_yaw_stream_learns_and_is_scored(tiny_data, tmp_path):
     assert len(yaw) == 60 and sum(yaw[-8:]) / 8 < 0.9 * sum(yaw[:8]) / 8, yaw
     scores = evaluate_run(tmp_path / "run", tiny_data, resamples=10)["splits"]["occluded"]
     assert 0 <= scores["yaw"]["value"] <= 90 and 0 <= scores["yaw/within_10_deg"]["value"] <= 1
+    median, within = scores["yaw/median_deg"]["value"], scores["yaw/within_10_deg"]["value"]
+    assert 0 <= median <= 90  # at least half within 10 degrees exactly when the median is at most 10:
+    assert abs(within - 0.5) < 0.05 or (median <= 10.25) == (within >= 0.5)  # (to the histogram's quarter degree)
     scene = activescene.load_model(tmp_path / "run").observe()
     record = next(iter(read_scenes(tiny_data / "occluded" / "test")))
     listed = scene.perceive_record(record, [0, 1, 2]).objects()

@@ -15,3 +15,7 @@ MAX_EPISODES = 100_000
 MAX_FRAMES = 100
 """The most frames of an episode an active-vision evaluation or plan search (``evaluate-active``,
 ``search-plan``) runs."""
+
+HISTOGRAM_SPAN = 90.0
+"""A per-scene score of K counts (the yaw stream's median, ``evaluate.metrics.histogram_median``) counts errors in
+K equal bins over [0, HISTOGRAM_SPAN] degrees: an error modulo a shape's symmetry is at most 90."""

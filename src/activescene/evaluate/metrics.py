@@ -5,23 +5,55 @@ its evaluation clip; a metric is ``sum(num) / sum(den)`` over scenes (pooled
 accuracy over the queried objects, mean L2 error for class_to_position, mean
 per-scene success rate for enumerate). The interval resamples scenes with
 replacement, so objects of one scene stay together.
+
+A metric whose per-scene numerator is a row of counts (scenes, K) instead of a
+number is a median (``HISTOGRAM_SPAN``): the yaw stream's median error.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from activescene.protocol import HISTOGRAM_SPAN
+
+
+def histogram_median(counts: np.ndarray) -> np.ndarray:
+    """The median (...,) of errors counted in bins (..., K) over [0, ``HISTOGRAM_SPAN``], linear within a bin;
+    nan where nothing is counted."""
+    counts = np.asarray(counts, dtype=np.float64)
+    cum = counts.cumsum(-1)
+    half = cum[..., -1:] / 2
+    k = (cum < half).sum(-1)  # the first bin whose cumulative count reaches half
+    k = np.minimum(k, counts.shape[-1] - 1)
+    below = np.take_along_axis(np.concatenate([np.zeros_like(cum[..., :1]), cum], -1), k[..., None], -1)[..., 0]
+    inside = np.take_along_axis(counts, k[..., None], -1)[..., 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = np.where(inside > 0, (half[..., 0] - below) / inside, 0.0)
+        value = (k + frac) * HISTOGRAM_SPAN / counts.shape[-1]
+    return np.where(cum[..., -1] > 0, value, np.nan)
+
 
 def ratio(num: np.ndarray, den: np.ndarray) -> float:
+    if num.ndim == 2:
+        return float(histogram_median(num.sum(0)))
     return float(num.sum() / den.sum()) if den.sum() > 0 else float("nan")
 
 
 def _resampled_ratios(scores: list[tuple[np.ndarray, np.ndarray]], resamples: int, seed: int) -> list[np.ndarray]:
-    """``sum(num) / sum(den)`` of each (num, den) on the same ``resamples`` draws of scenes with replacement."""
+    """``sum(num) / sum(den)`` of each (num, den) on the same ``resamples`` draws of scenes with replacement (a
+    histogram's median for a numerator of counts)."""
     n = len(scores[0][0])
     idx = np.random.default_rng(seed).integers(n, size=(resamples, n))
+    out = []
     with np.errstate(invalid="ignore", divide="ignore"):
-        return [num[idx].sum(1) / den[idx].sum(1) for num, den in scores]
+        for num, den in scores:
+            if num.ndim == 2:  # each draw's pooled counts: how often each scene was drawn, times its counts
+                weights = np.zeros((resamples, n))
+                np.add.at(weights, (np.arange(resamples)[:, None], idx), 1.0)
+                out.append(histogram_median(weights @ num))
+            else:
+                out.append(num[idx].sum(1) / den[idx].sum(1))
+    return out
 
 
 def _percentiles(stats: np.ndarray, level: float) -> tuple[float, float]:

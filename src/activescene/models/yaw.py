@@ -15,6 +15,7 @@ from activescene.models.config import ModelConfig
 from activescene.models.geometry import heading_of
 from activescene.models.registry import register_stream
 from activescene.models.streams import QueryHead, Stream, masked_mean
+from activescene.protocol import HISTOGRAM_SPAN
 from activescene.scene.world import YAW_SYMMETRY_DEG
 
 YAW_PERIODS = tuple(math.radians(d) for d in dict.fromkeys(YAW_SYMMETRY_DEG.values()) if d is not None)
@@ -70,6 +71,10 @@ def ego_x_angle(pose: torch.Tensor) -> torch.Tensor:
     return heading_of(pose) - torch.pi / 2
 
 
+MEDIAN_BINS = 360
+"""Bins of the median's histogram: a quarter of a degree each."""
+
+
 @register_stream("yaw", optional=True)
 class Yaw(Stream):
     """Ego xyz of an object -> which way it faces, modulo its shape's symmetry (``world.YAW_SYMMETRY_DEG``): for
@@ -80,7 +85,10 @@ class Yaw(Stream):
 
     label = "yaw, mean error modulo symmetry (deg)"
     higher_is_better = False
-    extra_labels = {"yaw/within_10_deg": "yaw within 10 degrees (share)"}
+    extra_labels = {
+        "yaw/within_10_deg": "yaw within 10 degrees (share)",
+        "yaw/median_deg": "yaw, median error modulo symmetry (deg)",
+    }
     extra_higher_is_better = {"yaw/within_10_deg": True}  # a share, where the stream's own metric is an error
 
     def __init__(self, config: ModelConfig) -> None:
@@ -112,7 +120,14 @@ class Yaw(Stream):
         return (errors * mask).sum(-1), mask.sum(-1).float()
 
     def extra_scores(self, pred, batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """The share of the asked objects whose yaw is within 10 degrees: at least a half exactly when the median
-        error is at most 10 degrees."""
+        """The share of the asked objects whose yaw is within 10 degrees, and the median error: per scene the
+        counts of its objects' errors in ``MEDIAN_BINS`` bins over [0, 90] degrees, pooled over scenes and
+        resampled scene by scene as every metric (``evaluate.metrics.histogram_median``), to 0.25 degrees."""
         errors, mask = self._errors(pred, batch)
-        return {f"{self.name}/within_10_deg": (((errors <= 10) & mask).sum(-1).float(), mask.sum(-1).float())}
+        asked = mask.sum(-1).float()
+        bins = (errors / HISTOGRAM_SPAN * MEDIAN_BINS).long().clamp(0, MEDIAN_BINS - 1)
+        counts = (torch.nn.functional.one_hot(bins, MEDIAN_BINS) * mask[..., None]).sum(1).float()
+        return {
+            f"{self.name}/within_10_deg": (((errors <= 10) & mask).sum(-1).float(), asked),
+            f"{self.name}/median_deg": (counts, asked),  # a histogram: its metric is the median (evaluate.metrics)
+        }
