@@ -150,6 +150,33 @@ def test_closest_first_by_hand():
     assert match_hungarian(greedy).tolist() == [1, 0]
 
 
+def test_listed_instances_are_placed_by_set_matching_by_hand():
+    """enumerate/instance_l2: per class, the listed instances and the true ones are paired one to one (Hungarian),
+    so two red cubes listed in swapped order still score their own distances; a class the scene lacks is the
+    success rate's to count, not this metric's."""
+    import math
+
+    from activescene.models.streams import Enumerate
+
+    stream = Enumerate(ModelConfig(**{**TINY_MODEL, "streams": ("enumerate",)}))
+    logit = torch.tensor([5.0, 5.0, 5.0, -5.0])  # three listed, then has-more below one half
+    pred = {
+        "more": logit.view(1, 1, 4),
+        "color": torch.nn.functional.one_hot(torch.tensor([0, 0, 1, 0]), 7).float().view(1, 1, 4, 7) * 9,
+        "shape": torch.nn.functional.one_hot(torch.tensor([0, 0, 1, 0]), 5).float().view(1, 1, 4, 5) * 9,
+        "position": torch.tensor([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [5.0, 5.0, 0.0], [0.0, 0.0, 0.0]]).view(1, 1, 4, 3),
+    }
+    batch = {
+        "color": torch.tensor([[0, 0, 2]]),
+        "shape": torch.tensor([[0, 0, 2]]),
+        "valid": torch.tensor([[True, True, True]]),
+        "position": torch.tensor([[1.1, 0.0, 0.0], [0.0, 0.1, 0.0], [3.0, 3.0, 0.0]]).view(1, 1, 3, 3),
+    }
+    total, pairs = stream.extra_scores(pred, batch)["enumerate/instance_l2"]
+    assert pairs.tolist() == [2.0] and total.item() == pytest.approx(0.2, abs=1e-6)  # 0.1 each, not 1.1 + 1.0
+    assert math.isclose(stream.score(pred, batch)[0].item(), 2 / 4)  # 2 right, 1 wrong, 1 missed
+
+
 def test_success_rate_by_hand():
     truth = {1, 2, 3}
     # 1 correct, 1 duplicate, 5 wrong, 2 correct; 3 missed: 2 / (2 + 1 + 1 + 1).

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
 from torch import nn
 
 from activescene.models.config import ModelConfig
@@ -307,6 +308,8 @@ class Enumerate(Stream):
     """
 
     label = "enumerate (success rate)"
+    extra_labels = {"enumerate/instance_l2": "listed instances, L2 to their own (m)"}
+    extra_higher_is_better = {"enumerate/instance_l2": False}  # a distance, where the stream's own is a share
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__(config)
@@ -401,6 +404,29 @@ class Enumerate(Stream):
     def score(self, pred, batch):
         rates = self.success_rates(pred, batch)
         return rates, torch.ones_like(rates)
+
+    def extra_scores(self, pred, batch) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """Where the listing puts each instance (class -> position set-matched over the listing, which a class
+        held two or three times needs: docs/world.md, "Duplicates"): per class of the scene, its listed instances
+        and its true ones are paired by Hungarian matching on distance (ego frame, the last step); the metric is
+        the mean distance of the pairs, sum and count per scene. A listing that misses or repeats an object is
+        the success rate's to count; with every class once it is each listed class's distance to its object."""
+        listed = self.listed(pred)
+        place = pred["position"][:, -1].detach().float().cpu().numpy()
+        truth = (batch["shape"] * NC + batch["color"]).cpu().numpy()
+        where = batch["position"][:, -1].float().cpu().numpy()
+        valid = batch["valid"].cpu().numpy()
+        total, pairs = np.zeros(len(listed)), np.zeros(len(listed))
+        for b, classes in enumerate(listed):
+            classes = np.asarray(classes, dtype=np.int64)
+            for c in set(classes.tolist()) & set(truth[b][valid[b]].tolist()):
+                mine = place[b, : len(classes)][classes == c]
+                theirs = where[b][valid[b] & (truth[b] == c)]
+                cost = np.linalg.norm(mine[:, None] - theirs[None], axis=-1)
+                rows, cols = linear_sum_assignment(cost)
+                total[b] += cost[rows, cols].sum()
+                pairs[b] += len(rows)
+        return {f"{self.name}/instance_l2": (torch.from_numpy(total).float(), torch.from_numpy(pairs).float())}
 
 
 class QValues(nn.Module):
