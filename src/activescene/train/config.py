@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 import yaml
 
 from activescene.config import check_finite, from_dict, read_config_file, set_dotted, to_dict
-from activescene.data.clips import TRAJECTORIES
+from activescene.data.clips import ACTIONS, TRAJECTORIES
 from activescene.data.sensor import parse_sensor
 from activescene.devices import parse_device
 from activescene.errors import ConfigError
@@ -37,7 +37,7 @@ class TrainConfig:
     """Updates between two scorings of the val parts (and after the last update)."""
     clip_length: int = 9
     """Frames per training clip (the original's 9)."""
-    moves: tuple[int, ...] = (-5, -2, -1, 0, 1, 2, 5)
+    moves: tuple[int, ...] = ACTIONS
     """Moves (in views along the ring, between one frame and the next) a training trajectory draws from,
     uniformly."""
     trajectory: str = "walk"
