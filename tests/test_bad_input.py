@@ -240,6 +240,10 @@ CASES: dict[str, Case] = {
     "train max_objects below the data's": Case(
         train_args("model.max_objects=1"), "hold up to 10 objects, more than the model's max_objects=1"
     ),
+    "few-shot shape of another world": Case(
+        ["few-shot", "contains-sphere", "--model", "{run}", "--data", "{data}"],
+        "task 'contains-sphere': the model's world (thesis) has no shape 'sphere'",
+    ),
     "few-shot out in data": Case(
         ["few-shot", "contains-red", "--model", "{run}", "--data", "{data}", "--out", "{data}/clear/train/fs"],
         "the data it reads",

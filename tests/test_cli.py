@@ -225,6 +225,10 @@ def test_every_verb_runs_end_to_end(tmp_path: Path, capsys):
     (tmp_path / "run.yaml").write_text(yaml.safe_dump(dump_run_config(config)))
     assert main(["train", "--config", str(tmp_path / "run.yaml"), "--print-config"]) == 0
     assert "train.updates: 2" in capsys.readouterr().out
+    assert main(["train", "--config", str(tmp_path / "run.yaml"), "--print-config", "model.world=extended"]) == 0
+    assert "model.world: extended (cube, hollow_cube, diamond, cone, cylinder, sphere, torus, pyramid; 56 classes)" in (
+        capsys.readouterr().out
+    )
     assert main(["train", "--config", str(tmp_path / "run.yaml"), "--out", str(run), "--quiet"]) == 0
     assert main(["evaluate", str(run), "--data", str(data), "--quiet", "--bootstrap", "50"]) == 0
     assert (run / "eval" / "tables.md").exists()

@@ -104,7 +104,8 @@ def test_the_renderer_gap_is_paired_per_scene(tmp_path, capsys):
     rows = {r["stream"]: r for r in json.loads((tmp_path / "out" / "renderings.json").read_text())[0]["rows"]}
     a, b = score_split(model.eval(), gl), score_split(model.eval(), ray)
     for stream, row in rows.items():
-        assert row["value"] == pytest.approx(ratio(*a[stream]) - ratio(*b[stream]), abs=1e-9)
+        expected = ratio(*a[stream]) - ratio(*b[stream])  # nan where neither asks (an untrained model lists nothing)
+        assert (np.isnan(expected) and np.isnan(row["value"])) or row["value"] == pytest.approx(expected, abs=1e-9)
         assert row["scenes"] == 3
     assert "minus on" in capsys.readouterr().out
     other = tmp_path / "other" / "occluded" / "test"

@@ -288,7 +288,8 @@ def test_tasks_label_scenes_by_hand():
     assert task_by_name("count-objects").label(meta) == 2 and task_by_name("any-stacked").label(meta) == 1
     assert task_by_name("count-stacked").label(meta) == 1 and task_by_name("count-stacked").label({"objects": []}) == 0
     with pytest.raises(ConfigError, match="neither a colour"):
-        task_by_name("contains-pink")
+        task_by_name("contains-Pink!")
+    assert task_by_name("contains-pink").shape == "pink"  # a shape's name: the model's world says (few_shot)
     with pytest.raises(ConfigError, match="expected contains-COLOUR"):
         task_by_name("is-pretty")
 

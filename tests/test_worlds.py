@@ -217,3 +217,53 @@ def test_model_world_takes_a_preset_a_catalogue_or_a_record(tmp_path):
     with pytest.raises(ConfigError, match="yaw stream answers for symmetries"):
         bent = _catalogue(tmp_path, [{"name": "slab", "mesh": "slab.obj", "symmetry_deg": 120}])
         from_dict(ModelConfig, {"world": bent, "streams": ["yaw"]})
+
+
+def test_a_part_of_a_catalogue_keeps_its_world_and_moves_with_its_data(tmp_path):
+    """The manifest records the world it was made of: a resumed generate after the catalogue changed is refused
+    (the two shards would name classes differently), and verify checks every scene against that record, so the
+    data pass where the catalogue has moved away and a scene of another world is named."""
+    import shutil
+
+    from activescene.cli import main
+
+    folder = tmp_path / "cat"
+    folder.mkdir()
+    _box_obj(folder / "slab.obj")
+    cat = folder / "c.json"
+    cat.write_text(json.dumps({"name": "boxes", "shapes": ["cube", "sphere", {"name": "slab", "mesh": "slab.obj"}]}))
+    args = ["generate", "--out", str(tmp_path / "d"), "--split", "clear", "--part", "val", "--scenes", "4"]
+    args += ["--scenes-per-shard", "2", "--resolution", "32", "--views", "4", "--catalogue", str(cat), "--quiet"]
+    assert main([*args, "--shards", "0"]) == 0
+    part = tmp_path / "d" / "clear" / "val"
+    assert json.loads((part / "manifest.json").read_text())["world"]["name"] == "boxes"
+    cat.write_text(json.dumps({"name": "boxes", "shapes": ["sphere", "cube", {"name": "slab", "mesh": "slab.obj"}]}))
+    assert main(args) == 2  # another world: refused, nothing mixed in
+    assert not (part / "clear-val-000001.tar").exists()
+    cat.write_text(json.dumps({"name": "boxes", "shapes": ["cube", "sphere", {"name": "slab", "mesh": "slab.obj"}]}))
+    assert main(args) == 0 and main(["verify", str(part)]) == 0
+    shutil.move(folder, tmp_path / "moved")  # the data stand alone: checked against the manifest's record
+    assert main(["verify", str(part)]) == 0
+
+
+def test_gate_and_tasks_refuse_another_world_and_demo_draws_the_model_s(tmp_path, capsys):
+    from activescene.cli import main
+
+    args = ["generate", "--out", str(tmp_path / "d"), "--split", "cluttered", "--part", "val", "--scenes", "1"]
+    assert main([*args, "--resolution", "32", "--world", "extended", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["gate", "--data", str(tmp_path / "d" / "cluttered" / "val"), "--task", "seek", "--episodes", "2"]) == 2
+    assert "the seek task is defined on the thesis's world" in capsys.readouterr().err
+    assert main(["generate", *args[1:], "--resolution", "32", "--world", "extended", "--catalogue", "x.yaml"]) == 2
+    assert "--world and --catalogue both name the world" in capsys.readouterr().err
+
+
+def test_a_flat_mesh_and_unknown_keys_are_refused(tmp_path):
+    (tmp_path / "flat.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    world = resolve_world("thesis", _catalogue(tmp_path, [{"name": "flat", "mesh": "flat.obj"}]))
+    from activescene.scene.catalogue import load_mesh
+
+    with pytest.raises(ConfigError, match="span no volume"):
+        load_mesh(world.shape("flat"), 0.2)
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['color'\]"):
+        resolve_world("thesis", _catalogue(tmp_path, [{"name": "flat", "mesh": "flat.obj", "color": "red"}]))

@@ -192,13 +192,17 @@ def describe(config: Any, prefix: str = "") -> list[str]:
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
         name = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        if dataclasses.is_dataclass(value) and not isinstance(value, type) and not hasattr(value, "summary"):
             lines.append(f"{name}:")
             lines.extend(describe(value, name + "."))
             continue
         default = getattr(defaults, f.name)
-        shown = to_dict(value)
-        note = "" if value == default else f"   (default {to_dict(default)})"
+
+        def plain(v: Any) -> Any:  # a value that sums itself up (a world) in one phrase, else as a config file has it
+            return v.summary() if hasattr(v, "summary") else to_dict(v)
+
+        shown = plain(value)
+        note = "" if value == default else f"   (default {plain(default)})"
         lines.append(f"{name}: {shown}{note}")
         if docs[f.name]:
             lines.append(f"    {docs[f.name]}")

@@ -22,21 +22,25 @@ from activescene.data.codec import SceneRecord
 from activescene.data.config import DatasetConfig
 from activescene.data.generate import render_scene
 from activescene.data.show import marker, mosaic, png_path, save_figure, top_down
+from activescene.errors import ConfigError
 from activescene.protocol import EVAL_FRAMES, EVAL_STRIDE
 from activescene.query import Model, Scene, SceneObject, ego_to_room
 from activescene.render.base import make_renderer
-from activescene.scene.world import COLOR_RGB, OBJECT_SIZE
+from activescene.scene.world import COLOR_RGB, OBJECT_SIZE, WORLDS
 
 TRAJECTORY = (EVAL_FRAMES, EVAL_STRIDE)
 """Frames and stride of the clip the model watches: the evaluation protocol's."""
 
 
-def fresh_scene(resolution: int, seed: int | None = None, split: str = "occluded") -> SceneRecord:
-    """Sample and render one scene of ``split`` at ``resolution`` from ``seed`` (drawn fresh when None)."""
+def fresh_scene(
+    resolution: int, seed: int | None = None, split: str = "occluded", world: str = "thesis"
+) -> SceneRecord:
+    """Sample and render one scene of ``split`` at ``resolution`` from ``seed`` (drawn fresh when None), its
+    objects drawn from the preset ``world``."""
     seed = secrets.randbelow(2**31) if seed is None else seed
     base = DatasetConfig()
     camera = dataclasses.replace(base.scene.camera, width=resolution, height=resolution)
-    config = dataclasses.replace(base, scene=dataclasses.replace(base.scene, camera=camera))
+    config = dataclasses.replace(base, scene=dataclasses.replace(base.scene, camera=camera, world=world))
     renderer = make_renderer(config.render)
     try:
         scene, meta, out = render_scene(config, seed, split, "test", 0, renderer)
@@ -129,7 +133,13 @@ def run_demo(model: Model, out: Path | str, seed: int | None = None, rerun: Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    record = fresh_scene(model.config.resolution, seed)
+    world = model.config.world
+    if world != WORLDS.get(world.name):
+        raise ConfigError(
+            f"demo: the model names world {world.name!r}, of a catalogue; the demo draws scenes of a preset world "
+            f"({', '.join(WORLDS)}): evaluate it on data of its catalogue instead"
+        )
+    record = fresh_scene(model.config.resolution, seed, world=world.name)
     views = trajectory_views(record)
     if rerun is not None:
         from activescene.viewer import record_scene

@@ -25,7 +25,7 @@ import numpy as np
 
 from activescene.errors import ConfigError
 from activescene.scene.types import refuse_repeated_classes
-from activescene.scene.world import NUM_CLASSES, class_index
+from activescene.scene.world import NUM_CLASSES, THESIS, class_index, world_of
 
 PRESENT_SHARE = 0.8
 """Share of ``seek`` episodes whose query class is in the room."""
@@ -86,6 +86,17 @@ class SeekEpisode:
         return self.target is not None
 
 
+def refuse_other_world(meta: dict, task: str) -> None:
+    """The seek and census tasks are defined on the thesis's world (its 35 classes: the queries' balance, the
+    listing's scoring); a scene of another world is refused, naming it."""
+    world = world_of(meta)
+    if world.shape_names != THESIS.shape_names:
+        raise ConfigError(
+            f"scene {meta.get('id')}: of world {world.name!r} ({', '.join(world.shape_names)}); the {task} task is "
+            'defined on the thesis\'s world (docs/world.md, "Worlds")'
+        )
+
+
 def seek_episodes(metas: list[dict], episodes: int, seed: int = 0) -> list[SeekEpisode]:
     """``episodes`` seek episodes over the scenes ``metas`` (episode i reads scene i mod len(metas)).
 
@@ -98,6 +109,7 @@ def seek_episodes(metas: list[dict], episodes: int, seed: int = 0) -> list[SeekE
         raise ConfigError(f"seek_episodes: need at least one episode and one scene, got {episodes} and {len(metas)}")
     for meta in metas:
         refuse_repeated_classes(meta, "the seek task (its target is the one object of the asked class)")
+        refuse_other_world(meta, "seek")
     rng = np.random.default_rng([seed, 7])
     order = rng.permutation(episodes)
     absent = set(order[: int(round(episodes * (1.0 - PRESENT_SHARE)))].tolist())
@@ -135,6 +147,7 @@ def census_starts(metas: list[dict], episodes: int, seed: int = 0) -> list[tuple
     """(scene, start view) of ``episodes`` census episodes: scene i mod len(metas), start uniform."""
     for meta in metas:
         refuse_repeated_classes(meta, "the census task (it scores a listing by the room's set of classes)")
+        refuse_other_world(meta, "census")
     rng = np.random.default_rng([seed, 11])
     scenes = [i % len(metas) for i in range(episodes)]
     return [(s, int(v)) for s, v in zip(scenes, rng.integers(0, [len(metas[s]["views"]) for s in scenes]), strict=True)]

@@ -121,6 +121,8 @@ def dataset_config(args: argparse.Namespace, split: str | None = None):
     from activescene.data.generate import load_config_file
 
     early = {} if args.max_per_class is None else {"max_per_class": args.max_per_class}  # bounds the file's counts
+    if args.world is not None and args.catalogue is not None:
+        raise ConfigError("--world and --catalogue both name the world; give one (a catalogue may list built-ins)")
     if args.world is not None:
         early["world"] = args.world
     if args.catalogue is not None:

@@ -173,6 +173,9 @@ class ClipDataset(Dataset):
             views = fixed_trajectory(V, self.length, int(rng.integers(V)), self.fixed_stride)
         spec = self.spec
         refuse_repeated_classes(record.meta, "this model (model.max_per_class)", spec.max_per_class)
+        other = spec.world_differences(record.meta)  # every scene, not the first alone: a part may mix worlds
+        if other:
+            raise DatasetError(f"scene {record.key}: the data do not fit the model's input: {other[0]}")
         return make_clip(record, views, self.max_objects, rng, spec.depth_scale, self.sensor, spec.odometry_noise)
 
     def _moves_of(self, meta: dict[str, Any]) -> np.ndarray:

@@ -174,11 +174,14 @@ def plan_part(
         raise ConfigError(f"--workers: need at least 1 worker, got {workers}")
     if base_seed < 0:
         raise ConfigError(f"--seed: must be non-negative, got {base_seed}")
+    from activescene.scene.catalogue import check_meshes
     from activescene.scene.sample import check_split_rig
+    from activescene.scene.world import OBJECT_SIZE
 
     check_split_rig(split, config.scene.camera.rig)  # before any folder or bar
     if split == "cluttered":
         config.scene.check_clutter_world()
+    check_meshes(config.scene.resolved_world(), OBJECT_SIZE)
     require_backend(config.render)
     job = Job(Path(root), split, part, num_scenes, base_seed, config)
     if shards is None or isinstance(shards, str):
@@ -281,6 +284,10 @@ def load_config_file(path: Path | str, scene: dict[str, Any] | None = None) -> D
     """A ``DatasetConfig`` from a YAML or JSON file of overrides, with ``scene`` fields (a command's flags) over
     the file's before it is checked, so a flag can make the file's values possible."""
     data = read_config_file(path)
+    catalogue = (data.get("scene") or {}).get("catalogue") if isinstance(data.get("scene"), dict) else None
+    if isinstance(catalogue, str) and catalogue and not Path(catalogue).expanduser().is_absolute():
+        # a catalogue named in a config file lies beside the file, as its meshes lie beside the catalogue
+        data = {**data, "scene": {**data["scene"], "catalogue": str((Path(path).parent / catalogue).resolve())}}
     if scene:
         if not isinstance(data.get("scene", {}), dict):
             raise ConfigError(f"{path}: scene: expected a mapping of fields, got {type(data['scene']).__name__}")

@@ -18,6 +18,7 @@ from activescene.data.config import DatasetConfig
 from activescene.data.shards import _running, atomic_write_json, sha256_file
 from activescene.errors import ConfigError, DatasetError
 from activescene.scene.sample import scene_id
+from activescene.scene.world import THESIS
 from activescene.version import __version__
 
 MANIFEST_SCHEMA = "activescene/dataset-v1"
@@ -59,6 +60,10 @@ class Job:
         return range(k * n, min(self.num_scenes, (k + 1) * n))
 
     def identity(self) -> dict[str, Any]:
+        """What made the part: its arguments, and outside the thesis's world the world itself (every shape's
+        name, symmetry and mesh hash), so a resumed run after a catalogue or a mesh changed is refused, not
+        mixed into the part."""
+        world = self.config.scene.resolved_world()
         return {
             "schema": MANIFEST_SCHEMA,
             "split": self.split,
@@ -67,6 +72,7 @@ class Job:
             "base_seed": self.base_seed,
             "version": __version__,
             "config": to_dict(self.config),
+            **({"world": world.to_dict()} if world != THESIS else {}),  # the thesis's manifests as they were
         }
 
 

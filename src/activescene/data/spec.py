@@ -66,15 +66,26 @@ class InputSpec:
     shapes: tuple[str, ...] | None = None
     """The shapes the model's class heads name, in class order (``model.world``); a scene of a world with other
     shapes, or the same in another order, is refused (docs/world.md, "Worlds"). None: any."""
+    symmetries: tuple[float | None, ...] | None = None
+    """Each of ``shapes``' symmetry in degrees (None: no yaw): a shape of the same name that turns onto itself
+    otherwise is another shape to the yaw stream, and refused."""
 
     def world_differences(self, meta: dict[str, Any]) -> list[str]:
-        """How the world of a scene's JSON differs from the model's (``shapes``), as a phrase, or nothing."""
+        """How the world of a scene's JSON differs from the model's (``shapes``, ``symmetries``), as a phrase, or
+        nothing."""
         if self.shapes is None:
             return []
-        have = world_of(meta).shape_names
-        if have == self.shapes:
-            return []
-        return [f"shapes {', '.join(have)}, the model names {', '.join(self.shapes)} (model.world)"]
+        world = world_of(meta)
+        if world.shape_names != self.shapes:
+            return [f"shapes {', '.join(world.shape_names)}, the model names {', '.join(self.shapes)} (model.world)"]
+        have = tuple(s.symmetry_deg for s in world.shapes)
+        if self.symmetries is not None and have != self.symmetries:
+            k = next(i for i, (a, b) in enumerate(zip(have, self.symmetries, strict=True)) if a != b)
+            return [
+                f"shape {self.shapes[k]} turns onto itself every {have[k]} degrees, the model's every "
+                f"{self.symmetries[k]} (model.world)"
+            ]
+        return []
 
     def differences(self, camera: dict[str, Any]) -> list[str]:
         """How cameras described as the scene JSON or the manifest does (``width``, ``height``, ``fov_deg``,

@@ -35,6 +35,7 @@ from activescene.errors import ActivesceneError, ConfigError
 from activescene.render.appearance import AppearanceConfig, draw
 from activescene.scene.sample import scene_id, scene_seed
 from activescene.scene.types import validate_scene_dict
+from activescene.scene.world import THESIS
 
 
 @dataclass
@@ -187,6 +188,15 @@ def _check_origin(meta: dict, made_with: dict, where: str) -> list[str]:
         problems.append(
             f"{where}: made by activescene {generator.get('version')!r}, the manifest says {made_with['version']!r}"
         )
+    world = meta.get("world")
+    if world != made_with.get("world"):
+        names = (
+            [x.get("name") for x in (world or THESIS.to_dict())["shapes"]] if isinstance(world or {}, dict) else world
+        )
+        problems.append(
+            f"{where}: its world ({str(names)[:120]}) is not the one the manifest records; a catalogue or a mesh "
+            "changed between shards?"
+        )
     mine = _generator_config(generator.get("config"), made_with["config"]["scenes_per_shard"])
     listed = {k: made_with["config"][k] for k in ("scene", "render", "png_level")}
     if mine != listed:
@@ -236,18 +246,32 @@ def _generator_config(config, scenes_per_shard: int):
     return json.loads(_normalized(json.dumps(config, sort_keys=True), scenes_per_shard))
 
 
+def _without_catalogue(manifest: dict) -> dict:
+    """The manifest's config with its ``scene.catalogue`` left out when the manifest records the world it made
+    (``world``): the part is checked against that record, so a catalogue moved or deleted since does not make
+    intact data fail (its fields' defaults are filled in against the thesis's world)."""
+    config = manifest["config"]
+    scene = config.get("scene") if isinstance(config, dict) else None
+    if "world" not in manifest or not isinstance(scene, dict) or scene.get("catalogue") is None:
+        return config
+    return {**config, "scene": {k: v for k, v in scene.items() if k != "catalogue"}}
+
+
 def _made_with(manifest_path: Path, manifest: dict) -> tuple[dict | None, str | None]:
     """What the manifest says made its scenes (split, part, base seed, version, the config completed with the
     defaults of fields it predates), or None and why it cannot be read."""
     try:
-        config = to_dict(from_dict(DatasetConfig, manifest["config"]))
+        config = to_dict(from_dict(DatasetConfig, _without_catalogue(manifest)))
     except (ConfigError, TypeError) as exc:
         return None, f"{manifest_path}: config: {exc}"
+    catalogue = (manifest["config"].get("scene") or {}).get("catalogue")
+    if catalogue is not None:
+        config["scene"]["catalogue"] = catalogue  # as recorded: the part's world is the manifest's own record
     seed = manifest.get("base_seed")
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         return None, f"{manifest_path}: base_seed {seed!r} is not a seed (a non-negative integer)"
     keys = ("split", "part", "base_seed", "version")
-    return {**{k: manifest.get(k) for k in keys}, "config": config}, None
+    return {**{k: manifest.get(k) for k in keys}, "config": config, "world": manifest.get("world")}, None
 
 
 def verify(path: Path | str, progress: bool = False) -> VerifyReport:
@@ -344,4 +368,5 @@ def _identity(manifest: dict, made_with: dict) -> dict:
         "base_seed": made_with["base_seed"],
         "version": made_with["version"],
         "config": made_with["config"],
+        **({"world": manifest["world"]} if "world" in manifest else {}),
     }

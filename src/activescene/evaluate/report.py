@@ -11,6 +11,7 @@ intervals and the thesis's values beside ours.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -120,7 +121,13 @@ def evaluate_run(
     parse_sensor(sensor, "--sensor-noise")  # refused before any weights are read
     device = resolve_device(device)  # once: "auto" means one device for loading and scoring
     model, step, _ = load(run, device)
-    result: dict[str, Any] = {"run": str(run), "encoder": model.config.encoder, "step": step, "splits": {}}
+    result: dict[str, Any] = {
+        "run": str(run),
+        "encoder": model.config.encoder,
+        "step": step,
+        "classes": model.config.world.num_classes,
+        "splits": {},
+    }
     if sensor is not None:
         result["sensor_noise"] = sensor
     for split, folder in evaluation_parts(data, part, allow_incomplete).items():
@@ -142,14 +149,31 @@ def evaluate_run(
 
 
 def _cell(metric: dict[str, float] | None, name: str) -> str:
-    if metric is None:
-        return "-"
+    if metric is None or not _finite(metric.get("value")):
+        return "-"  # no metric, or no scene asked its question (a model that listed nothing has no instance_l2)
     digits = 3
-    return f"{metric['value']:.{digits}f} [{metric['low']:.{digits}f}, {metric['high']:.{digits}f}]"
+    low, high = (f"{metric[k]:.{digits}f}" if _finite(metric.get(k)) else "-" for k in ("low", "high"))
+    return f"{metric['value']:.{digits}f} [{low}, {high}]"
+
+
+def _finite(x: Any) -> bool:
+    return isinstance(x, int | float) and math.isfinite(x)
+
+
+def json_ready(x: Any) -> Any:
+    """``x`` with every NaN or infinity as None (null), so ``metrics.json`` is JSON every parser reads."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: json_ready(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_ready(v) for v in x]
+    return x
 
 
 def markdown_tables(results: list[dict[str, Any]]) -> str:
     encoders = [r["encoder"] for r in results]
+    classes = sorted({int(r.get("classes", 35)) for r in results})  # a result of an earlier version: the thesis's
     has_thesis = [e for e in dict.fromkeys(encoders) if any(e in THESIS[s] for s in THESIS)]
     missing = [e for e in dict.fromkeys(encoders) if e not in has_thesis]
     thesis_note = f"the thesis's value after the slash ({', '.join(has_thesis)})" if has_thesis else ""
@@ -159,7 +183,7 @@ def markdown_tables(results: list[dict[str, Any]]) -> str:
         "Evaluation protocol (docs/evaluation.md): held-out scenes, 18 frames along a fixed +2 trajectory from a",
         "seeded start (on a lattice part, a seeded walk of its moves; the same clips for every model), metrics at",
         "the last frame, 95% bootstrap intervals over scenes in brackets. Chance for a class (colour and shape) is",
-        f"1/35; {thesis_note}.",
+        f"1/{'/'.join(map(str, classes))} (its world's classes); {thesis_note}.",
         "",
     ]
     shown = {s for _, _, streams in TABLES for s in streams}
@@ -205,7 +229,7 @@ def write_report(results: list[dict[str, Any]], out: Path | str) -> tuple[Path, 
 
     out = make_folder(out, what="--out")
     metrics = out / "metrics.json"
-    atomic_write_text(metrics, json.dumps({"runs": results}, indent=1) + "\n")
+    atomic_write_text(metrics, json.dumps(json_ready({"runs": results}), indent=1, allow_nan=False) + "\n")
     tables = out / "tables.md"
     atomic_write_text(tables, markdown_tables(results) + "\n")
     return metrics, tables

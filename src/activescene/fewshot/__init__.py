@@ -154,6 +154,12 @@ def few_shot(
     what it picked, so a figure from few labels comes with the spread a user would get from other labels."""
     model = getattr(model, "network", model)  # what activescene.load_model returns, or the SceneModel
     task = task_by_name(task) if isinstance(task, str) else task
+    world = model.config.world
+    if task.shape is not None and task.shape not in world.shape_names:
+        raise ConfigError(
+            f"task {task.name!r}: the model's world ({world.name}) has no shape {task.shape!r}; it names "
+            f"{', '.join(world.shape_names)}"
+        )
     made, _ = check_parts(train, test)
     if draws is None:
         draws = 5 if head == "program" else 1

@@ -12,6 +12,7 @@ import torch
 
 from activescene.data.clips import ClipDataset
 from activescene.errors import ConfigError
+from activescene.scene.catalogue import NAME
 from activescene.scene.world import BUILTIN_SHAPES, COLORS
 
 
@@ -22,6 +23,9 @@ class Task:
     """Scene JSON -> label in 0..classes - 1. Each object has its colour under both ``color`` (the scene JSON's
     key, docs/data.md) and ``colour`` (the query API's spelling), so a task may use either."""
     classes: int
+    shape: str | None = None
+    """The shape a ``contains-SHAPE`` task asks about: checked against the model's world when it learns (a
+    thesis-world model asked about a sphere would label every scene 0 and score perfectly)."""
 
 
 def with_colour(meta: dict) -> dict:
@@ -39,11 +43,11 @@ def task_by_name(name: str) -> Task:
         what = name.removeprefix("contains-")
         if what in COLORS:
             return Task(name, lambda meta: int(any(o["color"] == what for o in meta["objects"])), 2)
-        if what in BUILTIN_SHAPES:
-            return Task(name, lambda meta: int(any(o["shape"] == what for o in meta["objects"])), 2)
+        if NAME.fullmatch(what):  # a shape: of the model's world, checked when the head learns (few_shot)
+            return Task(name, lambda meta: int(any(o["shape"] == what for o in meta["objects"])), 2, shape=what)
         raise ConfigError(
-            f"task {name!r}: {what!r} is neither a colour {list(COLORS)} nor a built-in shape {list(BUILTIN_SHAPES)} "
-            "(a catalogue's mesh: write a task of your own, MODULE:NAME)"
+            f"task {name!r}: {what!r} is neither a colour {list(COLORS)} nor a shape's name (e.g. one of "
+            f"{list(BUILTIN_SHAPES)}, or a catalogue's)"
         )
     if name == "count-objects":
         return Task(name, lambda meta: len(meta["objects"]), 11)  # 0..10 objects: the head picks the count

@@ -293,6 +293,7 @@ class ModelConfig:
             max_per_class=self.max_per_class,
             max_objects=self.max_objects,
             shapes=self.world.shape_names,
+            symmetries=tuple(s.symmetry_deg for s in self.world.shapes),
         )
 
     def validate(self) -> None:
@@ -417,5 +418,5 @@ def model_world(world: World | str | dict) -> World:
         return WORLDS[world]
     if not world.endswith((".yaml", ".yml", ".json")):
         raise ConfigError(f"model.world: unknown world {world!r}; presets: {', '.join(WORLDS)}, or a catalogue file")
-    found = resolve_world("thesis", world)
+    found = resolve_world("thesis", world, "model.world")
     return World(found.name, tuple(Shape(s.name, s.symmetry_deg) for s in found.shapes))

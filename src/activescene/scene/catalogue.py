@@ -36,14 +36,17 @@ MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".gltf", ".glb")
 MAX_TRIANGLES = 20_000
 """Most triangles of one mesh: the exact ray caster tests every ray against every triangle of an object it may
 hit, so a finer mesh is refused (decimate it first, e.g. with trimesh or Blender)."""
+FLAT = 0.01
+"""A mesh thinner than this share of its longest side along an axis is refused as flat."""
 MAX_SHAPES = 64
 """Most shapes in one world (64 x 7 classes)."""
 NAME = re.compile(r"[a-z][a-z0-9_]{0,31}")
 """A shape's or world's name: lower case, digits and underscores, as the built-in names are."""
 
 
-def resolve_world(world: str, catalogue: str | None) -> World:
-    """The world of ``scene.world`` (a preset's name) or ``scene.catalogue`` (a file), named in the error."""
+def resolve_world(world: str, catalogue: str | None, field: str = "scene.catalogue") -> World:
+    """The world of ``scene.world`` (a preset's name) or ``scene.catalogue`` (a file; ``field`` names where it
+    was given, in the error)."""
     if catalogue is not None:
         if world != "thesis":
             raise ConfigError(
@@ -53,7 +56,7 @@ def resolve_world(world: str, catalogue: str | None) -> World:
         path = Path(catalogue).expanduser().resolve()
         stat = path.stat() if path.is_file() else None
         if stat is None:
-            raise ConfigError(f"scene.catalogue: {catalogue} is not a file")
+            raise ConfigError(f"{field}: {catalogue} is not a file")
         return _read_catalogue(str(path), stat.st_mtime_ns, stat.st_size)
     if world not in WORLDS:
         raise ConfigError(f"scene.world: unknown world {world!r}; presets: {', '.join(WORLDS)} (or scene.catalogue)")
@@ -73,8 +76,11 @@ def _read_catalogue(path: str, mtime_ns: int, size: int) -> World:
     """One catalogue file read and checked (cached by path, modification time and size)."""
     where = f"catalogue {path}"
     data = read_config_file(path)
-    if not isinstance(data, dict) or set(data) - {"name", "shapes"}:
+    if not isinstance(data, dict) or not data:
         raise ConfigError(f"{where}: expected a mapping with 'name' and 'shapes', got {str(data)[:80]!r}")
+    unknown = sorted(set(data) - {"name", "shapes"})
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; a catalogue has 'name' and 'shapes'")
     name = data.get("name")
     if not isinstance(name, str) or not NAME.fullmatch(name) or name in WORLDS:
         raise ConfigError(
@@ -100,8 +106,11 @@ def _shape(entry: object, folder: Path, where: str) -> Shape:
                 f"{where}: {entry!r} is no built-in shape ({', '.join(BUILTIN_SHAPES)}); a mesh needs name and mesh"
             )
         return Shape(entry, BUILTIN_SHAPES[entry])
-    if not isinstance(entry, dict) or set(entry) - {"name", "mesh", "symmetry_deg"} or "name" not in entry:
+    if not isinstance(entry, dict) or "name" not in entry:
         raise ConfigError(f"{where}: expected a built-in shape's name or a mapping of name, mesh and symmetry_deg")
+    unknown = sorted(set(entry) - {"name", "mesh", "symmetry_deg"})
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; a shape has name, mesh and symmetry_deg")
     name = entry["name"]
     if not isinstance(name, str) or not NAME.fullmatch(name):
         raise ConfigError(f"{where}.name: expected lower-case letters, digits and underscores, got {name!r}")
@@ -160,6 +169,18 @@ def _mesh_file(path: str, sha256: str | None) -> tuple[np.ndarray, np.ndarray]:
         raise ConfigError(f"mesh {path}: holds no triangles")
     if len(faces) > MAX_TRIANGLES:
         raise ConfigError(f"mesh {path}: {len(faces)} triangles, more than {MAX_TRIANGLES}; decimate it first")
-    if not np.isfinite(vertices).all() or float(np.ptp(vertices, axis=0).max()) <= 0:
-        raise ConfigError(f"mesh {path}: its vertices are not finite or span no volume")
+    extent = np.ptp(vertices, axis=0) if np.isfinite(vertices).all() else np.zeros(3)
+    if float(extent.max()) <= 0 or float(extent.min()) < FLAT * float(extent.max()):
+        raise ConfigError(
+            f"mesh {path}: its vertices are not finite or span no volume (extents {np.round(extent, 6).tolist()}: "
+            "a flat mesh scaled into the object's cube is a sheet no camera sees edge-on)"
+        )
     return vertices, faces
+
+
+def check_meshes(world: World, size: float) -> None:
+    """Read every mesh of ``world`` (a generate run's check before any folder is made): a file that is no mesh,
+    flat, too fine or changed is refused now, not at the first scene that draws it."""
+    for shape in world.shapes:
+        if shape.mesh is not None:
+            load_mesh(shape, size)

@@ -290,7 +290,8 @@ class SceneConfig:
         if self.max_objects > world.num_classes * self.max_per_class:
             raise ConfigError(
                 f"scene.max_objects: {self.max_objects} objects cannot be drawn from {world.num_classes} classes "
-                f"with at most {self.max_per_class} of each (scene.max_per_class)"
+                f"with at most {self.max_per_class} of each (lower scene.max_objects and scene.min_objects, or raise "
+                "scene.max_per_class)"
             )
         if self.max_objects > 254:
             raise ConfigError("scene.max_objects: mask ids 1..254 allow at most 254 objects")

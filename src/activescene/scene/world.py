@@ -138,6 +138,10 @@ class World:
     def to_dict(self) -> dict:
         return {"name": self.name, "shapes": [s.to_dict() for s in self.shapes]}
 
+    def summary(self) -> str:
+        """The world in one phrase, as ``train --print-config`` shows it."""
+        return f"{self.name} ({', '.join(self.shape_names)}; {self.num_classes} classes)"
+
     @classmethod
     def from_dict(cls, data: dict) -> World:
         """A world as ``to_dict`` wrote it (a scene's JSON, a model's config); ``KeyError``/``TypeError`` on a
