@@ -267,3 +267,16 @@ def test_a_flat_mesh_and_unknown_keys_are_refused(tmp_path):
         load_mesh(world.shape("flat"), 0.2)
     with pytest.raises(ConfigError, match=r"unknown key\(s\) \['color'\]"):
         resolve_world("thesis", _catalogue(tmp_path, [{"name": "flat", "mesh": "flat.obj", "color": "red"}]))
+
+
+def test_a_gltf_mesh_is_turned_from_y_up_to_the_world_s_z_up(tmp_path):
+    from activescene.scene.catalogue import load_mesh
+
+    trimesh.creation.box(extents=(1.0, 4.0, 2.0)).export(tmp_path / "tall.glb")  # tall along glTF's up, y
+    trimesh.creation.box(extents=(1.0, 4.0, 2.0)).export(tmp_path / "tall.obj")  # tall along y, read as it is
+    world = resolve_world("thesis", _catalogue(tmp_path, [{"name": n, "mesh": f"tall.{n}"} for n in ("glb", "obj")]))
+    for name, tall_axis in (("glb", 2), ("obj", 1)):
+        vertices, _ = load_mesh(world.shape(name), 0.2)
+        extent = np.ptp(vertices, axis=0)
+        assert int(extent.argmax()) == tall_axis and extent.max() == pytest.approx(0.2)
+        assert vertices[:, 2].min() == pytest.approx(0.0)  # resting on the floor

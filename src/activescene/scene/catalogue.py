@@ -1,7 +1,8 @@
 """Worlds from a catalogue file: the shapes a scene's objects are drawn from, built-in or meshes (docs/world.md,
 "Worlds").
 
-A catalogue is a YAML or JSON file::
+A catalogue is a YAML or JSON file (a relative ``scene.catalogue`` is taken from the working folder on the
+command line and from the config file's folder inside one; mesh paths from the catalogue's folder)::
 
     name: kitchen                  # the world's name, recorded in every scene
     shapes:
@@ -9,13 +10,16 @@ A catalogue is a YAML or JSON file::
       - sphere
       - name: mug                  # a mesh: OBJ, PLY, STL, OFF or glTF/GLB, read with trimesh
         mesh: meshes/mug.obj       # relative to the catalogue file
-        symmetry_deg: null         # the turn about the vertical axis that brings it onto itself (null: none
-                                   # asked, as for a cone; or no turn does: give 360)
+        symmetry_deg: 360          # the turn about the vertical axis that brings it onto itself: null when every
+                                   # turn does (no yaw, as a cone), 360 when only a whole one does (the yaw
+                                   # stream answers for 60, 90 and 180 and refuses others)
 
-Class ``k`` is shape ``k // 7`` in colour ``k % 7``, in the catalogue's order. A mesh is scaled into the
-objects' 0.2 m cube (its longest side 0.2 m, centred over its bottom centre, resting on z = 0) and painted in
-the object's colour; its own materials and textures are ignored. Each mesh's SHA-256 goes into the scene's JSON,
-so ``verify`` notices a file that changed under a dataset.
+Class ``k`` is shape ``k // 7`` in colour ``k % 7``, in the catalogue's order. A mesh is read z up (glTF: y up,
+turned), scaled into the objects' 0.2 m cube (its longest side 0.2 m, centred over its bottom centre, resting on
+z = 0) and painted in the object's colour; its own materials and textures are ignored. Each mesh's SHA-256 goes
+into the scene JSON and the part's manifest, so a generate resumed after a mesh changed is refused and
+``verify`` checks every scene against the manifest's record (a ``.gltf``'s separate ``.bin`` is not hashed:
+prefer ``.glb``).
 """
 
 from __future__ import annotations
@@ -36,6 +40,9 @@ MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".gltf", ".glb")
 MAX_TRIANGLES = 20_000
 """Most triangles of one mesh: the exact ray caster tests every ray against every triangle of an object it may
 hit, so a finer mesh is refused (decimate it first, e.g. with trimesh or Blender)."""
+GLTF = (".gltf", ".glb")
+"""Mesh files whose up axis is y (the glTF specification's), turned to the world's z when read; every other
+format is read with z up, as Blender and most CAD tools export OBJ, PLY and STL for a z-up scene."""
 FLAT = 0.01
 """A mesh thinner than this share of its longest side along an axis is refused as flat."""
 MAX_SHAPES = 64
@@ -169,6 +176,8 @@ def _mesh_file(path: str, sha256: str | None) -> tuple[np.ndarray, np.ndarray]:
         raise ConfigError(f"mesh {path}: holds no triangles")
     if len(faces) > MAX_TRIANGLES:
         raise ConfigError(f"mesh {path}: {len(faces)} triangles, more than {MAX_TRIANGLES}; decimate it first")
+    if Path(path).suffix.lower() in GLTF:  # glTF is y up by its specification; the world is z up
+        vertices = vertices[:, [0, 2, 1]] * [1.0, -1.0, 1.0]  # a quarter turn about x: y -> z, z -> -y
     extent = np.ptp(vertices, axis=0) if np.isfinite(vertices).all() else np.zeros(3)
     if float(extent.max()) <= 0 or float(extent.min()) < FLAT * float(extent.max()):
         raise ConfigError(
