@@ -9,7 +9,10 @@
 #   activescene generate --out data/extended --split occluded --part val --scenes 500 --resolution 64 \
 #       --world extended --max-per-class 3 --workers 2
 #   activescene train --config configs/cpu-small-extended.yaml --out runs/cpu-small-extended
-#   activescene evaluate runs/cpu-small-extended --data data/extended/occluded/val --out results/extended/val
+# then 1,800 more updates from it (val still rising at 2,400: position -> class 0.922, enumerate 0.844), bundled:
+#   activescene train --config configs/cpu-small-extended.yaml --out runs/cpu-small-extended-long \
+#       train.init_from=runs/cpu-small-extended train.updates=1800 train.warmup_updates=0
+#   activescene evaluate runs/cpu-small-extended-long --data data/extended/occluded/val --out results/extended/val
 extends: cpu-small-yaw.yaml
 model:
   world: extended

@@ -303,10 +303,13 @@ def test_the_demo_writes_a_picture_and_answers(tiny_model_dir, tmp_path):
     assert "What is there?" in text and "What is stacked?" in text and "What is at" in text
 
 
-@pytest.mark.parametrize("name", ["cpu-small", pytest.param("cpu-small-plain", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "name",
+    ["cpu-small", *(pytest.param(n, marks=pytest.mark.slow) for n in ("cpu-small-plain", "cpu-small-extended"))],
+)
 def test_the_bundled_model_loads_and_still_scores_above_its_floor(name):
-    """A regression guard for the bundles of the scene model: on 20 fixed fresh scenes position -> class stays
-    above a floor well under what their evaluations report (README, docs/evaluation.md)."""
+    """A regression guard for the bundles of the scene model: on 20 fixed fresh scenes of its world position ->
+    class stays above a floor well under what their evaluations report (README, docs/results.md)."""
     from activescene.demo import fresh_scene, trajectory_views
     from activescene.query import provenance
 
@@ -316,7 +319,7 @@ def test_the_bundled_model_loads_and_still_scores_above_its_floor(name):
     assert provenance(name)["step"] == model.step > 0
     right = total = 0
     for seed in range(20):
-        record = fresh_scene(model.config.resolution, seed=1000 + seed)
+        record = fresh_scene(model.config.resolution, seed=1000 + seed, world=model.config.world.name)
         views = trajectory_views(record)
         scene = model.observe().perceive_record(record, views)
         base = np.linalg.inv(np.asarray(record.meta["views"][views[-1]]["base_to_world"]))

@@ -27,6 +27,7 @@ from torch.utils.data import DataLoader
 from activescene.data.clips import ClipDataset, UpdateBatchSampler, collate, evaluation_dataset, evaluation_items
 from activescene.data.read import check_part
 from activescene.errors import ConfigError
+from activescene.evaluate.metrics import ratio
 from activescene.evaluate.scoring import score_dataset, to_device
 from activescene.locks import folder_lock
 from activescene.models.io import FOLDERS, load
@@ -310,7 +311,8 @@ def _validate(
         if not frozen_scene_model(tc):
             items = evaluation_items(min(tc.val_scenes, len(dataset)), seed=tc.seed + 1)
             for name, (num, den) in score_dataset(model, dataset, items, device).items():
-                out[f"val/{label}/{name}"] = float(num.sum() / max(den.sum(), 1e-9))
+                value = ratio(num, den)  # the metric as evaluate has it: a histogram's median too (evaluate.metrics)
+                out[f"val/{label}/{name}"] = value if math.isfinite(value) else 0.0  # no question asked: 0
         if tc.active:
             from activescene.active.policies import GreedyQ
             from activescene.evaluate.active import run_episodes
