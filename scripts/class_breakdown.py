@@ -9,7 +9,11 @@ clips as ``activescene evaluate``) by whether the queried object has a pixel
 in the last view, and scores colour and shape on their own. Objects hidden at
 the last frame can only be answered from memory, so this is where an encoder
 with memory should pull ahead of the per-frame ``cnn``. Chance is 1/7 for
-colour and 1/5 for shape. Prints one Markdown row per run and group.
+colour and one over the world's shapes for shape (1/5 in the thesis's). Prints one Markdown row per run and
+group, then for each run the shapes' recall and what each is most often taken for (its world's names):
+
+    .venv/bin/python scripts/class_breakdown.py runs/cpu-small-extended-long \
+        --data data/extended/occluded/val --scenes 300
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
         dataset, batch_sampler=[items[i : i + 50] for i in range(0, len(items), 50)], collate_fn=collate
     )
     counts = {g: torch.zeros(4) for g in ("visible", "hidden", "all")}
+    shapes = c.world.num_shapes
+    confusion = torch.zeros(shapes, shapes)  # true shape x answered shape, every asked object
     head = model.streams[stream]
     for batch in loader:
         last = last_step(batch)
@@ -46,12 +52,14 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
         seen = last["pixel_valid"][:, -1]
         color = pred["color"][:, -1].argmax(-1) == batch["color"]
         shape = pred["shape"][:, -1].argmax(-1) == batch["shape"]
+        said = pred["shape"][:, -1].argmax(-1)
+        confusion.index_put_((batch["shape"][asked], said[asked]), torch.ones(int(asked.sum())), accumulate=True)
         for group, mask in (("visible", asked & seen), ("hidden", asked & ~seen), ("all", asked)):
             counts[group] += torch.stack(
                 [mask.sum(), (color & mask).sum(), (shape & mask).sum(), (color & shape & mask).sum()]
             ).float()
     total = counts["all"][0].clamp_min(1)
-    return {
+    groups = {
         g: {
             "share": float(n[0] / total),
             "color": float(n[1] / n[0].clamp_min(1)),
@@ -60,6 +68,7 @@ def breakdown(run: Path, data: Path, scenes: int, stream: str) -> dict[str, dict
         }
         for g, n in counts.items()
     }
+    return groups, confusion, c.world.shape_names
 
 
 def main() -> int:
@@ -72,10 +81,24 @@ def main() -> int:
     print(f"{args.stream}, {args.data}, {args.scenes} scenes, last frame of the 18-frame evaluation clip")
     print("| run | objects | share | colour | shape | class |")
     print("|---|---|---|---|---|---|")
+    confusions = []
     for run in args.runs:
-        for group, r in breakdown(run, args.data, args.scenes, args.stream).items():
+        groups, confusion, names = breakdown(run, args.data, args.scenes, args.stream)
+        confusions.append((run, confusion, names))
+        for group, r in groups.items():
             cells = [f"{r['share']:.2f}"] + [f"{r[k]:.3f}" for k in ("color", "shape", "class")]
             print(f"| {run.name} | {group} | " + " | ".join(cells) + " |")
+    for run, confusion, names in confusions:
+        print(f"\n{run.name}: each shape's recall and what it is most often taken for")
+        print("| shape | objects | recall | most often taken for (share) |")
+        print("|---|---|---|---|")
+        for k, name in enumerate(names):
+            row = confusion[k]
+            others = row.clone()
+            others[k] = 0
+            j = int(others.argmax())
+            wrong = f"{names[j]} ({float(others[j] / row.sum().clamp_min(1)):.3f})" if others[j] > 0 else "-"
+            print(f"| {name} | {int(row.sum())} | {float(row[k] / row.sum().clamp_min(1)):.3f} | {wrong} |")
     return 0
 
 

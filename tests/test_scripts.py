@@ -47,7 +47,7 @@ def test_class_breakdown_counts_by_hand(tiny_data, tmp_path):
     data = tiny_data / "occluded" / "test"
     red, cube = COLORS.index("red"), SHAPES.index("cube")
     constant_model(tmp_path / "model", red, cube)
-    got = load_script("class_breakdown").breakdown(tmp_path / "model", data, 4, "position_to_class")
+    got, confusion, names = load_script("class_breakdown").breakdown(tmp_path / "model", data, 4, "position_to_class")
 
     # By hand: the last view of each evaluation clip, and which objects have a pixel in it.
     clips = evaluation_dataset(data, 10, InputSpec(resolution=32))
@@ -68,6 +68,8 @@ def test_class_breakdown_counts_by_hand(tiny_data, tmp_path):
         assert got[group]["color"] == pytest.approx(color / max(n, 1))
         assert got[group]["shape"] == pytest.approx(shape / max(n, 1))
         assert got[group]["class"] == pytest.approx(both / max(n, 1))
+    # the constant answer: every object taken for a cube, each true shape's row counting its objects
+    assert names == SHAPES and confusion[:, cube].sum() == tally["all"][0] == confusion.sum()
 
 
 def test_paired_difference_of_two_constant_models_by_hand(tiny_data, tmp_path):
