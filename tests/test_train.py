@@ -164,7 +164,7 @@ def test_evaluation_is_deterministic(tiny_data, tmp_path):
     train(tiny_run_config(tiny_data, updates=2), tmp_path / "run", progress=False)
     a = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
     b = evaluate_run(tmp_path / "run", tiny_data, resamples=20)
-    assert a == b
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # NaN (a metric nobody asks) == NaN
 
 
 def test_tables_tell_two_runs_of_one_encoder_apart():
