@@ -155,7 +155,7 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
         "--part",
         "train",
         "--scenes",
-        "40",
+        "200",
         "--resolution",
         "32",
         "--views",
@@ -168,8 +168,9 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
         "raycast",
         "--quiet",
     ]
-    # 40 scenes: enough work after the second shard that the signal lands mid-run. Under load the run has still
-    # been seen to end cleanly first (exit 0, every shard written); then the interruption is tried again afresh.
+    # 200 scenes (100 shards, about 7 s of work on 2 idle cores): enough after the second shard that the signal
+    # lands mid-run (with 40 a fast, idle machine finished all three tries first, 1 CI run in several); should a
+    # run still end cleanly first (exit 0, every shard written), the interruption is tried again afresh.
     for _attempt in range(3):
         proc = subprocess.Popen(
             args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
@@ -179,7 +180,7 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
             time.sleep(0.02)
         os.killpg(proc.pid, sig)
         _, stderr = proc.communicate()
-        if proc.returncode != 0 or len(list(folder.glob("*.tar"))) < 20:
+        if proc.returncode != 0 or len(list(folder.glob("*.tar"))) < 100:
             break  # interrupted (or a partial run that claims success, which the asserts below refuse)
         shutil.rmtree(root)  # every shard written: the signal came too late to interrupt anything; try again
     if sig == signal.SIGINT:
@@ -188,7 +189,7 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
             f"exit {proc.returncode} with {shards} shards written; stderr: {stderr[-400:]!r}"
         )
     done = sorted(p.name for p in folder.glob("*.tar"))
-    assert 2 <= len(done) < 20, f"expected a partial run, found {done}"
+    assert 2 <= len(done) < 100, f"expected a partial run, found {done}"
     # Whatever a reader finds now is whole.
     for shard in list_shards(folder):
         assert len(list(iter_shard(shard))) == 2
