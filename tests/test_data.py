@@ -155,7 +155,7 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
         "--part",
         "train",
         "--scenes",
-        "200",
+        "40",
         "--resolution",
         "32",
         "--views",
@@ -168,19 +168,25 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
         "raycast",
         "--quiet",
     ]
-    # 200 scenes (100 shards, about 7 s of work on 2 idle cores): enough after the second shard that the signal
-    # lands mid-run (with 40 a fast, idle machine finished all three tries first, 1 CI run in several); should a
-    # run still end cleanly first (exit 0, every shard written), the interruption is tried again afresh.
+    # 40 scenes: enough work after the second shard that the signal lands mid-run. Under load the run has still
+    # been seen to end cleanly first (exit 0, every shard written); then the interruption is tried again afresh.
+    # The child takes Ctrl-C's default handling whatever the test runner's: a shell starts a background job with
+    # SIGINT ignored, the child inherits that and Python then installs no KeyboardInterrupt (every try ran on).
     for _attempt in range(3):
         proc = subprocess.Popen(
-            args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True
+            args,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         deadline = time.time() + 60
         while not (folder / "clear-train-000001.json").exists() and time.time() < deadline and proc.poll() is None:
             time.sleep(0.02)
         os.killpg(proc.pid, sig)
         _, stderr = proc.communicate()
-        if proc.returncode != 0 or len(list(folder.glob("*.tar"))) < 100:
+        if proc.returncode != 0 or len(list(folder.glob("*.tar"))) < 20:
             break  # interrupted (or a partial run that claims success, which the asserts below refuse)
         shutil.rmtree(root)  # every shard written: the signal came too late to interrupt anything; try again
     if sig == signal.SIGINT:
@@ -189,7 +195,7 @@ def test_resume_after_an_interrupted_process(tmp_path, sig):
             f"exit {proc.returncode} with {shards} shards written; stderr: {stderr[-400:]!r}"
         )
     done = sorted(p.name for p in folder.glob("*.tar"))
-    assert 2 <= len(done) < 100, f"expected a partial run, found {done}"
+    assert 2 <= len(done) < 20, f"expected a partial run, found {done}"
     # Whatever a reader finds now is whole.
     for shard in list_shards(folder):
         assert len(list(iter_shard(shard))) == 2
