@@ -838,6 +838,19 @@ def test_a_model_json_with_absurd_widths_is_refused_before_any_allocation(tmp_pa
     assert main(["calibrate", str(folder), "--data", str(folder)]) == 2
     err = capsys.readouterr().err
     assert "the two do not belong together (refused before building it)" in err and "Traceback" not in err, err
+    # within the budget but not the file's numbers: the built model is refused before its weights load
+    shipped = json.loads((bundled_path("cpu-small") / "model.json").read_text())
+    for more, refusal in (
+        (8, "the two do not belong together (refused before its weights load)"),
+        (1, "builds no model"),
+    ):
+        config.update(channels=shipped["channels"] + more, scene_map=shipped["scene_map"])  # +1: no group norm fits
+        (folder / "model.json").write_text(json.dumps(config))
+        sums["sha256"]["model.json"] = hashlib.sha256((folder / "model.json").read_bytes()).hexdigest()
+        (folder / "checksums.json").write_text(json.dumps(sums))
+        assert main(["calibrate", str(folder), "--data", str(folder)]) == 2
+        err = capsys.readouterr().err
+        assert refusal in err and "Traceback" not in err, err
 
 
 @pytest.mark.parametrize("kill_at", [1, 2, 3])

@@ -13,6 +13,7 @@ names it.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import NamedTuple
 import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
+from torch.overrides import TorchFunctionMode
 
 from activescene.config import from_dict, to_dict
 from activescene.data.shards import atomic_write_bytes, sha256_bytes, sha256_file
@@ -278,9 +280,7 @@ def _load_once(source: Path | str, path: Path, device: torch.device) -> Loaded:
             "that `activescene train` or `bundle` writes has one)"
         )
     verify_files(folder)
-    config = read_model_config(folder)
-    check_size(folder, config)
-    model = build_model(config)
+    model = build_checked(folder, read_model_config(folder))
     try:
         model.load_state_dict(load_state_dict(folder, device))
     except RuntimeError as exc:
@@ -293,30 +293,67 @@ def _load_once(source: Path | str, path: Path, device: torch.device) -> Loaded:
     return Loaded(model.to(device).eval(), _saved_step(folder) if step is None else step, folder)
 
 
-def check_size(folder: Path, config) -> None:
-    """Refuse, before any weight is allocated, a model.json that builds another number of numbers than its weights
-    file holds: each width may be within its limit and their product still ask for gigabytes (the model is built
-    on the meta device, which allocates nothing; the file's header lists its tensors' shapes)."""
+def build_checked(folder: Path, config) -> SceneModel:
+    """The model ``folder``'s model.json builds, refused in one line when it does not fit the weights file: each
+    width may be within its limit and their product still ask for gigabytes, so the build runs under an
+    allocation budget (twice the numbers the file's header lists, and 16 M to spare) and stops before a tensor
+    past it is made; a model within it whose numbers differ from the file's is refused before its weights load."""
+    have = weight_numbers(folder / WEIGHTS)
+    budget = _AllocationBudget(2 * have + 2**24)
+    try:
+        with budget:
+            model = build_model(config)
+    except _OverBudgetError:
+        raise CheckpointError(
+            f"{folder / WEIGHTS}: holds {have:,} numbers, the model its model.json describes at least "
+            f"{budget.asked:,}; the two do not belong together (refused before building it)"
+        ) from None
+    except (ValueError, RuntimeError) as exc:  # torch's modules refuse widths that do not fit each other
+        raise CheckpointError(f"{folder / CONFIG}: builds no model ({exc})"[:300]) from exc
+    wanted = sum(t.numel() for t in model.state_dict().values())
+    if wanted != have:
+        raise CheckpointError(
+            f"{folder / WEIGHTS}: holds {have:,} numbers, the model its model.json describes {wanted:,}; the two do "
+            "not belong together (refused before its weights load)"
+        )
+    return model
+
+
+def weight_numbers(path: Path) -> int:
+    """How many numbers a safetensors file holds, from its header alone (no tensor is read)."""
     import math
 
     from safetensors import safe_open
 
     try:
-        with torch.device("meta"):
-            skeleton = build_model(config)
-    except Exception:  # noqa: BLE001 - a module that cannot be built on meta: the real build and load decide
-        return
-    wanted = sum(t.numel() for t in skeleton.state_dict().values())
-    try:
-        with safe_open(str(folder / WEIGHTS), "pt") as f:
-            have = sum(math.prod(f.get_slice(k).get_shape()) for k in f.keys())  # noqa: SIM118 - no __iter__
+        with safe_open(str(path), "pt") as f:
+            return sum(math.prod(f.get_slice(k).get_shape()) for k in f.keys())  # noqa: SIM118 - no __iter__
     except Exception as exc:  # noqa: BLE001 - safetensors raises its own kinds on a damaged header
-        raise CheckpointError(f"{folder / WEIGHTS}: unreadable weights ({type(exc).__name__}: {exc})"[:300]) from exc
-    if wanted != have:
-        raise CheckpointError(
-            f"{folder / WEIGHTS}: holds {have:,} numbers, the model its model.json describes {wanted:,}; the two do "
-            "not belong together (refused before building it)"
-        )
+        raise CheckpointError(f"{path}: unreadable weights ({type(exc).__name__}: {exc})"[:300]) from exc
+
+
+class _OverBudgetError(Exception):
+    pass
+
+
+class _AllocationBudget(TorchFunctionMode):
+    """Counts the numbers of the tensors torch's factories are asked for while a model is built (thread-local, as
+    torch's modes are) and raises ``_OverBudgetError`` before making the one that passes ``budget``."""
+
+    FACTORIES = frozenset({torch.empty, torch.zeros, torch.ones, torch.rand, torch.randn, torch.full})
+
+    def __init__(self, budget: int) -> None:
+        super().__init__()
+        self.budget, self.asked = budget, 0
+
+    def __torch_function__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        if func in self.FACTORIES:
+            size = kwargs.get("size", args[0] if args and not isinstance(args[0], int) else args)  # (2, 3) or 2, 3
+            self.asked += math.prod(int(n) for n in size)
+            if self.asked > self.budget:
+                raise _OverBudgetError
+        return func(*args, **kwargs)
 
 
 def _saved_step(folder: Path) -> int:

@@ -157,11 +157,6 @@ class World:
         )
         return cls(str(data["name"]), shapes)
 
-    def same_classes(self, other: World) -> bool:
-        """Whether two worlds name the same classes in the same order with the same symmetries (meshes may lie
-        in other folders: a model reads names, not files)."""
-        return [(s.name, s.symmetry_deg) for s in self.shapes] == [(s.name, s.symmetry_deg) for s in other.shapes]
-
 
 THESIS = World("thesis", tuple(Shape(name, YAW_SYMMETRY_DEG[name]) for name in SHAPES))
 """The thesis's world: its five primitives in seven colours, 35 classes."""
