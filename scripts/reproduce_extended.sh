@@ -30,4 +30,7 @@ $A calibrate runs/cpu-small-extended-long --data data/extended/occluded/val --wr
 # Read once: the test part.
 $A generate --out data/extended --split occluded --part test --scenes 1000 "${W[@]}"
 $A evaluate runs/cpu-small-extended-long --data data/extended/occluded/test --out $R/test --quiet
+# And a fresh seed no other file uses, 300 rooms: the figures hold off the standard part.
+$A generate --out data/extended-s97 --split occluded --part test --scenes 300 --seed 97 "${W[@]}"
+$A evaluate runs/cpu-small-extended-long --data data/extended-s97/occluded/test --out $R/test-seed97 --quiet
 echo "bundle it: $A bundle runs/cpu-small-extended-long --name cpu-small-extended --evaluation $R/test/tables.md --force"
